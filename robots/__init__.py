@@ -1,0 +1,1 @@
+"""Bundled robot descriptions (URDF and variable-stiffness parameter files)."""

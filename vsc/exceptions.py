@@ -1,0 +1,305 @@
+"""Every error vsc raises on purpose.
+
+Each class derives from :class:`VscError` and from the builtin exception that
+fits (``ValueError``, ``LookupError``, ...), so ``except ValueError`` keeps
+working for callers that do not know vsc. Each carries the data of the failure
+as attributes and its message says what would have been valid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+
+class VscError(Exception):
+    """Base class of all vsc errors."""
+
+
+def _list(values: Sequence[str], limit: int = 40) -> str:
+    values = list(values)
+    shown = ", ".join(repr(v) for v in values[:limit])
+    if len(values) > limit:
+        shown += f", ... ({len(values) - limit} more)"
+    return shown
+
+
+class RobotNotFoundError(VscError, LookupError):
+    """A robot name that is neither a file, a bundled robot nor an example-robot-data arm.
+
+    Attributes:
+        name: The name that was asked for.
+        known: The names that would have been valid.
+    """
+
+    def __init__(self, name: str, known: Sequence[str]):
+        self.name = name
+        self.known = tuple(known)
+        super().__init__(f"unknown robot {name!r}: known robots are {_list(self.known)}")
+
+
+class URDFError(VscError, ValueError):
+    """A URDF file that is missing, unreadable or malformed.
+
+    Attributes:
+        path: The file.
+        reason: What is wrong with it.
+    """
+
+    def __init__(self, path: Any, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"URDF {self.path}: {reason}")
+
+
+class UnsupportedJointError(VscError, ValueError):
+    """A joint vsc cannot model as a variable-stiffness joint.
+
+    Attributes:
+        joint: The joint's name.
+        kind: Its kind (Pinocchio's short name, or the URDF type).
+    """
+
+    def __init__(self, joint: str, kind: str, hint: str = ""):
+        self.joint = joint
+        self.kind = kind
+        msg = (
+            f"joint {joint!r} of kind {kind!r} is not supported: vsc models arms whose "
+            f"joints are all one-dof revolute, prismatic or continuous; "
+            f"lock it with lock=[{joint!r}]"
+        )
+        if hint:
+            msg += f" ({hint})"
+        super().__init__(msg)
+
+
+class JointNotFoundError(VscError, LookupError):
+    """A joint name (e.g. in ``lock=``) that the model does not have.
+
+    Attributes:
+        joint: The name asked for.
+        known: The model's joint names.
+    """
+
+    def __init__(self, joint: str, known: Sequence[str]):
+        self.joint = joint
+        self.known = tuple(known)
+        super().__init__(f"no joint {joint!r}: the joints are {_list(self.known)}")
+
+
+class ShapeError(VscError, ValueError):
+    """An array of the wrong shape.
+
+    Attributes:
+        name: The argument's name.
+        shape: The shape received.
+        expected: The shape that would be valid.
+    """
+
+    def __init__(self, name: str, shape: tuple, expected: tuple):
+        self.name = name
+        self.shape = tuple(shape)
+        self.expected = tuple(expected)
+        super().__init__(f"{name} has shape {self.shape}: expected {self.expected}")
+
+
+class NonFiniteError(VscError, ValueError):
+    """An array with NaN or infinite entries where finite numbers are needed.
+
+    Attributes:
+        name: The argument's name.
+        indices: The indices of the offending entries.
+    """
+
+    def __init__(self, name: str, indices: Sequence[int]):
+        self.name = name
+        self.indices = tuple(int(i) for i in indices)
+        super().__init__(
+            f"{name} has non-finite entries at indices {list(self.indices)}: "
+            "all entries must be finite numbers"
+        )
+
+
+class ParameterError(VscError, ValueError):
+    """A model or controller parameter out of its valid range.
+
+    Attributes:
+        name: The parameter's name.
+        value: The value received.
+        valid: A description of the valid values.
+    """
+
+    def __init__(self, name: str, value: Any, valid: str):
+        self.name = name
+        self.value = value
+        self.valid = valid
+        super().__init__(f"{name} = {value!r}: must be {valid}")
+
+
+class StiffnessRangeError(VscError, ValueError):
+    """A joint stiffness that is not positive or leaves the model's range.
+
+    Attributes:
+        joint: The joint's index or name.
+        value: The stiffness in [N m/rad].
+        low: The lowest valid stiffness in [N m/rad].
+        high: The highest valid stiffness in [N m/rad].
+        time: The time in [s] at which it happened, if known.
+    """
+
+    def __init__(self, joint: Any, value: float, low: float, high: float,
+                 time: float | None = None, what: str = "stiffness"):
+        self.joint = joint
+        self.value = float(value)
+        self.low = float(low)
+        self.high = float(high)
+        self.time = time
+        when = f" at t = {time:.6g} s" if time is not None else ""
+        super().__init__(
+            f"joint {joint!r} {what} {self.value:.6g} N m/rad{when}: must be in "
+            f"[{self.low:.6g}, {self.high:.6g}] N m/rad (and > 0)"
+        )
+
+
+class ReferenceSmoothnessError(VscError, ValueError):
+    """A reference that cannot supply the derivatives a controller needs.
+
+    Attributes:
+        reference: A description of the reference.
+        available: The highest derivative it has.
+        required: The highest derivative that is needed.
+    """
+
+    def __init__(self, reference: str, available: int, required: int):
+        self.reference = reference
+        self.available = int(available)
+        self.required = int(required)
+        super().__init__(
+            f"reference {reference} is continuous only up to derivative {available}: "
+            f"derivative {required} is needed (positions must be C^4 and stiffness C^2; "
+            "smooth it with a state-variable filter or a polynomial of higher order)"
+        )
+
+
+class GainError(VscError, ValueError):
+    """Gains whose closed-loop error dynamics are not asymptotically stable.
+
+    Attributes:
+        which: Which gain set ("position" or "stiffness", with the joint).
+        poles: The closed-loop poles the gains give.
+    """
+
+    def __init__(self, which: str, poles: Sequence[complex], reason: str = ""):
+        self.which = which
+        self.poles = tuple(complex(p) for p in poles)
+        shown = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in self.poles)
+        super().__init__(
+            f"{which} gains are not Hurwitz: closed-loop poles {shown}; every pole "
+            f"must have a negative real part{(': ' + reason) if reason else ''}"
+        )
+
+
+class IncompatibleControllerError(VscError, TypeError):
+    """A controller paired with a stiffness model it cannot linearize.
+
+    Attributes:
+        controller: The controller's class name.
+        stiffness_model: The stiffness model's class name.
+        suggestion: The controller(s) that can.
+    """
+
+    def __init__(self, controller: str, stiffness_model: str, suggestion: str):
+        self.controller = controller
+        self.stiffness_model = stiffness_model
+        self.suggestion = suggestion
+        super().__init__(
+            f"{controller} cannot linearize an arm with {stiffness_model}: "
+            f"use {suggestion}"
+        )
+
+
+class SingularDecouplingError(VscError, np.linalg.LinAlgError):
+    """The decoupling matrix is singular at a state, so the control law is undefined.
+
+    Attributes:
+        x: The state at which it happened (copy).
+        joints: Indices of the joints whose block is singular.
+        time: The time in [s], if known.
+    """
+
+    def __init__(self, x: np.ndarray, joints: Sequence[int], reason: str,
+                 time: float | None = None):
+        self.x = np.array(x, dtype=float, copy=True)
+        self.joints = tuple(int(j) for j in joints)
+        self.time = time
+        when = f" at t = {time:.6g} s" if time is not None else ""
+        super().__init__(
+            f"decoupling matrix singular{when} for joints {list(self.joints)}: {reason}"
+        )
+
+
+class SimulationDivergedError(VscError, RuntimeError):
+    """An integration that produced non-finite or runaway states.
+
+    Attributes:
+        time: The time in [s] at which it was detected.
+        x: The last state (copy).
+        reason: What was detected.
+    """
+
+    def __init__(self, time: float, x: np.ndarray, reason: str):
+        self.time = float(time)
+        self.x = np.array(x, dtype=float, copy=True)
+        self.reason = reason
+        with np.printoptions(precision=4, threshold=60):
+            state = np.array2string(self.x)
+        super().__init__(f"simulation diverged at t = {self.time:.6g} s: {reason}; state {state}")
+
+
+class ScenarioError(VscError, ValueError):
+    """A scenario file that is missing, malformed or has invalid keys or values.
+
+    Attributes:
+        path: The file.
+        key: The dotted key at fault, if any.
+        reason: What is wrong.
+        line: The line number, if known.
+    """
+
+    def __init__(self, path: Any, reason: str, key: str | None = None,
+                 line: int | None = None):
+        self.path = str(path)
+        self.key = key
+        self.reason = reason
+        self.line = line
+        where = self.path + (f":{line}" if line is not None else "")
+        at = f" [{key}]" if key else ""
+        super().__init__(f"{where}{at}: {reason}")
+
+
+class ResultsFormatError(VscError, ValueError):
+    """A results file of the wrong schema or of a newer format version.
+
+    Attributes:
+        path: The file.
+        reason: What is wrong.
+    """
+
+    def __init__(self, path: Any, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"results file {self.path}: {reason}")
+
+
+class OutputExistsError(VscError, FileExistsError):
+    """An output that exists already and would be overwritten.
+
+    Attributes:
+        path: The existing file or folder.
+    """
+
+    def __init__(self, path: Any):
+        self.path = str(path)
+        super().__init__(f"{self.path} exists already: pass --force (force=True) to overwrite it")
