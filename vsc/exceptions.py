@@ -303,3 +303,15 @@ class OutputExistsError(VscError, FileExistsError):
     def __init__(self, path: Any):
         self.path = str(path)
         super().__init__(f"{self.path} exists already: pass --force (force=True) to overwrite it")
+
+
+class ResultsNotFoundError(ResultsFormatError, FileNotFoundError):
+    """A results file that does not exist.
+
+    Attributes:
+        path: The file asked for.
+    """
+
+    def __init__(self, path: Any):
+        super().__init__(path, "no such file: give the path of an .npz file written by "
+                         "Results.save or `vsc simulate`")
