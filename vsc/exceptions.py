@@ -315,3 +315,18 @@ class ResultsNotFoundError(ResultsFormatError, FileNotFoundError):
     def __init__(self, path: Any):
         super().__init__(path, "no such file: give the path of an .npz file written by "
                          "Results.save or `vsc simulate`")
+
+
+class ModelTypeError(VscError, TypeError):
+    """An object given where a Pinocchio model (or an arm holding one) is needed.
+
+    Attributes:
+        received: The type name of the object received.
+    """
+
+    def __init__(self, received: Any):
+        self.received = type(received).__name__
+        super().__init__(
+            f"got a {self.received}: expected a pinocchio.Model or an object with a "
+            "`.model` attribute that is one (e.g. vsc.arm.Arm from vsc.load_arm)"
+        )
