@@ -330,3 +330,20 @@ class ModelTypeError(VscError, TypeError):
             f"got a {self.received}: expected a pinocchio.Model or an object with a "
             "`.model` attribute that is one (e.g. vsc.arm.Arm from vsc.load_arm)"
         )
+
+
+class VsaFileError(VscError, ValueError):
+    """A variable-stiffness parameter file (``<name>.vsa.toml``) missing or invalid.
+
+    Attributes:
+        path: The file.
+        reason: What is wrong and what would be valid.
+        key: The key at fault, if any.
+    """
+
+    def __init__(self, path: Any, reason: str, key: str | None = None):
+        self.path = str(path)
+        self.reason = reason
+        self.key = key
+        at = f" [{key}]" if key else ""
+        super().__init__(f"VSA file {self.path}{at}: {reason}")
