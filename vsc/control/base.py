@@ -1,0 +1,114 @@
+"""The controller interface every vsc controller implements."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from vsc.exceptions import ParameterError, ReferenceSmoothnessError
+
+
+def _reference_n(ref) -> int:
+    return int(getattr(ref, "n"))
+
+
+def stiffness_command(plant, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The physical stiffness command τ_k of the arm at state x under input u.
+
+    Args:
+        plant: The arm.
+        x: The state, ``(6n,)``.
+        u: The input [τ; u_k], ``(2n,)``.
+
+    Returns:
+        For the direct model k = τ_k (eq. (6)): the k slot of x, since the dynamic
+        extension's integrators hold τ_k there. For a constant stiffness: zeros.
+        Otherwise u_k (the second-order model's τ_k, or τ_α + τ_β of an
+        antagonistic joint), shape ``(n,)``.
+    """
+    from vsc.stiffness import ConstantStiffness, DirectStiffness
+
+    n = plant.n
+    if isinstance(plant.stiffness, DirectStiffness):
+        return np.array(x[4 * n:5 * n], dtype=float)
+    if isinstance(plant.stiffness, ConstantStiffness):
+        return np.zeros(n)
+    return np.array(u[n:], dtype=float)
+
+
+class Controller(ABC):
+    """A state-feedback law u = κ(t, x) for a :class:`vsc.model.VariableStiffnessArm`.
+
+    The input is u = [τ; u_k] (motor torques [N m] and the stiffness model's input,
+    see :mod:`vsc.stiffness`), the state x = [q, q̇, θ, θ̇, s, ṡ].
+
+    Args:
+        plant: The arm to control.
+        q_ref: Desired link positions q_d(t) [rad] (a :class:`vsc.references.Reference`
+            with ``n`` components), or None for a controller that needs none.
+        k_ref: Desired joint stiffness σ_d(t) [N m/rad], or None.
+
+    Raises:
+        ReferenceSmoothnessError: If a reference has fewer derivatives than the
+            controller needs (``position_order``, ``stiffness_order``).
+        ParameterError: If a reference has the wrong number of joints.
+    """
+
+    #: Highest derivative of q_d the law uses.
+    position_order: int = 4
+    #: Highest derivative of σ_d the law uses.
+    stiffness_order: int = 2
+    #: Short name, for the results file and the CLI.
+    name: str = "controller"
+
+    def __init__(self, plant, q_ref=None, k_ref=None):
+        self.plant = plant
+        self.n = plant.n
+        self.q_ref = q_ref
+        self.k_ref = k_ref
+        for label, ref, order in (("q_ref", q_ref, self.position_order),
+                                  ("k_ref", k_ref, self.stiffness_order)):
+            if ref is None:
+                continue
+            if _reference_n(ref) != self.n:
+                raise ParameterError(label, f"a reference for {_reference_n(ref)} joints",
+                                     f"a reference for the arm's {self.n} joints")
+            have = int(getattr(ref, "smoothness"))
+            if have < order:
+                raise ReferenceSmoothnessError(
+                    f"{label} ({type(ref).__name__}) for {type(self).__name__}", have, order)
+        self._nan = np.full(self.n, np.nan)
+
+    def reference_derivatives(self, t: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """q_d and its derivatives ``(position_order+1, n)`` and σ_d likewise, at t [s]."""
+        qd = self.q_ref.evaluate(t, self.position_order) if self.q_ref is not None else None
+        kd = self.k_ref.evaluate(t, self.stiffness_order) if self.k_ref is not None else None
+        return qd, kd
+
+    def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired q_d(t) [rad] and σ_d(t) [N m/rad]; NaN where there is no reference."""
+        qd = self.q_ref.evaluate(t, 0)[0] if self.q_ref is not None else self._nan
+        kd = self.k_ref.evaluate(t, 0)[0] if self.k_ref is not None else self._nan
+        return qd, kd
+
+    @abstractmethod
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The input u = [τ; u_k] at time t [s] and state x, shape ``(2n,)``."""
+
+    def tau_k(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The physical stiffness command τ_k for logging, shape ``(n,)``.
+
+        For the direct model k = τ_k it is the k slot of the state (the output of
+        the dynamic extension); otherwise it is u_k itself.
+        """
+        return stiffness_command(self.plant, x, u)
+
+    def describe(self) -> dict:
+        """JSON-able description for the results file."""
+        out = {"name": self.name, "class": type(self).__name__}
+        if self.q_ref is not None and hasattr(self.q_ref, "describe"):
+            out["q_ref"] = self.q_ref.describe()
+        if self.k_ref is not None and hasattr(self.k_ref, "describe"):
+            out["k_ref"] = self.k_ref.describe()
+        return out

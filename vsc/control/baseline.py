@@ -1,0 +1,90 @@
+"""The practitioner's baseline: motor-side PD plus the Sec. III feedforward."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vsc._validation import as_vector
+from vsc.control.base import Controller
+from vsc.control.feedforward import compute_feedforward
+from vsc.exceptions import ParameterError
+
+
+class MotorPDController(Controller):
+    """τ = τ_d + K_P (θ_d − θ) + K_D (θ̇_d − θ̇), plus a PD on the stiffness side.
+
+    τ_d, θ_d, θ̇_d are the inverse-dynamics feedforward of Sec. III, so the
+    gravity compensation g(q_d) is inside τ_d (eq. (15), N includes gravity).
+    This is the usual joint-level controller of elastic-joint arms: it uses the
+    motor positions only, plus the nominal torques. The stiffness side gets
+    u_k = u_k,d + (ω_s² (s_d − s) + 2 ζ_s ω_s (ṡ_d − ṡ))/γ, a PD that acts on
+    s̈ (for the direct model it shapes τ̈_k = k̈).
+
+    Defaults place the motor loop at ω_m [rad/s] with damping ζ_m on the motor
+    inertia: K_P = B ω_m², K_D = 2 ζ_m B ω_m.
+
+    Args:
+        plant: The arm.
+        q_ref: Desired link positions q_d(t) [rad], C⁴ (for the feedforward).
+        k_ref: Desired joint stiffness σ_d(t) [N m/rad], C² (None for constant stiffness).
+        kp: Motor position gains K_P [N m/rad], scalar or ``(n,)``; default B ω_m².
+        kd: Motor velocity gains K_D [N m s/rad], scalar or ``(n,)``; default 2 ζ_m B ω_m.
+        motor_bandwidth: ω_m [rad/s] for the default gains.
+        motor_damping_ratio: ζ_m for the default gains.
+        stiffness_bandwidth: ω_s [rad/s] of the stiffness-side PD.
+        stiffness_damping_ratio: ζ_s of the stiffness-side PD.
+
+    Raises:
+        ParameterError: If a gain is negative or a bandwidth not positive.
+    """
+
+    name = "motor_pd"
+
+    def __init__(self, plant, q_ref, k_ref=None, kp=None, kd=None,
+                 motor_bandwidth: float = 300.0, motor_damping_ratio: float = 1.0,
+                 stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0):
+        from vsc.stiffness import ConstantStiffness
+
+        self._constant = isinstance(plant.stiffness, ConstantStiffness)
+        if self._constant:
+            self.stiffness_order = 0
+            k_ref = None
+        super().__init__(plant, q_ref, k_ref)
+        for name, value in (("motor_bandwidth", motor_bandwidth),
+                            ("stiffness_bandwidth", stiffness_bandwidth),
+                            ("motor_damping_ratio", motor_damping_ratio),
+                            ("stiffness_damping_ratio", stiffness_damping_ratio)):
+            if not (np.isfinite(value) and value > 0):
+                raise ParameterError(name, value, "a finite number > 0")
+        cB = plant.stiffness.inertia_factor * np.asarray(plant.params.motor_inertia, float)
+        self.kp = (cB * motor_bandwidth**2 if kp is None else as_vector("kp", kp, self.n))
+        self.kd = (2 * motor_damping_ratio * cB * motor_bandwidth if kd is None
+                   else as_vector("kd", kd, self.n))
+        for name, gain in (("kp", self.kp), ("kd", self.kd)):
+            if np.any(gain < 0):
+                raise ParameterError(name, gain.tolist(), "gains >= 0")
+        self.ks_p = stiffness_bandwidth**2
+        self.ks_d = 2 * stiffness_damping_ratio * stiffness_bandwidth
+        self._settings = {"motor_bandwidth": motor_bandwidth,
+                          "motor_damping_ratio": motor_damping_ratio,
+                          "stiffness_bandwidth": stiffness_bandwidth,
+                          "stiffness_damping_ratio": stiffness_damping_ratio}
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The PD + feedforward input at time t [s] and state x."""
+        n = self.n
+        qd, kd = self.reference_derivatives(t)
+        ff = compute_feedforward(self.plant, qd, kd, time=t)
+        th, dth, s, ds = x[2 * n:3 * n], x[3 * n:4 * n], x[4 * n:5 * n], x[5 * n:]
+        tau = ff.tau + self.kp * (ff.theta - th) + self.kd * (ff.dtheta - dth)
+        if self._constant:
+            return np.concatenate([tau, np.zeros(n)])
+        _, gamma = self.plant.stiffness.dynamics(x[:n], th, s, ds)
+        u_k = ff.u_k + (self.ks_p * (ff.s - s) + self.ks_d * (ff.ds - ds)) / gamma
+        return np.concatenate([tau, u_k])
+
+    def describe(self) -> dict:
+        """JSON-able description, with the gains."""
+        out = super().describe()
+        out.update(self._settings, kp=self.kp.tolist(), kd=self.kd.tolist())
+        return out

@@ -1,0 +1,83 @@
+"""Shared machinery of the static (IV-A) and dynamic (IV-B) linearizing controllers."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vsc.control.base import Controller
+from vsc.control.gains import OuterLoopGains, paper_gains
+from vsc.control.linearization import LinearizationTerms, Linearizer
+from vsc.control.outer_loop import outer_loop
+from vsc.exceptions import IncompatibleControllerError
+
+
+class FeedbackLinearizationController(Controller):
+    """Exact linearization plus the outer loop (35): q⁽⁴⁾ = v_q, σ̈ = v_k.
+
+    Subclasses say which stiffness models they accept (``compatible``) and
+    which controller to suggest otherwise.
+
+    Args:
+        plant: The arm.
+        q_ref: Desired link positions q_d(t) [rad], C⁴ (4 derivatives).
+        k_ref: Desired joint stiffness σ_d(t) [N m/rad], C² (2 derivatives).
+        gains: Outer-loop gains (default: the paper's Sec. V gains).
+
+    Raises:
+        IncompatibleControllerError: If the arm's stiffness model is not one the
+            law can linearize.
+    """
+
+    compatible: tuple = ()
+    suggestion: str = ""
+
+    def __init__(self, plant, q_ref, k_ref, gains: OuterLoopGains | None = None):
+        if not isinstance(plant.stiffness, self._compatible_classes()):
+            raise IncompatibleControllerError(
+                type(self).__name__, type(plant.stiffness).__name__,
+                self._suggest(plant.stiffness))
+        super().__init__(plant, q_ref, k_ref)
+        self.gains = (gains if gains is not None else paper_gains(plant.n)).for_joints(plant.n)
+        self.linearizer = Linearizer(plant)
+        self._stiffness_output = self._has_stiffness_output()
+
+    @classmethod
+    def _compatible_classes(cls) -> tuple:
+        raise NotImplementedError
+
+    @staticmethod
+    def _suggest(model) -> str:
+        from vsc.stiffness import DirectStiffness
+        if isinstance(model, DirectStiffness):
+            return "DynamicFeedbackLinearization (Sec. IV-B), which adds the double integrator"
+        return ("StaticFeedbackLinearization (Sec. IV-A), which handles second-order, "
+                "antagonistic and constant stiffness models")
+
+    def _has_stiffness_output(self) -> bool:
+        return True
+
+    def terms(self, x: np.ndarray) -> LinearizationTerms:
+        """The linearization terms (Ψ(x_e), α, Q) at state x."""
+        return self.linearizer.terms(x)
+
+    def linearizing_input(self, x: np.ndarray, v_q: np.ndarray, v_k: np.ndarray,
+                          t: float | None = None) -> np.ndarray:
+        """The input [τ; u_k] that makes q⁽⁴⁾ = v_q and σ̈ = v_k at state x."""
+        terms = self.linearizer.terms(x)
+        return self.linearizer.solve(terms, v_q, v_k, x, t, self._stiffness_output)
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Law (23)/(30) with the outer loop (35), at time t [s] and state x."""
+        qd, kd = self.reference_derivatives(t)
+        terms = self.linearizer.terms(x)
+        z_q = np.stack([terms.q, terms.dq, terms.ddq, terms.d3q])
+        z_k = np.stack([terms.sigma, terms.dsigma])
+        v_q, v_k = outer_loop(self.gains, z_q, z_k, qd,
+                              kd if self._stiffness_output else None)
+        return self.linearizer.solve(terms, v_q, v_k, x, t, self._stiffness_output)
+
+    def describe(self) -> dict:
+        """JSON-able description, with the gains."""
+        out = super().describe()
+        out["gains"] = self.gains.describe()
+        return out

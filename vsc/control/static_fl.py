@@ -1,0 +1,47 @@
+"""Static feedback linearization, Sec. IV-A of the paper."""
+
+from __future__ import annotations
+
+from vsc.control.feedback_linearization import FeedbackLinearizationController
+
+
+class StaticFeedbackLinearization(FeedbackLinearizationController):
+    """Law (23) for stiffness models with a physical second-order input.
+
+    For k̈ = β(q, θ) + γ(q, θ) τ_k, eq. (17), the outputs q and k have relative
+    degrees 4 and 2, the decoupling matrix is eq. (21) and the static law
+    [τ; τ_k] = Q⁻¹(−[α; β] + [v_q; v_k]) gives q⁽⁴⁾ = v_q, k̈ = v_k, provided
+    condition (22) holds (k > 0, γ ≠ 0). The same law covers antagonistic joints
+    (appendix, ref. [17]) with the joint stiffness σ = ∂φ/∂q as the output; its
+    singular set is where f(s) f′(s) (g′² − g g″) = 0. With a constant stiffness
+    it reduces to the classic elastic-joint linearization of q alone (Spong 1987).
+
+    Args:
+        plant: The arm (SecondOrderStiffness, AntagonisticStiffness or ConstantStiffness).
+        q_ref: Desired link positions q_d(t) [rad], C⁴.
+        k_ref: Desired joint stiffness σ_d(t) [N m/rad], C² (None for constant stiffness).
+        gains: Outer-loop gains (default: the paper's Sec. V gains).
+
+    Raises:
+        IncompatibleControllerError: For the direct model k = τ_k (use
+            DynamicFeedbackLinearization).
+        SingularDecouplingError: When called at a state where Q is singular.
+    """
+
+    name = "static_fl"
+
+    def __init__(self, plant, q_ref, k_ref=None, gains=None):
+        from vsc.stiffness import ConstantStiffness
+        if isinstance(plant.stiffness, ConstantStiffness):
+            self.stiffness_order = 0
+            k_ref = None
+        super().__init__(plant, q_ref, k_ref, gains)
+
+    @classmethod
+    def _compatible_classes(cls) -> tuple:
+        from vsc.stiffness import AntagonisticStiffness, ConstantStiffness, SecondOrderStiffness
+        return (SecondOrderStiffness, AntagonisticStiffness, ConstantStiffness)
+
+    def _has_stiffness_output(self) -> bool:
+        from vsc.stiffness import ConstantStiffness
+        return not isinstance(self.plant.stiffness, ConstantStiffness)
