@@ -1,0 +1,443 @@
+"""Closed-loop simulation of a variable-stiffness arm under a controller.
+
+Two ways of closing the loop:
+
+- ``mode="continuous"`` (the paper's setting, Sec. V): the controller is evaluated inside
+  every derivative evaluation, ``dx/dt = F(t, x, c(t, x))`` with ``F`` = eqs. (1), (2) and
+  the stiffness dynamics.
+- ``mode="sampled"``: zero-order hold. The controller is evaluated at ``t0 + j T``
+  (``T = control_period``) and its output is held constant until the next instant. Every
+  hold interval is integrated on its own (RK4 with a whole number of steps per interval,
+  scipy methods restarted per interval), so the input discontinuities are exact.
+
+The default RK4 step is chosen from the plant (see :func:`default_time_step`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Protocol
+
+import numpy as np
+
+from vsc._validation import as_vector
+from vsc.exceptions import ParameterError
+from vsc.simulation.integrators import (
+    METHODS,
+    integrate_rk4,
+    integrate_scipy,
+    rk4_advance,
+    sample_grid,
+)
+from vsc.simulation.progress import ProgressBar
+from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
+
+#: Default RK4 step is ``STEP_FACTOR / ω_max`` (ω_max the fastest open-loop mode) [rad].
+STEP_FACTOR: float = 0.5
+
+#: Sample interval used when ``sample_period`` is not given, continuous mode [s].
+DEFAULT_SAMPLE_PERIOD: float = 1e-3
+
+MODES: tuple[str, ...] = ("continuous", "sampled")
+
+
+class ControllerProtocol(Protocol):
+    """What :func:`simulate` needs from a controller (see docs/DESIGN.md, control/)."""
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Input ``u = [τ, u_k]`` (2n) at time ``t`` [s] and state ``x`` (6n)."""
+
+    def tau_k(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Physical stiffness command (n,) for logging."""
+
+    def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Desired ``(q_des, k_des)`` (n,) each, NaN where there is no reference."""
+
+    def describe(self) -> dict:
+        """JSON-able description (name, gains)."""
+
+
+def estimate_fastest_mode(plant: Any, x0: np.ndarray) -> float:
+    """Estimate the fastest natural rate ω_max of the open-loop elastic arm in [rad/s].
+
+    Per joint, the motor–link pair with stiffness k, motor inertia c·B (c the stiffness
+    model's ``inertia_factor``) and link inertia m oscillates at ω² = k (1/(cB) + 1/m);
+    k is the largest of ``params.stiffness_max``, the model's ``stiffness_range`` upper end
+    (where finite) and |σ(x0)|, and m is the smallest eigenvalue of the mass matrix at q0
+    (when the plant has ``dynamics.mass_matrix``; otherwise 1/m is dropped). The real
+    damping rates D_m/(cB) and D_l/m are included too.
+
+    Args:
+        plant: A ``VariableStiffnessArm`` (or any object with the same ``params``,
+            ``stiffness`` and ``split``).
+        x0: A state (6n), used for σ(x0) and M(q0).
+
+    Returns:
+        ω_max in [rad/s], or NaN if no finite stiffness bound is known.
+    """
+    n = plant.n
+    state = plant.split(x0)
+    params = plant.params
+    factor = float(getattr(plant.stiffness, "inertia_factor", 1.0))
+    motor = factor * np.broadcast_to(np.asarray(params.motor_inertia, dtype=float), (n,))
+    candidates = [np.abs(np.asarray(
+        plant.stiffness.joint_stiffness(state.q, state.theta, state.s), dtype=float))]
+    for bound in (getattr(params, "stiffness_max", None),
+                  _range_high(plant.stiffness)):
+        if bound is not None:
+            bound = np.broadcast_to(np.asarray(bound, dtype=float), (n,))
+            candidates.append(np.where(np.isfinite(bound), bound, 0.0))
+    k_max = np.max(np.vstack(candidates), axis=0)
+    inv_link = 0.0
+    mass_matrix = getattr(getattr(plant, "dynamics", None), "mass_matrix", None)
+    if mass_matrix is not None:
+        smallest = float(np.linalg.eigvalsh(np.asarray(mass_matrix(state.q))).min())
+        if smallest > 0.0:
+            inv_link = 1.0 / smallest
+    rates = [np.sqrt(k_max * (1.0 / motor + inv_link))]
+    rates.append(np.abs(np.asarray(getattr(params, "motor_damping", 0.0), dtype=float))
+                 * factor / motor)
+    rates.append(np.abs(np.asarray(getattr(params, "link_damping", 0.0), dtype=float))
+                 * inv_link * np.ones(n))
+    omega = float(max(np.max(r) for r in rates))
+    return omega if math.isfinite(omega) and omega > 0.0 else math.nan
+
+
+def default_time_step(plant: Any, x0: np.ndarray, interval: float) -> tuple[float, int]:
+    """Choose the RK4 step for ``plant``: ``STEP_FACTOR / ω_max``, dividing ``interval``.
+
+    ω_max comes from :func:`estimate_fastest_mode`. The step is shortened so that a whole
+    number ``m`` of steps fits in ``interval`` (the sample period, or the control period
+    in sampled mode). For the two-link arm with k = 400 N m/rad and B = 6.6e-5 kg m²,
+    ω_max ≈ 2500 rad/s and the step is 2e-4 s (m = 5 per millisecond).
+
+    Args:
+        plant: The plant.
+        x0: Initial state (6n).
+        interval: The interval the step must divide in [s].
+
+    Returns:
+        ``(dt, m)``: the step in [s] and the number of steps per interval.
+
+    Raises:
+        ParameterError: If the plant gives no finite stiffness bound (pass ``dt``).
+    """
+    omega = estimate_fastest_mode(plant, x0)
+    if not math.isfinite(omega):
+        raise ParameterError("dt", None, "given explicitly: the plant has no finite "
+                             "stiffness bound to estimate its fastest mode from")
+    steps = max(1, math.ceil(interval * omega / STEP_FACTOR - 1e-9))
+    return interval / steps, steps
+
+
+def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np.ndarray,
+             mode: str = "continuous", control_period: float = 1e-3,
+             integrator: str = "rk4", dt: float | None = None, substeps: int | None = None,
+             rtol: float = 1e-10, atol: float = 1e-10, sample_period: float | None = None,
+             progress: bool = False, t0: float = 0.0,
+             bound: float | None = None) -> Results:
+    """Simulate ``plant`` in closed loop with ``controller`` and log the trajectory.
+
+    Args:
+        plant: A ``vsc.model.VariableStiffnessArm`` (state ``[q, q̇, θ, θ̇, s, ṡ]``, eq. (8);
+            input ``[τ, u_k]``).
+        controller: A callable ``controller(t, x) -> u`` with ``tau_k``, ``desired`` and
+            ``describe`` (see :class:`ControllerProtocol`).
+        duration: Simulated time in [s], ``> 0``.
+        x0: Initial state, shape ``(6n,)``.
+        mode: ``"continuous"`` or ``"sampled"`` (zero-order hold, see the module doc).
+        control_period: Hold interval T of sampled mode in [s] (recorded, unused otherwise).
+        integrator: ``"rk4"`` or one of ``"RK45"``, ``"DOP853"``, ``"Radau"``, ``"LSODA"``.
+        dt: RK4 step in [s]; shortened to divide the sample period (continuous) or the
+            control period (sampled). Default: :func:`default_time_step`.
+        substeps: Alternatively to ``dt``, the number of RK4 steps per sample period
+            (continuous) or per control period (sampled).
+        rtol: Relative tolerance of the scipy methods.
+        atol: Absolute tolerance of the scipy methods.
+        sample_period: Logging interval in [s]; default 1e-3 s (continuous) or
+            ``control_period`` (sampled). A last shorter interval ends at ``t0 + duration``.
+        progress: Whether to draw a progress bar on stderr.
+        t0: Start time in [s].
+        bound: Optional bound on ``max |x|``; exceeding it counts as divergence.
+
+    Returns:
+        The logged :class:`~vsc.simulation.results.Results` (samples at ``t0``, every
+        sample period, and ``t0 + duration``), with the run described in ``meta``.
+
+    Raises:
+        ParameterError: If an option is invalid (unknown mode or integrator, non-positive
+            periods or duration, both ``dt`` and ``substeps`` given).
+        ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
+        NonFiniteError: If ``x0`` or the controller's first output is not finite.
+        SimulationDivergedError: If the state becomes non-finite or exceeds ``bound``
+            (with the last good time and state).
+        VscError: Whatever the controller or plant raise (e.g. ``SingularDecouplingError``)
+            propagates, with its ``time`` attribute set when it was None and a note with
+            the simulation time.
+    """
+    n = int(plant.n)
+    x0 = as_vector("x0", x0, 6 * n)
+    t0 = float(t0)
+    duration = _positive("duration", duration)
+    control_period = _positive("control_period", control_period)
+    if mode not in MODES:
+        raise ParameterError("mode", mode, f"one of {list(MODES)}")
+    if integrator not in METHODS:
+        raise ParameterError("integrator", integrator, f"one of {list(METHODS)}")
+    if sample_period is None:
+        sample_period = DEFAULT_SAMPLE_PERIOD if mode == "continuous" else control_period
+    sample_period = _positive("sample_period", sample_period)
+    if dt is not None and substeps is not None:
+        raise ParameterError("substeps", substeps, "None when dt is given (give one of them)")
+    t_final = t0 + duration
+    check_state = getattr(plant, "check_state", None)
+    if check_state is not None:
+        check_state(x0, t0)
+
+    interval = sample_period if mode == "continuous" else control_period
+    interval = min(interval, duration)
+    step = steps = None
+    if integrator == "rk4":
+        if substeps is not None:
+            if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+                raise ParameterError("substeps", substeps, "an integer >= 1")
+            steps = int(substeps)
+        elif dt is not None:
+            dt = _positive("dt", dt)
+            steps = max(1, math.ceil(interval / dt - 1e-9))
+        else:
+            _, steps = default_time_step(plant, x0, interval)
+        step = interval / steps
+
+    derivative = plant.derivative
+    u0 = _controller_output(controller, t0, x0, n)
+    recorder = _Recorder(plant, controller, sample_grid(t0, t_final, sample_period), n)
+    bar = ProgressBar(t0, t_final) if progress else None
+    wall_start = time.perf_counter()
+
+    if mode == "continuous":
+        def closed_loop(t: float, x: np.ndarray) -> np.ndarray:
+            try:
+                u = controller(t, x)
+            except Exception as exc:
+                _annotate(exc, t)
+                raise
+            return derivative(t, x, u)
+
+        def on_sample(i: int, t: float, x: np.ndarray) -> None:
+            u = u0 if i == 0 else _guarded(controller, t, x)
+            recorder.record(i, x, u)
+            if bar is not None:
+                bar.update(t)
+
+        if integrator == "rk4":
+            integrate_rk4(closed_loop, t0, x0, t_final, sample_period, steps, on_sample, bound)
+        else:
+            integrate_scipy(closed_loop, t0, x0, t_final, sample_period, integrator, rtol,
+                            atol, on_sample=on_sample, bound=bound)
+    else:
+        _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
+                     sample_period, integrator, step, rtol, atol, bound, n)
+
+    wall = time.perf_counter() - wall_start
+    if bar is not None:
+        bar.close()
+    meta = _meta(plant, controller, mode=mode, control_period=control_period,
+                 integrator=integrator, step=step, steps=steps, rtol=rtol, atol=atol,
+                 sample_period=sample_period, t0=t0, duration=duration, wall=wall,
+                 bound=bound)
+    return recorder.results(meta)
+
+
+def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: ProgressBar | None,
+                 x0: np.ndarray, u0: np.ndarray, t0: float, t_final: float, period: float,
+                 sample_period: float, integrator: str, step: float | None, rtol: float,
+                 atol: float, bound: float | None, n: int) -> None:
+    """Zero-order hold: integrate each hold interval with its own constant input."""
+    control_times = sample_grid(t0, t_final, period)
+    samples = recorder.t
+    tol = 1e-9 * min(period, sample_period)
+    points = np.sort(np.concatenate([control_times, samples]))
+    points = points[np.concatenate([[True], np.diff(points) > tol])]
+    is_sample = _on_grid(points, samples, tol)
+    is_control = _on_grid(points, control_times, tol)
+    derivative = plant.derivative
+    x = x0
+    u = u0
+    sample_index = 0
+    held = [u]
+
+    def hold(t: float, state: np.ndarray) -> np.ndarray:
+        return derivative(t, state, held[0])
+
+    for i, t in enumerate(points):
+        t = float(t)
+        if is_control[i] and i > 0:
+            u = _controller_output(controller, t, x, n)
+            held[0] = u
+        if is_sample[i]:
+            recorder.record(sample_index, x, u)
+            sample_index += 1
+            if bar is not None:
+                bar.update(t)
+        if i + 1 == points.size:
+            break
+        t_next = float(points[i + 1])
+        if integrator == "rk4":
+            count = max(1, math.ceil((t_next - t) / step - 1e-9))
+            x = rk4_advance(hold, t, x, (t_next - t) / count, count, bound)
+        else:
+            x = integrate_scipy(hold, t, x, t_next, t_next - t, integrator, rtol, atol,
+                                bound=bound, sample_times=np.array([t, t_next])).x[-1]
+
+
+def _on_grid(points: np.ndarray, grid: np.ndarray, tol: float) -> np.ndarray:
+    """Boolean mask of the ``points`` within ``tol`` of some entry of the sorted ``grid``."""
+    right = np.clip(np.searchsorted(grid, points), 1, grid.size - 1)
+    left = right - 1
+    return np.minimum(np.abs(points - grid[left]), np.abs(points - grid[right])) <= tol
+
+
+class _Recorder:
+    """Preallocated per-sample log of everything :class:`Results` holds."""
+
+    def __init__(self, plant: Any, controller: Any, t: np.ndarray, n: int):
+        self.plant = plant
+        self.controller = controller
+        self.stiffness = plant.stiffness
+        self.n = n
+        self.t = t
+        count = t.size
+        self.arrays = {name: np.empty((count, n)) for name in (
+            "q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
+            "q_des", "k_des")}
+
+    def record(self, i: int, x: np.ndarray, u: np.ndarray) -> None:
+        """Log sample ``i`` (at ``self.t[i]``) of state ``x`` with input ``u``."""
+        t = float(self.t[i])
+        a = self.arrays
+        state = self.plant.split(x)
+        q, dq, theta, dtheta, s, ds = (state.q, state.dq, state.theta, state.dtheta,
+                                       state.s, state.ds)
+        f, df, _ = self.stiffness.f(s)
+        _, dg, ddg, _ = self.stiffness.g(q - theta)
+        a["q"][i] = q
+        a["dq"][i] = dq
+        a["theta"][i] = theta
+        a["dtheta"][i] = dtheta
+        a["s"][i] = s
+        a["ds"][i] = ds
+        a["k"][i] = self.stiffness.joint_stiffness(q, theta, s)
+        # σ = f(s) g'(δ), δ = q − θ  ⇒  σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇.
+        a["dk"][i] = df * ds * dg + f * ddg * (dq - dtheta)
+        a["tau"][i] = u[:self.n]
+        a["u_k"][i] = u[self.n:]
+        try:
+            a["tau_k"][i] = self.controller.tau_k(t, x, u)
+            q_des, k_des = self.controller.desired(t)
+        except Exception as exc:
+            _annotate(exc, t)
+            raise
+        a["q_des"][i] = q_des
+        a["k_des"][i] = k_des
+
+    def results(self, meta: dict) -> Results:
+        """Bundle the log into :class:`Results`."""
+        return Results(t=self.t.copy(), meta=meta, **self.arrays)
+
+
+def _controller_output(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
+    """Evaluate the controller once, checking its output is a finite (2n,) vector."""
+    u = _guarded(controller, t, x)
+    return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
+
+
+def _guarded(controller: Any, t: float, x: np.ndarray) -> np.ndarray:
+    try:
+        return controller(t, x)
+    except Exception as exc:
+        _annotate(exc, t)
+        raise
+
+
+def _annotate(exc: BaseException, t: float) -> None:
+    """Give ``exc`` the simulation time: its ``time`` attribute if None, and a note."""
+    if getattr(exc, "_vsc_time_noted", False):
+        return
+    if hasattr(exc, "time") and exc.time is None:
+        try:
+            exc.time = float(t)
+        except AttributeError:
+            pass
+    if hasattr(exc, "add_note"):
+        exc.add_note(f"(raised during vsc.simulate at t = {t:.9g} s)")
+    try:
+        exc._vsc_time_noted = True
+    except AttributeError:
+        pass
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ParameterError(name, value, "a finite number > 0 (seconds)")
+    return value
+
+
+def _range_high(stiffness: Any) -> np.ndarray | None:
+    try:
+        return np.asarray(stiffness.stiffness_range[1], dtype=float)
+    except (AttributeError, TypeError, IndexError):
+        return None
+
+
+def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
+    """The results' metadata: robot, VSA parameters, stiffness model, controller, run."""
+    import vsc
+
+    arm = getattr(plant, "arm", None)
+    gravity = getattr(getattr(arm, "model", None), "gravity", None)
+    if gravity is not None and hasattr(gravity, "linear"):
+        gravity = np.asarray(gravity.linear, dtype=float)
+    params = getattr(plant, "params", None)
+    stiffness = plant.stiffness
+    parameters = getattr(stiffness, "parameters", None)
+    wall = run["wall"]
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "vsc_version": vsc.__version__,
+        "n": int(plant.n),
+        "robot": {
+            "name": getattr(arm, "name", None),
+            "source": getattr(arm, "source", None),
+            "locked_joints": list(getattr(arm, "locked_joints", ()) or ()),
+            "gravity": gravity,
+        },
+        "vsa": {name: getattr(params, name, None) for name in (
+            "motor_inertia", "motor_damping", "link_damping", "stiffness_min",
+            "stiffness_max", "source")},
+        "stiffness": {
+            "kind": getattr(stiffness, "kind", type(stiffness).__name__),
+            "parameters": parameters() if callable(parameters) else None,
+            "inertia_factor": getattr(stiffness, "inertia_factor", None),
+        },
+        "controller": controller.describe(),
+        "control": {"mode": run["mode"], "period": run["control_period"]},
+        "integrator": {
+            "method": run["integrator"],
+            "dt": run["step"],
+            "steps_per_interval": run["steps"],
+            "rtol": None if run["integrator"] == "rk4" else run["rtol"],
+            "atol": None if run["integrator"] == "rk4" else run["atol"],
+            "bound": run["bound"],
+        },
+        "sample_period": run["sample_period"],
+        "t0": run["t0"],
+        "duration": run["duration"],
+        "wall_time": wall,
+        "real_time_factor": run["duration"] / wall if wall > 0.0 else None,
+    }
+    return to_jsonable(meta)
+
+
