@@ -1,0 +1,871 @@
+"""Loading a URDF arm into Pinocchio: from a path, a bundled name or an example-robot-data name.
+
+:func:`load_arm` turns a URDF into an :class:`Arm` whose joints are all one-dof
+(revolute, prismatic, or continuous rewritten as an unbounded revolute angle), so that
+``nq == nv == n`` as the variable-stiffness model of the paper needs: eqs. (1)–(2) of
+the paper are written for n one-dof elastic joints with link angles ``q`` in R^n.
+
+Grippers and fingers of the known arms are locked by default (they are not part of the
+serial chain the paper controls); ``lock=`` names the joints to lock explicitly.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import importlib.metadata
+import importlib.resources
+import math
+import os
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from vsc.exceptions import (
+    JointNotFoundError,
+    RobotNotFoundError,
+    UnsupportedJointError,
+    URDFError,
+    VsaFileError,
+)
+
+__all__ = [
+    "Arm",
+    "ArmReport",
+    "ErdArm",
+    "JointInfo",
+    "RobotInfo",
+    "VSA_KEYS",
+    "erd_arms",
+    "example_robot_data_dirs",
+    "inspect_arm",
+    "list_robots",
+    "load_arm",
+    "load_vsa_file",
+    "robot_names",
+]
+
+#: Pinocchio's stand-in for "no limit" (what it stores for an unbounded joint).
+_PIN_UNBOUNDED = float(np.finfo(float).max)
+#: Position limits of at least this magnitude [rad or m] are read as "unbounded".
+_UNBOUNDED_POSITION = 1e6
+#: Velocity/effort limits of at least this magnitude are read as "unbounded".
+_UNBOUNDED_RATE = 1e300
+
+_REVOLUTE_KINDS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+_PRISMATIC_KINDS = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+
+
+# --------------------------------------------------------------------------------------
+# The example-robot-data table.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ErdArm:
+    """One fixed-base serial arm of example-robot-data.
+
+    Attributes:
+        name: The name vsc knows it by.
+        relpath: The URDF's path relative to erd's ``share/example-robot-data/robots``.
+        default_locks: Joints (grippers, fingers) locked when ``lock=None``.
+        description: One line about the robot.
+    """
+
+    name: str
+    relpath: str
+    default_locks: tuple[str, ...] = ()
+    description: str = ""
+
+
+#: Candidate arms. Chosen by reading the URDFs of example-robot-data 6.0: only fixed-base
+#: serial chains; each gripper/finger joint is listed in ``default_locks``. Entries whose
+#: file is missing in the installed data are dropped by :func:`erd_arms`. Left out:
+#: so100.urdf (its joint and link "gripper" share a name, which Pinocchio 4.1's
+#: buildReducedModel refuses), ur3.urdf (nameless robot), baxter (two arms and a head).
+_ERD_CANDIDATES: tuple[ErdArm, ...] = (
+    ErdArm("panda", "panda_description/urdf/panda.urdf",
+           ("panda_finger_joint1", "panda_finger_joint2"),
+           "Franka Emika Panda, 7 revolute joints (two prismatic fingers locked)"),
+    ErdArm("ur3", "ur_description/urdf/ur3_robot.urdf", (),
+           "Universal Robots UR3, 6 revolute joints"),
+    ErdArm("ur5", "ur_description/urdf/ur5_robot.urdf", (),
+           "Universal Robots UR5, 6 revolute joints"),
+    ErdArm("ur10", "ur_description/urdf/ur10_robot.urdf", (),
+           "Universal Robots UR10, 6 revolute joints"),
+    ErdArm("kinova", "kinova_description/robots/kinova.urdf", (),
+           "Kinova Jaco2 j2s6s200, 6 joints (joints 1, 4, 6 continuous)"),
+    ErdArm("z1", "z1_description/urdf/z1.urdf", ("jointGripper",),
+           "Unitree Z1, 6 revolute joints (gripper locked)"),
+    ErdArm("xarm7", "xarm_description/urdf/xarm7.urdf", (),
+           "UFactory xArm7, 7 revolute joints"),
+    ErdArm("talos_arm", "talos_data/robots/talos_left_arm.urdf", ("gripper_left_joint",),
+           "PAL TALOS left arm, 6 revolute joints (gripper locked)"),
+    ErdArm("double_pendulum", "double_pendulum_description/urdf/double_pendulum.urdf", (),
+           "Double pendulum, 2 revolute joints"),
+    ErdArm("double_pendulum_continuous",
+           "double_pendulum_description/urdf/double_pendulum_continuous.urdf", (),
+           "Double pendulum, 2 continuous joints"),
+    ErdArm("double_pendulum_simple",
+           "double_pendulum_description/urdf/double_pendulum_simple.urdf", (),
+           "Double pendulum with primitive geometry, 2 revolute joints"),
+    ErdArm("so_arm101", "so_arm_description/urdf/so101.urdf", ("gripper",),
+           "SO-ARM101, 5 revolute joints (gripper locked)"),
+    ErdArm("asr_twodof", "asr_twodof_description/urdf/TwoDofs.urdf", (),
+           "ASR two-dof planar arm with qb actuators, 2 revolute joints"),
+    ErdArm("finger_edu", "finger_edu_description/robots/finger_edu.urdf", (),
+           "TriFinger edu finger, 3 revolute joints"),
+)
+
+#: Default locks of the bundled robots (none has a gripper).
+_BUNDLED_LOCKS: dict[str, tuple[str, ...]] = {}
+
+
+@functools.lru_cache(maxsize=1)
+def example_robot_data_dirs() -> tuple[Path, ...]:
+    """Find the installed example-robot-data folders.
+
+    example-robot-data 6.0 ships no Python module; its files live in the distribution
+    under ``cmeel.prefix/share/example-robot-data/robots``.
+
+    Returns:
+        ``(robots, share)``: the ``robots`` folder and the ``share`` folder (the one that
+        resolves ``package://example-robot-data/...`` URIs), or ``()`` if the distribution
+        is not installed.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return ()
+    robots = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    if not robots.is_dir():
+        return ()
+    return robots, robots.parent.parent
+
+
+@functools.lru_cache(maxsize=1)
+def erd_arms() -> dict[str, ErdArm]:
+    """The example-robot-data arms whose URDF really exists in the installed data.
+
+    Returns:
+        A dict name → :class:`ErdArm`, in table order.
+    """
+    dirs = example_robot_data_dirs()
+    if not dirs:
+        return {}
+    return {a.name: a for a in _ERD_CANDIDATES if (dirs[0] / a.relpath).is_file()}
+
+
+def _bundled_dir():
+    return importlib.resources.files("vsc.robots")
+
+
+def _bundled_names() -> list[str]:
+    names = []
+    for entry in _bundled_dir().iterdir():
+        if entry.name.endswith(".urdf") and entry.is_file():
+            names.append(entry.name[: -len(".urdf")])
+    return sorted(names)
+
+
+def robot_names() -> list[str]:
+    """Every robot name :func:`load_arm` accepts: bundled first, then example-robot-data.
+
+    Returns:
+        The names, without duplicates.
+    """
+    names = _bundled_names()
+    names += [n for n in erd_arms() if n not in names]
+    return names
+
+
+# --------------------------------------------------------------------------------------
+# Arm.
+# --------------------------------------------------------------------------------------
+
+
+class _GeometryLoader:
+    """Builds the visual and collision models on first use and keeps them.
+
+    Parsing meshes takes seconds for some arms (and dynamics never needs them), so the
+    geometry models are built when :attr:`Arm.visual_model` / :attr:`Arm.collision_model`
+    is first read: from the full model, then reduced with the same locked joints and
+    configuration as the kinematic model (``pin.buildReducedModel``).
+    """
+
+    def __init__(self, xml: str, full_model: pin.Model, lock_ids: Sequence[int],
+                 q_lock: np.ndarray, package_dirs: Sequence[str], path: Path):
+        self._xml = xml
+        self._full_model = full_model
+        self._lock_ids = list(lock_ids)
+        self._q_lock = np.array(q_lock, dtype=float)
+        self._package_dirs = list(package_dirs)
+        self._path = path
+        self._models: dict[str, pin.GeometryModel] | None = None
+
+    def get(self, kind: str) -> pin.GeometryModel:
+        if self._models is None:
+            self._models = self._build()
+        return self._models[kind]
+
+    def _build(self) -> dict[str, pin.GeometryModel]:
+        geoms = []
+        for gtype in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
+            try:
+                geoms.append(pin.buildGeomFromUrdfString(
+                    self._full_model, self._xml, gtype, package_dirs=self._package_dirs,
+                    mesh_loader=_mesh_loader()))
+            except (ValueError, RuntimeError, OSError) as exc:
+                raise URDFError(self._path, f"cannot load its geometry: {exc}") from exc
+        if self._lock_ids:
+            _, geoms = pin.buildReducedModel(self._full_model, geoms, self._lock_ids,
+                                             self._q_lock)
+        return {"visual": geoms[0], "collision": geoms[1]}
+
+
+@functools.lru_cache(maxsize=1)
+def _mesh_loader():
+    import coal  # shipped with Pinocchio
+
+    return coal.CachedMeshLoader()
+
+
+@dataclass(frozen=True, eq=False)
+class Arm:
+    """A fixed-base arm with n one-dof joints, ``model.nq == model.nv == n``.
+
+    Attributes:
+        model: The Pinocchio model (locked joints removed, continuous joints as
+            unbounded revolute joints). Gravity is ``model.gravity`` (−9.81 m/s² along
+            world z by default).
+        name: The robot's name (the bundled/example-robot-data name, or the URDF stem).
+        source: What was passed to :func:`load_arm`.
+        urdf_path: The URDF file.
+        package_dirs: Folders used to resolve ``package://`` URIs.
+        locked_joints: The joints that were locked at their neutral (zero) position.
+        joint_names: The joints in ``q`` order.
+        joint_types: Per joint "revolute", "prismatic" or "continuous".
+        lower: Lower position limits in [rad] or [m], −inf where unbounded.
+        upper: Upper position limits in [rad] or [m], +inf where unbounded.
+        velocity_limit: Velocity limits in [rad/s] or [m/s], +inf where unspecified.
+        effort_limit: Effort limits in [N m] or [N], +inf where unspecified.
+    """
+
+    model: pin.Model
+    name: str
+    source: str
+    urdf_path: Path
+    package_dirs: tuple[str, ...]
+    locked_joints: tuple[str, ...]
+    joint_names: tuple[str, ...]
+    joint_types: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity_limit: np.ndarray
+    effort_limit: np.ndarray
+    _geometry: _GeometryLoader | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        n = self.model.nv
+        if self.model.nq != n:
+            raise ValueError(f"Arm needs nq == nv, got nq={self.model.nq}, nv={n}")
+        if len(self.joint_names) != n or len(self.joint_types) != n:
+            raise ValueError(f"Arm needs {n} joint names and types")
+        for t in self.joint_types:
+            if t not in ("revolute", "prismatic", "continuous"):
+                raise ValueError(f"joint type {t!r}: must be revolute, prismatic or continuous")
+        for attr in ("lower", "upper", "velocity_limit", "effort_limit"):
+            arr = np.array(getattr(self, attr), dtype=float)
+            if arr.shape != (n,):
+                raise ValueError(f"Arm.{attr} has shape {arr.shape}: expected {(n,)}")
+            arr.setflags(write=False)
+            object.__setattr__(self, attr, arr)
+        object.__setattr__(self, "urdf_path", Path(self.urdf_path))
+
+    @property
+    def n(self) -> int:
+        """Number of joints n."""
+        return self.model.nv
+
+    @property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (built on first access; meshes are parsed then).
+
+        Raises:
+            URDFError: If a mesh cannot be found or read.
+        """
+        if self._geometry is None:
+            return pin.GeometryModel()
+        return self._geometry.get("visual")
+
+    @property
+    def collision_model(self) -> pin.GeometryModel:
+        """Collision geometry (built on first access; meshes are parsed then).
+
+        Raises:
+            URDFError: If a mesh cannot be found or read.
+        """
+        if self._geometry is None:
+            return pin.GeometryModel()
+        return self._geometry.get("collision")
+
+    def joint_index(self, joint: str) -> int:
+        """Index of a joint in ``q``.
+
+        Args:
+            joint: The joint's name.
+
+        Returns:
+            Its index in 0..n−1.
+
+        Raises:
+            JointNotFoundError: If the arm has no such joint.
+        """
+        try:
+            return self.joint_names.index(joint)
+        except ValueError:
+            raise JointNotFoundError(joint, self.joint_names) from None
+
+
+# --------------------------------------------------------------------------------------
+# Resolving a source.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Resolved:
+    name: str
+    origin: str  # "bundled" | "example-robot-data" | "file"
+    path: Path
+    xml: str
+    package_dirs: tuple[str, ...]
+    default_locks: tuple[str, ...]
+
+
+def _looks_like_path(source: str) -> bool:
+    return (
+        source.lower().endswith((".urdf", ".xml"))
+        or os.sep in source
+        or (os.altsep is not None and os.altsep in source)
+    )
+
+
+def _read_text(path: Path) -> str:
+    if not path.exists():
+        raise URDFError(path, "file not found")
+    if not path.is_file():
+        raise URDFError(path, "not a file")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise URDFError(path, f"cannot be read: {exc}") from exc
+
+
+def _file_package_dirs(path: Path) -> tuple[str, ...]:
+    dirs = []
+    folder = path.resolve().parent
+    for _ in range(4):  # the URDF's folder and three ancestors (…/pkg/urdf/x.urdf)
+        dirs.append(str(folder))
+        if folder.parent == folder:
+            break
+        folder = folder.parent
+    dirs += [str(d) for d in example_robot_data_dirs()]
+    return tuple(dict.fromkeys(dirs))
+
+
+def _resolve(source: str | os.PathLike) -> _Resolved:
+    if isinstance(source, os.PathLike) or (
+        isinstance(source, str) and (_looks_like_path(source) or Path(source).is_file())
+    ):
+        path = Path(source)
+        xml = _read_text(path)
+        return _Resolved(path.stem, "file", path, xml, _file_package_dirs(path), ())
+    if not isinstance(source, str):
+        raise TypeError(f"source must be a str or os.PathLike, got {type(source).__name__}")
+    if source in _bundled_names():
+        entry = _bundled_dir() / f"{source}.urdf"
+        path = Path(str(entry))
+        xml = entry.read_text(encoding="utf-8")
+        dirs = (str(path.parent), str(path.parent.parent))
+        return _Resolved(source, "bundled", path, xml, dirs,
+                         _BUNDLED_LOCKS.get(source, ()))
+    arms = erd_arms()
+    if source in arms:
+        robots, share = example_robot_data_dirs()
+        arm = arms[source]
+        path = robots / arm.relpath
+        xml = _read_text(path)
+        dirs = (str(robots), str(robots.parent), str(share))
+        return _Resolved(source, "example-robot-data", path, xml, dirs, arm.default_locks)
+    raise RobotNotFoundError(source, robot_names())
+
+
+# --------------------------------------------------------------------------------------
+# URDF preprocessing and model building.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Parsed:
+    xml: str
+    joint_kinds: dict[str, str]  # URDF type of every joint (before rewriting)
+    mimic: dict[str, str]  # movable mimic joint → joint it mimics
+    continuous: set[str]
+    no_limit_tag: set[str]
+
+
+def _preprocess(xml: str, path: Path) -> _Parsed:
+    """Parse the URDF and rewrite continuous joints as unbounded revolute ones."""
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise URDFError(path, f"malformed XML: {exc}") from exc
+    if root.tag != "robot":
+        raise URDFError(path, f"root element is <{root.tag}>: a URDF's root must be <robot>")
+    kinds: dict[str, str] = {}
+    mimic: dict[str, str] = {}
+    continuous: set[str] = set()
+    no_limit: set[str] = set()
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        kind = joint.get("type")
+        if name is None or kind is None:
+            raise URDFError(path, "a <joint> lacks its name or type attribute")
+        kinds[name] = kind
+        m = joint.find("mimic")
+        if m is not None and kind != "fixed":
+            mimic[name] = m.get("joint", "?")
+        if kind == "continuous":
+            continuous.add(name)
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                no_limit.add(name)
+                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
+            limit.set("lower", repr(-_PIN_UNBOUNDED))
+            limit.set("upper", repr(_PIN_UNBOUNDED))
+    if root.get("name") is None:  # urdfdom refuses nameless robots
+        root.set("name", path.stem)
+    return _Parsed(ET.tostring(root, encoding="unicode"), kinds, mimic, continuous, no_limit)
+
+
+def _build_full_model(parsed: _Parsed, path: Path) -> pin.Model:
+    try:
+        return pin.buildModelFromXML(parsed.xml)
+    except (ValueError, RuntimeError) as exc:
+        raise URDFError(path, f"Pinocchio cannot build a model from it: {exc}") from exc
+
+
+def _joint_type(kind: str) -> str | None:
+    if kind in _REVOLUTE_KINDS:
+        return "revolute"
+    if kind in _PRISMATIC_KINDS:
+        return "prismatic"
+    return None
+
+
+def _clean_position(value: float, sign: float) -> float:
+    if math.isnan(value) or abs(value) >= _UNBOUNDED_POSITION:
+        return sign * math.inf
+    return float(value)
+
+
+def _clean_rate(value: float) -> float:
+    if math.isnan(value) or value <= 0.0 or value >= _UNBOUNDED_RATE:
+        return math.inf
+    return float(value)
+
+
+def _check_joints(model: pin.Model, parsed: _Parsed, lock: Sequence[str]) -> None:
+    """Raise UnsupportedJointError for the first unlocked joint vsc cannot model."""
+    hint_locked = f"already locked: {list(lock)}" if lock else ""
+    for jid in range(1, model.njoints):
+        name = model.names[jid]
+        if name in lock:
+            continue
+        joint = model.joints[jid]
+        kind = joint.shortname()
+        if name in parsed.mimic:
+            hint = f"it mimics {parsed.mimic[name]!r}"
+            raise UnsupportedJointError(name, "mimic", "; ".join(
+                h for h in (hint, hint_locked) if h))
+        if joint.nq != 1 or joint.nv != 1 or _joint_type(kind) is None:
+            urdf_kind = parsed.joint_kinds.get(name)
+            shown = f"{urdf_kind} ({kind})" if urdf_kind else kind
+            raise UnsupportedJointError(name, shown, hint_locked)
+
+
+def _build(res: _Resolved, lock: Sequence[str] | None, source: str) -> Arm:
+    parsed = _preprocess(res.xml, res.path)
+    full = _build_full_model(parsed, res.path)
+    known = [full.names[j] for j in range(1, full.njoints)]
+    locks = tuple(res.default_locks if lock is None else lock)
+    if isinstance(lock, str):
+        locks = (lock,)
+    for name in locks:
+        if name not in known:
+            raise JointNotFoundError(name, known)
+    locks = tuple(dict.fromkeys(locks))
+    _check_joints(full, parsed, locks)
+    q_lock = pin.neutral(full)
+    lock_ids = [full.getJointId(name) for name in locks]
+    try:
+        model = pin.buildReducedModel(full, lock_ids, q_lock) if lock_ids else full
+    except (ValueError, RuntimeError) as exc:
+        raise URDFError(res.path, f"Pinocchio cannot lock {list(locks)}: {exc}") from exc
+    n = model.nv
+    if n == 0:
+        raise URDFError(res.path, "no movable joint is left (locked: "
+                        f"{list(locks)}); vsc needs at least one revolute or prismatic joint")
+    names, types = [], []
+    lower, upper, vel, eff = (np.empty(n) for _ in range(4))
+    for jid in range(1, model.njoints):
+        name = model.names[jid]
+        idx = model.joints[jid].idx_q
+        names.append(name)
+        types.append("continuous" if name in parsed.continuous
+                     else _joint_type(model.joints[jid].shortname()))
+        lo = float(model.lowerPositionLimit[idx])
+        hi = float(model.upperPositionLimit[idx])
+        if name in parsed.continuous or lo == hi:
+            # Continuous joints are unbounded; lower == upper (usually 0/0) is an
+            # exporter's placeholder for "no limit" on a joint that is not locked.
+            lo, hi = -math.inf, math.inf
+        lower[idx] = _clean_position(lo, -1.0)
+        upper[idx] = _clean_position(hi, 1.0)
+        vel[idx] = _clean_rate(float(model.velocityLimit[idx]))
+        eff[idx] = _clean_rate(float(model.effortLimit[idx]))
+    geometry = _GeometryLoader(parsed.xml, full, lock_ids, q_lock, res.package_dirs, res.path)
+    return Arm(model=model, name=res.name, source=source, urdf_path=res.path,
+               package_dirs=res.package_dirs, locked_joints=locks,
+               joint_names=tuple(names), joint_types=tuple(types), lower=lower, upper=upper,
+               velocity_limit=vel, effort_limit=eff, _geometry=geometry)
+
+
+def load_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) -> Arm:
+    """Load an arm whose joints are all one-dof, so that ``nq == nv == n``.
+
+    Continuous joints (``nq = 2`` in Pinocchio) are rewritten as unbounded revolute
+    joints before Pinocchio builds the model (their angle is then one coordinate, and
+    ``joint_types`` records "continuous" with ±inf limits). Nothing is written to disk.
+
+    Args:
+        source: A URDF path (``package://`` mesh URIs are resolved against the URDF's
+            folder and its ancestors and example-robot-data), the name of a bundled
+            robot (``robots/<name>.urdf``, e.g. "two_link_planar"), or the name of an
+            example-robot-data arm (e.g. "panda", "ur5", "kinova"); see
+            :func:`robot_names`.
+        lock: Joints to lock at their neutral (zero) position. ``None`` locks the
+            robot's default set (the grippers and fingers of the known arms, e.g. the
+            Panda's ``panda_finger_joint1/2``); a sequence replaces that set (``[]``
+            locks nothing; ``[*info.default_locks, "j"]`` adds to it).
+
+    Returns:
+        The :class:`Arm`.
+
+    Raises:
+        RobotNotFoundError: If ``source`` is neither a file nor a known robot name (the
+            error lists the known names).
+        URDFError: If the file is missing, is not well-formed XML, or Pinocchio cannot
+            build a model from it.
+        JointNotFoundError: If ``lock`` names a joint the model does not have.
+        UnsupportedJointError: If a joint that is not locked is not one-dof revolute,
+            prismatic or continuous (floating, planar, ...), or mimics another joint.
+    """
+    res = _resolve(source)
+    return _build(res, lock, os.fspath(source))
+
+
+# --------------------------------------------------------------------------------------
+# Listing and inspecting.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    """A robot :func:`load_arm` knows by name.
+
+    Attributes:
+        name: The name to pass to :func:`load_arm`.
+        origin: "bundled" or "example-robot-data".
+        n: Number of joints after the default locks.
+        joint_types: Per joint "revolute", "prismatic" or "continuous".
+        path: The URDF file.
+        default_locks: The joints locked by default.
+        description: One line about the robot.
+        has_vsa_file: Whether a bundled ``<name>.vsa.toml`` exists.
+    """
+
+    name: str
+    origin: str
+    n: int
+    joint_types: tuple[str, ...]
+    path: Path
+    default_locks: tuple[str, ...] = ()
+    description: str = ""
+    has_vsa_file: bool = False
+
+    def __post_init__(self):
+        if self.origin not in ("bundled", "example-robot-data"):
+            raise ValueError(f"origin {self.origin!r}: must be 'bundled' or 'example-robot-data'")
+        if self.n != len(self.joint_types):
+            raise ValueError(f"n = {self.n} but {len(self.joint_types)} joint types")
+
+
+def _bundled_description(path: Path) -> str:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return ""
+    found = re.search(r"<!--\s*Description:\s*(.*?)\s*-->", text, re.S)
+    return found.group(1) if found else ""
+
+
+def list_robots() -> list[RobotInfo]:
+    """Every robot known by name, with its joint count after the default locks.
+
+    Robots that cannot be loaded here (a broken installed file) are left out.
+
+    Returns:
+        Bundled robots first, then example-robot-data arms.
+    """
+    infos = []
+    erd = erd_arms()
+    for name in robot_names():
+        try:
+            arm = load_arm(name)
+        except (URDFError, UnsupportedJointError, JointNotFoundError):
+            continue
+        bundled = arm.urdf_path.parent == Path(str(_bundled_dir()))
+        if bundled:
+            origin, desc = "bundled", _bundled_description(arm.urdf_path)
+        else:
+            origin, desc = "example-robot-data", erd[name].description
+        infos.append(RobotInfo(
+            name=name, origin=origin, n=arm.n, joint_types=arm.joint_types,
+            path=arm.urdf_path, default_locks=arm.locked_joints, description=desc,
+            has_vsa_file=(_bundled_dir() / f"{name}.vsa.toml").is_file()))
+    return infos
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """One joint of a URDF as :func:`inspect_arm` reports it.
+
+    Attributes:
+        name: The joint's name.
+        kind: "revolute", "prismatic", "continuous", or the unsupported kind.
+        locked: Whether it is locked.
+        lower: Lower position limit in [rad] or [m] (−inf if unbounded, NaN if locked).
+        upper: Upper position limit in [rad] or [m] (+inf if unbounded, NaN if locked).
+        velocity_limit: In [rad/s] or [m/s] (+inf if unspecified, NaN if locked).
+        effort_limit: In [N m] or [N] (+inf if unspecified, NaN if locked).
+    """
+
+    name: str
+    kind: str
+    locked: bool
+    lower: float
+    upper: float
+    velocity_limit: float
+    effort_limit: float
+
+
+@dataclass(frozen=True)
+class ArmReport:
+    """What :func:`inspect_arm` finds out about a robot.
+
+    Attributes:
+        name: The robot's name.
+        path: The URDF file.
+        supported: Whether :func:`load_arm` accepts it with the given locks.
+        reason: Why not (the error message), or "".
+        n: Number of joints of the loaded arm (0 if unsupported).
+        joints: Every movable joint of the URDF, locked ones included.
+        masses: (body name, mass in [kg]) of every body with its own joint in the
+            loaded model (of the full model if unsupported).
+        total_mass: Sum of all body masses in [kg].
+        locked_joints: The joints locked.
+    """
+
+    name: str
+    path: Path
+    supported: bool
+    reason: str
+    n: int
+    joints: tuple[JointInfo, ...]
+    masses: tuple[tuple[str, float], ...]
+    total_mass: float
+    locked_joints: tuple[str, ...]
+
+
+def inspect_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) -> ArmReport:
+    """Describe a robot: its joints, limits, masses, and whether vsc supports it.
+
+    Args:
+        source: As for :func:`load_arm`.
+        lock: As for :func:`load_arm`.
+
+    Returns:
+        The :class:`ArmReport` (also for an unsupported robot, with the reason).
+
+    Raises:
+        RobotNotFoundError: If ``source`` is not a file or a known name.
+        URDFError: If the file is missing or malformed.
+        JointNotFoundError: If ``lock`` names a joint the model does not have.
+    """
+    res = _resolve(source)
+    try:
+        arm = _build(res, lock, os.fspath(source))
+    except UnsupportedJointError as exc:
+        parsed = _preprocess(res.xml, res.path)
+        full = _build_full_model(parsed, res.path)
+        locks = tuple(res.default_locks if lock is None else lock)
+        joints = []
+        for jid in range(1, full.njoints):
+            name = full.names[jid]
+            kind = full.joints[jid].shortname()
+            jtype = "continuous" if name in parsed.continuous else _joint_type(kind)
+            if name in parsed.mimic:
+                jtype = "mimic"
+            joints.append(JointInfo(name, jtype or parsed.joint_kinds.get(name, kind),
+                                    name in locks, math.nan, math.nan, math.nan, math.nan))
+        masses = tuple((full.names[j], float(full.inertias[j].mass))
+                       for j in range(1, full.njoints))
+        total = float(sum(i.mass for i in full.inertias))
+        return ArmReport(res.name, res.path, False, str(exc), 0, tuple(joints), masses,
+                         total, locks)
+    joints = [JointInfo(name, t, False, float(lo), float(hi), float(v), float(e))
+              for name, t, lo, hi, v, e in zip(arm.joint_names, arm.joint_types, arm.lower,
+                                                arm.upper, arm.velocity_limit,
+                                                arm.effort_limit)]
+    parsed = _preprocess(res.xml, res.path)
+    for name in arm.locked_joints:
+        kind = "continuous" if name in parsed.continuous else parsed.joint_kinds.get(name, "?")
+        joints.append(JointInfo(name, kind, True, math.nan, math.nan, math.nan, math.nan))
+    model = arm.model
+    masses = tuple((model.names[j], float(model.inertias[j].mass))
+                   for j in range(1, model.njoints))
+    total = float(sum(i.mass for i in model.inertias))
+    return ArmReport(arm.name, arm.urdf_path, True, "", arm.n, tuple(joints), masses, total,
+                     arm.locked_joints)
+
+
+# --------------------------------------------------------------------------------------
+# Variable-stiffness parameter files.
+# --------------------------------------------------------------------------------------
+
+#: Keys of a ``<name>.vsa.toml`` file (all required). Numbers are scalars (same for every
+#: joint) or per-joint lists: motor_inertia B in [kg m²], motor_damping D_m and
+#: link_damping D_l in [N m s/rad], stiffness_min/max/nominal in [N m/rad].
+VSA_KEYS: tuple[str, ...] = (
+    "source", "motor_inertia", "motor_damping", "link_damping",
+    "stiffness_min", "stiffness_max", "stiffness_nominal",
+)
+_VSA_POSITIVE = ("motor_inertia", "stiffness_min", "stiffness_max", "stiffness_nominal")
+_VSA_NONNEGATIVE = ("motor_damping", "link_damping")
+
+
+def _vsa_numbers(path: Path, key: str, value: Any) -> list[float]:
+    values = value if isinstance(value, list) else [value]
+    if not values:
+        raise VsaFileError(path, "must be a number or a non-empty list of numbers", key)
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise VsaFileError(path, f"{v!r} is not a finite number", key)
+        out.append(float(v))
+    return out
+
+
+def _validate_vsa(path: Path, data: dict[str, Any]) -> dict[str, Any]:
+    missing = [k for k in VSA_KEYS if k not in data]
+    if missing:
+        raise VsaFileError(path, f"missing keys {missing}; a VSA file has keys {list(VSA_KEYS)}")
+    extra = [k for k in data if k not in VSA_KEYS]
+    if extra:
+        raise VsaFileError(path, f"unknown keys {extra}; valid keys are {list(VSA_KEYS)}")
+    if not isinstance(data["source"], str) or not data["source"].strip():
+        raise VsaFileError(path, "must be a non-empty string saying where the numbers come "
+                           "from", "source")
+    numbers = {k: _vsa_numbers(path, k, data[k]) for k in VSA_KEYS[1:]}
+    for key in _VSA_POSITIVE:
+        if min(numbers[key]) <= 0.0:
+            raise VsaFileError(path, f"{data[key]!r}: must be > 0", key)
+    for key in _VSA_NONNEGATIVE:
+        if min(numbers[key]) < 0.0:
+            raise VsaFileError(path, f"{data[key]!r}: must be >= 0", key)
+    lengths = {k: len(v) for k, v in numbers.items() if isinstance(data[k], list)}
+    if len(set(lengths.values())) > 1:
+        raise VsaFileError(path, f"per-joint lists of different lengths {lengths}: every "
+                           "list must have one entry per joint")
+    n = max(lengths.values(), default=1)
+    full = {k: v if len(v) == n else v * n for k, v in numbers.items()}
+    for i in range(n):
+        lo, hi, nom = (full[k][i] for k in ("stiffness_min", "stiffness_max",
+                                            "stiffness_nominal"))
+        if not lo < hi:
+            raise VsaFileError(path, f"joint {i}: stiffness_min {lo} must be < stiffness_max "
+                               f"{hi}", "stiffness_min")
+        if not lo <= nom <= hi:
+            raise VsaFileError(path, f"joint {i}: {nom} must be in [{lo}, {hi}]",
+                               "stiffness_nominal")
+    return {k: data[k] for k in VSA_KEYS}
+
+
+def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
+    """Read and validate a variable-stiffness parameter file ``<name>.vsa.toml``.
+
+    Args:
+        source_or_path: A path to a ``.toml`` file; a robot name (looks for the bundled
+            ``robots/<name>.vsa.toml``); or an :class:`Arm` (its name's bundled file, else
+            ``<urdf stem>.vsa.toml`` next to its URDF).
+
+    Returns:
+        The file's table: exactly the keys :data:`VSA_KEYS`, values as written (numbers
+        or per-joint lists, ``source`` a string).
+
+    Raises:
+        RobotNotFoundError: If a name has no bundled VSA file (lists those that do).
+        VsaFileError: If the file is missing or malformed, or a key or value is invalid
+            (positive inertia and stiffness, non-negative damping, equal list lengths,
+            stiffness_min < stiffness_max, nominal within the range).
+    """
+    bundled = _bundled_dir()
+    if isinstance(source_or_path, Arm):
+        arm = source_or_path
+        entry = bundled / f"{arm.name}.vsa.toml"
+        if entry.is_file():
+            path = Path(str(entry))
+        else:
+            path = arm.urdf_path.with_name(f"{arm.urdf_path.stem}.vsa.toml")
+    elif isinstance(source_or_path, os.PathLike) or _looks_like_path(source_or_path) or (
+            source_or_path.endswith(".toml")):
+        path = Path(source_or_path)
+    else:
+        entry = bundled / f"{source_or_path}.vsa.toml"
+        if not entry.is_file():
+            known = sorted(e.name[: -len(".vsa.toml")] for e in bundled.iterdir()
+                           if e.name.endswith(".vsa.toml"))
+            raise RobotNotFoundError(source_or_path, known)
+        path = Path(str(entry))
+    if not path.is_file():
+        raise VsaFileError(path, "file not found")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise VsaFileError(path, f"malformed TOML: {exc}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VsaFileError(path, f"cannot be read: {exc}") from exc
+    return copy.deepcopy(_validate_vsa(path, data))
