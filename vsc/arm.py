@@ -375,7 +375,7 @@ def _read_text(path: Path) -> str:
 def _file_package_dirs(path: Path) -> tuple[str, ...]:
     dirs = []
     folder = path.resolve().parent
-    for _ in range(4):  # the URDF's folder and three ancestors (…/pkg/urdf/x.urdf)
+    for _ in range(3):  # the URDF's folder and two ancestors: <dir>/pkg/urdf/x.urdf
         dirs.append(str(folder))
         if folder.parent == folder:
             break
@@ -487,6 +487,21 @@ def _clean_rate(value: float) -> float:
     return float(value)
 
 
+def _cleaned_limits(model: pin.Model, jid: int, continuous: bool
+                    ) -> tuple[float, float, float, float]:
+    """(lower, upper, velocity, effort) of a one-dof joint, ±inf where unbounded."""
+    idx = model.joints[jid].idx_q
+    lo = float(model.lowerPositionLimit[idx])
+    hi = float(model.upperPositionLimit[idx])
+    if continuous or lo == hi:
+        # Continuous joints are unbounded; lower == upper (usually 0/0) is an exporter's
+        # placeholder for "no limit" on a joint that is not locked.
+        lo, hi = -math.inf, math.inf
+    return (_clean_position(lo, -1.0), _clean_position(hi, 1.0),
+            _clean_rate(float(model.velocityLimit[idx])),
+            _clean_rate(float(model.effortLimit[idx])))
+
+
 def _check_joints(model: pin.Model, parsed: _Parsed, lock: Sequence[str]) -> None:
     """Raise UnsupportedJointError for the first unlocked joint vsc cannot model."""
     hint_locked = f"already locked: {list(lock)}" if lock else ""
@@ -536,16 +551,8 @@ def _build(res: _Resolved, lock: Sequence[str] | None, source: str) -> Arm:
         names.append(name)
         types.append("continuous" if name in parsed.continuous
                      else _joint_type(model.joints[jid].shortname()))
-        lo = float(model.lowerPositionLimit[idx])
-        hi = float(model.upperPositionLimit[idx])
-        if name in parsed.continuous or lo == hi:
-            # Continuous joints are unbounded; lower == upper (usually 0/0) is an
-            # exporter's placeholder for "no limit" on a joint that is not locked.
-            lo, hi = -math.inf, math.inf
-        lower[idx] = _clean_position(lo, -1.0)
-        upper[idx] = _clean_position(hi, 1.0)
-        vel[idx] = _clean_rate(float(model.velocityLimit[idx]))
-        eff[idx] = _clean_rate(float(model.effortLimit[idx]))
+        lower[idx], upper[idx], vel[idx], eff[idx] = _cleaned_limits(
+            model, jid, name in parsed.continuous)
     geometry = _GeometryLoader(parsed.xml, full, lock_ids, q_lock, res.package_dirs, res.path)
     return Arm(model=model, name=res.name, source=source, urdf_path=res.path,
                package_dirs=res.package_dirs, locked_joints=locks,
@@ -693,8 +700,8 @@ class ArmReport:
         reason: Why not (the error message), or "".
         n: Number of joints of the loaded arm (0 if unsupported).
         joints: Every movable joint of the URDF, locked ones included.
-        masses: (body name, mass in [kg]) of every body with its own joint in the
-            loaded model (of the full model if unsupported).
+        masses: (joint name, mass in [kg] of the body that joint moves, locked
+            bodies included) for the loaded model (the full model if unsupported).
         total_mass: Sum of all body masses in [kg].
         locked_joints: The joints locked.
     """
@@ -739,8 +746,11 @@ def inspect_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) ->
             jtype = "continuous" if name in parsed.continuous else _joint_type(kind)
             if name in parsed.mimic:
                 jtype = "mimic"
+            limits = (math.nan,) * 4
+            if full.joints[jid].nq == 1 and full.joints[jid].nv == 1 and name not in locks:
+                limits = _cleaned_limits(full, jid, name in parsed.continuous)
             joints.append(JointInfo(name, jtype or parsed.joint_kinds.get(name, kind),
-                                    name in locks, math.nan, math.nan, math.nan, math.nan))
+                                    name in locks, *limits))
         masses = tuple((full.names[j], float(full.inertias[j].mass))
                        for j in range(1, full.njoints))
         total = float(sum(i.mass for i in full.inertias))

@@ -1,0 +1,466 @@
+"""The variable-stiffness arm: state layout and the link, motor and stiffness equations.
+
+State x = [q, q̇, θ, θ̇, s, ṡ] ∈ R^{6n} (eq. (8) of the paper; s = k for linear springs),
+input u = [τ, u_k] ∈ R^{2n}. With φ = f(s) g(q − θ) from the stiffness model:
+
+    M(q) q̈ + N(q, q̇) + D_l q̇ + φ = 0        link, eq. (1) with viscous friction
+    c B θ̈ + c D_m θ̇ − φ = τ                  motor, eq. (2) (c = inertia_factor)
+    s̈ = β(q, θ, s, ṡ) + γ(q, θ, s, ṡ) u_k    stiffness side, eq. (17)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from vsc._validation import as_vector
+from vsc.exceptions import NonFiniteError, ParameterError, ShapeError, StiffnessRangeError
+from vsc.stiffness.base import StiffnessModel
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+__all__ = ["State", "VsaParameters", "VariableStiffnessArm"]
+
+_REPO_ROBOTS = Path(__file__).resolve().parent.parent / "robots"
+
+
+def _vector(name: str, value: Any, size: int) -> np.ndarray:
+    """Fast path of ``as_vector`` for the integrator's hot loop (same errors)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (size,):
+        return as_vector(name, arr, size)
+    if not np.isfinite(arr).all():
+        raise NonFiniteError(name, np.flatnonzero(~np.isfinite(arr)))
+    return arr
+
+
+class State(NamedTuple):
+    """The six joint vectors of a state x = [q, q̇, θ, θ̇, s, ṡ], each of shape ``(n,)``.
+
+    Attributes:
+        q: Link positions in [rad].
+        dq: Link velocities in [rad/s].
+        theta: Motor-side coordinates in [rad] (p for antagonistic devices).
+        dtheta: Their rates in [rad/s].
+        s: Stiffness-side coordinates (k in [N m/rad] for linear springs).
+        ds: Their rates.
+    """
+
+    q: np.ndarray
+    dq: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    s: np.ndarray
+    ds: np.ndarray
+
+
+_KEYS = ("motor_inertia", "motor_damping", "link_damping", "stiffness_min", "stiffness_max")
+
+
+@dataclass(frozen=True, eq=False)
+class VsaParameters:
+    """Actuator and friction parameters of a variable-stiffness arm, one value per joint.
+
+    Attributes:
+        motor_inertia: B, motor inertia in [kg m²], > 0.
+        motor_damping: D_m, motor viscous friction in [N m s/rad], >= 0.
+        link_damping: D_l, link-side viscous friction in [N m s/rad], >= 0.
+        stiffness_min: Lowest joint stiffness in [N m/rad], > 0.
+        stiffness_max: Highest joint stiffness in [N m/rad], > stiffness_min.
+        stiffness_nominal: A nominal joint stiffness in [N m/rad] inside the range
+            (None: the geometric mean of the bounds).
+        source: Where the numbers come from.
+
+    Raises:
+        ParameterError: If a value breaks the requirements above or the arrays differ
+            in length.
+    """
+
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    link_damping: np.ndarray
+    stiffness_min: np.ndarray
+    stiffness_max: np.ndarray
+    stiffness_nominal: np.ndarray | None = None
+    source: str = ""
+    n: int = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        arrays = {}
+        for name in (*_KEYS, "stiffness_nominal"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+                raise ParameterError(name, value, "a finite 1-D array, one value per joint")
+            arrays[name] = arr
+        n = max(a.size for a in arrays.values())
+        for name, arr in arrays.items():
+            if arr.size == 1:
+                arr = np.full(n, arr[0])
+            if arr.size != n:
+                raise ParameterError(name, arr.tolist(), f"{n} values (one per joint) or one")
+            arr = arr.copy()
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "n", n)
+        checks = (("motor_inertia", self.motor_inertia > 0, "> 0"),
+                  ("motor_damping", self.motor_damping >= 0, ">= 0"),
+                  ("link_damping", self.link_damping >= 0, ">= 0"),
+                  ("stiffness_min", self.stiffness_min > 0, "> 0"),
+                  ("stiffness_max", self.stiffness_max > self.stiffness_min,
+                   "> stiffness_min"))
+        for name, ok, valid in checks:
+            if not np.all(ok):
+                raise ParameterError(name, getattr(self, name).tolist(),
+                                     f"{valid} for every joint")
+        if self.stiffness_nominal is None:
+            nominal = np.sqrt(self.stiffness_min * self.stiffness_max)
+            nominal.setflags(write=False)
+            object.__setattr__(self, "stiffness_nominal", nominal)
+        elif not np.all((self.stiffness_nominal >= self.stiffness_min)
+                        & (self.stiffness_nominal <= self.stiffness_max)):
+            raise ParameterError("stiffness_nominal", self.stiffness_nominal.tolist(),
+                                 "inside [stiffness_min, stiffness_max] for every joint")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], n: int | None = None) -> VsaParameters:
+        """Parameters from a dict with the keys of a ``.vsa.toml`` file.
+
+        Args:
+            data: Keys ``motor_inertia``, ``motor_damping``, ``link_damping``,
+                ``stiffness_min``, ``stiffness_max`` (required), ``stiffness_nominal``,
+                ``source`` (optional); scalars are broadcast to n. Other keys are ignored.
+            n: The number of joints (checked, and used to broadcast scalars).
+
+        Returns:
+            The validated parameters.
+
+        Raises:
+            ParameterError: If a key is missing, a value is invalid, or the length is not n.
+        """
+        missing = [k for k in _KEYS if k not in data]
+        if missing:
+            raise ParameterError("VSA parameters", sorted(data),
+                                 f"a table with the keys {list(_KEYS)} (missing {missing})")
+        values = {}
+        for key in (*_KEYS, "stiffness_nominal"):
+            if key not in data:
+                continue
+            arr = np.atleast_1d(np.asarray(data[key], dtype=float))
+            if n is not None:
+                if arr.size == 1:
+                    arr = np.full(n, arr[0])
+                elif arr.shape != (n,):
+                    raise ParameterError(key, data[key], f"a number or a list of {n} numbers")
+            values[key] = arr
+        return cls(**values, source=str(data.get("source", "")))
+
+    @classmethod
+    def from_file(cls, path_or_name: str | Path, n: int | None = None) -> VsaParameters:
+        """Parameters from a ``.vsa.toml`` file or a bundled robot's name.
+
+        Args:
+            path_or_name: A path to a TOML file, or a bundled name like ``"two_link_planar"``
+                (read from ``robots/<name>.vsa.toml``).
+            n: The number of joints.
+
+        Returns:
+            The validated parameters.
+
+        Raises:
+            ParameterError: If the file does not exist, is not valid TOML or has invalid
+                values.
+        """
+        path = Path(path_or_name)
+        if not path.is_file():
+            candidates = [_REPO_ROBOTS / f"{path_or_name}.vsa.toml"]
+            try:
+                from importlib.resources import files
+
+                candidates.append(Path(str(files("vsc.robots") / f"{path_or_name}.vsa.toml")))
+            except (ModuleNotFoundError, TypeError):  # pragma: no cover - not installed
+                pass
+            found = [c for c in candidates if c.is_file()]
+            if not found:
+                raise ParameterError("VSA parameter file", str(path_or_name),
+                                     "an existing .vsa.toml file or a bundled robot name "
+                                     f"(looked for {[str(c) for c in candidates]})")
+            path = found[0]
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ParameterError("VSA parameter file", str(path), f"valid TOML ({exc})") from exc
+        if "source" not in data:
+            data["source"] = str(path)
+        return cls.from_dict(data, n)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The parameters as a JSON-able dict (the keys of a ``.vsa.toml`` file)."""
+        out: dict[str, Any] = {k: getattr(self, k).tolist() for k in _KEYS}
+        out["stiffness_nominal"] = self.stiffness_nominal.tolist()
+        out["source"] = self.source
+        return out
+
+
+class VariableStiffnessArm:
+    """A rigid arm with variable-stiffness joints: the plant that controllers drive.
+
+    State layout (use :meth:`split`, :meth:`join` or the slices):
+    ``x[0:n]`` q, ``x[n:2n]`` q̇, ``x[2n:3n]`` θ, ``x[3n:4n]`` θ̇, ``x[4n:5n]`` s,
+    ``x[5n:6n]`` ṡ; input ``u[0:n]`` τ [N m], ``u[n:2n]`` u_k.
+
+    Args:
+        arm: A :class:`vsc.arm.Arm` (anything with ``.model``, a ``pin.Model`` with
+            nq == nv == n, and optionally ``.joint_names``).
+        stiffness: The joints' stiffness model.
+        params: Actuator and friction parameters (n values each).
+
+    Attributes:
+        arm: The arm.
+        stiffness: The stiffness model.
+        params: The parameters.
+        dynamics: A ``vsc.dynamics.RigidBodyDynamics`` of the arm's model (None if that
+            module is not available).
+        n: The number of joints.
+        joint_names: The joint names in q order.
+
+    Raises:
+        ShapeError: If the model has nq != nv or the parameters have the wrong length.
+        ParameterError: If the stiffness model's per-joint parameters have the wrong length.
+    """
+
+    def __init__(self, arm: Any, stiffness: StiffnessModel, params: VsaParameters):
+        model = arm.model
+        if model.nq != model.nv:
+            raise ShapeError("arm.model configuration (nq, nv)", (model.nq, model.nv),
+                             (model.nv, model.nv))
+        n = int(model.nv)
+        if not isinstance(stiffness, StiffnessModel):
+            raise ParameterError("stiffness", stiffness, "a vsc.stiffness.StiffnessModel")
+        if not isinstance(params, VsaParameters):
+            raise ParameterError("params", params, "a vsc.model.VsaParameters")
+        if params.n != n:
+            raise ShapeError("params", (params.n,), (n,))
+        if stiffness.n is not None and stiffness.n != n:
+            raise ParameterError("stiffness model per-joint parameters", stiffness.n,
+                                 f"scalars or arrays of length n = {n}")
+        self.arm = arm
+        self.model = model
+        self.data = model.createData()
+        self.stiffness = stiffness
+        self.params = params
+        self.n = n
+        names = getattr(arm, "joint_names", None)
+        self.joint_names = (tuple(names) if names is not None
+                            else tuple(model.names[1:1 + n]))
+        self.c = float(stiffness.inertia_factor)
+        self._cB = self.c * params.motor_inertia
+        self._cDm = self.c * params.motor_damping
+        self._Dl = np.asarray(params.link_damping)
+        low, high = stiffness.stiffness_range
+        self._low = np.maximum(np.broadcast_to(low, (n,)), params.stiffness_min)
+        self._high = np.minimum(np.broadcast_to(high, (n,)), params.stiffness_max)
+        if np.any(self._low > self._high):
+            raise ParameterError(
+                "stiffness model range", [np.broadcast_to(low, (n,)).tolist(),
+                                          np.broadcast_to(high, (n,)).tolist()],
+                f"overlapping params' range [{params.stiffness_min.tolist()}, "
+                f"{params.stiffness_max.tolist()}] N m/rad")
+        self.slices = State(*(slice(i * n, (i + 1) * n) for i in range(6)))
+        try:
+            from vsc.dynamics import RigidBodyDynamics
+        except ImportError:  # the dynamics package is developed in parallel
+            self.dynamics = None
+        else:
+            self.dynamics = RigidBodyDynamics(model)
+
+    # ------------------------------------------------------------------ layout
+    def split(self, x: np.ndarray) -> State:
+        """Split a state into its six joint vectors (copies).
+
+        Raises:
+            ShapeError: If x is not of shape ``(6n,)``.
+            NonFiniteError: If x has NaN or infinite entries.
+        """
+        x = _vector("x", x, 6 * self.n)
+        return State(*(x[sl].copy() for sl in self.slices))
+
+    def join(self, q: np.ndarray, dq: np.ndarray, theta: np.ndarray, dtheta: np.ndarray,
+             s: np.ndarray, ds: np.ndarray) -> np.ndarray:
+        """Assemble a state x = [q, q̇, θ, θ̇, s, ṡ] of shape ``(6n,)``.
+
+        Raises:
+            ShapeError: If a part is not of shape ``(n,)`` (scalars are broadcast).
+            NonFiniteError: If a part has NaN or infinite entries.
+        """
+        parts = dict(q=q, dq=dq, theta=theta, dtheta=dtheta, s=s, ds=ds)
+        return np.concatenate([as_vector(k, v, self.n) for k, v in parts.items()])
+
+    # ------------------------------------------------------------------ dynamics
+    def _accelerations(self, x: np.ndarray,
+                       u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, State]:
+        st = self.split(x)
+        u = _vector("u", u, 2 * self.n)
+        phi = self.stiffness.elastic_torque(st.q, st.theta, st.s)
+        ddq = pin.aba(self.model, self.data, st.q, st.dq, -phi - self._Dl * st.dq)
+        ddtheta = (u[:self.n] + phi - self._cDm * st.dtheta) / self._cB
+        beta, gamma = self.stiffness.dynamics(st.q, st.theta, st.s, st.ds)
+        dds = beta + gamma * u[self.n:]
+        return np.asarray(ddq), ddtheta, dds, st
+
+    def derivative(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Time derivative ẋ of the state under input u.
+
+        Args:
+            t: Time in [s] (the plant is time-invariant; kept for integrators).
+            x: State, shape ``(6n,)``.
+            u: Input [τ, u_k], shape ``(2n,)``.
+
+        Returns:
+            ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈], shape ``(6n,)``.
+
+        Raises:
+            ShapeError: If x or u has the wrong shape.
+            NonFiniteError: If x or u has NaN or infinite entries.
+        """
+        ddq, ddtheta, dds, st = self._accelerations(x, u)
+        return np.concatenate([st.dq, ddq, st.dtheta, ddtheta, st.ds, dds])
+
+    def link_acceleration(self, x: np.ndarray) -> np.ndarray:
+        """Link acceleration q̈ = M⁻¹(−N − D_l q̇ − φ) in [rad/s²] (independent of u).
+
+        Raises:
+            ShapeError: If x has the wrong shape.
+            NonFiniteError: If x has NaN or infinite entries.
+        """
+        return self._accelerations(x, np.zeros(2 * self.n))[0]
+
+    def input_for_equilibrium(self, x: np.ndarray) -> np.ndarray:
+        """The input u that keeps θ̈ = 0 and s̈ = 0 at state x.
+
+        τ = c D_m θ̇ − φ and u_k = −β/γ (u_k = 0 where γ = 0). At a static equilibrium
+        (see :meth:`equilibrium_state`) this input makes ẋ = 0.
+
+        Raises:
+            ShapeError: If x has the wrong shape.
+            ParameterError: If γ = 0 but β ≠ 0 at some joint (no u_k can hold s).
+        """
+        st = self.split(x)
+        phi = self.stiffness.elastic_torque(st.q, st.theta, st.s)
+        beta, gamma = self.stiffness.dynamics(st.q, st.theta, st.s, st.ds)
+        held = gamma != 0.0
+        if np.any(~held & (beta != 0.0)):
+            raise ParameterError("stiffness model", self.stiffness.kind,
+                                 "a model whose s can be held (γ ≠ 0 or β = 0)")
+        u_k = np.where(held, -beta / np.where(held, gamma, 1.0), 0.0)
+        return np.concatenate([self._cDm * st.dtheta - phi, u_k])
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Generalized gravity torque g(q) in [N m] (Pinocchio)."""
+        q = as_vector("q", q, self.n)
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
+
+    # ------------------------------------------------------------------ energy
+    def energy(self, x: np.ndarray) -> float:
+        """Total mechanical energy in [J].
+
+        Sum of the link kinetic energy ½ q̇ᵀM q̇, the motor kinetic energy c·½ B θ̇²,
+        the stiffness-side kinetic energy of the model (¼ B ṡ² antagonistic, ½ J_k k̇²
+        preload, 0 otherwise), the elastic potential of the model (½ k δ² for linear
+        springs; U(δ, s) for conservative antagonistic transmissions) and the gravity
+        potential (Pinocchio, ∂V/∂q = g(q)). Without friction and inputs it is conserved
+        for the constant spring, the preload mechanism with ε = ½ and the conservative
+        antagonistic transmissions.
+
+        Raises:
+            ShapeError: If x has the wrong shape.
+            ParameterError: If the stiffness model has no elastic potential (a
+                non-conservative antagonistic transmission).
+        """
+        st = self.split(x)
+        kin = float(pin.computeKineticEnergy(self.model, self.data, st.q, st.dq))
+        pot = float(pin.computePotentialEnergy(self.model, self.data, st.q))
+        motor = float(np.sum(0.5 * self._cB * st.dtheta ** 2))
+        side = float(np.sum(self.stiffness.stiffness_kinetic_energy(st.s, st.ds)))
+        elastic = float(np.sum(self.stiffness.elastic_potential(st.q, st.theta, st.s)))
+        return kin + pot + motor + side + elastic
+
+    # ------------------------------------------------------------------ equilibrium
+    def equilibrium_state(self, q: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """The static equilibrium at link position q with joint stiffness k.
+
+        The link equation with q̇ = q̈ = 0 needs φ = −g(q); the stiffness model's
+        :meth:`~vsc.stiffness.base.StiffnessModel.solve_slots` gives the θ and s that
+        produce it with σ = k (linear springs: θ = q + K⁻¹ g(q), s = k). All rates are
+        zero; :meth:`input_for_equilibrium` gives the input that holds it.
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            k: Joint stiffness in [N m/rad], shape ``(n,)`` or a scalar.
+
+        Returns:
+            The state x, shape ``(6n,)``.
+
+        Raises:
+            ShapeError: If q or k has the wrong shape.
+            NonFiniteError: If q or k is not finite.
+            StiffnessRangeError: If the model cannot produce (−g(q), k).
+        """
+        q = as_vector("q", q, self.n)
+        k = as_vector("k", k, self.n)
+        phi = -self.gravity(q)
+        theta, s = self.stiffness.solve_slots(q, phi, k)
+        zero = np.zeros(self.n)
+        return self.join(q, zero, theta, zero, s, zero)
+
+    # ------------------------------------------------------------------ checks
+    def stiffness_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The valid σ ``(low, high)`` in [N m/rad]: the model's range within the params'."""
+        return self._low.copy(), self._high.copy()
+
+    def check_state(self, x: np.ndarray, time: float | None = None) -> None:
+        """Raise if a state is not finite or its joint stiffness leaves the valid range.
+
+        Args:
+            x: State, shape ``(6n,)``.
+            time: Time in [s], reported in the error.
+
+        Raises:
+            ShapeError: If x has the wrong shape.
+            NonFiniteError: If x has NaN or infinite entries.
+            StiffnessRangeError: If some σ ≤ 0 or σ is outside :meth:`stiffness_bounds`.
+        """
+        arr = np.asarray(x, dtype=float)
+        if arr.shape != (6 * self.n,):
+            raise ShapeError("x", arr.shape, (6 * self.n,))
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            name = "x" if time is None else f"x at t = {time:.6g} s"
+            raise NonFiniteError(name, bad)
+        st = self.split(arr)
+        sigma = self.stiffness.joint_stiffness(st.q, st.theta, st.s)
+        low, high = self.stiffness_bounds()
+        out = ~(sigma > 0.0) | (sigma < low) | (sigma > high)
+        if np.any(out):
+            i = int(np.flatnonzero(out)[0])
+            raise StiffnessRangeError(self.joint_names[i], sigma[i], low[i], high[i],
+                                      time=time)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-able description for results' meta."""
+        return {"n": self.n, "joint_names": list(self.joint_names),
+                "stiffness": self.stiffness.parameters(), "params": self.params.to_dict()}
+
+    def __repr__(self) -> str:
+        name = getattr(self.arm, "name", self.model.name)
+        return f"VariableStiffnessArm({name!r}, n={self.n}, {self.stiffness!r})"
+

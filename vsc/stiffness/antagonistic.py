@@ -1,0 +1,514 @@
+"""Antagonistic variable-stiffness devices: the appendix of the paper, eqs. (36)–(41).
+
+Each joint is driven by two actuators α, β of equal inertia B through two nonlinear
+elastic elements. With p = (θα − θβ)/2 (the "generalized joint actuator", stored in the
+θ slot of the state) and s = θα + θβ (the "virtual stiffness actuator", stored in the s slot):
+
+    M q̈ + N + F(s) g(q − p) = 0          (39)
+    2B p̈ + F(s) g(p − q) = τ              (40)   τ = τα − τβ
+    B s̈ + h(q − p, s) = τ_k               (41)   τ_k = τα + τβ
+
+so φ = f(s) g(δ), σ = f(s) g′(δ), the motor inertia factor is c = 2, and the stiffness side
+is s̈ = β + γ τ_k with β = −h(δ, s)/B, γ = 1/B (plus −D_m ṡ/B when the actuators have
+viscous friction D_m, which enters both (40) and (41) through τα − τβ and τα + τβ).
+
+Three transmissions of the appendix are provided: :class:`ExponentialTransmission`
+(the device of refs. [8], [17]), :class:`QuadraticTransmission` (ref. [7]) and
+:class:`CubicTransmission` (the VSA of ref. [3], cubic fit of ref. [20]).
+
+**The paper gives no numbers for a, b, c, d, a_i, b_i.** The defaults below are chosen so
+that, at zero deflection, σ spans the 13.2–400 N m/rad of ref. [8] (quoted in Sec. II)
+over s ∈ [0, 2] rad of pretension (s ∈ [0.1, 2] rad for the cubic VSA), and so that each
+device is conservative: h/2 is the s-derivative of the same elastic potential U whose
+δ-derivative is φ (the integrability condition ∂φ/∂s = ½ ∂h/∂δ; the ½ because τ_k = τα + τβ
+is twice the generalized force conjugate to s). The total energy is then
+½ q̇ᵀMq̇ + B ṗ² + ¼ B ṡ² + U + V_gravity, which :meth:`AntagonisticStiffness.elastic_potential`
+and :meth:`AntagonisticStiffness.stiffness_kinetic_energy` supply.
+
+Sign note: in (39)–(41) the link torque φ corresponds to per-actuator coupling torques
+ηα = (h − φ)/2, ηβ = (h + φ)/2 satisfying (37), (38) exactly (B θ̈α + ηα = τα, ...), so that
+the link sees ηβ − ηα = φ. Eq. (36) as printed writes ηα − ηβ, which is not consistent
+with (40); vsc follows (39)–(41), the form the controllers use.
+
+Decoupling: the position/stiffness decoupling block of joint i has determinant
+∝ γ f f′ (g′² − g g″). For the exponential transmission g′² − g g″ = b²c² > 0 and f′ > 0,
+so it is never singular; for the quadratic one f′ = a1 ≠ 0, never singular; for the cubic
+VSA it is singular on f′(s) = 2 a1 s + a2 = 0, i.e. s = −a2/(2 a1) (s = 0 with the
+defaults): there the stiffness cannot be changed to first order.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vsc.exceptions import ParameterError, StiffnessRangeError
+from vsc.stiffness.base import StiffnessModel, _jsonable, as_parameter
+
+__all__ = [
+    "AntagonisticStiffness",
+    "Transmission",
+    "ExponentialTransmission",
+    "QuadraticTransmission",
+    "CubicTransmission",
+    "TRANSMISSIONS",
+]
+
+_REF_LOW = 13.2  # [N m/rad], ref. [8] as quoted in Sec. II of the paper
+_REF_HIGH = 400.0  # [N m/rad]
+
+
+class Transmission(ABC):
+    """The per-joint functions f(s), g(δ), h(δ, s) of an antagonistic device."""
+
+    name: ClassVar[str] = "abstract"
+
+    @abstractmethod
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(f, f′, f″)`` of the stiffness factor (must be > 0 where used)."""
+
+    @abstractmethod
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(g, g′, g″, g‴)`` of the odd, increasing deflection function."""
+
+    @abstractmethod
+    def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Stiffness-side load of eq. (41) in [N m] at (δ, s), zero at (0, 0)."""
+
+    @abstractmethod
+    def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(delta, s)`` with f(s) g(δ) = φ and f(s) g′(δ) = σ.
+
+        Raises:
+            StiffnessRangeError: If some (φ, σ) is unreachable.
+        """
+
+    @abstractmethod
+    def is_conservative(self) -> bool:
+        """Whether ∂φ/∂s = ½ ∂h/∂δ, so that an elastic potential exists."""
+
+    @abstractmethod
+    def _potential(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """U(δ, s) in [J], valid when :meth:`is_conservative`."""
+
+    def potential(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Elastic potential U(δ, s) in [J] with ∂U/∂δ = φ, ∂U/∂s = h/2, U(0, 0) = 0.
+
+        Raises:
+            ParameterError: If the parameters break the integrability condition.
+        """
+        if not self.is_conservative():
+            raise ParameterError(
+                f"{self.name} transmission", self.parameters(),
+                f"conservative for an elastic potential: {self.conservative_condition}")
+        return self._potential(delta, s)
+
+    conservative_condition: ClassVar[str] = ""
+
+    @abstractmethod
+    def singular_s(self) -> np.ndarray:
+        """The s where f′(s) = 0 (the decoupling matrix is singular there)."""
+
+    @abstractmethod
+    def parameters(self) -> dict[str, Any]:
+        """The transmission's name and constants, JSON-able."""
+
+    def _unreachable(self, i: int, sigma: float, low: float, high: float,
+                     phi: float) -> StiffnessRangeError:
+        return StiffnessRangeError(
+            i, sigma, low, high,
+            what=f"stiffness (with elastic torque {phi:.6g} N m, {self.name} transmission)")
+
+
+def _close(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.allclose(a, b, rtol=1e-12, atol=1e-300))
+
+
+class ExponentialTransmission(Transmission):
+    """Exponential force/compression elements, refs. [8], [17].
+
+    f(s) = e^{a s}, g(δ) = b sinh(c δ), h(δ, s) = d [cosh(c δ) e^{a s} − 1].
+
+    Defaults: c = 5 rad⁻¹ (σ grows by cosh(cδ) ≈ 13 % at δ = 0.1 rad), b c = 13.2 N m/rad
+    (σ at s = 0, δ = 0, the low end of ref. [8]), a = 1.7 rad⁻¹ so that σ(δ = 0) reaches
+    400 N m/rad at s ≈ 2 rad, and d = 2ab/c ≈ 1.80 N m, the conservative choice.
+
+    Args:
+        a: [rad⁻¹] (s is in rad), ≠ 0.
+        b: [N m], > 0.
+        c: [rad⁻¹], > 0.
+        d: [N m]; None for the conservative 2ab/c.
+    """
+
+    name: ClassVar[str] = "exponential"
+    conservative_condition: ClassVar[str] = "d = 2 a b / c"
+
+    def __init__(self, a: Any = 1.7, b: Any = 2.64, c: Any = 5.0, d: Any = None):
+        self.a = as_parameter("a", a)
+        if np.any(self.a == 0.0):
+            raise ParameterError("a", a, "nonzero")
+        self.b = as_parameter("b", b, positive=True)
+        self.c = as_parameter("c", c, positive=True)
+        self.d = (2.0 * self.a * self.b / self.c if d is None else as_parameter("d", d))
+
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stiffness factor e^{as} with f′ = a e^{as}, f″ = a² e^{as}."""
+        e = np.exp(self.a * s)
+        return e, self.a * e, self.a * self.a * e
+
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Deflection function b sinh(cδ) and its first three derivatives."""
+        sh = np.sinh(self.c * delta)
+        ch = np.cosh(self.c * delta)
+        b, c = self.b, self.c
+        return b * sh, b * c * ch, b * c * c * sh, b * c ** 3 * ch
+
+    def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Stiffness-side load d [cosh(cδ) e^{as} − 1] in [N m]."""
+        return self.d * (np.cosh(self.c * delta) * np.exp(self.a * s) - 1.0)
+
+    def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closed form: tanh(cδ) = c φ/σ, then e^{as} = σ/(b c cosh(cδ))."""
+        c = np.broadcast_to(self.c, sigma.shape)
+        ratio = c * phi / np.where(sigma > 0.0, sigma, 1.0)
+        bad = np.flatnonzero(~(sigma > 0.0) | ~(np.abs(ratio) < 1.0))
+        if bad.size:
+            i = int(bad[0])
+            raise self._unreachable(i, sigma[i], c[i] * abs(phi[i]), np.inf, phi[i])
+        delta = np.arctanh(ratio) / self.c
+        s = np.log(sigma / (self.b * self.c * np.cosh(self.c * delta))) / self.a
+        return delta, s
+
+    def is_conservative(self) -> bool:
+        """True if d = 2ab/c."""
+        return _close(self.d, 2.0 * self.a * self.b / self.c)
+
+    def _potential(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        k = self.b / self.c
+        return k * (np.exp(self.a * s) * np.cosh(self.c * delta) - 1.0) - 0.5 * self.d * s
+
+    def singular_s(self) -> np.ndarray:
+        """Empty: f′ = a e^{as} never vanishes."""
+        return np.empty(0)
+
+    def parameters(self) -> dict[str, Any]:
+        """Name and a, b, c, d."""
+        return {"name": self.name, "a": _jsonable(self.a), "b": _jsonable(self.b),
+                "c": _jsonable(self.c), "d": _jsonable(self.d)}
+
+
+class QuadraticTransmission(Transmission):
+    """Quadratic force/compression elements, refs. [7], [17].
+
+    f(s) = a1 s + a2, g(δ) = δ, h(δ, s) = b1 s² + b2 δ².
+
+    Defaults: a2 = 13.2 N m/rad (σ at s = 0), a1 = 193.4 N m/rad² (σ = 400 N m/rad at
+    s = 2 rad), b2 = a1 (the conservative choice) and b1 = 1 N m/rad² (a pretension load
+    of a few N m over the s range).
+
+    Args:
+        a1: [N m/rad²], ≠ 0.
+        a2: [N m/rad].
+        b1: [N m/rad²].
+        b2: [N m/rad²]; None for the conservative a1.
+    """
+
+    name: ClassVar[str] = "quadratic"
+    conservative_condition: ClassVar[str] = "b2 = a1"
+
+    def __init__(self, a1: Any = 193.4, a2: Any = 13.2, b1: Any = 1.0, b2: Any = None):
+        self.a1 = as_parameter("a1", a1)
+        if np.any(self.a1 == 0.0):
+            raise ParameterError("a1", a1, "nonzero (else the stiffness cannot be changed)")
+        self.a2 = as_parameter("a2", a2)
+        self.b1 = as_parameter("b1", b1)
+        self.b2 = self.a1.copy() if b2 is None else as_parameter("b2", b2)
+
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stiffness factor a1 s + a2 with f′ = a1, f″ = 0."""
+        s = np.asarray(s, dtype=float)
+        return self.a1 * s + self.a2, np.broadcast_to(self.a1, s.shape).copy(), np.zeros_like(s)
+
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Deflection function δ (linear spring) and its derivatives."""
+        delta = np.asarray(delta, dtype=float)
+        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+
+    def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Stiffness-side load b1 s² + b2 δ² in [N m]."""
+        return self.b1 * s * s + self.b2 * delta * delta
+
+    def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closed form: s = (σ − a2)/a1, δ = φ/σ."""
+        bad = np.flatnonzero(~(sigma > 0.0))
+        if bad.size:
+            i = int(bad[0])
+            raise self._unreachable(i, sigma[i], 0.0, np.inf, phi[i])
+        return phi / sigma, (sigma - self.a2) / self.a1
+
+    def is_conservative(self) -> bool:
+        """True if b2 = a1."""
+        return _close(self.b2, self.a1)
+
+    def _potential(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return 0.5 * (self.a1 * s + self.a2) * delta * delta + self.b1 * s ** 3 / 6.0
+
+    def singular_s(self) -> np.ndarray:
+        """Empty: f′ = a1 ≠ 0."""
+        return np.empty(0)
+
+    def parameters(self) -> dict[str, Any]:
+        """Name and a1, a2, b1, b2."""
+        return {"name": self.name, "a1": _jsonable(self.a1), "a2": _jsonable(self.a2),
+                "b1": _jsonable(self.b1), "b2": _jsonable(self.b2)}
+
+
+class CubicTransmission(Transmission):
+    """The VSA of ref. [3] with the cubic fit of ref. [20].
+
+    f(s) = a1 s² + a2 s + a3, g(δ) = δ, h(δ, s) = b1 s³ + b2 δ² s + b3 s.
+
+    Defaults: a3 = 13.2 N m/rad (σ at zero pretension), a1 = 96.7 N m/rad³ (σ = 400 N m/rad
+    at s = 2 rad), a2 = 0 and b2 = 2 a1 (the conservative choice, which needs a2 = 0),
+    b1 = b3 = 1 (a small pretension load). The decoupling matrix is singular where
+    f′(s) = 0, i.e. at s = −a2/(2 a1) = 0 with the defaults, so the default range starts
+    at σ = f(0.1 rad) ≈ 14.2 N m/rad. The branch s > −a2/(2 a1) (f′ > 0) is used.
+
+    Args:
+        a1: [N m/rad³], > 0.
+        a2: [N m/rad²].
+        a3: [N m/rad].
+        b1: [N m/rad³].
+        b2: [N m/rad³]; None for the conservative 2 a1.
+        b3: [N m/rad].
+    """
+
+    name: ClassVar[str] = "cubic"
+    conservative_condition: ClassVar[str] = "a2 = 0 and b2 = 2 a1"
+
+    def __init__(self, a1: Any = 96.7, a2: Any = 0.0, a3: Any = 13.2, b1: Any = 1.0,
+                 b2: Any = None, b3: Any = 1.0):
+        self.a1 = as_parameter("a1", a1, positive=True)
+        self.a2 = as_parameter("a2", a2)
+        self.a3 = as_parameter("a3", a3)
+        self.b1 = as_parameter("b1", b1)
+        self.b2 = 2.0 * self.a1 if b2 is None else as_parameter("b2", b2)
+        self.b3 = as_parameter("b3", b3)
+
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stiffness factor a1 s² + a2 s + a3 with f′ = 2 a1 s + a2, f″ = 2 a1."""
+        s = np.asarray(s, dtype=float)
+        return (self.a1 * s * s + self.a2 * s + self.a3, 2.0 * self.a1 * s + self.a2,
+                np.broadcast_to(2.0 * self.a1, s.shape).copy())
+
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Deflection function δ (linear spring) and its derivatives."""
+        delta = np.asarray(delta, dtype=float)
+        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+
+    def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Stiffness-side load b1 s³ + b2 δ² s + b3 s in [N m]."""
+        return self.b1 * s ** 3 + self.b2 * delta * delta * s + self.b3 * s
+
+    def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closed form: the root of a1 s² + a2 s + a3 = σ with f′(s) ≥ 0, δ = φ/σ."""
+        a1 = np.broadcast_to(self.a1, sigma.shape)
+        a2 = np.broadcast_to(self.a2, sigma.shape)
+        a3 = np.broadcast_to(self.a3, sigma.shape)
+        disc = a2 * a2 - 4.0 * a1 * (a3 - sigma)
+        f_min = a3 - a2 * a2 / (4.0 * a1)
+        bad = np.flatnonzero(~(sigma > 0.0) | ~(disc >= 0.0))
+        if bad.size:
+            i = int(bad[0])
+            raise self._unreachable(i, sigma[i], max(f_min[i], 0.0), np.inf, phi[i])
+        s = (-a2 + np.sqrt(disc)) / (2.0 * a1)
+        return phi / sigma, s
+
+    def is_conservative(self) -> bool:
+        """True if a2 = 0 and b2 = 2 a1."""
+        return bool(np.all(self.a2 == 0.0)) and _close(self.b2, 2.0 * self.a1)
+
+    def _potential(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return (0.5 * (self.a1 * s * s + self.a3) * delta * delta + self.b1 * s ** 4 / 8.0
+                + self.b3 * s * s / 4.0)
+
+    def singular_s(self) -> np.ndarray:
+        """The point −a2/(2 a1), where f′ = 0."""
+        return -self.a2 / (2.0 * self.a1)
+
+    def parameters(self) -> dict[str, Any]:
+        """Name and a1..a3, b1..b3."""
+        return {"name": self.name, "a1": _jsonable(self.a1), "a2": _jsonable(self.a2),
+                "a3": _jsonable(self.a3), "b1": _jsonable(self.b1),
+                "b2": _jsonable(self.b2), "b3": _jsonable(self.b3)}
+
+
+TRANSMISSIONS: dict[str, type[Transmission]] = {
+    "exponential": ExponentialTransmission,
+    "quadratic": QuadraticTransmission,
+    "cubic": CubicTransmission,
+}
+"""The built-in transmissions by name."""
+
+_DEFAULT_LOW = {"exponential": _REF_LOW, "quadratic": _REF_LOW, "cubic": 13.2 + 96.7 * 0.01}
+
+
+class AntagonisticStiffness(StiffnessModel):
+    """An antagonistic variable-stiffness joint in the (p, s) coordinates of eqs. (39)–(41).
+
+    The θ slot of the state holds p = (θα − θβ)/2 and the s slot holds s = θα + θβ.
+
+    Args:
+        transmission: A :class:`Transmission` or the name of a built-in one
+            ("exponential", "quadratic", "cubic", with default constants).
+        motor_inertia: B, the inertia of each of the two actuators in [kg m²]; take it from
+            the arm's :class:`vsc.model.VsaParameters` (``params.motor_inertia``).
+        motor_damping: D_m, each actuator's viscous friction in [N m s/rad] (enters β as
+            −D_m ṡ/B); use the same value as ``params.motor_damping``.
+        stiffness_min: Lowest valid σ in [N m/rad] (default: the transmission's low end).
+        stiffness_max: Highest valid σ in [N m/rad] (default: 400).
+
+    Raises:
+        ParameterError: For an unknown transmission name or invalid numbers.
+    """
+
+    kind: ClassVar[str] = "antagonistic"
+    inertia_factor: ClassVar[float] = 2.0
+
+    def __init__(self, transmission: str | Transmission, motor_inertia: Any,
+                 motor_damping: Any = 0.0, stiffness_min: Any = None,
+                 stiffness_max: Any = None):
+        if isinstance(transmission, str):
+            if transmission not in TRANSMISSIONS:
+                raise ParameterError("transmission", transmission,
+                                     f"one of {sorted(TRANSMISSIONS)} or a Transmission")
+            low_default = _DEFAULT_LOW[transmission]
+            transmission = TRANSMISSIONS[transmission]()
+        elif isinstance(transmission, Transmission):
+            low_default = _REF_LOW
+        else:
+            raise ParameterError("transmission", transmission,
+                                 f"one of {sorted(TRANSMISSIONS)} or a Transmission")
+        self.transmission = transmission
+        self.motor_inertia = as_parameter("motor_inertia", motor_inertia, positive=True)
+        self.motor_damping = as_parameter("motor_damping", motor_damping, nonnegative=True)
+        self.stiffness_min = as_parameter(
+            "stiffness_min", low_default if stiffness_min is None else stiffness_min,
+            positive=True)
+        self.stiffness_max = as_parameter(
+            "stiffness_max", _REF_HIGH if stiffness_max is None else stiffness_max,
+            positive=True)
+        self._check_sizes(self.motor_inertia, self.motor_damping, self.stiffness_min,
+                          self.stiffness_max)
+        if np.any(self.stiffness_min > self.stiffness_max):
+            raise ParameterError("stiffness_max", _jsonable(self.stiffness_max),
+                                 f">= stiffness_min = {_jsonable(self.stiffness_min)}")
+
+    # transmission
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(f, f′, f″)`` of the transmission."""
+        return self.transmission.f(np.asarray(s, dtype=float))
+
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(g, g′, g″, g‴)`` of the transmission."""
+        return self.transmission.g(np.asarray(delta, dtype=float))
+
+    def h(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Stiffness-side load of eq. (41) in [N m] at δ = q − p and s."""
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        return self.transmission.h(q - theta, s)
+
+    def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
+                 ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """β = −(h(δ, s) + D_m ṡ)/B, γ = 1/B (eq. (41))."""
+        q, theta, s, ds = self._same_shape(q=q, theta=theta, s=s, ds=ds)
+        B = self.motor_inertia
+        beta = -(self.transmission.h(q - theta, s) + self.motor_damping * ds) / B
+        gamma = np.broadcast_to(1.0 / B, s.shape).copy()
+        return beta, gamma
+
+    @property
+    def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(stiffness_min, stiffness_max)`` in [N m/rad]."""
+        return self.stiffness_min.copy(), self.stiffness_max.copy()
+
+    def solve_slots(self, q: np.ndarray, phi: np.ndarray,
+                    sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Slots p = q − δ and s with f(s) g(δ) = φ, f(s) g′(δ) = σ, in closed form.
+
+        Raises:
+            StiffnessRangeError: If (φ, σ) is unreachable (e.g. σ ≤ c|φ| for the
+                exponential transmission, σ below the minimum of f for the cubic one).
+        """
+        q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
+        delta, s = self.transmission.solve(phi, sigma)
+        return q - delta, s
+
+    # energy
+    def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """U(δ, s) in [J] with ∂U/∂q = φ and ∂U/∂s = h/2 (zero at δ = s = 0).
+
+        Raises:
+            ParameterError: If the transmission's constants are not conservative.
+        """
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        return self.transmission.potential(q - theta, s)
+
+    def stiffness_kinetic_energy(self, s: np.ndarray, ds: np.ndarray) -> np.ndarray:
+        """¼ B ṡ² in [J]: ½B(θ̇α² + θ̇β²) = B ṗ² + ¼ B ṡ², the first part being c·½Bṗ²."""
+        ds = np.asarray(ds, dtype=float)
+        return 0.25 * self.motor_inertia * ds * ds
+
+    # actuator coordinates
+    @staticmethod
+    def to_actuators(p: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Actuator positions θα = p + s/2, θβ = s/2 − p in [rad] from (p, s)."""
+        p = np.asarray(p, dtype=float)
+        s = np.asarray(s, dtype=float)
+        return p + 0.5 * s, 0.5 * s - p
+
+    @staticmethod
+    def from_actuators(theta_alpha: np.ndarray,
+                       theta_beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Slots p = (θα − θβ)/2, s = θα + θβ in [rad] from the actuator positions."""
+        ta = np.asarray(theta_alpha, dtype=float)
+        tb = np.asarray(theta_beta, dtype=float)
+        return 0.5 * (ta - tb), ta + tb
+
+    @staticmethod
+    def to_actuator_torques(tau: np.ndarray,
+                            tau_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Actuator torques τα = (τ_k + τ)/2, τβ = (τ_k − τ)/2 in [N m]."""
+        tau = np.asarray(tau, dtype=float)
+        tau_k = np.asarray(tau_k, dtype=float)
+        return 0.5 * (tau_k + tau), 0.5 * (tau_k - tau)
+
+    @staticmethod
+    def from_actuator_torques(tau_alpha: np.ndarray,
+                              tau_beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """τ = τα − τβ, τ_k = τα + τβ in [N m]."""
+        ta = np.asarray(tau_alpha, dtype=float)
+        tb = np.asarray(tau_beta, dtype=float)
+        return ta - tb, ta + tb
+
+    def coupling_torques(self, q: np.ndarray, theta: np.ndarray,
+                         s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-actuator coupling torques ηα = (h − φ)/2, ηβ = (h + φ)/2 in [N m].
+
+        With them B θ̈α + D_m θ̇α + ηα = τα and B θ̈β + D_m θ̇β + ηβ = τβ (eqs. (37), (38))
+        reproduce (40), (41) exactly; the link receives ηβ − ηα = φ (see the module note
+        on the sign of eq. (36)).
+        """
+        phi = self.elastic_torque(q, theta, s)
+        h = self.h(q, theta, s)
+        return 0.5 * (h - phi), 0.5 * (h + phi)
+
+    def parameters(self) -> dict[str, Any]:
+        """Kind, transmission constants, B, D_m and range."""
+        return {"kind": self.kind, "transmission": self.transmission.parameters(),
+                "motor_inertia": _jsonable(self.motor_inertia),
+                "motor_damping": _jsonable(self.motor_damping),
+                "stiffness_min": _jsonable(self.stiffness_min),
+                "stiffness_max": _jsonable(self.stiffness_max)}

@@ -1,0 +1,383 @@
+"""The stiffness-model base: a diagonal elastic transmission with a stiffness-side state.
+
+Every joint i couples the link coordinate q_i to a motor-side coordinate θ_i through the
+elastic torque φ_i = f(s_i) g(δ_i), δ_i = q_i − θ_i, where s_i is the stiffness-side
+coordinate (the "k slot" of the state, eq. (8) of the paper). The controlled output is the
+joint stiffness σ_i = ∂φ_i/∂q_i = f(s_i) g′(δ_i), and the stiffness side obeys
+s̈ = β(q, θ, s, ṡ) + γ(q, θ, s, ṡ) u_k (eq. (17) of the paper, generalized as in eq. (41)).
+
+Linear-spring models (:class:`LinearSpringModel`) have f(s) = s, g(δ) = δ, so s = k and
+φ = K(q − θ) = Φk, eqs. (3)–(4).
+
+All methods work elementwise on joint vectors of shape ``(n,)``; model parameters are
+scalars (shared by every joint) or ``(n,)`` arrays (one per joint).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vsc.exceptions import ParameterError, ShapeError, StiffnessRangeError
+
+__all__ = ["StiffnessModel", "LinearSpringModel", "as_parameter"]
+
+
+def as_parameter(name: str, value: Any, *, positive: bool = False,
+                 nonnegative: bool = False) -> np.ndarray:
+    """Return a model parameter as a float64 array of shape ``(1,)`` or ``(n,)``.
+
+    Args:
+        name: The parameter's name, for the error message.
+        value: A scalar or a 1-D sequence (one value per joint).
+        positive: Whether every entry must be > 0.
+        nonnegative: Whether every entry must be >= 0.
+
+    Returns:
+        A new 1-D float64 array (length 1 for a scalar).
+
+    Raises:
+        ParameterError: If the value is not a finite scalar or 1-D array, or breaks the sign
+            requirement.
+    """
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float)).copy()
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(name, value, "a finite number or a 1-D array of them") from exc
+    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise ParameterError(name, value, "a finite number or a non-empty 1-D array of them")
+    if positive and np.any(arr <= 0.0):
+        raise ParameterError(name, value, "> 0 for every joint")
+    if nonnegative and np.any(arr < 0.0):
+        raise ParameterError(name, value, ">= 0 for every joint")
+    return arr
+
+
+def _jsonable(arr: np.ndarray) -> float | list[float]:
+    return float(arr[0]) if arr.size == 1 else [float(v) for v in arr]
+
+
+class StiffnessModel(ABC):
+    """A diagonal variable-stiffness transmission, one independent copy per joint.
+
+    Subclasses implement :meth:`f`, :meth:`g`, :meth:`dynamics`, :meth:`solve_slots`,
+    :meth:`parameters` and the range bounds; everything else follows from them.
+
+    Attributes:
+        kind: A short name of the model family (class attribute).
+        inertia_factor: The factor c of the motor equation c B θ̈ + c D_m θ̇ − φ = τ
+            (1 for one motor per joint; 2 for the antagonistic p-coordinate, eq. (40)).
+    """
+
+    kind: ClassVar[str] = "abstract"
+    inertia_factor: ClassVar[float] = 1.0
+
+    # ------------------------------------------------------------------ transmission
+    @abstractmethod
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stiffness factor and its first two derivatives at s.
+
+        Args:
+            s: Stiffness-side coordinates, shape ``(n,)``.
+
+        Returns:
+            ``(f, f′, f″)``, each of shape ``(n,)``.
+        """
+
+    @abstractmethod
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Deflection function and its first three derivatives at δ.
+
+        Args:
+            delta: Deflections δ = q − θ in [rad], shape ``(n,)``.
+
+        Returns:
+            ``(g, g′, g″, g‴)``, each of shape ``(n,)``.
+        """
+
+    def elastic_torque(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Elastic torque φ = f(s) g(q − θ) acting on the links in [N m], eqs. (3), (39).
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            theta: Motor-side coordinates in [rad], shape ``(n,)``.
+            s: Stiffness-side coordinates, shape ``(n,)``.
+
+        Returns:
+            φ, shape ``(n,)``.
+        """
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        return self.f(s)[0] * self.g(q - theta)[0]
+
+    def joint_stiffness(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Joint stiffness σ = ∂φ/∂q = f(s) g′(q − θ) in [N m/rad].
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            theta: Motor-side coordinates in [rad], shape ``(n,)``.
+            s: Stiffness-side coordinates, shape ``(n,)``.
+
+        Returns:
+            σ, shape ``(n,)``.
+        """
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        return self.f(s)[0] * self.g(q - theta)[1]
+
+    # ------------------------------------------------------------------ stiffness side
+    @abstractmethod
+    def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
+                 ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Drift and input gain of the stiffness side, s̈ = β + γ u_k (eq. (17)).
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            theta: Motor-side coordinates in [rad], shape ``(n,)``.
+            s: Stiffness-side coordinates, shape ``(n,)``.
+            ds: Their rates, shape ``(n,)``.
+
+        Returns:
+            ``(beta, gamma)``, each of shape ``(n,)``.
+        """
+
+    # ------------------------------------------------------------------ range
+    @property
+    @abstractmethod
+    def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """The valid joint stiffness ``(low, high)`` in [N m/rad], arrays broadcastable to (n,)."""
+
+    def check_stiffness(self, sigma: np.ndarray, time: float | None = None,
+                        joint_names: tuple[str, ...] | None = None) -> None:
+        """Raise if a joint stiffness is not positive or leaves :attr:`stiffness_range`.
+
+        Args:
+            sigma: Joint stiffness in [N m/rad], shape ``(n,)``.
+            time: The time in [s], reported in the error.
+            joint_names: Names to report instead of joint indices.
+
+        Raises:
+            StiffnessRangeError: For the first joint whose stiffness is ≤ 0, non-finite or
+                outside ``[low, high]``.
+        """
+        sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
+        low, high = self.stiffness_range
+        low = np.broadcast_to(low, sigma.shape)
+        high = np.broadcast_to(high, sigma.shape)
+        bad = ~np.isfinite(sigma) | (sigma <= 0.0) | (sigma < low) | (sigma > high)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            joint = joint_names[i] if joint_names is not None else i
+            raise StiffnessRangeError(joint, sigma[i], low[i], high[i], time=time)
+
+    # ------------------------------------------------------------------ inverse map
+    @abstractmethod
+    def solve_slots(self, q: np.ndarray, phi: np.ndarray,
+                    sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The θ and s that give elastic torque φ and joint stiffness σ at link position q.
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            phi: Desired elastic torques in [N m], shape ``(n,)``.
+            sigma: Desired joint stiffness in [N m/rad], shape ``(n,)``.
+
+        Returns:
+            ``(theta, s)``, each of shape ``(n,)``.
+
+        Raises:
+            StiffnessRangeError: If some (φ, σ) cannot be produced by the transmission.
+        """
+
+    # ------------------------------------------------------------------ energy
+    def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Elastic potential U(δ, s) per joint in [J], with ∂U/∂q = φ.
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            theta: Motor-side coordinates in [rad], shape ``(n,)``.
+            s: Stiffness-side coordinates, shape ``(n,)``.
+
+        Returns:
+            U per joint, shape ``(n,)``.
+        """
+        raise NotImplementedError(f"{type(self).__name__} defines no elastic potential")
+
+    def stiffness_kinetic_energy(self, s: np.ndarray, ds: np.ndarray) -> np.ndarray:
+        """Kinetic energy of the stiffness-adjusting side per joint in [J].
+
+        The default is zero: the model carries no inertia on the stiffness side.
+
+        Args:
+            s: Stiffness-side coordinates, shape ``(n,)``.
+            ds: Their rates, shape ``(n,)``.
+
+        Returns:
+            Kinetic energy per joint, shape ``(n,)``.
+        """
+        return np.zeros(np.shape(ds))
+
+    # ------------------------------------------------------------------ decoupling
+    def decoupling_determinant(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
+                               ds: np.ndarray | None = None) -> np.ndarray:
+        """Per-joint factor of the determinant of the decoupling matrix of (q, σ).
+
+        Differentiating φ and σ twice, the inputs enter as
+        φ̈ ∋ −σ τ/(cB) + f′ g γ u_k and σ̈ ∋ −f g″ τ/(cB) + f′ g′ γ u_k, so the 2×2 block
+        of joint i has determinant −γ f f′ (g′² − g g″)/(cB). This method returns
+        γ f f′ (g′² − g g″) (the part that does not depend on the motor inertia);
+        the decoupling matrix is singular where it vanishes.
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            theta: Motor-side coordinates in [rad], shape ``(n,)``.
+            s: Stiffness-side coordinates, shape ``(n,)``.
+            ds: Their rates (zeros if omitted), shape ``(n,)``.
+
+        Returns:
+            γ f f′ (g′² − g g″), shape ``(n,)``.
+        """
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        ds = np.zeros_like(s) if ds is None else np.asarray(ds, dtype=float)
+        fv, fp, _ = self.f(s)
+        gv, gp, gpp, _ = self.g(q - theta)
+        _, gamma = self.dynamics(q, theta, s, ds)
+        return gamma * fv * fp * (gp * gp - gv * gpp)
+
+    def decoupling_singular(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
+                            ds: np.ndarray | None = None, rtol: float = 1e-9) -> np.ndarray:
+        """Which joints have a singular position/stiffness decoupling block.
+
+        A joint is singular where ``|γ f f′ (g′² − g g″)|`` is below ``rtol`` times the
+        scale ``|γ| f² g′² / max(|s|, 1)`` of its terms (and wherever γ = 0, since then u_k
+        cannot act on the stiffness).
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            theta: Motor-side coordinates in [rad], shape ``(n,)``.
+            s: Stiffness-side coordinates, shape ``(n,)``.
+            ds: Their rates (zeros if omitted), shape ``(n,)``.
+            rtol: Relative threshold.
+
+        Returns:
+            Boolean array, shape ``(n,)``.
+        """
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        ds = np.zeros_like(s) if ds is None else np.asarray(ds, dtype=float)
+        det = self.decoupling_determinant(q, theta, s, ds)
+        fv = self.f(s)[0]
+        gp = self.g(q - theta)[1]
+        _, gamma = self.dynamics(q, theta, s, ds)
+        scale = np.abs(gamma) * fv * fv * gp * gp / np.maximum(np.abs(s), 1.0)
+        return (np.abs(det) <= rtol * scale) | (gamma == 0.0)
+
+    # ------------------------------------------------------------------ meta
+    @property
+    def n(self) -> int | None:
+        """Number of joints fixed by per-joint parameters, or None if all are scalars."""
+        sizes = {v.size for v in vars(self).values()
+                 if isinstance(v, np.ndarray) and v.ndim == 1 and v.size > 1}
+        return sizes.pop() if len(sizes) == 1 else None
+
+    @abstractmethod
+    def parameters(self) -> dict[str, Any]:
+        """The model's kind and parameters as a JSON-able dict."""
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.parameters().items() if k != "kind")
+        return f"{type(self).__name__}({args})"
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _same_shape(**arrays: Any) -> tuple[np.ndarray, ...]:
+        out = tuple(np.asarray(a, dtype=float) for a in arrays.values())
+        shape = out[0].shape
+        for name, arr in zip(arrays, out):
+            if arr.shape != shape:
+                raise ShapeError(name, arr.shape, shape)
+        return out
+
+    def _check_sizes(self, *params: np.ndarray) -> None:
+        sizes = {p.size for p in params if p.size > 1}
+        if len(sizes) > 1:
+            raise ParameterError("per-joint parameters", sorted(sizes),
+                                 "arrays of one common length n (or scalars)")
+
+
+class LinearSpringModel(StiffnessModel):
+    """A linear spring of variable stiffness: f(s) = s, g(δ) = δ, so s = k and φ = Φk.
+
+    Eqs. (3)–(4) of the paper. The joint stiffness σ equals the slot value k.
+
+    Args:
+        stiffness_min: Lowest valid stiffness in [N m/rad] (scalar or per joint).
+        stiffness_max: Highest valid stiffness in [N m/rad] (scalar or per joint).
+
+    Raises:
+        ParameterError: Unless 0 < stiffness_min <= stiffness_max.
+    """
+
+    def __init__(self, stiffness_min: Any = 13.2, stiffness_max: Any = 400.0):
+        self.stiffness_min = as_parameter("stiffness_min", stiffness_min, positive=True)
+        self.stiffness_max = as_parameter("stiffness_max", stiffness_max, positive=True)
+        self._check_sizes(self.stiffness_min, self.stiffness_max)
+        if np.any(self.stiffness_min > self.stiffness_max):
+            raise ParameterError("stiffness_max", _jsonable(self.stiffness_max),
+                                 f">= stiffness_min = {_jsonable(self.stiffness_min)}")
+
+    def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stiffness factor s (so s = k), with f′ = 1, f″ = 0."""
+        s = np.asarray(s, dtype=float)
+        return s.copy(), np.ones_like(s), np.zeros_like(s)
+
+    def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Deflection function δ, with g′ = 1, g″ = g‴ = 0."""
+        delta = np.asarray(delta, dtype=float)
+        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+
+    def elastic_torque(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Elastic torque φ = k (q − θ) in [N m], eqs. (3)–(4)."""
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        return s * (q - theta)
+
+    def joint_stiffness(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Joint stiffness σ = k in [N m/rad]."""
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        return s.copy()
+
+    @property
+    def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(stiffness_min, stiffness_max)`` in [N m/rad]."""
+        return self.stiffness_min.copy(), self.stiffness_max.copy()
+
+    def solve_slots(self, q: np.ndarray, phi: np.ndarray,
+                    sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """θ = q − φ/σ, s = σ (closed form).
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            phi: Desired elastic torques in [N m], shape ``(n,)``.
+            sigma: Desired joint stiffness in [N m/rad], shape ``(n,)``.
+
+        Returns:
+            ``(theta, s)``.
+
+        Raises:
+            StiffnessRangeError: If some σ ≤ 0.
+        """
+        q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
+        bad = np.flatnonzero(~(sigma > 0.0))
+        if bad.size:
+            i = int(bad[0])
+            low, high = (np.broadcast_to(b, sigma.shape) for b in self.stiffness_range)
+            raise StiffnessRangeError(i, sigma[i], low[i], high[i])
+        return q - phi / sigma, sigma.copy()
+
+    def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """U = ½ k δ² in [J] (at fixed k; the potential of a constant spring)."""
+        q, theta, s = self._same_shape(q=q, theta=theta, s=s)
+        delta = q - theta
+        return 0.5 * s * delta * delta
+
+    def _range_parameters(self) -> dict[str, Any]:
+        return {"stiffness_min": _jsonable(self.stiffness_min),
+                "stiffness_max": _jsonable(self.stiffness_max)}

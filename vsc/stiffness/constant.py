@@ -1,0 +1,69 @@
+"""Constant joint stiffness: the series-elastic actuator (SEA) of eqs. (1)–(2)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vsc.stiffness.base import LinearSpringModel, _jsonable, as_parameter
+
+__all__ = ["ConstantStiffness"]
+
+
+class ConstantStiffness(LinearSpringModel):
+    """A linear spring of fixed stiffness k: φ = k(q − θ), β = γ = 0 (u_k is ignored).
+
+    The k slot of the state is expected to hold k with k̇ = 0; the model keeps it there
+    (s̈ = 0). :attr:`stiffness_range` is ``(k, k)``, so a state whose slot has drifted
+    away from k fails :meth:`check_stiffness`.
+
+    Args:
+        k: Joint stiffness in [N m/rad], scalar or per joint, > 0.
+        rtol: Relative tolerance with which a stiffness counts as equal to k.
+
+    Raises:
+        ParameterError: If some k ≤ 0 or is not finite.
+    """
+
+    kind: ClassVar[str] = "constant"
+
+    def __init__(self, k: Any, rtol: float = 1e-9):
+        self.k = as_parameter("k", k, positive=True)
+        self.rtol = float(rtol)
+        super().__init__(stiffness_min=self.k, stiffness_max=self.k)
+
+    @property
+    def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(k (1 − rtol), k (1 + rtol))`` in [N m/rad]."""
+        return self.k * (1.0 - self.rtol), self.k * (1.0 + self.rtol)
+
+    def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
+                 ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """β = 0, γ = 0: the stiffness does not move."""
+        s = np.asarray(s, dtype=float)
+        return np.zeros_like(s), np.zeros_like(s)
+
+    def solve_slots(self, q: np.ndarray, phi: np.ndarray,
+                    sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """θ = q − φ/k, s = k; σ must equal k.
+
+        Args:
+            q: Link positions in [rad], shape ``(n,)``.
+            phi: Desired elastic torques in [N m], shape ``(n,)``.
+            sigma: Desired joint stiffness in [N m/rad], shape ``(n,)``; must equal k.
+
+        Returns:
+            ``(theta, s)``.
+
+        Raises:
+            StiffnessRangeError: If σ differs from k.
+        """
+        q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
+        self.check_stiffness(sigma)
+        k = np.broadcast_to(self.k, sigma.shape).copy()
+        return q - phi / k, k
+
+    def parameters(self) -> dict[str, Any]:
+        """``{"kind": "constant", "k": ...}``."""
+        return {"kind": self.kind, "k": _jsonable(self.k)}
