@@ -5,7 +5,10 @@ from __future__ import annotations
 import fnmatch
 import importlib.resources
 import math
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -616,3 +619,29 @@ def test_vsa_lookup_errors(tmp_path):
         load_vsa_file(tmp_path / "none.vsa.toml")
     with pytest.raises(VsaFileError, match="file not found"):
         load_vsa_file(load_arm("ur5"))
+
+
+def test_installed_layout_finds_bundled_robots(tmp_path):
+    """In the wheel's layout (robots/ copied to vsc/robots) the bundled robot still loads.
+
+    A subprocess imports a copy of the package laid out as `pip install .` lays it out and
+    loads the bundled arm and its VSA file from there.
+    """
+    site = tmp_path / "site"
+    shutil.copytree(REPO / "vsc", site / "vsc", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(REPO / "robots", site / "vsc" / "robots",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    code = (
+        "import vsc.arm as a, pathlib, sys\n"
+        "arm = a.load_arm('two_link_planar')\n"
+        "assert arm.n == 2, arm.n\n"
+        "assert a.load_vsa_file('two_link_planar')['motor_inertia'] == 6.6e-5\n"
+        "print(pathlib.Path(a.__file__).resolve()); print(arm.urdf_path.resolve())\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    module, urdf = out.stdout.split()
+    assert Path(module) == (site / "vsc" / "arm.py").resolve()
+    assert Path(urdf) == (site / "vsc" / "robots" / "two_link_planar.urdf").resolve()
