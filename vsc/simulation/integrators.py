@@ -113,8 +113,9 @@ def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
             k4 = f(ti + h, x + h * k3)
         except Exception as exc:
             # An error on a non-finite intermediate stage is divergence, not a bug of f.
-            stages = [k for k in (k1, k2, k3) if k is not None]
-            if any(not math.isfinite(float(np.sum(k))) for k in stages):
+            stages = [x] + [x + c * k for c, k in ((half, k1), (half, k2), (h, k3))
+                            if k is not None]
+            if any(not np.isfinite(z).all() for z in stages):
                 raise SimulationDivergedError(
                     ti, x, f"RK4 step of {h:.3g} s from here reached a non-finite "
                     f"intermediate stage ({type(exc).__name__}: {exc})") from exc
