@@ -28,7 +28,9 @@ from vsc.arm import (
 )
 from vsc.exceptions import (
     JointNotFoundError,
+    ParameterError,
     RobotNotFoundError,
+    ShapeError,
     UnsupportedJointError,
     URDFError,
     VsaFileError,
@@ -645,3 +647,23 @@ def test_installed_layout_finds_bundled_robots(tmp_path):
     module, urdf = out.stdout.split()
     assert Path(module) == (site / "vsc" / "arm.py").resolve()
     assert Path(urdf) == (site / "vsc" / "robots" / "two_link_planar.urdf").resolve()
+
+
+def test_arm_validates_its_fields():
+    """Arm refuses limits of the wrong shape and unknown joint types; its arrays are frozen."""
+    arm = load_arm("two_link_planar")
+    fields = dict(model=arm.model, name="x", source="x", urdf_path=arm.urdf_path,
+                  package_dirs=(), locked_joints=(), joint_names=arm.joint_names,
+                  joint_types=arm.joint_types, lower=arm.lower, upper=arm.upper,
+                  velocity_limit=arm.velocity_limit, effort_limit=arm.effort_limit)
+    with pytest.raises(ShapeError, match=r"lower has shape \(3,\): expected \(2,\)"):
+        Arm(**{**fields, "lower": np.zeros(3)})
+    with pytest.raises(ParameterError, match="'revolute', 'prismatic' or 'continuous'"):
+        Arm(**{**fields, "joint_types": ("revolute", "spherical")})
+    plain = Arm(**fields)
+    assert plain.n == 2 and plain.visual_model.ngeoms == 0
+    assert arm.joint_index("joint2") == 1
+    with pytest.raises(JointNotFoundError, match="'joint1', 'joint2'"):
+        arm.joint_index("joint3")
+    with pytest.raises(ParameterError, match="a URDF path"):
+        load_arm(42)

@@ -34,7 +34,9 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 from vsc.exceptions import (
     JointNotFoundError,
+    ParameterError,
     RobotNotFoundError,
+    ShapeError,
     UnsupportedJointError,
     URDFError,
     VsaFileError,
@@ -279,16 +281,17 @@ class Arm:
     def __post_init__(self):
         n = self.model.nv
         if self.model.nq != n:
-            raise ValueError(f"Arm needs nq == nv, got nq={self.model.nq}, nv={n}")
+            raise ParameterError("model.nq", self.model.nq, f"equal to model.nv = {n}")
         if len(self.joint_names) != n or len(self.joint_types) != n:
-            raise ValueError(f"Arm needs {n} joint names and types")
+            raise ParameterError("joint_names/joint_types", (self.joint_names, self.joint_types),
+                                 f"{n} names and {n} types (one per joint)")
         for t in self.joint_types:
             if t not in ("revolute", "prismatic", "continuous"):
-                raise ValueError(f"joint type {t!r}: must be revolute, prismatic or continuous")
+                raise ParameterError("joint_types", t, "'revolute', 'prismatic' or 'continuous'")
         for attr in ("lower", "upper", "velocity_limit", "effort_limit"):
             arr = np.array(getattr(self, attr), dtype=float)
             if arr.shape != (n,):
-                raise ValueError(f"Arm.{attr} has shape {arr.shape}: expected {(n,)}")
+                raise ShapeError(attr, arr.shape, (n,))
             arr.setflags(write=False)
             object.__setattr__(self, attr, arr)
         object.__setattr__(self, "urdf_path", Path(self.urdf_path))
@@ -392,7 +395,7 @@ def _resolve(source: str | os.PathLike) -> _Resolved:
         xml = _read_text(path)
         return _Resolved(path.stem, "file", path, xml, _file_package_dirs(path), ())
     if not isinstance(source, str):
-        raise TypeError(f"source must be a str or os.PathLike, got {type(source).__name__}")
+        raise ParameterError("source", source, "a URDF path (str or os.PathLike) or a robot name")
     if source in _bundled_names():
         entry = _bundled_dir() / f"{source}.urdf"
         path = Path(str(entry))
@@ -625,9 +628,9 @@ class RobotInfo:
 
     def __post_init__(self):
         if self.origin not in ("bundled", "example-robot-data"):
-            raise ValueError(f"origin {self.origin!r}: must be 'bundled' or 'example-robot-data'")
+            raise ParameterError("origin", self.origin, "'bundled' or 'example-robot-data'")
         if self.n != len(self.joint_types):
-            raise ValueError(f"n = {self.n} but {len(self.joint_types)} joint types")
+            raise ParameterError("n", self.n, f"the number of joint types, {len(self.joint_types)}")
 
 
 def _bundled_description(path: Path) -> str:
