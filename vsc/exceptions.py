@@ -347,3 +347,20 @@ class VsaFileError(VscError, ValueError):
         self.key = key
         at = f" [{key}]" if key else ""
         super().__init__(f"VSA file {self.path}{at}: {reason}")
+
+
+class ViewerError(VscError, RuntimeError):
+    """The live meshcat viewer could not start, answer or be used.
+
+    Attributes:
+        reason: What went wrong.
+        server_log: The end of the meshcat server's log ("" if not relevant).
+    """
+
+    def __init__(self, reason: str, server_log: str = ""):
+        self.reason = reason
+        self.server_log = server_log
+        msg = f"viewer: {reason}"
+        if server_log.strip():
+            msg += f"; server log: {server_log.strip()[-500:]}"
+        super().__init__(msg)
