@@ -1,0 +1,280 @@
+"""The numerical kernel behind :class:`vsc.dynamics.RigidBodyDynamics`.
+
+Everything here works on plain float64 arrays so a compiled version (issue 5)
+can replace :func:`kernel` without touching its callers. Model data is read
+from Pinocchio once, by :func:`extract_constants`; :func:`kernel` does its own
+forward kinematics and never calls Pinocchio.
+
+Method: world-frame spatial algebra over all bodies at once, with every
+function of time carried as a truncated Taylor series ``x(t) = sum_k x_k t^k``,
+``x_k = x^(k)(0) / k!``. Spatial vectors are Pinocchio's ``[linear; angular]``,
+expressed in the world frame at the world origin. For body ``i`` with world
+joint axis ``S_i``, world spatial inertia ``I_i`` (about the world origin) and
+velocity ``v_i = sum_{j <= i} S_j qdot_j``:
+
+- ``dS_i/dt = v_i x S_i`` (an axis fixed in the body moves with it),
+- ``dI_i/dt = v_i x* I_i - I_i (v_i x)``,
+- momentum ``h_i = I_i v_i``, body force ``f_i = dh_i/dt - I_i a_g``
+  (``a_g`` is ``model.gravity`` as a spatial acceleration),
+- ``tau_j = S_j . sum_{i >= j} f_i`` (+ ``armature_j * qddot_j``).
+
+This is the Newton-Euler form of ``M(q) q'' + N(q, q') = tau``, eq. (1) of the
+paper without the elastic term. Products become Cauchy products of the series
+and the two ODEs become ``(k+1) x_{k+1} = sum_{a+b=k} ...``; carrying ``S`` and
+``v`` to degree 3 gives ``f`` and ``tau`` to degree 2, i.e. the exact ``tau``,
+``dtau/dt`` and ``d2tau/dt2`` that eqs. (10), (11), (26) and (29) need.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from vsc.exceptions import UnsupportedJointError
+
+#: Pinocchio joint kinds the kernel models, with their axis in the joint frame
+#: (``None``: read it from the joint) and whether they are revolute.
+_JOINT_KINDS: dict[str, tuple[tuple[float, float, float] | None, bool]] = {
+    "JointModelRX": ((1.0, 0.0, 0.0), True),
+    "JointModelRY": ((0.0, 1.0, 0.0), True),
+    "JointModelRZ": ((0.0, 0.0, 1.0), True),
+    "JointModelRevoluteUnaligned": (None, True),
+    "JointModelPX": ((1.0, 0.0, 0.0), False),
+    "JointModelPY": ((0.0, 1.0, 0.0), False),
+    "JointModelPZ": ((0.0, 0.0, 1.0), False),
+    "JointModelPrismaticUnaligned": (None, False),
+}
+
+SUPPORTED_JOINT_KINDS: tuple[str, ...] = tuple(_JOINT_KINDS)
+"""Pinocchio short names of the joints :func:`extract_constants` accepts."""
+
+
+class KernelConstants(NamedTuple):
+    """Model data the kernel needs, as arrays (n = number of joints = bodies).
+
+    Joint/body ``i`` here is Pinocchio joint ``i + 1``; parents precede children.
+    """
+
+    parent: np.ndarray
+    """Parent body index ``(n,)`` int64, -1 for the fixed base."""
+    placement: np.ndarray
+    """Joint placement in the parent joint frame as 4x4 homogeneous ``(n, 4, 4)``, [m]."""
+    axis: np.ndarray
+    """Unit joint axis in the joint frame ``(n, 3)``."""
+    axis_skew: np.ndarray
+    """Cross-product matrices of ``axis`` ``(n, 3, 3)``."""
+    axis_skew2: np.ndarray
+    """Their squares ``(n, 3, 3)`` (for Rodrigues' formula)."""
+    revolute: np.ndarray
+    """1.0 for revolute joints, 0.0 for prismatic ones ``(n,)``."""
+    mass: np.ndarray
+    """Body mass ``(n,)`` in [kg]."""
+    lever: np.ndarray
+    """Centre of mass in the joint frame ``(n, 3)`` in [m]."""
+    inertia: np.ndarray
+    """Rotational inertia about the centre of mass, joint frame, ``(n, 3, 3)`` in [kg m²]."""
+    ancestors: np.ndarray
+    """``A[i, j] = 1`` if body ``j`` is body ``i`` or one of its ancestors ``(n, n)``."""
+    gravity: np.ndarray
+    """Gravity as a spatial acceleration ``[linear; angular]`` ``(6,)`` in [m/s²]."""
+    armature: np.ndarray
+    """Rotor inertia added to the diagonal of ``M`` ``(n,)`` in [kg m²] or [kg]."""
+
+
+def extract_constants(model: pin.Model) -> KernelConstants:
+    """Read the kernel's constants from a fixed-base Pinocchio model.
+
+    Args:
+        model: A model whose joints are all one-dof revolute or prismatic
+            (``SUPPORTED_JOINT_KINDS``), so ``nq == nv == njoints - 1``.
+
+    Returns:
+        The constants, copied out of the model.
+
+    Raises:
+        UnsupportedJointError: If a joint is of another kind (free flyer,
+            spherical, planar, unbounded revolute with ``nq = 2``, mimic, ...).
+    """
+    n = model.njoints - 1
+    for i in range(1, model.njoints):
+        kind = model.joints[i].shortname()
+        if kind not in _JOINT_KINDS:
+            raise UnsupportedJointError(
+                model.names[i], kind,
+                hint="supported Pinocchio joints: " + ", ".join(SUPPORTED_JOINT_KINDS),
+            )
+        if model.joints[i].idx_v != i - 1 or model.joints[i].idx_q != i - 1:
+            raise UnsupportedJointError(
+                model.names[i], kind, hint="joints must be numbered in q order"
+            )
+    parent = np.array([model.parents[i] - 1 for i in range(1, n + 1)], dtype=np.int64)
+    placement = np.array([model.jointPlacements[i].homogeneous for i in range(1, n + 1)],
+                         dtype=float).reshape(n, 4, 4)
+    axis = np.zeros((n, 3))
+    revolute = np.zeros(n)
+    for i in range(1, n + 1):
+        fixed, is_revolute = _JOINT_KINDS[model.joints[i].shortname()]
+        if fixed is None:
+            fixed = np.asarray(model.joints[i].extract().axis, dtype=float)
+        axis[i - 1] = np.asarray(fixed, dtype=float) / np.linalg.norm(fixed)
+        revolute[i - 1] = 1.0 if is_revolute else 0.0
+    axis_skew = _skew(axis)
+    ancestors = np.zeros((n, n))
+    for i in range(n):
+        j = i
+        while j >= 0:
+            ancestors[i, j] = 1.0
+            j = parent[j]
+    inertias = [model.inertias[i] for i in range(1, n + 1)]
+    return KernelConstants(
+        parent=parent,
+        placement=placement,
+        axis=axis,
+        axis_skew=axis_skew,
+        axis_skew2=axis_skew @ axis_skew,
+        revolute=revolute,
+        mass=np.array([y.mass for y in inertias], dtype=float).reshape(n),
+        lever=np.array([y.lever for y in inertias], dtype=float).reshape(n, 3),
+        inertia=np.array([y.inertia for y in inertias], dtype=float).reshape(n, 3, 3),
+        ancestors=ancestors,
+        gravity=np.array(model.gravity.vector, dtype=float),
+        armature=np.array(model.armature, dtype=float).reshape(n),
+    )
+
+
+def _levi_civita() -> np.ndarray:
+    """The permutation tensor: ``(a x b)_i = eps[i, j, k] a_j b_k``."""
+    eps = np.zeros((3, 3, 3))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        eps[i, j, k] = 1.0
+        eps[i, k, j] = -1.0
+    return eps
+
+
+_EPS = _levi_civita()
+#: ``[x]x = _SKEW @ x`` contracted on the last index: ``[x]x_ij = -eps[i, j, k] x_k``.
+_SKEW = -_EPS
+#: Motion cross-product generator: ``(v x)_ij = _MOTION_CROSS[i, j, k] v_k`` for
+#: ``v = [l; w]`` (Pinocchio order), i.e. ``v x = [[W, L], [0, W]]``.
+_MOTION_CROSS = np.zeros((6, 6, 6))
+_MOTION_CROSS[:3, :3, 3:] = _SKEW
+_MOTION_CROSS[3:, 3:, 3:] = _SKEW
+_MOTION_CROSS[:3, 3:, :3] = _SKEW
+_MOTION_CROSS_FLAT = _MOTION_CROSS.reshape(36, 6)
+
+
+def _skew(x: np.ndarray) -> np.ndarray:
+    """Cross-product matrices ``[x]x`` of a stack of 3-vectors ``(m, 3) -> (m, 3, 3)``."""
+    return np.einsum("ijk,nk->nij", _SKEW, x)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of two stacks of 3-vectors ``(m, 3)``."""
+    return np.einsum("ijk,nj,nk->ni", _EPS, a, b)
+
+
+def _motion_cross(v: np.ndarray) -> np.ndarray:
+    """Motion cross-product matrices ``v x`` for ``[linear; angular]`` vectors ``(m, 6)``.
+
+    ``v x m = [w x m_lin + l x m_ang; w x m_ang]`` for ``v = [l; w]``, so the
+    matrix is ``[[W, L], [0, W]]``; the force cross product is ``-(v x)^T``.
+    """
+    return (_MOTION_CROSS_FLAT @ v.T).T.reshape(v.shape[0], 6, 6)
+
+
+def forward_kinematics(c: KernelConstants, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World placement of every joint frame.
+
+    Args:
+        c: The model constants.
+        q: Joint positions ``(n,)`` in [rad] or [m].
+
+    Returns:
+        ``(R, p)``: rotations ``(n, 3, 3)`` and origins ``(n, 3)`` in [m] of the
+        joint frames in the world (Pinocchio's ``data.oMi[1:]``).
+    """
+    n = q.shape[0]
+    rev = c.revolute[:, None, None]
+    # Rodrigues' formula R = I + sin(q) K + (1 - cos(q)) K^2 for revolute joints.
+    local = np.zeros((n, 4, 4))
+    local[:, :3, :3] = np.eye(3) + rev * (np.sin(q)[:, None, None] * c.axis_skew
+                                          + (1.0 - np.cos(q))[:, None, None] * c.axis_skew2)
+    local[:, :3, 3] = (1.0 - c.revolute)[:, None] * q[:, None] * c.axis
+    local[:, 3, 3] = 1.0
+    local = c.placement @ local
+    world: list[np.ndarray] = []
+    for j, local_i in zip(c.parent.tolist(), local):
+        world.append(local_i if j < 0 else world[j] @ local_i)
+    stacked = np.array(world).reshape(n, 4, 4)
+    return stacked[:, :3, :3], stacked[:, :3, 3]
+
+
+def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
+           d3q: np.ndarray, d4q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint torque and its first two time derivatives along a motion.
+
+    The motion is any smooth ``q(t)`` whose derivatives at ``t = 0`` are the
+    arguments; ``tau(t) = M(q) q'' + N(q, q')`` (eq. (1) of the paper without
+    the elastic term; rigid bodies, gravity and armature, no friction).
+
+    Args:
+        c: The model constants.
+        q: Joint positions ``(n,)`` in [rad] or [m].
+        dq: Velocities ``(n,)`` in [rad/s] or [m/s].
+        ddq: Accelerations ``(n,)`` in [rad/s²].
+        d3q: Jerks ``(n,)`` in [rad/s³].
+        d4q: Snaps ``(n,)`` in [rad/s⁴].
+
+    Returns:
+        ``(tau, dtau, ddtau)``, each ``(n,)``: ``tau`` in [N m] (or [N]),
+        ``dtau/dt`` in [N m/s], ``d2tau/dt2`` in [N m/s²]. Exact up to rounding:
+        ``dtau = M q''' + dM q'' + dN`` and
+        ``ddtau = M q'''' + 2 dM q''' + ddM q'' + ddN`` (eqs. (10)-(11)).
+    """
+    n = q.shape[0]
+    R, p = forward_kinematics(c, q)
+    A = c.ancestors
+
+    # Series coefficients, index 0 = value at t = 0: axes S, inertias I, velocities v.
+    S = np.empty((4, n, 6))
+    I = np.empty((4, n, 6, 6))
+    v = np.empty((4, n, 6))
+    X = np.empty((3, n, 6, 6))
+
+    # Degree 0: world joint axes and world spatial inertias about the world origin.
+    a = np.einsum("nij,nj->ni", R, c.axis)
+    rev = c.revolute[:, None]
+    S[0, :, :3] = rev * _cross(p, a) + (1.0 - rev) * a
+    S[0, :, 3:] = rev * a
+    C = _skew(p + np.einsum("nij,nj->ni", R, c.lever))
+    m = c.mass[:, None, None]
+    I[0, :, :3, :3] = m * np.eye(3)
+    I[0, :, :3, 3:] = -m * C
+    I[0, :, 3:, :3] = m * C
+    I[0, :, 3:, 3:] = R @ c.inertia @ np.swapaxes(R, 1, 2) - m * (C @ C)
+
+    # Taylor coefficients of qdot(t): qdot_k = q^(k+1)(0) / k!.
+    qd = np.stack((dq, ddq, 0.5 * d3q, d4q / 6.0))
+    for k in range(4):
+        # v_k = A (sum_i qdot_i S_{k-i}): velocity of every body, all of its ancestors.
+        v[k] = A @ np.einsum("kn,knj->nj", qd[:k + 1], S[k::-1])
+        if k == 3:
+            break
+        X[k] = _motion_cross(v[k])
+        # (k+1) S_{k+1} = sum_i v_i x S_{k-i};  (k+1) I_{k+1} = sum_i (v_i x* I - I v_i x)_{k-i}.
+        S[k + 1] = (X[:k + 1] @ S[k::-1, :, :, None]).sum(axis=0)[:, :, 0] / (k + 1)
+        Y = (np.swapaxes(X[:k + 1], 2, 3) @ I[k::-1]).sum(axis=0)
+        I[k + 1] = (Y + np.swapaxes(Y, 1, 2)) / (-(k + 1))
+    # Momentum h = I v, body force f = dh/dt - I a_g, subtree force F_j = sum_{i >= j} f_i.
+    h = np.stack([(I[:k + 1] @ v[k::-1, :, :, None]).sum(axis=0)[:, :, 0]
+                  for k in range(1, 4)])
+    f = np.array([1.0, 2.0, 3.0])[:, None, None] * h - I[:3] @ c.gravity
+    F = np.matmul(A.T, f)
+    # tau_k = sum_i S_i . F_{k-i}.
+    P = np.einsum("anj,bnj->abn", S[:3], F)
+    arm = c.armature
+    return (P[0, 0] + arm * ddq,
+            P[0, 1] + P[1, 0] + arm * d3q,
+            2.0 * (P[0, 2] + P[1, 1] + P[2, 0]) + arm * d4q)
