@@ -1,0 +1,221 @@
+"""Offline 3-D replay of a simulation: a meshcat ``Animation`` in one self-contained HTML.
+
+The animation is sampled at ``fps`` frames per second of simulated time (the recorded
+samples are linearly interpolated), and the three.js player runs it in real time. Each
+frame poses the URDF visuals at q(t), the translucent ghost at q_des(t), and sets the
+colour and radius of every joint's stiffness marker from σ(t) (Sec. II of the paper: the
+joint stiffness is the second controlled output, next to the link position).
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import meshcat
+import numpy as np
+import pinocchio as pin
+from meshcat.animation import Animation, AnimationClip, AnimationTrack
+
+from vsc.exceptions import ParameterError
+from vsc.viewer._data import resolve_arm, stiffness_range, trajectory, write_atomic
+from vsc.viewer.markers import StiffnessScale
+from vsc.viewer.recorder import SceneRecorder
+from vsc.viewer.scene import MARKER_MESH_NAME, RobotScene
+
+
+class _NamedTrack(AnimationTrack):
+    """An animation track whose three.js name is used verbatim (no leading ``.``).
+
+    meshcat prefixes its track names with ``.`` (a property of the node itself); the marker
+    colour lives on the node's child mesh, which three.js addresses as
+    ``vsc_marker.material.color``.
+    """
+
+    def lower(self) -> dict:
+        """The track as three.js JSON."""
+        data = super().lower()
+        data["name"] = self.name
+        return data
+
+
+def sample_times(t: np.ndarray, fps: float) -> np.ndarray:
+    """Frame times in [s] from ``t[0]`` to ``t[-1]`` at ``fps`` (the last sample included).
+
+    Raises:
+        ParameterError: If ``fps`` is not positive and finite.
+    """
+    fps = float(fps)
+    if not (np.isfinite(fps) and fps > 0):
+        raise ParameterError("fps", fps, "a positive number of frames per second")
+    duration = float(t[-1] - t[0])
+    count = int(math.floor(duration * fps + 1e-9)) + 1
+    return t[0] + np.arange(count) / fps
+
+
+def _interp(t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
+    out = np.empty((times.size, values.shape[1]))
+    for j in range(values.shape[1]):
+        out[:, j] = np.interp(times, t, values[:, j])
+    return out
+
+
+def default_scale(results: Any, scene_length: float) -> StiffnessScale:
+    """The stiffness scale of a run: the model's range from the metadata, else the data's.
+
+    Args:
+        results: The results (``k``, ``k_des`` and ``meta`` are used).
+        scene_length: The arm's size in [m] (:attr:`RobotScene.length`), for the radii.
+
+    Returns:
+        The :class:`StiffnessScale`.
+    """
+    radius_min, radius_max = 0.035 * scene_length, 0.09 * scene_length
+    found = stiffness_range(results)
+    if found is not None:
+        return StiffnessScale(found[0], found[1], radius_min=radius_min, radius_max=radius_max)
+    traj = trajectory(results)
+    return StiffnessScale.from_values(traj.k, traj.k_des, radius_min=radius_min,
+                                      radius_max=radius_max)
+
+
+def build_animation(scene: RobotScene, results: Any, fps: float = 30.0) -> Animation:
+    """The meshcat animation of a run on a loaded scene.
+
+    Args:
+        scene: The scene (its paths are the animation's targets).
+        results: The run (``t``, ``q``, ``k``, ``q_des``).
+        fps: Frames per second of simulated time.
+
+    Returns:
+        A ``meshcat.animation.Animation`` with one clip per moving scene node.
+    """
+    traj = trajectory(results)
+    if traj.q.shape[1] != scene.n:
+        raise ParameterError("results.q", f"{traj.q.shape[1]} joints",
+                             f"{scene.n} joints, as the arm {scene.name!r}")
+    times = sample_times(traj.t, fps)
+    q = _interp(traj.t, traj.q, times)
+    k = _interp(traj.t, traj.k, times)
+    q_des = _interp(traj.t, traj.q_des, times)
+    index = {it.path: it for it in scene.items}
+    tracks: dict[str, dict[str, AnimationTrack]] = {}
+    for f in range(times.size):
+        kf = k[f] if np.all(np.isfinite(k[f])) else np.nan_to_num(k[f], nan=scene.scale.low
+                                                                  if scene.scale else 0.0)
+        radii = scene.marker_radii(kf)
+        for path, (T, rgba) in scene.frame(q[f], kf, q_des[f]).items():
+            node = tracks.setdefault(path, {})
+            quat = pin.Quaternion(T[:3, :3]).normalized().coeffs()  # x, y, z, w
+            _key(node, "position", "vector3", f, [float(x) for x in T[:3, 3]])
+            _key(node, "quaternion", "quaternion", f, [float(x) for x in quat])
+            if rgba is not None:
+                r = float(radii[index[path].index])
+                _key(node, "scale", "vector3", f, [r, r, r])
+                _key(node, MARKER_MESH_NAME + ".material.color", "color", f,
+                     [float(c) for c in rgba[:3]], named=True)
+    animation = Animation(default_framerate=fps)
+    for path, node in tracks.items():
+        key = meshcat.path.Path(("meshcat",)).append(scene.full_path(path))
+        animation.clips[key] = AnimationClip(tracks=node, fps=fps)
+    return animation
+
+
+def _key(node: dict, name: str, jstype: str, frame: int, value: list[float],
+         named: bool = False) -> None:
+    if name not in node:
+        node[name] = (_NamedTrack if named else AnimationTrack)(name, jstype)
+    node[name].frames.append(frame)
+    node[name].values.append(value)
+
+
+def _overlay(scene: RobotScene, results: Any, title: str | None) -> str:
+    meta = getattr(results, "meta", None) or {}
+    controller = meta.get("controller")
+    if isinstance(controller, dict):
+        controller = controller.get("name") or controller.get("kind") or controller.get("class")
+    traj = trajectory(results)
+    lines = [f"<b>{html.escape(title or scene.name)}</b>",
+             f"{traj.t[-1] - traj.t[0]:.3g} s, {scene.n} joints"]
+    if controller:
+        lines.append("controller: " + html.escape(str(controller)))
+    if scene.ghost:
+        lines.append("translucent blue: desired pose q<sub>des</sub>")
+    text = "<br>".join(lines)
+    legend = ""
+    if scene.scale is not None:
+        legend = (
+            '<div style="margin-top:6px">joint stiffness &sigma; (sphere colour and size)</div>'
+            f'<div id="vsc-colorbar" style="width:220px;height:12px;'
+            f'background:{scene.scale.css_gradient()}"></div>'
+            '<div style="display:flex;justify-content:space-between;width:220px">'
+            f"<span>{scene.scale.low:.4g}</span><span>N m/rad</span>"
+            f"<span>{scene.scale.high:.4g}</span></div>"
+        )
+    return f'<div class="vsc-overlay" id="vsc-caption">{text}{legend}</div>'
+
+
+def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
+                         ghost: bool = True, scale: StiffnessScale | None = None,
+                         loop: bool = True, title: str | None = None
+                         ) -> tuple[RobotScene, meshcat.Visualizer]:
+    """The scene and animation of a run, recorded in memory (see :func:`write_animation_html`).
+
+    Returns:
+        ``(scene, visualizer)``; ``visualizer.window`` is the :class:`SceneRecorder` and
+        ``visualizer.static_html()`` the page.
+    """
+    arm = resolve_arm(results, arm)
+    probe = RobotScene(arm, None, ghost=False)
+    if scale is None:
+        scale = default_scale(results, probe.length)
+    scene = RobotScene(arm, scale, ghost=ghost)
+    recorder = SceneRecorder()
+    vis = meshcat.Visualizer(window=recorder)
+    scene.load(vis)
+    traj = trajectory(results)
+    scene.show(vis, traj.q[0], traj.k[0] if np.all(np.isfinite(traj.k[0])) else None,
+               traj.q_des[0])
+    animation = build_animation(scene, results, fps=fps)
+    vis.set_animation(animation, play=True, repetitions=math.inf if loop else 1)
+    recorder.overlay_html = _overlay(scene, results, title)
+    c = 0.4 * scene.length
+    recorder.extra_js = (f"  viewer.controls.target.set(0, {c:.6g}, 0); viewer.controls.update();"
+                         " viewer.set_dirty();")
+    return scene, vis
+
+
+def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None, *,
+                         fps: float = 30.0, ghost: bool = True,
+                         scale: StiffnessScale | None = None, loop: bool = True,
+                         title: str | None = None) -> Path:
+    """Write a self-contained HTML file that replays a run in 3-D.
+
+    The file embeds meshcat's viewer and the arm's meshes (no network access needed); the
+    animation plays in real time, with the stiffness markers and a colour-bar legend.
+
+    Args:
+        results: A :class:`vsc.simulation.Results`.
+        path: The ``.html`` file to write (atomically: a temporary file, then a rename).
+        arm: The arm; by default loaded from ``results.meta["robot"]``.
+        fps: Animation frames per second of simulated time (e.g. 30–60).
+        ghost: Whether to draw the translucent desired pose q_des.
+        scale: The stiffness colour/size map; by default the model's range from the
+            metadata, else the range of ``k`` and ``k_des``.
+        loop: Whether the animation repeats forever (else it plays once).
+        title: Caption title (default: the arm's name).
+
+    Returns:
+        The path written.
+
+    Raises:
+        ParameterError: If ``fps`` is not positive, the arm cannot be resolved, or the
+            results have another number of joints than the arm.
+    """
+    _, vis = build_recorded_scene(results, arm, fps=fps, ghost=ghost, scale=scale, loop=loop,
+                                  title=title)
+    page = vis.static_html()
+    return write_atomic(path, page.encode("utf-8"))

@@ -1,0 +1,240 @@
+"""Plots of simulation results: the paper's Fig. 2 and comparisons of several runs.
+
+The figures are drawn with matplotlib's object API on an Agg canvas (no pyplot, no display
+needed, no global figure state), so they work headless and in threads.
+
+Fig. 2 of the paper ("Full state linearization via dynamic feedback") has four panels:
+(a) joint positions, (b) position errors, (c) joint stiffness and (d) stiffness errors.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsc.exceptions import ParameterError
+from vsc.viewer._data import trajectory, write_atomic
+
+#: Smallest value drawn on logarithmic error axes (exact zeros are drawn here).
+LOG_FLOOR: float = 1e-16
+
+
+def _new_figure(width: float, height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _joint_names(results: Any, n: int) -> list[str]:
+    meta = getattr(results, "meta", None) or {}
+    names = meta.get("joint_names")
+    robot = meta.get("robot")
+    if names is None and isinstance(robot, dict):
+        names = robot.get("joint_names")
+    if isinstance(names, (list, tuple)) and len(names) == n:
+        return [str(x) for x in names]
+    return [f"joint {i + 1}" for i in range(n)]
+
+
+def _joints(joints: Sequence[int] | None, n: int) -> list[int]:
+    if joints is None:
+        return list(range(n))
+    out = [int(j) for j in joints]
+    bad = [j for j in out if not 0 <= j < n]
+    if bad or not out:
+        raise ParameterError("joints", list(joints), f"indices in [0, {n - 1}], at least one")
+    return out
+
+
+def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
+                title: str | None = None):
+    """The paper's Fig. 2 for a run, as a matplotlib ``Figure`` with four axes.
+
+    Panels: (a) q and q_des [rad], (b) q − q_des [rad], (c) σ and σ_des [N m/rad],
+    (d) σ − σ_des [N m/rad], all against time [s]. Desired values are dashed; NaN (no
+    reference) is left blank.
+
+    Args:
+        results: A :class:`vsc.simulation.Results`.
+        joints: Joint indices to draw (default all).
+        title: Figure title (default none).
+
+    Returns:
+        The ``matplotlib.figure.Figure``; ``fig.axes`` are panels (a)–(d).
+
+    Raises:
+        ParameterError: If a joint index is out of range.
+    """
+    traj = trajectory(results)
+    n = traj.q.shape[1]
+    picked = _joints(joints, n)
+    names = _joint_names(results, n)
+    fig = _new_figure(11.0, 7.0)
+    axes = fig.subplots(2, 2, sharex=True)
+    (ax_q, ax_eq), (ax_k, ax_ek) = axes
+    colors = [f"C{i % 10}" for i in range(n)]
+    for j in picked:
+        c = colors[j]
+        ax_q.plot(traj.t, traj.q[:, j], color=c, label=names[j])
+        ax_q.plot(traj.t, traj.q_des[:, j], color=c, linestyle="--", linewidth=1.0)
+        ax_eq.plot(traj.t, traj.q[:, j] - traj.q_des[:, j], color=c, label=names[j])
+        ax_k.plot(traj.t, traj.k[:, j], color=c, label=names[j])
+        ax_k.plot(traj.t, traj.k_des[:, j], color=c, linestyle="--", linewidth=1.0)
+        ax_ek.plot(traj.t, traj.k[:, j] - traj.k_des[:, j], color=c, label=names[j])
+    ax_q.set_title("(a) Joint positions (solid q, dashed q$_{des}$)")
+    ax_q.set_ylabel("q [rad]")
+    ax_eq.set_title("(b) Position errors")
+    ax_eq.set_ylabel("q − q$_{des}$ [rad]")
+    ax_k.set_title("(c) Joint stiffness (solid σ, dashed σ$_{des}$)")
+    ax_k.set_ylabel("σ [N m/rad]")
+    ax_ek.set_title("(d) Stiffness errors")
+    ax_ek.set_ylabel("σ − σ$_{des}$ [N m/rad]")
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def comparison_figure(results: Sequence[Any], labels: Sequence[str], *,
+                      scale: str = "log", joints: Sequence[int] | None = None):
+    """Tracking errors of several runs on shared axes, as a matplotlib ``Figure``.
+
+    With ``scale="log"`` each run is one curve per panel: the largest error over the chosen
+    joints, max_i |q_i − q_des,i| and max_i |σ_i − σ_des,i|, on a logarithmic axis (so
+    errors of 1e-12 and 1e-2 can be compared). With ``scale="linear"`` the signed error of
+    every joint is drawn (colour = run, line style = joint).
+
+    Args:
+        results: The runs (same number of joints; time grids may differ).
+        labels: One legend label per run.
+        scale: ``"log"`` or ``"linear"``.
+        joints: Joint indices to include (default all).
+
+    Returns:
+        The ``Figure``; ``fig.axes`` are (a) position errors and (b) stiffness errors.
+
+    Raises:
+        ParameterError: If there is no run, labels do not match the runs, the runs have
+            different numbers of joints, ``scale`` is unknown or a joint is out of range.
+    """
+    runs = list(results)
+    labels = [str(x) for x in labels]
+    if not runs:
+        raise ParameterError("results", [], "at least one Results")
+    if len(labels) != len(runs):
+        raise ParameterError("labels", labels, f"{len(runs)} labels, one per run")
+    if scale not in ("log", "linear"):
+        raise ParameterError("scale", scale, "'log' or 'linear'")
+    trajs = [trajectory(r) for r in runs]
+    n = trajs[0].q.shape[1]
+    if any(tr.q.shape[1] != n for tr in trajs):
+        raise ParameterError("results", [tr.q.shape[1] for tr in trajs],
+                             "runs with the same number of joints")
+    picked = _joints(joints, n)
+    names = _joint_names(runs[0], n)
+    fig = _new_figure(10.0, 6.5)
+    ax_q, ax_k = fig.subplots(2, 1, sharex=True)
+    styles = ["-", "--", ":", "-."]
+    for r, (tr, label) in enumerate(zip(trajs, labels)):
+        color = f"C{r % 10}"
+        eq = (tr.q - tr.q_des)[:, picked]
+        ek = (tr.k - tr.k_des)[:, picked]
+        if scale == "log":
+            for ax, err in ((ax_q, eq), (ax_k, ek)):
+                with np.errstate(invalid="ignore"):
+                    worst = np.max(np.abs(np.nan_to_num(err, nan=-np.inf)), axis=1)
+                worst = np.where(np.isfinite(worst), np.maximum(worst, LOG_FLOOR), np.nan)
+                ax.semilogy(tr.t, worst, color=color, label=label)
+        else:
+            for c, j in enumerate(picked):
+                style = styles[c % len(styles)]
+                ax_q.plot(tr.t, eq[:, c], color=color, linestyle=style,
+                          label=f"{label}, {names[j]}")
+                ax_k.plot(tr.t, ek[:, c], color=color, linestyle=style,
+                          label=f"{label}, {names[j]}")
+    if scale == "log":
+        ax_q.set_ylabel("max$_i$ |q$_i$ − q$_{des,i}$| [rad]")
+        ax_k.set_ylabel("max$_i$ |σ$_i$ − σ$_{des,i}$| [N m/rad]")
+    else:
+        ax_q.set_ylabel("q − q$_{des}$ [rad]")
+        ax_k.set_ylabel("σ − σ$_{des}$ [N m/rad]")
+    ax_q.set_title("(a) Position errors")
+    ax_k.set_title("(b) Stiffness errors")
+    ax_k.set_xlabel("time [s]")
+    for ax in (ax_q, ax_k):
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 120) -> Path:
+    """Write a figure atomically; the format follows the suffix (.png, .pdf, .svg, ...).
+
+    Raises:
+        ParameterError: If the suffix is not a format matplotlib writes.
+    """
+    path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    supported = fig.canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise ParameterError("path", str(path),
+                             "a file name ending in one of " +
+                             ", ".join("." + s for s in sorted(supported)))
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=fmt, dpi=dpi)
+    return write_atomic(path, buffer.getvalue())
+
+
+def plot_fig2(results: Any, path: str | os.PathLike, *, joints: Sequence[int] | None = None,
+              title: str | None = None, dpi: int = 120) -> Path:
+    """Draw the paper's Fig. 2 for a run (see :func:`fig2_figure`) and write it atomically.
+
+    Args:
+        results: A :class:`vsc.simulation.Results`.
+        path: Image file (.png, .pdf, .svg, ...).
+        joints: Joint indices to draw (default all).
+        title: Figure title.
+        dpi: Resolution of raster formats.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ParameterError: If the suffix is unknown or a joint index is out of range.
+    """
+    return save_figure(fig2_figure(results, joints=joints, title=title), path, dpi=dpi)
+
+
+def plot_comparison(results: Sequence[Any], labels: Sequence[str], path: str | os.PathLike,
+                    *, scale: str = "log", joints: Sequence[int] | None = None,
+                    dpi: int = 120) -> Path:
+    """Draw the errors of several runs on shared axes (see :func:`comparison_figure`).
+
+    Args:
+        results: The runs, e.g. FL continuous, FL sampled and a baseline PD.
+        labels: One label per run.
+        path: Image file (.png, .pdf, .svg, ...).
+        scale: ``"log"`` (largest error per run) or ``"linear"`` (signed, every joint).
+        joints: Joint indices to include.
+        dpi: Resolution of raster formats.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ParameterError: As :func:`comparison_figure`, or for an unknown suffix.
+    """
+    fig = comparison_figure(results, labels, scale=scale, joints=joints)
+    return save_figure(fig, path, dpi=dpi)
