@@ -23,7 +23,6 @@ PORT_ATTEMPTS: int = 100
 
 
 def _make_bridge(port: int):
-    import tornado.ioloop  # noqa: F401  (imported before meshcat's server, as it does)
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LoopbackBridge(ZMQWebSocketBridge):

@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 import webbrowser
+from collections.abc import Callable
 from typing import Any
 
 import meshcat
@@ -49,6 +50,7 @@ class LiveViewer:
     Args:
         port: The first web port to try; taken ports are skipped (the next free one is used).
         verbose: Whether to print the URL when the server is up.
+        on_url: Called with the URL when the server is up (instead of printing it).
 
     Attributes:
         url: The page to open, ``http://127.0.0.1:<port>/static/``.
@@ -63,7 +65,8 @@ class LiveViewer:
         ViewerError: If the server does not start.
     """
 
-    def __init__(self, port: int = 7000, *, verbose: bool = True):
+    def __init__(self, port: int = 7000, *, verbose: bool = True,
+                 on_url: Callable[[str], None] | None = None):
         if not (isinstance(port, (int, np.integer)) and 1 <= int(port) <= 65535):
             raise ParameterError("port", port, "an integer TCP port in [1, 65535]")
         self._closed = False
@@ -91,7 +94,9 @@ class LiveViewer:
             self.close()
             raise
         self.scene: RobotScene | None = None
-        if verbose:
+        if on_url is not None:
+            on_url(self.url)
+        elif verbose:
             print(f"vsc viewer: open {self.url}", flush=True)
 
     def _server_log(self) -> str:
@@ -167,8 +172,10 @@ class LiveViewer:
         self.close()
 
     def __del__(self) -> None:
-        with contextlib.suppress(Exception):
+        try:
             self.close()
+        except Exception:  # noqa: BLE001 (interpreter shutdown: modules may be gone)
+            pass
 
     def _check_open(self) -> None:
         if self._closed:
@@ -222,7 +229,7 @@ class LiveViewer:
         self._send(self.scene.show, self.visualizer, q, k, q_des)
 
     def play(self, results: Any, *, speed: float = 1.0, loop: bool | int = False,
-             fps: float = 60.0) -> int:
+             fps: float = 60.0, max_time: float | None = None) -> int:
         """Play a run in real time (times ``speed``), blocking until done.
 
         Frames are sent at most ``fps`` times per second of wall-clock time; each shows the
@@ -234,6 +241,7 @@ class LiveViewer:
             speed: Playback speed (1 = real time).
             loop: False plays once; True repeats until interrupted; an int repeats that often.
             fps: Highest number of frames sent per second.
+            max_time: Stop after this many seconds of wall-clock time (None: no limit).
 
         Returns:
             The number of frames sent.
@@ -253,6 +261,7 @@ class LiveViewer:
             raise ParameterError("results.q", f"{traj.q.shape[1]} joints",
                                  f"{self.scene.n} joints, as the loaded arm")
         repeats = math.inf if loop is True else max(1, int(loop) if loop else 1)
+        deadline = math.inf if max_time is None else time.monotonic() + float(max_time)
         duration = float(traj.t[-1] - traj.t[0])
         frames = 0
         done = 0
@@ -267,12 +276,14 @@ class LiveViewer:
                     k = traj.k[i] if np.all(np.isfinite(traj.k[i])) else None
                     self.show(traj.q[i], k, traj.q_des[i])
                     frames += 1
-                    if last:
+                    if last or time.monotonic() >= deadline:
                         break
                     wait = 1.0 / fps - (time.perf_counter() - start - elapsed / speed)
                     if wait > 0:
                         time.sleep(wait)
                 done += 1
+                if time.monotonic() >= deadline:
+                    break
         except KeyboardInterrupt:
             pass
         return frames
@@ -289,7 +300,8 @@ class LiveViewer:
 def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
                  port: int = 7000, loop: bool | int = False, speed: float = 1.0,
                  ghost: bool = True, scale: StiffnessScale | None = None,
-                 block: bool = True) -> LiveViewer:
+                 block: bool = True, duration: float | None = None,
+                 on_url: Callable[[str], None] | None = None) -> LiveViewer:
     """Show a run in a live meshcat viewer on 127.0.0.1.
 
     Args:
@@ -302,14 +314,23 @@ def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
         ghost: Whether to draw the translucent desired pose.
         scale: The stiffness colour/size map (default: model range from the metadata, else
             the data's).
-        block: If True, play, then keep serving until Ctrl-C, then stop the server. If
-            False, return the open viewer right after loading (the caller plays and closes).
+        block: If True, play, then keep serving until Ctrl-C (or ``duration``), then stop
+            the server. If False, return the open viewer right after loading (the caller
+            plays and closes it).
+        duration: With ``block``, stop playing and serving after this many seconds of
+            wall-clock time (None: until Ctrl-C).
+        on_url: Called with the page URL once the server is up (default: print it).
 
     Returns:
         The :class:`LiveViewer` (closed when ``block``).
+
+    Raises:
+        ParameterError: If the arm cannot be resolved or does not match the results.
+        ViewerError: If the server does not start.
     """
     arm = resolve_arm(results, arm)
-    viewer = LiveViewer(port)
+    start = time.monotonic()
+    viewer = LiveViewer(port, on_url=on_url)
     try:
         if scale is None:
             scale = default_scale(results, RobotScene(arm, None, ghost=False).length)
@@ -321,11 +342,13 @@ def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
             viewer.open_browser()
         if not block:
             return viewer
-        viewer.play(results, speed=speed, loop=loop)
-        print("vsc viewer: playback done; press Ctrl-C to stop the server", flush=True)
+        left = None if duration is None else max(0.0, start + duration - time.monotonic())
+        viewer.play(results, speed=speed, loop=loop, max_time=left)
+        if duration is None:
+            print("vsc viewer: playback done; press Ctrl-C to stop the server", flush=True)
         with contextlib.suppress(KeyboardInterrupt):
-            while True:
-                time.sleep(0.5)
+            while duration is None or time.monotonic() < start + duration:
+                time.sleep(0.1)
     except BaseException:
         viewer.close()
         raise
