@@ -503,14 +503,15 @@ def test_stiffness_rate_is_the_time_derivative_of_stiffness(rng, stiffness):
 
 
 def test_default_time_step_resolves_the_fastest_mode():
-    """The default step is 0.5/ω_max with ω_max² = k (1/B + 1/m), and divides 1 ms."""
+    """The default step is 0.25/ω_max with ω_max² = k (1/B + 1/m), and divides 1 ms."""
     plant = ElasticJoints(ConstantSpring(400.0), motor=(6.6e-5, 6.6e-5))
     x0 = np.zeros(12)
     omega = estimate_fastest_mode(plant, x0)
     assert omega == pytest.approx(math.sqrt(400.0 * (1 / 6.6e-5 + 1 / 0.3)), rel=1e-12)
     dt, m = default_time_step(plant, x0, 1e-3)
     assert dt * m == pytest.approx(1e-3, rel=1e-14)
-    assert dt <= 0.5 / omega < dt * m / (m - 1)
+    assert dt <= 0.25 / omega < dt * m / (m - 1)
+    assert (dt, m) == (pytest.approx(1e-4), 10)
 
 
 def test_default_time_step_is_accurate_on_a_stiff_joint(rng):
@@ -521,7 +522,7 @@ def test_default_time_step_is_accurate_on_a_stiff_joint(rng):
     x0 = random_state(rng) * 0.1
     fast = simulate(plant, ctrl, 0.02, x0)
     ref = simulate(plant, ctrl, 0.02, x0, integrator="DOP853", rtol=1e-9, atol=1e-10)
-    assert fast.meta["integrator"]["dt"] == pytest.approx(2e-4 / 1.0, rel=0.5)
+    assert fast.meta["integrator"]["dt"] == pytest.approx(1e-4)
     err = np.max(np.abs(fast.q - ref.q)) / np.max(np.abs(ref.q))
     assert err < 1e-3
 
@@ -754,3 +755,128 @@ def test_results_refuse_inconsistent_arrays():
     fields["ds"] = np.zeros((3, 1))
     with pytest.raises(ResultsFormatError, match=r"array 'ds' has shape \(3, 1\)"):
         Results(t=np.zeros(3), **fields)
+
+
+# --------------------------------------------------------------------------- real plant
+
+
+class HoldInput:
+    """A constant input u (with protocol logging methods): the open-loop arm."""
+
+    def __init__(self, u):
+        self.u = np.asarray(u, dtype=float)
+        self.n = self.u.size // 2
+
+    def __call__(self, t, x):
+        """The held input."""
+        return self.u
+
+    def tau_k(self, t, x, u):
+        """The stiffness-side input itself."""
+        return u[self.n:]
+
+    def desired(self, t):
+        """No reference."""
+        return np.full(self.n, np.nan), np.full(self.n, np.nan)
+
+    def describe(self):
+        """Name and input."""
+        return {"name": "hold", "u": self.u}
+
+
+def two_link(stiffness_name, damping=True):
+    """The bundled two-link arm (Table I parameters) with a real stiffness model."""
+    from vsc.arm import load_arm
+    from vsc.model import VariableStiffnessArm, VsaParameters
+    from vsc.stiffness import AntagonisticStiffness, ConstantStiffness
+
+    params = VsaParameters.from_file("two_link_planar", n=2)
+    if not damping:
+        params = VsaParameters(params.motor_inertia, np.zeros(2), np.zeros(2),
+                               params.stiffness_min, params.stiffness_max,
+                               source="Table I without friction")
+    if stiffness_name == "constant":
+        stiffness = ConstantStiffness(400.0)
+    else:
+        stiffness = AntagonisticStiffness(stiffness_name, params.motor_inertia,
+                                          params.motor_damping if damping else 0.0)
+    return VariableStiffnessArm(load_arm("two_link_planar"), stiffness, params)
+
+
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+@pytest.mark.parametrize("stiffness_name, k", [("constant", 400.0), ("exponential", 100.0)])
+def test_real_arm_stays_at_its_static_equilibrium(stiffness_name, k, mode):
+    """Under the holding input the real two-link arm stays at equilibrium (σ = k, σ̇ = 0)."""
+    plant = two_link(stiffness_name)
+    x_eq = plant.equilibrium_state(np.array([0.4, -0.7]), k)
+    res = simulate(plant, HoldInput(plant.input_for_equilibrium(x_eq)), 0.03, x_eq,
+                   mode=mode)
+    np.testing.assert_allclose(state_of(res), np.tile(x_eq, (res.t.size, 1)),
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.k, k, rtol=1e-9)
+    np.testing.assert_allclose(res.dk, 0.0, atol=1e-6)
+    assert res.meta["robot"]["name"] == plant.arm.name
+    assert res.meta["robot"]["gravity"] == pytest.approx([0.0, 0.0, -9.81])
+    assert res.meta["stiffness"]["kind"] == plant.stiffness.kind
+    assert res.meta["vsa"]["motor_inertia"] == [6.6e-5, 6.6e-5]
+
+
+def test_real_arm_default_step_conserves_energy():
+    """Without friction or input the energy drift of RK4 is small and of order 5 in dt.
+
+    RK4 dissipates an undamped mode's energy by ≈ (ω h)⁶/72 per step, so the drift over a
+    fixed time shrinks ≈ 32 times when the step is halved.
+    """
+    plant = two_link("constant", damping=False)
+    x0 = plant.equilibrium_state(np.array([0.4, -0.7]), 400.0)
+    x0[2:4] += [0.02, -0.03]  # a motor-side deflection: the fast motor modes ring
+    x0[:2] += [0.1, 0.05]
+    drift = []
+    for dt in (None, 5e-5):
+        res = simulate(plant, HoldInput(np.zeros(4)), 0.03, x0, dt=dt, sample_period=3e-3)
+        energy = np.array([plant.energy(x) for x in state_of(res)])
+        drift.append(np.max(np.abs(energy - energy[0])) / energy[0])
+    assert drift[0] < 3e-3
+    assert 20.0 < drift[0] / drift[1] < 45.0
+    assert np.max(np.abs(res.q - res.q[0])) > 1e-3  # it did move
+
+
+@pytest.mark.parametrize("stiffness_name", ["exponential", "quadratic"])
+def test_real_arm_stiffness_rate_matches_differences(stiffness_name):
+    """For antagonistic joints the logged σ̇ equals the 5-point difference of the logged σ."""
+    plant = two_link(stiffness_name)
+    x_eq = plant.equilibrium_state(np.array([0.4, -0.7]), 100.0)
+    u = plant.input_for_equilibrium(x_eq) + np.array([0.05, -0.03, 0.5, 0.4])
+    h = 1e-4
+    res = simulate(plant, HoldInput(u), 0.006, x_eq, sample_period=h)
+    k = res.k
+    five_point = (k[:-4] - 8.0 * k[1:-3] + 8.0 * k[3:-1] - k[4:]) / (12.0 * h)
+    scale = np.max(np.abs(res.dk))
+    assert scale > 10.0  # the stiffness really changes
+    np.testing.assert_allclose(res.dk[2:-2], five_point, rtol=0, atol=1e-4 * scale)
+
+
+@pytest.mark.parametrize("mode", ["continuous", "sampled"])
+def test_real_controller_closed_loop_logs_and_round_trips(mode, tmp_path):
+    """A real controller (motor PD + feedforward) runs, logs its references and τ_k, saves."""
+    from vsc.control import MotorPDController
+    from vsc.references import Sinusoid
+
+    plant = two_link("constant")
+    q_ref = Sinusoid(0.1, 1.0, offset=[0.4, -0.7])
+    ctrl = MotorPDController(plant, q_ref)
+    x0 = plant.equilibrium_state(q_ref.evaluate(0.0, 0)[0], 400.0)
+    res = simulate(plant, ctrl, 0.01, x0, mode=mode)
+    for i in (0, 5, res.t.size - 1):
+        np.testing.assert_allclose(res.q_des[i], q_ref.evaluate(res.t[i], 0)[0], rtol=1e-12)
+        x = state_of(res)[i]
+        u = np.concatenate([res.tau[i], res.u_k[i]])
+        np.testing.assert_allclose(res.tau_k[i], ctrl.tau_k(res.t[i], x, u), rtol=1e-12)
+        if mode == "continuous":
+            np.testing.assert_allclose(u, ctrl(res.t[i], x), rtol=1e-12, atol=1e-12)
+    assert np.isnan(res.k_des).all()
+    assert res.max_error()["q"] < 0.05
+    assert res.meta["controller"]["name"] == "motor_pd"
+    back = Results.load(res.save(tmp_path / "pd.npz"))
+    assert back.meta == res.meta
+    np.testing.assert_array_equal(back.q, res.q)

@@ -34,7 +34,10 @@ from vsc.simulation.progress import ProgressBar
 from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
 
 #: Default RK4 step is ``STEP_FACTOR / ω_max`` (ω_max the fastest open-loop mode) [rad].
-STEP_FACTOR: float = 0.5
+#: At ω h = 0.25 RK4 loses a fraction (ω h)⁶/72 ≈ 3.4e-6 of an undamped mode's energy per
+#: step and its phase drifts by (ω h)⁵/120 ≈ 8e-6 rad per step; at ω h = 0.5 these are 64
+#: and 32 times larger (≈ 7 % of the motor-mode energy lost in 0.05 s on the two-link arm).
+STEP_FACTOR: float = 0.25
 
 #: Sample interval used when ``sample_period`` is not given, continuous mode [s].
 DEFAULT_SAMPLE_PERIOD: float = 1e-3
@@ -110,7 +113,7 @@ def default_time_step(plant: Any, x0: np.ndarray, interval: float) -> tuple[floa
     ω_max comes from :func:`estimate_fastest_mode`. The step is shortened so that a whole
     number ``m`` of steps fits in ``interval`` (the sample period, or the control period
     in sampled mode). For the two-link arm with k = 400 N m/rad and B = 6.6e-5 kg m²,
-    ω_max ≈ 2500 rad/s and the step is 2e-4 s (m = 5 per millisecond).
+    ω_max ≈ 2500 rad/s and the step is 1e-4 s (m = 10 per millisecond).
 
     Args:
         plant: The plant.
