@@ -1,0 +1,453 @@
+"""Tests of vsc.scenario: reading, checking and building TOML scenario files."""
+
+from __future__ import annotations
+
+import shutil
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from vsc.control import CONTROLLERS, care_gains, paper_gains, pole_placement_gains
+from vsc.exceptions import RobotNotFoundError, ScenarioError
+from vsc.scenario import Scenario, bundled_scenarios, load_scenario, run_scenario
+
+BUNDLED = sorted(bundled_scenarios())
+REPO = Path(__file__).resolve().parent.parent
+
+# A small valid scenario; tests replace parts of it.
+MINIMAL = """\
+name = "mini"
+description = "a small test scenario"
+
+[robot]
+source = "two_link_planar"
+
+[stiffness]
+model = "direct"
+
+[controller]
+type = "dynamic_fl"
+
+[references]
+q = { type = "sine", amplitude = 0.2, frequency = 0.5, n = 2 }
+k = { type = "constant", value = 60.0 }
+
+[simulation]
+duration = 0.05
+dt = 5e-3
+sample_period = 5e-3
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text), encoding="utf-8")
+    return path
+
+
+def line_of(text: str, fragment: str) -> int:
+    """1-based number of the first line of ``text`` containing ``fragment``."""
+    for number, line in enumerate(textwrap.dedent(text).splitlines(), start=1):
+        if fragment in line:
+            return number
+    raise AssertionError(f"{fragment!r} not in text")
+
+
+@pytest.fixture(scope="module")
+def built() -> dict[str, tuple]:
+    """Every bundled scenario, loaded and built once for the module."""
+    out = {}
+    for name in BUNDLED:
+        scenario = load_scenario(name)
+        out[name] = (scenario, *scenario.build())
+    return out
+
+
+# --------------------------------------------------------------------------- bundled
+
+
+def test_the_required_scenarios_are_bundled():
+    """The five scenarios of the issue ship in vsc/scenarios."""
+    assert {"fig2", "fig2_sampled", "fig2_baseline", "panda", "antagonistic"} <= set(BUNDLED)
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_scenario_builds(built, name):
+    """Each bundled scenario builds a plant, the named controller, x0 = x_d(0) and options."""
+    scenario, plant, controller, x0, options = built[name]
+    n = plant.n
+    assert scenario.name == name
+    assert scenario.description
+    assert isinstance(controller, CONTROLLERS[scenario.controller])
+    assert x0.shape == (6 * n,)
+    plant.check_state(x0, 0.0)
+    assert options["duration"] > 0
+    q_des, k_des = controller.desired(0.0)
+    perturbation = np.asarray(scenario.initial.get("perturbation", 0.0))
+    np.testing.assert_allclose(x0[:n], q_des + perturbation, atol=1e-12)
+    sigma0 = plant.stiffness.joint_stiffness(x0[:n], x0[2 * n:3 * n], x0[4 * n:5 * n])
+    np.testing.assert_allclose(sigma0, k_des, rtol=1e-9)
+
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_bundled_references_are_smooth_and_inside_the_limits(built, name):
+    """q_d is C^4, σ_d is C^2 (Sec. III), q_d stays in the joint limits, σ_d in the range."""
+    scenario, plant, controller, _, options = built[name]
+    assert controller.q_ref.smoothness >= 4
+    assert controller.k_ref.smoothness >= 2
+    low, high = plant.stiffness_bounds()
+    for t in np.linspace(0.0, options["duration"], 241):
+        q = controller.q_ref.evaluate(t, 0)[0]
+        k = controller.k_ref.evaluate(t, 0)[0]
+        assert np.all(q >= plant.arm.lower) and np.all(q <= plant.arm.upper), t
+        assert np.all(k >= low) and np.all(k <= high), (t, k)
+
+
+def test_fig2_is_the_papers_setting(built):
+    """fig2: Table I arm, k = τ_k, dynamic FL with the Sec. V gains, 12 s, continuous."""
+    scenario, plant, controller, _, options = built["fig2"]
+    assert plant.arm.name == "two_link_planar"
+    assert plant.stiffness.kind == "direct"
+    assert type(controller).__name__ == "DynamicFeedbackLinearization"
+    np.testing.assert_allclose(controller.gains.position, paper_gains(2).position)
+    np.testing.assert_allclose(controller.gains.stiffness, paper_gains(2).stiffness)
+    assert options["duration"] == 12.0
+    assert options.get("mode", "continuous") == "continuous"
+    np.testing.assert_allclose(plant.params.motor_inertia, 6.6e-5)
+    sampled = built["fig2_sampled"][4]
+    assert sampled["mode"] == "sampled" and sampled["control_period"] == 1e-3
+    baseline = built["fig2_baseline"][2]
+    assert type(baseline).__name__ == "MotorPDController"
+    assert built["fig2_baseline"][0].q_reference == scenario.q_reference
+
+
+def test_short_fig2_run_tracks_the_references():
+    """0.1 s of fig2 from x_d(0): errors at the integrator's level, scenario in meta."""
+    scenario = load_scenario("fig2").with_simulation(duration=0.1)
+    results = run_scenario(scenario)
+    errors = results.max_error()
+    assert errors["q"] < 1e-9
+    assert errors["k"] < 1e-7
+    assert results.meta["scenario"]["name"] == "fig2"
+    assert results.meta["scenario"]["data"]["simulation"]["duration"] == 0.1
+    assert results.t[-1] == pytest.approx(0.1)
+
+
+# --------------------------------------------------------------------------- errors
+
+
+@pytest.mark.parametrize(("old", "new", "key", "suggestion"), [
+    ('description = "a small', 'descripton = "a small', "descripton", "description"),
+    ('source = "two_link_planar"', 'sorce = "two_link_planar"', "robot.sorce", "source"),
+    ("duration = 0.05", "duraton = 0.05", "simulation.duraton", "duration"),
+    ('model = "direct"', 'modle = "direct"', "stiffness.modle", "model"),
+    ('type = "dynamic_fl"', 'typ = "dynamic_fl"', "controller.typ", "type"),
+    ("sample_period = 5e-3", "sample_periode = 5e-3", "simulation.sample_periode",
+     "sample_period"),
+    ("frequency = 0.5", "frequncy = 0.5", "references.q.frequncy", "frequency"),
+])
+def test_typo_suggests_the_nearest_key(tmp_path, old, new, key, suggestion):
+    """An unknown key is a ScenarioError naming it, its line and the nearest valid key."""
+    text = MINIMAL.replace(old, new)
+    assert text != MINIMAL
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError, match=f"did you mean '{suggestion}'") as info:
+        load_scenario(path)
+    err = info.value
+    assert err.key == key
+    assert err.path == str(path)
+    assert err.line == line_of(text, new.split(" =")[0].strip())
+    assert f"{path}:{err.line}" in str(err)
+
+
+@pytest.mark.parametrize(("section", "typo", "suggestion"), [
+    ('[stiffness]\nmodel = "antagonistic"\ntransmision = "cubic"\n', "transmision",
+     "transmission"),
+    ('[stiffness]\nmodel = "preload"\ninertai = 1e-6\n', "inertai", "inertia"),
+    ('[stiffness]\nmodel = "antagonistic"\ntransmission = "quadratic"\na11 = 190.0\n', "a11",
+     "a1"),
+    ('[initial]\nperturbaton = 0.01\n', "perturbaton", "perturbation"),
+])
+def test_typo_in_model_specific_keys(tmp_path, section, typo, suggestion):
+    """Keys that depend on the stiffness model (and [initial]) are checked the same way."""
+    header = section.splitlines()[0]
+    if header in MINIMAL:
+        start = MINIMAL.index(header)
+        end = MINIMAL.index("\n[", start + 1)
+        text = MINIMAL[:start] + section + MINIMAL[end:]
+    else:
+        text = MINIMAL + "\n" + section
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError, match=f"unknown key '{typo}': did you mean "
+                       f"'{suggestion}'"):
+        load_scenario(path)
+
+
+def test_motor_pd_options_are_checked_against_its_signature(tmp_path):
+    """motor_pd takes its own keyword arguments; a misspelt one suggests the right one."""
+    text = MINIMAL.replace('type = "dynamic_fl"',
+                           'type = "motor_pd"\nmotor_bandwith = 200.0')
+    with pytest.raises(ScenarioError, match="did you mean 'motor_bandwidth'"):
+        load_scenario(write(tmp_path, text))
+    text = MINIMAL.replace('type = "dynamic_fl"', 'type = "motor_pd"\ngains = "paper"')
+    with pytest.raises(ScenarioError, match="has no outer-loop gains"):
+        load_scenario(write(tmp_path, text))
+    text = MINIMAL.replace('type = "dynamic_fl"', 'type = "motor_pd"\nmotor_bandwidth = 200.0')
+    _, controller, _, _ = load_scenario(write(tmp_path, text)).build()
+    cB = controller.plant.params.motor_inertia
+    np.testing.assert_allclose(controller.kp, cB * 200.0**2)
+
+
+@pytest.mark.parametrize(("old", "new", "key", "match"), [
+    ("duration = 0.05", 'duration = "long"', "simulation.duration", "must be a number"),
+    ("duration = 0.05", "duration = -1.0", "simulation.duration", "must be > 0"),
+    ("duration = 0.05", "duration = 0.05\nmode = \"sampeld\"", "simulation.mode",
+     "did you mean 'sampled'"),
+    ("duration = 0.05", "duration = 0.05\nintegrator = \"rk5\"", "simulation.integrator",
+     "must be one of"),
+    ('model = "direct"', 'model = "linear"', "stiffness.model", "must be one of"),
+    ('type = "dynamic_fl"', 'type = "dynamic-fl"', "controller.type",
+     "did you mean 'dynamic_fl'"),
+    ('type = "dynamic_fl"', 'type = "dynamic_fl"\ngains = "lqr"', "controller.gains",
+     "is not valid"),
+    ('type = "dynamic_fl"', 'type = "dynamic_fl"\ngains = { method = "care", w_q = -1.0 }',
+     "controller.gains.w_q", "must be > 0"),
+    ('type = "dynamic_fl"',
+     'type = "dynamic_fl"\ngains = { method = "poles", position = [-1, -2], stiffness = [-1, -2] }',
+     "controller.gains.position", "4 poles"),
+    ('source = "two_link_planar"', 'source = "two_link_planar"\nlock = "joint1"', "robot.lock",
+     "list of joint names"),
+    ('source = "two_link_planar"', "source = 3", "robot.source", "must be a string"),
+    ('k = { type = "constant", value = 60.0 }', 'k = { type = "constnt", value = 60.0 }',
+     "references.k.type", "did you mean 'constant'"),
+    ('k = { type = "constant", value = 60.0 }', "k = 60.0", "references.k",
+     "must be a reference table"),
+])
+def test_wrong_types_and_values_name_the_file_and_key(tmp_path, old, new, key, match):
+    """A value of the wrong type or out of range is a ScenarioError with file and key."""
+    text = MINIMAL.replace(old, new)
+    assert text != MINIMAL
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError, match=match) as info:
+        load_scenario(path)
+    assert info.value.key == key
+    assert str(path) in str(info.value)
+
+
+def test_initial_from_reference_must_be_a_boolean(tmp_path):
+    """from_reference = 1 is refused (TOML has true/false)."""
+    path = write(tmp_path, MINIMAL + "\n[initial]\nfrom_reference = 1\n")
+    with pytest.raises(ScenarioError, match="must be true or false") as info:
+        load_scenario(path)
+    assert info.value.key == "initial.from_reference"
+    assert info.value.line == MINIMAL.count("\n") + 3
+
+
+def test_toml_syntax_error_reports_the_line(tmp_path):
+    """Broken TOML is a ScenarioError with the file and the parser's line number."""
+    text = MINIMAL.replace("duration = 0.05", "duration = = 0.05")
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError, match="invalid TOML") as info:
+        load_scenario(path)
+    assert info.value.line == line_of(text, "duration = =")
+    assert str(info.value).startswith(f"{path}:{info.value.line}")
+
+
+def test_missing_required_keys(tmp_path):
+    """Missing robot source, references.q, references.k or duration are named."""
+    cases = [
+        (MINIMAL.replace('source = "two_link_planar"\n', ""), "missing key 'source'"),
+        (MINIMAL.replace('q = { type = "sine", amplitude = 0.2, frequency = 0.5, n = 2 }\n', ""),
+         "missing key 'q'"),
+        (MINIMAL.replace('k = { type = "constant", value = 60.0 }\n', ""), "missing key 'k'"),
+        (MINIMAL.replace("duration = 0.05\n", ""), "missing key 'duration'"),
+    ]
+    for text, match in cases:
+        with pytest.raises(ScenarioError, match=match):
+            load_scenario(write(tmp_path, text))
+
+
+def test_constant_stiffness_takes_no_stiffness_reference(tmp_path):
+    """With model = "constant" a references.k is an error; without it the run builds."""
+    text = MINIMAL.replace('model = "direct"', 'model = "constant"\nk = 80.0')
+    text = text.replace('type = "dynamic_fl"', 'type = "static_fl"')
+    with pytest.raises(ScenarioError, match="constant-stiffness model has no stiffness"):
+        load_scenario(write(tmp_path, text))
+    text = text.replace('k = { type = "constant", value = 60.0 }\n', "")
+    plant, controller, x0, _ = load_scenario(write(tmp_path, text)).build()
+    np.testing.assert_allclose(plant.stiffness.k, 80.0)
+    np.testing.assert_allclose(x0[8:10], 80.0)
+
+
+def test_unknown_robot_lists_the_known_ones(tmp_path):
+    """An unknown robot fails at build with the known robots listed, the cause chained."""
+    path = write(tmp_path, MINIMAL.replace('"two_link_planar"', '"two_link_plana"'))
+    scenario = load_scenario(path)
+    with pytest.raises(ScenarioError, match="known robots are .*'two_link_planar'.*'panda'"
+                       ) as info:
+        scenario.build()
+    assert info.value.key == "robot.source"
+    assert info.value.line == line_of(MINIMAL, "source =")
+    assert isinstance(info.value.__cause__, RobotNotFoundError)
+
+
+def test_robot_without_vsa_file_asks_for_one(tmp_path):
+    """An arm with no VSA file of its own needs [robot] vsa; an inline table works."""
+    text = MINIMAL.replace('"two_link_planar"', '"double_pendulum"')
+    with pytest.raises(ScenarioError, match="give \\[robot\\] vsa") as info:
+        load_scenario(write(tmp_path, text)).build()
+    assert info.value.key == "robot.vsa"
+    text = text.replace('source = "double_pendulum"', textwrap.dedent("""\
+        source = "double_pendulum"
+        vsa = { motor_inertia = 1e-3, motor_damping = 0.01, link_damping = 0.001, \
+stiffness_min = 20.0, stiffness_max = 200.0 }"""))
+    plant, _, _, _ = load_scenario(write(tmp_path, text)).build()
+    assert plant.arm.name == "double_pendulum"
+    np.testing.assert_allclose(plant.params.motor_inertia, [1e-3, 1e-3])
+
+
+def test_missing_file_and_unknown_bundled_name():
+    """A missing path and an unknown bundled name are ScenarioErrors listing the bundled."""
+    with pytest.raises(ScenarioError, match="no such file"):
+        load_scenario("does/not/exist.toml")
+    with pytest.raises(ScenarioError, match="did you mean 'fig2'.*bundled scenarios are"):
+        load_scenario("fig3")
+
+
+# --------------------------------------------------------------------------- building
+
+
+def test_relative_urdf_and_vsa_paths_are_relative_to_the_file(tmp_path):
+    """robot.source and robot.vsa paths are read relative to the scenario file."""
+    folder = tmp_path / "robots"
+    folder.mkdir()
+    shutil.copy(REPO / "robots" / "two_link_planar.urdf", folder / "arm.urdf")
+    shutil.copy(REPO / "robots" / "two_link_planar.vsa.toml", folder / "arm.vsa.toml")
+    text = MINIMAL.replace('source = "two_link_planar"',
+                           'source = "robots/arm.urdf"\nvsa = "robots/arm.vsa.toml"')
+    sub = tmp_path / "elsewhere"
+    sub.mkdir()
+    scenario = load_scenario(write(tmp_path, text))
+    assert scenario.robot == str((folder / "arm.urdf").resolve())
+    plant, _, _, _ = scenario.build()
+    assert plant.arm.urdf_path.resolve() == (folder / "arm.urdf").resolve()
+    np.testing.assert_allclose(plant.params.motor_inertia, 6.6e-5)
+
+
+@pytest.mark.parametrize(("gains", "expected"), [
+    ('"paper"', lambda: paper_gains(2)),
+    ('{ method = "care", w_q = 1e6, w_k = 1e4, w_tau = 1.0, convention = "standard" }',
+     lambda: care_gains(2, 1e6, 1e4, 1.0, convention="standard")),
+    ('{ method = "poles", position = [-3, -3, "-3+1j", "-3-1j"], stiffness = [-5, -6] }',
+     lambda: pole_placement_gains(2, [-3, -3, -3 + 1j, -3 - 1j], [-5, -6])),
+])
+def test_gains_tables(tmp_path, gains, expected):
+    """Each gains form gives the controller exactly the gains of the matching function."""
+    text = MINIMAL.replace('type = "dynamic_fl"', f'type = "dynamic_fl"\ngains = {gains}')
+    _, controller, _, _ = load_scenario(write(tmp_path, text)).build()
+    want = expected()
+    np.testing.assert_allclose(controller.gains.position, want.position, rtol=1e-12)
+    np.testing.assert_allclose(controller.gains.stiffness, want.stiffness, rtol=1e-12)
+
+
+def test_pole_placement_gains_put_the_error_poles_where_asked(tmp_path):
+    """The closed-loop error polynomial (33) of the built gains has the requested roots."""
+    text = MINIMAL.replace('type = "dynamic_fl"', 'type = "dynamic_fl"\ngains = { method = '
+                           '"poles", position = [-2, -4, "-3+2j", "-3-2j"], stiffness = [-7, -9] }')
+    _, controller, _, _ = load_scenario(write(tmp_path, text)).build()
+    for row in controller.gains.position:
+        roots = np.roots(np.concatenate(([1.0], row[::-1])))
+        np.testing.assert_allclose(np.sort_complex(roots),
+                                   np.sort_complex([-4, -3 - 2j, -3 + 2j, -2]), atol=1e-8)
+    for row in controller.gains.stiffness:
+        np.testing.assert_allclose(np.sort(np.roots([1.0, row[1], row[0]]).real), [-9, -7])
+
+
+def test_one_table_is_repeated_for_every_joint_and_lists_are_stacked(tmp_path):
+    """A one-component table covers all joints; a list of tables gives one per joint."""
+    text = MINIMAL.replace('k = { type = "constant", value = 60.0 }',
+                           'k = [{ type = "constant", value = 40.0 }, '
+                           '{ type = "sine", offset = 70.0, amplitude = 10.0, frequency = 1.0 }]')
+    _, controller, _, _ = load_scenario(write(tmp_path, text)).build()
+    for t in (0.0, 0.13, 0.4):
+        k = controller.k_ref.evaluate(t, 2)
+        np.testing.assert_allclose(k[:, 0], [40.0, 0.0, 0.0])
+        w = 2 * np.pi
+        np.testing.assert_allclose(k[:, 1], [70 + 10 * np.sin(w * t), 10 * w * np.cos(w * t),
+                                             -10 * w * w * np.sin(w * t)], rtol=1e-12, atol=1e-9)
+    _, controller, _, _ = load_scenario(write(tmp_path, MINIMAL)).build()
+    np.testing.assert_allclose(controller.k_ref.evaluate(0.3, 0)[0], [60.0, 60.0])
+    text = MINIMAL.replace('k = { type = "constant", value = 60.0 }',
+                           'k = [{ type = "constant", value = 40.0 }]')
+    scenario = load_scenario(write(tmp_path, text))
+    with pytest.raises(ScenarioError, match="1 components .* has 2 joints"):
+        scenario.build()
+
+
+def test_equilibrium_start_and_perturbation(tmp_path):
+    """from_reference = false starts at rest where the spring holds gravity: K(θ − q) = g(q)."""
+    text = MINIMAL + "\n[initial]\nfrom_reference = false\nq = [0.3, -0.5]\nk = [50.0, 70.0]\n" \
+        "perturbation = [0.01, 0.02]\n"
+    scenario = load_scenario(write(tmp_path, text))
+    plant, _, x0, _ = scenario.build()
+    q, theta, k = np.array([0.3, -0.5]), x0[4:6], x0[8:10]
+    np.testing.assert_allclose(x0[:2], q + [0.01, 0.02])
+    np.testing.assert_allclose(k, [50.0, 70.0])
+    g = pin.computeGeneralizedGravity(plant.arm.model, plant.arm.model.createData(), q)
+    np.testing.assert_allclose(k * (theta - q), g, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(x0[[2, 3, 6, 7, 10, 11]], 0.0)
+
+
+def test_perturbation_shifts_x0_from_the_reference(tmp_path):
+    """With from_reference the perturbation is added to q_d(0) only."""
+    base = load_scenario(write(tmp_path, MINIMAL)).build()[2]
+    text = MINIMAL + "\n[initial]\nperturbation = 0.02\n"
+    x0 = load_scenario(write(tmp_path, text)).build()[2]
+    np.testing.assert_allclose(x0[:2] - base[:2], 0.02, rtol=1e-12)
+    np.testing.assert_array_equal(x0[2:], base[2:])
+
+
+def test_stiffness_range_override_reaches_the_plant(tmp_path):
+    """[stiffness] stiffness_min/max narrow the plant's valid range."""
+    text = MINIMAL.replace('model = "direct"',
+                           'model = "direct"\nstiffness_min = 30.0\nstiffness_max = 90.0')
+    plant, _, _, _ = load_scenario(write(tmp_path, text)).build()
+    low, high = plant.stiffness_bounds()
+    np.testing.assert_allclose(low, 30.0)
+    np.testing.assert_allclose(high, 90.0)
+
+
+def test_antagonistic_transmission_constants_are_passed(tmp_path):
+    """Transmission constants in [stiffness] reach the antagonistic model."""
+    text = MINIMAL.replace('model = "direct"', 'model = "antagonistic"\n'
+                           'transmission = "exponential"\na = 2.0\nc = 4.0')
+    text = text.replace('type = "dynamic_fl"', 'type = "static_fl"')
+    plant, _, _, _ = load_scenario(write(tmp_path, text)).build()
+    params = plant.stiffness.parameters()["transmission"]
+    assert params["name"] == "exponential"
+    assert params["a"] == 2.0 and params["c"] == 4.0
+
+
+def test_controller_that_cannot_linearize_the_model(tmp_path):
+    """dynamic_fl on an antagonistic arm fails at build with the controller to use."""
+    text = MINIMAL.replace('model = "direct"', 'model = "antagonistic"')
+    with pytest.raises(ScenarioError, match="StaticFeedbackLinearization") as info:
+        load_scenario(write(tmp_path, text)).build()
+    assert info.value.key == "controller"
+
+
+def test_from_dict_and_with_simulation():
+    """Scenario.from_dict accepts a plain table; with_simulation re-checks the values."""
+    import tomllib
+
+    data = tomllib.loads(MINIMAL)
+    scenario = Scenario.from_dict(data)
+    assert scenario.name == "mini" and scenario.path is None
+    assert scenario.with_simulation(duration=1.5).simulation["duration"] == 1.5
+    with pytest.raises(ScenarioError, match="must be > 0"):
+        scenario.with_simulation(duration=0.0)
+    with pytest.raises(ScenarioError, match="did you mean 'duration'"):
+        scenario.with_simulation(duraton=1.0)

@@ -1,0 +1,983 @@
+"""Scenario files: one TOML file describes a whole closed-loop run.
+
+A scenario names the robot, its stiffness model, the controller and its gains, the
+references and the simulation settings. :func:`load_scenario` reads and checks a file
+(or a bundled scenario by name, see :func:`bundled_scenarios`), :meth:`Scenario.build`
+turns it into a plant, a controller, an initial state and the keyword arguments of
+:func:`vsc.simulation.simulate`, and :func:`run_scenario` runs it.
+
+Every unknown key is refused with the nearest valid key suggested, every wrong type or
+value names the file and the dotted key (and its line where it can be found), and a TOML
+syntax error reports the file and line. docs/scenarios.md holds the same reference with
+examples.
+
+Schema (every key, its type, default and units)
+-----------------------------------------------
+
+Top level:
+
+- ``name`` (string, default: the file's stem): short name, used for the default output
+  folder of ``vsc simulate``.
+- ``description`` (string, default ``""``): one line shown by ``vsc scenarios``.
+
+``[robot]``:
+
+- ``source`` (string, required): a bundled robot name (``two_link_planar``), an
+  example-robot-data arm (``panda``, ``ur5``, ... see ``vsc robots``) or a URDF path
+  (relative paths are relative to the scenario file).
+- ``lock`` (list of strings, default: the robot's default locks, e.g. Panda's fingers):
+  joints to lock at their neutral position.
+- ``vsa`` (string or table, default: the robot's own ``robots/<name>.vsa.toml``): the
+  variable-stiffness parameters (motor inertia B [kg m²], motor damping D_m and link
+  damping D_l [N m s/rad], stiffness range [N m/rad]); a bundled name, a path to a
+  ``.vsa.toml`` file (relative to the scenario file), or an inline table with the keys of
+  such a file.
+
+``[stiffness]`` (the stiffness model of every joint, see :mod:`vsc.stiffness`):
+
+- ``model`` (string, default ``"direct"``): ``"constant"`` (SEA, eqs. (1)–(2)),
+  ``"direct"`` (k = τ_k, eq. (6)), ``"second_order"`` or its synonym ``"preload"``
+  (eq. (17) with the built-in :class:`~vsc.stiffness.PreloadMechanism`) or
+  ``"antagonistic"`` (appendix, eqs. (36)–(41)).
+- ``stiffness_min``, ``stiffness_max`` (number or per-joint list [N m/rad], default: the
+  VSA file's range; for ``antagonistic`` the transmission's own range): the valid joint
+  stiffness (not for ``constant``).
+- ``constant``: ``k`` (number or list [N m/rad], default: the VSA file's
+  ``stiffness_nominal``).
+- ``second_order``/``preload``: ``inertia`` J_k (1e-6), ``damping`` c_k (2e-5),
+  ``reaction`` ε (0.5), numbers or per-joint lists in the k coordinate's units (see
+  :class:`~vsc.stiffness.PreloadMechanism`).
+- ``antagonistic``: ``transmission`` (``"exponential"`` (default), ``"quadratic"`` or
+  ``"cubic"``) and that transmission's constants (numbers or per-joint lists; defaults of
+  :mod:`vsc.stiffness.antagonistic`): exponential ``a, b, c, d``; quadratic
+  ``a1, a2, b1, b2``; cubic ``a1, a2, a3, b1, b2, b3``. The actuators' inertia and
+  damping are the VSA file's ``motor_inertia`` and ``motor_damping``.
+
+``[controller]``:
+
+- ``type`` (string, default ``"dynamic_fl"``): a key of :data:`vsc.control.CONTROLLERS`:
+  ``"dynamic_fl"`` (Sec. IV-B, needs ``direct``), ``"static_fl"`` (Sec. IV-A: constant,
+  second-order and antagonistic models), ``"motor_pd"`` (motor PD + feedforward
+  baseline), ``"feedforward"`` (Sec. III, open loop).
+- ``gains`` (feedback-linearizing controllers only; default ``"paper"``): ``"paper"``
+  (the Sec. V gains, CARE with Table I's weights), or a table
+  ``{method = "care", w_q = 1e6, w_k = 1e4, w_tau = 1.0, convention = "paper"}``
+  (weights in [rad⁻¹], [rad N⁻¹ m⁻¹], [N⁻¹ m⁻¹]; ``convention`` ``"paper"`` or
+  ``"standard"``, see :mod:`vsc.control.gains`), or
+  ``{method = "poles", position = [4 poles], stiffness = [2 poles]}`` (poles in [rad/s]:
+  numbers or strings such as ``"-3+1j"``; complex ones in conjugate pairs; a list of n
+  such lists gives per-joint poles).
+- Any other key is passed to the controller as a keyword argument; ``motor_pd`` takes
+  ``kp`` [N m/rad], ``kd`` [N m s/rad] (numbers or per-joint lists),
+  ``motor_bandwidth`` [rad/s] (300), ``motor_damping_ratio`` (1),
+  ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1).
+
+``[references]`` (tables of :func:`vsc.references.reference_from_dict`, e.g.
+``{type = "filtered_steps", initial = 0.0, steps = [[1.0, 0.5]], bandwidth = 10.0,
+order = 5}``; see :mod:`vsc.references.factory` for every type):
+
+- ``q`` (required): desired link positions q_d(t) [rad], C⁴ (4 derivatives); either a
+  list of per-joint tables (``[[references.q]]`` blocks, stacked in joint order; a table
+  may also cover several joints) or one table for all joints (a one-component table is
+  repeated for every joint).
+- ``k`` (required unless the model is ``constant``, where it must be absent): desired
+  joint stiffness σ_d(t) [N m/rad], C² (2 derivatives); same forms.
+
+``[simulation]`` (the arguments of :func:`vsc.simulation.simulate`):
+
+- ``duration`` (number [s], required, > 0).
+- ``mode`` (``"continuous"`` (default) or ``"sampled"``: zero-order hold).
+- ``control_period`` (number [s], default 1e-3): hold interval of sampled mode.
+- ``integrator`` (``"rk4"`` (default) or a scipy method ``"RK45"``, ``"DOP853"``,
+  ``"Radau"``, ``"LSODA"``).
+- ``dt`` (number [s], default: chosen from the plant's fastest mode): RK4 step.
+- ``rtol``, ``atol`` (numbers, default 1e-10): tolerances of the scipy methods.
+- ``sample_period`` (number [s], default 1e-3 s, or ``control_period`` when sampled):
+  logging interval.
+
+``[initial]``:
+
+- ``from_reference`` (bool, default true): start at x_d(0), the state from which the
+  feedforward reproduces the references exactly (:func:`vsc.control.initial_state`).
+  With false, start at rest in the static equilibrium of ``q`` and ``k``.
+- ``q`` (number or list [rad]; required when ``from_reference = false``): initial link
+  positions.
+- ``k`` (number or list [N m/rad], default: the VSA file's ``stiffness_nominal``; only
+  with ``from_reference = false``): initial joint stiffness.
+- ``perturbation`` (number or list [rad], default 0): added to the initial link
+  positions q (θ, s and all rates unchanged), to show the error decay of eqs. (33)–(34).
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import dataclasses
+import difflib
+import importlib.resources
+import inspect
+import math
+import os
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from vsc.exceptions import (
+    GainError,
+    NonFiniteError,
+    ParameterError,
+    ScenarioError,
+    ShapeError,
+    VscError,
+)
+
+__all__ = [
+    "CONTROLLER_GAIN_METHODS",
+    "STIFFNESS_MODELS",
+    "Scenario",
+    "bundled_scenario_path",
+    "bundled_scenarios",
+    "load_scenario",
+    "run_scenario",
+]
+
+#: The stiffness models a scenario can name (``second_order`` is ``preload``).
+STIFFNESS_MODELS: tuple[str, ...] = (
+    "constant", "direct", "second_order", "preload", "antagonistic",
+)
+
+#: The ``method`` values of a ``[controller] gains`` table.
+CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
+
+_TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
+             "simulation", "initial")
+_ROBOT_KEYS = ("source", "lock", "vsa")
+_RANGE_KEYS = ("stiffness_min", "stiffness_max")
+_PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
+_SIMULATION_KEYS = ("duration", "mode", "control_period", "integrator", "dt", "rtol", "atol",
+                    "sample_period")
+_INITIAL_KEYS = ("from_reference", "q", "k", "perturbation")
+_REFERENCE_KEYS = ("q", "k")
+_CARE_KEYS = ("method", "w_q", "w_k", "w_tau", "convention")
+_POLE_KEYS = ("method", "position", "stiffness")
+# Arguments of the controllers' __init__ that the scenario supplies itself.
+_SUPPLIED = ("self", "plant", "q_ref", "k_ref", "gains")
+
+
+# --------------------------------------------------------------------------------------
+# Bundled scenarios.
+# --------------------------------------------------------------------------------------
+
+
+def _bundled_dir() -> Path:
+    return Path(str(importlib.resources.files("vsc.scenarios")))
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """The scenarios that ship with vsc.
+
+    Returns:
+        ``{name: path}`` of every ``vsc/scenarios/*.toml``, sorted by name.
+    """
+    folder = _bundled_dir()
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def bundled_scenario_path(name: str) -> Path:
+    """The file of the bundled scenario ``name``.
+
+    Args:
+        name: A bundled scenario's name, e.g. ``"fig2"``.
+
+    Returns:
+        Its path.
+
+    Raises:
+        ScenarioError: If there is no such bundled scenario (the error lists them).
+    """
+    known = bundled_scenarios()
+    if name not in known:
+        near = difflib.get_close_matches(name, list(known), n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise ScenarioError(name, f"no such file or bundled scenario{hint}: bundled "
+                            f"scenarios are {sorted(known)}")
+    return known[name]
+
+
+# --------------------------------------------------------------------------------------
+# Locating keys in the file text, for line numbers.
+# --------------------------------------------------------------------------------------
+
+_HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+
+
+def _find_line(text: str | None, key: str) -> int | None:
+    """Best-effort 1-based line of the dotted ``key`` (e.g. ``"simulation.dt"``) in ``text``.
+
+    Indices like ``q[1]`` are dropped; the last component is looked for as ``name =``
+    inside the table named by the others (or as a table header), then anywhere.
+    """
+    if not text or not key:
+        return None
+    parts = [re.sub(r"\[\d+\]", "", p) for p in key.split(".")]
+    parts = [p for p in parts if p]
+    if not parts:
+        return None
+    lines = text.splitlines()
+    leaf = re.escape(parts[-1])
+    assign = re.compile(rf"^\s*(?:[\w\"'-]+\s*\.\s*)*[\"']?{leaf}[\"']?\s*=")
+    inline = re.compile(rf"[{{,]\s*[\"']?{leaf}[\"']?\s*=")
+    full = ".".join(parts)
+    table = ".".join(parts[:-1])
+    current = ""
+    fallback = None
+    for number, line in enumerate(lines, start=1):
+        header = _HEADER.match(line)
+        if header:
+            current = re.sub(r"\s+", "", header.group(1))
+            if current == full:
+                return number
+            continue
+        if assign.search(line) or inline.search(line):
+            if current == table or (table and current.startswith(table + ".")) or (
+                    not table and not current):
+                return number
+            if fallback is None:
+                fallback = number
+        elif fallback is None and re.search(rf"(^|\s|[{{,]){leaf}\s*=", line):
+            fallback = number
+    return fallback
+
+
+# --------------------------------------------------------------------------------------
+# Value checks.
+# --------------------------------------------------------------------------------------
+
+
+class _Checker:
+    """Raises :class:`ScenarioError` for one file, with the key's line."""
+
+    def __init__(self, path: str, text: str | None):
+        self.path = path
+        self.text = text
+
+    def error(self, key: str | None, reason: str) -> ScenarioError:
+        line = _find_line(self.text, key) if key else None
+        return ScenarioError(self.path, reason, key=key, line=line)
+
+    def keys(self, table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
+        for key in table:
+            if key in allowed:
+                continue
+            dotted = f"{where}.{key}" if where else key
+            near = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            scope = f"[{where}]" if where else "the top level"
+            raise self.error(dotted, f"unknown key {key!r}: {hint}valid keys in {scope} are "
+                             f"{list(allowed)}")
+
+    def table(self, data: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
+        value = data.get(key, {})
+        if not isinstance(value, Mapping):
+            dotted = f"{where}.{key}" if where else key
+            raise self.error(dotted, f"must be a table ([{dotted}]), got "
+                             f"{type(value).__name__} {value!r}")
+        return dict(value)
+
+    def string(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(value, str):
+            valid = f"one of {list(choices)}" if choices else "a string"
+            raise self.error(key, f"must be {valid}, got {type(value).__name__} {value!r}")
+        if choices is not None and value not in choices:
+            near = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise self.error(key, f"{value!r} is not valid{hint}: must be one of "
+                             f"{list(choices)}")
+        return value
+
+    def number(self, value: Any, key: str, positive: bool = False,
+               nonnegative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"must be a number, got {type(value).__name__} {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"{value!r} must be a finite number")
+        if positive and not value > 0:
+            raise self.error(key, f"{value!r} must be > 0")
+        if nonnegative and not value >= 0:
+            raise self.error(key, f"{value!r} must be >= 0")
+        return value
+
+    def numbers(self, value: Any, key: str, **kwargs: Any) -> float | list[float]:
+        """A number or a non-empty list of numbers (per joint)."""
+        if isinstance(value, list):
+            if not value:
+                raise self.error(key, "must be a number or a non-empty list of numbers")
+            return [self.number(v, f"{key}", **kwargs) for v in value]
+        return self.number(value, key, **kwargs)
+
+    def boolean(self, value: Any, key: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {type(value).__name__} "
+                             f"{value!r}")
+        return value
+
+
+# --------------------------------------------------------------------------------------
+# The scenario.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario: everything a closed-loop run needs, as plain data.
+
+    Build one with :func:`load_scenario` (or :meth:`from_dict`); the fields hold the
+    file's values with defaults filled in. See the module docstring for the schema.
+
+    Attributes:
+        name: Short name (the output folder of ``vsc simulate``).
+        description: One line about it.
+        robot: The ``load_arm`` source (a name, or an absolute URDF path).
+        lock: Joints to lock, or None for the robot's default locks.
+        vsa: VSA parameters: a bundled name, an absolute file path, a table, or None
+            for the robot's own file.
+        stiffness: ``{"model": ..., **parameters}`` of the stiffness model.
+        controller: The :data:`vsc.control.CONTROLLERS` key.
+        gains: ``"paper"``, a ``care``/``poles`` table, or None (no outer loop).
+        controller_options: Further keyword arguments of the controller.
+        q_reference: The ``references.q`` table(s).
+        k_reference: The ``references.k`` table(s), or None (constant stiffness).
+        simulation: The ``[simulation]`` table (``duration`` [s] and the options given).
+        initial: The ``[initial]`` table with ``from_reference`` filled in.
+        path: The file it was read from (None if built from a dict).
+        data: The file's raw table (for the results' metadata).
+    """
+
+    name: str
+    description: str
+    robot: str
+    lock: tuple[str, ...] | None
+    vsa: str | dict[str, Any] | None
+    stiffness: dict[str, Any]
+    controller: str
+    gains: str | dict[str, Any] | None
+    controller_options: dict[str, Any]
+    q_reference: list[dict[str, Any]] | dict[str, Any]
+    k_reference: list[dict[str, Any]] | dict[str, Any] | None
+    simulation: dict[str, Any]
+    initial: dict[str, Any]
+    path: Path | None = None
+    data: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: References already built from the tables (filled by :meth:`from_dict`).
+    built_references: dict[str, list[Any]] = field(default_factory=dict, repr=False,
+                                                   compare=False)
+
+    # ---------------------------------------------------------------- reading
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], path: str | os.PathLike | None = None,
+                  text: str | None = None) -> Scenario:
+        """Check a scenario table (a parsed TOML file) and fill in the defaults.
+
+        Args:
+            data: The table.
+            path: The file it came from (for messages, relative paths and the default
+                name); None for an in-memory table.
+            text: The file's text, used to find line numbers for errors.
+
+        Returns:
+            The scenario.
+
+        Raises:
+            ScenarioError: If a key is unknown (with the nearest valid key), missing, of
+                the wrong type or has an invalid value.
+        """
+        where = str(path) if path is not None else "<scenario>"
+        check = _Checker(where, text)
+        if not isinstance(data, Mapping):
+            raise check.error(None, "a scenario must be a table")
+        data = copy.deepcopy(dict(data))
+        check.keys(data, _TOP_KEYS, "")
+        base = Path(path).resolve().parent if path is not None else Path.cwd()
+
+        default_name = Path(path).stem if path is not None else "scenario"
+        name = check.string(data.get("name", default_name), "name")
+        if not name or not re.fullmatch(r"[\w.+-]+", name):
+            raise check.error("name", f"{name!r} must be a non-empty name of letters, digits "
+                              "and _ . + - (it names the output folder)")
+        description = check.string(data.get("description", ""), "description")
+
+        robot_t = check.table(data, "robot", "")
+        check.keys(robot_t, _ROBOT_KEYS, "robot")
+        if "source" not in robot_t:
+            raise check.error("robot", "missing key 'source': a bundled robot name, an "
+                              "example-robot-data name (see `vsc robots`) or a URDF path")
+        source = check.string(robot_t["source"], "robot.source")
+        if _is_path(source):
+            source = str((base / source).resolve())
+        lock = None
+        if "lock" in robot_t:
+            lock_v = robot_t["lock"]
+            if not isinstance(lock_v, list) or not all(isinstance(j, str) for j in lock_v):
+                raise check.error("robot.lock", f"must be a list of joint names, got {lock_v!r}")
+            lock = tuple(lock_v)
+        vsa = robot_t.get("vsa")
+        if vsa is not None:
+            if isinstance(vsa, Mapping):
+                vsa = dict(vsa)
+            elif isinstance(vsa, str):
+                if _is_path(vsa):
+                    vsa = str((base / vsa).resolve())
+            else:
+                raise check.error("robot.vsa", "must be a bundled name, a path to a .vsa.toml "
+                                  f"file or a table, got {type(vsa).__name__} {vsa!r}")
+
+        stiffness = _check_stiffness(check, check.table(data, "stiffness", ""))
+        controller, gains, options = _check_controller(check,
+                                                       check.table(data, "controller", ""))
+        refs = check.table(data, "references", "")
+        check.keys(refs, _REFERENCE_KEYS, "references")
+        if "q" not in refs:
+            raise check.error("references", "missing key 'q': the desired link positions "
+                              "(a list of per-joint reference tables, or one table)")
+        built: dict[str, list[Any]] = {}
+        q_ref = _check_reference(check, refs["q"], "references.q", built)
+        constant = stiffness["model"] == "constant"
+        if constant and "k" in refs:
+            raise check.error("references.k", "a constant-stiffness model has no stiffness "
+                              "reference: remove references.k (or choose another model)")
+        if not constant and "k" not in refs:
+            raise check.error("references", "missing key 'k': the desired joint stiffness "
+                              f"[N m/rad] (required by stiffness model {stiffness['model']!r})")
+        k_ref = (_check_reference(check, refs["k"], "references.k", built)
+                 if "k" in refs else None)
+
+        simulation = _check_simulation(check, check.table(data, "simulation", ""))
+        initial = _check_initial(check, check.table(data, "initial", ""))
+        return cls(name=name, description=description, robot=source, lock=lock, vsa=vsa,
+                   stiffness=stiffness, controller=controller, gains=gains,
+                   controller_options=options, q_reference=q_ref, k_reference=k_ref,
+                   simulation=simulation, initial=initial,
+                   path=Path(path).resolve() if path is not None else None, data=data,
+                   built_references=built)
+
+    def with_simulation(self, **options: Any) -> Scenario:
+        """A copy with some ``[simulation]`` values replaced (e.g. ``duration=0.2``).
+
+        Raises:
+            ScenarioError: If a key or value is invalid.
+        """
+        check = _Checker(str(self.path) if self.path else "<scenario>", None)
+        merged = _check_simulation(check, {**self.simulation, **options})
+        data = copy.deepcopy(self.data)
+        data.setdefault("simulation", {}).update(options)
+        return dataclasses.replace(self, simulation=merged, data=data)
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able description for the results' metadata: name, file and raw table."""
+        return {"name": self.name, "description": self.description,
+                "path": str(self.path) if self.path else None, "data": self.data}
+
+    # ---------------------------------------------------------------- building
+    def _check(self) -> _Checker:
+        text = None
+        if self.path is not None:
+            try:
+                text = self.path.read_text(encoding="utf-8")
+            except OSError:
+                text = None
+        return _Checker(str(self.path) if self.path else "<scenario>", text)
+
+    def build(self) -> tuple[Any, Any, np.ndarray, dict[str, Any]]:
+        """Make the plant, the controller, the initial state and the simulate options.
+
+        Returns:
+            ``(plant, controller, x0, sim_kwargs)``: a
+            :class:`vsc.model.VariableStiffnessArm`, a :class:`vsc.control.Controller`,
+            the initial state (6n,) and the keyword arguments of
+            :func:`vsc.simulation.simulate` (``duration`` and the ``[simulation]``
+            options given), so that ``simulate(plant, controller, x0=x0, **sim_kwargs)``
+            runs the scenario.
+
+        Raises:
+            ScenarioError: If the robot, VSA file, stiffness model, references, gains,
+                controller or initial state cannot be made from the values (the cause,
+                e.g. :class:`~vsc.exceptions.RobotNotFoundError`, is chained).
+        """
+        from vsc.arm import load_arm, load_vsa_file
+        from vsc.model import VariableStiffnessArm, VsaParameters
+
+        check = self._check()
+        try:
+            arm = load_arm(self.robot, lock=list(self.lock) if self.lock is not None else None)
+        except (VscError, OSError) as exc:
+            raise check.error("robot.source", _message(exc)) from exc
+        n = arm.n
+
+        key = "robot.vsa"
+        try:
+            if isinstance(self.vsa, dict):
+                params = VsaParameters.from_dict(self.vsa, n)
+            elif self.vsa is None:
+                params = VsaParameters.from_dict(load_vsa_file(arm), n)
+            else:
+                params = VsaParameters.from_dict(load_vsa_file(self.vsa), n)
+        except (VscError, OSError) as exc:
+            hint = ("" if self.vsa is not None else
+                    f"; robot {arm.name!r} has no VSA file of its own: give [robot] vsa = "
+                    "a .vsa.toml file, a bundled name or a table")
+            raise check.error(key, _message(exc) + hint) from exc
+
+        stiffness = self._build_stiffness(check, params, n)
+        overrides = {k: self.stiffness[k] for k in _RANGE_KEYS if k in self.stiffness}
+        if overrides and self.stiffness["model"] != "antagonistic":
+            low = np.broadcast_to(np.asarray(overrides.get("stiffness_min",
+                                                           params.stiffness_min), float), (n,))
+            high = np.broadcast_to(np.asarray(overrides.get("stiffness_max",
+                                                            params.stiffness_max), float), (n,))
+            nominal = params.stiffness_nominal
+            if np.any(nominal < low) or np.any(nominal > high):
+                nominal = None
+            try:
+                params = dataclasses.replace(params, stiffness_min=low, stiffness_max=high,
+                                             stiffness_nominal=nominal)
+            except VscError as exc:
+                raise check.error("stiffness", _message(exc)) from exc
+        try:
+            plant = VariableStiffnessArm(arm, stiffness, params)
+        except VscError as exc:
+            raise check.error("stiffness", _message(exc)) from exc
+
+        q_ref = self._build_reference(check, self.q_reference, "references.q", n)
+        k_ref = (self._build_reference(check, self.k_reference, "references.k", n)
+                 if self.k_reference is not None else None)
+        controller = self._build_controller(check, plant, q_ref, k_ref, n)
+        x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
+        return plant, controller, x0, dict(self.simulation)
+
+    def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
+        from vsc import stiffness as models
+
+        spec = dict(self.stiffness)
+        kind = spec.pop("model")
+        try:
+            if kind == "constant":
+                k = spec.get("k", params.stiffness_nominal)
+                return models.ConstantStiffness(k)
+            if kind == "direct":
+                return models.DirectStiffness(spec.get("stiffness_min", params.stiffness_min),
+                                              spec.get("stiffness_max", params.stiffness_max))
+            if kind in ("preload", "second_order"):
+                spec.setdefault("stiffness_min", params.stiffness_min)
+                spec.setdefault("stiffness_max", params.stiffness_max)
+                return models.PreloadMechanism(**spec)
+            name = spec.pop("transmission", "exponential")
+            limits = {k: spec.pop(k) for k in _RANGE_KEYS if k in spec}
+            transmission = models.TRANSMISSIONS[name](**spec) if spec else name
+            return models.AntagonisticStiffness(
+                transmission, motor_inertia=params.motor_inertia,
+                motor_damping=params.motor_damping, **limits)
+        except VscError as exc:
+            key = f"stiffness.{exc.name}" if isinstance(exc, ParameterError) else "stiffness"
+            if key != "stiffness" and key.split(".", 1)[1] not in self.stiffness:
+                key = "stiffness"
+            raise check.error(key, _message(exc)) from exc
+
+    def _build_reference(self, check: _Checker, spec: Any, key: str, n: int) -> Any:
+        from vsc.references import Stack, reference_from_dict
+
+        try:
+            parts = self.built_references.get(key)
+            if parts is None:
+                items = spec if isinstance(spec, list) else [spec]
+                parts = [reference_from_dict(d, f"{key}[{i}]" if isinstance(spec, list)
+                                             else key) for i, d in enumerate(items)]
+            if isinstance(spec, list):
+                ref = parts[0] if len(parts) == 1 else Stack(parts)
+            else:
+                ref = parts[0]
+                if ref.n == 1 and n > 1:
+                    ref = Stack([ref] * n)
+        except VscError as exc:
+            raise _reference_error(check, exc, key) from exc
+        if ref.n != n:
+            count = len(spec) if isinstance(spec, list) else 1
+            raise check.error(key, f"the reference has {ref.n} components ({count} "
+                              f"table(s)) but robot {self.robot!r} has {n} joints: give one "
+                              "table per joint, or one table for all joints")
+        return ref
+
+    def _build_controller(self, check: _Checker, plant: Any, q_ref: Any, k_ref: Any,
+                          n: int) -> Any:
+        from vsc.control import CONTROLLERS
+
+        cls = CONTROLLERS[self.controller]
+        kwargs = dict(self.controller_options)
+        if self.gains is not None:
+            kwargs["gains"] = self._build_gains(check, n)
+        try:
+            return cls(plant, q_ref, k_ref, **kwargs)
+        except VscError as exc:
+            key = "controller"
+            if isinstance(exc, (ParameterError, ShapeError, NonFiniteError)):
+                name = getattr(exc, "name", "")
+                if name in self.controller_options:
+                    key = f"controller.{name}"
+                elif name in ("q_ref", "k_ref"):
+                    key = "references." + name[0]
+            raise check.error(key, _message(exc)) from exc
+
+    def _build_gains(self, check: _Checker, n: int) -> Any:
+        from vsc.control import care_gains, paper_gains, pole_placement_gains
+
+        spec = self.gains
+        try:
+            if spec == "paper":
+                return paper_gains(n)
+            if spec["method"] == "care":
+                return care_gains(n, spec.get("w_q", 1e6), spec.get("w_k", 1e4),
+                                  spec.get("w_tau", 1.0), spec.get("convention", "paper"))
+            return pole_placement_gains(n, spec["position"], spec["stiffness"])
+        except (GainError, ParameterError) as exc:
+            raise check.error("controller.gains", _message(exc)) from exc
+
+    def _build_initial(self, check: _Checker, plant: Any, q_ref: Any, k_ref: Any,
+                       params: Any, n: int) -> np.ndarray:
+        from vsc._validation import as_vector
+        from vsc.control import initial_state
+
+        init = self.initial
+        try:
+            if init["from_reference"]:
+                x0 = initial_state(plant, q_ref, k_ref, 0.0)
+            else:
+                q = as_vector("initial.q", init["q"], n)
+                k = as_vector("initial.k", init.get("k", params.stiffness_nominal), n)
+                x0 = plant.equilibrium_state(q, k)
+            if "perturbation" in init:
+                x0 = np.array(x0, dtype=float)
+                x0[:n] += as_vector("initial.perturbation", init["perturbation"], n)
+            plant.check_state(x0, 0.0)
+        except VscError as exc:
+            raise check.error("initial", _message(exc)) from exc
+        return x0
+
+
+# --------------------------------------------------------------------------------------
+# Section checks.
+# --------------------------------------------------------------------------------------
+
+
+def _is_path(source: str) -> bool:
+    return ("/" in source or os.sep in source or source.endswith((".urdf", ".toml"))
+            or source.startswith("."))
+
+
+def _message(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    from vsc.stiffness import TRANSMISSIONS
+
+    model = check.string(table.get("model", "direct"), "stiffness.model", STIFFNESS_MODELS)
+    out: dict[str, Any] = {"model": model}
+    if model == "constant":
+        allowed: tuple[str, ...] = ("model", "k")
+    elif model == "direct":
+        allowed = ("model",) + _RANGE_KEYS
+    elif model in ("preload", "second_order"):
+        allowed = ("model",) + _PRELOAD_KEYS
+    else:
+        name = check.string(table.get("transmission", "exponential"),
+                            "stiffness.transmission", tuple(TRANSMISSIONS))
+        out["transmission"] = name
+        constants = tuple(p for p in inspect.signature(TRANSMISSIONS[name].__init__).parameters
+                          if p != "self")
+        allowed = ("model", "transmission") + _RANGE_KEYS + constants
+    check.keys(table, allowed, "stiffness")
+    for key, value in table.items():
+        if key in ("model", "transmission"):
+            continue
+        if key in ("damping", "reaction"):
+            out[key] = check.numbers(value, f"stiffness.{key}", nonnegative=True)
+        elif key in _RANGE_KEYS or key in ("k", "inertia"):
+            out[key] = check.numbers(value, f"stiffness.{key}", positive=True)
+        else:
+            out[key] = check.numbers(value, f"stiffness.{key}")
+    return out
+
+
+def _controller_options(kind: str) -> tuple[tuple[str, ...], bool]:
+    from vsc.control import CONTROLLERS
+
+    params = inspect.signature(CONTROLLERS[kind].__init__).parameters
+    options = tuple(p for p in params if p not in _SUPPLIED)
+    return options, "gains" in params
+
+
+def _check_controller(check: _Checker, table: dict[str, Any]
+                      ) -> tuple[str, str | dict[str, Any] | None, dict[str, Any]]:
+    from vsc.control import CONTROLLERS
+
+    kind = check.string(table.get("type", "dynamic_fl"), "controller.type",
+                        tuple(CONTROLLERS))
+    options, has_gains = _controller_options(kind)
+    allowed = ("type",) + (("gains",) if has_gains else ()) + options
+    if "gains" in table and not has_gains:
+        raise check.error("controller.gains", f"controller {kind!r} has no outer-loop gains: "
+                          f"its options are {list(options)} (gains belong to 'dynamic_fl' "
+                          "and 'static_fl')")
+    check.keys(table, allowed, "controller")
+    gains: str | dict[str, Any] | None = None
+    if has_gains:
+        gains = _check_gains(check, table.get("gains", "paper"))
+    out = {}
+    for key in options:
+        if key not in table:
+            continue
+        value = table[key]
+        if isinstance(value, (list, int, float)) and not isinstance(value, bool):
+            out[key] = check.numbers(value, f"controller.{key}")
+        else:
+            raise check.error(f"controller.{key}", f"must be a number or a list of numbers, "
+                              f"got {type(value).__name__} {value!r}")
+    return kind, gains, out
+
+
+def _pole(value: Any, key: str, check: _Checker) -> complex:
+    if isinstance(value, bool):
+        raise check.error(key, f"pole {value!r} must be a number or a string like '-3+1j'")
+    if isinstance(value, (int, float)):
+        return complex(value)
+    if isinstance(value, str):
+        try:
+            return complex(value.replace(" ", "").replace("i", "j"))
+        except ValueError:
+            pass
+    raise check.error(key, f"pole {value!r} must be a number or a string like '-3+1j'")
+
+
+def _poles(check: _Checker, value: Any, count: int, key: str) -> list:
+    if not isinstance(value, list) or not value:
+        raise check.error(key, f"must be a list of {count} poles [rad/s] (or one such list "
+                          f"per joint), got {value!r}")
+    if all(isinstance(v, list) for v in value):
+        rows = value
+    else:
+        rows = [value]
+    out = []
+    for row in rows:
+        if not isinstance(row, list) or len(row) != count:
+            raise check.error(key, f"must be a list of {count} poles [rad/s] (or one such "
+                              f"list per joint), got {value!r}")
+        out.append([_pole(p, key, check) for p in row])
+    return out[0] if len(out) == 1 and not isinstance(value[0], list) else out
+
+
+def _check_gains(check: _Checker, value: Any) -> str | dict[str, Any]:
+    from vsc.control.gains import CONVENTIONS
+
+    if isinstance(value, str):
+        if value != "paper":
+            raise check.error("controller.gains", f"{value!r} is not valid: gains are "
+                              "\"paper\", {method = \"care\", ...} or {method = \"poles\", ...}")
+        return value
+    if not isinstance(value, Mapping):
+        raise check.error("controller.gains", "must be \"paper\" or a table with method = "
+                          f"\"care\" or \"poles\", got {type(value).__name__} {value!r}")
+    value = dict(value)
+    if "method" not in value:
+        raise check.error("controller.gains", "missing key 'method': \"care\" or \"poles\"")
+    method = check.string(value["method"], "controller.gains.method", CONTROLLER_GAIN_METHODS)
+    if method == "care":
+        check.keys(value, _CARE_KEYS, "controller.gains")
+        out: dict[str, Any] = {"method": method}
+        for key in ("w_q", "w_k", "w_tau"):
+            if key in value:
+                out[key] = check.number(value[key], f"controller.gains.{key}", positive=True)
+        if "convention" in value:
+            out["convention"] = check.string(value["convention"], "controller.gains.convention",
+                                             CONVENTIONS)
+        return out
+    check.keys(value, _POLE_KEYS, "controller.gains")
+    for key in ("position", "stiffness"):
+        if key not in value:
+            raise check.error("controller.gains", f"missing key {key!r}: the "
+                              f"{'4 position' if key == 'position' else '2 stiffness'} poles")
+    return {"method": method,
+            "position": _poles(check, value["position"], 4, "controller.gains.position"),
+            "stiffness": _poles(check, value["stiffness"], 2, "controller.gains.stiffness")}
+
+
+def _reference_error(check: _Checker, exc: VscError, key: str) -> ScenarioError:
+    name = getattr(exc, "name", None)
+    dotted = name if isinstance(name, str) and name.startswith(key) else key
+    reason = _message(exc)
+    valid = getattr(exc, "valid", "")
+    if isinstance(exc, ParameterError) and isinstance(valid, str) and valid.startswith(
+            "absent"):
+        found = re.search(r"\[(.*)\]", valid)
+        if found:
+            try:
+                allowed = [str(k) for k in ast.literal_eval("[" + found.group(1) + "]")]
+            except (ValueError, SyntaxError):
+                allowed = []
+            leaf = dotted.rsplit(".", 1)[-1]
+            near = difflib.get_close_matches(leaf, allowed, n=1, cutoff=0.6)
+            reason = (f"unknown key {leaf!r}: "
+                      + (f"did you mean {near[0]!r}? " if near else "")
+                      + f"valid keys are {allowed}")
+    elif isinstance(exc, ParameterError) and dotted.endswith(".type"):
+        from vsc.references import REFERENCE_TYPES
+
+        near = difflib.get_close_matches(str(exc.value), REFERENCE_TYPES, n=1, cutoff=0.6)
+        if near:
+            reason += f" (did you mean {near[0]!r}?)"
+    return check.error(dotted, reason)
+
+
+def _check_reference(check: _Checker, value: Any, key: str,
+                     built: dict[str, list[Any]]) -> Any:
+    from vsc.references import reference_from_dict
+
+    if isinstance(value, list):
+        if not value:
+            raise check.error(key, "must be a non-empty list of reference tables (one per "
+                              "joint) or one table")
+        for i, item in enumerate(value):
+            if not isinstance(item, Mapping):
+                raise check.error(key, f"item {i} must be a reference table with a 'type' "
+                                  f"key, got {type(item).__name__} {item!r}")
+        items = [dict(v) for v in value]
+    elif isinstance(value, Mapping):
+        items = [dict(value)]
+    else:
+        raise check.error(key, "must be a reference table or a list of them (one per joint), "
+                          f"got {type(value).__name__} {value!r}")
+    parts = []
+    for i, item in enumerate(items):
+        where = f"{key}[{i}]" if isinstance(value, list) else key
+        try:
+            parts.append(reference_from_dict(item, where))
+        except VscError as exc:
+            raise _reference_error(check, exc, where) from exc
+    built[key] = parts
+    return items if isinstance(value, list) else items[0]
+
+
+def _check_simulation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    from vsc.simulation import METHODS, MODES
+
+    check.keys(table, _SIMULATION_KEYS, "simulation")
+    if "duration" not in table:
+        raise check.error("simulation", "missing key 'duration': the simulated time [s]")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"simulation.{key}"
+        if key == "mode":
+            out[key] = check.string(value, dotted, tuple(MODES))
+        elif key == "integrator":
+            out[key] = check.string(value, dotted, tuple(METHODS))
+        else:
+            out[key] = check.number(value, dotted, positive=True)
+    return out
+
+
+def _check_initial(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    check.keys(table, _INITIAL_KEYS, "initial")
+    out: dict[str, Any] = {"from_reference": check.boolean(table.get("from_reference", True),
+                                                           "initial.from_reference")}
+    if out["from_reference"]:
+        for key in ("q", "k"):
+            if key in table:
+                raise check.error(f"initial.{key}", "only used with from_reference = false "
+                                  "(the initial state is otherwise x_d(0) of the references)")
+    elif "q" not in table:
+        raise check.error("initial", "missing key 'q': the initial link positions [rad] "
+                          "(required with from_reference = false)")
+    for key in ("q", "k", "perturbation"):
+        if key in table:
+            out[key] = check.numbers(table[key], f"initial.{key}",
+                                     positive=(key == "k"))
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Entry points.
+# --------------------------------------------------------------------------------------
+
+
+def load_scenario(path_or_name: str | os.PathLike) -> Scenario:
+    """Read and check a scenario file, or a bundled scenario by name.
+
+    Args:
+        path_or_name: A ``.toml`` file, or the name of a bundled scenario (``"fig2"``,
+            ``"fig2_sampled"``, ``"fig2_baseline"``, ``"panda"``, ``"antagonistic"``;
+            see :func:`bundled_scenarios`).
+
+    Returns:
+        The scenario.
+
+    Raises:
+        ScenarioError: If the file does not exist and is no bundled name, cannot be read,
+            is not valid TOML (with the line), or has an unknown key (with the nearest
+            valid key), a missing key or an invalid value (with the dotted key and line).
+    """
+    path = Path(path_or_name)
+    if not path.is_file():
+        text_name = os.fspath(path_or_name)
+        if _is_path(text_name) or path.suffix:
+            if path.exists():
+                raise ScenarioError(path, "not a file: give a scenario .toml file")
+            raise ScenarioError(path, "no such file: give a scenario .toml file or a bundled "
+                                f"scenario name ({sorted(bundled_scenarios())})")
+        path = bundled_scenario_path(text_name)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(path, f"cannot be read: {exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        found = re.search(r"line (\d+)", str(exc))
+        line = int(found.group(1)) if found else None
+        raise ScenarioError(path, f"invalid TOML: {exc}", line=line) from exc
+    return Scenario.from_dict(data, path, text)
+
+
+def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False) -> Any:
+    """Build and simulate a scenario.
+
+    Args:
+        scenario: A :class:`Scenario`, a scenario file or a bundled scenario's name.
+        progress: Whether to draw a progress bar on stderr.
+
+    Returns:
+        The :class:`vsc.simulation.Results`; ``meta["scenario"]`` holds
+        :meth:`Scenario.describe`.
+
+    Raises:
+        ScenarioError: If the scenario is invalid (see :func:`load_scenario`,
+            :meth:`Scenario.build`).
+        VscError: Whatever the simulation raises (e.g.
+            :class:`~vsc.exceptions.SimulationDivergedError`,
+            :class:`~vsc.exceptions.StiffnessRangeError`), with the time.
+    """
+    from vsc.simulation import simulate
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    plant, controller, x0, options = scenario.build()
+    results = simulate(plant, controller, x0=x0, progress=progress, **options)
+    results.meta["scenario"] = scenario.describe()
+    return results
