@@ -590,14 +590,15 @@ def test_controller_output_of_wrong_shape_is_refused(linear_plant):
         simulate(linear_plant, ctrl, 0.01, np.zeros(12))
 
 
-def test_progress_bar_goes_to_stderr_only_when_asked(linear_plant, rng, capsys):
+@pytest.mark.parametrize("integrator", ["rk4", "RK45"])
+def test_progress_bar_goes_to_stderr_only_when_asked(linear_plant, rng, capsys, integrator):
     """progress=True draws the bar on stderr (ending at 100%); progress=False prints nothing."""
     ctrl = LinearFeedback(stabilizing_gain(linear_plant))
     x0 = random_state(rng)
-    simulate(linear_plant, ctrl, 0.02, x0)
+    simulate(linear_plant, ctrl, 0.02, x0, integrator=integrator)
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
-    simulate(linear_plant, ctrl, 0.02, x0, progress=True)
+    simulate(linear_plant, ctrl, 0.02, x0, progress=True, integrator=integrator)
     out = capsys.readouterr()
     assert out.out == ""
     assert "100.0%" in out.err and out.err.endswith("\n") and "[" + "#" * 30 + "]" in out.err

@@ -237,7 +237,13 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         if integrator == "rk4":
             integrate_rk4(closed_loop, t0, x0, t_final, sample_period, steps, on_sample, bound)
         else:
-            integrate_scipy(closed_loop, t0, x0, t_final, sample_period, integrator, rtol,
+            rhs = closed_loop
+            if bar is not None:
+                # scipy reports the samples only at the end: follow its evaluations instead.
+                def rhs(t: float, x: np.ndarray) -> np.ndarray:
+                    bar.update(t)
+                    return closed_loop(t, x)
+            integrate_scipy(rhs, t0, x0, t_final, sample_period, integrator, rtol,
                             atol, on_sample=on_sample, bound=bound)
     else:
         _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
