@@ -604,6 +604,16 @@ def test_progress_bar_goes_to_stderr_only_when_asked(linear_plant, rng, capsys, 
     assert "100.0%" in out.err and out.err.endswith("\n") and "[" + "#" * 30 + "]" in out.err
 
 
+def test_progress_bar_line_is_ended_on_failure(linear_plant, rng, capsys):
+    """A run that diverges ends the bar's line without claiming 100 %."""
+    K = -1e4 * stabilizing_gain(linear_plant)
+    with pytest.raises(SimulationDivergedError):
+        simulate(linear_plant, LinearFeedback(K), 5.0, random_state(rng), dt=1e-3,
+                 bound=1e6, progress=True)
+    err = capsys.readouterr().err
+    assert err.endswith("\n") and "100.0%" not in err and "  0.0%" in err
+
+
 def test_progress_bar_redraws_at_most_at_its_rate():
     """Updates closer together than 1/rate are skipped; close() always draws the end."""
     import io

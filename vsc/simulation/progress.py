@@ -50,6 +50,14 @@ class ProgressBar:
         self.stream.write("\n")
         self.stream.flush()
 
+    def abort(self) -> None:
+        """End the line after a failure, leaving the last drawn state as it was."""
+        if self._closed:
+            return
+        self._closed = True
+        self.stream.write("\n")
+        self.stream.flush()
+
     def _draw(self, t: float, now: float) -> None:
         fraction = min(max((t - self.t0) / self.span, 0.0), 1.0)
         filled = int(round(fraction * self.width))

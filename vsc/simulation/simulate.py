@@ -219,36 +219,40 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     bar = ProgressBar(t0, t_final) if progress else None
     wall_start = time.perf_counter()
 
-    if mode == "continuous":
-        def closed_loop(t: float, x: np.ndarray) -> np.ndarray:
-            try:
-                u = controller(t, x)
-            except Exception as exc:
-                _annotate(exc, t)
-                raise
-            return derivative(t, x, u)
+    try:
+        if mode == "continuous":
+            def closed_loop(t: float, x: np.ndarray) -> np.ndarray:
+                try:
+                    u = controller(t, x)
+                except Exception as exc:
+                    _annotate(exc, t)
+                    raise
+                return derivative(t, x, u)
 
-        def on_sample(i: int, t: float, x: np.ndarray) -> None:
-            u = u0 if i == 0 else _guarded(controller, t, x)
-            recorder.record(i, x, u)
-            if bar is not None:
-                bar.update(t)
-
-        if integrator == "rk4":
-            integrate_rk4(closed_loop, t0, x0, t_final, sample_period, steps, on_sample, bound)
-        else:
-            rhs = closed_loop
-            if bar is not None:
-                # scipy reports the samples only at the end: follow its evaluations instead.
-                def rhs(t: float, x: np.ndarray) -> np.ndarray:
+            def on_sample(i: int, t: float, x: np.ndarray) -> None:
+                u = u0 if i == 0 else _guarded(controller, t, x)
+                recorder.record(i, x, u)
+                if bar is not None:
                     bar.update(t)
-                    return closed_loop(t, x)
-            integrate_scipy(rhs, t0, x0, t_final, sample_period, integrator, rtol,
-                            atol, on_sample=on_sample, bound=bound)
-    else:
-        _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
-                     sample_period, integrator, step, rtol, atol, bound, n)
 
+            if integrator == "rk4":
+                integrate_rk4(closed_loop, t0, x0, t_final, sample_period, steps, on_sample, bound)
+            else:
+                rhs = closed_loop
+                if bar is not None:
+                    # scipy reports the samples only at the end: follow its evaluations instead.
+                    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+                        bar.update(t)
+                        return closed_loop(t, x)
+                integrate_scipy(rhs, t0, x0, t_final, sample_period, integrator, rtol,
+                                atol, on_sample=on_sample, bound=bound)
+        else:
+            _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
+                         sample_period, integrator, step, rtol, atol, bound, n)
+    except BaseException:
+        if bar is not None:
+            bar.abort()
+        raise
     wall = time.perf_counter() - wall_start
     if bar is not None:
         bar.close()
