@@ -63,8 +63,10 @@ class KernelConstants(NamedTuple):
     """Joint placement in the parent joint frame as 4x4 homogeneous ``(n, 4, 4)``, [m]."""
     axis: np.ndarray
     """Unit joint axis in the joint frame ``(n, 3)``."""
+    axis_lever: np.ndarray
+    """``axis`` and ``lever`` side by side ``(n, 3, 2)``."""
     axis_skew: np.ndarray
-    """Cross-product matrices of ``axis`` ``(n, 3, 3)``."""
+    """Cross-product matrices of ``axis`` for revolute joints, 0 for prismatic ``(n, 3, 3)``."""
     axis_skew2: np.ndarray
     """Their squares ``(n, 3, 3)`` (for Rodrigues' formula)."""
     revolute: np.ndarray
@@ -120,7 +122,7 @@ def extract_constants(model: pin.Model) -> KernelConstants:
             fixed = np.asarray(model.joints[i].extract().axis, dtype=float)
         axis[i - 1] = np.asarray(fixed, dtype=float) / np.linalg.norm(fixed)
         revolute[i - 1] = 1.0 if is_revolute else 0.0
-    axis_skew = _skew(axis)
+    axis_skew = _skew(axis) * revolute[:, None, None]
     ancestors = np.zeros((n, n))
     for i in range(n):
         j = i
@@ -128,15 +130,17 @@ def extract_constants(model: pin.Model) -> KernelConstants:
             ancestors[i, j] = 1.0
             j = parent[j]
     inertias = [model.inertias[i] for i in range(1, n + 1)]
+    lever = np.array([y.lever for y in inertias], dtype=float).reshape(n, 3)
     return KernelConstants(
         parent=parent,
         placement=placement,
         axis=axis,
+        axis_lever=np.stack((axis, lever), axis=2),
         axis_skew=axis_skew,
         axis_skew2=axis_skew @ axis_skew,
         revolute=revolute,
         mass=np.array([y.mass for y in inertias], dtype=float).reshape(n),
-        lever=np.array([y.lever for y in inertias], dtype=float).reshape(n, 3),
+        lever=lever,
         inertia=np.array([y.inertia for y in inertias], dtype=float).reshape(n, 3, 3),
         ancestors=ancestors,
         gravity=np.array(model.gravity.vector, dtype=float),
@@ -165,14 +169,12 @@ _MOTION_CROSS[:3, 3:, :3] = _SKEW
 _MOTION_CROSS_FLAT = _MOTION_CROSS.reshape(36, 6)
 
 
+_SKEW_FLAT_T = _SKEW.reshape(9, 3).T.copy()
+
+
 def _skew(x: np.ndarray) -> np.ndarray:
     """Cross-product matrices ``[x]x`` of a stack of 3-vectors ``(m, 3) -> (m, 3, 3)``."""
-    return np.einsum("ijk,nk->nij", _SKEW, x)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of two stacks of 3-vectors ``(m, 3)``."""
-    return np.einsum("ijk,nj,nk->ni", _EPS, a, b)
+    return (x @ _SKEW_FLAT_T).reshape(x.shape[0], 3, 3)
 
 
 def _motion_cross(v: np.ndarray) -> np.ndarray:
@@ -196,11 +198,10 @@ def forward_kinematics(c: KernelConstants, q: np.ndarray) -> tuple[np.ndarray, n
         joint frames in the world (Pinocchio's ``data.oMi[1:]``).
     """
     n = q.shape[0]
-    rev = c.revolute[:, None, None]
-    # Rodrigues' formula R = I + sin(q) K + (1 - cos(q)) K^2 for revolute joints.
+    # Rodrigues' formula R = I + sin(q) K + (1 - cos(q)) K^2 (K = 0 for prismatic joints).
     local = np.zeros((n, 4, 4))
-    local[:, :3, :3] = np.eye(3) + rev * (np.sin(q)[:, None, None] * c.axis_skew
-                                          + (1.0 - np.cos(q))[:, None, None] * c.axis_skew2)
+    local[:, :3, :3] = (np.eye(3) + np.sin(q)[:, None, None] * c.axis_skew
+                        + (1.0 - np.cos(q))[:, None, None] * c.axis_skew2)
     local[:, :3, 3] = (1.0 - c.revolute)[:, None] * q[:, None] * c.axis
     local[:, 3, 3] = 1.0
     local = c.placement @ local
@@ -244,11 +245,13 @@ def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
     X = np.empty((3, n, 6, 6))
 
     # Degree 0: world joint axes and world spatial inertias about the world origin.
-    a = np.einsum("nij,nj->ni", R, c.axis)
+    a, com = np.moveaxis(R @ c.axis_lever, 2, 0)  # R u and R c, each (n, 3)
+    com = com + p
     rev = c.revolute[:, None]
-    S[0, :, :3] = rev * _cross(p, a) + (1.0 - rev) * a
+    # Revolute: [p x (R u); R u]; prismatic: [R u; 0].
+    S[0, :, :3] = rev * (_skew(p) @ a[:, :, None])[:, :, 0] + (1.0 - rev) * a
     S[0, :, 3:] = rev * a
-    C = _skew(p + np.einsum("nij,nj->ni", R, c.lever))
+    C = _skew(com)
     m = c.mass[:, None, None]
     I[0, :, :3, :3] = m * np.eye(3)
     I[0, :, :3, 3:] = -m * C
@@ -259,7 +262,7 @@ def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
     qd = np.stack((dq, ddq, 0.5 * d3q, d4q / 6.0))
     for k in range(4):
         # v_k = A (sum_i qdot_i S_{k-i}): velocity of every body, all of its ancestors.
-        v[k] = A @ np.einsum("kn,knj->nj", qd[:k + 1], S[k::-1])
+        v[k] = A @ (qd[:k + 1, :, None] * S[k::-1]).sum(axis=0)
         if k == 3:
             break
         X[k] = _motion_cross(v[k])
@@ -273,8 +276,9 @@ def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
     f = np.array([1.0, 2.0, 3.0])[:, None, None] * h - I[:3] @ c.gravity
     F = np.matmul(A.T, f)
     # tau_k = sum_i S_i . F_{k-i}.
-    P = np.einsum("anj,bnj->abn", S[:3], F)
+    S0, S1, S2 = S[0], S[1], S[2]
+    F0, F1, F2 = F
     arm = c.armature
-    return (P[0, 0] + arm * ddq,
-            P[0, 1] + P[1, 0] + arm * d3q,
-            2.0 * (P[0, 2] + P[1, 1] + P[2, 0]) + arm * d4q)
+    return ((S0 * F0).sum(axis=1) + arm * ddq,
+            (S0 * F1 + S1 * F0).sum(axis=1) + arm * d3q,
+            2.0 * (S0 * F2 + S1 * F1 + S2 * F0).sum(axis=1) + arm * d4q)
