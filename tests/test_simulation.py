@@ -685,6 +685,9 @@ def test_save_replaces_atomically_and_cleans_up_on_failure(results, tmp_path):
         broken.save(path)
     assert path.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["run.npz"]
+    with pytest.raises(Exception):
+        broken.save(tmp_path / "fresh.npz")
+    assert sorted(os.listdir(tmp_path)) == ["run.npz"]  # no partial new file either
     broken = Results(**{name: getattr(results, name) for name in ARRAYS},
                      meta={"bad": object()})
     with pytest.raises(TypeError, match="is not JSON-able"):
