@@ -1,3 +1,19 @@
 """vsc: model, simulate and feedback-linearize robot arms with variable joint stiffness."""
 
 __version__ = "0.1.0"
+
+from vsc.arm import Arm, RobotInfo, inspect_arm, list_robots, load_arm, load_vsa_file  # noqa: E402
+from vsc.model import State, VariableStiffnessArm, VsaParameters  # noqa: E402
+
+__all__ = [
+    "Arm",
+    "RobotInfo",
+    "State",
+    "VariableStiffnessArm",
+    "VsaParameters",
+    "__version__",
+    "inspect_arm",
+    "list_robots",
+    "load_arm",
+    "load_vsa_file",
+]
