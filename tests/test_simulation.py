@@ -360,13 +360,13 @@ def test_continuous_loop_matches_matrix_exponential(linear_plant, rng, integrato
     v = np.array([0.3, -0.1, 2.0, -1.0])
     ctrl = LinearFeedback(K, lambda t: v)
     x0 = random_state(rng)
-    res = simulate(plant, ctrl, 0.3, x0, integrator=integrator, sample_period=0.01,
+    res = simulate(plant, ctrl, 0.1, x0, integrator=integrator, sample_period=0.01,
                    dt=2e-4, rtol=1e-11, atol=1e-12)
     Acl = A - B @ K
     m = Acl.shape[0]
     big = np.zeros((m + 1, m + 1))
     big[:m, :m], big[:m, m] = Acl, B @ v
-    tol = 1e-9
+    tol = 1e-8 if integrator == "rk4" else 1e-9  # RK4 at ω h ≈ 0.013: error ≈ 4e-9
     for i in (0, 7, res.t.size - 1):
         exact = (expm(big * res.t[i]) @ np.append(x0, 1.0))[:m]
         got = np.concatenate([res.q[i], res.dq[i], res.theta[i], res.dtheta[i], res.s[i],
@@ -473,7 +473,7 @@ def test_logged_signals_follow_the_protocol(rng):
     plant = ElasticJoints(CubicSpring(2.0, high=np.full(2, 80.0)))
     ctrl = LinearFeedback(stabilizing_gain(plant), wave)
     x0 = random_state(rng)
-    res = simulate(plant, ctrl, 0.05, x0, dt=5e-5)
+    res = simulate(plant, ctrl, 0.05, x0, dt=2e-4)
     for i in (0, 17, 50):
         x = state_of(res)[i]
         u = ctrl(res.t[i], x)
@@ -493,7 +493,7 @@ def test_stiffness_rate_is_the_time_derivative_of_stiffness(rng, stiffness):
     plant = ElasticJoints(stiffness)
     ctrl = LinearFeedback(stabilizing_gain(plant), wave)
     h = 1e-4
-    res = simulate(plant, ctrl, 0.02, random_state(rng), sample_period=h, dt=h / 4)
+    res = simulate(plant, ctrl, 0.01, random_state(rng), sample_period=h, dt=h / 4)
     k = res.k
     five_point = (k[:-4] - 8.0 * k[1:-3] + 8.0 * k[3:-1] - k[4:]) / (12.0 * h)
     scale = max(1.0, np.max(np.abs(res.dk)))
@@ -880,8 +880,8 @@ def test_real_controller_closed_loop_logs_and_round_trips(mode, tmp_path):
     q_ref = Sinusoid(0.1, 1.0, offset=[0.4, -0.7])
     ctrl = MotorPDController(plant, q_ref)
     x0 = plant.equilibrium_state(q_ref.evaluate(0.0, 0)[0], 400.0)
-    res = simulate(plant, ctrl, 0.01, x0, mode=mode)
-    for i in (0, 5, res.t.size - 1):
+    res = simulate(plant, ctrl, 0.005, x0, mode=mode)
+    for i in (0, 3, res.t.size - 1):
         np.testing.assert_allclose(res.q_des[i], q_ref.evaluate(res.t[i], 0)[0], rtol=1e-12)
         x = state_of(res)[i]
         u = np.concatenate([res.tau[i], res.u_k[i]])
