@@ -203,13 +203,13 @@ def two_link_closed_form():
     v1, v2 = (pc.applyfunc(total_derivative) for pc in (p1, p2))
     kinetic = m * (v1.dot(v1) + v2.dot(v2)) / 2 + J * (dq1**2 + (dq1 + dq2) ** 2) / 2
     lagrangian = kinetic - m * g * (p1[1] + p2[1])
-    tau = sp.Matrix([total_derivative(sp.diff(lagrangian, x[1][i])) - sp.diff(lagrangian, x[0][i])
-                     for i in range(2)])
+    tau = sp.Matrix([sp.expand(total_derivative(sp.diff(lagrangian, x[1][i]))
+                               - sp.diff(lagrangian, x[0][i])) for i in range(2)])
     dtau = tau.applyfunc(total_derivative)
     ddtau = dtau.applyfunc(total_derivative)
     params = (m, lc, l, J, g)
     symbols = params + tuple(s for order in x for s in order)
-    func = sp.lambdify(symbols, [tau, dtau, ddtau], "numpy", cse=True)
+    func = sp.lambdify(symbols, [tau, dtau, ddtau], "numpy")
     values = (LINK_MASS, LINK_COM, LINK_LENGTH, LINK_INERTIA, GRAVITY)
 
     def evaluate(q, dq, ddq, d3q, d4q):
