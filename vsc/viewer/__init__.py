@@ -1,13 +1,19 @@
 """3-D views (meshcat, live and offline HTML) and plots of simulation results.
 
 The names below are imported on first use, so ``import vsc.viewer.plots`` does not load
-meshcat and ``import vsc.viewer`` stays cheap.
+meshcat and ``import vsc.viewer`` stays cheap. meshcat is used without its package
+``__init__`` (which imports IPython), see :func:`vsc.viewer._light.light_import`.
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import Any
+
+from vsc.viewer._light import light_import
+
+# meshcat's submodules without IPython (see vsc.viewer._light).
+light_import()
 
 _EXPORTS = {
     "LiveViewer": "vsc.viewer.live",

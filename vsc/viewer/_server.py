@@ -6,8 +6,9 @@ module runs the same bridge with the web server's ``listen`` bound to the loopba
 tries successive ports when one is taken, and exits when its parent process is gone (so a
 crashed or killed parent leaves no orphan server).
 
-Run as ``python -m vsc.viewer._server --port 7000 --parent-pid PID``; it prints
-``zmq_url=...`` and ``web_url=...`` on its first two lines of standard output.
+Run as a script, ``python .../vsc/viewer/_server.py --port 7000 --parent-pid PID`` (so
+that vsc itself is not imported); it prints ``zmq_url=...`` and ``web_url=...`` on its
+first two lines of standard output.
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ PORT_ATTEMPTS: int = 100
 
 
 def _make_bridge(port: int):
+    if __package__:
+        from vsc.viewer._light import light_import
+    else:
+        from _light import light_import  # run as a script: this folder is sys.path[0]
+    light_import()
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LoopbackBridge(ZMQWebSocketBridge):

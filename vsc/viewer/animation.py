@@ -15,13 +15,14 @@ import os
 from pathlib import Path
 from typing import Any
 
-import meshcat
+import meshcat.path
 import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import resolve_arm, stiffness_range, trajectory, write_atomic
+from vsc.viewer._meshcat import Visualizer
 from vsc.viewer.markers import StiffnessScale
 from vsc.viewer.recorder import SceneRecorder
 from vsc.viewer.scene import MARKER_MESH_NAME, RobotScene
@@ -119,7 +120,7 @@ def build_animation(scene: RobotScene, results: Any, fps: float = 30.0) -> Anima
                      [float(c) for c in rgba[:3]], named=True)
     animation = Animation(default_framerate=fps)
     for path, node in tracks.items():
-        key = meshcat.path.Path(("meshcat",)).append(scene.full_path(path))
+        key = meshcat.path.Path().append(scene.full_path(path))
         animation.clips[key] = AnimationClip(tracks=node, fps=fps)
     return animation
 
@@ -161,7 +162,7 @@ def _overlay(scene: RobotScene, results: Any, title: str | None) -> str:
 def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
                          ghost: bool = True, scale: StiffnessScale | None = None,
                          loop: bool = True, title: str | None = None
-                         ) -> tuple[RobotScene, meshcat.Visualizer]:
+                         ) -> tuple[RobotScene, Visualizer]:
     """The scene and animation of a run, recorded in memory (see :func:`write_animation_html`).
 
     Returns:
@@ -174,7 +175,7 @@ def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
         scale = default_scale(results, probe.length)
     scene = RobotScene(arm, scale, ghost=ghost)
     recorder = SceneRecorder()
-    vis = meshcat.Visualizer(window=recorder)
+    vis = Visualizer(recorder)
     scene.load(vis)
     traj = trajectory(results)
     scene.show(vis, traj.q[0], traj.k[0] if np.all(np.isfinite(traj.k[0])) else None,

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import io
 import math
 import os
 import selectors
@@ -22,15 +21,17 @@ import webbrowser
 from collections.abc import Callable
 from typing import Any
 
-import meshcat
 import numpy as np
 import zmq
 
 from vsc.exceptions import ParameterError, ViewerError
 from vsc.viewer._data import resolve_arm, trajectory
+from vsc.viewer._meshcat import Visualizer, ZmqWindow
 from vsc.viewer.animation import default_scale
 from vsc.viewer.markers import StiffnessScale
 from vsc.viewer.scene import RobotScene
+
+_SERVER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_server.py")
 
 #: Seconds to wait for the server process to print its URLs.
 START_TIMEOUT: float = 60.0
@@ -72,10 +73,9 @@ class LiveViewer:
         self._closed = False
         self._log = tempfile.TemporaryFile()
         env = dict(os.environ)
-        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-        env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+        # The server runs as a plain script (vsc itself is not imported there).
         self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-m", "vsc.viewer._server", "--port", str(int(port)),
+            [sys.executable, "-u", _SERVER_SCRIPT, "--port", str(int(port)),
              "--parent-pid", str(os.getpid())],
             stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL, env=env,
             start_new_session=True)
@@ -86,10 +86,7 @@ class LiveViewer:
             self.zmq_url = lines["zmq_url"]
             self.url = lines["web_url"]
             self.port = int(self.url.rsplit(":", 1)[1].split("/")[0])
-            with contextlib.redirect_stdout(io.StringIO()):
-                self.visualizer = meshcat.Visualizer(zmq_url=self.zmq_url)
-            self.visualizer.window.zmq_socket.setsockopt(zmq.RCVTIMEO, REPLY_TIMEOUT_MS)
-            self.visualizer.window.zmq_socket.setsockopt(zmq.LINGER, 0)
+            self.visualizer = Visualizer(ZmqWindow(self.zmq_url, REPLY_TIMEOUT_MS))
         except BaseException:
             self.close()
             raise
@@ -150,7 +147,7 @@ class LiveViewer:
         window = getattr(getattr(self, "visualizer", None), "window", None)
         if window is not None:
             with contextlib.suppress(Exception):
-                window.zmq_socket.close(linger=0)
+                window.close()
         proc = self._proc
         if proc.poll() is None:
             proc.terminate()

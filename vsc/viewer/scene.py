@@ -25,7 +25,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-import meshcat
 import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
@@ -33,6 +32,7 @@ import umsgpack
 
 from vsc._validation import as_vector
 from vsc.exceptions import ParameterError
+from vsc.viewer._meshcat import Visualizer
 from vsc.viewer.markers import StiffnessScale
 
 #: Opacity of the desired-pose ghost.
@@ -415,7 +415,7 @@ class RobotScene:
     # -- paths ----------------------------------------------------------------------------
 
     def full_path(self, item: SceneItem | str) -> str:
-        """The absolute meshcat path of an item (below meshcat's own ``/meshcat`` root)."""
+        """The absolute meshcat scene-tree path of an item, e.g. ``/vsc/panda/visual/...``."""
         path = item.path if isinstance(item, SceneItem) else str(item)
         return self.root + "/" + path
 
@@ -510,7 +510,7 @@ class RobotScene:
         """A world camera position in [m] that frames the arm and its legend."""
         return self.length * np.array([1.7, 1.2, 1.0])
 
-    def load(self, vis: meshcat.Visualizer) -> None:
+    def load(self, vis: Visualizer) -> None:
         """Send every object, the legend placements, a light background and the camera.
 
         Args:
@@ -527,7 +527,7 @@ class RobotScene:
         vis["/Cameras/default/rotated/<object>"].set_property("position",
                                                               [float(x), float(z), float(-y)])
 
-    def show(self, vis: meshcat.Visualizer, q: np.ndarray, k: np.ndarray | None = None,
+    def show(self, vis: Visualizer, q: np.ndarray, k: np.ndarray | None = None,
              q_des: np.ndarray | None = None) -> None:
         """Pose the loaded scene at one instant (transforms, marker colours and radii).
 
