@@ -1,0 +1,488 @@
+"""The ``vsc`` command: simulate scenarios, plot and view results, print gains, list robots.
+
+Run ``vsc --help`` (or ``python -m vsc --help``) for the subcommands. User errors (a bad
+scenario file, a missing results file, an unknown robot, ...) print one line
+``vsc: error: ...`` on stderr and exit with status 2; ``--verbose`` adds the traceback.
+Unexpected failures exit with status 1 and a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+import vsc
+from vsc.exceptions import OutputExistsError, ParameterError, VscError
+
+#: Exit status of a user error (bad input), as argparse uses for usage errors.
+EXIT_USER_ERROR = 2
+#: Exit status of an unexpected failure.
+EXIT_FAILURE = 1
+
+#: Files ``vsc simulate`` writes into its output folder.
+RESULTS_FILE = "results.npz"
+PLOT_FILE = "fig2.png"
+ANIMATION_FILE = "animation.html"
+
+_USER_ERRORS = (VscError, FileNotFoundError, tomllib.TOMLDecodeError)
+
+
+# --------------------------------------------------------------------------------------
+# Output helpers.
+# --------------------------------------------------------------------------------------
+
+
+def _out(text: str = "") -> None:
+    print(text, file=sys.stdout)
+
+
+def _fmt_limit(value: float) -> str:
+    if value != value:  # NaN: locked
+        return "-"
+    if value in (float("inf"), float("-inf")):
+        return "inf" if value > 0 else "-inf"
+    return f"{value:.4g}"
+
+
+def _is_empty_dir(path: Path) -> bool:
+    return path.is_dir() and not any(path.iterdir())
+
+
+def _check_output_dir(out: Path, force: bool) -> None:
+    """Raise OutputExistsError if ``out`` exists (and is not an empty folder) without force."""
+    if out.exists() and not force and not _is_empty_dir(out):
+        raise OutputExistsError(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError("--out", str(out), "a folder (the path is an existing file)")
+
+
+def _publish(staging: Path, out: Path, force: bool) -> None:
+    """Move the finished ``staging`` folder to ``out``, replacing it only with ``force``."""
+    _check_output_dir(out, force)
+    backup = None
+    if out.exists():
+        if _is_empty_dir(out):
+            out.rmdir()
+        else:
+            backup = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, backup)
+    try:
+        os.replace(staging, out)
+    except BaseException:
+        if backup is not None:
+            os.replace(backup, out)
+        raise
+    if backup is not None:
+        shutil.rmtree(backup, ignore_errors=True)
+
+
+# --------------------------------------------------------------------------------------
+# Subcommands.
+# --------------------------------------------------------------------------------------
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``vsc simulate``: run a scenario, write results, plot and animation, print a summary."""
+    from vsc.scenario import load_scenario, run_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = scenario.with_simulation(duration=args.duration)
+    out = Path(args.out) if args.out else Path("vsc-out") / scenario.name
+    _check_output_dir(out, args.force)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    print(f"vsc: simulating {scenario.name!r} ({scenario.simulation['duration']:g} s, "
+          f"{scenario.controller}, {scenario.simulation.get('mode', 'continuous')})",
+          file=sys.stderr)
+    start = time.perf_counter()
+    results = run_scenario(scenario, progress=not args.no_progress)
+    wall = time.perf_counter() - start
+
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        results.save(staging / RESULTS_FILE)
+        written = [RESULTS_FILE]
+        if not args.no_plot:
+            from vsc.viewer import plot_fig2
+
+            plot_fig2(results, staging / PLOT_FILE)
+            written.append(PLOT_FILE)
+        if not args.no_html:
+            from vsc.viewer import write_animation_html
+
+            write_animation_html(results, staging / ANIMATION_FILE, title=scenario.name)
+            written.append(ANIMATION_FILE)
+        _publish(staging, out, args.force)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+    errors = results.max_error()
+    simulated = results.duration
+    _out(f"scenario            {scenario.name}")
+    _out(f"max position error  {errors['q']:.3e} rad")
+    _out(f"max stiffness error {errors['k']:.3e} N m/rad")
+    _out(f"simulated time      {simulated:.3f} s")
+    _out(f"wall time           {wall:.2f} s")
+    _out(f"real-time factor    {simulated / wall:.3g}" if wall > 0 else
+         "real-time factor    inf")
+    _out(f"wrote               {', '.join(str(out / name) for name in written)}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``vsc plot``: a Fig. 2 style plot of one run, or a comparison of several."""
+    from vsc.simulation import Results
+
+    results = Results.load(args.results)
+    src = Path(args.results)
+    if args.compare:
+        from vsc.viewer import plot_comparison
+
+        others = [Results.load(p) for p in args.compare]
+        out = Path(args.out) if args.out else src.with_name(f"{src.stem}_comparison.png")
+        labels = [_label(src, results)] + [_label(Path(p), r)
+                                           for p, r in zip(args.compare, others)]
+        plot_comparison([results, *others], labels, out)
+    else:
+        from vsc.viewer import plot_fig2
+
+        out = Path(args.out) if args.out else src.with_suffix(".png")
+        plot_fig2(results, out)
+    _out(f"wrote {out}")
+    return 0
+
+
+def _label(path: Path, results: Any) -> str:
+    scenario = results.meta.get("scenario") if isinstance(results.meta, dict) else None
+    if isinstance(scenario, dict) and scenario.get("name"):
+        return str(scenario["name"])
+    return path.parent.name if path.stem == "results" and path.parent.name else path.stem
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """``vsc view``: live Meshcat replay (prints the URL), or an offline HTML file."""
+    from vsc.simulation import Results
+
+    results = Results.load(args.results)
+    if args.html:
+        from vsc.viewer import write_animation_html
+
+        path = write_animation_html(results, args.html, fps=args.fps)
+        _out(f"wrote {path}")
+        return 0
+    from vsc.viewer import view_results
+
+    def show_url(url: str) -> None:
+        _out(f"meshcat viewer: {url}")
+        sys.stdout.flush()
+
+    browser = not args.no_browser and _browser_available()
+    if not args.no_browser and not browser:
+        _out("no web browser available here: open the URL in a browser")
+    if args.no_block:
+        viewer = view_results(results, open_browser=browser, block=False, speed=args.speed,
+                              on_url=show_url)
+        try:
+            viewer.play(results, speed=args.speed, max_time=args.duration)
+        finally:
+            viewer.close()
+    else:
+        if args.duration is None:
+            _out("press Ctrl-C to stop the viewer")
+        view_results(results, open_browser=browser, block=True, speed=args.speed,
+                     duration=args.duration, on_url=show_url)
+    return 0
+
+
+def _browser_available() -> bool:
+    """Whether a graphical web browser can be opened from this process."""
+    import webbrowser
+
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    try:
+        webbrowser.get()
+    except webbrowser.Error:
+        return False
+    return True
+
+
+def cmd_gains(args: argparse.Namespace) -> int:
+    """``vsc gains``: the outer-loop gains (Sec. IV-C) from CARE weights or from poles."""
+    from vsc.control import care_gains, pole_placement_gains
+    from vsc.control.gains import (
+        PAPER_INPUT_WEIGHT_DIVISOR,
+        PAPER_WK,
+        PAPER_WQ,
+        PAPER_WTAU,
+    )
+
+    weights = (args.wq, args.wk, args.wtau)
+    if args.poles is not None or args.stiffness_poles is not None:
+        if any(w is not None for w in weights) or args.convention is not None:
+            raise ParameterError("--poles", args.poles, "used without --wq/--wk/--wtau/"
+                                 "--convention (give either poles or CARE weights)")
+        if args.poles is None or args.stiffness_poles is None:
+            raise ParameterError("--poles/--stiffness-poles",
+                                 [args.poles, args.stiffness_poles],
+                                 "both given: 4 position poles and 2 stiffness poles")
+        position = [_parse_pole(p) for p in args.poles]
+        stiffness = [_parse_pole(p) for p in args.stiffness_poles]
+        gains = pole_placement_gains(1, position, stiffness)
+        _out("Outer-loop gains by pole placement, eqs. (33)-(34):")
+        _out(f"  position poles  {', '.join(_fmt_complex(p) for p in position)} rad/s")
+        _out(f"  stiffness poles {', '.join(_fmt_complex(p) for p in stiffness)} rad/s")
+    else:
+        w_q = PAPER_WQ if args.wq is None else args.wq
+        w_k = PAPER_WK if args.wk is None else args.wk
+        w_tau = PAPER_WTAU if args.wtau is None else args.wtau
+        convention = args.convention or "paper"
+        gains = care_gains(1, w_q, w_k, w_tau, convention=convention)
+        paper = all(w is None for w in weights) and convention == "paper"
+        title = ("Sec. V gains of the paper (CARE with the Table I weights)" if paper
+                 else "Outer-loop gains from the CARE (LQR on each integrator chain)")
+        _out(f"{title}:")
+        _out(f"  w_q = {w_q:g} rad^-1, w_k = {w_k:g} rad N^-1 m^-1, w_tau = {w_tau:g} "
+             "N^-1 m^-1")
+        if convention == "paper":
+            _out(f"  convention \"paper\": Q = diag(w), R = w_tau/{PAPER_INPUT_WEIGHT_DIVISOR:g}"
+                 " (the one reading that reproduces the printed gains;")
+            _out("  --convention standard uses R = w_tau, see vsc.control.gains)")
+        else:
+            _out("  convention \"standard\": Q = diag(w), R = w_tau (--convention paper uses "
+                 f"R = w_tau/{PAPER_INPUT_WEIGHT_DIVISOR:g}, which reproduces the paper)")
+    pos, stf = gains.position[0], gains.stiffness[0]
+    pos_poles, stf_poles = (p[0] for p in gains.poles())
+    _out("  " + "  ".join(f"P_q{i} = {v:.1f}" for i, v in enumerate(pos)))
+    _out("  " + "  ".join(f"P_k{i} = {v:.1f}" for i, v in enumerate(stf)))
+    _out(f"  closed-loop poles: position {', '.join(_fmt_complex(p) for p in pos_poles)}; "
+         f"stiffness {', '.join(_fmt_complex(p) for p in stf_poles)} rad/s")
+    return 0
+
+
+def _parse_pole(text: str) -> complex:
+    try:
+        return complex(text.replace(" ", "").replace("i", "j"))
+    except ValueError:
+        raise ParameterError("pole", text, "a number such as -3 or -3+1j") from None
+
+
+def _fmt_complex(p: complex) -> str:
+    p = complex(p)
+    if abs(p.imag) < 1e-6 * max(1.0, abs(p.real)):
+        return f"{p.real:.4g}"
+    return f"{p.real:.4g}{p.imag:+.4g}j"
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    """``vsc robots``: the bundled and example-robot-data arms vsc can load by name."""
+    from vsc.arm import list_robots
+
+    robots = list_robots()
+    width = max([len(r.name) for r in robots] + [5])
+    _out(f"{'name':<{width}}  {'origin':<18}  {'n':>2}  {'vsa':<3}  joint types")
+    for r in robots:
+        counts: dict[str, int] = {}
+        for kind in r.joint_types:
+            counts[kind] = counts.get(kind, 0) + 1
+        kinds = ", ".join(f"{c} {k}" for k, c in counts.items())
+        locks = f" (locked: {', '.join(r.default_locks)})" if r.default_locks else ""
+        _out(f"{r.name:<{width}}  {r.origin:<18}  {r.n:>2}  "
+             f"{'yes' if r.has_vsa_file else 'no':<3}  {kinds}{locks}")
+    _out("vsa: whether a bundled <name>.vsa.toml gives the variable-stiffness parameters")
+    return 0
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    """``vsc inspect``: joints, types, limits and masses of a robot, and whether it is usable."""
+    from vsc.arm import inspect_arm
+
+    report = inspect_arm(args.source, lock=args.lock)
+    _out(f"robot {report.name}  ({report.path})")
+    width = max([len(j.name) for j in report.joints] + [5])
+    _out(f"  {'joint':<{width}}  {'type':<10}  {'lower':>8}  {'upper':>8}  {'velocity':>8}  "
+         f"{'effort':>8}")
+    for j in report.joints:
+        kind = j.kind + (" (locked)" if j.locked else "")
+        _out(f"  {j.name:<{width}}  {kind:<10}  {_fmt_limit(j.lower):>8}  "
+             f"{_fmt_limit(j.upper):>8}  {_fmt_limit(j.velocity_limit):>8}  "
+             f"{_fmt_limit(j.effort_limit):>8}")
+    _out("  limits in rad (m), rad/s (m/s), N m (N)")
+    _out("  body masses [kg]: " + ", ".join(f"{name} {mass:.4g}" for name, mass in report.masses))
+    _out(f"  total mass {report.total_mass:.4g} kg")
+    if report.supported:
+        locks = (f" with {', '.join(report.locked_joints)} locked" if report.locked_joints
+                 else " as it is")
+        _out(f"supported: yes, {report.n} joints{locks}")
+    else:
+        _out(f"supported: no: {report.reason}")
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """``vsc scenarios``: the bundled scenarios with their one-line descriptions."""
+    from vsc.scenario import bundled_scenarios, load_scenario
+
+    found = bundled_scenarios()
+    width = max([len(n) for n in found] + [4])
+    for name in found:
+        scenario = load_scenario(name)
+        _out(f"{name:<{width}}  {scenario.description}")
+    _out("run one with `vsc simulate NAME`; copy its file from "
+         f"{Path(next(iter(found.values()))).parent if found else '?'} to make your own")
+    return 0
+
+
+# --------------------------------------------------------------------------------------
+# Parser and entry point.
+# --------------------------------------------------------------------------------------
+
+
+def get_argument_parser() -> argparse.ArgumentParser:
+    """The parser of the ``vsc`` command and its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="vsc",
+        description="Robots with variable joint stiffness: simulation and feedback "
+                    "linearization (Palli, Melchiorri, De Luca, ICRA 2008).")
+    parser.add_argument("--version", action="version", version=f"vsc {vsc.__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="print the traceback of errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("simulate", help="run a scenario (default: the paper's fig2)",
+                       description="Run a scenario file (or a bundled scenario) and write "
+                       "DIR/results.npz, DIR/fig2.png and DIR/animation.html.")
+    p.add_argument("scenario", nargs="?", default="fig2",
+                   help="a scenario .toml file or a bundled scenario name (default: fig2; "
+                        "see `vsc scenarios`)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: vsc-out/<name>)")
+    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--no-html", action="store_true", help="do not write animation.html")
+    p.add_argument("--no-plot", action="store_true", help="do not write fig2.png")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--duration", type=float, metavar="SECONDS",
+                   help="override [simulation] duration [s]")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("plot", help="plot results (Fig. 2 style) or compare runs")
+    p.add_argument("results", metavar="RESULTS.npz")
+    p.add_argument("--out", metavar="PNG",
+                   help="image file (default: next to RESULTS, .png)")
+    p.add_argument("--compare", nargs="+", metavar="OTHER.npz",
+                   help="other results to overlay")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("view", help="replay results in 3-D (live Meshcat or an HTML file)")
+    p.add_argument("results", metavar="RESULTS.npz")
+    p.add_argument("--html", metavar="FILE", help="write an offline animation instead")
+    p.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    p.add_argument("--no-block", action="store_true",
+                   help="return after the replay instead of waiting for Ctrl-C")
+    p.add_argument("--duration", type=float, metavar="SECONDS",
+                   help="stop the live viewer after this many seconds")
+    p.add_argument("--no-browser", action="store_true", help="only print the URL")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+    p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser("gains", help="outer-loop gains (default: the paper's Sec. V gains)",
+                       description="Without options: the Sec. V gains from Table I's weights.")
+    p.add_argument("--wq", type=float, help="position error weight w_q [rad^-1]")
+    p.add_argument("--wk", type=float, help="stiffness error weight w_k [rad N^-1 m^-1]")
+    p.add_argument("--wtau", type=float, help="actuator torque weight w_tau [N^-1 m^-1]")
+    p.add_argument("--convention", choices=("paper", "standard"),
+                   help="CARE input weight: paper (w_tau/10) or standard (w_tau)")
+    p.add_argument("--poles", nargs=4, metavar="P",
+                   help="4 position-error poles [rad/s], e.g. -3 -3 -3+1j -3-1j")
+    p.add_argument("--stiffness-poles", nargs=2, metavar="P",
+                   help="2 stiffness-error poles [rad/s]")
+    p.set_defaults(func=cmd_gains)
+
+    p = sub.add_parser("robots", help="arms vsc can load by name")
+    p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("inspect", help="joints, limits and masses of a robot; is it usable?")
+    p.add_argument("source", help="a robot name or a URDF file")
+    p.add_argument("--lock", nargs="+", metavar="JOINT", help="joints to lock")
+    p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser("scenarios", help="list the bundled scenarios")
+    p.set_defaults(func=cmd_scenarios)
+    return parser
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    notes = getattr(exc, "__notes__", None) or []
+    for note in notes:
+        note = " ".join(str(note).split())
+        if note and note not in text:
+            text += " " + note
+    return text
+
+
+def _protect_number(arg: str) -> str:
+    """Keep argparse from reading a negative (complex) number such as ``-3+1j`` as an option.
+
+    argparse only recognizes plain negative numbers; a leading space makes any other
+    numeric token a value (``complex()`` and ``float()`` ignore the space).
+    """
+    if arg.startswith("-") and len(arg) > 1 and not arg.startswith("--"):
+        try:
+            complex(arg.replace("i", "j"))
+        except ValueError:
+            return arg
+        return " " + arg
+    return arg
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``vsc`` command.
+
+    Args:
+        argv: The arguments (default: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0 on success, 2 on a user error (one line on stderr), 1 on an
+        unexpected failure (with a traceback).
+    """
+    parser = get_argument_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = parser.parse_args([_protect_number(a) for a in argv])
+    except SystemExit as exc:  # --help, --version, usage errors
+        return int(exc.code) if isinstance(exc.code, int) else EXIT_USER_ERROR
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        print("vsc: interrupted", file=sys.stderr)
+        return 130
+    except _USER_ERRORS as exc:
+        if args.verbose:
+            traceback.print_exc()
+        print(f"vsc: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except Exception:
+        traceback.print_exc()
+        print("vsc: unexpected error (a bug?): the traceback is above", file=sys.stderr)
+        return EXIT_FAILURE
+
+
+if __name__ == "__main__":
+    sys.exit(main())
