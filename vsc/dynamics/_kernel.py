@@ -63,20 +63,18 @@ class KernelConstants(NamedTuple):
     """Joint placement in the parent joint frame as 4x4 homogeneous ``(n, 4, 4)``, [m]."""
     axis: np.ndarray
     """Unit joint axis in the joint frame ``(n, 3)``."""
-    axis_lever: np.ndarray
-    """``axis`` and ``lever`` side by side ``(n, 3, 2)``."""
     axis_skew: np.ndarray
     """Cross-product matrices of ``axis`` for revolute joints, 0 for prismatic ``(n, 3, 3)``."""
     axis_skew2: np.ndarray
     """Their squares ``(n, 3, 3)`` (for Rodrigues' formula)."""
     revolute: np.ndarray
     """1.0 for revolute joints, 0.0 for prismatic ones ``(n,)``."""
-    mass: np.ndarray
-    """Body mass ``(n,)`` in [kg]."""
-    lever: np.ndarray
-    """Centre of mass in the joint frame ``(n, 3)`` in [m]."""
-    inertia: np.ndarray
-    """Rotational inertia about the centre of mass, joint frame, ``(n, 3, 3)`` in [kg m²]."""
+    motion_subspace: np.ndarray
+    """Joint axis as a spatial motion in the joint frame ``(n, 6, 1)``: ``[0; u]`` revolute,
+    ``[u; 0]`` prismatic."""
+    spatial_inertia: np.ndarray
+    """Body spatial inertia in the joint frame, about its origin, ``(n, 6, 6)`` [kg, kg m, kg m²]
+    (Pinocchio's ``Inertia.matrix()``)."""
     ancestors: np.ndarray
     """``A[i, j] = 1`` if body ``j`` is body ``i`` or one of its ancestors ``(n, n)``."""
     gravity: np.ndarray
@@ -129,19 +127,18 @@ def extract_constants(model: pin.Model) -> KernelConstants:
         while j >= 0:
             ancestors[i, j] = 1.0
             j = parent[j]
-    inertias = [model.inertias[i] for i in range(1, n + 1)]
-    lever = np.array([y.lever for y in inertias], dtype=float).reshape(n, 3)
     return KernelConstants(
         parent=parent,
         placement=placement,
         axis=axis,
-        axis_lever=np.stack((axis, lever), axis=2),
         axis_skew=axis_skew,
         axis_skew2=axis_skew @ axis_skew,
         revolute=revolute,
-        mass=np.array([y.mass for y in inertias], dtype=float).reshape(n),
-        lever=lever,
-        inertia=np.array([y.inertia for y in inertias], dtype=float).reshape(n, 3, 3),
+        motion_subspace=np.concatenate(
+            (axis * (1.0 - revolute)[:, None], axis * revolute[:, None]), axis=1
+        ).reshape(n, 6, 1),
+        spatial_inertia=np.array([model.inertias[i].matrix() for i in range(1, n + 1)],
+                                 dtype=float).reshape(n, 6, 6),
         ancestors=ancestors,
         gravity=np.array(model.gravity.vector, dtype=float),
         armature=np.array(model.armature, dtype=float).reshape(n),
@@ -244,19 +241,19 @@ def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
     v = np.empty((4, n, 6))
     X = np.empty((3, n, 6, 6))
 
-    # Degree 0: world joint axes and world spatial inertias about the world origin.
-    a, com = np.moveaxis(R @ c.axis_lever, 2, 0)  # R u and R c, each (n, 3)
-    com = com + p
-    rev = c.revolute[:, None]
-    # Revolute: [p x (R u); R u]; prismatic: [R u; 0].
-    S[0, :, :3] = rev * (_skew(p) @ a[:, :, None])[:, :, 0] + (1.0 - rev) * a
-    S[0, :, 3:] = rev * a
-    C = _skew(com)
-    m = c.mass[:, None, None]
-    I[0, :, :3, :3] = m * np.eye(3)
-    I[0, :, :3, 3:] = -m * C
-    I[0, :, 3:, :3] = m * C
-    I[0, :, 3:, 3:] = R @ c.inertia @ np.swapaxes(R, 1, 2) - m * (C @ C)
+    # Degree 0: world joint axes and world spatial inertias about the world origin, by the
+    # joint-to-world force transform Xf = [[R, 0], [[p]x R, R]]; the motion transform is
+    # Xm = Xf^-T = [[R, [p]x R], [0, R]], and inertias map as Xf I Xf^T.
+    Xf = np.zeros((n, 6, 6))
+    Xf[:, :3, :3] = R
+    Xf[:, 3:, 3:] = R
+    Xf[:, 3:, :3] = _skew(p) @ R
+    XfT = np.swapaxes(Xf, 1, 2)
+    Xm = Xf.copy()
+    Xm[:, :3, 3:] = Xf[:, 3:, :3]
+    Xm[:, 3:, :3] = 0.0
+    S[0] = (Xm @ c.motion_subspace)[:, :, 0]
+    I[0] = Xf @ c.spatial_inertia @ XfT
 
     # Taylor coefficients of qdot(t): qdot_k = q^(k+1)(0) / k!.
     qd = np.stack((dq, ddq, 0.5 * d3q, d4q / 6.0))
