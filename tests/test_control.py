@@ -293,7 +293,7 @@ def test_singular_decoupling_raises_with_state():
     """At k = 0 the decoupling matrix (28) is singular: a typed error carrying the state."""
     plant = make_plant("two_link_planar", "direct")
     x = random_state(plant, np.random.default_rng(1))
-    x[4:6] = [0.0, 80.0]
+    x[8:10] = [0.0, 80.0]
     lin = Linearizer(plant)
     with pytest.raises(SingularDecouplingError, match=r"joints \[0\]") as err:
         lin.solve(lin.terms(x), np.zeros(2), np.zeros(2), x, time=0.25)

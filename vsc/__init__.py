@@ -4,9 +4,11 @@ __version__ = "0.1.0"
 
 from vsc.arm import Arm, RobotInfo, inspect_arm, list_robots, load_arm, load_vsa_file  # noqa: E402
 from vsc.model import State, VariableStiffnessArm, VsaParameters  # noqa: E402
+from vsc.simulation import Results, simulate  # noqa: E402
 
 __all__ = [
     "Arm",
+    "Results",
     "RobotInfo",
     "State",
     "VariableStiffnessArm",
@@ -16,4 +18,5 @@ __all__ = [
     "list_robots",
     "load_arm",
     "load_vsa_file",
+    "simulate",
 ]
