@@ -258,7 +258,7 @@ def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
     # Taylor coefficients of qdot(t): qdot_k = q^(k+1)(0) / k!.
     qd = np.stack((dq, ddq, 0.5 * d3q, d4q / 6.0))
     for k in range(4):
-        # v_k = A (sum_i qdot_i S_{k-i}): velocity of every body, all of its ancestors.
+        # v_k = A (sum_i qdot_i S_{k-i}): each body sums the joint rates of its ancestry.
         v[k] = A @ (qd[:k + 1, :, None] * S[k::-1]).sum(axis=0)
         if k == 3:
             break
