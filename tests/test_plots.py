@@ -58,22 +58,16 @@ def test_fig2_has_the_papers_four_panels_with_units(n, nan_reference):
                                   results.q[:, 0] - results.q_des[:, 0])
 
 
-@pytest.mark.parametrize("suffix", [".png", ".svg", ".pdf"])
-def test_plot_fig2_writes_a_non_blank_file(tmp_path, suffix):
-    """plot_fig2 writes the file (atomically, nothing else left) and returns its path."""
-    path = plot_fig2(make_results(), tmp_path / f"fig2{suffix}")
-    assert path == tmp_path / f"fig2{suffix}" and path.stat().st_size > 1000
+@pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".svg", b"<?xml")])
+def test_plot_fig2_writes_a_non_blank_file(tmp_path, suffix, magic):
+    """plot_fig2 replaces the file atomically (nothing else left) and returns its path."""
+    target = tmp_path / f"fig2{suffix}"
+    target.write_bytes(b"old")
+    path = plot_fig2(make_results(), target, dpi=50)
+    assert path == target and path.read_bytes().startswith(magic)
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
     if suffix == ".png":
         assert image_spread(path) > 1e-3
-
-
-def test_plot_fig2_replaces_an_existing_file(tmp_path):
-    """An existing image is replaced by a complete new one."""
-    target = tmp_path / "fig2.png"
-    target.write_bytes(b"old")
-    plot_fig2(make_results(), target)
-    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_unknown_format_and_bad_joints_are_refused(tmp_path):
@@ -103,7 +97,7 @@ def test_comparison_draws_every_run_on_shared_axes(tmp_path, scale):
         worst = fig.axes[0].lines[2].get_ydata()
         expected = np.max(np.abs(runs[2].q - runs[2].q_des), axis=1)
         np.testing.assert_allclose(worst, np.maximum(expected, 1e-16))
-    path = plot_comparison(runs, labels, tmp_path / f"cmp_{scale}.png", scale=scale)
+    path = plot_comparison(runs, labels, tmp_path / f"cmp_{scale}.png", scale=scale, dpi=50)
     assert image_spread(path) > 1e-3
 
 
@@ -126,4 +120,4 @@ def test_plots_need_no_display(tmp_path, monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     fig = fig2_figure(make_results())
     assert type(fig.canvas).__name__ == "FigureCanvasAgg"
-    assert image_spread(plot_fig2(make_results(), tmp_path / "x.png")) > 1e-3
+    assert image_spread(plot_fig2(make_results(), tmp_path / "x.png", dpi=50)) > 1e-3

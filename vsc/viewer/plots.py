@@ -99,7 +99,7 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
     ax_ek.set_ylabel("σ − σ$_{des}$ [N m/rad]")
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize="small")
+        ax.legend(loc="upper right", fontsize="small")
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     if title:
@@ -175,7 +175,7 @@ def comparison_figure(results: Sequence[Any], labels: Sequence[str], *,
     ax_k.set_xlabel("time [s]")
     for ax in (ax_q, ax_k):
         ax.grid(True, alpha=0.3, which="both")
-        ax.legend(loc="best", fontsize="small")
+        ax.legend(loc="upper right", fontsize="small")
     return fig
 
 
