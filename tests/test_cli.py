@@ -131,7 +131,7 @@ bandwidth = 40.0, order = 3 }
     rc = main(["simulate", str(scenario), "--out", str(out), "--no-progress"])
     _, err = capsys.readouterr()
     assert rc == 2
-    line = one_error_line(err.split("\n", 1)[1] if err.startswith("vsc: simulating") else err)
+    line = one_error_line(err)
     assert "stiffness" in line and "13.2" in line
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fails.toml"]

@@ -451,3 +451,26 @@ def test_from_dict_and_with_simulation():
         scenario.with_simulation(duration=0.0)
     with pytest.raises(ScenarioError, match="did you mean 'duration'"):
         scenario.with_simulation(duraton=1.0)
+
+
+def test_error_in_the_second_array_table_reports_its_own_line(tmp_path):
+    """A bad value in the second [[references.q]] block points at that block's line."""
+    text = MINIMAL.replace('q = { type = "sine", amplitude = 0.2, frequency = 0.5, n = 2 }\n', "")
+    text += textwrap.dedent("""
+        [[references.q]]
+        type = "filtered_steps"
+        initial = 0.0
+        bandwidth = 10.0
+        order = 5
+
+        [[references.q]]
+        type = "filtered_steps"
+        initial = 0.0
+        bandwidth = 10.0
+        order = 0
+        """)
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError, match="order") as info:
+        load_scenario(path)
+    assert info.value.key == "references.q[1].order"
+    assert info.value.line == line_of(text, "order = 0")

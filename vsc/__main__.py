@@ -105,9 +105,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _check_output_dir(out, args.force)
     out.parent.mkdir(parents=True, exist_ok=True)
 
-    print(f"vsc: simulating {scenario.name!r} ({scenario.simulation['duration']:g} s, "
-          f"{scenario.controller}, {scenario.simulation.get('mode', 'continuous')})",
-          file=sys.stderr)
+    if not args.no_progress:
+        print(f"vsc: simulating {scenario.name!r} ({scenario.simulation['duration']:g} s, "
+              f"{scenario.controller}, {scenario.simulation.get('mode', 'continuous')})",
+              file=sys.stderr)
     start = time.perf_counter()
     results = run_scenario(scenario, progress=not args.no_progress)
     wall = time.perf_counter() - start
@@ -119,7 +120,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         if not args.no_plot:
             from vsc.viewer import plot_fig2
 
-            plot_fig2(results, staging / PLOT_FILE)
+            plot_fig2(results, staging / PLOT_FILE, title=scenario.name)
             written.append(PLOT_FILE)
         if not args.no_html:
             from vsc.viewer import write_animation_html
@@ -162,7 +163,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         from vsc.viewer import plot_fig2
 
         out = Path(args.out) if args.out else src.with_suffix(".png")
-        plot_fig2(results, out)
+        plot_fig2(results, out, title=_label(src, results))
     _out(f"wrote {out}")
     return 0
 

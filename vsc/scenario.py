@@ -220,42 +220,78 @@ def bundled_scenario_path(name: str) -> Path:
 _HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
 
 
-def _find_line(text: str | None, key: str) -> int | None:
-    """Best-effort 1-based line of the dotted ``key`` (e.g. ``"simulation.dt"``) in ``text``.
+def _assignment(name: str) -> re.Pattern:
+    """``name =`` at the start of a line (possibly dotted) or inside an inline table."""
+    leaf = re.escape(name)
+    return re.compile(rf"(^\s*(?:[\w\"'-]+\s*\.\s*)*|[{{,]\s*)[\"']?{leaf}[\"']?\s*=")
 
-    Indices like ``q[1]`` are dropped; the last component is looked for as ``name =``
-    inside the table named by the others (or as a table header), then anywhere.
+
+def _blocks(lines: list[str]) -> list[tuple[str, int, int, int]]:
+    """Table blocks ``(header, occurrence, first line, last line)`` (1-based, inclusive).
+
+    The top level is the block ``("", 0, 1, ...)``; ``occurrence`` counts repeated
+    ``[[array]]`` headers from 0.
+    """
+    out = []
+    seen: dict[str, int] = {}
+    header, occurrence, first = "", 0, 1
+    for number, line in enumerate(lines, start=1):
+        found = _HEADER.match(line)
+        if found:
+            out.append((header, occurrence, first, number - 1))
+            header = re.sub(r"\s+", "", found.group(1))
+            occurrence = seen.get(header, 0)
+            seen[header] = occurrence + 1
+            first = number
+    out.append((header, occurrence, first, len(lines)))
+    return out
+
+
+def _find_line(text: str | None, key: str) -> int | None:
+    """Best-effort 1-based line of the dotted ``key`` (e.g. ``"references.q[1].order"``).
+
+    The longest prefix of the key that names a table block (``[simulation]``, the second
+    ``[[references.q]]``, ...) selects the block; in it the key's last component is looked
+    for as an assignment (also inside inline tables), else the next component; without a
+    matching block the last component is looked for anywhere.
     """
     if not text or not key:
         return None
-    parts = [re.sub(r"\[\d+\]", "", p) for p in key.split(".")]
-    parts = [p for p in parts if p]
-    if not parts:
-        return None
+    segments = []
+    for part in key.split("."):
+        found = re.fullmatch(r"([^\[\]]*)((?:\[\d+\])*)", part)
+        if not found or not found.group(1):
+            return None
+        indices = re.findall(r"\[(\d+)\]", found.group(2))
+        segments.append((found.group(1), int(indices[0]) if indices else None))
     lines = text.splitlines()
-    leaf = re.escape(parts[-1])
-    assign = re.compile(rf"^\s*(?:[\w\"'-]+\s*\.\s*)*[\"']?{leaf}[\"']?\s*=")
-    inline = re.compile(rf"[{{,]\s*[\"']?{leaf}[\"']?\s*=")
-    full = ".".join(parts)
-    table = ".".join(parts[:-1])
-    current = ""
-    fallback = None
-    for number, line in enumerate(lines, start=1):
-        header = _HEADER.match(line)
-        if header:
-            current = re.sub(r"\s+", "", header.group(1))
-            if current == full:
-                return number
+    blocks = _blocks(lines)
+    for size in range(len(segments), -1, -1):
+        header = ".".join(name for name, _ in segments[:size])
+        index = segments[size - 1][1] if size else None
+        matches = [b for b in blocks if b[0] == header]
+        if not matches:
             continue
-        if assign.search(line) or inline.search(line):
-            if current == table or (table and current.startswith(table + ".")) or (
-                    not table and not current):
-                return number
-            if fallback is None:
-                fallback = number
-        elif fallback is None and re.search(rf"(^|\s|[{{,]){leaf}\s*=", line):
-            fallback = number
-    return fallback
+        if index is not None:
+            matches = [b for b in matches if b[1] == index]
+            if not matches:
+                continue
+        _, _, first, last = matches[0]
+        rest = [name for name, _ in segments[size:]]
+        if not rest:
+            return first
+        for name in (rest[-1], rest[0]):
+            pattern = _assignment(name)
+            for number in range(first, last + 1):
+                if pattern.search(lines[number - 1]):
+                    return number
+        if size:
+            return first
+    pattern = _assignment(segments[-1][0])
+    for number, line in enumerate(lines, start=1):
+        if pattern.search(line):
+            return number
+    return None
 
 
 # --------------------------------------------------------------------------------------
