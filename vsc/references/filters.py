@@ -24,6 +24,7 @@ against ``scipy.integrate.solve_ivp``), but costs no integration error.
 
 from __future__ import annotations
 
+import functools
 import math
 from bisect import bisect_right
 from typing import Any
@@ -67,16 +68,30 @@ def _step_response_coefficients(m: int) -> np.ndarray:
     return coef
 
 
-def _settle_ratio(coef: np.ndarray) -> float:
-    """Smallest x = ωτ beyond which every ``e^(−x) Σ_j |C[k, j]| x^j`` < tolerance."""
-    x = np.linspace(0.05, 1500.0, 30000)
-    powers = np.arange(coef.shape[1])
-    # log of Σ_j |C_kj| x^j, computed stably as a log-sum-exp over j.
-    terms = np.log(np.abs(coef) + 1e-300)[:, None, :] + powers * np.log(x)[None, :, None]
-    peak = terms.max(axis=2, keepdims=True)
-    log_bound = (peak[..., 0] + np.log(np.exp(terms - peak).sum(axis=2))).max(axis=0) - x
-    above = np.flatnonzero(log_bound >= math.log(_SETTLE_TOLERANCE))
-    return float(x[above[-1]] + 1.0) if above.size else 1.0
+@functools.lru_cache(maxsize=None)
+def _settle_ratio(m: int) -> float:
+    """Smallest x = ωτ beyond which every ``e^(−x) Σ_j |C[k, j]| x^j`` < tolerance.
+
+    Each term x^j e^(−x) decreases for x > j, so the bound decreases for
+    x > m − 1 and bisection finds the crossing.
+    """
+    coef = np.abs(_step_response_coefficients(m))
+    powers = np.arange(m)
+
+    def log_excess(x: float) -> float:
+        # log max_k Σ_j |C_kj| x^j e^(−x) − log(tolerance), as a log-sum-exp over j.
+        terms = np.log(coef + 1e-300) + powers * math.log(x)
+        peak = terms.max(axis=1, keepdims=True)
+        log_sums = peak[:, 0] + np.log(np.exp(terms - peak).sum(axis=1))
+        return float(log_sums.max()) - x - math.log(_SETTLE_TOLERANCE)
+
+    low, high = float(m), 4000.0
+    if log_excess(low) < 0:
+        return low
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if log_excess(mid) >= 0 else (low, mid)
+    return high
 
 
 class StateVariableFilter(Reference):
@@ -123,7 +138,7 @@ class StateVariableFilter(Reference):
         self._coef = _step_response_coefficients(m)
         self._powers = np.arange(m, dtype=float)
         self._omega_pow = omega[None, :] ** np.arange(m + 1)[:, None]
-        self._settle_time = _settle_ratio(self._coef) / float(omega.min())
+        self._settle_time = _settle_ratio(m) / float(omega.min())
         # Filter equation y^(m) = ω^m u − Σ_{j<m} C(m, j) ω^(m−j) y^(j).
         self._ode = np.array([math.comb(m, j) for j in range(m)], dtype=float)[:, None] * (
             omega[None, :] ** (m - np.arange(m))[:, None]

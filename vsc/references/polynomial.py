@@ -86,6 +86,8 @@ class Polynomial(Reference):
                 D[k, j] = a[j + k] * math.perm(j + k, k)
         self._D = D
         self._powers = np.arange(deg + 1, dtype=float)
+        # d^k/ds^k [1 − p(1 − s)] = −(−1)^k p^(k)(1 − s).
+        self._mirror = -((-1.0) ** np.arange(deg + 1))
         self._time_scale = self._duration ** -np.arange(deg + 1, dtype=float)
         self._span = self._end - self._start
 
@@ -110,7 +112,14 @@ class Polynomial(Reference):
             out[0] = self._start if t <= self._t0 else self._end
             return out
         s = (t - self._t0) / self._duration
-        shape = (self._D[: order + 1] @ s**self._powers) * self._time_scale[: order + 1]
+        if s <= 0.5:
+            shape = self._D[: order + 1] @ s**self._powers
+        else:
+            # Symmetry p(s) = 1 − p(1 − s) keeps the vanishing end derivatives accurate.
+            shape = self._D[: order + 1] @ (1.0 - s) ** self._powers
+            shape *= self._mirror[: order + 1]
+            shape[0] += 1.0
+        shape *= self._time_scale[: order + 1]
         out = shape[:, None] * self._span
         out[0] += self._start
         return out
