@@ -364,3 +364,40 @@ class ViewerError(VscError, RuntimeError):
         if server_log.strip():
             msg += f"; server log: {server_log.strip()[-500:]}"
         super().__init__(msg)
+
+
+class NotPositiveDefiniteError(VscError, np.linalg.LinAlgError):
+    """A matrix that must be symmetric positive definite (a mass matrix) is not.
+
+    Attributes:
+        name: What the matrix is ("mass matrix").
+        q: The joint positions [rad] at which it was evaluated.
+    """
+
+    def __init__(self, name: str, q: Any):
+        self.name = name
+        self.q = np.array(q, dtype=float, copy=True)
+        super().__init__(
+            f"{name} at q = {np.array2string(self.q, precision=6)} is not positive definite: "
+            "a mass matrix must be, so check the model's inertias (every body needs mass > 0 "
+            "and a positive definite rotational inertia)")
+
+
+class UnsupportedBackendError(VscError, ValueError):
+    """A simulation backend asked for that cannot run the given plant/controller/integrator.
+
+    Attributes:
+        backend: The backend asked for (e.g. ``"compiled"``).
+        reason: What is not supported.
+        supported: A description of what the backend supports.
+    """
+
+    def __init__(self, backend: str, reason: str, supported: str = ""):
+        self.backend = backend
+        self.reason = reason
+        self.supported = supported
+        msg = f"backend {backend!r} cannot run this simulation: {reason}"
+        if supported:
+            msg += f"; it supports {supported}"
+        msg += " (use backend='python' or 'auto')"
+        super().__init__(msg)

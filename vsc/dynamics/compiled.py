@@ -1,0 +1,916 @@
+"""The compiled (numba) rigid-body kernel: tau, dtau, ddtau, M, N and q'' with no Python per call.
+
+Issue 5's fast path. :func:`compiled_model` reads the constants of a Pinocchio model once
+(parents, joint placements, joint axes, body inertias, gravity, armature) into a
+:class:`CompiledModel`, a NamedTuple of plain arrays that numba functions take as their
+first argument. The ``nb_*`` functions are ``@njit(cache=True)`` (fastmath off) and never
+call Pinocchio:
+
+- :func:`nb_time_derivatives` -- ``(tau, dtau, ddtau)`` of ``tau(t) = rnea(q(t), q'(t), q''(t))``
+  (eqs. (1), (10), (11) of the paper; rigid bodies, gravity, armature, no friction), what
+  :meth:`vsc.dynamics.RigidBodyDynamics.time_derivatives` returns;
+- :func:`nb_mass_matrix` (``pin.crba``, full symmetric), :func:`nb_bias` (``rnea(q, q', 0)``),
+  :func:`nb_mass_and_bias` (both in one pass), :func:`nb_gravity`,
+  :func:`nb_forward_dynamics` (``pin.aba`` as a Cholesky solve of ``M q'' = tau - N``);
+- :func:`nb_fl_rigid_terms` -- the whole rigid-body part of one feedback-linearization step
+  (q'', q''' and the drift ``ddtau - M q''''`` of eqs. (26)-(29)), as
+  :class:`vsc.control.linearization.Linearizer` computes it.
+
+:class:`CompiledDynamics` wraps them with the methods of ``RigidBodyDynamics``.
+
+Method: a recursive Newton-Euler algorithm in the joint frames (Featherstone's RNEA, in
+Pinocchio's ``[linear; angular]`` spatial vectors) in which every function of time is a
+truncated Taylor series ``x(t) = sum_k x_k t^k``, ``x_k = x^(k)(0)/k!``. With ``X_i(t)`` the
+parent-to-body motion transform, ``S_i`` the (constant) joint axis and ``I_i`` the (constant)
+body inertia, all in body coordinates:
+
+- body velocity ``v_i = X_i v_parent + S_i q'_i``; since body coordinates move with the body,
+  the spatial acceleration is the plain derivative of these coordinates, ``v_i'``;
+- the base accelerates by ``-g`` (Pinocchio's gravity trick): ``g_i = X_i g_parent``,
+  ``g_0 = -model.gravity``;
+- body force ``f_i = I_i (v_i' + g_i) + v_i x* I_i v_i``, subtree force
+  ``F_i = f_i + sum_children X_c^T F_c``, torque ``tau_i = S_i . F_i`` (+ armature q''_i).
+
+``X_i(t) = X_J(q_i(t)) X_T`` (fixed placement, then the joint): the joint part is a rotation
+``cos q(t), sin q(t)`` (revolute) or a shift ``q(t) u`` (prismatic) whose series follow from
+``q(t)``'s by the recurrences of ``cos' = -sin q'``, ``sin' = cos q'``. Products become
+Cauchy products; carrying ``v`` to degree 3 and ``F`` to degree 2 gives ``tau_0 = tau``,
+``tau_1 = dtau/dt``, ``2 tau_2 = d2tau/dt2`` exactly (up to rounding).
+
+Numba caches the machine code in ``__pycache__`` next to this file, or, where that
+directory is not writable (a read-only install), in its user-wide cache directory
+(``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. The first call per signature
+compiles (a few seconds, measured by ``scripts/bench.py``), later processes load the cache.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Any, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+from vsc._validation import as_vector
+from vsc.dynamics import _kernel
+from vsc.dynamics.rigid_body import TimeDerivatives
+from vsc.exceptions import ModelTypeError, NotPositiveDefiniteError
+
+__all__ = [
+    "CompiledDynamics",
+    "CompiledModel",
+    "compiled_model",
+    "nb_bias",
+    "nb_fl_rigid_terms",
+    "nb_forward_dynamics",
+    "nb_gravity",
+    "nb_mass_and_bias",
+    "nb_mass_matrix",
+    "nb_time_derivatives",
+]
+
+
+class CompiledModel(NamedTuple):
+    """Model constants for the ``nb_*`` functions (n joints = n bodies, numba-passable).
+
+    Body ``i`` here is Pinocchio joint ``i + 1``; parents precede children.
+    """
+
+    parent: np.ndarray
+    """Parent body index ``(n,)`` int64, -1 for the fixed base."""
+    revolute: np.ndarray
+    """1 for revolute joints, 0 for prismatic ones ``(n,)`` int64."""
+    axis: np.ndarray
+    """Unit joint axis ``u`` in the joint frame ``(n, 3)``."""
+    rotation: np.ndarray
+    """Rotation of the joint placement (joint frame at q = 0 in the parent frame) ``(n, 3, 3)``."""
+    translation: np.ndarray
+    """Origin of the joint frame at q = 0 in the parent frame ``(n, 3)`` in [m]."""
+    inertia: np.ndarray
+    """Body spatial inertia in the joint frame about its origin ``(n, 6, 6)``
+    [kg, kg m, kg m²] (Pinocchio's ``Inertia.matrix()``, ``[linear; angular]``)."""
+    gravity: np.ndarray
+    """``model.gravity`` as a spatial acceleration ``[linear; angular]`` ``(6,)`` in [m/s²]."""
+    armature: np.ndarray
+    """``model.armature`` ``(n,)`` in [kg m²] (prismatic: [kg])."""
+
+
+def _extract(model: pin.Model) -> CompiledModel:
+    """Read a fixed-base model's constants (the joints checked as the numpy kernel does)."""
+    c = _kernel.extract_constants(model)  # validates the joint kinds and numbering
+    n = int(model.nv)
+    rotation = np.ascontiguousarray(c.placement[:, :3, :3])
+    translation = np.ascontiguousarray(c.placement[:, :3, 3])
+    return CompiledModel(
+        parent=np.ascontiguousarray(c.parent, dtype=np.int64),
+        revolute=np.ascontiguousarray(c.revolute.astype(np.int64)),
+        axis=np.ascontiguousarray(c.axis, dtype=np.float64),
+        rotation=rotation,
+        translation=translation,
+        inertia=np.ascontiguousarray(c.spatial_inertia, dtype=np.float64),
+        gravity=np.ascontiguousarray(c.gravity, dtype=np.float64),
+        armature=np.ascontiguousarray(c.armature, dtype=np.float64).reshape(n),
+    )
+
+
+#: Most recently used CompiledModel per model (keyed by ``id``; the entry keeps its model
+#: alive, so an ``id`` cannot be reused while cached).
+_CACHE: OrderedDict[int, tuple[pin.Model, CompiledModel]] = OrderedDict()
+_CACHE_SIZE = 32
+
+
+def compiled_model(model: pin.Model) -> CompiledModel:
+    """The constants of a Pinocchio model for the ``nb_*`` functions, cached per model.
+
+    ``model.gravity`` and ``model.armature`` are compared on every call and the cached
+    constants refreshed if they changed; any other change to a model after its first use
+    is not seen (build a new model).
+
+    Args:
+        model: A fixed-base model whose joints are all one-dof revolute or prismatic
+            (``vsc.dynamics.SUPPORTED_JOINT_KINDS``).
+
+    Returns:
+        The :class:`CompiledModel` (the same object while the model is unchanged).
+
+    Raises:
+        ModelTypeError: If ``model`` is not a ``pin.Model``.
+        UnsupportedJointError: If a joint is of another kind (free flyer, spherical, ...).
+    """
+    if not isinstance(model, pin.Model):
+        raise ModelTypeError(model)
+    key = id(model)
+    entry = _CACHE.get(key)
+    if entry is not None and entry[0] is model:
+        _CACHE.move_to_end(key)
+        cm = entry[1]
+        gravity = model.gravity.vector
+        armature = model.armature
+        if (gravity != cm.gravity).any() or (armature != cm.armature).any():
+            cm = cm._replace(gravity=np.array(gravity, dtype=np.float64),
+                             armature=np.array(armature, dtype=np.float64).reshape(model.nv))
+            _CACHE[key] = (model, cm)
+        return cm
+    cm = _extract(model)
+    _CACHE[key] = (model, cm)
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return cm
+
+
+# ---------------------------------------------------------------------------------------
+# Compiled building blocks (3-vectors as scalars, no temporaries)
+# ---------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _placement_inverse_motion(R, p, m, out):  # pragma: no cover - compiled
+    """``out = placement^-1 . m`` for a motion ``m = [l; w]``: ``[R^T (l - p x w); R^T w]``."""
+    lx = m[0] - (p[1] * m[5] - p[2] * m[4])
+    ly = m[1] - (p[2] * m[3] - p[0] * m[5])
+    lz = m[2] - (p[0] * m[4] - p[1] * m[3])
+    for r in range(3):
+        out[r] = R[0, r] * lx + R[1, r] * ly + R[2, r] * lz
+        out[3 + r] = R[0, r] * m[3] + R[1, r] * m[4] + R[2, r] * m[5]
+
+
+@njit(cache=True)
+def _placement_force(R, p, f, out):  # pragma: no cover - compiled
+    """``out += placement . f`` for a force ``f = [l; a]``: ``[R l; R a + p x (R l)]``."""
+    lx = R[0, 0] * f[0] + R[0, 1] * f[1] + R[0, 2] * f[2]
+    ly = R[1, 0] * f[0] + R[1, 1] * f[1] + R[1, 2] * f[2]
+    lz = R[2, 0] * f[0] + R[2, 1] * f[1] + R[2, 2] * f[2]
+    out[0] += lx
+    out[1] += ly
+    out[2] += lz
+    for r in range(3):
+        out[3 + r] += R[r, 0] * f[3] + R[r, 1] * f[4] + R[r, 2] * f[5]
+    out[3] += p[1] * lz - p[2] * ly
+    out[4] += p[2] * lx - p[0] * lz
+    out[5] += p[0] * ly - p[1] * lx
+
+
+@njit(cache=True)
+def _trig_series(qs, nc, cs, sn):  # pragma: no cover - compiled
+    """Taylor coefficients of ``cos q(t)``, ``sin q(t)`` (``nc`` of them) from those of ``q(t)``."""
+    cs[0] = np.cos(qs[0])
+    sn[0] = np.sin(qs[0])
+    for k in range(1, nc):
+        c = 0.0
+        s = 0.0
+        for j in range(1, k + 1):
+            w = j * qs[j]
+            c -= w * sn[k - j]
+            s += w * cs[k - j]
+        cs[k] = c / k
+        sn[k] = s / k
+
+
+@njit(cache=True)
+def _joint_inverse_motion_series(revolute, u, qs, cs, sn, Z, nc, out):  # pragma: no cover
+    """``out_k`` = coefficients of ``X_J(q(t))^-1 . Z(t)`` (motion, parent joint frame to body).
+
+    Revolute: ``R^T m = (u.m) u + cos q (m - (u.m) u) - sin q (u x m)`` on both halves.
+    Prismatic: ``[l - q (u x w); w]``.
+    """
+    ux, uy, uz = u[0], u[1], u[2]
+    for k in range(nc):
+        for r in range(6):
+            out[k, r] = 0.0
+    if revolute:
+        for b in range(nc):
+            for h in range(2):
+                o = 3 * h
+                mx, my, mz = Z[b, o], Z[b, o + 1], Z[b, o + 2]
+                d = ux * mx + uy * my + uz * mz
+                px, py, pz = mx - d * ux, my - d * uy, mz - d * uz
+                cx, cy, cz = uy * mz - uz * my, uz * mx - ux * mz, ux * my - uy * mx
+                out[b, o] += d * ux
+                out[b, o + 1] += d * uy
+                out[b, o + 2] += d * uz
+                for a in range(nc - b):
+                    c = cs[a]
+                    s = sn[a]
+                    out[a + b, o] += c * px - s * cx
+                    out[a + b, o + 1] += c * py - s * cy
+                    out[a + b, o + 2] += c * pz - s * cz
+    else:
+        for b in range(nc):
+            wx, wy, wz = Z[b, 3], Z[b, 4], Z[b, 5]
+            cx, cy, cz = uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+            for r in range(6):
+                out[b, r] += Z[b, r]
+            for a in range(nc - b):
+                qa = qs[a]
+                out[a + b, 0] -= qa * cx
+                out[a + b, 1] -= qa * cy
+                out[a + b, 2] -= qa * cz
+
+
+@njit(cache=True)
+def _joint_force_series(revolute, u, qs, cs, sn, F, nc, out):  # pragma: no cover - compiled
+    """``out_k`` = coefficients of ``X_J(q(t)) . F(t)`` (force, body to parent joint frame).
+
+    Revolute: ``R f = (u.f) u + cos q (f - (u.f) u) + sin q (u x f)`` on both halves.
+    Prismatic: ``[l; a + q (u x l)]``.
+    """
+    ux, uy, uz = u[0], u[1], u[2]
+    for k in range(nc):
+        for r in range(6):
+            out[k, r] = 0.0
+    if revolute:
+        for b in range(nc):
+            for h in range(2):
+                o = 3 * h
+                mx, my, mz = F[b, o], F[b, o + 1], F[b, o + 2]
+                d = ux * mx + uy * my + uz * mz
+                px, py, pz = mx - d * ux, my - d * uy, mz - d * uz
+                cx, cy, cz = uy * mz - uz * my, uz * mx - ux * mz, ux * my - uy * mx
+                out[b, o] += d * ux
+                out[b, o + 1] += d * uy
+                out[b, o + 2] += d * uz
+                for a in range(nc - b):
+                    c = cs[a]
+                    s = sn[a]
+                    out[a + b, o] += c * px + s * cx
+                    out[a + b, o + 1] += c * py + s * cy
+                    out[a + b, o + 2] += c * pz + s * cz
+    else:
+        for b in range(nc):
+            lx, ly, lz = F[b, 0], F[b, 1], F[b, 2]
+            cx, cy, cz = uy * lz - uz * ly, uz * lx - ux * lz, ux * ly - uy * lx
+            for r in range(6):
+                out[b, r] += F[b, r]
+            for a in range(nc - b):
+                qa = qs[a]
+                out[a + b, 3] += qa * cx
+                out[a + b, 4] += qa * cy
+                out[a + b, 5] += qa * cz
+
+
+@njit(cache=True)
+def _rnea_series(cm, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - compiled
+    """Taylor coefficients ``out[k] = tau^(k)(0)/k!``, ``k = 0..degree``, of rnea along q(t).
+
+    Armature not included. ``degree`` is 0, 1 or 2; only the derivatives it needs are read
+    (``d3q`` from degree 1 on, ``d4q`` at degree 2).
+    """
+    n = q.shape[0]
+    nv = degree + 2  # velocity coefficients 0..degree+1
+    nf = degree + 1  # force / acceleration coefficients 0..degree
+    qs = np.zeros((n, 4))  # q(t) coefficients 0..3
+    qd = np.zeros((n, 4))  # q'(t) coefficients 0..3
+    for i in range(n):
+        qs[i, 0] = q[i]
+        qs[i, 1] = dq[i]
+        qs[i, 2] = 0.5 * ddq[i]
+        qd[i, 0] = dq[i]
+        qd[i, 1] = ddq[i]
+        if degree >= 1:
+            qs[i, 3] = d3q[i] / 6.0
+            qd[i, 2] = 0.5 * d3q[i]
+        if degree >= 2:
+            qd[i, 3] = d4q[i] / 6.0
+    cs = np.empty((n, 4))
+    sn = np.empty((n, 4))
+    v = np.zeros((n, 4, 6))
+    g = np.zeros((n, 3, 6))
+    F = np.zeros((n, 3, 6))
+    Z = np.empty((4, 6))
+    a = np.empty((3, 6))
+    h = np.empty((3, 6))
+    base_g = np.empty(6)
+    for r in range(6):
+        base_g[r] = -cm.gravity[r]
+    zero = np.zeros(6)
+
+    for i in range(n):
+        j = cm.parent[i]
+        R = cm.rotation[i]
+        p = cm.translation[i]
+        u = cm.axis[i]
+        rev = cm.revolute[i] != 0
+        if rev:
+            _trig_series(qs[i], nv, cs[i], sn[i])
+        # velocity: v_i = X_J (X_T^-1 v_parent) + S q'
+        for k in range(nv):
+            _placement_inverse_motion(R, p, v[j, k] if j >= 0 else zero, Z[k])
+        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, nv, v[i])
+        o = 3 if rev else 0
+        for k in range(nv):
+            v[i, k, o] += u[0] * qd[i, k]
+            v[i, k, o + 1] += u[1] * qd[i, k]
+            v[i, k, o + 2] += u[2] * qd[i, k]
+        # gravity: g_i = X_J (X_T^-1 g_parent)
+        if j >= 0:
+            for k in range(nf):
+                _placement_inverse_motion(R, p, g[j, k], Z[k])
+        else:
+            _placement_inverse_motion(R, p, base_g, Z[0])
+            for k in range(1, nf):
+                for r in range(6):
+                    Z[k, r] = 0.0
+        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, nf, g[i])
+        # a = v' + g; h = I v; f = I a + v x* h
+        inertia = cm.inertia[i]
+        for k in range(nf):
+            for r in range(6):
+                a[k, r] = (k + 1) * v[i, k + 1, r] + g[i, k, r]
+        for k in range(nf):
+            for r in range(6):
+                sa = 0.0
+                sh = 0.0
+                for c in range(6):
+                    sa += inertia[r, c] * a[k, c]
+                    sh += inertia[r, c] * v[i, k, c]
+                F[i, k, r] += sa
+                h[k, r] = sh
+        for k in range(nf):
+            for b in range(k + 1):
+                e = k - b
+                lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+                wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+                fx, fy, fz = h[e, 0], h[e, 1], h[e, 2]
+                mx, my, mz = h[e, 3], h[e, 4], h[e, 5]
+                F[i, k, 0] += wy * fz - wz * fy
+                F[i, k, 1] += wz * fx - wx * fz
+                F[i, k, 2] += wx * fy - wy * fx
+                F[i, k, 3] += wy * mz - wz * my + ly * fz - lz * fy
+                F[i, k, 4] += wz * mx - wx * mz + lz * fx - lx * fz
+                F[i, k, 5] += wx * my - wy * mx + lx * fy - ly * fx
+
+    Y = np.empty((3, 6))
+    for i in range(n - 1, -1, -1):
+        u = cm.axis[i]
+        rev = cm.revolute[i] != 0
+        o = 3 if rev else 0
+        for k in range(nf):
+            out[k, i] = u[0] * F[i, k, o] + u[1] * F[i, k, o + 1] + u[2] * F[i, k, o + 2]
+        j = cm.parent[i]
+        if j >= 0:
+            _joint_force_series(rev, u, qs[i], cs[i], sn[i], F[i], nf, Y)
+            for k in range(nf):
+                _placement_force(cm.rotation[i], cm.translation[i], Y[k], F[j, k])
+
+
+@njit(cache=True)
+def nb_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compiled
+    """Torque ``tau = rnea(q, q', q'')`` along a motion and its first two time derivatives.
+
+    Exactly what :meth:`vsc.dynamics.RigidBodyDynamics.time_derivatives` returns; no
+    argument checks (the caller passes float64 ``(n,)`` arrays).
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+        dq: Velocities ``(n,)`` in [rad/s].
+        ddq: Accelerations ``(n,)`` in [rad/s²].
+        d3q: Jerks ``(n,)`` in [rad/s³].
+        d4q: Snaps ``(n,)`` in [rad/s⁴].
+
+    Returns:
+        ``(tau, dtau, ddtau)``, each ``(n,)``: ``tau = M q'' + N`` (eq. (1) without the
+        elastic term) in [N m], ``dtau = M q''' + dM q'' + dN`` (eq. (10)) in [N m/s],
+        ``ddtau = M q'''' + 2 dM q''' + ddM q'' + ddN`` (eq. (11)) in [N m/s²].
+    """
+    n = q.shape[0]
+    out = np.empty((3, n))
+    _rnea_series(cm, q, dq, ddq, d3q, d4q, 2, out)
+    tau = np.empty(n)
+    dtau = np.empty(n)
+    ddtau = np.empty(n)
+    arm = cm.armature
+    for i in range(n):
+        tau[i] = out[0, i] + arm[i] * ddq[i]
+        dtau[i] = out[1, i] + arm[i] * d3q[i]
+        ddtau[i] = 2.0 * out[2, i] + arm[i] * d4q[i]
+    return tau, dtau, ddtau
+
+
+@njit(cache=True)
+def _local_transforms(cm, q, E, r):  # pragma: no cover - compiled
+    """Body-to-parent rotation ``E[i]`` and origin ``r[i]`` (parent coordinates) at ``q``."""
+    n = q.shape[0]
+    for i in range(n):
+        R = cm.rotation[i]
+        u = cm.axis[i]
+        if cm.revolute[i] != 0:
+            c = np.cos(q[i])
+            s = np.sin(q[i])
+            t = 1.0 - c
+            ux, uy, uz = u[0], u[1], u[2]
+            J = np.empty((3, 3))
+            J[0, 0] = c + t * ux * ux
+            J[0, 1] = t * ux * uy - s * uz
+            J[0, 2] = t * ux * uz + s * uy
+            J[1, 0] = t * uy * ux + s * uz
+            J[1, 1] = c + t * uy * uy
+            J[1, 2] = t * uy * uz - s * ux
+            J[2, 0] = t * uz * ux - s * uy
+            J[2, 1] = t * uz * uy + s * ux
+            J[2, 2] = c + t * uz * uz
+            for a in range(3):
+                for b in range(3):
+                    E[i, a, b] = R[a, 0] * J[0, b] + R[a, 1] * J[1, b] + R[a, 2] * J[2, b]
+                r[i, a] = cm.translation[i, a]
+        else:
+            for a in range(3):
+                for b in range(3):
+                    E[i, a, b] = R[a, b]
+                r[i, a] = cm.translation[i, a] + q[i] * (
+                    R[a, 0] * u[0] + R[a, 1] * u[1] + R[a, 2] * u[2])
+
+
+@njit(cache=True)
+def _motion_to_body(E, r, m, out):  # pragma: no cover - compiled
+    """``out = [E^T (l - r x w); E^T w]`` (a parent-frame motion in body coordinates)."""
+    lx = m[0] - (r[1] * m[5] - r[2] * m[4])
+    ly = m[1] - (r[2] * m[3] - r[0] * m[5])
+    lz = m[2] - (r[0] * m[4] - r[1] * m[3])
+    for a in range(3):
+        out[a] = E[0, a] * lx + E[1, a] * ly + E[2, a] * lz
+        out[3 + a] = E[0, a] * m[3] + E[1, a] * m[4] + E[2, a] * m[5]
+
+
+@njit(cache=True)
+def _force_to_parent(E, r, f, out):  # pragma: no cover - compiled
+    """``out = [E l; E a + r x (E l)]`` (a body-frame force in parent coordinates)."""
+    lx = E[0, 0] * f[0] + E[0, 1] * f[1] + E[0, 2] * f[2]
+    ly = E[1, 0] * f[0] + E[1, 1] * f[1] + E[1, 2] * f[2]
+    lz = E[2, 0] * f[0] + E[2, 1] * f[1] + E[2, 2] * f[2]
+    out[0] = lx
+    out[1] = ly
+    out[2] = lz
+    for a in range(3):
+        out[3 + a] = E[a, 0] * f[3] + E[a, 1] * f[4] + E[a, 2] * f[5]
+    out[3] += r[1] * lz - r[2] * ly
+    out[4] += r[2] * lx - r[0] * lz
+    out[5] += r[0] * ly - r[1] * lx
+
+
+@njit(cache=True)
+def _mass_and_bias(cm, q, dq, want_mass, want_bias, gravity_only, M, N):  # pragma: no cover
+    """CRBA (``M``, with armature, full) and RNEA at ``q'' = 0`` (``N``) sharing the kinematics.
+
+    ``gravity_only`` sets ``q' = 0`` in the bias (then ``N = g(q)``).
+    """
+    n = q.shape[0]
+    E = np.empty((n, 3, 3))
+    r = np.empty((n, 3))
+    _local_transforms(cm, q, E, r)
+    if want_bias:
+        v = np.zeros((n, 6))
+        a = np.zeros((n, 6))
+        F = np.zeros((n, 6))
+        base_g = np.empty(6)
+        for k in range(6):
+            base_g[k] = -cm.gravity[k]
+        zero = np.zeros(6)
+        h = np.empty(6)
+        for i in range(n):
+            j = cm.parent[i]
+            u = cm.axis[i]
+            o = 3 if cm.revolute[i] != 0 else 0
+            w = 0.0 if gravity_only else dq[i]
+            _motion_to_body(E[i], r[i], v[j] if j >= 0 else zero, v[i])
+            _motion_to_body(E[i], r[i], a[j] if j >= 0 else base_g, a[i])
+            v[i, o] += u[0] * w
+            v[i, o + 1] += u[1] * w
+            v[i, o + 2] += u[2] * w
+            # a_i += v_i x (S w)
+            sx = np.zeros(6)
+            sx[o] = u[0] * w
+            sx[o + 1] = u[1] * w
+            sx[o + 2] = u[2] * w
+            lx, ly, lz = v[i, 0], v[i, 1], v[i, 2]
+            wx, wy, wz = v[i, 3], v[i, 4], v[i, 5]
+            a[i, 0] += wy * sx[2] - wz * sx[1] + ly * sx[5] - lz * sx[4]
+            a[i, 1] += wz * sx[0] - wx * sx[2] + lz * sx[3] - lx * sx[5]
+            a[i, 2] += wx * sx[1] - wy * sx[0] + lx * sx[4] - ly * sx[3]
+            a[i, 3] += wy * sx[5] - wz * sx[4]
+            a[i, 4] += wz * sx[3] - wx * sx[5]
+            a[i, 5] += wx * sx[4] - wy * sx[3]
+            inertia = cm.inertia[i]
+            for k in range(6):
+                sa = 0.0
+                sh = 0.0
+                for c in range(6):
+                    sa += inertia[k, c] * a[i, c]
+                    sh += inertia[k, c] * v[i, c]
+                F[i, k] += sa
+                h[k] = sh
+            F[i, 0] += wy * h[2] - wz * h[1]
+            F[i, 1] += wz * h[0] - wx * h[2]
+            F[i, 2] += wx * h[1] - wy * h[0]
+            F[i, 3] += wy * h[5] - wz * h[4] + ly * h[2] - lz * h[1]
+            F[i, 4] += wz * h[3] - wx * h[5] + lz * h[0] - lx * h[2]
+            F[i, 5] += wx * h[4] - wy * h[3] + lx * h[1] - ly * h[0]
+        tmp = np.empty(6)
+        for i in range(n - 1, -1, -1):
+            u = cm.axis[i]
+            o = 3 if cm.revolute[i] != 0 else 0
+            N[i] = u[0] * F[i, o] + u[1] * F[i, o + 1] + u[2] * F[i, o + 2]
+            j = cm.parent[i]
+            if j >= 0:
+                _force_to_parent(E[i], r[i], F[i], tmp)
+                for k in range(6):
+                    F[j, k] += tmp[k]
+    if want_mass:
+        # Composite inertias Ic_parent += X^T Ic X, X = [[E^T, -E^T [r]x], [0, E^T]].
+        Ic = np.empty((n, 6, 6))
+        for i in range(n):
+            for a in range(6):
+                for b in range(6):
+                    Ic[i, a, b] = cm.inertia[i, a, b]
+        X = np.zeros((6, 6))
+        T = np.empty((6, 6))
+        for i in range(n - 1, -1, -1):
+            j = cm.parent[i]
+            if j < 0:
+                continue
+            Ei = E[i]
+            ri = r[i]
+            for a in range(3):
+                for b in range(3):
+                    X[a, b] = Ei[b, a]
+                    X[3 + a, 3 + b] = Ei[b, a]
+                    # -(E^T [r]x)[a, b] = -sum_c E[c, a] [r]x[c, b]
+                X[a, 3] = -(Ei[1, a] * ri[2] - Ei[2, a] * ri[1])
+                X[a, 4] = -(Ei[2, a] * ri[0] - Ei[0, a] * ri[2])
+                X[a, 5] = -(Ei[0, a] * ri[1] - Ei[1, a] * ri[0])
+            for a in range(6):  # T = Ic_i X
+                for b in range(6):
+                    s = 0.0
+                    for c in range(6):
+                        s += Ic[i, a, c] * X[c, b]
+                    T[a, b] = s
+            for a in range(6):  # Ic_j += X^T T
+                for b in range(6):
+                    s = 0.0
+                    for c in range(6):
+                        s += X[c, a] * T[c, b]
+                    Ic[j, a, b] += s
+        f = np.empty(6)
+        tmp = np.empty(6)
+        for i in range(n):
+            u = cm.axis[i]
+            o = 3 if cm.revolute[i] != 0 else 0
+            for a in range(6):
+                f[a] = Ic[i, a, o] * u[0] + Ic[i, a, o + 1] * u[1] + Ic[i, a, o + 2] * u[2]
+            M[i, i] = u[0] * f[o] + u[1] * f[o + 1] + u[2] * f[o + 2] + cm.armature[i]
+            k = i
+            j = cm.parent[k]
+            while j >= 0:
+                _force_to_parent(E[k], r[k], f, tmp)
+                for a in range(6):
+                    f[a] = tmp[a]
+                uj = cm.axis[j]
+                oj = 3 if cm.revolute[j] != 0 else 0
+                m = uj[0] * f[oj] + uj[1] * f[oj + 1] + uj[2] * f[oj + 2]
+                M[i, j] = m
+                M[j, i] = m
+                k = j
+                j = cm.parent[k]
+
+
+@njit(cache=True)
+def nb_mass_matrix(cm, q):  # pragma: no cover - compiled
+    """Joint-space inertia matrix ``M(q)`` of eq. (1) (``pin.crba``, full symmetric).
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+
+    Returns:
+        ``M`` ``(n, n)`` in [kg m²], including ``armature`` on the diagonal.
+    """
+    n = q.shape[0]
+    M = np.zeros((n, n))  # bodies in different branches do not couple
+    N = np.empty(0)
+    _mass_and_bias(cm, q, q, True, False, False, M, N)
+    return M
+
+
+@njit(cache=True)
+def nb_bias(cm, q, dq):  # pragma: no cover - compiled
+    """Centrifugal, Coriolis and gravity torques ``N(q, q') = rnea(q, q', 0)`` of eq. (1).
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+        dq: Velocities ``(n,)`` in [rad/s].
+
+    Returns:
+        ``N`` ``(n,)`` in [N m].
+    """
+    n = q.shape[0]
+    N = np.empty(n)
+    M = np.empty((0, 0))
+    _mass_and_bias(cm, q, dq, False, True, False, M, N)
+    return N
+
+
+@njit(cache=True)
+def nb_gravity(cm, q):  # pragma: no cover - compiled
+    """Gravity torques ``g(q) = rnea(q, 0, 0)`` (``pin.computeGeneralizedGravity``).
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+
+    Returns:
+        ``g`` ``(n,)`` in [N m].
+    """
+    n = q.shape[0]
+    N = np.empty(n)
+    M = np.empty((0, 0))
+    _mass_and_bias(cm, q, q, False, True, True, M, N)
+    return N
+
+
+@njit(cache=True)
+def nb_mass_and_bias(cm, q, dq):  # pragma: no cover - compiled
+    """``M(q)`` and ``N(q, q')`` of eq. (1) in one pass over the kinematics.
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+        dq: Velocities ``(n,)`` in [rad/s].
+
+    Returns:
+        ``(M, N)``: ``(n, n)`` in [kg m²] (with armature) and ``(n,)`` in [N m].
+    """
+    n = q.shape[0]
+    M = np.zeros((n, n))  # bodies in different branches do not couple
+    N = np.empty(n)
+    _mass_and_bias(cm, q, dq, True, True, False, M, N)
+    return M, N
+
+
+@njit(cache=True)
+def _cholesky(M):  # pragma: no cover - compiled
+    """Lower Cholesky factor ``L`` of ``M = L L^T``; ``L[0, 0] = nan`` if not positive definite."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            L[0, 0] = np.nan
+            return L
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return L
+
+
+@njit(cache=True)
+def _cholesky_solve(L, b):  # pragma: no cover - compiled
+    """``x = (L L^T)^-1 b``."""
+    n = b.shape[0]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@njit(cache=True)
+def nb_forward_dynamics(cm, q, dq, tau):  # pragma: no cover - compiled
+    """Joint accelerations ``q'' = M^-1 (tau - N)`` of eq. (1) (what ``pin.aba`` returns).
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+        dq: Velocities ``(n,)`` in [rad/s].
+        tau: Joint torques ``(n,)`` in [N m].
+
+    Returns:
+        ``q''`` ``(n,)`` in [rad/s²]; all NaN if ``M`` is not positive definite.
+    """
+    M, N = nb_mass_and_bias(cm, q, dq)
+    L = _cholesky(M)
+    return _cholesky_solve(L, tau - N)
+
+
+@njit(cache=True)
+def nb_fl_rigid_terms(cm, q, dq, tau, link_damping, dphi):  # pragma: no cover - compiled
+    """The rigid-body part of one feedback-linearization step (eqs. (18)-(19), (26)-(27)).
+
+    With the link equation ``M q'' + N + D_l q' = tau`` (``tau = -phi`` for the elastic
+    torque phi) and its derivative ``M q''' + dtau0 + D_l q'' + dphi = 0``:
+
+    - ``ddq = M^-1 (tau - N)`` (``pin.aba(q, q', tau)``),
+    - ``d3q = -M^-1 (dtau(q, q', q'', 0) + D_l q'' + dphi)``,
+    - ``ddtau0 = ddtau(q, q', q'', q''', 0)``, the drift of eq. (26) without ``M q''''``,
+
+    exactly as :meth:`vsc.control.linearization.Linearizer.terms` computes them.
+
+    Args:
+        cm: The model's :class:`CompiledModel`.
+        q: Link positions ``(n,)`` in [rad].
+        dq: Link velocities ``(n,)`` in [rad/s].
+        tau: Torque on the links besides gravity and inertia ``(n,)`` in [N m]
+            (the Linearizer passes ``-phi - D_l q'``).
+        link_damping: ``D_l`` ``(n,)`` in [N m s/rad].
+        dphi: Time derivative of the elastic torque ``(n,)`` in [N m/s].
+
+    Returns:
+        ``(M, ddq, d3q, ddtau0)``: ``(n, n)`` [kg m²] and ``(n,)`` in [rad/s²], [rad/s³],
+        [N m/s²]; NaN if ``M`` is not positive definite.
+    """
+    n = q.shape[0]
+    M, N = nb_mass_and_bias(cm, q, dq)
+    L = _cholesky(M)
+    ddq = _cholesky_solve(L, tau - N)
+    zero = np.zeros(n)
+    out = np.empty((3, n))
+    _rnea_series(cm, q, dq, ddq, zero, zero, 1, out)
+    rhs = np.empty(n)
+    for i in range(n):
+        rhs[i] = -(out[1, i] + link_damping[i] * ddq[i] + dphi[i])
+    d3q = _cholesky_solve(L, rhs)
+    _rnea_series(cm, q, dq, ddq, d3q, zero, 2, out)
+    ddtau0 = 2.0 * out[2]  # armature adds armature * d4q = 0 here
+    return M, ddq, d3q, ddtau0
+
+
+class CompiledDynamics:
+    """Drop-in :class:`vsc.dynamics.RigidBodyDynamics` on the compiled kernel.
+
+    Same methods, arguments, checks and return types; ``model.gravity`` and
+    ``model.armature`` are re-read on every call.
+
+    Args:
+        model: A fixed-base Pinocchio model of one-dof revolute/prismatic joints.
+
+    Attributes:
+        model: The Pinocchio model.
+        n: Number of joints.
+
+    Raises:
+        ModelTypeError: If ``model`` is not a ``pin.Model``.
+        UnsupportedJointError: If a joint is not one-dof revolute or prismatic.
+    """
+
+    def __init__(self, model: pin.Model) -> None:
+        self.constants = compiled_model(model)
+        self.model = model
+        self.n = int(model.nv)
+
+    def _cm(self) -> CompiledModel:
+        cm = self.constants
+        model = self.model
+        if (model.gravity.vector != cm.gravity).any() or (model.armature != cm.armature).any():
+            cm = self.constants = compiled_model(model)
+        return cm
+
+    def time_derivatives(self, q: Any, dq: Any, ddq: Any, d3q: Any,
+                         d4q: Any) -> TimeDerivatives:
+        """Torque ``tau = rnea(q, q', q'')`` along a motion and its first two time derivatives.
+
+        Args:
+            q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+            dq: Velocities ``(n,)`` in [rad/s].
+            ddq: Accelerations ``(n,)`` in [rad/s²].
+            d3q: Jerks ``(n,)`` in [rad/s³].
+            d4q: Snaps ``(n,)`` in [rad/s⁴].
+
+        Returns:
+            ``TimeDerivatives(tau, dtau, ddtau)`` of eqs. (1), (10), (11), exact up to rounding.
+
+        Raises:
+            ShapeError: If an argument is not of shape ``(n,)`` (or a scalar).
+            NonFiniteError: If an argument has NaN or infinite entries.
+        """
+        n = self.n
+        return TimeDerivatives(*nb_time_derivatives(
+            self._cm(), as_vector("q", q, n), as_vector("dq", dq, n), as_vector("ddq", ddq, n),
+            as_vector("d3q", d3q, n), as_vector("d4q", d4q, n)))
+
+    def mass_matrix(self, q: Any) -> np.ndarray:
+        """Joint-space inertia matrix ``M(q)`` of eq. (1), full and symmetric.
+
+        Args:
+            q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+
+        Returns:
+            ``M`` ``(n, n)`` in [kg m²] (including ``model.armature`` on the diagonal).
+
+        Raises:
+            ShapeError: If ``q`` is not of shape ``(n,)``.
+            NonFiniteError: If ``q`` has NaN or infinite entries.
+        """
+        return nb_mass_matrix(self._cm(), as_vector("q", q, self.n))
+
+    def bias(self, q: Any, dq: Any) -> np.ndarray:
+        """Centrifugal, Coriolis and gravity torques ``N(q, q') = rnea(q, q', 0)`` of eq. (1).
+
+        Args:
+            q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+            dq: Velocities ``(n,)`` in [rad/s].
+
+        Returns:
+            ``N`` ``(n,)`` in [N m].
+
+        Raises:
+            ShapeError: If an argument is not of shape ``(n,)``.
+            NonFiniteError: If an argument has NaN or infinite entries.
+        """
+        n = self.n
+        return nb_bias(self._cm(), as_vector("q", q, n), as_vector("dq", dq, n))
+
+    def gravity(self, q: Any) -> np.ndarray:
+        """Gravity torques ``g(q) = rnea(q, 0, 0)``, the static part of ``N`` in eq. (1).
+
+        Args:
+            q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+
+        Returns:
+            ``g`` ``(n,)`` in [N m].
+
+        Raises:
+            ShapeError: If ``q`` is not of shape ``(n,)``.
+            NonFiniteError: If ``q`` has NaN or infinite entries.
+        """
+        return nb_gravity(self._cm(), as_vector("q", q, self.n))
+
+    def forward_dynamics(self, q: Any, dq: Any, tau: Any) -> np.ndarray:
+        """Joint accelerations ``q'' = M^-1 (tau - N)`` of eq. (1) (``pin.aba``).
+
+        Args:
+            q: Joint positions ``(n,)`` in [rad] (prismatic: [m]).
+            dq: Velocities ``(n,)`` in [rad/s].
+            tau: Joint torques ``(n,)`` in [N m].
+
+        Returns:
+            ``q''`` ``(n,)`` in [rad/s²].
+
+        Raises:
+            ShapeError: If an argument is not of shape ``(n,)``.
+            NonFiniteError: If an argument has NaN or infinite entries.
+            NotPositiveDefiniteError: If ``M(q)`` is not positive definite.
+        """
+        n = self.n
+        q = as_vector("q", q, n)
+        ddq = nb_forward_dynamics(self._cm(), q, as_vector("dq", dq, n),
+                                  as_vector("tau", tau, n))
+        if not np.isfinite(ddq).all():
+            raise NotPositiveDefiniteError("mass matrix", q)
+        return ddq
+
+    def __repr__(self) -> str:
+        return f"CompiledDynamics({self.model.name!r}, n={self.n})"
