@@ -118,8 +118,8 @@ def test_failed_simulation_writes_nothing(tmp_path, capsys):
         type = "feedforward"
         [references]
         q = { type = "constant", value = 0.1, n = 2 }
-        k = { type = "filtered_steps", initial = 60.0, steps = [[0.01, 1.0]], \
-bandwidth = 40.0, order = 3 }
+        k = { type = "filtered_steps", initial = 60.0, steps = [[0.002, 1.0]], \
+bandwidth = 150.0, order = 3 }
         [simulation]
         duration = 0.3
         dt = 1e-3
