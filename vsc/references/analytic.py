@@ -82,6 +82,13 @@ class Sinusoid(Reference):
         self._phase = p["phase"]
         self._offset = p["offset"]
         self._w = 2.0 * math.pi * self._frequency
+        self._grow(8)
+
+    def _grow(self, order: int) -> None:
+        """Precompute A w^k and k π/2 for k = 0..order."""
+        k = np.arange(order + 1, dtype=float)[:, None]
+        self._gains = self._amplitude * self._w**k
+        self._quarter_turns = k * (0.5 * math.pi)
 
     @property
     def n(self) -> int:
@@ -94,9 +101,10 @@ class Sinusoid(Reference):
         return ANALYTIC
 
     def _evaluate(self, t: float, order: int) -> np.ndarray:
-        k = np.arange(order + 1)[:, None]
-        out = (self._amplitude * self._w**k) * np.sin(
-            self._w * t + self._phase + k * (0.5 * math.pi)
+        if order >= len(self._gains):
+            self._grow(order)
+        out = self._gains[: order + 1] * np.sin(
+            (self._w * t + self._phase) + self._quarter_turns[: order + 1]
         )
         out[0] += self._offset
         return out

@@ -206,9 +206,10 @@ class StateVariableFilter(Reference):
         out[0] = self._initial + self._cum[a]
         if a > s0:
             x = (t - self._times[s0:a])[:, None] * self._omega  # (r, n)
-            poly = (x[..., None] ** self._powers) @ self._coef[: order + 1].T  # (r, n, k)
             weight = self._delta[s0:a] * np.exp(-x)  # (r, n)
-            out += np.einsum("rn,rnk->kn", weight, poly) * self._omega_pow[: order + 1]
+            # moments[i, j] = Σ_steps Δ e^(−x) x^j, then the polynomial rows C[k, j].
+            moments = (weight[..., None] * x[..., None] ** self._powers).sum(axis=0)  # (n, m)
+            out += self._coef[: order + 1] @ moments.T * self._omega_pow[: order + 1]
         return out
 
     def _parameters(self) -> dict[str, Any]:
