@@ -296,6 +296,10 @@ class Arm:
             object.__setattr__(self, attr, arr)
         object.__setattr__(self, "urdf_path", Path(self.urdf_path))
 
+    def __repr__(self) -> str:
+        return (f"Arm(name={self.name!r}, n={self.n}, joints={list(self.joint_names)}, "
+                f"locked={list(self.locked_joints)}, urdf={str(self.urdf_path)!r})")
+
     @property
     def n(self) -> int:
         """Number of joints n."""
