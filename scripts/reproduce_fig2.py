@@ -5,8 +5,10 @@ feedback linearization, the Sec. V gains) and prints, side by side, the
 maximum tracking errors of
 
 - the paper's setting: the law evaluated continuously (in every RK4 stage),
-- the same law sampled at 1 kHz with a zero-order hold (``fig2_sampled``),
-- the practitioner's baseline, motor PD + feedforward (``fig2_baseline``),
+- the same law sampled at 1 kHz and 10 kHz with a zero-order hold (``fig2_sampled``),
+- the practitioner's baseline, motor PD + feedforward at 1 kHz (``fig2_baseline``),
+
+once from the exact initial state x_d(0) and once with the links displaced by 0.05 rad,
 
 then checks the paper's properties:
 
@@ -17,7 +19,7 @@ then checks the paper's properties:
   the linear system (33)–(34) with the same gains (≤ 1e-6).
 
 Writes ``DIR/results.npz``, ``DIR/fig2.png`` (the four panels of Fig. 2) and
-``DIR/comparison.png``; exits with status 1 if a check fails.
+``DIR/comparison.png`` (the errors of the displaced start); exits with status 1 if a check fails.
 
 Usage::
 
@@ -58,7 +60,7 @@ def scenario_variant(base: Scenario, duration: float | None = None, **references
 
 def run(scenario: Scenario, x0: np.ndarray | None = None, progress: bool = True,
         **options):
-    """Simulate a scenario (optionally from another initial state); return (results, plant, ctrl)."""
+    """Simulate a scenario (optionally from another x0); return (results, plant, ctrl)."""
     plant, controller, x0_default, sim = scenario.build()
     sim.update(options)
     start = time.perf_counter()
@@ -69,7 +71,7 @@ def run(scenario: Scenario, x0: np.ndarray | None = None, progress: bool = True,
 
 
 def max_errors(results) -> tuple[float, float]:
-    """max |q − q_d| [rad] and max |k − k_d| [N m/rad] over the run."""
+    """Largest |q − q_d| [rad] and |k − k_d| [N m/rad] over the run."""
     return (float(np.nanmax(np.abs(results.q - results.q_des))),
             float(np.nanmax(np.abs(results.k - results.k_des))))
 
@@ -112,26 +114,45 @@ def main(argv: list[str] | None = None) -> int:
 
     fig2 = scenario_variant(load_scenario("fig2"), args.duration)
     print(f"Fig. 2 scenario: {fig2.description}")
-    rows = []
     results, plant, ctrl = run(fig2, progress=progress)
     results.save(args.out / "results.npz")
     plot_fig2(results, args.out / "fig2.png")
     eq, ek = max_errors(results)
-    rows.append(("dynamic FL, continuous", eq, ek, results))
 
-    for name, label in (("fig2_sampled", "dynamic FL, sampled 1 kHz"),
-                        ("fig2_baseline", "motor PD + feedforward, 1 kHz")):
-        variant = scenario_variant(load_scenario(name), args.duration)
-        res, _, _ = run(variant, progress=progress)
-        rows.append((label, *max_errors(res), res))
-    plot_comparison([r[3] for r in rows], [r[0] for r in rows], args.out / "comparison.png")
+    n = plant.n
+    x_exact = fig2.build()[2]
+    x_perturbed = x_exact.copy()
+    x_perturbed[:n] += 0.05  # links displaced by 0.05 rad, motors and stiffness exact
+    sampled = scenario_variant(load_scenario("fig2_sampled"), args.duration)
+    baseline = scenario_variant(load_scenario("fig2_baseline"), args.duration)
+    variants = [
+        ("dynamic FL, continuous", fig2, {}),
+        ("dynamic FL, sampled 1 kHz", sampled, {}),
+        ("dynamic FL, sampled 10 kHz", sampled, {"control_period": 1e-4}),
+        ("motor PD + feedforward, 1 kHz", baseline, {}),
+    ]
+    tables = {}
+    for start_label, x0 in (("exact initial state x_d(0)", x_exact),
+                            ("links displaced by 0.05 rad", x_perturbed)):
+        rows = []
+        for label, scenario, options in variants:
+            if label == "dynamic FL, continuous" and x0 is x_exact:
+                res = results
+            else:
+                res, _, _ = run(scenario, x0=x0, progress=progress, **options)
+            rows.append((label, *max_errors(res), res))
+        tables[start_label] = rows
+    comparison = tables["links displaced by 0.05 rad"]
+    plot_comparison([r[3] for r in comparison], [r[0] for r in comparison],
+                    args.out / "comparison.png")
 
-    print("\nmax tracking errors")
-    print(f"  {'controller':32s} {'|q - q_d| [rad]':>16s} {'|k - k_d| [N m/rad]':>20s}"
-          f" {'wall [s]':>9s}")
-    for label, eq_, ek_, res in rows:
-        wall = res.meta.get("wall_time_script", float("nan"))
-        print(f"  {label:32s} {eq_:16.3e} {ek_:20.3e} {wall:9.1f}")
+    for start_label, rows in tables.items():
+        print(f"\nmax tracking errors, from {start_label}")
+        print(f"  {'controller':32s} {'|q - q_d| [rad]':>16s} {'|k - k_d| [N m/rad]':>20s}"
+              f" {'wall [s]':>9s}")
+        for label, eq_, ek_, res in rows:
+            wall = res.meta.get("wall_time_script", float("nan"))
+            print(f"  {label:32s} {eq_:16.3e} {ek_:20.3e} {wall:9.1f}")
 
     checks = [("tracking q (continuous)", eq, TRACK_Q), ("tracking k (continuous)", ek, TRACK_K)]
 
