@@ -328,6 +328,17 @@ def test_offline_html_overwrites_atomically_and_resolves_arm_from_meta(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anim.html"]
 
 
+def test_no_ghost_without_a_position_reference():
+    """A run whose q_des is NaN throughout gets no ghost; σ colours still come from k."""
+    arm = arm_named("two_link_planar")
+    results = make_results(arm, duration=0.2, samples=11)
+    results.q_des[:] = np.nan
+    scene, vis = build_recorded_scene(results, arm, fps=10)
+    assert not scene.ghost and scene.paths("ghost") == []
+    assert not [p for p in vis.window.object_paths() if "/ghost/" in p]
+    assert len(scene.paths("marker")) == arm.n
+
+
 def test_missing_robot_metadata_needs_an_arm(tmp_path):
     """Results without meta['robot'] and no arm= raise ParameterError asking for the arm."""
     arm = arm_named("two_link_planar")
@@ -491,7 +502,15 @@ def test_live_viewer_rejects_bad_port_unloaded_use_and_wrong_runs(live):
 
 # -- real browser -----------------------------------------------------------------------------
 
-browser = pytest.mark.skipif(not vsc_browser.available(), reason="needs chromium + playwright")
+needs_browser = pytest.mark.skipif(not vsc_browser.available(),
+                                   reason="needs /usr/bin/chromium and playwright")
+
+
+@pytest.fixture(scope="module")
+def chromium():
+    """One headless chromium for the browser tests of this module."""
+    with vsc_browser.launch() as browser:
+        yield browser
 
 
 def _wait_scene(page, path: list[str], meshes: int, timeout: float = 40000) -> dict:
@@ -502,9 +521,9 @@ def _wait_scene(page, path: list[str], meshes: int, timeout: float = 40000) -> d
     return page.evaluate(vsc_browser.COUNT_JS, path)
 
 
-@browser
+@needs_browser
 @pytest.mark.browser
-def test_browser_draws_the_offline_animation(tmp_path):
+def test_browser_draws_the_offline_animation(chromium, tmp_path):
     """Chromium draws the offline page with no network: arm, markers, legend, animated colour."""
     arm = arm_named("two_link_planar")
     results = make_results(arm, duration=1.0, samples=101)
@@ -513,7 +532,7 @@ def test_browser_draws_the_offline_animation(tmp_path):
     path.write_text(vis.static_html(), encoding="utf-8")
     n_visual = len(arm.visual_model.geometryObjects)
     root = scene.root.strip("/").split("/")
-    with vsc_browser.browser_page() as page:
+    with vsc_browser.new_page(chromium) as page:
         requests = []
         page.on("request", lambda r: requests.append(r.url))
         page.goto(path.as_uri(), wait_until="commit", timeout=60000)
@@ -541,15 +560,15 @@ def test_browser_draws_the_offline_animation(tmp_path):
     assert [u for u in requests if u != path.as_uri()] == [], requests
 
 
-@browser
+@needs_browser
 @pytest.mark.browser
-def test_browser_draws_the_live_scene(live):
+def test_browser_draws_the_live_scene(chromium, live):
     """Chromium on the live server's page receives the scene over the websocket and draws it."""
     viewer, results = live
     arm = arm_named("two_link_planar")
     root = viewer.scene.root.strip("/").split("/")
     n_visual = len(arm.visual_model.geometryObjects)
-    with vsc_browser.browser_page() as page:
+    with vsc_browser.new_page(chromium) as page:
         page.goto(viewer.url, wait_until="commit", timeout=60000)
         counts = _wait_scene(page, root + ["visual"], n_visual)
         assert counts["meshes"] == n_visual

@@ -43,17 +43,26 @@ def available() -> bool:
 
 
 @contextlib.contextmanager
-def browser_page(width: int = 900, height: int = 600) -> Iterator[object]:
-    """A fresh headless chromium page (closed afterwards)."""
+def launch() -> Iterator[object]:
+    """A headless chromium (closed afterwards)."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
         try:
-            page = browser.new_page(viewport={"width": width, "height": height})
-            yield page
+            yield browser
         finally:
             browser.close()
+
+
+@contextlib.contextmanager
+def new_page(browser, width: int = 900, height: int = 600) -> Iterator[object]:
+    """A fresh page of `browser` (closed afterwards)."""
+    page = browser.new_page(viewport={"width": width, "height": height})
+    try:
+        yield page
+    finally:
+        page.close()
 
 
 def pixel_stats(png: bytes) -> tuple[int, float]:

@@ -25,7 +25,7 @@ from vsc.viewer._data import resolve_arm, stiffness_range, trajectory, write_ato
 from vsc.viewer._meshcat import Visualizer
 from vsc.viewer.markers import StiffnessScale
 from vsc.viewer.recorder import SceneRecorder
-from vsc.viewer.scene import MARKER_MESH_NAME, RobotScene
+from vsc.viewer.scene import MARKER_MESH_NAME, MARKER_RADII, RobotScene
 
 
 class _NamedTrack(AnimationTrack):
@@ -74,7 +74,7 @@ def default_scale(results: Any, scene_length: float) -> StiffnessScale:
     Returns:
         The :class:`StiffnessScale`.
     """
-    radius_min, radius_max = 0.035 * scene_length, 0.09 * scene_length
+    radius_min, radius_max = (f * scene_length for f in MARKER_RADII)
     found = stiffness_range(results)
     if found is not None:
         return StiffnessScale(found[0], found[1], radius_min=radius_min, radius_max=radius_max)
@@ -173,19 +173,20 @@ def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
     probe = RobotScene(arm, None, ghost=False)
     if scale is None:
         scale = default_scale(results, probe.length)
-    scene = RobotScene(arm, scale, ghost=ghost)
+    traj = trajectory(results)
+    # Without any position reference the ghost would only hide inside the arm.
+    scene = RobotScene(arm, scale, ghost=ghost and bool(np.isfinite(traj.q_des).any()))
     recorder = SceneRecorder()
     vis = Visualizer(recorder)
     scene.load(vis)
-    traj = trajectory(results)
     scene.show(vis, traj.q[0], traj.k[0] if np.all(np.isfinite(traj.k[0])) else None,
                traj.q_des[0])
     animation = build_animation(scene, results, fps=fps)
     vis.set_animation(animation, play=True, repetitions=math.inf if loop else 1)
     recorder.overlay_html = _overlay(scene, results, title)
-    c = 0.4 * scene.length
-    recorder.extra_js = (f"  viewer.controls.target.set(0, {c:.6g}, 0); viewer.controls.update();"
-                         " viewer.set_dirty();")
+    x, y, z = scene.center  # the camera's frame is y-up: world (x, y, z) is (x, z, -y) there
+    recorder.extra_js = (f"  viewer.controls.target.set({x:.6g}, {z:.6g}, {-y:.6g});"
+                         " viewer.controls.update(); viewer.set_dirty();")
     return scene, vis
 
 
@@ -203,7 +204,8 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
         path: The ``.html`` file to write (atomically: a temporary file, then a rename).
         arm: The arm; by default loaded from ``results.meta["robot"]``.
         fps: Animation frames per second of simulated time (e.g. 30–60).
-        ghost: Whether to draw the translucent desired pose q_des.
+        ghost: Whether to draw the translucent desired pose q_des (never drawn when q_des
+            is NaN throughout).
         scale: The stiffness colour/size map; by default the model's range from the
             metadata, else the range of ``k`` and ``k_des``.
         loop: Whether the animation repeats forever (else it plays once).

@@ -331,8 +331,8 @@ def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
     try:
         if scale is None:
             scale = default_scale(results, RobotScene(arm, None, ghost=False).length)
-        viewer.load(arm, scale, ghost=ghost)
         traj = trajectory(results)
+        viewer.load(arm, scale, ghost=ghost and bool(np.isfinite(traj.q_des).any()))
         viewer.show(traj.q[0], traj.k[0] if np.all(np.isfinite(traj.k[0])) else None,
                     traj.q_des[0])
         if open_browser:

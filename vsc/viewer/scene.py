@@ -41,6 +41,8 @@ GHOST_OPACITY: float = 0.3
 GHOST_COLOR: int = 0x7FB2FF
 #: Opacity of the stiffness markers.
 MARKER_OPACITY: float = 0.92
+#: Marker radii at the softest and stiffest σ, as fractions of the arm's size.
+MARKER_RADII: tuple[float, float] = (0.025, 0.065)
 #: three.js name of the marker sphere, used by the colour animation track.
 MARKER_MESH_NAME: str = "vsc_marker"
 
@@ -189,9 +191,19 @@ class GhostPointsMaterial(mg.Material):
                 "depthWrite": False, "sizeAttenuation": True}
 
 
+#: Most points drawn per ghost mesh (vertices are thinned evenly beyond this).
+GHOST_MAX_POINTS: int = 1500
+
+
 def _bvh_vertices(obj: pin.GeometryObject) -> np.ndarray:
-    """Vertices ``(V, 3)`` (float32, in [m], URDF mesh scale applied) of a loaded mesh."""
-    return np.asarray(obj.geometry.vertices(), dtype=np.float32)
+    """Vertices (float32, in [m], URDF mesh scale applied) of a loaded mesh, thinned evenly.
+
+    Returns:
+        At most :data:`GHOST_MAX_POINTS` vertices, shape ``(V, 3)``.
+    """
+    vertices = np.asarray(obj.geometry.vertices(), dtype=np.float32)
+    step = max(1, -(-len(vertices) // GHOST_MAX_POINTS))
+    return np.ascontiguousarray(vertices[::step])
 
 
 def _primitive(obj: pin.GeometryObject) -> mg.Geometry | None:
@@ -270,7 +282,7 @@ def ghost_object(obj: pin.GeometryObject, point_size: float) -> mg.Object | None
     if hasattr(obj.geometry, "vertices") and int(getattr(obj.geometry, "num_vertices", 0)):
         vertices = _bvh_vertices(obj)
         return mg.Points(mg.PointsGeometry(vertices.T),
-                         GhostPointsMaterial(point_size, GHOST_COLOR, 2 * GHOST_OPACITY))
+                         GhostPointsMaterial(point_size, GHOST_COLOR, 1.5 * GHOST_OPACITY))
     return None
 
 
@@ -307,6 +319,7 @@ class RobotScene:
         n: Number of joints.
         joint_names: Joint names in q order.
         length: Characteristic size of the arm in [m] (farthest joint origin at q = 0).
+        center: Centre in [m] of the box around the joint and visual origins at q = 0.
         scale: The :class:`StiffnessScale` or None.
         items: Every :class:`SceneItem`, visuals first.
 
@@ -333,8 +346,8 @@ class RobotScene:
         self.length = self._characteristic_length()
         if scale is not None and not isinstance(scale, StiffnessScale):
             low, high = scale
-            scale = StiffnessScale(low, high, radius_min=0.035 * self.length,
-                                   radius_max=0.09 * self.length)
+            scale = StiffnessScale(low, high, radius_min=MARKER_RADII[0] * self.length,
+                                   radius_max=MARKER_RADII[1] * self.length)
         self.scale: StiffnessScale | None = scale
         self.ghost = bool(ghost)
         self.items: list[SceneItem] = list(self._build_items())
@@ -349,6 +362,8 @@ class RobotScene:
         points = [self.data.oMi[j].translation for j in self.joint_ids]
         points += [p.translation for p in self.visual_data.oMg]
         far = max([float(np.linalg.norm(p)) for p in points] + [0.0])
+        cloud = np.array(points + [np.zeros(3)])
+        self.center = 0.5 * (cloud.min(axis=0) + cloud.max(axis=0))
         return max(far, 0.1)
 
     def _build_items(self) -> Iterator[SceneItem]:
@@ -361,7 +376,7 @@ class RobotScene:
             yield SceneItem("visual/" + sanitize(obj.name), "visual", item, i)
         if self.ghost:
             for i, obj in enumerate(self.visual_model.geometryObjects):
-                item = ghost_object(obj, 0.006 * self.length)
+                item = ghost_object(obj, 0.008 * self.length)
                 if item is not None:
                     yield SceneItem("ghost/" + sanitize(obj.name), "ghost", item, i)
         if self.scale is None:
@@ -400,7 +415,7 @@ class RobotScene:
         L = self.length
         bars = 12
         height = 0.6 * L
-        base = np.array([0.0, -0.8 * L, 0.15 * L])
+        base = self.center + np.array([0.0, -0.85 * L, -0.3 * L])
         for b in range(bars):
             T = np.eye(4)
             T[:3, 3] = base + [0.0, 0.0, (b + 0.5) * height / bars]
@@ -508,10 +523,12 @@ class RobotScene:
 
     def camera_position(self) -> np.ndarray:
         """A world camera position in [m] that frames the arm and its legend."""
-        return self.length * np.array([1.7, 1.2, 1.0])
+        return self.center + self.length * np.array([1.05, 0.8, 0.45])
 
     def load(self, vis: Visualizer) -> None:
         """Send every object, the legend placements, a light background and the camera.
+
+        meshcat's default grid is hidden (at this scale it only shows as a horizon line).
 
         Args:
             vis: A meshcat visualizer (live, or the in-memory :class:`SceneRecorder`).
@@ -520,6 +537,7 @@ class RobotScene:
             vis[self.full_path(it)].set_object(it.obj)
         for path, T in self.legend_placements().items():
             vis[self.full_path(path)].set_transform(T)
+        vis["/Grid"].set_property("visible", False)  # a 20 m grid: only a horizon line here
         vis["/Background"].set_property("top_color", [1.0, 1.0, 1.0])
         vis["/Background"].set_property("bottom_color", [0.80, 0.84, 0.90])
         x, y, z = self.camera_position()
