@@ -31,6 +31,7 @@ from vsc.viewer import (
     view_results,
     write_animation_html,
 )
+from vsc.viewer._data import resolve_arm
 from vsc.viewer._meshcat import Visualizer
 from vsc.viewer.animation import build_recorded_scene, sample_times
 from vsc.viewer.scene import MARKER_MESH_NAME, MeshFileObject, SceneMesh
@@ -337,6 +338,15 @@ def test_no_ghost_without_a_position_reference():
     assert not scene.ghost and scene.paths("ghost") == []
     assert not [p for p in vis.window.object_paths() if "/ghost/" in p]
     assert len(scene.paths("marker")) == arm.n
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_arm_from_metadata_is_the_recorded_arm(name):
+    """meta['robot'] (source, locked joints) reloads the same arm, locks included."""
+    arm = arm_named(name)
+    again = resolve_arm(make_results(arm))
+    assert again.joint_names == arm.joint_names and again.locked_joints == arm.locked_joints
+    assert resolve_arm(make_results(arm), arm) is arm
 
 
 def test_missing_robot_metadata_needs_an_arm(tmp_path):

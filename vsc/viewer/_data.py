@@ -103,24 +103,25 @@ def stiffness_range(results: Any) -> tuple[float, float] | None:
     return lo, hi
 
 
-def robot_source(results: Any) -> tuple[str, tuple[str, ...]] | None:
+def robot_source(results: Any) -> tuple[str, tuple[str, ...] | None] | None:
     """The ``load_arm`` source and locked joints recorded in ``results.meta["robot"]``.
 
     Accepts ``meta["robot"]`` as a string (the source) or a dict with ``source`` (or
     ``name``, ``urdf_path``) and ``locked_joints`` (or ``lock``).
 
     Returns:
-        ``(source, locked joints)`` or None when the metadata has no robot.
+        ``(source, locked joints)`` (None for the locks when not recorded: ``load_arm``'s
+        default set), or None when the metadata has no robot.
     """
     meta = getattr(results, "meta", None) or {}
     robot = meta.get("robot")
     if isinstance(robot, str) and robot:
-        return robot, ()
+        return robot, None
     if isinstance(robot, dict):
         source = robot.get("source") or robot.get("name") or robot.get("urdf_path")
-        lock = robot.get("locked_joints", robot.get("lock")) or ()
+        lock = robot.get("locked_joints", robot.get("lock"))
         if source:
-            return str(source), tuple(str(j) for j in lock)
+            return str(source), None if lock is None else tuple(str(j) for j in lock)
     return None
 
 
@@ -139,7 +140,8 @@ def resolve_arm(results: Any, arm: Any = None) -> Any:
     from vsc.arm import load_arm  # imported here: the viewer works without it given arm=
 
     source, lock = found
-    return load_arm(source, lock=list(lock) or None)
+    # An empty recorded list means "nothing locked", not load_arm's default set.
+    return load_arm(source, lock=None if lock is None else list(lock))
 
 
 def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
