@@ -366,6 +366,22 @@ def test_results_with_wrong_joint_count_are_refused():
         build_animation(scene, results)
 
 
+def test_meshcat_is_used_without_ipython_and_stays_whole():
+    """Building scenes does not import IPython; meshcat's own API still works afterwards."""
+    code = textwrap.dedent("""
+        import sys
+        import vsc.viewer.animation, vsc.viewer.live, vsc.viewer.scene
+        assert "IPython" not in sys.modules, "IPython was imported"
+        import meshcat
+        assert meshcat.geometry.Box([1, 1, 1]).lower({})["type"] == "BoxGeometry"
+        assert meshcat.Visualizer.__name__ == "Visualizer" and callable(meshcat.viewer_assets_path)
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
 # -- live server ------------------------------------------------------------------------------
 
 def _listening(pid: int) -> list[tuple[str, int, str]]:
