@@ -165,43 +165,42 @@ class VsaParameters:
         return cls(**values, source=str(data.get("source", "")))
 
     @classmethod
-    def from_file(cls, path_or_name: str | Path, n: int | None = None) -> VsaParameters:
-        """Parameters from a ``.vsa.toml`` file or a bundled robot's name.
+    def from_file(cls, path_or_name: str | Path | Any, n: int | None = None) -> VsaParameters:
+        """Parameters from a ``.vsa.toml`` file, a bundled robot's name or an ``Arm``.
+
+        The file is read by :func:`vsc.arm.load_vsa_file` (which validates its keys) and
+        turned into parameters by :meth:`from_dict`.
 
         Args:
-            path_or_name: A path to a TOML file, or a bundled name like ``"two_link_planar"``
-                (read from ``robots/<name>.vsa.toml``).
-            n: The number of joints.
+            path_or_name: A path to a TOML file, a bundled name like ``"two_link_planar"``
+                (``robots/<name>.vsa.toml``), or a :class:`vsc.arm.Arm`.
+            n: The number of joints (defaults to ``arm.n`` for an Arm).
 
         Returns:
             The validated parameters.
 
         Raises:
-            ParameterError: If the file does not exist, is not valid TOML or has invalid
-                values.
+            VsaFileError: If the file is missing or malformed (from ``load_vsa_file``).
+            RobotNotFoundError: If a name has no bundled VSA file.
+            ParameterError: If the values do not fit n joints.
         """
-        path = Path(path_or_name)
-        if not path.is_file():
-            candidates = [_REPO_ROBOTS / f"{path_or_name}.vsa.toml"]
-            try:
-                from importlib.resources import files
-
-                candidates.append(Path(str(files("vsc.robots") / f"{path_or_name}.vsa.toml")))
-            except (ModuleNotFoundError, TypeError):  # pragma: no cover - not installed
-                pass
-            found = [c for c in candidates if c.is_file()]
-            if not found:
-                raise ParameterError("VSA parameter file", str(path_or_name),
-                                     "an existing .vsa.toml file or a bundled robot name "
-                                     f"(looked for {[str(c) for c in candidates]})")
-            path = found[0]
         try:
+            from vsc.arm import load_vsa_file
+        except ImportError:  # pragma: no cover - arm.py is part of the package
+            load_vsa_file = None
+        if n is None and hasattr(path_or_name, "model"):
+            n = int(path_or_name.model.nv)
+        if load_vsa_file is not None:
+            return cls.from_dict(load_vsa_file(path_or_name), n)
+        path = Path(path_or_name)  # pragma: no cover - fallback without vsc.arm
+        if not path.is_file():  # pragma: no cover
+            path = _REPO_ROBOTS / f"{path_or_name}.vsa.toml"
+        try:  # pragma: no cover
             data = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
+        except (OSError, tomllib.TOMLDecodeError) as exc:  # pragma: no cover
             raise ParameterError("VSA parameter file", str(path), f"valid TOML ({exc})") from exc
-        if "source" not in data:
-            data["source"] = str(path)
-        return cls.from_dict(data, n)
+        data.setdefault("source", str(path))  # pragma: no cover
+        return cls.from_dict(data, n)  # pragma: no cover
 
     def to_dict(self) -> dict[str, Any]:
         """The parameters as a JSON-able dict (the keys of a ``.vsa.toml`` file)."""
@@ -235,7 +234,9 @@ class VariableStiffnessArm:
 
     Raises:
         ShapeError: If the model has nq != nv or the parameters have the wrong length.
-        ParameterError: If the stiffness model's per-joint parameters have the wrong length.
+        ParameterError: If ``stiffness`` or ``params`` has the wrong type, the stiffness
+            model's per-joint parameters have the wrong length, or its stiffness range
+            does not overlap the params' range.
     """
 
     def __init__(self, arm: Any, stiffness: StiffnessModel, params: VsaParameters):
