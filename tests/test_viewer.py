@@ -499,6 +499,7 @@ def test_live_playback_leaves_the_final_pose_on_the_server(live):
     """After play(), the server's scene holds the poses of the run's last sample."""
     viewer, results = live
     assert viewer.scene is not None and viewer.scene.n == results.n
+    assert viewer.play(results, speed=50.0, loop=2) >= 2  # each pass ends on the last sample
     frames = viewer.play(results, speed=3.0)
     assert frames >= 1
     page = viewer.static_html()
@@ -509,6 +510,16 @@ def test_live_playback_leaves_the_final_pose_on_the_server(live):
     for path in viewer.scene.paths("visual"):
         got = transforms[viewer.scene.full_path(path)]
         np.testing.assert_allclose(got, column_major(final[path][0]), atol=1e-6)
+
+
+def test_blocking_view_serves_for_the_given_duration_then_stops():
+    """view_results(block=True, duration=...) plays, serves, then stops its server."""
+    arm = arm_named("two_link_planar")
+    urls = []
+    viewer = view_results(make_results(arm, duration=0.2, samples=21), port=17600,
+                          duration=0.5, on_url=urls.append)
+    assert urls == [viewer.url] and viewer.closed
+    assert not os.path.exists(f"/proc/{viewer.pid}")
 
 
 def test_live_viewer_rejects_bad_port_unloaded_use_and_wrong_runs(live):
