@@ -60,6 +60,7 @@ from vsc.exceptions import ModelTypeError, NotPositiveDefiniteError
 __all__ = [
     "CompiledDynamics",
     "CompiledModel",
+    "compiled_dynamics_for",
     "compiled_model",
     "nb_bias",
     "nb_fl_rigid_terms",
@@ -289,12 +290,22 @@ def _joint_force_series(revolute, u, qs, cs, sn, F, nc, out):  # pragma: no cove
 
 
 @njit(cache=True)
-def _rnea_series(cm, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - compiled
+def _plain(cm):  # pragma: no cover - compiled
+    """The fields of a :class:`CompiledModel` (or of a plain tuple of them) as a plain tuple.
+
+    The kernels take this form, so they compile once whichever of the two callers pass.
+    """
+    return (cm[0], cm[1], cm[2], cm[3], cm[4], cm[5], cm[6], cm[7])
+
+
+@njit(cache=True)
+def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - compiled
     """Taylor coefficients ``out[k] = tau^(k)(0)/k!``, ``k = 0..degree``, of rnea along q(t).
 
     Armature not included. ``degree`` is 0, 1 or 2; only the derivatives it needs are read
     (``d3q`` from degree 1 on, ``d4q`` at degree 2).
     """
+    parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = q.shape[0]
     nv = degree + 2  # velocity coefficients 0..degree+1
     nf = degree + 1  # force / acceleration coefficients 0..degree
@@ -321,15 +332,15 @@ def _rnea_series(cm, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
     h = np.empty((3, 6))
     base_g = np.empty(6)
     for r in range(6):
-        base_g[r] = -cm.gravity[r]
+        base_g[r] = -gravity[r]
     zero = np.zeros(6)
 
     for i in range(n):
-        j = cm.parent[i]
-        R = cm.rotation[i]
-        p = cm.translation[i]
-        u = cm.axis[i]
-        rev = cm.revolute[i] != 0
+        j = parent[i]
+        R = rotation[i]
+        p = translation[i]
+        u = axis[i]
+        rev = revolute[i] != 0
         if rev:
             _trig_series(qs[i], nv, cs[i], sn[i])
         # velocity: v_i = X_J (X_T^-1 v_parent) + S q'
@@ -352,7 +363,7 @@ def _rnea_series(cm, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
                     Z[k, r] = 0.0
         _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, nf, g[i])
         # a = v' + g; h = I v; f = I a + v x* h
-        inertia = cm.inertia[i]
+        body_inertia = inertia[i]
         for k in range(nf):
             for r in range(6):
                 a[k, r] = (k + 1) * v[i, k + 1, r] + g[i, k, r]
@@ -361,8 +372,8 @@ def _rnea_series(cm, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
                 sa = 0.0
                 sh = 0.0
                 for c in range(6):
-                    sa += inertia[r, c] * a[k, c]
-                    sh += inertia[r, c] * v[i, k, c]
+                    sa += body_inertia[r, c] * a[k, c]
+                    sh += body_inertia[r, c] * v[i, k, c]
                 F[i, k, r] += sa
                 h[k, r] = sh
         for k in range(nf):
@@ -381,16 +392,16 @@ def _rnea_series(cm, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
 
     Y = np.empty((3, 6))
     for i in range(n - 1, -1, -1):
-        u = cm.axis[i]
-        rev = cm.revolute[i] != 0
+        u = axis[i]
+        rev = revolute[i] != 0
         o = 3 if rev else 0
         for k in range(nf):
             out[k, i] = u[0] * F[i, k, o] + u[1] * F[i, k, o + 1] + u[2] * F[i, k, o + 2]
-        j = cm.parent[i]
+        j = parent[i]
         if j >= 0:
             _joint_force_series(rev, u, qs[i], cs[i], sn[i], F[i], nf, Y)
             for k in range(nf):
-                _placement_force(cm.rotation[i], cm.translation[i], Y[k], F[j, k])
+                _placement_force(rotation[i], translation[i], Y[k], F[j, k])
 
 
 @njit(cache=True)
@@ -415,11 +426,11 @@ def nb_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compile
     """
     n = q.shape[0]
     out = np.empty((3, n))
-    _rnea_series(cm, q, dq, ddq, d3q, d4q, 2, out)
+    _rnea_series(_plain(cm), q, dq, ddq, d3q, d4q, 2, out)
     tau = np.empty(n)
     dtau = np.empty(n)
     ddtau = np.empty(n)
-    arm = cm.armature
+    arm = cm[7]
     for i in range(n):
         tau[i] = out[0, i] + arm[i] * ddq[i]
         dtau[i] = out[1, i] + arm[i] * d3q[i]
@@ -428,13 +439,14 @@ def nb_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compile
 
 
 @njit(cache=True)
-def _local_transforms(cm, q, E, r):  # pragma: no cover - compiled
+def _local_transforms(kc, q, E, r):  # pragma: no cover - compiled
     """Body-to-parent rotation ``E[i]`` and origin ``r[i]`` (parent coordinates) at ``q``."""
+    parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = q.shape[0]
     for i in range(n):
-        R = cm.rotation[i]
-        u = cm.axis[i]
-        if cm.revolute[i] != 0:
+        R = rotation[i]
+        u = axis[i]
+        if revolute[i] != 0:
             c = np.cos(q[i])
             s = np.sin(q[i])
             t = 1.0 - c
@@ -452,12 +464,12 @@ def _local_transforms(cm, q, E, r):  # pragma: no cover - compiled
             for a in range(3):
                 for b in range(3):
                     E[i, a, b] = R[a, 0] * J[0, b] + R[a, 1] * J[1, b] + R[a, 2] * J[2, b]
-                r[i, a] = cm.translation[i, a]
+                r[i, a] = translation[i, a]
         else:
             for a in range(3):
                 for b in range(3):
                     E[i, a, b] = R[a, b]
-                r[i, a] = cm.translation[i, a] + q[i] * (
+                r[i, a] = translation[i, a] + q[i] * (
                     R[a, 0] * u[0] + R[a, 1] * u[1] + R[a, 2] * u[2])
 
 
@@ -489,28 +501,29 @@ def _force_to_parent(E, r, f, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _mass_and_bias(cm, q, dq, want_mass, want_bias, gravity_only, M, N):  # pragma: no cover
+def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # pragma: no cover
     """CRBA (``M``, with armature, full) and RNEA at ``q'' = 0`` (``N``) sharing the kinematics.
 
     ``gravity_only`` sets ``q' = 0`` in the bias (then ``N = g(q)``).
     """
+    parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = q.shape[0]
     E = np.empty((n, 3, 3))
     r = np.empty((n, 3))
-    _local_transforms(cm, q, E, r)
+    _local_transforms(kc, q, E, r)
     if want_bias:
         v = np.zeros((n, 6))
         a = np.zeros((n, 6))
         F = np.zeros((n, 6))
         base_g = np.empty(6)
         for k in range(6):
-            base_g[k] = -cm.gravity[k]
+            base_g[k] = -gravity[k]
         zero = np.zeros(6)
         h = np.empty(6)
         for i in range(n):
-            j = cm.parent[i]
-            u = cm.axis[i]
-            o = 3 if cm.revolute[i] != 0 else 0
+            j = parent[i]
+            u = axis[i]
+            o = 3 if revolute[i] != 0 else 0
             w = 0.0 if gravity_only else dq[i]
             _motion_to_body(E[i], r[i], v[j] if j >= 0 else zero, v[i])
             _motion_to_body(E[i], r[i], a[j] if j >= 0 else base_g, a[i])
@@ -530,13 +543,13 @@ def _mass_and_bias(cm, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
             a[i, 3] += wy * sx[5] - wz * sx[4]
             a[i, 4] += wz * sx[3] - wx * sx[5]
             a[i, 5] += wx * sx[4] - wy * sx[3]
-            inertia = cm.inertia[i]
+            body_inertia = inertia[i]
             for k in range(6):
                 sa = 0.0
                 sh = 0.0
                 for c in range(6):
-                    sa += inertia[k, c] * a[i, c]
-                    sh += inertia[k, c] * v[i, c]
+                    sa += body_inertia[k, c] * a[i, c]
+                    sh += body_inertia[k, c] * v[i, c]
                 F[i, k] += sa
                 h[k] = sh
             F[i, 0] += wy * h[2] - wz * h[1]
@@ -547,10 +560,10 @@ def _mass_and_bias(cm, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
             F[i, 5] += wx * h[4] - wy * h[3] + lx * h[1] - ly * h[0]
         tmp = np.empty(6)
         for i in range(n - 1, -1, -1):
-            u = cm.axis[i]
-            o = 3 if cm.revolute[i] != 0 else 0
+            u = axis[i]
+            o = 3 if revolute[i] != 0 else 0
             N[i] = u[0] * F[i, o] + u[1] * F[i, o + 1] + u[2] * F[i, o + 2]
-            j = cm.parent[i]
+            j = parent[i]
             if j >= 0:
                 _force_to_parent(E[i], r[i], F[i], tmp)
                 for k in range(6):
@@ -561,11 +574,11 @@ def _mass_and_bias(cm, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
         for i in range(n):
             for a in range(6):
                 for b in range(6):
-                    Ic[i, a, b] = cm.inertia[i, a, b]
+                    Ic[i, a, b] = inertia[i, a, b]
         X = np.zeros((6, 6))
         T = np.empty((6, 6))
         for i in range(n - 1, -1, -1):
-            j = cm.parent[i]
+            j = parent[i]
             if j < 0:
                 continue
             Ei = E[i]
@@ -593,24 +606,24 @@ def _mass_and_bias(cm, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
         f = np.empty(6)
         tmp = np.empty(6)
         for i in range(n):
-            u = cm.axis[i]
-            o = 3 if cm.revolute[i] != 0 else 0
+            u = axis[i]
+            o = 3 if revolute[i] != 0 else 0
             for a in range(6):
                 f[a] = Ic[i, a, o] * u[0] + Ic[i, a, o + 1] * u[1] + Ic[i, a, o + 2] * u[2]
-            M[i, i] = u[0] * f[o] + u[1] * f[o + 1] + u[2] * f[o + 2] + cm.armature[i]
+            M[i, i] = u[0] * f[o] + u[1] * f[o + 1] + u[2] * f[o + 2] + armature[i]
             k = i
-            j = cm.parent[k]
+            j = parent[k]
             while j >= 0:
                 _force_to_parent(E[k], r[k], f, tmp)
                 for a in range(6):
                     f[a] = tmp[a]
-                uj = cm.axis[j]
-                oj = 3 if cm.revolute[j] != 0 else 0
+                uj = axis[j]
+                oj = 3 if revolute[j] != 0 else 0
                 m = uj[0] * f[oj] + uj[1] * f[oj + 1] + uj[2] * f[oj + 2]
                 M[i, j] = m
                 M[j, i] = m
                 k = j
-                j = cm.parent[k]
+                j = parent[k]
 
 
 @njit(cache=True)
@@ -627,7 +640,7 @@ def nb_mass_matrix(cm, q):  # pragma: no cover - compiled
     n = q.shape[0]
     M = np.zeros((n, n))  # bodies in different branches do not couple
     N = np.empty(0)
-    _mass_and_bias(cm, q, q, True, False, False, M, N)
+    _mass_and_bias(_plain(cm), q, q, True, False, False, M, N)
     return M
 
 
@@ -646,7 +659,7 @@ def nb_bias(cm, q, dq):  # pragma: no cover - compiled
     n = q.shape[0]
     N = np.empty(n)
     M = np.empty((0, 0))
-    _mass_and_bias(cm, q, dq, False, True, False, M, N)
+    _mass_and_bias(_plain(cm), q, dq, False, True, False, M, N)
     return N
 
 
@@ -664,7 +677,7 @@ def nb_gravity(cm, q):  # pragma: no cover - compiled
     n = q.shape[0]
     N = np.empty(n)
     M = np.empty((0, 0))
-    _mass_and_bias(cm, q, q, False, True, True, M, N)
+    _mass_and_bias(_plain(cm), q, q, False, True, True, M, N)
     return N
 
 
@@ -683,7 +696,7 @@ def nb_mass_and_bias(cm, q, dq):  # pragma: no cover - compiled
     n = q.shape[0]
     M = np.zeros((n, n))  # bodies in different branches do not couple
     N = np.empty(n)
-    _mass_and_bias(cm, q, dq, True, True, False, M, N)
+    _mass_and_bias(_plain(cm), q, dq, True, True, False, M, N)
     return M, N
 
 
@@ -778,27 +791,71 @@ def nb_fl_rigid_terms(cm, q, dq, tau, link_damping, dphi):  # pragma: no cover -
     ddq = _cholesky_solve(L, tau - N)
     zero = np.zeros(n)
     out = np.empty((3, n))
-    _rnea_series(cm, q, dq, ddq, zero, zero, 1, out)
+    _rnea_series(_plain(cm), q, dq, ddq, zero, zero, 1, out)
     rhs = np.empty(n)
     for i in range(n):
         rhs[i] = -(out[1, i] + link_damping[i] * ddq[i] + dphi[i])
     d3q = _cholesky_solve(L, rhs)
-    _rnea_series(cm, q, dq, ddq, d3q, zero, 2, out)
+    _rnea_series(_plain(cm), q, dq, ddq, d3q, zero, 2, out)
     ddtau0 = 2.0 * out[2]  # armature adds armature * d4q = 0 here
     return M, ddq, d3q, ddtau0
+
+
+@njit(cache=True)
+def _finite(a, b, c, d, e):  # pragma: no cover - compiled
+    """Whether five float vectors are all finite (one pass, no temporaries)."""
+    for x in (a, b, c, d, e):
+        for v in x:
+            if not np.isfinite(v):
+                return False
+    return True
+
+
+@njit(cache=True)
+def _checked_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compiled
+    """Rows ``tau, dtau, ddtau`` in one ``(3, n)`` array; ``(0, 0)`` if an input is not finite.
+
+    One array to box instead of three: the Python wrapper's call is cheaper.
+    """
+    if not _finite(q, dq, ddq, d3q, d4q):
+        return np.empty((0, 0))
+    n = q.shape[0]
+    out = np.empty((3, n))
+    _rnea_series(_plain(cm), q, dq, ddq, d3q, d4q, 2, out)
+    arm = cm[7]
+    for i in range(n):
+        out[0, i] += arm[i] * ddq[i]
+        out[1, i] += arm[i] * d3q[i]
+        out[2, i] = 2.0 * out[2, i] + arm[i] * d4q[i]
+    return out
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _vector(name: str, value: Any, n: int) -> np.ndarray:
+    """``value`` itself if it is a C-contiguous float64 ``(n,)`` array, else ``as_vector``'s copy.
+
+    Finiteness is checked by the compiled callers.
+    """
+    if (type(value) is np.ndarray and value.dtype == _F64 and value.shape == (n,)
+            and value.flags.c_contiguous):
+        return value
+    return as_vector(name, value, n)
 
 
 class CompiledDynamics:
     """Drop-in :class:`vsc.dynamics.RigidBodyDynamics` on the compiled kernel.
 
     Same methods, arguments, checks and return types; ``model.gravity`` and
-    ``model.armature`` are re-read on every call.
+    ``model.armature`` are re-read on every call. Plus :meth:`forward_dynamics`.
 
     Args:
         model: A fixed-base Pinocchio model of one-dof revolute/prismatic joints.
 
     Attributes:
         model: The Pinocchio model.
+        constants: Its :class:`CompiledModel` (as of the last call).
         n: Number of joints.
 
     Raises:
@@ -810,13 +867,22 @@ class CompiledDynamics:
         self.constants = compiled_model(model)
         self.model = model
         self.n = int(model.nv)
+        self._fields = tuple(self.constants)
+        self._zeros = np.zeros(self.n)
 
-    def _cm(self) -> CompiledModel:
+    def _cm(self) -> tuple[np.ndarray, ...]:
+        """The constants as a plain tuple (numba types it ~5x faster than the NamedTuple)."""
         cm = self.constants
         model = self.model
         if (model.gravity.vector != cm.gravity).any() or (model.armature != cm.armature).any():
-            cm = self.constants = compiled_model(model)
-        return cm
+            self.constants = compiled_model(model)
+            self._fields = tuple(self.constants)
+        return self._fields
+
+    def _check(self, **arrays: np.ndarray) -> None:
+        """Raise the reference path's error for the first non-finite argument."""
+        for name, value in arrays.items():
+            as_vector(name, value, self.n)
 
     def time_derivatives(self, q: Any, dq: Any, ddq: Any, d3q: Any,
                          d4q: Any) -> TimeDerivatives:
@@ -837,9 +903,12 @@ class CompiledDynamics:
             NonFiniteError: If an argument has NaN or infinite entries.
         """
         n = self.n
-        return TimeDerivatives(*nb_time_derivatives(
-            self._cm(), as_vector("q", q, n), as_vector("dq", dq, n), as_vector("ddq", ddq, n),
-            as_vector("d3q", d3q, n), as_vector("d4q", d4q, n)))
+        q, dq, ddq = _vector("q", q, n), _vector("dq", dq, n), _vector("ddq", ddq, n)
+        d3q, d4q = _vector("d3q", d3q, n), _vector("d4q", d4q, n)
+        out = _checked_time_derivatives(self._cm(), q, dq, ddq, d3q, d4q)
+        if out.shape[0] == 0:
+            self._check(q=q, dq=dq, ddq=ddq, d3q=d3q, d4q=d4q)
+        return TimeDerivatives(out[0], out[1], out[2])
 
     def mass_matrix(self, q: Any) -> np.ndarray:
         """Joint-space inertia matrix ``M(q)`` of eq. (1), full and symmetric.
@@ -854,7 +923,11 @@ class CompiledDynamics:
             ShapeError: If ``q`` is not of shape ``(n,)``.
             NonFiniteError: If ``q`` has NaN or infinite entries.
         """
-        return nb_mass_matrix(self._cm(), as_vector("q", q, self.n))
+        q = _vector("q", q, self.n)
+        z = self._zeros
+        if not _finite(q, z, z, z, z):
+            self._check(q=q)
+        return nb_mass_matrix(self._cm(), q)
 
     def bias(self, q: Any, dq: Any) -> np.ndarray:
         """Centrifugal, Coriolis and gravity torques ``N(q, q') = rnea(q, q', 0)`` of eq. (1).
@@ -871,7 +944,11 @@ class CompiledDynamics:
             NonFiniteError: If an argument has NaN or infinite entries.
         """
         n = self.n
-        return nb_bias(self._cm(), as_vector("q", q, n), as_vector("dq", dq, n))
+        q, dq = _vector("q", q, n), _vector("dq", dq, n)
+        z = self._zeros
+        if not _finite(q, dq, z, z, z):
+            self._check(q=q, dq=dq)
+        return nb_bias(self._cm(), q, dq)
 
     def gravity(self, q: Any) -> np.ndarray:
         """Gravity torques ``g(q) = rnea(q, 0, 0)``, the static part of ``N`` in eq. (1).
@@ -886,7 +963,11 @@ class CompiledDynamics:
             ShapeError: If ``q`` is not of shape ``(n,)``.
             NonFiniteError: If ``q`` has NaN or infinite entries.
         """
-        return nb_gravity(self._cm(), as_vector("q", q, self.n))
+        q = _vector("q", q, self.n)
+        z = self._zeros
+        if not _finite(q, z, z, z, z):
+            self._check(q=q)
+        return nb_gravity(self._cm(), q)
 
     def forward_dynamics(self, q: Any, dq: Any, tau: Any) -> np.ndarray:
         """Joint accelerations ``q'' = M^-1 (tau - N)`` of eq. (1) (``pin.aba``).
@@ -905,12 +986,46 @@ class CompiledDynamics:
             NotPositiveDefiniteError: If ``M(q)`` is not positive definite.
         """
         n = self.n
-        q = as_vector("q", q, n)
-        ddq = nb_forward_dynamics(self._cm(), q, as_vector("dq", dq, n),
-                                  as_vector("tau", tau, n))
+        q, dq, tau = _vector("q", q, n), _vector("dq", dq, n), _vector("tau", tau, n)
+        z = self._zeros
+        if not _finite(q, dq, tau, z, z):
+            self._check(q=q, dq=dq, tau=tau)
+        ddq = nb_forward_dynamics(self._cm(), q, dq, tau)
         if not np.isfinite(ddq).all():
             raise NotPositiveDefiniteError("mass matrix", q)
         return ddq
 
     def __repr__(self) -> str:
         return f"CompiledDynamics({self.model.name!r}, n={self.n})"
+
+
+#: Most recently used CompiledDynamics per model (keyed by ``id``, keeps its model alive).
+_DYNAMICS: OrderedDict[int, CompiledDynamics] = OrderedDict()
+
+
+def compiled_dynamics_for(arm_or_model: Any) -> CompiledDynamics:
+    """The cached :class:`CompiledDynamics` of a model or of an arm (last 32 models).
+
+    Args:
+        arm_or_model: A ``pin.Model``, or an object whose ``.model`` is one.
+
+    Returns:
+        The same instance for the same model object.
+
+    Raises:
+        ModelTypeError: If neither ``arm_or_model`` nor its ``.model`` is a ``pin.Model``.
+        UnsupportedJointError: If the model has an unsupported joint.
+    """
+    model = arm_or_model if isinstance(arm_or_model, pin.Model) else getattr(
+        arm_or_model, "model", None)
+    if not isinstance(model, pin.Model):
+        raise ModelTypeError(arm_or_model)
+    key = id(model)
+    dynamics = _DYNAMICS.get(key)
+    if dynamics is not None and dynamics.model is model:
+        _DYNAMICS.move_to_end(key)
+        return dynamics
+    dynamics = _DYNAMICS[key] = CompiledDynamics(model)
+    while len(_DYNAMICS) > _CACHE_SIZE:
+        _DYNAMICS.popitem(last=False)
+    return dynamics
