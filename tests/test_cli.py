@@ -161,7 +161,8 @@ def test_user_errors_exit_2_with_one_line(tmp_path, monkeypatch, capsys, argv, m
 def test_scenario_typo_reports_file_line_and_suggestion(tmp_path, capsys):
     """A typo in a scenario file gives the file:line and the nearest key on one line."""
     path = short_fig2(tmp_path)
-    text = path.read_text().replace("sample_period = 5e-3", "sample_perod = 5e-3")
+    text = re.sub(r"(?m)^sample_period =", "sample_perod =", path.read_text())
+    assert "sample_perod =" in text
     path.write_text(text)
     line_no = next(i for i, line in enumerate(text.splitlines(), 1)
                    if line.startswith("sample_perod"))
