@@ -62,6 +62,7 @@ __all__ = [
     "CompiledModel",
     "compiled_dynamics_for",
     "compiled_model",
+    "kernel",
     "nb_bias",
     "nb_fl_rigid_terms",
     "nb_forward_dynamics",
@@ -842,6 +843,53 @@ def _vector(name: str, value: Any, n: int) -> np.ndarray:
             and value.flags.c_contiguous):
         return value
     return as_vector(name, value, n)
+
+
+#: CompiledModel fields per KernelConstants object (the entry keeps it alive).
+_FROM_CONSTANTS: OrderedDict[int, tuple[_kernel.KernelConstants, tuple[np.ndarray, ...]]] = (
+    OrderedDict())
+
+
+def kernel(c: _kernel.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
+           d3q: np.ndarray, d4q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`vsc.dynamics._kernel.kernel` on the compiled kernel (same signature and result).
+
+    ``vsc.dynamics._kernel.kernel = kernel`` swaps it into every ``RigidBodyDynamics``
+    (the swap point of DESIGN.md). The constants are converted once per object.
+
+    Args:
+        c: The numpy kernel's constants (``_kernel.extract_constants(model)``).
+        q: Joint positions ``(n,)`` in [rad] or [m].
+        dq: Velocities ``(n,)`` in [rad/s].
+        ddq: Accelerations ``(n,)`` in [rad/s²].
+        d3q: Jerks ``(n,)`` in [rad/s³].
+        d4q: Snaps ``(n,)`` in [rad/s⁴].
+
+    Returns:
+        ``(tau, dtau, ddtau)``, each ``(n,)``, eqs. (1), (10), (11).
+    """
+    entry = _FROM_CONSTANTS.get(id(c))
+    if entry is None or entry[0] is not c:
+        fields = (
+            np.ascontiguousarray(c.parent, dtype=np.int64),
+            np.ascontiguousarray(c.revolute.astype(np.int64)),
+            np.ascontiguousarray(c.axis, dtype=np.float64),
+            np.ascontiguousarray(c.placement[:, :3, :3]),
+            np.ascontiguousarray(c.placement[:, :3, 3]),
+            np.ascontiguousarray(c.spatial_inertia, dtype=np.float64),
+            np.ascontiguousarray(c.gravity, dtype=np.float64),
+            np.ascontiguousarray(c.armature, dtype=np.float64),
+        )
+        entry = _FROM_CONSTANTS[id(c)] = (c, fields)
+        while len(_FROM_CONSTANTS) > _CACHE_SIZE:
+            _FROM_CONSTANTS.popitem(last=False)
+    out = _checked_time_derivatives(entry[1], np.ascontiguousarray(q), np.ascontiguousarray(dq),
+                                    np.ascontiguousarray(ddq), np.ascontiguousarray(d3q),
+                                    np.ascontiguousarray(d4q))
+    if out.shape[0] == 0:
+        nan = np.full(q.shape[0], np.nan)
+        return nan, nan.copy(), nan.copy()
+    return out[0], out[1], out[2]
 
 
 class CompiledDynamics:
