@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import textwrap
 from pathlib import Path
@@ -67,6 +68,15 @@ def test_simulate_writes_results_plot_and_animation(run_dir):
     assert "<html" in page.lower()
     assert not re.search(r"<script[^>]+src=[\"']https?://", page)
     assert not [p for p in run_dir.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_simulate_output_has_the_umask_modes(run_dir):
+    """The published folder and files get the umask's modes, not the private temp ones."""
+    mask = os.umask(0)
+    os.umask(mask)
+    assert run_dir.stat().st_mode & 0o777 == 0o777 & ~mask
+    for path in run_dir.iterdir():
+        assert path.stat().st_mode & 0o777 == 0o666 & ~mask, path
 
 
 def test_simulate_prints_the_summary_and_default_folder(tmp_path, monkeypatch, capsys):

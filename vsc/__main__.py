@@ -69,8 +69,23 @@ def _check_output_dir(out: Path, force: bool) -> None:
         raise ParameterError("--out", str(out), "a folder (the path is an existing file)")
 
 
+def _umask_modes() -> tuple[int, int]:
+    """The modes (folder, file) that the process's umask gives newly created paths."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o777 & ~mask, 0o666 & ~mask
+
+
 def _publish(staging: Path, out: Path, force: bool) -> None:
-    """Move the finished ``staging`` folder to ``out``, replacing it only with ``force``."""
+    """Move the finished ``staging`` folder to ``out``, replacing it only with ``force``.
+
+    The temporary folder and files are created private (mode 0700/0600); they get the
+    modes the umask gives ordinary new files before they are published.
+    """
+    dir_mode, file_mode = _umask_modes()
+    for path in staging.iterdir():
+        os.chmod(path, file_mode)
+    os.chmod(staging, dir_mode)
     _check_output_dir(out, force)
     backup = None
     if out.exists():
