@@ -8,7 +8,8 @@ maximum tracking errors of
 - the same law sampled at 1 kHz and 10 kHz with a zero-order hold (``fig2_sampled``),
 - the practitioner's baseline, motor PD + feedforward at 1 kHz (``fig2_baseline``),
 
-once from the exact initial state x_d(0) and once with the links displaced by 0.05 rad,
+once from the exact initial state x_d(0) and once with links and motors displaced by
+0.05 rad,
 
 then checks the paper's properties:
 
@@ -122,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     n = plant.n
     x_exact = fig2.build()[2]
     x_perturbed = x_exact.copy()
-    x_perturbed[:n] += 0.05  # links displaced by 0.05 rad, motors and stiffness exact
+    x_perturbed[:n] += 0.05  # links and motors displaced by 0.05 rad (same spring
+    x_perturbed[2 * n:3 * n] += 0.05  # deflection), velocities and stiffness exact
     sampled = scenario_variant(load_scenario("fig2_sampled"), args.duration)
     baseline = scenario_variant(load_scenario("fig2_baseline"), args.duration)
     variants = [
@@ -133,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     tables = {}
     for start_label, x0 in (("exact initial state x_d(0)", x_exact),
-                            ("links displaced by 0.05 rad", x_perturbed)):
+                            ("links and motors displaced by 0.05 rad", x_perturbed)):
         rows = []
         for label, scenario, options in variants:
             if label == "dynamic FL, continuous" and x0 is x_exact:
@@ -142,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
                 res, _, _ = run(scenario, x0=x0, progress=progress, **options)
             rows.append((label, *max_errors(res), res))
         tables[start_label] = rows
-    comparison = tables["links displaced by 0.05 rad"]
+    comparison = tables["links and motors displaced by 0.05 rad"]
     plot_comparison([r[3] for r in comparison], [r[0] for r in comparison],
                     args.out / "comparison.png")
 
