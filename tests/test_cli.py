@@ -364,3 +364,30 @@ def test_results_meta_is_json(run_dir):
     assert json.loads(json.dumps(data)) == data
     assert data["controller"]["type"] == "dynamic_fl"
     assert np.isfinite(results.q).all()
+
+
+def test_simulate_without_scenario_runs_fig2(tmp_path, monkeypatch, capsys):
+    """`vsc simulate` with no scenario runs the bundled fig2 into ./vsc-out/fig2."""
+    monkeypatch.chdir(tmp_path)
+    rc = main(["simulate", "--duration", "0.01", "--no-html", "--no-plot", "--no-progress"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    results = Results.load(tmp_path / "vsc-out" / "fig2" / "results.npz")
+    assert results.meta["scenario"]["name"] == "fig2"
+    assert results.t[-1] == pytest.approx(0.01)
+    assert "scenario            fig2" in out
+
+
+def test_python_dash_m_vsc_runs_main(tmp_path):
+    """`python -m vsc` runs main() and exits with its status."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "vsc", "gains"], capture_output=True,
+                          text=True, cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "P_q0 = 3162.3" in done.stdout
+    done = subprocess.run([sys.executable, "-m", "vsc", "plot", "missing.npz"],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.startswith("vsc: error: ") and "Traceback" not in done.stderr
