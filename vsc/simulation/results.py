@@ -131,6 +131,9 @@ class Results:
         folder = path.parent if str(path.parent) else Path(".")
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
         try:
+            umask = os.umask(0)  # mkstemp makes 0600 files: give the usual permissions
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
             with os.fdopen(fd, "wb") as handle:
                 np.savez_compressed(handle, meta=np.array(text), **arrays)
                 handle.flush()
