@@ -4,12 +4,14 @@ __version__ = "0.1.0"
 
 from vsc.arm import Arm, RobotInfo, inspect_arm, list_robots, load_arm, load_vsa_file  # noqa: E402
 from vsc.model import State, VariableStiffnessArm, VsaParameters  # noqa: E402
+from vsc.scenario import Scenario, load_scenario, run_scenario  # noqa: E402
 from vsc.simulation import Results, simulate  # noqa: E402
 
 __all__ = [
     "Arm",
     "Results",
     "RobotInfo",
+    "Scenario",
     "State",
     "VariableStiffnessArm",
     "VsaParameters",
@@ -17,6 +19,8 @@ __all__ = [
     "inspect_arm",
     "list_robots",
     "load_arm",
+    "load_scenario",
     "load_vsa_file",
+    "run_scenario",
     "simulate",
 ]
