@@ -44,6 +44,9 @@ DEFAULT_SAMPLE_PERIOD: float = 1e-3
 
 MODES: tuple[str, ...] = ("continuous", "sampled")
 
+#: Simulation backends: ``"auto"`` picks ``"compiled"`` when supported, else ``"python"``.
+BACKENDS: tuple[str, ...] = ("auto", "python", "compiled")
+
 
 class ControllerProtocol(Protocol):
     """What :func:`simulate` needs from a controller (see docs/DESIGN.md, control/)."""
@@ -139,7 +142,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
              integrator: str = "rk4", dt: float | None = None, substeps: int | None = None,
              rtol: float = 1e-10, atol: float = 1e-10, sample_period: float | None = None,
              progress: bool = False, t0: float = 0.0,
-             bound: float | None = None) -> Results:
+             bound: float | None = None, backend: str = "auto") -> Results:
     """Simulate ``plant`` in closed loop with ``controller`` and log the trajectory.
 
     Args:
@@ -163,14 +166,20 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         progress: Whether to draw a progress bar on stderr.
         t0: Start time in [s].
         bound: Optional bound on ``max |x|``; exceeding it counts as divergence.
+        backend: ``"python"`` (this module's loop), ``"compiled"`` (the numba loop of
+            :mod:`vsc.simulation.compiled`: same grid, stages and logs, much faster) or
+            ``"auto"`` (compiled when the plant, controller and integrator are supported,
+            else python). ``meta["backend"]`` records which ran.
 
     Returns:
         The logged :class:`~vsc.simulation.results.Results` (samples at ``t0``, every
         sample period, and ``t0 + duration``), with the run described in ``meta``.
 
     Raises:
-        ParameterError: If an option is invalid (unknown mode or integrator, non-positive
-            periods or duration, both ``dt`` and ``substeps`` given).
+        ParameterError: If an option is invalid (unknown mode, integrator or backend,
+            non-positive periods or duration, both ``dt`` and ``substeps`` given).
+        UnsupportedBackendError: If ``backend="compiled"`` and the combination is not
+            supported (the message says what is not).
         ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
         NonFiniteError: If ``x0`` or the controller's first output is not finite.
         SimulationDivergedError: If the state becomes non-finite or exceeds ``bound``
@@ -188,6 +197,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         raise ParameterError("mode", mode, f"one of {list(MODES)}")
     if integrator not in METHODS:
         raise ParameterError("integrator", integrator, f"one of {list(METHODS)}")
+    if backend not in BACKENDS:
+        raise ParameterError("backend", backend, f"one of {list(BACKENDS)}")
     if sample_period is None:
         sample_period = DEFAULT_SAMPLE_PERIOD if mode == "continuous" else control_period
     sample_period = _positive("sample_period", sample_period)
@@ -212,6 +223,15 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         else:
             _, steps = default_time_step(plant, x0, interval)
         step = interval / steps
+
+    if backend != "python":
+        compiled = _compiled_backend(plant, controller, integrator, backend)
+        if compiled is not None:
+            return _simulate_compiled(compiled, plant, controller, x0, mode=mode,
+                                      control_period=control_period, integrator=integrator,
+                                      step=step, steps=steps, rtol=rtol, atol=atol,
+                                      sample_period=sample_period, t0=t0,
+                                      duration=duration, bound=bound, progress=progress)
 
     derivative = plant.derivative
     u0 = _controller_output(controller, t0, x0, n)
@@ -260,7 +280,61 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                  integrator=integrator, step=step, steps=steps, rtol=rtol, atol=atol,
                  sample_period=sample_period, t0=t0, duration=duration, wall=wall,
                  bound=bound)
+    meta["backend"] = "python"
     return recorder.results(meta)
+
+
+def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str) -> Any:
+    """The compiled setup when the compiled loop runs, None for the Python loop."""
+    from vsc.exceptions import UnsupportedBackendError
+
+    try:
+        from vsc.simulation import compiled
+    except ImportError as exc:  # numba or the compiled kernel missing
+        if backend == "compiled":
+            raise UnsupportedBackendError(
+                "compiled", f"it cannot be imported ({exc}); install numba "
+                "(pip install numba)") from exc
+        return None
+    reason = compiled.unsupported_reason(plant, controller, integrator)
+    if reason is None:
+        return compiled.build_setup(plant, controller)
+    if backend == "compiled":
+        raise UnsupportedBackendError("compiled", reason, compiled.SUPPORTED)
+    return None
+
+
+def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
+                       **run: Any) -> Results:
+    """The compiled loop (vsc.simulation.compiled) with this module's grid and meta."""
+    import sys
+
+    from vsc.simulation import compiled
+
+    t0, duration = run["t0"], run["duration"]
+    t_final = t0 + duration
+    samples = sample_grid(t0, t_final, run["sample_period"])
+    compile_time = compiled.warm_up(setup, sys.stderr if run["progress"] else None)
+    bar = ProgressBar(t0, t_final) if run["progress"] else None
+    wall_start = time.perf_counter()
+    try:
+        arrays = compiled.run_compiled(plant, controller, x0, t0, t_final, run["mode"],
+                                       run["control_period"], samples, run["steps"],
+                                       run["step"], run["bound"], bar, setup)
+    except BaseException:
+        if bar is not None:
+            bar.abort()
+        raise
+    wall = time.perf_counter() - wall_start
+    if bar is not None:
+        bar.close()
+    meta = _meta(plant, controller, mode=run["mode"], control_period=run["control_period"],
+                 integrator=run["integrator"], step=run["step"], steps=run["steps"],
+                 rtol=run["rtol"], atol=run["atol"], sample_period=run["sample_period"],
+                 t0=t0, duration=duration, wall=wall, bound=run["bound"])
+    meta["backend"] = "compiled"
+    meta["compile_time"] = compile_time
+    return Results(t=samples.copy(), meta=meta, **arrays)
 
 
 def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: ProgressBar | None,

@@ -1,0 +1,408 @@
+"""The control laws and the plant derivative of vsc as numba functions.
+
+These reproduce, on plain arrays and without Python calls, what the Python classes compute:
+
+- :func:`nb_fl_law`: the exact linearization terms of
+  :class:`vsc.control.linearization.Linearizer` (eqs. (18)–(21), (26)–(29)), the outer loop
+  (35) of :func:`vsc.control.outer_loop.outer_loop` and the per-joint 2×2 solve of
+  ``Linearizer.solve`` (law (23) static, (30) dynamic);
+- :func:`nb_feedforward`: the Sec. III inverse dynamics of
+  :func:`vsc.control.feedforward.compute_feedforward` (eqs. (10)–(16));
+- :func:`nb_control`: one controller output — feedback linearization, the open-loop
+  feedforward, or the motor PD of :class:`vsc.control.MotorPDController`;
+- :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
+  (link eq. (1) with friction, motor eq. (2), stiffness side eq. (17)) under one controller;
+- :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold).
+
+Failures are reported as a status code (``OK`` = 0, see the constants below) with the
+offending joints in ``bad`` (0/1 per joint), numbers in ``info`` and a state in ``err_x``;
+:mod:`vsc.simulation.compiled` turns them into the exceptions the Python classes raise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
+from vsc.simulation._nb_stiffness import (
+    CONSTANT,
+    SLOTS_OK,
+    nb_beta_gamma,
+    nb_fg,
+    nb_solve_slots,
+)
+
+#: Relative size below which a joint's decoupling block is singular (as in linearization.py).
+SINGULAR_TOLERANCE = 1e-12
+#: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
+FEEDFORWARD_TOLERANCE = 1e-14
+
+# Controller codes.
+FEEDBACK_LINEARIZATION = 0
+FEEDFORWARD = 1
+MOTOR_PD = 2
+
+# Status codes.
+OK = 0
+SINGULAR_DECOUPLING = 1  # Linearizer.solve, 2×2 blocks (bad joints)
+SINGULAR_STIFFNESS = 2  # Linearizer.solve without stiffness output: σ = 0 (bad joints)
+STIFFNESS_RANGE = 3  # check_stiffness in compute_feedforward: info = [joint, σ, low, high]
+UNREACHABLE = 4  # solve_slots: info = [joint, σ, low, φ]
+FEEDFORWARD_SINGULAR = 5  # ∂(φ, σ)/∂(δ, s) singular (bad joints, err_x nominal state)
+FEEDFORWARD_GAMMA = 6  # γ = 0 in the feedforward (bad joints, err_x nominal state)
+DIVERGED = 7  # non-finite state after an RK4 step
+BOUND = 8  # max |x| beyond the bound after an RK4 step (info[0] = max |x|)
+NONFINITE_STAGE = 9  # an RK4 stage state is non-finite
+NONFINITE_INPUT = 10  # the controller output is non-finite at a finite state (bad entries)
+
+
+@njit(cache=True, error_model="numpy")
+def _all_finite(x: np.ndarray) -> bool:
+    for v in x:
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
+    """Feedback-linearizing input u = [τ; u_k] at state x, eqs. (23)/(30) with (35).
+
+    Args:
+        cm: The arm's ``CompiledModel``.
+        kind: Stiffness kind code (:mod:`vsc.simulation._nb_stiffness`).
+        sp: Its ``(n, P)`` parameter table.
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+        x: State ``(6n,)``.
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        kd: σ_d and derivatives 0..2 ``(3, n)``.
+        Pq: Position gains ``(n, 4)`` of eq. (35).
+        Pk: Stiffness gains ``(n, 2)`` of eq. (35).
+        stiffness_output: False for constant stiffness (only q is linearized, u_k = 0).
+        u: Output ``(2n,)``, written.
+        bad: ``(n,)`` int, written: 1 for joints with a singular block.
+
+    Returns:
+        ``(status, ddq)``: ``OK``, ``SINGULAR_DECOUPLING`` or ``SINGULAR_STIFFNESS``, and
+        the link acceleration q̈ at x (independent of u; the plant reuses it).
+    """
+    n = cB.shape[0]
+    q = x[0:n]
+    dq = x[n:2 * n]
+    tau_ext = np.empty(n)
+    dphi = np.empty(n)
+    phi = np.empty(n)
+    phi_d = np.empty(n)
+    phi_s = np.empty(n)
+    sig_d = np.empty(n)
+    sig_s = np.empty(n)
+    beta = np.empty(n)
+    gamma = np.empty(n)
+    quad_phi = np.empty(n)
+    quad_sig = np.empty(n)
+    sigma = np.empty(n)
+    dsigma = np.empty(n)
+    for i in range(n):
+        th = x[2 * n + i]
+        dth = x[3 * n + i]
+        s = x[4 * n + i]
+        ds = x[5 * n + i]
+        delta = q[i] - th
+        f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[i], s, delta)
+        b, gm = nb_beta_gamma(kind, sp[i], delta, s, ds)
+        beta[i] = b
+        gamma[i] = gm
+        p = f0 * g0
+        pd, ps = f0 * g1, f1 * g0
+        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
+        sd, ss = f0 * g2, f1 * g1
+        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
+        dd = dq[i] - dth
+        phi[i] = p
+        phi_d[i] = pd
+        phi_s[i] = ps
+        sig_d[i] = sd
+        sig_s[i] = ss
+        sigma[i] = f0 * g1
+        dphi[i] = pd * dd + ps * ds
+        dsigma[i] = sd * dd + ss * ds
+        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
+        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
+        tau_ext[i] = -p - Dl[i] * dq[i]
+    M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, tau_ext, Dl, dphi)
+
+    v_q = np.empty(n)
+    r0 = np.empty(n)
+    A = np.empty(n)
+    C = np.empty(n)
+    E = np.empty(n)
+    F = np.empty(n)
+    rhs_k = np.empty(n)
+    for j in range(n):
+        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
+        r0[j] = (ddtau0[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0) + phi_s[j] * beta[j]
+                 + quad_phi[j])
+        alpha_sigma = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
+        A[j] = phi_d[j] / cB[j]
+        C[j] = phi_s[j] * gamma[j]
+        E[j] = sig_d[j] / cB[j]
+        F[j] = sig_s[j] * gamma[j]
+        # outer loop (35): v = v_f + P (z_d − z)
+        v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
+                             + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
+        v_k = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j]) + Pk[j, 1] * (kd[1, j] - dsigma[j]))
+        rhs_k[j] = v_k - alpha_sigma
+    status = OK
+    for j in range(n):
+        rhs_q = r0[j]
+        acc = 0.0
+        for i in range(n):
+            acc += M[j, i] * v_q[i]
+        rhs_q = acc + r0[j]
+        bad[j] = 0
+        if not stiffness_output:
+            if np.abs(A[j]) <= SINGULAR_TOLERANCE * np.abs(cB[j]) ** -1:
+                bad[j] = 1
+                status = SINGULAR_STIFFNESS
+            u[j] = rhs_q / A[j]
+            u[n + j] = 0.0
+        else:
+            det = A[j] * F[j] - C[j] * E[j]
+            scale = np.abs(A[j] * F[j]) + np.abs(C[j] * E[j])
+            if not np.abs(det) > SINGULAR_TOLERANCE * max(scale, 1e-300):
+                bad[j] = 1
+                status = SINGULAR_DECOUPLING
+            u[j] = (F[j] * rhs_q + C[j] * rhs_k[j]) / det
+            u[n + j] = (E[j] * rhs_q + A[j] * rhs_k[j]) / det
+    return status, ddq
+
+
+@njit(cache=True, error_model="numpy")
+def nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x, info, bad):
+    """The Sec. III nominal motion and inputs for q_d (C⁴) and σ_d (C²), eqs. (10)–(16).
+
+    Args:
+        cm: The arm's ``CompiledModel``.
+        kind: Stiffness kind code.
+        sp: Its ``(n, P)`` parameter table.
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused for constant stiffness).
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end of the range ``(n,)`` [N m/rad] (``check_stiffness``).
+        ff: Output ``(6, n)``: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+        err_x: ``(6n,)``, written with the nominal state on a singular system.
+        info: ``(4,)`` float, written on a range error.
+        bad: ``(n,)`` int, written.
+
+    Returns:
+        The status: ``OK``, ``STIFFNESS_RANGE``, ``UNREACHABLE``, ``FEEDFORWARD_SINGULAR`` or
+        ``FEEDFORWARD_GAMMA``.
+    """
+    n = cB.shape[0]
+    q = qd[0]
+    dq = qd[1]
+    tau, dtau, ddtau = nb_time_derivatives(cm, qd[0], qd[1], qd[2], qd[3], qd[4])
+    phi = np.empty(n)
+    dphi = np.empty(n)
+    ddphi = np.empty(n)
+    for i in range(n):
+        phi[i] = -(tau[i] + Dl[i] * dq[i])
+        dphi[i] = -(dtau[i] + Dl[i] * qd[2, i])
+        ddphi[i] = -(ddtau[i] + Dl[i] * qd[3, i])
+    theta = np.empty(n)
+    s = np.empty(n)
+    ds = np.empty(n)
+    dds = np.empty(n)
+    ddelta = np.empty(n)
+    dddelta = np.empty(n)
+    for i in range(n):
+        bad[i] = 0
+    if kind == CONSTANT:
+        for i in range(n):
+            s[i] = sp[i, 0]
+            f0 = s[i]
+            theta[i] = q[i] - phi[i] / f0
+            ddelta[i] = dphi[i] / (f0 * 1.0)
+            dddelta[i] = (ddphi[i] - f0 * 0.0 * ddelta[i] * ddelta[i]) / (f0 * 1.0)
+            ds[i] = 0.0
+            dds[i] = 0.0
+    else:
+        for i in range(n):
+            sig = kd[0, i]
+            if (not np.isfinite(sig)) or sig <= 0.0 or sig < k_low[i] or sig > k_high[i]:
+                info[0] = i
+                info[1] = sig
+                info[2] = k_low[i]
+                info[3] = k_high[i]
+                return STIFFNESS_RANGE
+        for i in range(n):
+            st, delta, si, low = nb_solve_slots(kind, sp[i], phi[i], kd[0, i])
+            if st != SLOTS_OK:
+                info[0] = i
+                info[1] = kd[0, i]
+                info[2] = low
+                info[3] = phi[i]
+                return UNREACHABLE
+            theta[i] = q[i] - delta
+            s[i] = si
+        singular = False
+        for i in range(n):
+            f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[i], s[i], q[i] - theta[i])
+            a, b = f0 * g1, f1 * g0
+            cc, d = f0 * g2, f1 * g1
+            det = a * d - b * cc
+            if not np.abs(det) > 1e-14 * (np.abs(a * d) + np.abs(b * cc) + 1e-300):
+                bad[i] = 1
+                singular = True
+                continue
+            r1, r2 = dphi[i], kd[1, i]
+            dl = (d * r1 - b * r2) / det
+            dsi = (a * r2 - cc * r1) / det
+            quad_phi = (f0 * g2) * dl ** 2 + 2 * (f1 * g1) * dl * dsi + (f2 * g0) * dsi ** 2
+            quad_sig = (f0 * g3) * dl ** 2 + 2 * (f1 * g2) * dl * dsi + (f2 * g1) * dsi ** 2
+            r1, r2 = ddphi[i] - quad_phi, kd[2, i] - quad_sig
+            ddelta[i] = dl
+            ds[i] = dsi
+            dddelta[i] = (d * r1 - b * r2) / det
+            dds[i] = (a * r2 - cc * r1) / det
+        if singular:
+            for i in range(n):
+                err_x[i] = q[i]
+                err_x[n + i] = dq[i]
+                err_x[2 * n + i] = theta[i]
+                err_x[3 * n + i] = 0.0
+                err_x[4 * n + i] = s[i]
+                err_x[5 * n + i] = 0.0
+            return FEEDFORWARD_SINGULAR
+    gamma_zero = False
+    for i in range(n):
+        dth = dq[i] - ddelta[i]
+        ddth = qd[2, i] - dddelta[i]
+        ff[0, i] = theta[i]
+        ff[1, i] = dth
+        ff[2, i] = s[i]
+        ff[3, i] = ds[i]
+        ff[4, i] = cB[i] * ddth + cDm[i] * dth - phi[i]
+        if kind == CONSTANT:
+            ff[5, i] = 0.0
+        else:
+            b, gm = nb_beta_gamma(kind, sp[i], q[i] - theta[i], s[i], ds[i])
+            uk = (dds[i] - b) / gm if gm != 0.0 else np.nan
+            if not np.isfinite(uk):
+                bad[i] = 1
+                gamma_zero = True
+            ff[5, i] = uk
+    if gamma_zero:
+        for i in range(n):
+            err_x[i] = q[i]
+            err_x[n + i] = dq[i]
+            err_x[2 * n + i] = ff[0, i]
+            err_x[3 * n + i] = ff[1, i]
+            err_x[4 * n + i] = s[i]
+            err_x[5 * n + i] = ds[i]
+        return FEEDFORWARD_GAMMA
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_fl_law
+        ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, kp, kv, ks,
+        k_low, k_high, u, err_x, info, bad):
+    """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``).
+
+    The remaining arguments are those of :func:`nb_fl_law` and :func:`nb_feedforward`.
+
+    Args:
+        ctrl: ``FEEDBACK_LINEARIZATION``, ``FEEDFORWARD`` or ``MOTOR_PD``.
+        kp: Motor PD position gains ``(n,)`` [N m/rad].
+        kv: Motor PD velocity gains ``(n,)`` [N m s/rad].
+        ks: Stiffness-side PD gains ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
+
+    Returns:
+        ``(status, has_ddq, ddq)``: when ``has_ddq`` the law computed q̈ at x on the way.
+    """
+    n = cB.shape[0]
+    if ctrl == FEEDBACK_LINEARIZATION:
+        status, ddq = nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk,
+                                stiffness_output, u, bad)
+        return status, True, ddq
+    ff = np.empty((6, n))
+    status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x,
+                            info, bad)
+    empty = np.empty(0)
+    if status != OK:
+        return status, False, empty
+    if ctrl == FEEDFORWARD:
+        for i in range(n):
+            u[i] = ff[4, i]
+            u[n + i] = ff[5, i]
+        return OK, False, empty
+    for i in range(n):
+        th = x[2 * n + i]
+        dth = x[3 * n + i]
+        u[i] = ff[4, i] + kp[i] * (ff[0, i] - th) + kv[i] * (ff[1, i] - dth)
+        if kind == CONSTANT:
+            u[n + i] = 0.0
+        else:
+            s = x[4 * n + i]
+            ds = x[5 * n + i]
+            _, gm = nb_beta_gamma(kind, sp[i], x[i] - th, s, ds)
+            u[n + i] = ff[5, i] + (ks[0] * (ff[2, i] - s) + ks[1] * (ff[3, i] - ds)) / gm
+    return OK, False, empty
+
+
+@njit(cache=True, error_model="numpy")
+def nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, has_ddq, ddq, dx):
+    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given)."""
+    n = cB.shape[0]
+    phi = np.empty(n)
+    for i in range(n):
+        th = x[2 * n + i]
+        s = x[4 * n + i]
+        delta = x[i] - th
+        f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[i], s, delta)
+        phi[i] = f0 * g0
+        b, gm = nb_beta_gamma(kind, sp[i], delta, s, x[5 * n + i])
+        dx[i] = x[n + i]
+        dx[2 * n + i] = x[3 * n + i]
+        dx[3 * n + i] = (u[i] + phi[i] - cDm[i] * x[3 * n + i]) / cB[i]
+        dx[4 * n + i] = x[5 * n + i]
+        dx[5 * n + i] = b + gm * u[n + i]
+    if not has_ddq:
+        tau_ext = np.empty(n)
+        for i in range(n):
+            tau_ext[i] = -phi[i] - Dl[i] * x[n + i]
+        ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
+    for i in range(n):
+        dx[n + i] = ddq[i]
+
+
+@njit(cache=True, error_model="numpy")
+def nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, kp,
+                   kv, ks, k_low, k_high, u, dx, err_x, info, bad):
+    """Closed-loop ẋ = F(x, κ(t, x)) into ``dx`` (and u into ``u``); returns the status.
+
+    ``NONFINITE_INPUT`` (with ``bad`` marking the entries of u, length 2n needed: the
+    first n in ``bad`` are τ, and ``info[0]`` the count) when u is not finite.
+    """
+    status, has_ddq, ddq = nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk,
+                                      stiffness_output, kp, kv, ks, k_low, k_high, u, err_x,
+                                      info, bad)
+    if status != OK:
+        return status
+    if not _all_finite(u):
+        return NONFINITE_INPUT
+    nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, has_ddq, ddq, dx)
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def nb_held_derivative(cm, kind, sp, cB, cDm, Dl, x, u, dx):
+    """ẋ = F(x, u) with a held input (sampled mode)."""
+    nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, False, np.empty(0), dx)

@@ -1,0 +1,836 @@
+"""The compiled closed-loop simulation: RK4, plant, controller and logging inside numba.
+
+:func:`vsc.simulation.simulate` runs here with ``backend="compiled"`` (or ``"auto"``, when
+:func:`unsupported_reason` finds nothing missing). The loop reproduces the Python path step
+by step: the same sample grid, the same RK4 stage times (``t_i + j h``, ``+ h/2``, ``+ h``),
+continuous mode (the controller inside every RK4 stage) or sampled mode (zero-order hold
+over each control period, a whole number of RK4 steps per hold interval), and the same
+logged arrays, so its :class:`~vsc.simulation.results.Results` are interchangeable with
+the Python ones (``meta["backend"]`` says which ran).
+
+What compiles:
+
+- plants: :class:`vsc.model.VariableStiffnessArm` with any stiffness model of
+  :mod:`vsc.simulation._nb_stiffness` (constant, direct, preload, antagonistic with the
+  exponential, quadratic or cubic transmission) — not a ``SecondOrderStiffness`` with user
+  callables;
+- controllers: :class:`~vsc.control.DynamicFeedbackLinearization`,
+  :class:`~vsc.control.StaticFeedbackLinearization` (law (23)/(30) with the outer loop
+  (35)), :class:`~vsc.control.FeedforwardController` (Sec. III) and
+  :class:`~vsc.control.MotorPDController` (exact classes, built for the simulated plant);
+- the integrator ``"rk4"``.
+
+References depend on time only, so they are evaluated before each chunk of the loop, at
+every time the loop will need (vectorized for the built-in kinds, see
+:mod:`vsc.simulation._reference_grid`): the controller sees exact values, no interpolation.
+The rigid-body terms come from :mod:`vsc.dynamics.compiled`.
+
+Failures inside the loop come back as a status and are raised as the Python path raises
+them: :class:`~vsc.exceptions.SimulationDivergedError` (last good time and state),
+:class:`~vsc.exceptions.SingularDecouplingError` (state and time of the stage),
+:class:`~vsc.exceptions.StiffnessRangeError` (the feedforward's range check), each with the
+note "(raised during vsc.simulate at t = … s)".
+
+One control step, for benchmarks (``scripts/bench.py``)::
+
+    step = compiled_control_step(plant, controller)
+    u = step(t, x)                 # references evaluated in Python at t, then one njit call
+    u = step.evaluate(x, qd, kd)   # qd (5, n), kd (3, n) given: only the njit call
+    step.function(*step.arguments(x, qd, kd))  # the bare njit call (status, has_ddq, ddq)
+
+``step.function`` is :func:`vsc.simulation._nb_control.nb_control`; ``step.evaluate`` has
+a small Python overhead (argument packing) on top of it.
+
+Every njit function is ``cache=True`` and uses numba's ``error_model="numpy"`` (a division
+by zero gives inf/NaN, which the status checks catch, instead of raising): the first use
+compiles (tens of seconds) and later processes load the machine code from numba's cache
+(``__pycache__``, or ``NUMBA_CACHE_DIR``); the loops' caches are also dropped when a file
+they inline changes (numba alone only watches each function's own file).
+``simulate(..., progress=True)`` prints "compiling ..." once while that happens; the run's
+``wall_time`` and ``real_time_factor`` exclude it (``meta["compile_time"]`` has it).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from vsc.exceptions import (
+    NonFiniteError,
+    SimulationDivergedError,
+    SingularDecouplingError,
+    StiffnessRangeError,
+    UnsupportedBackendError,
+)
+from vsc.simulation import _nb_control as C
+from vsc.simulation._nb_stiffness import CONSTANT, DIRECT, nb_fg, stiffness_tables
+from vsc.simulation._reference_grid import grid_evaluator
+
+__all__ = [
+    "CompiledControlStep",
+    "CompiledSetup",
+    "SUPPORTED",
+    "build_setup",
+    "compiled_closed_loop",
+    "compiled_control_step",
+    "run_compiled",
+    "unsupported_reason",
+]
+
+#: What the compiled backend runs (for error messages).
+SUPPORTED = ("VariableStiffnessArm with constant, direct, preload or antagonistic "
+             "(exponential/quadratic/cubic) stiffness, under DynamicFeedbackLinearization, "
+             "StaticFeedbackLinearization, FeedforwardController or MotorPDController, "
+             "integrated with 'rk4'")
+
+#: Simulated time per call of the compiled loop [s] (the progress bar moves between calls).
+CHUNK_DURATION = 0.25
+#: RK4 steps whose reference tables are evaluated at once (bounds their memory).
+CHUNK_STEPS = 20000
+
+_SINGULAR_REASON = (
+    "det of [[φ_δ/(cB), −φ_s γ], [−σ_δ/(cB), σ_s γ]] is zero "
+    "(condition (22): k > 0 and γ ≠ 0 for linear springs; f f′ ≠ 0 for antagonistic "
+    "joints)")
+_FF_SINGULAR_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
+                       "cannot be tracked smoothly here")
+
+
+class CompiledSetup(NamedTuple):
+    """Everything the compiled loop needs, as arrays.
+
+    Attributes:
+        n: Number of joints.
+        plant_args: ``(cm, kind, sp, cB, cDm, Dl)``: the ``CompiledModel``, the stiffness
+            kind code and ``(n, P)`` table, c·B, c·D_m, D_l.
+        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high)``.
+        q_ref: The controller's q_d reference.
+        k_ref: Its σ_d reference, or None.
+        q_order: Derivatives of q_d the law uses.
+        k_order: Derivatives of σ_d the law uses (the tables have 3 rows regardless).
+        evaluators: Vectorized evaluators ``(q_d to q_order, σ_d to k_order, q_d value,
+            σ_d value)`` of :mod:`vsc.simulation._reference_grid` (None without reference).
+    """
+
+    n: int
+    plant_args: tuple
+    control_args: tuple
+    q_ref: Any
+    k_ref: Any
+    q_order: int
+    k_order: int
+    evaluators: tuple
+
+    def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """q_d ``(T, 5, n)`` and σ_d ``(T, 3, n)`` tables at ``times`` (zeros where unused)."""
+        times = np.ascontiguousarray(times, dtype=float)
+        qd = np.zeros((times.size, 5, self.n))
+        kd = np.zeros((times.size, 3, self.n))
+        q_eval, k_eval = self.evaluators[:2]
+        if q_eval is not None:
+            qd[:, :self.q_order + 1] = q_eval(times)
+        if k_eval is not None:
+            kd[:, :self.k_order + 1] = k_eval(times)
+        return qd, kd
+
+    def desired(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Desired q_d and σ_d values ``(T, n)`` (NaN where there is no reference)."""
+        times = np.ascontiguousarray(times, dtype=float)
+        out = []
+        for evaluator in self.evaluators[2:]:
+            if evaluator is None:
+                out.append(np.full((times.size, self.n), np.nan))
+            else:
+                out.append(evaluator(times)[:, 0])
+        return out[0], out[1]
+
+
+def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> str | None:
+    """Why the compiled backend cannot run this combination, or None if it can.
+
+    Args:
+        plant: The plant.
+        controller: The controller.
+        integrator: The integrator name.
+
+    Returns:
+        A sentence naming what is unsupported, or None.
+    """
+    from vsc.control import (
+        DynamicFeedbackLinearization,
+        FeedforwardController,
+        MotorPDController,
+        StaticFeedbackLinearization,
+    )
+    from vsc.model import VariableStiffnessArm
+
+    if integrator != "rk4":
+        return f"integrator {integrator!r} (the compiled loop integrates with 'rk4' only)"
+    if type(plant) is not VariableStiffnessArm:
+        return f"plant of type {type(plant).__name__} (only vsc.model.VariableStiffnessArm)"
+    stiffness = plant.stiffness
+    if stiffness_tables(stiffness, plant.n) is None:
+        what = type(stiffness).__name__
+        if hasattr(stiffness, "transmission"):
+            what += f" with transmission {type(stiffness.transmission).__name__}"
+        return (f"stiffness model {what} (kind {getattr(stiffness, 'kind', '?')!r}) has no "
+                "compiled form (user callables or a user subclass)")
+    kinds = (DynamicFeedbackLinearization, StaticFeedbackLinearization, FeedforwardController,
+             MotorPDController)
+    if type(controller) not in kinds:
+        return (f"controller of type {type(controller).__name__} (only "
+                + ", ".join(k.__name__ for k in kinds) + ")")
+    if getattr(controller, "plant", None) is not plant:
+        return "the controller was built for another plant object"
+    if controller.q_ref is None:
+        return "the controller has no position reference"
+    try:
+        from vsc.dynamics.compiled import compiled_model
+        compiled_model(plant.arm.model)
+    except Exception as exc:  # noqa: BLE001 - any failure means: not compilable
+        return f"the arm's model has no compiled form ({type(exc).__name__}: {exc})"
+    return None
+
+
+def build_setup(plant: Any, controller: Any) -> CompiledSetup:
+    """The arrays of a supported plant/controller pair.
+
+    Raises:
+        UnsupportedBackendError: If :func:`unsupported_reason` finds something.
+    """
+    from vsc.control import FeedforwardController, MotorPDController
+    from vsc.dynamics.compiled import compiled_model
+
+    reason = unsupported_reason(plant, controller)
+    if reason is not None:
+        raise UnsupportedBackendError("compiled", reason, SUPPORTED)
+    n = int(plant.n)
+    kind, sp = stiffness_tables(plant.stiffness, n)
+    c = float(plant.stiffness.inertia_factor)
+    cB = _array(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
+    cDm = _array(c * np.asarray(plant.params.motor_damping, dtype=float), n)
+    Dl = _array(plant.params.link_damping, n)
+    cm = compiled_model(plant.arm.model)
+    cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
+    plant_args = (cm, np.int64(kind), np.array(sp, order="C", copy=True), cB, cDm, Dl)
+
+    Pq = np.zeros((n, 4))
+    Pk = np.zeros((n, 2))
+    kp = np.zeros(n)
+    kv = np.zeros(n)
+    ks = np.zeros(2)
+    stiffness_output = kind != CONSTANT
+    if isinstance(controller, MotorPDController):
+        ctrl = C.MOTOR_PD
+        kp[:] = controller.kp
+        kv[:] = controller.kd
+        ks[:] = (controller.ks_p, controller.ks_d)
+    elif isinstance(controller, FeedforwardController):
+        ctrl = C.FEEDFORWARD
+    else:
+        ctrl = C.FEEDBACK_LINEARIZATION
+        Pq[:] = controller.gains.position
+        Pk[:] = controller.gains.stiffness
+        stiffness_output = bool(controller._stiffness_output)
+    low, high = plant.stiffness.stiffness_range
+    k_low, k_high = _array(low, n), _array(high, n)
+    control_args = (np.int64(ctrl), Pq, Pk, bool(stiffness_output), kp, kv, ks, k_low, k_high)
+    k_ref = controller.k_ref if kind != CONSTANT else None
+    q_order = int(controller.position_order)
+    k_order = int(controller.stiffness_order) if k_ref is not None else 0
+    q_ref = controller.q_ref
+    # desired(t) shows the reference even where the law ignores it (constant stiffness)
+    k_shown = controller.k_ref
+    evaluators = (grid_evaluator(q_ref, q_order),
+                  grid_evaluator(k_ref, k_order) if k_ref is not None else None,
+                  grid_evaluator(q_ref, 0),
+                  grid_evaluator(k_shown, 0) if k_shown is not None else None)
+    return CompiledSetup(n, plant_args, control_args, q_ref, k_ref, q_order, k_order,
+                         evaluators)
+
+
+def _array(value: Any, n: int) -> np.ndarray:
+    """A fresh writable C-contiguous float64 ``(n,)`` array (one numba specialization)."""
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)), order="C", copy=True)
+
+
+# ------------------------------------------------------------------------------- loops
+@njit(cache=True, error_model="numpy")
+def _log(kind, sp, x, u, i, xs, us, sk):  # pragma: no cover - compiled
+    """Log state, input, σ = f g′ and σ̇ = f′ ṡ g′ + f g″ δ̇ at row i."""
+    n = sp.shape[0]
+    for j in range(6 * n):
+        xs[i, j] = x[j]
+    for j in range(2 * n):
+        us[i, j] = u[j]
+    for j in range(n):
+        s = x[4 * n + j]
+        f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[j], s, x[j] - x[2 * n + j])
+        sk[i, 0, j] = f0 * g1
+        sk[i, 1, j] = f1 * x[5 * n + j] * g1 + f0 * g2 * (x[n + j] - x[3 * n + j])
+
+
+@njit(cache=True, error_model="numpy")
+def _max_abs(x):  # pragma: no cover - compiled
+    m = 0.0
+    for v in x:
+        if abs(v) > m:
+            m = abs(v)
+    return m
+
+
+@njit(cache=True, error_model="numpy")
+def _run_continuous(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
+                    x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage, log_end,
+                    bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
+    """RK4 with the controller in every stage over the sample intervals of ``grid``.
+
+    Logs samples ``grid[0..S-1]`` (and ``grid[S]`` if ``log_end``) at rows ``row0 + i``.
+    Returns ``(status, time, h)``; ``x_out`` holds the final state, or on failure the
+    state to report (last good state for divergence, the stage state for a controller
+    error).
+    """
+    n6 = x0.shape[0]
+    x = x0.copy()
+    u = np.empty(n6 // 3)
+    k1 = np.empty(n6)
+    k2 = np.empty(n6)
+    k3 = np.empty(n6)
+    k4 = np.empty(n6)
+    xt = np.empty(n6)
+    S = grid.shape[0] - 1
+    for i in range(S + 1):
+        if i == S and not log_end:
+            break
+        st = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd_sample[i], kd_sample[i],
+                              Pq, Pk, so, kp, kv, ks, k_low, k_high, u, k1, err_x, info, bad)
+        if st != C.OK:
+            x_out[:] = x
+            return st, grid[i], 0.0
+        _log(kind, sp, x, u, row0 + i, xs, us, sk)
+        if i == S:
+            break
+        t = grid[i]
+        h = (grid[i + 1] - t) / steps
+        half = 0.5 * h
+        sixth = h / 6.0
+        for j in range(steps):
+            ti = t + j * h
+            base = (i * steps + j) * 3
+            if j > 0:
+                st = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd_stage[base],
+                                      kd_stage[base], Pq, Pk, so, kp, kv, ks, k_low, k_high,
+                                      u, k1, err_x, info, bad)
+                if st != C.OK:
+                    x_out[:] = x
+                    return st, ti, h
+            for m in range(3):
+                if m == 0:
+                    for e in range(n6):
+                        xt[e] = x[e] + half * k1[e]
+                    kk = k2
+                    r = base + 1
+                    tm = ti + half
+                elif m == 1:
+                    for e in range(n6):
+                        xt[e] = x[e] + half * k2[e]
+                    kk = k3
+                    r = base + 1
+                    tm = ti + half
+                else:
+                    for e in range(n6):
+                        xt[e] = x[e] + h * k3[e]
+                    kk = k4
+                    r = base + 2
+                    tm = ti + h
+                if not C._all_finite(xt):
+                    x_out[:] = x
+                    return C.NONFINITE_STAGE, ti, h
+                st = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, xt, qd_stage[r],
+                                      kd_stage[r], Pq, Pk, so, kp, kv, ks, k_low, k_high,
+                                      u, kk, err_x, info, bad)
+                if st != C.OK:
+                    x_out[:] = xt
+                    return st, tm, h
+            for e in range(n6):
+                xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
+            if not C._all_finite(xt):
+                x_out[:] = x
+                return C.DIVERGED, ti, h
+            if bound > 0.0:
+                m_abs = _max_abs(xt)
+                if m_abs > bound:
+                    info[0] = m_abs
+                    x_out[:] = x
+                    return C.BOUND, ti, h
+            x[:] = xt
+    x_out[:] = x
+    return C.OK, grid[S], 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _run_sampled(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
+                 x0, u_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl, last,
+                 bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
+    """Zero-order hold over the intervals between ``points`` (the last one only ends one).
+
+    At a control point the controller is evaluated and held; at a sample point the state
+    and the held input are logged (rows ``row0, row0 + 1, ...``). ``u_held`` is updated in
+    place. The final point is processed (control, log) only if ``last``. Returns
+    ``(status, time, h, rows_logged)``.
+    """
+    n6 = x0.shape[0]
+    x = x0.copy()
+    k1 = np.empty(n6)
+    k2 = np.empty(n6)
+    k3 = np.empty(n6)
+    k4 = np.empty(n6)
+    xt = np.empty(n6)
+    u = np.empty(n6 // 3)
+    P = points.shape[0]
+    row = row0
+    for i in range(P):
+        t = points[i]
+        if i == P - 1 and not last:
+            break
+        if is_control[i]:
+            st = C.nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd_ctrl[i], kd_ctrl[i], Pq,
+                              Pk, so, kp, kv, ks, k_low, k_high, u, err_x, info, bad)[0]
+            if st == C.OK and not C._all_finite(u):
+                st = C.NONFINITE_INPUT
+            if st != C.OK:
+                x_out[:] = x
+                return st, t, 0.0, row - row0
+            u_held[:] = u
+        if is_sample[i]:
+            _log(kind, sp, x, u_held, row, xs, us, sk)
+            row += 1
+        if i == P - 1:
+            break
+        count = counts[i]
+        h = (points[i + 1] - t) / count
+        half = 0.5 * h
+        sixth = h / 6.0
+        for j in range(count):
+            ti = t + j * h
+            C.nb_held_derivative(cm, kind, sp, cB, cDm, Dl, x, u_held, k1)
+            for m in range(3):
+                if m == 0:
+                    for e in range(n6):
+                        xt[e] = x[e] + half * k1[e]
+                    kk = k2
+                elif m == 1:
+                    for e in range(n6):
+                        xt[e] = x[e] + half * k2[e]
+                    kk = k3
+                else:
+                    for e in range(n6):
+                        xt[e] = x[e] + h * k3[e]
+                    kk = k4
+                if not C._all_finite(xt):
+                    x_out[:] = x
+                    return C.NONFINITE_STAGE, ti, h, row - row0
+                C.nb_held_derivative(cm, kind, sp, cB, cDm, Dl, xt, u_held, kk)
+            for e in range(n6):
+                xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
+            if not C._all_finite(xt):
+                x_out[:] = x
+                return C.DIVERGED, ti, h, row - row0
+            if bound > 0.0:
+                m_abs = _max_abs(xt)
+                if m_abs > bound:
+                    info[0] = m_abs
+                    x_out[:] = x
+                    return C.BOUND, ti, h, row - row0
+            x[:] = xt
+    x_out[:] = x
+    return C.OK, points[P - 1], 0.0, row - row0
+
+
+def _refresh_stale_caches() -> None:
+    """Drop the cached machine code of the loops if a file they inline has changed.
+
+    numba checks a cached function against its own source file only, but the loops inline
+    the control laws (``_nb_control``) and the rigid-body kernel (``vsc.dynamics.compiled``).
+    A stamp of those files (mtime, size) is kept next to the cache; when it differs, the
+    caches of the functions that inline code from other files are flushed (recompiled on
+    first use).
+    """
+    import pathlib
+
+    from vsc.dynamics import compiled as rigid
+
+    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__])]
+    files.append(pathlib.Path(nb_fg.__code__.co_filename))
+    stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
+    dispatchers = [_run_continuous, _run_sampled, _log, C.nb_fl_law, C.nb_feedforward,
+                   C.nb_control, C.nb_plant, C.nb_closed_loop, C.nb_held_derivative]
+    cache = getattr(_run_continuous, "_cache", None)
+    path = getattr(cache, "_cache_path", None)
+    if path is None:
+        return
+    marker = pathlib.Path(path) / "vsc_compiled_dependencies.txt"
+    try:
+        if marker.is_file() and marker.read_text() == stamp:
+            return
+        for dispatcher in dispatchers:
+            dispatcher._cache.flush()
+        marker.write_text(stamp)
+    except OSError:  # a read-only cache: numba then uses its user-wide cache directory
+        pass
+
+
+try:
+    _refresh_stale_caches()
+except Exception:  # noqa: BLE001 - a numba without these internals: keep its own rules
+    pass
+
+
+# ------------------------------------------------------------------------------- driver
+def _annotated(exc: BaseException, t: float) -> BaseException:
+    from vsc.simulation.simulate import _annotate
+
+    _annotate(exc, t)
+    return exc
+
+
+def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
+             x: np.ndarray, err_x: np.ndarray, info: np.ndarray, bad: np.ndarray,
+             bound: float | None, sampled: bool) -> BaseException:
+    """The exception the Python path raises for a status of the compiled loop."""
+    n = setup.n
+    joints = np.flatnonzero(bad[:n])
+    if status == C.DIVERGED:
+        return SimulationDivergedError(
+            t, x, f"RK4 step of {h:.3g} s from here gave a non-finite state "
+            "(unstable closed loop, or the step is too large for the fastest mode)")
+    if status == C.BOUND:
+        return SimulationDivergedError(
+            t, x, f"RK4 step of {h:.3g} s from here gave max |x| = {info[0]:.6g} > bound "
+            f"{bound:.6g}")
+    if status == C.NONFINITE_STAGE:
+        return SimulationDivergedError(
+            t, x, f"RK4 step of {h:.3g} s from here reached a non-finite intermediate stage "
+            "(compiled backend)")
+    if status == C.SINGULAR_DECOUPLING:
+        return _annotated(SingularDecouplingError(x, joints, _SINGULAR_REASON, t), t)
+    if status == C.SINGULAR_STIFFNESS:
+        return _annotated(SingularDecouplingError(x, joints, "joint stiffness σ = 0", t), t)
+    if status == C.FEEDFORWARD_SINGULAR:
+        return _annotated(SingularDecouplingError(err_x, joints, _FF_SINGULAR_REASON, t), t)
+    if status == C.FEEDFORWARD_GAMMA:
+        return _annotated(SingularDecouplingError(
+            err_x, joints, "γ = 0: the stiffness input has no effect", t), t)
+    if status == C.STIFFNESS_RANGE:
+        return _annotated(StiffnessRangeError(int(info[0]), info[1], info[2], info[3],
+                                              time=t), t)
+    if status == C.UNREACHABLE:
+        i, sigma, low, phi = int(info[0]), float(info[1]), float(info[2]), float(info[3])
+        transmission = getattr(plant.stiffness, "transmission", None)
+        if transmission is not None:
+            exc = transmission._unreachable(i, sigma, low, math.inf, phi)
+        else:
+            lo, hi = (np.broadcast_to(b, (n,)) for b in plant.stiffness.stiffness_range)
+            exc = StiffnessRangeError(i, sigma, lo[i], hi[i])
+        return _annotated(exc, t)
+    if status == C.NONFINITE_INPUT:
+        name = f"controller output u at t = {t:.9g} s" if sampled else "u"
+        u = _evaluate_input(setup, t, x)
+        return _annotated(NonFiniteError(name, np.flatnonzero(~np.isfinite(u))), t)
+    raise AssertionError(f"unknown status {status} of the compiled loop")  # pragma: no cover
+
+
+def _evaluate_input(setup: CompiledSetup, t: float, x: np.ndarray) -> np.ndarray:
+    qd, kd = setup.references(np.array([t]))
+    u = np.empty(2 * setup.n)
+    scratch = _scratch(setup.n)
+    _control(setup, x, qd[0], kd[0], u, *scratch)
+    return u
+
+
+def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.zeros(6 * n), np.zeros(4), np.zeros(2 * n, dtype=np.int64)
+
+
+def _control(setup: CompiledSetup, x, qd, kd, u, err_x, info, bad):
+    cm, kind, sp, cB, cDm, Dl = setup.plant_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = setup.control_args
+    return C.nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, so, kp, kv, ks,
+                        k_low, k_high, u, err_x, info, bad)
+
+
+def is_compiled() -> bool:
+    """Whether the loops are compiled (or loaded from the cache) in this process."""
+    return bool(_run_continuous.signatures) and bool(_run_sampled.signatures)
+
+
+def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
+    """Compile (or load from the cache) both loops for this setup's types.
+
+    Args:
+        setup: A setup (its array types select the specialization).
+        stream: Where to print "compiling ..." (None: print nothing).
+
+    Returns:
+        The time it took in [s] (0 if nothing was to be done).
+    """
+    if is_compiled():
+        return 0.0
+    if stream is not None:
+        stream.write("vsc: compiling the simulation kernel (first use; cached afterwards) ...\n")
+        stream.flush()
+    start = time.perf_counter()
+    n = setup.n
+    x = np.zeros(6 * n)
+    x[4 * n:5 * n] = 1.0
+    grid = np.array([0.0, 1e-6])
+    qd = np.zeros((1, 5, n))
+    kd = np.ones((1, 3, n))
+    st_q = np.zeros((3, 5, n))
+    st_k = np.ones((3, 3, n))
+    xs = np.zeros((2, 6 * n))
+    us = np.zeros((2, 2 * n))
+    sk = np.zeros((2, 2, n))
+    err_x, info, bad = _scratch(n)
+    _run_continuous(*setup.plant_args, *setup.control_args, x, grid, 1, qd, kd, st_q, st_k,
+                    False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x, info, bad)
+    flags = np.array([True, True])
+    _run_sampled(*setup.plant_args, *setup.control_args, x, np.zeros(2 * n), grid, flags,
+                 flags, np.array([1, 1], dtype=np.int64), np.zeros((2, 5, n)),
+                 np.ones((2, 3, n)), False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x,
+                 info, bad)
+    return time.perf_counter() - start
+
+
+def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final: float,
+                 mode: str, control_period: float, samples: np.ndarray, steps: int,
+                 step: float, bound: float | None, bar: Any = None,
+                 setup: CompiledSetup | None = None) -> dict[str, np.ndarray]:
+    """Run the closed loop in numba and return the logged arrays of :class:`Results`.
+
+    Args:
+        plant: The plant.
+        controller: The controller.
+        x0: Initial state ``(6n,)`` (checked by the caller).
+        t0: Start time in [s].
+        t_final: End time in [s].
+        mode: ``"continuous"`` or ``"sampled"``.
+        control_period: Hold interval of sampled mode in [s].
+        samples: The sample times (``sample_grid``) in [s].
+        steps: RK4 steps per sample interval (continuous) or per control period (sampled).
+        step: The RK4 step in [s] (sampled mode: the upper bound per hold interval).
+        bound: Optional bound on ``max |x|``.
+        bar: Optional progress bar (``update(t)`` between chunks).
+        setup: A prepared :func:`build_setup` (built here if None).
+
+    Returns:
+        ``{"q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
+        "q_des", "k_des"}``, each ``(len(samples), n)``.
+
+    Raises:
+        UnsupportedBackendError: If the combination is not supported.
+        SimulationDivergedError: If the state becomes non-finite or exceeds ``bound``.
+        SingularDecouplingError: If the law is undefined at a state reached.
+        StiffnessRangeError: If a feedforward-based law gets σ_d outside the model's range.
+    """
+    setup = build_setup(plant, controller) if setup is None else setup
+    n = setup.n
+    count = samples.size
+    xs = np.empty((count, 6 * n))
+    us = np.empty((count, 2 * n))
+    sk = np.empty((count, 2, n))
+    err_x, info, bad = _scratch(n)
+    x_out = np.empty(6 * n)
+    x = np.ascontiguousarray(x0, dtype=float).copy()
+    b = -1.0 if bound is None else float(bound)
+    pa, ca = setup.plant_args, setup.control_args
+    if mode == "continuous":
+        S = count - 1
+        per_chunk = max(1, int(round(CHUNK_DURATION / max(samples[1] - samples[0], 1e-300))))
+        per_block = max(per_chunk, CHUNK_STEPS // steps)
+        b0 = 0
+        while b0 < S:
+            b1 = min(S, b0 + per_block)
+            # reference tables of this block: every stage time and every sample time
+            block = samples[b0:b1 + 1]
+            starts = block[:-1]
+            h = (block[1:] - starts) / steps
+            j = np.arange(steps, dtype=float)
+            ti = starts[:, None] + j[None, :] * h[:, None]
+            stage_times = np.stack([ti, ti + 0.5 * h[:, None], ti + h[:, None]], axis=2)
+            qd_stage, kd_stage = setup.references(stage_times.reshape(-1))
+            qd_sample, kd_sample = setup.references(block)
+            i0 = b0
+            while i0 < b1:
+                i1 = min(b1, i0 + per_chunk)
+                a, z = i0 - b0, i1 - b0
+                status, t_fail, h_fail = _run_continuous(
+                    *pa, *ca, x, np.ascontiguousarray(samples[i0:i1 + 1]), steps,
+                    qd_sample[a:z + 1], kd_sample[a:z + 1], qd_stage[3 * steps * a:3 * steps * z],
+                    kd_stage[3 * steps * a:3 * steps * z], i1 == S, b, i0, xs, us, sk, x_out,
+                    err_x, info, bad)
+                if status != C.OK:
+                    raise _failure(setup, plant, status, t_fail, h_fail, x_out.copy(), err_x,
+                                   info, bad, bound, False)
+                x = x_out.copy()
+                i0 = i1
+                if bar is not None:
+                    bar.update(float(samples[i1]))
+            b0 = b1
+    else:
+        from vsc.simulation.integrators import sample_grid
+        from vsc.simulation.simulate import _on_grid
+
+        control_times = sample_grid(t0, t_final, control_period)
+        tol = 1e-9 * min(control_period, float(samples[1] - samples[0]) if count > 1
+                         else control_period)
+        points = np.sort(np.concatenate([control_times, samples]))
+        points = points[np.concatenate([[True], np.diff(points) > tol])]
+        is_sample = _on_grid(points, samples, tol)
+        is_control = _on_grid(points, control_times, tol)
+        spans = np.diff(points)
+        counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
+        u_held = np.zeros(2 * n)
+        P = points.size
+        per_chunk = max(1, int(round(CHUNK_DURATION / control_period)))
+        p0 = 0
+        row = 0
+        while p0 < P - 1:
+            p1 = min(P - 1, p0 + per_chunk)
+            sl = slice(p0, p1 + 1)
+            pts = np.ascontiguousarray(points[sl])
+            qd_c, kd_c = setup.references(pts)
+            last = p1 == P - 1
+            cnt = np.ascontiguousarray(np.append(counts[p0:p1], 1))
+            status, t_fail, h_fail, logged = _run_sampled(
+                *pa, *ca, x, u_held, pts, np.ascontiguousarray(is_sample[sl]),
+                np.ascontiguousarray(is_control[sl]), cnt, qd_c, kd_c, last, b, row, xs, us,
+                sk, x_out, err_x, info, bad)
+            if status != C.OK:
+                raise _failure(setup, plant, status, t_fail, h_fail, x_out.copy(), err_x,
+                               info, bad, bound, True)
+            row += logged
+            x = x_out.copy()
+            p0 = p1
+            if bar is not None:
+                bar.update(float(pts[-1]))
+    kind = int(pa[1])
+    out = {name: np.ascontiguousarray(xs[:, i * n:(i + 1) * n]) for i, name in
+           enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
+    out["k"] = np.ascontiguousarray(sk[:, 0])
+    out["dk"] = np.ascontiguousarray(sk[:, 1])
+    out["tau"] = np.ascontiguousarray(us[:, :n])
+    out["u_k"] = np.ascontiguousarray(us[:, n:])
+    if kind == DIRECT:
+        out["tau_k"] = out["s"].copy()
+    elif kind == CONSTANT:
+        out["tau_k"] = np.zeros((count, n))
+    else:
+        out["tau_k"] = out["u_k"].copy()
+    out["q_des"], out["k_des"] = setup.desired(samples)
+    return out
+
+
+# ------------------------------------------------------------------------- single steps
+class CompiledControlStep:
+    """One compiled evaluation of a controller's law u = κ(t, x).
+
+    Args:
+        plant: The plant.
+        controller: A supported controller for it.
+
+    Attributes:
+        function: The njit function (:func:`vsc.simulation._nb_control.nb_control`).
+        setup: The :class:`CompiledSetup`.
+
+    Raises:
+        UnsupportedBackendError: If the pair is not supported.
+    """
+
+    def __init__(self, plant: Any, controller: Any):
+        self.setup = build_setup(plant, controller)
+        self.function = C.nb_control
+        self.plant = plant
+        n = self.setup.n
+        self._u = np.empty(2 * n)
+        self._scratch = _scratch(n)
+
+    def arguments(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray) -> tuple:
+        """The positional arguments of :attr:`function` for state x and reference rows."""
+        cm, kind, sp, cB, cDm, Dl = self.setup.plant_args
+        ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = self.setup.control_args
+        err_x, info, bad = self._scratch
+        return (ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low,
+                k_high, self._u, err_x, info, bad)
+
+    def evaluate(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
+                 t: float | None = None) -> np.ndarray:
+        """U ``(2n,)`` at state x ``(6n,)`` for q_d rows ``(5, n)`` and σ_d rows ``(3, n)``.
+
+        Raises:
+            SingularDecouplingError: If the law is undefined at x.
+            StiffnessRangeError: If σ_d is outside the model's range (feedforward laws).
+        """
+        status = self.function(*self.arguments(x, qd, kd))[0]
+        if status != C.OK:
+            err_x, info, bad = self._scratch
+            raise _failure(self.setup, self.plant, status, math.nan if t is None else t, 0.0,
+                           np.asarray(x, dtype=float), err_x, info, bad, None, False)
+        return self._u.copy()
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """U ``(2n,)`` at time t [s] and state x (references evaluated in Python)."""
+        qd, kd = self.setup.references(np.array([float(t)]))
+        return self.evaluate(np.ascontiguousarray(x, dtype=float), qd[0], kd[0], float(t))
+
+
+def compiled_control_step(plant: Any, controller: Any) -> CompiledControlStep:
+    """The compiled law of ``controller`` as a callable (see :class:`CompiledControlStep`).
+
+    Raises:
+        UnsupportedBackendError: If the pair is not supported.
+    """
+    return CompiledControlStep(plant, controller)
+
+
+def compiled_closed_loop(plant: Any, controller: Any) -> Any:
+    """The compiled closed-loop vector field ``F(t, x) = plant.derivative(t, x, κ(t, x))``.
+
+    Args:
+        plant: The plant.
+        controller: A supported controller for it.
+
+    Returns:
+        A callable ``(t, x) -> dx`` ``(6n,)`` (references evaluated in Python at t).
+
+    Raises:
+        UnsupportedBackendError: If the pair is not supported.
+    """
+    setup = build_setup(plant, controller)
+    n = setup.n
+    cm, kind, sp, cB, cDm, Dl = setup.plant_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = setup.control_args
+
+    def field(t: float, x: np.ndarray) -> np.ndarray:
+        qd, kd = setup.references(np.array([float(t)]))
+        x = np.ascontiguousarray(x, dtype=float)
+        u = np.empty(2 * n)
+        dx = np.empty(6 * n)
+        err_x, info, bad = _scratch(n)
+        status = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd[0], kd[0], Pq, Pk,
+                                  so, kp, kv, ks, k_low, k_high, u, dx, err_x, info, bad)
+        if status != C.OK:
+            raise _failure(setup, plant, status, float(t), 0.0, x, err_x, info, bad, None,
+                           False)
+        return dx
+
+    return field
+
+
+def _stderr() -> Any:
+    return sys.stderr
