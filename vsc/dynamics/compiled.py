@@ -299,6 +299,27 @@ def _plain(cm):  # pragma: no cover - compiled
     return (cm[0], cm[1], cm[2], cm[3], cm[4], cm[5], cm[6], cm[7])
 
 
+def _pack(cm: CompiledModel) -> tuple[np.ndarray, np.ndarray]:
+    """The constants but gravity and armature in two flat arrays (float, int) for Python callers.
+
+    Numba's dispatcher costs about as much per array argument as a small kernel, so the
+    Python-facing entry points take these two instead of six arrays (see :func:`_unpack`).
+    """
+    floats = np.concatenate([cm.axis.ravel(), cm.rotation.ravel(), cm.translation.ravel(),
+                             cm.inertia.ravel()])
+    ints = np.concatenate([cm.parent, cm.revolute]).astype(np.int64)
+    return floats, ints
+
+
+@njit(cache=True)
+def _unpack(floats, ints, gravity, armature):  # pragma: no cover - compiled
+    """The plain constants tuple from :func:`_pack`'s arrays (views, no copies)."""
+    n = ints.shape[0] // 2
+    return (ints[:n], ints[n:], floats[0:3 * n].reshape((n, 3)),
+            floats[3 * n:12 * n].reshape((n, 3, 3)), floats[12 * n:15 * n].reshape((n, 3)),
+            floats[15 * n:51 * n].reshape((n, 6, 6)), gravity, armature)
+
+
 @njit(cache=True)
 def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - compiled
     """Taylor coefficients ``out[k] = tau^(k)(0)/k!``, ``k = 0..degree``, of rnea along q(t).
@@ -813,21 +834,52 @@ def _finite(a, b, c, d, e):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _checked_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compiled
+def _checked_time_derivatives(floats, ints, gravity, armature, q, dq, ddq, d3q,
+                              d4q):  # pragma: no cover - compiled
     """Rows ``tau, dtau, ddtau`` in one ``(3, n)`` array; ``(0, 0)`` if an input is not finite.
 
-    One array to box instead of three: the Python wrapper's call is cheaper.
+    Constants as :func:`_pack` gives them; one array to box instead of three.
     """
     if not _finite(q, dq, ddq, d3q, d4q):
         return np.empty((0, 0))
     n = q.shape[0]
     out = np.empty((3, n))
-    _rnea_series(_plain(cm), q, dq, ddq, d3q, d4q, 2, out)
-    arm = cm[7]
+    _rnea_series(_unpack(floats, ints, gravity, armature), q, dq, ddq, d3q, d4q, 2, out)
     for i in range(n):
-        out[0, i] += arm[i] * ddq[i]
-        out[1, i] += arm[i] * d3q[i]
-        out[2, i] = 2.0 * out[2, i] + arm[i] * d4q[i]
+        out[0, i] += armature[i] * ddq[i]
+        out[1, i] += armature[i] * d3q[i]
+        out[2, i] = 2.0 * out[2, i] + armature[i] * d4q[i]
+    return out
+
+
+@njit(cache=True)
+def _checked_mass_and_bias(floats, ints, gravity, armature, q, dq, what):  # pragma: no cover
+    """``M`` (what 0), ``N`` (1), ``g`` (2) as ``(n, n)``/``(1, n)``; ``(0, 0)`` if not finite."""
+    n = q.shape[0]
+    if not _finite(q, dq, q, q, q):
+        return np.empty((0, 0))
+    kc = _unpack(floats, ints, gravity, armature)
+    if what == 0:
+        M = np.zeros((n, n))
+        _mass_and_bias(kc, q, dq, True, False, False, M, np.empty(0))
+        return M
+    N = np.empty((1, n))
+    _mass_and_bias(kc, q, dq, False, True, what == 2, np.empty((0, 0)), N[0])
+    return N
+
+
+@njit(cache=True)
+def _checked_forward_dynamics(floats, ints, gravity, armature, q, dq,
+                              tau):  # pragma: no cover - compiled
+    """``q''`` as ``(1, n)``, NaN if M is not positive definite; ``(0, 0)`` if not finite."""
+    n = q.shape[0]
+    if not _finite(q, dq, tau, q, q):
+        return np.empty((0, 0))
+    M = np.zeros((n, n))
+    N = np.empty(n)
+    _mass_and_bias(_unpack(floats, ints, gravity, armature), q, dq, True, True, False, M, N)
+    out = np.empty((1, n))
+    out[0] = _cholesky_solve(_cholesky(M), tau - N)
     return out
 
 
@@ -846,8 +898,7 @@ def _vector(name: str, value: Any, n: int) -> np.ndarray:
 
 
 #: CompiledModel fields per KernelConstants object (the entry keeps it alive).
-_FROM_CONSTANTS: OrderedDict[int, tuple[_kernel.KernelConstants, tuple[np.ndarray, ...]]] = (
-    OrderedDict())
+_FROM_CONSTANTS: OrderedDict[int, tuple[Any, tuple[np.ndarray, ...]]] = OrderedDict()
 
 
 def kernel(c: _kernel.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
@@ -870,20 +921,20 @@ def kernel(c: _kernel.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.nd
     """
     entry = _FROM_CONSTANTS.get(id(c))
     if entry is None or entry[0] is not c:
-        fields = (
-            np.ascontiguousarray(c.parent, dtype=np.int64),
-            np.ascontiguousarray(c.revolute.astype(np.int64)),
-            np.ascontiguousarray(c.axis, dtype=np.float64),
-            np.ascontiguousarray(c.placement[:, :3, :3]),
-            np.ascontiguousarray(c.placement[:, :3, 3]),
-            np.ascontiguousarray(c.spatial_inertia, dtype=np.float64),
-            np.ascontiguousarray(c.gravity, dtype=np.float64),
-            np.ascontiguousarray(c.armature, dtype=np.float64),
+        cm = CompiledModel(
+            parent=np.ascontiguousarray(c.parent, dtype=np.int64),
+            revolute=np.ascontiguousarray(c.revolute.astype(np.int64)),
+            axis=np.ascontiguousarray(c.axis, dtype=np.float64),
+            rotation=np.ascontiguousarray(c.placement[:, :3, :3]),
+            translation=np.ascontiguousarray(c.placement[:, :3, 3]),
+            inertia=np.ascontiguousarray(c.spatial_inertia, dtype=np.float64),
+            gravity=np.ascontiguousarray(c.gravity, dtype=np.float64),
+            armature=np.ascontiguousarray(c.armature, dtype=np.float64),
         )
-        entry = _FROM_CONSTANTS[id(c)] = (c, fields)
+        entry = _FROM_CONSTANTS[id(c)] = (c, (*_pack(cm), cm.gravity, cm.armature))
         while len(_FROM_CONSTANTS) > _CACHE_SIZE:
             _FROM_CONSTANTS.popitem(last=False)
-    out = _checked_time_derivatives(entry[1], np.ascontiguousarray(q), np.ascontiguousarray(dq),
+    out = _checked_time_derivatives(*entry[1], np.ascontiguousarray(q), np.ascontiguousarray(dq),
                                     np.ascontiguousarray(ddq), np.ascontiguousarray(d3q),
                                     np.ascontiguousarray(d4q))
     if out.shape[0] == 0:
@@ -903,7 +954,8 @@ class CompiledDynamics:
 
     Attributes:
         model: The Pinocchio model.
-        constants: Its :class:`CompiledModel` (as of the last call).
+        constants: Its :class:`CompiledModel` at construction (gravity and armature are
+            read from the model on every call).
         n: Number of joints.
 
     Raises:
@@ -915,17 +967,12 @@ class CompiledDynamics:
         self.constants = compiled_model(model)
         self.model = model
         self.n = int(model.nv)
-        self._fields = tuple(self.constants)
-        self._zeros = np.zeros(self.n)
+        self._floats, self._ints = _pack(self.constants)
 
-    def _cm(self) -> tuple[np.ndarray, ...]:
-        """The constants as a plain tuple (numba types it ~5x faster than the NamedTuple)."""
-        cm = self.constants
+    def _call(self, function: Any, *args: Any) -> np.ndarray:
+        """``function(packed constants, model.gravity, model.armature, *args)``."""
         model = self.model
-        if (model.gravity.vector != cm.gravity).any() or (model.armature != cm.armature).any():
-            self.constants = compiled_model(model)
-            self._fields = tuple(self.constants)
-        return self._fields
+        return function(self._floats, self._ints, model.gravity.vector, model.armature, *args)
 
     def _check(self, **arrays: np.ndarray) -> None:
         """Raise the reference path's error for the first non-finite argument."""
@@ -953,7 +1000,9 @@ class CompiledDynamics:
         n = self.n
         q, dq, ddq = _vector("q", q, n), _vector("dq", dq, n), _vector("ddq", ddq, n)
         d3q, d4q = _vector("d3q", d3q, n), _vector("d4q", d4q, n)
-        out = _checked_time_derivatives(self._cm(), q, dq, ddq, d3q, d4q)
+        model = self.model  # gravity and armature as the model has them now
+        out = _checked_time_derivatives(self._floats, self._ints, model.gravity.vector,
+                                        model.armature, q, dq, ddq, d3q, d4q)
         if out.shape[0] == 0:
             self._check(q=q, dq=dq, ddq=ddq, d3q=d3q, d4q=d4q)
         return TimeDerivatives(out[0], out[1], out[2])
@@ -972,10 +1021,10 @@ class CompiledDynamics:
             NonFiniteError: If ``q`` has NaN or infinite entries.
         """
         q = _vector("q", q, self.n)
-        z = self._zeros
-        if not _finite(q, z, z, z, z):
+        M = self._call(_checked_mass_and_bias, q, q, 0)
+        if M.shape[0] == 0:
             self._check(q=q)
-        return nb_mass_matrix(self._cm(), q)
+        return M
 
     def bias(self, q: Any, dq: Any) -> np.ndarray:
         """Centrifugal, Coriolis and gravity torques ``N(q, q') = rnea(q, q', 0)`` of eq. (1).
@@ -993,10 +1042,10 @@ class CompiledDynamics:
         """
         n = self.n
         q, dq = _vector("q", q, n), _vector("dq", dq, n)
-        z = self._zeros
-        if not _finite(q, dq, z, z, z):
+        N = self._call(_checked_mass_and_bias, q, dq, 1)
+        if N.shape[0] == 0:
             self._check(q=q, dq=dq)
-        return nb_bias(self._cm(), q, dq)
+        return N[0]
 
     def gravity(self, q: Any) -> np.ndarray:
         """Gravity torques ``g(q) = rnea(q, 0, 0)``, the static part of ``N`` in eq. (1).
@@ -1012,10 +1061,10 @@ class CompiledDynamics:
             NonFiniteError: If ``q`` has NaN or infinite entries.
         """
         q = _vector("q", q, self.n)
-        z = self._zeros
-        if not _finite(q, z, z, z, z):
+        g = self._call(_checked_mass_and_bias, q, q, 2)
+        if g.shape[0] == 0:
             self._check(q=q)
-        return nb_gravity(self._cm(), q)
+        return g[0]
 
     def forward_dynamics(self, q: Any, dq: Any, tau: Any) -> np.ndarray:
         """Joint accelerations ``q'' = M^-1 (tau - N)`` of eq. (1) (``pin.aba``).
@@ -1035,13 +1084,12 @@ class CompiledDynamics:
         """
         n = self.n
         q, dq, tau = _vector("q", q, n), _vector("dq", dq, n), _vector("tau", tau, n)
-        z = self._zeros
-        if not _finite(q, dq, tau, z, z):
+        out = self._call(_checked_forward_dynamics, q, dq, tau)
+        if out.shape[0] == 0:
             self._check(q=q, dq=dq, tau=tau)
-        ddq = nb_forward_dynamics(self._cm(), q, dq, tau)
-        if not np.isfinite(ddq).all():
+        if not np.isfinite(out).all():
             raise NotPositiveDefiniteError("mass matrix", q)
-        return ddq
+        return out[0]
 
     def __repr__(self) -> str:
         return f"CompiledDynamics({self.model.name!r}, n={self.n})"

@@ -1,0 +1,596 @@
+"""Benchmark of vsc's hot path against the Pinocchio floor and a Pinocchio-only peer (issue 5).
+
+For each arm (two_link_planar, panda, ur5, random 12- and 30-joint chains) it prints the
+median time per call in [µs] (warm, ``time.perf_counter_ns`` loops, median of many repeats) of
+
+- ``floor``: ``pin.crba + pin.computeRNEADerivatives`` (what any exact law needs at least),
+- ``peer``: a "Pinocchio-only" dynamic-FL control step written here: ``pin.aba`` for q'',
+  ``pin.crba`` for M, ``pin.computeRNEADerivatives`` for dtau, central differences of
+  ``pin.rnea`` along the motion for ddtau, then the same outer loop (35) and 2x2 solve as
+  :mod:`vsc.control.linearization` (law (30), k = tau_k),
+- ``td``: vsc's ``time_derivatives`` (tau, dtau, ddtau), compiled
+  (:class:`vsc.dynamics.compiled.CompiledDynamics`) and the numpy reference
+  (:class:`vsc.dynamics.RigidBodyDynamics`),
+- ``static FL`` / ``dynamic FL``: one control step (law (23) with the second-order
+  preload mechanism, eq. (17) / law (30) with k = tau_k, both with the outer loop (35)), compiled
+  (``vsc.simulation.compiled.compiled_control_step``, references given) when that module
+  exists, and the Python controllers,
+- ``RTF``: the real-time factor of a closed-loop dynamic-FL simulation (continuous mode,
+  RK4, dt = 1 ms; the bundled ``fig2`` and ``panda`` scenarios, a sine-tracking one for the
+  others), with ``backend="compiled"`` when available,
+
+with the ratios to the floor and the peer; then the cost against the joint count
+n = 2..30 (random chains; plotted to ``docs/perf_scaling.png``), and on the two-link arm a
+sympy-derived closed form of the same dynamic-FL law, lambdified, checked against vsc's
+law to 1e-10 before it is timed.
+
+Usage: ``python scripts/bench.py [--json FILE] [--quick] [--plot PATH]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pinocchio as pin
+
+import vsc
+from vsc.control.linearization import Linearizer
+from vsc.control.outer_loop import outer_loop
+from vsc.dynamics import RigidBodyDynamics
+from vsc.dynamics.compiled import CompiledDynamics
+from vsc.scenario import Scenario, load_scenario
+
+try:  # the compiled closed loop (issue 5, part B)
+    from vsc.simulation.compiled import compiled_control_step
+except ImportError:  # pragma: no cover - older checkouts
+    compiled_control_step = None
+
+ROOT = Path(__file__).resolve().parents[1]
+FD_STEP = 1e-4  # [s] central-difference step of the peer's ddtau (about eps^(1/4))
+
+
+# ------------------------------------------------------------------------------ timing
+def median_us(f: Callable[[], Any], repeats: int, target_s: float) -> float:
+    """Median over ``repeats`` loops of the time per call [µs]; each loop lasts ~target_s."""
+    return group_us({"f": f}, repeats, target_s)["f"]
+
+
+def group_us(functions: dict[str, Callable[[], Any]], repeats: int,
+             target_s: float) -> dict[str, float]:
+    """Median time per call [µs] of each function, measured interleaved.
+
+    Each round times one loop (~``target_s`` long, warm, ``time.perf_counter_ns``) of every
+    function in turn, so slow drifts of the machine's load hit all of them alike and the
+    ratios between them stay meaningful on a shared machine; the median over ``repeats``
+    rounds drops loops that were preempted.
+    """
+    numbers = {}
+    for key, f in functions.items():
+        f()
+        t = time.perf_counter_ns()
+        for _ in range(3):
+            f()
+        one = max((time.perf_counter_ns() - t) / 3, 1.0)
+        numbers[key] = max(1, int(target_s * 1e9 / one))
+    samples: dict[str, list[float]] = {key: [] for key in functions}
+    for _ in range(repeats):
+        for key, f in functions.items():
+            number = numbers[key]
+            t = time.perf_counter_ns()
+            for _ in range(number):
+                f()
+            samples[key].append((time.perf_counter_ns() - t) / number / 1e3)
+    return {key: statistics.median(v) for key, v in samples.items()}
+
+
+# ------------------------------------------------------------------------------ machine
+def machine() -> dict[str, Any]:
+    """CPU model, cores, load, library versions and the BLAS thread variables."""
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+    import scipy
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "load_average": list(os.getloadavg()),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "pinocchio": pin.__version__,
+        "numba": numba.__version__,
+        "vsc": getattr(vsc, "__version__", "?"),
+        "env": {k: v for k, v in os.environ.items()
+                if k.startswith(("OPENBLAS", "OMP_", "MKL_", "NUMBA_"))},
+    }
+
+
+# ------------------------------------------------------------------------------ arms
+def random_chain_urdf(n: int, seed: int, directory: Path) -> Path:
+    """A URDF of a random n-joint chain: revolute and prismatic joints on random axes.
+
+    Random joint origins (xyz, rpy), masses 0.2-3 kg, centres of mass and rotated inertias.
+    """
+    rng = np.random.default_rng(seed)
+    links = ['<link name="base"/>']
+    joints = []
+    for i in range(n):
+        rot = pin.exp3(rng.standard_normal(3))
+        diag = rng.uniform(0.005, 0.1, 3)
+        inertia = rot @ np.diag(diag) @ rot.T
+        com = rng.uniform(-0.2, 0.2, 3)
+        links.append(
+            f'<link name="l{i}"><inertial><origin xyz="{com[0]} {com[1]} {com[2]}"/>'
+            f'<mass value="{rng.uniform(0.2, 3.0)}"/>'
+            f'<inertia ixx="{inertia[0, 0]}" ixy="{inertia[0, 1]}" ixz="{inertia[0, 2]}" '
+            f'iyy="{inertia[1, 1]}" iyz="{inertia[1, 2]}" izz="{inertia[2, 2]}"/>'
+            f'</inertial></link>')
+        axis = rng.standard_normal(3)
+        axis /= np.linalg.norm(axis)
+        kind = "prismatic" if rng.uniform() < 0.2 else "revolute"
+        xyz = rng.uniform(-0.3, 0.3, 3)
+        rpy = rng.uniform(-np.pi, np.pi, 3)
+        parent = "base" if i == 0 else f"l{i - 1}"
+        joints.append(
+            f'<joint name="j{i}" type="{kind}"><parent link="{parent}"/><child link="l{i}"/>'
+            f'<origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
+            f'<axis xyz="{axis[0]} {axis[1]} {axis[2]}"/>'
+            f'<limit lower="-1e9" upper="1e9" effort="1e9" velocity="1e9"/></joint>')
+    path = directory / f"random_chain_{n}.urdf"
+    path.write_text(f'<robot name="random_chain_{n}">' + "".join(links + joints) + "</robot>")
+    return path
+
+
+def vsa_table(n: int) -> dict[str, Any]:
+    """Panda-class hypothetical VSA parameters for n joints (the bundled panda file's)."""
+    return {"source": "bench: Panda-class hypothetical values", "motor_inertia": 0.4,
+            "motor_damping": 0.1, "link_damping": 0.01, "stiffness_min": 100.0,
+            "stiffness_max": 3000.0, "stiffness_nominal": 1000.0}
+
+
+def scenario_for(source: str, n: int, controller: str, duration: float) -> Scenario:
+    """A sine-tracking scenario (dynamic FL, k = tau_k; or static FL, preload mechanism)."""
+    data: dict[str, Any] = {
+        "name": f"bench_{controller}", "description": "bench",
+        "robot": {"source": source, "vsa": vsa_table(n)},
+        "controller": {"type": controller, "gains": "paper"},
+        "references": {"q": {"type": "sine", "amplitude": 0.2, "frequency": 0.25}},
+        "simulation": {"duration": duration, "integrator": "rk4", "dt": 1e-3},
+    }
+    if controller == "dynamic_fl":
+        data["stiffness"] = {"model": "direct"}
+        data["references"]["k"] = {"type": "sine", "amplitude": 200.0, "frequency": 0.5,
+                                   "offset": 1000.0}
+    else:
+        data["stiffness"] = {"model": "preload"}
+        data["references"]["k"] = {"type": "sine", "amplitude": 200.0, "frequency": 0.5,
+                                   "offset": 1000.0}
+    return Scenario.from_dict(data)
+
+
+# ------------------------------------------------------------------------------ the peer
+class PinocchioPeer:
+    """A Pinocchio-only dynamic-FL step (law (30), k = tau_k, outer loop (35)).
+
+    ddtau by the central second difference of ``pin.rnea`` along the Taylor polynomial
+    ``q(t) = q + t q' + t² q''/2 + t³ q'''/6`` (q'''' = 0), with step ``FD_STEP``.
+    """
+
+    def __init__(self, plant: Any, controller: Any):
+        self.model = plant.arm.model
+        self.data = self.model.createData()
+        c = float(plant.stiffness.inertia_factor)
+        self.cB = c * np.asarray(plant.params.motor_inertia, dtype=float)
+        self.cDm = c * np.asarray(plant.params.motor_damping, dtype=float)
+        self.Dl = np.asarray(plant.params.link_damping, dtype=float)
+        self.gains = controller.gains
+        self.n = plant.n
+
+    def __call__(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray) -> np.ndarray:
+        """U = [tau; u_k] at state x for reference rows qd (5, n), kd (3, n)."""
+        model, data, n, Dl = self.model, self.data, self.n, self.Dl
+        q, dq, th, dth, k, dk = (x[i * n:(i + 1) * n] for i in range(6))
+        delta = q - th
+        dd = dq - dth
+        phi = k * delta
+        ddq = pin.aba(model, data, q, dq, -phi - Dl * dq).copy()
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        dtau_dq, dtau_dv, _ = pin.computeRNEADerivatives(model, data, q, dq, ddq)
+        dtau0 = dtau_dq @ dq + dtau_dv @ ddq
+        d3q = -np.linalg.solve(M, dtau0 + Dl * ddq + k * dd + dk * delta)
+        h = FD_STEP
+        tau_p = pin.rnea(model, data, q + h * dq + h * h / 2 * ddq + h**3 / 6 * d3q,
+                         dq + h * ddq + h * h / 2 * d3q, ddq + h * d3q).copy()
+        tau_m = pin.rnea(model, data, q - h * dq + h * h / 2 * ddq - h**3 / 6 * d3q,
+                         dq - h * ddq + h * h / 2 * d3q, ddq - h * d3q).copy()
+        tau_0 = pin.rnea(model, data, q, dq, ddq)
+        ddtau0 = (tau_p - 2.0 * tau_0 + tau_m) / (h * h)
+        thdd0 = (phi - self.cDm * dth) / self.cB
+        r0 = ddtau0 + Dl * d3q + k * (ddq - thdd0) + 2.0 * dd * dk
+        v_q, v_k = outer_loop(self.gains, np.stack([q, dq, ddq, d3q]), np.stack([k, dk]),
+                              qd, kd)
+        A = k / self.cB  # phi_delta/(cB); C = phi_s = delta; E = 0; F = 1
+        rhs_q = M @ v_q + r0
+        return np.concatenate([(rhs_q + delta * v_k) / A, v_k])
+
+
+# ------------------------------------------------------------------------------ sympy
+def sympy_two_link_law(model: pin.Model, plant: Any) -> Callable[..., np.ndarray]:
+    """The dynamic-FL law of the two-link arm by hand: sympy M, N, dtau, ddtau, lambdified.
+
+    Lagrangian of the Table I arm (links along x, joints about y, gravity -z), with the
+    masses, centres of mass, inertias and link length read from ``model``; dtau and ddtau
+    by symbolic total time derivatives; then the law of
+    :mod:`vsc.control.linearization` for k = tau_k (law (30)) in numpy.
+
+    Returns:
+        ``law(x, v_q, v_k) -> u`` ``(4,)``.
+    """
+    import sympy as sp
+
+    m1, m2 = (float(model.inertias[i].mass) for i in (1, 2))
+    c1, c2 = (float(model.inertias[i].lever[0]) for i in (1, 2))
+    J1, J2 = (float(model.inertias[i].inertia[1, 1]) for i in (1, 2))
+    length = float(model.jointPlacements[2].translation[0])
+    g = float(-model.gravity.linear[2])
+    x = [sp.symbols(f"q{k}_1:3") for k in range(5)]  # k-th derivative of q1, q2
+
+    def total_derivative(expr):
+        if isinstance(expr, sp.MatrixBase):
+            return expr.applyfunc(total_derivative)
+        return sum(sp.diff(expr, x[k][i]) * x[k + 1][i] for k in range(4) for i in range(2))
+
+    (q1, q2), (dq1, dq2) = x[0], x[1]
+    p1 = sp.Matrix([c1 * sp.cos(q1), -c1 * sp.sin(q1)])
+    p2 = sp.Matrix([length * sp.cos(q1) + c2 * sp.cos(q1 + q2),
+                    -length * sp.sin(q1) - c2 * sp.sin(q1 + q2)])
+    v1, v2 = total_derivative(p1), total_derivative(p2)
+    kinetic = (m1 * (v1.T * v1)[0] + J1 * dq1**2 + m2 * (v2.T * v2)[0]
+               + J2 * (dq1 + dq2)**2) / 2
+    potential = g * (m1 * p1[1] + m2 * p2[1])
+    lagrangian = kinetic - potential
+    tau = [sp.expand(total_derivative(sp.diff(lagrangian, x[1][i])) - sp.diff(lagrangian, x[0][i]))
+           for i in range(2)]
+    M = sp.Matrix(2, 2, lambda i, j: sp.diff(tau[i], x[2][j]))
+    N = sp.Matrix([tau[i].subs({x[2][0]: 0, x[2][1]: 0}) for i in range(2)])
+    dtau = [total_derivative(t) for t in tau]
+    ddtau = [total_derivative(t) for t in dtau]
+    zero4 = {x[4][0]: 0, x[4][1]: 0}
+    dtau0 = [t.subs({x[3][0]: 0, x[3][1]: 0}) for t in dtau]
+    ddtau0 = [t.subs(zero4) for t in ddtau]
+    arg = [*x[0], *x[1], *x[2], *x[3]]
+    f_M = sp.lambdify([*x[0]], M, "numpy", cse=True)
+    f_N = sp.lambdify([*x[0], *x[1]], list(N), "numpy", cse=True)
+    f_dtau0 = sp.lambdify(arg[:6], dtau0, "numpy", cse=True)
+    f_ddtau0 = sp.lambdify(arg, ddtau0, "numpy", cse=True)
+    arm = np.asarray(model.armature, dtype=float)
+    c = float(plant.stiffness.inertia_factor)
+    cB = c * np.asarray(plant.params.motor_inertia, dtype=float)
+    cDm = c * np.asarray(plant.params.motor_damping, dtype=float)
+    Dl = np.asarray(plant.params.link_damping, dtype=float)
+
+    def law(xs: np.ndarray, v_q: np.ndarray, v_k: np.ndarray) -> np.ndarray:
+        q, dq, th, dth, k, dk = xs[0:2], xs[2:4], xs[4:6], xs[6:8], xs[8:10], xs[10:12]
+        delta, dd = q - th, dq - dth
+        phi = k * delta
+        M = np.asarray(f_M(q[0], q[1]), dtype=float) + np.diag(arm)
+        N = np.asarray(f_N(q[0], q[1], dq[0], dq[1]), dtype=float)
+        ddq = np.linalg.solve(M, -phi - Dl * dq - N)
+        dtau0 = np.asarray(f_dtau0(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1]), dtype=float)
+        d3q = -np.linalg.solve(M, dtau0 + Dl * ddq + k * dd + dk * delta)
+        ddtau0 = np.asarray(f_ddtau0(q[0], q[1], dq[0], dq[1], ddq[0], ddq[1], d3q[0], d3q[1]),
+                            dtype=float)
+        thdd0 = (phi - cDm * dth) / cB
+        r0 = ddtau0 + Dl * d3q + k * (ddq - thdd0) + 2.0 * dd * dk
+        A = k / cB
+        return np.concatenate([(M @ v_q + r0 + delta * v_k) / A, v_k])
+
+    return law
+
+
+# ------------------------------------------------------------------------------ per arm
+def bench_arm(name: str, source: str, n: int, repeats: int, target: float,
+              sim_duration: float, bundled: str | None) -> dict[str, Any]:
+    """All measurements of one arm (see the module docstring)."""
+    row: dict[str, Any] = {"arm": name, "n": n}
+    if bundled is not None:
+        scen = load_scenario(bundled).with_simulation(
+            duration=sim_duration)
+    else:
+        scen = scenario_for(source, n, "dynamic_fl", sim_duration)
+    plant, controller, x0, sim_kwargs = scen.build()
+    model = plant.arm.model
+    data = model.createData()
+    rng = np.random.default_rng(n)
+    q, dq, ddq, d3q, d4q = rng.standard_normal((5, n))
+    compiled = CompiledDynamics(model)
+    reference = RigidBodyDynamics(model)
+    # one control step at a state of the run
+    t = 0.3
+    x = np.array(x0, dtype=float)
+    x[:n] += 0.05 * rng.standard_normal(n)
+    qd, kd = controller.reference_derivatives(t)
+    peer = PinocchioPeer(plant, controller)
+    u_vsc = controller(t, x)
+    row["peer_vs_vsc_rel_err"] = float(np.max(np.abs(peer(x, qd, kd) - u_vsc))
+                                       / max(1.0, np.max(np.abs(u_vsc))))
+    s_plant, s_ctrl, s_x0, _ = scenario_for(source, n, "static_fl", 1.0).build()
+    s_qd, s_kd = s_ctrl.reference_derivatives(t)
+    group: dict[str, Callable[[], Any]] = {
+        "floor": lambda: (pin.crba(model, data, q),
+                          pin.computeRNEADerivatives(model, data, q, dq, ddq)),
+        "peer": lambda: peer(x, qd, kd),
+        "td_compiled": lambda: compiled.time_derivatives(q, dq, ddq, d3q, d4q),
+    }
+    if compiled_control_step is not None:
+        step = compiled_control_step(plant, controller)
+        u_c = step.evaluate(x, qd, kd)
+        row["dyn_fl_compiled_rel_err"] = float(np.max(np.abs(u_c - u_vsc))
+                                               / max(1.0, np.max(np.abs(u_vsc))))
+        s_step = compiled_control_step(s_plant, s_ctrl)
+        group["dyn_fl_compiled"] = lambda: step.evaluate(x, qd, kd)
+        group["static_fl_compiled"] = lambda: s_step.evaluate(s_x0, s_qd, s_kd)
+    row.update(group_us(group, repeats, target))
+    # the slow Python paths: fewer rounds
+    row.update(group_us({
+        "td_numpy": lambda: reference.time_derivatives(q, dq, ddq, d3q, d4q),
+        "dyn_fl_python": lambda: controller(t, x),
+        "static_fl_python": lambda: s_ctrl(t, s_x0),
+    }, max(5, repeats // 3), target))
+    # closed-loop simulation
+    if sim_duration > 0:
+        from vsc.simulation import simulate
+        sim_kwargs = dict(sim_kwargs)
+        duration = sim_kwargs.pop("duration")
+        backend = "compiled" if compiled_control_step is not None else "python"
+        try:
+            simulate(plant, controller, min(duration, 0.01), x0, backend=backend, **sim_kwargs)
+        except TypeError:  # no backend argument yet
+            backend = None
+        kwargs = {} if backend is None else {"backend": backend}
+        res = simulate(plant, controller, duration, x0, **kwargs, **sim_kwargs)
+        row["sim_backend"] = res.meta.get("backend", "python")
+        row["sim_duration"] = duration
+        row["sim_dt"] = res.meta["integrator"]["dt"]
+        row["rtf"] = float(res.meta["real_time_factor"])
+        row["sim_max_error_q"] = float(np.max(res.max_error()["q"]))
+    return row
+
+
+def scaling(ns: list[int], repeats: int, target: float, directory: Path) -> dict[str, list]:
+    """Cost of td (compiled), the floor and the compiled dynamic-FL step against n."""
+    out: dict[str, list] = {"n": [], "floor": [], "td_compiled": [], "dyn_fl_compiled": [],
+                            "peer": []}
+    for n in ns:
+        path = random_chain_urdf(n, seed=100 + n, directory=directory)
+        plant, controller, x0, _ = scenario_for(str(path), n, "dynamic_fl", 1.0).build()
+        model = plant.arm.model
+        data = model.createData()
+        q, dq, ddq, d3q, d4q = np.random.default_rng(n).standard_normal((5, n))
+        dyn = CompiledDynamics(model)
+        qd, kd = controller.reference_derivatives(0.3)
+        peer = PinocchioPeer(plant, controller)
+        group: dict[str, Callable[[], Any]] = {
+            "floor": lambda: (pin.crba(model, data, q),
+                              pin.computeRNEADerivatives(model, data, q, dq, ddq)),
+            "td_compiled": lambda: dyn.time_derivatives(q, dq, ddq, d3q, d4q),
+            "peer": lambda: peer(x0, qd, kd),
+        }
+        if compiled_control_step is not None:
+            step = compiled_control_step(plant, controller)
+            group["dyn_fl_compiled"] = lambda: step.evaluate(x0, qd, kd)
+        else:
+            group["dyn_fl_compiled"] = lambda: controller(0.3, x0)
+        times = group_us(group, repeats, target)
+        out["n"].append(n)
+        for key in group:
+            out[key].append(times[key])
+        print(f"  n = {n:2d}: floor {out['floor'][-1]:7.1f}  td {out['td_compiled'][-1]:7.1f}"
+              f"  FL step {out['dyn_fl_compiled'][-1]:7.1f}  peer {out['peer'][-1]:7.1f} µs",
+              flush=True)
+    return out
+
+
+def plot_scaling(data: dict[str, list], path: Path, machine_line: str) -> None:
+    """Log-log plot of the scaling data (matplotlib Agg, written atomically)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 4.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    n = np.array(data["n"])
+    styles = {"floor": ("floor: pin.crba + computeRNEADerivatives", "k--"),
+              "td_compiled": ("vsc time_derivatives (compiled)", "C0-o"),
+              "dyn_fl_compiled": ("vsc dynamic-FL step (compiled)", "C1-s"),
+              "peer": ("peer: Pinocchio + FD of rnea", "C2-^")}
+    for key, (label, style) in styles.items():
+        ax.plot(n, data[key], style, label=label, markersize=3)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks([2, 3, 5, 7, 10, 15, 20, 30])
+    ax.set_xticklabels(["2", "3", "5", "7", "10", "15", "20", "30"])
+    ax.set_xlabel("joints n (random chains)")
+    ax.set_ylabel("time per call [µs] (median)")
+    ax.set_title("Cost against joint count", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.text(0.01, 0.01, machine_line, fontsize=6)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=120)
+    os.replace(tmp, path)
+
+
+def fit_slope(n: list[int], y: list[float], low: int) -> float:
+    """Log-log slope of y(n) for n >= low."""
+    n_arr, y_arr = np.array(n, dtype=float), np.array(y, dtype=float)
+    keep = n_arr >= low
+    return float(np.polyfit(np.log(n_arr[keep]), np.log(y_arr[keep]), 1)[0])
+
+
+# ------------------------------------------------------------------------------ main
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the table, optionally write JSON and the plot."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", type=Path, help="write the results as JSON to this file")
+    parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "perf_scaling.png",
+                        help="scaling plot path (default docs/perf_scaling.png)")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
+    parser.add_argument("--no-scaling", action="store_true", help="skip the n = 2..30 sweep")
+    args = parser.parse_args(argv)
+    repeats, target = (9, 0.005) if args.quick else (41, 0.004)
+    sim_duration = 0.5 if args.quick else 2.0
+    info = machine()
+    print(f"machine: {info['cpu']}, {info['cores']} cores, load {info['load_average'][0]:.1f}; "
+          f"python {info['python']}, numpy {info['numpy']}, pinocchio {info['pinocchio']}, "
+          f"numba {info['numba']}; env {info['env'] or '{}'}", flush=True)
+    t_start = time.perf_counter()
+    CompiledDynamics(pin.buildSampleModelManipulator())  # imports, cache load
+    with tempfile.TemporaryDirectory() as tmp:
+        directory = Path(tmp)
+        arms = [("two_link_planar", "two_link_planar", 2, "fig2"),
+                ("panda", "panda", 7, "panda"),
+                ("ur5", "ur5", 6, None),
+                ("random_chain_12", str(random_chain_urdf(12, 12, directory)), 12, None),
+                ("random_chain_30", str(random_chain_urdf(30, 30, directory)), 30, None)]
+        rows = []
+        for name, source, n, bundled in arms:
+            print(f"{name} ...", flush=True)
+            rows.append(bench_arm(name, source, n, repeats, target, sim_duration, bundled))
+        sym = bench_sympy(repeats, target)
+        sweep = None
+        if not args.no_scaling:
+            print("scaling (random chains):", flush=True)
+            ns = [2, 3, 4, 5, 6, 7, 8, 10, 12, 15, 18, 21, 25, 30]
+            sweep = scaling(ns, repeats, target, directory)
+    print_table(rows)
+    print_sympy(sym)
+    text = None
+    if sweep is not None:
+        text = explain_scaling(sweep)
+        print(text)
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_scaling(sweep, args.plot,
+                     f"{info['cpu']}, {info['cores']} cores; pinocchio {info['pinocchio']}, "
+                     f"numba {info['numba']}")
+        print(f"plot: {args.plot}")
+    print(f"benchmark wall time {time.perf_counter() - t_start:.0f} s")
+    if args.json:
+        args.json.write_text(json.dumps({"machine": info, "arms": rows, "sympy_two_link": sym,
+                                         "scaling": sweep, "scaling_text": text}, indent=2))
+        print(f"json: {args.json}")
+    return 0
+
+
+def bench_sympy(repeats: int, target: float) -> dict[str, Any]:
+    """Time the lambdified closed-form law beside vsc's on the two-link arm (fig2 plant)."""
+    plant, controller, x0, _ = load_scenario("fig2").build()
+    t0 = time.perf_counter()
+    law = sympy_two_link_law(plant.arm.model, plant)
+    derive = time.perf_counter() - t0
+    lin = Linearizer(plant)
+    rng = np.random.default_rng(4)
+    worst = 0.0
+    for _ in range(5):
+        x = np.array(x0, dtype=float) + 0.1 * rng.standard_normal(12) * np.r_[np.ones(8),
+                                                                             np.zeros(4)]
+        x[8:10] = rng.uniform(50, 300, 2)
+        x[10:12] = rng.standard_normal(2) * 10
+        v_q, v_k = rng.standard_normal((2, 2)) * 10
+        u_ref = lin.solve(lin.terms(x), v_q, v_k, x)
+        u_sym = law(x, v_q, v_k)
+        worst = max(worst, float(np.max(np.abs(u_sym - u_ref)) / max(1.0, np.max(np.abs(u_ref)))))
+    if not worst <= 1e-10:
+        raise SystemExit(f"sympy closed form disagrees with vsc's law: {worst:.2e} > 1e-10")
+    x = np.array(x0, dtype=float)
+    v_q, v_k = np.ones(2), np.ones(2)
+    out = {"derive_s": derive, "max_rel_err_vs_vsc": worst,
+           "sympy_law": median_us(lambda: law(x, v_q, v_k), repeats, target),
+           "vsc_law_python": median_us(lambda: lin.solve(lin.terms(x), v_q, v_k, x), repeats,
+                                       target)}
+    if compiled_control_step is not None:
+        step = compiled_control_step(plant, controller)
+        qd, kd = controller.reference_derivatives(0.3)
+        out["vsc_step_compiled"] = median_us(lambda: step.evaluate(x, qd, kd), repeats, target)
+    return out
+
+
+def print_table(rows: list[dict[str, Any]]) -> None:
+    """The one table: µs per call and the ratios."""
+    def f(v: Any, fmt: str = "8.1f") -> str:
+        return format(v, fmt) if isinstance(v, (int, float)) else f"{'—':>8}"
+
+    head = (f"{'arm':16s} {'n':>3s} {'floor':>8s} {'peer':>8s} {'td nb':>8s} {'td np':>8s} "
+            f"{'sFL nb':>8s} {'sFL py':>8s} {'dFL nb':>8s} {'dFL py':>8s} "
+            f"{'td/fl':>6s} {'dFL/fl':>6s} {'dFL/peer':>8s} {'RTF':>7s}")
+    print("\nµs per call (median, warm); td = time_derivatives, sFL/dFL = static/dynamic FL step,"
+          " nb = compiled, py/np = Python/numpy")
+    print(head)
+    for r in rows:
+        dfl = r.get("dyn_fl_compiled", r["dyn_fl_python"])
+        print(f"{r['arm']:16s} {r['n']:3d} {f(r['floor'])} {f(r['peer'])} "
+              f"{f(r['td_compiled'])} {f(r['td_numpy'])} {f(r.get('static_fl_compiled'))} "
+              f"{f(r['static_fl_python'])} {f(r.get('dyn_fl_compiled'))} "
+              f"{f(r['dyn_fl_python'])} {r['td_compiled'] / r['floor']:6.2f} "
+              f"{dfl / r['floor']:6.2f} {dfl / r['peer']:8.3f} {f(r.get('rtf'), '7.1f')}")
+    print("peer's u vs vsc's exact u (rel. error, FD of rnea): "
+          + ", ".join(f"{r['arm']} {r['peer_vs_vsc_rel_err']:.1e}" for r in rows))
+    sims = [r for r in rows if "rtf" in r]
+    if sims:
+        print("simulations: " + "; ".join(
+            f"{r['arm']} {r['sim_duration']} s, dt {r['sim_dt']:.0e} s, {r['sim_backend']}, "
+            f"RTF {r['rtf']:.1f}, max |q - q_d| {r['sim_max_error_q']:.1e} rad" for r in sims))
+
+
+def print_sympy(s: dict[str, Any]) -> None:
+    """The two-link closed form beside vsc."""
+    line = (f"two-link dynamic-FL law: sympy closed form (lambdified, derived in "
+            f"{s['derive_s']:.1f} s, agrees with vsc to {s['max_rel_err_vs_vsc']:.1e}) "
+            f"{s['sympy_law']:.1f} µs; vsc Python Linearizer {s['vsc_law_python']:.1f} µs")
+    if "vsc_step_compiled" in s:
+        line += (f"; vsc compiled step (with outer loop) {s['vsc_step_compiled']:.1f} µs "
+                 f"= {s['vsc_step_compiled'] / s['sympy_law']:.2f}x the closed form")
+    print(line)
+
+
+def explain_scaling(d: dict[str, list]) -> str:
+    """One paragraph on the measured cost against n."""
+    s_td = fit_slope(d["n"], d["td_compiled"], 10)
+    s_fl = fit_slope(d["n"], d["dyn_fl_compiled"], 10)
+    s_floor = fit_slope(d["n"], d["floor"], 10)
+    s_peer = fit_slope(d["n"], d["peer"], 10)
+    i2, i30 = 0, len(d["n"]) - 1
+    return (
+        f"Scaling (n = {d['n'][0]}..{d['n'][-1]}): time_derivatives grows from "
+        f"{d['td_compiled'][i2]:.1f} to {d['td_compiled'][i30]:.1f} µs (log-log slope "
+        f"{s_td:.2f} for n >= 10): the Taylor-series Newton-Euler pass is O(n) (a fixed amount "
+        f"of series arithmetic per body) on top of a fixed cost of the Python call (argument "
+        f"checks, numba dispatch, boxing one array), which dominates for small n. The floor "
+        f"(crba + computeRNEADerivatives, slope {s_floor:.2f}) is O(n^2): the mass matrix and "
+        f"the two n x n derivative matrices have n^2 entries. The compiled FL step (slope "
+        f"{s_fl:.2f}) adds the O(n^2) CRBA and O(n^3) (tiny constant) Cholesky solves to two "
+        f"series passes, so it follows the floor's n^2 growth; the peer (slope {s_peer:.2f}) "
+        f"pays the floor plus aba, three rnea and the Python glue."
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())
