@@ -331,8 +331,10 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
     n = q.shape[0]
     nv = degree + 2  # velocity coefficients 0..degree+1
     nf = degree + 1  # force / acceleration coefficients 0..degree
-    qs = np.zeros((n, 4))  # q(t) coefficients 0..3
-    qd = np.zeros((n, 4))  # q'(t) coefficients 0..3
+    # one zeroed workspace, carved into views (allocations dominate small arms)
+    work = np.zeros(n * (16 + 24 + 18 + 18) + 24 + 18 + 18 + 12 + 18)
+    qs = work[0:4 * n].reshape((n, 4))  # q(t) coefficients 0..3
+    qd = work[4 * n:8 * n].reshape((n, 4))  # q'(t) coefficients 0..3
     for i in range(n):
         qs[i, 0] = q[i]
         qs[i, 1] = dq[i]
@@ -344,18 +346,20 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
             qd[i, 2] = 0.5 * d3q[i]
         if degree >= 2:
             qd[i, 3] = d4q[i] / 6.0
-    cs = np.empty((n, 4))
-    sn = np.empty((n, 4))
-    v = np.zeros((n, 4, 6))
-    g = np.zeros((n, 3, 6))
-    F = np.zeros((n, 3, 6))
-    Z = np.empty((4, 6))
-    a = np.empty((3, 6))
-    h = np.empty((3, 6))
-    base_g = np.empty(6)
+    cs = work[8 * n:12 * n].reshape((n, 4))
+    sn = work[12 * n:16 * n].reshape((n, 4))
+    v = work[16 * n:40 * n].reshape((n, 4, 6))
+    g = work[40 * n:58 * n].reshape((n, 3, 6))
+    F = work[58 * n:76 * n].reshape((n, 3, 6))
+    o = 76 * n
+    Z = work[o:o + 24].reshape((4, 6))
+    a = work[o + 24:o + 42].reshape((3, 6))
+    h = work[o + 42:o + 60].reshape((3, 6))
+    base_g = work[o + 60:o + 66]
     for r in range(6):
         base_g[r] = -gravity[r]
-    zero = np.zeros(6)
+    zero = work[o + 66:o + 72]
+    Y = work[o + 72:o + 90].reshape((3, 6))
 
     for i in range(n):
         j = parent[i]
@@ -412,7 +416,6 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
                 F[i, k, 4] += wz * mx - wx * mz + lz * fx - lx * fz
                 F[i, k, 5] += wx * my - wy * mx + lx * fy - ly * fx
 
-    Y = np.empty((3, 6))
     for i in range(n - 1, -1, -1):
         u = axis[i]
         rev = revolute[i] != 0
@@ -473,19 +476,15 @@ def _local_transforms(kc, q, E, r):  # pragma: no cover - compiled
             s = np.sin(q[i])
             t = 1.0 - c
             ux, uy, uz = u[0], u[1], u[2]
-            J = np.empty((3, 3))
-            J[0, 0] = c + t * ux * ux
-            J[0, 1] = t * ux * uy - s * uz
-            J[0, 2] = t * ux * uz + s * uy
-            J[1, 0] = t * uy * ux + s * uz
-            J[1, 1] = c + t * uy * uy
-            J[1, 2] = t * uy * uz - s * ux
-            J[2, 0] = t * uz * ux - s * uy
-            J[2, 1] = t * uz * uy + s * ux
-            J[2, 2] = c + t * uz * uz
+            j00, j11, j22 = c + t * ux * ux, c + t * uy * uy, c + t * uz * uz
+            j01, j10 = t * ux * uy - s * uz, t * uy * ux + s * uz
+            j02, j20 = t * ux * uz + s * uy, t * uz * ux - s * uy
+            j12, j21 = t * uy * uz - s * ux, t * uz * uy + s * ux
             for a in range(3):
-                for b in range(3):
-                    E[i, a, b] = R[a, 0] * J[0, b] + R[a, 1] * J[1, b] + R[a, 2] * J[2, b]
+                r0, r1, r2 = R[a, 0], R[a, 1], R[a, 2]
+                E[i, a, 0] = r0 * j00 + r1 * j10 + r2 * j20
+                E[i, a, 1] = r0 * j01 + r1 * j11 + r2 * j21
+                E[i, a, 2] = r0 * j02 + r1 * j12 + r2 * j22
                 r[i, a] = translation[i, a]
         else:
             for a in range(3):
@@ -530,18 +529,27 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
     """
     parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = q.shape[0]
-    E = np.empty((n, 3, 3))
-    r = np.empty((n, 3))
+    # one zeroed workspace, carved into views (allocations dominate small arms)
+    work = np.zeros(n * (12 + 18 + 36) + 6 * 6 + 72)
+    E = work[0:9 * n].reshape((n, 3, 3))
+    r = work[9 * n:12 * n].reshape((n, 3))
+    v = work[12 * n:18 * n].reshape((n, 6))
+    a = work[18 * n:24 * n].reshape((n, 6))
+    F = work[24 * n:30 * n].reshape((n, 6))
+    Ic = work[30 * n:66 * n].reshape((n, 6, 6))
+    w0 = 66 * n
+    base_g = work[w0:w0 + 6]
+    zero = work[w0 + 6:w0 + 12]
+    h = work[w0 + 12:w0 + 18]
+    sx = work[w0 + 18:w0 + 24]
+    tmp = work[w0 + 24:w0 + 30]
+    f = work[w0 + 30:w0 + 36]
+    X = work[w0 + 36:w0 + 72].reshape((6, 6))
+    T = work[w0 + 72:w0 + 108].reshape((6, 6))
     _local_transforms(kc, q, E, r)
     if want_bias:
-        v = np.zeros((n, 6))
-        a = np.zeros((n, 6))
-        F = np.zeros((n, 6))
-        base_g = np.empty(6)
         for k in range(6):
             base_g[k] = -gravity[k]
-        zero = np.zeros(6)
-        h = np.empty(6)
         for i in range(n):
             j = parent[i]
             u = axis[i]
@@ -553,7 +561,8 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
             v[i, o + 1] += u[1] * w
             v[i, o + 2] += u[2] * w
             # a_i += v_i x (S w)
-            sx = np.zeros(6)
+            for k in range(6):
+                sx[k] = 0.0
             sx[o] = u[0] * w
             sx[o + 1] = u[1] * w
             sx[o + 2] = u[2] * w
@@ -580,7 +589,6 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
             F[i, 3] += wy * h[5] - wz * h[4] + ly * h[2] - lz * h[1]
             F[i, 4] += wz * h[3] - wx * h[5] + lz * h[0] - lx * h[2]
             F[i, 5] += wx * h[4] - wy * h[3] + lx * h[1] - ly * h[0]
-        tmp = np.empty(6)
         for i in range(n - 1, -1, -1):
             u = axis[i]
             o = 3 if revolute[i] != 0 else 0
@@ -592,13 +600,10 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
                     F[j, k] += tmp[k]
     if want_mass:
         # Composite inertias Ic_parent += X^T Ic X, X = [[E^T, -E^T [r]x], [0, E^T]].
-        Ic = np.empty((n, 6, 6))
         for i in range(n):
             for a in range(6):
                 for b in range(6):
                     Ic[i, a, b] = inertia[i, a, b]
-        X = np.zeros((6, 6))
-        T = np.empty((6, 6))
         for i in range(n - 1, -1, -1):
             j = parent[i]
             if j < 0:
@@ -625,8 +630,6 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
                     for c in range(6):
                         s += X[c, a] * T[c, b]
                     Ic[j, a, b] += s
-        f = np.empty(6)
-        tmp = np.empty(6)
         for i in range(n):
             u = axis[i]
             o = 3 if revolute[i] != 0 else 0
@@ -884,6 +887,7 @@ def _checked_forward_dynamics(floats, ints, gravity, armature, q, dq,
 
 
 _F64 = np.dtype(np.float64)
+_STRIDES = (8,)
 
 
 def _vector(name: str, value: Any, n: int) -> np.ndarray:
@@ -891,8 +895,8 @@ def _vector(name: str, value: Any, n: int) -> np.ndarray:
 
     Finiteness is checked by the compiled callers.
     """
-    if (type(value) is np.ndarray and value.dtype == _F64 and value.shape == (n,)
-            and value.flags.c_contiguous):
+    if (type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,)
+            and value.strides == _STRIDES):
         return value
     return as_vector(name, value, n)
 
