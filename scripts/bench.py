@@ -571,24 +571,37 @@ def print_sympy(s: dict[str, Any]) -> None:
     print(line)
 
 
+def linear_fit(n: list[int], y: list[float]) -> tuple[float, float]:
+    """Least-squares ``y = fixed + per_joint * n`` [µs, µs/joint]."""
+    per_joint, fixed = np.polyfit(np.array(n, dtype=float), np.array(y, dtype=float), 1)
+    return float(fixed), float(per_joint)
+
+
 def explain_scaling(d: dict[str, list]) -> str:
-    """One paragraph on the measured cost against n."""
-    s_td = fit_slope(d["n"], d["td_compiled"], 10)
-    s_fl = fit_slope(d["n"], d["dyn_fl_compiled"], 10)
-    s_floor = fit_slope(d["n"], d["floor"], 10)
-    s_peer = fit_slope(d["n"], d["peer"], 10)
-    i2, i30 = 0, len(d["n"]) - 1
+    """One paragraph on the measured cost against n (numbers from this run)."""
+    fits = {key: linear_fit(d["n"], d[key])
+            for key in ("floor", "td_compiled", "dyn_fl_compiled", "peer")}
+    slopes = {key: fit_slope(d["n"], d[key], 10) for key in fits}
+    last = len(d["n"]) - 1
+
+    def desc(key: str) -> str:
+        fixed, per = fits[key]
+        return (f"{d[key][0]:.1f} -> {d[key][last]:.1f} µs, ~{fixed:.1f} µs fixed + "
+                f"{per:.2f} µs/joint, log-log slope {slopes[key]:.2f} for n >= 10")
+
     return (
-        f"Scaling (n = {d['n'][0]}..{d['n'][-1]}): time_derivatives grows from "
-        f"{d['td_compiled'][i2]:.1f} to {d['td_compiled'][i30]:.1f} µs (log-log slope "
-        f"{s_td:.2f} for n >= 10): the Taylor-series Newton-Euler pass is O(n) (a fixed amount "
-        f"of series arithmetic per body) on top of a fixed cost of the Python call (argument "
-        f"checks, numba dispatch, boxing one array), which dominates for small n. The floor "
-        f"(crba + computeRNEADerivatives, slope {s_floor:.2f}) is O(n^2): the mass matrix and "
-        f"the two n x n derivative matrices have n^2 entries. The compiled FL step (slope "
-        f"{s_fl:.2f}) adds the O(n^2) CRBA and O(n^3) (tiny constant) Cholesky solves to two "
-        f"series passes, so it follows the floor's n^2 growth; the peer (slope {s_peer:.2f}) "
-        f"pays the floor plus aba, three rnea and the Python glue."
+        f"Scaling (random chains, n = {d['n'][0]}..{d['n'][-1]}). time_derivatives: "
+        f"{desc('td_compiled')}. One Taylor-series Newton-Euler pass does a fixed amount of "
+        f"series arithmetic per body, so it is O(n); its fixed part is the Python call "
+        f"(argument checks, numba dispatch of 9 arrays, one boxed result), which dominates "
+        f"for small n, so vsc's ratio to the floor falls as n grows. Floor (pin.crba + "
+        f"pin.computeRNEADerivatives): {desc('floor')}; both are O(n d) for depth d (= n on "
+        f"a chain), i.e. O(n^2) asymptotically, but their quadratic terms are still small "
+        f"at n <= 30. Compiled dynamic-FL step: {desc('dyn_fl_compiled')}: CRBA + RNEA, two "
+        f"series passes (degree 1, then 2) and two Cholesky solves (O(n^3) with a tiny "
+        f"constant), plus the fixed cost of its ~20-argument call. Peer: "
+        f"{desc('peer')}: its fixed part is Python glue and nine Pinocchio calls; it grows "
+        f"slowest, so its advantage factor shrinks with n (measured ratio in the table)."
     )
 
 

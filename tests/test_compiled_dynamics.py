@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 
 import vsc
+from vsc import dynamics
 from vsc.dynamics import RigidBodyDynamics, TimeDerivatives, _kernel
 from vsc.dynamics import compiled as cd
 from vsc.exceptions import (
@@ -277,10 +278,15 @@ def test_compiled_kernel_swaps_into_the_reference_path(monkeypatch):
 
 
 def test_compiled_dynamics_for_caches_per_model():
-    """compiled_dynamics_for returns one instance per model object, also via an Arm."""
+    """compiled_dynamics_for returns one instance per model object, also via an Arm.
+
+    vsc.dynamics re-exports the compiled names (lazily).
+    """
     arm = vsc.load_arm("two_link_planar")
     assert cd.compiled_dynamics_for(arm) is cd.compiled_dynamics_for(arm.model)
     assert cd.compiled_dynamics_for(arm).n == 2
+    assert dynamics.CompiledDynamics is cd.CompiledDynamics  # lazy re-export
+    assert dynamics.compiled_model(arm.model) is cd.compiled_model(arm.model)
 
 
 # ---------------------------------------------------------------------------------------

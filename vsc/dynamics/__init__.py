@@ -10,8 +10,23 @@ from vsc.dynamics.rigid_body import (
 
 __all__ = [
     "SUPPORTED_JOINT_KINDS",
+    "CompiledDynamics",
     "RigidBodyDynamics",
     "TimeDerivatives",
+    "compiled_dynamics_for",
+    "compiled_model",
     "dynamics_for",
     "time_derivatives",
 ]
+
+#: Names served lazily from :mod:`vsc.dynamics.compiled` (importing numba costs ~0.5 s).
+_COMPILED = ("CompiledDynamics", "compiled_dynamics_for", "compiled_model")
+
+
+def __getattr__(name: str):
+    """The compiled kernel's public names, imported on first use."""
+    if name in _COMPILED:
+        from vsc.dynamics import compiled
+
+        return getattr(compiled, name)
+    raise AttributeError(f"module 'vsc.dynamics' has no attribute {name!r}")
