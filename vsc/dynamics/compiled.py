@@ -210,7 +210,7 @@ def compiled_model(model: pin.Model) -> CompiledModel:
 # Compiled building blocks (3-vectors as scalars, no temporaries)
 # ---------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _placement_inverse_motion(R, p, m, out):  # pragma: no cover - compiled
     """``out = placement^-1 . m`` for a motion ``m = [l; w]``: ``[R^T (l - p x w); R^T w]``."""
     lx = m[0] - (p[1] * m[5] - p[2] * m[4])
@@ -221,7 +221,7 @@ def _placement_inverse_motion(R, p, m, out):  # pragma: no cover - compiled
         out[3 + r] = R[0, r] * m[3] + R[1, r] * m[4] + R[2, r] * m[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _placement_force(R, p, f, out):  # pragma: no cover - compiled
     """``out += placement . f`` for a force ``f = [l; a]``: ``[R l; R a + p x (R l)]``."""
     lx = R[0, 0] * f[0] + R[0, 1] * f[1] + R[0, 2] * f[2]
@@ -237,7 +237,7 @@ def _placement_force(R, p, f, out):  # pragma: no cover - compiled
     out[5] += p[0] * ly - p[1] * lx
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _trig_series(qs, nc, cs, sn):  # pragma: no cover - compiled
     """Taylor coefficients of ``cos q(t)``, ``sin q(t)`` (``nc`` of them) from those of ``q(t)``."""
     cs[0] = np.cos(qs[0])
@@ -253,7 +253,7 @@ def _trig_series(qs, nc, cs, sn):  # pragma: no cover - compiled
         sn[k] = s / k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _joint_inverse_motion_series(revolute, u, qs, cs, sn, Z, nc, out):  # pragma: no cover
     """``out_k`` = coefficients of ``X_J(q(t))^-1 . Z(t)`` (motion, parent joint frame to body).
 
@@ -294,7 +294,7 @@ def _joint_inverse_motion_series(revolute, u, qs, cs, sn, Z, nc, out):  # pragma
                 out[a + b, 2] -= qa * cz
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _joint_force_series(revolute, u, qs, cs, sn, F, nc, out):  # pragma: no cover - compiled
     """``out_k`` = coefficients of ``X_J(q(t)) . F(t)`` (force, body to parent joint frame).
 
@@ -539,7 +539,7 @@ def _local_transforms(kc, q, E, r):  # pragma: no cover - compiled
                     R[a, 0] * u[0] + R[a, 1] * u[1] + R[a, 2] * u[2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _motion_to_body(E, r, m, out):  # pragma: no cover - compiled
     """``out = [E^T (l - r x w); E^T w]`` (a parent-frame motion in body coordinates)."""
     lx = m[0] - (r[1] * m[5] - r[2] * m[4])
@@ -550,7 +550,7 @@ def _motion_to_body(E, r, m, out):  # pragma: no cover - compiled
         out[3 + a] = E[0, a] * m[3] + E[1, a] * m[4] + E[2, a] * m[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _force_to_parent(E, r, f, out):  # pragma: no cover - compiled
     """``out = [E l; E a + r x (E l)]`` (a body-frame force in parent coordinates)."""
     lx = E[0, 0] * f[0] + E[0, 1] * f[1] + E[0, 2] * f[2]
