@@ -427,3 +427,18 @@ def test_control_step_singular_state():
         step(0.5, x)
     assert info.value.joints == (0,) and info.value.time == 0.5
     np.testing.assert_array_equal(info.value.x, x)
+
+
+def test_progress_prints_compiling_at_most_once(capsys, tmp_path):
+    """Once compiled in this process, progress=True shows the bar and no "compiling" line."""
+    plant = make_plant("two_link_planar", "direct")
+    controller = make_controller(plant, "fl")
+    x0 = initial_state(plant, controller.q_ref, controller.k_ref)
+    simulate(plant, controller, 0.01, x0, dt=1e-3, backend="compiled", progress=True)
+    capsys.readouterr()
+    res = simulate(plant, controller, 0.02, x0, dt=1e-3, backend="compiled", progress=True)
+    err = capsys.readouterr().err
+    assert "compiling" not in err and "vsc [" in err
+    assert res.meta["compile_time"] == 0.0
+    res.save(tmp_path / "run.npz")
+    assert type(res).load(tmp_path / "run.npz").meta["backend"] == "compiled"

@@ -610,7 +610,8 @@ def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
 def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final: float,
                  mode: str, control_period: float, samples: np.ndarray, steps: int,
                  step: float, bound: float | None, bar: Any = None,
-                 setup: CompiledSetup | None = None) -> dict[str, np.ndarray]:
+                 setup: CompiledSetup | None = None,
+                 sample_period: float | None = None) -> dict[str, np.ndarray]:
     """Run the closed loop in numba and return the logged arrays of :class:`Results`.
 
     Args:
@@ -627,6 +628,9 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         bound: Optional bound on ``max |x|``.
         bar: Optional progress bar (``update(t)`` between chunks).
         setup: A prepared :func:`build_setup` (built here if None).
+        sample_period: The nominal sample interval in [s] (sampled mode merges control
+            and sample instants closer than 1e-9 of the shorter period); default: the first
+            interval of ``samples``.
 
     Returns:
         ``{"q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
@@ -687,8 +691,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         from vsc.simulation.simulate import _on_grid
 
         control_times = sample_grid(t0, t_final, control_period)
-        tol = 1e-9 * min(control_period, float(samples[1] - samples[0]) if count > 1
-                         else control_period)
+        nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
+        tol = 1e-9 * min(control_period, nominal)
         points = np.sort(np.concatenate([control_times, samples]))
         points = points[np.concatenate([[True], np.diff(points) > tol])]
         is_sample = _on_grid(points, samples, tol)

@@ -320,7 +320,8 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
     try:
         arrays = compiled.run_compiled(plant, controller, x0, t0, t_final, run["mode"],
                                        run["control_period"], samples, run["steps"],
-                                       run["step"], run["bound"], bar, setup)
+                                       run["step"], run["bound"], bar, setup,
+                                       run["sample_period"])
     except BaseException:
         if bar is not None:
             bar.abort()
