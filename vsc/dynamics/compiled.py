@@ -932,6 +932,7 @@ def _checked_forward_dynamics(floats, ints, gravity, armature, q, dq,
 
 
 _F64 = np.dtype(np.float64)
+_NEW_TUPLE = tuple.__new__
 _STRIDES = (8,)
 
 
@@ -1017,11 +1018,15 @@ class CompiledDynamics:
         self.model = model
         self.n = int(model.nv)
         self._floats, self._ints = _pack(self.constants)
+        self._shape = (self.n,)
+        # A view of the model's own gravity (a fixed-size member: its address never
+        # changes while self.model lives), so assignments to model.gravity show through.
+        # model.armature is re-read per call: a resize could move its storage.
+        self._gravity = model.gravity.vector
 
     def _call(self, function: Any, *args: Any) -> np.ndarray:
         """``function(packed constants, model.gravity, model.armature, *args)``."""
-        model = self.model
-        return function(self._floats, self._ints, model.gravity.vector, model.armature, *args)
+        return function(self._floats, self._ints, self._gravity, self.model.armature, *args)
 
     def _check(self, **arrays: np.ndarray) -> None:
         """Raise the reference path's error for the first non-finite argument."""
@@ -1046,15 +1051,24 @@ class CompiledDynamics:
             ShapeError: If an argument is not of shape ``(n,)`` (or a scalar).
             NonFiniteError: If an argument has NaN or infinite entries.
         """
-        n = self.n
-        q, dq, ddq = _vector("q", q, n), _vector("dq", dq, n), _vector("ddq", ddq, n)
-        d3q, d4q = _vector("d3q", d3q, n), _vector("d4q", d4q, n)
-        model = self.model  # gravity and armature as the model has them now
-        out = _checked_time_derivatives(self._floats, self._ints, model.gravity.vector,
-                                        model.armature, q, dq, ddq, d3q, d4q)
+        shape = self._shape
+        nd = np.ndarray
+        if not (type(q) is nd and type(dq) is nd and type(ddq) is nd and type(d3q) is nd
+                and type(d4q) is nd and q.shape == shape and dq.shape == shape
+                and ddq.shape == shape and d3q.shape == shape and d4q.shape == shape
+                and q.dtype is _F64 and dq.dtype is _F64 and ddq.dtype is _F64
+                and d3q.dtype is _F64 and d4q.dtype is _F64 and q.strides == _STRIDES
+                and dq.strides == _STRIDES and ddq.strides == _STRIDES
+                and d3q.strides == _STRIDES and d4q.strides == _STRIDES):
+            n = self.n
+            q, dq, ddq = _vector("q", q, n), _vector("dq", dq, n), _vector("ddq", ddq, n)
+            d3q, d4q = _vector("d3q", d3q, n), _vector("d4q", d4q, n)
+        # gravity (a view of the model's fixed-size storage) and armature as they are now
+        out = _checked_time_derivatives(self._floats, self._ints, self._gravity,
+                                        self.model.armature, q, dq, ddq, d3q, d4q)
         if out.shape[0] == 0:
             self._check(q=q, dq=dq, ddq=ddq, d3q=d3q, d4q=d4q)
-        return TimeDerivatives(out[0], out[1], out[2])
+        return _NEW_TUPLE(TimeDerivatives, out)
 
     def mass_matrix(self, q: Any) -> np.ndarray:
         """Joint-space inertia matrix ``M(q)`` of eq. (1), full and symmetric.
