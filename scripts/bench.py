@@ -425,8 +425,11 @@ def plot_scaling(data: dict[str, list], path: Path, machine_line: str) -> None:
         ax.plot(n, data[key], style, label=label, markersize=3)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import NullFormatter
+
     ax.set_xticks([2, 3, 5, 7, 10, 15, 20, 30])
     ax.set_xticklabels(["2", "3", "5", "7", "10", "15", "20", "30"])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("joints n (random chains)")
     ax.set_ylabel("time per call [µs] (median)")
     ax.set_title("Cost against joint count", fontsize=10)
