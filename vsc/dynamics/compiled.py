@@ -27,7 +27,8 @@ body inertia, all in body coordinates:
 - body velocity ``v_i = X_i v_parent + S_i q'_i``; since body coordinates move with the body,
   the spatial acceleration is the plain derivative of these coordinates, ``v_i'``;
 - the base accelerates by ``-g`` (Pinocchio's gravity trick): ``g_i = X_i g_parent``,
-  ``g_0 = -model.gravity``;
+  ``g_0 = -model.gravity``; its higher coefficients follow from ``g_i' = -v_i x g_i`` (the
+  body coordinates of a vector fixed in the world);
 - body force ``f_i = I_i (v_i' + g_i) + v_i x* I_i v_i``, subtree force
   ``F_i = f_i + sum_children X_c^T F_c``, torque ``tau_i = S_i . F_i`` (+ armature q''_i).
 
@@ -423,16 +424,24 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
             v[i, k, o] += u[0] * qd[i, k]
             v[i, k, o + 1] += u[1] * qd[i, k]
             v[i, k, o + 2] += u[2] * qd[i, k]
-        # gravity: g_i = X_J (X_T^-1 g_parent)
-        if j >= 0:
-            for k in range(nf):
-                _placement_inverse_motion(R, p, g[j, k], Z[k])
-        else:
-            _placement_inverse_motion(R, p, base_g, Z[0])
-            for k in range(1, nf):
-                for r in range(6):
-                    Z[k, r] = 0.0
-        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, nf, g[i])
+        # gravity: g_i(0) = X_J (X_T^-1 g_parent(0)); g_i holds the body coordinates of a
+        # constant world vector, so g_i' = -v_i x g_i: (k+1) g_{k+1} = -sum_a v_a x g_{k-a}
+        _placement_inverse_motion(R, p, g[j, 0] if j >= 0 else base_g, Z[0])
+        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, 1, g[i])
+        for k in range(nf - 1):
+            scale = -1.0 / (k + 1)
+            for b in range(k + 1):
+                e = k - b
+                lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+                wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+                ml0, ml1, ml2 = g[i, e, 0], g[i, e, 1], g[i, e, 2]
+                mw0, mw1, mw2 = g[i, e, 3], g[i, e, 4], g[i, e, 5]
+                g[i, k + 1, 0] += scale * (wy * ml2 - wz * ml1 + ly * mw2 - lz * mw1)
+                g[i, k + 1, 1] += scale * (wz * ml0 - wx * ml2 + lz * mw0 - lx * mw2)
+                g[i, k + 1, 2] += scale * (wx * ml1 - wy * ml0 + lx * mw1 - ly * mw0)
+                g[i, k + 1, 3] += scale * (wy * mw2 - wz * mw1)
+                g[i, k + 1, 4] += scale * (wz * mw0 - wx * mw2)
+                g[i, k + 1, 5] += scale * (wx * mw1 - wy * mw0)
         # a = v' + g; h = I v; f = I a + v x* h
         body_inertia = inertia[i]
         for k in range(nf):
