@@ -229,7 +229,7 @@ def two_link_refs():
 
 @pytest.mark.parametrize("model_name", ["direct", "preload", "antagonistic_exponential"])
 def test_feedforward_reproduces_references_open_loop(model_name):
-    """Sec. III: the feedforward alone, from the matching state, reproduces q_d, σ_d (≤ 1e-6, 1 s)."""
+    """Sec. III: the feedforward alone, from x_d(0), reproduces q_d and σ_d (1 s, ≤ 1e-6)."""
     plant = make_plant("two_link_planar", model_name)
     q_ref, k_ref = two_link_refs()
     ctrl = FeedforwardController(plant, q_ref, k_ref)

@@ -25,7 +25,7 @@ def test_paper_convention_reproduces_section_v_gains():
 
 
 def test_standard_convention_gives_literal_table_i_gains():
-    """Q = diag(w, 0, ...), R = w_tau read literally gives 1000, 464.7, 108.0, 14.7 and 100, 14.1."""
+    """Q = diag(w, 0, ...), R = w_tau read literally: 1000, 464.7, 108.0, 14.7 and 100, 14.1."""
     g = care_gains(2, 1e6, 1e4, 1.0, convention="standard")
     np.testing.assert_allclose(g.position[0], [1000.0, 464.7, 108.0, 14.7], atol=0.051)
     np.testing.assert_allclose(g.stiffness[0], [100.0, 14.1], atol=0.051)
