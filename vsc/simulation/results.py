@@ -7,10 +7,10 @@ the metadata as a JSON string. Its schema is versioned by ``meta["format_version
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc._io import write_atomic
 from vsc.exceptions import ParameterError, ResultsFormatError, ResultsNotFoundError
 
 #: The results file format this version of vsc writes and the newest it reads.
@@ -128,24 +129,9 @@ class Results:
         meta.setdefault("format_version", FORMAT_VERSION)
         text = json.dumps(to_jsonable(meta), allow_nan=True)
         arrays = {name: getattr(self, name) for name in ARRAYS}
-        folder = path.parent if str(path.parent) else Path(".")
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-        try:
-            umask = os.umask(0)  # mkstemp makes 0600 files: give the usual permissions
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-            with os.fdopen(fd, "wb") as handle:
-                np.savez_compressed(handle, meta=np.array(text), **arrays)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
-        return path
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, meta=np.array(text), **arrays)
+        return write_atomic(path, buffer.getvalue())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Results:

@@ -20,8 +20,9 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
+from vsc._io import write_atomic
 from vsc.exceptions import ParameterError
-from vsc.viewer._data import resolve_arm, stiffness_range, trajectory, write_atomic
+from vsc.viewer._data import resolve_arm, stiffness_range, trajectory
 from vsc.viewer._meshcat import Visualizer
 from vsc.viewer.markers import StiffnessScale
 from vsc.viewer.recorder import SceneRecorder

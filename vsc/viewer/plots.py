@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from vsc._io import write_atomic
 from vsc.exceptions import ParameterError
-from vsc.viewer._data import trajectory, write_atomic
+from vsc.viewer._data import trajectory
 
 #: Smallest value drawn on logarithmic error axes (exact zeros are drawn here).
 LOG_FLOOR: float = 1e-16
