@@ -124,3 +124,62 @@ def test_companion_matrix_has_the_gains_as_characteristic_polynomial():
     g = paper_gains(1)
     eig = np.sort_complex(np.linalg.eigvals(companion_matrix(g.position[0])))
     np.testing.assert_allclose(eig, np.sort_complex(g.poles()[0][0]), rtol=1e-9)
+
+
+PANDA_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+
+
+@pytest.fixture(scope="module")
+def panda():
+    arm = vsc.load_arm("panda")
+    params = VsaParameters.from_file("panda", arm.n)
+    return VariableStiffnessArm(arm, DirectStiffness(params.stiffness_min,
+                                                     params.stiffness_max), params)
+
+
+def panda_refs(variant):
+    home = np.array(PANDA_HOME)
+    if variant == 0:
+        q = Sum([Polynomial(home, home + 0.3, 0.1, 0.8),
+                 Sinusoid(np.full(7, 0.05), 0.7, 0.0, 0.0)])
+        k = Stack([StateVariableFilter(1500.0, [(0.2, 2200.0)], bandwidth=10.0, order=3)] * 4
+                  + [Sinusoid(200.0, 0.5, 0.0, 500.0)] * 3)
+    else:
+        q = Sum([Polynomial(home, home - 0.2, 0.2, 0.9),
+                 Sinusoid(np.full(7, 0.08), 0.4, 1.0, 0.0)])
+        k = Stack([Sinusoid(400.0, 0.8, 0.0, 1200.0)] * 4
+                  + [StateVariableFilter(600.0, [(0.3, 300.0)], bandwidth=8.0, order=3)] * 3)
+    return q, k
+
+
+def test_panda_tracks_and_decouples(panda):
+    """On the 7-joint Panda: exact tracking, and q independent of k_d, k independent of q_d."""
+    q0, k0 = panda_refs(0)
+    q1, k1 = panda_refs(1)
+    base, _ = run(panda, q0, k0)
+    assert np.max(np.abs(base.q - base.q_des)) <= 1e-7
+    assert np.max(np.abs(base.k - base.k_des)) <= 1e-6
+    other_k, _ = run(panda, q0, k1)
+    other_q, _ = run(panda, q1, k0)
+    assert np.max(np.abs(other_k.k - base.k)) > 100.0
+    assert np.max(np.abs(other_k.q - base.q)) <= 1e-8
+    assert np.max(np.abs(other_q.q - base.q)) > 0.1
+    assert np.max(np.abs(other_q.k - base.k)) <= 1e-8
+
+
+def test_panda_errors_follow_the_designed_poles(panda):
+    """On Panda, errors from a perturbed state follow the linear error dynamics (≤ 1e-6)."""
+    q_ref, k_ref = panda_refs(0)
+    n = panda.n
+    x0 = initial_state(panda, q_ref, k_ref)
+    x0[:n] += 0.01
+    x0[2 * n:3 * n] += 0.01
+    x0[4 * n:5 * n] += 50.0
+    res, ctrl = run(panda, q_ref, k_ref, x0=x0)
+    terms = Linearizer(panda).terms(x0)
+    qd, kd = ctrl.reference_derivatives(0.0)
+    e0_q = qd[:4] - np.stack([terms.q, terms.dq, terms.ddq, terms.d3q])
+    e0_k = kd[:2] - np.stack([terms.sigma, terms.dsigma])
+    e_q, e_k = predicted_errors(ctrl.gains, e0_q, e0_k, res.t)
+    assert np.max(np.abs((res.q_des - res.q) - e_q)) <= 1e-6
+    assert np.max(np.abs((res.k_des - res.k) - e_k)) <= 1e-6
