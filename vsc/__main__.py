@@ -153,8 +153,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _out(f"max position error  {errors['q']:.3e} rad")
     _out(f"max stiffness error {errors['k']:.3e} N m/rad")
     _out(f"simulated time      {simulated:.3f} s")
-    _out(f"wall time           {wall:.2f} s")
-    _out(f"real-time factor    {simulated / wall:.3g}" if wall > 0 else
+    loop = float(results.meta.get("wall_time", wall))
+    compile_time = float(results.meta.get("compile_time") or 0.0)
+    extra = f", {compile_time:.1f} s compiling (first run only)" if compile_time >= 0.5 else ""
+    _out(f"wall time           {loop:.2f} s simulating ({wall:.2f} s in all{extra})")
+    _out(f"real-time factor    {simulated / loop:.3g}" if loop > 0 else
          "real-time factor    inf")
     _out(f"wrote               {', '.join(str(out / name) for name in written)}")
     return 0
