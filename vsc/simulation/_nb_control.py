@@ -406,3 +406,93 @@ def nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness
 def nb_held_derivative(cm, kind, sp, cB, cDm, Dl, x, u, dx):
     """ẋ = F(x, u) with a held input (sampled mode)."""
     nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, False, np.empty(0), dx)
+
+
+def pack_control(plant_args: tuple, control_args: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """All constants of :func:`nb_control` in two flat arrays (int, float), for Python callers.
+
+    numba's dispatcher costs per argument (a CompiledModel alone is eight arrays), so the
+    single-step entry point :func:`nb_control_packed` takes these two and unpacks views.
+
+    Args:
+        plant_args: ``(cm, kind, sp, cB, cDm, Dl)`` of a ``CompiledSetup``.
+        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high)``.
+
+    Returns:
+        ``(ints, floats)``: ``ints = [n, P, ctrl, kind, stiffness_output, parent (n),
+        revolute (n)]``; ``floats`` = the model's axis, rotation, translation, inertia,
+        gravity (6), armature, then sp ``(n, P)``, cB, cDm, Dl, Pq ``(n, 4)``, Pk ``(n, 2)``,
+        kp, kv, ks (2), k_low, k_high, each raveled in C order.
+    """
+    cm, kind, sp, cB, cDm, Dl = plant_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = control_args
+    n = cB.shape[0]
+    P = sp.shape[1]
+    ints = np.concatenate([np.array([n, P, int(ctrl), int(kind), int(bool(so))]),
+                           cm.parent, cm.revolute]).astype(np.int64)
+    floats = np.concatenate([np.ravel(a) for a in (
+        cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, sp, cB, cDm,
+        Dl, Pq, Pk, kp, kv, ks, k_low, k_high)]).astype(np.float64)
+    return np.ascontiguousarray(ints), np.ascontiguousarray(floats)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_control_packed(ints, floats, x, qd, kd, out, bad):
+    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, seven arguments).
+
+    Args:
+        ints: The int constants of :func:`pack_control`.
+        floats: Its float constants.
+        x: State ``(6n,)``.
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        kd: σ_d and derivatives 0..2 ``(3, n)``.
+        out: ``(8n + 4,)`` float, written: u ``(2n,)``, then err_x ``(6n,)``, then info
+            ``(4,)`` (as :func:`nb_control` writes them).
+        bad: ``(2n,)`` int, written.
+
+    Returns:
+        The status (``OK`` or a failure code of :func:`nb_control`).
+    """
+    n = ints[0]
+    P = ints[1]
+    ctrl = ints[2]
+    kind = ints[3]
+    so = ints[4] != 0
+    o = 0
+    axis = floats[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    rotation = floats[o:o + 9 * n].reshape((n, 3, 3))
+    o += 9 * n
+    translation = floats[o:o + 3 * n].reshape((n, 3))
+    o += 3 * n
+    inertia = floats[o:o + 36 * n].reshape((n, 6, 6))
+    o += 36 * n
+    gravity = floats[o:o + 6]
+    o += 6
+    armature = floats[o:o + n]
+    o += n
+    sp = floats[o:o + n * P].reshape((n, P))
+    o += n * P
+    cB = floats[o:o + n]
+    cDm = floats[o + n:o + 2 * n]
+    Dl = floats[o + 2 * n:o + 3 * n]
+    o += 3 * n
+    Pq = floats[o:o + 4 * n].reshape((n, 4))
+    o += 4 * n
+    Pk = floats[o:o + 2 * n].reshape((n, 2))
+    o += 2 * n
+    kp = floats[o:o + n]
+    kv = floats[o + n:o + 2 * n]
+    o += 2 * n
+    ks = floats[o:o + 2]
+    o += 2
+    k_low = floats[o:o + n]
+    k_high = floats[o + n:o + 2 * n]
+    cm = (ints[5:5 + n], ints[5 + n:5 + 2 * n], axis, rotation, translation, inertia, gravity,
+          armature)
+    u = out[0:2 * n]
+    err_x = out[2 * n:8 * n]
+    info = out[8 * n:8 * n + 4]
+    status, _, _ = nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, so, kp, kv,
+                              ks, k_low, k_high, u, err_x, info, bad)
+    return status

@@ -469,7 +469,8 @@ def _refresh_stale_caches() -> None:
     files.append(pathlib.Path(nb_fg.__code__.co_filename))
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, C.nb_fl_law, C.nb_feedforward,
-                   C.nb_control, C.nb_plant, C.nb_closed_loop, C.nb_held_derivative]
+                   C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
+                   C.nb_held_derivative]
     cache = getattr(_run_continuous, "_cache", None)
     path = getattr(cache, "_cache_path", None)
     if path is None:
@@ -758,19 +759,19 @@ class CompiledControlStep:
 
     def __init__(self, plant: Any, controller: Any):
         self.setup = build_setup(plant, controller)
-        self.function = C.nb_control
+        self.function = C.nb_control_packed
         self.plant = plant
         n = self.setup.n
-        self._u = np.empty(2 * n)
-        self._scratch = _scratch(n)
+        self._ints, self._floats = C.pack_control(self.setup.plant_args, self.setup.control_args)
+        # u, err_x and info in one array; bad beside it (C.nb_control_packed)
+        self._out = np.zeros(8 * n + 4)
+        self._bad = np.zeros(2 * n, dtype=np.int64)
+        self._u = self._out[:2 * n]
+        self._scratch = (self._out[2 * n:8 * n], self._out[8 * n:], self._bad)
 
     def arguments(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray) -> tuple:
         """The positional arguments of :attr:`function` for state x and reference rows."""
-        cm, kind, sp, cB, cDm, Dl = self.setup.plant_args
-        ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = self.setup.control_args
-        err_x, info, bad = self._scratch
-        return (ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low,
-                k_high, self._u, err_x, info, bad)
+        return (self._ints, self._floats, x, qd, kd, self._out, self._bad)
 
     def evaluate(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
                  t: float | None = None) -> np.ndarray:
@@ -780,7 +781,7 @@ class CompiledControlStep:
             SingularDecouplingError: If the law is undefined at x.
             StiffnessRangeError: If σ_d is outside the model's range (feedforward laws).
         """
-        status = self.function(*self.arguments(x, qd, kd))[0]
+        status = self.function(self._ints, self._floats, x, qd, kd, self._out, self._bad)
         if status != C.OK:
             err_x, info, bad = self._scratch
             raise _failure(self.setup, self.plant, status, math.nan if t is None else t, 0.0,
