@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from dynamics_models import MODELS, model_of, random_joint, random_model, rel_err  # noqa: I001
+from dynamics_models import random_state as _random_state
 
 import vsc
 from vsc.dynamics import (
@@ -38,105 +39,13 @@ LINK_INERTIA = 1.15e-2  # [kg m^2] about the centre of mass
 GRAVITY = 9.81  # [m/s^2]
 
 
-def _robots_dir():
-    return importlib.metadata.distribution("example-robot-data").locate_file(
-        "cmeel.prefix/share/example-robot-data/robots")
-
-
-def _build_two_link() -> pin.Model:
-    """Table I arm: links along x, joint axes along y, gravity -z in the plane of motion."""
-    model = pin.Model()
-    model.name = "two_link_planar"
-    inertia = pin.Inertia(LINK_MASS, np.array([LINK_COM, 0.0, 0.0]),
-                          np.diag([1e-4, LINK_INERTIA, LINK_INERTIA]))
-    parent = 0
-    for i, offset in enumerate((0.0, LINK_LENGTH)):
-        placement = pin.SE3(np.eye(3), np.array([offset, 0.0, 0.0]))
-        parent = model.addJoint(parent, pin.JointModelRY(), placement, f"joint{i + 1}")
-        model.appendBodyToJoint(parent, inertia, pin.SE3.Identity())
-    return model
-
-
-def _two_link() -> pin.Model:
-    if hasattr(vsc, "load_arm"):
-        return vsc.load_arm("two_link_planar").model
-    return _build_two_link()
-
-
-def _panda(fingers: bool) -> pin.Model:
-    model = pin.buildModelFromUrdf(str(_robots_dir() / "panda_description/urdf/panda.urdf"))
-    if fingers:
-        return model  # a tree: two prismatic fingers (PY, PrismaticUnaligned) on link 7
-    locked = [model.getJointId(f"panda_finger_joint{i}") for i in (1, 2)]
-    return pin.buildReducedModel(model, locked, pin.neutral(model))
-
-
-def _ur5() -> pin.Model:
-    return pin.buildModelFromUrdf(str(_robots_dir() / "ur_description/urdf/ur5_robot.urdf"))
-
-
-def _random_joint(rng: np.random.Generator, kind: int):
-    axis = rng.standard_normal(3)
-    axis /= np.linalg.norm(axis)
-    return [pin.JointModelRevoluteUnaligned(axis), pin.JointModelPrismaticUnaligned(axis),
-            pin.JointModelRX(), pin.JointModelRY(), pin.JointModelRZ(),
-            pin.JointModelPX(), pin.JointModelPY(), pin.JointModelPZ()][kind]
-
-
-def _random_model(n: int, seed: int, tree: bool = False, extras: bool = False) -> pin.Model:
-    """Random chain (or tree) with every supported joint kind, random placements and bodies.
-
-    ``extras`` adds armature and a non-default gravity direction.
-    """
-    rng = np.random.default_rng(seed)
-    model = pin.Model()
-    model.name = f"random_{'tree' if tree else 'chain'}_{n}"
-    path = [0]  # the last joint and its ancestors: a depth-first order, as Pinocchio needs
-    for i in range(n):
-        kind = i if i < 8 else int(rng.choice(8, p=[0.3, 0.1, 0.15, 0.15, 0.15, 0.05, 0.05, 0.05]))
-        placement = pin.SE3(pin.exp3(rng.standard_normal(3)), rng.uniform(-0.3, 0.3, 3))
-        if tree:
-            path = path[:int(rng.integers(1, len(path) + 1))]
-        parent = path[-1]
-        jid = model.addJoint(parent, _random_joint(rng, kind), placement, f"j{i}")
-        path.append(jid)
-        rot = pin.exp3(rng.standard_normal(3))
-        inertia = pin.Inertia(rng.uniform(0.2, 3.0), rng.uniform(-0.2, 0.2, 3),
-                              rot @ np.diag(rng.uniform(0.005, 0.1, 3)) @ rot.T)
-        model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-    if extras:
-        model.armature = rng.uniform(0.0, 0.5, n)
-        model.gravity = pin.Motion(np.r_[rng.standard_normal(3) * 5.0, 0.0, 0.0, 0.0])
-    return model
-
-
-MODEL_BUILDERS = {
-    "two_link_planar": _two_link,
-    "panda": lambda: _panda(fingers=False),
-    "panda_with_fingers": lambda: _panda(fingers=True),
-    "ur5": _ur5,
-    "sample_manipulator": pin.buildSampleModelManipulator,
-    "random_chain_12": lambda: _random_model(12, seed=12),
-    "random_chain_30": lambda: _random_model(30, seed=30),
-    "random_tree_12": lambda: _random_model(12, seed=7, tree=True, extras=True),
-}
-MODELS = list(MODEL_BUILDERS)
 SEEDS = [0, 1, 2]
-
-
-@functools.cache
-def model_of(name: str) -> pin.Model:
-    return MODEL_BUILDERS[name]()
 
 
 def random_state(model: pin.Model, seed: int) -> np.ndarray:
     """Rows q, dq, ddq, d3q, d4q ~ N(0, 1)."""
-    return np.random.default_rng(1000 + seed).standard_normal((5, model.nv))
+    return _random_state(model, seed, 1000)
 
-
-def rel_err(a: np.ndarray, b: np.ndarray) -> float:
-    """|a - b|_inf / max(1, |b|_inf)."""
-    return float(np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b))))
 
 
 # ---------------------------------------------------------------------------------------
@@ -329,7 +238,7 @@ def test_mass_bias_gravity_match_rnea(name):
 
 def test_gravity_and_armature_changes_are_picked_up():
     """Changing model.gravity or model.armature after first use changes the result to match."""
-    model = _random_model(6, seed=3)
+    model = random_model(6, seed=3)
     dynamics = dynamics_for(model)
     x = random_state(model, 9)
     before = dynamics.time_derivatives(*x).tau
@@ -442,7 +351,7 @@ def test_supported_joint_kinds_are_exactly_the_one_dof_ones():
         "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
     rng = np.random.default_rng(0)
     for kind in range(8):
-        model = _model_with(_random_joint(rng, kind))
+        model = _model_with(random_joint(rng, kind))
         x = random_state(model, 14)
         assert rel_err(time_derivatives(model, *x).tau,
                        pin.rnea(model, model.createData(), *x[:3])) < 1e-12
