@@ -443,19 +443,33 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
                 g[i, k + 1, 4] += scale * (wz * mw0 - wx * mw2)
                 g[i, k + 1, 5] += scale * (wx * mw1 - wy * mw0)
         # a = v' + g; h = I v; f = I a + v x* h
-        body_inertia = inertia[i]
         for k in range(nf):
             for r in range(6):
                 a[k, r] = (k + 1) * v[i, k + 1, r] + g[i, k, r]
+        # I x = [m l - c x w; c x l + I_o w] (c = m com: the 6x6 is [[m, -[c]x], [[c]x, I_o]])
+        Ii = inertia[i]
+        m = Ii[0, 0]
+        cx, cy, cz = Ii[5, 1], Ii[3, 2], Ii[4, 0]
+        i00, i01, i02 = Ii[3, 3], Ii[3, 4], Ii[3, 5]
+        i10, i11, i12 = Ii[4, 3], Ii[4, 4], Ii[4, 5]
+        i20, i21, i22 = Ii[5, 3], Ii[5, 4], Ii[5, 5]
         for k in range(nf):
-            for r in range(6):
-                sa = 0.0
-                sh = 0.0
-                for c in range(6):
-                    sa += body_inertia[r, c] * a[k, c]
-                    sh += body_inertia[r, c] * v[i, k, c]
-                F[i, k, r] += sa
-                h[k, r] = sh
+            lx, ly, lz = a[k, 0], a[k, 1], a[k, 2]
+            wx, wy, wz = a[k, 3], a[k, 4], a[k, 5]
+            F[i, k, 0] += m * lx - (cy * wz - cz * wy)
+            F[i, k, 1] += m * ly - (cz * wx - cx * wz)
+            F[i, k, 2] += m * lz - (cx * wy - cy * wx)
+            F[i, k, 3] += (cy * lz - cz * ly) + (i00 * wx + i01 * wy + i02 * wz)
+            F[i, k, 4] += (cz * lx - cx * lz) + (i10 * wx + i11 * wy + i12 * wz)
+            F[i, k, 5] += (cx * ly - cy * lx) + (i20 * wx + i21 * wy + i22 * wz)
+            lx, ly, lz = v[i, k, 0], v[i, k, 1], v[i, k, 2]
+            wx, wy, wz = v[i, k, 3], v[i, k, 4], v[i, k, 5]
+            h[k, 0] = m * lx - (cy * wz - cz * wy)
+            h[k, 1] = m * ly - (cz * wx - cx * wz)
+            h[k, 2] = m * lz - (cx * wy - cy * wx)
+            h[k, 3] = (cy * lz - cz * ly) + (i00 * wx + i01 * wy + i02 * wz)
+            h[k, 4] = (cz * lx - cx * lz) + (i10 * wx + i11 * wy + i12 * wz)
+            h[k, 5] = (cx * ly - cy * lx) + (i20 * wx + i21 * wy + i22 * wz)
         for k in range(nf):
             for b in range(k + 1):
                 e = k - b
@@ -590,7 +604,7 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
     v = work[12 * n:18 * n].reshape((n, 6))
     a = work[18 * n:24 * n].reshape((n, 6))
     F = work[24 * n:30 * n].reshape((n, 6))
-    Ic = work[30 * n:66 * n].reshape((n, 6, 6))
+    Ic = work[30 * n:43 * n].reshape((n, 13))  # composite (m, h, I_o), see below
     w0 = 66 * n
     base_g = work[w0:w0 + 6]
     zero = work[w0 + 6:w0 + 12]
@@ -598,7 +612,6 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
     sx = work[w0 + 18:w0 + 24]
     tmp = work[w0 + 24:w0 + 30]
     f = work[w0 + 30:w0 + 36]
-    X = work[w0 + 36:w0 + 72].reshape((6, 6))
     T = work[w0 + 72:w0 + 108].reshape((6, 6))
     _local_transforms(kc, q, E, r)
     if want_bias:
@@ -628,15 +641,24 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
             a[i, 3] += wy * sx[5] - wz * sx[4]
             a[i, 4] += wz * sx[3] - wx * sx[5]
             a[i, 5] += wx * sx[4] - wy * sx[3]
-            body_inertia = inertia[i]
-            for k in range(6):
-                sa = 0.0
-                sh = 0.0
-                for c in range(6):
-                    sa += body_inertia[k, c] * a[i, c]
-                    sh += body_inertia[k, c] * v[i, c]
-                F[i, k] += sa
-                h[k] = sh
+            # I x = [m l - c x w; c x l + I_o w] (c = m com), as in _rnea_series
+            Ii = inertia[i]
+            m = Ii[0, 0]
+            cx, cy, cz = Ii[5, 1], Ii[3, 2], Ii[4, 0]
+            ax, ay, az = a[i, 0], a[i, 1], a[i, 2]
+            bx, by, bz = a[i, 3], a[i, 4], a[i, 5]
+            F[i, 0] += m * ax - (cy * bz - cz * by)
+            F[i, 1] += m * ay - (cz * bx - cx * bz)
+            F[i, 2] += m * az - (cx * by - cy * bx)
+            F[i, 3] += (cy * az - cz * ay) + (Ii[3, 3] * bx + Ii[3, 4] * by + Ii[3, 5] * bz)
+            F[i, 4] += (cz * ax - cx * az) + (Ii[4, 3] * bx + Ii[4, 4] * by + Ii[4, 5] * bz)
+            F[i, 5] += (cx * ay - cy * ax) + (Ii[5, 3] * bx + Ii[5, 4] * by + Ii[5, 5] * bz)
+            h[0] = m * lx - (cy * wz - cz * wy)
+            h[1] = m * ly - (cz * wx - cx * wz)
+            h[2] = m * lz - (cx * wy - cy * wx)
+            h[3] = (cy * lz - cz * ly) + (Ii[3, 3] * wx + Ii[3, 4] * wy + Ii[3, 5] * wz)
+            h[4] = (cz * lx - cx * lz) + (Ii[4, 3] * wx + Ii[4, 4] * wy + Ii[4, 5] * wz)
+            h[5] = (cx * ly - cy * lx) + (Ii[5, 3] * wx + Ii[5, 4] * wy + Ii[5, 5] * wz)
             F[i, 0] += wy * h[2] - wz * h[1]
             F[i, 1] += wz * h[0] - wx * h[2]
             F[i, 2] += wx * h[1] - wy * h[0]
@@ -653,42 +675,70 @@ def _mass_and_bias(kc, q, dq, want_mass, want_bias, gravity_only, M, N):  # prag
                 for k in range(6):
                     F[j, k] += tmp[k]
     if want_mass:
-        # Composite inertias Ic_parent += X^T Ic X, X = [[E^T, -E^T [r]x], [0, E^T]].
+        # Composite inertias as (m, h = m c, I_o about the body origin): the 6x6 matrix is
+        # [[m 1, -[h]x], [[h]x, I_o]]. Carried to the parent frame (p = r + E rho):
+        # h' = E h + m r, I_o' = E I_o E^T + m (|r|^2 1 - r r^T) + 2 (r.Eh) 1 - r (Eh)^T - (Eh) r^T.
         for i in range(n):
-            for a in range(6):
-                for b in range(6):
-                    Ic[i, a, b] = inertia[i, a, b]
+            Ii = inertia[i]
+            Ic[i, 0] = Ii[0, 0]
+            Ic[i, 1] = Ii[5, 1]
+            Ic[i, 2] = Ii[3, 2]
+            Ic[i, 3] = Ii[4, 0]
+            for a in range(3):
+                for b in range(3):
+                    Ic[i, 4 + 3 * a + b] = Ii[3 + a, 3 + b]
         for i in range(n - 1, -1, -1):
             j = parent[i]
             if j < 0:
                 continue
             Ei = E[i]
-            ri = r[i]
+            rx, ry, rz = r[i, 0], r[i, 1], r[i, 2]
+            m = Ic[i, 0]
+            hx = Ei[0, 0] * Ic[i, 1] + Ei[0, 1] * Ic[i, 2] + Ei[0, 2] * Ic[i, 3]
+            hy = Ei[1, 0] * Ic[i, 1] + Ei[1, 1] * Ic[i, 2] + Ei[1, 2] * Ic[i, 3]
+            hz = Ei[2, 0] * Ic[i, 1] + Ei[2, 1] * Ic[i, 2] + Ei[2, 2] * Ic[i, 3]
+            for a in range(3):  # T = E I_o (rows a), then (T E^T)[a, b]
+                for b in range(3):
+                    T[a, b] = (Ei[a, 0] * Ic[i, 4 + b] + Ei[a, 1] * Ic[i, 7 + b]
+                               + Ei[a, 2] * Ic[i, 10 + b])
+            rr = rx * rx + ry * ry + rz * rz
+            rh = rx * hx + ry * hy + rz * hz
+            rv = (rx, ry, rz)
+            hv = (hx, hy, hz)
             for a in range(3):
                 for b in range(3):
-                    X[a, b] = Ei[b, a]
-                    X[3 + a, 3 + b] = Ei[b, a]
-                    # -(E^T [r]x)[a, b] = -sum_c E[c, a] [r]x[c, b]
-                X[a, 3] = -(Ei[1, a] * ri[2] - Ei[2, a] * ri[1])
-                X[a, 4] = -(Ei[2, a] * ri[0] - Ei[0, a] * ri[2])
-                X[a, 5] = -(Ei[0, a] * ri[1] - Ei[1, a] * ri[0])
-            for a in range(6):  # T = Ic_i X
-                for b in range(6):
-                    s = 0.0
-                    for c in range(6):
-                        s += Ic[i, a, c] * X[c, b]
-                    T[a, b] = s
-            for a in range(6):  # Ic_j += X^T T
-                for b in range(6):
-                    s = 0.0
-                    for c in range(6):
-                        s += X[c, a] * T[c, b]
-                    Ic[j, a, b] += s
+                    s = T[a, 0] * Ei[b, 0] + T[a, 1] * Ei[b, 1] + T[a, 2] * Ei[b, 2]
+                    s -= m * rv[a] * rv[b] + rv[a] * hv[b] + hv[a] * rv[b]
+                    if a == b:
+                        s += m * rr + 2.0 * rh
+                    Ic[j, 4 + 3 * a + b] += s
+            Ic[j, 0] += m
+            Ic[j, 1] += hx + m * rx
+            Ic[j, 2] += hy + m * ry
+            Ic[j, 3] += hz + m * rz
         for i in range(n):
             u = axis[i]
             o = 3 if revolute[i] != 0 else 0
-            for a in range(6):
-                f[a] = Ic[i, a, o] * u[0] + Ic[i, a, o + 1] * u[1] + Ic[i, a, o + 2] * u[2]
+            # f = Ic S: revolute S = [0; u]: [-h x u; I_o u]; prismatic S = [u; 0]: [m u; h x u]
+            hx, hy, hz = Ic[i, 1], Ic[i, 2], Ic[i, 3]
+            cx = hy * u[2] - hz * u[1]
+            cy = hz * u[0] - hx * u[2]
+            cz = hx * u[1] - hy * u[0]
+            if o == 3:
+                f[0] = -cx
+                f[1] = -cy
+                f[2] = -cz
+                for a in range(3):
+                    f[3 + a] = (Ic[i, 4 + 3 * a] * u[0] + Ic[i, 5 + 3 * a] * u[1]
+                                + Ic[i, 6 + 3 * a] * u[2])
+            else:
+                m = Ic[i, 0]
+                f[0] = m * u[0]
+                f[1] = m * u[1]
+                f[2] = m * u[2]
+                f[3] = cx
+                f[4] = cy
+                f[5] = cz
             M[i, i] = u[0] * f[o] + u[1] * f[o + 1] + u[2] * f[o + 2] + armature[i]
             k = i
             j = parent[k]
