@@ -373,12 +373,18 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
     Armature not included. ``degree`` is 0, 1 or 2; only the derivatives it needs are read
     (``d3q`` from degree 1 on, ``d4q`` at degree 2).
     """
+    # one zeroed workspace, carved into views (allocations dominate small arms)
+    work = np.zeros(q.shape[0] * (16 + 24 + 18 + 18) + 24 + 18 + 18 + 12 + 18)
+    _rnea_series_work(kc, q, dq, ddq, d3q, d4q, degree, out, work)
+
+
+@njit(cache=True)
+def _rnea_series_work(kc, q, dq, ddq, d3q, d4q, degree, out, work):  # pragma: no cover
+    """:func:`_rnea_series` in a caller's zeroed workspace (read by _rnea_series_resume)."""
     parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = q.shape[0]
     nv = degree + 2  # velocity coefficients 0..degree+1
     nf = degree + 1  # force / acceleration coefficients 0..degree
-    # one zeroed workspace, carved into views (allocations dominate small arms)
-    work = np.zeros(n * (16 + 24 + 18 + 18) + 24 + 18 + 18 + 12 + 18)
     qs = work[0:4 * n].reshape((n, 4))  # q(t) coefficients 0..3
     qd = work[4 * n:8 * n].reshape((n, 4))  # q'(t) coefficients 0..3
     for i in range(n):
@@ -496,6 +502,149 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - c
             for k in range(nf):
                 _placement_force(rotation[i], translation[i], Y[k], F[j, k])
 
+
+@njit(cache=True, inline="always")
+def _inertia_times(Ii, x0, x1, x2, x3, x4, x5):  # pragma: no cover - compiled
+    """``I x`` for a spatial inertia ``[[m, -[c]x], [[c]x, I_o]]`` (c = m com), ``x = [l; w]``."""
+    m = Ii[0, 0]
+    cx, cy, cz = Ii[5, 1], Ii[3, 2], Ii[4, 0]
+    return (m * x0 - (cy * x5 - cz * x4),
+            m * x1 - (cz * x3 - cx * x5),
+            m * x2 - (cx * x4 - cy * x3),
+            (cy * x2 - cz * x1) + (Ii[3, 3] * x3 + Ii[3, 4] * x4 + Ii[3, 5] * x5),
+            (cz * x0 - cx * x2) + (Ii[4, 3] * x3 + Ii[4, 4] * x4 + Ii[4, 5] * x5),
+            (cx * x1 - cy * x0) + (Ii[5, 3] * x3 + Ii[5, 4] * x4 + Ii[5, 5] * x5))
+
+
+@njit(cache=True, inline="always")
+def _joint_inverse_motion_coefficient(revolute, u, qs, cs, sn, Z, k, out):  # pragma: no cover
+    """Coefficient ``k`` alone of :func:`_joint_inverse_motion_series` (into ``out`` (6,))."""
+    ux, uy, uz = u[0], u[1], u[2]
+    if revolute:
+        for r in range(6):
+            out[r] = 0.0
+        for h in range(2):
+            o = 3 * h
+            mx, my, mz = Z[k, o], Z[k, o + 1], Z[k, o + 2]
+            d = ux * mx + uy * my + uz * mz
+            out[o] += d * ux
+            out[o + 1] += d * uy
+            out[o + 2] += d * uz
+            for b in range(k + 1):
+                mx, my, mz = Z[b, o], Z[b, o + 1], Z[b, o + 2]
+                d = ux * mx + uy * my + uz * mz
+                px, py, pz = mx - d * ux, my - d * uy, mz - d * uz
+                cx, cy, cz = uy * mz - uz * my, uz * mx - ux * mz, ux * my - uy * mx
+                c = cs[k - b]
+                s = sn[k - b]
+                out[o] += c * px - s * cx
+                out[o + 1] += c * py - s * cy
+                out[o + 2] += c * pz - s * cz
+    else:
+        for r in range(6):
+            out[r] = Z[k, r]
+        for b in range(k + 1):
+            wx, wy, wz = Z[b, 3], Z[b, 4], Z[b, 5]
+            qa = qs[k - b]
+            out[0] -= qa * (uy * wz - uz * wy)
+            out[1] -= qa * (uz * wx - ux * wz)
+            out[2] -= qa * (ux * wy - uy * wx)
+
+
+@njit(cache=True)
+def _rnea_series_resume(kc, d3q, out, work):  # pragma: no cover - compiled
+    """Coefficient 2 of the rnea series, after a degree-1 :func:`_rnea_series_work` at q^(3) = 0.
+
+    Sets q^(3) = ``d3q`` (q^(4) = 0) and recomputes only what depends on it: velocity
+    coefficients 2 and 3, gravity coefficient 2, force coefficients 1 and 2 (order-0 forces
+    and the coefficients 0, 1 of velocity and gravity are kept). Writes ``out[2]``: what a
+    degree-2 pass with the same q^(3) gives, to rounding.
+    """
+    parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
+    n = d3q.shape[0]
+    qs = work[0:4 * n].reshape((n, 4))
+    qd = work[4 * n:8 * n].reshape((n, 4))
+    cs = work[8 * n:12 * n].reshape((n, 4))
+    sn = work[12 * n:16 * n].reshape((n, 4))
+    v = work[16 * n:40 * n].reshape((n, 4, 6))
+    g = work[40 * n:58 * n].reshape((n, 3, 6))
+    F = work[58 * n:76 * n].reshape((n, 3, 6))
+    o = 76 * n
+    Z = work[o:o + 24].reshape((4, 6))
+    a = work[o + 24:o + 42].reshape((3, 6))
+    h = work[o + 42:o + 60].reshape((3, 6))
+    zero = work[o + 66:o + 72]
+    Y = work[o + 72:o + 90].reshape((3, 6))
+    for i in range(n):
+        qs[i, 3] = d3q[i] / 6.0
+        qd[i, 2] = 0.5 * d3q[i]
+        qd[i, 3] = 0.0
+        j = parent[i]
+        R = rotation[i]
+        p = translation[i]
+        u = axis[i]
+        rev = revolute[i] != 0
+        if rev:
+            _trig_series(qs[i], 4, cs[i], sn[i])
+        for k in range(4):
+            _placement_inverse_motion(R, p, v[j, k] if j >= 0 else zero, Z[k])
+        ob = 3 if rev else 0
+        for k in range(2, 4):
+            _joint_inverse_motion_coefficient(rev, u, qs[i], cs[i], sn[i], Z, k, v[i, k])
+            v[i, k, ob] += u[0] * qd[i, k]
+            v[i, k, ob + 1] += u[1] * qd[i, k]
+            v[i, k, ob + 2] += u[2] * qd[i, k]
+        # gravity coefficient 2: 2 g_2 = -(v_0 x g_1 + v_1 x g_0)
+        for r in range(6):
+            g[i, 2, r] = 0.0
+        for b in range(2):
+            e = 1 - b
+            lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+            wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+            ml0, ml1, ml2 = g[i, e, 0], g[i, e, 1], g[i, e, 2]
+            mw0, mw1, mw2 = g[i, e, 3], g[i, e, 4], g[i, e, 5]
+            g[i, 2, 0] -= 0.5 * (wy * ml2 - wz * ml1 + ly * mw2 - lz * mw1)
+            g[i, 2, 1] -= 0.5 * (wz * ml0 - wx * ml2 + lz * mw0 - lx * mw2)
+            g[i, 2, 2] -= 0.5 * (wx * ml1 - wy * ml0 + lx * mw1 - ly * mw0)
+            g[i, 2, 3] -= 0.5 * (wy * mw2 - wz * mw1)
+            g[i, 2, 4] -= 0.5 * (wz * mw0 - wx * mw2)
+            g[i, 2, 5] -= 0.5 * (wx * mw1 - wy * mw0)
+        # local forces of orders 1, 2 (order 0 keeps its composite value)
+        Ii = inertia[i]
+        for k in range(3):
+            hv = _inertia_times(Ii, v[i, k, 0], v[i, k, 1], v[i, k, 2], v[i, k, 3], v[i, k, 4],
+                                v[i, k, 5])
+            for r in range(6):
+                h[k, r] = hv[r]
+        for k in range(1, 3):
+            for r in range(6):
+                a[k, r] = (k + 1) * v[i, k + 1, r] + g[i, k, r]
+            fv = _inertia_times(Ii, a[k, 0], a[k, 1], a[k, 2], a[k, 3], a[k, 4], a[k, 5])
+            for r in range(6):
+                F[i, k, r] = fv[r]
+            for b in range(k + 1):
+                e = k - b
+                lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+                wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+                fx, fy, fz = h[e, 0], h[e, 1], h[e, 2]
+                mx, my, mz = h[e, 3], h[e, 4], h[e, 5]
+                F[i, k, 0] += wy * fz - wz * fy
+                F[i, k, 1] += wz * fx - wx * fz
+                F[i, k, 2] += wx * fy - wy * fx
+                F[i, k, 3] += wy * mz - wz * my + ly * fz - lz * fy
+                F[i, k, 4] += wz * mx - wx * mz + lz * fx - lx * fz
+                F[i, k, 5] += wx * my - wy * mx + lx * fy - ly * fx
+
+    for i in range(n - 1, -1, -1):
+        u = axis[i]
+        rev = revolute[i] != 0
+        ob = 3 if rev else 0
+        out[2, i] = u[0] * F[i, 2, ob] + u[1] * F[i, 2, ob + 1] + u[2] * F[i, 2, ob + 2]
+        j = parent[i]
+        if j >= 0:
+            _joint_force_series(rev, u, qs[i], cs[i], sn[i], F[i], 3, Y)
+            for k in range(1, 3):
+                _placement_force(rotation[i], translation[i], Y[k], F[j, k])
 
 @njit(cache=True)
 def nb_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compiled
@@ -920,12 +1069,16 @@ def nb_fl_rigid_terms(cm, q, dq, tau, link_damping, dphi):  # pragma: no cover -
     ddq = _cholesky_solve(L, tau - N)
     zero = np.zeros(n)
     out = np.empty((3, n))
-    _rnea_series(_plain(cm), q, dq, ddq, zero, zero, 1, out)
+    kc = _plain(cm)
+    # degree 1 at q''' = 0 gives dtau(q, q', q'', 0); then only the q'''-dependent part of
+    # degree 2 is recomputed (_rnea_series_resume), in the same workspace
+    work = np.zeros(n * (16 + 24 + 18 + 18) + 24 + 18 + 18 + 12 + 18)
+    _rnea_series_work(kc, q, dq, ddq, zero, zero, 1, out, work)
     rhs = np.empty(n)
     for i in range(n):
         rhs[i] = -(out[1, i] + link_damping[i] * ddq[i] + dphi[i])
     d3q = _cholesky_solve(L, rhs)
-    _rnea_series(_plain(cm), q, dq, ddq, d3q, zero, 2, out)
+    _rnea_series_resume(kc, d3q, out, work)
     ddtau0 = 2.0 * out[2]  # armature adds armature * d4q = 0 here
     return M, ddq, d3q, ddtau0
 
