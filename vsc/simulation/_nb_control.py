@@ -92,19 +92,20 @@ def nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, u,
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    tau_ext = np.empty(n)
-    dphi = np.empty(n)
-    phi = np.empty(n)
-    phi_d = np.empty(n)
-    phi_s = np.empty(n)
-    sig_d = np.empty(n)
-    sig_s = np.empty(n)
-    beta = np.empty(n)
-    gamma = np.empty(n)
-    quad_phi = np.empty(n)
-    quad_sig = np.empty(n)
-    sigma = np.empty(n)
-    dsigma = np.empty(n)
+    buf = np.empty((20, n))  # one allocation; rows are the per-joint vectors below
+    tau_ext = buf[0]
+    dphi = buf[1]
+    phi = buf[2]
+    phi_d = buf[3]
+    phi_s = buf[4]
+    sig_d = buf[5]
+    sig_s = buf[6]
+    beta = buf[7]
+    gamma = buf[8]
+    quad_phi = buf[9]
+    quad_sig = buf[10]
+    sigma = buf[11]
+    dsigma = buf[12]
     for i in range(n):
         th = x[2 * n + i]
         dth = x[3 * n + i]
@@ -134,13 +135,13 @@ def nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, u,
         tau_ext[i] = -p - Dl[i] * dq[i]
     M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, tau_ext, Dl, dphi)
 
-    v_q = np.empty(n)
-    r0 = np.empty(n)
-    A = np.empty(n)
-    C = np.empty(n)
-    E = np.empty(n)
-    F = np.empty(n)
-    rhs_k = np.empty(n)
+    v_q = buf[13]
+    r0 = buf[14]
+    A = buf[15]
+    C = buf[16]
+    E = buf[17]
+    F = buf[18]
+    rhs_k = buf[19]
     for j in range(n):
         thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
         r0[j] = (ddtau0[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0) + phi_s[j] * beta[j]
