@@ -39,6 +39,7 @@ from vsc.references import (
     Sum,
     Trapezoid,
 )
+from vsc.simulation import _nb_control as C
 from vsc.simulation import _nb_stiffness as S
 from vsc.simulation import simulate
 from vsc.simulation._reference_grid import evaluate_on_grid
@@ -442,3 +443,26 @@ def test_progress_prints_compiling_at_most_once(capsys, tmp_path):
     assert res.meta["compile_time"] == 0.0
     res.save(tmp_path / "run.npz")
     assert type(res).load(tmp_path / "run.npz").meta["backend"] == "compiled"
+
+
+@pytest.mark.parametrize("arm_name", ARMS)
+@pytest.mark.parametrize("model_name", ["constant", "direct", "antagonistic_cubic"])
+@pytest.mark.parametrize("controller_kind", CONTROLLERS)
+def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, controller_kind):
+    """The single step's packed entry (two constant arrays) gives nb_control's u exactly."""
+    plant = make_plant(arm_name, model_name)
+    controller = make_controller(plant, controller_kind)
+    step = compiled_control_step(plant, controller)
+    n = plant.n
+    cm, kind, sp, cB, cDm, Dl = step.setup.plant_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = step.setup.control_args
+    rng = np.random.default_rng(23)
+    for _ in range(2):
+        x = random_state(plant, rng)
+        qd, kd = step.setup.references(np.array([float(rng.uniform(0.0, 3.0))]))
+        u, err_x, info, bad = np.empty(2 * n), np.zeros(6 * n), np.zeros(4), np.zeros(
+            2 * n, dtype=np.int64)
+        status = C.nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd[0], kd[0], Pq, Pk, so, kp,
+                              kv, ks, k_low, k_high, u, err_x, info, bad)[0]
+        assert step.function(*step.arguments(x, qd[0], kd[0])) == status == C.OK
+        np.testing.assert_array_equal(step.evaluate(x, qd[0], kd[0]), u)
