@@ -9,6 +9,7 @@ Unexpected failures exit with status 1 and a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import shutil
 import sys
@@ -116,6 +117,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_simulation(duration=args.duration)
+    if args.allow_external_meshes:
+        scenario = dataclasses.replace(scenario, allow_external_meshes=True)
     out = Path(args.out) if args.out else Path("vsc-out") / scenario.name
     _check_output_dir(out, args.force)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -139,8 +142,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             written.append(PLOT_FILE)
         if not args.no_html:
             from vsc.viewer import write_animation_html
+            from vsc.viewer._data import resolve_arm
 
-            write_animation_html(results, staging / ANIMATION_FILE, title=scenario.name)
+            arm = resolve_arm(results, allow_external_meshes=scenario.allow_external_meshes)
+            write_animation_html(results, staging / ANIMATION_FILE, arm, title=scenario.name)
             written.append(ANIMATION_FILE)
         _publish(staging, out, args.force)
     except BaseException:
@@ -196,12 +201,14 @@ def _label(path: Path, results: Any) -> str:
 def cmd_view(args: argparse.Namespace) -> int:
     """``vsc view``: live Meshcat replay (prints the URL), or an offline HTML file."""
     from vsc.simulation import Results
+    from vsc.viewer._data import resolve_arm
 
     results = Results.load(args.results)
+    arm = resolve_arm(results, allow_external_meshes=args.allow_external_meshes)
     if args.html:
         from vsc.viewer import write_animation_html
 
-        path = write_animation_html(results, args.html, fps=args.fps)
+        path = write_animation_html(results, args.html, arm, fps=args.fps)
         _out(f"wrote {path}")
         return 0
     from vsc.viewer import view_results
@@ -214,7 +221,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     if not args.no_browser and not browser:
         _out("no web browser available here: open the URL in a browser")
     if args.no_block:
-        viewer = view_results(results, open_browser=browser, block=False, speed=args.speed,
+        viewer = view_results(results, arm, open_browser=browser, block=False, speed=args.speed,
                               on_url=show_url)
         try:
             viewer.play(results, speed=args.speed, max_time=args.duration)
@@ -223,7 +230,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     else:
         if args.duration is None:
             _out("press Ctrl-C to stop the viewer")
-        view_results(results, open_browser=browser, block=True, speed=args.speed,
+        view_results(results, arm, open_browser=browser, block=True, speed=args.speed,
                      duration=args.duration, on_url=show_url)
     return 0
 
@@ -332,7 +339,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     """``vsc inspect``: joints, types, limits and masses of a robot, and whether it is usable."""
     from vsc.arm import inspect_arm
 
-    report = inspect_arm(args.source, lock=args.lock)
+    report = inspect_arm(args.source, lock=args.lock,
+                         allow_external_meshes=args.allow_external_meshes)
     _out(f"robot {report.name}  ({report.path})")
     width = max([len(j.name) for j in report.joints] + [5])
     _out(f"  {'joint':<{width}}  {'type':<10}  {'lower':>8}  {'upper':>8}  {'velocity':>8}  "
@@ -373,6 +381,12 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------
 
 
+def _add_mesh_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--allow-external-meshes", action="store_true",
+                        help="read URDF meshes outside the robot's own folders (they are "
+                             "embedded into the shareable animation.html)")
+
+
 def get_argument_parser() -> argparse.ArgumentParser:
     """The parser of the ``vsc`` command and its subcommands."""
     parser = argparse.ArgumentParser(
@@ -398,6 +412,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--duration", type=float, metavar="SECONDS",
                    help="override [simulation] duration [s]")
+    _add_mesh_flag(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("plot", help="plot results (Fig. 2 style) or compare runs")
@@ -418,6 +433,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="stop the live viewer after this many seconds")
     p.add_argument("--no-browser", action="store_true", help="only print the URL")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+    _add_mesh_flag(p)
     p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("gains", help="outer-loop gains (default: the paper's Sec. V gains)",
@@ -439,6 +455,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("inspect", help="joints, limits and masses of a robot; is it usable?")
     p.add_argument("source", help="a robot name or a URDF file")
     p.add_argument("--lock", nargs="+", metavar="JOINT", help="joints to lock")
+    _add_mesh_flag(p)
     p.set_defaults(func=cmd_inspect)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")

@@ -11,6 +11,7 @@ serial chain the paper controls); ``lock=`` names the joints to lock explicitly.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import importlib.metadata
@@ -18,6 +19,8 @@ import importlib.resources
 import math
 import os
 import re
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -33,7 +36,9 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 from vsc.exceptions import (
+    InvalidInertiaError,
     JointNotFoundError,
+    MeshLocationError,
     ParameterError,
     RobotNotFoundError,
     ShapeError,
@@ -207,8 +212,10 @@ class _GeometryLoader:
     """
 
     def __init__(self, xml: str, full_model: pin.Model, lock_ids: Sequence[int],
-                 q_lock: np.ndarray, package_dirs: Sequence[str], path: Path):
+                 q_lock: np.ndarray, package_dirs: Sequence[str], path: Path,
+                 mesh_roots: Sequence[str] | None = None):
         self._xml = xml
+        self._mesh_roots = None if mesh_roots is None else tuple(mesh_roots)
         self._full_model = full_model
         self._lock_ids = list(lock_ids)
         self._q_lock = np.array(q_lock, dtype=float)
@@ -230,6 +237,13 @@ class _GeometryLoader:
                     mesh_loader=_mesh_loader()))
             except (ValueError, RuntimeError, OSError) as exc:
                 raise URDFError(self._path, f"cannot load its geometry: {exc}") from exc
+        if self._mesh_roots is not None:  # what Pinocchio really resolved, checked again
+            for geom in geoms:
+                for obj in geom.geometryObjects:
+                    mesh = str(obj.meshPath)
+                    if mesh and os.path.isfile(mesh) and not _inside(mesh, self._mesh_roots):
+                        raise MeshLocationError(self._path, str(obj.name), mesh,
+                                                os.path.realpath(mesh), self._mesh_roots)
         if self._lock_ids:
             _, geoms = pin.buildReducedModel(self._full_model, geoms, self._lock_ids,
                                              self._q_lock)
@@ -430,6 +444,9 @@ class _Parsed:
     mimic: dict[str, str]  # movable mimic joint → joint it mimics
     continuous: set[str]
     no_limit_tag: set[str]
+    joint_child: dict[str, str] = field(default_factory=dict)  # joint → its child link
+    inertials: dict[str, ET.Element] = field(default_factory=dict)  # link → <inertial>
+    meshes: list[tuple[str, str]] = field(default_factory=list)  # (link, mesh URI)
 
 
 def _preprocess(xml: str, path: Path) -> _Parsed:
@@ -444,12 +461,38 @@ def _preprocess(xml: str, path: Path) -> _Parsed:
     mimic: dict[str, str] = {}
     continuous: set[str] = set()
     no_limit: set[str] = set()
+    joint_child: dict[str, str] = {}
+    inertials: dict[str, ET.Element] = {}
+    meshes: list[tuple[str, str]] = []
+    for link in root.findall("link"):
+        lname = link.get("name", "?")
+        inertial = link.find("inertial")
+        if inertial is not None:
+            inertials[lname] = inertial
+        for part in ("visual", "collision"):
+            for element in link.findall(part):
+                for mesh in element.findall("geometry/mesh"):
+                    if mesh.get("filename") is not None:
+                        meshes.append((lname, mesh.get("filename")))
     for joint in root.findall("joint"):
         name = joint.get("name")
         kind = joint.get("type")
         if name is None or kind is None:
             raise URDFError(path, "a <joint> lacks its name or type attribute")
         kinds[name] = kind
+        child = joint.find("child")
+        if child is not None and child.get("link") is not None:
+            joint_child[name] = child.get("link")
+        axis = joint.find("axis")
+        if axis is not None and kind in ("revolute", "continuous", "prismatic"):
+            text = axis.get("xyz", "1 0 0")
+            try:
+                values = [float(v) for v in text.split()]
+            except ValueError:
+                values = []
+            if len(values) != 3 or not all(map(math.isfinite, values)) or not any(values):
+                raise URDFError(path, f"joint {name!r}: axis xyz={text!r} must be three "
+                                "finite numbers, not all zero (e.g. \"0 0 1\")")
         m = joint.find("mimic")
         if m is not None and kind != "fixed":
             mimic[name] = m.get("joint", "?")
@@ -464,14 +507,259 @@ def _preprocess(xml: str, path: Path) -> _Parsed:
             limit.set("upper", repr(_PIN_UNBOUNDED))
     if root.get("name") is None:  # urdfdom refuses nameless robots
         root.set("name", path.stem)
-    return _Parsed(ET.tostring(root, encoding="unicode"), kinds, mimic, continuous, no_limit)
+    return _Parsed(ET.tostring(root, encoding="unicode"), kinds, mimic, continuous, no_limit,
+                   joint_child, inertials, meshes)
 
 
-def _build_full_model(parsed: _Parsed, path: Path) -> pin.Model:
+@contextlib.contextmanager
+def _native_stderr():
+    """Capture what C++ code (urdfdom's console_bridge) writes on file descriptor 2.
+
+    Yields a list that holds the captured text once the block has ended (empty if fd 2
+    cannot be redirected here).
+    """
+    captured: list[str] = []
     try:
-        return pin.buildModelFromXML(parsed.xml)
-    except (ValueError, RuntimeError) as exc:
-        raise URDFError(path, f"Pinocchio cannot build a model from it: {exc}") from exc
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield captured
+        return
+    try:
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            try:
+                yield captured
+            finally:
+                os.dup2(saved, 2)
+                tmp.seek(0)
+                captured.append(tmp.read().decode("utf-8", errors="replace"))
+    finally:
+        os.close(saved)
+
+
+def _urdfdom_reasons(text: str) -> str:
+    """The messages of urdfdom's log ("Error:   joint 'j' is not unique." lines), joined."""
+    reasons = []
+    for line in text.splitlines():
+        found = re.match(r"\s*(?:Error|Warning):\s*(.*?)\.?\s*$", line)
+        if found and found.group(1):
+            reasons.append(found.group(1))
+    return "; ".join(dict.fromkeys(reasons))
+
+
+def _build_full_model(parsed: _Parsed, path: Path, echo: bool = True) -> pin.Model:
+    """Pinocchio's model of the whole URDF; a parse failure carries urdfdom's reason."""
+    with _native_stderr() as log:
+        try:
+            model = pin.buildModelFromXML(parsed.xml)
+        except (ValueError, RuntimeError) as exc:
+            failure: Exception | None = exc
+        else:
+            failure = None
+    text = "".join(log)
+    if failure is not None:
+        reasons = _urdfdom_reasons(text)
+        detail = f"urdfdom: {reasons}" if reasons else str(failure)
+        raise URDFError(path, f"Pinocchio cannot build a model from it ({detail})") from failure
+    if echo and text.strip():  # urdfdom's warnings on a model it built: keep them visible
+        sys.stderr.write(text)
+    return model
+
+
+# --------------------------------------------------------------------------------------
+# Physical validity of the inertias.
+# --------------------------------------------------------------------------------------
+
+#: Relative tolerance on the principal moments (eigenvalues >= 0, triangle inequality):
+#: URDF exporters round, and a slender rod (I1 = 0, I2 = I3) is on the boundary.
+_INERTIA_RTOL = 1e-6
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _urdf_float(path: Path, link: str, what: str, text: str | None) -> float:
+    try:
+        value = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise InvalidInertiaError(path, link, f"{what} {text!r} is not a number: give a "
+                                  "finite number") from None
+    if not math.isfinite(value):
+        raise InvalidInertiaError(path, link, f"{what} {text!r} is not finite: give a "
+                                  "finite number")
+    return value
+
+
+def _check_inertials(parsed: _Parsed, path: Path) -> None:
+    """Refuse a link whose ``<inertial>`` is not physical.
+
+    Valid: mass >= 0 and finite; the rotational inertia about the centre of mass
+    symmetric positive semi-definite with principal moments I1 <= I2 <= I3 satisfying
+    I1 + I2 >= I3 (triangle inequality); a massless link has no rotational inertia.
+
+    Raises:
+        InvalidInertiaError: Naming the first invalid link.
+    """
+    for link, inertial in parsed.inertials.items():
+        mass_el = inertial.find("mass")
+        if mass_el is None:
+            raise InvalidInertiaError(path, link, "its <inertial> has no <mass value=...>: "
+                                      "give a mass >= 0 [kg]")
+        mass = _urdf_float(path, link, "mass", mass_el.get("value"))
+        if mass < 0.0:
+            raise InvalidInertiaError(path, link, f"mass {mass:g} kg is negative: a mass "
+                                      "must be >= 0 kg")
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            raise InvalidInertiaError(path, link, "its <inertial> has no <inertia .../>: "
+                                      f"give {', '.join(_INERTIA_KEYS)} [kg m^2]")
+        c = {k: _urdf_float(path, link, f"inertia {k}", inertia_el.get(k))
+             for k in _INERTIA_KEYS}
+        tensor = np.array([[c["ixx"], c["ixy"], c["ixz"]],
+                           [c["ixy"], c["iyy"], c["iyz"]],
+                           [c["ixz"], c["iyz"], c["izz"]]])
+        moments = np.linalg.eigvalsh(tensor)
+        tol = _INERTIA_RTOL * float(np.max(np.abs(moments)))
+        shown = ", ".join(f"{m:.6g}" for m in moments)
+        if moments[0] < -tol:
+            raise InvalidInertiaError(path, link, f"inertia is not positive semi-definite "
+                                      f"(principal moments {shown} kg m^2): every principal "
+                                      "moment must be >= 0")
+        if moments[0] + moments[1] < moments[2] - tol:
+            raise InvalidInertiaError(path, link, f"principal moments {shown} kg m^2 break "
+                                      "the triangle inequality: I1 + I2 >= I3 must hold for "
+                                      "a real body")
+        if mass == 0.0 and moments[2] > 0.0:
+            raise InvalidInertiaError(path, link, f"mass 0 kg with principal moments {shown} "
+                                      "kg m^2: a massless link has no rotational inertia "
+                                      "(give it a mass > 0, or zero inertia)")
+
+
+def _check_mass_matrix(model: pin.Model, parsed: _Parsed, path: Path) -> None:
+    """Refuse an arm whose joint-space inertia matrix M(q) is singular.
+
+    A joint that moves no mass (its child link and everything it carries are massless)
+    makes M(q) singular at every q; other singular arrangements are found by evaluating
+    M at the neutral configuration and at a few fixed configurations within the limits.
+
+    Raises:
+        InvalidInertiaError: Naming the joint's child link.
+    """
+    def child_link(jid: int) -> str:
+        name = model.names[jid]
+        return parsed.joint_child.get(name, name)
+
+    for jid in range(1, model.njoints):
+        if sum(model.inertias[k].mass for k in model.subtrees[jid]) <= 0.0:
+            raise InvalidInertiaError(
+                path, child_link(jid),
+                f"joint {model.names[jid]!r} moves no mass (this link and every link it "
+                "carries have mass 0 kg), so the mass matrix M(q) is singular: give it (or "
+                "a link it carries) a mass > 0 kg and a valid inertia")
+    n = model.nv
+    data = model.createData()
+    rng = np.random.default_rng(20080519)
+    lo = np.where(np.isfinite(model.lowerPositionLimit) & (np.abs(model.lowerPositionLimit)
+                                                           < _UNBOUNDED_POSITION),
+                  model.lowerPositionLimit, -math.pi)
+    hi = np.where(np.isfinite(model.upperPositionLimit) & (np.abs(model.upperPositionLimit)
+                                                           < _UNBOUNDED_POSITION),
+                  model.upperPositionLimit, math.pi)
+    hi = np.maximum(lo, hi)
+    configurations = [np.clip(pin.neutral(model), lo, hi)]
+    configurations += [rng.uniform(lo, hi) for _ in range(3)]
+    for q in configurations:
+        M = np.array(pin.crba(model, data, q))
+        M = np.triu(M) + np.triu(M, 1).T
+        if not np.all(np.isfinite(M)):
+            raise InvalidInertiaError(path, child_link(1), "the mass matrix M(q) has "
+                                      "non-finite entries: check the links' <origin> and "
+                                      "<inertial> values")
+        values, vectors = np.linalg.eigh(M)
+        if values[0] <= 1e-12 * max(float(values[-1]), 1e-300):
+            jid = int(np.argmax(np.abs(vectors[:, 0]))) + 1 if n else 1
+            with np.printoptions(precision=4):
+                raise InvalidInertiaError(
+                    path, child_link(jid),
+                    f"the mass matrix M(q) is singular at q = {q} (smallest eigenvalue "
+                    f"{values[0]:.3g}): joint {model.names[jid]!r} moves no inertia about "
+                    "its axis; give the links it moves mass and rotational inertia")
+
+
+# --------------------------------------------------------------------------------------
+# Where meshes may come from.
+# --------------------------------------------------------------------------------------
+
+
+def _inside(path: str, roots: Sequence[str]) -> bool:
+    real = os.path.realpath(path)
+    for root in roots:
+        try:
+            if os.path.commonpath([real, root]) == root:
+                return True
+        except ValueError:  # different drives
+            continue
+    return False
+
+
+def _mesh_roots(res: _Resolved, parsed: _Parsed) -> tuple[str, ...]:
+    """The folders whose files a URDF's meshes may be: its own tree and its packages.
+
+    These are the URDF's folder; example-robot-data's ``share`` folder; an ancestor of
+    the URDF among the package search folders that holds a ``package.xml`` (a ROS
+    package); and for each ``package://NAME/...`` URI the folder ``<dir>/NAME`` it is
+    resolved in, when that folder holds the URDF or a ``package.xml``.
+    """
+    urdf_dir = os.path.realpath(res.path.parent)
+    roots = [urdf_dir]
+    erd = example_robot_data_dirs()
+    if erd:
+        roots.append(os.path.realpath(erd[1]))
+    for folder in res.package_dirs:
+        real = os.path.realpath(folder)
+        if _inside(urdf_dir, [real]) and os.path.isfile(os.path.join(real, "package.xml")):
+            roots.append(real)
+    for _, uri in parsed.meshes:
+        if not uri.startswith("package://"):
+            continue
+        name = uri[len("package://"):].split("/", 1)[0]
+        if name in ("", ".", ".."):
+            continue
+        for folder in res.package_dirs:
+            candidate = os.path.realpath(os.path.join(folder, name))
+            if os.path.isdir(candidate) and (
+                    _inside(urdf_dir, [candidate])
+                    or os.path.isfile(os.path.join(candidate, "package.xml"))):
+                roots.append(candidate)
+    return tuple(dict.fromkeys(roots))
+
+
+def _resolve_mesh(uri: str, package_dirs: Sequence[str]) -> str:
+    """The file a mesh URI names, resolved as Pinocchio does (first existing candidate)."""
+    if uri.startswith("package://"):
+        rest = uri[len("package://"):]
+    elif uri.startswith("file://"):
+        return os.path.abspath(uri[len("file://"):])
+    elif os.path.isabs(uri):
+        return uri
+    else:
+        rest = uri
+    candidates = [os.path.join(folder, rest) for folder in package_dirs]
+    for candidate in candidates:
+        if os.path.isfile(candidate):
+            return candidate
+    return os.path.normpath(candidates[0]) if candidates else os.path.abspath(rest)
+
+
+def _check_meshes(parsed: _Parsed, res: _Resolved, roots: Sequence[str]) -> None:
+    """Refuse a mesh URI that resolves outside ``roots``.
+
+    Raises:
+        MeshLocationError: Naming the link, the URI and the allowed folders.
+    """
+    for link, uri in parsed.meshes:
+        resolved = _resolve_mesh(uri, res.package_dirs)
+        if not _inside(resolved, roots):
+            raise MeshLocationError(res.path, link, uri, os.path.realpath(resolved), roots)
 
 
 def _joint_type(kind: str) -> str | None:
@@ -498,6 +786,7 @@ def _cleaned_limits(model: pin.Model, jid: int, continuous: bool
                     ) -> tuple[float, float, float, float]:
     """(lower, upper, velocity, effort) of a one-dof joint, ±inf where unbounded."""
     idx = model.joints[jid].idx_q
+    idx_v = model.joints[jid].idx_v  # rates are indexed in the tangent space
     lo = float(model.lowerPositionLimit[idx])
     hi = float(model.upperPositionLimit[idx])
     if continuous or lo == hi:
@@ -505,8 +794,8 @@ def _cleaned_limits(model: pin.Model, jid: int, continuous: bool
         # placeholder for "no limit" on a joint that is not locked.
         lo, hi = -math.inf, math.inf
     return (_clean_position(lo, -1.0), _clean_position(hi, 1.0),
-            _clean_rate(float(model.velocityLimit[idx])),
-            _clean_rate(float(model.effortLimit[idx])))
+            _clean_rate(float(model.velocityLimit[idx_v])),
+            _clean_rate(float(model.effortLimit[idx_v])))
 
 
 def _check_joints(model: pin.Model, parsed: _Parsed, lock: Sequence[str]) -> None:
@@ -525,16 +814,29 @@ def _check_joints(model: pin.Model, parsed: _Parsed, lock: Sequence[str]) -> Non
         if joint.nq != 1 or joint.nv != 1 or _joint_type(kind) is None:
             urdf_kind = parsed.joint_kinds.get(name)
             shown = f"{urdf_kind} ({kind})" if urdf_kind else kind
-            raise UnsupportedJointError(name, shown, hint_locked)
+            hint = hint_locked
+            if kind == "JointModelFreeFlyer" or urdf_kind == "floating":
+                hint = "; ".join(h for h in ("a floating base: vsc models fixed-base arms, "
+                                             "remove the floating joint or lock it",
+                                             hint_locked) if h)
+            raise UnsupportedJointError(name, shown, hint)
 
 
-def _build(res: _Resolved, lock: Sequence[str] | None, source: str) -> Arm:
+def _build(res: _Resolved, lock: Sequence[str] | None, source: str,
+           allow_external_meshes: bool = False) -> Arm:
     parsed = _preprocess(res.xml, res.path)
+    _check_inertials(parsed, res.path)
+    mesh_roots = None if allow_external_meshes else _mesh_roots(res, parsed)
+    if mesh_roots is not None:
+        _check_meshes(parsed, res, mesh_roots)
     full = _build_full_model(parsed, res.path)
     known = [full.names[j] for j in range(1, full.njoints)]
-    locks = tuple(res.default_locks if lock is None else lock)
     if isinstance(lock, str):
-        locks = (lock,)
+        lock = (lock,)
+    if lock is not None and (not isinstance(lock, Sequence)
+                             or not all(isinstance(j, str) for j in lock)):
+        raise ParameterError("lock", lock, "None or a list of joint names (strings)")
+    locks = tuple(res.default_locks if lock is None else lock)
     for name in locks:
         if name not in known:
             raise JointNotFoundError(name, known)
@@ -550,6 +852,7 @@ def _build(res: _Resolved, lock: Sequence[str] | None, source: str) -> Arm:
     if n == 0:
         raise URDFError(res.path, "no movable joint is left (locked: "
                         f"{list(locks)}); vsc needs at least one revolute or prismatic joint")
+    _check_mass_matrix(model, parsed, res.path)
     names, types = [], []
     lower, upper, vel, eff = (np.empty(n) for _ in range(4))
     for jid in range(1, model.njoints):
@@ -560,14 +863,16 @@ def _build(res: _Resolved, lock: Sequence[str] | None, source: str) -> Arm:
                      else _joint_type(model.joints[jid].shortname()))
         lower[idx], upper[idx], vel[idx], eff[idx] = _cleaned_limits(
             model, jid, name in parsed.continuous)
-    geometry = _GeometryLoader(parsed.xml, full, lock_ids, q_lock, res.package_dirs, res.path)
+    geometry = _GeometryLoader(parsed.xml, full, lock_ids, q_lock, res.package_dirs, res.path,
+                               mesh_roots)
     return Arm(model=model, name=res.name, source=source, urdf_path=res.path,
                package_dirs=res.package_dirs, locked_joints=locks,
                joint_names=tuple(names), joint_types=tuple(types), lower=lower, upper=upper,
                velocity_limit=vel, effort_limit=eff, _geometry=geometry)
 
 
-def load_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) -> Arm:
+def load_arm(source: str | os.PathLike, lock: Sequence[str] | None = None, *,
+             allow_external_meshes: bool = False) -> Arm:
     """Load an arm whose joints are all one-dof, so that ``nq == nv == n``.
 
     Continuous joints (``nq = 2`` in Pinocchio) are rewritten as unbounded revolute
@@ -584,6 +889,12 @@ def load_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) -> Ar
             robot's default set (the grippers and fingers of the known arms, e.g. the
             Panda's ``panda_finger_joint1/2``); a sequence replaces that set (``[]``
             locks nothing; ``[*info.default_locks, "j"]`` adds to it).
+        allow_external_meshes: Read mesh files wherever the URDF points. By default a
+            mesh URI (``package://``, ``file://``, absolute or relative) must resolve
+            inside the URDF's folder tree, its ROS package (an ancestor holding a
+            ``package.xml``), the package folder a ``package://NAME`` URI names (when it
+            holds the URDF or a ``package.xml``) or example-robot-data's folders, since
+            meshes are embedded into shareable files such as ``animation.html``.
 
     Returns:
         The :class:`Arm`.
@@ -592,13 +903,25 @@ def load_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) -> Ar
         RobotNotFoundError: If ``source`` is neither a file nor a known robot name (the
             error lists the known names).
         URDFError: If the file is missing, is not well-formed XML, or Pinocchio cannot
-            build a model from it.
+            build a model from it (with urdfdom's reason, e.g. "joint 'joint1' is not
+            unique").
+        InvalidInertiaError: If a link's mass is negative, NaN or not a number, its
+            rotational inertia is not positive semi-definite or breaks the triangle
+            inequality, or a joint moves no mass so that M(q) is singular (names the link).
+        MeshLocationError: If a mesh resolves outside the robot's folders (see
+            ``allow_external_meshes``).
         JointNotFoundError: If ``lock`` names a joint the model does not have.
         UnsupportedJointError: If a joint that is not locked is not one-dof revolute,
             prismatic or continuous (floating, planar, ...), or mimics another joint.
     """
+    _check_flag("allow_external_meshes", allow_external_meshes)
     res = _resolve(source)
-    return _build(res, lock, os.fspath(source))
+    return _build(res, lock, os.fspath(source), allow_external_meshes)
+
+
+def _check_flag(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise ParameterError(name, value, "True or False")
 
 
 # --------------------------------------------------------------------------------------
@@ -724,12 +1047,18 @@ class ArmReport:
     locked_joints: tuple[str, ...]
 
 
-def inspect_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) -> ArmReport:
+def inspect_arm(source: str | os.PathLike, lock: Sequence[str] | None = None, *,
+                allow_external_meshes: bool = False) -> ArmReport:
     """Describe a robot: its joints, limits, masses, and whether vsc supports it.
+
+    A robot is supported when :func:`load_arm` accepts it: an unsupported joint, an
+    invalid inertia (or a singular mass matrix) or a mesh outside the robot's folders
+    gives ``supported=False`` with the reason.
 
     Args:
         source: As for :func:`load_arm`.
         lock: As for :func:`load_arm`.
+        allow_external_meshes: As for :func:`load_arm`.
 
     Returns:
         The :class:`ArmReport` (also for an unsupported robot, with the reason).
@@ -739,12 +1068,13 @@ def inspect_arm(source: str | os.PathLike, lock: Sequence[str] | None = None) ->
         URDFError: If the file is missing or malformed.
         JointNotFoundError: If ``lock`` names a joint the model does not have.
     """
+    _check_flag("allow_external_meshes", allow_external_meshes)
     res = _resolve(source)
     try:
-        arm = _build(res, lock, os.fspath(source))
-    except UnsupportedJointError as exc:
+        arm = _build(res, lock, os.fspath(source), allow_external_meshes)
+    except (UnsupportedJointError, InvalidInertiaError, MeshLocationError) as exc:
         parsed = _preprocess(res.xml, res.path)
-        full = _build_full_model(parsed, res.path)
+        full = _build_full_model(parsed, res.path, echo=False)
         locks = tuple(res.default_locks if lock is None else lock)
         joints = []
         for jid in range(1, full.njoints):

@@ -54,6 +54,49 @@ class URDFError(VscError, ValueError):
         super().__init__(f"URDF {self.path}: {reason}")
 
 
+class InvalidInertiaError(URDFError):
+    """A link whose mass or inertia is not physical, or that leaves M(q) singular.
+
+    Attributes:
+        path: The URDF file.
+        link: The link's name.
+        reason: What is wrong and what would be valid.
+    """
+
+    def __init__(self, path: Any, link: str, reason: str):
+        self.link = link
+        super().__init__(path, f"link {link!r}: {reason}")
+
+
+class MeshLocationError(URDFError):
+    """A mesh URI that resolves outside the robot's own folders.
+
+    Meshes are embedded into shareable files (``animation.html``), so by default they
+    are read only inside the URDF's folder tree and its package folders.
+
+    Attributes:
+        path: The URDF file.
+        link: The link whose visual or collision element names the mesh.
+        uri: The mesh URI as written in the URDF.
+        resolved: The file it resolves to.
+        roots: The folders meshes may come from.
+    """
+
+    def __init__(self, path: Any, link: str, uri: str, resolved: str,
+                 roots: Sequence[str]):
+        self.link = link
+        self.uri = uri
+        self.resolved = str(resolved)
+        self.roots = tuple(str(r) for r in roots)
+        super().__init__(
+            path,
+            f"link {link!r}: mesh {uri!r} resolves to {self.resolved}, outside the "
+            f"robot's folders {list(self.roots)}; meshes are embedded into shareable "
+            "files, so only these folders are read: move the mesh there, or allow it "
+            "explicitly (load_arm(..., allow_external_meshes=True), [robot] "
+            "allow_external_meshes = true, or --allow-external-meshes)")
+
+
 class UnsupportedJointError(VscError, ValueError):
     """A joint vsc cannot model as a variable-stiffness joint.
 

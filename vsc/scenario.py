@@ -32,6 +32,9 @@ Top level:
   damping D_l [N m s/rad], stiffness range [N m/rad]); a bundled name, a path to a
   ``.vsa.toml`` file (relative to the scenario file), or an inline table with the keys of
   such a file.
+- ``allow_external_meshes`` (bool, default false): read mesh files outside the URDF's
+  folder tree and its package folders (see :func:`vsc.arm.load_arm`); meshes are
+  embedded into the shareable ``animation.html``.
 
 ``[stiffness]`` (the stiffness model of every joint, see :mod:`vsc.stiffness`):
 
@@ -160,7 +163,7 @@ CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
 
 _TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
              "simulation", "initial")
-_ROBOT_KEYS = ("source", "lock", "vsa")
+_ROBOT_KEYS = ("source", "lock", "vsa", "allow_external_meshes")
 _RANGE_KEYS = ("stiffness_min", "stiffness_max")
 _PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
 _SIMULATION_KEYS = ("duration", "mode", "control_period", "integrator", "dt", "rtol", "atol",
@@ -397,6 +400,8 @@ class Scenario:
         initial: The ``[initial]`` table with ``from_reference`` filled in.
         path: The file it was read from (None if built from a dict).
         data: The file's raw table (for the results' metadata).
+        allow_external_meshes: ``[robot] allow_external_meshes``: whether the arm may
+            read meshes outside its own folders.
     """
 
     name: str
@@ -414,6 +419,7 @@ class Scenario:
     initial: dict[str, Any]
     path: Path | None = None
     data: dict[str, Any] = field(default_factory=dict, repr=False)
+    allow_external_meshes: bool = False
     #: References already built from the tables (filled by :meth:`from_dict`).
     built_references: dict[str, list[Any]] = field(default_factory=dict, repr=False,
                                                    compare=False)
@@ -466,6 +472,8 @@ class Scenario:
             if not isinstance(lock_v, list) or not all(isinstance(j, str) for j in lock_v):
                 raise check.error("robot.lock", f"must be a list of joint names, got {lock_v!r}")
             lock = tuple(lock_v)
+        allow_external = check.boolean(robot_t.get("allow_external_meshes", False),
+                                       "robot.allow_external_meshes")
         vsa = robot_t.get("vsa")
         if vsa is not None:
             if isinstance(vsa, Mapping):
@@ -504,7 +512,7 @@ class Scenario:
                    controller_options=options, q_reference=q_ref, k_reference=k_ref,
                    simulation=simulation, initial=initial,
                    path=Path(path).resolve() if path is not None else None, data=data,
-                   built_references=built)
+                   allow_external_meshes=allow_external, built_references=built)
 
     def with_simulation(self, **options: Any) -> Scenario:
         """A copy with some ``[simulation]`` values replaced (e.g. ``duration=0.2``).
@@ -554,7 +562,8 @@ class Scenario:
 
         check = self._check()
         try:
-            arm = load_arm(self.robot, lock=list(self.lock) if self.lock is not None else None)
+            arm = load_arm(self.robot, lock=list(self.lock) if self.lock is not None else None,
+                           allow_external_meshes=self.allow_external_meshes)
         except (VscError, OSError) as exc:
             raise check.error("robot.source", _message(exc)) from exc
         n = arm.n

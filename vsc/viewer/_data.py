@@ -122,8 +122,11 @@ def robot_source(results: Any) -> tuple[str, tuple[str, ...] | None] | None:
     return None
 
 
-def resolve_arm(results: Any, arm: Any = None) -> Any:
+def resolve_arm(results: Any, arm: Any = None, *, allow_external_meshes: bool = False) -> Any:
     """The arm to draw: ``arm`` if given, else the one named in ``results.meta["robot"]``.
+
+    ``allow_external_meshes`` is passed to :func:`vsc.arm.load_arm` (a results file's
+    own metadata never grants it).
 
     Raises:
         ParameterError: If no arm is given and the metadata does not name one.
@@ -138,4 +141,5 @@ def resolve_arm(results: Any, arm: Any = None) -> Any:
 
     source, lock = found
     # An empty recorded list means "nothing locked", not load_arm's default set.
-    return load_arm(source, lock=None if lock is None else list(lock))
+    return load_arm(source, lock=None if lock is None else list(lock),
+                    allow_external_meshes=allow_external_meshes)
