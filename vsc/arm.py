@@ -490,9 +490,11 @@ def _preprocess(xml: str, path: Path) -> _Parsed:
                 values = [float(v) for v in text.split()]
             except ValueError:
                 values = []
-            if len(values) != 3 or not all(map(math.isfinite, values)) or not any(values):
+            if len(values) != 3 or not math.isfinite(sum(v * v for v in values)) or not any(
+                    values):
                 raise URDFError(path, f"joint {name!r}: axis xyz={text!r} must be three "
-                                "finite numbers, not all zero (e.g. \"0 0 1\")")
+                                "finite numbers, not all zero, whose norm is finite (e.g. "
+                                "\"0 0 1\")")
         m = joint.find("mimic")
         if m is not None and kind != "fixed":
             mimic[name] = m.get("joint", "?")

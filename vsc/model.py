@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from vsc._validation import as_vector
+from vsc._validation import as_float_array, as_vector
 from vsc.exceptions import NonFiniteError, ParameterError, ShapeError, StiffnessRangeError
 from vsc.stiffness.base import StiffnessModel
 
@@ -98,7 +98,7 @@ class VsaParameters:
             value = getattr(self, name)
             if value is None:
                 continue
-            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            arr = np.atleast_1d(as_float_array(name, value))
             if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
                 raise ParameterError(name, value, "a finite 1-D array, one value per joint")
             arrays[name] = arr
@@ -147,6 +147,8 @@ class VsaParameters:
         Raises:
             ParameterError: If a key is missing, a value is invalid, or the length is not n.
         """
+        if not isinstance(data, dict):
+            raise ParameterError("VSA parameters", data, f"a table with the keys {list(_KEYS)}")
         missing = [k for k in _KEYS if k not in data]
         if missing:
             raise ParameterError("VSA parameters", sorted(data),
@@ -155,7 +157,7 @@ class VsaParameters:
         for key in (*_KEYS, "stiffness_nominal"):
             if key not in data:
                 continue
-            arr = np.atleast_1d(np.asarray(data[key], dtype=float))
+            arr = np.atleast_1d(as_float_array(key, data[key]))
             if n is not None:
                 if arr.size == 1:
                     arr = np.full(n, arr[0])

@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from vsc._validation import as_float_array, as_real
 from vsc.exceptions import NonFiniteError, ParameterError, ReferenceSmoothnessError, ShapeError
 
 #: Smoothness reported by analytic (C^∞) references.
@@ -164,7 +165,7 @@ def broadcast_parameters(
     """
     arrays = {}
     for name, value in values.items():
-        arr = np.asarray(value, dtype=float)
+        arr = as_float_array(name, value)
         if arr.ndim > 1:
             raise ShapeError(name, arr.shape, (n if n is not None else "n",))
         arrays[name] = arr
@@ -194,13 +195,7 @@ def as_time(name: str, value: Any) -> float:
     Raises:
         ParameterError: If it is not a finite real number.
     """
-    try:
-        t = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, value, "a finite time in [s]") from None
-    if not math.isfinite(t):
-        raise ParameterError(name, value, "a finite time in [s]")
-    return t
+    return as_real(name, value, "a finite time in [s]")
 
 
 def as_int(name: str, value: Any, low: int) -> int:
@@ -244,12 +239,15 @@ def parse_steps(
         ShapeError: If values do not share one length n.
         NonFiniteError: If an entry is NaN or infinite.
     """
+    if isinstance(steps, (str, bytes, Mapping)):
+        raise ParameterError(name, steps, "a sequence of (time, value) pairs")
     try:
-        pairs = [tuple(p) for p in steps]
+        items = list(steps)
+        pairs = [tuple(p) for p in items]
     except TypeError:
         raise ParameterError(name, steps, "a sequence of (time, value) pairs") from None
     for i, p in enumerate(pairs):
-        if len(p) != 2:
+        if len(p) != 2 or isinstance(items[i], (str, bytes, Mapping)):
             raise ParameterError(f"{name}[{i}]", p, "a (time, value) pair")
     values = {"initial": initial}
     values.update({f"{name}[{i}].value": p[1] for i, p in enumerate(pairs)})

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc._validation import as_real
 from vsc.exceptions import ParameterError
 from vsc.references.base import Reference, as_time, broadcast_parameters, to_json
 
@@ -212,7 +213,7 @@ class Sequence(Reference):
                 raise ParameterError(
                     f"switch_times[{i}]", times[i], f"> switch_times[{i - 1}] = {times[i - 1]} s"
                 )
-        tol = float(tol)
+        tol = as_real("tol", tol, "a number > 0")
         if not tol > 0:
             raise ParameterError("tol", tol, "> 0")
         self._times = times

@@ -133,6 +133,8 @@ def reference_from_dict(d: Mapping[str, Any], path: str = "reference") -> Refere
     if not isinstance(d, Mapping):
         raise ParameterError(path, d, "a table (dict) with a 'type' key")
     kind = _get(d, "type", path)
+    if not isinstance(kind, str):
+        raise ParameterError(f"{path}.type", kind, f"one of {list(REFERENCE_TYPES)}")
     if kind in _LEAVES:
         cls, required, optional = _LEAVES[kind]
         informational = {"smoothness"} if kind != "polynomial" else set()

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc._validation import as_real
 from vsc.exceptions import ParameterError
 from vsc.references.base import (
     Reference,
@@ -96,10 +97,7 @@ class Trapezoid(Reference):
         t1 = as_time("t1", t1)
         if not t1 > t0:
             raise ParameterError("t1", t1, f"> t0 = {t0} s")
-        try:
-            blend = float(blend)
-        except (TypeError, ValueError):
-            raise ParameterError("blend", blend, "a number in (0, 0.5]") from None
+        blend = as_real("blend", blend, "a number in (0, 0.5]")
         if not 0.0 < blend <= 0.5:
             raise ParameterError("blend", blend, "a number in (0, 0.5]")
         self._n, p = broadcast_parameters({"start": start, "end": end}, n)
