@@ -3,6 +3,7 @@
 __version__ = "0.1.0"
 
 from vsc.arm import Arm, RobotInfo, inspect_arm, list_robots, load_arm, load_vsa_file  # noqa: E402
+from vsc.exceptions import VscError  # noqa: E402
 from vsc.model import State, VariableStiffnessArm, VsaParameters  # noqa: E402
 from vsc.scenario import Scenario, load_scenario, run_scenario  # noqa: E402
 from vsc.simulation import Results, simulate  # noqa: E402
@@ -15,6 +16,7 @@ __all__ = [
     "State",
     "VariableStiffnessArm",
     "VsaParameters",
+    "VscError",
     "__version__",
     "inspect_arm",
     "list_robots",

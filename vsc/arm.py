@@ -1192,6 +1192,9 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
             stiffness_min < stiffness_max, nominal within the range).
     """
     bundled = _bundled_dir()
+    if not isinstance(source_or_path, (str, os.PathLike, Arm)):
+        raise ParameterError("source_or_path", source_or_path, "a .vsa.toml path, a robot "
+                             "name or an Arm")
     if isinstance(source_or_path, Arm):
         arm = source_or_path
         entry = bundled / f"{arm.name}.vsa.toml"

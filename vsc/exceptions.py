@@ -148,6 +148,25 @@ class ShapeError(VscError, ValueError):
         super().__init__(f"{name} has shape {self.shape}: expected {self.expected}")
 
 
+class ArgumentTypeError(VscError, TypeError):
+    """An argument of the wrong kind (e.g. a robot name where an ``Arm`` belongs, or None).
+
+    Attributes:
+        name: The argument's name.
+        received: The type name of the object received.
+        expected: What would be valid.
+    """
+
+    def __init__(self, name: str, value: Any, expected: str):
+        self.name = name
+        self.received = type(value).__name__
+        self.expected = expected
+        shown = repr(value)
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        super().__init__(f"{name}: got {self.received} {shown}: expected {expected}")
+
+
 class NonFiniteError(VscError, ValueError):
     """An array with NaN or infinite entries where finite numbers are needed.
 
@@ -369,9 +388,11 @@ class ModelTypeError(VscError, TypeError):
 
     def __init__(self, received: Any):
         self.received = type(received).__name__
+        hint = (f"; for a robot name, load it first: vsc.load_arm({received!r})"
+                if isinstance(received, str) else "")
         super().__init__(
             f"got a {self.received}: expected a pinocchio.Model or an object with a "
-            "`.model` attribute that is one (e.g. vsc.arm.Arm from vsc.load_arm)"
+            f"`.model` attribute that is one (e.g. vsc.arm.Arm from vsc.load_arm){hint}"
         )
 
 

@@ -18,7 +18,13 @@ import numpy as np
 import pinocchio as pin
 
 from vsc._validation import as_float_array, as_vector
-from vsc.exceptions import NonFiniteError, ParameterError, ShapeError, StiffnessRangeError
+from vsc.exceptions import (
+    ModelTypeError,
+    NonFiniteError,
+    ParameterError,
+    ShapeError,
+    StiffnessRangeError,
+)
 from vsc.stiffness.base import StiffnessModel
 
 try:
@@ -33,6 +39,8 @@ _REPO_ROBOTS = Path(__file__).resolve().parent.parent / "robots"
 
 def _vector(name: str, value: Any, size: int) -> np.ndarray:
     """Fast path of ``as_vector`` for the integrator's hot loop (same errors)."""
+    if not (isinstance(value, np.ndarray) and value.dtype.kind == "f"):
+        return as_vector(name, value, size)
     arr = np.asarray(value, dtype=float)
     if arr.shape != (size,):
         return as_vector(name, arr, size)
@@ -235,6 +243,8 @@ class VariableStiffnessArm:
         joint_names: The joint names in q order.
 
     Raises:
+        ModelTypeError: If ``arm`` is not an Arm (e.g. a robot name: load it first with
+            :func:`vsc.load_arm`) or has no ``pin.Model``.
         ShapeError: If the model has nq != nv or the parameters have the wrong length.
         ParameterError: If ``stiffness`` or ``params`` has the wrong type, the stiffness
             model's per-joint parameters have the wrong length, or its stiffness range
@@ -242,7 +252,9 @@ class VariableStiffnessArm:
     """
 
     def __init__(self, arm: Any, stiffness: StiffnessModel, params: VsaParameters):
-        model = arm.model
+        model = getattr(arm, "model", None)
+        if not isinstance(model, pin.Model):
+            raise ModelTypeError(arm)
         if model.nq != model.nv:
             raise ShapeError("arm.model configuration (nq, nv)", (model.nq, model.nv),
                              (model.nv, model.nv))
@@ -442,7 +454,7 @@ class VariableStiffnessArm:
             NonFiniteError: If x has NaN or infinite entries.
             StiffnessRangeError: If some σ ≤ 0 or σ is outside :meth:`stiffness_bounds`.
         """
-        arr = np.asarray(x, dtype=float)
+        arr = as_float_array("x", x)
         if arr.shape != (6 * self.n,):
             raise ShapeError("x", arr.shape, (6 * self.n,))
         bad = np.flatnonzero(~np.isfinite(arr))

@@ -978,6 +978,9 @@ def load_scenario(path_or_name: str | os.PathLike) -> Scenario:
             is not valid TOML (with the line), or has an unknown key (with the nearest
             valid key), a missing key or an invalid value (with the dotted key and line).
     """
+    if not isinstance(path_or_name, (str, os.PathLike)):
+        raise ScenarioError(repr(path_or_name), "not a scenario: give a scenario .toml file or "
+                            f"a bundled scenario name ({sorted(bundled_scenarios())})")
     path = Path(path_or_name)
     if not path.is_file():
         text_name = os.fspath(path_or_name)

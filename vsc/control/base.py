@@ -6,11 +6,32 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from vsc.exceptions import ParameterError, ReferenceSmoothnessError
+from vsc._validation import check_plant, check_reference
+from vsc.exceptions import ArgumentTypeError, ParameterError, ReferenceSmoothnessError
 
 
 def _reference_n(ref) -> int:
     return int(getattr(ref, "n"))
+
+
+def check_controller_arguments(plant, q_ref, k_ref, needs_q_ref: bool = True) -> None:
+    """The kinds of a controller's (or the feedforward's) plant and references.
+
+    Raises:
+        ArgumentTypeError: If ``plant`` is not a plant (None, a robot name, an Arm), a
+            reference is not a Reference, ``q_ref`` is None (when needed), or ``k_ref``
+            is None while the plant's stiffness is variable.
+    """
+    from vsc.stiffness import ConstantStiffness
+
+    check_plant(plant)
+    check_reference("q_ref", q_ref, optional=not needs_q_ref)
+    check_reference("k_ref", k_ref, optional=True)
+    stiffness = getattr(plant, "stiffness", None)
+    if k_ref is None and stiffness is not None and not isinstance(stiffness, ConstantStiffness):
+        raise ArgumentTypeError("k_ref", k_ref, f"a stiffness reference σ_d(t) [N m/rad]: "
+                                f"the plant's {type(stiffness).__name__} has variable "
+                                "stiffness (None is only for ConstantStiffness)")
 
 
 def stiffness_command(plant, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -53,6 +74,9 @@ class Controller(ABC):
         ReferenceSmoothnessError: If a reference has fewer derivatives than the
             controller needs (``position_order``, ``stiffness_order``).
         ParameterError: If a reference has the wrong number of joints.
+        ArgumentTypeError: If the plant is not one (None, a robot name, an Arm), a
+            reference is not a Reference, q_ref is None, or k_ref is None for a plant
+            of variable stiffness.
     """
 
     #: Highest derivative of q_d the law uses.
@@ -62,7 +86,11 @@ class Controller(ABC):
     #: Short name, for the results file and the CLI.
     name: str = "controller"
 
+    #: Whether the law needs a position reference (every controller of vsc does).
+    needs_q_ref: bool = True
+
     def __init__(self, plant, q_ref=None, k_ref=None):
+        check_controller_arguments(plant, q_ref, k_ref, self.needs_q_ref)
         self.plant = plant
         self.n = plant.n
         self.q_ref = q_ref

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vsc._validation import as_vector
+from vsc._validation import as_vector, check_plant
 from vsc.control.base import Controller
 from vsc.control.feedforward import compute_feedforward
 from vsc.exceptions import ParameterError
@@ -45,6 +45,7 @@ class MotorPDController(Controller):
                  stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0):
         from vsc.stiffness import ConstantStiffness
 
+        check_plant(plant)
         self._constant = isinstance(plant.stiffness, ConstantStiffness)
         if self._constant:
             self.stiffness_order = 0

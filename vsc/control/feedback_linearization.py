@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsc._validation import check_plant
 from vsc.control.base import Controller
 from vsc.control.gains import OuterLoopGains, paper_gains
 from vsc.control.linearization import LinearizationTerms, Linearizer
 from vsc.control.outer_loop import outer_loop
-from vsc.exceptions import IncompatibleControllerError
+from vsc.exceptions import ArgumentTypeError, IncompatibleControllerError
 
 
 class FeedbackLinearizationController(Controller):
@@ -32,6 +33,11 @@ class FeedbackLinearizationController(Controller):
     suggestion: str = ""
 
     def __init__(self, plant, q_ref, k_ref, gains: OuterLoopGains | None = None):
+        check_plant(plant)
+        if gains is not None and not isinstance(gains, OuterLoopGains):
+            raise ArgumentTypeError("gains", gains, "an OuterLoopGains (vsc.control."
+                                    "paper_gains(n), care_gains(n, ...) or "
+                                    "pole_placement_gains(n, ...)) or None")
         if not isinstance(plant.stiffness, self._compatible_classes()):
             raise IncompatibleControllerError(
                 type(self).__name__, type(plant.stiffness).__name__,

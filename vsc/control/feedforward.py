@@ -165,7 +165,15 @@ def initial_state(plant, q_ref, k_ref, t0: float = 0.0) -> np.ndarray:
 
     Returns:
         x_d(t0), shape ``(6n,)``.
+
+    Raises:
+        ArgumentTypeError: If the plant or a reference is not one (e.g. None).
     """
+    from vsc._validation import as_real
+    from vsc.control.base import check_controller_arguments
+
+    check_controller_arguments(plant, q_ref, k_ref)
+    t0 = as_real("t0", t0, "a finite time [s]")
     qd = q_ref.evaluate(t0, 4)
     kd = k_ref.evaluate(t0, 2) if k_ref is not None else None
     return compute_feedforward(plant, qd, kd, time=t0).state()

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vsc._validation import as_int, as_real
 from vsc.exceptions import GainError, ParameterError
 
 #: Table I of the paper: position error weight w_q [rad⁻¹].
@@ -164,8 +165,14 @@ def pole_placement_gains(
         GainError: If a pole is not in the open left half plane.
         ParameterError: If the number of poles is wrong.
     """
-    pos = np.atleast_2d(np.asarray(position_poles, dtype=complex))
-    stf = np.atleast_2d(np.asarray(stiffness_poles, dtype=complex))
+    n = as_int("n", n, 1)
+    poles = {}
+    for name, value in (("position_poles", position_poles), ("stiffness_poles", stiffness_poles)):
+        try:
+            poles[name] = np.atleast_2d(np.asarray(value, dtype=complex))
+        except (TypeError, ValueError):
+            raise ParameterError(name, value, "numbers (complex poles in [rad/s])") from None
+    pos, stf = poles["position_poles"], poles["stiffness_poles"]
     if pos.shape[-1] != 4 or pos.shape[0] not in (1, n):
         raise ParameterError("position_poles", pos.shape, f"4 poles, or shape ({n}, 4)")
     if stf.shape[-1] != 2 or stf.shape[0] not in (1, n):
@@ -196,7 +203,8 @@ def lqr_chain_gains(order: int, state_weight: float, input_weight: float) -> np.
         ParameterError: If a weight is not positive and finite.
     """
     for name, w in (("state weight", state_weight), ("input weight", input_weight)):
-        if not (np.isfinite(w) and w > 0):
+        w = as_real(name, w, "a finite number > 0")
+        if not w > 0:
             raise ParameterError(name, w, "a finite number > 0")
     A = np.eye(order, k=1)
     B = np.zeros((order, 1))
@@ -231,8 +239,11 @@ def care_gains(
     Raises:
         ParameterError: If a weight is not positive or the convention is unknown.
     """
+    n = as_int("n", n, 1)
     if convention not in CONVENTIONS:
         raise ParameterError("convention", convention, f"one of {CONVENTIONS}")
+    w_q, w_k, w_tau = (as_real(name, w, "a finite number > 0")
+                       for name, w in (("w_q", w_q), ("w_k", w_k), ("w_tau", w_tau)))
     r = w_tau / PAPER_INPUT_WEIGHT_DIVISOR if convention == "paper" else w_tau
     pos = lqr_chain_gains(4, w_q, r)
     stf = lqr_chain_gains(2, w_k, r)

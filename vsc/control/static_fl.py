@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from vsc._validation import check_plant
 from vsc.control.feedback_linearization import FeedbackLinearizationController
 
 
@@ -32,6 +33,7 @@ class StaticFeedbackLinearization(FeedbackLinearizationController):
 
     def __init__(self, plant, q_ref, k_ref=None, gains=None):
         from vsc.stiffness import ConstantStiffness
+        check_plant(plant)
         if isinstance(plant.stiffness, ConstantStiffness):
             self.stiffness_order = 0
             k_ref = None

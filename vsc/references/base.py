@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from vsc._validation import as_float_array, as_real
+from vsc._validation import as_float_array, as_int, as_real  # noqa: F401 (as_int re-exported)
 from vsc.exceptions import NonFiniteError, ParameterError, ReferenceSmoothnessError, ShapeError
 
 #: Smoothness reported by analytic (C^∞) references.
@@ -198,20 +198,6 @@ def as_time(name: str, value: Any) -> float:
     return as_real(name, value, "a finite time in [s]")
 
 
-def as_int(name: str, value: Any, low: int) -> int:
-    """Return ``value`` as an integer >= ``low``.
-
-    Raises:
-        ParameterError: If it is not an integer >= ``low``.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ParameterError(name, value, f"an integer >= {low}")
-    if value < low:
-        raise ParameterError(name, value, f"an integer >= {low}")
-    return int(value)
 
 
 def to_json(arr: np.ndarray) -> list[float]:

@@ -21,7 +21,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from vsc._validation import as_vector
+from vsc._validation import as_vector, check_simulate_arguments
 from vsc.exceptions import ParameterError
 from vsc.simulation.integrators import (
     METHODS,
@@ -177,7 +177,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
 
     Raises:
         ParameterError: If an option is invalid (unknown mode, integrator or backend,
-            non-positive periods or duration, both ``dt`` and ``substeps`` given).
+            non-positive periods or duration, both ``dt`` and ``substeps`` given, a
+            string or boolean where a number belongs).
+        ArgumentTypeError: If ``plant`` or ``controller`` is not one (None, a robot name,
+            an ``Arm`` instead of a plant, ...) or ``x0`` is None.
         UnsupportedBackendError: If ``backend="compiled"`` and the combination is not
             supported (the message says what is not).
         ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
@@ -188,6 +191,12 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             propagates, with its ``time`` attribute set when it was None and a note with
             the simulation time.
     """
+    check_simulate_arguments(plant, controller, duration, x0, mode=mode,
+                             control_period=control_period, integrator=integrator, dt=dt,
+                             substeps=substeps, rtol=rtol, atol=atol,
+                             sample_period=sample_period, t0=t0, bound=bound, backend=backend,
+                             progress=progress, modes=MODES, methods=METHODS,
+                             backends=BACKENDS)
     n = int(plant.n)
     x0 = as_vector("x0", x0, 6 * n)
     t0 = float(t0)
