@@ -34,6 +34,7 @@ from vsc.exceptions import (
     UnsupportedJointError,
     URDFError,
     VsaFileError,
+    VscError,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -667,3 +668,238 @@ def test_arm_validates_its_fields():
         arm.joint_index("joint3")
     with pytest.raises(ParameterError, match="a URDF path"):
         load_arm(42)
+
+
+# --------------------------------------------------------------------------------------
+# Physical validity of masses and inertias (issue 8, section 3).
+# --------------------------------------------------------------------------------------
+
+_TWO_LINK = (REPO / "robots" / "two_link_planar.urdf").read_text(encoding="utf-8")
+_LINK1_MASS = '<mass value="0.541"/>'
+_LINK1_INERTIA = '<inertia ixx="5e-4" ixy="0" ixz="0" iyy="1.15e-2" iyz="0" izz="1.15e-2"/>'
+
+
+def _two_link_with(link1_mass: str = "0.541", link1_inertia: str = _LINK1_INERTIA,
+                   link2_mass: str = "0.541", link2_inertia: str = _LINK1_INERTIA) -> str:
+    """The bundled two-link URDF with the inertials of link1 and link2 replaced."""
+    first = _TWO_LINK.index(_LINK1_MASS)
+    second = _TWO_LINK.index(_LINK1_MASS, first + 1)
+    parts = [_TWO_LINK[:first], _TWO_LINK[first:second], _TWO_LINK[second:]]
+    parts[1] = parts[1].replace(_LINK1_MASS, f'<mass value="{link1_mass}"/>', 1).replace(
+        _LINK1_INERTIA, link1_inertia, 1)
+    parts[2] = parts[2].replace(_LINK1_MASS, f'<mass value="{link2_mass}"/>', 1).replace(
+        _LINK1_INERTIA, link2_inertia, 1)
+    return "".join(parts)
+
+
+def _inertia(ixx, iyy, izz, ixy=0.0, ixz=0.0, iyz=0.0) -> str:
+    return (f'<inertia ixx="{ixx}" ixy="{ixy}" ixz="{ixz}" iyy="{iyy}" iyz="{iyz}" '
+            f'izz="{izz}"/>')
+
+
+_ZERO_INERTIA = _inertia(0, 0, 0)
+
+
+@pytest.mark.parametrize("edit, link, match", [
+    ({"link1_mass": "0"}, "link1", "mass 0 kg with principal moments"),
+    ({"link2_mass": "0", "link2_inertia": _ZERO_INERTIA}, "link2",
+     "joint 'joint2' moves no mass.*singular"),
+    ({"link1_mass": "-0.5"}, "link1", "mass -0.5 kg is negative: a mass must be >= 0"),
+    ({"link2_mass": "nan"}, "link2", "mass 'nan' is not finite"),
+    ({"link2_mass": "inf"}, "link2", "mass 'inf' is not finite"),
+    ({"link1_mass": "heavy"}, "link1", "mass 'heavy' is not a number"),
+    ({"link1_inertia": _inertia(1.0, 0.01, 0.01)}, "link1",
+     "break the triangle inequality: I1 \\+ I2 >= I3"),
+    ({"link2_inertia": _inertia(0.01, 0.01, 0.01, ixy=0.5)}, "link2",
+     "not positive semi-definite"),
+    ({"link2_inertia": _inertia(-0.01, 0.01, 0.01)}, "link2", "not positive semi-definite"),
+    ({"link1_inertia": _inertia("nan", 0.01, 0.01)}, "link1", "inertia ixx 'nan' is not finite"),
+    ({"link1_inertia": '<inertia ixx="0.01" iyy="0.01" izz="0.01"/>'}, "link1",
+     "inertia ixy None is not a number"),
+])
+def test_invalid_inertias_are_refused_with_the_link(tmp_path, edit, link, match):
+    """Zero, negative, NaN or non-numeric masses and non-physical inertias are refused.
+
+    The error is an InvalidInertiaError (a URDFError) naming the link and what is valid;
+    inspect_arm reports the arm as unsupported with the same reason.
+    """
+    from vsc.exceptions import InvalidInertiaError
+
+    path = _write(tmp_path, "bad.urdf", _two_link_with(**edit))
+    with pytest.raises(InvalidInertiaError, match=match) as err:
+        load_arm(path)
+    assert err.value.link == link and f"link {link!r}" in str(err.value)
+    assert isinstance(err.value, URDFError) and isinstance(err.value, ValueError)
+    report = inspect_arm(path)
+    assert not report.supported and report.reason == str(err.value)
+
+
+@pytest.mark.parametrize("edit", [
+    {"link2_inertia": _ZERO_INERTIA},  # a point mass off the joint axis
+    {"link1_inertia": _inertia(0.0, 0.01, 0.01)},  # a slender rod: I1 + I2 = I3
+    {"link2_mass": "1e-9"},  # tiny but positive (SO-ARM101's gripper frame)
+])
+def test_physical_boundary_inertias_are_accepted(tmp_path, edit):
+    """Point masses, slender rods and tiny masses are physical and M(q) stays regular."""
+    arm = load_arm(_write(tmp_path, "ok.urdf", _two_link_with(**edit)))
+    M = pin.crba(arm.model, arm.model.createData(), np.array([0.3, -0.7]))
+    assert np.all(np.linalg.eigvalsh(np.triu(M) + np.triu(M, 1).T) > 0)
+
+
+def test_massless_leaf_links_are_accepted(tmp_path):
+    """A massless link on a fixed joint (the tip frame) is merged and changes nothing."""
+    text = _TWO_LINK.replace('<link name="tip">', '<link name="tip"><inertial><mass value="0"/>'
+                             + _ZERO_INERTIA + '</inertial>')
+    arm = load_arm(_write(tmp_path, "tip.urdf", text))
+    q = np.array([0.4, 1.1])
+    np.testing.assert_allclose(pin.crba(arm.model, arm.model.createData(), q),
+                               pin.crba(load_arm("two_link_planar").model,
+                                        load_arm("two_link_planar").model.createData(), q))
+
+
+def test_zero_axis_is_refused(tmp_path):
+    """A joint axis of zero length (or with NaN) is a URDFError naming the joint."""
+    path = _write(tmp_path, "axis.urdf", _TWO_LINK.replace('<axis xyz="0 1 0"/>',
+                                                           '<axis xyz="0 0 0"/>', 1))
+    with pytest.raises(URDFError, match="joint 'joint1': axis xyz='0 0 0'"):
+        load_arm(path)
+
+
+@pytest.mark.parametrize("old, new, reason", [
+    ('name="joint2"', 'name="joint1"', "joint 'joint1' is not unique"),
+    ('<link name="link2">', '<link name="linkX">',
+     r"child link \[link2\] of joint \[joint2\] not found"),
+    ('type="revolute"', 'type="hinge"', r"Joint \[joint1\] has no known type \[hinge\]"),
+])
+def test_urdf_errors_carry_urdfdom_reason(tmp_path, old, new, reason):
+    """The URDFError carries urdfdom's own reason (printed on the C++ stderr)."""
+    path = _write(tmp_path, "bad.urdf", _TWO_LINK.replace(old, new, 1))
+    with pytest.raises(URDFError, match=f"urdfdom: .*{reason}"):
+        load_arm(path)
+
+
+def test_inspect_floating_base_says_unsupported(tmp_path, capsys):
+    """`vsc inspect` of a floating-base URDF reports it unsupported (no IndexError)."""
+    from vsc.__main__ import main
+
+    path = _write(tmp_path, "float.urdf", _TWO_LINK.replace(
+        '<joint name="joint1" type="revolute">', '<joint name="joint1" type="floating">'))
+    report = inspect_arm(path)
+    assert not report.supported and "floating base" in report.reason
+    joint2 = next(j for j in report.joints if j.name == "joint2")
+    assert joint2.kind == "revolute" and joint2.upper == math.inf
+    assert main(["inspect", str(path)]) == 0
+    assert "supported: no: joint 'joint1'" in capsys.readouterr().out
+
+
+def test_inspect_cli_reports_invalid_inertia(tmp_path, capsys):
+    """`vsc inspect` never calls an arm with a negative mass supported."""
+    from vsc.__main__ import main
+
+    path = _write(tmp_path, "neg.urdf", _two_link_with(link2_mass="-1"))
+    assert main(["inspect", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "supported: no: " in out and "link 'link2': mass -1 kg is negative" in out
+
+
+# --------------------------------------------------------------------------------------
+# Meshes stay inside their robot (issue 8, section 5).
+# --------------------------------------------------------------------------------------
+
+_STL = ("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n"
+        "vertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n")
+
+
+def _robot_with_mesh(tmp_path: Path, uri: str) -> Path:
+    """<tmp>/robot/urdf/r.urdf whose tip link shows the mesh ``uri``; outside/secret.stl."""
+    (tmp_path / "outside").mkdir(exist_ok=True)
+    (tmp_path / "outside" / "secret.stl").write_text(_STL)
+    folder = tmp_path / "robot" / "urdf"
+    (folder / "meshes").mkdir(parents=True, exist_ok=True)
+    (folder / "meshes" / "tip.stl").write_text(_STL)
+    text = _TWO_LINK.replace('<geometry><sphere radius="0.02"/></geometry>',
+                             f'<geometry><mesh filename="{uri}"/></geometry>')
+    return _write(folder, "r.urdf", text)
+
+
+@pytest.mark.parametrize("form", ["package", "file", "absolute"])
+def test_meshes_outside_the_robot_are_refused(tmp_path, form):
+    """package://../.., file:// and absolute mesh URIs outside the robot are refused.
+
+    The MeshLocationError names the link, the URI and the allowed folders; with
+    allow_external_meshes=True the arm loads and its geometry holds that mesh.
+    """
+    from vsc.exceptions import MeshLocationError
+
+    secret = tmp_path / "outside" / "secret.stl"
+    uri = {"package": "package://../../outside/secret.stl", "file": f"file://{secret}",
+           "absolute": str(secret)}[form]
+    path = _robot_with_mesh(tmp_path, uri)
+    with pytest.raises(MeshLocationError, match="link 'tip': mesh .*outside the robot's "
+                       "folders.*allow_external_meshes") as err:
+        load_arm(path)
+    assert err.value.uri == uri and err.value.link == "tip"
+    assert Path(err.value.resolved).samefile(secret)
+    assert str((tmp_path / "robot" / "urdf").resolve()) in err.value.roots
+    report = inspect_arm(path)
+    assert not report.supported and "outside the robot's folders" in report.reason
+    arm = load_arm(path, allow_external_meshes=True)
+    meshes = [o.meshPath for o in arm.visual_model.geometryObjects if o.meshPath.endswith(
+        ".stl")]
+    assert len(meshes) == 1 and Path(meshes[0]).samefile(secret)
+
+
+@pytest.mark.parametrize("uri", ["meshes/tip.stl", "package://urdf/meshes/tip.stl",
+                                 "package://robot/urdf/meshes/tip.stl"])
+def test_meshes_inside_the_robot_load(tmp_path, uri):
+    """Relative and package:// URIs inside the URDF's own folder tree load by default."""
+    arm = load_arm(_robot_with_mesh(tmp_path, uri))
+    meshes = [o.meshPath for o in arm.visual_model.geometryObjects if o.meshPath.endswith(
+        ".stl")]
+    assert len(meshes) == 1 and Path(meshes[0]).samefile(
+        tmp_path / "robot" / "urdf" / "meshes" / "tip.stl")
+
+
+def test_ros_package_folder_is_a_mesh_root(tmp_path):
+    """A mesh in the URDF's ROS package (an ancestor with package.xml) loads by default."""
+    from vsc.exceptions import MeshLocationError
+
+    path = _robot_with_mesh(tmp_path, "../meshes/tip.stl")
+    (tmp_path / "robot" / "meshes").mkdir()
+    (tmp_path / "robot" / "meshes" / "tip.stl").write_text(_STL)
+    with pytest.raises(MeshLocationError):
+        load_arm(path)
+    (tmp_path / "robot" / "package.xml").write_text("<package/>")
+    assert load_arm(path).visual_model.ngeoms >= 1
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_example_robot_data_meshes_still_load(name):
+    """The meshes of example-robot-data arms resolve inside its folders and load."""
+    arm = load_arm(name)
+    share = os.path.realpath(example_robot_data_dirs()[1])
+    meshes = [o.meshPath for o in arm.visual_model.geometryObjects
+              if os.path.isfile(o.meshPath)]
+    assert meshes and all(os.path.realpath(m).startswith(share + os.sep) for m in meshes)
+
+
+def test_scenario_and_cli_opt_in_to_external_meshes(tmp_path, capsys):
+    """[robot] allow_external_meshes and --allow-external-meshes let outside meshes load."""
+    from vsc.__main__ import main
+    from vsc.scenario import Scenario
+
+    path = _robot_with_mesh(tmp_path, "package://../../outside/secret.stl")
+    assert main(["inspect", str(path)]) == 0
+    assert "supported: no" in capsys.readouterr().out
+    assert main(["inspect", str(path), "--allow-external-meshes"]) == 0
+    assert "supported: yes" in capsys.readouterr().out
+    data = tomllib.loads((REPO / "vsc" / "scenarios" / "fig2.toml").read_text())
+    data["robot"] = {"source": str(path), "vsa": "two_link_planar"}
+    with pytest.raises(VscError, match="outside the robot's folders"):
+        Scenario.from_dict(data).build()
+    data["robot"]["allow_external_meshes"] = True
+    plant = Scenario.from_dict(data).build()[0]
+    assert plant.arm.visual_model.ngeoms >= 1
+    data["robot"]["allow_external_meshes"] = "yes"
+    with pytest.raises(VscError, match=r"robot.allow_external_meshes.*true or false"):
+        Scenario.from_dict(data)
