@@ -601,6 +601,9 @@ stiffness_nominal = [50.0, 60.0]
     (("[50.0, 60.0]", "[50.0, 600.0]"), r"\[stiffness_nominal\].*600.0 must be in"),
     (("stiffness_min = 10.0", "stiffness_min = [1.0, 2.0, 3.0]"), "different lengths"),
     (("motor_inertia = 0.1", 'motor_inertia = "big"'), r"'big' is not a finite number"),
+    (("motor_inertia = 0.1", 'motor_inertia = "0.1"'), r"\[motor_inertia\]: '0.1' is not a fin"),
+    (("motor_damping = 0.01", "motor_damping = true"), r"\[motor_damping\]: True is not a fin"),
+    (("[50.0, 60.0]", '[50.0, "60.0"]'), r"\[stiffness_nominal\]: '60.0' is not a fin"),
     (('source = "test"', "source = "), "malformed TOML"),
     (('source = "test"', 'source = ""'), r"\[source\].*non-empty string"),
 ])

@@ -54,7 +54,7 @@ URDF_EXAMPLES = 500
 OUTCOMES: Counter = Counter()
 #: The first few "other" cases of each campaign, for the report.
 OTHERS: dict[str, list[str]] = {}
-#: Every error message, kept only when a report is asked for.
+#: Every case with its outcome, kept only when a report is asked for.
 ERRORS: list[str] | None = [] if REPORT else None
 
 CAMPAIGN = settings(deadline=None, derandomize=True, database=None,
@@ -65,8 +65,8 @@ CAMPAIGN = settings(deadline=None, derandomize=True, database=None,
 def _record(campaign: str, outcome: str, detail: str = "") -> None:
     outcome = outcome.split(":", 1)[0]
     OUTCOMES[(campaign, outcome)] += 1
-    if outcome == "error" and ERRORS is not None:
-        ERRORS.append(detail)
+    if ERRORS is not None:
+        ERRORS.append(f"{campaign} {outcome} {detail}")
     if outcome == "other":
         OTHERS.setdefault(campaign, [])
         if len(OTHERS[campaign]) < 20:

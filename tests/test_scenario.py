@@ -474,3 +474,73 @@ def test_error_in_the_second_array_table_reports_its_own_line(tmp_path):
         load_scenario(path)
     assert info.value.key == "references.q[1].order"
     assert info.value.line == line_of(text, "order = 0")
+
+
+# --------------------------------------------------------------------------------------
+# Strings and booleans where numbers belong (issue 8, section 4).
+# --------------------------------------------------------------------------------------
+
+
+def _every_section_table() -> dict:
+    """fig2 with an inline VSA table, pole gains, the sampled mode and an [initial] state."""
+    import tomllib
+
+    from vsc.arm import load_vsa_file
+    from vsc.scenario import bundled_scenario_path
+
+    data = tomllib.loads(bundled_scenario_path("fig2").read_text())
+    data["robot"]["vsa"] = load_vsa_file("two_link_planar")
+    data["controller"]["gains"] = {"method": "poles", "position": [-3, -3, -3, -3],
+                                   "stiffness": [-5, -5]}
+    data["simulation"].update(mode="sampled", control_period=1e-3, rtol=1e-8, atol=1e-8)
+    data["initial"] = {"from_reference": False, "q": [0.1, -0.2], "k": [50.0, 60.0],
+                       "perturbation": [0.01, 0.0]}
+    return data
+
+
+def _numeric_leaves(obj, path=()):
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, list):
+        items = enumerate(obj)
+    else:
+        if isinstance(obj, (int, float)) and not isinstance(obj, bool):
+            yield path
+        return
+    for key, value in items:
+        yield from _numeric_leaves(value, (*path, key))
+
+
+_TABLE = _every_section_table()
+_LEAVES = list(_numeric_leaves(_TABLE))
+
+
+@pytest.mark.parametrize("bad", ["1.0", True, None], ids=["string", "bool", "none"])
+@pytest.mark.parametrize("leaf", _LEAVES, ids=[".".join(map(str, p)) for p in _LEAVES])
+def test_every_numeric_key_refuses_non_numbers(leaf, bad):
+    """A string, boolean or None in place of any number is a ScenarioError with its key.
+
+    Covers every numeric key of a table using every section: gains, poles, references'
+    parameters, simulation settings, [initial] and the inline VSA table.
+    """
+    import copy
+
+    data = copy.deepcopy(_TABLE)
+    parent = data
+    for key in leaf[:-1]:
+        parent = parent[key]
+    parent[leaf[-1]] = bad
+    with pytest.raises(ScenarioError) as err:
+        Scenario.from_dict(data, "every.toml").build()
+    assert err.value.key, str(err.value)
+    assert err.value.key.split(".")[0].split("[")[0] == leaf[0], str(err.value)
+
+
+def test_the_every_section_table_runs():
+    """The unmutated table of the test above builds and runs (so each refusal is real)."""
+    from vsc.simulation import simulate
+
+    plant, controller, x0, options = Scenario.from_dict(_TABLE, "every.toml").build()
+    results = simulate(plant, controller, x0=x0, **{**options, "duration": 0.004},
+                       backend="python")
+    assert np.all(np.isfinite(results.q))

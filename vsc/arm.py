@@ -682,9 +682,10 @@ def _check_mass_matrix(model: pin.Model, parsed: _Parsed, path: Path) -> None:
             with np.printoptions(precision=4):
                 raise InvalidInertiaError(
                     path, child_link(jid),
-                    f"the mass matrix M(q) is singular at q = {q} (smallest eigenvalue "
-                    f"{values[0]:.3g}): joint {model.names[jid]!r} moves no inertia about "
-                    "its axis; give the links it moves mass and rotational inertia")
+                    f"the mass matrix M(q) is singular (or numerically so) at q = {q}: "
+                    f"eigenvalues from {values[0]:.3g} to {values[-1]:.3g}; joint "
+                    f"{model.names[jid]!r} moves (almost) no inertia about its axis compared "
+                    "with the others: give the links it moves mass and rotational inertia")
 
 
 # --------------------------------------------------------------------------------------
