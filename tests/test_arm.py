@@ -906,3 +906,13 @@ def test_scenario_and_cli_opt_in_to_external_meshes(tmp_path, capsys):
     data["robot"]["allow_external_meshes"] = "yes"
     with pytest.raises(VscError, match=r"robot.allow_external_meshes.*true or false"):
         Scenario.from_dict(data)
+
+
+def test_symlinked_mesh_pointing_outside_is_refused(tmp_path):
+    """A mesh inside the folder that is a symlink to a file outside it is refused too."""
+    from vsc.exceptions import MeshLocationError
+
+    path = _robot_with_mesh(tmp_path, "meshes/link.stl")
+    (path.parent / "meshes" / "link.stl").symlink_to(tmp_path / "outside" / "secret.stl")
+    with pytest.raises(MeshLocationError, match="link 'tip'"):
+        load_arm(path)
