@@ -54,6 +54,49 @@ class URDFError(VscError, ValueError):
         super().__init__(f"URDF {self.path}: {reason}")
 
 
+class InvalidInertiaError(URDFError):
+    """A link whose mass or inertia is not physical, or that leaves M(q) singular.
+
+    Attributes:
+        path: The URDF file.
+        link: The link's name.
+        reason: What is wrong and what would be valid.
+    """
+
+    def __init__(self, path: Any, link: str, reason: str):
+        self.link = link
+        super().__init__(path, f"link {link!r}: {reason}")
+
+
+class MeshLocationError(URDFError):
+    """A mesh URI that resolves outside the robot's own folders.
+
+    Meshes are embedded into shareable files (``animation.html``), so by default they
+    are read only inside the URDF's folder tree and its package folders.
+
+    Attributes:
+        path: The URDF file.
+        link: The link whose visual or collision element names the mesh.
+        uri: The mesh URI as written in the URDF.
+        resolved: The file it resolves to.
+        roots: The folders meshes may come from.
+    """
+
+    def __init__(self, path: Any, link: str, uri: str, resolved: str,
+                 roots: Sequence[str]):
+        self.link = link
+        self.uri = uri
+        self.resolved = str(resolved)
+        self.roots = tuple(str(r) for r in roots)
+        super().__init__(
+            path,
+            f"link {link!r}: mesh {uri!r} resolves to {self.resolved}, outside the "
+            f"robot's folders {list(self.roots)}; meshes are embedded into shareable "
+            "files, so only these folders are read: move the mesh there, or allow it "
+            "explicitly (load_arm(..., allow_external_meshes=True), [robot] "
+            "allow_external_meshes = true, or --allow-external-meshes)")
+
+
 class UnsupportedJointError(VscError, ValueError):
     """A joint vsc cannot model as a variable-stiffness joint.
 
@@ -103,6 +146,25 @@ class ShapeError(VscError, ValueError):
         self.shape = tuple(shape)
         self.expected = tuple(expected)
         super().__init__(f"{name} has shape {self.shape}: expected {self.expected}")
+
+
+class ArgumentTypeError(VscError, TypeError):
+    """An argument of the wrong kind (e.g. a robot name where an ``Arm`` belongs, or None).
+
+    Attributes:
+        name: The argument's name.
+        received: The type name of the object received.
+        expected: What would be valid.
+    """
+
+    def __init__(self, name: str, value: Any, expected: str):
+        self.name = name
+        self.received = type(value).__name__
+        self.expected = expected
+        shown = repr(value)
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        super().__init__(f"{name}: got {self.received} {shown}: expected {expected}")
 
 
 class NonFiniteError(VscError, ValueError):
@@ -326,9 +388,11 @@ class ModelTypeError(VscError, TypeError):
 
     def __init__(self, received: Any):
         self.received = type(received).__name__
+        hint = (f"; for a robot name, load it first: vsc.load_arm({received!r})"
+                if isinstance(received, str) else "")
         super().__init__(
             f"got a {self.received}: expected a pinocchio.Model or an object with a "
-            "`.model` attribute that is one (e.g. vsc.arm.Arm from vsc.load_arm)"
+            f"`.model` attribute that is one (e.g. vsc.arm.Arm from vsc.load_arm){hint}"
         )
 
 

@@ -17,8 +17,14 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from vsc._validation import as_vector
-from vsc.exceptions import NonFiniteError, ParameterError, ShapeError, StiffnessRangeError
+from vsc._validation import as_float_array, as_vector
+from vsc.exceptions import (
+    ModelTypeError,
+    NonFiniteError,
+    ParameterError,
+    ShapeError,
+    StiffnessRangeError,
+)
 from vsc.stiffness.base import StiffnessModel
 
 try:
@@ -33,6 +39,8 @@ _REPO_ROBOTS = Path(__file__).resolve().parent.parent / "robots"
 
 def _vector(name: str, value: Any, size: int) -> np.ndarray:
     """Fast path of ``as_vector`` for the integrator's hot loop (same errors)."""
+    if not (isinstance(value, np.ndarray) and value.dtype.kind == "f"):
+        return as_vector(name, value, size)
     arr = np.asarray(value, dtype=float)
     if arr.shape != (size,):
         return as_vector(name, arr, size)
@@ -98,7 +106,7 @@ class VsaParameters:
             value = getattr(self, name)
             if value is None:
                 continue
-            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            arr = np.atleast_1d(as_float_array(name, value))
             if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
                 raise ParameterError(name, value, "a finite 1-D array, one value per joint")
             arrays[name] = arr
@@ -147,6 +155,8 @@ class VsaParameters:
         Raises:
             ParameterError: If a key is missing, a value is invalid, or the length is not n.
         """
+        if not isinstance(data, dict):
+            raise ParameterError("VSA parameters", data, f"a table with the keys {list(_KEYS)}")
         missing = [k for k in _KEYS if k not in data]
         if missing:
             raise ParameterError("VSA parameters", sorted(data),
@@ -155,7 +165,7 @@ class VsaParameters:
         for key in (*_KEYS, "stiffness_nominal"):
             if key not in data:
                 continue
-            arr = np.atleast_1d(np.asarray(data[key], dtype=float))
+            arr = np.atleast_1d(as_float_array(key, data[key]))
             if n is not None:
                 if arr.size == 1:
                     arr = np.full(n, arr[0])
@@ -233,6 +243,8 @@ class VariableStiffnessArm:
         joint_names: The joint names in q order.
 
     Raises:
+        ModelTypeError: If ``arm`` is not an Arm (e.g. a robot name: load it first with
+            :func:`vsc.load_arm`) or has no ``pin.Model``.
         ShapeError: If the model has nq != nv or the parameters have the wrong length.
         ParameterError: If ``stiffness`` or ``params`` has the wrong type, the stiffness
             model's per-joint parameters have the wrong length, or its stiffness range
@@ -240,7 +252,9 @@ class VariableStiffnessArm:
     """
 
     def __init__(self, arm: Any, stiffness: StiffnessModel, params: VsaParameters):
-        model = arm.model
+        model = getattr(arm, "model", None)
+        if not isinstance(model, pin.Model):
+            raise ModelTypeError(arm)
         if model.nq != model.nv:
             raise ShapeError("arm.model configuration (nq, nv)", (model.nq, model.nv),
                              (model.nv, model.nv))
@@ -440,7 +454,7 @@ class VariableStiffnessArm:
             NonFiniteError: If x has NaN or infinite entries.
             StiffnessRangeError: If some σ ≤ 0 or σ is outside :meth:`stiffness_bounds`.
         """
-        arr = np.asarray(x, dtype=float)
+        arr = as_float_array("x", x)
         if arr.shape != (6 * self.n,):
             raise ShapeError("x", arr.shape, (6 * self.n,))
         bad = np.flatnonzero(~np.isfinite(arr))
