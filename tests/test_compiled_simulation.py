@@ -454,7 +454,7 @@ def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, contr
     controller = make_controller(plant, controller_kind)
     step = compiled_control_step(plant, controller)
     n = plant.n
-    cm, kind, sp, cB, cDm, Dl = step.setup.plant_args
+    model = step.setup.controller_model
     ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = step.setup.control_args
     rng = np.random.default_rng(23)
     for _ in range(2):
@@ -462,7 +462,7 @@ def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, contr
         qd, kd = step.setup.references(np.array([float(rng.uniform(0.0, 3.0))]))
         u, err_x, info, bad = np.empty(2 * n), np.zeros(6 * n), np.zeros(4), np.zeros(
             2 * n, dtype=np.int64)
-        status = C.nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd[0], kd[0], Pq, Pk, so, kp,
-                              kv, ks, k_low, k_high, u, err_x, info, bad)[0]
+        status = C.nb_control(ctrl, model, x, qd[0], kd[0], Pq, Pk, so, kp, kv, ks, k_low,
+                              k_high, u, err_x, info, bad)[0]
         assert step.function(*step.arguments(x, qd[0], kd[0])) == status == C.OK
         np.testing.assert_array_equal(step.evaluate(x, qd[0], kd[0]), u)

@@ -10,6 +10,7 @@ input u = [τ, u_k] ∈ R^{2n}. With φ = f(s) g(q − θ) from the stiffness mo
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -26,7 +27,8 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-__all__ = ["State", "VsaParameters", "VariableStiffnessArm"]
+__all__ = ["PERTURBATION_KEYS", "State", "VsaParameters", "VariableStiffnessArm",
+           "check_compatible_models", "describe_model", "perturbed_plant"]
 
 _REPO_ROBOTS = Path(__file__).resolve().parent.parent / "robots"
 
@@ -255,6 +257,8 @@ class VariableStiffnessArm:
             raise ParameterError("stiffness model per-joint parameters", stiffness.n,
                                  f"scalars or arrays of length n = {n}")
         self.arm = arm
+        #: The factors this plant was made with by :func:`perturbed_plant` (None: nominal).
+        self.perturbation: dict[str, Any] | None = None
         self.model = model
         self.data = model.createData()
         self.stiffness = stiffness
@@ -457,11 +461,241 @@ class VariableStiffnessArm:
                                       time=time)
 
     def describe(self) -> dict[str, Any]:
-        """A JSON-able description for results' meta."""
-        return {"n": self.n, "joint_names": list(self.joint_names),
-                "stiffness": self.stiffness.parameters(), "params": self.params.to_dict()}
+        """A JSON-able description for results' meta (see :func:`describe_model`)."""
+        return describe_model(self)
 
     def __repr__(self) -> str:
         name = getattr(self.arm, "name", self.model.name)
         return f"VariableStiffnessArm({name!r}, n={self.n}, {self.stiffness!r})"
 
+
+
+# ---------------------------------------------------------------------------------------
+# Model error: a plant whose parameters differ from the controller's model
+# ---------------------------------------------------------------------------------------
+
+#: The keyword arguments of :func:`perturbed_plant` (and keys of a scenario's ``[plant]``).
+PERTURBATION_KEYS: tuple[str, ...] = (
+    "link_mass", "link_inertia", "motor_inertia", "motor_damping", "link_damping",
+    "payload", "payload_position", "com_shift")
+
+
+def _factors(name: str, value: Any, n: int, positive: bool) -> np.ndarray:
+    """A scale factor: a number for every joint/link or one per joint/link, ``(n,)``."""
+    if isinstance(value, bool):
+        raise ParameterError(name, value, f"a number or a list of {n} numbers")
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, f"a number or a list of {n} numbers") from None
+    if arr.ndim != 1 or arr.size not in (1, n):
+        raise ParameterError(name, value, f"a number or a list of {n} numbers (one per "
+                             "joint, in q order)")
+    ok = np.isfinite(arr) & ((arr > 0) if positive else (arr >= 0))
+    if not np.all(ok):
+        raise ParameterError(name, value, "finite scale factors " + ("> 0" if positive
+                                                                      else ">= 0"))
+    return np.array(np.broadcast_to(arr, (n,)), dtype=float)
+
+
+def _offsets(name: str, value: Any, n: int) -> np.ndarray:
+    """A displacement [m]: 0, a 3-vector for every link or one 3-vector per link, ``(n, 3)``."""
+    if isinstance(value, bool):
+        raise ParameterError(name, value, f"0, a 3-vector [m] or {n} 3-vectors")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, f"0, a 3-vector [m] or {n} 3-vectors") from None
+    if arr.ndim == 0 and arr == 0.0:
+        arr = np.zeros(3)
+    if arr.shape not in ((3,), (n, 3)) or not np.all(np.isfinite(arr)):
+        raise ParameterError(name, value, f"0, a finite 3-vector [m] (every link) or {n} "
+                             "3-vectors (one per link, in q order), in each joint's frame")
+    return np.array(np.broadcast_to(arr, (n, 3)), dtype=float)
+
+
+def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
+                    link_inertia: Any = 1.0, motor_inertia: Any = 1.0,
+                    motor_damping: Any = 1.0, link_damping: Any = 1.0, payload: float = 0.0,
+                    payload_position: Any = None,
+                    com_shift: Any = 0.0) -> VariableStiffnessArm:
+    """A copy of ``plant`` whose physical parameters differ from the nominal model.
+
+    Use it as the simulated plant while the controller keeps the nominal model
+    (``simulate(perturbed_plant(plant, motor_inertia=0.9), controller_built_on_plant,
+    ...)``): a measure of model error. The nominal plant is not changed.
+
+    The link of joint i (Pinocchio body i + 1) with mass m, centre of mass c (in the
+    joint's frame) and rotational inertia I_c about c becomes
+    ``m' = λ_m m``, ``c' = c + Δc``, ``I_c' = λ_m λ_I I_c``: ``link_mass`` scales the
+    whole spatial inertia (as a change of density would: "masses and inertias × 0.9" is
+    ``link_mass=0.9``), ``link_inertia`` scales the rotational part once more (a mass
+    redistributed about the same centre). A payload is a point mass added to the last
+    link. The motor inertia B, motor damping D_m and link damping D_l of
+    :class:`VsaParameters` are scaled (and those of an antagonistic stiffness model,
+    which carries B and D_m itself); the stiffness range and the stiffness model's
+    other constants are kept.
+
+    Args:
+        plant: The nominal plant.
+        link_mass: λ_m, scale of each link's mass and inertia: a number (every link) or
+            n numbers (one per joint, q order), > 0.
+        link_inertia: λ_I, further scale of each link's rotational inertia about its
+            centre of mass, > 0 (number or n numbers).
+        motor_inertia: Scale of B, > 0 (number or n numbers).
+        motor_damping: Scale of D_m, >= 0 (number or n numbers).
+        link_damping: Scale of D_l, >= 0 (number or n numbers).
+        payload: Mass added to the last link in [kg], >= 0.
+        payload_position: Where the payload sits, a 3-vector in [m] in the last joint's
+            frame (default: the last link's centre of mass, after ``com_shift``).
+        com_shift: Δc in [m]: 0, a 3-vector (every link) or n 3-vectors (one per link),
+            in each joint's frame.
+
+    Returns:
+        A new :class:`VariableStiffnessArm` (its own ``pin.Model`` copy, arm, parameters
+        and stiffness model) with ``perturbation`` holding the factors given.
+
+    Raises:
+        ParameterError: If ``plant`` is not a :class:`VariableStiffnessArm` or a value is
+            not a valid factor, mass or displacement (the message names it and the
+            valid values).
+    """
+    if not isinstance(plant, VariableStiffnessArm):
+        raise ParameterError("plant", plant, "a vsc.model.VariableStiffnessArm")
+    n = plant.n
+    mass_f = _factors("link_mass", link_mass, n, positive=True)
+    inertia_f = _factors("link_inertia", link_inertia, n, positive=True)
+    motor_f = _factors("motor_inertia", motor_inertia, n, positive=True)
+    damping_f = _factors("motor_damping", motor_damping, n, positive=False)
+    link_damping_f = _factors("link_damping", link_damping, n, positive=False)
+    if isinstance(payload, bool) or not isinstance(payload, (int, float, np.floating,
+                                                             np.integer)):
+        raise ParameterError("payload", payload, "a number >= 0 [kg]")
+    payload = float(payload)
+    if not (np.isfinite(payload) and payload >= 0.0):
+        raise ParameterError("payload", payload, "a finite number >= 0 [kg]")
+    shift = _offsets("com_shift", com_shift, n)
+    position = None
+    if payload_position is not None:
+        position = _offsets("payload_position", payload_position, 1)[0]
+
+    model = plant.model.copy()
+    for i in range(n):
+        body = model.inertias[i + 1]
+        lever = np.array(body.lever, dtype=float) + shift[i]
+        rotational = np.array(body.inertia, dtype=float) * (mass_f[i] * inertia_f[i])
+        model.inertias[i + 1] = pin.Inertia(float(body.mass) * mass_f[i], lever, rotational)
+    if payload > 0.0:
+        last = model.inertias[n]
+        where = np.array(last.lever, dtype=float) if position is None else position
+        model.inertias[n] = last + pin.Inertia(payload, where, np.zeros((3, 3)))
+
+    arm = plant.arm
+    if dataclasses.is_dataclass(arm):
+        arm = dataclasses.replace(arm, model=model)
+    else:
+        import copy
+
+        arm = copy.copy(arm)
+        object.__setattr__(arm, "model", model)
+    params = plant.params
+    params = dataclasses.replace(
+        params, motor_inertia=params.motor_inertia * motor_f,
+        motor_damping=params.motor_damping * damping_f,
+        link_damping=params.link_damping * link_damping_f)
+    stiffness = plant.stiffness
+    from vsc.stiffness import AntagonisticStiffness
+
+    if isinstance(stiffness, AntagonisticStiffness):
+        stiffness = type(stiffness)(
+            stiffness.transmission,
+            motor_inertia=np.broadcast_to(stiffness.motor_inertia, (n,)) * motor_f,
+            motor_damping=np.broadcast_to(stiffness.motor_damping, (n,)) * damping_f,
+            stiffness_min=stiffness.stiffness_min, stiffness_max=stiffness.stiffness_max)
+    out = VariableStiffnessArm(arm, stiffness, params)
+    out.perturbation = {
+        "link_mass": mass_f.tolist(), "link_inertia": inertia_f.tolist(),
+        "motor_inertia": motor_f.tolist(), "motor_damping": damping_f.tolist(),
+        "link_damping": link_damping_f.tolist(), "payload": payload,
+        "payload_position": None if position is None else position.tolist(),
+        "com_shift": shift.tolist()}
+    return out
+
+
+def describe_model(plant: Any) -> dict[str, Any]:
+    """A JSON-able description of a plant's model for results' meta.
+
+    Args:
+        plant: A :class:`VariableStiffnessArm` (other objects: what they have of it).
+
+    Returns:
+        ``{"n", "joint_names", "perturbation", "stiffness", "params", "link_mass",
+        "link_com", "link_inertia"}``: the :func:`perturbed_plant` factors (None for a
+        nominal plant), the stiffness model's parameters, the VSA parameters, and per
+        link the mass [kg], centre of mass [m] (joint frame) and rotational inertia about
+        it [kg m²] (3×3).
+    """
+    n = int(plant.n)
+    out: dict[str, Any] = {
+        "n": n,
+        "joint_names": list(getattr(plant, "joint_names", ()) or ()),
+        "perturbation": getattr(plant, "perturbation", None),
+    }
+    stiffness = getattr(plant, "stiffness", None)
+    parameters = getattr(stiffness, "parameters", None)
+    out["stiffness"] = parameters() if callable(parameters) else None
+    params = getattr(plant, "params", None)
+    out["params"] = params.to_dict() if hasattr(params, "to_dict") else None
+    model = getattr(plant, "model", None)
+    if isinstance(model, pin.Model) and model.njoints == n + 1:
+        bodies = [model.inertias[i + 1] for i in range(n)]
+        out["link_mass"] = [float(b.mass) for b in bodies]
+        out["link_com"] = [np.asarray(b.lever, dtype=float).tolist() for b in bodies]
+        out["link_inertia"] = [np.asarray(b.inertia, dtype=float).tolist() for b in bodies]
+    return out
+
+
+def _stiffness_signature(stiffness: Any) -> tuple[str, ...]:
+    """What must agree between two stiffness models for one law to drive the other."""
+    out = (type(stiffness).__name__, str(getattr(stiffness, "kind", "")))
+    transmission = getattr(stiffness, "transmission", None)
+    if transmission is not None:
+        out += (type(transmission).__name__,)
+    return out
+
+
+def check_compatible_models(plant: Any, model: Any) -> None:
+    """Check that a controller's model describes the simulated plant's structure.
+
+    The numbers may differ (model error, :func:`perturbed_plant`); the structure may not:
+    the same number of joints, the same joint names in the same order and the same
+    stiffness model class, kind and transmission.
+
+    Args:
+        plant: The simulated plant.
+        model: The controller's model (``controller.plant``).
+
+    Raises:
+        ParameterError: If they differ (the message names both).
+    """
+    if model is plant:
+        return
+    problems = []
+    n_p, n_m = int(plant.n), int(getattr(model, "n", -1))
+    if n_p != n_m:
+        problems.append(f"{n_m} joints vs the plant's {n_p}")
+    names_p = tuple(getattr(plant, "joint_names", ()) or ())
+    names_m = tuple(getattr(model, "joint_names", ()) or ())
+    if n_p == n_m and names_p and names_m and names_p != names_m:
+        problems.append(f"joints {list(names_m)} vs the plant's {list(names_p)}")
+    sig_p = _stiffness_signature(getattr(plant, "stiffness", None))
+    sig_m = _stiffness_signature(getattr(model, "stiffness", None))
+    if sig_p != sig_m:
+        problems.append(f"stiffness model {'/'.join(s for s in sig_m if s)} vs the plant's "
+                        f"{'/'.join(s for s in sig_p if s)}")
+    if problems:
+        raise ParameterError(
+            "controller.plant", repr(model),
+            f"a model of the simulated plant {plant!r} (same joints in the same order and "
+            f"the same stiffness model; only the numbers may differ): it has "
+            + "; ".join(problems))

@@ -106,6 +106,23 @@ order = 5}``; see :mod:`vsc.references.factory` for every type):
   with ``from_reference = false``): initial joint stiffness.
 - ``perturbation`` (number or list [rad], default 0): added to the initial link
   positions q (θ, s and all rates unchanged), to show the error decay of eqs. (33)–(34).
+
+``[plant]`` (optional: model error; the simulated arm differs from the controller's model,
+see :func:`vsc.model.perturbed_plant`). The controller is designed on the nominal arm
+(``[robot]``, ``[stiffness]``); the simulation integrates a copy with these scale factors
+(numbers for every joint/link, or per-joint lists), and the initial state is computed on
+that simulated arm (x_d(0) of its own feedforward, or its own static equilibrium):
+
+- ``link_mass`` (default 1, > 0): scales each link's mass and its whole inertia.
+- ``link_inertia`` (default 1, > 0): scales each link's rotational inertia about its
+  centre of mass once more.
+- ``motor_inertia``, ``motor_damping``, ``link_damping`` (default 1; > 0, >= 0, >= 0):
+  scale B, D_m, D_l of the VSA parameters.
+- ``payload`` (number [kg], default 0): a point mass on the last link, at
+  ``payload_position`` (3 numbers [m] in the last joint's frame; default: the last link's
+  centre of mass).
+- ``com_shift`` (3 numbers [m], or a list of n such lists; default 0): displacement of
+  each link's centre of mass in its joint's frame.
 """
 
 from __future__ import annotations
@@ -159,7 +176,7 @@ STIFFNESS_MODELS: tuple[str, ...] = (
 CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
 
 _TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
-             "simulation", "initial")
+             "simulation", "initial", "plant")
 _ROBOT_KEYS = ("source", "lock", "vsa")
 _RANGE_KEYS = ("stiffness_min", "stiffness_max")
 _PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
@@ -395,6 +412,8 @@ class Scenario:
         k_reference: The ``references.k`` table(s), or None (constant stiffness).
         simulation: The ``[simulation]`` table (``duration`` [s] and the options given).
         initial: The ``[initial]`` table with ``from_reference`` filled in.
+        plant: The ``[plant]`` table: :func:`vsc.model.perturbed_plant` factors of the
+            simulated arm (empty: the controller's model is the plant).
         path: The file it was read from (None if built from a dict).
         data: The file's raw table (for the results' metadata).
     """
@@ -412,6 +431,7 @@ class Scenario:
     k_reference: list[dict[str, Any]] | dict[str, Any] | None
     simulation: dict[str, Any]
     initial: dict[str, Any]
+    plant: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     data: dict[str, Any] = field(default_factory=dict, repr=False)
     #: References already built from the tables (filled by :meth:`from_dict`).
@@ -499,10 +519,11 @@ class Scenario:
 
         simulation = _check_simulation(check, check.table(data, "simulation", ""))
         initial = _check_initial(check, check.table(data, "initial", ""))
+        plant = _check_plant(check, check.table(data, "plant", ""))
         return cls(name=name, description=description, robot=source, lock=lock, vsa=vsa,
                    stiffness=stiffness, controller=controller, gains=gains,
                    controller_options=options, q_reference=q_ref, k_reference=k_ref,
-                   simulation=simulation, initial=initial,
+                   simulation=simulation, initial=initial, plant=plant,
                    path=Path(path).resolve() if path is not None else None, data=data,
                    built_references=built)
 
@@ -517,6 +538,25 @@ class Scenario:
         data = copy.deepcopy(self.data)
         data.setdefault("simulation", {}).update(options)
         return dataclasses.replace(self, simulation=merged, data=data)
+
+    def with_plant(self, **factors: Any) -> Scenario:
+        """A copy whose simulated arm has these ``[plant]`` values (replacing the table).
+
+        Args:
+            **factors: Keys of ``[plant]`` (:data:`vsc.model.PERTURBATION_KEYS`), e.g.
+                ``motor_inertia=0.9``; none gives back the nominal plant.
+
+        Raises:
+            ScenarioError: If a key or value is invalid.
+        """
+        check = _Checker(str(self.path) if self.path else "<scenario>", None)
+        plant = _check_plant(check, dict(factors))
+        data = copy.deepcopy(self.data)
+        if plant:
+            data["plant"] = dict(factors)
+        else:
+            data.pop("plant", None)
+        return dataclasses.replace(self, plant=plant, data=data)
 
     def describe(self) -> dict[str, Any]:
         """JSON-able description for the results' metadata: name, file and raw table."""
@@ -538,7 +578,9 @@ class Scenario:
 
         Returns:
             ``(plant, controller, x0, sim_kwargs)``: a
-            :class:`vsc.model.VariableStiffnessArm`, a :class:`vsc.control.Controller`,
+            :class:`vsc.model.VariableStiffnessArm` (with a ``[plant]`` table the
+            perturbed arm that is simulated; the controller keeps the nominal one as
+            ``controller.plant``), a :class:`vsc.control.Controller`,
             the initial state (6n,) and the keyword arguments of
             :func:`vsc.simulation.simulate` (``duration`` and the ``[simulation]``
             options given), so that ``simulate(plant, controller, x0=x0, **sim_kwargs)``
@@ -597,6 +639,16 @@ class Scenario:
         k_ref = (self._build_reference(check, self.k_reference, "references.k", n)
                  if self.k_reference is not None else None)
         controller = self._build_controller(check, plant, q_ref, k_ref, n)
+        if self.plant:
+            from vsc.model import perturbed_plant
+
+            try:
+                plant = perturbed_plant(plant, **self.plant)
+            except VscError as exc:
+                name = getattr(exc, "name", None)
+                key = f"plant.{name}" if name in self.plant else "plant"
+                raise check.error(key, _message(exc)) from exc
+            params = plant.params
         x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
         return plant, controller, x0, dict(self.simulation)
 
@@ -926,6 +978,41 @@ def _check_simulation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
             out[key] = check.string(value, dotted, tuple(METHODS))
         else:
             out[key] = check.number(value, dotted, positive=True)
+    return out
+
+
+def _check_plant(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    from vsc.model import PERTURBATION_KEYS
+
+    check.keys(table, PERTURBATION_KEYS, "plant")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"plant.{key}"
+        if key in ("link_mass", "link_inertia", "motor_inertia"):
+            out[key] = check.numbers(value, dotted, positive=True)
+        elif key in ("motor_damping", "link_damping"):
+            out[key] = check.numbers(value, dotted, nonnegative=True)
+        elif key == "payload":
+            out[key] = check.number(value, dotted, nonnegative=True)
+        elif key == "payload_position" or (key == "com_shift" and not (
+                isinstance(value, list) and value and isinstance(value[0], list))):
+            if key == "com_shift" and not isinstance(value, list):
+                if check.number(value, dotted) != 0.0:
+                    raise check.error(dotted, f"{value!r}: must be 0, a list of 3 numbers "
+                                      "[m] or one such list per link")
+                out[key] = 0.0
+                continue
+            if not isinstance(value, list) or len(value) != 3:
+                raise check.error(dotted, f"must be a list of 3 numbers [m], got {value!r}")
+            out[key] = [check.number(v, dotted) for v in value]
+        else:  # com_shift per link
+            rows = []
+            for row in value:
+                if not isinstance(row, list) or len(row) != 3:
+                    raise check.error(dotted, "must be a list of 3 numbers [m] or one such "
+                                      f"list per link, got {value!r}")
+                rows.append([check.number(v, dotted) for v in row])
+            out[key] = rows
     return out
 
 

@@ -21,6 +21,8 @@ offending joints in ``bad`` (0/1 per joint), numbers in ``info`` and a state in 
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -57,6 +59,31 @@ NONFINITE_STAGE = 9  # an RK4 stage state is non-finite
 NONFINITE_INPUT = 10  # the controller output is non-finite at a finite state (bad entries)
 
 
+class ModelArrays(NamedTuple):
+    """The arrays of one arm model that the ``nb_*`` functions read (a numba namedtuple).
+
+    The compiled loop holds two: the simulated plant's (its vector field) and the
+    controller's own model (its law); they differ when the plant is perturbed (see
+    :func:`vsc.model.perturbed_plant`).
+
+    Attributes:
+        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel` (or the same eight
+            arrays as a plain tuple).
+        kind: Stiffness kind code (:mod:`vsc.simulation._nb_stiffness`), int64.
+        sp: Its ``(n, P)`` parameter table.
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+    """
+
+    cm: Any
+    kind: Any
+    sp: np.ndarray
+    cB: np.ndarray
+    cDm: np.ndarray
+    Dl: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
 def _all_finite(x: np.ndarray) -> bool:
     for v in x:
@@ -66,16 +93,11 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
-def nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
+def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     """Feedback-linearizing input u = [τ; u_k] at state x, eqs. (23)/(30) with (35).
 
     Args:
-        cm: The arm's ``CompiledModel``.
-        kind: Stiffness kind code (:mod:`vsc.simulation._nb_stiffness`).
-        sp: Its ``(n, P)`` parameter table.
-        cB: c·B ``(n,)`` [kg m²].
-        cDm: c·D_m ``(n,)`` [N m s/rad].
-        Dl: D_l ``(n,)`` [N m s/rad].
+        model: The controller's :class:`ModelArrays`.
         x: State ``(6n,)``.
         qd: q_d and derivatives 0..4 ``(5, n)``.
         kd: σ_d and derivatives 0..2 ``(3, n)``.
@@ -89,6 +111,7 @@ def nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, u,
         ``(status, ddq)``: ``OK``, ``SINGULAR_DECOUPLING`` or ``SINGULAR_STIFFNESS``, and
         the link acceleration q̈ at x (independent of u; the plant reuses it).
     """
+    cm, kind, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
@@ -182,16 +205,11 @@ def nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, u,
 
 
 @njit(cache=True, error_model="numpy")
-def nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x, info, bad):
+def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     """The Sec. III nominal motion and inputs for q_d (C⁴) and σ_d (C²), eqs. (10)–(16).
 
     Args:
-        cm: The arm's ``CompiledModel``.
-        kind: Stiffness kind code.
-        sp: Its ``(n, P)`` parameter table.
-        cB: c·B ``(n,)`` [kg m²].
-        cDm: c·D_m ``(n,)`` [N m s/rad].
-        Dl: D_l ``(n,)`` [N m s/rad].
+        model: The controller's :class:`ModelArrays`.
         qd: q_d and derivatives 0..4 ``(5, n)``.
         kd: σ_d and derivatives 0..2 ``(3, n)`` (unused for constant stiffness).
         k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
@@ -205,6 +223,7 @@ def nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x, 
         The status: ``OK``, ``STIFFNESS_RANGE``, ``UNREACHABLE``, ``FEEDFORWARD_SINGULAR`` or
         ``FEEDFORWARD_GAMMA``.
     """
+    cm, kind, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     q = qd[0]
     dq = qd[1]
@@ -313,7 +332,7 @@ def nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x, 
 
 @njit(cache=True, error_model="numpy")
 def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_fl_law
-        ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, kp, kv, ks,
+        ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp, kv, ks,
         k_low, k_high, u, err_x, info, bad):
     """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``).
 
@@ -321,6 +340,7 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
 
     Args:
         ctrl: ``FEEDBACK_LINEARIZATION``, ``FEEDFORWARD`` or ``MOTOR_PD``.
+        model: The controller's own :class:`ModelArrays` (the law's model).
         kp: Motor PD position gains ``(n,)`` [N m/rad].
         kv: Motor PD velocity gains ``(n,)`` [N m s/rad].
         ks: Stiffness-side PD gains ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
@@ -328,14 +348,13 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
     Returns:
         ``(status, has_ddq, ddq)``: when ``has_ddq`` the law computed q̈ at x on the way.
     """
+    cm, kind, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     if ctrl == FEEDBACK_LINEARIZATION:
-        status, ddq = nb_fl_law(cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk,
-                                stiffness_output, u, bad)
+        status, ddq = nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad)
         return status, True, ddq
     ff = np.empty((6, n))
-    status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x,
-                            info, bad)
+    status = nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad)
     empty = np.empty(0)
     if status != OK:
         return status, False, empty
@@ -359,8 +378,12 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
 
 
 @njit(cache=True, error_model="numpy")
-def nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, has_ddq, ddq, dx):
-    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given)."""
+def nb_plant(model, x, u, has_ddq, ddq, dx):
+    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given).
+
+    ``model`` is the simulated plant's :class:`ModelArrays`.
+    """
+    cm, kind, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     phi = np.empty(n)
     for i in range(n):
@@ -385,38 +408,40 @@ def nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, has_ddq, ddq, dx):
 
 
 @njit(cache=True, error_model="numpy")
-def nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, stiffness_output, kp,
-                   kv, ks, k_low, k_high, u, dx, err_x, info, bad):
+def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_output,
+                   kp, kv, ks, k_low, k_high, u, dx, err_x, info, bad):
     """Closed-loop ẋ = F(x, κ(t, x)) into ``dx`` (and u into ``u``); returns the status.
 
+    ``plant`` is the simulated plant's :class:`ModelArrays` (the vector field F), ``model``
+    the controller's (the law κ); ``same_model`` says they hold equal arrays, so that the
+    q̈ the law computed on the way is the plant's and is reused.
     ``NONFINITE_INPUT`` (with ``bad`` marking the entries of u, length 2n needed: the
     first n in ``bad`` are τ, and ``info[0]`` the count) when u is not finite.
     """
-    status, has_ddq, ddq = nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk,
-                                      stiffness_output, kp, kv, ks, k_low, k_high, u, err_x,
-                                      info, bad)
+    status, has_ddq, ddq = nb_control(ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp,
+                                      kv, ks, k_low, k_high, u, err_x, info, bad)
     if status != OK:
         return status
     if not _all_finite(u):
         return NONFINITE_INPUT
-    nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, has_ddq, ddq, dx)
+    nb_plant(plant, x, u, has_ddq and same_model, ddq, dx)
     return OK
 
 
 @njit(cache=True, error_model="numpy")
-def nb_held_derivative(cm, kind, sp, cB, cDm, Dl, x, u, dx):
-    """ẋ = F(x, u) with a held input (sampled mode)."""
-    nb_plant(cm, kind, sp, cB, cDm, Dl, x, u, False, np.empty(0), dx)
+def nb_held_derivative(plant, x, u, dx):
+    """ẋ = F(x, u) of the plant's :class:`ModelArrays` with a held input (sampled mode)."""
+    nb_plant(plant, x, u, False, np.empty(0), dx)
 
 
-def pack_control(plant_args: tuple, control_args: tuple) -> tuple[np.ndarray, np.ndarray]:
+def pack_control(model: ModelArrays, control_args: tuple) -> tuple[np.ndarray, np.ndarray]:
     """All constants of :func:`nb_control` in two flat arrays (int, float), for Python callers.
 
     numba's dispatcher costs per argument (a CompiledModel alone is eight arrays), so the
     single-step entry point :func:`nb_control_packed` takes these two and unpacks views.
 
     Args:
-        plant_args: ``(cm, kind, sp, cB, cDm, Dl)`` of a ``CompiledSetup``.
+        model: The controller's :class:`ModelArrays` (``CompiledSetup.controller_model``).
         control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high)``.
 
     Returns:
@@ -425,7 +450,7 @@ def pack_control(plant_args: tuple, control_args: tuple) -> tuple[np.ndarray, np
         gravity (6), armature, then sp ``(n, P)``, cB, cDm, Dl, Pq ``(n, 4)``, Pk ``(n, 2)``,
         kp, kv, ks (2), k_low, k_high, each raveled in C order.
     """
-    cm, kind, sp, cB, cDm, Dl = plant_args
+    cm, kind, sp, cB, cDm, Dl = model
     ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = control_args
     n = cB.shape[0]
     P = sp.shape[1]
@@ -494,6 +519,7 @@ def nb_control_packed(ints, floats, x, qd, kd, out, bad):
     u = out[0:2 * n]
     err_x = out[2 * n:8 * n]
     info = out[8 * n:8 * n + 4]
-    status, _, _ = nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, so, kp, kv,
-                              ks, k_low, k_high, u, err_x, info, bad)
+    model = ModelArrays(cm, kind, sp, cB, cDm, Dl)
+    status, _, _ = nb_control(ctrl, model, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low, k_high,
+                              u, err_x, info, bad)
     return status

@@ -17,8 +17,15 @@ What compiles:
 - controllers: :class:`~vsc.control.DynamicFeedbackLinearization`,
   :class:`~vsc.control.StaticFeedbackLinearization` (law (23)/(30) with the outer loop
   (35)), :class:`~vsc.control.FeedforwardController` (Sec. III) and
-  :class:`~vsc.control.MotorPDController` (exact classes, built for the simulated plant);
+  :class:`~vsc.control.MotorPDController` (exact classes);
 - the integrator ``"rk4"``.
+
+Plant and controller models may differ: the loop integrates the simulated plant's vector
+field with its own :class:`~vsc.simulation._nb_control.ModelArrays`
+(``CompiledSetup.plant_model``) while the law uses the arrays of ``controller.plant``
+(``CompiledSetup.controller_model``), e.g. a controller designed on the nominal arm driving
+a :func:`vsc.model.perturbed_plant`. Both must have the same joints (n, names, order) and
+stiffness kind (:func:`vsc.model.check_compatible_models`).
 
 References depend on time only, so they are evaluated before each chunk of the loop, at
 every time the loop will need (vectorized for the built-in kinds, see
@@ -68,16 +75,19 @@ from vsc.exceptions import (
     UnsupportedBackendError,
 )
 from vsc.simulation import _nb_control as C
+from vsc.simulation._nb_control import ModelArrays
 from vsc.simulation._nb_stiffness import CONSTANT, DIRECT, nb_fg, stiffness_tables
 from vsc.simulation._reference_grid import grid_evaluator
 
 __all__ = [
     "CompiledControlStep",
     "CompiledSetup",
+    "ModelArrays",
     "SUPPORTED",
     "build_setup",
     "compiled_closed_loop",
     "compiled_control_step",
+    "model_arrays",
     "run_compiled",
     "unsupported_reason",
 ]
@@ -106,8 +116,14 @@ class CompiledSetup(NamedTuple):
 
     Attributes:
         n: Number of joints.
-        plant_args: ``(cm, kind, sp, cB, cDm, Dl)``: the ``CompiledModel``, the stiffness
-            kind code and ``(n, P)`` table, c·B, c·D_m, D_l.
+        plant_model: The simulated plant's :class:`ModelArrays` (``cm, kind, sp, cB, cDm,
+            Dl``: the ``CompiledModel``, the stiffness kind code and ``(n, P)`` table, c·B,
+            c·D_m, D_l): the loop integrates its vector field.
+        controller_model: The :class:`ModelArrays` of ``controller.plant``, the model the
+            law uses (the same object as ``plant_model`` when the controller was built
+            for the simulated plant).
+        same_model: Whether both hold equal arrays (then the law's q̈ is reused by the
+            plant, as before models could differ).
         control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high)``.
         q_ref: The controller's q_d reference.
         k_ref: Its σ_d reference, or None.
@@ -118,13 +134,25 @@ class CompiledSetup(NamedTuple):
     """
 
     n: int
-    plant_args: tuple
+    plant_model: ModelArrays
+    controller_model: ModelArrays
+    same_model: bool
     control_args: tuple
     q_ref: Any
     k_ref: Any
     q_order: int
     k_order: int
     evaluators: tuple
+
+    @property
+    def plant_args(self) -> tuple:
+        """The plant's arrays as the plain tuple ``(cm, kind, sp, cB, cDm, Dl)``."""
+        return tuple(self.plant_model)
+
+    @property
+    def models(self) -> tuple:
+        """``(plant_model, controller_model, same_model)``: the loops' first arguments."""
+        return self.plant_model, self.controller_model, self.same_model
 
     def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q_d ``(T, 5, n)`` and σ_d ``(T, 3, n)`` tables at ``times`` (zeros where unused)."""
@@ -173,42 +201,46 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         return f"integrator {integrator!r} (the compiled loop integrates with 'rk4' only)"
     if type(plant) is not VariableStiffnessArm:
         return f"plant of type {type(plant).__name__} (only vsc.model.VariableStiffnessArm)"
-    stiffness = plant.stiffness
-    if stiffness_tables(stiffness, plant.n) is None:
-        what = type(stiffness).__name__
-        if hasattr(stiffness, "transmission"):
-            what += f" with transmission {type(stiffness.transmission).__name__}"
-        return (f"stiffness model {what} (kind {getattr(stiffness, 'kind', '?')!r}) has no "
-                "compiled form (user callables or a user subclass)")
+    model = getattr(controller, "plant", None)
+    if type(model) is not VariableStiffnessArm:
+        return (f"the controller's model of type {type(model).__name__} (only "
+                "vsc.model.VariableStiffnessArm)")
+    for who, arm in (("", plant), ("the controller's model: ", model)):
+        stiffness = arm.stiffness
+        if stiffness_tables(stiffness, arm.n) is None:
+            what = type(stiffness).__name__
+            if hasattr(stiffness, "transmission"):
+                what += f" with transmission {type(stiffness.transmission).__name__}"
+            return (f"{who}stiffness model {what} (kind {getattr(stiffness, 'kind', '?')!r}) "
+                    "has no compiled form (user callables or a user subclass)")
     kinds = (DynamicFeedbackLinearization, StaticFeedbackLinearization, FeedforwardController,
              MotorPDController)
     if type(controller) not in kinds:
         return (f"controller of type {type(controller).__name__} (only "
                 + ", ".join(k.__name__ for k in kinds) + ")")
-    if getattr(controller, "plant", None) is not plant:
-        return "the controller was built for another plant object"
     if controller.q_ref is None:
         return "the controller has no position reference"
     try:
         from vsc.dynamics.compiled import compiled_model
-        compiled_model(plant.arm.model)
+        for arm in (plant, model):
+            compiled_model(arm.arm.model)
     except Exception as exc:  # noqa: BLE001 - any failure means: not compilable
         return f"the arm's model has no compiled form ({type(exc).__name__}: {exc})"
     return None
 
 
-def build_setup(plant: Any, controller: Any) -> CompiledSetup:
-    """The arrays of a supported plant/controller pair.
+def model_arrays(plant: Any) -> ModelArrays:
+    """The :class:`ModelArrays` of a ``VariableStiffnessArm`` (fresh C-contiguous copies).
 
-    Raises:
-        UnsupportedBackendError: If :func:`unsupported_reason` finds something.
+    Args:
+        plant: A plant whose stiffness model and arm have compiled forms
+            (:func:`unsupported_reason`).
+
+    Returns:
+        Its compiled model, stiffness kind and table, c·B, c·D_m and D_l.
     """
-    from vsc.control import FeedforwardController, MotorPDController
     from vsc.dynamics.compiled import compiled_model
 
-    reason = unsupported_reason(plant, controller)
-    if reason is not None:
-        raise UnsupportedBackendError("compiled", reason, SUPPORTED)
     n = int(plant.n)
     kind, sp = stiffness_tables(plant.stiffness, n)
     c = float(plant.stiffness.inertia_factor)
@@ -217,7 +249,45 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
     Dl = _array(plant.params.link_damping, n)
     cm = compiled_model(plant.arm.model)
     cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
-    plant_args = (cm, np.int64(kind), np.array(sp, order="C", copy=True), cB, cDm, Dl)
+    return ModelArrays(cm, np.int64(kind), np.array(sp, order="C", copy=True), cB, cDm, Dl)
+
+
+def _equal_arrays(a: ModelArrays, b: ModelArrays) -> bool:
+    """Whether two models hold the same numbers (bit for bit)."""
+    if int(a.kind) != int(b.kind):
+        return False
+    pairs = list(zip(a.cm, b.cm)) + [(a.sp, b.sp), (a.cB, b.cB), (a.cDm, b.cDm),
+                                     (a.Dl, b.Dl)]
+    return all(x.shape == y.shape and np.array_equal(x, y) for x, y in pairs)
+
+
+def build_setup(plant: Any, controller: Any) -> CompiledSetup:
+    """The arrays of a supported plant/controller pair.
+
+    The plant's arrays come from ``plant`` (the simulated arm), the law's from
+    ``controller.plant`` (its own model); they may differ (a perturbed plant).
+
+    Raises:
+        UnsupportedBackendError: If :func:`unsupported_reason` finds something.
+        ParameterError: If the controller's model has other joints or another stiffness
+            kind than the plant (:func:`vsc.model.check_compatible_models`).
+    """
+    from vsc.control import FeedforwardController, MotorPDController
+    from vsc.model import check_compatible_models
+
+    reason = unsupported_reason(plant, controller)
+    if reason is not None:
+        raise UnsupportedBackendError("compiled", reason, SUPPORTED)
+    model = controller.plant
+    check_compatible_models(plant, model)
+    n = int(plant.n)
+    plant_model = model_arrays(plant)
+    if model is plant:
+        controller_model, same = plant_model, True
+    else:
+        controller_model = model_arrays(model)
+        same = _equal_arrays(plant_model, controller_model)
+    kind = int(controller_model.kind)
 
     Pq = np.zeros((n, 4))
     Pk = np.zeros((n, 2))
@@ -237,7 +307,7 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
         Pq[:] = controller.gains.position
         Pk[:] = controller.gains.stiffness
         stiffness_output = bool(controller._stiffness_output)
-    low, high = plant.stiffness.stiffness_range
+    low, high = model.stiffness.stiffness_range
     k_low, k_high = _array(low, n), _array(high, n)
     control_args = (np.int64(ctrl), Pq, Pk, bool(stiffness_output), kp, kv, ks, k_low, k_high)
     k_ref = controller.k_ref if kind != CONSTANT else None
@@ -250,8 +320,8 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
                   grid_evaluator(k_ref, k_order) if k_ref is not None else None,
                   grid_evaluator(q_ref, 0),
                   grid_evaluator(k_shown, 0) if k_shown is not None else None)
-    return CompiledSetup(n, plant_args, control_args, q_ref, k_ref, q_order, k_order,
-                         evaluators)
+    return CompiledSetup(n, plant_model, controller_model, bool(same), control_args, q_ref,
+                         k_ref, q_order, k_order, evaluators)
 
 
 def _array(value: Any, n: int) -> np.ndarray:
@@ -285,11 +355,13 @@ def _max_abs(x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def _run_continuous(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
+def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
                     x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage, log_end,
                     bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
     """RK4 with the controller in every stage over the sample intervals of ``grid``.
 
+    ``plant``/``model``/``same``: the plant's and the controller's ``ModelArrays`` and
+    whether they are equal (:attr:`CompiledSetup.models`).
     Logs samples ``grid[0..S-1]`` (and ``grid[S]`` if ``log_end``) at rows ``row0 + i``.
     Returns ``(status, time, h)``; ``x_out`` holds the final state, or on failure the
     state to report (last good state for divergence, the stage state for a controller
@@ -307,12 +379,12 @@ def _run_continuous(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_l
     for i in range(S + 1):
         if i == S and not log_end:
             break
-        st = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd_sample[i], kd_sample[i],
+        st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_sample[i], kd_sample[i],
                               Pq, Pk, so, kp, kv, ks, k_low, k_high, u, k1, err_x, info, bad)
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
-        _log(kind, sp, x, u, row0 + i, xs, us, sk)
+        _log(plant.kind, plant.sp, x, u, row0 + i, xs, us, sk)
         if i == S:
             break
         t = grid[i]
@@ -323,7 +395,7 @@ def _run_continuous(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_l
             ti = t + j * h
             base = (i * steps + j) * 3
             if j > 0:
-                st = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd_stage[base],
+                st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_stage[base],
                                       kd_stage[base], Pq, Pk, so, kp, kv, ks, k_low, k_high,
                                       u, k1, err_x, info, bad)
                 if st != C.OK:
@@ -351,7 +423,7 @@ def _run_continuous(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_l
                 if not C._all_finite(xt):
                     x_out[:] = x
                     return C.NONFINITE_STAGE, ti, h
-                st = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, xt, qd_stage[r],
+                st = C.nb_closed_loop(ctrl, plant, model, same, xt, qd_stage[r],
                                       kd_stage[r], Pq, Pk, so, kp, kv, ks, k_low, k_high,
                                       u, kk, err_x, info, bad)
                 if st != C.OK:
@@ -374,7 +446,7 @@ def _run_continuous(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_l
 
 
 @njit(cache=True, error_model="numpy")
-def _run_sampled(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
+def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
                  x0, u_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl, last,
                  bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
     """Zero-order hold over the intervals between ``points`` (the last one only ends one).
@@ -399,7 +471,7 @@ def _run_sampled(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low,
         if i == P - 1 and not last:
             break
         if is_control[i]:
-            st = C.nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd_ctrl[i], kd_ctrl[i], Pq,
+            st = C.nb_control(ctrl, model, x, qd_ctrl[i], kd_ctrl[i], Pq,
                               Pk, so, kp, kv, ks, k_low, k_high, u, err_x, info, bad)[0]
             if st == C.OK and not C._all_finite(u):
                 st = C.NONFINITE_INPUT
@@ -408,7 +480,7 @@ def _run_sampled(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low,
                 return st, t, 0.0, row - row0
             u_held[:] = u
         if is_sample[i]:
-            _log(kind, sp, x, u_held, row, xs, us, sk)
+            _log(plant.kind, plant.sp, x, u_held, row, xs, us, sk)
             row += 1
         if i == P - 1:
             break
@@ -418,7 +490,7 @@ def _run_sampled(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low,
         sixth = h / 6.0
         for j in range(count):
             ti = t + j * h
-            C.nb_held_derivative(cm, kind, sp, cB, cDm, Dl, x, u_held, k1)
+            C.nb_held_derivative(plant, x, u_held, k1)
             for m in range(3):
                 if m == 0:
                     for e in range(n6):
@@ -435,7 +507,7 @@ def _run_sampled(cm, kind, sp, cB, cDm, Dl, ctrl, Pq, Pk, so, kp, kv, ks, k_low,
                 if not C._all_finite(xt):
                     x_out[:] = x
                     return C.NONFINITE_STAGE, ti, h, row - row0
-                C.nb_held_derivative(cm, kind, sp, cB, cDm, Dl, xt, u_held, kk)
+                C.nb_held_derivative(plant, xt, u_held, kk)
             for e in range(n6):
                 xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
             if not C._all_finite(xt):
@@ -559,9 +631,8 @@ def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _control(setup: CompiledSetup, x, qd, kd, u, err_x, info, bad):
-    cm, kind, sp, cB, cDm, Dl = setup.plant_args
     ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = setup.control_args
-    return C.nb_control(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd, kd, Pq, Pk, so, kp, kv, ks,
+    return C.nb_control(ctrl, setup.controller_model, x, qd, kd, Pq, Pk, so, kp, kv, ks,
                         k_low, k_high, u, err_x, info, bad)
 
 
@@ -598,10 +669,10 @@ def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
     us = np.zeros((2, 2 * n))
     sk = np.zeros((2, 2, n))
     err_x, info, bad = _scratch(n)
-    _run_continuous(*setup.plant_args, *setup.control_args, x, grid, 1, qd, kd, st_q, st_k,
+    _run_continuous(*setup.models, *setup.control_args, x, grid, 1, qd, kd, st_q, st_k,
                     False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x, info, bad)
     flags = np.array([True, True])
-    _run_sampled(*setup.plant_args, *setup.control_args, x, np.zeros(2 * n), grid, flags,
+    _run_sampled(*setup.models, *setup.control_args, x, np.zeros(2 * n), grid, flags,
                  flags, np.array([1, 1], dtype=np.int64), np.zeros((2, 5, n)),
                  np.ones((2, 3, n)), False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x,
                  info, bad)
@@ -653,7 +724,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     x_out = np.empty(6 * n)
     x = np.ascontiguousarray(x0, dtype=float).copy()
     b = -1.0 if bound is None else float(bound)
-    pa, ca = setup.plant_args, setup.control_args
+    pa, ca = setup.models, setup.control_args
     if mode == "continuous":
         S = count - 1
         per_chunk = max(1, int(round(CHUNK_DURATION / max(samples[1] - samples[0], 1e-300))))
@@ -680,8 +751,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                     kd_stage[3 * steps * a:3 * steps * z], i1 == S, b, i0, xs, us, sk, x_out,
                     err_x, info, bad)
                 if status != C.OK:
-                    raise _failure(setup, plant, status, t_fail, h_fail, x_out.copy(), err_x,
-                                   info, bad, bound, False)
+                    raise _failure(setup, controller.plant, status, t_fail, h_fail,
+                                   x_out.copy(), err_x, info, bad, bound, False)
                 x = x_out.copy()
                 i0 = i1
                 if bar is not None:
@@ -717,14 +788,14 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                 np.ascontiguousarray(is_control[sl]), cnt, qd_c, kd_c, last, b, row, xs, us,
                 sk, x_out, err_x, info, bad)
             if status != C.OK:
-                raise _failure(setup, plant, status, t_fail, h_fail, x_out.copy(), err_x,
+                raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(), err_x,
                                info, bad, bound, True)
             row += logged
             x = x_out.copy()
             p0 = p1
             if bar is not None:
                 bar.update(float(pts[-1]))
-    kind = int(pa[1])
+    kind = int(setup.plant_model.kind)
     out = {name: np.ascontiguousarray(xs[:, i * n:(i + 1) * n]) for i, name in
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
@@ -760,9 +831,10 @@ class CompiledControlStep:
     def __init__(self, plant: Any, controller: Any):
         self.setup = build_setup(plant, controller)
         self.function = C.nb_control_packed
-        self.plant = plant
+        self.plant = controller.plant  # the law's model (range errors name its bounds)
         n = self.setup.n
-        self._ints, self._floats = C.pack_control(self.setup.plant_args, self.setup.control_args)
+        self._ints, self._floats = C.pack_control(self.setup.controller_model,
+                                                  self.setup.control_args)
         # u, err_x and info in one array; bad beside it (C.nb_control_packed)
         self._out = np.zeros(8 * n + 4)
         self._bad = np.zeros(2 * n, dtype=np.int64)
@@ -818,7 +890,7 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
     """
     setup = build_setup(plant, controller)
     n = setup.n
-    cm, kind, sp, cB, cDm, Dl = setup.plant_args
+    plant_model, model, same = setup.models
     ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = setup.control_args
 
     def field(t: float, x: np.ndarray) -> np.ndarray:
@@ -827,11 +899,11 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
         u = np.empty(2 * n)
         dx = np.empty(6 * n)
         err_x, info, bad = _scratch(n)
-        status = C.nb_closed_loop(ctrl, cm, kind, sp, cB, cDm, Dl, x, qd[0], kd[0], Pq, Pk,
+        status = C.nb_closed_loop(ctrl, plant_model, model, same, x, qd[0], kd[0], Pq, Pk,
                                   so, kp, kv, ks, k_low, k_high, u, dx, err_x, info, bad)
         if status != C.OK:
-            raise _failure(setup, plant, status, float(t), 0.0, x, err_x, info, bad, None,
-                           False)
+            raise _failure(setup, controller.plant, status, float(t), 0.0, x, err_x, info,
+                           bad, None, False)
         return dx
 
     return field

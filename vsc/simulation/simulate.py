@@ -11,6 +11,11 @@ Two ways of closing the loop:
   scipy methods restarted per interval), so the input discontinuities are exact.
 
 The default RK4 step is chosen from the plant (see :func:`default_time_step`).
+
+The simulated ``plant`` and the controller's own model (``controller.plant``) may differ in
+their numbers (model error: build the plant with :func:`vsc.model.perturbed_plant`), not
+in their structure (:func:`vsc.model.check_compatible_models`); ``meta["plant"]`` and
+``meta["controller_model"]`` describe both.
 """
 
 from __future__ import annotations
@@ -177,7 +182,9 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
 
     Raises:
         ParameterError: If an option is invalid (unknown mode, integrator or backend,
-            non-positive periods or duration, both ``dt`` and ``substeps`` given).
+            non-positive periods or duration, both ``dt`` and ``substeps`` given), or the
+            controller's model (``controller.plant``) has other joints or another
+            stiffness model than ``plant``.
         UnsupportedBackendError: If ``backend="compiled"`` and the combination is not
             supported (the message says what is not).
         ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
@@ -205,6 +212,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     if dt is not None and substeps is not None:
         raise ParameterError("substeps", substeps, "None when dt is given (give one of them)")
     t_final = t0 + duration
+    _check_controller_model(plant, controller)
     check_state = getattr(plant, "check_state", None)
     if check_state is not None:
         check_state(x0, t0)
@@ -282,6 +290,16 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                  bound=bound)
     meta["backend"] = "python"
     return recorder.results(meta)
+
+
+def _check_controller_model(plant: Any, controller: Any) -> None:
+    """The controller's model must have the plant's joints and stiffness model."""
+    model = getattr(controller, "plant", None)
+    if model is None or model is plant or not hasattr(model, "stiffness"):
+        return
+    from vsc.model import check_compatible_models
+
+    check_compatible_models(plant, model)
 
 
 def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str) -> Any:
@@ -480,6 +498,15 @@ def _range_high(stiffness: Any) -> np.ndarray | None:
         return None
 
 
+def _describe_model(plant: Any) -> dict[str, Any] | None:
+    """:func:`vsc.model.describe_model` of a plant (None if there is none)."""
+    if plant is None or not hasattr(plant, "n"):
+        return None
+    from vsc.model import describe_model
+
+    return describe_model(plant)
+
+
 def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
     """The results' metadata: robot, VSA parameters, stiffness model, controller, run."""
     import vsc
@@ -511,6 +538,8 @@ def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
             "inertia_factor": getattr(stiffness, "inertia_factor", None),
         },
         "controller": controller.describe(),
+        "plant": _describe_model(plant),
+        "controller_model": _describe_model(getattr(controller, "plant", None)),
         "control": {"mode": run["mode"], "period": run["control_period"]},
         "integrator": {
             "method": run["integrator"],
