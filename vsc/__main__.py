@@ -368,6 +368,13 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``vsc sweep``: run a study on Dask (or only plot it); see :mod:`vsc.sweep.cli`."""
+    from vsc.sweep.cli import sweep_command
+
+    return sweep_command(args, _out)
+
+
 # --------------------------------------------------------------------------------------
 # Parser and entry point.
 # --------------------------------------------------------------------------------------
@@ -443,6 +450,30 @@ def get_argument_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("sweep", help="run a study of many runs on Dask (see docs/studies.md)",
+                       description="Run every run of a study file (or a bundled study) on a "
+                       "local Dask cluster (one single-threaded worker process per core) or "
+                       "an existing one, writing one row per run to DIR/runs/*.parquet.")
+    p.add_argument("study", help="a study .toml file or a bundled study name (e.g. "
+                                 "control_rate)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: vsc-out/<name>)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="use an existing Dask cluster, e.g. tcp://host:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an existing output: only the runs not finished yet")
+    p.add_argument("--force", action="store_true",
+                   help="start an existing output of a study over (deletes its rows)")
+    p.add_argument("--plot", action="store_true", help="draw DIR/plots/*.png at the end")
+    p.add_argument("--plot-only", action="store_true",
+                   help="only draw the plots of an existing output")
+    p.add_argument("--metric", default="q_max", help="metric of the plots (default: q_max)")
+    p.add_argument("--check", action="store_true",
+                   help="only validate the study and print its number of runs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 

@@ -401,3 +401,17 @@ class UnsupportedBackendError(VscError, ValueError):
             msg += f"; it supports {supported}"
         msg += " (use backend='python' or 'auto')"
         super().__init__(msg)
+
+
+class StudyOutputError(VscError, FileExistsError):
+    """A study output folder that a sweep may not write into as asked.
+
+    Attributes:
+        path: The folder (or file).
+        reason: Why, and what would be valid (``--resume``, ``--force``, another ``--out``).
+    """
+
+    def __init__(self, path: Any, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")

@@ -1,0 +1,1 @@
+"""Bundled study files (``vsc sweep NAME``)."""

@@ -1,0 +1,62 @@
+"""The ``vsc sweep`` subcommand (its parser lives in :mod:`vsc.__main__`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+from vsc.exceptions import ParameterError
+
+__all__ = ["sweep_command"]
+
+
+def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
+    """Run ``vsc sweep`` with parsed arguments.
+
+    Args:
+        args: ``study, out, workers, scheduler, resume, force, plot, plot_only, metric,
+            check, no_progress``.
+        out: Prints one line to stdout.
+
+    Returns:
+        0 if every run finished (diverged runs are rows, not failures), 1 if some run
+        raised an unexpected (non-vsc) exception.
+
+    Raises:
+        ScenarioError: An invalid study (with the file and line).
+        StudyOutputError: An output folder it may not write into.
+        ParameterError: Bad option values.
+    """
+    from vsc.sweep import load_study, plot_study, run_study, study_output
+
+    study = load_study(args.study)
+    target = study_output(study, args.out)
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError("--workers", args.workers, "a whole number >= 1")
+    if args.workers is not None and args.scheduler is not None:
+        raise ParameterError("--workers", args.workers, "absent with --scheduler (the "
+                             "cluster has its own workers)")
+    if args.plot_only:
+        for path in plot_study(target, metric=args.metric):
+            out(f"wrote {path}")
+        return 0
+    if args.check:
+        count = study.validate()
+        out(f"study {study.name}: {count} runs, all scenarios valid")
+        return 0
+    summary = run_study(study, target, workers=args.workers, scheduler=args.scheduler,
+                        resume=args.resume, force=args.force, progress=not args.no_progress)
+    out(f"study               {study.name}")
+    out(f"runs                {summary.total} ({summary.done} now, {summary.skipped} earlier)")
+    out(f"not ok              {summary.failed} (diverged or failed: rows with status != ok)")
+    rate = summary.done / summary.wall_time if summary.wall_time > 0 else float("inf")
+    out(f"wall time           {summary.wall_time:.1f} s ({rate:.3g} runs/s)")
+    out(f"wrote               {summary.out / 'runs'} (pyarrow.parquet.read_table)")
+    if args.plot:
+        for path in plot_study(target, study, metric=args.metric):
+            out(f"wrote               {path}")
+    if summary.errors:
+        out(f"{summary.errors} run(s) raised an unexpected error (a bug?): see the rows' "
+            "error column")
+        return 1
+    return 0

@@ -1,0 +1,860 @@
+"""Study files: a base scenario, axes over its keys, repeats and the metrics to keep.
+
+A study is a TOML file read by :func:`load_study` (or a bundled study by name, see
+:func:`bundled_studies`); :meth:`Study.runs` lists its runs (the product of the list and
+grid axes, times the jointly drawn samples of the sampled axes, times the repeats) and
+:meth:`Study.scenario_data` gives the scenario table of one run. Every run's scenario is
+checked with :meth:`vsc.scenario.Scenario.from_dict` by :meth:`Study.validate` before
+anything is simulated. The schema (every key, its type, default and units) is in
+docs/studies.md.
+
+Dotted keys
+-----------
+An axis (or a ``[set]`` entry) names a scenario key by its dotted path: table names joined
+by ``.`` (``simulation.control_period``, ``plant.motor_inertia``, ``controller.type``) and
+list items by a zero-based index in brackets (``references.k[0].amplitude`` is the
+``amplitude`` of the first ``[[references.k]]`` table, ``references.q[1].terms[0].end``
+the first term of the second one; ``plant.motor_inertia[1]`` the second item of a per-joint
+list). An index needs the base scenario to hold a list long enough there; a missing table
+on the way is created (``plant.link_mass`` on a scenario without ``[plant]``). The value
+replaces what the base scenario has at that key, so an axis over a whole table
+(``controller = [{type = "dynamic_fl", gains = "paper"}, {type = "motor_pd"}]``) swaps
+the table.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import hashlib
+import importlib.resources
+import itertools
+import json
+import math
+import os
+import re
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from vsc.exceptions import ScenarioError
+
+__all__ = [
+    "AXIS_METHODS",
+    "METRICS",
+    "Axis",
+    "RunSpec",
+    "Study",
+    "bundled_studies",
+    "bundled_study_path",
+    "get_path",
+    "load_study",
+    "parse_path",
+    "set_path",
+]
+
+#: Metrics a study can keep (``[metrics] keep``); see :mod:`vsc.sweep.metrics`.
+METRICS: tuple[str, ...] = (
+    "q_max", "q_rms", "k_max", "k_rms", "q_settled", "k_settled", "saturation",
+    "wall_time", "run_time", "compile_time",
+)
+#: ``method`` values of a sampled axis.
+AXIS_METHODS: tuple[str, ...] = ("random", "lhs")
+#: ``scale`` values of a grid or sampled axis.
+AXIS_SCALES: tuple[str, ...] = ("linear", "log")
+
+_TOP_KEYS = ("name", "description", "scenario", "repeats", "seed", "seed_key", "set", "axes",
+             "metrics")
+_METRIC_KEYS = ("keep", "settling_time")
+_LIST_KEYS = ("values", "labels")
+_GRID_KEYS = ("start", "stop", "num", "scale")
+_SAMPLE_KEYS = ("low", "high", "samples", "method", "scale")
+_SPEC_KEYS = tuple(dict.fromkeys(_LIST_KEYS + _GRID_KEYS + _SAMPLE_KEYS))
+_PART = re.compile(r"([A-Za-z_][\w-]*)((?:\[\d+\])*)")
+
+
+# --------------------------------------------------------------------------------------
+# Dotted paths.
+# --------------------------------------------------------------------------------------
+
+
+def parse_path(key: str) -> tuple[str | int, ...]:
+    """Split a dotted key into table names (str) and list indices (int).
+
+    Args:
+        key: E.g. ``"references.k[0].amplitude"``.
+
+    Returns:
+        E.g. ``("references", "k", 0, "amplitude")``.
+
+    Raises:
+        ValueError: If the key is not of the form ``name(.name|[index])*``.
+    """
+    if not isinstance(key, str) or not key:
+        raise ValueError(f"{key!r} is not a dotted key")
+    out: list[str | int] = []
+    for part in key.split("."):
+        found = _PART.fullmatch(part)
+        if not found:
+            raise ValueError(f"{key!r} is not a dotted key: {part!r} must be a name "
+                             "(letters, digits, _ -) optionally followed by [index]")
+        out.append(found.group(1))
+        out.extend(int(i) for i in re.findall(r"\[(\d+)\]", found.group(2)))
+    return tuple(out)
+
+
+def _show(path: tuple[str | int, ...]) -> str:
+    text = ""
+    for part in path:
+        text += f"[{part}]" if isinstance(part, int) else (("." if text else "") + part)
+    return text
+
+
+def get_path(data: Mapping[str, Any], path: tuple[str | int, ...]) -> Any:
+    """The value at ``path`` in a nested table (KeyError/IndexError if absent)."""
+    value: Any = data
+    for part in path:
+        value = value[part]
+    return value
+
+
+def set_path(data: dict[str, Any], path: tuple[str | int, ...], value: Any) -> None:
+    """Put ``value`` at ``path`` in a nested table, creating missing tables on the way.
+
+    Args:
+        data: The table (modified in place).
+        path: From :func:`parse_path`.
+        value: The new value (deep-copied).
+
+    Raises:
+        ValueError: If an index meets something that is not a list, or is out of range,
+            or a name meets something that is not a table.
+    """
+    node: Any = data
+    for i, part in enumerate(path):
+        last = i == len(path) - 1
+        where = _show(path[:i]) or "the top level"
+        if isinstance(part, int):
+            if not isinstance(node, list):
+                raise ValueError(f"{where} is {_kind(node)}, not a list: {_show(path)} cannot "
+                                 f"index it (drop the [{part}])")
+            if part >= len(node):
+                raise ValueError(f"index {part} is out of range: {where} has {len(node)} "
+                                 f"item(s) (indices 0..{len(node) - 1})")
+        elif not isinstance(node, dict):
+            raise ValueError(f"{where} is {_kind(node)}, not a table: {_show(path)} cannot "
+                             f"name a key {part!r} in it")
+        if last:
+            node[part] = copy.deepcopy(value)
+        else:
+            if isinstance(part, str) and part not in node:
+                node[part] = [] if isinstance(path[i + 1], int) else {}
+            node = node[part]
+
+
+def _kind(value: Any) -> str:
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return f"{type(value).__name__} {value!r}"
+
+
+# --------------------------------------------------------------------------------------
+# Line numbers in the study file.
+# --------------------------------------------------------------------------------------
+
+
+def _key_line(text: str | None, section: str, key: str | None = None) -> int | None:
+    """1-based line of ``key`` (quoted or bare) in ``[section]``, else of the header."""
+    if not text:
+        return None
+    lines = text.splitlines()
+    header = re.compile(rf"^\s*\[\s*{re.escape(section)}(\s*\]|\.)") if section else None
+    inside = section == ""
+    first = None
+    for number, line in enumerate(lines, start=1):
+        stripped = line.strip()
+        if stripped.startswith("["):
+            inside = bool(header and header.match(line))
+            if inside and first is None:
+                first = number
+            continue
+        if not inside or key is None:
+            continue
+        escaped = re.escape(key)
+        if re.match(rf"^\s*(\"{escaped}\"|'{escaped}'|{escaped})\s*=", line):
+            return number
+    if section == "" or key is None:
+        return first
+    # A key given as "section.key = ..." at the top level.
+    for number, line in enumerate(lines, start=1):
+        if re.match(rf"^\s*{re.escape(section)}\s*\.\s*[\"']?{re.escape(key)}[\"']?\s*=",
+                    line):
+            return number
+    return first
+
+
+# --------------------------------------------------------------------------------------
+# Axes.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a study: a scenario key and its values (or how to draw them).
+
+    Attributes:
+        key: The dotted scenario key, e.g. ``"simulation.control_period"``.
+        path: ``parse_path(key)``.
+        kind: ``"list"`` (values given), ``"grid"`` (``start``/``stop``/``num``) or
+            ``"sample"`` (``low``/``high``/``samples``, drawn jointly with the other
+            sampled axes).
+        values: The values of a list or grid axis (empty for a sampled axis).
+        labels: The column value of each list value (for tables and lists), or empty.
+        low: Lower end of a sampled axis.
+        high: Upper end of a sampled axis.
+        samples: Number of samples of a sampled axis.
+        method: ``"random"`` (independent uniform) or ``"lhs"`` (Latin hypercube).
+        scale: ``"linear"`` or ``"log"`` (grid points / samples uniform in log).
+        line: The line of the axis in the study file, if known.
+    """
+
+    key: str
+    path: tuple[str | int, ...]
+    kind: str
+    values: tuple[Any, ...] = ()
+    labels: tuple[Any, ...] = ()
+    low: float = math.nan
+    high: float = math.nan
+    samples: int = 0
+    method: str = ""
+    scale: str = "linear"
+    line: int | None = None
+
+    def label(self, index: int) -> Any:
+        """The column value of list value ``index`` (the value itself for scalars)."""
+        if self.labels:
+            return self.labels[index]
+        return self.values[index]
+
+
+def _axis_label(value: Any, key: str) -> Any:
+    if isinstance(value, Mapping):
+        kind = value.get("type")
+        return kind if isinstance(kind, str) else json.dumps(value, sort_keys=True)
+    if isinstance(value, list):
+        return json.dumps(value)
+    return value
+
+
+class _StudyChecker:
+    def __init__(self, path: str, text: str | None):
+        self.path = path
+        self.text = text
+
+    def error(self, reason: str, section: str = "", key: str | None = None,
+              dotted: str | None = None) -> ScenarioError:
+        line = _key_line(self.text, section, key)
+        if dotted is None:
+            dotted = (f"{section}.{key}" if section and key else section or key)
+        return ScenarioError(self.path, reason, key=dotted, line=line)
+
+    def keys(self, table: Mapping[str, Any], allowed: tuple[str, ...], section: str,
+             key: str | None = None) -> None:
+        for name in table:
+            if name in allowed:
+                continue
+            near = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            where = (f"axis {key!r}" if key else f"[{section}]" if section
+                     else "the top level of a study")
+            raise self.error(f"unknown key {name!r}: {hint}valid keys in {where} are "
+                             f"{list(allowed)}", section, key or name,
+                             dotted=(f"{section}.{key}.{name}" if key else
+                                     f"{section}.{name}" if section else name))
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """Dotted keys of an ``[axes]``/``[set]`` table (bare dotted TOML keys nest tables)."""
+    for name, value in table.items():
+        key = f"{prefix}.{name}" if prefix else name
+        if isinstance(value, Mapping) and value and not set(value) & set(_SPEC_KEYS):
+            yield from _flatten(value, key)
+        else:
+            yield key, value
+
+
+def _number(check: _StudyChecker, value: Any, key: str, name: str,
+            integer: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise check.error(f"{name} must be a number, got {type(value).__name__} {value!r}",
+                          "axes", key, dotted=f"axes.{key}.{name}")
+    if integer and not (isinstance(value, int) and value >= 1):
+        raise check.error(f"{name} = {value!r} must be a whole number >= 1", "axes", key,
+                          dotted=f"axes.{key}.{name}")
+    if not math.isfinite(value):
+        raise check.error(f"{name} = {value!r} must be finite", "axes", key,
+                          dotted=f"axes.{key}.{name}")
+    return value
+
+
+def _parse_axis(check: _StudyChecker, key: str, spec: Any) -> Axis:
+    line = _key_line(check.text, "axes", key)
+    try:
+        path = parse_path(key)
+    except ValueError as exc:
+        raise check.error(str(exc), "axes", key, dotted=f"axes.{key}") from None
+    if isinstance(spec, list):
+        spec = {"values": spec}
+    if not isinstance(spec, Mapping):
+        raise check.error(f"must be a list of values, a grid {{start, stop, num}} or samples "
+                          f"{{low, high, samples, method}}, got {type(spec).__name__} "
+                          f"{spec!r}", "axes", key, dotted=f"axes.{key}")
+    spec = dict(spec)
+    scale = spec.get("scale", "linear")
+    if scale not in AXIS_SCALES:
+        raise check.error(f"scale = {scale!r} must be one of {list(AXIS_SCALES)}", "axes", key,
+                          dotted=f"axes.{key}.scale")
+    if "values" in spec:
+        check.keys(spec, _LIST_KEYS, "axes", key)
+        values = spec["values"]
+        if not isinstance(values, list) or not values:
+            raise check.error(f"values must be a non-empty list, got {values!r}", "axes", key,
+                              dotted=f"axes.{key}.values")
+        labels = spec.get("labels")
+        if labels is None:
+            labels = [_axis_label(v, key) for v in values]
+            if all(a is b for a, b in zip(labels, values)):
+                labels = []
+        elif not (isinstance(labels, list) and len(labels) == len(values)
+                  and all(isinstance(s, str) for s in labels)):
+            raise check.error(f"labels must be a list of {len(values)} strings (one per "
+                              f"value), got {labels!r}", "axes", key,
+                              dotted=f"axes.{key}.labels")
+        if len(set(map(_canonical, values))) != len(values):
+            raise check.error(f"values {values!r} repeat a value: each run would be done "
+                              "twice (use repeats for that)", "axes", key,
+                              dotted=f"axes.{key}.values")
+        kinds = {_value_type(v) for v in values}
+        if not labels and len(kinds) > 1 and kinds != {"int", "float"}:
+            raise check.error(f"values {values!r} mix types {sorted(kinds)}: give values of "
+                              "one type (or labels)", "axes", key, dotted=f"axes.{key}.values")
+        return Axis(key, path, "list", values=tuple(values), labels=tuple(labels), line=line)
+    if "start" in spec or "stop" in spec or "num" in spec:
+        check.keys(spec, _GRID_KEYS, "axes", key)
+        for name in ("start", "stop", "num"):
+            if name not in spec:
+                raise check.error(f"a grid axis needs start, stop and num: {name!r} is "
+                                  "missing", "axes", key, dotted=f"axes.{key}")
+        start = _number(check, spec["start"], key, "start")
+        stop = _number(check, spec["stop"], key, "stop")
+        num = int(_number(check, spec["num"], key, "num", integer=True))
+        if scale == "log":
+            if not (start > 0 and stop > 0):
+                raise check.error(f"a log grid needs start > 0 and stop > 0, got start = "
+                                  f"{start!r}, stop = {stop!r}", "axes", key,
+                                  dotted=f"axes.{key}")
+            values = np.geomspace(start, stop, num)
+        else:
+            values = np.linspace(start, stop, num)
+        if num > 1 and start == stop:
+            raise check.error(f"start = stop = {start!r} with num = {num}: every grid point "
+                              "is the same value", "axes", key, dotted=f"axes.{key}")
+        return Axis(key, path, "grid", values=tuple(float(v) for v in values), scale=scale,
+                    line=line)
+    if "low" in spec or "high" in spec or "samples" in spec:
+        check.keys(spec, _SAMPLE_KEYS, "axes", key)
+        for name in ("low", "high", "samples"):
+            if name not in spec:
+                raise check.error(f"a sampled axis needs low, high and samples: {name!r} is "
+                                  "missing", "axes", key, dotted=f"axes.{key}")
+        low = _number(check, spec["low"], key, "low")
+        high = _number(check, spec["high"], key, "high")
+        samples = int(_number(check, spec["samples"], key, "samples", integer=True))
+        if not low < high:
+            raise check.error(f"low = {low!r} must be < high = {high!r}", "axes", key,
+                              dotted=f"axes.{key}")
+        if scale == "log" and not low > 0:
+            raise check.error(f"log-uniform samples need low > 0, got {low!r}", "axes", key,
+                              dotted=f"axes.{key}.low")
+        method = spec.get("method", "random")
+        if method not in AXIS_METHODS:
+            near = difflib.get_close_matches(str(method), AXIS_METHODS, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise check.error(f"method = {method!r} must be one of {list(AXIS_METHODS)}"
+                              f"{hint}", "axes", key, dotted=f"axes.{key}.method")
+        return Axis(key, path, "sample", low=float(low), high=float(high), samples=samples,
+                    method=method, scale=scale, line=line)
+    near = difflib.get_close_matches(next(iter(spec), ""), _SPEC_KEYS, n=1, cutoff=0.6)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise check.error(f"an axis table needs values, or start/stop/num (a grid), or "
+                      f"low/high/samples (random or lhs samples); got keys {list(spec)}{hint}",
+                      "axes", key, dotted=f"axes.{key}")
+
+
+def _value_type(value: Any) -> str:
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "float"
+    if isinstance(value, str):
+        return "str"
+    return "table" if isinstance(value, Mapping) else "list"
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def _draw(axes: list[Axis], seed: int) -> np.ndarray:
+    """Joint samples ``(samples, len(axes))`` of the sampled axes, in their ranges."""
+    count = axes[0].samples
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5A3D]))
+    unit = np.empty((count, len(axes)))
+    for j, axis in enumerate(axes):
+        if axis.method == "lhs":  # one sample in each of `count` equal strata, shuffled
+            unit[:, j] = (rng.permutation(count) + rng.random(count)) / count
+        else:
+            unit[:, j] = rng.random(count)
+    out = np.empty_like(unit)
+    for j, axis in enumerate(axes):
+        if axis.scale == "log":
+            out[:, j] = np.exp(np.log(axis.low) + unit[:, j] * (np.log(axis.high)
+                                                                  - np.log(axis.low)))
+        else:
+            out[:, j] = axis.low + unit[:, j] * (axis.high - axis.low)
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# The study.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study.
+
+    Attributes:
+        index: Position in :meth:`Study.runs` (0-based).
+        run_id: Stable id (a hash of the base scenario, the ``[set]`` values, this run's
+            axis values and seed): the key by which ``--resume`` skips finished runs.
+        repeat: Repeat number, 0 .. ``repeats - 1``.
+        seed: The run's seed (``seed + repeat``).
+        values: ``{axis key: value}`` put into the scenario.
+        columns: ``{axis key: column value}`` (the value, or its label for tables/lists).
+    """
+
+    index: int
+    run_id: str
+    repeat: int
+    seed: int
+    values: dict[str, Any]
+    columns: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Study:
+    """A checked study: base scenario, fixed overrides, axes, repeats, metrics.
+
+    Attributes:
+        name: Short name (the default output folder ``vsc-out/<name>``).
+        description: One line about it.
+        scenario: The base :class:`vsc.scenario.Scenario`.
+        fixed: ``{dotted key: value}`` of ``[set]``, applied to every run.
+        axes: The axes, in file order.
+        repeats: Runs per point, with seeds ``seed``, ``seed + 1``, ...
+        seed: Base seed (sampled axes are drawn with it; run seeds start at it).
+        seed_key: A dotted scenario key that receives each run's seed, or None.
+        metrics: The metric columns kept (subset of :data:`METRICS`).
+        settling_time: Start [s] of the window of the ``*_settled`` metrics, or None for
+            half of each run's duration.
+        path: The study file (None if built from a dict).
+        text: The file's text (for line numbers).
+    """
+
+    name: str
+    description: str
+    scenario: Any
+    fixed: dict[str, Any]
+    axes: tuple[Axis, ...]
+    repeats: int = 1
+    seed: int = 0
+    seed_key: str | None = None
+    metrics: tuple[str, ...] = METRICS
+    settling_time: float | None = None
+    path: Path | None = None
+    text: str | None = field(default=None, repr=False)
+
+    # ---------------------------------------------------------------- reading
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], path: str | os.PathLike | None = None,
+                  text: str | None = None) -> Study:
+        """Check a study table (a parsed TOML file).
+
+        Args:
+            data: The table.
+            path: The file it came from (messages; the base of a relative scenario path).
+            text: The file's text, for line numbers.
+
+        Returns:
+            The study (not yet :meth:`validate`-d run by run).
+
+        Raises:
+            ScenarioError: If a key is unknown (with the nearest valid key), a value or
+                range is invalid, or the base scenario cannot be loaded; with the line.
+        """
+        from vsc.scenario import load_scenario
+
+        where = str(path) if path is not None else "<study>"
+        check = _StudyChecker(where, text)
+        if not isinstance(data, Mapping):
+            raise check.error("a study must be a table")
+        check.keys(data, _TOP_KEYS, "")
+        base_dir = Path(path).resolve().parent if path is not None else Path.cwd()
+        default_name = Path(path).stem if path is not None else "study"
+        name = data.get("name", default_name)
+        if not isinstance(name, str) or not re.fullmatch(r"[\w.+-]+", name):
+            raise check.error(f"name = {name!r} must be a non-empty name of letters, digits "
+                              "and _ . + - (it names the output folder)", "", "name")
+        description = data.get("description", "")
+        if not isinstance(description, str):
+            raise check.error(f"description must be a string, got {description!r}", "",
+                              "description")
+        if "scenario" not in data:
+            raise check.error("missing key 'scenario': a bundled scenario name (see `vsc "
+                              "scenarios`) or a scenario .toml path (relative to the study)")
+        source = data["scenario"]
+        if not isinstance(source, str):
+            raise check.error(f"scenario must be a string, got {source!r}", "", "scenario")
+        candidate = base_dir / source
+        try:
+            scenario = load_scenario(candidate if candidate.is_file() else source)
+        except ScenarioError as exc:
+            raise check.error(f"base scenario: {exc}", "", "scenario") from exc
+        repeats = data.get("repeats", 1)
+        if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+            raise check.error(f"repeats = {repeats!r} must be a whole number >= 1", "",
+                              "repeats")
+        seed = data.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise check.error(f"seed = {seed!r} must be a whole number >= 0", "", "seed")
+        seed_key = data.get("seed_key")
+        if seed_key is not None:
+            try:
+                parse_path(seed_key)
+            except ValueError as exc:
+                raise check.error(str(exc), "", "seed_key") from None
+
+        set_table = data.get("set", {})
+        if not isinstance(set_table, Mapping):
+            raise check.error(f"[set] must be a table of dotted keys, got {set_table!r}", "set")
+        fixed = dict(_flatten(set_table))
+        for key in fixed:
+            try:
+                parse_path(key)
+            except ValueError as exc:
+                raise check.error(str(exc), "set", key) from None
+
+        axes_table = data.get("axes", {})
+        if not isinstance(axes_table, Mapping):
+            raise check.error(f"[axes] must be a table of dotted keys, got {axes_table!r}",
+                              "axes")
+        axes = [_parse_axis(check, key, spec) for key, spec in _flatten(axes_table)]
+        for axis in axes:
+            if axis.key in fixed:
+                raise check.error(f"{axis.key!r} is both an axis and in [set]: keep one",
+                                  "axes", axis.key)
+            if seed_key is not None and axis.key == seed_key:
+                raise check.error(f"{axis.key!r} is the seed_key: it cannot be an axis too",
+                                  "axes", axis.key)
+        for a, b in itertools.combinations(axes, 2):
+            shorter, longer = sorted((a.path, b.path), key=len)
+            if longer[:len(shorter)] == shorter:
+                raise check.error(f"axes {a.key!r} and {b.key!r} overlap (one is inside the "
+                                  "other)", "axes", b.key)
+        sampled = [a for a in axes if a.kind == "sample"]
+        if len({a.samples for a in sampled}) > 1:
+            counts = {a.key: a.samples for a in sampled}
+            raise check.error(f"sampled axes are drawn jointly and need the same number of "
+                              f"samples, got {counts}", "axes", sampled[-1].key)
+
+        metrics_t = data.get("metrics", {})
+        if not isinstance(metrics_t, Mapping):
+            raise check.error(f"[metrics] must be a table, got {metrics_t!r}", "metrics")
+        check.keys(metrics_t, _METRIC_KEYS, "metrics")
+        keep = metrics_t.get("keep", list(METRICS))
+        if not isinstance(keep, list) or not all(isinstance(k, str) for k in keep):
+            raise check.error(f"keep must be a list of metric names, got {keep!r}", "metrics",
+                              "keep")
+        for metric in keep:
+            if metric not in METRICS:
+                near = difflib.get_close_matches(metric, METRICS, n=1, cutoff=0.6)
+                hint = f"did you mean {near[0]!r}? " if near else ""
+                raise check.error(f"unknown metric {metric!r}: {hint}metrics are "
+                                  f"{list(METRICS)}", "metrics", "keep")
+        settling = metrics_t.get("settling_time")
+        if settling is not None and (isinstance(settling, bool)
+                                     or not isinstance(settling, (int, float))
+                                     or not math.isfinite(settling) or settling < 0):
+            raise check.error(f"settling_time = {settling!r} must be a number >= 0 [s]",
+                              "metrics", "settling_time")
+        return cls(name=name, description=description, scenario=scenario, fixed=fixed,
+                   axes=tuple(axes), repeats=repeats, seed=seed, seed_key=seed_key,
+                   metrics=tuple(dict.fromkeys(keep)),
+                   settling_time=None if settling is None else float(settling),
+                   path=Path(path).resolve() if path is not None else None, text=text)
+
+    # ---------------------------------------------------------------- runs
+    @property
+    def run_count(self) -> int:
+        """Number of runs: product of list/grid sizes × samples × repeats."""
+        count = self.repeats
+        for axis in self.axes:
+            if axis.kind != "sample":
+                count *= len(axis.values)
+        sampled = [a for a in self.axes if a.kind == "sample"]
+        return count * (sampled[0].samples if sampled else 1)
+
+    @property
+    def fingerprint(self) -> str:
+        """A hash of the base scenario's table and ``[set]`` (part of every run id)."""
+        return _hash({"scenario": self.scenario.data, "set": self.fixed})[:16]
+
+    def runs(self) -> Iterator[RunSpec]:
+        """The runs, in order.
+
+        The list/grid axes as a product (the last axis fastest), then the joint samples
+        of the sampled axes, then the repeats (fastest).
+        """
+        grid_axes = [a for a in self.axes if a.kind != "sample"]
+        sampled = [a for a in self.axes if a.kind == "sample"]
+        draws = _draw(sampled, self.seed) if sampled else np.empty((1, 0))
+        fingerprint = self.fingerprint
+        index = 0
+        for point in itertools.product(*(range(len(a.values)) for a in grid_axes)):
+            for row in draws:
+                values: dict[str, Any] = {}
+                columns: dict[str, Any] = {}
+                picked = dict(zip([a.key for a in grid_axes], point))
+                drawn = dict(zip([a.key for a in sampled], row))
+                for axis in self.axes:
+                    if axis.kind == "sample":
+                        values[axis.key] = columns[axis.key] = float(drawn[axis.key])
+                    else:
+                        values[axis.key] = axis.values[picked[axis.key]]
+                        columns[axis.key] = axis.label(picked[axis.key])
+                for repeat in range(self.repeats):
+                    seed = self.seed + repeat
+                    run_id = _hash({"base": fingerprint, "values": values,
+                                    "seed": seed})[:16]
+                    yield RunSpec(index, run_id, repeat, seed, values, columns)
+                    index += 1
+
+    def scenario_data(self, run: RunSpec) -> dict[str, Any]:
+        """The scenario table of one run: the base table with ``[set]`` and the run's values.
+
+        Raises:
+            ValueError: If a dotted key cannot be placed (see :func:`set_path`).
+        """
+        data = copy.deepcopy(self.scenario.data)
+        for key, value in self.fixed.items():
+            set_path(data, parse_path(key), value)
+        for key, value in run.values.items():
+            set_path(data, parse_path(key), value)
+        if self.seed_key is not None:
+            set_path(data, parse_path(self.seed_key), run.seed)
+        return data
+
+    def run_scenario(self, run: RunSpec) -> Any:
+        """The checked :class:`~vsc.scenario.Scenario` of one run.
+
+        Raises:
+            ScenarioError: If its scenario is invalid (in the base scenario's terms).
+        """
+        from vsc.scenario import Scenario
+
+        try:
+            data = self.scenario_data(run)
+        except ValueError as exc:
+            raise ScenarioError(self.scenario.path or "<scenario>", str(exc)) from exc
+        return Scenario.from_dict(data, self.scenario.path)
+
+    # ---------------------------------------------------------------- validation
+    def validate(self) -> int:
+        """Check every dotted key, then every run's scenario, before anything runs.
+
+        Each ``[set]`` entry and axis is first placed alone into the base scenario (so
+        that an unknown key is reported at its own line, with the scenario's nearest-key
+        suggestion); then every distinct combination of axis values is checked with
+        :meth:`vsc.scenario.Scenario.from_dict`. Repeats share their point's check
+        (unless ``seed_key`` puts the seed into the scenario).
+
+        Returns:
+            The number of runs.
+
+        Raises:
+            ScenarioError: At the study file's line of the key at fault, naming the first
+                invalid run's axis values.
+        """
+        from vsc.scenario import Scenario
+
+        check = _StudyChecker(str(self.path) if self.path else "<study>", self.text)
+        base = self.scenario
+        where = base.path
+
+        def place(data: dict[str, Any], key: str, value: Any, section: str) -> None:
+            try:
+                set_path(data, parse_path(key), value)
+            except ValueError as exc:
+                raise check.error(f"{exc}", section, key) from None
+
+        def scenario_error(exc: ScenarioError, run: str) -> ScenarioError:
+            for section, keys in (("axes", [a.key for a in self.axes]),
+                                  ("set", list(self.fixed))):
+                for key in keys:
+                    if exc.key and (exc.key == key or exc.key.startswith(key + ".")
+                                    or exc.key.startswith(key + "[")
+                                    or key.startswith(exc.key + ".")
+                                    or key.startswith(exc.key + "[")):
+                        return check.error(f"{run}{exc.reason}", section, key)
+            return check.error(f"{run}{exc}", "axes" if self.axes else "")
+
+        fixed_data = copy.deepcopy(base.data)
+        for key, value in self.fixed.items():
+            place(fixed_data, key, value, "set")
+        if self.seed_key is not None:
+            place(fixed_data, self.seed_key, self.seed, "")
+        try:
+            Scenario.from_dict(fixed_data, where)
+        except ScenarioError as exc:
+            raise scenario_error(exc, "with [set]: ") from None
+        for axis in self.axes:  # each key on its own, at its first value
+            first = axis.values[0] if axis.values else axis.low
+            data = copy.deepcopy(fixed_data)
+            place(data, axis.key, first, "axes")
+            try:
+                Scenario.from_dict(data, where)
+            except ScenarioError as exc:
+                if exc.key and (exc.key == axis.key or axis.key.startswith(exc.key)
+                                or exc.key.startswith(axis.key)):
+                    raise check.error(f"{axis.key} = {first!r}: {exc.reason}", "axes",
+                                      axis.key) from None
+        checked: set[str] = set()
+        count = 0
+        for run in self.runs():
+            count += 1
+            token = _canonical(run.values) + (f"|{run.seed}" if self.seed_key else "")
+            if token in checked:
+                continue
+            checked.add(token)
+            try:
+                data = self.scenario_data(run)
+            except ValueError as exc:
+                raise check.error(f"run {run.index} ({_describe(run)}): {exc}",
+                                  "axes") from None
+            try:
+                Scenario.from_dict(data, where)
+            except ScenarioError as exc:
+                raise scenario_error(exc, f"run {run.index} ({_describe(run)}): ") from None
+        return count
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able summary (for the output folder's ``study.json``)."""
+        return {"name": self.name, "description": self.description,
+                "path": str(self.path) if self.path else None,
+                "scenario": {"name": self.scenario.name,
+                             "path": str(self.scenario.path) if self.scenario.path else None},
+                "set": self.fixed,
+                "axes": [{"key": a.key, "kind": a.kind,
+                          **({"values": list(a.values)} if a.kind != "sample" else
+                             {"low": a.low, "high": a.high, "samples": a.samples,
+                              "method": a.method}),
+                          "scale": a.scale} for a in self.axes],
+                "repeats": self.repeats, "seed": self.seed, "seed_key": self.seed_key,
+                "metrics": list(self.metrics), "settling_time": self.settling_time,
+                "runs": self.run_count, "fingerprint": self.fingerprint}
+
+    def with_overrides(self, **changes: Any) -> Study:
+        """A copy with some fields replaced (e.g. ``repeats=2``)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _describe(run: RunSpec) -> str:
+    parts = [f"{k} = {v!r}" for k, v in run.columns.items()]
+    return ", ".join(parts + [f"seed = {run.seed}"])
+
+
+def _hash(value: Any) -> str:
+    return hashlib.sha1(_canonical(value).encode()).hexdigest()
+
+
+# --------------------------------------------------------------------------------------
+# Files and bundled studies.
+# --------------------------------------------------------------------------------------
+
+
+def bundled_studies() -> dict[str, Path]:
+    """The studies that ship with vsc: ``{name: path}`` of ``vsc/studies/*.toml``."""
+    folder = Path(str(importlib.resources.files("vsc.studies")))
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def bundled_study_path(name: str) -> Path:
+    """The file of the bundled study ``name``.
+
+    Raises:
+        ScenarioError: If there is no such study (the error lists them).
+    """
+    known = bundled_studies()
+    if name not in known:
+        near = difflib.get_close_matches(name, list(known), n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise ScenarioError(name, f"no such study file or bundled study{hint}: bundled "
+                            f"studies are {sorted(known)}")
+    return known[name]
+
+
+def load_study(path_or_name: str | os.PathLike) -> Study:
+    """Read and check a study file, or a bundled study by name.
+
+    Args:
+        path_or_name: A study ``.toml`` file or a bundled study's name (``"control_rate"``).
+
+    Returns:
+        The study (call :meth:`Study.validate` to check every run).
+
+    Raises:
+        ScenarioError: If the file is missing, not TOML (with the line), or has an unknown
+            key or invalid value (with the line and the nearest valid key).
+    """
+    path = Path(path_or_name)
+    if not path.is_file():
+        text_name = os.fspath(path_or_name)
+        if "/" in text_name or os.sep in text_name or path.suffix:
+            raise ScenarioError(path, "no such study file: give a study .toml file or a "
+                                f"bundled study name ({sorted(bundled_studies())})")
+        path = bundled_study_path(text_name)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(path, f"cannot be read: {exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        found = re.search(r"line (\d+)", str(exc))
+        raise ScenarioError(path, f"invalid TOML: {exc}",
+                            line=int(found.group(1)) if found else None) from exc
+    return Study.from_dict(data, path, text)
