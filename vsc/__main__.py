@@ -472,6 +472,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--metric", default="q_max", help="metric of the plots (default: q_max)")
     p.add_argument("--check", action="store_true",
                    help="only validate the study and print its number of runs")
+    p.add_argument("--batch", type=int, default=100, metavar="ROWS",
+                   help="rows per Parquet part file (default: 100; a part is also written "
+                        "after 10 s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_sweep)
     return parser

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 
 from vsc.exceptions import ParameterError
@@ -15,7 +16,7 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
 
     Args:
         args: ``study, out, workers, scheduler, resume, force, plot, plot_only, metric,
-            check, no_progress``.
+            check, batch, no_progress``.
         out: Prints one line to stdout.
 
     Returns:
@@ -36,6 +37,8 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
     if args.workers is not None and args.scheduler is not None:
         raise ParameterError("--workers", args.workers, "absent with --scheduler (the "
                              "cluster has its own workers)")
+    if args.batch < 1:
+        raise ParameterError("--batch", args.batch, "a whole number >= 1")
     if args.plot_only:
         for path in plot_study(target, metric=args.metric):
             out(f"wrote {path}")
@@ -44,8 +47,18 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
         count = study.validate()
         out(f"study {study.name}: {count} runs, all scenarios valid")
         return 0
-    summary = run_study(study, target, workers=args.workers, scheduler=args.scheduler,
-                        resume=args.resume, force=args.force, progress=not args.no_progress)
+    try:
+        summary = run_study(study, target, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, force=args.force,
+                            progress=not args.no_progress, batch_size=args.batch)
+    except KeyboardInterrupt:
+        from vsc.sweep import read_runs
+
+        kept = read_runs(target, columns=["run_id"]).num_rows if (
+            target / "study.json").is_file() else 0
+        print(f"vsc: sweep interrupted: {kept} finished rows kept in {target}; continue "
+              "with --resume", file=sys.stderr)
+        raise
     out(f"study               {study.name}")
     out(f"runs                {summary.total} ({summary.done} now, {summary.skipped} earlier)")
     out(f"not ok              {summary.failed} (diverged or failed: rows with status != ok)")

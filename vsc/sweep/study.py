@@ -722,15 +722,26 @@ class Study:
                 raise check.error(f"{exc}", section, key) from None
 
         def scenario_error(exc: ScenarioError, run: str) -> ScenarioError:
+            # The line of the axis (or [set] entry) sharing the longest leading part of
+            # its dotted path with the scenario's key at fault.
+            best, where, common = None, "", 0
+            try:
+                fault = parse_path(exc.key) if exc.key else ()
+            except ValueError:
+                fault = ()
             for section, keys in (("axes", [a.key for a in self.axes]),
                                   ("set", list(self.fixed))):
                 for key in keys:
-                    if exc.key and (exc.key == key or exc.key.startswith(key + ".")
-                                    or exc.key.startswith(key + "[")
-                                    or key.startswith(exc.key + ".")
-                                    or key.startswith(exc.key + "[")):
-                        return check.error(f"{run}{exc.reason}", section, key)
-            return check.error(f"{run}{exc}", "axes" if self.axes else "")
+                    size = 0
+                    for a, b in zip(parse_path(key), fault):
+                        if a != b:
+                            break
+                        size += 1
+                    if size > common:
+                        best, where, common = key, section, size
+            if best is None:
+                return check.error(f"{run}{exc}", "axes" if self.axes else "")
+            return check.error(f"{run}{exc.reason}", where, best)
 
         fixed_data = copy.deepcopy(base.data)
         for key, value in self.fixed.items():
