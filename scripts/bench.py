@@ -25,6 +25,15 @@ sympy-derived closed form of the same dynamic-FL law, lambdified, checked agains
 law to 1e-10 before it is timed.
 
 Usage: ``python scripts/bench.py [--json FILE] [--quick] [--plot PATH]``.
+
+``--sweep`` runs only the study benchmarks of issue 11 §5 instead (minutes): runs per
+second of the 12 s ``fig2`` scenario on a Dask ``LocalCluster`` of 1 and of 2 worker
+processes (and the scaling efficiency, rate(2) / (2 rate(1))), the per-run overhead (sweep
+time per run and worker minus the bare ``simulate`` time, and its part inside the worker:
+building the scenario and the metrics), and the peak memory of a ``--sweep-runs``-run
+(default 10,000) sweep of ``fig2`` with ``duration = 0.01``, run as ``vsc sweep`` in a
+subprocess: its peak RSS (parent only, and its largest worker), the RSS after a tenth of
+the runs, and the Parquet size.
 """
 
 from __future__ import annotations
@@ -458,7 +467,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="scaling plot path (default docs/perf_scaling.png)")
     parser.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
     parser.add_argument("--no-scaling", action="store_true", help="skip the n = 2..30 sweep")
+    parser.add_argument("--sweep", action="store_true",
+                        help="only the study (Dask sweep) benchmarks of issue 11 §5")
+    parser.add_argument("--sweep-runs", type=int, default=10_000,
+                        help="runs of the memory sweep (default 10000)")
     args = parser.parse_args(argv)
+    if args.sweep:
+        return bench_sweep_main(args)
     repeats, target = (9, 0.005) if args.quick else (41, 0.004)
     sim_duration = 0.5 if args.quick else 2.0
     info = machine()
@@ -606,6 +621,166 @@ def explain_scaling(d: dict[str, list]) -> str:
         f"{desc('peer')}: its fixed part is Python glue and nine Pinocchio calls; it grows "
         f"slowest, so its advantage factor shrinks with n (measured ratio in the table)."
     )
+
+
+# ------------------------------------------------------------------------------ sweeps
+
+
+def _sweep_study(repeats: int, duration: float | None = None, samples: int | None = None):
+    """fig2 repeated (distinct seeds), optionally shorter and over two sampled axes."""
+    from vsc.sweep import Study
+
+    data: dict[str, Any] = {"name": "bench", "scenario": "fig2", "repeats": repeats}
+    if duration is not None:
+        data["set"] = {"simulation.duration": duration}
+    if samples is not None:
+        data["axes"] = {
+            "plant.motor_inertia": {"low": 0.8, "high": 1.2, "samples": samples,
+                                    "method": "lhs"},
+            "plant.link_mass": {"low": 0.8, "high": 1.2, "samples": samples,
+                                "method": "lhs"}}
+    return Study.from_dict(data)
+
+
+def bench_sweep_throughput(workers: int, runs: int, directory: Path) -> dict[str, Any]:
+    """Runs per second of the 12 s fig2 scenario on a LocalCluster of ``workers`` processes.
+
+    The cluster is started and every worker warmed (one short run each, kernels loaded)
+    before the timed sweep, so the rate is the steady state.
+    """
+    import logging
+
+    import distributed
+
+    from vsc.sweep import read_runs, run_study
+
+    with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=logging.ERROR) as c:
+        with distributed.Client(c) as client:
+            run_study(_sweep_study(2 * workers, duration=0.05), directory / f"warm{workers}",
+                      client=client, progress=False)
+            out = directory / f"rate{workers}"
+            summary = run_study(_sweep_study(runs), out, client=client, progress=False)
+    rows = read_runs(out).to_pylist()
+    assert summary.done == runs and all(r["status"] == "ok" for r in rows)
+    inside = [r["run_time"] - r["wall_time"] for r in rows]
+    per_run = workers * summary.wall_time / runs
+    simulate = statistics.fmean(r["wall_time"] for r in rows)
+    return {"workers": workers, "runs": runs, "sweep_s": summary.wall_time,
+            "runs_per_s": runs / summary.wall_time, "per_run_and_worker_s": per_run,
+            "simulate_s": simulate, "overhead_s": per_run - simulate,
+            "in_worker_overhead_s": statistics.fmean(inside),
+            # The share of a core each worker got: < 1 when other processes compete.
+            "cpu_share": sum(r["cpu_time"] for r in rows) / (workers * summary.wall_time)}
+
+
+def bench_sweep_memory(runs: int, directory: Path) -> dict[str, Any]:
+    """Peak RSS of ``vsc sweep`` (a subprocess) over ``runs`` runs of fig2 for 0.01 s."""
+    import subprocess
+
+    import psutil
+
+    from vsc.sweep import read_runs
+
+    samples = runs // 10
+    study = directory / "memory.toml"
+    study.write_text(
+        'name = "memory"\nscenario = "fig2"\nrepeats = 10\n[set]\n'
+        '"simulation.duration" = 0.01\n[axes]\n'
+        f'"plant.motor_inertia" = {{low = 0.8, high = 1.2, samples = {samples}, '
+        'method = "lhs"}\n'
+        f'"plant.link_mass" = {{low = 0.8, high = 1.2, samples = {samples}, '
+        'method = "lhs"}\n')
+    out = directory / "memory_out"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    start = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "vsc", "sweep", str(study), "--out",
+                             str(out), "--workers", "2", "--no-progress"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    parent = psutil.Process(proc.pid)
+    peak = peak_worker = 0
+    tenth = None
+    while proc.poll() is None:
+        try:
+            rss = parent.memory_info().rss
+            kids = [k.memory_info().rss for k in parent.children(recursive=True)]
+        except psutil.Error:
+            break
+        peak = max(peak, rss)
+        peak_worker = max([peak_worker, *kids])
+        if tenth is None and len(list((out / "runs").glob("part-*.parquet"))) * 100 >= runs / 10:
+            tenth = rss
+        time.sleep(0.2)
+    stdout, stderr = proc.communicate()
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise SystemExit(f"vsc sweep failed ({proc.returncode}): {stderr[-2000:]}")
+    table = read_runs(out)
+    size = sum(p.stat().st_size for p in (out / "runs").glob("*.parquet"))
+    return {"runs": runs, "rows": table.num_rows,
+            "unique_run_ids": len(set(table.column("run_id").to_pylist())),
+            "wall_s": wall, "parent_peak_rss_mb": peak / 2**20,
+            "parent_rss_after_tenth_mb": (tenth or 0) / 2**20,
+            "worker_peak_rss_mb": peak_worker / 2**20, "parquet_mb": size / 2**20,
+            "parts": len(list((out / "runs").glob("*.parquet")))}
+
+
+def bench_sweep_main(args: argparse.Namespace) -> int:
+    """``--sweep``: throughput with 1 and 2 workers, overhead, memory of a big sweep."""
+    from vsc.scenario import run_scenario
+
+    info = machine()
+    print(f"machine: {info['cpu']}, {info['cores']} cores, load "
+          f"{', '.join(f'{v:.2f}' for v in info['load_average'])}", flush=True)
+    scenario = load_scenario("fig2")
+    run_scenario(scenario.with_simulation(duration=0.05))  # kernels
+    bare = statistics.median(run_scenario(scenario).meta["wall_time"] for _ in range(5))
+    runs = 12 if args.quick else 40
+    out: dict[str, Any] = {"machine": info, "bare_simulate_s": bare}
+    with tempfile.TemporaryDirectory() as tmp:
+        directory = Path(tmp)
+        one = bench_sweep_throughput(1, runs, directory)
+        print(f"1 worker:  {one['runs_per_s']:.2f} runs/s", flush=True)
+        two = bench_sweep_throughput(2, 2 * runs, directory)
+        print(f"2 workers: {two['runs_per_s']:.2f} runs/s", flush=True)
+        load_mid = os.getloadavg()
+        memory = bench_sweep_memory(args.sweep_runs, directory)
+    efficiency = two["runs_per_s"] / (2 * one["runs_per_s"])
+    overhead = {w["workers"]: w["overhead_s"] for w in (one, two)}
+    out.update(one_worker=one, two_workers=two, scaling_efficiency=efficiency,
+               scaling_efficiency_per_cpu=efficiency * one["cpu_share"] / two["cpu_share"],
+               per_run_overhead_s=overhead, memory=memory, load_after=list(os.getloadavg()),
+               load_before_memory=list(load_mid))
+    print()
+    print("sweep (issue 11 §5), fig2 12 s, Dask LocalCluster, 1 thread per worker process")
+    print(f"  bare simulate (in-process, warm)     {bare * 1e3:8.1f} ms per run")
+    for w in (one, two):
+        print(f"  {w['workers']} worker(s): {w['runs']:4d} runs in {w['sweep_s']:6.1f} s = "
+              f"{w['runs_per_s']:6.2f} runs/s; per run and worker "
+              f"{w['per_run_and_worker_s'] * 1e3:6.1f} ms (its simulate "
+              f"{w['simulate_s'] * 1e3:.1f} ms, build + metrics in the worker "
+              f"{w['in_worker_overhead_s'] * 1e3:.1f} ms); each worker had "
+              f"{100 * w['cpu_share']:.0f} % of a core")
+    cpu_eff = efficiency * one["cpu_share"] / two["cpu_share"]
+    print(f"  scaling efficiency 2 vs 1 worker     {100 * efficiency:8.1f} % of linear "
+          f"({100 * cpu_eff:.1f} % per unit of CPU the workers got)")
+    print(f"  per-run overhead (per run and worker - its simulate): 1 worker "
+          f"{overhead[1] * 1e3:.1f} ms, 2 workers {overhead[2] * 1e3:.1f} ms")
+    m = memory
+    print(f"memory: {m['runs']} runs of fig2 for 0.01 s (vsc sweep --workers 2): "
+          f"{m['rows']} rows ({m['unique_run_ids']} distinct ids) in {m['wall_s']:.0f} s, "
+          f"{m['runs'] / m['wall_s']:.1f} runs/s")
+    print(f"  parent peak RSS {m['parent_peak_rss_mb']:.0f} MB (after a tenth of the runs "
+          f"{m['parent_rss_after_tenth_mb']:.0f} MB); largest worker "
+          f"{m['worker_peak_rss_mb']:.0f} MB; Parquet {m['parquet_mb']:.2f} MB in "
+          f"{m['parts']} parts")
+    print(f"load average before/after: {', '.join(f'{v:.2f}' for v in info['load_average'])}"
+          f" / {', '.join(f'{v:.2f}' for v in out['load_after'])}")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2, default=str))
+        print(f"json: {args.json}")
+    return 0
 
 
 if __name__ == "__main__":

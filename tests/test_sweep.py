@@ -279,18 +279,21 @@ def test_worker_killed_mid_sweep_has_its_runs_redone(tmp_path, cluster):
     _, client = cluster
     study = load_study(write(tmp_path, TINY.replace("repeats = 2", "repeats = 3")))
     killed: list[int] = []
+    busy: list[int] = []
 
     def kill_one(row):
-        if not killed:
+        if not killed:  # kill the worker with the most runs in progress
             pids = client.run(os.getpid)
-            busy = [pid for addr, pid in pids.items()]
-            killed.append(busy[0])
-            os.kill(busy[0], signal.SIGKILL)
+            processing = client.processing()
+            address = max(pids, key=lambda a: len(processing.get(a, ())))
+            busy.append(len(processing.get(address, ())))
+            killed.append(pids[address])
+            os.kill(pids[address], signal.SIGKILL)
 
     out = tmp_path / "out"
     summary = run_study(study, out, client=client, progress=False, batch_size=4,
                         in_flight=12, on_row=kill_one)
-    assert killed
+    assert killed and busy[0] >= 1  # it had runs in progress: they must be redone
     rows = rows_of(out)
     assert summary.total == 24 and len(rows) == 24
     assert sorted(r["run_id"] for r in rows) == sorted(r.run_id for r in study.runs())

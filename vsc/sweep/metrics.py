@@ -10,6 +10,8 @@ Every error is over all logged samples and all joints (``e = q − q_des``, ``k 
   actuation limits yet (issue 11 §2); the column is kept so that tables keep their schema.
 - ``wall_time`` [s]: the simulation loop (``meta["wall_time"]``, without compiling);
   ``run_time`` [s]: the whole run in the worker (build, simulate, metrics);
+  ``cpu_time`` [s]: the CPU time of the worker process during the run (less than
+  ``run_time`` when the machine is shared);
   ``compile_time`` [s]: numba compile or cache load paid by this run (the first run of a
   worker process, 0 afterwards).
 
@@ -59,7 +61,7 @@ def error_metrics(results: Any, settling_time: float | None = None) -> dict[str,
 
 
 def compute_metrics(results: Any, settling_time: float | None = None) -> dict[str, float]:
-    """Every metric of :data:`vsc.sweep.METRICS` except ``run_time`` (the caller's).
+    """Every metric of :data:`vsc.sweep.METRICS` but ``run_time``, ``cpu_time`` (the caller's).
 
     Args:
         results: A :class:`vsc.simulation.Results`.
@@ -72,6 +74,6 @@ def compute_metrics(results: Any, settling_time: float | None = None) -> dict[st
     meta = results.meta if isinstance(results.meta, dict) else {}
     saturation = meta.get("saturation_fraction")
     out["saturation"] = float(saturation) if isinstance(saturation, (int, float)) else math.nan
-    out["wall_time"] = float(meta.get("wall_time") or math.nan)
+    out["wall_time"] = float(meta["wall_time"]) if "wall_time" in meta else math.nan
     out["compile_time"] = float(meta.get("compile_time") or 0.0)
     return out

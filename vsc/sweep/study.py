@@ -65,7 +65,7 @@ __all__ = [
 #: Metrics a study can keep (``[metrics] keep``); see :mod:`vsc.sweep.metrics`.
 METRICS: tuple[str, ...] = (
     "q_max", "q_rms", "k_max", "k_rms", "q_settled", "k_settled", "saturation",
-    "wall_time", "run_time", "compile_time",
+    "wall_time", "run_time", "cpu_time", "compile_time",
 )
 #: ``method`` values of a sampled axis.
 AXIS_METHODS: tuple[str, ...] = ("random", "lhs")

@@ -81,6 +81,7 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     from vsc.sweep.metrics import compute_metrics
 
     start = time.perf_counter()
+    cpu = time.process_time()
     _STATE["runs"] += 1
     try:
         scenario = Scenario.from_dict(task["scenario"], task.get("scenario_path"))
@@ -95,4 +96,5 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
         row = _row_base(task)
         row.update(compute_metrics(results, task.get("settling_time")))
     row["run_time"] = time.perf_counter() - start
+    row["cpu_time"] = time.process_time() - cpu
     return row
