@@ -40,7 +40,7 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
     if args.batch < 1:
         raise ParameterError("--batch", args.batch, "a whole number >= 1")
     if args.plot_only:
-        for path in plot_study(target, metric=args.metric):
+        for path in plot_study(target, study, metric=args.metric):
             out(f"wrote {path}")
         return 0
     if args.check:

@@ -16,6 +16,7 @@ The metric is on a log colour/y scale (values below 1e-16 are drawn at 1e-16).
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 from pathlib import Path
@@ -58,7 +59,8 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
 
     Args:
         out: The output folder of :func:`vsc.sweep.run_study`.
-        study: The study (default: read from the folder's ``study.toml``).
+        study: The study (default: the study file named in the folder's ``study.json``,
+            else the folder's copy ``study.toml``).
         metric: The metric to draw (a column of :data:`vsc.sweep.METRICS`).
         dpi: Resolution of the PNG files.
 
@@ -78,8 +80,11 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
 
     out = Path(out)
     rows = read_runs(out).to_pylist()
-    if study is None:
-        study = load_study(out / "study.toml")
+    if study is None:  # the study file it was run from, else the copy in the folder
+        info = json.loads((out / "study.json").read_text(encoding="utf-8"))
+        source = info.get("path")
+        study = load_study(source if source and Path(source).is_file()
+                           else out / "study.toml")
     if metric not in METRICS or metric not in study.metrics:
         raise ParameterError("--metric", metric, f"one of the study's metrics "
                              f"{list(study.metrics)}")

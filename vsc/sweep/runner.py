@@ -175,8 +175,12 @@ def study_output(study: Study, out: str | os.PathLike | None) -> Path:
     return Path(out) if out is not None else Path("vsc-out") / study.name
 
 
-def _prepare_output(study: Study, out: Path, resume: bool, force: bool) -> set[str]:
-    """Create or check the output folder; return the run ids finished already.
+def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
+                    write: bool = True) -> set[str]:
+    """Check (and with ``write``, create or clear) the output folder.
+
+    Returns:
+        The run ids finished already (``resume``).
 
     Raises:
         StudyOutputError: ``out`` is a file or holds something vsc did not write, or is
@@ -201,7 +205,8 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool) -> set[s
             raise StudyOutputError(out, "a study output exists here already: pass --resume "
                                    "to run only the missing runs, or --force to start over")
         if force:
-            _clear_output(out)
+            if write:
+                _clear_output(out)
         else:
             try:
                 info = json.loads(marker.read_text(encoding="utf-8"))
@@ -212,10 +217,13 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool) -> set[s
                 raise StudyOutputError(out, "cannot resume: it is the output of another "
                                        "study, or its base scenario or [set] changed since "
                                        "(use --force to start over, or another --out)")
-            for tmp in (out / RUNS_DIR).glob(f".{_PART_PREFIX}*.tmp"):
-                tmp.unlink()
+            if write:
+                for tmp in (out / RUNS_DIR).glob(f".{_PART_PREFIX}*.tmp"):
+                    tmp.unlink()
             ids = read_runs(out, columns=["run_id"]).column("run_id").to_pylist()
             done = set(ids)
+    if not write:
+        return done
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
     info = {"vsc_study_output": OUTPUT_FORMAT, **study.describe(),
             "vsc_version": _version()}
@@ -366,7 +374,11 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     import logging
 
     if scheduler is not None:
-        client = distributed.Client(scheduler, timeout="30s")
+        try:
+            client = distributed.Client(scheduler, timeout="15s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ParameterError("--scheduler", scheduler, "the address of a running Dask "
+                                 f"scheduler, e.g. tcp://host:8786 ({exc})") from exc
         try:
             yield client
         finally:
@@ -422,7 +434,7 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
     """
     total = study.validate()
     out = study_output(study, out)
-    done_ids = _prepare_output(study, out, resume, force)
+    done_ids = _prepare_output(study, out, resume, force, write=False)
     own = {run.run_id for run in study.runs()}
     stale = done_ids - own
     if stale:
@@ -430,11 +442,10 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
                                "of the study as it is now (axes changed?): use --force to "
                                "start over, or another --out")
     skipped = len(done_ids)
-    writer = _PartWriter(out / RUNS_DIR, row_schema(study), batch_size, batch_seconds)
-    bar = SweepProgress(total, skipped) if progress else None
+    bar = None
+    writer = None
     failed = errors = 0
     interrupted = False
-    start = time.perf_counter()
     seen = set(done_ids)
     with contextlib.ExitStack() as stack:
         stack.enter_context(_sigterm_interrupts())
@@ -442,6 +453,14 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
             if client is None:
                 client = stack.enter_context(_client(workers, scheduler))
             from distributed import as_completed
+
+            done_ids = _prepare_output(study, out, resume, force)
+            seen = set(done_ids)
+            skipped = len(done_ids)
+            writer = _PartWriter(out / RUNS_DIR, row_schema(study), batch_size,
+                                 batch_seconds)
+            bar = SweepProgress(total, skipped) if progress else None
+            start = time.perf_counter()
 
             threads = sum(w.get("nthreads", 1) for w in
                           client.scheduler_info().get("workers", {}).values()) or 1
@@ -488,7 +507,8 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
             interrupted = True
             raise
         finally:
-            writer.flush()
+            if writer is not None:
+                writer.flush()
             if bar is not None:
                 bar.close()
     return SweepSummary(out=out, total=total, skipped=skipped, done=writer.written,
