@@ -364,3 +364,20 @@ def test_from_dict_is_checked_for_every_run():
     study = load_study("control_rate")
     for run in study.runs():
         Scenario.from_dict(study.scenario_data(run), study.scenario.path)
+
+
+def test_default_local_cluster_runs_the_study(tmp_path, capsys):
+    """Without a scheduler, vsc sweep starts (and stops) its own LocalCluster."""
+    from vsc.__main__ import main
+
+    text = TINY.replace("repeats = 2", "repeats = 1").replace(
+        '"simulation.control_period" = [5e-4, 1e-3]', '"simulation.control_period" = [1e-3]')
+    path = write(tmp_path, text)
+    assert main(["sweep", str(path), "--check"]) == 0
+    assert "4 runs, all scenarios valid" in capsys.readouterr().out
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1",
+                 "--no-progress"]) == 0
+    rows = rows_of(out)
+    assert len(rows) == 4 and len({r["worker"] for r in rows}) == 1
+    assert all(r["status"] == "ok" for r in rows)
