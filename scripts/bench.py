@@ -655,7 +655,7 @@ def bench_sweep_throughput(workers: int, runs: int, directory: Path) -> dict[str
     from vsc.sweep import read_runs, run_study
 
     with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, silence_logs=logging.ERROR) as c:
+                                  dashboard_address=":0", silence_logs=logging.ERROR) as c:
         with distributed.Client(c) as client:
             run_study(_sweep_study(2 * workers, duration=0.05), directory / f"warm{workers}",
                       client=client, progress=False)

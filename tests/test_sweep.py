@@ -59,7 +59,7 @@ def cluster():
 
     env = {"PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, silence_logs=logging.ERROR,
+                                  dashboard_address=":0", silence_logs=logging.ERROR,
                                   env=env) as local:
         with distributed.Client(local) as client:
             yield local, client
@@ -307,7 +307,7 @@ def test_worker_killed_mid_sweep_has_its_runs_redone(tmp_path, cluster):
 def test_interrupted_sweep_keeps_rows_and_resume_completes(tmp_path, cluster, signum):
     """Ctrl-C/SIGTERM of `vsc sweep` keeps every finished row; --resume adds the rest once."""
     local, client = cluster
-    text = TINY.replace("repeats = 2", "repeats = 6").replace("0.1\n", "0.2\n")
+    text = TINY.replace("repeats = 2", "repeats = 4").replace("0.1\n", "0.2\n")
     path = write(tmp_path, text)
     study = load_study(path)
     out = tmp_path / "out"

@@ -385,8 +385,10 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
             client.close()
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
+    # dashboard ":0": the scheduler's HTTP server on a free port, not a fixed 8787 that
+    # another cluster on the machine may hold.
     cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
     try:
         client = distributed.Client(cluster)
         try:
