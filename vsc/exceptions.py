@@ -401,3 +401,29 @@ class UnsupportedBackendError(VscError, ValueError):
             msg += f"; it supports {supported}"
         msg += " (use backend='python' or 'auto')"
         super().__init__(msg)
+
+
+class ControlModeError(VscError, ValueError):
+    """A controller run in a simulation mode or at a control period it was not designed for.
+
+    Attributes:
+        controller: The controller's class name.
+        mode: The simulation mode asked for (``"continuous"`` or ``"sampled"``).
+        control_period: The control period asked for in [s].
+        design_period: The period the controller was designed for in [s].
+    """
+
+    def __init__(self, controller: str, mode: str, control_period: float,
+                 design_period: float):
+        self.controller = controller
+        self.mode = mode
+        self.control_period = float(control_period)
+        self.design_period = float(design_period)
+        if mode != "sampled":
+            what = f"mode {mode!r}"
+        else:
+            what = f"control_period = {self.control_period:g} s"
+        super().__init__(
+            f"{controller} is a sampled-data law designed for a zero-order hold at "
+            f"T = {self.design_period:g} s; it cannot run with {what}: simulate with "
+            f"mode='sampled' and control_period={self.design_period:g}")

@@ -1,4 +1,4 @@
-"""Controllers: feedforward (Sec. III), feedback linearization (Sec. IV) and a baseline."""
+"""Controllers: feedforward (Sec. III), feedback linearization (Sec. IV), baseline, digital."""
 
 from vsc.control.base import Controller, stiffness_command
 from vsc.control.baseline import MotorPDController
@@ -19,6 +19,7 @@ from vsc.control.gains import (
 )
 from vsc.control.linearization import LinearizationTerms, Linearizer
 from vsc.control.outer_loop import outer_loop
+from vsc.control.sampled_data import SampledDataController
 from vsc.control.static_fl import StaticFeedbackLinearization
 
 CONTROLLERS = {
@@ -26,6 +27,7 @@ CONTROLLERS = {
     "static_fl": StaticFeedbackLinearization,
     "motor_pd": MotorPDController,
     "feedforward": FeedforwardController,
+    "sampled_data": SampledDataController,
 }
 
 __all__ = [
@@ -38,6 +40,7 @@ __all__ = [
     "Linearizer",
     "MotorPDController",
     "OuterLoopGains",
+    "SampledDataController",
     "StaticFeedbackLinearization",
     "care_gains",
     "compute_feedforward",

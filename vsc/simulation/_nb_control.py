@@ -8,6 +8,8 @@ These reproduce, on plain arrays and without Python calls, what the Python class
   ``Linearizer.solve`` (law (23) static, (30) dynamic);
 - :func:`nb_feedforward`: the Sec. III inverse dynamics of
   :func:`vsc.control.feedforward.compute_feedforward` (eqs. (10)–(16));
+- :func:`nb_sampled_data_control`: the two feedforwards (at t_j and t_j + T) and the law of
+  :class:`vsc.control.SampledDataController` (:mod:`vsc.control._sampled_data_kernels`);
 - :func:`nb_control`: one controller output — feedback linearization, the open-loop
   feedforward, or the motor PD of :class:`vsc.control.MotorPDController`;
 - :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
@@ -24,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
 from vsc.simulation._nb_stiffness import (
     CONSTANT,
@@ -42,6 +45,7 @@ FEEDFORWARD_TOLERANCE = 1e-14
 FEEDBACK_LINEARIZATION = 0
 FEEDFORWARD = 1
 MOTOR_PD = 2
+SAMPLED_DATA = 3
 
 # Status codes.
 OK = 0
@@ -308,6 +312,35 @@ def nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x, 
             err_x[4 * n + i] = s[i]
             err_x[5 * n + i] = ds[i]
         return FEEDFORWARD_GAMMA
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def nb_sampled_data_control(cm, kind, sp, cB, cDm, Dl, k_low, k_high, design, x, qd0, kd0,
+                            qd1, kd1, integral, u, err_x, info, bad):
+    """The held input of :class:`vsc.control.SampledDataController` at a sample t_j.
+
+    Evaluates the Sec. III feedforward (:func:`nb_feedforward`) at t_j and t_j + T and
+    calls :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law` (which advances
+    the integrator states ``integral`` in place). The arguments are those of
+    :func:`nb_feedforward` and of the law; ``qd1``, ``kd1`` are the references at t_j + T.
+
+    Returns:
+        The status: ``OK`` or a failure code of :func:`nb_feedforward` (then ``u`` and
+        ``integral`` are unchanged).
+    """
+    n = cB.shape[0]
+    ff = np.empty((2, 6, n))
+    status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd0, kd0, k_low, k_high, ff[0],
+                            err_x, info, bad)
+    if status != OK:
+        return status
+    status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd1, kd1, k_low, k_high, ff[1],
+                            err_x, info, bad)
+    if status != OK:
+        return status
+    nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1, ff[0],
+                        ff[1], integral, u)
     return OK
 
 

@@ -209,6 +209,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     if check_state is not None:
         check_state(x0, t0)
 
+    prepare = getattr(controller, "prepare_run", None)
+    if prepare is not None:  # controllers with a design period or internal state
+        prepare(mode=mode, control_period=control_period, t0=t0)
+
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
     step = steps = None

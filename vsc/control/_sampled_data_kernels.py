@@ -1,0 +1,458 @@
+"""The sampled-data law of :class:`vsc.control.sampled_data.SampledDataController` in numba.
+
+One law, one place: these njit functions are the law. The Python class validates and calls
+:func:`vsc.simulation._nb_control.nb_sampled_data_control` (the two Sec. III feedforwards
+and this module's :func:`nb_sampled_data_law`), and the compiled loop calls the same
+function from its controller dispatch (:func:`vsc.simulation._nb_control.nb_control`).
+
+Per joint i and hold interval [t_j, t_j + T]:
+
+- the linear model in e = (q, q̇, θ, θ̇) − nominal at the interval's mean reference
+  stiffness k̄ (σ_d averaged over t_j and t_j + T) and the effective link inertia
+  m = 1/[M(q̄_d)⁻¹]_ii (q̄_d the mean of q_d over the two ends)::
+
+      m q̈ = −d_l q̇ − k̄ (q − θ),   b θ̈ = τ − d_m θ̇ + k̄ (q − θ)
+
+  (b = c B_i, d_m = c D_m,i, c the stiffness model's ``inertia_factor``);
+- its exact zero-order-hold discretisation Φ = e^{AT}, Γ = ∫₀ᵀ e^{As} ds b and the
+  response Γ₁ = ∫₀ᵀ e^{A(T−s)} b s ds to a unit torque ramp, all from one 6×6 matrix
+  exponential (:func:`nb_expm`, Padé(6) with scaling and squaring) of the generator
+  ``[[A, b, 0], [0, 0, 1], [0, 0, 0]]`` in balanced coordinates (velocities over ω,
+  torques over k̄, so every entry is of order ω_m = √(k̄/b));
+- the held torque is τ̄ + μ − K [e − e*; w]: τ̄ the mean of the feedforward τ_d at
+  t_j and t_j + T, w the sum of T (q − q_d) over the past samples (the integrator of the
+  position error), K from Ackermann's formula in δ-operator form (:func:`nb_ackermann`)
+  for the discrete poles e^{λT}, and (e*, μ) the periodic offset: a held τ̄ misses the
+  ramp τ̇_d (t − t_j − T/2) over the interval, which makes the motor–spring subsystem
+  ripple; e* (with e*_q = 0) and the torque correction μ solve the one-period map
+  (I − Φ) e* − Γ μ = −(Γ₁ − (T/2) Γ) τ̇_d, so the samples of q see no ripple at all;
+- the stiffness side s̈ = β + γ u_k (for the direct model s = k = τ_k and u_k = τ̈_k)
+  with u_k = (v − β)/γ at the sample and v from the exact discrete double integrator:
+  v = (ṡ_d(t_j + T) − ṡ_d(t_j))/T − K_s [s − s_d; ṡ − ṡ_d − c], K_s for the discrete
+  images of the stiffness poles and c the rate offset that makes the sampled s_d exact
+  (the trapezoid error of the double integrator).
+
+Gains depend only on (k̄, m, b, d_m, d_l, T): they are computed in every step (a 6×6
+exponential and a 5×5 pole placement per joint, a few µs each).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from vsc.dynamics.compiled import nb_mass_matrix
+from vsc.simulation._nb_stiffness import CONSTANT, nb_beta_gamma
+
+#: Padé degree of :func:`nb_expm` and the 1-norm it scales down to before squaring.
+PADE_DEGREE = 6
+PADE_NORM = 0.5
+
+#: Layout of the ``design`` array: [T, 5 link-loop δ-coefficients, 2 stiffness δ-coefficients].
+DESIGN_SIZE = 8
+
+# Padé(6, 6) coefficients c_k = (2p − k)! p! / ((2p)! k! (p − k)!).
+_PADE = np.array([1.0, 1.0 / 2.0, 5.0 / 44.0, 1.0 / 66.0, 1.0 / 792.0, 1.0 / 15840.0,
+                  1.0 / 665280.0])
+
+
+@njit(cache=True, error_model="numpy")
+def nb_solve(A, b):  # pragma: no cover - compiled
+    """Solution x of A x = b (Gaussian elimination with partial pivoting; A, b are not changed)."""
+    n = A.shape[0]
+    M = A.copy()
+    x = b.copy()
+    for c in range(n):
+        p = c
+        big = abs(M[c, c])
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > big:
+                big = abs(M[r, c])
+                p = r
+        if p != c:
+            for j in range(n):
+                tmp = M[c, j]
+                M[c, j] = M[p, j]
+                M[p, j] = tmp
+            tmp = x[c]
+            x[c] = x[p]
+            x[p] = tmp
+        piv = M[c, c]
+        for r in range(c + 1, n):
+            f = M[r, c] / piv
+            if f != 0.0:
+                for j in range(c, n):
+                    M[r, j] -= f * M[c, j]
+                x[r] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for j in range(c + 1, n):
+            acc -= M[c, j] * x[j]
+        x[c] = acc / M[c, c]
+    return x
+
+
+@njit(cache=True, error_model="numpy")
+def _matmul_into(A, B, C):  # pragma: no cover - compiled
+    """C = A B for square matrices of one size (C must not alias A or B)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += A[i, k] * B[k, j]
+            C[i, j] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def _matmul(A, B):  # pragma: no cover - compiled
+    C = np.empty((A.shape[0], B.shape[1]))
+    _matmul_into(A, B, C)
+    return C
+
+
+@njit(cache=True, error_model="numpy")
+def _lu_solve_columns(Q, P):  # pragma: no cover - compiled
+    """Overwrite P with Q⁻¹ P (Q is overwritten by its LU factors; partial pivoting)."""
+    n = Q.shape[0]
+    m = P.shape[1]
+    for c in range(n):
+        p = c
+        big = abs(Q[c, c])
+        for r in range(c + 1, n):
+            if abs(Q[r, c]) > big:
+                big = abs(Q[r, c])
+                p = r
+        if p != c:
+            for j in range(n):
+                tmp = Q[c, j]
+                Q[c, j] = Q[p, j]
+                Q[p, j] = tmp
+            for j in range(m):
+                tmp = P[c, j]
+                P[c, j] = P[p, j]
+                P[p, j] = tmp
+        piv = Q[c, c]
+        for r in range(c + 1, n):
+            f = Q[r, c] / piv
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    Q[r, j] -= f * Q[c, j]
+                for j in range(m):
+                    P[r, j] -= f * P[c, j]
+    for c in range(n - 1, -1, -1):
+        inv = 1.0 / Q[c, c]
+        for j in range(m):
+            acc = P[c, j]
+            for k in range(c + 1, n):
+                acc -= Q[c, k] * P[k, j]
+            P[c, j] = acc * inv
+
+
+@njit(cache=True, error_model="numpy")
+def nb_expm(A):  # pragma: no cover - compiled
+    """e^A of a square matrix: Padé(6, 6) after scaling ‖A‖₁ to ≤ 0.5, then squaring.
+
+    The Padé remainder at ‖A‖₁ ≤ 0.5 is below 1e-16 relative; agreement with
+    ``scipy.linalg.expm`` is ~1e-14 on the balanced generators used here.
+    """
+    n = A.shape[0]
+    norm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(n):
+            col += abs(A[i, j])
+        if col > norm:
+            norm = col
+    s = 0
+    if norm > PADE_NORM:
+        s = int(math.ceil(math.log2(norm / PADE_NORM)))
+    scale = 0.5 ** s
+    work = np.empty((6, n, n))
+    X = work[0]
+    X2 = work[1]
+    X4 = work[2]
+    X6 = work[3]
+    U0 = work[4]
+    V = work[5]
+    for i in range(n):
+        for j in range(n):
+            X[i, j] = A[i, j] * scale
+    _matmul_into(X, X, X2)
+    _matmul_into(X2, X2, X4)
+    _matmul_into(X4, X2, X6)
+    for i in range(n):
+        for j in range(n):
+            eye = 1.0 if i == j else 0.0
+            U0[i, j] = _PADE[1] * eye + _PADE[3] * X2[i, j] + _PADE[5] * X4[i, j]
+            V[i, j] = (_PADE[0] * eye + _PADE[2] * X2[i, j] + _PADE[4] * X4[i, j]
+                       + _PADE[6] * X6[i, j])
+    U = X2  # reuse: U = X U0
+    _matmul_into(X, U0, U)
+    P = X4
+    Q = X6
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = V[i, j] + U[i, j]
+            Q[i, j] = V[i, j] - U[i, j]
+    _lu_solve_columns(Q, P)
+    E = P
+    F = X
+    for _ in range(s):
+        _matmul_into(E, E, F)
+        E, F = F, E
+    return E.copy()
+
+
+@njit(cache=True, error_model="numpy")
+def nb_ackermann(Phi, Gam, T, coeffs):  # pragma: no cover - compiled
+    """State-feedback gains K of x⁺ = Φ x + Γ u (one input) for a given characteristic polynomial.
+
+    Ackermann's formula in δ-operator form: with Φ_δ = (Φ − I)/T and Γ_δ = Γ/T, the
+    closed loop Φ − Γ K = I + T (Φ_δ − Γ_δ K) has the eigenvalues 1 + T δ_i, where δ_i are
+    the roots of the monic polynomial δⁿ + coeffs[n−1] δⁿ⁻¹ + ... + coeffs[0]; the poles
+    z_i = e^{λ_i T} give δ_i = (z_i − 1)/T. K = e_nᵀ C⁻¹ p(Φ_δ), C = [Γ_δ, Φ_δ Γ_δ, ...]:
+    the δ form keeps C as well conditioned as the continuous-time one when T is small.
+
+    Args:
+        Phi: Φ ``(n, n)``.
+        Gam: Γ ``(n,)``.
+        T: Sample period [s].
+        coeffs: ``(n,)`` coefficients c_0 .. c_{n−1} of the δ-polynomial.
+
+    Returns:
+        K ``(n,)`` (u = −K x).
+    """
+    n = Phi.shape[0]
+    Pd = Phi.copy()
+    for i in range(n):
+        Pd[i, i] -= 1.0
+    Pd /= T
+    Gd = Gam / T
+    C = np.empty((n, n))
+    col = Gd.copy()
+    for j in range(n):
+        C[:, j] = col
+        if j < n - 1:
+            nxt = np.zeros(n)
+            for i in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += Pd[i, k] * col[k]
+                nxt[i] = acc
+            col = nxt
+    # p(Φ_δ) by Horner: P = Φ_δ + c_{n−1} I, then P = Φ_δ P + c_k I
+    P = Pd.copy()
+    for i in range(n):
+        P[i, i] += coeffs[n - 1]
+    for k in range(n - 2, -1, -1):
+        P = _matmul(Pd, P)
+        for i in range(n):
+            P[i, i] += coeffs[k]
+    e = np.zeros(n)
+    e[n - 1] = 1.0
+    y = nb_solve(C.T.copy(), e)
+    K = np.zeros(n)
+    for j in range(n):
+        acc = 0.0
+        for i in range(n):
+            acc += y[i] * P[i, j]
+        K[j] = acc
+    return K
+
+
+@njit(cache=True, error_model="numpy")
+def nb_joint_discretization(k, m, b, dm, dl, T):  # pragma: no cover - compiled
+    """Exact ZOH model of one joint's linear link–spring–motor model, balanced coordinates.
+
+    Args:
+        k: Stiffness k̄ [N m/rad].
+        m: Effective link inertia [kg m²].
+        b: Motor inertia c B [kg m²].
+        dm: Motor damping c D_m [N m s/rad].
+        dl: Link damping D_l [N m s/rad].
+        T: Hold interval [s].
+
+    Returns:
+        ``(E, scale)``: E = exp(G' T) ``(6, 6)`` of the balanced generator G' = S⁻¹ G S
+        with S = diag(1, ω_l, 1, ω_m, k, k ω_m) (ω_l = √(k/m), ω_m = √(k/b)) over the
+        coordinates (q, q̇, θ, θ̇, τ, τ̇), and S's diagonal ``(6,)``. In the original
+        coordinates Φ = E[:4, :4] (scaled back), Γ = E[:4, 4], Γ₁ = E[:4, 5].
+    """
+    wl = math.sqrt(k / m)
+    wm = math.sqrt(k / b)
+    G = np.zeros((6, 6))
+    G[0, 1] = wl
+    G[1, 0] = -wl
+    G[1, 1] = -dl / m
+    G[1, 2] = wl
+    G[2, 3] = wm
+    G[3, 0] = wm
+    G[3, 2] = -wm
+    G[3, 3] = -dm / b
+    G[3, 4] = wm
+    G[4, 5] = wm
+    E = nb_expm(G * T)
+    scale = np.array([1.0, wl, 1.0, wm, k, k * wm])
+    return E, scale
+
+
+@njit(cache=True, error_model="numpy")
+def nb_joint_model(k, m, b, dm, dl, T):  # pragma: no cover - compiled
+    """Φ ``(4, 4)``, Γ ``(4,)`` and Γ₁ ``(4,)`` of one joint in the original coordinates.
+
+    See :func:`nb_joint_discretization` for the arguments. Γ is the response at T to a unit
+    held torque [N m], Γ₁ = ∫₀ᵀ e^{A(T−s)} b s ds the response to a unit torque ramp [N m/s].
+    """
+    E, S = nb_joint_discretization(k, m, b, dm, dl, T)
+    Phi = np.empty((4, 4))
+    Gam = np.empty(4)
+    Gam1 = np.empty(4)
+    for i in range(4):
+        for j in range(4):
+            Phi[i, j] = S[i] * E[i, j] / S[j]
+        Gam[i] = S[i] * E[i, 4] / S[4]
+        Gam1[i] = S[i] * E[i, 5] / S[5]
+    return Phi, Gam, Gam1
+
+
+@njit(cache=True, error_model="numpy")
+def nb_augmented(Phi, Gam, T):  # pragma: no cover - compiled
+    """Φ_aug ``(5, 5)``, Γ_aug ``(5,)``: the model with the integrator w⁺ = w + T e_q."""
+    Pa = np.zeros((5, 5))
+    Ga = np.zeros(5)
+    for i in range(4):
+        for j in range(4):
+            Pa[i, j] = Phi[i, j]
+        Ga[i] = Gam[i]
+    Pa[4, 0] = T
+    Pa[4, 4] = 1.0
+    return Pa, Ga
+
+
+@njit(cache=True, error_model="numpy")
+def nb_joint_design(k, m, b, dm, dl, T, coeffs, tau_rate):  # pragma: no cover - compiled
+    """Gains and ripple offset of one joint for one hold interval.
+
+    Args:
+        k: Stiffness k̄ [N m/rad].
+        m: Effective link inertia [kg m²].
+        b: Motor inertia c B [kg m²].
+        dm: Motor damping c D_m [N m s/rad].
+        dl: Link damping D_l [N m s/rad].
+        T: Hold interval [s].
+        coeffs: ``(5,)`` δ-polynomial coefficients of the link loop (:func:`nb_ackermann`).
+        tau_rate: τ̇_d over the interval [N m/s] (the secant of the two feedforwards).
+
+    Returns:
+        ``(K, offset, mu)``: K ``(5,)`` on [e_q, e_q̇, e_θ, e_θ̇, w] in the original units
+        (τ = ... − K · [e − e*; w]); offset e* ``(4,)`` (e*_q = 0); the torque correction μ
+        [N m].
+    """
+    E, S = nb_joint_discretization(k, m, b, dm, dl, T)
+    wl = S[1]
+    # balanced augmented model: w' = ω_l w, so w'⁺ = w' + ω_l T q
+    Pa = np.zeros((5, 5))
+    Ga = np.zeros(5)
+    for i in range(4):
+        for j in range(4):
+            Pa[i, j] = E[i, j]
+        Ga[i] = E[i, 4]
+    Pa[4, 0] = wl * T
+    Pa[4, 4] = 1.0
+    Kb = nb_ackermann(Pa, Ga, T, coeffs)
+    K = np.empty(5)
+    for j in range(4):
+        K[j] = S[4] * Kb[j] / S[j]
+    K[4] = S[4] * Kb[4] * wl
+    # one-period map: (I − Φ) e* − Γ μ = −r, r = (Γ₁ − T/2 Γ) τ̇, e*_q = 0 (balanced, / T)
+    A = np.empty((4, 4))
+    rhs = np.empty(4)
+    u1 = tau_rate / S[5]
+    u0 = tau_rate / S[4]
+    for i in range(4):
+        for j in range(3):
+            A[i, j] = ((1.0 if i == j + 1 else 0.0) - E[i, j + 1]) / T
+        A[i, 3] = -E[i, 4] / T
+        rhs[i] = -(E[i, 5] * u1 - 0.5 * T * E[i, 4] * u0) / T
+    z = nb_solve(A, rhs)
+    offset = np.empty(4)
+    offset[0] = 0.0
+    for j in range(3):
+        offset[j + 1] = S[j + 1] * z[j]
+    return K, offset, S[4] * z[3]
+
+
+@njit(cache=True, error_model="numpy")
+def nb_stiffness_gains(T, coeffs):  # pragma: no cover - compiled
+    """K_s ``(2,)`` of the discrete double integrator s⁺ = s + T ṡ + T²/2 v, ṡ⁺ = ṡ + T v."""
+    Phi = np.array([[1.0, T], [0.0, 1.0]])
+    Gam = np.array([0.5 * T * T, T])
+    return nb_ackermann(Phi, Gam, T, coeffs)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1, ff0, ff1,
+                        integral, u):  # pragma: no cover - compiled
+    """The held input u = [τ; u_k] at a sample, and the integrator update (in place).
+
+    Args:
+        cm: The arm's ``CompiledModel`` (the controller's model).
+        kind: Stiffness kind code (:mod:`vsc.simulation._nb_stiffness`).
+        sp: Its ``(n, P)`` parameter table.
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+        design: ``(DESIGN_SIZE,)``: T [s], the link loop's 5 δ-coefficients, the stiffness
+            loop's 2 (:class:`vsc.control.sampled_data.SampledDataController`).
+        x: Measured state ``(6n,)`` at t_j.
+        qd0: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        kd0: σ_d and derivatives 0..2 at t_j ``(3, n)``.
+        qd1: The same at t_j + T.
+        kd1: The same at t_j + T.
+        ff0: :func:`vsc.simulation._nb_control.nb_feedforward` output at t_j ``(6, n)``:
+            θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+        ff1: The same at t_j + T.
+        integral: The integrator states w ``(n,)`` [rad s]: read, then advanced by T e_q.
+        u: Output ``(2n,)``, written.
+    """
+    n = cB.shape[0]
+    T = design[0]
+    lc = design[1:6]
+    sc = design[6:8]
+    qbar = np.empty(n)
+    for i in range(n):
+        qbar[i] = 0.5 * (qd0[0, i] + qd1[0, i])
+    M = nb_mass_matrix(cm, qbar)
+    # diagonal of M⁻¹ (columns of the inverse by one LU per column; n is small)
+    minv = np.empty(n)
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = 1.0
+        minv[i] = nb_solve(M, e)[i]
+    Ks = nb_stiffness_gains(T, sc)
+    for i in range(n):
+        kbar = 0.5 * (kd0[0, i] + kd1[0, i])
+        tau_bar = 0.5 * (ff0[4, i] + ff1[4, i])
+        tau_rate = (ff1[4, i] - ff0[4, i]) / T
+        K, off, mu = nb_joint_design(kbar, 1.0 / minv[i], cB[i], cDm[i], Dl[i], T, lc,
+                                     tau_rate)
+        eq = x[i] - qd0[0, i]
+        e1 = x[n + i] - qd0[1, i] - off[1]
+        e2 = x[2 * n + i] - ff0[0, i] - off[2]
+        e3 = x[3 * n + i] - ff0[1, i] - off[3]
+        u[i] = tau_bar + mu - (K[0] * eq + K[1] * e1 + K[2] * e2 + K[3] * e3
+                               + K[4] * integral[i])
+        integral[i] += T * eq
+        if kind == CONSTANT:
+            u[n + i] = 0.0
+            continue
+        s = x[4 * n + i]
+        ds = x[5 * n + i]
+        rate_offset = (ff1[2, i] - ff0[2, i]) / T - 0.5 * (ff0[3, i] + ff1[3, i])
+        v = (ff1[3, i] - ff0[3, i]) / T - (Ks[0] * (s - ff0[2, i])
+                                          + Ks[1] * (ds - ff0[3, i] - rate_offset))
+        beta, gamma = nb_beta_gamma(kind, sp[i], x[i] - x[2 * n + i], s, ds)
+        u[n + i] = (v - beta) / gamma

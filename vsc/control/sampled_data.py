@@ -1,0 +1,231 @@
+"""A sampled-data controller designed on the exact zero-order-hold model of the arm.
+
+The paper's laws (Sec. IV) are continuous-time and cancel the motor–spring modes; held by
+a zero-order hold at 1 kHz they lose the arm (see ``fig2_sampled``). This controller is
+designed for the hold instead: its law is in :mod:`vsc.control._sampled_data_kernels`
+(numba), this class only validates and calls it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from vsc.control.base import Controller
+from vsc.exceptions import ControlModeError, IncompatibleControllerError, ParameterError
+
+__all__ = ["SampledDataController", "delta_coefficients"]
+
+#: The paper's Sec. V stiffness gains (P_k0, P_k1): poles at the roots of λ² + 25.1 λ + 316.2.
+PAPER_STIFFNESS_GAINS = (316.2, 25.1)
+
+
+def delta_coefficients(poles: Sequence[complex], period: float) -> np.ndarray:
+    """δ-operator polynomial of the discrete images e^{λT} of continuous poles λ.
+
+    Args:
+        poles: Continuous-time poles λ in [1/s] (complex ones in conjugate pairs).
+        period: The hold interval T in [s].
+
+    Returns:
+        The real coefficients c_0 .. c_{m−1} of Π (δ − δ_i), δ_i = (e^{λ_i T} − 1)/T,
+        lowest order first (the form :func:`~vsc.control._sampled_data_kernels.nb_ackermann`
+        takes).
+    """
+    lam = np.asarray(poles, dtype=complex)
+    delta = np.expm1(lam * period) / period
+    return np.ascontiguousarray(np.real(np.poly(delta))[::-1][:-1], dtype=float)
+
+
+def _negative_reals(name: str, value: Any, count: int) -> tuple[float, ...]:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.shape != (count,) or not np.all(np.isfinite(arr)) or np.any(arr >= 0.0):
+        raise ParameterError(name, value, f"{count} finite negative real poles [1/s]")
+    return tuple(float(v) for v in arr)
+
+
+class SampledDataController(Controller):
+    """A digital controller at control period T: exact ZOH design, per joint, plus integrator.
+
+    At every sample t_j (state measured, input held until t_j + T):
+
+    - position/motor loop, per joint i: the linear model in (q, q̇, θ, θ̇)
+      ``m q̈ = −d_l q̇ − k̄ (q − θ)``, ``b θ̈ = τ − d_m θ̇ + k̄ (q − θ)`` at the interval's
+      mean reference stiffness k̄ (σ_d at t_j and t_j + T; σ = ∂φ/∂δ, so for an
+      antagonistic joint the linearized spring at the reference) and the effective link
+      inertia m = 1/[M(q̄_d)⁻¹]_ii, b = c B_i, d_m = c D_m,i (c the model's
+      ``inertia_factor``: 2 for antagonistic joints). Its exact discretisation
+      Φ = e^{AT}, Γ = ∫₀ᵀ e^{As} ds b comes from one matrix exponential; with the integral
+      of the position error it is a 5-state single-input system whose gains place the
+      discrete poles e^{λT} (``link_poles``, ``motor_poles``, ``integrator_pole``);
+    - feedforward: the Sec. III feedforward (:func:`vsc.control.compute_feedforward`, here
+      its compiled twin) averaged over the hold interval (τ_d at t_j and t_j + T), and the
+      periodic offset of the error that a held torque leaves (the ramp τ̇_d missed over the
+      interval makes the fast motor–spring subsystem ripple): the one-period map of the
+      discrete model is solved for it, with zero offset on q;
+    - stiffness loop: s̈ = β + γ u_k, u_k = (v − β)/γ with β, γ at the sample and v from
+      the exact discrete double integrator on s with the discrete images of the poles of
+      λ² + P_k1 λ + P_k0 (the paper's P_k by default) and the feedforward's s_d, ṡ_d at
+      both ends. For the direct model (s = k = τ_k, u_k = τ̈_k, see
+      :class:`vsc.stiffness.DirectStiffness`) this is the discrete dynamic extension.
+
+    Assumptions: the full state x = [q, q̇, θ, θ̇, s, ṡ] is measured at the samples, with
+    no delay, and the input is held (ZOH) over [t_j, t_j + T). Differences from the
+    paper: the law does not cancel the elastic modes (no feedback linearization); its
+    closed-loop poles are its own (around −60…−100 s⁻¹ links, −600 s⁻¹ motors, −30 s⁻¹
+    integrator), only the stiffness loop keeps the paper's P_k. It has internal state
+    (the integrators), reset by :meth:`prepare_run` at the start of every simulation,
+    and it only runs in sampled mode at its own period.
+
+    Args:
+        plant: The arm the controller is designed on (its model; the simulated plant may
+            differ).
+        q_ref: Desired link positions q_d(t) [rad], C⁴.
+        k_ref: Desired joint stiffness σ_d(t) [N m/rad], C².
+        control_period: The hold interval T [s] the law is designed for.
+        link_poles: Two continuous-time poles [1/s] of the link loop (negative reals).
+        motor_poles: Two poles [1/s] of the motor loop.
+        integrator_pole: The pole [1/s] of the position-error integrator.
+        stiffness_gains: ``(P_k0, P_k1)`` [s⁻², s⁻¹]: the stiffness poles are the roots of
+            λ² + P_k1 λ + P_k0 (default: the paper's 316.2, 25.1).
+
+    Raises:
+        IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
+        ParameterError: For a non-positive period or poles that are not negative reals.
+        UnsupportedBackendError: If the arm or the stiffness model has no compiled form
+            (the law runs in numba).
+    """
+
+    name = "sampled_data"
+
+    def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
+                 link_poles: Sequence[float] = (-60.0, -90.0),
+                 motor_poles: Sequence[float] = (-500.0, -700.0),
+                 integrator_pole: float = -30.0,
+                 stiffness_gains: Sequence[float] = PAPER_STIFFNESS_GAINS):
+        from vsc.stiffness import ConstantStiffness
+
+        if isinstance(plant.stiffness, ConstantStiffness):
+            raise IncompatibleControllerError(
+                type(self).__name__, type(plant.stiffness).__name__,
+                "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "
+                "constant-stiffness joint has no stiffness input")
+        super().__init__(plant, q_ref, k_ref)
+        period = float(control_period)
+        if not (math.isfinite(period) and period > 0.0):
+            raise ParameterError("control_period", control_period, "a finite number > 0 [s]")
+        self.control_period = period
+        self.link_poles = _negative_reals("link_poles", link_poles, 2)
+        self.motor_poles = _negative_reals("motor_poles", motor_poles, 2)
+        self.integrator_pole = _negative_reals("integrator_pole", integrator_pole, 1)[0]
+        gains = np.atleast_1d(np.asarray(stiffness_gains, dtype=float))
+        if gains.shape != (2,) or not np.all(np.isfinite(gains)) or np.any(gains <= 0.0):
+            raise ParameterError("stiffness_gains", stiffness_gains,
+                                 "(P_k0, P_k1), both > 0 (a stable λ² + P_k1 λ + P_k0)")
+        self.stiffness_gains = (float(gains[0]), float(gains[1]))
+        self.stiffness_poles = tuple(np.roots([1.0, gains[1], gains[0]]))
+        link = (*self.link_poles, *self.motor_poles, self.integrator_pole)
+        self.design = np.ascontiguousarray(np.concatenate((
+            [period], delta_coefficients(link, period),
+            delta_coefficients(self.stiffness_poles, period))))
+        self._arrays = self._model_arrays(plant)
+        self.integral = np.zeros(self.n)
+        self._scratch = (np.zeros(6 * self.n), np.zeros(4), np.zeros(2 * self.n, np.int64))
+        from vsc.simulation._reference_grid import grid_evaluator
+
+        self._q_eval = grid_evaluator(q_ref, self.position_order)
+        self._k_eval = grid_evaluator(k_ref, self.stiffness_order)
+
+    @staticmethod
+    def _model_arrays(plant) -> tuple:
+        """The controller model's arrays for the kernel (cm, kind, sp, cB, cDm, Dl, low, high)."""
+        from vsc.dynamics.compiled import compiled_model
+        from vsc.exceptions import UnsupportedBackendError
+        from vsc.simulation._nb_stiffness import stiffness_tables
+
+        n = int(plant.n)
+        tables = stiffness_tables(plant.stiffness, n)
+        if tables is None:
+            raise UnsupportedBackendError(
+                "compiled", f"stiffness model {type(plant.stiffness).__name__} has no "
+                "compiled form, and the sampled-data law runs in numba")
+        kind, sp = tables
+        cm = compiled_model(plant.arm.model)
+        cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
+        c = float(plant.stiffness.inertia_factor)
+
+        def vec(value: Any) -> np.ndarray:
+            return np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)), order="C",
+                            copy=True)
+
+        low, high = plant.stiffness.stiffness_range
+        return (cm, np.int64(kind), np.array(sp, order="C", copy=True),
+                vec(c * np.asarray(plant.params.motor_inertia, dtype=float)),
+                vec(c * np.asarray(plant.params.motor_damping, dtype=float)),
+                vec(plant.params.link_damping), vec(low), vec(high))
+
+    # ------------------------------------------------------------------ runs
+    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:
+        """Check a simulation's settings and reset the integrators (called by ``simulate``).
+
+        Args:
+            mode: The simulation mode.
+            control_period: Its control period [s].
+            t0: Its start time [s].
+
+        Raises:
+            ControlModeError: Unless ``mode == "sampled"`` and the period is the design
+                period (to 1e-9 relative).
+        """
+        if mode != "sampled" or not math.isclose(float(control_period), self.control_period,
+                                                 rel_tol=1e-9, abs_tol=0.0):
+            raise ControlModeError(type(self).__name__, mode, control_period,
+                                   self.control_period)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the integrators of the position error."""
+        self.integral[:] = 0.0
+
+    def references(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """q_d ``(5, n)`` and σ_d ``(3, n)`` at t and at t + T [s] (the kernel's inputs)."""
+        times = np.array([t, t + self.control_period])
+        qd = self._q_eval(times)
+        kd = self._k_eval(times)
+        return qd[0], kd[0], qd[1], kd[1]
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
+
+        Raises:
+            StiffnessRangeError: If σ_d leaves the model's range (feedforward).
+            SingularDecouplingError: If the feedforward is singular at the reference.
+        """
+        from vsc.simulation import _nb_control as C
+
+        n = self.n
+        x = np.ascontiguousarray(x, dtype=float)
+        qd0, kd0, qd1, kd1 = self.references(float(t))
+        u = np.empty(2 * n)
+        err_x, info, bad = self._scratch
+        status = C.nb_sampled_data_control(*self._arrays, self.design, x, qd0, kd0, qd1, kd1,
+                                           self.integral, u, err_x, info, bad)
+        if status != C.OK:
+            from types import SimpleNamespace
+
+            from vsc.simulation.compiled import _failure
+
+            raise _failure(SimpleNamespace(n=n), self.plant, status, float(t), 0.0, x, err_x,
+                           info, bad, None, True)
+        return u
+
+    def describe(self) -> dict:
+        """JSON-able description with the design (period and poles)."""
+        out = super().describe()
+        out.update(control_period=self.control_period, link_poles=list(self.link_poles),
+                   motor_poles=list(self.motor_poles), integrator_pole=self.integrator_pole,
+                   stiffness_gains=list(self.stiffness_gains))
+        return out
