@@ -28,9 +28,11 @@ Per joint i and hold interval [t_j, t_j + T]:
   (I − Φ) e* − Γ μ = −(Γ₁ − (T/2) Γ) τ̇_d, so the samples of q see no ripple at all;
 - the stiffness side s̈ = β + γ u_k (for the direct model s = k = τ_k and u_k = τ̈_k)
   with u_k = (v − β)/γ at the sample and v from the exact discrete double integrator:
-  v = (ṡ_d(t_j + T) − ṡ_d(t_j))/T − K_s [s − s_d; ṡ − ṡ_d − c], K_s for the discrete
-  images of the stiffness poles and c the rate offset that makes the sampled s_d exact
-  (the trapezoid error of the double integrator).
+  v = (ρ_{j+1} − ρ_j)/T − K_s [s − s_d; ṡ − ρ_j], K_s for the discrete images of the
+  stiffness poles and ρ_j = ṡ_d(t_j) + c_j the rate reference corrected by the
+  trapezoid error c_j = (s_d(t_j + T) − s_d(t_j))/T − (ṡ_d(t_j) + ṡ_d(t_j + T))/2 of
+  the interval, so that the sampled s_d is (nearly) a trajectory of the discrete double
+  integrator (ρ_{j+1} needs the feedforward at t_j + 2T).
 
 Gains depend only on (k̄, m, b, d_m, d_l, T): they are computed in every step (a 6×6
 exponential and a 5×5 pole placement per joint, a few µs each).
@@ -395,7 +397,7 @@ def nb_stiffness_gains(T, coeffs):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1, ff0, ff1,
-                        integral, u):  # pragma: no cover - compiled
+                        ff2, integral, u):  # pragma: no cover - compiled
     """The held input u = [τ; u_k] at a sample, and the integrator update (in place).
 
     Args:
@@ -415,6 +417,9 @@ def nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1
         ff0: :func:`vsc.simulation._nb_control.nb_feedforward` output at t_j ``(6, n)``:
             θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
         ff1: The same at t_j + T.
+        ff2: The same at t_j + 2T (only s_d, ṡ_d are used: the stiffness loop's rate
+            offset at the next sample, so that its reference sequence is consistent with
+            the discrete double integrator).
         integral: The integrator states w ``(n,)`` [rad s]: read, then advanced by T e_q.
         u: Output ``(2n,)``, written.
     """
@@ -451,8 +456,10 @@ def nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1
             continue
         s = x[4 * n + i]
         ds = x[5 * n + i]
-        rate_offset = (ff1[2, i] - ff0[2, i]) / T - 0.5 * (ff0[3, i] + ff1[3, i])
-        v = (ff1[3, i] - ff0[3, i]) / T - (Ks[0] * (s - ff0[2, i])
-                                          + Ks[1] * (ds - ff0[3, i] - rate_offset))
+        # rate references ρ = ṡ_d + c with c the trapezoid error of the interval, so that
+        # s⁺ = s + T ρ + T²/2 v reaches s_d at the next sample; v_ff = (ρ⁺ − ρ)/T
+        rho0 = ff0[3, i] + (ff1[2, i] - ff0[2, i]) / T - 0.5 * (ff0[3, i] + ff1[3, i])
+        rho1 = ff1[3, i] + (ff2[2, i] - ff1[2, i]) / T - 0.5 * (ff1[3, i] + ff2[3, i])
+        v = (rho1 - rho0) / T - (Ks[0] * (s - ff0[2, i]) + Ks[1] * (ds - rho0))
         beta, gamma = nb_beta_gamma(kind, sp[i], x[i] - x[2 * n + i], s, ds)
         u[n + i] = (v - beta) / gamma

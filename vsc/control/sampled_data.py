@@ -190,12 +190,17 @@ class SampledDataController(Controller):
         """Zero the integrators of the position error."""
         self.integral[:] = 0.0
 
-    def references(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """q_d ``(5, n)`` and σ_d ``(3, n)`` at t and at t + T [s] (the kernel's inputs)."""
-        times = np.array([t, t + self.control_period])
+    def references(self, t: float) -> tuple[np.ndarray, ...]:
+        """q_d ``(5, n)`` and σ_d ``(3, n)`` at t, t + T and t + 2T [s] (the kernel's inputs).
+
+        Returns:
+            ``(qd0, kd0, qd1, kd1, qd2, kd2)``.
+        """
+        T = self.control_period
+        times = np.array([t, t + T, t + 2.0 * T])
         qd = self._q_eval(times)
         kd = self._k_eval(times)
-        return qd[0], kd[0], qd[1], kd[1]
+        return qd[0], kd[0], qd[1], kd[1], qd[2], kd[2]
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
@@ -208,10 +213,10 @@ class SampledDataController(Controller):
 
         n = self.n
         x = np.ascontiguousarray(x, dtype=float)
-        qd0, kd0, qd1, kd1 = self.references(float(t))
+        refs = self.references(float(t))
         u = np.empty(2 * n)
         err_x, info, bad = self._scratch
-        status = C.nb_sampled_data_control(*self._arrays, self.design, x, qd0, kd0, qd1, kd1,
+        status = C.nb_sampled_data_control(*self._arrays, self.design, x, *refs,
                                            self.integral, u, err_x, info, bad)
         if status != C.OK:
             from types import SimpleNamespace

@@ -317,30 +317,30 @@ def nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff, err_x, 
 
 @njit(cache=True, error_model="numpy")
 def nb_sampled_data_control(cm, kind, sp, cB, cDm, Dl, k_low, k_high, design, x, qd0, kd0,
-                            qd1, kd1, integral, u, err_x, info, bad):
+                            qd1, kd1, qd2, kd2, integral, u, err_x, info, bad):
     """The held input of :class:`vsc.control.SampledDataController` at a sample t_j.
 
-    Evaluates the Sec. III feedforward (:func:`nb_feedforward`) at t_j and t_j + T and
-    calls :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law` (which advances
-    the integrator states ``integral`` in place). The arguments are those of
-    :func:`nb_feedforward` and of the law; ``qd1``, ``kd1`` are the references at t_j + T.
+    Evaluates the Sec. III feedforward (:func:`nb_feedforward`) at t_j, t_j + T and
+    t_j + 2T and calls :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law`
+    (which advances the integrator states ``integral`` in place). The arguments are those
+    of :func:`nb_feedforward` and of the law; ``qd1``, ``kd1`` and ``qd2``, ``kd2`` are the
+    references at t_j + T and t_j + 2T.
 
     Returns:
         The status: ``OK`` or a failure code of :func:`nb_feedforward` (then ``u`` and
         ``integral`` are unchanged).
     """
     n = cB.shape[0]
-    ff = np.empty((2, 6, n))
-    status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd0, kd0, k_low, k_high, ff[0],
-                            err_x, info, bad)
-    if status != OK:
-        return status
-    status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd1, kd1, k_low, k_high, ff[1],
-                            err_x, info, bad)
-    if status != OK:
-        return status
+    ff = np.empty((3, 6, n))
+    for j in range(3):
+        qd = qd0 if j == 0 else (qd1 if j == 1 else qd2)
+        kd = kd0 if j == 0 else (kd1 if j == 1 else kd2)
+        status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff[j],
+                                err_x, info, bad)
+        if status != OK:
+            return status
     nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1, ff[0],
-                        ff[1], integral, u)
+                        ff[1], ff[2], integral, u)
     return OK
 
 
