@@ -396,17 +396,14 @@ def nb_stiffness_gains(T, coeffs):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1, ff0, ff1,
-                        ff2, integral, u):  # pragma: no cover - compiled
+def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, integral,
+                        u):  # pragma: no cover - compiled
     """The held input u = [τ; u_k] at a sample, and the integrator update (in place).
 
     Args:
-        cm: The arm's ``CompiledModel`` (the controller's model).
-        kind: Stiffness kind code (:mod:`vsc.simulation._nb_stiffness`).
-        sp: Its ``(n, P)`` parameter table.
-        cB: c·B ``(n,)`` [kg m²].
-        cDm: c·D_m ``(n,)`` [N m s/rad].
-        Dl: D_l ``(n,)`` [N m s/rad].
+        model: The controller's model, a :class:`vsc.simulation._nb_control.ModelArrays`
+            ``(cm, kind, sp, cB, cDm, Dl)``: compiled arm, stiffness kind code and table,
+            c·B [kg m²], c·D_m and D_l [N m s/rad] ``(n,)``.
         design: ``(DESIGN_SIZE,)``: T [s], the link loop's 5 δ-coefficients, the stiffness
             loop's 2 (:class:`vsc.control.sampled_data.SampledDataController`).
         x: Measured state ``(6n,)`` at t_j.
@@ -423,6 +420,7 @@ def nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1
         integral: The integrator states w ``(n,)`` [rad s]: read, then advanced by T e_q.
         u: Output ``(2n,)``, written.
     """
+    cm, kind, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     T = design[0]
     lc = design[1:6]

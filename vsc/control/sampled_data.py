@@ -96,7 +96,7 @@ class SampledDataController(Controller):
         IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
         ParameterError: For a non-positive period or poles that are not negative reals.
         UnsupportedBackendError: If the arm or the stiffness model has no compiled form
-            (the law runs in numba).
+            (the law runs in numba, also under the Python simulation backend).
     """
 
     name = "sampled_data"
@@ -131,41 +131,12 @@ class SampledDataController(Controller):
         self.design = np.ascontiguousarray(np.concatenate((
             [period], delta_coefficients(link, period),
             delta_coefficients(self.stiffness_poles, period))))
-        self._arrays = self._model_arrays(plant)
         self.integral = np.zeros(self.n)
         self._scratch = (np.zeros(6 * self.n), np.zeros(4), np.zeros(2 * self.n, np.int64))
-        from vsc.simulation._reference_grid import grid_evaluator
+        from vsc.simulation.compiled import build_setup
 
-        self._q_eval = grid_evaluator(q_ref, self.position_order)
-        self._k_eval = grid_evaluator(k_ref, self.stiffness_order)
-
-    @staticmethod
-    def _model_arrays(plant) -> tuple:
-        """The controller model's arrays for the kernel (cm, kind, sp, cB, cDm, Dl, low, high)."""
-        from vsc.dynamics.compiled import compiled_model
-        from vsc.exceptions import UnsupportedBackendError
-        from vsc.simulation._nb_stiffness import stiffness_tables
-
-        n = int(plant.n)
-        tables = stiffness_tables(plant.stiffness, n)
-        if tables is None:
-            raise UnsupportedBackendError(
-                "compiled", f"stiffness model {type(plant.stiffness).__name__} has no "
-                "compiled form, and the sampled-data law runs in numba")
-        kind, sp = tables
-        cm = compiled_model(plant.arm.model)
-        cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
-        c = float(plant.stiffness.inertia_factor)
-
-        def vec(value: Any) -> np.ndarray:
-            return np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)), order="C",
-                            copy=True)
-
-        low, high = plant.stiffness.stiffness_range
-        return (cm, np.int64(kind), np.array(sp, order="C", copy=True),
-                vec(c * np.asarray(plant.params.motor_inertia, dtype=float)),
-                vec(c * np.asarray(plant.params.motor_damping, dtype=float)),
-                vec(plant.params.link_damping), vec(low), vec(high))
+        # the compiled arrays of this controller's own model (the kernel's constants)
+        self._setup = build_setup(plant, self)
 
     # ------------------------------------------------------------------ runs
     def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:
@@ -191,16 +162,17 @@ class SampledDataController(Controller):
         self.integral[:] = 0.0
 
     def references(self, t: float) -> tuple[np.ndarray, ...]:
-        """q_d ``(5, n)`` and σ_d ``(3, n)`` at t, t + T and t + 2T [s] (the kernel's inputs).
+        """The kernel's reference rows at the sample t [s] (exact, as in the compiled loop).
 
         Returns:
-            ``(qd0, kd0, qd1, kd1, qd2, kd2)``.
+            ``(qd, kd, qd_next, kd_next)``: q_d and derivatives 0..4 ``(5, n)`` and σ_d and
+            derivatives 0..2 ``(3, n)`` at t, and the same at t + T and t + 2T,
+            ``(2, 5, n)`` and ``(2, 3, n)``.
         """
-        T = self.control_period
-        times = np.array([t, t + T, t + 2.0 * T])
-        qd = self._q_eval(times)
-        kd = self._k_eval(times)
-        return qd[0], kd[0], qd[1], kd[1], qd[2], kd[2]
+        times = np.array([float(t)])
+        qd, kd = self._setup.references(times)
+        qd_next, kd_next = self._setup.references_ahead(times)
+        return qd[0], kd[0], qd_next[0], kd_next[0]
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
@@ -210,21 +182,18 @@ class SampledDataController(Controller):
             SingularDecouplingError: If the feedforward is singular at the reference.
         """
         from vsc.simulation import _nb_control as C
+        from vsc.simulation.compiled import _failure
 
-        n = self.n
         x = np.ascontiguousarray(x, dtype=float)
-        refs = self.references(float(t))
-        u = np.empty(2 * n)
+        u = np.empty(2 * self.n)
         err_x, info, bad = self._scratch
-        status = C.nb_sampled_data_control(*self._arrays, self.design, x, *refs,
-                                           self.integral, u, err_x, info, bad)
+        k_low, k_high, design = self._setup.control_args[7:10]
+        status = C.nb_sampled_data_control(self._setup.controller_model, k_low, k_high,
+                                           design, x, *self.references(t), self.integral, u,
+                                           err_x, info, bad)
         if status != C.OK:
-            from types import SimpleNamespace
-
-            from vsc.simulation.compiled import _failure
-
-            raise _failure(SimpleNamespace(n=n), self.plant, status, float(t), 0.0, x, err_x,
-                           info, bad, None, True)
+            raise _failure(self._setup, self.plant, status, float(t), 0.0, x, err_x, info,
+                           bad, None, True)
         return u
 
     def describe(self) -> dict:

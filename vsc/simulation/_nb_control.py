@@ -335,48 +335,70 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
 
 
 @njit(cache=True, error_model="numpy")
-def nb_sampled_data_control(cm, kind, sp, cB, cDm, Dl, k_low, k_high, design, x, qd0, kd0,
-                            qd1, kd1, qd2, kd2, integral, u, err_x, info, bad):
+def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd_next,
+                            integral, u, err_x, info, bad):
     """The held input of :class:`vsc.control.SampledDataController` at a sample t_j.
 
     Evaluates the Sec. III feedforward (:func:`nb_feedforward`) at t_j, t_j + T and
     t_j + 2T and calls :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law`
-    (which advances the integrator states ``integral`` in place). The arguments are those
-    of :func:`nb_feedforward` and of the law; ``qd1``, ``kd1`` and ``qd2``, ``kd2`` are the
-    references at t_j + T and t_j + 2T.
+    (which advances the integrator states ``integral`` in place).
+
+    Args:
+        model: The controller's :class:`ModelArrays`.
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad].
+        design: The controller's design array (period and δ-coefficients, see
+            :mod:`vsc.control._sampled_data_kernels`).
+        x: Measured state ``(6n,)``.
+        qd: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        kd: σ_d and derivatives 0..2 at t_j ``(3, n)``.
+        qd_next: The same at t_j + T and t_j + 2T ``(2, 5, n)``.
+        kd_next: The same ``(2, 3, n)``.
+        integral: The integrator states ``(n,)`` (advanced in place).
+        u: Output ``(2n,)``.
+        err_x: As in :func:`nb_feedforward`.
+        info: As in :func:`nb_feedforward`.
+        bad: As in :func:`nb_feedforward`.
 
     Returns:
         The status: ``OK`` or a failure code of :func:`nb_feedforward` (then ``u`` and
         ``integral`` are unchanged).
     """
-    n = cB.shape[0]
+    n = model.cB.shape[0]
     ff = np.empty((3, 6, n))
-    for j in range(3):
-        qd = qd0 if j == 0 else (qd1 if j == 1 else qd2)
-        kd = kd0 if j == 0 else (kd1 if j == 1 else kd2)
-        status = nb_feedforward(cm, kind, sp, cB, cDm, Dl, qd, kd, k_low, k_high, ff[j],
+    status = nb_feedforward(model, qd, kd, k_low, k_high, ff[0], err_x, info, bad)
+    if status != OK:
+        return status
+    for j in range(2):
+        status = nb_feedforward(model, qd_next[j], kd_next[j], k_low, k_high, ff[j + 1],
                                 err_x, info, bad)
         if status != OK:
             return status
-    nb_sampled_data_law(cm, kind, sp, cB, cDm, Dl, design, x, qd0, kd0, qd1, kd1, ff[0],
-                        ff[1], ff[2], integral, u)
+    nb_sampled_data_law(model, design, x, qd, kd, qd_next[0], kd_next[0], ff[0], ff[1], ff[2],
+                        integral, u)
     return OK
 
 
 @njit(cache=True, error_model="numpy")
 def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_fl_law
         ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp, kv, ks,
-        k_low, k_high, u, err_x, info, bad):
+        k_low, k_high, design, qd_next, kd_next, cstate, u, err_x, info, bad):
     """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``).
 
-    The remaining arguments are those of :func:`nb_fl_law` and :func:`nb_feedforward`.
+    The remaining arguments are those of :func:`nb_fl_law`, :func:`nb_feedforward` and
+    :func:`nb_sampled_data_control`.
 
     Args:
-        ctrl: ``FEEDBACK_LINEARIZATION``, ``FEEDFORWARD`` or ``MOTOR_PD``.
+        ctrl: ``FEEDBACK_LINEARIZATION``, ``FEEDFORWARD``, ``MOTOR_PD`` or ``SAMPLED_DATA``.
         model: The controller's own :class:`ModelArrays` (the law's model).
         kp: Motor PD position gains ``(n,)`` [N m/rad].
         kv: Motor PD velocity gains ``(n,)`` [N m s/rad].
         ks: Stiffness-side PD gains ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
+        design: The sampled-data design array (unused by the other laws).
+        qd_next: q_d rows at t + T and t + 2T ``(2, 5, n)`` (sampled data only).
+        kd_next: σ_d rows at t + T and t + 2T ``(2, 3, n)`` (sampled data only).
+        cstate: The controller's internal state ``(n,)`` (sampled data: the integrators,
+            advanced in place at every call).
 
     Returns:
         ``(status, has_ddq, ddq)``: when ``has_ddq`` the law computed q̈ at x on the way.
@@ -386,6 +408,10 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
     if ctrl == FEEDBACK_LINEARIZATION:
         status, ddq = nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad)
         return status, True, ddq
+    if ctrl == SAMPLED_DATA:
+        status = nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next,
+                                         kd_next, cstate, u, err_x, info, bad)
+        return status, False, np.empty(0)
     ff = np.empty((6, n))
     status = nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad)
     empty = np.empty(0)
@@ -442,7 +468,7 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):
 
 @njit(cache=True, error_model="numpy")
 def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_output,
-                   kp, kv, ks, k_low, k_high, u, dx, err_x, info, bad):
+                   kp, kv, ks, k_low, k_high, design, u, dx, err_x, info, bad):
     """Closed-loop ẋ = F(x, κ(t, x)) into ``dx`` (and u into ``u``); returns the status.
 
     ``plant`` is the simulated plant's :class:`ModelArrays` (the vector field F), ``model``
@@ -451,8 +477,11 @@ def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_
     ``NONFINITE_INPUT`` (with ``bad`` marking the entries of u, length 2n needed: the
     first n in ``bad`` are τ, and ``info[0]`` the count) when u is not finite.
     """
+    # continuous mode: no sampled-data law here (simulate refuses it), so no look-ahead
+    n = x.shape[0] // 6
     status, has_ddq, ddq = nb_control(ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp,
-                                      kv, ks, k_low, k_high, u, err_x, info, bad)
+                                      kv, ks, k_low, k_high, design, np.empty((2, 5, n)),
+                                      np.empty((2, 3, n)), np.empty(n), u, err_x, info, bad)
     if status != OK:
         return status
     if not _all_finite(u):
@@ -475,29 +504,30 @@ def pack_control(model: ModelArrays, control_args: tuple) -> tuple[np.ndarray, n
 
     Args:
         model: The controller's :class:`ModelArrays` (``CompiledSetup.controller_model``).
-        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high)``.
+        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high,
+            design)``.
 
     Returns:
         ``(ints, floats)``: ``ints = [n, P, ctrl, kind, stiffness_output, parent (n),
-        revolute (n)]``; ``floats`` = the model's axis, rotation, translation, inertia,
-        gravity (6), armature, then sp ``(n, P)``, cB, cDm, Dl, Pq ``(n, 4)``, Pk ``(n, 2)``,
-        kp, kv, ks (2), k_low, k_high, each raveled in C order.
+        revolute (n), len(design)]``; ``floats`` = the model's axis, rotation, translation,
+        inertia, gravity (6), armature, then sp ``(n, P)``, cB, cDm, Dl, Pq ``(n, 4)``,
+        Pk ``(n, 2)``, kp, kv, ks (2), k_low, k_high, design, each raveled in C order.
     """
     cm, kind, sp, cB, cDm, Dl = model
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = control_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = control_args
     n = cB.shape[0]
     P = sp.shape[1]
     ints = np.concatenate([np.array([n, P, int(ctrl), int(kind), int(bool(so))]),
-                           cm.parent, cm.revolute]).astype(np.int64)
+                           cm.parent, cm.revolute, [len(design)]]).astype(np.int64)
     floats = np.concatenate([np.ravel(a) for a in (
         cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, sp, cB, cDm,
-        Dl, Pq, Pk, kp, kv, ks, k_low, k_high)]).astype(np.float64)
+        Dl, Pq, Pk, kp, kv, ks, k_low, k_high, design)]).astype(np.float64)
     return np.ascontiguousarray(ints), np.ascontiguousarray(floats)
 
 
 @njit(cache=True, error_model="numpy")
-def nb_control_packed(ints, floats, x, qd, kd, out, bad):
-    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, seven arguments).
+def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, bad):
+    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, ten arguments).
 
     Args:
         ints: The int constants of :func:`pack_control`.
@@ -505,6 +535,9 @@ def nb_control_packed(ints, floats, x, qd, kd, out, bad):
         x: State ``(6n,)``.
         qd: q_d and derivatives 0..4 ``(5, n)``.
         kd: σ_d and derivatives 0..2 ``(3, n)``.
+        qd_next: q_d at t + T and t + 2T ``(2, 5, n)`` (read by the sampled-data law only).
+        kd_next: σ_d at t + T and t + 2T ``(2, 3, n)`` (likewise).
+        cstate: The controller state ``(n,)`` (the sampled-data integrators; advanced).
         out: ``(8n + 4,)`` float, written: u ``(2n,)``, then err_x ``(6n,)``, then info
             ``(4,)`` (as :func:`nb_control` writes them).
         bad: ``(2n,)`` int, written.
@@ -547,6 +580,8 @@ def nb_control_packed(ints, floats, x, qd, kd, out, bad):
     o += 2
     k_low = floats[o:o + n]
     k_high = floats[o + n:o + 2 * n]
+    o += 2 * n
+    design = floats[o:o + ints[5 + 2 * n]]
     cm = (ints[5:5 + n], ints[5 + n:5 + 2 * n], axis, rotation, translation, inertia, gravity,
           armature)
     u = out[0:2 * n]
@@ -554,5 +589,5 @@ def nb_control_packed(ints, floats, x, qd, kd, out, bad):
     info = out[8 * n:8 * n + 4]
     model = ModelArrays(cm, kind, sp, cB, cDm, Dl)
     status, _, _ = nb_control(ctrl, model, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                              u, err_x, info, bad)
+                              design, qd_next, kd_next, cstate, u, err_x, info, bad)
     return status

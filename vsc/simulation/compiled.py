@@ -17,7 +17,9 @@ What compiles:
 - controllers: :class:`~vsc.control.DynamicFeedbackLinearization`,
   :class:`~vsc.control.StaticFeedbackLinearization` (law (23)/(30) with the outer loop
   (35)), :class:`~vsc.control.FeedforwardController` (Sec. III) and
-  :class:`~vsc.control.MotorPDController` (exact classes);
+  :class:`~vsc.control.MotorPDController` and the sampled-data
+  :class:`~vsc.control.SampledDataController` (sampled mode at its period; its integrator
+  states live in the loop) (exact classes);
 - the integrator ``"rk4"``.
 
 Plant and controller models may differ: the loop integrates the simulated plant's vector
@@ -95,8 +97,8 @@ __all__ = [
 #: What the compiled backend runs (for error messages).
 SUPPORTED = ("VariableStiffnessArm with constant, direct, preload or antagonistic "
              "(exponential/quadratic/cubic) stiffness, under DynamicFeedbackLinearization, "
-             "StaticFeedbackLinearization, FeedforwardController or MotorPDController, "
-             "integrated with 'rk4'")
+             "StaticFeedbackLinearization, FeedforwardController, MotorPDController or "
+             "SampledDataController, integrated with 'rk4'")
 
 #: Simulated time per call of the compiled loop [s] (the progress bar moves between calls).
 CHUNK_DURATION = 0.25
@@ -124,7 +126,9 @@ class CompiledSetup(NamedTuple):
             for the simulated plant).
         same_model: Whether both hold equal arrays (then the law's q̈ is reused by the
             plant, as before models could differ).
-        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high)``.
+        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high,
+            design)`` (``design``: the sampled-data controller's period and
+            δ-coefficients, zeros for the other laws).
         q_ref: The controller's q_d reference.
         k_ref: Its σ_d reference, or None.
         q_order: Derivatives of q_d the law uses.
@@ -166,6 +170,22 @@ class CompiledSetup(NamedTuple):
             kd[:, :self.k_order + 1] = k_eval(times)
         return qd, kd
 
+    def references_ahead(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tables at ``times`` + T and + 2T, ``(T, 2, 5, n)`` and ``(T, 2, 3, n)``.
+
+        Only the sampled-data law reads them (T its design period); for the other laws
+        they are zeros of the same shapes (nothing is evaluated).
+        """
+        times = np.ascontiguousarray(times, dtype=float)
+        ctrl, design = self.control_args[0], self.control_args[-1]
+        if int(ctrl) != C.SAMPLED_DATA:
+            return np.zeros((times.size, 2, 5, self.n)), np.zeros((times.size, 2, 3, self.n))
+        period = float(design[0])
+        ahead = np.stack([times + period, times + 2.0 * period], axis=1).reshape(-1)
+        qd, kd = self.references(ahead)
+        return (np.ascontiguousarray(qd.reshape(times.size, 2, 5, self.n)),
+                np.ascontiguousarray(kd.reshape(times.size, 2, 3, self.n)))
+
     def desired(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Desired q_d and σ_d values ``(T, n)`` (NaN where there is no reference)."""
         times = np.ascontiguousarray(times, dtype=float)
@@ -193,6 +213,7 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         DynamicFeedbackLinearization,
         FeedforwardController,
         MotorPDController,
+        SampledDataController,
         StaticFeedbackLinearization,
     )
     from vsc.model import VariableStiffnessArm
@@ -214,7 +235,7 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
             return (f"{who}stiffness model {what} (kind {getattr(stiffness, 'kind', '?')!r}) "
                     "has no compiled form (user callables or a user subclass)")
     kinds = (DynamicFeedbackLinearization, StaticFeedbackLinearization, FeedforwardController,
-             MotorPDController)
+             MotorPDController, SampledDataController)
     if type(controller) not in kinds:
         return (f"controller of type {type(controller).__name__} (only "
                 + ", ".join(k.__name__ for k in kinds) + ")")
@@ -272,7 +293,8 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
         ParameterError: If the controller's model has other joints or another stiffness
             kind than the plant (:func:`vsc.model.check_compatible_models`).
     """
-    from vsc.control import FeedforwardController, MotorPDController
+    from vsc.control import FeedforwardController, MotorPDController, SampledDataController
+    from vsc.control._sampled_data_kernels import DESIGN_SIZE
     from vsc.model import check_compatible_models
 
     reason = unsupported_reason(plant, controller)
@@ -294,6 +316,7 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
     kp = np.zeros(n)
     kv = np.zeros(n)
     ks = np.zeros(2)
+    design = np.zeros(DESIGN_SIZE)
     stiffness_output = kind != CONSTANT
     if isinstance(controller, MotorPDController):
         ctrl = C.MOTOR_PD
@@ -302,6 +325,9 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
         ks[:] = (controller.ks_p, controller.ks_d)
     elif isinstance(controller, FeedforwardController):
         ctrl = C.FEEDFORWARD
+    elif isinstance(controller, SampledDataController):
+        ctrl = C.SAMPLED_DATA
+        design[:] = controller.design
     else:
         ctrl = C.FEEDBACK_LINEARIZATION
         Pq[:] = controller.gains.position
@@ -309,7 +335,8 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
         stiffness_output = bool(controller._stiffness_output)
     low, high = model.stiffness.stiffness_range
     k_low, k_high = _array(low, n), _array(high, n)
-    control_args = (np.int64(ctrl), Pq, Pk, bool(stiffness_output), kp, kv, ks, k_low, k_high)
+    control_args = (np.int64(ctrl), Pq, Pk, bool(stiffness_output), kp, kv, ks, k_low, k_high,
+                    design)
     k_ref = controller.k_ref if kind != CONSTANT else None
     q_order = int(controller.position_order)
     k_order = int(controller.stiffness_order) if k_ref is not None else 0
@@ -356,7 +383,7 @@ def _max_abs(x):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                    x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage, log_end,
+                    design, x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage, log_end,
                     bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
     """RK4 with the controller in every stage over the sample intervals of ``grid``.
 
@@ -380,7 +407,8 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
         if i == S and not log_end:
             break
         st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_sample[i], kd_sample[i],
-                              Pq, Pk, so, kp, kv, ks, k_low, k_high, u, k1, err_x, info, bad)
+                              Pq, Pk, so, kp, kv, ks, k_low, k_high, design, u, k1, err_x, info,
+                              bad)
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
@@ -397,7 +425,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
             if j > 0:
                 st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_stage[base],
                                       kd_stage[base], Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                                      u, k1, err_x, info, bad)
+                                      design, u, k1, err_x, info, bad)
                 if st != C.OK:
                     x_out[:] = x
                     return st, ti, h
@@ -425,7 +453,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
                     return C.NONFINITE_STAGE, ti, h
                 st = C.nb_closed_loop(ctrl, plant, model, same, xt, qd_stage[r],
                                       kd_stage[r], Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                                      u, kk, err_x, info, bad)
+                                      design, u, kk, err_x, info, bad)
                 if st != C.OK:
                     x_out[:] = xt
                     return st, tm, h
@@ -446,15 +474,19 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
 
 
 @njit(cache=True, error_model="numpy")
-def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                 x0, u_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl, last,
-                 bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
+def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design,
+                 x0, u_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl,
+                 qd_next, kd_next, cstate, last, bound, row0, xs, us, sk, x_out, err_x, info,
+                 bad):  # pragma: no cover
     """Zero-order hold over the intervals between ``points`` (the last one only ends one).
 
     At a control point the controller is evaluated and held; at a sample point the state
     and the held input are logged (rows ``row0, row0 + 1, ...``). ``u_held`` is updated in
-    place. The final point is processed (control, log) only if ``last``. Returns
-    ``(status, time, h, rows_logged)``.
+    place, and so is the controller's internal state ``cstate`` (the sampled-data law's
+    integrators; it lives here, in the loop, across chunks). ``qd_next``/``kd_next`` hold
+    the references at each point + T and + 2T (``(P, 2, 5, n)``/``(P, 2, 3, n)``; read by
+    the sampled-data law only). The final point is processed (control, log) only if
+    ``last``. Returns ``(status, time, h, rows_logged)``.
     """
     n6 = x0.shape[0]
     x = x0.copy()
@@ -471,8 +503,9 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
         if i == P - 1 and not last:
             break
         if is_control[i]:
-            st = C.nb_control(ctrl, model, x, qd_ctrl[i], kd_ctrl[i], Pq,
-                              Pk, so, kp, kv, ks, k_low, k_high, u, err_x, info, bad)[0]
+            st = C.nb_control(ctrl, model, x, qd_ctrl[i], kd_ctrl[i], Pq, Pk, so, kp, kv, ks,
+                              k_low, k_high, design, qd_next[i], kd_next[i], cstate, u,
+                              err_x, info, bad)[0]
             if st == C.OK and not C._all_finite(u):
                 st = C.NONFINITE_INPUT
             if st != C.OK:
@@ -535,14 +568,16 @@ def _refresh_stale_caches() -> None:
     """
     import pathlib
 
+    from vsc.control import _sampled_data_kernels as sampled
     from vsc.dynamics import compiled as rigid
 
-    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__])]
+    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled)]
     files.append(pathlib.Path(nb_fg.__code__.co_filename))
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, C.nb_fl_law, C.nb_feedforward,
                    C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
-                   C.nb_held_derivative]
+                   C.nb_held_derivative, C.nb_sampled_data_control,
+                   sampled.nb_sampled_data_law]
     cache = getattr(_run_continuous, "_cache", None)
     path = getattr(cache, "_cache_path", None)
     if path is None:
@@ -620,9 +655,11 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
 
 def _evaluate_input(setup: CompiledSetup, t: float, x: np.ndarray) -> np.ndarray:
     qd, kd = setup.references(np.array([t]))
+    qd_next, kd_next = setup.references_ahead(np.array([t]))
     u = np.empty(2 * setup.n)
     scratch = _scratch(setup.n)
-    _control(setup, x, qd[0], kd[0], u, *scratch)
+    # a copy of a zero controller state: reporting must not advance the law's integrators
+    _control(setup, x, qd[0], kd[0], u, *scratch, qd_next[0], kd_next[0], np.zeros(setup.n))
     return u
 
 
@@ -630,10 +667,10 @@ def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.zeros(6 * n), np.zeros(4), np.zeros(2 * n, dtype=np.int64)
 
 
-def _control(setup: CompiledSetup, x, qd, kd, u, err_x, info, bad):
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = setup.control_args
+def _control(setup: CompiledSetup, x, qd, kd, u, err_x, info, bad, qd_next, kd_next, cstate):
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = setup.control_args
     return C.nb_control(ctrl, setup.controller_model, x, qd, kd, Pq, Pk, so, kp, kv, ks,
-                        k_low, k_high, u, err_x, info, bad)
+                        k_low, k_high, design, qd_next, kd_next, cstate, u, err_x, info, bad)
 
 
 def is_compiled() -> bool:
@@ -674,8 +711,8 @@ def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
     flags = np.array([True, True])
     _run_sampled(*setup.models, *setup.control_args, x, np.zeros(2 * n), grid, flags,
                  flags, np.array([1, 1], dtype=np.int64), np.zeros((2, 5, n)),
-                 np.ones((2, 3, n)), False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x,
-                 info, bad)
+                 np.ones((2, 3, n)), np.zeros((2, 2, 5, n)), np.ones((2, 2, 3, n)),
+                 np.zeros(n), False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x, info, bad)
     return time.perf_counter() - start
 
 
@@ -772,6 +809,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         spans = np.diff(points)
         counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
         u_held = np.zeros(2 * n)
+        cstate = np.zeros(n)  # the controller's internal state (sampled-data integrators)
         P = points.size
         per_chunk = max(1, int(round(CHUNK_DURATION / control_period)))
         p0 = 0
@@ -781,15 +819,16 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             sl = slice(p0, p1 + 1)
             pts = np.ascontiguousarray(points[sl])
             qd_c, kd_c = setup.references(pts)
+            qd_n, kd_n = setup.references_ahead(pts)
             last = p1 == P - 1
             cnt = np.ascontiguousarray(np.append(counts[p0:p1], 1))
             status, t_fail, h_fail, logged = _run_sampled(
                 *pa, *ca, x, u_held, pts, np.ascontiguousarray(is_sample[sl]),
-                np.ascontiguousarray(is_control[sl]), cnt, qd_c, kd_c, last, b, row, xs, us,
-                sk, x_out, err_x, info, bad)
+                np.ascontiguousarray(is_control[sl]), cnt, qd_c, kd_c, qd_n, kd_n, cstate,
+                last, b, row, xs, us, sk, x_out, err_x, info, bad)
             if status != C.OK:
-                raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(), err_x,
-                               info, bad, bound, True)
+                raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(),
+                               err_x, info, bad, bound, True)
             row += logged
             x = x_out.copy()
             p0 = p1
@@ -840,20 +879,39 @@ class CompiledControlStep:
         self._bad = np.zeros(2 * n, dtype=np.int64)
         self._u = self._out[:2 * n]
         self._scratch = (self._out[2 * n:8 * n], self._out[8 * n:], self._bad)
+        #: The controller's internal state (the sampled-data law's integrators; advanced
+        #: by every evaluation of that law, as in the loop).
+        self.state = np.zeros(n)
+        self._no_ahead = (np.zeros((2, 5, n)), np.zeros((2, 3, n)))
 
-    def arguments(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray) -> tuple:
-        """The positional arguments of :attr:`function` for state x and reference rows."""
-        return (self._ints, self._floats, x, qd, kd, self._out, self._bad)
+    def arguments(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
+                  ahead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple:
+        """The positional arguments of :attr:`function` for state x and reference rows.
+
+        ``ahead`` = (q_d rows ``(2, 5, n)``, σ_d rows ``(2, 3, n)``) at t + T and t + 2T:
+        the sampled-data law needs them (zeros otherwise).
+        """
+        qd_next, kd_next = self._no_ahead if ahead is None else ahead
+        return (self._ints, self._floats, x, qd, kd, qd_next, kd_next, self.state, self._out,
+                self._bad)
 
     def evaluate(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
-                 t: float | None = None) -> np.ndarray:
+                 t: float | None = None,
+                 ahead: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """U ``(2n,)`` at state x ``(6n,)`` for q_d rows ``(5, n)`` and σ_d rows ``(3, n)``.
+
+        ``ahead``: see :meth:`arguments` (required by the sampled-data law).
 
         Raises:
             SingularDecouplingError: If the law is undefined at x.
             StiffnessRangeError: If σ_d is outside the model's range (feedforward laws).
+            ParameterError: If the sampled-data law is evaluated without ``ahead``.
         """
-        status = self.function(self._ints, self._floats, x, qd, kd, self._out, self._bad)
+        if ahead is None and int(self.setup.control_args[0]) == C.SAMPLED_DATA:
+            from vsc.exceptions import ParameterError
+            raise ParameterError("ahead", None, "the references at t + T and t + 2T (the "
+                                 "sampled-data law looks ahead): pass ahead=(qd, kd)")
+        status = self.function(*self.arguments(x, qd, kd, ahead))
         if status != C.OK:
             err_x, info, bad = self._scratch
             raise _failure(self.setup, self.plant, status, math.nan if t is None else t, 0.0,
@@ -863,7 +921,9 @@ class CompiledControlStep:
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """U ``(2n,)`` at time t [s] and state x (references evaluated in Python)."""
         qd, kd = self.setup.references(np.array([float(t)]))
-        return self.evaluate(np.ascontiguousarray(x, dtype=float), qd[0], kd[0], float(t))
+        qd_next, kd_next = self.setup.references_ahead(np.array([float(t)]))
+        return self.evaluate(np.ascontiguousarray(x, dtype=float), qd[0], kd[0], float(t),
+                             (qd_next[0], kd_next[0]))
 
 
 def compiled_control_step(plant: Any, controller: Any) -> CompiledControlStep:
@@ -891,7 +951,7 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
     setup = build_setup(plant, controller)
     n = setup.n
     plant_model, model, same = setup.models
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = setup.control_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = setup.control_args
 
     def field(t: float, x: np.ndarray) -> np.ndarray:
         qd, kd = setup.references(np.array([float(t)]))
@@ -900,7 +960,8 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
         dx = np.empty(6 * n)
         err_x, info, bad = _scratch(n)
         status = C.nb_closed_loop(ctrl, plant_model, model, same, x, qd[0], kd[0], Pq, Pk,
-                                  so, kp, kv, ks, k_low, k_high, u, dx, err_x, info, bad)
+                                  so, kp, kv, ks, k_low, k_high, design, u, dx, err_x, info,
+                                  bad)
         if status != C.OK:
             raise _failure(setup, controller.plant, status, float(t), 0.0, x, err_x, info,
                            bad, None, False)
