@@ -455,7 +455,7 @@ def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, contr
     step = compiled_control_step(plant, controller)
     n = plant.n
     model = step.setup.controller_model
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high = step.setup.control_args
+    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = step.setup.control_args
     rng = np.random.default_rng(23)
     for _ in range(2):
         x = random_state(plant, rng)
@@ -463,6 +463,7 @@ def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, contr
         u, err_x, info, bad = np.empty(2 * n), np.zeros(6 * n), np.zeros(4), np.zeros(
             2 * n, dtype=np.int64)
         status = C.nb_control(ctrl, model, x, qd[0], kd[0], Pq, Pk, so, kp, kv, ks, k_low,
-                              k_high, u, err_x, info, bad)[0]
+                              k_high, design, np.zeros((2, 5, n)), np.zeros((2, 3, n)),
+                              np.zeros(n), u, err_x, info, bad)[0]
         assert step.function(*step.arguments(x, qd[0], kd[0])) == status == C.OK
         np.testing.assert_array_equal(step.evaluate(x, qd[0], kd[0]), u)

@@ -58,7 +58,9 @@ Top level:
 - ``type`` (string, default ``"dynamic_fl"``): a key of :data:`vsc.control.CONTROLLERS`:
   ``"dynamic_fl"`` (Sec. IV-B, needs ``direct``), ``"static_fl"`` (Sec. IV-A: constant,
   second-order and antagonistic models), ``"motor_pd"`` (motor PD + feedforward
-  baseline), ``"feedforward"`` (Sec. III, open loop).
+  baseline), ``"feedforward"`` (Sec. III, open loop), ``"sampled_data"`` (the digital
+  controller of :class:`vsc.control.SampledDataController`: every model with a stiffness
+  input, ``mode = "sampled"`` only, designed for ``[simulation] control_period``).
 - ``gains`` (feedback-linearizing controllers only; default ``"paper"``): ``"paper"``
   (the Sec. V gains, CARE with Table I's weights), or a table
   ``{method = "care", w_q = 1e6, w_k = 1e4, w_tau = 1.0, convention = "paper"}``
@@ -70,7 +72,11 @@ Top level:
 - Any other key is passed to the controller as a keyword argument; ``motor_pd`` takes
   ``kp`` [N m/rad], ``kd`` [N m s/rad] (numbers or per-joint lists),
   ``motor_bandwidth`` [rad/s] (300), ``motor_damping_ratio`` (1),
-  ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1).
+  ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1);
+  ``sampled_data`` takes ``link_poles`` (two poles [1/s], default [-60, -90]),
+  ``motor_poles`` ([-500, -700]), ``integrator_pole`` (-30), ``stiffness_gains``
+  ([P_k0, P_k1] = [316.2, 25.1], the paper's) and ``control_period`` [s] (default: the
+  ``[simulation]`` one; another value is refused when the run starts).
 
 ``[references]`` (tables of :func:`vsc.references.reference_from_dict`, e.g.
 ``{type = "filtered_steps", initial = 0.0, steps = [[1.0, 0.5]], bandwidth = 10.0,
@@ -712,6 +718,10 @@ class Scenario:
         kwargs = dict(self.controller_options)
         if self.gains is not None:
             kwargs["gains"] = self._build_gains(check, n)
+        if ("control_period" in inspect.signature(cls.__init__).parameters
+                and "control_period" not in kwargs):
+            # a sampled-data law is designed for the run's hold interval
+            kwargs["control_period"] = self.simulation.get("control_period", 1e-3)
         try:
             return cls(plant, q_ref, k_ref, **kwargs)
         except VscError as exc:
