@@ -388,11 +388,59 @@ def nb_joint_design(k, m, b, dm, dl, T, coeffs, tau_rate):  # pragma: no cover -
 
 
 @njit(cache=True, error_model="numpy")
-def nb_stiffness_gains(T, coeffs):  # pragma: no cover - compiled
-    """K_s ``(2,)`` of the discrete double integrator s⁺ = s + T ṡ + T²/2 v, ṡ⁺ = ṡ + T v."""
-    Phi = np.array([[1.0, T], [0.0, 1.0]])
-    Gam = np.array([0.5 * T * T, T])
+def nb_stiffness_model(beta_s, beta_ds, T):  # pragma: no cover - compiled
+    """Exact ZOH model of the stiffness side over one interval, linearized at the sample.
+
+    Over [t_j, t_j + T] with a held commanded acceleration v = β_j + γ u_k the stiffness
+    side is s̈ = v + β_s (s − s_j) + β_ṡ (ṡ − ṡ_j) (β linearized at the sample). With
+    A = [[0, 1], [β_s, β_ṡ]] and Ψ = ∫₀ᵀ e^{Aτ} dτ (from one exponential of
+    ``[[A, I], [0, 0]] T`` in balanced coordinates) the samples obey
+    s⁺ = s + Ψ₀₀ ṡ + Ψ₀₁ v, ṡ⁺ = ṡ + Ψ₁₀ ṡ + Ψ₁₁ v. For the direct model (β = 0) this is
+    the double integrator s⁺ = s + T ṡ + T²/2 v, ṡ⁺ = ṡ + T v.
+
+    Args:
+        beta_s: ∂β/∂s at the sample [1/s²].
+        beta_ds: ∂β/∂ṡ at the sample [1/s].
+        T: Hold interval [s].
+
+    Returns:
+        ``(Phi, Gam, Psi)``: Φ ``(2, 2)`` and Γ ``(2,)`` of (s, ṡ) with input v, and Ψ.
+    """
+    w = math.sqrt(abs(beta_s)) + abs(beta_ds) + 1.0 / T
+    G = np.zeros((4, 4))
+    G[0, 1] = w * T
+    G[1, 0] = beta_s / w * T
+    G[1, 1] = beta_ds * T
+    G[0, 2] = T
+    G[1, 3] = T
+    E = nb_expm(G)
+    S = (1.0, w)
+    Psi = np.empty((2, 2))
+    for i in range(2):
+        for j in range(2):
+            Psi[i, j] = S[i] * E[i, 2 + j] / S[j]
+    Phi = np.array([[1.0, Psi[0, 0]], [0.0, 1.0 + Psi[1, 0]]])
+    Gam = np.array([Psi[0, 1], Psi[1, 1]])
+    return Phi, Gam, Psi
+
+
+@njit(cache=True, error_model="numpy")
+def nb_stiffness_gains(beta_s, beta_ds, T, coeffs):  # pragma: no cover - compiled
+    """K_s ``(2,)`` of :func:`nb_stiffness_model` for the δ-coefficients of its two poles."""
+    Phi, Gam, _ = nb_stiffness_model(beta_s, beta_ds, T)
     return nb_ackermann(Phi, Gam, T, coeffs)
+
+
+@njit(cache=True, error_model="numpy")
+def _rate_reference(Psi, ds_step, dds_step):  # pragma: no cover - compiled
+    """The rate and held acceleration (ρ, v̄) = Ψ⁻¹ [Δs_d, Δṡ_d] of one interval.
+
+    They carry the discrete model from s_d(t) to s_d(t + T) and change its rate by Δṡ_d.
+    """
+    det = Psi[0, 0] * Psi[1, 1] - Psi[0, 1] * Psi[1, 0]
+    rho = (Psi[1, 1] * ds_step - Psi[0, 1] * dds_step) / det
+    vbar = (Psi[0, 0] * dds_step - Psi[1, 0] * ds_step) / det
+    return rho, vbar
 
 
 @njit(cache=True, error_model="numpy")
@@ -435,7 +483,6 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
         e = np.zeros(n)
         e[i] = 1.0
         minv[i] = nb_solve(M, e)[i]
-    Ks = nb_stiffness_gains(T, sc)
     for i in range(n):
         kbar = 0.5 * (kd0[0, i] + kd1[0, i])
         tau_bar = 0.5 * (ff0[4, i] + ff1[4, i])
@@ -454,10 +501,25 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
             continue
         s = x[4 * n + i]
         ds = x[5 * n + i]
-        # rate references ρ = ṡ_d + c with c the trapezoid error of the interval, so that
-        # s⁺ = s + T ρ + T²/2 v reaches s_d at the next sample; v_ff = (ρ⁺ − ρ)/T
-        rho0 = ff0[3, i] + (ff1[2, i] - ff0[2, i]) / T - 0.5 * (ff0[3, i] + ff1[3, i])
-        rho1 = ff1[3, i] + (ff2[2, i] - ff1[2, i]) / T - 0.5 * (ff1[3, i] + ff2[3, i])
-        v = (rho1 - rho0) / T - (Ks[0] * (s - ff0[2, i]) + Ks[1] * (ds - rho0))
-        beta, gamma = nb_beta_gamma(kind, sp[i], x[i] - x[2 * n + i], s, ds)
+        delta = x[i] - x[2 * n + i]
+        # β over the interval: its s, ṡ dependence is in the model below; the deflection
+        # moves on with the motion, so β is taken at the interval's mid-point deflection
+        # (the nominal increment of δ_d = q_d − θ_d over the interval, halved)
+        delta_mid = delta + 0.5 * ((qd1[0, i] - ff1[0, i]) - (qd0[0, i] - ff0[0, i]))
+        beta, gamma = nb_beta_gamma(kind, sp[i], delta_mid, s, ds)
+        hs = 1e-6 * max(abs(s), 1e-3)
+        hd = 1e-6 * max(abs(ds), 1.0)
+        beta_s = (nb_beta_gamma(kind, sp[i], delta, s + hs, ds)[0]
+                  - nb_beta_gamma(kind, sp[i], delta, s - hs, ds)[0]) / (2.0 * hs)
+        beta_ds = (nb_beta_gamma(kind, sp[i], delta, s, ds + hd)[0]
+                   - nb_beta_gamma(kind, sp[i], delta, s, ds - hd)[0]) / (2.0 * hd)
+        Phi_s, Gam_s, Psi = nb_stiffness_model(beta_s, beta_ds, T)
+        Ks = nb_ackermann(Phi_s, Gam_s, T, sc)
+        # rate references ρ_j, ρ_{j+1} of the discrete model (Ψ⁻¹ of the reference's exact
+        # increments over [t_j, t_j + T] and [t_j + T, t_j + 2T]): the sampled s_d is then
+        # a trajectory of the model with v_ff = (ρ_{j+1} − (1 + Ψ₁₀) ρ_j)/Ψ₁₁
+        rho0 = _rate_reference(Psi, ff1[2, i] - ff0[2, i], ff1[3, i] - ff0[3, i])[0]
+        rho1 = _rate_reference(Psi, ff2[2, i] - ff1[2, i], ff2[3, i] - ff1[3, i])[0]
+        v_ff = (rho1 - Phi_s[1, 1] * rho0) / Gam_s[1]
+        v = v_ff - (Ks[0] * (s - ff0[2, i]) + Ks[1] * (ds - rho0))
         u[n + i] = (v - beta) / gamma
