@@ -11,6 +11,9 @@ median time per call in [µs] (warm, ``time.perf_counter_ns`` loops, median of m
 - ``td``: vsc's ``time_derivatives`` (tau, dtau, ddtau), compiled
   (:class:`vsc.dynamics.compiled.CompiledDynamics`) and the numpy reference
   (:class:`vsc.dynamics.RigidBodyDynamics`),
+- ``SD``: one step of the sampled-data controller of issue 10 at 1 kHz (compiled; the
+  feedforward at t, t + T, t + 2T, M(q̄_d), per joint a 6×6 matrix exponential and a 5×5
+  pole placement),
 - ``static FL`` / ``dynamic FL``: one control step (law (23) with the second-order
   preload mechanism, eq. (17) / law (30) with k = tau_k, both with the outer loop (35)), compiled
   (``vsc.simulation.compiled.compiled_control_step``, references given) when that module
@@ -54,6 +57,10 @@ try:  # the compiled closed loop (issue 5, part B)
     from vsc.simulation.compiled import compiled_control_step
 except ImportError:  # pragma: no cover - older checkouts
     compiled_control_step = None
+try:  # the sampled-data controller (issue 10)
+    from vsc.control import SampledDataController
+except ImportError:  # pragma: no cover - older checkouts
+    SampledDataController = None
 
 ROOT = Path(__file__).resolve().parents[1]
 FD_STEP = 1e-4  # [s] central-difference step of the peer's ddtau (about eps^(1/4))
@@ -347,6 +354,19 @@ def bench_arm(name: str, source: str, n: int, repeats: int, target: float,
         s_step = compiled_control_step(s_plant, s_ctrl)
         group["dyn_fl_compiled"] = lambda: step.evaluate(x, qd, kd)
         group["static_fl_compiled"] = lambda: s_step.evaluate(s_x0, s_qd, s_kd)
+        if SampledDataController is not None:
+            # the sampled-data law at 1 kHz on the same arm and references (issue 10): two
+            # extra feedforwards (t + T, t + 2T), M(q̄_d), a 6×6 exponential and a 5×5 pole
+            # placement per joint
+            sd = SampledDataController(plant, controller.q_ref, controller.k_ref)
+            sd_step = compiled_control_step(plant, sd)
+            sd_ahead = tuple(a[0] for a in sd_step.setup.references_ahead(np.array([t])))
+            u_sd = sd_step.evaluate(x, qd, kd, ahead=sd_ahead)
+            sd.reset()
+            row["sampled_data_vs_python_rel_err"] = float(
+                np.max(np.abs(u_sd - sd(t, x))) / max(1.0, np.max(np.abs(u_sd))))
+            group["sampled_data_compiled"] = lambda: sd_step.evaluate(x, qd, kd,
+                                                                      ahead=sd_ahead)
     row.update(group_us(group, repeats, target))
     # the slow Python paths: fewer rounds
     row.update(group_us({
@@ -542,17 +562,18 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         return format(v, fmt) if isinstance(v, (int, float)) else f"{'—':>8}"
 
     head = (f"{'arm':16s} {'n':>3s} {'floor':>8s} {'peer':>8s} {'td nb':>8s} {'td np':>8s} "
-            f"{'sFL nb':>8s} {'sFL py':>8s} {'dFL nb':>8s} {'dFL py':>8s} "
+            f"{'sFL nb':>8s} {'sFL py':>8s} {'dFL nb':>8s} {'dFL py':>8s} {'SD nb':>8s} "
             f"{'td/fl':>6s} {'dFL/fl':>6s} {'dFL/peer':>8s} {'RTF':>7s}")
     print("\nµs per call (median, warm); td = time_derivatives, sFL/dFL = static/dynamic FL step,"
-          " nb = compiled, py/np = Python/numpy")
+          " SD = sampled-data step (1 kHz), nb = compiled, py/np = Python/numpy")
     print(head)
     for r in rows:
         dfl = r.get("dyn_fl_compiled", r["dyn_fl_python"])
         print(f"{r['arm']:16s} {r['n']:3d} {f(r['floor'])} {f(r['peer'])} "
               f"{f(r['td_compiled'])} {f(r['td_numpy'])} {f(r.get('static_fl_compiled'))} "
               f"{f(r['static_fl_python'])} {f(r.get('dyn_fl_compiled'))} "
-              f"{f(r['dyn_fl_python'])} {r['td_compiled'] / r['floor']:6.2f} "
+              f"{f(r['dyn_fl_python'])} {f(r.get('sampled_data_compiled'))} "
+              f"{r['td_compiled'] / r['floor']:6.2f} "
               f"{dfl / r['floor']:6.2f} {dfl / r['peer']:8.3f} {f(r.get('rtf'), '7.1f')}")
     print("peer's u vs vsc's exact u (rel. error, FD of rnea): "
           + ", ".join(f"{r['arm']} {r['peer_vs_vsc_rel_err']:.1e}" for r in rows))
