@@ -233,35 +233,36 @@ def nb_ackermann(Phi, Gam, T, coeffs):  # pragma: no cover - compiled
         Pd[i, i] -= 1.0
     Pd /= T
     Gd = Gam / T
-    C = np.empty((n, n))
-    col = Gd.copy()
-    for j in range(n):
-        C[:, j] = col
-        if j < n - 1:
-            nxt = np.zeros(n)
-            for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += Pd[i, k] * col[k]
-                nxt[i] = acc
-            col = nxt
-    # p(Φ_δ) by Horner: P = Φ_δ + c_{n−1} I, then P = Φ_δ P + c_k I
-    P = Pd.copy()
+    # Cᵀ (rows Γ_δ, (Φ_δ Γ_δ)ᵀ, ...), solved for y = C⁻ᵀ e_n in place
+    Ct = np.empty((n, n + 1))
     for i in range(n):
-        P[i, i] += coeffs[n - 1]
-    for k in range(n - 2, -1, -1):
-        P = _matmul(Pd, P)
+        Ct[0, i] = Gd[i]
+    for j in range(1, n):
         for i in range(n):
-            P[i, i] += coeffs[k]
-    e = np.zeros(n)
-    e[n - 1] = 1.0
-    y = nb_solve(C.T.copy(), e)
+            acc = 0.0
+            for k in range(n):
+                acc += Pd[i, k] * Ct[j - 1, k]
+            Ct[j, i] = acc
+    for i in range(n):
+        Ct[i, n] = 1.0 if i == n - 1 else 0.0
+    _lu_solve_columns(Ct[:, :n], Ct[:, n:])
+    # K = yᵀ p(Φ_δ) = Σ c_k yᵀ Φ_δᵏ + yᵀ Φ_δⁿ (row vectors only)
     K = np.zeros(n)
-    for j in range(n):
-        acc = 0.0
+    w = np.empty((2, n))
+    for i in range(n):
+        w[0, i] = Ct[i, n]
+    cur = 0
+    for k in range(n + 1):
+        c = coeffs[k] if k < n else 1.0
         for i in range(n):
-            acc += y[i] * P[i, j]
-        K[j] = acc
+            K[i] += c * w[cur, i]
+        if k < n:
+            for j in range(n):
+                acc = 0.0
+                for i in range(n):
+                    acc += w[cur, i] * Pd[i, j]
+                w[1 - cur, j] = acc
+            cur = 1 - cur
     return K
 
 
@@ -477,17 +478,23 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
     for i in range(n):
         qbar[i] = 0.5 * (qd0[0, i] + qd1[0, i])
     M = nb_mass_matrix(cm, qbar)
-    # diagonal of M⁻¹ (columns of the inverse by one LU per column; n is small)
-    minv = np.empty(n)
+    # diagonal of M⁻¹ (one LU with the identity as right-hand side)
+    Minv = np.zeros((n, n))
     for i in range(n):
-        e = np.zeros(n)
-        e[i] = 1.0
-        minv[i] = nb_solve(M, e)[i]
+        Minv[i, i] = 1.0
+    _lu_solve_columns(M, Minv)
+    # the stiffness side's model only changes with (β_s, β_ṡ): reuse it across joints
+    # (for the direct model it is the same double integrator for every joint)
+    cached = (np.nan, np.nan)
+    Phi_s = np.empty((2, 2))
+    Gam_s = np.empty(2)
+    Psi = np.empty((2, 2))
+    Ks = np.empty(2)
     for i in range(n):
         kbar = 0.5 * (kd0[0, i] + kd1[0, i])
         tau_bar = 0.5 * (ff0[4, i] + ff1[4, i])
         tau_rate = (ff1[4, i] - ff0[4, i]) / T
-        K, off, mu = nb_joint_design(kbar, 1.0 / minv[i], cB[i], cDm[i], Dl[i], T, lc,
+        K, off, mu = nb_joint_design(kbar, 1.0 / Minv[i, i], cB[i], cDm[i], Dl[i], T, lc,
                                      tau_rate)
         eq = x[i] - qd0[0, i]
         e1 = x[n + i] - qd0[1, i] - off[1]
@@ -513,8 +520,10 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
                   - nb_beta_gamma(kind, sp[i], delta, s - hs, ds)[0]) / (2.0 * hs)
         beta_ds = (nb_beta_gamma(kind, sp[i], delta, s, ds + hd)[0]
                    - nb_beta_gamma(kind, sp[i], delta, s, ds - hd)[0]) / (2.0 * hd)
-        Phi_s, Gam_s, Psi = nb_stiffness_model(beta_s, beta_ds, T)
-        Ks = nb_ackermann(Phi_s, Gam_s, T, sc)
+        if beta_s != cached[0] or beta_ds != cached[1]:
+            Phi_s, Gam_s, Psi = nb_stiffness_model(beta_s, beta_ds, T)
+            Ks = nb_ackermann(Phi_s, Gam_s, T, sc)
+            cached = (beta_s, beta_ds)
         # rate references ρ_j, ρ_{j+1} of the discrete model (Ψ⁻¹ of the reference's exact
         # increments over [t_j, t_j + T] and [t_j + T, t_j + 2T]): the sampled s_d is then
         # a trajectory of the model with v_ff = (ρ_{j+1} − (1 + Ψ₁₀) ρ_j)/Ψ₁₁

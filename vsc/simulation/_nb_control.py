@@ -32,6 +32,8 @@ from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
 from vsc.simulation._nb_stiffness import (
     CONSTANT,
+    DIRECT,
+    PRELOAD,
     SLOTS_OK,
     nb_beta_gamma,
     nb_fg,
@@ -369,9 +371,19 @@ def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd
     status = nb_feedforward(model, qd, kd, k_low, k_high, ff[0], err_x, info, bad)
     if status != OK:
         return status
-    for j in range(2):
-        status = nb_feedforward(model, qd_next[j], kd_next[j], k_low, k_high, ff[j + 1],
-                                err_x, info, bad)
+    status = nb_feedforward(model, qd_next[0], kd_next[0], k_low, k_high, ff[1], err_x, info,
+                            bad)
+    if status != OK:
+        return status
+    if model.kind == DIRECT or model.kind == PRELOAD:
+        # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the law
+        # reads at t_j + 2T
+        for i in range(n):
+            ff[2, 2, i] = kd_next[1, 0, i]
+            ff[2, 3, i] = kd_next[1, 1, i]
+    else:
+        status = nb_feedforward(model, qd_next[1], kd_next[1], k_low, k_high, ff[2], err_x,
+                                info, bad)
         if status != OK:
             return status
     nb_sampled_data_law(model, design, x, qd, kd, qd_next[0], kd_next[0], ff[0], ff[1], ff[2],
