@@ -577,6 +577,10 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{dfl / r['floor']:6.2f} {dfl / r['peer']:8.3f} {f(r.get('rtf'), '7.1f')}")
     print("peer's u vs vsc's exact u (rel. error, FD of rnea): "
           + ", ".join(f"{r['arm']} {r['peer_vs_vsc_rel_err']:.1e}" for r in rows))
+    if any("sampled_data_vs_python_rel_err" in r for r in rows):
+        print("sampled-data step, compiled vs the Python wrapper (rel. error): " + ", ".join(
+            f"{r['arm']} {r['sampled_data_vs_python_rel_err']:.1e}" for r in rows
+            if "sampled_data_vs_python_rel_err" in r))
     sims = [r for r in rows if "rtf" in r]
     if sims:
         print("simulations: " + "; ".join(
