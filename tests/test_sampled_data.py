@@ -326,3 +326,27 @@ def test_scenario_defaults_and_errors():
     data["controller"] = {"type": "sampled_data", "motor_poles": [-500.0]}
     with pytest.raises(ScenarioError, match="motor_poles"):
         Scenario.from_dict(data).build()
+
+
+def test_cli_simulates_fig2_digital(tmp_path, capsys):
+    """`vsc simulate fig2_digital` runs it (compiled) and prints the errors, like fig2."""
+    from vsc.__main__ import main
+
+    out = tmp_path / "run"
+    code = main(["simulate", "fig2_digital", "--duration", "0.3", "--out", str(out),
+                 "--no-html", "--no-plot", "--no-progress"])
+    text = capsys.readouterr().out
+    assert code == 0 and "max position error" in text and "max stiffness error" in text
+    from vsc.simulation import Results
+
+    res = Results.load(out / "results.npz")
+    assert res.meta["controller"]["name"] == "sampled_data"
+    assert res.meta["backend"] == "compiled"
+    assert errors(res)[0] <= 1e-6
+
+
+def test_missing_reference_is_refused():
+    """The law tracks q_d and σ_d: a missing one is a ParameterError naming it."""
+    plant, controller, _ = fig2()
+    with pytest.raises(ValueError, match="k_ref"):
+        SampledDataController(plant, controller.q_ref, None)

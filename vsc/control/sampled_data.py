@@ -94,7 +94,8 @@ class SampledDataController(Controller):
 
     Raises:
         IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
-        ParameterError: For a non-positive period or poles that are not negative reals.
+        ParameterError: For a missing reference, a non-positive period or poles that are
+            not negative reals.
         UnsupportedBackendError: If the arm or the stiffness model has no compiled form
             (the law runs in numba, also under the Python simulation backend).
     """
@@ -113,6 +114,9 @@ class SampledDataController(Controller):
                 type(self).__name__, type(plant.stiffness).__name__,
                 "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "
                 "constant-stiffness joint has no stiffness input")
+        for label, ref in (("q_ref", q_ref), ("k_ref", k_ref)):
+            if ref is None:
+                raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
         super().__init__(plant, q_ref, k_ref)
         period = float(control_period)
         if not (math.isfinite(period) and period > 0.0):
