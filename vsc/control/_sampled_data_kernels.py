@@ -1,9 +1,10 @@
 """The sampled-data law of :class:`vsc.control.sampled_data.SampledDataController` in numba.
 
 One law, one place: these njit functions are the law. The Python class validates and calls
-:func:`vsc.simulation._nb_control.nb_sampled_data_control` (the two Sec. III feedforwards
-and this module's :func:`nb_sampled_data_law`), and the compiled loop calls the same
-function from its controller dispatch (:func:`vsc.simulation._nb_control.nb_control`).
+:func:`vsc.simulation._nb_control.nb_sampled_data_control` (the Sec. III feedforward at
+t_j, t_j + T and t_j + 2T, then this module's :func:`nb_sampled_data_law`), and the
+compiled loop calls the same function from its controller dispatch
+(:func:`vsc.simulation._nb_control.nb_control`).
 
 Per joint i and hold interval [t_j, t_j + T]:
 
@@ -26,16 +27,20 @@ Per joint i and hold interval [t_j, t_j + T]:
   ramp τ̇_d (t − t_j − T/2) over the interval, which makes the motor–spring subsystem
   ripple; e* (with e*_q = 0) and the torque correction μ solve the one-period map
   (I − Φ) e* − Γ μ = −(Γ₁ − (T/2) Γ) τ̇_d, so the samples of q see no ripple at all;
-- the stiffness side s̈ = β + γ u_k (for the direct model s = k = τ_k and u_k = τ̈_k)
-  with u_k = (v − β)/γ at the sample and v from the exact discrete double integrator:
-  v = (ρ_{j+1} − ρ_j)/T − K_s [s − s_d; ṡ − ρ_j], K_s for the discrete images of the
-  stiffness poles and ρ_j = ṡ_d(t_j) + c_j the rate reference corrected by the
-  trapezoid error c_j = (s_d(t_j + T) − s_d(t_j))/T − (ṡ_d(t_j) + ṡ_d(t_j + T))/2 of
-  the interval, so that the sampled s_d is (nearly) a trajectory of the discrete double
-  integrator (ρ_{j+1} needs the feedforward at t_j + 2T).
+- the stiffness side s̈ = β + γ u_k (for the direct model s = k = τ_k and u_k = τ̈_k),
+  u_k = (v − β)/γ with γ at the sample and β at the sample's s, ṡ and the interval's
+  mid-point deflection; over the interval s̈ = v + β_s (s − s_j) + β_ṡ (ṡ − ṡ_j)
+  (:func:`nb_stiffness_model`: its exact ZOH model through Ψ = ∫₀ᵀ e^{A_s τ} dτ; the
+  double integrator when β = 0), v = v_ff − K_s [s − s_d; ṡ − ρ_j] with K_s for the
+  discrete images of the stiffness poles, ρ_j, ρ_{j+1} the rate references that make the
+  sampled s_d a trajectory of the model (Ψ⁻¹ of the reference's increments over
+  [t_j, t_j + T] and [t_j + T, t_j + 2T]; for the double integrator
+  ρ_j = ṡ_d(t_j) + (s_d(t_j + T) − s_d(t_j))/T − (ṡ_d(t_j) + ṡ_d(t_j + T))/2, the
+  trapezoid error) and v_ff = (ρ_{j+1} − (1 + Ψ₁₀) ρ_j)/Ψ₁₁.
 
-Gains depend only on (k̄, m, b, d_m, d_l, T): they are computed in every step (a 6×6
-exponential and a 5×5 pole placement per joint, a few µs each).
+Gains depend only on (k̄, m, b, d_m, d_l, T) (and β_s, β_ṡ for the stiffness side): they
+are computed in every step (a 6×6 exponential and a 5×5 pole placement per joint, a few
+µs each).
 """
 
 from __future__ import annotations

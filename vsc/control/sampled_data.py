@@ -67,10 +67,12 @@ class SampledDataController(Controller):
       interval makes the fast motor–spring subsystem ripple): the one-period map of the
       discrete model is solved for it, with zero offset on q;
     - stiffness loop: s̈ = β + γ u_k, u_k = (v − β)/γ with β, γ at the sample and v from
-      the exact discrete double integrator on s with the discrete images of the poles of
-      λ² + P_k1 λ + P_k0 (the paper's P_k by default) and the feedforward's s_d, ṡ_d at
-      both ends. For the direct model (s = k = τ_k, u_k = τ̈_k, see
-      :class:`vsc.stiffness.DirectStiffness`) this is the discrete dynamic extension.
+      the exact ZOH model of the stiffness side linearized at the sample (β_s, β_ṡ) with
+      the discrete images of the poles of λ² + P_k1 λ + P_k0 (the paper's P_k by
+      default) and rate references that make the sampled s_d of the feedforward (at t_j,
+      t_j + T, t_j + 2T) a trajectory of that model. For the direct model (s = k = τ_k,
+      u_k = τ̈_k, see :class:`vsc.stiffness.DirectStiffness`) it is the exact discrete
+      double integrator: the dynamic extension, sampled.
 
     Assumptions: the full state x = [q, q̇, θ, θ̇, s, ṡ] is measured at the samples, with
     no delay, and the input is held (ZOH) over [t_j, t_j + T). Differences from the
