@@ -147,19 +147,26 @@ class StiffnessRangeError(VscError, ValueError):
         low: The lowest valid stiffness in [N m/rad].
         high: The highest valid stiffness in [N m/rad].
         time: The time in [s] at which it happened, if known.
+        x: The state at which it happened (a copy), if known (a simulation's state).
     """
 
     def __init__(self, joint: Any, value: float, low: float, high: float,
-                 time: float | None = None, what: str = "stiffness"):
+                 time: float | None = None, what: str = "stiffness",
+                 x: np.ndarray | None = None):
         self.joint = joint
         self.value = float(value)
         self.low = float(low)
         self.high = float(high)
         self.time = time
+        self.x = None if x is None else np.array(x, dtype=float, copy=True)
         when = f" at t = {time:.6g} s" if time is not None else ""
+        state = ""
+        if self.x is not None:
+            with np.printoptions(precision=4, threshold=60):
+                state = f"; state {np.array2string(self.x)}"
         super().__init__(
             f"joint {joint!r} {what} {self.value:.6g} N m/rad{when}: must be in "
-            f"[{self.low:.6g}, {self.high:.6g}] N m/rad (and > 0)"
+            f"[{self.low:.6g}, {self.high:.6g}] N m/rad (and > 0){state}"
         )
 
 

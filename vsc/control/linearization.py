@@ -22,6 +22,13 @@ as in eq. (18) gives −M⁻¹Φγ, the sign eq. (28) has. Per joint the 2×2 bl
 = γ/(cB) · f f′ (g′² − g g″), so Q is singular exactly where γ = 0, f = 0,
 f′ = 0 or g′² = g g″ (condition (22) for linear springs: k > 0, γ ≠ 0).
 
+On the valid set of every built-in model f > 0, f′ > 0 (the branch the models use) and
+g′² − g g″ > 0, so the determinant has the sign of γ. The laws therefore count a block as
+singular where det·sign(γ) is not positive (relative to ``SINGULAR_TOLERANCE``): at the
+singular set and beyond it, so a trajectory that steps across the set between two
+evaluations (the cubic transmission's s = −a2/(2 a1), or k through 0 for a linear spring)
+ends in :class:`~vsc.exceptions.SingularDecouplingError` rather than in an exploding input.
+
 Nothing here divides by M: the law is solved in torque space,
 A τ − C u = M v_q + r₀, with r₀ = −M α_q.
 """
@@ -38,6 +45,12 @@ from vsc.exceptions import SingularDecouplingError
 #: Relative size below which a joint's 2×2 decoupling block counts as singular.
 SINGULAR_TOLERANCE = 1e-12
 
+#: Why a block is singular (the message of SingularDecouplingError, both backends).
+SINGULAR_REASON = (
+    "det of [[φ_δ/(cB), −φ_s γ], [−σ_δ/(cB), σ_s γ]] is zero or has the wrong sign: the "
+    "state reached or crossed the singular set (condition (22): k > 0 and γ ≠ 0 for "
+    "linear springs; f f′ ≠ 0 for antagonistic joints)")
+
 
 class LinearizationTerms(NamedTuple):
     """Everything the linearizing laws need at one state x_e.
@@ -51,6 +64,8 @@ class LinearizationTerms(NamedTuple):
         alpha_sigma: Stiffness drift α_σ [N m/(rad s²)], ``(n,)``.
         A, C, E, F: Diagonals of the decoupling blocks (module docstring).
         det: Per-joint determinant A F − C E of the 2×2 blocks.
+        gamma: γ of the stiffness side s̈ = β + γ u_k, ``(n,)`` (its sign is det's on the
+            valid set).
     """
 
     q: np.ndarray
@@ -67,6 +82,7 @@ class LinearizationTerms(NamedTuple):
     E: np.ndarray
     F: np.ndarray
     det: np.ndarray
+    gamma: np.ndarray | None = None
 
     def decoupling_matrix(self) -> np.ndarray:
         """The decoupling matrix Q(x_e), eq. (21)/(28), shape ``(2n, 2n)``."""
@@ -144,7 +160,7 @@ class Linearizer:
         E = sig_d / self._cB
         F = sig_s * gamma
         return LinearizationTerms(q, dq, ddq, d3q, sigma, dsigma, M, r0, alpha_sigma,
-                                  A, C, E, F, A * F - C * E)
+                                  A, C, E, F, A * F - C * E, np.asarray(gamma, dtype=float))
 
     def solve(self, terms: LinearizationTerms, v_q: np.ndarray, v_k: np.ndarray,
               x: np.ndarray, time: float | None = None,
@@ -175,13 +191,10 @@ class Linearizer:
         rhs_k = v_k - terms.alpha_sigma
         det = terms.det
         scale = np.abs(terms.A * terms.F) + np.abs(terms.C * terms.E)
-        bad = np.flatnonzero(~(np.abs(det) > SINGULAR_TOLERANCE * np.maximum(scale, 1e-300)))
+        signed = det * np.sign(terms.gamma) if terms.gamma is not None else np.abs(det)
+        bad = np.flatnonzero(~(signed > SINGULAR_TOLERANCE * np.maximum(scale, 1e-300)))
         if bad.size:
-            raise SingularDecouplingError(
-                x, bad,
-                "det of [[φ_δ/(cB), −φ_s γ], [−σ_δ/(cB), σ_s γ]] is zero "
-                "(condition (22): k > 0 and γ ≠ 0 for linear springs; f f′ ≠ 0 for antagonistic "
-                "joints)", time)
+            raise SingularDecouplingError(x, bad, SINGULAR_REASON, time)
         tau = (terms.F * rhs_q + terms.C * rhs_k) / det
         u_k = (terms.E * rhs_q + terms.A * rhs_k) / det
         return np.concatenate([tau, u_k])

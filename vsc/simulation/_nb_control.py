@@ -196,7 +196,9 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         else:
             det = A[j] * F[j] - C[j] * E[j]
             scale = np.abs(A[j] * F[j]) + np.abs(C[j] * E[j])
-            if not np.abs(det) > SINGULAR_TOLERANCE * max(scale, 1e-300):
+            # det has the sign of γ on the valid set (vsc.control.linearization)
+            signed = det if gamma[j] > 0.0 else (-det if gamma[j] < 0.0 else 0.0)
+            if not signed > SINGULAR_TOLERANCE * max(scale, 1e-300):
                 bad[j] = 1
                 status = SINGULAR_DECOUPLING
             u[j] = (F[j] * rhs_q + C[j] * rhs_k[j]) / det

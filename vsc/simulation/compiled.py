@@ -35,8 +35,9 @@ The rigid-body terms come from :mod:`vsc.dynamics.compiled`.
 Failures inside the loop come back as a status and are raised as the Python path raises
 them: :class:`~vsc.exceptions.SimulationDivergedError` (last good time and state),
 :class:`~vsc.exceptions.SingularDecouplingError` (state and time of the stage),
-:class:`~vsc.exceptions.StiffnessRangeError` (the feedforward's range check), each with the
-note "(raised during vsc.simulate at t = … s)".
+:class:`~vsc.exceptions.StiffnessRangeError` (the feedforward's range check, and the
+plant's range at every logged sample, checked on the logged rows after each chunk), each
+with the note "(raised during vsc.simulate at t = … s)".
 
 One control step, for benchmarks (``scripts/bench.py``)::
 
@@ -67,6 +68,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from vsc.control.linearization import SINGULAR_REASON as _SINGULAR_REASON
 from vsc.exceptions import (
     NonFiniteError,
     SimulationDivergedError,
@@ -103,10 +105,6 @@ CHUNK_DURATION = 0.25
 #: RK4 steps whose reference tables are evaluated at once (bounds their memory).
 CHUNK_STEPS = 20000
 
-_SINGULAR_REASON = (
-    "det of [[φ_δ/(cB), −φ_s γ], [−σ_δ/(cB), σ_s γ]] is zero "
-    "(condition (22): k > 0 and γ ≠ 0 for linear springs; f f′ ≠ 0 for antagonistic "
-    "joints)")
 _FF_SINGULAR_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
                        "cannot be tracked smoothly here")
 
@@ -618,6 +616,19 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
     raise AssertionError(f"unknown status {status} of the compiled loop")  # pragma: no cover
 
 
+def _check_range(plant: Any, bounds: tuple, samples: np.ndarray, sk: np.ndarray,
+                 xs: np.ndarray, start: int, end: int) -> None:
+    """Raise the StiffnessRangeError of the first logged row in [start, end) out of range."""
+    if end <= start:
+        return
+    from vsc.simulation.simulate import stiffness_range_error
+
+    exc = stiffness_range_error(plant, bounds, samples[start:end], sk[start:end, 0],
+                                xs[start:end])
+    if exc is not None:
+        raise exc
+
+
 def _evaluate_input(setup: CompiledSetup, t: float, x: np.ndarray) -> np.ndarray:
     qd, kd = setup.references(np.array([t]))
     u = np.empty(2 * setup.n)
@@ -712,7 +723,9 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         UnsupportedBackendError: If the combination is not supported.
         SimulationDivergedError: If the state becomes non-finite or exceeds ``bound``.
         SingularDecouplingError: If the law is undefined at a state reached.
-        StiffnessRangeError: If a feedforward-based law gets σ_d outside the model's range.
+        StiffnessRangeError: If a feedforward-based law gets σ_d outside the model's range,
+            or a logged state's σ leaves the plant's range (checked after each chunk, on
+            the rows logged before any failure).
     """
     setup = build_setup(plant, controller) if setup is None else setup
     n = setup.n
@@ -725,6 +738,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     x = np.ascontiguousarray(x0, dtype=float).copy()
     b = -1.0 if bound is None else float(bound)
     pa, ca = setup.models, setup.control_args
+    bounds = plant.stiffness_bounds()
     if mode == "continuous":
         S = count - 1
         per_chunk = max(1, int(round(CHUNK_DURATION / max(samples[1] - samples[0], 1e-300))))
@@ -750,6 +764,10 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                     qd_sample[a:z + 1], kd_sample[a:z + 1], qd_stage[3 * steps * a:3 * steps * z],
                     kd_stage[3 * steps * a:3 * steps * z], i1 == S, b, i0, xs, us, sk, x_out,
                     err_x, info, bad)
+                end = i1 + 1 if i1 == S else i1
+                if status != C.OK:  # the rows logged before the failure
+                    end = i0 + int(np.searchsorted(samples[i0:end], t_fail, side="left"))
+                _check_range(plant, bounds, samples, sk, xs, i0, end)
                 if status != C.OK:
                     raise _failure(setup, controller.plant, status, t_fail, h_fail,
                                    x_out.copy(), err_x, info, bad, bound, False)
@@ -787,6 +805,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                 *pa, *ca, x, u_held, pts, np.ascontiguousarray(is_sample[sl]),
                 np.ascontiguousarray(is_control[sl]), cnt, qd_c, kd_c, last, b, row, xs, us,
                 sk, x_out, err_x, info, bad)
+            _check_range(plant, bounds, samples, sk, xs, row, row + logged)
             if status != C.OK:
                 raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(), err_x,
                                info, bad, bound, True)

@@ -12,6 +12,11 @@ Two ways of closing the loop:
 
 The default RK4 step is chosen from the plant (see :func:`default_time_step`).
 
+Every logged sample's joint stiffness σ is checked against the plant's range
+(``plant.stiffness_bounds()``, within :data:`RANGE_SLACK`): a state that leaves it ends the
+run with :class:`~vsc.exceptions.StiffnessRangeError` (time, joint and state), on both
+backends.
+
 The simulated ``plant`` and the controller's own model (``controller.plant``) may differ in
 their numbers (model error: build the plant with :func:`vsc.model.perturbed_plant`), not
 in their structure (:func:`vsc.model.check_compatible_models`); ``meta["plant"]`` and
@@ -27,7 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from vsc._validation import as_vector
-from vsc.exceptions import ParameterError
+from vsc.exceptions import ParameterError, StiffnessRangeError
 from vsc.simulation.integrators import (
     METHODS,
     integrate_rk4,
@@ -43,6 +48,11 @@ from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
 #: step and its phase drifts by (ω h)⁵/120 ≈ 8e-6 rad per step; at ω h = 0.5 these are 64
 #: and 32 times larger (≈ 7 % of the motor-mode energy lost in 0.05 s on the two-link arm).
 STEP_FACTOR: float = 0.25
+
+#: A logged joint stiffness may leave the plant's range by this fraction of the range's
+#: width before the run stops with StiffnessRangeError (round-off of a reference that
+#: touches a bound).
+RANGE_SLACK: float = 1e-9
 
 #: Sample interval used when ``sample_period`` is not given, continuous mode [s].
 DEFAULT_SAMPLE_PERIOD: float = 1e-3
@@ -191,6 +201,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         NonFiniteError: If ``x0`` or the controller's first output is not finite.
         SimulationDivergedError: If the state becomes non-finite or exceeds ``bound``
             (with the last good time and state).
+        StiffnessRangeError: If a logged state's joint stiffness leaves the plant's range
+            (with the time and the state).
+        SingularDecouplingError: If a feedback-linearizing law reaches (or steps across)
+            its singular set (with the time, state and joints).
         VscError: Whatever the controller or plant raise (e.g. ``SingularDecouplingError``)
             propagates, with its ``time`` attribute set when it was None and a note with
             the simulation time.
@@ -412,6 +426,8 @@ class _Recorder:
         self.plant = plant
         self.controller = controller
         self.stiffness = plant.stiffness
+        bounds = getattr(plant, "stiffness_bounds", None)
+        self.bounds = bounds() if callable(bounds) else None
         self.n = n
         self.t = t
         count = t.size
@@ -435,6 +451,11 @@ class _Recorder:
         a["s"][i] = s
         a["ds"][i] = ds
         a["k"][i] = self.stiffness.joint_stiffness(q, theta, s)
+        if self.bounds is not None:
+            exc = stiffness_range_error(self.plant, self.bounds, self.t[i:i + 1],
+                                        a["k"][i:i + 1], x[None, :])
+            if exc is not None:
+                raise exc
         # σ = f(s) g'(δ), δ = q − θ  ⇒  σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇.
         a["dk"][i] = df * ds * dg + f * ddg * (dq - dtheta)
         a["tau"][i] = u[:self.n]
@@ -451,6 +472,35 @@ class _Recorder:
     def results(self, meta: dict) -> Results:
         """Bundle the log into :class:`Results`."""
         return Results(t=self.t.copy(), meta=meta, **self.arrays)
+
+
+def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],
+                          t: np.ndarray, sigma: np.ndarray,
+                          states: np.ndarray) -> BaseException | None:
+    """The StiffnessRangeError of the first logged sample whose σ leaves ``bounds``, or None.
+
+    Args:
+        plant: The simulated plant (for the joint names).
+        bounds: ``(low, high)`` ``(n,)`` in [N m/rad] (``plant.stiffness_bounds()``).
+        t: Sample times ``(R,)`` in [s].
+        sigma: Logged joint stiffness ``(R, n)`` in [N m/rad].
+        states: Logged states ``(R, 6n)``.
+
+    Returns:
+        The error (time, joint, value, range and state; annotated with the time) or None.
+    """
+    low, high = bounds
+    slack = RANGE_SLACK * (high - low)
+    out = ~(sigma > 0.0) | (sigma < low - slack) | (sigma > high + slack)
+    if not out.any():
+        return None
+    row, joint = (int(v) for v in np.argwhere(out)[0])
+    names = getattr(plant, "joint_names", None)
+    name = names[joint] if names is not None else joint
+    exc = StiffnessRangeError(name, sigma[row, joint], low[joint], high[joint],
+                              time=float(t[row]), x=states[row])
+    _annotate(exc, float(t[row]))
+    return exc
 
 
 def _controller_output(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
