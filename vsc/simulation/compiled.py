@@ -199,6 +199,11 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         return f"integrator {integrator!r} (the compiled loop integrates with 'rk4' only)"
     if type(plant) is not VariableStiffnessArm:
         return f"plant of type {type(plant).__name__} (only vsc.model.VariableStiffnessArm)"
+    kinds = (DynamicFeedbackLinearization, StaticFeedbackLinearization, FeedforwardController,
+             MotorPDController)
+    if type(controller) not in kinds:
+        return (f"controller of type {type(controller).__name__} (only "
+                + ", ".join(k.__name__ for k in kinds) + ")")
     model = getattr(controller, "plant", None)
     if type(model) is not VariableStiffnessArm:
         return (f"the controller's model of type {type(model).__name__} (only "
@@ -211,11 +216,6 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 what += f" with transmission {type(stiffness.transmission).__name__}"
             return (f"{who}stiffness model {what} (kind {getattr(stiffness, 'kind', '?')!r}) "
                     "has no compiled form (user callables or a user subclass)")
-    kinds = (DynamicFeedbackLinearization, StaticFeedbackLinearization, FeedforwardController,
-             MotorPDController)
-    if type(controller) not in kinds:
-        return (f"controller of type {type(controller).__name__} (only "
-                + ", ".join(k.__name__ for k in kinds) + ")")
     if controller.q_ref is None:
         return "the controller has no position reference"
     try:
