@@ -325,3 +325,14 @@ def test_scenario_plant_table_errors(table, match):
     data["plant"] = table
     with pytest.raises(ScenarioError, match=match):
         Scenario.from_dict(data).build()
+
+
+def test_results_without_model_meta_still_load(tmp_path):
+    """A results file written before meta had "plant"/"controller_model" loads unchanged."""
+    plant, controller, x0, options = fig2_parts(0.01)
+    res = simulate(plant, controller, x0=x0, **options)
+    del res.meta["plant"], res.meta["controller_model"]
+    res.save(tmp_path / "old.npz")
+    back = Results.load(tmp_path / "old.npz")
+    assert "plant" not in back.meta and back.meta["vsa"] == res.meta["vsa"]
+    np.testing.assert_array_equal(back.q, res.q)
