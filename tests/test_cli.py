@@ -54,16 +54,20 @@ def run_dir(tmp_path_factory) -> Path:
 
 
 def test_simulate_writes_results_plot_and_animation(run_dir):
-    """`vsc simulate` writes results.npz (the run), fig2.png and a self-contained animation.html."""
-    assert sorted(p.name for p in run_dir.iterdir()) == ["animation.html", "fig2.png",
-                                                          "results.npz"]
+    """`vsc simulate` writes results.npz (the run), <scenario>.png, a self-contained
+    animation.html and the manifest that marks the folder as a vsc run."""
+    assert sorted(p.name for p in run_dir.iterdir()) == [".vsc-run.json", "animation.html",
+                                                          "results.npz", "short.png"]
+    manifest = json.loads((run_dir / ".vsc-run.json").read_text())
+    assert manifest["files"] == ["results.npz", "short.png", "animation.html"]
+    assert manifest["staging"] is False
     results = Results.load(run_dir / "results.npz")
     assert results.t[0] == 0.0 and results.t[-1] == pytest.approx(SHORT)
     assert results.meta["scenario"]["name"] == "short"
     assert results.meta["robot"]["name"] == "two_link_planar"
     errors = results.max_error()
     assert errors["q"] < 1e-8 and errors["k"] < 1e-6
-    assert (run_dir / "fig2.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (run_dir / "short.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (run_dir / "animation.html").read_text(encoding="utf-8")
     assert "<html" in page.lower()
     assert not re.search(r"<script[^>]+src=[\"']https?://", page)
@@ -87,7 +91,7 @@ def test_simulate_prints_the_summary_and_default_folder(tmp_path, monkeypatch, c
     out, err = capsys.readouterr()
     assert rc == 0, err
     assert (tmp_path / "vsc-out" / "tiny" / "results.npz").is_file()
-    assert not (tmp_path / "vsc-out" / "tiny" / "fig2.png").exists()
+    assert not (tmp_path / "vsc-out" / "tiny" / "tiny.png").exists()
     assert "vsc [" in err  # the progress bar
     for label in ("max position error", "max stiffness error", "simulated time",
                   "wall time", "real-time factor"):
@@ -99,22 +103,32 @@ def test_simulate_prints_the_summary_and_default_folder(tmp_path, monkeypatch, c
 
 
 def test_existing_output_needs_force(tmp_path, capsys):
-    """An existing non-empty output folder is refused (exit 2, one line); --force replaces it."""
+    """An earlier vsc run is refused (exit 2, one line) and replaced with --force; a folder
+    holding a file of the user's is refused even with --force, and the file is kept."""
     scenario = short_fig2(tmp_path, "again")
     out = tmp_path / "out"
-    out.mkdir()
-    (out / "old.txt").write_text("keep me")
-    rc = main(["simulate", str(scenario), "--out", str(out), "--no-progress"])
+    fast = ["--no-html", "--no-plot", "--no-progress", "--duration", "0.01"]
+    assert main(["simulate", str(scenario), "--out", str(out), *fast]) == 0
+    capsys.readouterr()
+    first = (out / "results.npz").read_bytes()
+    rc = main(["simulate", str(scenario), "--out", str(out), *fast])
     _, err = capsys.readouterr()
     assert rc == 2
     line = one_error_line(err)
     assert str(out) in line and "--force" in line
-    assert (out / "old.txt").read_text() == "keep me"
-    rc = main(["simulate", str(scenario), "--out", str(out), "--force", "--no-html",
-               "--no-plot", "--no-progress", "--duration", "0.01"])
+    assert (out / "results.npz").read_bytes() == first
+    rc = main(["simulate", str(scenario), "--out", str(out), "--force", *fast])
     capsys.readouterr()
     assert rc == 0
-    assert sorted(p.name for p in out.iterdir()) == ["results.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [".vsc-run.json", "results.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["again.toml", "out"]
+    (out / "old.txt").write_text("keep me")
+    rc = main(["simulate", str(scenario), "--out", str(out), "--force", *fast])
+    _, err = capsys.readouterr()
+    assert rc == 2
+    line = one_error_line(err)
+    assert "old.txt" in line and "not even with --force" in line
+    assert (out / "old.txt").read_text() == "keep me"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again.toml", "out"]
 
 

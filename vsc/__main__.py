@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
+import signal
 import sys
-import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Sequence
@@ -25,16 +25,16 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 import vsc
-from vsc.exceptions import OutputExistsError, ParameterError, VscError
+from vsc.exceptions import ParameterError, VscError
 
 #: Exit status of a user error (bad input), as argparse uses for usage errors.
 EXIT_USER_ERROR = 2
 #: Exit status of an unexpected failure.
 EXIT_FAILURE = 1
 
-#: Files ``vsc simulate`` writes into its output folder.
+#: Files ``vsc simulate`` writes into its output folder (and ``<scenario name>.png``, see
+#: :func:`plot_file_name`; the folder's manifest is :data:`vsc._output.MANIFEST`).
 RESULTS_FILE = "results.npz"
-PLOT_FILE = "fig2.png"
 ANIMATION_FILE = "animation.html"
 
 _USER_ERRORS = (VscError, FileNotFoundError, tomllib.TOMLDecodeError)
@@ -57,51 +57,18 @@ def _fmt_limit(value: float) -> str:
     return f"{value:.4g}"
 
 
-def _is_empty_dir(path: Path) -> bool:
-    return path.is_dir() and not any(path.iterdir())
+def _report_failure(what: str, exc: BaseException, verbose: bool) -> int:
+    """Print the one-line error of an output that failed; return its exit status."""
+    user = isinstance(exc, _USER_ERRORS)
+    if verbose or not user:
+        traceback.print_exception(type(exc), exc, exc.__traceback__)
+    print(f"vsc: error: {what}: {_one_line(exc)}", file=sys.stderr)
+    return EXIT_USER_ERROR if user else EXIT_FAILURE
 
 
-def _check_output_dir(out: Path, force: bool) -> None:
-    """Raise OutputExistsError if ``out`` exists (and is not an empty folder) without force."""
-    if out.exists() and not force and not _is_empty_dir(out):
-        raise OutputExistsError(out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError("--out", str(out), "a folder (the path is an existing file)")
-
-
-def _umask_modes() -> tuple[int, int]:
-    """The modes (folder, file) that the process's umask gives newly created paths."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o777 & ~mask, 0o666 & ~mask
-
-
-def _publish(staging: Path, out: Path, force: bool) -> None:
-    """Move the finished ``staging`` folder to ``out``, replacing it only with ``force``.
-
-    The temporary folder and files are created private (mode 0700/0600); they get the
-    modes the umask gives ordinary new files before they are published.
-    """
-    dir_mode, file_mode = _umask_modes()
-    for path in staging.iterdir():
-        os.chmod(path, file_mode)
-    os.chmod(staging, dir_mode)
-    _check_output_dir(out, force)
-    backup = None
-    if out.exists():
-        if _is_empty_dir(out):
-            out.rmdir()
-        else:
-            backup = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, backup)
-    try:
-        os.replace(staging, out)
-    except BaseException:
-        if backup is not None:
-            os.replace(backup, out)
-        raise
-    if backup is not None:
-        shutil.rmtree(backup, ignore_errors=True)
+def plot_file_name(scenario_name: str) -> str:
+    """The name of the tracking plot ``vsc simulate`` writes: ``<scenario name>.png``."""
+    return f"{scenario_name}.png"
 
 
 # --------------------------------------------------------------------------------------
@@ -110,42 +77,60 @@ def _publish(staging: Path, out: Path, force: bool) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """``vsc simulate``: run a scenario, write results, plot and animation, print a summary."""
+    """``vsc simulate``: run a scenario, write results, plot and animation, print a summary.
+
+    What can be checked is checked before the run, in this order: the scenario (robot,
+    URDF, references, ...), the output folder (see :mod:`vsc._output`), the meshes of the
+    3-D page, then in :func:`vsc.simulation.simulate` the memory, the stiffness
+    reference and the step. After the run, results.npz is written first; a failing plot
+    or page is reported (exit status 2) but the outputs that succeeded are published.
+    """
+    from vsc._output import RunFolder, check_run_folder, check_writable
     from vsc.scenario import load_scenario, run_scenario
 
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_simulation(duration=args.duration)
+    built = scenario.build()
     out = Path(args.out) if args.out else Path("vsc-out") / scenario.name
-    _check_output_dir(out, args.force)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    check_run_folder(out, args.force)
+    check_writable(out.parent, out.name)
+    arm = getattr(built[0], "arm", None)
+    if not args.no_html and arm is not None:
+        arm.visual_model  # noqa: B018 - loads the meshes: URDFError now, not after the run
+    plot_name = plot_file_name(scenario.name)
 
     if not args.no_progress:
         print(f"vsc: simulating {scenario.name!r} ({scenario.simulation['duration']:g} s, "
               f"{scenario.controller}, {scenario.simulation.get('mode', 'continuous')})",
               file=sys.stderr)
     start = time.perf_counter()
-    results = run_scenario(scenario, progress=not args.no_progress)
+    results = run_scenario(scenario, progress=not args.no_progress, built=built)
     wall = time.perf_counter() - start
 
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-    try:
-        results.save(staging / RESULTS_FILE)
-        written = [RESULTS_FILE]
+    failures: list[tuple[str, BaseException]] = []
+    with RunFolder(out, args.force, {"scenario": scenario.name}) as run:
+        results.save(run.path(RESULTS_FILE))
+        run.add(RESULTS_FILE)
         if not args.no_plot:
             from vsc.viewer import plot_fig2
 
-            plot_fig2(results, staging / PLOT_FILE, title=scenario.name)
-            written.append(PLOT_FILE)
+            try:
+                plot_fig2(results, run.path(plot_name), title=scenario.name)
+                run.add(plot_name)
+            except Exception as exc:  # noqa: BLE001 - reported below, the run is kept
+                failures.append((f"could not write {out / plot_name}", exc))
         if not args.no_html:
             from vsc.viewer import write_animation_html
 
-            write_animation_html(results, staging / ANIMATION_FILE, title=scenario.name)
-            written.append(ANIMATION_FILE)
-        _publish(staging, out, args.force)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+            try:
+                write_animation_html(results, run.path(ANIMATION_FILE), arm=arm,
+                                     title=scenario.name, note=_note)
+                run.add(ANIMATION_FILE)
+            except Exception as exc:  # noqa: BLE001 - reported below, the run is kept
+                failures.append((f"could not write {out / ANIMATION_FILE}", exc))
+        run.publish()
+    written = run.files
 
     errors = results.max_error()
     simulated = results.duration
@@ -155,12 +140,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _out(f"simulated time      {simulated:.3f} s")
     loop = float(results.meta.get("wall_time", wall))
     compile_time = float(results.meta.get("compile_time") or 0.0)
-    extra = f", {compile_time:.1f} s compiling (first run only)" if compile_time >= 0.5 else ""
+    extra = ""
+    if results.meta.get("compiled_now"):
+        extra = f", {compile_time:.1f} s compiling (first run only)"
+    elif compile_time >= 0.5:
+        extra = f", {compile_time:.1f} s loading the compiled kernel"
     _out(f"wall time           {loop:.2f} s simulating ({wall:.2f} s in all{extra})")
     _out(f"real-time factor    {simulated / loop:.3g}" if loop > 0 else
          "real-time factor    inf")
     _out(f"wrote               {', '.join(str(out / name) for name in written)}")
-    return 0
+    status = 0
+    for what, exc in failures:
+        status = max(status, _report_failure(what, exc, args.verbose))
+    return status
+
+
+def _note(text: str) -> None:
+    print(f"vsc: note: {text}", file=sys.stderr)
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
@@ -169,21 +165,34 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     results = Results.load(args.results)
     src = Path(args.results)
+    others = [Results.load(p) for p in args.compare or ()]
+    if args.compare:
+        out = Path(args.out) if args.out else src.with_name(f"{src.stem}_comparison.png")
+    else:
+        out = Path(args.out) if args.out else src.with_suffix(".png")
+    _check_output_file(out, args.force, [src, *map(Path, args.compare or ())])
     if args.compare:
         from vsc.viewer import plot_comparison
 
-        others = [Results.load(p) for p in args.compare]
-        out = Path(args.out) if args.out else src.with_name(f"{src.stem}_comparison.png")
         labels = [_label(src, results)] + [_label(Path(p), r)
                                            for p, r in zip(args.compare, others)]
         plot_comparison([results, *others], labels, out)
     else:
         from vsc.viewer import plot_fig2
 
-        out = Path(args.out) if args.out else src.with_suffix(".png")
         plot_fig2(results, out, title=_label(src, results))
     _out(f"wrote {out}")
     return 0
+
+
+def _check_output_file(out: Path, force: bool, inputs: Sequence[Path]) -> None:
+    """The rule for a file a command writes (see :func:`vsc._io.check_output_file`)."""
+    from vsc._io import check_output_file
+
+    for source in inputs:
+        if out.exists() and source.exists() and os.path.samefile(out, source):
+            raise ParameterError("--out", str(out), "a new file, not one of the files read")
+    check_output_file(out, force)
 
 
 def _label(path: Path, results: Any) -> str:
@@ -197,11 +206,15 @@ def cmd_view(args: argparse.Namespace) -> int:
     """``vsc view``: live Meshcat replay (prints the URL), or an offline HTML file."""
     from vsc.simulation import Results
 
+    from vsc.viewer.animation import check_fps
+
+    check_fps(args.fps)
     results = Results.load(args.results)
     if args.html:
         from vsc.viewer import write_animation_html
 
-        path = write_animation_html(results, args.html, fps=args.fps)
+        _check_output_file(Path(args.html), args.force, [Path(args.results)])
+        path = write_animation_html(results, args.html, fps=args.fps, note=_note)
         _out(f"wrote {path}")
         return 0
     from vsc.viewer import view_results
@@ -344,7 +357,14 @@ def cmd_inspect(args: argparse.Namespace) -> int:
              f"{_fmt_limit(j.effort_limit):>8}")
     _out("  limits in rad (m), rad/s (m/s), N m (N)")
     _out("  body masses [kg]: " + ", ".join(f"{name} {mass:.4g}" for name, mass in report.masses))
-    _out(f"  total mass {report.total_mass:.4g} kg")
+    moving = sum(mass for _, mass in report.masses)
+    base = report.total_mass - moving
+    carried = "links on fixed joints"
+    if report.supported and report.locked_joints:
+        carried += " and the locked links"
+    _out(f"  total mass {report.total_mass:.4g} kg: the moving bodies above {moving:.4g} kg "
+         f"({carried} counted in the body that carries them) + the fixed base "
+         f"{base:.4g} kg")
     if report.supported:
         locks = (f" with {', '.join(report.locked_joints)} locked" if report.locked_joints
                  else " as it is")
@@ -387,14 +407,17 @@ def get_argument_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run a scenario (default: the paper's fig2)",
                        description="Run a scenario file (or a bundled scenario) and write "
-                       "DIR/results.npz, DIR/fig2.png and DIR/animation.html.")
+                       "DIR/results.npz, DIR/<scenario>.png (the tracking plot, Fig. 2 style) and "
+                       "DIR/animation.html.")
     p.add_argument("scenario", nargs="?", default="fig2",
                    help="a scenario .toml file or a bundled scenario name (default: fig2; "
                         "see `vsc scenarios`)")
     p.add_argument("--out", metavar="DIR", help="output folder (default: vsc-out/<name>)")
-    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier vsc run in DIR (a folder with files vsc did not "
+                        "write is never replaced)")
     p.add_argument("--no-html", action="store_true", help="do not write animation.html")
-    p.add_argument("--no-plot", action="store_true", help="do not write fig2.png")
+    p.add_argument("--no-plot", action="store_true", help="do not write <scenario>.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--duration", type=float, metavar="SECONDS",
                    help="override [simulation] duration [s]")
@@ -406,12 +429,18 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="image file (default: next to RESULTS, .png)")
     p.add_argument("--compare", nargs="+", metavar="OTHER.npz",
                    help="other results to overlay")
+    p.add_argument("--force", action="store_true",
+                   help="replace an image vsc wrote earlier (never a file of yours)")
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("view", help="replay results in 3-D (live Meshcat or an HTML file)")
     p.add_argument("results", metavar="RESULTS.npz")
     p.add_argument("--html", metavar="FILE", help="write an offline animation instead")
-    p.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="animation frames per second (0.01 to 240; a long run gets at most "
+                        "3600 frames)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an HTML file vsc wrote earlier (never a file of yours)")
     p.add_argument("--no-block", action="store_true",
                    help="return after the replay instead of waiting for Ctrl-C")
     p.add_argument("--duration", type=float, metavar="SECONDS",
@@ -443,6 +472,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=cmd_scenarios)
+    for command in sub.choices.values():  # `vsc simulate --verbose` as `vsc --verbose simulate`
+        command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                             help="print the traceback of errors")
     return parser
 
 
@@ -487,11 +519,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args([_protect_number(a) for a in argv])
     except SystemExit as exc:  # --help, --version, usage errors
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USER_ERROR
+    previous = _terminate_on_sigterm()
     try:
         return int(args.func(args))
     except KeyboardInterrupt:
         print("vsc: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("vsc: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except _USER_ERRORS as exc:
         if args.verbose:
             traceback.print_exc()
@@ -501,6 +537,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         traceback.print_exc()
         print("vsc: unexpected error (a bug?): the traceback is above", file=sys.stderr)
         return EXIT_FAILURE
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class _Terminated(BaseException):
+    """Raised by the SIGTERM handler, so that ``finally`` blocks remove staging files."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated()
+
+
+def _terminate_on_sigterm() -> Any:
+    """Make SIGTERM raise :class:`_Terminated` (in the main thread); return the old handler."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except (ValueError, OSError):  # pragma: no cover - no signals here
+        return None
 
 
 if __name__ == "__main__":

@@ -298,11 +298,77 @@ class OutputExistsError(VscError, FileExistsError):
 
     Attributes:
         path: The existing file or folder.
+        reason: Why it is refused and what to do.
     """
 
-    def __init__(self, path: Any):
+    def __init__(self, path: Any, reason: str | None = None):
         self.path = str(path)
-        super().__init__(f"{self.path} exists already: pass --force (force=True) to overwrite it")
+        self.reason = reason or ("vsc wrote it: pass --force to replace it, or choose "
+                                 "another output")
+        super().__init__(f"{self.path} exists already: {self.reason}")
+
+
+class OutputNotOursError(OutputExistsError):
+    """An existing output that vsc did not write, so it never replaces it (even with --force).
+
+    Attributes:
+        path: The existing file or folder.
+        foreign: The entries vsc did not write (names inside a folder, or the file itself).
+    """
+
+    def __init__(self, path: Any, foreign: Sequence[str], what: str = "folder"):
+        self.foreign = tuple(str(f) for f in foreign)
+        if what == "folder":
+            reason = (f"the folder holds files vsc did not write ({_list(self.foreign, 8)}): "
+                      "vsc never replaces them, not even with --force; choose another "
+                      "output folder, or move those files away")
+        else:
+            reason = (f"the {what} was not written by vsc: vsc never replaces it, not even "
+                      "with --force; choose another output file, or move it away")
+        super().__init__(path, reason)
+
+
+class OutputLocationError(VscError, OSError):
+    """An output place that cannot or must not be written (read-only, full, missing, unsafe).
+
+    Attributes:
+        path: The file or folder asked for.
+        reason: What is wrong and what would be valid.
+    """
+
+    def __init__(self, path: Any, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"cannot write {self.path}: {reason}")
+
+
+class InsufficientMemoryError(VscError, MemoryError):
+    """A run whose logged samples would not fit in the memory available to it.
+
+    Attributes:
+        needed: Bytes the logged arrays would take.
+        limit: Bytes the run may use.
+        samples: Number of logged samples.
+    """
+
+    def __init__(self, needed: float, limit: float, samples: float, hint: str):
+        self.needed = float(needed)
+        self.limit = float(limit)
+        self.samples = float(samples)
+        super().__init__(
+            f"the run would log {self.samples:.4g} samples taking {format_bytes(needed)}, "
+            f"more than the {format_bytes(limit)} it may use (half of the memory available "
+            f"now): {hint}")
+
+
+def format_bytes(count: float) -> str:
+    """A byte count in binary units, e.g. ``1.46 TiB``."""
+    value = float(count)
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(value) < 1024.0 or unit == "PiB":
+            return f"{value:.3g} {unit}" if unit != "B" else f"{value:.0f} B"
+        value /= 1024.0
+    return f"{value:.3g} EiB"  # pragma: no cover
 
 
 class ResultsNotFoundError(ResultsFormatError, FileNotFoundError):

@@ -991,12 +991,14 @@ def load_scenario(path_or_name: str | os.PathLike) -> Scenario:
     return Scenario.from_dict(data, path, text)
 
 
-def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False) -> Any:
+def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False,
+                 built: tuple | None = None) -> Any:
     """Build and simulate a scenario.
 
     Args:
         scenario: A :class:`Scenario`, a scenario file or a bundled scenario's name.
         progress: Whether to draw a progress bar on stderr.
+        built: What ``scenario.build()`` returned, when the caller built it already.
 
     Returns:
         The :class:`vsc.simulation.Results`; ``meta["scenario"]`` holds
@@ -1013,7 +1015,7 @@ def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False)
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    plant, controller, x0, options = scenario.build()
+    plant, controller, x0, options = scenario.build() if built is None else built
     results = simulate(plant, controller, x0=x0, progress=progress, **options)
     results.meta["scenario"] = scenario.describe()
     return results

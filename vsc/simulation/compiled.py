@@ -570,19 +570,39 @@ def is_compiled() -> bool:
     return bool(_run_continuous.signatures) and bool(_run_sampled.signatures)
 
 
+def compiled_in_this_process() -> bool:
+    """Whether numba compiled a loop in this process (False: none, or loaded from cache)."""
+    try:
+        return any(sum(d.stats.cache_misses.values()) > 0
+                   for d in (_run_continuous, _run_sampled))
+    except AttributeError:  # pragma: no cover - a numba without stats
+        return is_compiled()
+
+
+def _cached() -> bool:
+    """Whether numba's cache holds machine code of both loops (so warm_up only loads it)."""
+    try:
+        return all(bool(d._cache._cache_file._load_index())
+                   for d in (_run_continuous, _run_sampled))
+    except Exception:  # noqa: BLE001 - numba internals: unknown counts as not cached
+        return False
+
+
 def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
     """Compile (or load from the cache) both loops for this setup's types.
 
     Args:
         setup: A setup (its array types select the specialization).
-        stream: Where to print "compiling ..." (None: print nothing).
+        stream: Where to print "compiling ..." when the cache does not have the loops
+            (None: print nothing).
 
     Returns:
-        The time it took in [s] (0 if nothing was to be done).
+        The time it took in [s] (0 if nothing was to be done);
+        :func:`compiled_in_this_process` says whether it compiled or loaded.
     """
     if is_compiled():
         return 0.0
-    if stream is not None:
+    if stream is not None and not _cached():
         stream.write("vsc: compiling the simulation kernel (first use; cached afterwards) ...\n")
         stream.flush()
     start = time.perf_counter()

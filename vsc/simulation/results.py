@@ -11,7 +11,9 @@ import io
 import json
 import math
 import os
+import struct
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -121,6 +123,8 @@ class Results:
         Raises:
             ParameterError: If ``path`` does not end in ``.npz``.
             TypeError: If ``meta`` is not JSON-able.
+            OutputLocationError: If the folder does not exist or the file cannot be written
+                (read-only or full disk); the message names ``path``.
         """
         path = Path(path)
         if path.suffix != ".npz":
@@ -153,7 +157,11 @@ class Results:
         if not path.is_file():
             raise ResultsNotFoundError(path)
         try:
-            with np.load(path, allow_pickle=False) as archive:
+            loaded = np.load(path, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):
+                raise ResultsFormatError(path, "a single .npy array, not an .npz archive of "
+                                         "a vsc results file")
+            with loaded as archive:
                 names = set(archive.files)
                 if "meta" not in names:
                     raise ResultsFormatError(path, "no 'meta' array: not a vsc results file")
@@ -161,8 +169,15 @@ class Results:
                 data = {name: archive[name] for name in ARRAYS if name in names}
         except ResultsFormatError:
             raise
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise ResultsFormatError(path, f"not a readable .npz archive ({exc})") from exc
+        except MemoryError as exc:
+            raise ResultsFormatError(path, "an array in it is too large to read (a corrupt "
+                                     "header?)") from exc
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error, KeyError,
+                TypeError, AttributeError, IndexError, struct.error,
+                NotImplementedError, UnicodeError) as exc:
+            reason = " ".join(str(exc).split())[:200] or type(exc).__name__
+            raise ResultsFormatError(path, f"not a readable .npz archive, truncated or "
+                                     f"corrupt ({reason})") from exc
         if text.shape != () or text.dtype.kind != "U":
             raise ResultsFormatError(path, "'meta' must be a JSON string")
         try:

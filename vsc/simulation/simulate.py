@@ -16,6 +16,7 @@ The default RK4 step is chosen from the plant (see :func:`default_time_step`).
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any, Protocol
 
@@ -137,6 +138,229 @@ def default_time_step(plant: Any, x0: np.ndarray, interval: float) -> tuple[floa
     return interval / steps, steps
 
 
+#: Fraction of the memory available when a run starts that its logged samples may take.
+MEMORY_FRACTION: float = 0.5
+
+#: Bytes a run holds per logged sample and joint: the 13 joint arrays of :class:`Results`
+#: and the compiled loop's logs of state (6), input (2) and stiffness (2), float64 each.
+BYTES_PER_SAMPLE_AND_JOINT: int = 8 * (13 + 10)
+
+#: Sample times whose stiffness reference is evaluated at once by the pre-run check.
+_REFERENCE_CHUNK = 100_000
+
+
+def check_before_running(plant: Any, controller: Any, x0: np.ndarray, *, mode: str,
+                         integrator: str, step: float | None, steps: int | None,
+                         dt: float | None, t0: float, duration: float, sample_period: float,
+                         control_period: float) -> None:
+    """Refuse a run that cannot succeed, before it starts (called by :func:`simulate`).
+
+    Three checks, cheapest first:
+
+    1. the logged samples fit in memory: their size (:data:`BYTES_PER_SAMPLE_AND_JOINT`
+       per sample and joint) must stay below :data:`MEMORY_FRACTION` of the memory
+       available now (``/proc/meminfo``'s MemAvailable, within a cgroup's limit);
+    2. the stiffness reference σ_d stays inside the device's range at every sample time
+       of the whole run (not only at ``t0``);
+    3. the RK4 step is inside RK4's stability region for every mode of the linearized
+       loop at the start (the closed loop ``x ↦ F(t, x, c(t, x))`` in continuous mode,
+       the plant under the held input in sampled mode): ``|R(h λ)| ≤ 1``, with
+       ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` (≈ ``h |λ| ≤ 2.78`` for a real λ, 2.83 for
+       an undamped mode). Physically growing modes (Re λ > 0) need only ``|R| ≤ |e^(hλ)|``.
+
+    Args:
+        plant: The plant.
+        controller: The controller.
+        x0: Initial state (6n), checked.
+        mode: ``"continuous"`` or ``"sampled"``.
+        integrator: The integrator (only ``"rk4"`` has its step checked).
+        step: The RK4 step the run will use in [s] (None for scipy methods).
+        steps: RK4 steps per interval.
+        dt: The ``dt`` asked for in [s] (None: default or ``substeps``).
+        t0: Start time in [s].
+        duration: Simulated time in [s].
+        sample_period: Logging interval in [s].
+        control_period: Hold interval of sampled mode in [s].
+
+    Raises:
+        InsufficientMemoryError: If the logged samples would not fit.
+        StiffnessRangeError: At the first sample time and joint where σ_d leaves the range.
+        ParameterError: If the step is beyond RK4's stability limit (the message gives the
+            largest stable ``dt``).
+    """
+    n = int(plant.n)
+    _check_memory(n, duration, sample_period, mode, control_period)
+    _check_stiffness_reference(plant, controller, t0, t0 + duration, sample_period)
+    if integrator == "rk4" and step is not None:
+        _check_step(plant, controller, x0, t0, mode, step, steps, dt)
+
+
+def _available_memory() -> float | None:
+    """Bytes of memory available to this process now, or None if unknown."""
+    available = None
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    available = float(line.split()[1]) * 1024.0
+                    break
+    except OSError:
+        pass
+    if available is None:
+        try:
+            available = float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            return None
+    try:  # a cgroup v2 limit (containers)
+        limit = open("/sys/fs/cgroup/memory.max", encoding="ascii").read().strip()
+        used = open("/sys/fs/cgroup/memory.current", encoding="ascii").read().strip()
+        if limit != "max":
+            available = min(available, max(0.0, float(limit) - float(used)))
+    except (OSError, ValueError):
+        pass
+    return available
+
+
+def _check_memory(n: int, duration: float, sample_period: float, mode: str,
+                  control_period: float) -> None:
+    from vsc.exceptions import InsufficientMemoryError
+
+    samples = duration / sample_period + 2.0
+    needed = samples * (BYTES_PER_SAMPLE_AND_JOINT * n + 8.0)
+    if mode == "sampled":  # the merged control and sample instants and their masks
+        needed += (duration / control_period + samples) * 10.0
+    available = _available_memory()
+    if available is None:
+        return
+    limit = MEMORY_FRACTION * available
+    if needed > limit:
+        longest = limit / (BYTES_PER_SAMPLE_AND_JOINT * n + 8.0) * sample_period
+        raise InsufficientMemoryError(
+            needed, limit, samples,
+            f"shorten the duration (at most about {longest:.3g} s at this sample period) "
+            f"or log less often (a longer sample_period than {sample_period:g} s)")
+
+
+def _check_stiffness_reference(plant: Any, controller: Any, t0: float, t_final: float,
+                               sample_period: float) -> None:
+    from vsc.exceptions import StiffnessRangeError
+    from vsc.simulation._reference_grid import grid_evaluator
+
+    k_ref = getattr(controller, "k_ref", None)
+    bounds = getattr(plant, "stiffness_bounds", None)
+    if k_ref is None or bounds is None:
+        return
+    low, high = (np.broadcast_to(np.asarray(b, dtype=float), (plant.n,)) for b in bounds())
+    evaluate = grid_evaluator(k_ref, 0)
+    times = sample_grid(t0, t_final, sample_period)
+    names = tuple(getattr(plant, "joint_names", ()) or range(plant.n))
+    for start in range(0, times.size, _REFERENCE_CHUNK):
+        chunk = times[start:start + _REFERENCE_CHUNK]
+        sigma = evaluate(chunk)[:, 0, :]
+        if sigma.shape[1] != plant.n:
+            return  # the controller's own checks report the shape
+        bad = ~np.isfinite(sigma) | ~(sigma > 0.0) | (sigma < low) | (sigma > high)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise StiffnessRangeError(names[j], sigma[i, j], low[j], high[j],
+                                      time=float(chunk[i]), what="stiffness reference")
+
+
+def rk4_amplification(z: np.ndarray) -> np.ndarray:
+    """RK4's amplification factor ``R(z) = 1 + z + z²/2 + z³/6 + z⁴/24`` on ``ẋ = λ x``."""
+    z = np.asarray(z, dtype=complex)
+    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+
+
+def largest_stable_step(eigenvalues: np.ndarray) -> float:
+    """The largest RK4 step in [s] for which every mode λ keeps ``|R(hλ)| ≤ max(1, |e^(hλ)|)``.
+
+    Args:
+        eigenvalues: The modes λ in [1/s] (complex).
+
+    Returns:
+        The step in [s] (inf when no mode limits it).
+    """
+    best = math.inf
+    for lam in np.asarray(eigenvalues, dtype=complex).ravel():
+        size = abs(lam)
+        if not np.isfinite(size) or size == 0.0:
+            continue
+
+        def stable(h: np.ndarray, lam: complex = lam) -> np.ndarray:
+            z = h * lam
+            return (np.abs(rk4_amplification(z))
+                    <= np.maximum(1.0, np.exp(z.real)) * (1.0 + 1e-9))
+
+        grid = np.linspace(0.0, 4.0 / size, 4001)[1:]
+        ok = stable(grid)
+        if ok.all():
+            continue
+        first = int(np.argmin(ok))
+        lo = 0.0 if first == 0 else float(grid[first - 1])
+        hi = float(grid[first])
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if stable(np.array([mid]))[0]:
+                lo = mid
+            else:
+                hi = mid
+        best = min(best, lo)
+    return best
+
+
+def _jacobian(f: Any, x: np.ndarray) -> np.ndarray:
+    """Central finite differences of ``f`` at ``x``."""
+    columns = []
+    for j in range(x.size):
+        h = 1e-6 * max(1.0, abs(float(x[j])))
+        e = np.zeros_like(x)
+        e[j] = h
+        columns.append((np.asarray(f(x + e), dtype=float) - np.asarray(f(x - e), dtype=float))
+                       / (2.0 * h))
+    return np.column_stack(columns)
+
+
+def _check_step(plant: Any, controller: Any, x0: np.ndarray, t0: float, mode: str,
+                step: float, steps: int | None, dt: float | None) -> None:
+    from vsc.exceptions import VscError
+
+    derivative = plant.derivative
+    try:
+        if mode == "continuous":
+            def loop(x: np.ndarray) -> np.ndarray:
+                return derivative(t0, x, controller(t0, x))
+        else:
+            u0 = np.asarray(controller(t0, x0), dtype=float)
+
+            def loop(x: np.ndarray) -> np.ndarray:
+                return derivative(t0, x, u0)
+        J = _jacobian(loop, x0)
+    except (VscError, ArithmeticError, ValueError, np.linalg.LinAlgError):
+        return  # the run itself reports what is wrong at x0
+    if not np.all(np.isfinite(J)):
+        return
+    eigenvalues = np.linalg.eigvals(J)
+    limit = largest_stable_step(eigenvalues)
+    if step <= limit:
+        return
+    fastest = float(np.max(np.abs(eigenvalues)))
+    which = "closed-loop" if mode == "continuous" else "held-input (sampled mode)"
+    if dt is not None:
+        name, value = "dt", dt
+        given = (f" (dt = {dt:g} s gives RK4 steps of {step:.3g} s)"
+                 if not math.isclose(dt, step) else "")
+    elif steps is not None and mode is not None:
+        name, value, given = "dt", step, " (the step of the given substeps)"
+    else:  # pragma: no cover - the default step is chosen stable
+        name, value, given = "dt", step, " (the default step)"
+    raise ParameterError(
+        name, value,
+        f"at most {limit:.4g} s{given}: with a longer step RK4 is unstable for the fastest "
+        f"{which} mode of this arm, |λ| = {fastest:.4g} rad/s (RK4 needs h |λ| below about "
+        "2.8; a few times shorter is also accurate)")
+
+
 def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np.ndarray,
              mode: str = "continuous", control_period: float = 1e-3,
              integrator: str = "rk4", dt: float | None = None, substeps: int | None = None,
@@ -177,7 +401,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
 
     Raises:
         ParameterError: If an option is invalid (unknown mode, integrator or backend,
-            non-positive periods or duration, both ``dt`` and ``substeps`` given).
+            non-positive periods or duration, both ``dt`` and ``substeps`` given), or the
+            RK4 step is beyond RK4's stability limit (see :func:`check_before_running`).
+        InsufficientMemoryError: If the logged samples would not fit in memory.
+        StiffnessRangeError: If the stiffness reference leaves the device's range at some
+            sample time (checked before the run), or the state leaves it.
         UnsupportedBackendError: If ``backend="compiled"`` and the combination is not
             supported (the message says what is not).
         ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
@@ -223,6 +451,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         else:
             _, steps = default_time_step(plant, x0, interval)
         step = interval / steps
+
+    check_before_running(plant, controller, x0, mode=mode, integrator=integrator, step=step,
+                         steps=steps, dt=dt, t0=t0, duration=duration,
+                         sample_period=sample_period, control_period=control_period)
 
     if backend != "python":
         compiled = _compiled_backend(plant, controller, integrator, backend)
@@ -335,6 +567,7 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
                  t0=t0, duration=duration, wall=wall, bound=run["bound"])
     meta["backend"] = "compiled"
     meta["compile_time"] = compile_time
+    meta["compiled_now"] = compile_time > 0.0 and compiled.compiled_in_this_process()
     return Results(t=samples.copy(), meta=meta, **arrays)
 
 

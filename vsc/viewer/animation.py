@@ -12,6 +12,7 @@ from __future__ import annotations
 import html
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
-from vsc._io import write_atomic
+from vsc._io import MARK, write_atomic
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import resolve_arm, stiffness_range, trajectory
 from vsc.viewer._meshcat import Visualizer
@@ -44,15 +45,38 @@ class _NamedTrack(AnimationTrack):
         return data
 
 
+#: The frame rates an animation may have [frames per second of simulated time].
+FPS_RANGE: tuple[float, float] = (0.01, 240.0)
+
+#: Default cap on the frames of an offline page: a longer run is shown at a lower frame
+#: rate (about 5 kB of page per frame of the two-link arm, 1 MB per 200 frames).
+MAX_FRAMES: int = 3600
+
+
+def check_fps(fps: float) -> float:
+    """``fps`` as a float, checked to lie in :data:`FPS_RANGE`.
+
+    Raises:
+        ParameterError: If it does not (or is not a number).
+    """
+    try:
+        value = float(fps)
+    except (TypeError, ValueError):
+        value = math.nan
+    low, high = FPS_RANGE
+    if not (low <= value <= high):
+        raise ParameterError("fps", fps, f"a number of frames per second in [{low:g}, "
+                             f"{high:g}]")
+    return value
+
+
 def sample_times(t: np.ndarray, fps: float) -> np.ndarray:
     """Frame times in [s] from ``t[0]`` to ``t[-1]`` at ``fps`` (the last sample included).
 
     Raises:
-        ParameterError: If ``fps`` is not positive and finite.
+        ParameterError: If ``fps`` is outside :data:`FPS_RANGE`.
     """
-    fps = float(fps)
-    if not (np.isfinite(fps) and fps > 0):
-        raise ParameterError("fps", fps, "a positive number of frames per second")
+    fps = check_fps(fps)
     duration = float(t[-1] - t[0])
     count = int(math.floor(duration * fps + 1e-9)) + 1
     return t[0] + np.arange(count) / fps
@@ -191,10 +215,41 @@ def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
     return scene, vis
 
 
+def frame_rate(results: Any, fps: float, max_frames: int | None = MAX_FRAMES
+               ) -> tuple[float, str | None]:
+    """The frame rate an offline page of ``results`` gets: ``fps``, lowered to fit a cap.
+
+    Args:
+        results: The run (its ``t``).
+        fps: The frame rate asked for, in :data:`FPS_RANGE`.
+        max_frames: Most frames of the page (None: no cap).
+
+    Returns:
+        ``(fps, note)``: the rate to use and a sentence saying it was lowered (else None).
+
+    Raises:
+        ParameterError: If ``fps`` is outside :data:`FPS_RANGE` or ``max_frames`` < 2.
+    """
+    fps = check_fps(fps)
+    if max_frames is None:
+        return fps, None
+    if isinstance(max_frames, bool) or int(max_frames) != max_frames or max_frames < 2:
+        raise ParameterError("max_frames", max_frames, "an integer >= 2, or None")
+    t = np.asarray(results.t, dtype=float)
+    duration = float(t[-1] - t[0]) if t.size else 0.0
+    if duration * fps + 1 <= max_frames:
+        return fps, None
+    lowered = (max_frames - 1) / duration
+    return lowered, (f"the run lasts {duration:.4g} s: the animation has {max_frames} frames "
+                     f"at {lowered:.3g} frames/s instead of {fps:g} (at most {max_frames} "
+                     "frames keep the page small)")
+
+
 def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None, *,
                          fps: float = 30.0, ghost: bool = True,
                          scale: StiffnessScale | None = None, loop: bool = True,
-                         title: str | None = None) -> Path:
+                         title: str | None = None, max_frames: int | None = MAX_FRAMES,
+                         note: Callable[[str], None] | None = None) -> Path:
     """Write a self-contained HTML file that replays a run in 3-D.
 
     The file embeds meshcat's viewer and the arm's meshes (no network access needed); the
@@ -211,15 +266,31 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
             metadata, else the range of ``k`` and ``k_des``.
         loop: Whether the animation repeats forever (else it plays once).
         title: Caption title (default: the arm's name).
+        max_frames: Most frames of the page (default :data:`MAX_FRAMES`; None: no cap): a
+            longer run is animated at a lower frame rate (see :func:`frame_rate`).
+        note: Called with a sentence when the frame rate was lowered (None: silent).
 
     Returns:
         The path written.
 
     Raises:
-        ParameterError: If ``fps`` is not positive, the arm cannot be resolved, or the
-            results have another number of joints than the arm.
+        ParameterError: If ``fps`` is outside :data:`FPS_RANGE`, the arm cannot be
+            resolved, or the results have another number of joints than the arm.
+        URDFError: If a mesh of the arm cannot be read.
+        OutputLocationError: If the file cannot be written.
     """
+    fps, lowered = frame_rate(results, fps, max_frames)
+    if lowered is not None and note is not None:
+        note(lowered)
     _, vis = build_recorded_scene(results, arm, fps=fps, ghost=ghost, scale=scale, loop=loop,
                                   title=title)
     page = vis.static_html()
+    page = page.replace("<head>", f'<head>\n<meta name="generator" content="vsc '
+                        f'{html.escape(_version())} {MARK}">', 1)
     return write_atomic(path, page.encode("utf-8"))
+
+
+def _version() -> str:
+    import vsc
+
+    return vsc.__version__

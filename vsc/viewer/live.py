@@ -71,6 +71,8 @@ class LiveViewer:
         if not (isinstance(port, (int, np.integer)) and 1 <= int(port) <= 65535):
             raise ParameterError("port", port, "an integer TCP port in [1, 65535]")
         self._closed = False
+        #: Whether a Ctrl-C stopped the last :meth:`play`.
+        self.interrupted = False
         self._log = tempfile.TemporaryFile()
         env = dict(os.environ)
         # The server runs as a plain script (vsc itself is not imported there).
@@ -231,7 +233,8 @@ class LiveViewer:
 
         Frames are sent at most ``fps`` times per second of wall-clock time; each shows the
         sample at the current playback time, so slow drawing drops frames instead of slowing
-        down. Ctrl-C stops the playback (the server keeps running).
+        down. Ctrl-C stops the playback (the server keeps running) and sets
+        :attr:`interrupted`.
 
         Args:
             results: A :class:`vsc.simulation.Results` of the loaded arm.
@@ -282,7 +285,7 @@ class LiveViewer:
                 if time.monotonic() >= deadline:
                     break
         except KeyboardInterrupt:
-            pass
+            self.interrupted = True
         return frames
 
     def static_html(self) -> str:
@@ -341,6 +344,9 @@ def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
             return viewer
         left = None if duration is None else max(0.0, start + duration - time.monotonic())
         viewer.play(results, speed=speed, loop=loop, max_time=left)
+        if viewer.interrupted:  # one Ctrl-C during the replay stops the viewer
+            viewer.close()
+            return viewer
         if duration is None:
             print("vsc viewer: playback done; press Ctrl-C to stop the server", flush=True)
         with contextlib.suppress(KeyboardInterrupt):

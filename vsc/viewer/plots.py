@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from vsc._io import write_atomic
+from vsc._io import MARK, write_atomic
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import trajectory
 
@@ -194,8 +194,20 @@ def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 120) -> Path:
                              "a file name ending in one of " +
                              ", ".join("." + s for s in sorted(supported)))
     buffer = io.BytesIO()
-    fig.savefig(buffer, format=fmt, dpi=dpi)
+    fig.savefig(buffer, format=fmt, dpi=dpi, metadata=_metadata(fmt))
     return write_atomic(path, buffer.getvalue())
+
+
+def _metadata(fmt: str) -> dict[str, str] | None:
+    """Metadata carrying vsc's mark (:data:`vsc._io.MARK`) where the format has a field."""
+    import vsc
+
+    text = f"vsc {vsc.__version__} {MARK}"
+    if fmt == "png":
+        return {"Software": text}
+    if fmt in ("pdf", "svg", "ps", "eps"):
+        return {"Creator": text}
+    return None
 
 
 def plot_fig2(results: Any, path: str | os.PathLike, *, joints: Sequence[int] | None = None,
