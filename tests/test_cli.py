@@ -54,8 +54,7 @@ def run_dir(tmp_path_factory) -> Path:
 
 
 def test_simulate_writes_results_plot_and_animation(run_dir):
-    """`vsc simulate` writes results.npz (the run), <scenario>.png, a self-contained
-    animation.html and the manifest that marks the folder as a vsc run."""
+    """`vsc simulate` writes results.npz, <scenario>.png, animation.html and a manifest."""
     assert sorted(p.name for p in run_dir.iterdir()) == [".vsc-run.json", "animation.html",
                                                           "results.npz", "short.png"]
     manifest = json.loads((run_dir / ".vsc-run.json").read_text())
@@ -103,8 +102,7 @@ def test_simulate_prints_the_summary_and_default_folder(tmp_path, monkeypatch, c
 
 
 def test_existing_output_needs_force(tmp_path, capsys):
-    """An earlier vsc run is refused (exit 2, one line) and replaced with --force; a folder
-    holding a file of the user's is refused even with --force, and the file is kept."""
+    """An earlier run needs --force; a folder with a user's file is kept even with --force."""
     scenario = short_fig2(tmp_path, "again")
     out = tmp_path / "out"
     fast = ["--no-html", "--no-plot", "--no-progress", "--duration", "0.01"]

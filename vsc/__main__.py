@@ -205,7 +205,6 @@ def _label(path: Path, results: Any) -> str:
 def cmd_view(args: argparse.Namespace) -> int:
     """``vsc view``: live Meshcat replay (prints the URL), or an offline HTML file."""
     from vsc.simulation import Results
-
     from vsc.viewer.animation import check_fps
 
     check_fps(args.fps)
