@@ -21,6 +21,7 @@ from vsc.control import (
     initial_state,
 )
 from vsc.exceptions import (
+    ParameterError,
     SimulationDivergedError,
     SingularDecouplingError,
     StiffnessRangeError,
@@ -368,13 +369,23 @@ def test_divergence_carries_time_and_state(mode):
 
 
 def test_nonfinite_state_is_divergence():
-    """A too-large step with a held input gives a non-finite state: divergence, with time."""
+    """A too-large step with a held input gives a non-finite state: divergence, with time.
+
+    simulate refuses such a step before the run (RK4's stability limit); the compiled loop
+    itself, given the step, reports the non-finite state it reaches.
+    """
+    from vsc.simulation import compiled
+    from vsc.simulation.integrators import sample_grid
+
     plant = make_plant("two_link_planar", "direct")
     controller = make_controller(plant, "motor_pd")
     x0 = initial_state(plant, controller.q_ref, controller.k_ref)
-    with pytest.raises(SimulationDivergedError, match="non-finite") as info:
+    with pytest.raises(ParameterError, match=r"dt = 0\.1: must be at most .* RK4 is unstable"):
         simulate(plant, controller, 20.0, x0, mode="sampled", control_period=0.1,
                  dt=0.1, backend="compiled")
+    with pytest.raises(SimulationDivergedError, match="non-finite") as info:
+        compiled.run_compiled(plant, controller, x0, 0.0, 20.0, "sampled", 0.1,
+                              sample_grid(0.0, 20.0, 0.1), 1, 0.1, None)
     assert math.isfinite(info.value.time) and np.isfinite(info.value.x).all()
 
 

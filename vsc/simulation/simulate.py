@@ -149,7 +149,8 @@ BYTES_PER_SAMPLE_AND_JOINT: int = 8 * (13 + 10)
 _REFERENCE_CHUNK = 100_000
 
 
-def check_before_running(plant: Any, controller: Any, x0: np.ndarray, *, mode: str,
+def check_before_running(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, *,
+                         mode: str,
                          integrator: str, step: float | None, steps: int | None,
                          dt: float | None, t0: float, duration: float, sample_period: float,
                          control_period: float) -> None:
@@ -172,6 +173,7 @@ def check_before_running(plant: Any, controller: Any, x0: np.ndarray, *, mode: s
         plant: The plant.
         controller: The controller.
         x0: Initial state (6n), checked.
+        u0: The controller's output at ``(t0, x0)``, checked (2n).
         mode: ``"continuous"`` or ``"sampled"``.
         integrator: The integrator (only ``"rk4"`` has its step checked).
         step: The RK4 step the run will use in [s] (None for scipy methods).
@@ -192,7 +194,7 @@ def check_before_running(plant: Any, controller: Any, x0: np.ndarray, *, mode: s
     _check_memory(n, duration, sample_period, mode, control_period)
     _check_stiffness_reference(plant, controller, t0, t0 + duration, sample_period)
     if integrator == "rk4" and step is not None:
-        _check_step(plant, controller, x0, t0, mode, step, steps, dt)
+        _check_step(plant, controller, x0, u0, t0, mode, step, steps, dt)
 
 
 def _available_memory() -> float | None:
@@ -321,7 +323,8 @@ def _jacobian(f: Any, x: np.ndarray) -> np.ndarray:
     return np.column_stack(columns)
 
 
-def _check_step(plant: Any, controller: Any, x0: np.ndarray, t0: float, mode: str,
+def _check_step(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, t0: float,
+                mode: str,
                 step: float, steps: int | None, dt: float | None) -> None:
     from vsc.exceptions import VscError
 
@@ -331,8 +334,6 @@ def _check_step(plant: Any, controller: Any, x0: np.ndarray, t0: float, mode: st
             def loop(x: np.ndarray) -> np.ndarray:
                 return derivative(t0, x, controller(t0, x))
         else:
-            u0 = np.asarray(controller(t0, x0), dtype=float)
-
             def loop(x: np.ndarray) -> np.ndarray:
                 return derivative(t0, x, u0)
         J = _jacobian(loop, x0)
@@ -452,8 +453,9 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             _, steps = default_time_step(plant, x0, interval)
         step = interval / steps
 
-    check_before_running(plant, controller, x0, mode=mode, integrator=integrator, step=step,
-                         steps=steps, dt=dt, t0=t0, duration=duration,
+    u0 = _controller_output(controller, t0, x0, n)
+    check_before_running(plant, controller, x0, u0, mode=mode, integrator=integrator,
+                         step=step, steps=steps, dt=dt, t0=t0, duration=duration,
                          sample_period=sample_period, control_period=control_period)
 
     if backend != "python":
@@ -466,7 +468,6 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                                       duration=duration, bound=bound, progress=progress)
 
     derivative = plant.derivative
-    u0 = _controller_output(controller, t0, x0, n)
     recorder = _Recorder(plant, controller, sample_grid(t0, t_final, sample_period), n)
     bar = ProgressBar(t0, t_final) if progress else None
     wall_start = time.perf_counter()
