@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import zipfile
 from collections import namedtuple
 from types import SimpleNamespace
@@ -20,13 +21,16 @@ from scipy.linalg import expm
 
 import vsc
 from vsc.exceptions import (
+    InsufficientMemoryError,
     NonFiniteError,
+    OutputLocationError,
     ParameterError,
     ResultsFormatError,
     ResultsNotFoundError,
     ShapeError,
     SimulationDivergedError,
     SingularDecouplingError,
+    StiffnessRangeError,
 )
 from vsc.simulation import (
     ARRAYS,
@@ -894,3 +898,138 @@ def test_real_controller_closed_loop_logs_and_round_trips(mode, tmp_path):
     back = Results.load(res.save(tmp_path / "pd.npz"))
     assert back.meta == res.meta
     np.testing.assert_array_equal(back.q, res.q)
+
+
+# --------------------------------------------------------------------------- pre-run checks
+
+
+def _fig2_built(**changes):
+    """The bundled fig2 scenario, built (plant, controller, x0, options), with changes."""
+    from vsc.scenario import load_scenario
+
+    scenario = load_scenario("fig2")
+    if changes:
+        scenario = scenario.with_simulation(**changes)
+    return scenario.build()
+
+
+def test_rk4_stability_limits_are_the_known_ones():
+    """RK4's largest stable step is 2.7853/|λ| on the real axis and 2√2/|λ| on the imaginary.
+
+    The real one is the real root of (R(x) − 1)/x = 1 + x/2 + x²/6 + x³/24; the imaginary
+    one follows from |R(iy)|² = 1 − y⁶/72 + y⁸/576.
+    """
+    from vsc.simulation.simulate import largest_stable_step
+
+    roots = np.roots([1 / 24, 1 / 6, 1 / 2, 1.0])
+    real_limit = -min(r.real for r in roots if abs(r.imag) < 1e-12)
+    for scale in (1.0, 2500.0):
+        assert largest_stable_step(np.array([-scale])) == pytest.approx(real_limit / scale,
+                                                                         rel=1e-9)
+        assert largest_stable_step(np.array([1j * scale])) == pytest.approx(
+            2 * math.sqrt(2) / scale, rel=1e-9)
+    assert largest_stable_step(np.array([-1.0, -1000.0])) == pytest.approx(real_limit / 1000)
+    assert largest_stable_step(np.array([0.0, 3.0])) == math.inf  # growing modes: no limit
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_step_beyond_rk4_stability_is_refused_before_the_run(backend):
+    """A 5 s step with 1 s samples is refused before the run with the largest stable step.
+
+    That step is the one of the feedback-linearized loop's poles (the outer-loop gains'
+    poles, Sec. IV-C); a step just inside it runs.
+    """
+    from vsc.simulation.simulate import largest_stable_step
+
+    plant, controller, x0, options = _fig2_built(sample_period=1.0, dt=5.0, duration=2.0)
+    options["backend"] = backend
+    with pytest.raises(ParameterError, match=r"dt = 5\.0: must be at most .* RK4") as info:
+        simulate(plant, controller, x0=x0, **options)
+    limit = float(re.search(r"at most (\S+) s", str(info.value)).group(1))
+    poles = np.concatenate([np.ravel(p) for p in controller.gains.poles()])
+    assert limit == pytest.approx(largest_stable_step(poles), rel=1e-3)
+    options.update(dt=0.9 * limit, sample_period=0.9 * limit, duration=10 * limit)
+    results = simulate(plant, controller, x0=x0, **options)
+    assert np.all(np.isfinite(results.q))
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_stiffness_reference_is_checked_over_the_whole_run(backend):
+    """A σ_d that leaves the device's range at t > 0 is refused before the run.
+
+    The error has the first sample time and the joint (joint1's filtered step to 1000).
+    """
+    from vsc.control import DynamicFeedbackLinearization
+    from vsc.references import Stack, StateVariableFilter
+
+    plant, controller, x0, options = _fig2_built(duration=4.0)
+    k_ref = Stack([StateVariableFilter(initial=50.0, steps=[(2.0, 1000.0)], bandwidth=10.0,
+                                       order=3),
+                   StateVariableFilter(initial=50.0, steps=[], bandwidth=10.0, order=3)])
+    controller = DynamicFeedbackLinearization(plant, controller.q_ref, k_ref)
+    with pytest.raises(StiffnessRangeError, match="stiffness reference") as info:
+        simulate(plant, controller, x0=x0, backend=backend, **options)
+    times = sample_grid(0.0, 4.0, options["sample_period"])
+    first = next(t for t in times if k_ref.evaluate(float(t), 0)[0, 0] > 400.0)
+    assert info.value.time == pytest.approx(first)
+    assert info.value.joint == "joint1" and info.value.high == 400.0
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_run_too_long_for_memory_is_refused(backend):
+    """A 1e9 s run would log 2e11 samples: InsufficientMemoryError with the sizes."""
+    from vsc.simulation.simulate import BYTES_PER_SAMPLE_AND_JOINT
+
+    plant, controller, x0, options = _fig2_built(duration=1e9)
+    with pytest.raises(InsufficientMemoryError, match=r"2e\+11 samples .* TiB") as info:
+        simulate(plant, controller, x0=x0, backend=backend, **options)
+    assert info.value.needed == pytest.approx(2e11 * (2 * BYTES_PER_SAMPLE_AND_JOINT + 8),
+                                              rel=1e-6)
+    assert info.value.needed > info.value.limit > 0
+
+
+def test_results_save_into_a_missing_folder_names_the_file(tmp_path, linear_plant, rng):
+    """Results.save into a folder that does not exist: OutputLocationError naming the file."""
+    results = simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), 0.01,
+                       random_state(rng))
+    target = tmp_path / "missing" / "run.npz"
+    with pytest.raises(OutputLocationError, match=re.escape(str(target))) as info:
+        results.save(target)
+    assert "does not exist" in str(info.value) and ".tmp" not in str(info.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def _corrupt_variants(data: bytes) -> dict[str, bytes]:
+    """Damaged copies of a results file: truncated, bit flips in a member, foreign files."""
+    import io
+    import random
+
+    out = {"empty": b"", "ten bytes": data[:10], "half": data[: len(data) // 2],
+           "text": b"hello\n", "npy": b""}
+    buffer = io.BytesIO()
+    np.save(buffer, np.arange(3.0))
+    out["npy"] = buffer.getvalue()
+    buffer = io.BytesIO()
+    np.savez(buffer, a=np.arange(3))
+    out["foreign npz"] = buffer.getvalue()
+    info = zipfile.ZipFile(io.BytesIO(data)).getinfo("q.npy")
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra)
+    rng = random.Random(0)
+    for k in range(4):
+        damaged = bytearray(data)
+        for _ in range(4):
+            damaged[start + rng.randrange(info.compress_size)] ^= rng.randrange(1, 256)
+        out[f"flipped {k}"] = bytes(damaged)
+    return out
+
+
+def test_corrupt_or_foreign_results_files_are_format_errors(tmp_path, linear_plant, rng):
+    """Every damaged or foreign file gives ResultsFormatError naming it (never zlib/zip)."""
+    path = tmp_path / "good.npz"
+    simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), 0.05,
+             random_state(rng)).save(path)
+    for name, data in _corrupt_variants(path.read_bytes()).items():
+        bad = tmp_path / f"{name.replace(' ', '_')}.npz"
+        bad.write_bytes(data)
+        with pytest.raises(ResultsFormatError, match=re.escape(str(bad))):
+            Results.load(bad)
