@@ -403,3 +403,170 @@ def test_python_dash_m_vsc_runs_main(tmp_path):
                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert done.returncode == 2
     assert done.stderr.startswith("vsc: error: ") and "Traceback" not in done.stderr
+
+
+# --------------------------------------------------------------------------- checks before the run
+
+
+def mesh_arm(folder: Path) -> Path:
+    """A scenario on a copy of the two-link URDF whose base is drawn by a missing mesh."""
+    from vsc.arm import load_arm
+
+    urdf = Path(load_arm("two_link_planar").urdf_path).read_text(encoding="utf-8")
+    box = '<geometry><box size="0.08 0.08 0.12"/></geometry>'
+    assert box in urdf
+    (folder / "arm.urdf").write_text(
+        urdf.replace(box, '<geometry><mesh filename="meshes/base.stl"/></geometry>', 1))
+    text = short_fig2(folder, "meshy").read_text(encoding="utf-8")
+    text = text.replace('source = "two_link_planar"',
+                        'source = "arm.urdf"\nvsa = "two_link_planar"')
+    path = folder / "meshy.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_missing_mesh_is_reported_before_the_run(tmp_path, capsys):
+    """A mesh the 3-D page needs is missing: one error line before simulating.
+
+    The line names the way out (--no-html), which then runs.
+    """
+    scenario = mesh_arm(tmp_path)
+    out = tmp_path / "out"
+    rc = main(["simulate", str(scenario), "--out", str(out), "--no-progress"])
+    captured = capsys.readouterr()
+    assert rc == 2
+    line = one_error_line(captured.err)
+    assert "meshes/base.stl" in line and "--no-html" in line
+    assert "max position error" not in captured.out and not out.exists()
+    assert main(["simulate", str(scenario), "--out", str(out), "--no-progress",
+                 "--no-html"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [".vsc-run.json", "meshy.png",
+                                                      "results.npz"]
+
+
+def test_a_failing_output_keeps_the_others(tmp_path, monkeypatch, capsys):
+    """When the 3-D page fails after the run, results.npz and the plot are still published.
+
+    The failure (an injected full disk) is one error line, exit status 2.
+    """
+    import vsc.viewer
+    from vsc.exceptions import OutputLocationError
+
+    def full_disk(results, path, **kwargs):
+        raise OutputLocationError(path, "No space left on device (injected)")
+
+    monkeypatch.setattr(vsc.viewer, "write_animation_html", full_disk)
+    scenario = short_fig2(tmp_path, "partial")
+    out = tmp_path / "out"
+    rc = main(["simulate", str(scenario), "--out", str(out), "--no-progress",
+               "--duration", "0.02"])
+    captured = capsys.readouterr()
+    assert rc == 2
+    line = one_error_line(captured.err)
+    assert "animation.html" in line and "No space left" in line
+    assert sorted(p.name for p in out.iterdir()) == [".vsc-run.json", "partial.png",
+                                                      "results.npz"]
+    assert f"wrote               {out / 'results.npz'}, {out / 'partial.png'}" in captured.out
+    Results.load(out / "results.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "partial.toml"]
+
+
+def test_real_errors_come_before_the_folder_check(tmp_path, capsys):
+    """An unknown robot is reported even when the output folder exists already."""
+    scenario = short_fig2(tmp_path, "norobot")
+    scenario.write_text(scenario.read_text().replace('source = "two_link_planar"',
+                                                     'source = "no_such_robot"'))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "x.txt").write_text("x")
+    assert main(["simulate", str(scenario), "--out", str(out)]) == 2
+    assert "no_such_robot" in one_error_line(capsys.readouterr().err)
+
+
+@pytest.mark.parametrize(("setting", "match"), [
+    ("duration = 2.0\ndt = 5.0\nsample_period = 1.0", r"dt = 5\.0: must be at most .* RK4"),
+    ("duration = 1e9", r"samples taking .* TiB"),
+])
+def test_impossible_runs_are_refused_before_they_start(tmp_path, capsys, setting, match):
+    """A step RK4 cannot take and a run too large for memory: one line, nothing written."""
+    scenario = short_fig2(tmp_path, "impossible")
+    text = re.sub(r"(?m)^(dt|sample_period|duration) = .*\n", "", scenario.read_text())
+    scenario.write_text(text.replace("[simulation]\n", f"[simulation]\n{setting}\n"))
+    rc = main(["simulate", str(scenario), "--out", str(tmp_path / "out"), "--no-progress"])
+    assert rc == 2
+    assert re.search(match, one_error_line(capsys.readouterr().err))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["impossible.toml"]
+
+
+def test_verbose_after_the_subcommand(tmp_path, capsys):
+    """`vsc plot X --verbose` prints the traceback like `vsc --verbose plot X`."""
+    rc = main(["plot", str(tmp_path / "missing.npz"), "--verbose"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and "Traceback" in err
+    assert main(["plot", str(tmp_path / "missing.npz")]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_messages_speak_cli():
+    """No message of vsc's CLI path tells the user about Python keyword arguments."""
+    import inspect
+
+    from vsc import _io, _output, exceptions
+
+    for module in (cli, _io, _output, exceptions):
+        assert "force=True" not in inspect.getsource(module)
+
+
+def test_compiling_is_announced_only_when_it_happens(run_dir, capsys):
+    """The summary says "compiling" only when numba compiled in this run."""
+    scenario = short_fig2(run_dir.parent.parent, "again2")
+    rc = main(["simulate", str(scenario), "--out", str(run_dir.parent / "again2"),
+               "--no-progress", "--no-html", "--no-plot", "--duration", "0.01"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    results = Results.load(run_dir.parent / "again2" / "results.npz")
+    assert ("compiling" in out) == bool(results.meta.get("compiled_now"))
+    assert not results.meta.get("compiled_now")  # compiled or loaded earlier in this process
+
+
+def test_inspect_total_mass_says_what_it_includes(capsys):
+    """The total mass is the moving bodies plus the fixed base, both printed."""
+    assert main(["inspect", "panda"]) == 0
+    out = capsys.readouterr().out
+    masses = re.search(r"body masses \[kg\]: (.*)", out).group(1)
+    moving = sum(float(part.split()[-1]) for part in masses.split(", "))
+    found = re.search(r"total mass (\S+) kg: the moving bodies above (\S+) kg \(links on "
+                      r"fixed joints and the locked links counted in the body that carries "
+                      r"them\) \+ the fixed base (\S+) kg", out)
+    total, shown, base = (float(g) for g in found.groups())
+    assert shown == pytest.approx(moving, rel=1e-3)
+    assert total == pytest.approx(moving + base, rel=1e-3) and base > 0
+
+
+@pytest.mark.parametrize("fps", ["0", "-1", "1e9", "nan"])
+def test_view_fps_out_of_range(run_dir, tmp_path, capsys, fps):
+    """An absurd --fps is one error line giving the valid range, nothing written."""
+    rc = main(["view", str(run_dir / "results.npz"), "--html", str(tmp_path / "a.html"),
+               "--fps", fps])
+    assert rc == 2
+    assert "[0.01, 240]" in one_error_line(capsys.readouterr().err)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_force_replaces_a_run_of_an_older_vsc(tmp_path, run_dir, capsys):
+    """A run folder of a vsc without manifests counts as vsc's: --force replaces it.
+
+    Such a folder holds only results.npz (a vsc results file), fig2.png, animation.html.
+    """
+    import shutil
+
+    old = tmp_path / "old"
+    old.mkdir()
+    shutil.copy(run_dir / "results.npz", old / "results.npz")
+    shutil.copy(run_dir / "short.png", old / "fig2.png")
+    scenario = short_fig2(tmp_path, "newer")
+    fast = ["--no-html", "--no-plot", "--no-progress", "--duration", "0.01"]
+    assert main(["simulate", str(scenario), "--out", str(old), *fast]) == 2
+    assert "--force" in one_error_line(capsys.readouterr().err)
+    assert main(["simulate", str(scenario), "--out", str(old), "--force", *fast]) == 0
+    assert sorted(p.name for p in old.iterdir()) == [".vsc-run.json", "results.npz"]

@@ -97,7 +97,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_writable(out.parent, out.name)
     arm = getattr(built[0], "arm", None)
     if not args.no_html and arm is not None:
-        arm.visual_model  # noqa: B018 - loads the meshes: URDFError now, not after the run
+        try:
+            arm.visual_model  # noqa: B018 - loads the meshes: URDFError now, not after the run
+        except VscError as exc:
+            exc.add_note("(animation.html needs the meshes: pass --no-html to run without it)")
+            raise
     plot_name = plot_file_name(scenario.name)
 
     if not args.no_progress:
