@@ -623,3 +623,75 @@ def test_browser_draws_the_live_scene(chromium, live):
         png = page.screenshot()
     colours, _ = vsc_browser.pixel_stats(png)
     assert colours > 200 and vsc_browser.saturated_fraction(png) > 0.002
+
+
+# -- limits of the offline page and of the live viewer --------------------------------------
+
+def test_frame_rate_is_capped_for_long_runs():
+    """A run longer than MAX_FRAMES / fps gets MAX_FRAMES frames at a lower rate, with a note.
+
+    A short one keeps its rate; fps outside FPS_RANGE is refused with the range.
+    """
+    from vsc.viewer.animation import FPS_RANGE, MAX_FRAMES, frame_rate
+
+    arm = arm_named("two_link_planar")
+    short = make_results(arm, duration=2.0, samples=21)
+    assert frame_rate(short, 30.0) == (30.0, None)
+    long = make_results(arm, duration=1000.0, samples=101)
+    fps, note = frame_rate(long, 30.0)
+    assert sample_times(long.t, fps).size == MAX_FRAMES
+    assert "3600 frames" in note and "30" in note
+    assert frame_rate(long, 30.0, max_frames=None) == (30.0, None)
+    for bad in (0.0, -1.0, FPS_RANGE[1] * 2, float("nan"), float("inf")):
+        with pytest.raises(ParameterError, match=r"fps .* in \[0\.01, 240\]"):
+            frame_rate(short, bad)
+
+
+def test_offline_page_of_a_long_run_is_decimated(tmp_path):
+    """write_animation_html of a 1000 s run writes MAX_FRAMES frames and calls note()."""
+    from vsc.viewer.animation import MAX_FRAMES
+
+    arm = arm_named("two_link_planar")
+    results = make_results(arm, duration=1000.0, samples=101)
+    notes = []
+    page = write_animation_html(results, tmp_path / "long.html", arm, note=notes.append)
+    commands = _decoded_commands(page.read_text(encoding="utf-8"))
+    animation = next(c for c in commands if c["type"] == "set_animation")
+    keys = animation["animations"][0]["clip"]["tracks"][0]["keys"]
+    assert len(keys) == MAX_FRAMES and len(notes) == 1
+
+
+def test_pages_and_plots_carry_the_vsc_mark(tmp_path):
+    """The page and the plot vsc writes carry vsc's mark (so --force may replace them)."""
+    from vsc._io import written_by_vsc
+    from vsc.viewer import plot_fig2
+
+    arm = arm_named("two_link_planar")
+    results = make_results(arm, duration=0.2, samples=11)
+    page = write_animation_html(results, tmp_path / "a.html", arm)
+    assert written_by_vsc(page)
+    for suffix in (".png", ".pdf", ".svg"):
+        assert written_by_vsc(plot_fig2(results, tmp_path / f"p{suffix}"))
+    (tmp_path / "mine.png").write_bytes(b"\x89PNG not vsc's")
+    assert not written_by_vsc(tmp_path / "mine.png")
+
+
+def test_one_ctrl_c_during_the_replay_stops_the_live_viewer(monkeypatch):
+    """view_results(block=True): a Ctrl-C during play() returns at once (no second Ctrl-C)."""
+    import threading
+
+    from vsc.viewer import live
+
+    def interrupted_play(self, results, **kwargs):
+        self.interrupted = True  # what play() does when Ctrl-C arrives
+        return 0
+
+    monkeypatch.setattr(live.LiveViewer, "play", interrupted_play)
+    arm = arm_named("two_link_planar")
+    results = make_results(arm, duration=0.2, samples=11)
+    done = []
+    thread = threading.Thread(target=lambda: done.append(
+        live.view_results(results, arm, block=True, on_url=lambda url: None)), daemon=True)
+    thread.start()
+    thread.join(60)
+    assert done and done[0].closed

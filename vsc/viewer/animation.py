@@ -49,7 +49,8 @@ class _NamedTrack(AnimationTrack):
 FPS_RANGE: tuple[float, float] = (0.01, 240.0)
 
 #: Default cap on the frames of an offline page: a longer run is shown at a lower frame
-#: rate (about 5 kB of page per frame of the two-link arm, 1 MB per 200 frames).
+#: rate (a frame of the two-link arm takes about 2 kB of page, 3600 frames about 8 MB;
+#: arms with more links take more).
 MAX_FRAMES: int = 3600
 
 
