@@ -196,7 +196,9 @@ def _running(pid: int) -> bool:
 
 
 def _temporaries(folder: Path) -> set[str]:
-    return {name for name in os.listdir(folder) if _TEMPORARY.match(name)}
+    """Names of interrupted writes in a staging folder (files and the manifest's own)."""
+    return ({name for name in os.listdir(folder) if _TEMPORARY.match(name)}
+            | {f"{MANIFEST}.part"})
 
 
 def remove_leftovers(parent: Path) -> list[Path]:
@@ -327,7 +329,7 @@ class RunFolder:
         }
         text = json.dumps(data, indent=1) + "\n"
         target = self.staging / MANIFEST
-        tmp = self.staging / f".{MANIFEST}.part"
+        tmp = self.staging / f"{MANIFEST}.part"
         try:
             tmp.write_text(text, encoding="utf-8")
             os.replace(tmp, target)
