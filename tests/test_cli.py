@@ -322,7 +322,7 @@ def test_inspect_unsupported_urdf_says_what_to_lock(tmp_path, capsys):
     assert main(["inspect", str(urdf)]) == 0
     out = capsys.readouterr().out
     assert "supported: no" in out
-    assert "lock=['table']" in out
+    assert "--lock table" in out and '[robot] lock = ["table"]' in out
     assert main(["inspect", str(urdf), "--lock", "table"]) == 0
     assert "supported: yes, 1 joints with table locked" in capsys.readouterr().out
 

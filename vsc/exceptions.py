@@ -68,7 +68,8 @@ class UnsupportedJointError(VscError, ValueError):
         msg = (
             f"joint {joint!r} of kind {kind!r} is not supported: vsc models arms whose "
             f"joints are all one-dof revolute, prismatic or continuous; "
-            f"lock it with lock=[{joint!r}]"
+            f"lock it (vsc inspect --lock {joint}; in a scenario [robot] lock = "
+            f"[\"{joint}\"]; in Python load_arm(..., lock=[{joint!r}]))"
         )
         if hint:
             msg += f" ({hint})"
