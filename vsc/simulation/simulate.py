@@ -150,8 +150,7 @@ _REFERENCE_CHUNK = 100_000
 
 
 def check_before_running(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, *,
-                         mode: str,
-                         integrator: str, step: float | None, steps: int | None,
+                         mode: str, integrator: str, step: float | None, steps: int | None,
                          dt: float | None, t0: float, duration: float, sample_period: float,
                          control_period: float) -> None:
     """Refuse a run that cannot succeed, before it starts (called by :func:`simulate`).
@@ -324,10 +323,7 @@ def _jacobian(f: Any, x: np.ndarray) -> np.ndarray:
 
 
 def _check_step(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, t0: float,
-                mode: str,
-                step: float, steps: int | None, dt: float | None) -> None:
-    from vsc.exceptions import VscError
-
+                mode: str, step: float, steps: int | None, dt: float | None) -> None:
     derivative = plant.derivative
     try:
         if mode == "continuous":
@@ -337,8 +333,8 @@ def _check_step(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, t0:
             def loop(x: np.ndarray) -> np.ndarray:
                 return derivative(t0, x, u0)
         J = _jacobian(loop, x0)
-    except (VscError, ArithmeticError, ValueError, np.linalg.LinAlgError):
-        return  # the run itself reports what is wrong at x0
+    except Exception:  # noqa: BLE001 - a check, not a run: the run reports what is wrong
+        return
     if not np.all(np.isfinite(J)):
         return
     eigenvalues = np.linalg.eigvals(J)
