@@ -648,17 +648,19 @@ def test_frame_rate_is_capped_for_long_runs():
 
 
 def test_offline_page_of_a_long_run_is_decimated(tmp_path):
-    """write_animation_html of a 1000 s run writes MAX_FRAMES frames and calls note()."""
-    from vsc.viewer.animation import MAX_FRAMES
+    """A run longer than max_frames / fps is written with max_frames frames, with a note.
 
+    (MAX_FRAMES is the default, see the frame-rate test.)
+    """
     arm = arm_named("two_link_planar")
     results = make_results(arm, duration=1000.0, samples=101)
     notes = []
-    page = write_animation_html(results, tmp_path / "long.html", arm, note=notes.append)
+    page = write_animation_html(results, tmp_path / "long.html", arm, note=notes.append,
+                                max_frames=200)
     commands = _decoded_commands(page.read_text(encoding="utf-8"))
     animation = next(c for c in commands if c["type"] == "set_animation")
     keys = animation["animations"][0]["clip"]["tracks"][0]["keys"]
-    assert len(keys) == MAX_FRAMES and len(notes) == 1
+    assert len(keys) == 200 and len(notes) == 1 and "200 frames" in notes[0]
 
 
 def test_pages_and_plots_carry_the_vsc_mark(tmp_path):
