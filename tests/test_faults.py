@@ -164,7 +164,7 @@ SIGNALS = {"SIGINT": (signal.SIGINT, 130), "SIGTERM": (signal.SIGTERM, 143),
 def test_signal_during_the_simulation(tmp_path, name):
     """A run interrupted while it simulates writes nothing and leaves nothing."""
     sig, status = SIGNALS[name]
-    scenario = scenario_file(tmp_path, duration=40.0)
+    scenario = scenario_file(tmp_path, duration=120.0)
     files = put_user_files(tmp_path)
     proc = Run(["simulate", str(scenario), "--out", "out", "--no-html"], tmp_path)
     wait_until(lambda: "vsc [" in proc.stderr, proc)
@@ -298,7 +298,7 @@ def test_disk_too_full_for_the_results(tmp_path, mount):
                   tmp_path)
     assert rc == 2
     line = one_error_line(err)
-    assert "results.npz" in line and "No space left" in line
+    assert f"{folder / 'out' / 'results.npz'}: No space left" in line
     assert sorted(p.name for p in folder.iterdir()) == []
 
 

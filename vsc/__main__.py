@@ -25,7 +25,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 import vsc
-from vsc.exceptions import ParameterError, VscError
+from vsc.exceptions import OutputLocationError, ParameterError, VscError
 
 #: Exit status of a user error (bad input), as argparse uses for usage errors.
 EXIT_USER_ERROR = 2
@@ -114,7 +114,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     failures: list[tuple[str, BaseException]] = []
     with RunFolder(out, args.force, {"scenario": scenario.name}) as run:
-        results.save(run.path(RESULTS_FILE))
+        try:
+            results.save(run.path(RESULTS_FILE))
+        except OutputLocationError as exc:  # name the file asked for, not the staging one
+            raise OutputLocationError(out / RESULTS_FILE, exc.reason) from exc
         run.add(RESULTS_FILE)
         if not args.no_plot:
             from vsc.viewer import plot_fig2
@@ -123,7 +126,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 plot_fig2(results, run.path(plot_name), title=scenario.name)
                 run.add(plot_name)
             except Exception as exc:  # noqa: BLE001 - reported below, the run is kept
-                failures.append((f"could not write {out / plot_name}", exc))
+                failures.append((f"could not write {out / plot_name}", _reason(exc)))
         if not args.no_html:
             from vsc.viewer import write_animation_html
 
@@ -132,7 +135,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                      title=scenario.name, note=_note)
                 run.add(ANIMATION_FILE)
             except Exception as exc:  # noqa: BLE001 - reported below, the run is kept
-                failures.append((f"could not write {out / ANIMATION_FILE}", exc))
+                failures.append((f"could not write {out / ANIMATION_FILE}", _reason(exc)))
         run.publish()
     written = run.files
 
@@ -157,6 +160,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for what, exc in failures:
         status = max(status, _report_failure(what, exc, args.verbose))
     return status
+
+
+def _reason(exc: BaseException) -> BaseException:
+    """An output's failure without the staging folder's path (the reason of a write error)."""
+    if isinstance(exc, OutputLocationError):
+        plain = VscError(exc.reason)
+        plain.__traceback__ = exc.__traceback__
+        return plain
+    return exc
 
 
 def _note(text: str) -> None:
