@@ -549,7 +549,7 @@ def test_view_fps_out_of_range(run_dir, tmp_path, capsys, fps):
     rc = main(["view", str(run_dir / "results.npz"), "--html", str(tmp_path / "a.html"),
                "--fps", fps])
     assert rc == 2
-    assert "[0.01, 240]" in one_error_line(capsys.readouterr().err)
+    assert "--fps" in (line := one_error_line(capsys.readouterr().err)) and "[0.01, 240]" in line
     assert list(tmp_path.iterdir()) == []
 
 

@@ -223,7 +223,10 @@ def cmd_view(args: argparse.Namespace) -> int:
     from vsc.simulation import Results
     from vsc.viewer.animation import check_fps
 
-    check_fps(args.fps)
+    try:
+        check_fps(args.fps)
+    except ParameterError as exc:
+        raise ParameterError("--fps", args.fps, exc.valid) from None
     results = Results.load(args.results)
     if args.html:
         from vsc.viewer import write_animation_html
