@@ -121,7 +121,9 @@ def test_leftovers_of_ended_runs_are_removed(tmp_path):
     (staging / f"{MANIFEST}.part").write_text("{")
     probe = tmp_path / f".run.vsc-probe-{pid}-q1"
     probe.write_bytes(b"")
-    assert sorted(remove_leftovers(tmp_path)) == sorted([staging, old, probe])
+    emptied = tmp_path / f".run.vsc-staging-{pid}-e"  # a removal cut after the manifest
+    emptied.mkdir()
+    assert sorted(remove_leftovers(tmp_path)) == sorted([staging, old, probe, emptied])
     assert list(tmp_path.iterdir()) == []
 
 
@@ -139,6 +141,8 @@ def test_leftovers_that_are_not_provably_vsc_are_kept(tmp_path):
         (tmp_path / name).mkdir()
         if manifest is not None:
             (tmp_path / name / MANIFEST).write_text(json.dumps(manifest))
+        else:
+            (tmp_path / name / "results.npz").write_bytes(b"no manifest vouches for it")
     (tmp_path / f".r.vsc-staging-{pid}-d" / "mine.txt").write_text("mine")
     (tmp_path / f".r.vsc-probe-{pid}-e").write_text("not empty")
     (tmp_path / f".r.vsc-old-{pid}-f").symlink_to(tmp_path)

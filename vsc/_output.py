@@ -21,6 +21,7 @@ host), and never anything else.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -195,6 +196,30 @@ def _running(pid: int) -> bool:
     return stat.rpartition(")")[2].split()[:1] != ["Z"]
 
 
+def _remove_run_folder(folder: Path) -> None:
+    """Remove a staging folder or a replaced run, its manifest last.
+
+    An interrupted removal thus leaves a folder that still proves to be vsc's (or an
+    empty one), which :func:`remove_leftovers` can finish.
+    """
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        if entry.name == MANIFEST:
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                entry.unlink()
+    with contextlib.suppress(OSError):
+        (folder / MANIFEST).unlink()
+    with contextlib.suppress(OSError):
+        folder.rmdir()
+
+
 def _temporaries(folder: Path) -> set[str]:
     """Names of interrupted writes in a staging folder (files and the manifest's own)."""
     return ({name for name in os.listdir(folder) if _TEMPORARY.match(name)}
@@ -234,6 +259,10 @@ def remove_leftovers(parent: Path) -> list[Path]:
                 continue
             if not entry.is_dir():
                 continue
+            if not any(entry.iterdir()):  # a removal interrupted after the manifest
+                entry.rmdir()
+                removed.append(entry)
+                continue
             manifest = read_manifest(entry)
             if manifest is None:
                 continue
@@ -242,7 +271,7 @@ def remove_leftovers(parent: Path) -> list[Path]:
                 continue
             if foreign_entries(entry, _temporaries(entry)):
                 continue
-            shutil.rmtree(entry)
+            _remove_run_folder(entry)
             removed.append(entry)
         except OSError:
             continue
@@ -371,7 +400,7 @@ class RunFolder:
             raise
         self.staging = None
         if backup is not None:
-            shutil.rmtree(backup, ignore_errors=True)
+            _remove_run_folder(backup)
 
     def _restore(self, backup: Path | None) -> None:
         """Put the replaced run back; if ``out`` was taken meanwhile, drop it (--force)."""
@@ -380,7 +409,7 @@ class RunFolder:
         try:
             os.replace(backup, self.out)
         except OSError:
-            shutil.rmtree(backup, ignore_errors=True)
+            _remove_run_folder(backup)
 
     def _taken(self, exc: OSError) -> OSError:
         if self.out.exists():
@@ -392,5 +421,5 @@ class RunFolder:
     def discard(self) -> None:
         """Remove the staging folder (nothing is published)."""
         if self.staging is not None:
-            shutil.rmtree(self.staging, ignore_errors=True)
+            _remove_run_folder(self.staging)
             self.staging = None
