@@ -100,7 +100,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         try:
             arm.visual_model  # noqa: B018 - loads the meshes: URDFError now, not after the run
         except VscError as exc:
-            exc.add_note("(animation.html needs the meshes: pass --no-html to run without it)")
+            if hasattr(exc, "add_note"):  # Python >= 3.11
+                exc.add_note("(animation.html needs the meshes: pass --no-html to run "
+                             "without it)")
             raise
     plot_name = plot_file_name(scenario.name)
 

@@ -150,9 +150,9 @@ _REFERENCE_CHUNK = 100_000
 
 
 def check_before_running(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, *,
-                         mode: str, integrator: str, step: float | None, steps: int | None,
-                         dt: float | None, t0: float, duration: float, sample_period: float,
-                         control_period: float) -> None:
+                         mode: str, integrator: str, step: float | None, dt: float | None,
+                         substeps: int | None, t0: float, duration: float,
+                         sample_period: float, control_period: float) -> None:
     """Refuse a run that cannot succeed, before it starts (called by :func:`simulate`).
 
     Three checks, cheapest first:
@@ -176,8 +176,8 @@ def check_before_running(plant: Any, controller: Any, x0: np.ndarray, u0: np.nda
         mode: ``"continuous"`` or ``"sampled"``.
         integrator: The integrator (only ``"rk4"`` has its step checked).
         step: The RK4 step the run will use in [s] (None for scipy methods).
-        steps: RK4 steps per interval.
-        dt: The ``dt`` asked for in [s] (None: default or ``substeps``).
+        dt: The ``dt`` asked for in [s] (None: the default step or ``substeps``).
+        substeps: The ``substeps`` asked for (None: ``dt`` or the default step).
         t0: Start time in [s].
         duration: Simulated time in [s].
         sample_period: Logging interval in [s].
@@ -193,7 +193,7 @@ def check_before_running(plant: Any, controller: Any, x0: np.ndarray, u0: np.nda
     _check_memory(n, duration, sample_period, mode, control_period)
     _check_stiffness_reference(plant, controller, t0, t0 + duration, sample_period)
     if integrator == "rk4" and step is not None:
-        _check_step(plant, controller, x0, u0, t0, mode, step, steps, dt)
+        _check_step(plant, controller, x0, u0, t0, mode, step, dt, substeps)
 
 
 def _available_memory() -> float | None:
@@ -323,7 +323,7 @@ def _jacobian(f: Any, x: np.ndarray) -> np.ndarray:
 
 
 def _check_step(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, t0: float,
-                mode: str, step: float, steps: int | None, dt: float | None) -> None:
+                mode: str, step: float, dt: float | None, substeps: int | None) -> None:
     derivative = plant.derivative
     try:
         if mode == "continuous":
@@ -342,20 +342,23 @@ def _check_step(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, t0:
     if step <= limit:
         return
     fastest = float(np.max(np.abs(eigenvalues)))
-    which = "closed-loop" if mode == "continuous" else "held-input (sampled mode)"
+    which = ("closed-loop mode" if mode == "continuous"
+             else "mode of the plant under the held input (sampled mode)")
     if dt is not None:
         name, value = "dt", dt
         given = (f" (dt = {dt:g} s gives RK4 steps of {step:.3g} s)"
                  if not math.isclose(dt, step) else "")
-    elif steps is not None and mode is not None:
-        name, value, given = "dt", step, " (the step of the given substeps)"
-    else:  # pragma: no cover - the default step is chosen stable
-        name, value, given = "dt", step, " (the default step)"
+    elif substeps is not None:
+        name, value, given = "substeps", substeps, f" (RK4 steps of {step:.3g} s)"
+    else:
+        name, value, given = "dt", None, f" (the default step is {step:.3g} s)"
+    limit_text = (f"an RK4 step of at most {limit:.4g} s{given}" if name == "substeps"
+                  else f"at most {limit:.4g} s{given}")
     raise ParameterError(
         name, value,
-        f"at most {limit:.4g} s{given}: with a longer step RK4 is unstable for the fastest "
-        f"{which} mode of this arm, |λ| = {fastest:.4g} rad/s (RK4 needs h |λ| below about "
-        "2.8; a few times shorter is also accurate)")
+        f"{limit_text}: with a longer step RK4 is unstable for the fastest {which} of this "
+        f"arm, |λ| = {fastest:.4g} rad/s (RK4 needs h |λ| below about 2.8; a few times "
+        "shorter is also accurate)")
 
 
 def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np.ndarray,
@@ -451,7 +454,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
 
     u0 = _controller_output(controller, t0, x0, n)
     check_before_running(plant, controller, x0, u0, mode=mode, integrator=integrator,
-                         step=step, steps=steps, dt=dt, t0=t0, duration=duration,
+                         step=step, dt=dt, substeps=substeps, t0=t0, duration=duration,
                          sample_period=sample_period, control_period=control_period)
 
     if backend != "python":
