@@ -22,6 +22,7 @@ host), and never anything else.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
@@ -42,6 +43,9 @@ MANIFEST: str = ".vsc-run.json"
 #: The files of a run folder written by vsc versions before the manifest (recognized as
 #: vsc's when results.npz is a vsc results file).
 LEGACY_FILES: frozenset[str] = frozenset({"results.npz", "fig2.png", "animation.html"})
+
+#: Tries of :meth:`RunFolder.publish` when concurrent runs move the output folder.
+_PUBLISH_ATTEMPTS = 3
 
 _STAGING = "vsc-staging"
 _OLD = "vsc-old"
@@ -380,27 +384,39 @@ class RunFolder:
         for entry in self.staging.iterdir():
             os.chmod(entry, file_mode)
         os.chmod(self.staging, dir_mode)
-        check_run_folder(self.out, self.force)
-        backup = None
-        if self.out.is_dir() and os.listdir(self.out):
-            backup = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.{_OLD}-{os.getpid()}-",
-                                           dir=self.out.parent))
+        for attempt in range(_PUBLISH_ATTEMPTS):
+            last = attempt == _PUBLISH_ATTEMPTS - 1
+            check_run_folder(self.out, self.force)
+            backup = None
             try:
-                os.replace(self.out, backup)
+                occupied = self.out.is_dir() and bool(os.listdir(self.out))
+            except FileNotFoundError:  # another run moved it away just now: look again
+                continue
+            if occupied:
+                backup = Path(tempfile.mkdtemp(
+                    prefix=f".{self.out.name}.{_OLD}-{os.getpid()}-", dir=self.out.parent))
+                try:
+                    os.replace(self.out, backup)
+                except OSError as exc:
+                    backup.rmdir()
+                    if isinstance(exc, FileNotFoundError) and not last:
+                        continue  # another run moved it away just now: look again
+                    raise self._taken(exc) from exc
+            try:
+                os.replace(self.staging, self.out)
             except OSError as exc:
-                backup.rmdir()
+                self._restore(backup)
+                if self.force and not last and exc.errno in (errno.ENOTEMPTY, errno.EEXIST):
+                    continue  # another run published meanwhile: replace it too (--force)
                 raise self._taken(exc) from exc
-        try:
-            os.replace(self.staging, self.out)
-        except OSError as exc:
-            self._restore(backup)
-            raise self._taken(exc) from exc
-        except BaseException:
-            self._restore(backup)
-            raise
-        self.staging = None
-        if backup is not None:
-            _remove_run_folder(backup)
+            except BaseException:
+                self._restore(backup)
+                raise
+            self.staging = None
+            if backup is not None:
+                _remove_run_folder(backup)
+            return
+        raise self._taken(FileExistsError(errno.EEXIST, "taken by another run"))
 
     def _restore(self, backup: Path | None) -> None:
         """Put the replaced run back; if ``out`` was taken meanwhile, drop it (--force)."""
