@@ -116,14 +116,19 @@ def test_leftovers_of_ended_runs_are_removed(tmp_path):
     staging.mkdir()
     (staging / "results.npz").write_bytes(b"x")
     (staging / ".animation.html.k2j3.tmp").write_bytes(b"half")
+    (staging / "plot.png").write_bytes(b"written, not yet added")
     (staging / MANIFEST).write_text(json.dumps({
-        "files": ["results.npz"], "pid": pid, "host": _output.socket.gethostname()}))
+        "files": ["results.npz"], "pending": ["plot.png"], "pid": pid,
+        "host": _output.socket.gethostname()}))
     (staging / f"{MANIFEST}.part").write_text("{")
     probe = tmp_path / f".run.vsc-probe-{pid}-q1"
     probe.write_bytes(b"")
     emptied = tmp_path / f".run.vsc-staging-{pid}-e"  # a removal cut after the manifest
     emptied.mkdir()
-    assert sorted(remove_leftovers(tmp_path)) == sorted([staging, old, probe, emptied])
+    first = tmp_path / f".run.vsc-staging-{pid}-f"  # killed writing its first manifest
+    first.mkdir()
+    (first / f"{MANIFEST}.part").write_text('{"files": [')
+    assert sorted(remove_leftovers(tmp_path)) == sorted([staging, old, probe, emptied, first])
     assert list(tmp_path.iterdir()) == []
 
 

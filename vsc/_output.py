@@ -269,11 +269,17 @@ def remove_leftovers(parent: Path) -> list[Path]:
                 continue
             manifest = read_manifest(entry)
             if manifest is None:
+                if kind == _STAGING and os.listdir(entry) == [f"{MANIFEST}.part"]:
+                    _remove_run_folder(entry)  # killed while writing its first manifest
+                    removed.append(entry)
                 continue
             if kind == _STAGING and (manifest.get("pid") != pid
                                      or manifest.get("host") != host):
                 continue
-            if foreign_entries(entry, _temporaries(entry)):
+            pending = manifest.get("pending", [])
+            extra = _temporaries(entry) | {str(p) for p in pending if isinstance(p, str)
+                                           and p and "/" not in p and p not in (".", "..")}
+            if foreign_entries(entry, extra):
                 continue
             _remove_run_folder(entry)
             removed.append(entry)
@@ -311,6 +317,7 @@ class RunFolder:
         self.force = force
         self.info = dict(info or {})
         self.files: list[str] = []
+        self.pending: list[str] = []
         self.staging: Path | None = None
 
     def __enter__(self) -> RunFolder:
@@ -337,12 +344,21 @@ class RunFolder:
             self.discard()
 
     def path(self, name: str) -> Path:
-        """Where to write the file ``name`` (inside the staging folder)."""
+        """Where to write the file ``name`` (inside the staging folder).
+
+        The staging manifest lists ``name`` as pending before it is written, so a run
+        killed while (or right after) writing it leaves a folder that is provably vsc's.
+        """
         assert self.staging is not None
+        if name not in self.files and name not in self.pending:
+            self.pending.append(name)
+            self._write_manifest(staging=True)
         return self.staging / name
 
     def add(self, name: str) -> None:
         """Record that ``name`` was written (listed in the manifest)."""
+        if name in self.pending:
+            self.pending.remove(name)
         self.files.append(name)
         self._write_manifest(staging=True)
 
@@ -355,6 +371,7 @@ class RunFolder:
             "vsc_version": vsc.__version__,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "files": list(self.files),
+            **({"pending": list(self.pending)} if staging else {}),
             "pid": os.getpid(),
             "host": socket.gethostname(),
             "staging": staging,
@@ -379,6 +396,10 @@ class RunFolder:
             OutputNotOursError: If ``out`` holds files vsc did not write.
         """
         assert self.staging is not None
+        for name in self.pending:  # outputs that failed: never published half-written
+            with contextlib.suppress(OSError):
+                (self.staging / name).unlink()
+        self.pending.clear()
         self._write_manifest(staging=False)
         dir_mode, file_mode = _umask_modes()
         for entry in self.staging.iterdir():
