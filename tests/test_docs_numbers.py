@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -70,3 +71,53 @@ def test_documented_numbers_match_a_fresh_run(name):
         assert _same_error(documented[key], measured[key]), (
             f"{name}: documented {key} error {documented[key]}, a run gives {measured[key]}; "
             "rerun python scripts/scenario_table.py --write")
+
+
+README = ROOT / "README.md"
+ROBUSTNESS = ROOT / "docs" / "robustness.md"
+
+
+def _numbers(text: str) -> list[float]:
+    return [float(x) for x in re.findall(r"(?<![\w.])-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)]
+
+
+def _table_after(text: str, header_start: str) -> list[str]:
+    """The rows of the first Markdown table whose header starts with ``header_start``."""
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith(header_start):
+            rows = []
+            for row in lines[i:]:
+                if not row.startswith("|"):
+                    break
+                rows.append(row)
+            return rows
+    raise AssertionError(f"no table starting with {header_start!r}")
+
+
+def test_readme_robustness_tables_are_the_generated_ones():
+    """README's side-by-side and margin tables are those of docs/robustness.md (the script's)."""
+    readme = README.read_text(encoding="utf-8")
+    doc = ROBUSTNESS.read_text(encoding="utf-8")
+    for header in ("| controller | nominal | motor inertia", "| plant parameter |"):
+        assert _table_after(readme, header) == _table_after(doc, header)
+
+
+def test_readme_scenario_numbers_match_the_tested_table():
+    """The errors README quotes for bundled scenarios are those of the checked docs table."""
+    rows = documented_rows()
+    readme = README.read_text(encoding="utf-8")
+    quoted = {
+        "fig2": next(line for line in readme.splitlines()
+                     if line.startswith("| dynamic FL, continuous (the paper's case")),
+        "fig2_sampled": next(line for line in readme.splitlines()
+                             if line.startswith("| dynamic FL, sampled 1 kHz")),
+        "fig2_digital": next(line for line in readme.splitlines()
+                             if line.startswith("$ vsc simulate fig2_digital")),
+    }
+    for name, line in quoted.items():
+        numbers = _numbers(line.split("|", 2)[-1] if line.startswith("|") else
+                           line.split("#", 1)[1])
+        expected = [float(rows[name]["q"]), float(rows[name]["k"])]
+        assert any(math.isclose(a, expected[0], rel_tol=0.1) for a in numbers), (name, line)
+        assert any(math.isclose(a, expected[1], rel_tol=0.1) for a in numbers), (name, line)
