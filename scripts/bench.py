@@ -141,14 +141,18 @@ def machine() -> dict[str, Any]:
 def random_chain_urdf(n: int, seed: int, directory: Path) -> Path:
     """A URDF of a random n-joint chain: revolute and prismatic joints on random axes.
 
-    Random joint origins (xyz, rpy), masses 0.2-3 kg, centres of mass and rotated inertias.
+    Random joint origins (xyz, rpy), masses 0.2-3 kg, centres of mass and rotated
+    physically valid inertias.
     """
     rng = np.random.default_rng(seed)
     links = ['<link name="base"/>']
     joints = []
     for i in range(n):
         rot = pin.exp3(rng.standard_normal(3))
-        diag = rng.uniform(0.005, 0.1, 3)
+        # principal moments of a real body (I1 + I2 >= I3, as load_arm requires): pairwise
+        # sums of three positive second moments, one draw each as before
+        second = rng.uniform(0.0025, 0.05, 3)
+        diag = np.array([second[1] + second[2], second[0] + second[2], second[0] + second[1]])
         inertia = rot @ np.diag(diag) @ rot.T
         com = rng.uniform(-0.2, 0.2, 3)
         links.append(
