@@ -1087,6 +1087,22 @@ def load_scenario(path_or_name: str | os.PathLike) -> Scenario:
             raise ScenarioError(path, "no such file: give a scenario .toml file or a bundled "
                                 f"scenario name ({sorted(bundled_scenarios())})")
         path = bundled_scenario_path(text_name)
+    text, data = read_toml_file(path)
+    return Scenario.from_dict(data, path, text)
+
+
+def read_toml_file(path: Path) -> tuple[str, dict[str, Any]]:
+    """The text and the table of a TOML file (a scenario, a study, ...).
+
+    Args:
+        path: The file.
+
+    Returns:
+        ``(text, data)``: the file's text (for line numbers in later errors) and its table.
+
+    Raises:
+        ScenarioError: If the file cannot be read or is not TOML (with the line).
+    """
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -1097,7 +1113,7 @@ def load_scenario(path_or_name: str | os.PathLike) -> Scenario:
         found = re.search(r"line (\d+)", str(exc))
         line = int(found.group(1)) if found else None
         raise ScenarioError(path, f"invalid TOML: {exc}", line=line) from exc
-    return Scenario.from_dict(data, path, text)
+    return text, data
 
 
 def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False,

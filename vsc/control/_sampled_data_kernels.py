@@ -67,38 +67,11 @@ _PADE = np.array([1.0, 1.0 / 2.0, 5.0 / 44.0, 1.0 / 66.0, 1.0 / 792.0, 1.0 / 158
 
 @njit(cache=True, error_model="numpy")
 def nb_solve(A, b):  # pragma: no cover - compiled
-    """Solution x of A x = b (Gaussian elimination with partial pivoting; A, b are not changed)."""
-    n = A.shape[0]
+    """Solution x of A x = b (:func:`_lu_solve_columns` on copies; A, b are not changed)."""
     M = A.copy()
-    x = b.copy()
-    for c in range(n):
-        p = c
-        big = abs(M[c, c])
-        for r in range(c + 1, n):
-            if abs(M[r, c]) > big:
-                big = abs(M[r, c])
-                p = r
-        if p != c:
-            for j in range(n):
-                tmp = M[c, j]
-                M[c, j] = M[p, j]
-                M[p, j] = tmp
-            tmp = x[c]
-            x[c] = x[p]
-            x[p] = tmp
-        piv = M[c, c]
-        for r in range(c + 1, n):
-            f = M[r, c] / piv
-            if f != 0.0:
-                for j in range(c, n):
-                    M[r, j] -= f * M[c, j]
-                x[r] -= f * x[c]
-    for c in range(n - 1, -1, -1):
-        acc = x[c]
-        for j in range(c + 1, n):
-            acc -= M[c, j] * x[j]
-        x[c] = acc / M[c, c]
-    return x
+    x = b.copy().reshape((b.shape[0], 1))
+    _lu_solve_columns(M, x)
+    return x[:, 0]
 
 
 @njit(cache=True, error_model="numpy")

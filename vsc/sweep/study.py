@@ -41,12 +41,8 @@ from typing import Any
 
 import numpy as np
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 from vsc.exceptions import ScenarioError
+from vsc.scenario import read_toml_file
 
 __all__ = [
     "AXIS_METHODS",
@@ -858,14 +854,5 @@ def load_study(path_or_name: str | os.PathLike) -> Study:
             raise ScenarioError(path, "no such study file: give a study .toml file or a "
                                 f"bundled study name ({sorted(bundled_studies())})")
         path = bundled_study_path(text_name)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(path, f"cannot be read: {exc}") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        found = re.search(r"line (\d+)", str(exc))
-        raise ScenarioError(path, f"invalid TOML: {exc}",
-                            line=int(found.group(1)) if found else None) from exc
+    text, data = read_toml_file(path)
     return Study.from_dict(data, path, text)
