@@ -36,6 +36,7 @@ from vsc.exceptions import (
     VsaFileError,
     VscError,
 )
+from vsc.model import VsaParameters
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOTS = list_robots()
@@ -618,13 +619,25 @@ def test_invalid_vsa_files_raise(tmp_path, edit, match):
 
 
 def test_vsa_lookup_errors(tmp_path):
-    """Unknown VSA names raise RobotNotFoundError; missing paths raise VsaFileError."""
-    with pytest.raises(RobotNotFoundError, match=r"'ur5'.*'panda'.*'two_link_planar'"):
+    """A robot or arm without a VSA file says so; unknown names and missing paths too.
+
+    Unknown names raise RobotNotFoundError; a known robot or a loaded arm without a VSA file
+    says that the VSA file is missing (where vsc looked, how to give one); a missing path
+    raises VsaFileError.
+    """
+    with pytest.raises(RobotNotFoundError, match=r"'no_such_arm'.*'panda'.*'two_link_planar'"):
+        load_vsa_file("no_such_arm")
+    with pytest.raises(VsaFileError, match=r"robot 'ur5' has no variable-stiffness parameter "
+                       r"file \(looked for .*ur5\.vsa\.toml.*\[robot\] vsa"):
         load_vsa_file("ur5")
     with pytest.raises(VsaFileError, match="file not found"):
         load_vsa_file(tmp_path / "none.vsa.toml")
-    with pytest.raises(VsaFileError, match="file not found"):
-        load_vsa_file(load_arm("ur5"))
+    arm = load_arm("ur5")
+    with pytest.raises(VsaFileError, match=r"robot 'ur5' has no variable-stiffness parameter "
+                       r"file \(looked for .*ur5\.vsa\.toml and .*ur5_robot\.vsa\.toml"):
+        load_vsa_file(arm)
+    with pytest.raises(VsaFileError, match="no variable-stiffness parameter file"):
+        VsaParameters.from_file(arm, arm.n)
 
 
 def test_installed_layout_finds_bundled_robots(tmp_path):

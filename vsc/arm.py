@@ -1174,6 +1174,15 @@ def _validate_vsa(path: Path, data: dict[str, Any]) -> dict[str, Any]:
     return {k: data[k] for k in VSA_KEYS}
 
 
+def _missing_vsa(name: str, looked: list[Path], with_file: list[str]) -> str:
+    """The reason of a robot without a VSA parameter file: where vsc looked, what to do."""
+    places = " and ".join(str(p) for p in looked)
+    return (f"robot {name!r} has no variable-stiffness parameter file (looked for {places}; "
+            f"bundled ones: {', '.join(with_file)}): write a <name>.vsa.toml with the keys "
+            f"{', '.join(VSA_KEYS)} (see robots/two_link_planar.vsa.toml) and pass its path, "
+            "or give those keys inline in a scenario's [robot] vsa table")
+
+
 def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
     """Read and validate a variable-stiffness parameter file ``<name>.vsa.toml``.
 
@@ -1187,8 +1196,9 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
         or per-joint lists, ``source`` a string).
 
     Raises:
-        RobotNotFoundError: If a name has no bundled VSA file (lists those that do).
-        VsaFileError: If the file is missing or malformed, or a key or value is invalid
+        RobotNotFoundError: If a name is no robot vsc knows (lists those with a VSA file).
+        VsaFileError: If a known robot or an arm has no VSA file (says where vsc looked
+            and how to give one), if the file is missing or malformed, or a key or value is invalid
             (positive inertia and stiffness, non-negative damping, equal list lengths,
             stiffness_min < stiffness_max, nominal within the range).
     """
@@ -1196,6 +1206,8 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
     if not isinstance(source_or_path, (str, os.PathLike, Arm)):
         raise ParameterError("source_or_path", source_or_path, "a .vsa.toml path, a robot "
                              "name or an Arm")
+    with_file = sorted(e.name[: -len(".vsa.toml")] for e in bundled.iterdir()
+                       if e.name.endswith(".vsa.toml"))
     if isinstance(source_or_path, Arm):
         arm = source_or_path
         entry = bundled / f"{arm.name}.vsa.toml"
@@ -1203,15 +1215,19 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
             path = Path(str(entry))
         else:
             path = arm.urdf_path.with_name(f"{arm.urdf_path.stem}.vsa.toml")
+            if not path.is_file():
+                raise VsaFileError(path, _missing_vsa(arm.name, [Path(str(entry)), path],
+                                                      with_file))
     elif isinstance(source_or_path, os.PathLike) or _looks_like_path(source_or_path) or (
             source_or_path.endswith(".toml")):
         path = Path(source_or_path)
     else:
         entry = bundled / f"{source_or_path}.vsa.toml"
         if not entry.is_file():
-            known = sorted(e.name[: -len(".vsa.toml")] for e in bundled.iterdir()
-                           if e.name.endswith(".vsa.toml"))
-            raise RobotNotFoundError(source_or_path, known)
+            if source_or_path in robot_names():  # a robot vsc knows, without parameters
+                raise VsaFileError(entry, _missing_vsa(source_or_path, [Path(str(entry))],
+                                                       with_file))
+            raise RobotNotFoundError(source_or_path, with_file)
         path = Path(str(entry))
     if not path.is_file():
         raise VsaFileError(path, "file not found")
