@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import pytest
+from processes import default_sigint
 
 import vsc
 from vsc.__main__ import main
@@ -93,7 +94,8 @@ class Run:
     def __init__(self, args: list[str], cwd: Path):
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         self.proc = subprocess.Popen([sys.executable, "-m", "vsc", *args], cwd=cwd, env=env,
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     preexec_fn=default_sigint)
         self.err = b""
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from processes import default_sigint
 
 from vsc.exceptions import ScenarioError, StudyOutputError
 from vsc.scenario import Scenario, load_scenario, run_scenario
@@ -316,7 +317,7 @@ def test_interrupted_sweep_keeps_rows_and_resume_completes(tmp_path, cluster, si
     proc = subprocess.Popen([sys.executable, "-m", "vsc", "sweep", str(path), "--out",
                              str(out), "--scheduler", local.scheduler_address, "--batch", "2",
                              "--no-progress"], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
         if len(list((out / RUNS_DIR).glob("part-*.parquet"))) >= 2:
