@@ -54,6 +54,7 @@ __all__ = [
     "JointInfo",
     "RobotInfo",
     "VSA_KEYS",
+    "VSA_OPTIONAL_KEYS",
     "erd_arms",
     "example_robot_data_dirs",
     "inspect_arm",
@@ -1123,7 +1124,11 @@ VSA_KEYS: tuple[str, ...] = (
     "source", "motor_inertia", "motor_damping", "link_damping",
     "stiffness_min", "stiffness_max", "stiffness_nominal",
 )
-_VSA_POSITIVE = ("motor_inertia", "stiffness_min", "stiffness_max", "stiffness_nominal")
+#: Optional keys of a VSA file: the actuator limits torque_max [N m] (|τ|) and
+#: stiffness_input_max (|u_k|, in the units of u_k), > 0; absent means unlimited.
+VSA_OPTIONAL_KEYS: tuple[str, ...] = ("torque_max", "stiffness_input_max")
+_VSA_POSITIVE = ("motor_inertia", "stiffness_min", "stiffness_max", "stiffness_nominal",
+                 *VSA_OPTIONAL_KEYS)
 _VSA_NONNEGATIVE = ("motor_damping", "link_damping")
 
 
@@ -1143,15 +1148,17 @@ def _validate_vsa(path: Path, data: dict[str, Any]) -> dict[str, Any]:
     missing = [k for k in VSA_KEYS if k not in data]
     if missing:
         raise VsaFileError(path, f"missing keys {missing}; a VSA file has keys {list(VSA_KEYS)}")
-    extra = [k for k in data if k not in VSA_KEYS]
+    extra = [k for k in data if k not in VSA_KEYS + VSA_OPTIONAL_KEYS]
     if extra:
-        raise VsaFileError(path, f"unknown keys {extra}; valid keys are {list(VSA_KEYS)}")
+        raise VsaFileError(path, f"unknown keys {extra}; valid keys are "
+                           f"{list(VSA_KEYS + VSA_OPTIONAL_KEYS)}")
     if not isinstance(data["source"], str) or not data["source"].strip():
         raise VsaFileError(path, "must be a non-empty string saying where the numbers come "
                            "from", "source")
-    numbers = {k: _vsa_numbers(path, k, data[k]) for k in VSA_KEYS[1:]}
+    present = VSA_KEYS[1:] + tuple(k for k in VSA_OPTIONAL_KEYS if k in data)
+    numbers = {k: _vsa_numbers(path, k, data[k]) for k in present}
     for key in _VSA_POSITIVE:
-        if min(numbers[key]) <= 0.0:
+        if key in numbers and min(numbers[key]) <= 0.0:
             raise VsaFileError(path, f"{data[key]!r}: must be > 0", key)
     for key in _VSA_NONNEGATIVE:
         if min(numbers[key]) < 0.0:
@@ -1171,7 +1178,7 @@ def _validate_vsa(path: Path, data: dict[str, Any]) -> dict[str, Any]:
         if not lo <= nom <= hi:
             raise VsaFileError(path, f"joint {i}: {nom} must be in [{lo}, {hi}]",
                                "stiffness_nominal")
-    return {k: data[k] for k in VSA_KEYS}
+    return {k: data[k] for k in VSA_KEYS + VSA_OPTIONAL_KEYS if k in data}
 
 
 def _missing_vsa(name: str, looked: list[Path], with_file: list[str]) -> str:
@@ -1192,7 +1199,8 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
             ``<urdf stem>.vsa.toml`` next to its URDF).
 
     Returns:
-        The file's table: exactly the keys :data:`VSA_KEYS`, values as written (numbers
+        The file's table: the keys :data:`VSA_KEYS` and those of :data:`VSA_OPTIONAL_KEYS`
+        it has, values as written (numbers
         or per-joint lists, ``source`` a string).
 
     Raises:

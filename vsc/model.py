@@ -72,6 +72,9 @@ class State(NamedTuple):
 
 
 _KEYS = ("motor_inertia", "motor_damping", "link_damping", "stiffness_min", "stiffness_max")
+#: Optional actuator limits of a VSA file: |τ| <= torque_max [N m] and
+#: |u_k| <= stiffness_input_max (units of u_k); absent means unlimited.
+LIMIT_KEYS = ("torque_max", "stiffness_input_max")
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +90,10 @@ class VsaParameters:
         stiffness_nominal: A nominal joint stiffness in [N m/rad] inside the range
             (None: the geometric mean of the bounds).
         source: Where the numbers come from.
+        torque_max: Motor torque limit |τ| <= torque_max in [N m], > 0 (None: unlimited;
+            ``inf`` entries too). The simulation saturates the applied τ to it.
+        stiffness_input_max: Limit |u_k| <= stiffness_input_max of the stiffness-side
+            input, in the units of u_k, > 0 (None: unlimited).
 
     Raises:
         ParameterError: If a value breaks the requirements above or the arrays differ
@@ -100,16 +107,19 @@ class VsaParameters:
     stiffness_max: np.ndarray
     stiffness_nominal: np.ndarray | None = None
     source: str = ""
+    torque_max: np.ndarray | None = None
+    stiffness_input_max: np.ndarray | None = None
     n: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         arrays = {}
-        for name in (*_KEYS, "stiffness_nominal"):
+        for name in (*_KEYS, "stiffness_nominal", *LIMIT_KEYS):
             value = getattr(self, name)
             if value is None:
                 continue
             arr = np.atleast_1d(as_float_array(name, value))
-            if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)):
+            finite = np.isfinite(arr) | ((arr == np.inf) if name in LIMIT_KEYS else False)
+            if arr.ndim != 1 or arr.size == 0 or not np.all(finite):
                 raise ParameterError(name, value, "a finite 1-D array, one value per joint")
             arrays[name] = arr
         n = max(a.size for a in arrays.values())
@@ -127,7 +137,9 @@ class VsaParameters:
                   ("link_damping", self.link_damping >= 0, ">= 0"),
                   ("stiffness_min", self.stiffness_min > 0, "> 0"),
                   ("stiffness_max", self.stiffness_max > self.stiffness_min,
-                   "> stiffness_min"))
+                   "> stiffness_min"),
+                  *((name, getattr(self, name) > 0, "> 0 (or inf: unlimited)")
+                    for name in LIMIT_KEYS if getattr(self, name) is not None))
         for name, ok, valid in checks:
             if not np.all(ok):
                 raise ParameterError(name, getattr(self, name).tolist(),
@@ -164,8 +176,8 @@ class VsaParameters:
             raise ParameterError("VSA parameters", sorted(data),
                                  f"a table with the keys {list(_KEYS)} (missing {missing})")
         values = {}
-        for key in (*_KEYS, "stiffness_nominal"):
-            if key not in data:
+        for key in (*_KEYS, "stiffness_nominal", *LIMIT_KEYS):
+            if key not in data or (key in LIMIT_KEYS and data[key] is None):
                 continue
             arr = np.atleast_1d(as_float_array(key, data[key]))
             if n is not None:
@@ -219,6 +231,9 @@ class VsaParameters:
         out: dict[str, Any] = {k: getattr(self, k).tolist() for k in _KEYS}
         out["stiffness_nominal"] = self.stiffness_nominal.tolist()
         out["source"] = self.source
+        for key in LIMIT_KEYS:
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key).tolist()
         return out
 
 

@@ -132,6 +132,15 @@ that simulated arm (x_d(0) of its own feedforward, or its own static equilibrium
   centre of mass).
 - ``com_shift`` (3 numbers [m], or a list of n such lists; default 0): displacement of
   each link's centre of mass in its joint's frame.
+
+``[actuation]`` (optional: what the motors can do, see :mod:`vsc.simulation.actuation`;
+both modes). The applied input is saturated; the results log where (``tau_saturated``,
+``u_k_saturated``) and ``meta["actuation"]`` how long:
+
+- ``torque_max`` (number or list [N m], > 0, ``inf`` unlimited; default: the VSA file's
+  ``torque_max``, else unlimited): |τ| limit of each motor.
+- ``stiffness_input_max`` (number or list in the units of u_k, > 0; default: the VSA
+  file's, else unlimited): |u_k| limit.
 """
 
 from __future__ import annotations
@@ -185,13 +194,14 @@ STIFFNESS_MODELS: tuple[str, ...] = (
 CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
 
 _TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
-             "simulation", "initial", "plant")
+             "simulation", "initial", "plant", "actuation")
 _ROBOT_KEYS = ("source", "lock", "vsa", "allow_external_meshes")
 _RANGE_KEYS = ("stiffness_min", "stiffness_max")
 _PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
 _SIMULATION_KEYS = ("duration", "mode", "control_period", "integrator", "dt", "rtol", "atol",
                     "sample_period")
 _INITIAL_KEYS = ("from_reference", "q", "k", "perturbation")
+_ACTUATION_KEYS = ("torque_max", "stiffness_input_max")
 _REFERENCE_KEYS = ("q", "k")
 _CARE_KEYS = ("method", "w_q", "w_k", "w_tau", "convention")
 _POLE_KEYS = ("method", "position", "stiffness")
@@ -423,6 +433,8 @@ class Scenario:
         initial: The ``[initial]`` table with ``from_reference`` filled in.
         plant: The ``[plant]`` table: :func:`vsc.model.perturbed_plant` factors of the
             simulated arm (empty: the controller's model is the plant).
+        actuation: The ``[actuation]`` table: actuator limits overriding the VSA file's
+            (:mod:`vsc.simulation.actuation`), passed to ``simulate``.
         path: The file it was read from (None if built from a dict).
         data: The file's raw table (for the results' metadata).
         allow_external_meshes: ``[robot] allow_external_meshes``: whether the arm may
@@ -443,6 +455,7 @@ class Scenario:
     simulation: dict[str, Any]
     initial: dict[str, Any]
     plant: dict[str, Any] = field(default_factory=dict)
+    actuation: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     data: dict[str, Any] = field(default_factory=dict, repr=False)
     allow_external_meshes: bool = False
@@ -534,10 +547,11 @@ class Scenario:
         simulation = _check_simulation(check, check.table(data, "simulation", ""))
         initial = _check_initial(check, check.table(data, "initial", ""))
         plant = _check_plant(check, check.table(data, "plant", ""))
+        actuation = _check_actuation(check, check.table(data, "actuation", ""))
         return cls(name=name, description=description, robot=source, lock=lock, vsa=vsa,
                    stiffness=stiffness, controller=controller, gains=gains,
                    controller_options=options, q_reference=q_ref, k_reference=k_ref,
-                   simulation=simulation, initial=initial, plant=plant,
+                   simulation=simulation, initial=initial, plant=plant, actuation=actuation,
                    path=Path(path).resolve() if path is not None else None, data=data,
                    allow_external_meshes=allow_external, built_references=built)
 
@@ -665,7 +679,7 @@ class Scenario:
                 raise check.error(key, _message(exc)) from exc
             params = plant.params
         x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
-        return plant, controller, x0, dict(self.simulation)
+        return plant, controller, x0, {**self.simulation, **self.actuation}
 
     def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
         from vsc import stiffness as models
@@ -1032,6 +1046,22 @@ def _check_plant(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
                                       f"list per link, got {value!r}")
                 rows.append([check.number(v, dotted) for v in row])
             out[key] = rows
+    return out
+
+
+def _check_actuation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    check.keys(table, _ACTUATION_KEYS, "actuation")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"actuation.{key}"
+        values = value if isinstance(value, list) else [value]
+        if not values:
+            raise check.error(dotted, "must be a number > 0 or a non-empty list (inf: "
+                              "unlimited)")
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise check.error(dotted, f"{v!r} must be a number > 0 (inf: unlimited)")
+        out[key] = [float(v) for v in value] if isinstance(value, list) else float(value)
     return out
 
 

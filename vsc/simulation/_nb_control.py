@@ -14,7 +14,8 @@ These reproduce, on plain arrays and without Python calls, what the Python class
   feedforward, or the motor PD of :class:`vsc.control.MotorPDController`;
 - :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
   (link eq. (1) with friction, motor eq. (2), stiffness side eq. (17)) under one controller;
-- :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold).
+- :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold);
+- :func:`nb_saturate`: the actuators' limits on u (torque and stiffness input).
 
 Failures are reported as a status code (``OK`` = 0, see the constants below) with the
 offending joints in ``bad`` (0/1 per joint), numbers in ``info`` and a state in ``err_x``;
@@ -481,13 +482,37 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):
 
 
 @njit(cache=True, error_model="numpy")
+def nb_saturate(u, u_max, saturated):
+    """Clip the input to the actuators' limits in place: u ← clip(u, −u_max, u_max).
+
+    The one saturation law of the compiled loops (the Python loop's is
+    :func:`vsc.simulation.actuation.saturate`); ``u_max`` ``(2n,)`` holds
+    [torque_max; stiffness_input_max] (inf: unlimited), ``saturated`` ``(2n,)`` bool is
+    written: whether |u| exceeded its limit.
+    """
+    for i in range(u.shape[0]):
+        limit = u_max[i]
+        if u[i] > limit:
+            u[i] = limit
+            saturated[i] = True
+        elif u[i] < -limit:
+            u[i] = -limit
+            saturated[i] = True
+        else:
+            saturated[i] = False
+
+
+@njit(cache=True, error_model="numpy")
 def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_output,
-                   kp, kv, ks, k_low, k_high, design, u, dx, err_x, info, bad):
-    """Closed-loop ẋ = F(x, κ(t, x)) into ``dx`` (and u into ``u``); returns the status.
+                   kp, kv, ks, k_low, k_high, design, u_max, saturated, u, dx, err_x, info,
+                   bad):
+    """Closed-loop ẋ = F(x, sat(κ(t, x))) into ``dx`` (and the applied u into ``u``).
 
     ``plant`` is the simulated plant's :class:`ModelArrays` (the vector field F), ``model``
     the controller's (the law κ); ``same_model`` says they hold equal arrays, so that the
-    q̈ the law computed on the way is the plant's and is reused.
+    q̈ the law computed on the way is the plant's and is reused. The law's output is
+    saturated by :func:`nb_saturate` with ``u_max`` (flags in ``saturated``) before the
+    plant takes it. Returns the status:
     ``NONFINITE_INPUT`` (with ``bad`` marking the entries of u, length 2n needed: the
     first n in ``bad`` are τ, and ``info[0]`` the count) when u is not finite.
     """
@@ -500,6 +525,7 @@ def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_
         return status
     if not _all_finite(u):
         return NONFINITE_INPUT
+    nb_saturate(u, u_max, saturated)
     nb_plant(plant, x, u, has_ddq and same_model, ddq, dx)
     return OK
 

@@ -356,13 +356,14 @@ def _array(value: Any, n: int) -> np.ndarray:
 
 # ------------------------------------------------------------------------------- loops
 @njit(cache=True, error_model="numpy")
-def _log(kind, sp, x, u, i, xs, us, sk):  # pragma: no cover - compiled
-    """Log state, input, σ = f g′ and σ̇ = f′ ṡ g′ + f g″ δ̇ at row i."""
+def _log(kind, sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - compiled
+    """Log state, input, saturation flags, σ = f g′ and σ̇ = f′ ṡ g′ + f g″ δ̇ at row i."""
     n = sp.shape[0]
     for j in range(6 * n):
         xs[i, j] = x[j]
     for j in range(2 * n):
         us[i, j] = u[j]
+        sat[i, j] = saturated[j]
     for j in range(n):
         s = x[4 * n + j]
         f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[j], s, x[j] - x[2 * n + j])
@@ -381,12 +382,14 @@ def _max_abs(x):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                    design, x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage, log_end,
-                    bound, row0, xs, us, sk, x_out, err_x, info, bad):  # pragma: no cover
+                    design, u_max, x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage,
+                    log_end, bound, row0, xs, us, sk, sat, x_out, err_x, info,
+                    bad):  # pragma: no cover
     """RK4 with the controller in every stage over the sample intervals of ``grid``.
 
     ``plant``/``model``/``same``: the plant's and the controller's ``ModelArrays`` and
-    whether they are equal (:attr:`CompiledSetup.models`).
+    whether they are equal (:attr:`CompiledSetup.models`); ``u_max`` the actuator limits
+    ``(2n,)`` (:func:`~vsc.simulation._nb_control.nb_saturate`; flags logged in ``sat``).
     Logs samples ``grid[0..S-1]`` (and ``grid[S]`` if ``log_end``) at rows ``row0 + i``.
     Returns ``(status, time, h)``; ``x_out`` holds the final state, or on failure the
     state to report (last good state for divergence, the stage state for a controller
@@ -400,17 +403,18 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
     k3 = np.empty(n6)
     k4 = np.empty(n6)
     xt = np.empty(n6)
+    saturated = np.zeros(n6 // 3, dtype=np.bool_)
     S = grid.shape[0] - 1
     for i in range(S + 1):
         if i == S and not log_end:
             break
         st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_sample[i], kd_sample[i],
-                              Pq, Pk, so, kp, kv, ks, k_low, k_high, design, u, k1, err_x, info,
-                              bad)
+                              Pq, Pk, so, kp, kv, ks, k_low, k_high, design, u_max, saturated,
+                              u, k1, err_x, info, bad)
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
-        _log(plant.kind, plant.sp, x, u, row0 + i, xs, us, sk)
+        _log(plant.kind, plant.sp, x, u, saturated, row0 + i, xs, us, sk, sat)
         if i == S:
             break
         t = grid[i]
@@ -423,7 +427,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
             if j > 0:
                 st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_stage[base],
                                       kd_stage[base], Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                                      design, u, k1, err_x, info, bad)
+                                      design, u_max, saturated, u, k1, err_x, info, bad)
                 if st != C.OK:
                     x_out[:] = x
                     return st, ti, h
@@ -451,7 +455,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
                     return C.NONFINITE_STAGE, ti, h
                 st = C.nb_closed_loop(ctrl, plant, model, same, xt, qd_stage[r],
                                       kd_stage[r], Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                                      design, u, kk, err_x, info, bad)
+                                      design, u_max, saturated, u, kk, err_x, info, bad)
                 if st != C.OK:
                     x_out[:] = xt
                     return st, tm, h
@@ -473,18 +477,20 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
 
 @njit(cache=True, error_model="numpy")
 def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design,
-                 x0, u_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl,
-                 qd_next, kd_next, cstate, last, bound, row0, xs, us, sk, x_out, err_x, info,
-                 bad):  # pragma: no cover
+                 u_max, x0, u_held, sat_held, points, is_sample, is_control, counts, qd_ctrl,
+                 kd_ctrl, qd_next, kd_next, cstate, last, bound, row0, xs, us, sk, sat, x_out,
+                 err_x, info, bad):  # pragma: no cover
     """Zero-order hold over the intervals between ``points`` (the last one only ends one).
 
     At a control point the controller is evaluated and held; at a sample point the state
-    and the held input are logged (rows ``row0, row0 + 1, ...``). ``u_held`` is updated in
-    place, and so is the controller's internal state ``cstate`` (the sampled-data law's
-    integrators; it lives here, in the loop, across chunks). ``qd_next``/``kd_next`` hold
-    the references at each point + T and + 2T (``(P, 2, 5, n)``/``(P, 2, 3, n)``; read by
-    the sampled-data law only). The final point is processed (control, log) only if
-    ``last``. Returns ``(status, time, h, rows_logged)``.
+    and the held input are logged (rows ``row0, row0 + 1, ...``). The controller's output
+    is saturated to ``u_max`` (:func:`~vsc.simulation._nb_control.nb_saturate`) when it
+    is computed, so the held input is the applied one; ``u_held`` and its flags
+    ``sat_held`` are updated in place, and so is the controller's internal state
+    ``cstate`` (the sampled-data law's integrators; it lives here, in the loop, across
+    chunks). ``qd_next``/``kd_next`` hold the references at each point + T and + 2T
+    (``(P, 2, 5, n)``/``(P, 2, 3, n)``; read by the sampled-data law only). The final
+    point is processed (control, log) only if ``last``. Returns ``(status, time, h, rows_logged)``.
     """
     n6 = x0.shape[0]
     x = x0.copy()
@@ -509,9 +515,10 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
             if st != C.OK:
                 x_out[:] = x
                 return st, t, 0.0, row - row0
+            C.nb_saturate(u, u_max, sat_held)
             u_held[:] = u
         if is_sample[i]:
-            _log(plant.kind, plant.sp, x, u_held, row, xs, us, sk)
+            _log(plant.kind, plant.sp, x, u_held, sat_held, row, xs, us, sk, sat)
             row += 1
         if i == P - 1:
             break
@@ -574,7 +581,7 @@ def _refresh_stale_caches() -> None:
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, C.nb_fl_law, C.nb_feedforward,
                    C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
-                   C.nb_held_derivative, C.nb_sampled_data_control,
+                   C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
                    sampled.nb_sampled_data_law]
     cache = getattr(_run_continuous, "_cache", None)
     path = getattr(cache, "_cache_path", None)
@@ -737,13 +744,17 @@ def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
     us = np.zeros((2, 2 * n))
     sk = np.zeros((2, 2, n))
     err_x, info, bad = _scratch(n)
-    _run_continuous(*setup.models, *setup.control_args, x, grid, 1, qd, kd, st_q, st_k,
-                    False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x, info, bad)
+    u_max = np.full(2 * n, np.inf)
+    sat = np.zeros((2, 2 * n), dtype=np.bool_)
+    _run_continuous(*setup.models, *setup.control_args, u_max, x, grid, 1, qd, kd, st_q,
+                    st_k, False, -1.0, 0, xs, us, sk, sat, np.zeros(6 * n), err_x, info, bad)
     flags = np.array([True, True])
-    _run_sampled(*setup.models, *setup.control_args, x, np.zeros(2 * n), grid, flags,
+    _run_sampled(*setup.models, *setup.control_args, u_max, x, np.zeros(2 * n),
+                 np.zeros(2 * n, dtype=np.bool_), grid, flags,
                  flags, np.array([1, 1], dtype=np.int64), np.zeros((2, 5, n)),
                  np.ones((2, 3, n)), np.zeros((2, 2, 5, n)), np.ones((2, 2, 3, n)),
-                 np.zeros(n), False, -1.0, 0, xs, us, sk, np.zeros(6 * n), err_x, info, bad)
+                 np.zeros(n), False, -1.0, 0, xs, us, sk, sat, np.zeros(6 * n), err_x, info,
+                 bad)
     return time.perf_counter() - start
 
 
@@ -751,7 +762,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                  mode: str, control_period: float, samples: np.ndarray, steps: int,
                  step: float, bound: float | None, bar: Any = None,
                  setup: CompiledSetup | None = None,
-                 sample_period: float | None = None) -> dict[str, np.ndarray]:
+                 sample_period: float | None = None,
+                 u_max: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Run the closed loop in numba and return the logged arrays of :class:`Results`.
 
     Args:
@@ -771,10 +783,14 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         sample_period: The nominal sample interval in [s] (sampled mode merges control
             and sample instants closer than 1e-9 of the shorter period); default: the first
             interval of ``samples``.
+        u_max: The actuator limits ``(2n,)`` [torque_max; stiffness_input_max] (inf or
+            None: unlimited); the applied input is saturated to them.
 
     Returns:
         ``{"q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
-        "q_des", "k_des"}``, each ``(len(samples), n)``.
+        "q_des", "k_des"}``, each ``(len(samples), n)`` (τ and u_k as applied), and
+        ``"tau_saturated"``, ``"u_k_saturated"`` (bool, whether the law's output exceeded
+        the limit at that sample; the held input's in sampled mode).
 
     Raises:
         UnsupportedBackendError: If the combination is not supported.
@@ -790,6 +806,9 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     xs = np.empty((count, 6 * n))
     us = np.empty((count, 2 * n))
     sk = np.empty((count, 2, n))
+    sat = np.zeros((count, 2 * n), dtype=np.bool_)
+    u_max = (np.full(2 * n, np.inf) if u_max is None
+             else np.ascontiguousarray(u_max, dtype=float).copy())
     err_x, info, bad = _scratch(n)
     x_out = np.empty(6 * n)
     x = np.ascontiguousarray(x0, dtype=float).copy()
@@ -817,10 +836,10 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                 i1 = min(b1, i0 + per_chunk)
                 a, z = i0 - b0, i1 - b0
                 status, t_fail, h_fail = _run_continuous(
-                    *pa, *ca, x, np.ascontiguousarray(samples[i0:i1 + 1]), steps,
+                    *pa, *ca, u_max, x, np.ascontiguousarray(samples[i0:i1 + 1]), steps,
                     qd_sample[a:z + 1], kd_sample[a:z + 1], qd_stage[3 * steps * a:3 * steps * z],
-                    kd_stage[3 * steps * a:3 * steps * z], i1 == S, b, i0, xs, us, sk, x_out,
-                    err_x, info, bad)
+                    kd_stage[3 * steps * a:3 * steps * z], i1 == S, b, i0, xs, us, sk, sat,
+                    x_out, err_x, info, bad)
                 end = i1 + 1 if i1 == S else i1
                 if status != C.OK:  # the rows logged before the failure
                     end = i0 + int(np.searchsorted(samples[i0:end], t_fail, side="left"))
@@ -847,6 +866,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         spans = np.diff(points)
         counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
         u_held = np.zeros(2 * n)
+        sat_held = np.zeros(2 * n, dtype=np.bool_)
         cstate = np.zeros(n)  # the controller's internal state (sampled-data integrators)
         P = points.size
         per_chunk = max(1, int(round(CHUNK_DURATION / control_period)))
@@ -861,9 +881,10 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             last = p1 == P - 1
             cnt = np.ascontiguousarray(np.append(counts[p0:p1], 1))
             status, t_fail, h_fail, logged = _run_sampled(
-                *pa, *ca, x, u_held, pts, np.ascontiguousarray(is_sample[sl]),
-                np.ascontiguousarray(is_control[sl]), cnt, qd_c, kd_c, qd_n, kd_n, cstate,
-                last, b, row, xs, us, sk, x_out, err_x, info, bad)
+                *pa, *ca, u_max, x, u_held, sat_held, pts,
+                np.ascontiguousarray(is_sample[sl]), np.ascontiguousarray(is_control[sl]), cnt,
+                qd_c, kd_c, qd_n, kd_n, cstate, last, b, row, xs, us, sk, sat, x_out, err_x,
+                info, bad)
             _check_range(plant, bounds, samples, sk, xs, row, row + logged)
             if status != C.OK:
                 raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(),
@@ -887,6 +908,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     else:
         out["tau_k"] = out["u_k"].copy()
     out["q_des"], out["k_des"] = setup.desired(samples)
+    out["tau_saturated"] = np.ascontiguousarray(sat[:, :n])
+    out["u_k_saturated"] = np.ascontiguousarray(sat[:, n:])
     return out
 
 
@@ -991,6 +1014,8 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
     n = setup.n
     plant_model, model, same = setup.models
     ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = setup.control_args
+    u_max = np.full(2 * n, np.inf)  # the field of the unlimited plant
+    saturated = np.zeros(2 * n, dtype=np.bool_)
 
     def field(t: float, x: np.ndarray) -> np.ndarray:
         qd, kd = setup.references(np.array([float(t)]))
@@ -999,8 +1024,8 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
         dx = np.empty(6 * n)
         err_x, info, bad = _scratch(n)
         status = C.nb_closed_loop(ctrl, plant_model, model, same, x, qd[0], kd[0], Pq, Pk,
-                                  so, kp, kv, ks, k_low, k_high, design, u, dx, err_x, info,
-                                  bad)
+                                  so, kp, kv, ks, k_low, k_high, design, u_max, saturated, u,
+                                  dx, err_x, info, bad)
         if status != C.OK:
             raise _failure(setup, controller.plant, status, float(t), 0.0, x, err_x, info,
                            bad, None, False)

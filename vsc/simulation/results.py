@@ -34,6 +34,10 @@ JOINT_ARRAYS: tuple[str, ...] = (
 #: Every array of a results file.
 ARRAYS: tuple[str, ...] = ("t",) + JOINT_ARRAYS
 
+#: Optional bool arrays ``(N, n)``: whether the law's τ / u_k exceeded the actuator limit
+#: at that sample (:mod:`vsc.simulation.actuation`); files without them read as None.
+FLAG_ARRAYS: tuple[str, ...] = ("tau_saturated", "u_k_saturated")
+
 
 @dataclass(eq=False)
 class Results:
@@ -58,6 +62,9 @@ class Results:
         k_des: Desired joint stiffness in [N m/rad], NaN where there is no reference.
         meta: JSON-able metadata (robot, parameters, controller, integrator, timing,
             ``vsc_version``, ``format_version``).
+        tau_saturated: Bool ``(N, n)``: the law's τ was beyond ``torque_max`` (so ``tau``
+            is the clipped, applied torque), or None.
+        u_k_saturated: Bool ``(N, n)``: the same for u_k and ``stiffness_input_max``.
     """
 
     t: np.ndarray
@@ -75,12 +82,22 @@ class Results:
     q_des: np.ndarray
     k_des: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    tau_saturated: np.ndarray | None = None
+    u_k_saturated: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         arrays = {name: np.asarray(getattr(self, name), dtype=float) for name in ARRAYS}
         _check_arrays(arrays, "<in memory>")
         for name, value in arrays.items():
             setattr(self, name, value)
+        for name in FLAG_ARRAYS:
+            value = getattr(self, name)
+            if value is not None:
+                value = np.asarray(value, dtype=bool)
+                if value.shape != self.q.shape:
+                    raise ResultsFormatError("<in memory>", f"array {name!r} has shape "
+                                             f"{value.shape}: must be {self.q.shape}")
+                setattr(self, name, value)
         self.meta = dict(self.meta)
         self.meta.setdefault("format_version", FORMAT_VERSION)
 
@@ -133,6 +150,8 @@ class Results:
         meta.setdefault("format_version", FORMAT_VERSION)
         text = json.dumps(to_jsonable(meta), allow_nan=True)
         arrays = {name: getattr(self, name) for name in ARRAYS}
+        arrays.update({name: getattr(self, name) for name in FLAG_ARRAYS
+                       if getattr(self, name) is not None})
         buffer = io.BytesIO()
         np.savez_compressed(buffer, meta=np.array(text), **arrays)
         return write_atomic(path, buffer.getvalue())
@@ -167,6 +186,7 @@ class Results:
                     raise ResultsFormatError(path, "no 'meta' array: not a vsc results file")
                 text = archive["meta"]
                 data = {name: archive[name] for name in ARRAYS if name in names}
+                flags = {name: archive[name] for name in FLAG_ARRAYS if name in names}
         except ResultsFormatError:
             raise
         except MemoryError as exc:
@@ -205,7 +225,12 @@ class Results:
                                          "must be numeric (float64)")
         arrays = {name: np.asarray(value, dtype=float) for name, value in data.items()}
         _check_arrays(arrays, path)
-        return cls(**arrays, meta=meta)
+        for name, value in flags.items():
+            if value.dtype.kind not in "biu" or value.shape != arrays["q"].shape:
+                raise ResultsFormatError(path, f"array {name!r} has dtype {value.dtype} and "
+                                         f"shape {value.shape}: must be bool "
+                                         f"{arrays['q'].shape}")
+        return cls(**arrays, meta=meta, **{k: v.astype(bool) for k, v in flags.items()})
 
 
 def _check_arrays(arrays: dict[str, np.ndarray], where: Any) -> None:

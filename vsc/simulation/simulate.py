@@ -34,6 +34,7 @@ import numpy as np
 
 from vsc._validation import as_vector, check_simulate_arguments
 from vsc.exceptions import ParameterError, StiffnessRangeError
+from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
     integrate_rk4,
@@ -381,7 +382,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
              integrator: str = "rk4", dt: float | None = None, substeps: int | None = None,
              rtol: float = 1e-10, atol: float = 1e-10, sample_period: float | None = None,
              progress: bool = False, t0: float = 0.0,
-             bound: float | None = None, backend: str = "auto") -> Results:
+             bound: float | None = None, backend: str = "auto",
+             torque_max: Any = None, stiffness_input_max: Any = None) -> Results:
     """Simulate ``plant`` in closed loop with ``controller`` and log the trajectory.
 
     Args:
@@ -409,6 +411,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             :mod:`vsc.simulation.compiled`: same grid, stages and logs, much faster) or
             ``"auto"`` (compiled when the plant, controller and integrator are supported,
             else python). ``meta["backend"]`` records which ran.
+        torque_max: Motor torque limit in [N m] (a number or one per joint, inf:
+            unlimited); the applied τ is saturated to it (see
+            :mod:`vsc.simulation.actuation`). Default: the plant's
+            ``params.torque_max`` (the VSA file's), else unlimited.
+        stiffness_input_max: Limit of |u_k| (units of u_k), likewise.
 
     Returns:
         The logged :class:`~vsc.simulation.results.Results` (samples at ``t0``, every
@@ -462,6 +469,9 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     if dt is not None and substeps is not None:
         raise ParameterError("substeps", substeps, "None when dt is given (give one of them)")
     t_final = t0 + duration
+    limits = actuation_limits(plant, torque_max, stiffness_input_max)
+    u_max = limits.u_max
+    limited = limits.limited
     _check_controller_model(plant, controller)
     check_state = getattr(plant, "check_state", None)
     if check_state is not None:
@@ -498,7 +508,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                                       control_period=control_period, integrator=integrator,
                                       step=step, steps=steps, rtol=rtol, atol=atol,
                                       sample_period=sample_period, t0=t0,
-                                      duration=duration, bound=bound, progress=progress)
+                                      duration=duration, bound=bound, progress=progress,
+                                      limits=limits)
 
     derivative = plant.derivative
     recorder = _Recorder(plant, controller, sample_grid(t0, t_final, sample_period), n)
@@ -513,11 +524,13 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                 except Exception as exc:
                     _annotate(exc, t)
                     raise
+                if limited:
+                    u = saturate(u, u_max)[0]
                 return derivative(t, x, u)
 
             def on_sample(i: int, t: float, x: np.ndarray) -> None:
                 u = u0 if i == 0 else _guarded(controller, t, x)
-                recorder.record(i, x, u)
+                recorder.record(i, x, *saturate(u, u_max))
                 if bar is not None:
                     bar.update(t)
 
@@ -534,7 +547,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                                 atol, on_sample=on_sample, bound=bound)
         else:
             _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
-                         sample_period, integrator, step, rtol, atol, bound, n)
+                         sample_period, integrator, step, rtol, atol, bound, n, u_max)
     except BaseException:
         if bar is not None:
             bar.abort()
@@ -547,7 +560,15 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                  sample_period=sample_period, t0=t0, duration=duration, wall=wall,
                  bound=bound)
     meta["backend"] = "python"
-    return recorder.results(meta)
+    results = recorder.results(meta)
+    _actuation_meta(results, limits)
+    return results
+
+
+def _actuation_meta(results: Results, limits: Any) -> None:
+    """``meta["actuation"]``: the limits and each joint's saturated time."""
+    results.meta["actuation"] = to_jsonable(saturation_summary(
+        results.t, results.tau_saturated, results.u_k_saturated, limits))
 
 
 def _check_controller_model(plant: Any, controller: Any) -> None:
@@ -597,7 +618,7 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
         arrays = compiled.run_compiled(plant, controller, x0, t0, t_final, run["mode"],
                                        run["control_period"], samples, run["steps"],
                                        run["step"], run["bound"], bar, setup,
-                                       run["sample_period"])
+                                       run["sample_period"], run["limits"].u_max)
     except BaseException:
         if bar is not None:
             bar.abort()
@@ -612,14 +633,19 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
     meta["backend"] = "compiled"
     meta["compile_time"] = compile_time
     meta["compiled_now"] = compile_time > 0.0 and compiled.compiled_in_this_process()
-    return Results(t=samples.copy(), meta=meta, **arrays)
+    results = Results(t=samples.copy(), meta=meta, **arrays)
+    _actuation_meta(results, run["limits"])
+    return results
 
 
 def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: ProgressBar | None,
                  x0: np.ndarray, u0: np.ndarray, t0: float, t_final: float, period: float,
                  sample_period: float, integrator: str, step: float | None, rtol: float,
-                 atol: float, bound: float | None, n: int) -> None:
-    """Zero-order hold: integrate each hold interval with its own constant input."""
+                 atol: float, bound: float | None, n: int, u_max: np.ndarray) -> None:
+    """Zero-order hold: integrate each hold interval with its own constant input.
+
+    The held input is the law's output saturated to ``u_max`` (the applied one).
+    """
     control_times = sample_grid(t0, t_final, period)
     samples = recorder.t
     tol = 1e-9 * min(period, sample_period)
@@ -629,7 +655,7 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
     is_control = _on_grid(points, control_times, tol)
     derivative = plant.derivative
     x = x0
-    u = u0
+    u, flags = saturate(u0, u_max)
     sample_index = 0
     held = [u]
 
@@ -639,10 +665,10 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
     for i, t in enumerate(points):
         t = float(t)
         if is_control[i] and i > 0:
-            u = _controller_output(controller, t, x, n)
+            u, flags = saturate(_controller_output(controller, t, x, n), u_max)
             held[0] = u
         if is_sample[i]:
-            recorder.record(sample_index, x, u)
+            recorder.record(sample_index, x, u, flags)
             sample_index += 1
             if bar is not None:
                 bar.update(t)
@@ -679,9 +705,18 @@ class _Recorder:
         self.arrays = {name: np.empty((count, n)) for name in (
             "q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
             "q_des", "k_des")}
+        self.flags = {name: np.zeros((count, n), dtype=bool) for name in (
+            "tau_saturated", "u_k_saturated")}
 
-    def record(self, i: int, x: np.ndarray, u: np.ndarray) -> None:
-        """Log sample ``i`` (at ``self.t[i]``) of state ``x`` with input ``u``."""
+    def record(self, i: int, x: np.ndarray, u: np.ndarray,
+               saturated: np.ndarray | None = None) -> None:
+        """Log sample ``i`` (at ``self.t[i]``) of state ``x`` with the applied input ``u``.
+
+        ``saturated`` ``(2n,)`` bool: where the law's output was beyond its limit.
+        """
+        if saturated is not None:
+            self.flags["tau_saturated"][i] = saturated[:self.n]
+            self.flags["u_k_saturated"][i] = saturated[self.n:]
         t = float(self.t[i])
         a = self.arrays
         state = self.plant.split(x)
@@ -716,7 +751,7 @@ class _Recorder:
 
     def results(self, meta: dict) -> Results:
         """Bundle the log into :class:`Results`."""
-        return Results(t=self.t.copy(), meta=meta, **self.arrays)
+        return Results(t=self.t.copy(), meta=meta, **self.arrays, **self.flags)
 
 
 def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],

@@ -1,0 +1,162 @@
+"""Actuator limits (saturation) and sensing of a closed-loop run, on both backends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vsc.exceptions import ParameterError, ScenarioError, VsaFileError
+from vsc.model import VsaParameters
+from vsc.scenario import Scenario, load_scenario, read_toml_file
+from vsc.simulation import simulate
+from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
+
+DURATION = 0.3
+TORQUE_MAX = 0.5  # [N m]: below the fig2 feedforward's peak, so the motors saturate
+
+
+def _built(name: str, duration: float = DURATION, **actuation):
+    scenario = load_scenario(name).with_simulation(duration=duration)
+    plant, controller, x0, options = scenario.build()
+    options.update(actuation)
+    return plant, controller, x0, options
+
+
+def _check_recorded(results, limit: float) -> None:
+    """Applied τ within the limit, equal to it where flagged, meta equal to the flags."""
+    tau = results.tau
+    flags = results.tau_saturated
+    assert np.all(np.abs(tau) <= limit)
+    assert flags.any()
+    np.testing.assert_array_equal(np.abs(tau[flags]), limit)
+    assert np.all(np.abs(tau[~flags]) <= limit)
+    meta = results.meta["actuation"]
+    dt = np.diff(results.t)
+    seconds = (flags[:-1] * dt[:, None]).sum(axis=0)
+    np.testing.assert_allclose(meta["tau_saturated_time"], seconds, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(meta["tau_saturated_percent"],
+                               100.0 * seconds / results.duration, rtol=1e-12)
+    assert meta["torque_max"] == [limit] * results.n
+    assert meta["stiffness_input_max"] == [None] * results.n
+
+
+@pytest.mark.parametrize("name", ["fig2_sampled", "fig2"])
+def test_saturation_clips_exactly_and_backends_agree(name):
+    """The applied τ is clip(τ_law, ±torque_max), flagged and timed; both backends agree."""
+    plant, controller, x0, options = _built(name, torque_max=TORQUE_MAX)
+    runs = {backend: simulate(plant, controller, x0=x0, backend=backend, **options)
+            for backend in ("python", "compiled")}
+    for results in runs.values():
+        _check_recorded(results, TORQUE_MAX)
+    a, b = runs["python"], runs["compiled"]
+    assert np.mean(a.tau_saturated == b.tau_saturated) > 0.99
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-4)
+    assert a.meta["actuation"]["tau_saturated_time"] == pytest.approx(
+        b.meta["actuation"]["tau_saturated_time"], abs=3 * options.get("sample_period", 1e-3))
+
+
+def test_sampled_saturation_is_the_held_input_clipped():
+    """In sampled mode the held input is the law's output clipped once per period."""
+    plant, controller, x0, options = _built("fig2_digital")
+    free = simulate(plant, controller, x0=x0, backend="compiled", **options)
+    limit = 0.9 * np.abs(free.tau).max(axis=0)
+    limited = simulate(plant, controller, x0=x0, backend="compiled", torque_max=limit,
+                       **options)
+    # until the first saturated sample both runs are the same; there the law's output is
+    # beyond the limit and the applied one is the clip of it
+    first = int(np.argmax(limited.tau_saturated.any(axis=1)))
+    assert limited.tau_saturated[first].any()
+    np.testing.assert_allclose(limited.q[:first + 1], free.q[:first + 1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(limited.tau[:first + 1],
+                               np.clip(free.tau[:first + 1], -limit, limit), rtol=0, atol=1e-9)
+    assert not free.tau_saturated.any()
+    assert free.meta["actuation"]["torque_max"] == [None, None]
+
+
+def test_unlimited_run_is_unchanged():
+    """Limits of inf change nothing, bit for bit."""
+    plant, controller, x0, options = _built("fig2_sampled", duration=0.05)
+    a = simulate(plant, controller, x0=x0, backend="compiled", **options)
+    b = simulate(plant, controller, x0=x0, backend="compiled", torque_max=np.inf,
+                 stiffness_input_max=[np.inf, np.inf], **options)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert not b.tau_saturated.any() and not b.u_k_saturated.any()
+
+
+def test_saturate_and_summary():
+    """Saturation clips exactly; the summary weights each flag by its sample interval."""
+    u = np.array([2.0, -3.0, 0.5, -0.1])
+    u_max = np.array([1.0, 1.0, np.inf, 0.05])
+    applied, flags = saturate(u, u_max)
+    np.testing.assert_array_equal(applied, [1.0, -1.0, 0.5, -0.05])
+    np.testing.assert_array_equal(flags, [True, True, False, True])
+    t = np.array([0.0, 0.1, 0.3, 0.4])
+    tau = np.array([[True, False], [True, True], [False, True], [True, True]])
+    limits = actuation_limits(type("P", (), {"n": 2, "params": None})(), 1.0, None)
+    out = saturation_summary(t, tau, np.zeros_like(tau), limits)
+    np.testing.assert_allclose(out["tau_saturated_time"], [0.3, 0.3])
+    np.testing.assert_allclose(out["tau_saturated_percent"], [75.0, 75.0])
+
+
+def _vsa_with(tmp_path, **extra) -> str:
+    from vsc.arm import load_vsa_file
+
+    data = load_vsa_file("two_link_planar")
+    data.update(extra)
+    lines = [f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"'
+             for k, v in data.items()]
+    path = tmp_path / "limited.vsa.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def test_vsa_file_limits_are_the_defaults(tmp_path):
+    """A VSA file's torque_max is the run's default limit; [actuation] overrides it."""
+    path = _vsa_with(tmp_path, torque_max=0.7, stiffness_input_max=[1e6, 2e6])
+    params = VsaParameters.from_file(path, 2)
+    np.testing.assert_array_equal(params.torque_max, [0.7, 0.7])
+    np.testing.assert_array_equal(params.stiffness_input_max, [1e6, 2e6])
+    assert params.to_dict()["torque_max"] == [0.7, 0.7]
+    _, data = read_toml_file(load_scenario("fig2_sampled").path)
+    data["robot"]["vsa"] = path
+    data["simulation"]["duration"] = 0.05
+    plant, _, _, options = Scenario.from_dict(data).build()
+    limits = actuation_limits(plant, options.get("torque_max"),
+                              options.get("stiffness_input_max"))
+    np.testing.assert_array_equal(limits.torque_max, [0.7, 0.7])
+    data["actuation"] = {"torque_max": [0.4, float("inf")]}
+    plant, _, _, options = Scenario.from_dict(data).build()
+    limits = actuation_limits(plant, options.get("torque_max"))
+    np.testing.assert_array_equal(limits.torque_max, [0.4, np.inf])
+    np.testing.assert_array_equal(limits.stiffness_input_max, [1e6, 2e6])
+
+
+def test_bad_limits_are_typed_errors(tmp_path):
+    """Non-positive limits: VsaFileError in a file, ScenarioError in [actuation]."""
+    with pytest.raises(VsaFileError, match="torque_max"):
+        VsaParameters.from_file(_vsa_with(tmp_path, torque_max=-1.0), 2)
+    _, data = read_toml_file(load_scenario("fig2").path)
+    data["actuation"] = {"torque_max": 0.0}
+    with pytest.raises(ScenarioError, match="actuation.torque_max"):
+        Scenario.from_dict(data)
+    data["actuation"] = {"torque_limit": 1.0}
+    with pytest.raises(ScenarioError, match="torque_limit"):
+        Scenario.from_dict(data)
+    plant, controller, x0, options = _built("fig2", duration=0.01)
+    with pytest.raises(ParameterError, match="torque_max"):
+        simulate(plant, controller, x0=x0, torque_max=[1.0, -1.0], **options)
+
+
+def test_saturation_flags_survive_save_and_load(tmp_path):
+    """The flag arrays are written to the results file and read back as bool."""
+    from vsc.simulation import Results
+
+    plant, controller, x0, options = _built("fig2_sampled", duration=0.1,
+                                            torque_max=TORQUE_MAX)
+    results = simulate(plant, controller, x0=x0, backend="compiled", **options)
+    path = results.save(tmp_path / "run.npz")
+    back = Results.load(path)
+    assert back.tau_saturated.dtype == bool
+    np.testing.assert_array_equal(back.tau_saturated, results.tau_saturated)
+    np.testing.assert_array_equal(back.u_k_saturated, results.u_k_saturated)
