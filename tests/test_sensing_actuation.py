@@ -160,3 +160,136 @@ def test_saturation_flags_survive_save_and_load(tmp_path):
     assert back.tau_saturated.dtype == bool
     np.testing.assert_array_equal(back.tau_saturated, results.tau_saturated)
     np.testing.assert_array_equal(back.u_k_saturated, results.u_k_saturated)
+
+
+# --------------------------------------------------------------------------- sensing
+SENSING = {"encoder_counts": 2 ** 14, "stiffness_noise": 0.5, "velocity": "difference",
+           "velocity_filter": 2000.0, "delay": 1, "seed": 3}
+
+
+class _Recording:
+    """A controller that remembers the states it was evaluated at (delegates the law)."""
+
+    def __init__(self, controller):
+        self._controller = controller
+        self.seen = []
+
+    def __call__(self, t, x):
+        self.seen.append(np.array(x, dtype=float))
+        return self._controller(t, x)
+
+    def __getattr__(self, name):
+        return getattr(self._controller, name)
+
+
+def test_controller_sees_quantised_noisy_state():
+    """The law's q, θ are multiples of 2π/counts, its s is noisy; the log keeps the truth."""
+    from vsc.simulation.sensing import SensingSettings
+
+    plant, controller, x0, options = _built("fig2_digital", duration=0.05)
+    recording = _Recording(controller)
+    results = simulate(plant, recording, x0=x0, backend="python", sensing=SENSING, **options)
+    seen = np.array(recording.seen[1:])  # the first call is simulate's check of u(t0, x0)
+    n = plant.n
+    quantum = 2 * np.pi / SENSING["encoder_counts"]
+    for block in (seen[:, :n], seen[:, 2 * n:3 * n]):
+        counts = block / quantum
+        np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+    # the logged (true) positions are not on the grid
+    assert np.abs(results.q / quantum - np.round(results.q / quantum)).max() > 0.1
+    noise = seen[:, 4 * n:5 * n] - results.s[:seen.shape[0]]
+    assert 0.3 < noise.std() < 0.7
+    assert results.meta["sensing"] == to_meta(SensingSettings(**SENSING))
+
+
+def to_meta(settings):
+    from vsc.simulation.results import to_jsonable
+
+    return to_jsonable(settings.describe())
+
+
+def test_sensing_is_seeded_and_both_backends_agree():
+    """Same seed: the same run, bit for bit; another seed differs; python == compiled."""
+    plant, controller, x0, options = _built("fig2_digital", duration=0.2)
+    a = simulate(plant, controller, x0=x0, backend="compiled", sensing=SENSING, **options)
+    b = simulate(plant, controller, x0=x0, backend="compiled", sensing=SENSING, **options)
+    c = simulate(plant, controller, x0=x0, backend="compiled",
+                 sensing={**SENSING, "seed": 4}, **options)
+    p = simulate(plant, controller, x0=x0, backend="python", sensing=SENSING, **options)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert np.abs(a.tau - c.tau).max() > 1e-6
+    np.testing.assert_allclose(p.q, a.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p.tau, a.tau, rtol=0, atol=1e-9)
+
+
+def _feedforward_sampled(duration: float):
+    _, data = read_toml_file(load_scenario("fig2").path)
+    data["controller"] = {"type": "feedforward"}
+    data["simulation"] = {"duration": duration, "mode": "sampled", "control_period": 1e-3,
+                          "sample_period": 1e-3, "dt": 2.5e-4}
+    return Scenario.from_dict(data).build()
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_delay_of_one_sample_shifts_the_applied_input(backend):
+    """Open loop: the input applied at t_j with delay 1 is the one computed at t_(j−1)."""
+    plant, controller, x0, options = _feedforward_sampled(0.05)
+    now = simulate(plant, controller, x0=x0, backend=backend, **options)
+    late = simulate(plant, controller, x0=x0, backend=backend, sensing={"delay": 1},
+                    **options)
+    np.testing.assert_array_equal(late.tau[1:-1], now.tau[:-2])
+    np.testing.assert_array_equal(late.u_k[1:-1], now.u_k[:-2])
+    np.testing.assert_array_equal(late.tau[0], now.tau[0])
+    assert np.abs(late.q - now.q).max() > 0.0
+
+
+def test_velocity_estimate_is_the_filtered_difference():
+    """The velocity estimate is the low-passed backward difference (scipy lfilter)."""
+    from scipy.signal import lfilter
+
+    from vsc.simulation.sensing import SensingSettings, measure, nb_measure, sensing_arrays
+
+    n, dt, cutoff = 2, 1e-3, 300.0
+    settings = SensingSettings(velocity="difference", velocity_filter=cutoff)
+    t = np.arange(50) * dt
+    positions = np.stack([np.sin(7 * t), np.cos(3 * t)], axis=1)
+    for function in (measure, nb_measure):
+        sense, _, estimate, *_ = sensing_arrays(settings, n, 0)
+        out = []
+        for j in range(t.size):
+            x = np.zeros(6 * n)
+            x[:n] = positions[j]
+            x[n:2 * n] = [7 * np.cos(7 * t[j]), -3 * np.sin(3 * t[j])]
+            xm = np.empty(6 * n)
+            function(x, sense, np.zeros(n), estimate, dt, j == 0, xm)
+            out.append(xm[n:2 * n].copy())
+        out = np.array(out)
+        a = np.exp(-cutoff * dt)
+        raw = np.diff(positions, axis=0) / dt
+        expected = lfilter([1 - a], [1, -a], raw, axis=0, zi=a * out[0][None, :])[0]
+        np.testing.assert_allclose(out[1:], expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(out[0], [7.0, 0.0])
+
+
+def test_sensing_in_continuous_mode_is_refused():
+    """Sensing needs sampled mode: SensingModeError / ScenarioError."""
+    from vsc.exceptions import SensingModeError
+
+    plant, controller, x0, options = _built("fig2", duration=0.01)
+    with pytest.raises(SensingModeError, match="sampled"):
+        simulate(plant, controller, x0=x0, sensing={"delay": 1}, **options)
+    _, data = read_toml_file(load_scenario("fig2").path)
+    data["sensing"] = {"encoder_counts": 4096}
+    with pytest.raises(ScenarioError, match="sampled"):
+        Scenario.from_dict(data)
+    _, data = read_toml_file(load_scenario("fig2_digital").path)
+    data["sensing"] = {"encoder_counts": 0}
+    with pytest.raises(ScenarioError, match="sensing.encoder_counts"):
+        Scenario.from_dict(data)
+    data["sensing"] = {"velocity": "observer"}
+    with pytest.raises(ScenarioError, match="velocity"):
+        Scenario.from_dict(data)
+    data["sensing"] = {"encoder_counts": 4096, "seed": 2}
+    assert Scenario.from_dict(data).build()[3]["sensing"] == {"encoder_counts": 4096,
+                                                              "seed": 2}

@@ -579,3 +579,21 @@ class ControlModeError(VscError, ValueError):
             f"{controller} is a sampled-data law designed for a zero-order hold at "
             f"T = {self.design_period:g} s; it cannot run with {what}: simulate with "
             f"mode='sampled' and control_period={self.design_period:g}")
+
+
+class SensingModeError(VscError, ValueError):
+    """Sensing (quantised, noisy, estimated or delayed measurements) asked for outside sampled mode.
+
+    The controller sees measurements only at its sampling instants: ``[sensing]`` needs
+    ``mode = "sampled"``.
+
+    Attributes:
+        mode: The simulation mode asked for.
+    """
+
+    def __init__(self, mode: str):
+        self.mode = mode
+        super().__init__(
+            f"sensing needs mode 'sampled' (measurements at the control instants), got mode "
+            f"{mode!r}: simulate with mode='sampled' (and a control_period), or drop the "
+            "sensing settings")

@@ -141,6 +141,20 @@ both modes). The applied input is saturated; the results log where (``tau_satura
   ``torque_max``, else unlimited): |τ| limit of each motor.
 - ``stiffness_input_max`` (number or list in the units of u_k, > 0; default: the VSA
   file's, else unlimited): |u_k| limit.
+
+``[sensing]`` (optional, ``mode = "sampled"`` only: what the controller sees at its
+control instants, see :mod:`vsc.simulation.sensing`; the plant integrates the true state):
+
+- ``encoder_counts`` (integer >= 1, default: exact): counts per revolution of the q and θ
+  encoders (positions quantised to 2π/counts [rad]).
+- ``stiffness_noise`` (number >= 0, default 0): standard deviation of Gaussian noise on
+  the measured stiffness slot s [N m/rad for linear springs].
+- ``velocity`` (``"true"`` (default) or ``"difference"``): velocities as they are, or a
+  backward difference of the measured positions through a first-order low-pass.
+- ``velocity_filter`` (number [rad/s] > 0, default inf: no filter): that low-pass's
+  cut-off.
+- ``delay`` (integer >= 0, default 0): computation delay in control periods.
+- ``seed`` (integer >= 0, default 0): seed of the noise.
 """
 
 from __future__ import annotations
@@ -194,7 +208,7 @@ STIFFNESS_MODELS: tuple[str, ...] = (
 CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
 
 _TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
-             "simulation", "initial", "plant", "actuation")
+             "simulation", "initial", "plant", "actuation", "sensing")
 _ROBOT_KEYS = ("source", "lock", "vsa", "allow_external_meshes")
 _RANGE_KEYS = ("stiffness_min", "stiffness_max")
 _PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
@@ -435,6 +449,8 @@ class Scenario:
             simulated arm (empty: the controller's model is the plant).
         actuation: The ``[actuation]`` table: actuator limits overriding the VSA file's
             (:mod:`vsc.simulation.actuation`), passed to ``simulate``.
+        sensing: The ``[sensing]`` table (:mod:`vsc.simulation.sensing`; sampled mode),
+            passed to ``simulate`` as ``sensing``.
         path: The file it was read from (None if built from a dict).
         data: The file's raw table (for the results' metadata).
         allow_external_meshes: ``[robot] allow_external_meshes``: whether the arm may
@@ -456,6 +472,7 @@ class Scenario:
     initial: dict[str, Any]
     plant: dict[str, Any] = field(default_factory=dict)
     actuation: dict[str, Any] = field(default_factory=dict)
+    sensing: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     data: dict[str, Any] = field(default_factory=dict, repr=False)
     allow_external_meshes: bool = False
@@ -548,10 +565,13 @@ class Scenario:
         initial = _check_initial(check, check.table(data, "initial", ""))
         plant = _check_plant(check, check.table(data, "plant", ""))
         actuation = _check_actuation(check, check.table(data, "actuation", ""))
+        sensing = _check_sensing(check, check.table(data, "sensing", ""),
+                                 simulation.get("mode", "continuous"))
         return cls(name=name, description=description, robot=source, lock=lock, vsa=vsa,
                    stiffness=stiffness, controller=controller, gains=gains,
                    controller_options=options, q_reference=q_ref, k_reference=k_ref,
                    simulation=simulation, initial=initial, plant=plant, actuation=actuation,
+                   sensing=sensing,
                    path=Path(path).resolve() if path is not None else None, data=data,
                    allow_external_meshes=allow_external, built_references=built)
 
@@ -679,7 +699,10 @@ class Scenario:
                 raise check.error(key, _message(exc)) from exc
             params = plant.params
         x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
-        return plant, controller, x0, {**self.simulation, **self.actuation}
+        options = {**self.simulation, **self.actuation}
+        if self.sensing:
+            options["sensing"] = dict(self.sensing)
+        return plant, controller, x0, options
 
     def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
         from vsc import stiffness as models
@@ -1062,6 +1085,34 @@ def _check_actuation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
                 raise check.error(dotted, f"{v!r} must be a number > 0 (inf: unlimited)")
         out[key] = [float(v) for v in value] if isinstance(value, list) else float(value)
+    return out
+
+
+def _check_sensing(check: _Checker, table: dict[str, Any], mode: str) -> dict[str, Any]:
+    from vsc.simulation.sensing import SENSING_KEYS, VELOCITY_ESTIMATORS
+
+    check.keys(table, SENSING_KEYS, "sensing")
+    if table and mode != "sampled":
+        raise check.error("sensing", f"sensing needs [simulation] mode = \"sampled\" (the "
+                          f"controller reads its sensors at the control instants), got "
+                          f"{mode!r}")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"sensing.{key}"
+        if key == "velocity":
+            out[key] = check.string(value, dotted, VELOCITY_ESTIMATORS)
+        elif key in ("encoder_counts", "delay", "seed"):
+            low = 1 if key == "encoder_counts" else 0
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise check.error(dotted, f"{value!r} must be an integer >= {low}")
+            out[key] = value
+        elif key == "stiffness_noise":
+            out[key] = check.number(value, dotted, nonnegative=True)
+        else:  # velocity_filter
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise check.error(dotted, f"{value!r} must be a cut-off > 0 [rad/s] (inf: "
+                                  "none)")
+            out[key] = float(value)
     return out
 
 

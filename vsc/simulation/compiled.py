@@ -82,6 +82,7 @@ from vsc.simulation import _nb_control as C
 from vsc.simulation._nb_control import ModelArrays
 from vsc.simulation._nb_stiffness import CONSTANT, DIRECT, nb_fg, stiffness_tables
 from vsc.simulation._reference_grid import grid_evaluator
+from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
 
 __all__ = [
     "CompiledControlStep",
@@ -477,9 +478,10 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
 
 @njit(cache=True, error_model="numpy")
 def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design,
-                 u_max, x0, u_held, sat_held, points, is_sample, is_control, counts, qd_ctrl,
-                 kd_ctrl, qd_next, kd_next, cstate, last, bound, row0, xs, us, sk, sat, x_out,
-                 err_x, info, bad):  # pragma: no cover
+                 u_max, sense, noise, estimate, delay_u, delay_sat, counter, x0, u_held,
+                 sat_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl, qd_next,
+                 kd_next, cstate, last, bound, row0, xs, us, sk, sat, x_out, err_x, info,
+                 bad):  # pragma: no cover
     """Zero-order hold over the intervals between ``points`` (the last one only ends one).
 
     At a control point the controller is evaluated and held; at a sample point the state
@@ -490,7 +492,12 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
     ``cstate`` (the sampled-data law's integrators; it lives here, in the loop, across
     chunks). ``qd_next``/``kd_next`` hold the references at each point + T and + 2T
     (``(P, 2, 5, n)``/``(P, 2, 3, n)``; read by the sampled-data law only). The final
-    point is processed (control, log) only if ``last``. Returns ``(status, time, h, rows_logged)``.
+    point is processed (control, log) only if ``last``. The controller sees the measured
+    state of :func:`vsc.simulation.sensing.measure` (constants ``sense``, the normal draws
+    ``noise`` ``(P, n)`` of each point, the estimator state ``estimate`` ``(6n,)``) and its
+    output goes through :func:`~vsc.simulation.sensing.delay_input` (``delay_u``,
+    ``delay_sat``); ``counter`` = [control instants so far] (int64) and the time of the
+    last one (``estimate`` is updated across chunks). Returns ``(status, time, h, rows_logged)``.
     """
     n6 = x0.shape[0]
     x = x0.copy()
@@ -500,6 +507,7 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
     k4 = np.empty(n6)
     xt = np.empty(n6)
     u = np.empty(n6 // 3)
+    xm = np.empty(n6)
     P = points.shape[0]
     row = row0
     for i in range(P):
@@ -507,7 +515,9 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
         if i == P - 1 and not last:
             break
         if is_control[i]:
-            st = C.nb_control(ctrl, model, x, qd_ctrl[i], kd_ctrl[i], Pq, Pk, so, kp, kv, ks,
+            nb_measure(x, sense, noise[i], estimate, t - estimate[n6], counter[0] == 0, xm)
+            estimate[n6] = t
+            st = C.nb_control(ctrl, model, xm, qd_ctrl[i], kd_ctrl[i], Pq, Pk, so, kp, kv, ks,
                               k_low, k_high, design, qd_next[i], kd_next[i], cstate, u,
                               err_x, info, bad)[0]
             if st == C.OK and not C._all_finite(u):
@@ -516,6 +526,8 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
                 x_out[:] = x
                 return st, t, 0.0, row - row0
             C.nb_saturate(u, u_max, sat_held)
+            nb_delay_input(delay_u, delay_sat, counter[0], u, sat_held)
+            counter[0] += 1
             u_held[:] = u
         if is_sample[i]:
             _log(plant.kind, plant.sp, x, u_held, sat_held, row, xs, us, sk, sat)
@@ -575,13 +587,16 @@ def _refresh_stale_caches() -> None:
 
     from vsc.control import _sampled_data_kernels as sampled
     from vsc.dynamics import compiled as rigid
+    from vsc.simulation import sensing
 
-    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled)]
+    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled,
+                                                sensing)]
     files.append(pathlib.Path(nb_fg.__code__.co_filename))
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, C.nb_fl_law, C.nb_feedforward,
                    C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
                    C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
+                   nb_measure, nb_delay_input,
                    sampled.nb_sampled_data_law]
     cache = getattr(_run_continuous, "_cache", None)
     path = getattr(cache, "_cache_path", None)
@@ -749,8 +764,8 @@ def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
     _run_continuous(*setup.models, *setup.control_args, u_max, x, grid, 1, qd, kd, st_q,
                     st_k, False, -1.0, 0, xs, us, sk, sat, np.zeros(6 * n), err_x, info, bad)
     flags = np.array([True, True])
-    _run_sampled(*setup.models, *setup.control_args, u_max, x, np.zeros(2 * n),
-                 np.zeros(2 * n, dtype=np.bool_), grid, flags,
+    _run_sampled(*setup.models, *setup.control_args, u_max, *sensing_arrays(None, n, 2),
+                 x, np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), grid, flags,
                  flags, np.array([1, 1], dtype=np.int64), np.zeros((2, 5, n)),
                  np.ones((2, 3, n)), np.zeros((2, 2, 5, n)), np.ones((2, 2, 3, n)),
                  np.zeros(n), False, -1.0, 0, xs, us, sk, sat, np.zeros(6 * n), err_x, info,
@@ -763,7 +778,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                  step: float, bound: float | None, bar: Any = None,
                  setup: CompiledSetup | None = None,
                  sample_period: float | None = None,
-                 u_max: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                 u_max: np.ndarray | None = None,
+                 sensing: Any = None) -> dict[str, np.ndarray]:
     """Run the closed loop in numba and return the logged arrays of :class:`Results`.
 
     Args:
@@ -785,6 +801,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             interval of ``samples``.
         u_max: The actuator limits ``(2n,)`` [torque_max; stiffness_input_max] (inf or
             None: unlimited); the applied input is saturated to them.
+        sensing: A :class:`vsc.simulation.sensing.SensingSettings` (sampled mode; None:
+            the controller sees the true state).
 
     Returns:
         ``{"q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
@@ -869,6 +887,10 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         sat_held = np.zeros(2 * n, dtype=np.bool_)
         cstate = np.zeros(n)  # the controller's internal state (sampled-data integrators)
         P = points.size
+        sense, _, estimate, delay_u, delay_sat, counter = sensing_arrays(sensing, n, 0)
+        rng = None
+        if sensing is not None and sensing.stiffness_noise > 0.0:
+            rng = np.random.default_rng(sensing.seed)
         per_chunk = max(1, int(round(CHUNK_DURATION / control_period)))
         p0 = 0
         row = 0
@@ -880,8 +902,13 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             qd_n, kd_n = setup.references_ahead(pts)
             last = p1 == P - 1
             cnt = np.ascontiguousarray(np.append(counts[p0:p1], 1))
+            noise = np.zeros((pts.size, n))
+            if rng is not None:  # n normals per control instant, in order (as the Python loop)
+                rows = np.flatnonzero(is_control[p0:p1 + 1] if last else is_control[p0:p1])
+                noise[rows] = rng.standard_normal((rows.size, n))
             status, t_fail, h_fail, logged = _run_sampled(
-                *pa, *ca, u_max, x, u_held, sat_held, pts,
+                *pa, *ca, u_max, sense, noise, estimate, delay_u, delay_sat, counter, x,
+                u_held, sat_held, pts,
                 np.ascontiguousarray(is_sample[sl]), np.ascontiguousarray(is_control[sl]), cnt,
                 qd_c, kd_c, qd_n, kd_n, cstate, last, b, row, xs, us, sk, sat, x_out, err_x,
                 info, bad)

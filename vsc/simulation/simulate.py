@@ -33,7 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from vsc._validation import as_vector, check_simulate_arguments
-from vsc.exceptions import ParameterError, StiffnessRangeError
+from vsc.exceptions import ParameterError, SensingModeError, StiffnessRangeError
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
@@ -44,6 +44,7 @@ from vsc.simulation.integrators import (
 )
 from vsc.simulation.progress import ProgressBar
 from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
+from vsc.simulation.sensing import delay_input, measure, sensing_arrays, sensing_settings
 
 #: Default RK4 step is ``STEP_FACTOR / ω_max`` (ω_max the fastest open-loop mode) [rad].
 #: At ω h = 0.25 RK4 loses a fraction (ω h)⁶/72 ≈ 3.4e-6 of an undamped mode's energy per
@@ -383,7 +384,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
              rtol: float = 1e-10, atol: float = 1e-10, sample_period: float | None = None,
              progress: bool = False, t0: float = 0.0,
              bound: float | None = None, backend: str = "auto",
-             torque_max: Any = None, stiffness_input_max: Any = None) -> Results:
+             torque_max: Any = None, stiffness_input_max: Any = None,
+             sensing: Any = None) -> Results:
     """Simulate ``plant`` in closed loop with ``controller`` and log the trajectory.
 
     Args:
@@ -416,6 +418,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             :mod:`vsc.simulation.actuation`). Default: the plant's
             ``params.torque_max`` (the VSA file's), else unlimited.
         stiffness_input_max: Limit of |u_k| (units of u_k), likewise.
+        sensing: What the controller sees (sampled mode only): a
+            :class:`vsc.simulation.sensing.SensingSettings` or a dict of its keys
+            (encoders, stiffness noise, velocity estimator, delay, seed); None: the true
+            state. ``meta["sensing"]`` records it.
 
     Returns:
         The logged :class:`~vsc.simulation.results.Results` (samples at ``t0``, every
@@ -432,6 +438,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         InsufficientMemoryError: If the logged samples would not fit in memory.
         StiffnessRangeError: If the stiffness reference leaves the device's range at some
             sample time (checked before the run), or the state leaves it.
+        SensingModeError: If ``sensing`` is given in continuous mode.
         UnsupportedBackendError: If ``backend="compiled"`` and the combination is not
             supported (the message says what is not).
         ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
@@ -470,6 +477,9 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         raise ParameterError("substeps", substeps, "None when dt is given (give one of them)")
     t_final = t0 + duration
     limits = actuation_limits(plant, torque_max, stiffness_input_max)
+    sensing = sensing_settings(sensing)
+    if sensing is not None and mode != "sampled":
+        raise SensingModeError(mode)
     u_max = limits.u_max
     limited = limits.limited
     _check_controller_model(plant, controller)
@@ -509,7 +519,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                                       step=step, steps=steps, rtol=rtol, atol=atol,
                                       sample_period=sample_period, t0=t0,
                                       duration=duration, bound=bound, progress=progress,
-                                      limits=limits)
+                                      limits=limits, sensing=sensing)
 
     derivative = plant.derivative
     recorder = _Recorder(plant, controller, sample_grid(t0, t_final, sample_period), n)
@@ -547,7 +557,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                                 atol, on_sample=on_sample, bound=bound)
         else:
             _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
-                         sample_period, integrator, step, rtol, atol, bound, n, u_max)
+                         sample_period, integrator, step, rtol, atol, bound, n, u_max,
+                         sensing)
     except BaseException:
         if bar is not None:
             bar.abort()
@@ -561,14 +572,15 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                  bound=bound)
     meta["backend"] = "python"
     results = recorder.results(meta)
-    _actuation_meta(results, limits)
+    _actuation_meta(results, limits, sensing)
     return results
 
 
-def _actuation_meta(results: Results, limits: Any) -> None:
-    """``meta["actuation"]``: the limits and each joint's saturated time."""
+def _actuation_meta(results: Results, limits: Any, sensing: Any) -> None:
+    """``meta["actuation"]`` (limits, each joint's saturated time) and ``meta["sensing"]``."""
     results.meta["actuation"] = to_jsonable(saturation_summary(
         results.t, results.tau_saturated, results.u_k_saturated, limits))
+    results.meta["sensing"] = None if sensing is None else to_jsonable(sensing.describe())
 
 
 def _check_controller_model(plant: Any, controller: Any) -> None:
@@ -618,7 +630,8 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
         arrays = compiled.run_compiled(plant, controller, x0, t0, t_final, run["mode"],
                                        run["control_period"], samples, run["steps"],
                                        run["step"], run["bound"], bar, setup,
-                                       run["sample_period"], run["limits"].u_max)
+                                       run["sample_period"], run["limits"].u_max,
+                                       run["sensing"])
     except BaseException:
         if bar is not None:
             bar.abort()
@@ -634,17 +647,22 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
     meta["compile_time"] = compile_time
     meta["compiled_now"] = compile_time > 0.0 and compiled.compiled_in_this_process()
     results = Results(t=samples.copy(), meta=meta, **arrays)
-    _actuation_meta(results, run["limits"])
+    _actuation_meta(results, run["limits"], run["sensing"])
     return results
 
 
 def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: ProgressBar | None,
                  x0: np.ndarray, u0: np.ndarray, t0: float, t_final: float, period: float,
                  sample_period: float, integrator: str, step: float | None, rtol: float,
-                 atol: float, bound: float | None, n: int, u_max: np.ndarray) -> None:
+                 atol: float, bound: float | None, n: int, u_max: np.ndarray,
+                 sensing: Any = None) -> None:
     """Zero-order hold: integrate each hold interval with its own constant input.
 
-    The held input is the law's output saturated to ``u_max`` (the applied one).
+    The held input is the law's output saturated to ``u_max`` (the applied one). With
+    ``sensing`` the law sees the measured state (:mod:`vsc.simulation.sensing`) and its
+    output is delayed; the first instant is then evaluated again at the measured x0
+    (after ``prepare_run``, so a controller's internal state starts as in the compiled
+    loop).
     """
     control_times = sample_grid(t0, t_final, period)
     samples = recorder.t
@@ -658,13 +676,32 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
     u, flags = saturate(u0, u_max)
     sample_index = 0
     held = [u]
+    if sensing is not None:
+        sense, _, estimate, delay_u, delay_sat, _ = sensing_arrays(sensing, n, 0)
+        rng = (np.random.default_rng(sensing.seed) if sensing.stiffness_noise > 0.0
+               else None)
+        zeros = np.zeros(n)
+        measured = np.empty(6 * n)
+        instants = 0  # control instants so far
+        prepare = getattr(controller, "prepare_run", None)
+        if prepare is not None:
+            prepare(mode="sampled", control_period=period, t0=t0)
 
     def hold(t: float, state: np.ndarray) -> np.ndarray:
         return derivative(t, state, held[0])
 
     for i, t in enumerate(points):
         t = float(t)
-        if is_control[i] and i > 0:
+        if sensing is not None and is_control[i]:
+            noise = zeros if rng is None else rng.standard_normal(n)
+            measure(x, sense, noise, estimate, t - estimate[6 * n], instants == 0, measured)
+            estimate[6 * n] = t
+            u, flags = saturate(_controller_output(controller, t, measured, n), u_max)
+            u, flags = u.copy(), flags.copy()
+            delay_input(delay_u, delay_sat, instants, u, flags)
+            instants += 1
+            held[0] = u
+        elif is_control[i] and i > 0:
             u, flags = saturate(_controller_output(controller, t, x, n), u_max)
             held[0] = u
         if is_sample[i]:
