@@ -293,3 +293,97 @@ def test_sensing_in_continuous_mode_is_refused():
     data["sensing"] = {"encoder_counts": 4096, "seed": 2}
     assert Scenario.from_dict(data).build()[3]["sensing"] == {"encoder_counts": 4096,
                                                               "seed": 2}
+
+
+# ---------------------------------------------------------------------- time scaling
+def test_time_scaled_derivatives_match_finite_differences():
+    """TimeScaled: value q(t/λ), derivative k = λ^-k q^(k)(t/λ) (central differences)."""
+    from vsc.references import TimeScaled, reference_from_dict
+    from vsc.simulation._reference_grid import evaluate_on_grid
+
+    controller = _built("fig2", duration=0.01)[1]
+    ref, factor, h = controller.q_ref, 1.7, 1e-5
+    scaled = TimeScaled(ref, factor)
+    assert scaled.smoothness == ref.smoothness
+    for t in (0.3, 1.1, 4.9, 15.0):
+        rows = scaled.evaluate(t, 4)
+        np.testing.assert_allclose(rows[0], ref(t / factor), rtol=0, atol=1e-15)
+        ahead, behind = scaled.evaluate(t + h, 4), scaled.evaluate(t - h, 4)
+        for k in range(1, 5):
+            difference = (ahead[k - 1] - behind[k - 1]) / (2 * h)
+            np.testing.assert_allclose(rows[k], difference, rtol=1e-5,
+                                       atol=1e-6 * max(1.0, np.abs(rows[k]).max()))
+        np.testing.assert_allclose(evaluate_on_grid(scaled, np.array([t]), 4)[0], rows,
+                                   rtol=1e-13, atol=1e-13)
+    again = reference_from_dict(scaled.describe())
+    np.testing.assert_array_equal(again.evaluate(2.0, 4), scaled.evaluate(2.0, 4))
+
+
+TIME_SCALED_TORQUE = 2.7  # [N m]: above gravity's 2.49 N m, below fig2's peak 3.02 N m
+
+
+def test_time_scale_is_the_smallest_that_fits():
+    """λ keeps max |τ_d| <= torque_max on the slowed grid; λ (1 − ε) does not."""
+    from vsc.control import compute_feedforward
+    from vsc.control.time_scaling import feedforward_peaks, find_time_scale
+    from vsc.references import TimeScaled
+    from vsc.simulation.integrators import sample_grid
+
+    controller = _built("fig2", duration=0.01)[1]
+    model, q_ref, k_ref = controller.plant, controller.q_ref, controller.k_ref
+    duration, period = 4.0, 1e-3
+    scale = find_time_scale(model, q_ref, k_ref, duration, period, TIME_SCALED_TORQUE)
+    assert 1.0 < scale.factor < 2.0
+    assert scale.peak_tau.max() <= TIME_SCALED_TORQUE
+    assert scale.peak_tau.max() == pytest.approx(TIME_SCALED_TORQUE, rel=1e-4)
+    slower = scale.factor * (1 - 1e-3)
+    grid = sample_grid(0.0, slower * duration, period)
+    assert feedforward_peaks(model, q_ref, k_ref, grid, slower)[0].max() > TIME_SCALED_TORQUE
+    # the compiled peaks are those of compute_feedforward on the TimeScaled references
+    q_s, k_s = TimeScaled(q_ref, scale.factor), TimeScaled(k_ref, scale.factor)
+    grid = sample_grid(0.0, scale.factor * duration, period)
+    peak_tau, _ = feedforward_peaks(model, q_ref, k_ref, grid, scale.factor)
+    row = int(np.argmax(np.abs([compute_feedforward(model, q_s.evaluate(t, 4),
+                                                    k_s.evaluate(t, 2), t).tau[0]
+                                for t in grid[::50]])))
+    t = grid[::50][row]
+    assert abs(compute_feedforward(model, q_s.evaluate(t, 4), k_s.evaluate(t, 2), t).tau[0]) \
+        <= peak_tau[0] + 1e-12
+
+
+def test_time_scaling_fails_when_gravity_alone_exceeds_the_limit():
+    """A torque limit below the static gravity torque: TimeScalingError at the cap."""
+    from vsc.control.time_scaling import find_time_scale
+    from vsc.exceptions import TimeScalingError
+
+    controller = _built("fig2", duration=0.01)[1]
+    with pytest.raises(TimeScalingError, match="static load") as info:
+        find_time_scale(controller.plant, controller.q_ref, controller.k_ref, 1.0, 1e-3, 2.0)
+    assert info.value.cap == 100.0
+    assert info.value.peak_tau[0] > 2.0
+
+
+def test_scenario_time_scaling_slows_the_run_and_cli_reports_it(tmp_path, capsys):
+    """[actuation] time_scaling: duration × λ, references slowed, meta and CLI say λ."""
+    from vsc.__main__ import main
+    from vsc.scenario import run_scenario
+
+    _, data = read_toml_file(load_scenario("fig2").path)
+    data["simulation"]["duration"] = 1.0
+    data["actuation"] = {"torque_max": TIME_SCALED_TORQUE, "time_scaling": True}
+    scenario = Scenario.from_dict(data)
+    plant, controller, x0, options = scenario.build()
+    factor = controller.q_ref.factor
+    assert options["duration"] == pytest.approx(factor)
+    assert "time_scaling" not in options
+    results = run_scenario(scenario, built=(plant, controller, x0, options))
+    assert results.meta["time_scaling"]["factor"] == factor
+    assert results.duration == pytest.approx(factor)
+    path = tmp_path / "scaled.toml"
+    path.write_text(load_scenario("fig2").path.read_text()
+                    + f"\n[actuation]\ntorque_max = {TIME_SCALED_TORQUE}\n"
+                      "time_scaling = true\n")
+    rc = main(["simulate", str(path), "--no-html", "--no-plot", "--no-progress",
+               "--duration", "1.0", "--out", str(tmp_path / "out")])
+    assert rc == 0
+    assert f"λ = {factor:.6g}" in capsys.readouterr().err

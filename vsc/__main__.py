@@ -95,6 +95,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.allow_external_meshes:
         scenario = dataclasses.replace(scenario, allow_external_meshes=True)
     built = scenario.build()
+    from vsc.scenario import time_scaling_of
+
+    scaling = time_scaling_of(scenario, built[1])
+    if scaling is not None:
+        print(f"vsc: time scaling: the references are slowed down by λ = "
+              f"{scaling['factor']:.6g} ({scaling['duration']:g} s -> "
+              f"{scaling['scaled_duration']:.6g} s) to keep the feedforward within "
+              "torque_max / stiffness_input_max", file=sys.stderr)
     out = Path(args.out) if args.out else Path("vsc-out") / scenario.name
     check_run_folder(out, args.force)
     check_writable(out.parent, out.name)

@@ -597,3 +597,31 @@ class SensingModeError(VscError, ValueError):
             f"sensing needs mode 'sampled' (measurements at the control instants), got mode "
             f"{mode!r}: simulate with mode='sampled' (and a control_period), or drop the "
             "sensing settings")
+
+
+class TimeScalingError(VscError, ValueError):
+    """No slow-down up to the cap keeps the feedforward within the actuator limits.
+
+    Attributes:
+        cap: The largest slow-down tried.
+        torque_max: The torque limits ``(n,)`` [N m].
+        peak_tau: max |τ_d| per joint at the cap [N m].
+        stiffness_input_max: The stiffness-input limits ``(n,)``.
+        peak_u_k: max |u_k,d| per joint at the cap.
+    """
+
+    def __init__(self, cap: float, torque_max: Any, peak_tau: Any,
+                 stiffness_input_max: Any, peak_u_k: Any):
+        self.cap = float(cap)
+        self.torque_max = np.asarray(torque_max, dtype=float)
+        self.peak_tau = np.asarray(peak_tau, dtype=float)
+        self.stiffness_input_max = np.asarray(stiffness_input_max, dtype=float)
+        self.peak_u_k = np.asarray(peak_u_k, dtype=float)
+        super().__init__(
+            f"even slowed down {self.cap:g} times the feedforward needs max |τ_d| = "
+            f"{np.round(self.peak_tau, 6).tolist()} N m (limit "
+            f"{self.torque_max.tolist()}) and max |u_k,d| = "
+            f"{np.round(self.peak_u_k, 6).tolist()} (limit "
+            f"{self.stiffness_input_max.tolist()}): the static load (gravity, spring "
+            "preload) alone exceeds a limit; raise torque_max / stiffness_input_max or "
+            "change the trajectory")

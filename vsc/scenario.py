@@ -141,6 +141,12 @@ both modes). The applied input is saturated; the results log where (``tau_satura
   ``torque_max``, else unlimited): |τ| limit of each motor.
 - ``stiffness_input_max`` (number or list in the units of u_k, > 0; default: the VSA
   file's, else unlimited): |u_k| limit.
+- ``time_scaling`` (boolean, default false): slow the references uniformly,
+  q_d(t/λ) and σ_d(t/λ) (:class:`vsc.references.TimeScaled`), by the smallest λ >= 1
+  that keeps the Sec. III feedforward within the limits on the run's sample grid
+  (:func:`vsc.control.time_scaling.find_time_scale`); the duration becomes λ times
+  ``[simulation] duration``. ``meta["time_scaling"]`` records λ;
+  :class:`~vsc.exceptions.TimeScalingError` if λ = 100 does not suffice.
 
 ``[sensing]`` (optional, ``mode = "sampled"`` only: what the controller sees at its
 control instants, see :mod:`vsc.simulation.sensing`; the plant integrates the true state):
@@ -215,7 +221,7 @@ _PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
 _SIMULATION_KEYS = ("duration", "mode", "control_period", "integrator", "dt", "rtol", "atol",
                     "sample_period")
 _INITIAL_KEYS = ("from_reference", "q", "k", "perturbation")
-_ACTUATION_KEYS = ("torque_max", "stiffness_input_max")
+_ACTUATION_KEYS = ("torque_max", "stiffness_input_max", "time_scaling")
 _REFERENCE_KEYS = ("q", "k")
 _CARE_KEYS = ("method", "w_q", "w_k", "w_tau", "convention")
 _POLE_KEYS = ("method", "position", "stiffness")
@@ -687,6 +693,9 @@ class Scenario:
         q_ref = self._build_reference(check, self.q_reference, "references.q", n)
         k_ref = (self._build_reference(check, self.k_reference, "references.k", n)
                  if self.k_reference is not None else None)
+        options = {**self.simulation, **self.actuation}
+        if options.pop("time_scaling", False):
+            q_ref, k_ref, options["duration"] = self._time_scaled(plant, q_ref, k_ref, options)
         controller = self._build_controller(check, plant, q_ref, k_ref, n)
         if self.plant:
             from vsc.model import perturbed_plant
@@ -699,10 +708,36 @@ class Scenario:
                 raise check.error(key, _message(exc)) from exc
             params = plant.params
         x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
-        options = {**self.simulation, **self.actuation}
         if self.sensing:
             options["sensing"] = dict(self.sensing)
         return plant, controller, x0, options
+
+    def _time_scaled(self, plant: Any, q_ref: Any, k_ref: Any,
+                     options: dict[str, Any]) -> tuple[Any, Any, float]:
+        """``[actuation] time_scaling``: the references slowed by the smallest λ that fits.
+
+        Raises:
+            TimeScalingError: If no λ <= :data:`vsc.control.time_scaling.MAX_TIME_SCALE`
+                keeps the feedforward within the limits.
+        """
+        from vsc.control.time_scaling import find_time_scale
+        from vsc.references import TimeScaled
+        from vsc.simulation.simulate import DEFAULT_SAMPLE_PERIOD
+
+        sampled = options.get("mode", "continuous") == "sampled"
+        period = options.get("sample_period", options.get("control_period", 1e-3)
+                             if sampled else DEFAULT_SAMPLE_PERIOD)
+        duration = float(options["duration"])
+        try:
+            scale = find_time_scale(plant, q_ref, k_ref, duration, float(period),
+                                    options.get("torque_max"),
+                                    options.get("stiffness_input_max"))
+        except VscError as exc:
+            if hasattr(exc, "add_note"):
+                exc.add_note(f"(while choosing [actuation] time_scaling of {self.name!r})")
+            raise
+        k_scaled = TimeScaled(k_ref, scale.factor) if k_ref is not None else None
+        return TimeScaled(q_ref, scale.factor), k_scaled, scale.factor * duration
 
     def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
         from vsc import stiffness as models
@@ -1077,6 +1112,9 @@ def _check_actuation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in table.items():
         dotted = f"actuation.{key}"
+        if key == "time_scaling":
+            out[key] = check.boolean(value, dotted)
+            continue
         values = value if isinstance(value, list) else [value]
         if not values:
             raise check.error(dotted, "must be a number > 0 or a non-empty list (inf: "
@@ -1224,4 +1262,22 @@ def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False,
     plant, controller, x0, options = scenario.build() if built is None else built
     results = simulate(plant, controller, x0=x0, progress=progress, **options)
     results.meta["scenario"] = scenario.describe()
+    results.meta["time_scaling"] = time_scaling_of(scenario, controller)
     return results
+
+
+def time_scaling_of(scenario: Scenario, controller: Any) -> dict[str, Any] | None:
+    """What ``[actuation] time_scaling`` chose for a built scenario (None: not asked).
+
+    Returns:
+        ``{"factor": λ, "duration": the file's duration [s], "scaled_duration": λ times
+        it [s]}``.
+    """
+    from vsc.references import TimeScaled
+
+    q_ref = getattr(controller, "q_ref", None)
+    if not scenario.actuation.get("time_scaling") or not isinstance(q_ref, TimeScaled):
+        return None
+    duration = float(scenario.simulation["duration"])
+    return {"factor": q_ref.factor, "duration": duration,
+            "scaled_duration": q_ref.factor * duration}

@@ -10,7 +10,15 @@ schema of :func:`reference_from_dict` is documented in
 
 from vsc.references.analytic import Constant, Sinusoid
 from vsc.references.base import ANALYTIC, Reference, require_smoothness
-from vsc.references.composite import JOIN_CHECK_ORDER, PerJoint, Scaled, Sequence, Stack, Sum
+from vsc.references.composite import (
+    JOIN_CHECK_ORDER,
+    PerJoint,
+    Scaled,
+    Sequence,
+    Stack,
+    Sum,
+    TimeScaled,
+)
 from vsc.references.factory import REFERENCE_TYPES, reference_from_dict
 from vsc.references.filters import StateVariableFilter
 from vsc.references.polynomial import Polynomial, rest_to_rest_coefficients
@@ -31,6 +39,7 @@ __all__ = [
     "StateVariableFilter",
     "Step",
     "Sum",
+    "TimeScaled",
     "Trapezoid",
     "reference_from_dict",
     "require_smoothness",

@@ -129,6 +129,60 @@ class Scaled(Reference):
         }
 
 
+class TimeScaled(Reference):
+    """A uniform slow-down of a reference: ``reference(t / factor)``.
+
+    The time scaling of Hollerbach (1984), the paper's ref. [18] (Sec. III remark): the
+    same path traversed ``factor`` times slower. Derivative k is
+    ``factor^-k reference^(k)(t / factor)`` exactly, so the smoothness is kept.
+
+    Args:
+        reference: The reference to slow down.
+        factor: λ >= 1 would slow it down (any finite λ > 0 is accepted; < 1 speeds up).
+
+    Raises:
+        ParameterError: If ``reference`` is not a Reference or ``factor`` is not a finite
+            number > 0.
+    """
+
+    kind = "time_scaled"
+
+    def __init__(self, reference: Reference, factor: float):
+        (self._ref,) = _references("reference", [reference])
+        factor = as_real("factor", factor)
+        if not (np.isfinite(factor) and factor > 0.0):
+            raise ParameterError("factor", factor, "a finite number > 0 (the slow-down λ)")
+        self._factor = float(factor)
+
+    @property
+    def reference(self) -> Reference:
+        """The reference that is slowed down."""
+        return self._ref
+
+    @property
+    def factor(self) -> float:
+        """The slow-down λ."""
+        return self._factor
+
+    @property
+    def n(self) -> int:
+        """Number of components."""
+        return self._ref.n
+
+    @property
+    def smoothness(self) -> int:
+        """The smoothness of the original reference (time scaling keeps it)."""
+        return self._ref.smoothness
+
+    def _evaluate(self, t: float, order: int) -> np.ndarray:
+        out = self._ref._evaluate(t / self._factor, order)
+        out *= (self._factor ** -np.arange(order + 1, dtype=float))[:, None]
+        return out
+
+    def _parameters(self) -> dict[str, Any]:
+        return {"reference": self._ref.describe(), "factor": self._factor}
+
+
 class Stack(Reference):
     """Concatenate references (e.g. one scalar reference per joint) into one vector.
 

@@ -20,6 +20,7 @@ back):
 ``stack``          ``components``: list of reference dicts, concatenated (per joint)
 ``sequence``       ``segments``: list of reference dicts, ``switch_times``: list of
                    len(segments) − 1 increasing times [s], ``tol`` (1e-9)
+``time_scaled``    ``reference``: a reference dict, ``factor`` λ > 0: reference(t/λ)
 =================  ==============================================================
 
 Every leaf type also takes ``n`` (broadcast scalars to n components). The keys
@@ -40,7 +41,7 @@ from typing import Any
 from vsc.exceptions import NonFiniteError, ParameterError, ShapeError
 from vsc.references.analytic import Constant, Sinusoid
 from vsc.references.base import Reference
-from vsc.references.composite import Scaled, Sequence, Stack, Sum
+from vsc.references.composite import Scaled, Sequence, Stack, Sum, TimeScaled
 from vsc.references.filters import StateVariableFilter
 from vsc.references.polynomial import Polynomial
 from vsc.references.profiles import Step, Trapezoid
@@ -59,7 +60,7 @@ _LEAVES: dict[str, tuple[type[Reference], tuple[str, ...], dict[str, Any]]] = {
     "trapezoid": (Trapezoid, ("start", "end", "t0", "t1"), {"blend": 0.25}),
 }
 
-_COMPOSITES = ("sum", "scaled", "stack", "sequence")
+_COMPOSITES = ("sum", "scaled", "stack", "sequence", "time_scaled")
 
 #: Every ``type`` the factory knows.
 REFERENCE_TYPES: tuple[str, ...] = tuple(_LEAVES) + _COMPOSITES
@@ -101,6 +102,10 @@ def _build_composite(kind: str, d: Mapping[str, Any], path: str) -> Reference:
         inner = reference_from_dict(_get(d, "reference", path), f"{path}.reference")
         return Scaled(inner, gain=d.get("gain", 1.0), offset=d.get("offset", 0.0),
                       delay=d.get("delay", 0.0))
+    if kind == "time_scaled":
+        _check_keys(d, {"type", "reference", "factor", "n", "smoothness"}, path)
+        inner = reference_from_dict(_get(d, "reference", path), f"{path}.reference")
+        return TimeScaled(inner, _get(d, "factor", path))
     _check_keys(d, {"type", "segments", "switch_times", "tol", "n", "smoothness",
                     "join_continuity"}, path)
     ref = Sequence(_list_of_dicts(d, "segments", path), _get(d, "switch_times", path),

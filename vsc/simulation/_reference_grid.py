@@ -76,6 +76,11 @@ def _plan(ref: Any, order: int) -> Evaluator:
             out[:, 0] += offset
             return out
         return scaled
+    if kind is R.TimeScaled:
+        factor = ref.factor
+        powers = (factor ** -np.arange(order + 1, dtype=float))[None, :, None]
+        inner = _plan(ref.reference, order)
+        return lambda t: inner(t / factor) * powers
     if kind is R.Sequence:
         switch = np.asarray(ref.switch_times, dtype=float)
         parts = [_plan(segment, order) for segment in ref.segments]
