@@ -28,8 +28,9 @@ def _check_recorded(results, limit: float) -> None:
     flags = results.tau_saturated
     assert np.all(np.abs(tau) <= limit)
     assert flags.any()
-    np.testing.assert_array_equal(np.abs(tau[flags]), limit)
-    assert np.all(np.abs(tau[~flags]) <= limit)
+    assert np.all(flags[np.abs(tau) == limit])  # every clipped sample is flagged
+    if results.meta["control"]["mode"] == "sampled":  # the held input itself was clipped
+        np.testing.assert_array_equal(np.abs(tau[flags]), limit)
     meta = results.meta["actuation"]
     dt = np.diff(results.t)
     seconds = (flags[:-1] * dt[:, None]).sum(axis=0)

@@ -10,9 +10,12 @@ The law is applied where the plant takes u: here by :func:`saturate` (the Python
 :func:`vsc.simulation._nb_control.nb_saturate` (next to ``nb_plant``). Continuous mode
 clips at every RK4 stage; sampled mode clips the held input once per control period. The
 results log the applied τ and u_k and, per sample and joint, whether the law's output was
-beyond its limit (``tau_saturated``, ``u_k_saturated``; the held input's flags in sampled
-mode); ``meta["actuation"]`` (:func:`saturation_summary`) has the limits and the time each
-joint spent saturated.
+beyond its limit (``tau_saturated``, ``u_k_saturated``): in sampled mode the held input's
+flags, in continuous mode whether it was clipped at the sample or at any integrator stage
+of the interval after it (stage states of a fast closed loop can saturate while the
+sample instants do not; with the scipy integrators only the sample instants count);
+``meta["actuation"]`` (:func:`saturation_summary`) has the limits and the time each joint
+spent saturated.
 """
 
 from __future__ import annotations

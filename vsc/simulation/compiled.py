@@ -373,6 +373,14 @@ def _log(kind, sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - c
 
 
 @njit(cache=True, error_model="numpy")
+def _or_flags(sat, row, saturated):  # pragma: no cover - compiled
+    """sat[row] |= saturated: a stage of the interval after sample ``row`` saturated."""
+    for j in range(saturated.shape[0]):
+        if saturated[j]:
+            sat[row, j] = True
+
+
+@njit(cache=True, error_model="numpy")
 def _max_abs(x):  # pragma: no cover - compiled
     m = 0.0
     for v in x:
@@ -390,7 +398,9 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
 
     ``plant``/``model``/``same``: the plant's and the controller's ``ModelArrays`` and
     whether they are equal (:attr:`CompiledSetup.models`); ``u_max`` the actuator limits
-    ``(2n,)`` (:func:`~vsc.simulation._nb_control.nb_saturate`; flags logged in ``sat``).
+    ``(2n,)`` (:func:`~vsc.simulation._nb_control.nb_saturate`); ``sat[row]`` flags a
+    joint whose law output was clipped at the sample or at any RK4 stage of the interval
+    after it.
     Logs samples ``grid[0..S-1]`` (and ``grid[S]`` if ``log_end``) at rows ``row0 + i``.
     Returns ``(status, time, h)``; ``x_out`` holds the final state, or on failure the
     state to report (last good state for divergence, the stage state for a controller
@@ -432,6 +442,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
                 if st != C.OK:
                     x_out[:] = x
                     return st, ti, h
+                _or_flags(sat, row0 + i, saturated)
             for m in range(3):
                 if m == 0:
                     for e in range(n6):
@@ -460,6 +471,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
                 if st != C.OK:
                     x_out[:] = xt
                     return st, tm, h
+                _or_flags(sat, row0 + i, saturated)
             for e in range(n6):
                 xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
             if not C._all_finite(xt):
@@ -593,7 +605,7 @@ def _refresh_stale_caches() -> None:
                                                 sensing)]
     files.append(pathlib.Path(nb_fg.__code__.co_filename))
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
-    dispatchers = [_run_continuous, _run_sampled, _log, C.nb_fl_law, C.nb_feedforward,
+    dispatchers = [_run_continuous, _run_sampled, _log, _or_flags, C.nb_fl_law, C.nb_feedforward,
                    C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
                    C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
                    nb_measure, nb_delay_input,

@@ -535,10 +535,16 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                     _annotate(exc, t)
                     raise
                 if limited:
-                    u = saturate(u, u_max)[0]
+                    u, flags = saturate(u, u_max)
+                    stage_flags[0] |= flags
                 return derivative(t, x, u)
 
+            stage_flags = [np.zeros(2 * n, dtype=bool)]  # the interval's stages' clips
+
             def on_sample(i: int, t: float, x: np.ndarray) -> None:
+                if i > 0 and integrator == "rk4":  # [t_(i−1), t_i)'s stages: sample i − 1
+                    recorder.merge_flags(i - 1, stage_flags[0])
+                    stage_flags[0] = np.zeros(2 * n, dtype=bool)
                 u = u0 if i == 0 else _guarded(controller, t, x)
                 recorder.record(i, x, *saturate(u, u_max))
                 if bar is not None:
@@ -785,6 +791,11 @@ class _Recorder:
             raise
         a["q_des"][i] = q_des
         a["k_des"][i] = k_des
+
+    def merge_flags(self, i: int, saturated: np.ndarray) -> None:
+        """OR the clips of the integrator stages after sample ``i`` into its flags."""
+        self.flags["tau_saturated"][i] |= saturated[:self.n]
+        self.flags["u_k_saturated"][i] |= saturated[self.n:]
 
     def results(self, meta: dict) -> Results:
         """Bundle the log into :class:`Results`."""
