@@ -388,3 +388,17 @@ def test_scenario_time_scaling_slows_the_run_and_cli_reports_it(tmp_path, capsys
                "--duration", "1.0", "--out", str(tmp_path / "out")])
     assert rc == 0
     assert f"λ = {factor:.6g}" in capsys.readouterr().err
+
+
+def test_continuous_flags_count_the_integrator_stages():
+    """Continuous fig2 at 2.7 N m: a stage clips at 3.12 s while no sample reaches the limit."""
+    plant, controller, x0, options = _built("fig2", duration=3.2)
+    runs = [simulate(plant, controller, x0=x0, backend=backend, torque_max=2.7, **options)
+            for backend in ("compiled", "python")]
+    for results in runs:
+        assert np.abs(results.tau).max() < 2.7
+        flagged = results.t[results.tau_saturated[:, 0]]
+        assert flagged.size >= 1 and np.all(np.abs(flagged - 3.12) < 0.01)
+        assert results.meta["actuation"]["tau_saturated_time"][0] == pytest.approx(
+            (results.t[1] - results.t[0]) * flagged.size)
+    np.testing.assert_array_equal(runs[0].tau_saturated, runs[1].tau_saturated)
