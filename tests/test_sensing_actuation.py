@@ -37,6 +37,9 @@ def _check_recorded(results, limit: float) -> None:
     np.testing.assert_allclose(meta["tau_saturated_time"], seconds, rtol=0, atol=1e-12)
     np.testing.assert_allclose(meta["tau_saturated_percent"],
                                100.0 * seconds / results.duration, rtol=1e-12)
+    some = (flags | results.u_k_saturated)[:-1].any(axis=1)
+    assert results.meta["saturation_fraction"] == pytest.approx(
+        float(some @ dt) / results.duration, abs=1e-12)
     assert meta["torque_max"] == [limit] * results.n
     assert meta["stiffness_input_max"] == [None] * results.n
 

@@ -8,7 +8,6 @@ The runs are 0.1 s of the fig2 references under a zero-order hold.
 from __future__ import annotations
 
 import copy
-import math
 import os
 import signal
 import subprocess
@@ -203,7 +202,7 @@ def test_rows_equal_direct_runs(tmp_path, cluster):
     for row in rows:
         assert row["status"] == "ok" and not row["diverged"]
         assert row["controller"] in ("dynamic_fl", "motor_pd")
-        assert math.isnan(row["saturation"])  # no actuation limits yet
+        assert row["saturation"] == 0.0  # no actuation limits: never saturated
     # Recompute one row without the study machinery.
     row = next(r for r in rows if r["controller"] == "dynamic_fl" and r["repeat"] == 1
                and r["simulation.control_period"] == 1e-3)

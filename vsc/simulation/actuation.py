@@ -135,7 +135,9 @@ def saturation_summary(t: np.ndarray, tau_saturated: np.ndarray,
     Returns:
         ``{"torque_max", "stiffness_input_max"`` (lists, None = unlimited),
         ``"tau_saturated_time"``, ``"u_k_saturated_time"`` [s] and
-        ``"tau_saturated_percent"``, ``"u_k_saturated_percent"`` [%] per joint}``.
+        ``"tau_saturated_percent"``, ``"u_k_saturated_percent"`` [%] per joint,
+        ``"saturation_fraction"``: the fraction of the run during which some actuator
+        saturated}``.
     """
     out = limits.describe()
     weights = np.diff(np.asarray(t, dtype=float))
@@ -145,4 +147,7 @@ def saturation_summary(t: np.ndarray, tau_saturated: np.ndarray,
         out[f"{name}_saturated_time"] = seconds.tolist()
         out[f"{name}_saturated_percent"] = (
             (100.0 * seconds / duration).tolist() if duration > 0.0 else [0.0] * seconds.size)
+    some = np.asarray(tau_saturated[:-1] | u_k_saturated[:-1], dtype=bool).any(axis=1)
+    out["saturation_fraction"] = (float(some.astype(float) @ weights / duration)
+                                  if duration > 0.0 else 0.0)
     return out

@@ -584,8 +584,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
 
 def _actuation_meta(results: Results, limits: Any, sensing: Any) -> None:
     """``meta["actuation"]`` (limits, each joint's saturated time) and ``meta["sensing"]``."""
-    results.meta["actuation"] = to_jsonable(saturation_summary(
-        results.t, results.tau_saturated, results.u_k_saturated, limits))
+    summary = saturation_summary(results.t, results.tau_saturated, results.u_k_saturated,
+                                 limits)
+    results.meta["actuation"] = to_jsonable(summary)
+    # the sweep's `saturation` metric (vsc.sweep.metrics)
+    results.meta["saturation_fraction"] = summary["saturation_fraction"]
     results.meta["sensing"] = None if sensing is None else to_jsonable(sensing.describe())
 
 

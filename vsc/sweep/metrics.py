@@ -6,8 +6,9 @@ Every error is over all logged samples and all joints (``e = q − q_des``, ``k 
 - ``q_rms`` [rad], ``k_rms`` [N m/rad]: sqrt(mean(e²)).
 - ``q_settled`` [rad], ``k_settled`` [N m/rad]: max |e| over the samples at t ≥ the settling
   time (default: half of the run's duration), NaN if no sample is that late.
-- ``saturation``: the fraction of time some actuator is at its limit. NaN: vsc has no
-  actuation limits yet (issue 11 §2); the column is kept so that tables keep their schema.
+- ``saturation``: the fraction of the run during which some actuator saturated
+  (``meta["saturation_fraction"]``, :mod:`vsc.simulation.actuation`; 0 without limits,
+  NaN for results that do not record it).
 - ``wall_time`` [s]: the simulation loop (``meta["wall_time"]``, without compiling);
   ``run_time`` [s]: the whole run in the worker (build, simulate, metrics);
   ``cpu_time`` [s]: the CPU time of the worker process during the run (less than
