@@ -405,3 +405,11 @@ def test_continuous_flags_count_the_integrator_stages():
         assert results.meta["actuation"]["tau_saturated_time"][0] == pytest.approx(
             (results.t[1] - results.t[0]) * flagged.size)
     np.testing.assert_array_equal(runs[0].tau_saturated, runs[1].tau_saturated)
+
+
+def test_time_scaling_without_a_limit_is_a_scenario_error():
+    """time_scaling = true with unlimited motors: ScenarioError at actuation.time_scaling."""
+    _, data = read_toml_file(load_scenario("fig2").path)
+    data["actuation"] = {"time_scaling": True}
+    with pytest.raises(ScenarioError, match="actuation.time_scaling.*torque_max"):
+        Scenario.from_dict(data).build()

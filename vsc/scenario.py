@@ -717,6 +717,7 @@ class Scenario:
         """``[actuation] time_scaling``: the references slowed by the smallest λ that fits.
 
         Raises:
+            ScenarioError: If no limit is finite (nothing to scale for).
             TimeScalingError: If no λ <= :data:`vsc.control.time_scaling.MAX_TIME_SCALE`
                 keeps the feedforward within the limits.
         """
@@ -732,6 +733,9 @@ class Scenario:
             scale = find_time_scale(plant, q_ref, k_ref, duration, float(period),
                                     options.get("torque_max"),
                                     options.get("stiffness_input_max"))
+        except ParameterError as exc:  # no finite limit to scale for
+            raise self._check().error("actuation.time_scaling", _message(exc) + ": set "
+                                      "[actuation] torque_max (or the VSA file's)") from exc
         except VscError as exc:
             if hasattr(exc, "add_note"):
                 exc.add_note(f"(while choosing [actuation] time_scaling of {self.name!r})")

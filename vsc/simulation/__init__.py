@@ -1,5 +1,6 @@
 """Integration, closed-loop simulation and the results file."""
 
+from vsc.simulation.actuation import ActuationLimits, actuation_limits
 from vsc.simulation.integrators import (
     METHODS,
     SCIPY_METHODS,
@@ -11,7 +12,8 @@ from vsc.simulation.integrators import (
     sample_grid,
 )
 from vsc.simulation.progress import ProgressBar
-from vsc.simulation.results import ARRAYS, FORMAT_VERSION, JOINT_ARRAYS, Results
+from vsc.simulation.results import ARRAYS, FLAG_ARRAYS, FORMAT_VERSION, JOINT_ARRAYS, Results
+from vsc.simulation.sensing import SensingSettings
 from vsc.simulation.simulate import (
     DEFAULT_SAMPLE_PERIOD,
     MODES,
@@ -25,16 +27,20 @@ from vsc.simulation.simulate import (
 __all__ = [
     "ARRAYS",
     "DEFAULT_SAMPLE_PERIOD",
+    "FLAG_ARRAYS",
     "FORMAT_VERSION",
     "JOINT_ARRAYS",
     "METHODS",
     "MODES",
     "SCIPY_METHODS",
     "STEP_FACTOR",
+    "ActuationLimits",
     "ControllerProtocol",
     "ProgressBar",
     "Results",
+    "SensingSettings",
     "Trajectory",
+    "actuation_limits",
     "default_time_step",
     "estimate_fastest_mode",
     "integrate",
