@@ -132,6 +132,35 @@ that simulated arm (x_d(0) of its own feedforward, or its own static equilibrium
   centre of mass).
 - ``com_shift`` (3 numbers [m], or a list of n such lists; default 0): displacement of
   each link's centre of mass in its joint's frame.
+
+``[actuation]`` (optional: what the motors can do, see :mod:`vsc.simulation.actuation`;
+both modes). The applied input is saturated; the results log where (``tau_saturated``,
+``u_k_saturated``) and ``meta["actuation"]`` how long:
+
+- ``torque_max`` (number or list [N m], > 0, ``inf`` unlimited; default: the VSA file's
+  ``torque_max``, else unlimited): |τ| limit of each motor.
+- ``stiffness_input_max`` (number or list in the units of u_k, > 0; default: the VSA
+  file's, else unlimited): |u_k| limit.
+- ``time_scaling`` (boolean, default false): slow the references uniformly,
+  q_d(t/λ) and σ_d(t/λ) (:class:`vsc.references.TimeScaled`), by the smallest λ >= 1
+  that keeps the Sec. III feedforward within the limits on the run's sample grid
+  (:func:`vsc.control.time_scaling.find_time_scale`); the duration becomes λ times
+  ``[simulation] duration``. ``meta["time_scaling"]`` records λ;
+  :class:`~vsc.exceptions.TimeScalingError` if λ = 100 does not suffice.
+
+``[sensing]`` (optional, ``mode = "sampled"`` only: what the controller sees at its
+control instants, see :mod:`vsc.simulation.sensing`; the plant integrates the true state):
+
+- ``encoder_counts`` (integer >= 1, default: exact): counts per revolution of the q and θ
+  encoders (positions quantised to 2π/counts [rad]).
+- ``stiffness_noise`` (number >= 0, default 0): standard deviation of Gaussian noise on
+  the measured stiffness slot s [N m/rad for linear springs].
+- ``velocity`` (``"true"`` (default) or ``"difference"``): velocities as they are, or a
+  backward difference of the measured positions through a first-order low-pass.
+- ``velocity_filter`` (number [rad/s] > 0, default inf: no filter): that low-pass's
+  cut-off.
+- ``delay`` (integer >= 0, default 0): computation delay in control periods.
+- ``seed`` (integer >= 0, default 0): seed of the noise.
 """
 
 from __future__ import annotations
@@ -185,13 +214,14 @@ STIFFNESS_MODELS: tuple[str, ...] = (
 CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
 
 _TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
-             "simulation", "initial", "plant")
+             "simulation", "initial", "plant", "actuation", "sensing")
 _ROBOT_KEYS = ("source", "lock", "vsa", "allow_external_meshes")
 _RANGE_KEYS = ("stiffness_min", "stiffness_max")
 _PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
 _SIMULATION_KEYS = ("duration", "mode", "control_period", "integrator", "dt", "rtol", "atol",
                     "sample_period")
 _INITIAL_KEYS = ("from_reference", "q", "k", "perturbation")
+_ACTUATION_KEYS = ("torque_max", "stiffness_input_max", "time_scaling")
 _REFERENCE_KEYS = ("q", "k")
 _CARE_KEYS = ("method", "w_q", "w_k", "w_tau", "convention")
 _POLE_KEYS = ("method", "position", "stiffness")
@@ -423,6 +453,10 @@ class Scenario:
         initial: The ``[initial]`` table with ``from_reference`` filled in.
         plant: The ``[plant]`` table: :func:`vsc.model.perturbed_plant` factors of the
             simulated arm (empty: the controller's model is the plant).
+        actuation: The ``[actuation]`` table: actuator limits overriding the VSA file's
+            (:mod:`vsc.simulation.actuation`), passed to ``simulate``.
+        sensing: The ``[sensing]`` table (:mod:`vsc.simulation.sensing`; sampled mode),
+            passed to ``simulate`` as ``sensing``.
         path: The file it was read from (None if built from a dict).
         data: The file's raw table (for the results' metadata).
         allow_external_meshes: ``[robot] allow_external_meshes``: whether the arm may
@@ -443,6 +477,8 @@ class Scenario:
     simulation: dict[str, Any]
     initial: dict[str, Any]
     plant: dict[str, Any] = field(default_factory=dict)
+    actuation: dict[str, Any] = field(default_factory=dict)
+    sensing: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     data: dict[str, Any] = field(default_factory=dict, repr=False)
     allow_external_meshes: bool = False
@@ -534,10 +570,14 @@ class Scenario:
         simulation = _check_simulation(check, check.table(data, "simulation", ""))
         initial = _check_initial(check, check.table(data, "initial", ""))
         plant = _check_plant(check, check.table(data, "plant", ""))
+        actuation = _check_actuation(check, check.table(data, "actuation", ""))
+        sensing = _check_sensing(check, check.table(data, "sensing", ""),
+                                 simulation.get("mode", "continuous"))
         return cls(name=name, description=description, robot=source, lock=lock, vsa=vsa,
                    stiffness=stiffness, controller=controller, gains=gains,
                    controller_options=options, q_reference=q_ref, k_reference=k_ref,
-                   simulation=simulation, initial=initial, plant=plant,
+                   simulation=simulation, initial=initial, plant=plant, actuation=actuation,
+                   sensing=sensing,
                    path=Path(path).resolve() if path is not None else None, data=data,
                    allow_external_meshes=allow_external, built_references=built)
 
@@ -653,6 +693,9 @@ class Scenario:
         q_ref = self._build_reference(check, self.q_reference, "references.q", n)
         k_ref = (self._build_reference(check, self.k_reference, "references.k", n)
                  if self.k_reference is not None else None)
+        options = {**self.simulation, **self.actuation}
+        if options.pop("time_scaling", False):
+            q_ref, k_ref, options["duration"] = self._time_scaled(plant, q_ref, k_ref, options)
         controller = self._build_controller(check, plant, q_ref, k_ref, n)
         if self.plant:
             from vsc.model import perturbed_plant
@@ -665,7 +708,40 @@ class Scenario:
                 raise check.error(key, _message(exc)) from exc
             params = plant.params
         x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
-        return plant, controller, x0, dict(self.simulation)
+        if self.sensing:
+            options["sensing"] = dict(self.sensing)
+        return plant, controller, x0, options
+
+    def _time_scaled(self, plant: Any, q_ref: Any, k_ref: Any,
+                     options: dict[str, Any]) -> tuple[Any, Any, float]:
+        """``[actuation] time_scaling``: the references slowed by the smallest λ that fits.
+
+        Raises:
+            ScenarioError: If no limit is finite (nothing to scale for).
+            TimeScalingError: If no λ <= :data:`vsc.control.time_scaling.MAX_TIME_SCALE`
+                keeps the feedforward within the limits.
+        """
+        from vsc.control.time_scaling import find_time_scale
+        from vsc.references import TimeScaled
+        from vsc.simulation.simulate import DEFAULT_SAMPLE_PERIOD
+
+        sampled = options.get("mode", "continuous") == "sampled"
+        period = options.get("sample_period", options.get("control_period", 1e-3)
+                             if sampled else DEFAULT_SAMPLE_PERIOD)
+        duration = float(options["duration"])
+        try:
+            scale = find_time_scale(plant, q_ref, k_ref, duration, float(period),
+                                    options.get("torque_max"),
+                                    options.get("stiffness_input_max"))
+        except ParameterError as exc:  # no finite limit to scale for
+            raise self._check().error("actuation.time_scaling", _message(exc) + ": set "
+                                      "[actuation] torque_max (or the VSA file's)") from exc
+        except VscError as exc:
+            if hasattr(exc, "add_note"):
+                exc.add_note(f"(while choosing [actuation] time_scaling of {self.name!r})")
+            raise
+        k_scaled = TimeScaled(k_ref, scale.factor) if k_ref is not None else None
+        return TimeScaled(q_ref, scale.factor), k_scaled, scale.factor * duration
 
     def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
         from vsc import stiffness as models
@@ -1035,6 +1111,53 @@ def _check_plant(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _check_actuation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    check.keys(table, _ACTUATION_KEYS, "actuation")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"actuation.{key}"
+        if key == "time_scaling":
+            out[key] = check.boolean(value, dotted)
+            continue
+        values = value if isinstance(value, list) else [value]
+        if not values:
+            raise check.error(dotted, "must be a number > 0 or a non-empty list (inf: "
+                              "unlimited)")
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise check.error(dotted, f"{v!r} must be a number > 0 (inf: unlimited)")
+        out[key] = [float(v) for v in value] if isinstance(value, list) else float(value)
+    return out
+
+
+def _check_sensing(check: _Checker, table: dict[str, Any], mode: str) -> dict[str, Any]:
+    from vsc.simulation.sensing import SENSING_KEYS, VELOCITY_ESTIMATORS
+
+    check.keys(table, SENSING_KEYS, "sensing")
+    if table and mode != "sampled":
+        raise check.error("sensing", f"sensing needs [simulation] mode = \"sampled\" (the "
+                          f"controller reads its sensors at the control instants), got "
+                          f"{mode!r}")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        dotted = f"sensing.{key}"
+        if key == "velocity":
+            out[key] = check.string(value, dotted, VELOCITY_ESTIMATORS)
+        elif key in ("encoder_counts", "delay", "seed"):
+            low = 1 if key == "encoder_counts" else 0
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise check.error(dotted, f"{value!r} must be an integer >= {low}")
+            out[key] = value
+        elif key == "stiffness_noise":
+            out[key] = check.number(value, dotted, nonnegative=True)
+        else:  # velocity_filter
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise check.error(dotted, f"{value!r} must be a cut-off > 0 [rad/s] (inf: "
+                                  "none)")
+            out[key] = float(value)
+    return out
+
+
 def _check_initial(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
     check.keys(table, _INITIAL_KEYS, "initial")
     out: dict[str, Any] = {"from_reference": check.boolean(table.get("from_reference", True),
@@ -1143,4 +1266,22 @@ def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False,
     plant, controller, x0, options = scenario.build() if built is None else built
     results = simulate(plant, controller, x0=x0, progress=progress, **options)
     results.meta["scenario"] = scenario.describe()
+    results.meta["time_scaling"] = time_scaling_of(scenario, controller)
     return results
+
+
+def time_scaling_of(scenario: Scenario, controller: Any) -> dict[str, Any] | None:
+    """What ``[actuation] time_scaling`` chose for a built scenario (None: not asked).
+
+    Returns:
+        ``{"factor": λ, "duration": the file's duration [s], "scaled_duration": λ times
+        it [s]}``.
+    """
+    from vsc.references import TimeScaled
+
+    q_ref = getattr(controller, "q_ref", None)
+    if not scenario.actuation.get("time_scaling") or not isinstance(q_ref, TimeScaled):
+        return None
+    duration = float(scenario.simulation["duration"])
+    return {"factor": q_ref.factor, "duration": duration,
+            "scaled_duration": q_ref.factor * duration}
