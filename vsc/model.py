@@ -506,7 +506,7 @@ class VariableStiffnessArm:
 #: The keyword arguments of :func:`perturbed_plant` (and keys of a scenario's ``[plant]``).
 PERTURBATION_KEYS: tuple[str, ...] = (
     "link_mass", "link_inertia", "motor_inertia", "motor_damping", "link_damping",
-    "payload", "payload_position", "com_shift")
+    "payload", "payload_position", "com_shift", "stiffness")
 
 
 def _factors(name: str, value: Any, n: int, positive: bool) -> np.ndarray:
@@ -547,7 +547,7 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
                     link_inertia: Any = 1.0, motor_inertia: Any = 1.0,
                     motor_damping: Any = 1.0, link_damping: Any = 1.0, payload: float = 0.0,
                     payload_position: Any = None,
-                    com_shift: Any = 0.0) -> VariableStiffnessArm:
+                    com_shift: Any = 0.0, stiffness: Any = 1.0) -> VariableStiffnessArm:
     """A copy of ``plant`` whose physical parameters differ from the nominal model.
 
     Use it as the simulated plant while the controller keeps the nominal model
@@ -562,8 +562,17 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
     redistributed about the same centre). A payload is a point mass added to the last
     link. The motor inertia B, motor damping D_m and link damping D_l of
     :class:`VsaParameters` are scaled (and those of an antagonistic stiffness model,
-    which carries B and D_m itself); the stiffness range and the stiffness model's
-    other constants are kept.
+    which carries B and D_m itself); the stiffness model's other constants are kept.
+
+    ``stiffness`` scales the device's stiffness map (models springs whose stiffness
+    constant differs from the data sheet while the stiffness mechanism is as modelled):
+    with factor c_i the true elastic torque is c φ(δ, s) and the true joint stiffness
+    c σ(δ, s), i.e. f(s) (and f′, f″) is scaled by c while g and the stiffness-side
+    dynamics β, γ (the preload reaction, the antagonistic load h) are unchanged
+    (:meth:`vsc.stiffness.StiffnessModel.with_map_scale`). The device's valid stiffness
+    range scales with it: the model's range and the parameters' ``stiffness_min``,
+    ``stiffness_max``, ``stiffness_nominal`` are multiplied by c. The controller keeps its
+    nominal model.
 
     Args:
         plant: The nominal plant.
@@ -579,6 +588,8 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
             frame (default: the last link's centre of mass, after ``com_shift``).
         com_shift: Δc in [m]: 0, a 3-vector (every link) or n 3-vectors (one per link),
             in each joint's frame.
+        stiffness: c, scale of the stiffness map f(s): a number (every joint) or n
+            numbers (one per joint, q order), finite and > 0.
 
     Returns:
         A new :class:`VariableStiffnessArm` (its own ``pin.Model`` copy, arm, parameters
@@ -597,6 +608,7 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
     motor_f = _factors("motor_inertia", motor_inertia, n, positive=True)
     damping_f = _factors("motor_damping", motor_damping, n, positive=False)
     link_damping_f = _factors("link_damping", link_damping, n, positive=False)
+    stiffness_f = _factors("stiffness", stiffness, n, positive=True)
     if isinstance(payload, bool) or not isinstance(payload, (int, float, np.floating,
                                                              np.integer)):
         raise ParameterError("payload", payload, "a number >= 0 [kg]")
@@ -632,22 +644,32 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
         params, motor_inertia=params.motor_inertia * motor_f,
         motor_damping=params.motor_damping * damping_f,
         link_damping=params.link_damping * link_damping_f)
-    stiffness = plant.stiffness
+    model_stiffness = plant.stiffness
     from vsc.stiffness import AntagonisticStiffness
 
-    if isinstance(stiffness, AntagonisticStiffness):
-        stiffness = type(stiffness)(
-            stiffness.transmission,
-            motor_inertia=np.broadcast_to(stiffness.motor_inertia, (n,)) * motor_f,
-            motor_damping=np.broadcast_to(stiffness.motor_damping, (n,)) * damping_f,
-            stiffness_min=stiffness.stiffness_min, stiffness_max=stiffness.stiffness_max)
-    out = VariableStiffnessArm(arm, stiffness, params)
+    if isinstance(model_stiffness, AntagonisticStiffness):
+        rebuilt = type(model_stiffness)(
+            model_stiffness.transmission,
+            motor_inertia=np.broadcast_to(model_stiffness.motor_inertia, (n,)) * motor_f,
+            motor_damping=np.broadcast_to(model_stiffness.motor_damping, (n,)) * damping_f,
+            stiffness_min=model_stiffness.stiffness_min,
+            stiffness_max=model_stiffness.stiffness_max)
+        if np.any(model_stiffness.map_scale != 1.0):
+            rebuilt = rebuilt.with_map_scale(model_stiffness.map_scale)
+        model_stiffness = rebuilt
+    if np.any(stiffness_f != 1.0):
+        model_stiffness = model_stiffness.with_map_scale(stiffness_f)
+        params = dataclasses.replace(
+            params, stiffness_min=params.stiffness_min * stiffness_f,
+            stiffness_max=params.stiffness_max * stiffness_f,
+            stiffness_nominal=params.stiffness_nominal * stiffness_f)
+    out = VariableStiffnessArm(arm, model_stiffness, params)
     out.perturbation = {
         "link_mass": mass_f.tolist(), "link_inertia": inertia_f.tolist(),
         "motor_inertia": motor_f.tolist(), "motor_damping": damping_f.tolist(),
         "link_damping": link_damping_f.tolist(), "payload": payload,
         "payload_position": None if position is None else position.tolist(),
-        "com_shift": shift.tolist()}
+        "com_shift": shift.tolist(), "stiffness": stiffness_f.tolist()}
     return out
 
 

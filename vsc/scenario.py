@@ -132,6 +132,9 @@ that simulated arm (x_d(0) of its own feedforward, or its own static equilibrium
   centre of mass).
 - ``com_shift`` (3 numbers [m], or a list of n such lists; default 0): displacement of
   each link's centre of mass in its joint's frame.
+- ``stiffness`` (default 1, > 0): scales the device's stiffness map f(s) (springs whose
+  stiffness constant differs from the data sheet, the mechanism as modelled): the true
+  elastic torque is c φ and the true joint stiffness c σ; its valid range scales too.
 
 ``[actuation]`` (optional: what the motors can do, see :mod:`vsc.simulation.actuation`;
 both modes). The applied input is saturated; the results log where (``tau_saturated``,
@@ -1083,7 +1086,7 @@ def _check_plant(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in table.items():
         dotted = f"plant.{key}"
-        if key in ("link_mass", "link_inertia", "motor_inertia"):
+        if key in ("link_mass", "link_inertia", "motor_inertia", "stiffness"):
             out[key] = check.numbers(value, dotted, positive=True)
         elif key in ("motor_damping", "link_damping"):
             out[key] = check.numbers(value, dotted, nonnegative=True)

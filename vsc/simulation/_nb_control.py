@@ -35,6 +35,7 @@ from vsc.simulation._nb_stiffness import (
     CONSTANT,
     DIRECT,
     PRELOAD,
+    SCALE_COLUMN,
     SLOTS_OK,
     nb_beta_gamma,
     nb_fg,
@@ -255,7 +256,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     if kind == CONSTANT:
         for i in range(n):
             s[i] = sp[i, 0]
-            f0 = s[i]
+            f0 = s[i] * sp[i, SCALE_COLUMN]
             theta[i] = q[i] - phi[i] / f0
             ddelta[i] = dphi[i] / (f0 * 1.0)
             dddelta[i] = (ddphi[i] - f0 * 0.0 * ddelta[i] * ddelta[i]) / (f0 * 1.0)

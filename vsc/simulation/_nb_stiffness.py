@@ -14,8 +14,13 @@ Kinds and parameter columns:
 - ``PRELOAD`` (:class:`~vsc.stiffness.PreloadMechanism`): ``[J_k, c_k, ε]``.
 - ``EXPONENTIAL`` / ``QUADRATIC`` / ``CUBIC`` (:class:`~vsc.stiffness.AntagonisticStiffness`
   with a built-in transmission, appendix eqs. (36)–(41)): the transmission constants
-  ``[a, b, c, d]``, ``[a1, a2, b1, b2]`` or ``[a1, a2, a3, b1, b2, b3]``, then the actuator
-  inertia B and damping D_m in the last two columns.
+  ``[a, b, c, d]``, ``[a1, a2, b1, b2]`` or ``[a1, a2, a3, b1, b2, b3]``, and the actuator
+  inertia B and damping D_m in columns :data:`MOTOR_INERTIA_COLUMN`,
+  :data:`MOTOR_DAMPING_COLUMN`.
+
+Every kind has the map scale c of the model (:meth:`~vsc.stiffness.StiffnessModel.
+with_map_scale`, 1 by default) in column :data:`SCALE_COLUMN`: :func:`nb_fg` returns
+c f, c f′, c f″ and :func:`nb_solve_slots` solves the nominal map for φ/c, σ/c.
 
 A :class:`~vsc.stiffness.SecondOrderStiffness` with user callables, a user subclass of any
 model, or a user :class:`~vsc.stiffness.antagonistic.Transmission` has no code here:
@@ -42,8 +47,14 @@ KIND_NAMES: dict[int, str] = {CONSTANT: "constant", DIRECT: "direct", PRELOAD: "
                               EXPONENTIAL: "antagonistic/exponential",
                               QUADRATIC: "antagonistic/quadratic", CUBIC: "antagonistic/cubic"}
 
+#: Column of an antagonistic joint's actuator inertia B [kg m²].
+MOTOR_INERTIA_COLUMN = 6
+#: Column of an antagonistic joint's actuator damping D_m [N m s/rad].
+MOTOR_DAMPING_COLUMN = 7
+#: Column of the stiffness-map scale c (f, f′, f″ are multiplied by it).
+SCALE_COLUMN = 8
 #: Columns of the per-joint parameter table.
-PARAMETER_COLUMNS = 8
+PARAMETER_COLUMNS = 9
 
 #: Status codes of :func:`nb_solve_slots`.
 SLOTS_OK = 0
@@ -76,6 +87,7 @@ def stiffness_tables(model: Any, n: int) -> tuple[int, np.ndarray] | None:
     )
 
     table = np.zeros((n, PARAMETER_COLUMNS))
+    table[:, SCALE_COLUMN] = _column(getattr(model, "map_scale", 1.0), n)
     kind_of = type(model)
     if kind_of is ConstantStiffness:
         table[:, 0] = _column(model.k, n)
@@ -98,8 +110,8 @@ def stiffness_tables(model: Any, n: int) -> tuple[int, np.ndarray] | None:
             return None
         for j, value in enumerate(values):
             table[:, j] = _column(value, n)
-        table[:, PARAMETER_COLUMNS - 2] = _column(model.motor_inertia, n)
-        table[:, PARAMETER_COLUMNS - 1] = _column(model.motor_damping, n)
+        table[:, MOTOR_INERTIA_COLUMN] = _column(model.motor_inertia, n)
+        table[:, MOTOR_DAMPING_COLUMN] = _column(model.motor_damping, n)
         return kind, table
     return None
 
@@ -107,20 +119,26 @@ def stiffness_tables(model: Any, n: int) -> tuple[int, np.ndarray] | None:
 @njit(cache=True, error_model="numpy")
 def nb_fg(kind: int, p: np.ndarray, s: float,
           delta: float) -> tuple[float, float, float, float, float, float, float]:
-    """``(f, f′, f″, g, g′, g″, g‴)`` of one joint at stiffness slot s and deflection δ."""
+    """``(f, f′, f″, g, g′, g″, g‴)`` of one joint at stiffness slot s and deflection δ.
+
+    f, f′, f″ include the map scale c of column :data:`SCALE_COLUMN`.
+    """
+    m = p[SCALE_COLUMN]
     if kind == EXPONENTIAL:
         a, b, c = p[0], p[1], p[2]
         e = math.exp(a * s)
         sh = math.sinh(c * delta)
         ch = math.cosh(c * delta)
-        return (e, a * e, a * a * e, b * sh, b * c * ch, b * c * c * sh, b * c * c * c * ch)
+        return (e * m, a * e * m, a * a * e * m, b * sh, b * c * ch, b * c * c * sh,
+                b * c * c * c * ch)
     if kind == QUADRATIC:
-        return (p[0] * s + p[1], p[0], 0.0, delta, 1.0, 0.0, 0.0)
+        return ((p[0] * s + p[1]) * m, p[0] * m, 0.0, delta, 1.0, 0.0, 0.0)
     if kind == CUBIC:
         a1, a2, a3 = p[0], p[1], p[2]
-        return (a1 * s * s + a2 * s + a3, 2.0 * a1 * s + a2, 2.0 * a1, delta, 1.0, 0.0, 0.0)
+        return ((a1 * s * s + a2 * s + a3) * m, (2.0 * a1 * s + a2) * m, 2.0 * a1 * m,
+                delta, 1.0, 0.0, 0.0)
     # linear springs: f(s) = s, g(δ) = δ
-    return (s, 1.0, 0.0, delta, 1.0, 0.0, 0.0)
+    return (s * m, m, 0.0, delta, 1.0, 0.0, 0.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,8 +157,8 @@ def nb_beta_gamma(kind: int, p: np.ndarray, delta: float, s: float,
         h = p[3] * s ** 3 + p[4] * delta * delta * s + p[5] * s
     else:  # constant
         return 0.0, 0.0
-    B = p[PARAMETER_COLUMNS - 2]
-    return -(h + p[PARAMETER_COLUMNS - 1] * ds) / B, 1.0 / B
+    B = p[MOTOR_INERTIA_COLUMN]
+    return -(h + p[MOTOR_DAMPING_COLUMN] * ds) / B, 1.0 / B
 
 
 @njit(cache=True, error_model="numpy")
@@ -148,11 +166,17 @@ def nb_solve_slots(kind: int, p: np.ndarray, phi: float,
                    sigma: float) -> tuple[int, float, float, float]:
     """Deflection δ and slot s with f(s) g(δ) = φ and f(s) g′(δ) = σ, in closed form.
 
+    The map scale m of column :data:`SCALE_COLUMN` is divided out first (the nominal map
+    is solved for φ/m, σ/m, as the Python models do).
+
     Returns:
         ``(status, delta, s, low)``: status :data:`SLOTS_OK`, or :data:`SLOTS_UNREACHABLE`
         with ``low`` the bound the model's ``solve`` reports (c|φ| exponential, the
-        minimum of f cubic, 0 otherwise). θ = q − δ.
+        minimum of f cubic, 0 otherwise; in the nominal terms). θ = q − δ.
     """
+    m = p[SCALE_COLUMN]
+    phi = phi / m
+    sigma = sigma / m
     if not sigma > 0.0:
         low = 0.0
         if kind == EXPONENTIAL:
@@ -175,5 +199,5 @@ def nb_solve_slots(kind: int, p: np.ndarray, phi: float,
         if not disc >= 0.0:
             return SLOTS_UNREACHABLE, 0.0, 0.0, max(a3 - a2 * a2 / (4.0 * a1), 0.0)
         return SLOTS_OK, phi / sigma, (-a2 + math.sqrt(disc)) / (2.0 * a1), 0.0
-    # linear springs: θ = q − φ/σ, s = σ
+    # linear springs: θ = q − φ/σ, s = σ/m
     return SLOTS_OK, phi / sigma, sigma, 0.0

@@ -408,8 +408,9 @@ class AntagonisticStiffness(StiffnessModel):
 
     # transmission
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(f, f′, f″)`` of the transmission."""
-        return self.transmission.f(np.asarray(s, dtype=float))
+        """``(f, f′, f″)`` of the transmission (times the map scale c)."""
+        out = self.transmission.f(np.asarray(s, dtype=float))
+        return out if self._map_scale is StiffnessModel._map_scale else self._scaled(*out)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(g, g′, g″, g‴)`` of the transmission."""
@@ -431,30 +432,37 @@ class AntagonisticStiffness(StiffnessModel):
 
     @property
     def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(stiffness_min, stiffness_max)`` in [N m/rad]."""
-        return self.stiffness_min.copy(), self.stiffness_max.copy()
+        """``(stiffness_min, stiffness_max)`` in [N m/rad] (times the map scale c)."""
+        return self.stiffness_min * self._map_scale, self.stiffness_max * self._map_scale
 
     def solve_slots(self, q: np.ndarray, phi: np.ndarray,
                     sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Slots p = q − δ and s with f(s) g(δ) = φ, f(s) g′(δ) = σ, in closed form.
+
+        With a map scale c (:meth:`with_map_scale`) the transmission solves for φ/c, σ/c
+        (an unreachable pair is reported in those nominal terms).
 
         Raises:
             StiffnessRangeError: If (φ, σ) is unreachable (e.g. σ ≤ c|φ| for the
                 exponential transmission, σ below the minimum of f for the cubic one).
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
-        delta, s = self.transmission.solve(phi, sigma)
+        c = self._map_scale
+        delta, s = self.transmission.solve(phi / c, sigma / c)
         return q - delta, s
 
     # energy
     def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """U(δ, s) in [J] with ∂U/∂q = φ and ∂U/∂s = h/2 (zero at δ = s = 0).
 
+        With a map scale c ≠ 1 it is c times the transmission's potential: ∂U/∂q = φ
+        still holds, ∂U/∂s = c h/2 does not match the unchanged load h (not conservative).
+
         Raises:
             ParameterError: If the transmission's constants are not conservative.
         """
         q, theta, s = self._same_shape(q=q, theta=theta, s=s)
-        return self.transmission.potential(q - theta, s)
+        return self.transmission.potential(q - theta, s) * self._map_scale
 
     def stiffness_kinetic_energy(self, s: np.ndarray, ds: np.ndarray) -> np.ndarray:
         """¼ B ṡ² in [J]: ½B(θ̇α² + θ̇β²) = B ṗ² + ¼ B ṡ², the first part being c·½Bṗ²."""

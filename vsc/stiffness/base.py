@@ -73,6 +73,60 @@ class StiffnessModel(ABC):
 
     kind: ClassVar[str] = "abstract"
     inertia_factor: ClassVar[float] = 1.0
+    #: The map scale c of every model built by its constructor (see :meth:`with_map_scale`).
+    _map_scale: Any = 1.0
+
+    # ------------------------------------------------------------------ map scale
+    @property
+    def map_scale(self) -> np.ndarray:
+        """The factor c of the stiffness map, shape ``(1,)`` or ``(n,)`` (a read-only copy).
+
+        The model's f(s) is c times the one its constants describe, so φ = c f g and
+        σ = c f g′; g and the stiffness-side dynamics (β, γ) are unchanged. It is 1 unless
+        the model was made by :meth:`with_map_scale`.
+        """
+        out = np.atleast_1d(np.array(self._map_scale, dtype=float))
+        out.flags.writeable = False
+        return out
+
+    def with_map_scale(self, scale: Any) -> StiffnessModel:
+        """A copy of this model whose stiffness map is scaled by c (springs off the data sheet).
+
+        The copy models springs whose stiffness constant differs from the data sheet while
+        the stiffness mechanism is as modelled: its f(s), f′(s), f″(s) are c times this
+        model's, so the elastic torque is c φ(δ, s) and the joint stiffness c σ(δ, s); g
+        and the stiffness-side dynamics β, γ (a preload mechanism's reaction, an
+        antagonistic joint's load h) are unchanged, and so the scaled model is in general
+        no longer conservative. Its valid stiffness range is c times this one's (the
+        device's true σ = c σ); :meth:`solve_slots` inverts the scaled maps (it solves the
+        nominal maps for φ/c and σ/c). Scales compose: ``m.with_map_scale(a)
+        .with_map_scale(b)`` has c = a b.
+
+        Args:
+            scale: c, a number (every joint) or one number per joint, finite and > 0.
+
+        Returns:
+            A shallow copy of this model (same class, shared constants) with the new scale.
+
+        Raises:
+            ParameterError: If c is not finite and > 0, or its length differs from the
+                model's per-joint parameters.
+        """
+        import copy
+
+        c = as_parameter("stiffness", scale, positive=True) * self._map_scale
+        n = self.n
+        if c.size > 1 and n is not None and c.size != n:
+            raise ParameterError("stiffness", _jsonable(c),
+                                 f"a number or {n} numbers (one per joint)")
+        out = copy.copy(self)
+        out._map_scale = c
+        return out
+
+    def _scaled(self, fv: np.ndarray, fp: np.ndarray,
+                fpp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self._map_scale
+        return fv * c, fp * c, fpp * c
 
     # ------------------------------------------------------------------ transmission
     @abstractmethod
@@ -327,7 +381,9 @@ class LinearSpringModel(StiffnessModel):
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor s (so s = k), with f′ = 1, f″ = 0."""
         s = np.asarray(s, dtype=float)
-        return s.copy(), np.ones_like(s), np.zeros_like(s)
+        if self._map_scale is StiffnessModel._map_scale:
+            return s.copy(), np.ones_like(s), np.zeros_like(s)
+        return self._scaled(s, np.ones_like(s), np.zeros_like(s))
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ, with g′ = 1, g″ = g‴ = 0."""
@@ -337,21 +393,21 @@ class LinearSpringModel(StiffnessModel):
     def elastic_torque(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Elastic torque φ = k (q − θ) in [N m], eqs. (3)–(4)."""
         q, theta, s = self._same_shape(q=q, theta=theta, s=s)
-        return s * (q - theta)
+        return self.f(s)[0] * (q - theta)
 
     def joint_stiffness(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Joint stiffness σ = k in [N m/rad]."""
+        """Joint stiffness σ = k in [N m/rad] (c k for a scaled map)."""
         q, theta, s = self._same_shape(q=q, theta=theta, s=s)
-        return s.copy()
+        return self.f(s)[0]
 
     @property
     def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(stiffness_min, stiffness_max)`` in [N m/rad]."""
-        return self.stiffness_min.copy(), self.stiffness_max.copy()
+        """``(stiffness_min, stiffness_max)`` in [N m/rad] (times the map scale c)."""
+        return self.stiffness_min * self._map_scale, self.stiffness_max * self._map_scale
 
     def solve_slots(self, q: np.ndarray, phi: np.ndarray,
                     sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """θ = q − φ/σ, s = σ (closed form).
+        """θ = q − φ/σ, s = σ/c (closed form; c = :attr:`map_scale`).
 
         Args:
             q: Link positions in [rad], shape ``(n,)``.
@@ -370,13 +426,13 @@ class LinearSpringModel(StiffnessModel):
             i = int(bad[0])
             low, high = (np.broadcast_to(b, sigma.shape) for b in self.stiffness_range)
             raise StiffnessRangeError(i, sigma[i], low[i], high[i])
-        return q - phi / sigma, sigma.copy()
+        return q - phi / sigma, sigma / self._map_scale
 
     def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """U = ½ k δ² in [J] (at fixed k; the potential of a constant spring)."""
+        """U = ½ c k δ² in [J] (at fixed k; the potential of a constant spring)."""
         q, theta, s = self._same_shape(q=q, theta=theta, s=s)
         delta = q - theta
-        return 0.5 * s * delta * delta
+        return 0.5 * self.f(s)[0] * delta * delta
 
     def _range_parameters(self) -> dict[str, Any]:
         return {"stiffness_min": _jsonable(self.stiffness_min),

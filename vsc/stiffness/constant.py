@@ -35,8 +35,9 @@ class ConstantStiffness(LinearSpringModel):
 
     @property
     def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(k (1 − rtol), k (1 + rtol))`` in [N m/rad]."""
-        return self.k * (1.0 - self.rtol), self.k * (1.0 + self.rtol)
+        """``(c k (1 − rtol), c k (1 + rtol))`` in [N m/rad] (c = :attr:`map_scale`)."""
+        k = self.k * self._map_scale
+        return k * (1.0 - self.rtol), k * (1.0 + self.rtol)
 
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -46,23 +47,23 @@ class ConstantStiffness(LinearSpringModel):
 
     def solve_slots(self, q: np.ndarray, phi: np.ndarray,
                     sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """θ = q − φ/k, s = k; σ must equal k.
+        """θ = q − φ/(c k), s = k; σ must equal c k (c = :attr:`map_scale`, 1 by default).
 
         Args:
             q: Link positions in [rad], shape ``(n,)``.
             phi: Desired elastic torques in [N m], shape ``(n,)``.
-            sigma: Desired joint stiffness in [N m/rad], shape ``(n,)``; must equal k.
+            sigma: Desired joint stiffness in [N m/rad], shape ``(n,)``; must equal c k.
 
         Returns:
             ``(theta, s)``.
 
         Raises:
-            StiffnessRangeError: If σ differs from k.
+            StiffnessRangeError: If σ differs from c k.
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
         self.check_stiffness(sigma)
         k = np.broadcast_to(self.k, sigma.shape).copy()
-        return q - phi / k, k
+        return q - phi / (k * self._map_scale), k
 
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "constant", "k": ...}``."""
