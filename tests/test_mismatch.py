@@ -27,7 +27,19 @@ from vsc.scenario import Scenario, load_scenario
 from vsc.simulation import simulate
 from vsc.simulation.compiled import build_setup, compiled_closed_loop
 from vsc.simulation.results import Results
-from vsc.stiffness import AntagonisticStiffness, ConstantStiffness, DirectStiffness
+from vsc.simulation._nb_stiffness import (
+    SCALE_COLUMN,
+    nb_beta_gamma,
+    nb_fg,
+    nb_solve_slots,
+    stiffness_tables,
+)
+from vsc.stiffness import (
+    AntagonisticStiffness,
+    ConstantStiffness,
+    DirectStiffness,
+    PreloadMechanism,
+)
 
 _ARMS = {}
 
@@ -45,6 +57,9 @@ def make_plant(arm_name="two_link_planar", model="direct"):
         stiffness = DirectStiffness(params.stiffness_min, params.stiffness_max)
     elif model == "constant":
         stiffness = ConstantStiffness(params.stiffness_nominal)
+    elif model == "preload":
+        stiffness = PreloadMechanism(stiffness_min=params.stiffness_min,
+                                     stiffness_max=params.stiffness_max)
     else:
         stiffness = AntagonisticStiffness(model.split("_")[1], params.motor_inertia,
                                           params.motor_damping)
@@ -177,6 +192,12 @@ def test_perturbed_parameters_are_scaled():
     ("com_shift", [[0.0, 0.0]], "3-vector"),
     ("payload_position", [0.0, 1.0], "payload_position"),
     ("motor_inertia", True, "motor_inertia"),
+    ("stiffness", 0.0, "stiffness"),
+    ("stiffness", -1.1, "stiffness"),
+    ("stiffness", float("nan"), "stiffness"),
+    ("stiffness", float("inf"), "stiffness"),
+    ("stiffness", "stiff", "stiffness"),
+    ("stiffness", [1.0, 1.0, 1.0], "2 numbers"),
 ])
 def test_perturbed_plant_refuses_bad_values(key, value, match):
     """Every invalid factor, mass or displacement is a ParameterError naming it."""
@@ -200,8 +221,10 @@ def fig2_parts(duration=0.2):
 def test_unperturbed_copy_gives_bit_identical_results():
     """A perturbed_plant with every factor 1 runs exactly as the nominal plant (both backends)."""
     plant, controller, x0, options = fig2_parts()
-    same = perturbed_plant(plant)
+    same = perturbed_plant(plant, stiffness=[1.0, 1.0])
     assert build_setup(same, controller).same_model
+    assert same.stiffness.map_scale.tolist() == [1.0]
+    assert stiffness_tables(same.stiffness, 2)[1][:, SCALE_COLUMN].tolist() == [1.0, 1.0]
     for backend in ("compiled", "python"):
         a = simulate(plant, controller, x0=x0, backend=backend, **options)
         b = simulate(same, controller, x0=x0, backend=backend, **options)
@@ -209,17 +232,21 @@ def test_unperturbed_copy_gives_bit_identical_results():
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
-@pytest.mark.parametrize("model,kind", [("direct", "fl"), ("direct", "motor_pd"),
-                                        ("antagonistic_exponential", "fl"),
-                                        ("antagonistic_cubic", "feedforward"),
-                                        ("constant", "fl")])
-def test_mismatched_field_matches_python(model, kind):
+@pytest.mark.parametrize("model,kind,stiffness", [
+    ("direct", "fl", 1.0), ("direct", "motor_pd", 1.0),
+    ("antagonistic_exponential", "fl", 1.0), ("antagonistic_cubic", "feedforward", 1.0),
+    ("constant", "fl", 1.0),
+    # a scaled stiffness map (f, f′, f″ times c), alone and with the other factors
+    ("direct", "fl", [1.1, 0.9]), ("preload", "fl", 0.9), ("constant", "fl", 1.1),
+    ("antagonistic_exponential", "fl", [0.9, 1.1]),
+    ("antagonistic_quadratic", "fl", 1.1), ("antagonistic_cubic", "feedforward", 0.9)])
+def test_mismatched_field_matches_python(model, kind, stiffness):
     """F(t, x) of the compiled loop under model error equals true.derivative(t, x, κ(t, x))."""
     plant = make_plant("two_link_planar", model)
     controller = make_controller(plant, kind)
     true = perturbed_plant(plant, link_mass=[1.1, 0.9], link_inertia=1.05,
                            motor_inertia=[0.9, 1.1], motor_damping=1.3, link_damping=0.7,
-                           payload=0.2)
+                           payload=0.2, stiffness=stiffness)
     assert not build_setup(true, controller).same_model
     field = compiled_closed_loop(true, controller)
     rng = np.random.default_rng(8)
@@ -242,11 +269,12 @@ def test_mismatched_field_matches_python(model, kind):
         assert np.abs(nominal - want).max() > 1e-6  # the mismatch is seen
 
 
-@pytest.mark.parametrize("mode", ["continuous", "sampled"])
-def test_mismatched_trajectory_matches_python(mode):
+@pytest.mark.parametrize("mode,stiffness", [("continuous", 1.0), ("sampled", 1.0),
+                                            ("continuous", [1.1, 0.9]), ("sampled", 0.9)])
+def test_mismatched_trajectory_matches_python(mode, stiffness):
     """0.2 s of fig2 on a perturbed plant: both backends agree to 1e-10 (as for nominal runs)."""
     plant, controller, x0, options = fig2_parts()
-    true = perturbed_plant(plant, motor_inertia=0.98, link_mass=1.05)
+    true = perturbed_plant(plant, motor_inertia=0.98, link_mass=1.05, stiffness=stiffness)
     x0 = initial_state(true, controller.q_ref, controller.k_ref)
     if mode == "sampled":
         options.update(mode="sampled", control_period=1e-3, dt=2.5e-4, sample_period=1e-3)
@@ -318,6 +346,11 @@ def test_scenario_plant_table_builds_the_true_arm():
     ({"payload": "heavy"}, "payload"),
     ({"com_shift": 0.2}, "com_shift"),
     ({"link_mass": [1.0, 1.0, 1.0]}, "plant.link_mass"),
+    ({"stiffness": 0.0}, "plant.stiffness"),
+    ({"stiffness": -1.0}, "plant.stiffness"),
+    ({"stiffness": "soft"}, "plant.stiffness"),
+    ({"stiffness": [1.1, 1.0, 0.9]}, "plant.stiffness"),
+    ({"stifness": 1.1}, "did you mean 'stiffness'"),
 ])
 def test_scenario_plant_table_errors(table, match):
     """Unknown keys and bad values in [plant] are ScenarioErrors with the key."""
@@ -336,3 +369,120 @@ def test_results_without_model_meta_still_load(tmp_path):
     back = Results.load(tmp_path / "old.npz")
     assert "plant" not in back.meta and back.meta["vsa"] == res.meta["vsa"]
     np.testing.assert_array_equal(back.q, res.q)
+
+
+# ---------------------------------------------------------------------- stiffness map scale
+_SCALED_MODELS = {
+    "direct": lambda: DirectStiffness(13.2, 400.0),
+    "constant": lambda: ConstantStiffness([80.0, 120.0, 150.0]),
+    "preload": lambda: PreloadMechanism(stiffness_min=13.2, stiffness_max=400.0),
+    "exponential": lambda: AntagonisticStiffness("exponential", 0.01, 0.1),
+    "quadratic": lambda: AntagonisticStiffness("quadratic", 0.01, 0.1),
+    "cubic": lambda: AntagonisticStiffness("cubic", 0.01, 0.1),
+}
+
+
+def _random_slots(name, model, rng, n):
+    q = rng.uniform(-1.0, 1.0, n)
+    theta = q - rng.uniform(-0.05, 0.05, n)
+    if name == "constant":
+        return q, theta, np.broadcast_to(model.k, (n,)).copy()
+    if name in ("direct", "preload"):
+        return q, theta, rng.uniform(20.0, 300.0, n)
+    return q, theta, rng.uniform(0.3, 1.0, n)
+
+
+@pytest.mark.parametrize("name", sorted(_SCALED_MODELS))
+@pytest.mark.parametrize("c", [1.1, [0.9, 1.2, 0.7]])
+def test_scaled_map_is_c_times_the_nominal_one(name, c):
+    """φ, σ, f, f′, f″ are c times the nominal ones; g, β, γ are unchanged; solve_slots inverts."""
+    nominal = _SCALED_MODELS[name]()
+    scaled = nominal.with_map_scale(c)
+    assert type(scaled) is type(nominal) and nominal.map_scale.tolist() == [1.0]
+    cv = np.broadcast_to(np.asarray(c, dtype=float), (3,))
+    with pytest.raises(ValueError):
+        scaled.map_scale[0] = 2.0  # read-only
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        q, theta, s = _random_slots(name, nominal, rng, 3)
+        ds = rng.normal(0.0, 1.0, 3)
+        phi = nominal.elastic_torque(q, theta, s)
+        sigma = nominal.joint_stiffness(q, theta, s)
+        np.testing.assert_allclose(scaled.elastic_torque(q, theta, s), cv * phi,
+                                   rtol=1e-14, atol=1e-300)
+        np.testing.assert_allclose(scaled.joint_stiffness(q, theta, s), cv * sigma,
+                                   rtol=1e-14)
+        for a, b in zip(scaled.f(s), nominal.f(s)):
+            np.testing.assert_allclose(a, cv * b, rtol=1e-14, atol=1e-300)
+        for a, b in zip(scaled.g(q - theta), nominal.g(q - theta)):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(scaled.dynamics(q, theta, s, ds), nominal.dynamics(q, theta, s, ds)):
+            np.testing.assert_array_equal(a, b)
+        theta2, s2 = scaled.solve_slots(q, cv * phi, cv * sigma)
+        np.testing.assert_allclose(theta2, theta, rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(s2, s, rtol=1e-12)
+        scaled.check_stiffness(cv * sigma)
+        # the compiled table evaluates the same scaled maps and inverse
+        kind, table = stiffness_tables(scaled, 3)
+        np.testing.assert_array_equal(table[:, SCALE_COLUMN], cv)
+        for i in range(3):
+            fg = nb_fg(kind, table[i], s[i], q[i] - theta[i])
+            want = (*(v[i] for v in scaled.f(s)), *(v[i] for v in scaled.g(q - theta)))
+            np.testing.assert_allclose(fg, want, rtol=1e-14, atol=1e-300)
+            beta, gamma = nb_beta_gamma(kind, table[i], q[i] - theta[i], s[i], ds[i])
+            want_b, want_g = nominal.dynamics(q, theta, s, ds)
+            np.testing.assert_allclose([beta, gamma], [want_b[i], want_g[i]], rtol=1e-13)
+            if name != "constant":
+                status, delta, si, _ = nb_solve_slots(kind, table[i], cv[i] * phi[i],
+                                                      cv[i] * sigma[i])
+                assert status == 0
+                assert delta == pytest.approx(q[i] - theta[i], abs=1e-12)
+                assert si == pytest.approx(s[i], rel=1e-12)
+    low, high = nominal.stiffness_range
+    slow, shigh = scaled.stiffness_range
+    np.testing.assert_allclose(np.broadcast_to(slow, (3,)), cv * low, rtol=1e-15)
+    np.testing.assert_allclose(np.broadcast_to(shigh, (3,)), cv * high, rtol=1e-15)
+    twice = scaled.with_map_scale(2.0)
+    np.testing.assert_allclose(np.broadcast_to(twice.map_scale, (3,)), 2.0 * cv, rtol=1e-15)
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), "c", [1.0, 2.0]])
+def test_with_map_scale_refuses_bad_values(value):
+    """A scale that is not finite and > 0, or of the wrong length, is a ParameterError."""
+    with pytest.raises(ParameterError, match="stiffness"):
+        ConstantStiffness([80.0, 120.0, 150.0]).with_map_scale(value)
+
+
+def test_perturbed_stiffness_scales_the_range_and_is_recorded():
+    """[plant] stiffness scales the device's map and range; the nominal model is untouched."""
+    plant = make_plant("two_link_planar", "antagonistic_exponential")
+    true = perturbed_plant(plant, stiffness=[1.1, 0.9], motor_inertia=0.9)
+    c = np.array([1.1, 0.9])
+    np.testing.assert_array_equal(true.stiffness.map_scale, c)
+    assert plant.stiffness.map_scale.tolist() == [1.0]
+    low, high = plant.stiffness_bounds()
+    tlow, thigh = true.stiffness_bounds()
+    np.testing.assert_allclose(tlow, c * low, rtol=1e-15)
+    np.testing.assert_allclose(thigh, c * high, rtol=1e-15)
+    np.testing.assert_allclose(true.params.stiffness_nominal,
+                               c * plant.params.stiffness_nominal, rtol=1e-15)
+    assert true.perturbation["stiffness"] == [1.1, 0.9]
+    assert plant.perturbation is None
+    q, theta, s = np.array([0.1, -0.2]), np.array([0.09, -0.19]), np.array([0.5, 0.6])
+    np.testing.assert_allclose(true.stiffness.joint_stiffness(q, theta, s),
+                               c * plant.stiffness.joint_stiffness(q, theta, s), rtol=1e-14)
+
+
+def test_scenario_plant_stiffness_runs_and_is_recorded():
+    """fig2_digital with [plant] stiffness = 1.1 runs; meta records the factor and the range."""
+    scenario = load_scenario("fig2_digital").with_simulation(duration=0.05)
+    scaled = scenario.with_plant(stiffness=1.1)
+    results = vsc.scenario.run_scenario(scaled)
+    nominal = vsc.scenario.run_scenario(scenario)
+    assert results.meta["plant"]["perturbation"]["stiffness"] == [1.1, 1.1]
+    assert results.meta["controller_model"]["perturbation"] is None
+    np.testing.assert_allclose(results.meta["plant"]["params"]["stiffness_max"],
+                               1.1 * np.asarray(nominal.meta["plant"]["params"]
+                                                ["stiffness_max"]), rtol=1e-15)
+    assert np.all(np.isfinite(results.q))
+    assert np.abs(results.k - nominal.k).max() > 1e-3  # the true stiffness differs
