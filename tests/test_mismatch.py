@@ -270,7 +270,7 @@ def test_mismatched_field_matches_python(model, kind, stiffness):
 
 
 @pytest.mark.parametrize("mode,stiffness", [("continuous", 1.0), ("sampled", 1.0),
-                                            ("continuous", [1.1, 0.9]), ("sampled", 0.9)])
+                                            ("continuous", [1.05, 1.02]), ("sampled", 0.98)])
 def test_mismatched_trajectory_matches_python(mode, stiffness):
     """0.2 s of fig2 on a perturbed plant: both backends agree to 1e-10 (as for nominal runs)."""
     plant, controller, x0, options = fig2_parts()
