@@ -25,8 +25,6 @@ from vsc.model import VariableStiffnessArm, VsaParameters, perturbed_plant
 from vsc.references import Sinusoid
 from vsc.scenario import Scenario, load_scenario
 from vsc.simulation import simulate
-from vsc.simulation.compiled import build_setup, compiled_closed_loop
-from vsc.simulation.results import Results
 from vsc.simulation._nb_stiffness import (
     SCALE_COLUMN,
     nb_beta_gamma,
@@ -34,6 +32,8 @@ from vsc.simulation._nb_stiffness import (
     nb_solve_slots,
     stiffness_tables,
 )
+from vsc.simulation.compiled import build_setup, compiled_closed_loop
+from vsc.simulation.results import Results
 from vsc.stiffness import (
     AntagonisticStiffness,
     ConstantStiffness,
