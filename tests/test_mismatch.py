@@ -481,6 +481,8 @@ def test_scenario_plant_stiffness_runs_and_is_recorded():
     nominal = vsc.scenario.run_scenario(scenario)
     assert results.meta["plant"]["perturbation"]["stiffness"] == [1.1, 1.1]
     assert results.meta["controller_model"]["perturbation"] is None
+    assert results.meta["plant"]["stiffness"]["map_scale"] == [1.1, 1.1]
+    assert "map_scale" not in results.meta["controller_model"]["stiffness"]
     np.testing.assert_allclose(results.meta["plant"]["params"]["stiffness_max"],
                                1.1 * np.asarray(nominal.meta["plant"]["params"]
                                                 ["stiffness_max"]), rtol=1e-15)

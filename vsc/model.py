@@ -682,7 +682,8 @@ def describe_model(plant: Any) -> dict[str, Any]:
     Returns:
         ``{"n", "joint_names", "perturbation", "stiffness", "params", "link_mass",
         "link_com", "link_inertia"}``: the :func:`perturbed_plant` factors (None for a
-        nominal plant), the stiffness model's parameters, the VSA parameters, and per
+        nominal plant), the stiffness model's parameters (with ``"map_scale"``, one per
+        joint, when its stiffness map is scaled), the VSA parameters, and per
         link the mass [kg], centre of mass [m] (joint frame) and rotational inertia about
         it [kg m²] (3×3).
     """
@@ -695,6 +696,9 @@ def describe_model(plant: Any) -> dict[str, Any]:
     stiffness = getattr(plant, "stiffness", None)
     parameters = getattr(stiffness, "parameters", None)
     out["stiffness"] = parameters() if callable(parameters) else None
+    scale = getattr(stiffness, "map_scale", None)
+    if out["stiffness"] is not None and scale is not None and np.any(scale != 1.0):
+        out["stiffness"]["map_scale"] = np.broadcast_to(scale, (n,)).tolist()
     params = getattr(plant, "params", None)
     out["params"] = params.to_dict() if hasattr(params, "to_dict") else None
     model = getattr(plant, "model", None)
