@@ -155,3 +155,28 @@ def test_determinant_has_the_sign_of_gamma_on_the_valid_set(index):
                             rng.normal(0, 0.02, 2)])
         terms = lin.terms(x)
         assert np.all(terms.det * np.sign(terms.gamma) > 0.0)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_blow_up_mid_run_is_divergence_with_time_and_state():
+    """A closed loop that blows up mid-run ends in SimulationDivergedError on both backends.
+
+    fig2's law on springs 10 % softer than its model diverges within 0.05 s; the input or an
+    intermediate of the law overflows while the state is still finite. Both backends stop
+    at the same time with that (finite) state, not with a NonFiniteError about u or d3q.
+    """
+    from vsc.exceptions import SimulationDivergedError
+    from vsc.scenario import load_scenario
+    from vsc.simulation import simulate
+
+    times = []
+    for backend in ("compiled", "python"):
+        scenario = load_scenario("fig2").with_plant(stiffness=0.9).with_simulation(
+            duration=0.1)
+        plant, controller, x0, options = scenario.build()
+        with pytest.raises(SimulationDivergedError, match="non-finite .*at this finite state"
+                           ) as info:
+            simulate(plant, controller, x0=x0, backend=backend, **options)
+        assert np.all(np.isfinite(info.value.x)) and 0.0 < info.value.time < 0.1
+        times.append(info.value.time)
+    assert times[0] == pytest.approx(times[1], abs=1e-12)

@@ -72,7 +72,6 @@ from numba import njit
 
 from vsc.control.linearization import SINGULAR_REASON as _SINGULAR_REASON
 from vsc.exceptions import (
-    NonFiniteError,
     SimulationDivergedError,
     SingularDecouplingError,
     StiffnessRangeError,
@@ -678,10 +677,12 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
             lo, hi = (np.broadcast_to(b, (n,)) for b in plant.stiffness.stiffness_range)
             exc = StiffnessRangeError(i, sigma, lo[i], hi[i])
         return _annotated(exc, t)
-    if status == C.NONFINITE_INPUT:
-        name = f"controller output u at t = {t:.9g} s" if sampled else "u"
+    if status == C.NONFINITE_INPUT:  # mid-run: simulate checked the first output itself
+        from vsc.simulation.simulate import nonfinite_input_reason
+
         u = _evaluate_input(setup, t, x)
-        return _annotated(NonFiniteError(name, np.flatnonzero(~np.isfinite(u))), t)
+        return SimulationDivergedError(t, x, nonfinite_input_reason(
+            np.flatnonzero(~np.isfinite(u))))
     raise AssertionError(f"unknown status {status} of the compiled loop")  # pragma: no cover
 
 

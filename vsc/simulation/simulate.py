@@ -33,7 +33,13 @@ from typing import Any, Protocol
 import numpy as np
 
 from vsc._validation import as_vector, check_simulate_arguments
-from vsc.exceptions import ParameterError, SensingModeError, StiffnessRangeError
+from vsc.exceptions import (
+    NonFiniteError,
+    ParameterError,
+    SensingModeError,
+    SimulationDivergedError,
+    StiffnessRangeError,
+)
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
@@ -529,11 +535,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     try:
         if mode == "continuous":
             def closed_loop(t: float, x: np.ndarray) -> np.ndarray:
-                try:
-                    u = controller(t, x)
-                except Exception as exc:
-                    _annotate(exc, t)
-                    raise
+                u = _input_during_run(controller, t, x, n)
                 if limited:
                     u, flags = saturate(u, u_max)
                     stage_flags[0] |= flags
@@ -545,7 +547,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                 if i > 0 and integrator == "rk4":  # [t_(i−1), t_i)'s stages: sample i − 1
                     recorder.merge_flags(i - 1, stage_flags[0])
                     stage_flags[0] = np.zeros(2 * n, dtype=bool)
-                u = u0 if i == 0 else _guarded(controller, t, x)
+                u = u0 if i == 0 else _input_during_run(controller, t, x, n)
                 recorder.record(i, x, *saturate(u, u_max))
                 if bar is not None:
                     bar.update(t)
@@ -705,13 +707,13 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
             noise = zeros if rng is None else rng.standard_normal(n)
             measure(x, sense, noise, estimate, t - estimate[6 * n], instants == 0, measured)
             estimate[6 * n] = t
-            u, flags = saturate(_controller_output(controller, t, measured, n), u_max)
+            u, flags = saturate(_input_during_run(controller, t, measured, n), u_max)
             u, flags = u.copy(), flags.copy()
             delay_input(delay_u, delay_sat, instants, u, flags)
             instants += 1
             held[0] = u
         elif is_control[i] and i > 0:
-            u, flags = saturate(_controller_output(controller, t, x, n), u_max)
+            u, flags = saturate(_input_during_run(controller, t, x, n), u_max)
             held[0] = u
         if is_sample[i]:
             recorder.record(sample_index, x, u, flags)
@@ -837,6 +839,35 @@ def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],
 def _controller_output(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
     """Evaluate the controller once, checking its output is a finite (2n,) vector."""
     u = _guarded(controller, t, x)
+    return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
+
+
+def nonfinite_input_reason(entries: Any) -> str:
+    """Why a run stops when the law's output is not finite at a finite state (both backends)."""
+    return (f"the controller output u is non-finite (entries {list(map(int, entries))}) at "
+            "this finite state: the closed loop has diverged, or the law is singular here")
+
+
+def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
+    """The controller's output at a time after the start: a non-finite u is a divergence.
+
+    Raises:
+        SimulationDivergedError: If u has non-finite entries, or the law raises
+            NonFiniteError, while x is finite (with the time and the state).
+        ShapeError: If u is not a (2n,) vector.
+    """
+    try:
+        u = _guarded(controller, t, x)
+    except NonFiniteError as exc:  # an intermediate of the law overflowed at this state
+        if not np.all(np.isfinite(x)):
+            raise
+        raise SimulationDivergedError(t, x, (
+            f"the controller's computation is non-finite at this finite state ({exc}): the "
+            "closed loop has diverged, or the law is singular here")) from exc
+    values = np.asarray(u, dtype=float)
+    if values.shape == (2 * n,) and not np.all(np.isfinite(values)) and np.all(np.isfinite(x)):
+        raise SimulationDivergedError(t, x, nonfinite_input_reason(
+            np.flatnonzero(~np.isfinite(values))))
     return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
 
 
