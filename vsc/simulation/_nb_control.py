@@ -41,6 +41,7 @@ from vsc.simulation._nb_stiffness import (
     nb_fg,
     nb_solve_slots,
 )
+from vsc.simulation.actuation import clip_input
 
 #: Relative size below which a joint's decoupling block is singular (as in linearization.py).
 SINGULAR_TOLERANCE = 1e-12
@@ -482,25 +483,9 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):
         dx[n + i] = ddq[i]
 
 
-@njit(cache=True, error_model="numpy")
-def nb_saturate(u, u_max, saturated):
-    """Clip the input to the actuators' limits in place: u ← clip(u, −u_max, u_max).
-
-    The one saturation law of the compiled loops (the Python loop's is
-    :func:`vsc.simulation.actuation.saturate`); ``u_max`` ``(2n,)`` holds
-    [torque_max; stiffness_input_max] (inf: unlimited), ``saturated`` ``(2n,)`` bool is
-    written: whether |u| exceeded its limit.
-    """
-    for i in range(u.shape[0]):
-        limit = u_max[i]
-        if u[i] > limit:
-            u[i] = limit
-            saturated[i] = True
-        elif u[i] < -limit:
-            u[i] = -limit
-            saturated[i] = True
-        else:
-            saturated[i] = False
+#: The saturation law :func:`vsc.simulation.actuation.clip_input` under numba: u ←
+#: clip(u, −u_max, u_max) in place, ``saturated`` ← |u| > u_max (the compiled loops' use).
+nb_saturate = njit(cache=True, error_model="numpy")(clip_input)
 
 
 @njit(cache=True, error_model="numpy")

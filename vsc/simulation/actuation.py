@@ -5,9 +5,10 @@ The plant takes the input ``u = [τ, u_k]`` clipped to ``|τ_i| <= torque_max_i`
 limits default to the VSA file's optional keys ``torque_max`` / ``stiffness_input_max``
 (:class:`vsc.model.VsaParameters`) and a scenario's ``[actuation]`` table overrides them.
 
-The law is applied where the plant takes u: here by :func:`saturate` (the Python loop of
-:mod:`vsc.simulation.simulate`), in the compiled loop by
-:func:`vsc.simulation._nb_control.nb_saturate` (next to ``nb_plant``). Continuous mode
+The law is written once, :func:`clip_input`, and applied where the plant takes u: by
+:func:`saturate` in the Python loop of :mod:`vsc.simulation.simulate`, and in the
+compiled loop as :data:`vsc.simulation._nb_control.nb_saturate` (the same function under
+numba, next to ``nb_plant``). Continuous mode
 clips at every RK4 stage; sampled mode clips the held input once per control period. The
 results log the applied τ and u_k and, per sample and joint, whether the law's output was
 beyond its limit (``tau_saturated``, ``u_k_saturated``): in sampled mode the held input's
@@ -100,22 +101,44 @@ def actuation_limits(plant: Any, torque_max: Any = None,
                            _limit("stiffness_input_max", stiffness_input_max, n))
 
 
+def clip_input(u, u_max, saturated):  # pragma: no cover - njit too
+    """The saturation law, in place: u ← clip(u, −u_max, u_max), ``saturated`` ← |u| > u_max.
+
+    Written once: the Python loop runs it as it is (:func:`saturate`), the compiled loops
+    as ``vsc.simulation._nb_control.nb_saturate`` (the same function under numba).
+
+    Args:
+        u: The law's output ``(2n,)`` ``[τ, u_k]``, overwritten by the applied input.
+        u_max: The limits ``(2n,)`` [N m; units of u_k] (inf: unlimited).
+        saturated: ``(2n,)`` bool, written: whether each entry was beyond its limit.
+    """
+    for i in range(u.shape[0]):
+        limit = u_max[i]
+        if u[i] > limit:
+            u[i] = limit
+            saturated[i] = True
+        elif u[i] < -limit:
+            u[i] = -limit
+            saturated[i] = True
+        else:
+            saturated[i] = False
+
+
 def saturate(u: np.ndarray, u_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The applied input clip(u, −u_max, u_max) and where u was beyond its limit.
 
     Args:
-        u: The law's output ``(2n,)`` ``[τ, u_k]``.
+        u: The law's output ``(2n,)`` ``[τ, u_k]`` (not changed).
         u_max: The limits ``(2n,)`` (:attr:`ActuationLimits.u_max`, inf: unlimited).
 
     Returns:
-        ``(applied, saturated)``: the clipped input ``(2n,)`` and a bool ``(2n,)`` mask of
-        the entries with ``|u| > u_max``.
+        ``(applied, saturated)``: the clipped input ``(2n,)`` (a new array) and a bool
+        ``(2n,)`` mask of the entries with ``|u| > u_max`` (:func:`clip_input`).
     """
-    u = np.asarray(u, dtype=float)
-    saturated = np.abs(u) > u_max
-    if not saturated.any():
-        return u, saturated
-    return np.clip(u, -u_max, u_max), saturated
+    applied = np.array(u, dtype=float)
+    saturated = np.zeros(applied.shape, dtype=bool)
+    clip_input(applied, np.asarray(u_max, dtype=float), saturated)
+    return applied, saturated
 
 
 def saturation_summary(t: np.ndarray, tau_saturated: np.ndarray,
