@@ -2,6 +2,7 @@
 
 __version__ = "0.1.0"
 
+from vsc import _numba_cache  # noqa: E402, F401 - numba cache locator, before any @njit
 from vsc.arm import Arm, RobotInfo, inspect_arm, list_robots, load_arm, load_vsa_file  # noqa: E402
 from vsc.exceptions import VscError  # noqa: E402
 from vsc.model import State, VariableStiffnessArm, VsaParameters  # noqa: E402

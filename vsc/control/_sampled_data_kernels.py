@@ -50,6 +50,7 @@ import math
 import numpy as np
 from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.dynamics.compiled import nb_mass_matrix
 from vsc.simulation._nb_stiffness import CONSTANT, nb_beta_gamma
 

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.exceptions import ParameterError, TimeScalingError
 from vsc.simulation import _nb_control as C
 

@@ -38,29 +38,22 @@ body inertia, all in body coordinates:
 Cauchy products; carrying ``v`` to degree 3 and ``F`` to degree 2 gives ``tau_0 = tau``,
 ``tau_1 = dtau/dt``, ``2 tau_2 = d2tau/dt2`` exactly (up to rounding).
 
-Numba caches the machine code in ``__pycache__`` next to this file, or, where that
-directory is not writable (a read-only install), in its user-wide cache directory
-(``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. If none of these is writable
-(read-only install and no writable home), :func:`_ensure_cache_dir` points numba's cache
-at ``<tempdir>/vsc-numba-cache-<uid>`` instead of letting ``cache=True`` fail at import
-(only when ``NUMBA_CACHE_DIR`` is unset; the environment is not changed). The first call
+Numba caches the machine code where :mod:`vsc._numba_cache` says (a user cache
+directory keyed on the content of vsc's sources). The first call
 of each entry point compiles (tens of seconds on a small machine, all of them about a
 minute; ``scripts/bench.py`` notes), later processes load the cache (~0.5 s).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections import OrderedDict
-from pathlib import Path
 from typing import Any, NamedTuple
 
-import numba
 import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc._validation import as_vector
 from vsc.dynamics import _kernel
 from vsc.dynamics.rigid_body import TimeDerivatives
@@ -80,43 +73,6 @@ __all__ = [
     "nb_mass_matrix",
     "nb_time_derivatives",
 ]
-
-
-def _writable(directory: Path) -> bool:
-    """Whether files can be created in ``directory`` (made if missing)."""
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=directory):
-            pass
-    except OSError:
-        return False
-    return True
-
-
-def _ensure_cache_dir() -> str | None:
-    """Give numba a writable cache directory if neither of its defaults is writable.
-
-    Returns:
-        The directory set in ``numba.config.CACHE_DIR``, or None if nothing was changed
-        (``NUMBA_CACHE_DIR`` set, or ``__pycache__`` here or numba's user-wide cache
-        directory writable).
-    """
-    if numba.config.CACHE_DIR:
-        return None
-    if _writable(Path(__file__).resolve().parent / "__pycache__"):
-        return None
-    from numba.misc.appdirs import AppDirs
-    if _writable(Path(AppDirs(appname="numba", appauthor=False).user_cache_dir)):
-        return None
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    fallback = Path(tempfile.gettempdir()) / f"vsc-numba-cache-{uid}"
-    if not _writable(fallback):
-        return None  # numba then reports that it cannot cache
-    numba.config.CACHE_DIR = str(fallback)
-    return numba.config.CACHE_DIR
-
-
-_ensure_cache_dir()
 
 
 class CompiledModel(NamedTuple):

@@ -29,6 +29,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
 from vsc.simulation._nb_stiffness import (

@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+
 CONSTANT = 0
 DIRECT = 1
 PRELOAD = 2

@@ -54,8 +54,8 @@ a small Python overhead (argument packing) on top of it.
 Every njit function is ``cache=True`` and uses numba's ``error_model="numpy"`` (a division
 by zero gives inf/NaN, which the status checks catch, instead of raising): the first use
 compiles (tens of seconds) and later processes load the machine code from numba's cache
-(``__pycache__``, or ``NUMBA_CACHE_DIR``); the loops' caches are also dropped when a file
-they inline changes (numba alone only watches each function's own file).
+(:mod:`vsc._numba_cache`: keyed on the content of all of vsc's sources, so a change to a
+file the loops inline recompiles them, and a reinstall of the same sources does not).
 ``simulate(..., progress=True)`` prints "compiling ..." once while that happens; the run's
 ``wall_time`` and ``real_time_factor`` exclude it (``meta["compile_time"]`` has it).
 """
@@ -70,6 +70,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.control.linearization import SINGULAR_REASON as _SINGULAR_REASON
 from vsc.exceptions import (
     SimulationDivergedError,
@@ -583,51 +584,6 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
             x[:] = xt
     x_out[:] = x
     return C.OK, points[P - 1], 0.0, row - row0
-
-
-def _refresh_stale_caches() -> None:
-    """Drop the cached machine code of the loops if a file they inline has changed.
-
-    numba checks a cached function against its own source file only, but the loops inline
-    the control laws (``_nb_control``) and the rigid-body kernel (``vsc.dynamics.compiled``).
-    A stamp of those files (mtime, size) is kept next to the cache; when it differs, the
-    caches of the functions that inline code from other files are flushed (recompiled on
-    first use).
-    """
-    import pathlib
-
-    from vsc.control import _sampled_data_kernels as sampled
-    from vsc.dynamics import compiled as rigid
-    from vsc.simulation import actuation, sensing
-
-    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled,
-                                                sensing, actuation)]
-    files.append(pathlib.Path(nb_fg.__code__.co_filename))
-    stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
-    dispatchers = [_run_continuous, _run_sampled, _log, _or_flags, C.nb_fl_law, C.nb_feedforward,
-                   C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
-                   C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
-                   nb_measure, nb_delay_input,
-                   sampled.nb_sampled_data_law]
-    cache = getattr(_run_continuous, "_cache", None)
-    path = getattr(cache, "_cache_path", None)
-    if path is None:
-        return
-    marker = pathlib.Path(path) / "vsc_compiled_dependencies.txt"
-    try:
-        if marker.is_file() and marker.read_text() == stamp:
-            return
-        for dispatcher in dispatchers:
-            dispatcher._cache.flush()
-        marker.write_text(stamp)
-    except OSError:  # a read-only cache: numba then uses its user-wide cache directory
-        pass
-
-
-try:
-    _refresh_stale_caches()
-except Exception:  # noqa: BLE001 - a numba without these internals: keep its own rules
-    pass
 
 
 # ------------------------------------------------------------------------------- driver

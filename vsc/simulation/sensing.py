@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.exceptions import ParameterError
 
 __all__ = ["SENSING_KEYS", "VELOCITY_ESTIMATORS", "SensingSettings", "delay_input",
