@@ -1,0 +1,118 @@
+"""vsc._numba_cache: vsc's numba cache lives in a user directory keyed on its source content."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from vsc import _numba_cache as nc
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: Compiles (or loads) one small vsc njit function and prints where and how.
+_PROBE = """
+import json
+import numpy as np
+from vsc.simulation._nb_control import nb_saturate
+u = np.array([3.0, -1.0])
+saturated = np.zeros(2, dtype=np.bool_)
+nb_saturate(u, np.array([1.0, 1.0]), saturated)
+print(json.dumps({"u": u.tolist(), "hits": sum(nb_saturate.stats.cache_hits.values()),
+                  "misses": sum(nb_saturate.stats.cache_misses.values()),
+                  "path": nb_saturate._cache._cache_path}))
+"""
+
+
+def _probe(env: dict[str, str]) -> dict:
+    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
+                         text=True, timeout=300, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    env.update(extra)
+    return env
+
+
+def test_second_process_loads_the_cache_from_the_user_directory(tmp_path):
+    """A vsc njit function compiled in one process is a cache hit in the next, under XDG."""
+    env = _env(XDG_CACHE_HOME=str(tmp_path))
+    first, second = _probe(env), _probe(env)
+    assert first["u"] == second["u"] == [1.0, -1.0]
+    assert (first["hits"], first["misses"]) == (0, 1)
+    assert (second["hits"], second["misses"]) == (1, 0)
+    key_dir = tmp_path / "vsc" / "numba" / nc.source_key()
+    assert Path(first["path"]) == key_dir / "simulation"
+    assert (key_dir / nc.MARKER).is_file()
+    assert any(key_dir.joinpath("simulation").glob("actuation.clip_input-*.nbi"))
+
+
+def test_numba_cache_dir_is_respected(tmp_path):
+    """With NUMBA_CACHE_DIR set by the user the cache goes under it, still keyed on content."""
+    first = _probe(_env(NUMBA_CACHE_DIR=str(tmp_path), XDG_CACHE_HOME=str(tmp_path / "x")))
+    assert Path(first["path"]) == tmp_path / "vsc" / nc.source_key() / "simulation"
+    assert not (tmp_path / "x").exists()
+
+
+def test_changed_source_selects_a_new_directory(tmp_path):
+    """Any change to any source file (content, not mtime) gives another key and directory."""
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    (package / "sub" / "b.py").write_text("y = 2\n")
+    key = nc.source_key(package)
+    assert len(key) == 16
+    os.utime(package / "a.py", (1.0, 1.0))  # mtime alone: same key
+    assert nc.source_key(package) == key
+    (package / "sub" / "b.py").write_text("y = 3\n")
+    changed = nc.source_key(package)
+    assert changed != key
+    base = tmp_path / "cache"
+    assert nc.cache_dir(key, base) != nc.cache_dir(changed, base)
+    assert (base / key / nc.MARKER).is_file() and (base / changed / nc.MARKER).is_file()
+    (package / "sub" / "b.py").write_text("y = 2\n")  # back to the same content
+    assert nc.source_key(package) == key
+
+
+def test_prune_removes_only_old_marked_directories(tmp_path):
+    """Prune keeps the newest marked directories, recent ones and every unmarked one."""
+    now = time.time()
+    marked = []
+    for i in range(6):
+        d = nc.cache_dir(f"{i:016x}", tmp_path)
+        (d / "f.nbi").write_text("")
+        age = 10 * 3600.0 * (6 - i)  # 0 is the oldest
+        os.utime(d / nc.MARKER, (now - age, now - age))
+        marked.append(d)
+    foreign = tmp_path / "not-vsc"
+    foreign.mkdir()
+    (foreign / "data").write_text("keep me")
+    old_file = tmp_path / "loose.txt"
+    old_file.write_text("keep me too")
+    removed = nc.prune(tmp_path, keep=3, recent=3600.0, current=marked[0])
+    assert sorted(removed) == sorted(marked[1:3])
+    assert all(d.is_dir() for d in [marked[0], *marked[3:]])
+    assert foreign.is_dir() and old_file.is_file()
+    # beyond `keep`, one used less than `recent` ago is kept too
+    os.utime(marked[3] / nc.MARKER, (now - 10.0, now - 10.0))
+    os.utime(marked[5] / nc.MARKER, (now - 20.0, now - 20.0))
+    assert sorted(nc.prune(tmp_path, keep=1, recent=3600.0)) == [marked[0], marked[4]]
+    assert marked[3].is_dir() and marked[5].is_dir() and foreign.is_dir()
+
+
+def test_the_locator_is_first_and_only_takes_vsc_files():
+    """VscCacheLocator is numba's first locator; functions outside vsc get numba's own."""
+    from numba.core import caching
+
+    assert caching.CacheImpl._locator_classes[0] is nc.VscCacheLocator
+
+    def outside():  # pragma: no cover - never called
+        return 0
+
+    assert nc.VscCacheLocator.from_function(outside, __file__) is None
