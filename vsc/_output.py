@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from vsc._io import describe_os_error
+from vsc._version import __version__
 from vsc.exceptions import OutputExistsError, OutputLocationError, OutputNotOursError
 
 #: The manifest of a run folder: JSON with ``files``, ``vsc_version``, ``created``, ...
@@ -363,12 +364,10 @@ class RunFolder:
         self._write_manifest(staging=True)
 
     def _write_manifest(self, staging: bool) -> None:
-        import vsc
-
         assert self.staging is not None
         data = {
             "written_by": "vsc",
-            "vsc_version": vsc.__version__,
+            "vsc_version": __version__,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "files": list(self.files),
             **({"pending": list(self.pending)} if staging else {}),

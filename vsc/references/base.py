@@ -1,4 +1,4 @@
-"""The :class:`Reference` base class: a desired signal with its time derivatives.
+"""The :class:`Reference` base class (a desired signal with its time derivatives) and :class:`Sum`.
 
 The paper (Sec. III, after eq. (16)) requires the desired link motion to be
 ``q_d(t) ∈ C^4`` and the desired stiffness ``k_d(t) ∈ C^2`` for exact
@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
+from collections.abc import Sequence as SequenceABC
 from typing import Any, ClassVar
 
 import numpy as np
@@ -111,8 +112,6 @@ class Reference(ABC):
 
     def __add__(self, other: Reference) -> Reference:
         """Sum of two references (a :class:`~vsc.references.Sum`)."""
-        from vsc.references.composite import Sum
-
         if not isinstance(other, Reference):
             return NotImplemented
         return Sum([self, other])
@@ -120,6 +119,71 @@ class Reference(ABC):
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self._parameters().items())
         return f"{type(self).__name__}({params})"
+
+
+def _references(name: str, refs: Any, minimum: int = 1) -> tuple[Reference, ...]:
+    try:
+        refs = tuple(refs)
+    except TypeError:
+        raise ParameterError(name, refs, "a sequence of vsc.references.Reference") from None
+    if len(refs) < minimum:
+        raise ParameterError(name, len(refs), f"at least {minimum} reference(s)")
+    for i, r in enumerate(refs):
+        if not isinstance(r, Reference):
+            raise ParameterError(f"{name}[{i}]", type(r).__name__, "a vsc.references.Reference")
+    return refs
+
+
+def _same_n(name: str, refs: tuple[Reference, ...]) -> int:
+    n = refs[0].n
+    for i, r in enumerate(refs):
+        if r.n != n:
+            raise ParameterError(
+                f"{name}[{i}].n", r.n, f"{n}, the n of {name}[0] (all must have the same n)"
+            )
+    return n
+
+
+class Sum(Reference):
+    """The sum of references of equal n; smoothness is the members' minimum.
+
+    Args:
+        terms: The references to add (at least one).
+
+    Raises:
+        ParameterError: If a term is not a Reference or the n differ.
+    """
+
+    kind = "sum"
+
+    def __init__(self, terms: SequenceABC[Reference]):
+        self._terms = _references("terms", terms)
+        self._n = _same_n("terms", self._terms)
+        self._smoothness = min(r.smoothness for r in self._terms)
+
+    @property
+    def terms(self) -> tuple[Reference, ...]:
+        """The summed references."""
+        return self._terms
+
+    @property
+    def n(self) -> int:
+        """Number of components."""
+        return self._n
+
+    @property
+    def smoothness(self) -> int:
+        """The lowest smoothness of the terms."""
+        return self._smoothness
+
+    def _evaluate(self, t: float, order: int) -> np.ndarray:
+        out = self._terms[0]._evaluate(t, order)
+        for r in self._terms[1:]:
+            out += r._evaluate(t, order)
+        return out
+
+    def _parameters(self) -> dict[str, Any]:
+        return {"terms": [r.describe() for r in self._terms]}
 
 
 def require_smoothness(ref: Reference, order: int, what: str = "reference") -> Reference:

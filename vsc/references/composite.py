@@ -10,75 +10,18 @@ import numpy as np
 
 from vsc._validation import as_real
 from vsc.exceptions import ParameterError
-from vsc.references.base import Reference, as_time, broadcast_parameters, to_json
+from vsc.references.base import (  # noqa: F401 - Sum: defined with Reference (its + operator)
+    Reference,
+    Sum,
+    _references,
+    _same_n,
+    as_time,
+    broadcast_parameters,
+    to_json,
+)
 
 #: Highest derivative :class:`Sequence` compares at a join.
 JOIN_CHECK_ORDER = 8
-
-
-def _references(name: str, refs: Any, minimum: int = 1) -> tuple[Reference, ...]:
-    try:
-        refs = tuple(refs)
-    except TypeError:
-        raise ParameterError(name, refs, "a sequence of vsc.references.Reference") from None
-    if len(refs) < minimum:
-        raise ParameterError(name, len(refs), f"at least {minimum} reference(s)")
-    for i, r in enumerate(refs):
-        if not isinstance(r, Reference):
-            raise ParameterError(f"{name}[{i}]", type(r).__name__, "a vsc.references.Reference")
-    return refs
-
-
-def _same_n(name: str, refs: tuple[Reference, ...]) -> int:
-    n = refs[0].n
-    for i, r in enumerate(refs):
-        if r.n != n:
-            raise ParameterError(
-                f"{name}[{i}].n", r.n, f"{n}, the n of {name}[0] (all must have the same n)"
-            )
-    return n
-
-
-class Sum(Reference):
-    """The sum of references of equal n; smoothness is the members' minimum.
-
-    Args:
-        terms: The references to add (at least one).
-
-    Raises:
-        ParameterError: If a term is not a Reference or the n differ.
-    """
-
-    kind = "sum"
-
-    def __init__(self, terms: SequenceABC[Reference]):
-        self._terms = _references("terms", terms)
-        self._n = _same_n("terms", self._terms)
-        self._smoothness = min(r.smoothness for r in self._terms)
-
-    @property
-    def terms(self) -> tuple[Reference, ...]:
-        """The summed references."""
-        return self._terms
-
-    @property
-    def n(self) -> int:
-        """Number of components."""
-        return self._n
-
-    @property
-    def smoothness(self) -> int:
-        """The lowest smoothness of the terms."""
-        return self._smoothness
-
-    def _evaluate(self, t: float, order: int) -> np.ndarray:
-        out = self._terms[0]._evaluate(t, order)
-        for r in self._terms[1:]:
-            out += r._evaluate(t, order)
-        return out
-
-    def _parameters(self) -> dict[str, Any]:
-        return {"terms": [r.describe() for r in self._terms]}
 
 
 class Scaled(Reference):

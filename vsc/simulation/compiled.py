@@ -79,9 +79,11 @@ from vsc.exceptions import (
     UnsupportedBackendError,
 )
 from vsc.simulation import _nb_control as C
+from vsc.simulation._failures import annotate_time, nonfinite_input_reason, stiffness_range_error
 from vsc.simulation._nb_control import ModelArrays
 from vsc.simulation._nb_stiffness import CONSTANT, DIRECT, nb_fg, stiffness_tables
 from vsc.simulation._reference_grid import grid_evaluator
+from vsc.simulation.integrators import on_grid, sample_grid
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
 
 __all__ = [
@@ -588,9 +590,7 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
 
 # ------------------------------------------------------------------------------- driver
 def _annotated(exc: BaseException, t: float) -> BaseException:
-    from vsc.simulation.simulate import _annotate
-
-    _annotate(exc, t)
+    annotate_time(exc, t)
     return exc
 
 
@@ -634,8 +634,6 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
             exc = StiffnessRangeError(i, sigma, lo[i], hi[i])
         return _annotated(exc, t)
     if status == C.NONFINITE_INPUT:  # mid-run: simulate checked the first output itself
-        from vsc.simulation.simulate import nonfinite_input_reason
-
         u = _evaluate_input(setup, t, x)
         return SimulationDivergedError(t, x, nonfinite_input_reason(
             np.flatnonzero(~np.isfinite(u))))
@@ -647,8 +645,6 @@ def _check_range(plant: Any, bounds: tuple, samples: np.ndarray, sk: np.ndarray,
     """Raise the StiffnessRangeError of the first logged row in [start, end) out of range."""
     if end <= start:
         return
-    from vsc.simulation.simulate import stiffness_range_error
-
     exc = stiffness_range_error(plant, bounds, samples[start:end], sk[start:end, 0],
                                 xs[start:end])
     if exc is not None:
@@ -840,16 +836,13 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
                     bar.update(float(samples[i1]))
             b0 = b1
     else:
-        from vsc.simulation.integrators import sample_grid
-        from vsc.simulation.simulate import _on_grid
-
         control_times = sample_grid(t0, t_final, control_period)
         nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
         tol = 1e-9 * min(control_period, nominal)
         points = np.sort(np.concatenate([control_times, samples]))
         points = points[np.concatenate([[True], np.diff(points) > tol])]
-        is_sample = _on_grid(points, samples, tol)
-        is_control = _on_grid(points, control_times, tol)
+        is_sample = on_grid(points, samples, tol)
+        is_control = on_grid(points, control_times, tol)
         spans = np.diff(points)
         counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
         u_held = np.zeros(2 * n)

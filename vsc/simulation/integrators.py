@@ -324,3 +324,10 @@ def _check_substeps(substeps: int) -> int:
 def _check_bound(bound: float | None) -> None:
     if bound is not None and not bound > 0.0:
         raise ParameterError("bound", bound, "None or a state bound > 0")
+
+
+def on_grid(points: np.ndarray, grid: np.ndarray, tol: float) -> np.ndarray:
+    """Boolean mask of the ``points`` within ``tol`` of some entry of the sorted ``grid``."""
+    right = np.clip(np.searchsorted(grid, points), 1, grid.size - 1)
+    left = right - 1
+    return np.minimum(np.abs(points - grid[left]), np.abs(points - grid[right])) <= tol

@@ -33,6 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from vsc._validation import as_vector, check_simulate_arguments
+from vsc._version import __version__
 from vsc.exceptions import (
     NonFiniteError,
     ParameterError,
@@ -40,11 +41,18 @@ from vsc.exceptions import (
     SimulationDivergedError,
     StiffnessRangeError,
 )
+from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
+    RANGE_SLACK,
+    annotate_time,
+    nonfinite_input_reason,
+    stiffness_range_error,
+)
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
     integrate_rk4,
     integrate_scipy,
+    on_grid,
     rk4_advance,
     sample_grid,
 )
@@ -57,11 +65,6 @@ from vsc.simulation.sensing import delay_input, measure, sensing_arrays, sensing
 #: step and its phase drifts by (ω h)⁵/120 ≈ 8e-6 rad per step; at ω h = 0.5 these are 64
 #: and 32 times larger (≈ 7 % of the motor-mode energy lost in 0.05 s on the two-link arm).
 STEP_FACTOR: float = 0.25
-
-#: A logged joint stiffness may leave the plant's range by this fraction of the range's
-#: width before the run stops with StiffnessRangeError (round-off of a reference that
-#: touches a bound).
-RANGE_SLACK: float = 1e-9
 
 #: Sample interval used when ``sample_period`` is not given, continuous mode [s].
 DEFAULT_SAMPLE_PERIOD: float = 1e-3
@@ -267,7 +270,6 @@ def _check_memory(n: int, duration: float, sample_period: float, mode: str,
 
 def _check_stiffness_reference(plant: Any, controller: Any, t0: float, t_final: float,
                                sample_period: float) -> None:
-    from vsc.exceptions import StiffnessRangeError
     from vsc.simulation._reference_grid import grid_evaluator
 
     k_ref = getattr(controller, "k_ref", None)
@@ -680,8 +682,8 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
     tol = 1e-9 * min(period, sample_period)
     points = np.sort(np.concatenate([control_times, samples]))
     points = points[np.concatenate([[True], np.diff(points) > tol])]
-    is_sample = _on_grid(points, samples, tol)
-    is_control = _on_grid(points, control_times, tol)
+    is_sample = on_grid(points, samples, tol)
+    is_control = on_grid(points, control_times, tol)
     derivative = plant.derivative
     x = x0
     u, flags = saturate(u0, u_max)
@@ -729,13 +731,6 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
         else:
             x = integrate_scipy(hold, t, x, t_next, t_next - t, integrator, rtol, atol,
                                 bound=bound, sample_times=np.array([t, t_next])).x[-1]
-
-
-def _on_grid(points: np.ndarray, grid: np.ndarray, tol: float) -> np.ndarray:
-    """Boolean mask of the ``points`` within ``tol`` of some entry of the sorted ``grid``."""
-    right = np.clip(np.searchsorted(grid, points), 1, grid.size - 1)
-    left = right - 1
-    return np.minimum(np.abs(points - grid[left]), np.abs(points - grid[right])) <= tol
 
 
 class _Recorder:
@@ -792,7 +787,7 @@ class _Recorder:
             a["tau_k"][i] = self.controller.tau_k(t, x, u)
             q_des, k_des = self.controller.desired(t)
         except Exception as exc:
-            _annotate(exc, t)
+            annotate_time(exc, t)
             raise
         a["q_des"][i] = q_des
         a["k_des"][i] = k_des
@@ -807,45 +802,10 @@ class _Recorder:
         return Results(t=self.t.copy(), meta=meta, **self.arrays, **self.flags)
 
 
-def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],
-                          t: np.ndarray, sigma: np.ndarray,
-                          states: np.ndarray) -> BaseException | None:
-    """The StiffnessRangeError of the first logged sample whose σ leaves ``bounds``, or None.
-
-    Args:
-        plant: The simulated plant (for the joint names).
-        bounds: ``(low, high)`` ``(n,)`` in [N m/rad] (``plant.stiffness_bounds()``).
-        t: Sample times ``(R,)`` in [s].
-        sigma: Logged joint stiffness ``(R, n)`` in [N m/rad].
-        states: Logged states ``(R, 6n)``.
-
-    Returns:
-        The error (time, joint, value, range and state; annotated with the time) or None.
-    """
-    low, high = bounds
-    slack = RANGE_SLACK * (high - low)
-    out = ~(sigma > 0.0) | (sigma < low - slack) | (sigma > high + slack)
-    if not out.any():
-        return None
-    row, joint = (int(v) for v in np.argwhere(out)[0])
-    names = getattr(plant, "joint_names", None)
-    name = names[joint] if names is not None else joint
-    exc = StiffnessRangeError(name, sigma[row, joint], low[joint], high[joint],
-                              time=float(t[row]), x=states[row])
-    _annotate(exc, float(t[row]))
-    return exc
-
-
 def _controller_output(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
     """Evaluate the controller once, checking its output is a finite (2n,) vector."""
     u = _guarded(controller, t, x)
     return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
-
-
-def nonfinite_input_reason(entries: Any) -> str:
-    """Why a run stops when the law's output is not finite at a finite state (both backends)."""
-    return (f"the controller output u is non-finite (entries {list(map(int, entries))}) at "
-            "this finite state: the closed loop has diverged, or the law is singular here")
 
 
 def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
@@ -875,25 +835,8 @@ def _guarded(controller: Any, t: float, x: np.ndarray) -> np.ndarray:
     try:
         return controller(t, x)
     except Exception as exc:
-        _annotate(exc, t)
+        annotate_time(exc, t)
         raise
-
-
-def _annotate(exc: BaseException, t: float) -> None:
-    """Give ``exc`` the simulation time: its ``time`` attribute if None, and a note."""
-    if getattr(exc, "_vsc_time_noted", False):
-        return
-    if hasattr(exc, "time") and exc.time is None:
-        try:
-            exc.time = float(t)
-        except AttributeError:
-            pass
-    if hasattr(exc, "add_note"):
-        exc.add_note(f"(raised during vsc.simulate at t = {t:.9g} s)")
-    try:
-        exc._vsc_time_noted = True
-    except AttributeError:
-        pass
 
 
 def _positive(name: str, value: float) -> float:
@@ -921,8 +864,6 @@ def _describe_model(plant: Any) -> dict[str, Any] | None:
 
 def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
     """The results' metadata: robot, VSA parameters, stiffness model, controller, run."""
-    import vsc
-
     arm = getattr(plant, "arm", None)
     gravity = getattr(getattr(arm, "model", None), "gravity", None)
     if gravity is not None and hasattr(gravity, "linear"):
@@ -933,7 +874,7 @@ def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
     wall = run["wall"]
     meta = {
         "format_version": FORMAT_VERSION,
-        "vsc_version": vsc.__version__,
+        "vsc_version": __version__,
         "n": int(plant.n),
         "robot": {
             "name": getattr(arm, "name", None),

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vsc._version import __version__
 from vsc.exceptions import ParameterError, ScenarioError, StudyOutputError
 from vsc.sweep.study import METRICS, RunSpec, Study
 
@@ -251,9 +252,7 @@ def _clear_output(out: Path) -> None:
 
 
 def _version() -> str:
-    import vsc
-
-    return vsc.__version__
+    return __version__
 
 
 # --------------------------------------------------------------------------------------

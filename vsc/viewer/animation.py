@@ -22,6 +22,7 @@ import pinocchio as pin
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
 from vsc._io import MARK, write_atomic
+from vsc._version import __version__
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import resolve_arm, stiffness_range, trajectory
 from vsc.viewer._meshcat import Visualizer
@@ -292,6 +293,4 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
 
 
 def _version() -> str:
-    import vsc
-
-    return vsc.__version__
+    return __version__

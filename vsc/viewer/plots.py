@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from vsc._io import MARK, write_atomic
+from vsc._version import __version__
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import trajectory
 
@@ -200,9 +201,7 @@ def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 120) -> Path:
 
 def _metadata(fmt: str) -> dict[str, str] | None:
     """Metadata carrying vsc's mark (:data:`vsc._io.MARK`) where the format has a field."""
-    import vsc
-
-    text = f"vsc {vsc.__version__} {MARK}"
+    text = f"vsc {__version__} {MARK}"
     if fmt == "png":
         return {"Software": text}
     if fmt in ("pdf", "svg", "ps", "eps"):
