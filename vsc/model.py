@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from vsc._validation import as_float_array, as_vector
+from vsc.arm import load_vsa_file
 from vsc.exceptions import (
     ModelTypeError,
     NonFiniteError,
@@ -28,16 +29,8 @@ from vsc.exceptions import (
 )
 from vsc.stiffness.base import StiffnessModel
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
 __all__ = ["PERTURBATION_KEYS", "State", "VsaParameters", "VariableStiffnessArm",
            "check_compatible_models", "describe_model", "perturbed_plant"]
-
-_REPO_ROBOTS = Path(__file__).resolve().parent.parent / "robots"
-
 
 def _vector(name: str, value: Any, size: int) -> np.ndarray:
     """Fast path of ``as_vector`` for the integrator's hot loop (same errors)."""
@@ -208,23 +201,9 @@ class VsaParameters:
             RobotNotFoundError: If a name has no bundled VSA file.
             ParameterError: If the values do not fit n joints.
         """
-        try:
-            from vsc.arm import load_vsa_file
-        except ImportError:  # pragma: no cover - arm.py is part of the package
-            load_vsa_file = None
         if n is None and hasattr(path_or_name, "model"):
             n = int(path_or_name.model.nv)
-        if load_vsa_file is not None:
-            return cls.from_dict(load_vsa_file(path_or_name), n)
-        path = Path(path_or_name)  # pragma: no cover - fallback without vsc.arm
-        if not path.is_file():  # pragma: no cover
-            path = _REPO_ROBOTS / f"{path_or_name}.vsa.toml"
-        try:  # pragma: no cover
-            data = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:  # pragma: no cover
-            raise ParameterError("VSA parameter file", str(path), f"valid TOML ({exc})") from exc
-        data.setdefault("source", str(path))  # pragma: no cover
-        return cls.from_dict(data, n)  # pragma: no cover
+        return cls.from_dict(load_vsa_file(path_or_name), n)
 
     def to_dict(self) -> dict[str, Any]:
         """The parameters as a JSON-able dict (the keys of a ``.vsa.toml`` file)."""
