@@ -20,17 +20,9 @@ from vsc.control.linearization import Linearizer
 from vsc.model import VariableStiffnessArm, VsaParameters
 from vsc.references import Polynomial, Sinusoid, Stack, StateVariableFilter, Sum
 from vsc.simulation import simulate
-from vsc.stiffness import AntagonisticStiffness, DirectStiffness
+from vsc.stiffness import AntagonisticStiffness
 
 DURATION = 1.0
-
-
-@pytest.fixture(scope="module")
-def two_link():
-    arm = vsc.load_arm("two_link_planar")
-    params = VsaParameters.from_file("two_link_planar", arm.n)
-    return VariableStiffnessArm(arm, DirectStiffness(params.stiffness_min,
-                                                     params.stiffness_max), params)
 
 
 def q_refs(variant=0):
@@ -127,14 +119,6 @@ def test_companion_matrix_has_the_gains_as_characteristic_polynomial():
 
 
 PANDA_HOME = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-
-
-@pytest.fixture(scope="module")
-def panda():
-    arm = vsc.load_arm("panda")
-    params = VsaParameters.from_file("panda", arm.n)
-    return VariableStiffnessArm(arm, DirectStiffness(params.stiffness_min,
-                                                     params.stiffness_max), params)
 
 
 def panda_refs(variant):

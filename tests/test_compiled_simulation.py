@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from shared import get_arm
 
-import vsc
 from vsc.control import (
     DynamicFeedbackLinearization,
     FeedforwardController,
@@ -61,14 +61,6 @@ MODELS = ["constant", "direct", "preload", "antagonistic_exponential",
           "antagonistic_quadratic", "antagonistic_cubic"]
 CONTROLLERS = ["fl", "feedforward", "motor_pd"]
 ARMS = ["two_link_planar", "panda"]
-
-_ARMS = {}
-
-
-def get_arm(name):
-    if name not in _ARMS:
-        _ARMS[name] = vsc.load_arm(name)
-    return _ARMS[name]
 
 
 def make_model(name, params, n):

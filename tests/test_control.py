@@ -3,8 +3,8 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from shared import get_arm
 
-import vsc
 from vsc.control import (
     DynamicFeedbackLinearization,
     FeedforwardController,
@@ -30,14 +30,6 @@ from vsc.stiffness import (
     DirectStiffness,
     PreloadMechanism,
 )
-
-ARMS = {}
-
-
-def get_arm(name):
-    if name not in ARMS:
-        ARMS[name] = vsc.load_arm(name)
-    return ARMS[name]
 
 
 def make_plant(arm_name, model_name):

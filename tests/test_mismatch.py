@@ -11,6 +11,7 @@ both models, the structural checks and the scenario's ``[plant]`` table.
 import numpy as np
 import pinocchio as pin
 import pytest
+from shared import get_arm
 
 import vsc
 from vsc.control import (
@@ -40,14 +41,6 @@ from vsc.stiffness import (
     DirectStiffness,
     PreloadMechanism,
 )
-
-_ARMS = {}
-
-
-def get_arm(name):
-    if name not in _ARMS:
-        _ARMS[name] = vsc.load_arm(name)
-    return _ARMS[name]
 
 
 def make_plant(arm_name="two_link_planar", model="direct"):

@@ -10,6 +10,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
+from shared import user_beta as _user_beta
+from shared import user_gamma as _user_gamma
 
 import vsc
 from vsc.exceptions import (
@@ -63,14 +65,6 @@ def _params(n: int, **over) -> VsaParameters:
                   stiffness_min=13.2, stiffness_max=400.0, source="Table I")
     values.update(over)
     return VsaParameters.from_dict(values, n)
-
-
-def _user_beta(q, theta, k, dk):
-    return -30.0 * (k - 100.0) - 0.5 * dk + np.sin(q - theta)
-
-
-def _user_gamma(q, theta, k, dk):
-    return 2.0 + np.cos(q)
 
 
 MODELS = {

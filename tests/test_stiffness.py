@@ -8,6 +8,8 @@ from typing import Callable
 
 import numpy as np
 import pytest
+from shared import user_beta as _user_beta
+from shared import user_gamma as _user_gamma
 
 from vsc.exceptions import NonFiniteError, ParameterError, ShapeError, StiffnessRangeError
 from vsc.stiffness import (
@@ -25,14 +27,6 @@ from vsc.stiffness import (
 N = 3
 B = 6.6e-5  # Table I motor inertia [kg m²]
 DM = 0.00462  # Table I motor damping [N m s/rad]
-
-
-def _user_beta(q, theta, k, dk):
-    return -30.0 * (k - 100.0) - 0.5 * dk + np.sin(q - theta)
-
-
-def _user_gamma(q, theta, k, dk):
-    return 2.0 + np.cos(q)
 
 
 @dataclass

@@ -19,7 +19,6 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-from vsc.arm import load_arm
 from vsc.exceptions import ParameterError, ViewerError
 from vsc.simulation import Results
 from vsc.viewer import (
@@ -38,15 +37,10 @@ from vsc.viewer.scene import MARKER_MESH_NAME, MeshFileObject, SceneMesh
 
 sys.path.insert(0, str(Path(__file__).parent / "browser"))
 import vsc_browser  # noqa: E402
+from shared import get_arm  # noqa: E402
 
 ARMS = ["two_link_planar", "panda"]
-_ARM_CACHE: dict[str, object] = {}
-
-
-def arm_named(name: str):
-    if name not in _ARM_CACHE:
-        _ARM_CACHE[name] = load_arm(name)
-    return _ARM_CACHE[name]
+arm_named = get_arm
 
 
 def make_results(arm, duration: float = 1.0, samples: int = 101, seed: int = 0) -> Results:
@@ -541,13 +535,6 @@ def test_live_viewer_rejects_bad_port_unloaded_use_and_wrong_runs(live):
 
 needs_browser = pytest.mark.skipif(not vsc_browser.available(),
                                    reason="needs /usr/bin/chromium and playwright")
-
-
-@pytest.fixture(scope="module")
-def chromium():
-    """One headless chromium for the browser tests of this module."""
-    with vsc_browser.launch() as browser:
-        yield browser
 
 
 def _wait_scene(page, path: list[str], meshes: int, timeout: float = 40000) -> dict:

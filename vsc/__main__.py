@@ -26,7 +26,19 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 import vsc
+from vsc._io import check_output_file
+from vsc._output import RunFolder, check_run_folder, check_writable
+from vsc.arm import inspect_arm, list_robots
+from vsc.control import care_gains, pole_placement_gains
+from vsc.control.gains import (
+    PAPER_INPUT_WEIGHT_DIVISOR,
+    PAPER_WK,
+    PAPER_WQ,
+    PAPER_WTAU,
+)
 from vsc.exceptions import OutputLocationError, ParameterError, VscError
+from vsc.scenario import bundled_scenarios, load_scenario, run_scenario, time_scaling_of
+from vsc.simulation import Results
 
 #: Exit status of a user error (bad input), as argparse uses for usage errors.
 EXIT_USER_ERROR = 2
@@ -86,16 +98,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     reference and the step. After the run, results.npz is written first; a failing plot
     or page is reported (exit status 2) but the outputs that succeeded are published.
     """
-    from vsc._output import RunFolder, check_run_folder, check_writable
-    from vsc.scenario import load_scenario, run_scenario
-
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.with_simulation(duration=args.duration)
     if args.allow_external_meshes:
         scenario = dataclasses.replace(scenario, allow_external_meshes=True)
     built = scenario.build()
-    from vsc.scenario import time_scaling_of
 
     scaling = time_scaling_of(scenario, built[1])
     if scaling is not None:
@@ -133,7 +141,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             raise OutputLocationError(out / RESULTS_FILE, exc.reason) from exc
         run.add(RESULTS_FILE)
         if not args.no_plot:
-            from vsc.viewer import plot_fig2
+            from vsc.viewer import plot_fig2  # local: meshcat, matplotlib (start-up)
 
             try:
                 plot_fig2(results, run.path(plot_name), title=scenario.name)
@@ -141,7 +149,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             except Exception as exc:  # noqa: BLE001 - reported below, the run is kept
                 failures.append((f"could not write {out / plot_name}", _reason(exc)))
         if not args.no_html:
-            from vsc.viewer import write_animation_html
+            from vsc.viewer import write_animation_html  # local: meshcat, matplotlib (start-up)
 
             try:
                 write_animation_html(results, run.path(ANIMATION_FILE), arm=arm,
@@ -190,8 +198,6 @@ def _note(text: str) -> None:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """``vsc plot``: a Fig. 2 style plot of one run, or a comparison of several."""
-    from vsc.simulation import Results
-
     results = Results.load(args.results)
     src = Path(args.results)
     others = [Results.load(p) for p in args.compare or ()]
@@ -201,13 +207,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else src.with_suffix(".png")
     _check_output_file(out, args.force, [src, *map(Path, args.compare or ())])
     if args.compare:
-        from vsc.viewer import plot_comparison
+        from vsc.viewer import plot_comparison  # local: meshcat, matplotlib (start-up)
 
         labels = [_label(src, results)] + [_label(Path(p), r)
                                            for p, r in zip(args.compare, others)]
         plot_comparison([results, *others], labels, out)
     else:
-        from vsc.viewer import plot_fig2
+        from vsc.viewer import plot_fig2  # local: meshcat, matplotlib (start-up)
 
         plot_fig2(results, out, title=_label(src, results))
     _out(f"wrote {out}")
@@ -216,8 +222,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def _check_output_file(out: Path, force: bool, inputs: Sequence[Path]) -> None:
     """The rule for a file a command writes (see :func:`vsc._io.check_output_file`)."""
-    from vsc._io import check_output_file
-
     for source in inputs:
         if out.exists() and source.exists() and os.path.samefile(out, source):
             raise ParameterError("--out", str(out), "a new file, not one of the files read")
@@ -233,9 +237,8 @@ def _label(path: Path, results: Any) -> str:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """``vsc view``: live Meshcat replay (prints the URL), or an offline HTML file."""
-    from vsc.simulation import Results
-    from vsc.viewer._data import resolve_arm
-    from vsc.viewer.animation import check_fps
+    from vsc.viewer._data import resolve_arm  # local: meshcat, matplotlib (start-up)
+    from vsc.viewer.animation import check_fps  # local: meshcat, matplotlib (start-up)
 
     try:
         check_fps(args.fps)
@@ -244,13 +247,13 @@ def cmd_view(args: argparse.Namespace) -> int:
     results = Results.load(args.results)
     arm = resolve_arm(results, allow_external_meshes=args.allow_external_meshes)
     if args.html:
-        from vsc.viewer import write_animation_html
+        from vsc.viewer import write_animation_html  # local: meshcat, matplotlib (start-up)
 
         _check_output_file(Path(args.html), args.force, [Path(args.results)])
         path = write_animation_html(results, args.html, arm, fps=args.fps, note=_note)
         _out(f"wrote {path}")
         return 0
-    from vsc.viewer import view_results
+    from vsc.viewer import view_results  # local: meshcat, matplotlib (start-up)
 
     def show_url(url: str) -> None:
         _out(f"meshcat viewer: {url}")
@@ -290,14 +293,6 @@ def _browser_available() -> bool:
 
 def cmd_gains(args: argparse.Namespace) -> int:
     """``vsc gains``: the outer-loop gains (Sec. IV-C) from CARE weights or from poles."""
-    from vsc.control import care_gains, pole_placement_gains
-    from vsc.control.gains import (
-        PAPER_INPUT_WEIGHT_DIVISOR,
-        PAPER_WK,
-        PAPER_WQ,
-        PAPER_WTAU,
-    )
-
     weights = (args.wq, args.wk, args.wtau)
     if args.poles is not None or args.stiffness_poles is not None:
         if any(w is not None for w in weights) or args.convention is not None:
@@ -357,8 +352,6 @@ def _fmt_complex(p: complex) -> str:
 
 def cmd_robots(args: argparse.Namespace) -> int:
     """``vsc robots``: the bundled and example-robot-data arms vsc can load by name."""
-    from vsc.arm import list_robots
-
     robots = list_robots()
     width = max([len(r.name) for r in robots] + [5])
     _out(f"{'name':<{width}}  {'origin':<18}  {'n':>2}  {'vsa':<3}  joint types")
@@ -376,8 +369,6 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 def cmd_inspect(args: argparse.Namespace) -> int:
     """``vsc inspect``: joints, types, limits and masses of a robot, and whether it is usable."""
-    from vsc.arm import inspect_arm
-
     report = inspect_arm(args.source, lock=args.lock,
                          allow_external_meshes=args.allow_external_meshes)
     _out(f"robot {report.name}  ({report.path})")
@@ -410,8 +401,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
     """``vsc scenarios``: the bundled scenarios with their one-line descriptions."""
-    from vsc.scenario import bundled_scenarios, load_scenario
-
     found = bundled_scenarios()
     width = max([len(n) for n in found] + [4])
     for name in found:
@@ -424,7 +413,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``vsc sweep``: run a study on Dask (or only plot it); see :mod:`vsc.sweep.cli`."""
-    from vsc.sweep.cli import sweep_command
+    from vsc.sweep.cli import sweep_command  # local: dask, pyarrow (start-up)
 
     return sweep_command(args, _out)
 

@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from vsc._validation import as_float_array, as_vector
 from vsc.arm import load_vsa_file
+from vsc.dynamics import RigidBodyDynamics
 from vsc.exceptions import (
     ModelTypeError,
     NonFiniteError,
@@ -27,6 +28,7 @@ from vsc.exceptions import (
     ShapeError,
     StiffnessRangeError,
 )
+from vsc.stiffness import AntagonisticStiffness
 from vsc.stiffness.base import StiffnessModel
 
 __all__ = ["PERTURBATION_KEYS", "State", "VsaParameters", "VariableStiffnessArm",
@@ -289,12 +291,7 @@ class VariableStiffnessArm:
                 f"overlapping params' range [{params.stiffness_min.tolist()}, "
                 f"{params.stiffness_max.tolist()}] N m/rad")
         self.slices = State(*(slice(i * n, (i + 1) * n) for i in range(6)))
-        try:
-            from vsc.dynamics import RigidBodyDynamics
-        except ImportError:  # the dynamics package is developed in parallel
-            self.dynamics = None
-        else:
-            self.dynamics = RigidBodyDynamics(model)
+        self.dynamics = RigidBodyDynamics(model)
 
     # ------------------------------------------------------------------ layout
     def split(self, x: np.ndarray) -> State:
@@ -624,8 +621,6 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
         motor_damping=params.motor_damping * damping_f,
         link_damping=params.link_damping * link_damping_f)
     model_stiffness = plant.stiffness
-    from vsc.stiffness import AntagonisticStiffness
-
     if isinstance(model_stiffness, AntagonisticStiffness):
         rebuilt = type(model_stiffness)(
             model_stiffness.transmission,

@@ -189,6 +189,11 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from vsc import stiffness as models
+from vsc._validation import as_vector
+from vsc.arm import load_arm, load_vsa_file
+from vsc.control import CONTROLLERS, care_gains, initial_state, paper_gains, pole_placement_gains
+from vsc.control.gains import CONVENTIONS
 from vsc.exceptions import (
     GainError,
     NonFiniteError,
@@ -197,6 +202,12 @@ from vsc.exceptions import (
     ShapeError,
     VscError,
 )
+from vsc.model import PERTURBATION_KEYS, VariableStiffnessArm, VsaParameters, perturbed_plant
+from vsc.references import REFERENCE_TYPES, Stack, TimeScaled, reference_from_dict
+from vsc.simulation import METHODS, MODES, simulate
+from vsc.simulation.sensing import SENSING_KEYS, VELOCITY_ESTIMATORS
+from vsc.simulation.simulate import DEFAULT_SAMPLE_PERIOD
+from vsc.stiffness import TRANSMISSIONS
 
 __all__ = [
     "CONTROLLER_GAIN_METHODS",
@@ -648,9 +659,6 @@ class Scenario:
                 controller or initial state cannot be made from the values (the cause,
                 e.g. :class:`~vsc.exceptions.RobotNotFoundError`, is chained).
         """
-        from vsc.arm import load_arm, load_vsa_file
-        from vsc.model import VariableStiffnessArm, VsaParameters
-
         check = self._check()
         try:
             arm = load_arm(self.robot, lock=list(self.lock) if self.lock is not None else None,
@@ -701,8 +709,6 @@ class Scenario:
             q_ref, k_ref, options["duration"] = self._time_scaled(plant, q_ref, k_ref, options)
         controller = self._build_controller(check, plant, q_ref, k_ref, n)
         if self.plant:
-            from vsc.model import perturbed_plant
-
             try:
                 plant = perturbed_plant(plant, **self.plant)
             except VscError as exc:
@@ -724,9 +730,8 @@ class Scenario:
             TimeScalingError: If no λ <= :data:`vsc.control.time_scaling.MAX_TIME_SCALE`
                 keeps the feedforward within the limits.
         """
+        # local: time_scaling imports the compiled loop (numba kernels), ~0.5 s at import
         from vsc.control.time_scaling import find_time_scale
-        from vsc.references import TimeScaled
-        from vsc.simulation.simulate import DEFAULT_SAMPLE_PERIOD
 
         sampled = options.get("mode", "continuous") == "sampled"
         period = options.get("sample_period", options.get("control_period", 1e-3)
@@ -747,8 +752,6 @@ class Scenario:
         return TimeScaled(q_ref, scale.factor), k_scaled, scale.factor * duration
 
     def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
-        from vsc import stiffness as models
-
         spec = dict(self.stiffness)
         kind = spec.pop("model")
         try:
@@ -775,8 +778,6 @@ class Scenario:
             raise check.error(key, _message(exc)) from exc
 
     def _build_reference(self, check: _Checker, spec: Any, key: str, n: int) -> Any:
-        from vsc.references import Stack, reference_from_dict
-
         try:
             parts = self.built_references.get(key)
             if parts is None:
@@ -800,8 +801,6 @@ class Scenario:
 
     def _build_controller(self, check: _Checker, plant: Any, q_ref: Any, k_ref: Any,
                           n: int) -> Any:
-        from vsc.control import CONTROLLERS
-
         cls = CONTROLLERS[self.controller]
         kwargs = dict(self.controller_options)
         if self.gains is not None:
@@ -823,8 +822,6 @@ class Scenario:
             raise check.error(key, _message(exc)) from exc
 
     def _build_gains(self, check: _Checker, n: int) -> Any:
-        from vsc.control import care_gains, paper_gains, pole_placement_gains
-
         spec = self.gains
         try:
             if spec == "paper":
@@ -838,9 +835,6 @@ class Scenario:
 
     def _build_initial(self, check: _Checker, plant: Any, q_ref: Any, k_ref: Any,
                        params: Any, n: int) -> np.ndarray:
-        from vsc._validation import as_vector
-        from vsc.control import initial_state
-
         init = self.initial
         try:
             if init["from_reference"]:
@@ -873,8 +867,6 @@ def _message(exc: BaseException) -> str:
 
 
 def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
-    from vsc.stiffness import TRANSMISSIONS
-
     model = check.string(table.get("model", "direct"), "stiffness.model", STIFFNESS_MODELS)
     out: dict[str, Any] = {"model": model}
     if model == "constant":
@@ -904,8 +896,6 @@ def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
 
 
 def _controller_options(kind: str) -> tuple[tuple[str, ...], bool]:
-    from vsc.control import CONTROLLERS
-
     params = inspect.signature(CONTROLLERS[kind].__init__).parameters
     options = tuple(p for p in params if p not in _SUPPLIED)
     return options, "gains" in params
@@ -913,8 +903,6 @@ def _controller_options(kind: str) -> tuple[tuple[str, ...], bool]:
 
 def _check_controller(check: _Checker, table: dict[str, Any]
                       ) -> tuple[str, str | dict[str, Any] | None, dict[str, Any]]:
-    from vsc.control import CONTROLLERS
-
     kind = check.string(table.get("type", "dynamic_fl"), "controller.type",
                         tuple(CONTROLLERS))
     options, has_gains = _controller_options(kind)
@@ -971,8 +959,6 @@ def _poles(check: _Checker, value: Any, count: int, key: str) -> list:
 
 
 def _check_gains(check: _Checker, value: Any) -> str | dict[str, Any]:
-    from vsc.control.gains import CONVENTIONS
-
     if isinstance(value, str):
         if value != "paper":
             raise check.error("controller.gains", f"{value!r} is not valid: gains are "
@@ -1024,8 +1010,6 @@ def _reference_error(check: _Checker, exc: VscError, key: str) -> ScenarioError:
                       + (f"did you mean {near[0]!r}? " if near else "")
                       + f"valid keys are {allowed}")
     elif isinstance(exc, ParameterError) and dotted.endswith(".type"):
-        from vsc.references import REFERENCE_TYPES
-
         near = difflib.get_close_matches(str(exc.value), REFERENCE_TYPES, n=1, cutoff=0.6)
         if near:
             reason += f" (did you mean {near[0]!r}?)"
@@ -1034,8 +1018,6 @@ def _reference_error(check: _Checker, exc: VscError, key: str) -> ScenarioError:
 
 def _check_reference(check: _Checker, value: Any, key: str,
                      built: dict[str, list[Any]]) -> Any:
-    from vsc.references import reference_from_dict
-
     if isinstance(value, list):
         if not value:
             raise check.error(key, "must be a non-empty list of reference tables (one per "
@@ -1062,8 +1044,6 @@ def _check_reference(check: _Checker, value: Any, key: str,
 
 
 def _check_simulation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
-    from vsc.simulation import METHODS, MODES
-
     check.keys(table, _SIMULATION_KEYS, "simulation")
     if "duration" not in table:
         raise check.error("simulation", "missing key 'duration': the simulated time [s]")
@@ -1080,8 +1060,6 @@ def _check_simulation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
 
 
 def _check_plant(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
-    from vsc.model import PERTURBATION_KEYS
-
     check.keys(table, PERTURBATION_KEYS, "plant")
     out: dict[str, Any] = {}
     for key, value in table.items():
@@ -1134,8 +1112,6 @@ def _check_actuation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
 
 
 def _check_sensing(check: _Checker, table: dict[str, Any], mode: str) -> dict[str, Any]:
-    from vsc.simulation.sensing import SENSING_KEYS, VELOCITY_ESTIMATORS
-
     check.keys(table, SENSING_KEYS, "sensing")
     if table and mode != "sampled":
         raise check.error("sensing", f"sensing needs [simulation] mode = \"sampled\" (the "
@@ -1262,8 +1238,6 @@ def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False,
             :class:`~vsc.exceptions.SimulationDivergedError`,
             :class:`~vsc.exceptions.StiffnessRangeError`), with the time.
     """
-    from vsc.simulation import simulate
-
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     plant, controller, x0, options = scenario.build() if built is None else built
@@ -1280,8 +1254,6 @@ def time_scaling_of(scenario: Scenario, controller: Any) -> dict[str, Any] | Non
         ``{"factor": λ, "duration": the file's duration [s], "scaled_duration": λ times
         it [s]}``.
     """
-    from vsc.references import TimeScaled
-
     q_ref = getattr(controller, "q_ref", None)
     if not scenario.actuation.get("time_scaling") or not isinstance(q_ref, TimeScaled):
         return None

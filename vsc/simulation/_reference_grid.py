@@ -18,6 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from vsc import references as R
+from vsc.references import rest_to_rest_coefficients
+
 Evaluator = Callable[[np.ndarray], np.ndarray]
 
 
@@ -49,8 +52,6 @@ def grid_evaluator(ref: Any, order: int) -> Evaluator:
 
 
 def _plan(ref: Any, order: int) -> Evaluator:
-    from vsc import references as R
-
     kind = type(ref)
     if kind is R.Sum:
         parts = [_plan(term, order) for term in ref.terms]
@@ -144,8 +145,6 @@ def _sinusoid(ref: Any, order: int) -> Evaluator:
 
 def _polynomial(ref: Any, order: int) -> Evaluator:
     """Rest-to-rest polynomial start + (end − start) p((t − t0)/(t1 − t0))."""
-    from vsc.references import rest_to_rest_coefficients
-
     p = ref.describe()
     start = np.asarray(p["start"], dtype=float)
     end = np.asarray(p["end"], dtype=float)

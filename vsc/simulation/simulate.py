@@ -35,18 +35,22 @@ import numpy as np
 from vsc._validation import as_vector, check_simulate_arguments
 from vsc._version import __version__
 from vsc.exceptions import (
+    InsufficientMemoryError,
     NonFiniteError,
     ParameterError,
     SensingModeError,
     SimulationDivergedError,
     StiffnessRangeError,
+    UnsupportedBackendError,
 )
+from vsc.model import check_compatible_models, describe_model
 from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
     RANGE_SLACK,
     annotate_time,
     nonfinite_input_reason,
     stiffness_range_error,
 )
+from vsc.simulation._reference_grid import grid_evaluator
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
@@ -250,8 +254,6 @@ def _available_memory() -> float | None:
 
 def _check_memory(n: int, duration: float, sample_period: float, mode: str,
                   control_period: float) -> None:
-    from vsc.exceptions import InsufficientMemoryError
-
     samples = duration / sample_period + 2.0
     needed = samples * (BYTES_PER_SAMPLE_AND_JOINT * n + 8.0)
     if mode == "sampled":  # the merged control and sample instants and their masks
@@ -270,8 +272,6 @@ def _check_memory(n: int, duration: float, sample_period: float, mode: str,
 
 def _check_stiffness_reference(plant: Any, controller: Any, t0: float, t_final: float,
                                sample_period: float) -> None:
-    from vsc.simulation._reference_grid import grid_evaluator
-
     k_ref = getattr(controller, "k_ref", None)
     bounds = getattr(plant, "stiffness_bounds", None)
     if k_ref is None or bounds is None:
@@ -601,16 +601,13 @@ def _check_controller_model(plant: Any, controller: Any) -> None:
     model = getattr(controller, "plant", None)
     if model is None or model is plant or not hasattr(model, "stiffness"):
         return
-    from vsc.model import check_compatible_models
 
     check_compatible_models(plant, model)
 
 
 def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str) -> Any:
     """The compiled setup when the compiled loop runs, None for the Python loop."""
-    from vsc.exceptions import UnsupportedBackendError
-
-    try:
+    try:  # local: numba is optional for the Python loop, and the kernels cost ~0.5 s to import
         from vsc.simulation import compiled
     except ImportError as exc:  # numba or the compiled kernel missing
         if backend == "compiled":
@@ -631,7 +628,7 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
     """The compiled loop (vsc.simulation.compiled) with this module's grid and meta."""
     import sys
 
-    from vsc.simulation import compiled
+    from vsc.simulation import compiled  # local: see _compiled_backend (optional, start-up)
 
     t0, duration = run["t0"], run["duration"]
     t_final = t0 + duration
@@ -857,7 +854,6 @@ def _describe_model(plant: Any) -> dict[str, Any] | None:
     """:func:`vsc.model.describe_model` of a plant (None if there is none)."""
     if plant is None or not hasattr(plant, "n"):
         return None
-    from vsc.model import describe_model
 
     return describe_model(plant)
 

@@ -7,6 +7,7 @@ axis and heat maps over pairs of axes, per controller.
 """
 
 from vsc.sweep.metrics import compute_metrics, error_metrics
+from vsc.sweep.plots import plot_study
 from vsc.sweep.runner import SweepSummary, read_runs, run_study, study_output
 from vsc.sweep.study import (
     METRICS,
@@ -19,15 +20,6 @@ from vsc.sweep.study import (
     parse_path,
     set_path,
 )
-
-
-def plot_study(*args, **kwargs):  # noqa: D103 - documented in vsc.sweep.plots
-    from vsc.sweep.plots import plot_study as _plot
-
-    return _plot(*args, **kwargs)
-
-
-plot_study.__doc__ = "Plots of a study output (see :func:`vsc.sweep.plots.plot_study`)."
 
 __all__ = [
     "METRICS",

@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 
 from vsc.exceptions import ParameterError
+from vsc.sweep import load_study, plot_study, read_runs, run_study, study_output
 
 __all__ = ["sweep_command"]
 
@@ -28,8 +29,6 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
         StudyOutputError: An output folder it may not write into.
         ParameterError: Bad option values.
     """
-    from vsc.sweep import load_study, plot_study, run_study, study_output
-
     study = load_study(args.study)
     target = study_output(study, args.out)
     if args.workers is not None and args.workers < 1:
@@ -52,8 +51,6 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
                             resume=args.resume, force=args.force,
                             progress=not args.no_progress, batch_size=args.batch)
     except KeyboardInterrupt:
-        from vsc.sweep import read_runs
-
         kept = read_runs(target, columns=["run_id"]).num_rows if (
             target / "study.json").is_file() else 0
         print(f"vsc: sweep interrupted: {kept} finished rows kept in {target}; continue "

@@ -25,7 +25,9 @@ from typing import Any
 import numpy as np
 
 from vsc.exceptions import ParameterError
-from vsc.sweep.study import METRICS, Study
+from vsc.sweep.runner import read_runs
+from vsc.sweep.study import METRICS, Study, load_study
+from vsc.viewer.plots import save_figure
 
 __all__ = ["plot_study"]
 
@@ -74,9 +76,6 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from vsc.sweep.runner import read_runs
-    from vsc.sweep.study import load_study
-    from vsc.viewer.plots import save_figure
 
     out = Path(out)
     rows = read_runs(out).to_pylist()

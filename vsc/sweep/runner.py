@@ -38,6 +38,7 @@ from typing import Any
 from vsc._version import __version__
 from vsc.exceptions import ParameterError, ScenarioError, StudyOutputError
 from vsc.sweep.study import METRICS, RunSpec, Study
+from vsc.sweep.worker import execute_run, failure_row
 
 __all__ = ["MARKER_FILE", "RUNS_DIR", "SweepSummary", "read_runs", "run_study",
            "study_output"]
@@ -470,7 +471,6 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
             tasks = _tasks(study, todo)
             pending: dict[str, dict[str, Any]] = {}
             queue = as_completed()
-            from vsc.sweep.worker import execute_run, failure_row
 
             def submit() -> bool:
                 task = next(tasks, None)

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from vsc.exceptions import ScenarioError
-from vsc.scenario import read_toml_file
+from vsc.scenario import Scenario, load_scenario, read_toml_file
 
 __all__ = [
     "AXIS_METHODS",
@@ -512,8 +512,6 @@ class Study:
             ScenarioError: If a key is unknown (with the nearest valid key), a value or
                 range is invalid, or the base scenario cannot be loaded; with the line.
         """
-        from vsc.scenario import load_scenario
-
         where = str(path) if path is not None else "<study>"
         check = _StudyChecker(where, text)
         if not isinstance(data, Mapping):
@@ -680,8 +678,6 @@ class Study:
         Raises:
             ScenarioError: If its scenario is invalid (in the base scenario's terms).
         """
-        from vsc.scenario import Scenario
-
         try:
             data = self.scenario_data(run)
         except ValueError as exc:
@@ -705,8 +701,6 @@ class Study:
             ScenarioError: At the study file's line of the key at fault, naming the first
                 invalid run's axis values.
         """
-        from vsc.scenario import Scenario
-
         check = _StudyChecker(str(self.path) if self.path else "<study>", self.text)
         base = self.scenario
         where = base.path

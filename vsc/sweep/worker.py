@@ -20,6 +20,10 @@ import socket
 import time
 from typing import Any
 
+from vsc.exceptions import SimulationDivergedError, VscError
+from vsc.scenario import Scenario, run_scenario
+from vsc.sweep.metrics import compute_metrics
+
 __all__ = ["execute_run", "failure_row", "worker_name"]
 
 #: Runs done by this process (a module-level cache of the worker's state).
@@ -76,10 +80,6 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
         ``diverged_time`` [s], ``error``, ``worker`` and the metrics of
         :mod:`vsc.sweep.metrics`.
     """
-    from vsc.exceptions import SimulationDivergedError, VscError
-    from vsc.scenario import Scenario, run_scenario
-    from vsc.sweep.metrics import compute_metrics
-
     start = time.perf_counter()
     cpu = time.process_time()
     _STATE["runs"] += 1

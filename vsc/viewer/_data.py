@@ -7,6 +7,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from vsc.arm import load_arm
 from vsc.exceptions import ParameterError, ShapeError
 
 
@@ -137,7 +138,6 @@ def resolve_arm(results: Any, arm: Any = None, *, allow_external_meshes: bool = 
     if found is None:
         raise ParameterError("arm", None, "an Arm (vsc.load_arm(...)), since results.meta "
                              "has no 'robot' entry naming the load_arm source")
-    from vsc.arm import load_arm  # imported here: the viewer works without it given arm=
 
     source, lock = found
     # An empty recorded list means "nothing locked", not load_arm's default set.

@@ -1,0 +1,135 @@
+"""The import graph of vsc has no circles (read from the sources with ast, nothing imported)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "vsc"
+
+#: Function-level imports that still close a circle, as (importer, module imported). They
+#: belong to the restructure of the controllers' compiled kernels (issue 9): the control
+#: classes call into vsc.simulation.compiled, which checks the control classes, and the
+#: sampled-data kernel imports a kernel module of the vsc.simulation package (whose
+#: __init__ imports simulate). Remove an entry when its import is gone; add none.
+KNOWN_CIRCLES: frozenset[tuple[str, str]] = frozenset({
+    ("vsc.control.sampled_data", "vsc.simulation.compiled"),
+    ("vsc.control.sampled_data", "vsc.simulation._nb_control"),
+    ("vsc.control._sampled_data_kernels", "vsc.simulation._nb_stiffness"),
+})
+
+
+def _modules() -> dict[str, tuple[Path, bool]]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        is_package = parts[-1] == "__init__"
+        out[".".join(parts[:-1] if is_package else parts)] = (path, is_package)
+    return out
+
+
+def _targets(node: ast.Import | ast.ImportFrom, module: str, is_package: bool,
+             modules: dict) -> list[str]:
+    """The vsc modules an import statement loads (the module named, not its parents)."""
+    if isinstance(node, ast.Import):
+        names = [alias.name for alias in node.names]
+    else:
+        base = node.module or ""
+        if node.level:
+            parent = module.split(".")[: None if is_package else -1]
+            parent = parent[: len(parent) - (node.level - 1)]
+            base = ".".join(parent + ([node.module] if node.module else []))
+        names = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                 for a in node.names]
+    found = []
+    for name in names:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        if name.startswith("vsc"):
+            found.append(name)
+    return found
+
+
+def import_graph(function_level: bool) -> dict[str, set[str]]:
+    """Edges importer → imported over vsc's modules (an import also loads the parents).
+
+    Args:
+        function_level: Also count the imports inside functions (those run later, but a
+            circle through them is still a circle).
+    """
+    modules = _modules()
+    graph: dict[str, set[str]] = {m: set() for m in modules}
+    for module, (path, is_package) in modules.items():
+        todo: list[tuple[ast.AST, bool]] = [(ast.parse(path.read_text()), False)]
+        while todo:
+            node, inside = todo.pop()
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                    continue
+                if isinstance(child, (ast.Import, ast.ImportFrom)):
+                    if inside and not function_level:
+                        continue
+                    for target in _targets(child, module, is_package, modules):
+                        if (module, target) in KNOWN_CIRCLES:
+                            continue
+                        parts = target.split(".")
+                        for i in range(1, len(parts) + 1):
+                            name = ".".join(parts[:i])
+                            if name in modules and not (module + ".").startswith(name + "."):
+                                graph[module].add(name)
+                else:
+                    todo.append((child, inside or isinstance(
+                        child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))))
+    return graph
+
+
+def circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected sets of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_graph_is_read():
+    """The reader sees known edges (so an empty list of circles means something)."""
+    graph = import_graph(function_level=False)
+    assert "vsc.references.base" in graph["vsc.references.composite"]
+    assert "vsc.simulation._failures" in graph["vsc.simulation.compiled"]
+    assert "vsc.simulation.compiled" not in graph["vsc.simulation.simulate"]
+    assert "vsc.simulation.compiled" in import_graph(True)["vsc.simulation.simulate"]
+    assert circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_circle_at_module_level():
+    """No vsc module imports (at import time) one that imports it back, directly or not."""
+    assert circles(import_graph(function_level=False)) == []
+
+
+def test_no_circle_through_function_level_imports():
+    """Counting the imports inside functions too, only the listed KNOWN_CIRCLES remain."""
+    assert circles(import_graph(function_level=True)) == []
