@@ -27,7 +27,14 @@ n = 2..30 (random chains; plotted to ``docs/perf_scaling.png``), and on the two-
 sympy-derived closed form of the same dynamic-FL law, lambdified, checked against vsc's
 law to 1e-10 before it is timed.
 
-Usage: ``python scripts/bench.py [--json FILE] [--quick] [--plot PATH]``.
+Usage: ``python scripts/bench.py [--json FILE] [--quick] [--plot PATH] [--cold-start]``.
+
+``--cold-start`` runs only the start-up measurement, which the full run also ends with
+(``--no-cold-start`` skips it): ``python -m vsc simulate --out <tmp> --force`` (the README's
+first command, the bundled fig2 scenario) in a subprocess with an empty numba cache
+(``NUMBA_CACHE_DIR`` a new temporary folder: cold, everything compiles) and then again with
+that cache (warm); it prints both wall times and the share of each spent compiling or
+loading the compiled kernels (the results' ``meta["compile_time"]``).
 
 ``--sweep`` runs only the study benchmarks of issue 11 §5 instead (minutes): runs per
 second of the 12 s ``fig2`` scenario on a Dask ``LocalCluster`` of 1 and of 2 worker
@@ -493,11 +500,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-scaling", action="store_true", help="skip the n = 2..30 sweep")
     parser.add_argument("--sweep", action="store_true",
                         help="only the study (Dask sweep) benchmarks of issue 11 §5")
+    parser.add_argument("--cold-start", action="store_true",
+                        help="only the cold/warm start of `vsc simulate` (subprocesses)")
+    parser.add_argument("--no-cold-start", action="store_true",
+                        help="skip the cold/warm start measurement at the end")
     parser.add_argument("--sweep-runs", type=int, default=10_000,
                         help="runs of the memory sweep (default 10000)")
     args = parser.parse_args(argv)
     if args.sweep:
         return bench_sweep_main(args)
+    if args.cold_start:
+        start = bench_cold_start()
+        print_cold_start(start)
+        if args.json:
+            args.json.write_text(json.dumps({"machine": machine(), "cold_start": start},
+                                            indent=2))
+        return 0
     repeats, target = (9, 0.005) if args.quick else (41, 0.004)
     sim_duration = 0.5 if args.quick else 2.0
     info = machine()
@@ -534,12 +552,65 @@ def main(argv: list[str] | None = None) -> int:
                      f"{info['cpu']}, {info['cores']} cores; pinocchio {info['pinocchio']}, "
                      f"numba {info['numba']}")
         print(f"plot: {args.plot}")
+    start = None
+    if not args.no_cold_start:
+        print("cold/warm start of `vsc simulate` ...", flush=True)
+        start = bench_cold_start()
+        print_cold_start(start)
     print(f"benchmark wall time {time.perf_counter() - t_start:.0f} s")
     if args.json:
         args.json.write_text(json.dumps({"machine": info, "arms": rows, "sympy_two_link": sym,
-                                         "scaling": sweep, "scaling_text": text}, indent=2))
+                                         "scaling": sweep, "scaling_text": text,
+                                         "cold_start": start}, indent=2))
         print(f"json: {args.json}")
     return 0
+
+
+def bench_cold_start(timeout: float = 900.0) -> dict[str, Any]:
+    """Wall times of ``python -m vsc simulate --out <tmp> --force``, empty cache then warm.
+
+    Each run is a new process (the same interpreter and vsc as this script); the numba
+    cache is a new temporary ``NUMBA_CACHE_DIR``, shared by the two runs. ``compile_s`` is
+    the results' ``meta["compile_time"]``: compiling (cold) or loading (warm) the kernels.
+
+    Returns:
+        ``{"command": [...], "cold": run, "warm": run}``, each run ``{"wall_s",
+        "compile_s", "compiled_now", "numba_share"}`` (times in [s]).
+    """
+    import subprocess
+
+    from vsc.simulation import Results
+
+    package_root = str(Path(vsc.__file__).resolve().parents[1])
+    with tempfile.TemporaryDirectory(prefix="vsc-cold-start-") as tmp:
+        out = Path(tmp) / "fig2"
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba-cache"))
+        env["PYTHONPATH"] = os.pathsep.join(
+            p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
+        command = [sys.executable, "-m", "vsc", "simulate", "--out", str(out), "--force"]
+        runs = {}
+        for name in ("cold", "warm"):
+            t0 = time.perf_counter()
+            subprocess.run(command, env=env, check=True, timeout=timeout,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            wall = time.perf_counter() - t0
+            meta = Results.load(out / "results.npz").meta
+            compile_s = float(meta.get("compile_time") or 0.0)
+            runs[name] = {"wall_s": wall, "compile_s": compile_s,
+                          "compiled_now": bool(meta.get("compiled_now")),
+                          "numba_share": compile_s / wall}
+    return {"command": ["python", "-m", "vsc", "simulate", "--out", "<tmp>", "--force"],
+            **runs}
+
+
+def print_cold_start(start: dict[str, Any]) -> None:
+    """Print the cold/warm start lines."""
+    print("\nstart of `python -m vsc simulate --out <tmp> --force` (fig2, new process each):")
+    for name, cache, what in (("cold", "empty numba cache", "compiling"),
+                              ("warm", "same cache", "loading the compiled kernels")):
+        r = start[name]
+        print(f"  {name} ({cache}): {r['wall_s']:6.1f} s wall, {r['compile_s']:6.1f} s {what} "
+              f"({100 * r['numba_share']:.0f} % of it)")
 
 
 def bench_sympy(repeats: int, target: float) -> dict[str, Any]:
