@@ -116,3 +116,20 @@ def test_the_locator_is_first_and_only_takes_vsc_files():
         return 0
 
     assert nc.VscCacheLocator.from_function(outside, __file__) is None
+
+
+def test_unwritable_user_cache_falls_back_to_a_temporary_folder(tmp_path, monkeypatch):
+    """XDG_CACHE_HOME that cannot hold a folder (here: a file) gives <tempdir>/vsc-numba-cache-*."""
+    import tempfile
+
+    from numba.core import config
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))
+    base = nc.cache_base()
+    assert base.parent == Path(tempfile.gettempdir())
+    assert base.name.startswith("vsc-numba-cache-")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "ok"))
+    assert nc.cache_base() == tmp_path / "ok" / "vsc" / "numba"
