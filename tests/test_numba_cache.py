@@ -108,9 +108,7 @@ def test_prune_removes_only_old_marked_directories(tmp_path):
 
 def test_the_locator_is_first_and_only_takes_vsc_files():
     """VscCacheLocator is numba's first locator; functions outside vsc get numba's own."""
-    from numba.core import caching
-
-    assert caching.CacheImpl._locator_classes[0] is nc.VscCacheLocator
+    assert nc._CACHE_IMPL._locator_classes[0] is nc.VscCacheLocator
 
     def outside():  # pragma: no cover - never called
         return 0

@@ -153,6 +153,10 @@ def prune(base: Path, keep: int = KEEP, recent: float = RECENT,
     return removed
 
 
+#: numba's (private) cache classes; named ``_CacheImpl`` before numba 0.59.
+_CACHE_IMPL = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+
+
 class VscCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
     """numba cache locator of the functions defined in vsc's files (see the module docstring).
 
@@ -198,5 +202,6 @@ def _root() -> Path:
     return _ROOT
 
 
-if VscCacheLocator not in caching.CacheImpl._locator_classes:
-    caching.CacheImpl._locator_classes.insert(0, VscCacheLocator)
+_LOCATORS = getattr(_CACHE_IMPL, "_locator_classes", None)
+if isinstance(_LOCATORS, list) and VscCacheLocator not in _LOCATORS:
+    _LOCATORS.insert(0, VscCacheLocator)  # else: a numba without this hook keeps its own
