@@ -597,11 +597,13 @@ def _refresh_stale_caches() -> None:
     import pathlib
 
     from vsc.control import _sampled_data_kernels as sampled
+    from vsc.dynamics import _composite, _layout, _series, _spatial
     from vsc.dynamics import compiled as rigid
     from vsc.simulation import actuation, sensing
 
-    files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled,
-                                                sensing, actuation)]
+    files = [pathlib.Path(m.__file__) for m in (rigid, _composite, _layout, _series, _spatial,
+                                                C, sys.modules[__name__], sampled, sensing,
+                                                actuation)]
     files.append(pathlib.Path(nb_fg.__code__.co_filename))
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, _or_flags, C.nb_fl_law, C.nb_feedforward,
