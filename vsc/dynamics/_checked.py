@@ -14,10 +14,10 @@ from numba import njit
 from vsc.dynamics._composite import (
     _bias_pass,
     _forward_dynamics,
-    _local_transforms,
+    _kinematics,
     _mass_matrix_into,
 )
-from vsc.dynamics._layout import composite_workspace, unpack
+from vsc.dynamics._layout import unpack
 from vsc.dynamics._series import _rnea_series
 
 
@@ -39,8 +39,7 @@ def _checked_time_derivatives(floats, ints, gravity, armature, q, dq, ddq, d3q,
         return np.empty((0, 0))
     n = q.shape[0]
     out = np.empty((3, n))
-    _rnea_series(unpack(floats, ints, gravity, armature), q, dq, ddq, d3q, d4q, np.int64(2),
-                 out)
+    _rnea_series(unpack(floats, ints, gravity, armature), q, dq, ddq, d3q, d4q, out)
     for i in range(n):
         out[0, i] += armature[i] * ddq[i]
         out[1, i] += armature[i] * d3q[i]
@@ -55,14 +54,13 @@ def _checked_mass_and_bias(floats, ints, gravity, armature, q, dq, what):  # pra
     if not _finite(q, dq, q, q, q):
         return np.empty((0, 0))
     kc = unpack(floats, ints, gravity, armature)
-    work = composite_workspace(n)
-    _local_transforms(kc, q, work)
+    views = _kinematics(kc, q)
     if what == 0:
         M = np.zeros((n, n))
-        _mass_matrix_into(kc, q, work, M)
+        _mass_matrix_into(kc, views, M)
         return M
     N = np.empty((1, n))
-    _bias_pass(kc, np.zeros(n) if what == 2 else dq, work, N[0])
+    _bias_pass(kc, np.zeros(n) if what == 2 else dq, views, N[0])
     return N
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from vsc.dynamics._layout import composite_views, composite_workspace, plain, series_workspace
-from vsc.dynamics._series import _rnea_series_resume, _rnea_series_work
+from vsc.dynamics._series import _rnea_series_first, _rnea_series_resume
 from vsc.dynamics._spatial import (
     _force_cross_add,
     _inertia_times,
@@ -27,12 +27,11 @@ from vsc.dynamics._spatial import (
 )
 
 
-@njit(cache=True)
-def _local_transforms(kc, q, work):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _local_transforms(kc, q, E, r):  # pragma: no cover - compiled
     """Body-to-parent rotation ``E[i]`` and origin ``r[i]`` (parent coordinates) at ``q``."""
     revolute, axis, rotation, translation = kc[1], kc[2], kc[3], kc[4]
     n = q.shape[0]
-    E, r = composite_views(work, n)[:2]
     for i in range(n):
         R = rotation[i]
         u = axis[i]
@@ -59,8 +58,8 @@ def _local_transforms(kc, q, work):  # pragma: no cover - compiled
                     R[a, 0] * u[0] + R[a, 1] * u[1] + R[a, 2] * u[2])
 
 
-@njit(cache=True)
-def _bias_pass(kc, dq, work, N):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _bias_pass(kc, dq, views, N):  # pragma: no cover - compiled
     """RNEA at ``q'' = 0``: ``N = rnea(q, q', 0)`` (``q' = 0``: ``g(q)``), after the transforms.
 
     Forward: ``v_i = X_i v_parent + S w``, ``a_i = X_i a_parent + v_i x (S w)`` from
@@ -69,7 +68,7 @@ def _bias_pass(kc, dq, work, N):  # pragma: no cover - compiled
     """
     parent, revolute, axis, inertia, gravity = kc[0], kc[1], kc[2], kc[5], kc[6]
     n = dq.shape[0]
-    E, r, v, a, F, _, base_g, zero, h, sx, tmp = composite_views(work, n)[:11]
+    E, r, v, a, F, _, base_g, zero, h, sx, tmp = views[:11]
     for k in range(6):
         base_g[k] = -gravity[k]
     for i in range(n):
@@ -83,18 +82,18 @@ def _bias_pass(kc, dq, work, N):  # pragma: no cover - compiled
         v[i, o + 1] += u[1] * w
         v[i, o + 2] += u[2] * w
         for k in range(6):
-            sx[k] = 0.0
-        sx[o] = u[0] * w
-        sx[o + 1] = u[1] * w
-        sx[o + 2] = u[2] * w
-        _motion_cross_add(v[i], sx, 1.0, a[i])
+            sx[0, k] = 0.0
+        sx[0, o] = u[0] * w
+        sx[0, o + 1] = u[1] * w
+        sx[0, o + 2] = u[2] * w
+        _motion_cross_add(v, i, sx, 0, 1.0, a, i)
         Ii = inertia[i]
         fv = _inertia_times(Ii, a[i, 0], a[i, 1], a[i, 2], a[i, 3], a[i, 4], a[i, 5])
         hv = _inertia_times(Ii, v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5])
         for k in range(6):
             F[i, k] = fv[k]
-            h[k] = hv[k]
-        _force_cross_add(v[i], h, F[i])
+            h[0, k] = hv[k]
+        _force_cross_add(v, i, h, 0, F, i)
     for i in range(n - 1, -1, -1):
         u = axis[i]
         o = 3 if revolute[i] != 0 else 0
@@ -108,8 +107,8 @@ def _bias_pass(kc, dq, work, N):  # pragma: no cover - compiled
                 F[j, k] += tmp[k]
 
 
-@njit(cache=True)
-def _composite_inertias(kc, n, work):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _composite_inertias(kc, views):  # pragma: no cover - compiled
     """Composite inertias ``Ic`` of every subtree, in body coordinates, after the transforms.
 
     Stored as ``(m, h = m c, I_o about the body origin)``: the 6x6 matrix is
@@ -118,8 +117,8 @@ def _composite_inertias(kc, n, work):  # pragma: no cover - compiled
     ``I_o' = E I_o E^T + m (|r|^2 1 - r r^T) + 2 (r.Eh) 1 - r (Eh)^T - (Eh) r^T``.
     """
     parent, inertia = kc[0], kc[5]
-    views = composite_views(work, n)
     E, r, Ic, T = views[0], views[1], views[5], views[12]
+    n = E.shape[0]
     for i in range(n):
         Ii = inertia[i]
         Ic[i, 0] = Ii[0, 0]
@@ -160,8 +159,8 @@ def _composite_inertias(kc, n, work):  # pragma: no cover - compiled
         Ic[j, 3] += hz + m * rz
 
 
-@njit(cache=True)
-def _mass_columns(kc, work, M):  # pragma: no cover - compiled
+@njit(cache=True, inline="always")
+def _mass_columns(kc, views, M):  # pragma: no cover - compiled
     """``M`` (full, with armature) from the composite inertias: ``M[i, j] = S_j . X Ic_i S_i``.
 
     For each body ``i``, ``f = Ic_i S_i`` is carried up to the root; at each ancestor ``j``
@@ -169,7 +168,6 @@ def _mass_columns(kc, work, M):  # pragma: no cover - compiled
     (the caller passes zeros).
     """
     parent, revolute, axis, armature = kc[0], kc[1], kc[2], kc[7]
-    views = composite_views(work, M.shape[0])
     E, r, Ic, tmp, f = views[0], views[1], views[5], views[10], views[11]
     n = M.shape[0]
     for i in range(n):
@@ -213,11 +211,20 @@ def _mass_columns(kc, work, M):  # pragma: no cover - compiled
             j = parent[k]
 
 
-@njit(cache=True)
-def _mass_matrix_into(kc, q, work, M):  # pragma: no cover - compiled
-    """CRBA into a zeroed ``M``, given a workspace whose transforms are set for ``q``."""
-    _composite_inertias(kc, q.shape[0], work)
-    _mass_columns(kc, work, M)
+@njit(cache=True, inline="always")
+def _kinematics(kc, q):  # pragma: no cover - compiled
+    """A fresh :func:`composite_views` tuple with the transforms ``E``, ``r`` set for ``q``."""
+    n = q.shape[0]
+    views = composite_views(composite_workspace(n), n)
+    _local_transforms(kc, q, views[0], views[1])
+    return views
+
+
+@njit(cache=True, inline="always")
+def _mass_matrix_into(kc, views, M):  # pragma: no cover - compiled
+    """CRBA into a zeroed ``M`` (other branches do not couple), after the transforms."""
+    _composite_inertias(kc, views)
+    _mass_columns(kc, views, M)
 
 
 @njit(cache=True)
@@ -233,19 +240,9 @@ def nb_mass_matrix(cm, q):  # pragma: no cover - compiled
     """
     kc = plain(cm)
     n = q.shape[0]
-    work = composite_workspace(n)
-    _local_transforms(kc, q, work)
-    M = np.zeros((n, n))  # bodies in different branches do not couple
-    _mass_matrix_into(kc, q, work, M)
+    M = np.zeros((n, n))
+    _mass_matrix_into(kc, _kinematics(kc, q), M)
     return M
-
-
-@njit(cache=True)
-def _bias_into(kc, q, dq, N):  # pragma: no cover - compiled
-    """``N = rnea(q, dq, 0)`` into ``N`` (a fresh workspace)."""
-    work = composite_workspace(q.shape[0])
-    _local_transforms(kc, q, work)
-    _bias_pass(kc, dq, work, N)
 
 
 @njit(cache=True)
@@ -260,8 +257,9 @@ def nb_bias(cm, q, dq):  # pragma: no cover - compiled
     Returns:
         ``N`` ``(n,)`` in [N m].
     """
+    kc = plain(cm)
     N = np.empty(q.shape[0])
-    _bias_into(plain(cm), q, dq, N)
+    _bias_pass(kc, dq, _kinematics(kc, q), N)
     return N
 
 
@@ -276,9 +274,10 @@ def nb_gravity(cm, q):  # pragma: no cover - compiled
     Returns:
         ``g`` ``(n,)`` in [N m].
     """
+    kc = plain(cm)
     n = q.shape[0]
     N = np.empty(n)
-    _bias_into(plain(cm), q, np.zeros(n), N)
+    _bias_pass(kc, np.zeros(n), _kinematics(kc, q), N)
     return N
 
 
@@ -286,12 +285,11 @@ def nb_gravity(cm, q):  # pragma: no cover - compiled
 def _mass_and_bias(kc, q, dq):  # pragma: no cover - compiled
     """``(M, N)`` sharing one set of transforms (CRBA and RNEA at ``q'' = 0``)."""
     n = q.shape[0]
-    work = composite_workspace(n)
-    _local_transforms(kc, q, work)
+    views = _kinematics(kc, q)
     N = np.empty(n)
-    _bias_pass(kc, dq, work, N)
-    M = np.zeros((n, n))  # bodies in different branches do not couple
-    _mass_matrix_into(kc, q, work, M)
+    _bias_pass(kc, dq, views, N)
+    M = np.zeros((n, n))
+    _mass_matrix_into(kc, views, M)
     return M, N
 
 
@@ -405,12 +403,11 @@ def nb_fl_rigid_terms(cm, q, dq, tau, link_damping, dphi):  # pragma: no cover -
     M, N = _mass_and_bias(kc, q, dq)
     L = _cholesky(M)
     ddq = _cholesky_solve(L, tau - N)
-    zero = np.zeros(n)
     out = np.empty((3, n))
-    # degree 1 at q''' = 0 gives dtau(q, q', q'', 0); then only the q'''-dependent part of
-    # degree 2 is recomputed (_rnea_series_resume), in the same workspace
+    # the pass at q''' = 0 gives dtau(q, q', q'', 0); then only the part of coefficient 2
+    # that depends on q''' is recomputed (_rnea_series_resume), in the same workspace
     work = series_workspace(n)
-    _rnea_series_work(kc, q, dq, ddq, zero, zero, np.int64(1), out, work)
+    _rnea_series_first(kc, q, dq, ddq, out, work)
     rhs = np.empty(n)
     for i in range(n):
         rhs[i] = -(out[1, i] + link_damping[i] * ddq[i] + dphi[i])

@@ -73,7 +73,7 @@ def series_workspace(n):  # pragma: no cover - compiled
     return np.zeros(n * _SERIES_PER_BODY + _SERIES_SHARED)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def series_views(work, n):  # pragma: no cover - compiled
     """The arrays of the series Newton-Euler pass, as views of ``work``.
 
@@ -113,7 +113,7 @@ def composite_workspace(n):  # pragma: no cover - compiled
     return np.zeros(n * _COMPOSITE_PER_BODY + _COMPOSITE_SHARED)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def composite_views(work, n):  # pragma: no cover - compiled
     """The arrays of the composite-inertia and bias passes, as views of ``work``.
 
@@ -122,8 +122,8 @@ def composite_views(work, n):  # pragma: no cover - compiled
         ``E`` ``(n, 3, 3)`` and origin ``r`` ``(n, 3)`` of the body frame in its parent's,
         velocity ``v``, acceleration ``a`` and force ``F`` ``(n, 6)``, composite inertia
         ``Ic`` ``(n, 13)`` as ``(m, h = m c, I_o)``; scratch 6-vectors (base acceleration
-        ``-gravity``, zero, momentum, ``S q'``, a transformed force, a mass-matrix column
-        force) and ``T`` ``(3, 3)``.
+        ``-gravity``, zero, momentum ``(1, 6)``, ``S q'`` ``(1, 6)``, a transformed force,
+        a mass-matrix column force) and ``T`` ``(3, 3)``.
     """
     E = work[0:9 * n].reshape((n, 3, 3))
     r = work[9 * n:12 * n].reshape((n, 3))
@@ -134,8 +134,8 @@ def composite_views(work, n):  # pragma: no cover - compiled
     o = 43 * n
     base_g = work[o:o + 6]
     zero = work[o + 6:o + 12]
-    h = work[o + 12:o + 18]
-    sx = work[o + 18:o + 24]
+    h = work[o + 12:o + 18].reshape((1, 6))
+    sx = work[o + 18:o + 24].reshape((1, 6))
     tmp = work[o + 24:o + 30]
     f = work[o + 30:o + 36]
     T = work[o + 36:o + 45].reshape((3, 3))

@@ -21,7 +21,7 @@ Products become Cauchy products; carrying ``v`` to degree 3 and ``F`` to degree 
 ``tau_0 = tau``, ``tau_1 = dtau/dt``, ``2 tau_2 = d2tau/dt2`` exactly (up to rounding).
 
 Holds the joint-transform series, the pass in named stages (:func:`_motion_series`,
-:func:`_body_velocity`, :func:`_body_gravity`, :func:`_body_forces`,
+:func:`_parent_velocity`, :func:`_add_joint_rate`, :func:`_body_gravity`, :func:`_body_forces`,
 :func:`_backward_series`), its entry points :func:`_rnea_series_work` and
 :func:`_rnea_series_resume` (the workspace layout they share is
 :func:`vsc.dynamics._layout.series_views`) and :func:`nb_time_derivatives`.
@@ -177,63 +177,54 @@ def _joint_force_series(revolute, u, qs, cs, sn, F, nc, out):  # pragma: no cove
 
 
 # ------------------------------------------------------------------------- pass stages
-@njit(cache=True)
-def _motion_series(q, dq, ddq, d3q, d4q, degree, qs, qd):  # pragma: no cover - compiled
-    """Taylor coefficients of ``q(t)`` and ``q'(t)``, as far as a pass of ``degree`` reads them."""
+@njit(cache=True, inline="always")
+def _motion_series(q, dq, ddq, d3q, d4q, qs, qd):  # pragma: no cover - compiled
+    """Taylor coefficients 0..3 of ``q(t)`` and ``q'(t)`` from the derivatives at the instant."""
     for i in range(q.shape[0]):
         qs[i, 0] = q[i]
         qs[i, 1] = dq[i]
         qs[i, 2] = 0.5 * ddq[i]
+        qs[i, 3] = d3q[i] / 6.0
         qd[i, 0] = dq[i]
         qd[i, 1] = ddq[i]
-        if degree >= 1:
-            qs[i, 3] = d3q[i] / 6.0
-            qd[i, 2] = 0.5 * d3q[i]
-        if degree >= 2:
-            qd[i, 3] = d4q[i] / 6.0
+        qd[i, 2] = 0.5 * d3q[i]
+        qd[i, 3] = d4q[i] / 6.0
 
 
-@njit(cache=True)
-def _body_velocity(kc, i, qs, qd, cs, sn, v, Z, zero, k0, nv):  # pragma: no cover - compiled
-    """Velocity coefficients ``k0 .. nv - 1`` of body ``i``: ``v_i = X_J (X_T^-1 v_parent) + S q'``.
+@njit(cache=True, inline="always")
+def _parent_velocity(j, R, p, v, zero, nv, Z):  # pragma: no cover - compiled
+    """``Z[k] = X_T^-1 v_j[k]``, ``k < nv``: the parent's velocity in the joint's fixed frame.
 
-    ``k0 = 0``: all of them by the series product; otherwise one coefficient at a time
-    (the lower ones are kept). Leaves ``X_T^-1 v_parent`` in ``Z``.
+    ``j`` is the parent body (-1: the base, at rest) and ``(R, p)`` the joint placement.
     """
-    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
-    j = parent[i]
-    R = rotation[i]
-    p = translation[i]
-    u = axis[i]
-    rev = revolute[i] != 0
     for k in range(nv):
         _placement_inverse_motion(R, p, v[j, k] if j >= 0 else zero, Z[k])
-    if k0 == 0:
-        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, nv, v[i])
-    else:
-        for k in range(k0, nv):
-            _joint_inverse_motion_coefficient(rev, u, qs[i], cs[i], sn[i], Z, k, v[i, k])
+
+
+@njit(cache=True, inline="always")
+def _add_joint_rate(u, rev, qdi, vi, k0, nv):  # pragma: no cover - compiled
+    """``vi[k] += S q'_k``, ``k = k0 .. nv - 1``; ``S = [0; u]`` revolute, ``[u; 0]`` prismatic."""
     o = 3 if rev else 0
     for k in range(k0, nv):
-        v[i, k, o] += u[0] * qd[i, k]
-        v[i, k, o + 1] += u[1] * qd[i, k]
-        v[i, k, o + 2] += u[2] * qd[i, k]
+        vi[k, o] += u[0] * qdi[k]
+        vi[k, o + 1] += u[1] * qdi[k]
+        vi[k, o + 2] += u[2] * qdi[k]
 
 
-@njit(cache=True)
-def _body_gravity(kc, i, qs, cs, sn, v, g, Z, base_g, nf):  # pragma: no cover - compiled
-    """Gravity coefficients ``0 .. nf - 1`` of body ``i``.
+@njit(cache=True, inline="always")
+def _body_gravity(j, R, p, u, rev, qsi, csi, sni, vi, g, i, Z, base_g,
+                  nf):  # pragma: no cover - compiled
+    """Gravity coefficients ``0 .. nf - 1`` of body ``i`` (parent ``j``, placement ``(R, p)``).
 
-    ``g_i(0) = X_J (X_T^-1 g_parent(0))``; ``g_i`` holds the body coordinates of a constant
+    ``g_i(0) = X_J (X_T^-1 g_j(0))``; ``g_i`` holds the body coordinates of a constant
     world vector, so ``g_i' = -v_i x g_i``: ``(k+1) g_{k+1} = -sum_a v_a x g_{k-a}``
     (:func:`_gravity_coefficient`). Overwrites ``Z[0]``.
     """
-    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
-    j = parent[i]
-    _placement_inverse_motion(rotation[i], translation[i], g[j, 0] if j >= 0 else base_g, Z[0])
-    _joint_inverse_motion_series(revolute[i] != 0, axis[i], qs[i], cs[i], sn[i], Z, 1, g[i])
-    for k in range(nf - 1):
-        _gravity_coefficient(v[i], g[i], k + 1)
+    _placement_inverse_motion(R, p, g[j, 0] if j >= 0 else base_g, Z[0])
+    gi = g[i]
+    _joint_inverse_motion_series(rev, u, qsi, csi, sni, Z, 1, gi)
+    for k in range(1, nf):
+        _gravity_coefficient(vi, gi, k)
 
 
 @njit(cache=True, inline="always")
@@ -243,10 +234,10 @@ def _gravity_coefficient(vi, gi, k):  # pragma: no cover - compiled
         gi[k, r] = 0.0
     scale = -1.0 / k
     for b in range(k):
-        _motion_cross_add(vi[b], gi[k - 1 - b], scale, gi[k])
+        _motion_cross_add(vi, b, gi, k - 1 - b, scale, gi, k)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _body_forces(Ii, vi, gi, h, Fi, k0, nf):  # pragma: no cover - compiled
     """Body force coefficients ``k0 .. nf - 1``: ``f = I (v' + g) + v x* (I v)``, into ``Fi``.
 
@@ -265,10 +256,10 @@ def _body_forces(Ii, vi, gi, h, Fi, k0, nf):  # pragma: no cover - compiled
         for r in range(6):
             Fi[k, r] = fv[r]
         for b in range(k + 1):
-            _force_cross_add(vi[b], h[k - b], Fi[k])
+            _force_cross_add(vi, b, h, k - b, Fi, k)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _backward_series(kc, qs, cs, sn, F, Y, k0, nf, out):  # pragma: no cover - compiled
     """Leaves to root: ``out[k, i] = S_i . F_i[k]`` and ``F_parent[k] += X_i^T F_i[k]``.
 
@@ -290,57 +281,88 @@ def _backward_series(kc, qs, cs, sn, F, Y, k0, nf, out):  # pragma: no cover - c
 
 # ------------------------------------------------------------------------- entry points
 @njit(cache=True)
-def _rnea_series(kc, q, dq, ddq, d3q, d4q, degree, out):  # pragma: no cover - compiled
-    """Taylor coefficients ``out[k] = tau^(k)(0)/k!``, ``k = 0..degree``, of rnea along q(t).
+def _rnea_series(kc, q, dq, ddq, d3q, d4q, out):  # pragma: no cover - compiled
+    """Taylor coefficients ``out[k] = tau^(k)(0)/k!``, ``k = 0, 1, 2``, of rnea along q(t).
 
-    Armature not included. ``degree`` is 0, 1 or 2; only the derivatives it needs are read
-    (``d3q`` from degree 1 on, ``d4q`` at degree 2).
+    Armature not included.
     """
-    _rnea_series_work(kc, q, dq, ddq, d3q, d4q, degree, out, series_workspace(q.shape[0]))
+    _rnea_series_work(kc, q, dq, ddq, d3q, d4q, out, series_workspace(q.shape[0]))
 
 
-@njit(cache=True)
-def _rnea_series_work(kc, q, dq, ddq, d3q, d4q, degree, out, work):  # pragma: no cover
-    """:func:`_rnea_series` in a caller's zeroed :func:`series_workspace` (read by the resume)."""
+@njit(cache=True, inline="always")
+def _series_pass(kc, q, dq, ddq, d3q, d4q, out, work, nv, nf):  # pragma: no cover - compiled
+    """The whole pass: velocity coefficients ``0 .. nv - 1``, the others ``0 .. nf - 1``."""
+    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
+    inertia, gravity = kc[5], kc[6]
     n = q.shape[0]
     qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y = series_views(work, n)
-    _motion_series(q, dq, ddq, d3q, d4q, degree, qs, qd)
-    gravity = kc[6]
+    _motion_series(q, dq, ddq, d3q, d4q, qs, qd)
     for r in range(6):
         base_g[r] = -gravity[r]
-    nv = degree + 2  # velocity coefficients 0..degree+1
-    nf = degree + 1  # force / acceleration coefficients 0..degree
-    revolute, inertia = kc[1], kc[5]
     for i in range(n):
-        if revolute[i] != 0:
-            _trig_series(qs[i], nv, cs[i], sn[i])
-        _body_velocity(kc, i, qs, qd, cs, sn, v, Z, zero, 0, nv)
-        _body_gravity(kc, i, qs, cs, sn, v, g, Z, base_g, nf)
-        _body_forces(inertia[i], v[i], g[i], h, F[i], 0, nf)
+        j, R, p, u, rev = parent[i], rotation[i], translation[i], axis[i], revolute[i] != 0
+        qsi, csi, sni, vi = qs[i], cs[i], sn[i], v[i]
+        if rev:
+            _trig_series(qsi, nv, csi, sni)
+        # velocity: v_i = X_J (X_T^-1 v_j) + S q'
+        _parent_velocity(j, R, p, v, zero, nv, Z)
+        _joint_inverse_motion_series(rev, u, qsi, csi, sni, Z, nv, vi)
+        _add_joint_rate(u, rev, qd[i], vi, 0, nv)
+        _body_gravity(j, R, p, u, rev, qsi, csi, sni, vi, g, i, Z, base_g, nf)
+        _body_forces(inertia[i], vi, g[i], h, F[i], 0, nf)
     _backward_series(kc, qs, cs, sn, F, Y, 0, nf, out)
 
 
 @njit(cache=True)
+def _rnea_series_work(kc, q, dq, ddq, d3q, d4q, out, work):  # pragma: no cover - compiled
+    """:func:`_rnea_series` in a caller's zeroed :func:`series_workspace`.
+
+    Velocity coefficients 0..3; gravity, force and torque coefficients 0..2.
+    """
+    _series_pass(kc, q, dq, ddq, d3q, d4q, out, work, 4, 3)
+
+
+@njit(cache=True)
+def _rnea_series_first(kc, q, dq, ddq, out, work):  # pragma: no cover - compiled
+    """Coefficients 0, 1 of the pass at ``q''' = 0``, in a zeroed :func:`series_workspace`.
+
+    ``out[1] = dtau(q, q', q'', 0)``; :func:`_rnea_series_resume` then gives coefficient 2
+    for any ``q'''`` from the same workspace. (One coefficient fewer than
+    :func:`_rnea_series_work`, specialised by constants: the feedback-linearization step's
+    first pass.)
+    """
+    zero = np.zeros(q.shape[0])
+    _series_pass(kc, q, dq, ddq, zero, zero, out, work, 3, 2)
+
+
+@njit(cache=True)
 def _rnea_series_resume(kc, d3q, out, work):  # pragma: no cover - compiled
-    """Coefficients 1, 2 of the rnea series, after a degree-1 :func:`_rnea_series_work` at q''' = 0.
+    """Coefficients 1, 2 of the rnea series, after :func:`_rnea_series_first`.
 
     Sets q''' = ``d3q`` (q'''' = 0) and recomputes only what depends on it: velocity
     coefficients 2 and 3, gravity coefficient 2, force coefficients 1 and 2 (order-0 forces
     and the coefficients 0, 1 of velocity and gravity are kept). Writes ``out[1]`` and
-    ``out[2]``: what a degree-2 pass with the same q''' gives, to rounding.
+    ``out[2]``: what a pass with the same q''' gives, to rounding.
     """
+    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
+    inertia = kc[5]
     n = d3q.shape[0]
     qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y = series_views(work, n)
-    revolute, inertia = kc[1], kc[5]
     for i in range(n):
         qs[i, 3] = d3q[i] / 6.0
         qd[i, 2] = 0.5 * d3q[i]
         qd[i, 3] = 0.0
-        if revolute[i] != 0:
-            _trig_series(qs[i], 4, cs[i], sn[i])
-        _body_velocity(kc, i, qs, qd, cs, sn, v, Z, zero, 2, 4)
-        _gravity_coefficient(v[i], g[i], 2)
-        _body_forces(inertia[i], v[i], g[i], h, F[i], 1, 3)
+        j, R, p, u, rev = parent[i], rotation[i], translation[i], axis[i], revolute[i] != 0
+        qsi, csi, sni, vi = qs[i], cs[i], sn[i], v[i]
+        if rev:
+            _trig_series(qsi, 4, csi, sni)
+        # velocity coefficients 2, 3 (0, 1 do not depend on q''')
+        _parent_velocity(j, R, p, v, zero, 4, Z)
+        for k in range(2, 4):
+            _joint_inverse_motion_coefficient(rev, u, qsi, csi, sni, Z, k, vi[k])
+        _add_joint_rate(u, rev, qd[i], vi, 2, 4)
+        _gravity_coefficient(vi, g[i], 2)
+        _body_forces(inertia[i], vi, g[i], h, F[i], 1, 3)
     _backward_series(kc, qs, cs, sn, F, Y, 1, 3, out)
 
 
@@ -366,7 +388,7 @@ def nb_time_derivatives(cm, q, dq, ddq, d3q, d4q):  # pragma: no cover - compile
     """
     n = q.shape[0]
     out = np.empty((3, n))
-    _rnea_series(plain(cm), q, dq, ddq, d3q, d4q, np.int64(2), out)
+    _rnea_series(plain(cm), q, dq, ddq, d3q, d4q, out)
     tau = np.empty(n)
     dtau = np.empty(n)
     ddtau = np.empty(n)

@@ -47,39 +47,39 @@ def _placement_force(R, p, f, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _motion_cross_add(v, m, scale, out):  # pragma: no cover - compiled
-    """``out += scale (v x m)`` for motions ``v = [l; w]`` and ``m``.
+def _motion_cross_add(V, b, M, e, scale, out, k):  # pragma: no cover - compiled
+    """``out[k] += scale (V[b] x M[e])`` for motions (rows of ``(., 6)`` arrays, no views).
 
-    ``v x m = [w x m_l + l x m_w; w x m_w]``.
+    ``v x m = [w x m_l + l x m_w; w x m_w]`` for ``v = [l; w]``.
     """
-    lx, ly, lz = v[0], v[1], v[2]
-    wx, wy, wz = v[3], v[4], v[5]
-    ml0, ml1, ml2 = m[0], m[1], m[2]
-    mw0, mw1, mw2 = m[3], m[4], m[5]
-    out[0] += scale * (wy * ml2 - wz * ml1 + ly * mw2 - lz * mw1)
-    out[1] += scale * (wz * ml0 - wx * ml2 + lz * mw0 - lx * mw2)
-    out[2] += scale * (wx * ml1 - wy * ml0 + lx * mw1 - ly * mw0)
-    out[3] += scale * (wy * mw2 - wz * mw1)
-    out[4] += scale * (wz * mw0 - wx * mw2)
-    out[5] += scale * (wx * mw1 - wy * mw0)
+    lx, ly, lz = V[b, 0], V[b, 1], V[b, 2]
+    wx, wy, wz = V[b, 3], V[b, 4], V[b, 5]
+    ml0, ml1, ml2 = M[e, 0], M[e, 1], M[e, 2]
+    mw0, mw1, mw2 = M[e, 3], M[e, 4], M[e, 5]
+    out[k, 0] += scale * (wy * ml2 - wz * ml1 + ly * mw2 - lz * mw1)
+    out[k, 1] += scale * (wz * ml0 - wx * ml2 + lz * mw0 - lx * mw2)
+    out[k, 2] += scale * (wx * ml1 - wy * ml0 + lx * mw1 - ly * mw0)
+    out[k, 3] += scale * (wy * mw2 - wz * mw1)
+    out[k, 4] += scale * (wz * mw0 - wx * mw2)
+    out[k, 5] += scale * (wx * mw1 - wy * mw0)
 
 
 @njit(cache=True, inline="always")
-def _force_cross_add(v, f, out):  # pragma: no cover - compiled
-    """``out += v x* f`` for a motion ``v = [l; w]`` and a force ``f = [fl; fa]``.
+def _force_cross_add(V, b, H, e, out, k):  # pragma: no cover - compiled
+    """``out[k] += V[b] x* H[e]`` for a motion and a force (rows of ``(., 6)`` arrays).
 
-    ``v x* f = [w x fl; w x fa + l x fl]``.
+    ``v x* f = [w x fl; w x fa + l x fl]`` for ``v = [l; w]``, ``f = [fl; fa]``.
     """
-    lx, ly, lz = v[0], v[1], v[2]
-    wx, wy, wz = v[3], v[4], v[5]
-    fx, fy, fz = f[0], f[1], f[2]
-    mx, my, mz = f[3], f[4], f[5]
-    out[0] += wy * fz - wz * fy
-    out[1] += wz * fx - wx * fz
-    out[2] += wx * fy - wy * fx
-    out[3] += wy * mz - wz * my + ly * fz - lz * fy
-    out[4] += wz * mx - wx * mz + lz * fx - lx * fz
-    out[5] += wx * my - wy * mx + lx * fy - ly * fx
+    lx, ly, lz = V[b, 0], V[b, 1], V[b, 2]
+    wx, wy, wz = V[b, 3], V[b, 4], V[b, 5]
+    fx, fy, fz = H[e, 0], H[e, 1], H[e, 2]
+    mx, my, mz = H[e, 3], H[e, 4], H[e, 5]
+    out[k, 0] += wy * fz - wz * fy
+    out[k, 1] += wz * fx - wx * fz
+    out[k, 2] += wx * fy - wy * fx
+    out[k, 3] += wy * mz - wz * my + ly * fz - lz * fy
+    out[k, 4] += wz * mx - wx * mz + lz * fx - lx * fz
+    out[k, 5] += wx * my - wy * mx + lx * fy - ly * fx
 
 
 @njit(cache=True, inline="always")
