@@ -14,7 +14,7 @@ from dynamics_models import random_state as _random_state  # noqa: E402
 
 import vsc
 from vsc import dynamics
-from vsc.dynamics import RigidBodyDynamics, TimeDerivatives, _kernel
+from vsc.dynamics import RigidBodyDynamics, TimeDerivatives, _reference
 from vsc.dynamics import compiled as cd
 from vsc.exceptions import (
     ModelTypeError,
@@ -203,11 +203,11 @@ def test_gravity_and_armature_changes_are_picked_up():
 
 
 def test_compiled_kernel_swaps_into_the_reference_path(monkeypatch):
-    """cd.kernel has _kernel.kernel's signature: assigned there, RigidBodyDynamics uses it."""
+    """cd.kernel has _reference.kernel's signature: assigned there, RigidBodyDynamics uses it."""
     model = model_of("random_tree_12_extras")
     x = random_state(model, 2)
     ref = RigidBodyDynamics(model).time_derivatives(*x)
-    monkeypatch.setattr(_kernel, "kernel", cd.kernel)
+    monkeypatch.setattr(_reference, "kernel", cd.kernel)
     swapped = RigidBodyDynamics(model).time_derivatives(*x)
     for a, b in zip(swapped, ref):
         assert rel_err(a, b) <= RTOL

@@ -13,15 +13,18 @@ from dynamics_models import random_state as _random_state
 
 import vsc
 from vsc.dynamics import (
+    BACKENDS,
     RigidBodyDynamics,
     TimeDerivatives,
-    _kernel,
+    _reference,
     dynamics_for,
     time_derivatives,
 )
+from vsc.dynamics.compiled import CompiledDynamics
 from vsc.exceptions import (
     ModelTypeError,
     NonFiniteError,
+    ParameterError,
     ShapeError,
     UnsupportedJointError,
     VscError,
@@ -128,55 +131,61 @@ def two_link_closed_form():
     return evaluate
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 # ---------------------------------------------------------------------------------------
 # Exactness
 # ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", MODELS)
-def test_tau_matches_rnea(name, seed):
+def test_tau_matches_rnea(name, seed, backend):
     """The torque equals pin.rnea(q, dq, ddq) to 1e-12 relative."""
     model = model_of(name)
     x = random_state(model, seed)
-    result = time_derivatives(model, *x)
+    result = time_derivatives(model, *x, backend=backend)
     assert isinstance(result, TimeDerivatives)
     assert rel_err(result.tau, pin.rnea(model, model.createData(), *x[:3])) < 1e-12
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", MODELS)
-def test_dtau_matches_rnea_derivatives(name, seed):
+def test_dtau_matches_rnea_derivatives(name, seed, backend):
     """The torque rate equals dtau/dq dq + dtau/ddq ddq + M d3q (computeRNEADerivatives), 1e-12."""
     model = model_of(name)
     x = random_state(model, seed)
     reference = pinocchio_dtau(model, model.createData(), *x[:4])
-    assert rel_err(time_derivatives(model, *x).dtau, reference) < 1e-12
+    assert rel_err(time_derivatives(model, *x, backend=backend).dtau, reference) < 1e-12
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", MODELS)
-def test_ddtau_matches_richardson_finite_differences(name, seed):
+def test_ddtau_matches_richardson_finite_differences(name, seed, backend):
     """The torque's 2nd derivative equals Richardson-extrapolated FD of Pinocchio's dtau, 1e-9."""
     model = model_of(name)
     x = random_state(model, seed)
-    assert rel_err(time_derivatives(model, *x).ddtau, richardson_ddtau(model, x)) < 1e-9
+    ddtau = time_derivatives(model, *x, backend=backend).ddtau
+    assert rel_err(ddtau, richardson_ddtau(model, x)) < 1e-9
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("seed", SEEDS + [3, 4])
-def test_two_link_matches_sympy_lagrangian(seed):
+def test_two_link_matches_sympy_lagrangian(seed, backend):
     """On the Table I two-link arm, tau, dtau, ddtau equal the symbolic Lagrangian's, 1e-12."""
     model = model_of("two_link_planar")
     x = random_state(model, seed)
-    result = time_derivatives(model, *x)
+    result = time_derivatives(model, *x, backend=backend)
     for ours, exact in zip(result, two_link_closed_form()(*x)):
         assert rel_err(ours, exact) < 1e-12
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", MODELS)
-def test_snap_enters_only_ddtau_and_linearly_through_mass_matrix(name):
+def test_snap_enters_only_ddtau_and_linearly_through_mass_matrix(name, backend):
     """ddtau(d4q) - ddtau(0) = M d4q, and tau, dtau do not depend on d4q (eq. (11))."""
     model = model_of(name)
-    dynamics = dynamics_for(model)
+    dynamics = dynamics_for(model, backend)
     x = random_state(model, 5)
     with_snap = dynamics.time_derivatives(*x)
     without = dynamics.time_derivatives(*x[:4], np.zeros(model.nv))
@@ -186,11 +195,12 @@ def test_snap_enters_only_ddtau_and_linearly_through_mass_matrix(name):
     np.testing.assert_array_equal(with_snap.dtau, without.dtau)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", MODELS)
-def test_motion_at_rest_has_zero_torque_derivatives(name):
+def test_motion_at_rest_has_zero_torque_derivatives(name, backend):
     """At rest (dq = ddq = d3q = d4q = 0) tau is gravity and both derivatives vanish."""
     model = model_of(name)
-    dynamics = dynamics_for(model)
+    dynamics = dynamics_for(model, backend)
     q = random_state(model, 6)[0]
     zero = np.zeros(model.nv)
     result = dynamics.time_derivatives(q, zero, zero, zero, zero)
@@ -206,7 +216,7 @@ def test_forward_kinematics_matches_pinocchio(name):
     data = model.createData()
     q = random_state(model, 7)[0]
     pin.forwardKinematics(model, data, q)
-    R, p = _kernel.forward_kinematics(_kernel.extract_constants(model), q)
+    R, p = _reference.forward_kinematics(_reference.extract_constants(model), q)
     for i in range(model.nv):
         np.testing.assert_allclose(R[i], data.oMi[i + 1].rotation, rtol=0, atol=1e-12)
         np.testing.assert_allclose(p[i], data.oMi[i + 1].translation, rtol=0, atol=1e-12)
@@ -236,15 +246,16 @@ def test_mass_bias_gravity_match_rnea(name):
     assert rel_err(tau, M @ x[2] + dynamics.bias(q, dq)) < 1e-12
 
 
-def test_gravity_and_armature_changes_are_picked_up():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gravity_and_armature_changes_are_picked_up(backend):
     """Changing model.gravity or model.armature after first use changes the result to match."""
     model = random_model(6, seed=3)
-    dynamics = dynamics_for(model)
+    dynamics = dynamics_for(model, backend)
     x = random_state(model, 9)
     before = dynamics.time_derivatives(*x).tau
     model.gravity = pin.Motion(np.array([1.0, -2.0, 3.0, 0.0, 0.0, 0.0]))
     model.armature = np.linspace(0.1, 0.6, model.nv)
-    after = dynamics_for(model).time_derivatives(*x)
+    after = dynamics_for(model, backend).time_derivatives(*x)
     reference = pin.rnea(model, model.createData(), *x[:3])
     assert rel_err(after.tau, reference) < 1e-12
     assert rel_err(before, reference) > 1e-6
@@ -263,13 +274,42 @@ class _Holder:
 
 
 def test_arm_like_objects_and_models_share_one_cached_dynamics():
-    """An object with .model and the model itself give the same RigidBodyDynamics."""
+    """An object with .model and the model itself give the same cached dynamics (each backend)."""
     model = model_of("ur5")
-    assert dynamics_for(_Holder(model)) is dynamics_for(model)
+    for backend in BACKENDS:
+        assert dynamics_for(_Holder(model), backend) is dynamics_for(model, backend)
+        assert dynamics_for(model.copy(), backend) is not dynamics_for(model, backend)
     x = random_state(model, 10)
-    np.testing.assert_array_equal(time_derivatives(_Holder(model), *x).ddtau,
+    np.testing.assert_array_equal(time_derivatives(_Holder(model), *x, backend="reference").ddtau,
                                   RigidBodyDynamics(model).time_derivatives(*x).ddtau)
-    assert dynamics_for(model.copy()) is not dynamics_for(model)
+    np.testing.assert_array_equal(time_derivatives(_Holder(model), *x).ddtau,
+                                  CompiledDynamics(model).time_derivatives(*x).ddtau)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_compiled_is_the_default_and_agrees_with_the_reference(name):
+    """dynamics_for/time_derivatives default to the compiled kernel; it equals the oracle, 1e-12."""
+    model = model_of(name)
+    assert isinstance(dynamics_for(model), CompiledDynamics)
+    assert isinstance(dynamics_for(model, "reference"), RigidBodyDynamics)
+    x = random_state(model, 15)
+    fast, reference = time_derivatives(model, *x), time_derivatives(model, *x, backend="reference")
+    assert isinstance(fast, TimeDerivatives)
+    for ours, oracle in zip(fast, reference):
+        assert rel_err(ours, oracle) < 1e-12
+    assert rel_err(dynamics_for(model).mass_matrix(x[0]),
+                   dynamics_for(model, "reference").mass_matrix(x[0])) < 1e-12
+
+
+@pytest.mark.parametrize("backend", ["numba", "Compiled", "", None, 1])
+def test_unknown_backend_raises_parameter_error(backend):
+    """A backend other than 'compiled'/'reference' raises ParameterError naming both."""
+    model = model_of("two_link_planar")
+    with pytest.raises(ParameterError, match="backend = .*'compiled' or 'reference'") as info:
+        dynamics_for(model, backend)
+    assert info.value.value == backend and isinstance(info.value, ValueError)
+    with pytest.raises(ParameterError):
+        time_derivatives(model, *np.zeros((5, 2)), backend=backend)
 
 
 @pytest.mark.parametrize("bad", ["panda", None, 3.0, _Holder("not a model"), _Holder(None)])
@@ -284,34 +324,37 @@ def test_non_models_raise_model_type_error(bad):
 ARGUMENTS = ["q", "dq", "ddq", "d3q", "d4q"]
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("index", range(5))
 @pytest.mark.parametrize("shape", [(5,), (7,), (6, 1), (1, 6)])
-def test_wrong_shapes_raise_shape_error(index, shape):
+def test_wrong_shapes_raise_shape_error(index, shape, backend):
     """An argument that is not (n,) raises ShapeError naming it and the valid shape."""
     model = model_of("sample_manipulator")
     args = list(random_state(model, 11))
     args[index] = np.ones(shape)
     with pytest.raises(ShapeError, match=rf"{ARGUMENTS[index]} has shape .*expected \(6,\)"):
-        time_derivatives(model, *args)
+        time_derivatives(model, *args, backend=backend)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("index", range(5))
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
-def test_non_finite_arguments_raise_non_finite_error(index, bad):
+def test_non_finite_arguments_raise_non_finite_error(index, bad, backend):
     """NaN or infinite entries raise NonFiniteError naming the argument and the entries."""
     model = model_of("sample_manipulator")
     args = list(random_state(model, 12))
     args[index][[1, 4]] = bad
     with pytest.raises(NonFiniteError, match=rf"{ARGUMENTS[index]} .*indices \[1, 4\]") as info:
-        time_derivatives(model, *args)
+        time_derivatives(model, *args, backend=backend)
     assert info.value.indices == (1, 4)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("method, nargs", [("mass_matrix", 1), ("gravity", 1), ("bias", 2)])
-def test_mass_bias_gravity_validate_inputs(method, nargs):
+def test_mass_bias_gravity_validate_inputs(method, nargs, backend):
     """mass_matrix, bias and gravity raise ShapeError / NonFiniteError like time_derivatives."""
     model = model_of("sample_manipulator")
-    dynamics = dynamics_for(model)
+    dynamics = dynamics_for(model, backend)
     good = list(random_state(model, 13)[:nargs])
     with pytest.raises(ShapeError):
         getattr(dynamics, method)(*([np.zeros(3)] + good[1:]))

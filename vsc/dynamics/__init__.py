@@ -1,7 +1,13 @@
-"""Rigid-arm dynamics: ``tau = M(q) q'' + N(q, q')`` (eq. (1)) and its exact time derivatives."""
+"""Rigid-arm dynamics: ``tau = M(q) q'' + N(q, q')`` (eq. (1)) and its exact time derivatives.
 
-from vsc.dynamics._kernel import SUPPORTED_JOINT_KINDS
+:func:`dynamics_for` and :func:`time_derivatives` run the compiled kernel
+(:mod:`vsc.dynamics.compiled`) by default; ``backend="reference"`` gives the numpy
+reference :class:`RigidBodyDynamics`, the test oracle.
+"""
+
+from vsc.dynamics._reference import SUPPORTED_JOINT_KINDS
 from vsc.dynamics.rigid_body import (
+    BACKENDS,
     RigidBodyDynamics,
     TimeDerivatives,
     dynamics_for,
@@ -9,6 +15,7 @@ from vsc.dynamics.rigid_body import (
 )
 
 __all__ = [
+    "BACKENDS",
     "SUPPORTED_JOINT_KINDS",
     "CompiledDynamics",
     "RigidBodyDynamics",

@@ -46,8 +46,8 @@ import numpy as np
 import pinocchio as pin
 
 from vsc._validation import as_vector
-from vsc.dynamics import _kernel
-from vsc.dynamics.rigid_body import TimeDerivatives
+from vsc.dynamics import _reference
+from vsc.dynamics.rigid_body import TimeDerivatives, _model_of
 from vsc.exceptions import ModelTypeError, NotPositiveDefiniteError
 
 __all__ = [
@@ -184,7 +184,7 @@ class CompiledModel(NamedTuple):
 
 def _extract(model: pin.Model) -> CompiledModel:
     """Read a fixed-base model's constants (the joints checked as the numpy kernel does)."""
-    c = _kernel.extract_constants(model)  # validates the joint kinds and numbering
+    c = _reference.extract_constants(model)  # validates the joint kinds and numbering
     n = int(model.nv)
     rotation = np.ascontiguousarray(c.placement[:, :3, :3])
     translation = np.ascontiguousarray(c.placement[:, :3, 3])
@@ -265,15 +265,15 @@ def _vector(name: str, value: Any, n: int) -> np.ndarray:
 _FROM_CONSTANTS: OrderedDict[int, tuple[Any, tuple[np.ndarray, ...]]] = OrderedDict()
 
 
-def kernel(c: _kernel.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
+def kernel(c: _reference.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
            d3q: np.ndarray, d4q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`vsc.dynamics._kernel.kernel` on the compiled kernel (same signature and result).
+    """:func:`vsc.dynamics._reference.kernel` on the compiled kernel (same signature and result).
 
-    ``vsc.dynamics._kernel.kernel = kernel`` swaps it into every ``RigidBodyDynamics``
+    ``vsc.dynamics._reference.kernel = kernel`` swaps it into every ``RigidBodyDynamics``
     (the swap point of DESIGN.md). The constants are converted once per object.
 
     Args:
-        c: The numpy kernel's constants (``_kernel.extract_constants(model)``).
+        c: The numpy kernel's constants (``_reference.extract_constants(model)``).
         q: Joint positions ``(n,)`` in [rad] or [m].
         dq: Velocities ``(n,)`` in [rad/s].
         ddq: Accelerations ``(n,)`` in [rad/s²].
@@ -489,10 +489,7 @@ def compiled_dynamics_for(arm_or_model: Any) -> CompiledDynamics:
         ModelTypeError: If neither ``arm_or_model`` nor its ``.model`` is a ``pin.Model``.
         UnsupportedJointError: If the model has an unsupported joint.
     """
-    model = arm_or_model if isinstance(arm_or_model, pin.Model) else getattr(
-        arm_or_model, "model", None)
-    if not isinstance(model, pin.Model):
-        raise ModelTypeError(arm_or_model)
+    model = _model_of(arm_or_model)
     key = id(model)
     dynamics = _DYNAMICS.get(key)
     if dynamics is not None and dynamics.model is model:

@@ -1,4 +1,4 @@
-"""The rigid arm's inverse dynamics and its exact time derivatives.
+"""The rigid arm's inverse dynamics and its exact time derivatives: the public entry points.
 
 The link equation of the paper, eq. (1), is ``M(q) q'' + N(q, q') + K (q - theta) = 0``.
 Its rigid part ``tau(t) = M(q) q'' + N(q, q')`` (Pinocchio's ``rnea``: rigid bodies,
@@ -9,21 +9,38 @@ and (26)-(29) need,
 - ``ddtau = M q'''' + 2 dM q''' + ddM q'' + ddN``,
 
 are computed exactly (no finite differences) by :func:`time_derivatives`.
+
+Two implementations of the same quantities exist, on purpose:
+
+- the compiled kernel (:mod:`vsc.dynamics.compiled`, numba; about 20 µs per call on
+  Panda), what :func:`dynamics_for` and :func:`time_derivatives` use by default;
+- :class:`RigidBodyDynamics`, the independent numpy **reference** (the test oracle:
+  world-frame spatial algebra in :mod:`vsc.dynamics._reference`, Pinocchio's ``crba`` and
+  ``rnea`` for ``M`` and ``N``; about 400 µs per call), asked for with
+  ``backend="reference"``. The tests hold the compiled kernel to it (1e-12) and both to
+  Pinocchio.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from vsc._validation import as_vector
-from vsc.dynamics import _kernel
-from vsc.exceptions import ModelTypeError
+from vsc.dynamics import _reference
+from vsc.exceptions import ModelTypeError, ParameterError
 
-__all__ = ["RigidBodyDynamics", "TimeDerivatives", "dynamics_for", "time_derivatives"]
+if TYPE_CHECKING:
+    from vsc.dynamics.compiled import CompiledDynamics
+
+__all__ = ["BACKENDS", "RigidBodyDynamics", "TimeDerivatives", "dynamics_for",
+           "time_derivatives"]
+
+BACKENDS: tuple[str, ...] = ("compiled", "reference")
+"""The values of ``backend`` in :func:`dynamics_for` and :func:`time_derivatives`."""
 
 
 class TimeDerivatives(NamedTuple):
@@ -38,7 +55,11 @@ class TimeDerivatives(NamedTuple):
 
 
 class RigidBodyDynamics:
-    """Inverse dynamics of a fixed-base arm of one-dof joints, with exact time derivatives.
+    """The numpy reference (test oracle): inverse dynamics of the arm with exact derivatives.
+
+    Independent of the compiled kernel (:class:`vsc.dynamics.compiled.CompiledDynamics`, the
+    fast path that :func:`dynamics_for` returns by default), which the tests hold to it.
+    Fixed-base arms of one-dof joints.
 
     Holds a ``pin.Data`` and the model constants read once at construction. The
     model must not be changed afterwards, except ``model.gravity`` and
@@ -59,13 +80,13 @@ class RigidBodyDynamics:
     def __init__(self, model: pin.Model) -> None:
         if not isinstance(model, pin.Model):
             raise ModelTypeError(model)
-        self._constants = _kernel.extract_constants(model)
+        self._constants = _reference.extract_constants(model)
         self.model = model
         self.data = model.createData()
         self.n = int(model.nv)
         self._zeros = np.zeros(self.n)
 
-    def _current_constants(self) -> _kernel.KernelConstants:
+    def _current_constants(self) -> _reference.KernelConstants:
         """The kernel constants, with gravity and armature as the model has them now."""
         c = self._constants
         gravity = self.model.gravity.vector
@@ -101,7 +122,7 @@ class RigidBodyDynamics:
             NonFiniteError: If an argument has NaN or infinite entries.
         """
         n = self.n
-        tau, dtau, ddtau = _kernel.kernel(
+        tau, dtau, ddtau = _reference.kernel(
             self._current_constants(),
             as_vector("q", q, n), as_vector("dq", dq, n), as_vector("ddq", ddq, n),
             as_vector("d3q", d3q, n), as_vector("d4q", d4q, n),
@@ -169,25 +190,46 @@ _CACHE: OrderedDict[int, RigidBodyDynamics] = OrderedDict()
 _CACHE_SIZE = 32
 
 
-def dynamics_for(arm_or_model: Any) -> RigidBodyDynamics:
-    """The cached :class:`RigidBodyDynamics` of a model or of an arm.
-
-    Args:
-        arm_or_model: A ``pin.Model``, or an object whose ``.model`` is one
-            (``vsc.arm.Arm``, ``VariableStiffnessArm.arm``, ...).
-
-    Returns:
-        The same instance for the same model object (the last 32 models are kept).
-
-    Raises:
-        ModelTypeError: If neither ``arm_or_model`` nor its ``.model`` is a ``pin.Model``.
-        UnsupportedJointError: If the model has a joint that is not one-dof
-            revolute or prismatic.
-    """
+def _model_of(arm_or_model: Any) -> pin.Model:
+    """The ``pin.Model`` itself, or the ``.model`` of an arm; else ModelTypeError."""
     model = arm_or_model if isinstance(arm_or_model, pin.Model) else getattr(
         arm_or_model, "model", None)
     if not isinstance(model, pin.Model):
         raise ModelTypeError(arm_or_model)
+    return model
+
+
+def dynamics_for(arm_or_model: Any,
+                 backend: str = "compiled") -> CompiledDynamics | RigidBodyDynamics:
+    """The cached dynamics of a model or of an arm: the compiled kernel, or the reference.
+
+    Args:
+        arm_or_model: A ``pin.Model``, or an object whose ``.model`` is one
+            (``vsc.arm.Arm``, ``VariableStiffnessArm.arm``, ...).
+        backend: ``"compiled"`` (default): a
+            :class:`vsc.dynamics.compiled.CompiledDynamics` (numba; the first use in a
+            fresh install compiles, later processes load the cache); ``"reference"``: the
+            numpy :class:`RigidBodyDynamics` (the test oracle, ~20x slower). Both have the
+            same methods, checks and errors and agree to ~1e-12.
+
+    Returns:
+        The same instance for the same model object and backend (the last 32 models are
+        kept).
+
+    Raises:
+        ParameterError: If ``backend`` is not one of :data:`BACKENDS` (a ``ValueError``).
+        ModelTypeError: If neither ``arm_or_model`` nor its ``.model`` is a ``pin.Model``.
+        UnsupportedJointError: If the model has a joint that is not one-dof
+            revolute or prismatic.
+    """
+    if backend == "compiled":
+        # imported here: numba costs ~0.5 s at start-up, and vsc.dynamics does not need it
+        from vsc.dynamics.compiled import compiled_dynamics_for
+
+        return compiled_dynamics_for(arm_or_model)
+    if backend != "reference":
+        raise ParameterError("backend", backend, " or ".join(repr(b) for b in BACKENDS))
+    model = _model_of(arm_or_model)
     key = id(model)
     dynamics = _CACHE.get(key)
     if dynamics is not None and dynamics.model is model:
@@ -200,11 +242,12 @@ def dynamics_for(arm_or_model: Any) -> RigidBodyDynamics:
     return dynamics
 
 
-def time_derivatives(arm_or_model: Any, q: Any, dq: Any, ddq: Any, d3q: Any,
-                     d4q: Any) -> TimeDerivatives:
+def time_derivatives(arm_or_model: Any, q: Any, dq: Any, ddq: Any, d3q: Any, d4q: Any,
+                     backend: str = "compiled") -> TimeDerivatives:
     """Torque ``tau = rnea(q, q', q'')`` along a motion and its first two time derivatives.
 
-    Module-level shortcut for ``dynamics_for(arm_or_model).time_derivatives(...)``.
+    Module-level shortcut for ``dynamics_for(arm_or_model, backend).time_derivatives(...)``:
+    the compiled kernel by default, the numpy reference with ``backend="reference"``.
 
     Args:
         arm_or_model: A ``pin.Model`` or an object whose ``.model`` is one.
@@ -213,15 +256,17 @@ def time_derivatives(arm_or_model: Any, q: Any, dq: Any, ddq: Any, d3q: Any,
         ddq: Accelerations ``(n,)`` in [rad/s²].
         d3q: Jerks ``(n,)`` in [rad/s³].
         d4q: Snaps ``(n,)`` in [rad/s⁴].
+        backend: ``"compiled"`` (default) or ``"reference"`` (see :func:`dynamics_for`).
 
     Returns:
         ``TimeDerivatives(tau, dtau, ddtau)``, eqs. (1), (10) and (11) of the paper
         (rigid part, exact up to rounding).
 
     Raises:
+        ParameterError: If ``backend`` is not one of :data:`BACKENDS`.
         ModelTypeError: If no ``pin.Model`` is given.
         UnsupportedJointError: If the model has an unsupported joint.
         ShapeError: If an argument is not of shape ``(n,)`` (or a scalar).
         NonFiniteError: If an argument has NaN or infinite entries.
     """
-    return dynamics_for(arm_or_model).time_derivatives(q, dq, ddq, d3q, d4q)
+    return dynamics_for(arm_or_model, backend).time_derivatives(q, dq, ddq, d3q, d4q)

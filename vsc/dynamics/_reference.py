@@ -1,9 +1,11 @@
-"""The numerical kernel behind :class:`vsc.dynamics.RigidBodyDynamics`.
+"""The numpy reference kernel (the test oracle) behind :class:`vsc.dynamics.RigidBodyDynamics`.
 
-Everything here works on plain float64 arrays so a compiled version (issue 5)
-can replace :func:`kernel` without touching its callers. Model data is read
-from Pinocchio once, by :func:`extract_constants`; :func:`kernel` does its own
-forward kinematics and never calls Pinocchio.
+An implementation of tau, dtau, ddtau independent of the compiled one
+(:mod:`vsc.dynamics._series`: joint-frame recursion there, world-frame algebra over all
+bodies at once here), kept so that the tests can hold the fast path to it (1e-12) and
+both to Pinocchio. Plain float64 arrays; model data is read from Pinocchio once, by
+:func:`extract_constants` (which the compiled path uses too, for its joint checks);
+:func:`kernel` does its own forward kinematics and never calls Pinocchio.
 
 Method: world-frame spatial algebra over all bodies at once, with every
 function of time carried as a truncated Taylor series ``x(t) = sum_k x_k t^k``,
