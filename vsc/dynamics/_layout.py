@@ -7,9 +7,10 @@
 - The workspaces: each pass allocates one zeroed float64 array (allocations dominate the
   cost on small arms) and carves it into views. :func:`series_workspace` /
   :func:`series_views` serve the series Newton-Euler pass of :mod:`vsc.dynamics._series`
-  (a degree-1 pass and its resumption share one workspace, so both read the views from
-  here); :func:`composite_workspace` / :func:`composite_views` serve the
-  composite-inertia and bias passes of :mod:`vsc.dynamics._composite`.
+  (the feedback-linearization step's first pass and its resumption share one
+  workspace, so both read the views from here); :func:`composite_workspace` /
+  :func:`composite_views` serve the composite-inertia and bias passes of
+  :mod:`vsc.dynamics._composite`.
 
 Nothing else computes an offset into these arrays.
 """
@@ -18,9 +19,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-#: Taylor coefficients kept per series: 0..3 (velocity to degree 3, force to degree 2).
-SERIES_COEFFICIENTS = 4
 
 
 @njit(cache=True)
