@@ -41,7 +41,6 @@ from vsc.references import (
     Trapezoid,
 )
 from vsc.simulation import _nb_control as C
-from vsc.simulation import _nb_stiffness as S
 from vsc.simulation import simulate
 from vsc.simulation._reference_grid import evaluate_on_grid
 from vsc.simulation.compiled import (
@@ -56,6 +55,7 @@ from vsc.stiffness import (
     PreloadMechanism,
     SecondOrderStiffness,
 )
+from vsc.stiffness.registry import SLOTS_OK, kind_of
 
 MODELS = ["constant", "direct", "preload", "antagonistic_exponential",
           "antagonistic_quadratic", "antagonistic_cubic"]
@@ -139,10 +139,10 @@ def assert_blocks_close(a, b, n, rtol):
 # ---------------------------------------------------------------------- stiffness
 @pytest.mark.parametrize("model_name", MODELS)
 def test_stiffness_functions_match_python(model_name):
-    """nb_fg, nb_beta_gamma, nb_solve_slots equal the Python model's f, g, β, γ, solve_slots."""
+    """The registered kernels equal the Python model's f, g, β, γ, solve_slots."""
     plant = make_plant("two_link_planar", model_name)
     model = plant.stiffness
-    kind, table = S.stiffness_tables(model, 2)
+    kind, table = kind_of(model), model.compiled_params(2)
     rng = np.random.default_rng(3)
     for _ in range(20):
         x = random_state(plant, rng)
@@ -154,15 +154,15 @@ def test_stiffness_functions_match_python(model_name):
         sigma = model.joint_stiffness(q, th, s)
         phi = model.elastic_torque(q, th, s)
         for j in range(2):
-            got = S.nb_fg(kind, table[j], s[j], delta[j])
+            got = kind.fg(table, j, s[j], delta[j])
             want = [f[0][j], f[1][j], f[2][j], g[0][j], g[1][j], g[2][j], g[3][j]]
             np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
-            np.testing.assert_allclose(S.nb_beta_gamma(kind, table[j], delta[j], s[j], ds[j]),
+            np.testing.assert_allclose(kind.beta_gamma(table, j, delta[j], s[j], ds[j]),
                                        [beta[j], gamma[j]], rtol=1e-14, atol=1e-300)
             if model_name != "constant":
-                status, d, s_j, _ = S.nb_solve_slots(kind, table[j], phi[j], sigma[j])
+                status, d, s_j, _ = kind.solve_slots(table, j, phi[j], sigma[j])
                 theta_py, s_py = model.solve_slots(q, phi, sigma)
-                assert status == S.SLOTS_OK
+                assert status == SLOTS_OK
                 np.testing.assert_allclose([q[j] - d, s_j], [theta_py[j], s_py[j]],
                                            rtol=1e-12, atol=1e-14)
 
@@ -170,12 +170,12 @@ def test_stiffness_functions_match_python(model_name):
 def test_user_callables_have_no_compiled_form():
     """A SecondOrderStiffness with user callables, or a user transmission, is not compiled."""
     model = SecondOrderStiffness(lambda q, th, k, dk: 0.0 * k, lambda q, th, k, dk: 1.0 + 0 * k)
-    assert S.stiffness_tables(model, 2) is None
+    assert kind_of(model) is None and model.compiled_params(2) is None
 
     class MyPreload(PreloadMechanism):
         pass
 
-    assert S.stiffness_tables(MyPreload(), 2) is None
+    assert kind_of(MyPreload()) is None and MyPreload().compiled_params(2) is None
 
 
 # ---------------------------------------------------------------------- references

@@ -25,13 +25,6 @@ from vsc.model import VariableStiffnessArm, VsaParameters, perturbed_plant
 from vsc.references import Sinusoid
 from vsc.scenario import Scenario, load_scenario
 from vsc.simulation import simulate
-from vsc.simulation._nb_stiffness import (
-    SCALE_COLUMN,
-    nb_beta_gamma,
-    nb_fg,
-    nb_solve_slots,
-    stiffness_tables,
-)
 from vsc.simulation.compiled import build_setup, compiled_closed_loop
 from vsc.simulation.results import Results
 from vsc.stiffness import (
@@ -40,6 +33,7 @@ from vsc.stiffness import (
     DirectStiffness,
     PreloadMechanism,
 )
+from vsc.stiffness.registry import kind_of
 
 _ARMS = {}
 
@@ -224,7 +218,7 @@ def test_unperturbed_copy_gives_bit_identical_results():
     same = perturbed_plant(plant, stiffness=[1.0, 1.0])
     assert build_setup(same, controller).same_model
     assert same.stiffness.map_scale.tolist() == [1.0]
-    assert stiffness_tables(same.stiffness, 2)[1][:, SCALE_COLUMN].tolist() == [1.0, 1.0]
+    assert same.stiffness.compiled_params(2).scale.tolist() == [1.0, 1.0]
     for backend in ("compiled", "python"):
         a = simulate(plant, controller, x0=x0, backend=backend, **options)
         b = simulate(same, controller, x0=x0, backend=backend, **options)
@@ -422,19 +416,19 @@ def test_scaled_map_is_c_times_the_nominal_one(name, c):
         np.testing.assert_allclose(theta2, theta, rtol=0.0, atol=1e-12)
         np.testing.assert_allclose(s2, s, rtol=1e-12)
         scaled.check_stiffness(cv * sigma)
-        # the compiled table evaluates the same scaled maps and inverse
-        kind, table = stiffness_tables(scaled, 3)
-        np.testing.assert_array_equal(table[:, SCALE_COLUMN], cv)
+        # the compiled kernels evaluate the same scaled maps and inverse
+        kind, table = kind_of(scaled), scaled.compiled_params(3)
+        np.testing.assert_array_equal(table.scale, cv)
         for i in range(3):
-            fg = nb_fg(kind, table[i], s[i], q[i] - theta[i])
+            fg = kind.fg(table, i, s[i], q[i] - theta[i])
             want = (*(v[i] for v in scaled.f(s)), *(v[i] for v in scaled.g(q - theta)))
             np.testing.assert_allclose(fg, want, rtol=1e-14, atol=1e-300)
-            beta, gamma = nb_beta_gamma(kind, table[i], q[i] - theta[i], s[i], ds[i])
+            beta, gamma = kind.beta_gamma(table, i, q[i] - theta[i], s[i], ds[i])
             want_b, want_g = nominal.dynamics(q, theta, s, ds)
             np.testing.assert_allclose([beta, gamma], [want_b[i], want_g[i]], rtol=1e-13)
             if name != "constant":
-                status, delta, si, _ = nb_solve_slots(kind, table[i], cv[i] * phi[i],
-                                                      cv[i] * sigma[i])
+                status, delta, si, _ = kind.solve_slots(table, i, cv[i] * phi[i],
+                                                        cv[i] * sigma[i])
                 assert status == 0
                 assert delta == pytest.approx(q[i] - theta[i], abs=1e-12)
                 assert si == pytest.approx(s[i], rel=1e-12)

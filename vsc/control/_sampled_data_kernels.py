@@ -51,7 +51,7 @@ import numpy as np
 from numba import njit
 
 from vsc.dynamics.compiled import nb_mass_matrix
-from vsc.simulation._nb_stiffness import CONSTANT, nb_beta_gamma
+from vsc.stiffness.kernels import has_stiffness_input, joint_beta_gamma
 
 #: Padé degree of :func:`nb_expm` and the 1-norm it scales down to before squaring.
 PADE_DEGREE = 6
@@ -429,8 +429,8 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
 
     Args:
         model: The controller's model, a :class:`vsc.simulation._nb_control.ModelArrays`
-            ``(cm, kind, sp, cB, cDm, Dl)``: compiled arm, stiffness kind code and table,
-            c·B [kg m²], c·D_m and D_l [N m s/rad] ``(n,)``.
+            ``(cm, stiffness, cB, cDm, Dl)``: compiled arm, stiffness parameters
+            (:mod:`vsc.stiffness.kernels`), c·B [kg m²], c·D_m and D_l [N m s/rad] ``(n,)``.
         design: ``(DESIGN_SIZE,)``: T [s], the link loop's 5 δ-coefficients, the stiffness
             loop's 2 (:class:`vsc.control.sampled_data.SampledDataController`).
         x: Measured state ``(6n,)`` at t_j.
@@ -447,7 +447,7 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
         integral: The integrator states w ``(n,)`` [rad s]: read, then advanced by T e_q.
         u: Output ``(2n,)``, written.
     """
-    cm, kind, sp, cB, cDm, Dl = model
+    cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     T = design[0]
     lc = design[1:6]
@@ -481,7 +481,7 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
         u[i] = tau_bar + mu - (K[0] * eq + K[1] * e1 + K[2] * e2 + K[3] * e3
                                + K[4] * integral[i])
         integral[i] += T * eq
-        if kind == CONSTANT:
+        if not has_stiffness_input(sp):
             u[n + i] = 0.0
             continue
         s = x[4 * n + i]
@@ -491,13 +491,13 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
         # moves on with the motion, so β is taken at the interval's mid-point deflection
         # (the nominal increment of δ_d = q_d − θ_d over the interval, halved)
         delta_mid = delta + 0.5 * ((qd1[0, i] - ff1[0, i]) - (qd0[0, i] - ff0[0, i]))
-        beta, gamma = nb_beta_gamma(kind, sp[i], delta_mid, s, ds)
+        beta, gamma = joint_beta_gamma(sp, i, delta_mid, s, ds)
         hs = 1e-6 * max(abs(s), 1e-3)
         hd = 1e-6 * max(abs(ds), 1.0)
-        beta_s = (nb_beta_gamma(kind, sp[i], delta, s + hs, ds)[0]
-                  - nb_beta_gamma(kind, sp[i], delta, s - hs, ds)[0]) / (2.0 * hs)
-        beta_ds = (nb_beta_gamma(kind, sp[i], delta, s, ds + hd)[0]
-                   - nb_beta_gamma(kind, sp[i], delta, s, ds - hd)[0]) / (2.0 * hd)
+        beta_s = (joint_beta_gamma(sp, i, delta, s + hs, ds)[0]
+                  - joint_beta_gamma(sp, i, delta, s - hs, ds)[0]) / (2.0 * hs)
+        beta_ds = (joint_beta_gamma(sp, i, delta, s, ds + hd)[0]
+                   - joint_beta_gamma(sp, i, delta, s, ds - hd)[0]) / (2.0 * hd)
         if beta_s != cached[0] or beta_ds != cached[1]:
             Phi_s, Gam_s, Psi = nb_stiffness_model(beta_s, beta_ds, T)
             Ks = nb_ackermann(Phi_s, Gam_s, T, sc)

@@ -31,17 +31,15 @@ from numba import njit
 
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
-from vsc.simulation._nb_stiffness import (
-    CONSTANT,
-    DIRECT,
-    PRELOAD,
-    SCALE_COLUMN,
-    SLOTS_OK,
-    nb_beta_gamma,
-    nb_fg,
-    nb_solve_slots,
-)
 from vsc.simulation.actuation import clip_input
+from vsc.stiffness.kernels import (
+    has_stiffness_input,
+    is_linear_spring,
+    joint_beta_gamma,
+    joint_fg,
+    joint_solve_slots,
+)
+from vsc.stiffness.registry import SLOTS_OK
 
 #: Relative size below which a joint's decoupling block is singular (as in linearization.py).
 SINGULAR_TOLERANCE = 1e-12
@@ -78,16 +76,16 @@ class ModelArrays(NamedTuple):
     Attributes:
         cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel` (or the same eight
             arrays as a plain tuple).
-        kind: Stiffness kind code (:mod:`vsc.simulation._nb_stiffness`), int64.
-        sp: Its ``(n, P)`` parameter table.
+        stiffness: The stiffness model's parameter NamedTuple
+            (:meth:`vsc.stiffness.StiffnessModel.compiled_params`; its class picks the
+            kernels of :mod:`vsc.stiffness.kernels` at compile time).
         cB: c·B ``(n,)`` [kg m²].
         cDm: c·D_m ``(n,)`` [N m s/rad].
         Dl: D_l ``(n,)`` [N m s/rad].
     """
 
     cm: Any
-    kind: Any
-    sp: np.ndarray
+    stiffness: Any
     cB: np.ndarray
     cDm: np.ndarray
     Dl: np.ndarray
@@ -120,7 +118,7 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         ``(status, ddq)``: ``OK``, ``SINGULAR_DECOUPLING`` or ``SINGULAR_STIFFNESS``, and
         the link acceleration q̈ at x (independent of u; the plant reuses it).
     """
-    cm, kind, sp, cB, cDm, Dl = model
+    cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
@@ -144,8 +142,8 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         s = x[4 * n + i]
         ds = x[5 * n + i]
         delta = q[i] - th
-        f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[i], s, delta)
-        b, gm = nb_beta_gamma(kind, sp[i], delta, s, ds)
+        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+        b, gm = joint_beta_gamma(sp, i, delta, s, ds)
         beta[i] = b
         gamma[i] = gm
         p = f0 * g0
@@ -234,7 +232,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
         The status: ``OK``, ``STIFFNESS_RANGE``, ``UNREACHABLE``, ``FEEDFORWARD_SINGULAR`` or
         ``FEEDFORWARD_GAMMA``.
     """
-    cm, kind, sp, cB, cDm, Dl = model
+    cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     q = qd[0]
     dq = qd[1]
@@ -254,11 +252,11 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     dddelta = np.empty(n)
     for i in range(n):
         bad[i] = 0
-    if kind == CONSTANT:
+    if not has_stiffness_input(sp):
         for i in range(n):
-            s[i] = sp[i, 0]
-            f0 = s[i] * sp[i, SCALE_COLUMN]
-            theta[i] = q[i] - phi[i] / f0
+            _, delta, s[i], _ = joint_solve_slots(sp, i, phi[i], kd[0, i])
+            f0 = joint_fg(sp, i, s[i], delta)[0]
+            theta[i] = q[i] - delta
             ddelta[i] = dphi[i] / (f0 * 1.0)
             dddelta[i] = (ddphi[i] - f0 * 0.0 * ddelta[i] * ddelta[i]) / (f0 * 1.0)
             ds[i] = 0.0
@@ -273,7 +271,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
                 info[3] = k_high[i]
                 return STIFFNESS_RANGE
         for i in range(n):
-            st, delta, si, low = nb_solve_slots(kind, sp[i], phi[i], kd[0, i])
+            st, delta, si, low = joint_solve_slots(sp, i, phi[i], kd[0, i])
             if st != SLOTS_OK:
                 info[0] = i
                 info[1] = kd[0, i]
@@ -284,7 +282,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
             s[i] = si
         singular = False
         for i in range(n):
-            f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[i], s[i], q[i] - theta[i])
+            f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s[i], q[i] - theta[i])
             a, b = f0 * g1, f1 * g0
             cc, d = f0 * g2, f1 * g1
             det = a * d - b * cc
@@ -320,10 +318,10 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
         ff[2, i] = s[i]
         ff[3, i] = ds[i]
         ff[4, i] = cB[i] * ddth + cDm[i] * dth - phi[i]
-        if kind == CONSTANT:
+        if not has_stiffness_input(sp):
             ff[5, i] = 0.0
         else:
-            b, gm = nb_beta_gamma(kind, sp[i], q[i] - theta[i], s[i], ds[i])
+            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], ds[i])
             uk = (dds[i] - b) / gm if gm != 0.0 else np.nan
             if not np.isfinite(uk):
                 bad[i] = 1
@@ -380,7 +378,7 @@ def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd
                             bad)
     if status != OK:
         return status
-    if model.kind == DIRECT or model.kind == PRELOAD:
+    if has_stiffness_input(model.stiffness) and is_linear_spring(model.stiffness):
         # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the law
         # reads at t_j + 2T
         for i in range(n):
@@ -420,7 +418,7 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
     Returns:
         ``(status, has_ddq, ddq)``: when ``has_ddq`` the law computed q̈ at x on the way.
     """
-    cm, kind, sp, cB, cDm, Dl = model
+    cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     if ctrl == FEEDBACK_LINEARIZATION:
         status, ddq = nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad)
@@ -443,12 +441,12 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
         th = x[2 * n + i]
         dth = x[3 * n + i]
         u[i] = ff[4, i] + kp[i] * (ff[0, i] - th) + kv[i] * (ff[1, i] - dth)
-        if kind == CONSTANT:
+        if not has_stiffness_input(sp):
             u[n + i] = 0.0
         else:
             s = x[4 * n + i]
             ds = x[5 * n + i]
-            _, gm = nb_beta_gamma(kind, sp[i], x[i] - th, s, ds)
+            _, gm = joint_beta_gamma(sp, i, x[i] - th, s, ds)
             u[n + i] = ff[5, i] + (ks[0] * (ff[2, i] - s) + ks[1] * (ff[3, i] - ds)) / gm
     return OK, False, empty
 
@@ -459,16 +457,16 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):
 
     ``model`` is the simulated plant's :class:`ModelArrays`.
     """
-    cm, kind, sp, cB, cDm, Dl = model
+    cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
     phi = np.empty(n)
     for i in range(n):
         th = x[2 * n + i]
         s = x[4 * n + i]
         delta = x[i] - th
-        f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[i], s, delta)
+        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
         phi[i] = f0 * g0
-        b, gm = nb_beta_gamma(kind, sp[i], delta, s, x[5 * n + i])
+        b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
         dx[i] = x[n + i]
         dx[2 * n + i] = x[3 * n + i]
         dx[3 * n + i] = (u[i] + phi[i] - cDm[i] * x[3 * n + i]) / cB[i]
@@ -528,36 +526,39 @@ def pack_control(model: ModelArrays, control_args: tuple) -> tuple[np.ndarray, n
     numba's dispatcher costs per argument (a CompiledModel alone is eight arrays), so the
     single-step entry point :func:`nb_control_packed` takes these two and unpacks views.
 
+    The stiffness parameters (a NamedTuple whose class selects the kernels) are passed to
+    :func:`nb_control_packed` beside the two arrays.
+
     Args:
         model: The controller's :class:`ModelArrays` (``CompiledSetup.controller_model``).
         control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high,
             design)``.
 
     Returns:
-        ``(ints, floats)``: ``ints = [n, P, ctrl, kind, stiffness_output, parent (n),
-        revolute (n), len(design)]``; ``floats`` = the model's axis, rotation, translation,
-        inertia, gravity (6), armature, then sp ``(n, P)``, cB, cDm, Dl, Pq ``(n, 4)``,
+        ``(ints, floats)``: ``ints = [n, ctrl, stiffness_output, parent (n), revolute (n),
+        len(design)]``; ``floats`` = the model's axis, rotation, translation, inertia,
+        gravity (6), armature, then cB, cDm, Dl, Pq ``(n, 4)``,
         Pk ``(n, 2)``, kp, kv, ks (2), k_low, k_high, design, each raveled in C order.
     """
-    cm, kind, sp, cB, cDm, Dl = model
+    cm, sp, cB, cDm, Dl = model
     ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = control_args
     n = cB.shape[0]
-    P = sp.shape[1]
-    ints = np.concatenate([np.array([n, P, int(ctrl), int(kind), int(bool(so))]),
+    ints = np.concatenate([np.array([n, int(ctrl), int(bool(so))]),
                            cm.parent, cm.revolute, [len(design)]]).astype(np.int64)
     floats = np.concatenate([np.ravel(a) for a in (
-        cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, sp, cB, cDm,
-        Dl, Pq, Pk, kp, kv, ks, k_low, k_high, design)]).astype(np.float64)
+        cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, cB, cDm, Dl,
+        Pq, Pk, kp, kv, ks, k_low, k_high, design)]).astype(np.float64)
     return np.ascontiguousarray(ints), np.ascontiguousarray(floats)
 
 
 @njit(cache=True, error_model="numpy")
-def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, bad):
-    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, ten arguments).
+def nb_control_packed(ints, floats, stiffness, x, qd, kd, qd_next, kd_next, cstate, out, bad):
+    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, eleven arguments).
 
     Args:
         ints: The int constants of :func:`pack_control`.
         floats: Its float constants.
+        stiffness: The model's stiffness parameters (``ModelArrays.stiffness``).
         x: State ``(6n,)``.
         qd: q_d and derivatives 0..4 ``(5, n)``.
         kd: σ_d and derivatives 0..2 ``(3, n)``.
@@ -572,10 +573,8 @@ def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, ba
         The status (``OK`` or a failure code of :func:`nb_control`).
     """
     n = ints[0]
-    P = ints[1]
-    ctrl = ints[2]
-    kind = ints[3]
-    so = ints[4] != 0
+    ctrl = ints[1]
+    so = ints[2] != 0
     o = 0
     axis = floats[o:o + 3 * n].reshape((n, 3))
     o += 3 * n
@@ -589,8 +588,6 @@ def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, ba
     o += 6
     armature = floats[o:o + n]
     o += n
-    sp = floats[o:o + n * P].reshape((n, P))
-    o += n * P
     cB = floats[o:o + n]
     cDm = floats[o + n:o + 2 * n]
     Dl = floats[o + 2 * n:o + 3 * n]
@@ -607,13 +604,13 @@ def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, ba
     k_low = floats[o:o + n]
     k_high = floats[o + n:o + 2 * n]
     o += 2 * n
-    design = floats[o:o + ints[5 + 2 * n]]
-    cm = (ints[5:5 + n], ints[5 + n:5 + 2 * n], axis, rotation, translation, inertia, gravity,
+    design = floats[o:o + ints[3 + 2 * n]]
+    cm = (ints[3:3 + n], ints[3 + n:3 + 2 * n], axis, rotation, translation, inertia, gravity,
           armature)
     u = out[0:2 * n]
     err_x = out[2 * n:8 * n]
     info = out[8 * n:8 * n + 4]
-    model = ModelArrays(cm, kind, sp, cB, cDm, Dl)
+    model = ModelArrays(cm, stiffness, cB, cDm, Dl)
     status, _, _ = nb_control(ctrl, model, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low, k_high,
                               design, qd_next, kd_next, cstate, u, err_x, info, bad)
     return status

@@ -11,9 +11,9 @@ the Python ones (``meta["backend"]`` says which ran).
 What compiles:
 
 - plants: :class:`vsc.model.VariableStiffnessArm` with any stiffness model of
-  :mod:`vsc.simulation._nb_stiffness` (constant, direct, preload, antagonistic with the
-  exponential, quadratic or cubic transmission) — not a ``SecondOrderStiffness`` with user
-  callables;
+  :mod:`vsc.stiffness.registry` (constant, direct, preload, antagonistic with the
+  exponential, quadratic or cubic transmission, and any model registered later) — not a
+  ``SecondOrderStiffness`` with user callables, a user subclass or a user transmission;
 - controllers: :class:`~vsc.control.DynamicFeedbackLinearization`,
   :class:`~vsc.control.StaticFeedbackLinearization` (law (23)/(30) with the outer loop
   (35)), :class:`~vsc.control.FeedforwardController` (Sec. III) and
@@ -79,9 +79,10 @@ from vsc.exceptions import (
 )
 from vsc.simulation import _nb_control as C
 from vsc.simulation._nb_control import ModelArrays
-from vsc.simulation._nb_stiffness import CONSTANT, DIRECT, nb_fg, stiffness_tables
 from vsc.simulation._reference_grid import grid_evaluator
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
+from vsc.stiffness.kernels import joint_fg
+from vsc.stiffness.registry import kind_of
 
 __all__ = [
     "CompiledControlStep",
@@ -116,8 +117,8 @@ class CompiledSetup(NamedTuple):
 
     Attributes:
         n: Number of joints.
-        plant_model: The simulated plant's :class:`ModelArrays` (``cm, kind, sp, cB, cDm,
-            Dl``: the ``CompiledModel``, the stiffness kind code and ``(n, P)`` table, c·B,
+        plant_model: The simulated plant's :class:`ModelArrays` (``cm, stiffness, cB, cDm,
+            Dl``: the ``CompiledModel``, the stiffness parameter NamedTuple, c·B,
             c·D_m, D_l): the loop integrates its vector field.
         controller_model: The :class:`ModelArrays` of ``controller.plant``, the model the
             law uses (the same object as ``plant_model`` when the controller was built
@@ -148,7 +149,7 @@ class CompiledSetup(NamedTuple):
 
     @property
     def plant_args(self) -> tuple:
-        """The plant's arrays as the plain tuple ``(cm, kind, sp, cB, cDm, Dl)``."""
+        """The plant's arrays as the plain tuple ``(cm, stiffness, cB, cDm, Dl)``."""
         return tuple(self.plant_model)
 
     @property
@@ -231,7 +232,7 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
-        if stiffness_tables(stiffness, arm.n) is None:
+        if kind_of(stiffness) is None:
             what = type(stiffness).__name__
             if hasattr(stiffness, "transmission"):
                 what += f" with transmission {type(stiffness.transmission).__name__}"
@@ -256,27 +257,26 @@ def model_arrays(plant: Any) -> ModelArrays:
             (:func:`unsupported_reason`).
 
     Returns:
-        Its compiled model, stiffness kind and table, c·B, c·D_m and D_l.
+        Its compiled model, stiffness parameters, c·B, c·D_m and D_l.
     """
     from vsc.dynamics.compiled import compiled_model
 
     n = int(plant.n)
-    kind, sp = stiffness_tables(plant.stiffness, n)
     c = float(plant.stiffness.inertia_factor)
     cB = _array(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
     cDm = _array(c * np.asarray(plant.params.motor_damping, dtype=float), n)
     Dl = _array(plant.params.link_damping, n)
     cm = compiled_model(plant.arm.model)
     cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
-    return ModelArrays(cm, np.int64(kind), np.array(sp, order="C", copy=True), cB, cDm, Dl)
+    return ModelArrays(cm, plant.stiffness.compiled_params(n), cB, cDm, Dl)
 
 
 def _equal_arrays(a: ModelArrays, b: ModelArrays) -> bool:
     """Whether two models hold the same numbers (bit for bit)."""
-    if int(a.kind) != int(b.kind):
+    if type(a.stiffness) is not type(b.stiffness):
         return False
-    pairs = list(zip(a.cm, b.cm)) + [(a.sp, b.sp), (a.cB, b.cB), (a.cDm, b.cDm),
-                                     (a.Dl, b.Dl)]
+    pairs = list(zip(a.cm, b.cm)) + list(zip(a.stiffness, b.stiffness)) + [
+        (a.cB, b.cB), (a.cDm, b.cDm), (a.Dl, b.Dl)]
     return all(x.shape == y.shape and np.array_equal(x, y) for x, y in pairs)
 
 
@@ -307,7 +307,6 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
     else:
         controller_model = model_arrays(model)
         same = _equal_arrays(plant_model, controller_model)
-    kind = int(controller_model.kind)
 
     Pq = np.zeros((n, 4))
     Pk = np.zeros((n, 2))
@@ -315,7 +314,8 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
     kv = np.zeros(n)
     ks = np.zeros(2)
     design = np.zeros(DESIGN_SIZE)
-    stiffness_output = kind != CONSTANT
+    stiffness_input = bool(model.stiffness.has_stiffness_input)
+    stiffness_output = stiffness_input
     if isinstance(controller, MotorPDController):
         ctrl = C.MOTOR_PD
         kp[:] = controller.kp
@@ -335,7 +335,7 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
     k_low, k_high = _array(low, n), _array(high, n)
     control_args = (np.int64(ctrl), Pq, Pk, bool(stiffness_output), kp, kv, ks, k_low, k_high,
                     design)
-    k_ref = controller.k_ref if kind != CONSTANT else None
+    k_ref = controller.k_ref if stiffness_input else None
     q_order = int(controller.position_order)
     k_order = int(controller.stiffness_order) if k_ref is not None else 0
     q_ref = controller.q_ref
@@ -356,9 +356,9 @@ def _array(value: Any, n: int) -> np.ndarray:
 
 # ------------------------------------------------------------------------------- loops
 @njit(cache=True, error_model="numpy")
-def _log(kind, sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - compiled
+def _log(sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - compiled
     """Log state, input, saturation flags, σ = f g′ and σ̇ = f′ ṡ g′ + f g″ δ̇ at row i."""
-    n = sp.shape[0]
+    n = x.shape[0] // 6
     for j in range(6 * n):
         xs[i, j] = x[j]
     for j in range(2 * n):
@@ -366,7 +366,7 @@ def _log(kind, sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - c
         sat[i, j] = saturated[j]
     for j in range(n):
         s = x[4 * n + j]
-        f0, f1, f2, g0, g1, g2, g3 = nb_fg(kind, sp[j], s, x[j] - x[2 * n + j])
+        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, j, s, x[j] - x[2 * n + j])
         sk[i, 0, j] = f0 * g1
         sk[i, 1, j] = f1 * x[5 * n + j] * g1 + f0 * g2 * (x[n + j] - x[3 * n + j])
 
@@ -424,7 +424,7 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
-        _log(plant.kind, plant.sp, x, u, saturated, row0 + i, xs, us, sk, sat)
+        _log(plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
         if i == S:
             break
         t = grid[i]
@@ -541,7 +541,7 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
             counter[0] += 1
             u_held[:] = u
         if is_sample[i]:
-            _log(plant.kind, plant.sp, x, u_held, sat_held, row, xs, us, sk, sat)
+            _log(plant.stiffness, x, u_held, sat_held, row, xs, us, sk, sat)
             row += 1
         if i == P - 1:
             break
@@ -602,7 +602,16 @@ def _refresh_stale_caches() -> None:
 
     files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled,
                                                 sensing, actuation)]
-    files.append(pathlib.Path(nb_fg.__code__.co_filename))
+    # the stiffness kernels the loops inline (every registered model's file)
+    from vsc.stiffness import kernels as stiffness_kernels
+    from vsc.stiffness.registry import kinds
+
+    files.append(pathlib.Path(stiffness_kernels.__file__))
+    for kind in kinds():
+        for kernel in (kind.fg, kind.beta_gamma, kind.solve_slots):
+            path = pathlib.Path(kernel.py_func.__code__.co_filename)
+            if path not in files:
+                files.append(path)
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, _or_flags, C.nb_fl_law, C.nb_feedforward,
                    C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
@@ -670,13 +679,7 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
                                               time=t), t)
     if status == C.UNREACHABLE:
         i, sigma, low, phi = int(info[0]), float(info[1]), float(info[2]), float(info[3])
-        transmission = getattr(plant.stiffness, "transmission", None)
-        if transmission is not None:
-            exc = transmission._unreachable(i, sigma, low, math.inf, phi)
-        else:
-            lo, hi = (np.broadcast_to(b, (n,)) for b in plant.stiffness.stiffness_range)
-            exc = StiffnessRangeError(i, sigma, lo[i], hi[i])
-        return _annotated(exc, t)
+        return _annotated(plant.stiffness.slots_error(i, sigma, low, phi), t)
     if status == C.NONFINITE_INPUT:  # mid-run: simulate checked the first output itself
         from vsc.simulation.simulate import nonfinite_input_reason
 
@@ -934,19 +937,13 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             p0 = p1
             if bar is not None:
                 bar.update(float(pts[-1]))
-    kind = int(setup.plant_model.kind)
     out = {name: np.ascontiguousarray(xs[:, i * n:(i + 1) * n]) for i, name in
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
     out["dk"] = np.ascontiguousarray(sk[:, 1])
     out["tau"] = np.ascontiguousarray(us[:, :n])
     out["u_k"] = np.ascontiguousarray(us[:, n:])
-    if kind == DIRECT:
-        out["tau_k"] = out["s"].copy()
-    elif kind == CONSTANT:
-        out["tau_k"] = np.zeros((count, n))
-    else:
-        out["tau_k"] = out["u_k"].copy()
+    out["tau_k"] = np.ascontiguousarray(plant.stiffness.stiffness_command(xs, us))
     out["q_des"], out["k_des"] = setup.desired(samples)
     out["tau_saturated"] = np.ascontiguousarray(sat[:, :n])
     out["u_k_saturated"] = np.ascontiguousarray(sat[:, n:])
@@ -976,6 +973,7 @@ class CompiledControlStep:
         n = self.setup.n
         self._ints, self._floats = C.pack_control(self.setup.controller_model,
                                                   self.setup.control_args)
+        self._stiffness = self.setup.controller_model.stiffness
         # u, err_x and info in one array; bad beside it (C.nb_control_packed)
         self._out = np.zeros(8 * n + 4)
         self._bad = np.zeros(2 * n, dtype=np.int64)
@@ -994,8 +992,8 @@ class CompiledControlStep:
         the sampled-data law needs them (zeros otherwise).
         """
         qd_next, kd_next = self._no_ahead if ahead is None else ahead
-        return (self._ints, self._floats, x, qd, kd, qd_next, kd_next, self.state, self._out,
-                self._bad)
+        return (self._ints, self._floats, self._stiffness, x, qd, kd, qd_next, kd_next,
+                self.state, self._out, self._bad)
 
     def evaluate(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
                  t: float | None = None,

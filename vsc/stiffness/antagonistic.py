@@ -39,13 +39,17 @@ defaults): there the stiffness cannot be changed to first order.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsc.exceptions import ParameterError, StiffnessRangeError
 from vsc.stiffness.base import StiffnessModel, _jsonable, as_parameter
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, StiffnessKind, register
 
 __all__ = [
     "AntagonisticStiffness",
@@ -54,6 +58,9 @@ __all__ = [
     "QuadraticTransmission",
     "CubicTransmission",
     "TRANSMISSIONS",
+    "ExponentialParams",
+    "QuadraticParams",
+    "CubicParams",
 ]
 
 _REF_LOW = 13.2  # [N m/rad], ref. [8] as quoted in Sec. II of the paper
@@ -115,6 +122,30 @@ class Transmission(ABC):
     def parameters(self) -> dict[str, Any]:
         """The transmission's name and constants, JSON-able."""
 
+    #: The parameter NamedTuple of an antagonistic joint with this transmission (set by
+    #: the built-in ones; its fields are the transmission's constants, then
+    #: motor_inertia, motor_damping, scale). A subclass does not inherit it.
+    _params_class: ClassVar[type | None] = None
+
+    def compiled_params(self, n: int, motor_inertia: Any = 1.0, motor_damping: Any = 0.0,
+                        scale: Any = 1.0) -> Any:
+        """The parameter NamedTuple of an antagonistic joint with this transmission, or None.
+
+        Only the built-in transmissions (exact classes) have one; a user transmission (or
+        a subclass of a built-in one) runs on the Python path.
+
+        Args:
+            n: Number of joints.
+            motor_inertia: B [kg m²] (1 for the transmission alone).
+            motor_damping: D_m [N m s/rad] (0 for the transmission alone).
+            scale: Map scale c.
+        """
+        cls = type(self).__dict__.get("_params_class")
+        if cls is None:
+            return None
+        constants = tuple(getattr(self, name) for name in cls._fields[:-3])
+        return cls(*(column(v, n) for v in (*constants, motor_inertia, motor_damping, scale)))
+
     def _unreachable(self, i: int, sigma: float, low: float, high: float,
                      phi: float) -> StiffnessRangeError:
         return StiffnessRangeError(
@@ -124,6 +155,158 @@ class Transmission(ABC):
 
 def _close(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.allclose(a, b, rtol=1e-12, atol=1e-300))
+
+
+# --------------------------------------------------------------------------- kernels
+# Per transmission: a parameter NamedTuple (its constants, the actuator inertia B and
+# damping D_m, the map scale c) and the three per-joint kernels; eq. (41)'s stiffness side
+# β = −(h + D_m ṡ)/B, γ = 1/B is written once, in _stiffness_side.
+
+class ExponentialParams(NamedTuple):
+    """Compiled parameters of an exponential antagonistic joint, per joint ``(n,)``."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    scale: np.ndarray
+
+
+class QuadraticParams(NamedTuple):
+    """Compiled parameters of a quadratic antagonistic joint, per joint ``(n,)``."""
+
+    a1: np.ndarray
+    a2: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    scale: np.ndarray
+
+
+class CubicParams(NamedTuple):
+    """Compiled parameters of a cubic (VSA) antagonistic joint, per joint ``(n,)``."""
+
+    a1: np.ndarray
+    a2: np.ndarray
+    a3: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    b3: np.ndarray
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def _stiffness_side(p: Any, i: int, h: float, ds: float) -> tuple[float, float]:
+    """β = −(h + D_m ṡ)/B, γ = 1/B of eq. (41) for joint i."""
+    B = p.motor_inertia[i]
+    return -(h + p.motor_damping[i] * ds) / B, 1.0 / B
+
+
+@njit(cache=True, error_model="numpy")
+def exponential_fg(p: ExponentialParams, i: int, s: float,
+                   delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg``: f = c e^{as} (c the map scale), g = b sinh(cδ) and derivatives."""
+    a, b, c, m = p.a[i], p.b[i], p.c[i], p.scale[i]
+    e = math.exp(a * s)
+    sh = math.sinh(c * delta)
+    ch = math.cosh(c * delta)
+    return (e * m, a * e * m, a * a * e * m, b * sh, b * c * ch, b * c * c * sh,
+            b * c * c * c * ch)
+
+
+@njit(cache=True, error_model="numpy")
+def exponential_beta_gamma(p: ExponentialParams, i: int, delta: float, s: float,
+                           ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma`` with h = d [cosh(cδ) e^{as} − 1]."""
+    h = p.d[i] * (math.cosh(p.c[i] * delta) * math.exp(p.a[i] * s) - 1.0)
+    return _stiffness_side(p, i, h, ds)
+
+
+@njit(cache=True, error_model="numpy")
+def exponential_solve_slots(p: ExponentialParams, i: int, phi: float,
+                            sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: tanh(cδ) = c φ/σ, e^{as} = σ/(b c cosh(cδ)) (φ/c, σ/c nominal).
+
+    ``low`` of an unreachable pair is c|φ| (nominal φ).
+    """
+    m = p.scale[i]
+    phi = phi / m
+    sigma = sigma / m
+    a, b, c = p.a[i], p.b[i], p.c[i]
+    if not sigma > 0.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, c * abs(phi)
+    ratio = c * phi / sigma
+    if not abs(ratio) < 1.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, c * abs(phi)
+    delta = math.atanh(ratio) / c
+    return SLOTS_OK, delta, math.log(sigma / (b * c * math.cosh(c * delta))) / a, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def quadratic_fg(p: QuadraticParams, i: int, s: float,
+                 delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg``: f = c (a1 s + a2), g = δ."""
+    m = p.scale[i]
+    return ((p.a1[i] * s + p.a2[i]) * m, p.a1[i] * m, 0.0, delta, 1.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def quadratic_beta_gamma(p: QuadraticParams, i: int, delta: float, s: float,
+                         ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma`` with h = b1 s² + b2 δ²."""
+    h = p.b1[i] * s * s + p.b2[i] * delta * delta
+    return _stiffness_side(p, i, h, ds)
+
+
+@njit(cache=True, error_model="numpy")
+def quadratic_solve_slots(p: QuadraticParams, i: int, phi: float,
+                          sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: s = (σ − a2)/a1, δ = φ/σ (φ/c, σ/c nominal; ``low`` = 0)."""
+    m = p.scale[i]
+    phi = phi / m
+    sigma = sigma / m
+    if not sigma > 0.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, 0.0
+    return SLOTS_OK, phi / sigma, (sigma - p.a2[i]) / p.a1[i], 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_fg(p: CubicParams, i: int, s: float,
+             delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg``: f = c (a1 s² + a2 s + a3), g = δ."""
+    a1, a2, a3, m = p.a1[i], p.a2[i], p.a3[i], p.scale[i]
+    return ((a1 * s * s + a2 * s + a3) * m, (2.0 * a1 * s + a2) * m, 2.0 * a1 * m,
+            delta, 1.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_beta_gamma(p: CubicParams, i: int, delta: float, s: float,
+                     ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma`` with h = b1 s³ + b2 δ² s + b3 s."""
+    h = p.b1[i] * s ** 3 + p.b2[i] * delta * delta * s + p.b3[i] * s
+    return _stiffness_side(p, i, h, ds)
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_solve_slots(p: CubicParams, i: int, phi: float,
+                      sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: the root of a1 s² + a2 s + a3 = σ with f′ ≥ 0, δ = φ/σ.
+
+    φ/c, σ/c nominal; ``low`` of an unreachable pair is max(min f, 0).
+    """
+    m = p.scale[i]
+    phi = phi / m
+    sigma = sigma / m
+    a1, a2, a3 = p.a1[i], p.a2[i], p.a3[i]
+    disc = a2 * a2 - 4.0 * a1 * (a3 - sigma)
+    if not (sigma > 0.0 and disc >= 0.0):
+        return SLOTS_UNREACHABLE, 0.0, 0.0, max(a3 - a2 * a2 / (4.0 * a1), 0.0)
+    return SLOTS_OK, phi / sigma, (-a2 + math.sqrt(disc)) / (2.0 * a1), 0.0
 
 
 class ExponentialTransmission(Transmission):
@@ -143,6 +326,7 @@ class ExponentialTransmission(Transmission):
     """
 
     name: ClassVar[str] = "exponential"
+    _params_class: ClassVar[type | None] = ExponentialParams
     conservative_condition: ClassVar[str] = "d = 2 a b / c"
 
     def __init__(self, a: Any = 1.7, b: Any = 2.64, c: Any = 5.0, d: Any = None):
@@ -216,6 +400,7 @@ class QuadraticTransmission(Transmission):
     """
 
     name: ClassVar[str] = "quadratic"
+    _params_class: ClassVar[type | None] = QuadraticParams
     conservative_condition: ClassVar[str] = "b2 = a1"
 
     def __init__(self, a1: Any = 193.4, a2: Any = 13.2, b1: Any = 1.0, b2: Any = None):
@@ -286,6 +471,7 @@ class CubicTransmission(Transmission):
     """
 
     name: ClassVar[str] = "cubic"
+    _params_class: ClassVar[type | None] = CubicParams
     conservative_condition: ClassVar[str] = "a2 = 0 and b2 = 2 a1"
 
     def __init__(self, a1: Any = 96.7, a2: Any = 0.0, a3: Any = 13.2, b1: Any = 1.0,
@@ -513,6 +699,15 @@ class AntagonisticStiffness(StiffnessModel):
         h = self.h(q, theta, s)
         return 0.5 * (h - phi), 0.5 * (h + phi)
 
+    def slots_error(self, joint: int, sigma: float, low: float,
+                    phi: float) -> StiffnessRangeError:
+        """The transmission's error for an unreachable (φ, σ) (``low`` from its solve)."""
+        return self.transmission._unreachable(joint, sigma, low, np.inf, phi)
+
+    def _compiled_params(self, n: int) -> Any:
+        return self.transmission.compiled_params(n, self.motor_inertia, self.motor_damping,
+                                                 self._map_scale)
+
     def parameters(self) -> dict[str, Any]:
         """Kind, transmission constants, B, D_m and range."""
         return {"kind": self.kind, "transmission": self.transmission.parameters(),
@@ -520,3 +715,14 @@ class AntagonisticStiffness(StiffnessModel):
                 "motor_damping": _jsonable(self.motor_damping),
                 "stiffness_min": _jsonable(self.stiffness_min),
                 "stiffness_max": _jsonable(self.stiffness_max)}
+
+
+KINDS = (
+    register(StiffnessKind("antagonistic/exponential", AntagonisticStiffness, ExponentialParams,
+                           exponential_fg, exponential_beta_gamma, exponential_solve_slots)),
+    register(StiffnessKind("antagonistic/quadratic", AntagonisticStiffness, QuadraticParams,
+                           quadratic_fg, quadratic_beta_gamma, quadratic_solve_slots)),
+    register(StiffnessKind("antagonistic/cubic", AntagonisticStiffness, CubicParams,
+                           cubic_fg, cubic_beta_gamma, cubic_solve_slots)),
+)
+"""The compiled families of :class:`AntagonisticStiffness`, one per built-in transmission."""

@@ -19,10 +19,13 @@ from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
 from vsc.exceptions import ParameterError, ShapeError, StiffnessRangeError
+from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE
 
-__all__ = ["StiffnessModel", "LinearSpringModel", "as_parameter"]
+__all__ = ["StiffnessModel", "LinearSpringModel", "as_parameter", "linear_spring_fg",
+           "linear_spring_solve_slots"]
 
 
 def as_parameter(name: str, value: Any, *, positive: bool = False,
@@ -73,8 +76,78 @@ class StiffnessModel(ABC):
 
     kind: ClassVar[str] = "abstract"
     inertia_factor: ClassVar[float] = 1.0
+    #: Whether the stiffness input u_k acts on the model (False for constant stiffness).
+    has_stiffness_input: ClassVar[bool] = True
     #: The map scale c of every model built by its constructor (see :meth:`with_map_scale`).
     _map_scale: Any = 1.0
+
+    # ------------------------------------------------------------------ compiled form
+    def compiled_params(self, n: int) -> Any:
+        """The numba parameter NamedTuple of this model for n joints, or None.
+
+        None means the model has no compiled form (user callables, a user subclass, a
+        user transmission; see :func:`vsc.stiffness.registry.kind_of`): simulations of
+        it run on the Python path.
+
+        Args:
+            n: Number of joints (scalar parameters are broadcast to it).
+
+        Returns:
+            The parameter NamedTuple of the model's :class:`~vsc.stiffness.registry.
+            StiffnessKind` (fresh ``(n,)`` float64 arrays), or None.
+        """
+        from vsc.stiffness.registry import kind_of
+
+        return None if kind_of(self) is None else self._compiled_params(n)
+
+    def _compiled_params(self, n: int) -> Any:
+        """The parameter NamedTuple for n joints, or None (override with a compiled form).
+
+        Also used by the built-in models' own Python methods, which call their kernels;
+        unlike :meth:`compiled_params` it does not ask the registry whether the instance's
+        exact class is registered.
+        """
+        return None
+
+    # ------------------------------------------------------------------ capabilities
+    #: Which exact linearization applies to the arm (Table II of the paper): "static"
+    #: (u_k enters s̈ directly, law (23)) or "dynamic" (k = τ_k is algebraic and needs the
+    #: dynamic extension of Sec. IV-B, law (30); :class:`~vsc.stiffness.DirectStiffness`).
+    linearization: ClassVar[str] = "static"
+
+    def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The physical stiffness command τ_k at state x under input u, for logging.
+
+        The default is u_k itself (the second-order model's τ_k, or τ_α + τ_β of an
+        antagonistic joint).
+
+        Args:
+            x: The state ``(..., 6n)`` (rows of states allowed).
+            u: The input [τ; u_k] ``(..., 2n)``.
+
+        Returns:
+            τ_k, shape ``(..., n)`` (a new array).
+        """
+        u = np.asarray(u, dtype=float)
+        n = u.shape[-1] // 2
+        return np.array(u[..., n:], dtype=float)
+
+    def slots_error(self, joint: int, sigma: float, low: float,
+                    phi: float) -> StiffnessRangeError:
+        """The error of an unreachable (φ, σ) in :meth:`solve_slots` (and its compiled form).
+
+        Args:
+            joint: The joint's index.
+            sigma: The stiffness asked for [N m/rad].
+            low: The bound the ``solve_slots`` kernel reported.
+            phi: The elastic torque asked for [N m].
+
+        Returns:
+            A :class:`~vsc.exceptions.StiffnessRangeError` with the model's valid range.
+        """
+        lo, hi = (np.atleast_1d(np.asarray(b, dtype=float)) for b in self.stiffness_range)
+        return StiffnessRangeError(joint, sigma, lo[joint if lo.size > 1 else 0],
+                                   hi[joint if hi.size > 1 else 0])
 
     # ------------------------------------------------------------------ map scale
     @property
@@ -355,6 +428,26 @@ class StiffnessModel(ABC):
         if len(sizes) > 1:
             raise ParameterError("per-joint parameters", sorted(sizes),
                                  "arrays of one common length n (or scalars)")
+
+
+@njit(cache=True, error_model="numpy")
+def linear_spring_fg(p: Any, i: int, s: float,
+                     delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg`` of a linear spring: f = c s, f′ = c, f″ = 0; g = δ, g′ = 1, g″ = g‴ = 0.
+
+    ``p`` is any parameter NamedTuple with the map scale c in its field ``scale``.
+    """
+    m = p.scale[i]
+    return (s * m, m, 0.0, delta, 1.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def linear_spring_solve_slots(p: Any, i: int, phi: float,
+                              sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots`` of a linear spring: δ = φ/σ, s = σ/c (unreachable if σ ≤ 0)."""
+    if not sigma > 0.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, 0.0
+    return SLOTS_OK, phi / sigma, sigma / p.scale[i], 0.0
 
 
 class LinearSpringModel(StiffnessModel):

@@ -2,13 +2,47 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
-from vsc.stiffness.base import LinearSpringModel, _jsonable, as_parameter
+from vsc.stiffness.base import (
+    LinearSpringModel,
+    _jsonable,
+    as_parameter,
+    linear_spring_fg,
+)
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import SLOTS_OK, StiffnessKind, register
 
-__all__ = ["ConstantStiffness"]
+__all__ = ["ConstantStiffness", "ConstantParams"]
+
+
+class ConstantParams(NamedTuple):
+    """Compiled parameters of :class:`ConstantStiffness`, per joint ``(n,)``.
+
+    Attributes:
+        k: Joint stiffness k [N m/rad].
+        scale: Map scale c.
+    """
+
+    k: np.ndarray
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def constant_beta_gamma(p: ConstantParams, i: int, delta: float, s: float,
+                        ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma``: β = 0, γ = 0 (the stiffness does not move)."""
+    return 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def constant_solve_slots(p: ConstantParams, i: int, phi: float,
+                         sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: δ = φ/(c k), s = k (σ is not read: it must be c k)."""
+    return SLOTS_OK, phi / (p.k[i] * p.scale[i]), p.k[i], 0.0
 
 
 class ConstantStiffness(LinearSpringModel):
@@ -27,6 +61,7 @@ class ConstantStiffness(LinearSpringModel):
     """
 
     kind: ClassVar[str] = "constant"
+    has_stiffness_input: ClassVar[bool] = False
 
     def __init__(self, k: Any, rtol: float = 1e-9):
         self.k = as_parameter("k", k, positive=True)
@@ -65,6 +100,18 @@ class ConstantStiffness(LinearSpringModel):
         k = np.broadcast_to(self.k, sigma.shape).copy()
         return q - phi / (k * self._map_scale), k
 
+    def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Zeros ``(..., n)``: a constant stiffness has no stiffness command."""
+        u = np.asarray(u, dtype=float)
+        return np.zeros((*u.shape[:-1], u.shape[-1] // 2))
+
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "constant", "k": ...}``."""
         return {"kind": self.kind, "k": _jsonable(self.k)}
+
+    def _compiled_params(self, n: int) -> ConstantParams:
+        return ConstantParams(column(self.k, n), column(self._map_scale, n))
+
+
+KIND = register(StiffnessKind("constant", ConstantStiffness, ConstantParams, linear_spring_fg,
+                              constant_beta_gamma, constant_solve_slots))

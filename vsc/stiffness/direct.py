@@ -2,13 +2,33 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
-from vsc.stiffness.base import LinearSpringModel
+from vsc.stiffness.base import LinearSpringModel, linear_spring_fg, linear_spring_solve_slots
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import StiffnessKind, register
 
-__all__ = ["DirectStiffness"]
+__all__ = ["DirectStiffness", "DirectParams"]
+
+
+class DirectParams(NamedTuple):
+    """Compiled parameters of :class:`DirectStiffness`, per joint ``(n,)``.
+
+    Attributes:
+        scale: Map scale c.
+    """
+
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def direct_beta_gamma(p: DirectParams, i: int, delta: float, s: float,
+                      ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma``: β = 0, γ = 1 (the slot is the double integrator τ̈_k = u_k)."""
+    return 0.0, 1.0
 
 
 class DirectStiffness(LinearSpringModel):
@@ -30,6 +50,13 @@ class DirectStiffness(LinearSpringModel):
     """
 
     kind: ClassVar[str] = "direct"
+    linearization: ClassVar[str] = "dynamic"
+
+    def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The k slot of x ``(..., n)``: the dynamic extension's integrators hold τ_k there."""
+        x = np.asarray(x, dtype=float)
+        n = x.shape[-1] // 6
+        return np.array(x[..., 4 * n:5 * n], dtype=float)
 
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -40,3 +67,10 @@ class DirectStiffness(LinearSpringModel):
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "direct", "stiffness_min": ..., "stiffness_max": ...}``."""
         return {"kind": self.kind, **self._range_parameters()}
+
+    def _compiled_params(self, n: int) -> DirectParams:
+        return DirectParams(column(self._map_scale, n))
+
+
+KIND = register(StiffnessKind("direct", DirectStiffness, DirectParams, linear_spring_fg,
+                              direct_beta_gamma, linear_spring_solve_slots))

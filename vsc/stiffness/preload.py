@@ -2,14 +2,45 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
-from vsc.stiffness.base import _jsonable, as_parameter
+from vsc.stiffness.base import (
+    _jsonable,
+    as_parameter,
+    linear_spring_fg,
+    linear_spring_solve_slots,
+)
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import StiffnessKind, register
 from vsc.stiffness.second_order import SecondOrderStiffness
 
-__all__ = ["PreloadMechanism"]
+__all__ = ["PreloadMechanism", "PreloadParams"]
+
+
+class PreloadParams(NamedTuple):
+    """Compiled parameters of :class:`PreloadMechanism`, per joint ``(n,)``.
+
+    Attributes:
+        inertia: J_k.
+        damping: c_k.
+        reaction: ε.
+        scale: Map scale c.
+    """
+
+    inertia: np.ndarray
+    damping: np.ndarray
+    reaction: np.ndarray
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def preload_beta_gamma(p: PreloadParams, i: int, delta: float, s: float,
+                       ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma``: β = −(c_k k̇ + ε δ²)/J_k, γ = 1/J_k."""
+    return -(p.damping[i] * ds + p.reaction[i] * delta * delta) / p.inertia[i], 1.0 / p.inertia[i]
 
 
 class PreloadMechanism(SecondOrderStiffness):
@@ -75,3 +106,11 @@ class PreloadMechanism(SecondOrderStiffness):
         return {"kind": self.kind, "inertia": _jsonable(self.inertia),
                 "damping": _jsonable(self.damping), "reaction": _jsonable(self.reaction),
                 **self._range_parameters()}
+
+    def _compiled_params(self, n: int) -> PreloadParams:
+        return PreloadParams(column(self.inertia, n), column(self.damping, n),
+                             column(self.reaction, n), column(self._map_scale, n))
+
+
+KIND = register(StiffnessKind("preload", PreloadMechanism, PreloadParams, linear_spring_fg,
+                              preload_beta_gamma, linear_spring_solve_slots))
