@@ -644,19 +644,8 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
         params, motor_inertia=params.motor_inertia * motor_f,
         motor_damping=params.motor_damping * damping_f,
         link_damping=params.link_damping * link_damping_f)
-    model_stiffness = plant.stiffness
-    from vsc.stiffness import AntagonisticStiffness
-
-    if isinstance(model_stiffness, AntagonisticStiffness):
-        rebuilt = type(model_stiffness)(
-            model_stiffness.transmission,
-            motor_inertia=np.broadcast_to(model_stiffness.motor_inertia, (n,)) * motor_f,
-            motor_damping=np.broadcast_to(model_stiffness.motor_damping, (n,)) * damping_f,
-            stiffness_min=model_stiffness.stiffness_min,
-            stiffness_max=model_stiffness.stiffness_max)
-        if np.any(model_stiffness.map_scale != 1.0):
-            rebuilt = rebuilt.with_map_scale(model_stiffness.map_scale)
-        model_stiffness = rebuilt
+    # a model with actuator constants of its own (an antagonistic joint's B, D_m) scales them
+    model_stiffness = plant.stiffness.with_actuator_scale(motor_f, damping_f)
     if np.any(stiffness_f != 1.0):
         model_stiffness = model_stiffness.with_map_scale(stiffness_f)
         params = dataclasses.replace(

@@ -208,10 +208,20 @@ __all__ = [
     "run_scenario",
 ]
 
-#: The stiffness models a scenario can name (``second_order`` is ``preload``).
-STIFFNESS_MODELS: tuple[str, ...] = (
-    "constant", "direct", "second_order", "preload", "antagonistic",
-)
+def _stiffness_models() -> dict[str, type]:
+    """Scenario name → model class of every registered stiffness model (and its aliases)."""
+    from vsc.stiffness.registry import kinds
+
+    out: dict[str, type] = {}
+    for kind in kinds():
+        for name in (kind.model.kind, *kind.model.scenario_aliases):
+            out.setdefault(name, kind.model)
+    return out
+
+
+#: The stiffness models a scenario can name (``second_order`` is ``preload``): every model
+#: of :mod:`vsc.stiffness.registry`.
+STIFFNESS_MODELS: tuple[str, ...] = tuple(_stiffness_models())
 
 #: The ``method`` values of a ``[controller] gains`` table.
 CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
@@ -219,8 +229,6 @@ CONTROLLER_GAIN_METHODS: tuple[str, ...] = ("care", "poles")
 _TOP_KEYS = ("name", "description", "robot", "stiffness", "controller", "references",
              "simulation", "initial", "plant", "actuation", "sensing")
 _ROBOT_KEYS = ("source", "lock", "vsa", "allow_external_meshes")
-_RANGE_KEYS = ("stiffness_min", "stiffness_max")
-_PRELOAD_KEYS = ("inertia", "damping", "reaction") + _RANGE_KEYS
 _SIMULATION_KEYS = ("duration", "mode", "control_period", "integrator", "dt", "rtol", "atol",
                     "sample_period")
 _INITIAL_KEYS = ("from_reference", "q", "k", "perturbation")
@@ -560,7 +568,7 @@ class Scenario:
                               "(a list of per-joint reference tables, or one table)")
         built: dict[str, list[Any]] = {}
         q_ref = _check_reference(check, refs["q"], "references.q", built)
-        constant = stiffness["model"] == "constant"
+        constant = not _stiffness_models()[stiffness["model"]].has_stiffness_input
         if constant and "k" in refs:
             raise check.error("references.k", "a constant-stiffness model has no stiffness "
                               "reference: remove references.k (or choose another model)")
@@ -674,8 +682,9 @@ class Scenario:
             raise check.error(key, _message(exc) + hint) from exc
 
         stiffness = self._build_stiffness(check, params, n)
-        overrides = {k: self.stiffness[k] for k in _RANGE_KEYS if k in self.stiffness}
-        if overrides and self.stiffness["model"] != "antagonistic":
+        overrides = {k: self.stiffness[k] for k in ("stiffness_min", "stiffness_max")
+                     if k in self.stiffness}
+        if overrides and type(stiffness).uses_vsa_range:
             low = np.broadcast_to(np.asarray(overrides.get("stiffness_min",
                                                            params.stiffness_min), float), (n,))
             high = np.broadcast_to(np.asarray(overrides.get("stiffness_max",
@@ -747,27 +756,10 @@ class Scenario:
         return TimeScaled(q_ref, scale.factor), k_scaled, scale.factor * duration
 
     def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
-        from vsc import stiffness as models
-
         spec = dict(self.stiffness)
-        kind = spec.pop("model")
+        model = _stiffness_models()[spec.pop("model")]
         try:
-            if kind == "constant":
-                k = spec.get("k", params.stiffness_nominal)
-                return models.ConstantStiffness(k)
-            if kind == "direct":
-                return models.DirectStiffness(spec.get("stiffness_min", params.stiffness_min),
-                                              spec.get("stiffness_max", params.stiffness_max))
-            if kind in ("preload", "second_order"):
-                spec.setdefault("stiffness_min", params.stiffness_min)
-                spec.setdefault("stiffness_max", params.stiffness_max)
-                return models.PreloadMechanism(**spec)
-            name = spec.pop("transmission", "exponential")
-            limits = {k: spec.pop(k) for k in _RANGE_KEYS if k in spec}
-            transmission = models.TRANSMISSIONS[name](**spec) if spec else name
-            return models.AntagonisticStiffness(
-                transmission, motor_inertia=params.motor_inertia,
-                motor_damping=params.motor_damping, **limits)
+            return model.from_scenario(spec, params)
         except VscError as exc:
             key = f"stiffness.{exc.name}" if isinstance(exc, ParameterError) else "stiffness"
             if key != "stiffness" and key.split(".", 1)[1] not in self.stiffness:
@@ -873,33 +865,21 @@ def _message(exc: BaseException) -> str:
 
 
 def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
-    from vsc.stiffness import TRANSMISSIONS
-
-    model = check.string(table.get("model", "direct"), "stiffness.model", STIFFNESS_MODELS)
-    out: dict[str, Any] = {"model": model}
-    if model == "constant":
-        allowed: tuple[str, ...] = ("model", "k")
-    elif model == "direct":
-        allowed = ("model",) + _RANGE_KEYS
-    elif model in ("preload", "second_order"):
-        allowed = ("model",) + _PRELOAD_KEYS
-    else:
-        name = check.string(table.get("transmission", "exponential"),
-                            "stiffness.transmission", tuple(TRANSMISSIONS))
-        out["transmission"] = name
-        constants = tuple(p for p in inspect.signature(TRANSMISSIONS[name].__init__).parameters
-                          if p != "self")
-        allowed = ("model", "transmission") + _RANGE_KEYS + constants
-    check.keys(table, allowed, "stiffness")
+    models = _stiffness_models()
+    name = check.string(table.get("model", "direct"), "stiffness.model", tuple(models))
+    model = models[name]
+    out: dict[str, Any] = {"model": name}
+    # choices first (the other keys may depend on them: a transmission's constants)
+    for key, rule in model.scenario_keys(table).items():
+        if isinstance(rule, tuple):
+            out[key] = check.string(table.get(key, rule[0]), f"stiffness.{key}", rule)
+    rules = model.scenario_keys({**table, **out})
+    check.keys(table, ("model", *rules), "stiffness")
+    signs = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True}}
     for key, value in table.items():
-        if key in ("model", "transmission"):
+        if key == "model" or isinstance(rules[key], tuple):
             continue
-        if key in ("damping", "reaction"):
-            out[key] = check.numbers(value, f"stiffness.{key}", nonnegative=True)
-        elif key in _RANGE_KEYS or key in ("k", "inertia"):
-            out[key] = check.numbers(value, f"stiffness.{key}", positive=True)
-        else:
-            out[key] = check.numbers(value, f"stiffness.{key}")
+        out[key] = check.numbers(value, f"stiffness.{key}", **signs.get(rules[key], {}))
     return out
 
 

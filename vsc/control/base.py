@@ -22,13 +22,12 @@ def check_controller_arguments(plant, q_ref, k_ref, needs_q_ref: bool = True) ->
             reference is not a Reference, ``q_ref`` is None (when needed), or ``k_ref``
             is None while the plant's stiffness is variable.
     """
-    from vsc.stiffness import ConstantStiffness
-
     check_plant(plant)
     check_reference("q_ref", q_ref, optional=not needs_q_ref)
     check_reference("k_ref", k_ref, optional=True)
     stiffness = getattr(plant, "stiffness", None)
-    if k_ref is None and stiffness is not None and not isinstance(stiffness, ConstantStiffness):
+    if (k_ref is None and stiffness is not None
+            and getattr(stiffness, "has_stiffness_input", True)):
         raise ArgumentTypeError("k_ref", k_ref, f"a stiffness reference σ_d(t) [N m/rad]: "
                                 f"the plant's {type(stiffness).__name__} has variable "
                                 "stiffness (None is only for ConstantStiffness)")
@@ -43,19 +42,13 @@ def stiffness_command(plant, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         u: The input [τ; u_k], ``(2n,)``.
 
     Returns:
-        For the direct model k = τ_k (eq. (6)): the k slot of x, since the dynamic
-        extension's integrators hold τ_k there. For a constant stiffness: zeros.
-        Otherwise u_k (the second-order model's τ_k, or τ_α + τ_β of an
-        antagonistic joint), shape ``(n,)``.
+        The stiffness model's :meth:`~vsc.stiffness.StiffnessModel.stiffness_command`:
+        for the direct model k = τ_k (eq. (6)) the k slot of x, since the dynamic
+        extension's integrators hold τ_k there; for a constant stiffness zeros;
+        otherwise u_k (the second-order model's τ_k, or τ_α + τ_β of an antagonistic
+        joint), shape ``(n,)``.
     """
-    from vsc.stiffness import ConstantStiffness, DirectStiffness
-
-    n = plant.n
-    if isinstance(plant.stiffness, DirectStiffness):
-        return np.array(x[4 * n:5 * n], dtype=float)
-    if isinstance(plant.stiffness, ConstantStiffness):
-        return np.zeros(n)
-    return np.array(u[n:], dtype=float)
+    return plant.stiffness.stiffness_command(x, u)
 
 
 class Controller(ABC):

@@ -43,10 +43,8 @@ class MotorPDController(Controller):
     def __init__(self, plant, q_ref, k_ref=None, kp=None, kd=None,
                  motor_bandwidth: float = 300.0, motor_damping_ratio: float = 1.0,
                  stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0):
-        from vsc.stiffness import ConstantStiffness
-
         check_plant(plant)
-        self._constant = isinstance(plant.stiffness, ConstantStiffness)
+        self._constant = not getattr(plant.stiffness, "has_stiffness_input", True)
         if self._constant:
             self.stiffness_order = 0
             k_ref = None

@@ -32,7 +32,4 @@ class DynamicFeedbackLinearization(FeedbackLinearizationController):
 
     name = "dynamic_fl"
 
-    @classmethod
-    def _compatible_classes(cls) -> tuple:
-        from vsc.stiffness import DirectStiffness
-        return (DirectStiffness,)
+    linearization = "dynamic"

@@ -15,8 +15,9 @@ from vsc.exceptions import ArgumentTypeError, IncompatibleControllerError
 class FeedbackLinearizationController(Controller):
     """Exact linearization plus the outer loop (35): q⁽⁴⁾ = v_q, σ̈ = v_k.
 
-    Subclasses say which stiffness models they accept (``compatible``) and
-    which controller to suggest otherwise.
+    Subclasses say which linearization they implement (:attr:`linearization`); a stiffness
+    model is accepted when its own ``linearization`` capability names the same one
+    (:attr:`vsc.stiffness.StiffnessModel.linearization`).
 
     Args:
         plant: The arm.
@@ -29,8 +30,8 @@ class FeedbackLinearizationController(Controller):
             law can linearize.
     """
 
-    compatible: tuple = ()
-    suggestion: str = ""
+    #: The linearization the law implements ("static" or "dynamic").
+    linearization: str = ""
 
     def __init__(self, plant, q_ref, k_ref, gains: OuterLoopGains | None = None):
         check_plant(plant)
@@ -38,7 +39,7 @@ class FeedbackLinearizationController(Controller):
             raise ArgumentTypeError("gains", gains, "an OuterLoopGains (vsc.control."
                                     "paper_gains(n), care_gains(n, ...) or "
                                     "pole_placement_gains(n, ...)) or None")
-        if not isinstance(plant.stiffness, self._compatible_classes()):
+        if getattr(plant.stiffness, "linearization", None) != self.linearization:
             raise IncompatibleControllerError(
                 type(self).__name__, type(plant.stiffness).__name__,
                 self._suggest(plant.stiffness))
@@ -47,14 +48,9 @@ class FeedbackLinearizationController(Controller):
         self.linearizer = Linearizer(plant)
         self._stiffness_output = self._has_stiffness_output()
 
-    @classmethod
-    def _compatible_classes(cls) -> tuple:
-        raise NotImplementedError
-
     @staticmethod
     def _suggest(model) -> str:
-        from vsc.stiffness import DirectStiffness
-        if isinstance(model, DirectStiffness):
+        if getattr(model, "linearization", None) == "dynamic":
             return "DynamicFeedbackLinearization (Sec. IV-B), which adds the double integrator"
         return ("StaticFeedbackLinearization (Sec. IV-A), which handles second-order, "
                 "antagonistic and constant stiffness models")

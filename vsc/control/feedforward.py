@@ -78,8 +78,6 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
         SingularDecouplingError: If the 2×2 system of step 3 is singular.
         StiffnessRangeError: If σ_d leaves the stiffness model's range.
     """
-    from vsc.stiffness import ConstantStiffness
-
     model = plant.stiffness
     n = plant.n
     c = float(model.inertia_factor)
@@ -92,7 +90,7 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
     dphi = -(td.dtau + Dl * ddq)
     ddphi = -(td.ddtau + Dl * d3q)
 
-    constant = isinstance(model, ConstantStiffness)
+    constant = not model.has_stiffness_input
     if constant:
         s = np.asarray(model.k, dtype=float) * np.ones(n)
         sigma_d = None

@@ -109,9 +109,7 @@ class SampledDataController(Controller):
                  motor_poles: Sequence[float] = (-500.0, -700.0),
                  integrator_pole: float = -30.0,
                  stiffness_gains: Sequence[float] = PAPER_STIFFNESS_GAINS):
-        from vsc.stiffness import ConstantStiffness
-
-        if isinstance(plant.stiffness, ConstantStiffness):
+        if not getattr(plant.stiffness, "has_stiffness_input", True):
             raise IncompatibleControllerError(
                 type(self).__name__, type(plant.stiffness).__name__,
                 "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "

@@ -18,32 +18,28 @@ class StaticFeedbackLinearization(FeedbackLinearizationController):
     it reduces to the classic elastic-joint linearization of q alone (Spong 1987).
 
     Args:
-        plant: The arm (SecondOrderStiffness, AntagonisticStiffness or ConstantStiffness).
+        plant: The arm (a stiffness model whose ``linearization`` is "static": second
+            order, antagonistic, constant, ...).
         q_ref: Desired link positions q_d(t) [rad], C⁴.
         k_ref: Desired joint stiffness σ_d(t) [N m/rad], C² (None for constant stiffness).
         gains: Outer-loop gains (default: the paper's Sec. V gains).
 
     Raises:
-        IncompatibleControllerError: For the direct model k = τ_k (use
-            DynamicFeedbackLinearization).
+        IncompatibleControllerError: For the direct model k = τ_k (linearization
+            "dynamic": use DynamicFeedbackLinearization).
         SingularDecouplingError: When called at a state where Q is singular.
     """
 
     name = "static_fl"
 
     def __init__(self, plant, q_ref, k_ref=None, gains=None):
-        from vsc.stiffness import ConstantStiffness
         check_plant(plant)
-        if isinstance(plant.stiffness, ConstantStiffness):
+        if not getattr(plant.stiffness, "has_stiffness_input", True):
             self.stiffness_order = 0
             k_ref = None
         super().__init__(plant, q_ref, k_ref, gains)
 
-    @classmethod
-    def _compatible_classes(cls) -> tuple:
-        from vsc.stiffness import AntagonisticStiffness, ConstantStiffness, SecondOrderStiffness
-        return (SecondOrderStiffness, AntagonisticStiffness, ConstantStiffness)
+    linearization = "static"
 
     def _has_stiffness_output(self) -> bool:
-        from vsc.stiffness import ConstantStiffness
-        return not isinstance(self.plant.stiffness, ConstantStiffness)
+        return bool(self.plant.stiffness.has_stiffness_input)

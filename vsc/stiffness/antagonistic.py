@@ -39,6 +39,7 @@ defaults): there the stiffness cannot be changed to first order.
 
 from __future__ import annotations
 
+import inspect
 import math
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, NamedTuple
@@ -48,7 +49,7 @@ from numba import njit
 
 from vsc.exceptions import ParameterError, StiffnessRangeError
 from vsc.stiffness.base import StiffnessModel, _jsonable, as_parameter
-from vsc.stiffness.kernels import column
+from vsc.stiffness.kernels import column, evaluate_beta_gamma, evaluate_fg, evaluate_slots
 from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, StiffnessKind, register
 
 __all__ = [
@@ -146,6 +147,46 @@ class Transmission(ABC):
         constants = tuple(getattr(self, name) for name in cls._fields[:-3])
         return cls(*(column(v, n) for v in (*constants, motor_inertia, motor_damping, scale)))
 
+    # The built-in transmissions' f, g, h and solve call their kernels (below) with
+    # B = 1, D_m = 0 and c = 1; a subclass inherits these wrappers (not the compiled form).
+    def _kernel_params(self, n: int) -> Any:
+        cache = self.__dict__.get("_kernel_cache")
+        if cache is None or cache[0] != n:
+            cls = type(self)._params_class
+            constants = tuple(getattr(self, name) for name in cls._fields[:-3])
+            cache = (n, cls(*(column(v, n) for v in (*constants, 1.0, 0.0, 1.0))))
+            self.__dict__["_kernel_cache"] = cache
+        return cache[1]
+
+    def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
+        sizes = {v.size for v in vars(self).values()
+                 if isinstance(v, np.ndarray) and v.ndim == 1 and v.size > 1}
+        extra = [np.empty(sizes.pop())] if len(sizes) == 1 else []
+        out = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays), *extra)
+        return out[:len(arrays)]
+
+    def _kernel_f(self, s: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = evaluate_fg(self._kernel_params, *self._joint_arrays(s, 0.0))
+        return out[0], out[1], out[2]
+
+    def _kernel_g(self, delta: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        out = evaluate_fg(self._kernel_params, *self._joint_arrays(0.0, delta))
+        return out[3], out[4], out[5], out[6]
+
+    def _kernel_h(self, delta: Any, s: Any) -> np.ndarray:
+        # with B = 1, D_m = 0 and ṡ = 0 the kernel's β = −(h + 0)/1 is exactly −h
+        return -evaluate_beta_gamma(self._kernel_params,
+                                    *self._joint_arrays(delta, s, 0.0))[0]
+
+    def _kernel_solve(self, phi: Any, sigma: Any) -> tuple[np.ndarray, np.ndarray]:
+        phi, sigma = self._joint_arrays(phi, sigma)
+        status, (delta, s, low) = evaluate_slots(self._kernel_params, phi, sigma)
+        bad = np.flatnonzero(status)
+        if bad.size:
+            i = int(bad[0])
+            raise self._unreachable(i, sigma.flat[i], low.flat[i], np.inf, phi.flat[i])
+        return delta, s
+
     def _unreachable(self, i: int, sigma: float, low: float, high: float,
                      phi: float) -> StiffnessRangeError:
         return StiffnessRangeError(
@@ -201,10 +242,23 @@ class CubicParams(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
+def stiffness_side(h: Any, motor_inertia: Any, motor_damping: Any,
+                   ds: Any) -> tuple[Any, Any]:
+    """β = −(h + D_m ṡ)/B, γ = 1/B of eq. (41): scalars in the kernels, arrays from Python.
+
+    Args:
+        h: The stiffness-side load h(δ, s) [N m].
+        motor_inertia: B [kg m²].
+        motor_damping: D_m [N m s/rad].
+        ds: ṡ [rad/s].
+    """
+    return -(h + motor_damping * ds) / motor_inertia, 1.0 / motor_inertia
+
+
+@njit(cache=True, error_model="numpy")
 def _stiffness_side(p: Any, i: int, h: float, ds: float) -> tuple[float, float]:
-    """β = −(h + D_m ṡ)/B, γ = 1/B of eq. (41) for joint i."""
-    B = p.motor_inertia[i]
-    return -(h + p.motor_damping[i] * ds) / B, 1.0 / B
+    """:func:`stiffness_side` for joint i of a parameter NamedTuple."""
+    return stiffness_side(h, p.motor_inertia[i], p.motor_damping[i], ds)
 
 
 @njit(cache=True, error_model="numpy")
@@ -339,31 +393,19 @@ class ExponentialTransmission(Transmission):
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor e^{as} with f′ = a e^{as}, f″ = a² e^{as}."""
-        e = np.exp(self.a * s)
-        return e, self.a * e, self.a * self.a * e
+        return self._kernel_f(s)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function b sinh(cδ) and its first three derivatives."""
-        sh = np.sinh(self.c * delta)
-        ch = np.cosh(self.c * delta)
-        b, c = self.b, self.c
-        return b * sh, b * c * ch, b * c * c * sh, b * c ** 3 * ch
+        return self._kernel_g(delta)
 
     def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Stiffness-side load d [cosh(cδ) e^{as} − 1] in [N m]."""
-        return self.d * (np.cosh(self.c * delta) * np.exp(self.a * s) - 1.0)
+        return self._kernel_h(delta, s)
 
     def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed form: tanh(cδ) = c φ/σ, then e^{as} = σ/(b c cosh(cδ))."""
-        c = np.broadcast_to(self.c, sigma.shape)
-        ratio = c * phi / np.where(sigma > 0.0, sigma, 1.0)
-        bad = np.flatnonzero(~(sigma > 0.0) | ~(np.abs(ratio) < 1.0))
-        if bad.size:
-            i = int(bad[0])
-            raise self._unreachable(i, sigma[i], c[i] * abs(phi[i]), np.inf, phi[i])
-        delta = np.arctanh(ratio) / self.c
-        s = np.log(sigma / (self.b * self.c * np.cosh(self.c * delta))) / self.a
-        return delta, s
+        return self._kernel_solve(phi, sigma)
 
     def is_conservative(self) -> bool:
         """True if d = 2ab/c."""
@@ -413,25 +455,19 @@ class QuadraticTransmission(Transmission):
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor a1 s + a2 with f′ = a1, f″ = 0."""
-        s = np.asarray(s, dtype=float)
-        return self.a1 * s + self.a2, np.broadcast_to(self.a1, s.shape).copy(), np.zeros_like(s)
+        return self._kernel_f(s)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ (linear spring) and its derivatives."""
-        delta = np.asarray(delta, dtype=float)
-        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+        return self._kernel_g(delta)
 
     def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Stiffness-side load b1 s² + b2 δ² in [N m]."""
-        return self.b1 * s * s + self.b2 * delta * delta
+        return self._kernel_h(delta, s)
 
     def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed form: s = (σ − a2)/a1, δ = φ/σ."""
-        bad = np.flatnonzero(~(sigma > 0.0))
-        if bad.size:
-            i = int(bad[0])
-            raise self._unreachable(i, sigma[i], 0.0, np.inf, phi[i])
-        return phi / sigma, (sigma - self.a2) / self.a1
+        return self._kernel_solve(phi, sigma)
 
     def is_conservative(self) -> bool:
         """True if b2 = a1."""
@@ -485,32 +521,19 @@ class CubicTransmission(Transmission):
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor a1 s² + a2 s + a3 with f′ = 2 a1 s + a2, f″ = 2 a1."""
-        s = np.asarray(s, dtype=float)
-        return (self.a1 * s * s + self.a2 * s + self.a3, 2.0 * self.a1 * s + self.a2,
-                np.broadcast_to(2.0 * self.a1, s.shape).copy())
+        return self._kernel_f(s)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ (linear spring) and its derivatives."""
-        delta = np.asarray(delta, dtype=float)
-        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+        return self._kernel_g(delta)
 
     def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Stiffness-side load b1 s³ + b2 δ² s + b3 s in [N m]."""
-        return self.b1 * s ** 3 + self.b2 * delta * delta * s + self.b3 * s
+        return self._kernel_h(delta, s)
 
     def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed form: the root of a1 s² + a2 s + a3 = σ with f′(s) ≥ 0, δ = φ/σ."""
-        a1 = np.broadcast_to(self.a1, sigma.shape)
-        a2 = np.broadcast_to(self.a2, sigma.shape)
-        a3 = np.broadcast_to(self.a3, sigma.shape)
-        disc = a2 * a2 - 4.0 * a1 * (a3 - sigma)
-        f_min = a3 - a2 * a2 / (4.0 * a1)
-        bad = np.flatnonzero(~(sigma > 0.0) | ~(disc >= 0.0))
-        if bad.size:
-            i = int(bad[0])
-            raise self._unreachable(i, sigma[i], max(f_min[i], 0.0), np.inf, phi[i])
-        s = (-a2 + np.sqrt(disc)) / (2.0 * a1)
-        return phi / sigma, s
+        return self._kernel_solve(phi, sigma)
 
     def is_conservative(self) -> bool:
         """True if a2 = 0 and b2 = 2 a1."""
@@ -561,6 +584,7 @@ class AntagonisticStiffness(StiffnessModel):
     """
 
     kind: ClassVar[str] = "antagonistic"
+    uses_vsa_range: ClassVar[bool] = False  # the transmission's own range
     inertia_factor: ClassVar[float] = 2.0
 
     def __init__(self, transmission: str | Transmission, motor_inertia: Any,
@@ -595,11 +619,17 @@ class AntagonisticStiffness(StiffnessModel):
     # transmission
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(f, f′, f″)`` of the transmission (times the map scale c)."""
+        if self._built_in():
+            out = self._kernel_fg(s, 0.0)
+            return out[0], out[1], out[2]
         out = self.transmission.f(np.asarray(s, dtype=float))
         return out if self._map_scale is StiffnessModel._map_scale else self._scaled(*out)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(g, g′, g″, g‴)`` of the transmission."""
+        if self._built_in():
+            out = self._kernel_fg(0.0, delta)
+            return out[3], out[4], out[5], out[6]
         return self.transmission.g(np.asarray(delta, dtype=float))
 
     def h(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -611,10 +641,12 @@ class AntagonisticStiffness(StiffnessModel):
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = −(h(δ, s) + D_m ṡ)/B, γ = 1/B (eq. (41))."""
         q, theta, s, ds = self._same_shape(q=q, theta=theta, s=s, ds=ds)
-        B = self.motor_inertia
-        beta = -(self.transmission.h(q - theta, s) + self.motor_damping * ds) / B
-        gamma = np.broadcast_to(1.0 / B, s.shape).copy()
-        return beta, gamma
+        if self._built_in():
+            beta, gamma = self._kernel_beta_gamma(q - theta, s, ds)
+            return beta, gamma
+        beta, gamma = stiffness_side(self.transmission.h(q - theta, s), self.motor_inertia,
+                                     self.motor_damping, ds)
+        return np.asarray(beta, dtype=float), np.broadcast_to(gamma, s.shape).copy()
 
     @property
     def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
@@ -633,6 +665,8 @@ class AntagonisticStiffness(StiffnessModel):
                 exponential transmission, σ below the minimum of f for the cubic one).
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
+        if self._built_in():
+            return self._kernel_slots(q, phi, sigma)
         c = self._map_scale
         delta, s = self.transmission.solve(phi / c, sigma / c)
         return q - delta, s
@@ -699,10 +733,52 @@ class AntagonisticStiffness(StiffnessModel):
         h = self.h(q, theta, s)
         return 0.5 * (h - phi), 0.5 * (h + phi)
 
+    def with_actuator_scale(self, inertia: Any, damping: Any) -> AntagonisticStiffness:
+        """The same joint with B and D_m times the per-joint factors (map scale kept)."""
+        n = np.shape(inertia)[0]
+        rebuilt = type(self)(
+            self.transmission,
+            motor_inertia=np.broadcast_to(self.motor_inertia, (n,)) * inertia,
+            motor_damping=np.broadcast_to(self.motor_damping, (n,)) * damping,
+            stiffness_min=self.stiffness_min, stiffness_max=self.stiffness_max)
+        if np.any(self.map_scale != 1.0):
+            rebuilt = rebuilt.with_map_scale(self.map_scale)
+        return rebuilt
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``transmission`` (a built-in name), the range (> 0) and its constants (numbers)."""
+        out: dict[str, Any] = {"transmission": tuple(TRANSMISSIONS),
+                               "stiffness_min": "positive", "stiffness_max": "positive"}
+        name = table.get("transmission", "exponential")
+        if name in TRANSMISSIONS:
+            out.update((p, "number") for p in
+                       inspect.signature(TRANSMISSIONS[name].__init__).parameters if p != "self")
+        return out
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> AntagonisticStiffness:
+        """The transmission with the table's constants; B and D_m are the VSA file's."""
+        spec = dict(spec)
+        name = spec.pop("transmission", "exponential")
+        limits = {k: spec.pop(k) for k in ("stiffness_min", "stiffness_max") if k in spec}
+        transmission = TRANSMISSIONS[name](**spec) if spec else name
+        return cls(transmission, motor_inertia=params.motor_inertia,
+                   motor_damping=params.motor_damping, **limits)
+
     def slots_error(self, joint: int, sigma: float, low: float,
                     phi: float) -> StiffnessRangeError:
-        """The transmission's error for an unreachable (φ, σ) (``low`` from its solve)."""
-        return self.transmission._unreachable(joint, sigma, low, np.inf, phi)
+        """The transmission's error for an unreachable (φ, σ), in the nominal terms φ/c, σ/c.
+
+        ``low`` is the bound of the transmission's solve (already nominal).
+        """
+        c = np.atleast_1d(self._map_scale)
+        ci = float(c[joint if c.size > 1 else 0])
+        return self.transmission._unreachable(joint, sigma / ci, low, np.inf, phi / ci)
+
+    def _built_in(self) -> bool:
+        """Whether the transmission is a built-in one, exact class (else: the user path)."""
+        return type(self.transmission).__dict__.get("_params_class") is not None
 
     def _compiled_params(self, n: int) -> Any:
         return self.transmission.compiled_params(n, self.motor_inertia, self.motor_damping,

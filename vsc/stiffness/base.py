@@ -16,16 +16,17 @@ scalars (shared by every joint) or ``(n,)`` arrays (one per joint).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from vsc.exceptions import ParameterError, ShapeError, StiffnessRangeError
+from vsc.stiffness.kernels import column, evaluate_beta_gamma, evaluate_fg, evaluate_slots
 from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE
 
-__all__ = ["StiffnessModel", "LinearSpringModel", "as_parameter", "linear_spring_fg",
-           "linear_spring_solve_slots"]
+__all__ = ["StiffnessModel", "LinearSpringModel", "LinearSpringParams", "as_parameter",
+           "linear_spring_fg", "linear_spring_solve_slots"]
 
 
 def as_parameter(name: str, value: Any, *, positive: bool = False,
@@ -109,6 +110,46 @@ class StiffnessModel(ABC):
         """
         return None
 
+    # ------------------------------------------------------------------ kernel calls
+    # The built-in models' Python methods are thin wrappers around their njit kernels
+    # (vectorised over joints and rows by vsc.stiffness.kernels); these helpers do the
+    # shapes. A model whose _compiled_params is None (a user model) never reaches them.
+    def _kernel_params(self, n: int) -> Any:
+        """:meth:`_compiled_params` for n joints, built once per n (the constants are fixed)."""
+        cache = self.__dict__.get("_kernel_cache")
+        if cache is None or cache[0] != n:
+            cache = (n, self._compiled_params(n))
+            self.__dict__["_kernel_cache"] = cache
+        return cache[1]
+
+    def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
+        """The arguments broadcast together and against the per-joint parameters."""
+        arrays = [np.asarray(a, dtype=float) for a in arrays]
+        n = self.n
+        if n is not None:
+            arrays.append(np.empty(n))
+        out = np.broadcast_arrays(*arrays)
+        return out[:len(out) - 1] if n is not None else out
+
+    def _kernel_fg(self, s: Any, delta: Any) -> np.ndarray:
+        """``(f, f′, f″, g, g′, g″, g‴)`` stacked, shape ``(7, *shape)``, from the kernel."""
+        return evaluate_fg(self._kernel_params, *self._joint_arrays(s, delta))
+
+    def _kernel_beta_gamma(self, delta: Any, s: Any, ds: Any) -> np.ndarray:
+        """``(β, γ)`` stacked, shape ``(2, *shape)``, from the kernel."""
+        return evaluate_beta_gamma(self._kernel_params, *self._joint_arrays(delta, s, ds))
+
+    def _kernel_slots(self, q: np.ndarray, phi: np.ndarray,
+                      sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(θ, s)`` from the kernel's slot solve; :meth:`slots_error` for the first failure."""
+        status, (delta, s, low) = evaluate_slots(self._kernel_params,
+                                                 *self._joint_arrays(phi, sigma))
+        bad = np.flatnonzero(status)
+        if bad.size:
+            i = int(bad[0])
+            raise self.slots_error(i, float(sigma[i]), float(low.flat[i]), float(phi[i]))
+        return q - delta, s
+
     # ------------------------------------------------------------------ capabilities
     #: Which exact linearization applies to the arm (Table II of the paper): "static"
     #: (u_k enters s̈ directly, law (23)) or "dynamic" (k = τ_k is algebraic and needs the
@@ -148,6 +189,58 @@ class StiffnessModel(ABC):
         lo, hi = (np.atleast_1d(np.asarray(b, dtype=float)) for b in self.stiffness_range)
         return StiffnessRangeError(joint, sigma, lo[joint if lo.size > 1 else 0],
                                    hi[joint if hi.size > 1 else 0])
+
+    def with_actuator_scale(self, inertia: Any, damping: Any) -> StiffnessModel:
+        """This model with its own actuators' inertia and damping scaled (a perturbed plant).
+
+        The default returns the model itself: it holds no actuator constants (the motors'
+        are in :class:`vsc.model.VsaParameters`). A model that does (an antagonistic
+        joint's B and D_m) rebuilds itself with them times the factors.
+
+        Args:
+            inertia: Factor of the actuator inertia, per joint ``(n,)``.
+            damping: Factor of the actuator damping, per joint ``(n,)``.
+
+        Returns:
+            A model (possibly ``self``).
+        """
+        return self
+
+    # ------------------------------------------------------------------ scenarios
+    #: Whether the model's stiffness range defaults to the arm's VSA file's; a scenario's
+    #: ``stiffness_min``/``stiffness_max`` then narrow the arm's range as well.
+    uses_vsa_range: ClassVar[bool] = True
+    #: Other names a scenario's ``[stiffness] model`` may use for this model.
+    scenario_aliases: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """The keys of a scenario's ``[stiffness]`` table (besides ``model``) and their rules.
+
+        Args:
+            table: The table as read (a rule may depend on another key, e.g. the
+                antagonistic joint's transmission).
+
+        Returns:
+            key → ``"positive"``, ``"nonnegative"`` or ``"number"`` (a finite number or a
+            per-joint list of them with that sign), or a tuple of valid strings (its first
+            entry is the default).
+        """
+        return {}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> StiffnessModel:
+        """The model of a checked scenario ``[stiffness]`` table.
+
+        Args:
+            spec: The table's values (without ``model``), checked by :meth:`scenario_keys`.
+            params: The arm's :class:`vsc.model.VsaParameters` (the defaults).
+
+        Raises:
+            ParameterError: If the model cannot be built from a scenario, or a value is
+                invalid.
+        """
+        raise ParameterError("stiffness.model", cls.kind, "a model with scenario support")
 
     # ------------------------------------------------------------------ map scale
     @property
@@ -194,6 +287,7 @@ class StiffnessModel(ABC):
                                  f"a number or {n} numbers (one per joint)")
         out = copy.copy(self)
         out._map_scale = c
+        out.__dict__.pop("_kernel_cache", None)
         return out
 
     def _scaled(self, fv: np.ndarray, fp: np.ndarray,
@@ -430,6 +524,19 @@ class StiffnessModel(ABC):
                                  "arrays of one common length n (or scalars)")
 
 
+class LinearSpringParams(NamedTuple):
+    """Compiled parameters of a plain linear spring (f = c s, g = δ), per joint ``(n,)``.
+
+    The parameters of :class:`~vsc.stiffness.DirectStiffness`; every
+    :class:`LinearSpringModel` evaluates its f and g with them.
+
+    Attributes:
+        scale: Map scale c.
+    """
+
+    scale: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
 def linear_spring_fg(p: Any, i: int, s: float,
                      delta: float) -> tuple[float, float, float, float, float, float, float]:
@@ -472,16 +579,17 @@ class LinearSpringModel(StiffnessModel):
                                  f">= stiffness_min = {_jsonable(self.stiffness_min)}")
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stiffness factor s (so s = k), with f′ = 1, f″ = 0."""
-        s = np.asarray(s, dtype=float)
-        if self._map_scale is StiffnessModel._map_scale:
-            return s.copy(), np.ones_like(s), np.zeros_like(s)
-        return self._scaled(s, np.ones_like(s), np.zeros_like(s))
+        """Stiffness factor c s (so s = k; c = :attr:`map_scale`), with f′ = c, f″ = 0."""
+        out = self._kernel_fg(s, 0.0)
+        return out[0], out[1], out[2]
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ, with g′ = 1, g″ = g‴ = 0."""
-        delta = np.asarray(delta, dtype=float)
-        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+        out = self._kernel_fg(0.0, delta)
+        return out[3], out[4], out[5], out[6]
+
+    def _compiled_params(self, n: int) -> Any:
+        return LinearSpringParams(column(self._map_scale, n))
 
     def elastic_torque(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Elastic torque φ = k (q − θ) in [N m], eqs. (3)–(4)."""
@@ -514,12 +622,7 @@ class LinearSpringModel(StiffnessModel):
             StiffnessRangeError: If some σ ≤ 0.
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
-        bad = np.flatnonzero(~(sigma > 0.0))
-        if bad.size:
-            i = int(bad[0])
-            low, high = (np.broadcast_to(b, sigma.shape) for b in self.stiffness_range)
-            raise StiffnessRangeError(i, sigma[i], low[i], high[i])
-        return q - phi / sigma, sigma / self._map_scale
+        return self._kernel_slots(q, phi, sigma)
 
     def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """U = ½ c k δ² in [J] (at fixed k; the potential of a constant spring)."""

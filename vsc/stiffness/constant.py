@@ -77,8 +77,8 @@ class ConstantStiffness(LinearSpringModel):
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = 0, γ = 0: the stiffness does not move."""
-        s = np.asarray(s, dtype=float)
-        return np.zeros_like(s), np.zeros_like(s)
+        beta, gamma = self._kernel_beta_gamma(np.asarray(q, dtype=float) - theta, s, ds)
+        return beta, gamma
 
     def solve_slots(self, q: np.ndarray, phi: np.ndarray,
                     sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,13 +97,22 @@ class ConstantStiffness(LinearSpringModel):
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
         self.check_stiffness(sigma)
-        k = np.broadcast_to(self.k, sigma.shape).copy()
-        return q - phi / (k * self._map_scale), k
+        return self._kernel_slots(q, phi, sigma)
 
     def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Zeros ``(..., n)``: a constant stiffness has no stiffness command."""
         u = np.asarray(u, dtype=float)
         return np.zeros((*u.shape[:-1], u.shape[-1] // 2))
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``k`` (> 0)."""
+        return {"k": "positive"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> ConstantStiffness:
+        """The stiffness k from the table, default the VSA file's ``stiffness_nominal``."""
+        return cls(spec.get("k", params.stiffness_nominal))
 
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "constant", "k": ...}``."""

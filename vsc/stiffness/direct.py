@@ -2,26 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
 
-from vsc.stiffness.base import LinearSpringModel, linear_spring_fg, linear_spring_solve_slots
-from vsc.stiffness.kernels import column
+from vsc.stiffness.base import (
+    LinearSpringModel,
+    LinearSpringParams,
+    linear_spring_fg,
+    linear_spring_solve_slots,
+)
 from vsc.stiffness.registry import StiffnessKind, register
 
 __all__ = ["DirectStiffness", "DirectParams"]
 
 
-class DirectParams(NamedTuple):
-    """Compiled parameters of :class:`DirectStiffness`, per joint ``(n,)``.
-
-    Attributes:
-        scale: Map scale c.
-    """
-
-    scale: np.ndarray
+#: The compiled parameters of :class:`DirectStiffness`: the map scale alone.
+DirectParams = LinearSpringParams
 
 
 @njit(cache=True, error_model="numpy")
@@ -61,15 +59,23 @@ class DirectStiffness(LinearSpringModel):
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = 0, γ = 1: the slot is the double integrator τ̈_k = u_k."""
-        s = np.asarray(s, dtype=float)
-        return np.zeros_like(s), np.ones_like(s)
+        beta, gamma = self._kernel_beta_gamma(np.asarray(q, dtype=float) - theta, s, ds)
+        return beta, gamma
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``stiffness_min``, ``stiffness_max`` (> 0)."""
+        return {"stiffness_min": "positive", "stiffness_max": "positive"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> DirectStiffness:
+        """The range from the table, default the VSA file's."""
+        return cls(spec.get("stiffness_min", params.stiffness_min),
+                   spec.get("stiffness_max", params.stiffness_max))
 
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "direct", "stiffness_min": ..., "stiffness_max": ...}``."""
         return {"kind": self.kind, **self._range_parameters()}
-
-    def _compiled_params(self, n: int) -> DirectParams:
-        return DirectParams(column(self._map_scale, n))
 
 
 KIND = register(StiffnessKind("direct", DirectStiffness, DirectParams, linear_spring_fg,

@@ -76,6 +76,7 @@ class PreloadMechanism(SecondOrderStiffness):
     """
 
     kind: ClassVar[str] = "preload"
+    scenario_aliases: ClassVar[tuple[str, ...]] = ("second_order",)
 
     def __init__(self, inertia: Any = 1e-6, damping: Any = 2e-5, reaction: Any = 0.5,
                  stiffness_min: Any = 13.2, stiffness_max: Any = 400.0):
@@ -89,17 +90,29 @@ class PreloadMechanism(SecondOrderStiffness):
 
     def _drift(self, q: np.ndarray, theta: np.ndarray, k: np.ndarray,
                dk: np.ndarray) -> np.ndarray:
-        delta = q - theta
-        return -(self.damping * dk + self.reaction * delta * delta) / self.inertia
+        return self._kernel_beta_gamma(q - theta, k, dk)[0]
 
     def _gain(self, q: np.ndarray, theta: np.ndarray, k: np.ndarray,
               dk: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(1.0 / self.inertia, np.shape(k)).copy()
+        return self._kernel_beta_gamma(q - theta, k, dk)[1]
 
     def stiffness_kinetic_energy(self, s: np.ndarray, ds: np.ndarray) -> np.ndarray:
         """½ J_k k̇² in [J]."""
         ds = np.asarray(ds, dtype=float)
         return 0.5 * self.inertia * ds * ds
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``inertia`` (> 0), ``damping``, ``reaction`` (>= 0) and the range (> 0)."""
+        return {"inertia": "positive", "damping": "nonnegative", "reaction": "nonnegative",
+                "stiffness_min": "positive", "stiffness_max": "positive"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> PreloadMechanism:
+        """The table's constants; the range defaults to the VSA file's."""
+        spec = {"stiffness_min": params.stiffness_min, "stiffness_max": params.stiffness_max,
+                **spec}
+        return cls(**spec)
 
     def parameters(self) -> dict[str, Any]:
         """Kind, J_k, c_k, ε and range."""
