@@ -394,3 +394,169 @@ def test_per_joint_parameter_count():
     assert ConstantStiffness([1.0, 2.0, 3.0]).n == 3
     assert DirectStiffness().n is None
     assert AntagonisticStiffness("exponential", [B, B]).n == 2
+
+
+# ---------------------------------------------------------------------- registry and kernels
+def test_registry_holds_every_built_in_family():
+    """kinds() lists the six built-in families; kind_of is by exact class (and transmission)."""
+    from vsc.stiffness import registry
+
+    names = {k.name for k in registry.kinds()}
+    assert {"constant", "direct", "preload", "antagonistic/exponential",
+            "antagonistic/quadratic", "antagonistic/cubic"} <= names
+    for case in CASES:
+        model = case.make()
+        kind = registry.kind_of(model)
+        if case.name == "second_order":  # user callables: no compiled form
+            assert kind is None and model.compiled_params(N) is None
+            continue
+        assert kind is registry.kind_named(kind.name)
+        assert kind.model is type(model)
+        params = model.compiled_params(N)
+        assert type(params) is kind.params and registry.kind_for_params(kind.params) is kind
+        assert "scale" in kind.params._fields
+        for value in params:
+            assert value.shape == (N,) and value.dtype == np.float64
+            assert value.flags.c_contiguous and value.flags.writeable
+    assert registry.kind_of(AntagonisticStiffness("cubic", B)).name == "antagonistic/cubic"
+    assert registry.kind_of("not a model") is None
+
+
+def test_register_refuses_a_taken_name_or_parameter_class():
+    """The registry refuses a duplicate name or parameter class (ParameterError), and non-kinds."""
+    from vsc.stiffness import registry
+
+    direct = registry.kind_named("direct")
+    with pytest.raises(ParameterError, match="name not yet registered"):
+        registry.register(registry.StiffnessKind("direct", DirectStiffness, tuple, direct.fg,
+                                                 direct.beta_gamma, direct.solve_slots))
+    with pytest.raises(ParameterError, match="parameter class of its own"):
+        registry.register(registry.StiffnessKind("direct-2", DirectStiffness, direct.params,
+                                                 direct.fg, direct.beta_gamma,
+                                                 direct.solve_slots))
+    with pytest.raises(ParameterError, match="StiffnessKind"):
+        registry.register("direct")
+    assert registry.kind_named("direct-2") is None
+
+
+def test_user_subclasses_and_transmissions_take_the_python_path():
+    """A user subclass or user transmission has no compiled form; its own laws are used."""
+    from vsc.stiffness.registry import kind_of
+
+    class TwiceTheLoad(ExponentialTransmission):
+        def h(self, delta, s):
+            return 2.0 * super().h(delta, s)
+
+    class MyDirect(DirectStiffness):
+        pass
+
+    user = AntagonisticStiffness(TwiceTheLoad(), B, DM)
+    built_in = AntagonisticStiffness("exponential", B, DM)
+    for model in (user, MyDirect()):
+        assert kind_of(model) is None and model.compiled_params(N) is None
+    q, theta, s, ds = _sample(ANTAGONISTIC[0], 5)
+    beta, gamma = user.dynamics(q, theta, s, ds)
+    np.testing.assert_allclose(beta, -(2.0 * _exp_h(q - theta, s) + DM * ds) / B, rtol=1e-12)
+    np.testing.assert_allclose(gamma, np.full(N, 1.0 / B), rtol=1e-15)
+    np.testing.assert_array_equal(user.f(s)[0], built_in.f(s)[0])
+    np.testing.assert_allclose(MyDirect().f(s)[0], s, rtol=0)
+
+
+def test_generic_kernels_are_compiled_only_and_capabilities_are_compile_time():
+    """joint_* raise from Python; has_stiffness_input / is_linear_spring match the model."""
+    from numba import njit
+
+    from vsc.stiffness import kernels
+    from vsc.stiffness.base import LinearSpringModel
+    from vsc.stiffness.registry import kind_of
+
+    with pytest.raises(NotImplementedError, match="numba-compiled code only"):
+        kernels.joint_fg(None, 0, 1.0, 0.0)
+
+    @njit
+    def capabilities(p):
+        return kernels.has_stiffness_input(p), kernels.is_linear_spring(p)
+
+    @njit
+    def first_joint(p, s, delta, ds):
+        return (kernels.joint_fg(p, 0, s, delta), kernels.joint_beta_gamma(p, 0, delta, s, ds))
+
+    for case in CASES:
+        model = case.make()
+        if kind_of(model) is None:
+            continue
+        p = model.compiled_params(N)
+        assert capabilities(p) == (model.has_stiffness_input,
+                                   isinstance(model, LinearSpringModel))
+        q, theta, s, ds = _sample(case, 2)
+        fg, bg = first_joint(p, s[0], q[0] - theta[0], ds[0])
+        want = [v[0] for v in (*model.f(s), *model.g(q - theta))]
+        np.testing.assert_array_equal(fg, want)
+        np.testing.assert_array_equal(bg, [v[0] for v in model.dynamics(q, theta, s, ds)])
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_python_methods_keep_row_shapes(case):
+    """f, g accept rows of joint vectors (..., n) elementwise, as the numpy formulas did."""
+    model = case.make()
+    q, theta, s, _ = _sample(case, 7)
+    rows_s = np.stack([s, s, s])
+    rows_d = np.stack([q - theta] * 3)
+    for got, want in zip(model.f(rows_s), model.f(s)):
+        assert got.shape == (3, N)
+        np.testing.assert_array_equal(got, np.broadcast_to(want, (3, N)))
+    for got, want in zip(model.g(rows_d), model.g(q - theta)):
+        assert got.shape == (3, N)
+        np.testing.assert_array_equal(got, np.broadcast_to(want, (3, N)))
+
+
+def test_stiffness_command_and_capabilities():
+    """τ_k: the k slot for direct, zeros for constant, u_k otherwise (rows too)."""
+    n = 2
+    x = np.arange(12.0)
+    u = np.arange(4.0) + 100.0
+    np.testing.assert_array_equal(DirectStiffness().stiffness_command(x, u), x[8:10])
+    np.testing.assert_array_equal(ConstantStiffness(50.0).stiffness_command(x, u), np.zeros(n))
+    np.testing.assert_array_equal(PreloadMechanism().stiffness_command(x, u), u[2:])
+    rows = DirectStiffness().stiffness_command(np.stack([x, 2 * x]), np.stack([u, u]))
+    np.testing.assert_array_equal(rows, [x[8:10], 2 * x[8:10]])
+    assert DirectStiffness.linearization == "dynamic"
+    for model in (ConstantStiffness(5.0), PreloadMechanism(), AntagonisticStiffness("cubic", B)):
+        assert model.linearization == "static"
+    assert not ConstantStiffness(5.0).has_stiffness_input
+    assert DirectStiffness().has_stiffness_input
+
+
+def test_with_actuator_scale_rebuilds_only_models_with_actuators():
+    """Antagonistic joints scale B and D_m (map scale kept); linear springs are unchanged."""
+    model = AntagonisticStiffness("quadratic", [B, 2 * B], [DM, DM]).with_map_scale(1.5)
+    scaled = model.with_actuator_scale(np.array([2.0, 3.0]), np.array([0.5, 1.0]))
+    np.testing.assert_array_equal(scaled.motor_inertia, [2 * B, 6 * B])
+    np.testing.assert_array_equal(scaled.motor_damping, [0.5 * DM, DM])
+    np.testing.assert_array_equal(scaled.map_scale, [1.5])
+    np.testing.assert_array_equal(scaled.compiled_params(2).motor_inertia, [2 * B, 6 * B])
+    direct = DirectStiffness()
+    assert direct.with_actuator_scale(np.ones(2), np.ones(2)) is direct
+
+
+def test_scenario_names_and_builders_come_from_the_registry():
+    """Every registered model has a scenario name; from_scenario builds the same model."""
+    from vsc.model import VsaParameters
+    from vsc.scenario import STIFFNESS_MODELS
+    from vsc.stiffness.registry import kinds
+
+    assert {"constant", "direct", "second_order", "preload", "antagonistic"} <= set(
+        STIFFNESS_MODELS)
+    assert {k.model.kind for k in kinds()} <= set(STIFFNESS_MODELS)
+    params = VsaParameters(B, DM, 0.01, 13.2, 400.0, stiffness_nominal=100.0)
+    assert ConstantStiffness.from_scenario({}, params).k.tolist() == [100.0]
+    direct = DirectStiffness.from_scenario({"stiffness_max": 300.0}, params)
+    assert (direct.stiffness_min.tolist(), direct.stiffness_max.tolist()) == ([13.2], [300.0])
+    preload = PreloadMechanism.from_scenario({"inertia": 2e-6}, params)
+    assert preload.inertia.tolist() == [2e-6] and preload.stiffness_max.tolist() == [400.0]
+    cubic = AntagonisticStiffness.from_scenario({"transmission": "cubic", "a1": 90.0}, params)
+    assert type(cubic.transmission) is CubicTransmission and cubic.transmission.a1[0] == 90.0
+    assert cubic.motor_inertia.tolist() == [B]
+    keys = AntagonisticStiffness.scenario_keys({"transmission": "quadratic"})
+    assert {"a1", "a2", "b1", "b2", "transmission"} <= set(keys)
+    assert keys["transmission"][0] == "exponential"
