@@ -49,7 +49,13 @@ from numba import njit
 
 from vsc.exceptions import ParameterError, StiffnessRangeError
 from vsc.stiffness.base import StiffnessModel, _jsonable, as_parameter
-from vsc.stiffness.kernels import column, evaluate_beta_gamma, evaluate_fg, evaluate_slots
+from vsc.stiffness.kernels import (
+    broadcast_copies,
+    column,
+    evaluate_beta_gamma,
+    evaluate_fg,
+    evaluate_slots,
+)
 from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, StiffnessKind, register
 
 __all__ = [
@@ -162,8 +168,7 @@ class Transmission(ABC):
         sizes = {v.size for v in vars(self).values()
                  if isinstance(v, np.ndarray) and v.ndim == 1 and v.size > 1}
         extra = [np.empty(sizes.pop())] if len(sizes) == 1 else []
-        out = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays), *extra)
-        return out[:len(arrays)]
+        return broadcast_copies(*arrays, *extra)[1][:len(arrays)]
 
     def _kernel_f(self, s: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         out = evaluate_fg(self._kernel_params, *self._joint_arrays(s, 0.0))

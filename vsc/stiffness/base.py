@@ -22,7 +22,13 @@ import numpy as np
 from numba import njit
 
 from vsc.exceptions import ParameterError, ShapeError, StiffnessRangeError
-from vsc.stiffness.kernels import column, evaluate_beta_gamma, evaluate_fg, evaluate_slots
+from vsc.stiffness.kernels import (
+    broadcast_copies,
+    column,
+    evaluate_beta_gamma,
+    evaluate_fg,
+    evaluate_slots,
+)
 from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE
 
 __all__ = ["StiffnessModel", "LinearSpringModel", "LinearSpringParams", "as_parameter",
@@ -124,19 +130,32 @@ class StiffnessModel(ABC):
 
     def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
         """The arguments broadcast together and against the per-joint parameters."""
-        arrays = [np.asarray(a, dtype=float) for a in arrays]
         n = self.n
-        if n is not None:
-            arrays.append(np.empty(n))
-        out = np.broadcast_arrays(*arrays)
-        return out[:len(out) - 1] if n is not None else out
+        extra = (np.empty(n),) if n is not None else ()
+        return broadcast_copies(*arrays, *extra)[1][:len(arrays)]
 
     def _kernel_fg(self, s: Any, delta: Any) -> np.ndarray:
-        """``(f, f′, f″, g, g′, g″, g‴)`` stacked, shape ``(7, *shape)``, from the kernel."""
+        """``(f, f′, f″, g, g′, g″, g‴)`` stacked, shape ``(7, *shape)``, from the kernel.
+
+        A scalar ``s`` or ``delta`` (0, for f or g alone) is broadcast against the other.
+        """
+        s = np.asarray(s, dtype=float)
+        delta = np.asarray(delta, dtype=float)
+        if s.ndim == 1 and s.shape[0] > 1 and delta.ndim == 0:
+            delta = np.full(s.shape, float(delta))
+        elif delta.ndim == 1 and delta.shape[0] > 1 and s.ndim == 0:
+            s = np.full(delta.shape, float(s))
+        if s.ndim == 1 and s.shape == delta.shape and s.shape[0] > 1:
+            return evaluate_fg(self._kernel_params, s, delta)  # one joint vector
         return evaluate_fg(self._kernel_params, *self._joint_arrays(s, delta))
 
     def _kernel_beta_gamma(self, delta: Any, s: Any, ds: Any) -> np.ndarray:
         """``(β, γ)`` stacked, shape ``(2, *shape)``, from the kernel."""
+        delta = np.asarray(delta, dtype=float)
+        s = np.asarray(s, dtype=float)
+        ds = np.asarray(ds, dtype=float)
+        if s.ndim == 1 and s.shape[0] > 1 and s.shape == delta.shape == ds.shape:
+            return evaluate_beta_gamma(self._kernel_params, delta, s, ds)
         return evaluate_beta_gamma(self._kernel_params, *self._joint_arrays(delta, s, ds))
 
     def _kernel_slots(self, q: np.ndarray, phi: np.ndarray,

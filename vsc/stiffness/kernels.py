@@ -37,6 +37,7 @@ __all__ = [
     "has_stiffness_input",
     "is_linear_spring",
     "column",
+    "broadcast_copies",
     "evaluate_fg",
     "evaluate_beta_gamma",
     "evaluate_slots",
@@ -191,12 +192,43 @@ def _slots_rows(p, phi, sigma, status, out):  # pragma: no cover - compiled
             out[2, r, j] = low
 
 
+@njit(**_JIT)
+def _fg_joints(p, s, delta, out):  # pragma: no cover - compiled
+    for j in range(s.shape[0]):
+        v = joint_fg(p, j, s[j], delta[j])
+        for c in range(7):
+            out[c, j] = v[c]
+
+
+@njit(**_JIT)
+def _beta_gamma_joints(p, delta, s, ds, out):  # pragma: no cover - compiled
+    for j in range(s.shape[0]):
+        out[0, j], out[1, j] = joint_beta_gamma(p, j, delta[j], s[j], ds[j])
+
+
+def _joint_vectors(arrays: tuple[np.ndarray, ...]) -> int:
+    """The n of one ``(n,)`` joint vector that every array is (n > 1: the fast path), or 0."""
+    shape = arrays[0].shape
+    if len(shape) != 1 or shape[0] < 2:
+        return 0
+    for a in arrays[1:]:
+        if a.shape != shape:
+            return 0
+    return shape[0]
+
+
 def _rows(*arrays: Any) -> tuple[tuple[int, ...], int, list[np.ndarray]]:
     """Broadcast to one shape and view as C-contiguous ``(rows, n)`` (n = last axis)."""
-    out = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
-    shape = out[0].shape
+    shape, out = broadcast_copies(*arrays)
     n = shape[-1] if shape else 1
-    return shape, n, [np.ascontiguousarray(a).reshape(-1, n) for a in out]
+    return shape, n, [a.reshape(-1, n) for a in out]
+
+
+def broadcast_copies(*arrays: Any) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    """The arrays broadcast to one shape, as fresh writable C-contiguous float64 copies."""
+    arrays = tuple(np.asarray(a, dtype=float) for a in arrays)
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    return shape, [np.array(np.broadcast_to(a, shape), order="C") for a in arrays]
 
 
 def evaluate_fg(params_for: Any, s: Any, delta: Any) -> np.ndarray:
@@ -211,6 +243,13 @@ def evaluate_fg(params_for: Any, s: Any, delta: Any) -> np.ndarray:
     Returns:
         Array of shape ``(7, *shape)``.
     """
+    s = np.asarray(s, dtype=float)
+    delta = np.asarray(delta, dtype=float)
+    n = _joint_vectors((s, delta))
+    if n:
+        out = np.empty((7, n))
+        _fg_joints(params_for(n), s, delta, out)
+        return out
     shape, n, (s2, d2) = _rows(s, delta)
     out = np.empty((7, *s2.shape))
     _fg_rows(params_for(n), s2, d2, out)
@@ -219,6 +258,14 @@ def evaluate_fg(params_for: Any, s: Any, delta: Any) -> np.ndarray:
 
 def evaluate_beta_gamma(params_for: Any, delta: Any, s: Any, ds: Any) -> np.ndarray:
     """``(β, γ)`` elementwise, stacked on a new first axis, shape ``(2, *shape)``."""
+    delta = np.asarray(delta, dtype=float)
+    s = np.asarray(s, dtype=float)
+    ds = np.asarray(ds, dtype=float)
+    n = _joint_vectors((delta, s, ds))
+    if n:
+        out = np.empty((2, n))
+        _beta_gamma_joints(params_for(n), delta, s, ds, out)
+        return out
     shape, n, (d2, s2, ds2) = _rows(delta, s, ds)
     out = np.empty((2, *s2.shape))
     _beta_gamma_rows(params_for(n), d2, s2, ds2, out)
