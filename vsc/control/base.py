@@ -48,7 +48,10 @@ def stiffness_command(plant, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         otherwise u_k (the second-order model's τ_k, or τ_α + τ_β of an antagonistic
         joint), shape ``(n,)``.
     """
-    return plant.stiffness.stiffness_command(x, u)
+    command = getattr(plant.stiffness, "stiffness_command", None)
+    if command is None:  # a duck-typed model without the capability: u_k
+        return np.array(u[plant.n:], dtype=float)
+    return command(x, u)
 
 
 class Controller(ABC):
