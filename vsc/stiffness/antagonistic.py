@@ -39,13 +39,24 @@ defaults): there the stiffness cannot be changed to first order.
 
 from __future__ import annotations
 
+import inspect
+import math
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsc.exceptions import ParameterError, StiffnessRangeError
 from vsc.stiffness.base import StiffnessModel, _jsonable, as_parameter
+from vsc.stiffness.kernels import (
+    broadcast_copies,
+    column,
+    evaluate_beta_gamma,
+    evaluate_fg,
+    evaluate_slots,
+)
+from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, StiffnessKind, register
 
 __all__ = [
     "AntagonisticStiffness",
@@ -54,6 +65,9 @@ __all__ = [
     "QuadraticTransmission",
     "CubicTransmission",
     "TRANSMISSIONS",
+    "ExponentialParams",
+    "QuadraticParams",
+    "CubicParams",
 ]
 
 _REF_LOW = 13.2  # [N m/rad], ref. [8] as quoted in Sec. II of the paper
@@ -115,6 +129,69 @@ class Transmission(ABC):
     def parameters(self) -> dict[str, Any]:
         """The transmission's name and constants, JSON-able."""
 
+    #: The parameter NamedTuple of an antagonistic joint with this transmission (set by
+    #: the built-in ones; its fields are the transmission's constants, then
+    #: motor_inertia, motor_damping, scale). A subclass does not inherit it.
+    _params_class: ClassVar[type | None] = None
+
+    def compiled_params(self, n: int, motor_inertia: Any = 1.0, motor_damping: Any = 0.0,
+                        scale: Any = 1.0) -> Any:
+        """The parameter NamedTuple of an antagonistic joint with this transmission, or None.
+
+        Only the built-in transmissions (exact classes) have one; a user transmission (or
+        a subclass of a built-in one) runs on the Python path.
+
+        Args:
+            n: Number of joints.
+            motor_inertia: B [kg m²] (1 for the transmission alone).
+            motor_damping: D_m [N m s/rad] (0 for the transmission alone).
+            scale: Map scale c.
+        """
+        cls = type(self).__dict__.get("_params_class")
+        if cls is None:
+            return None
+        constants = tuple(getattr(self, name) for name in cls._fields[:-3])
+        return cls(*(column(v, n) for v in (*constants, motor_inertia, motor_damping, scale)))
+
+    # The built-in transmissions' f, g, h and solve call their kernels (below) with
+    # B = 1, D_m = 0 and c = 1; a subclass inherits these wrappers (not the compiled form).
+    def _kernel_params(self, n: int) -> Any:
+        cache = self.__dict__.get("_kernel_cache")
+        if cache is None or cache[0] != n:
+            cls = type(self)._params_class
+            constants = tuple(getattr(self, name) for name in cls._fields[:-3])
+            cache = (n, cls(*(column(v, n) for v in (*constants, 1.0, 0.0, 1.0))))
+            self.__dict__["_kernel_cache"] = cache
+        return cache[1]
+
+    def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
+        sizes = {v.size for v in vars(self).values()
+                 if isinstance(v, np.ndarray) and v.ndim == 1 and v.size > 1}
+        extra = [np.empty(sizes.pop())] if len(sizes) == 1 else []
+        return broadcast_copies(*arrays, *extra)[1][:len(arrays)]
+
+    def _kernel_f(self, s: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = evaluate_fg(self._kernel_params, *self._joint_arrays(s, 0.0))
+        return out[0], out[1], out[2]
+
+    def _kernel_g(self, delta: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        out = evaluate_fg(self._kernel_params, *self._joint_arrays(0.0, delta))
+        return out[3], out[4], out[5], out[6]
+
+    def _kernel_h(self, delta: Any, s: Any) -> np.ndarray:
+        # with B = 1, D_m = 0 and ṡ = 0 the kernel's β = −(h + 0)/1 is exactly −h
+        return -evaluate_beta_gamma(self._kernel_params,
+                                    *self._joint_arrays(delta, s, 0.0))[0]
+
+    def _kernel_solve(self, phi: Any, sigma: Any) -> tuple[np.ndarray, np.ndarray]:
+        phi, sigma = self._joint_arrays(phi, sigma)
+        status, (delta, s, low) = evaluate_slots(self._kernel_params, phi, sigma)
+        bad = np.flatnonzero(status)
+        if bad.size:
+            i = int(bad[0])
+            raise self._unreachable(i, sigma.flat[i], low.flat[i], np.inf, phi.flat[i])
+        return delta, s
+
     def _unreachable(self, i: int, sigma: float, low: float, high: float,
                      phi: float) -> StiffnessRangeError:
         return StiffnessRangeError(
@@ -124,6 +201,171 @@ class Transmission(ABC):
 
 def _close(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.allclose(a, b, rtol=1e-12, atol=1e-300))
+
+
+# --------------------------------------------------------------------------- kernels
+# Per transmission: a parameter NamedTuple (its constants, the actuator inertia B and
+# damping D_m, the map scale c) and the three per-joint kernels; eq. (41)'s stiffness side
+# β = −(h + D_m ṡ)/B, γ = 1/B is written once, in _stiffness_side.
+
+class ExponentialParams(NamedTuple):
+    """Compiled parameters of an exponential antagonistic joint, per joint ``(n,)``."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    scale: np.ndarray
+
+
+class QuadraticParams(NamedTuple):
+    """Compiled parameters of a quadratic antagonistic joint, per joint ``(n,)``."""
+
+    a1: np.ndarray
+    a2: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    scale: np.ndarray
+
+
+class CubicParams(NamedTuple):
+    """Compiled parameters of a cubic (VSA) antagonistic joint, per joint ``(n,)``."""
+
+    a1: np.ndarray
+    a2: np.ndarray
+    a3: np.ndarray
+    b1: np.ndarray
+    b2: np.ndarray
+    b3: np.ndarray
+    motor_inertia: np.ndarray
+    motor_damping: np.ndarray
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def stiffness_side(h: Any, motor_inertia: Any, motor_damping: Any,
+                   ds: Any) -> tuple[Any, Any]:
+    """β = −(h + D_m ṡ)/B, γ = 1/B of eq. (41): scalars in the kernels, arrays from Python.
+
+    Args:
+        h: The stiffness-side load h(δ, s) [N m].
+        motor_inertia: B [kg m²].
+        motor_damping: D_m [N m s/rad].
+        ds: ṡ [rad/s].
+    """
+    return -(h + motor_damping * ds) / motor_inertia, 1.0 / motor_inertia
+
+
+@njit(cache=True, error_model="numpy")
+def _stiffness_side(p: Any, i: int, h: float, ds: float) -> tuple[float, float]:
+    """:func:`stiffness_side` for joint i of a parameter NamedTuple."""
+    return stiffness_side(h, p.motor_inertia[i], p.motor_damping[i], ds)
+
+
+@njit(cache=True, error_model="numpy")
+def exponential_fg(p: ExponentialParams, i: int, s: float,
+                   delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg``: f = c e^{as} (c the map scale), g = b sinh(cδ) and derivatives."""
+    a, b, c, m = p.a[i], p.b[i], p.c[i], p.scale[i]
+    e = math.exp(a * s)
+    sh = math.sinh(c * delta)
+    ch = math.cosh(c * delta)
+    return (e * m, a * e * m, a * a * e * m, b * sh, b * c * ch, b * c * c * sh,
+            b * c * c * c * ch)
+
+
+@njit(cache=True, error_model="numpy")
+def exponential_beta_gamma(p: ExponentialParams, i: int, delta: float, s: float,
+                           ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma`` with h = d [cosh(cδ) e^{as} − 1]."""
+    h = p.d[i] * (math.cosh(p.c[i] * delta) * math.exp(p.a[i] * s) - 1.0)
+    return _stiffness_side(p, i, h, ds)
+
+
+@njit(cache=True, error_model="numpy")
+def exponential_solve_slots(p: ExponentialParams, i: int, phi: float,
+                            sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: tanh(cδ) = c φ/σ, e^{as} = σ/(b c cosh(cδ)) (φ/c, σ/c nominal).
+
+    ``low`` of an unreachable pair is c|φ| (nominal φ).
+    """
+    m = p.scale[i]
+    phi = phi / m
+    sigma = sigma / m
+    a, b, c = p.a[i], p.b[i], p.c[i]
+    if not sigma > 0.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, c * abs(phi)
+    ratio = c * phi / sigma
+    if not abs(ratio) < 1.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, c * abs(phi)
+    delta = math.atanh(ratio) / c
+    return SLOTS_OK, delta, math.log(sigma / (b * c * math.cosh(c * delta))) / a, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def quadratic_fg(p: QuadraticParams, i: int, s: float,
+                 delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg``: f = c (a1 s + a2), g = δ."""
+    m = p.scale[i]
+    return ((p.a1[i] * s + p.a2[i]) * m, p.a1[i] * m, 0.0, delta, 1.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def quadratic_beta_gamma(p: QuadraticParams, i: int, delta: float, s: float,
+                         ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma`` with h = b1 s² + b2 δ²."""
+    h = p.b1[i] * s * s + p.b2[i] * delta * delta
+    return _stiffness_side(p, i, h, ds)
+
+
+@njit(cache=True, error_model="numpy")
+def quadratic_solve_slots(p: QuadraticParams, i: int, phi: float,
+                          sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: s = (σ − a2)/a1, δ = φ/σ (φ/c, σ/c nominal; ``low`` = 0)."""
+    m = p.scale[i]
+    phi = phi / m
+    sigma = sigma / m
+    if not sigma > 0.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, 0.0
+    return SLOTS_OK, phi / sigma, (sigma - p.a2[i]) / p.a1[i], 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_fg(p: CubicParams, i: int, s: float,
+             delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg``: f = c (a1 s² + a2 s + a3), g = δ."""
+    a1, a2, a3, m = p.a1[i], p.a2[i], p.a3[i], p.scale[i]
+    return ((a1 * s * s + a2 * s + a3) * m, (2.0 * a1 * s + a2) * m, 2.0 * a1 * m,
+            delta, 1.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_beta_gamma(p: CubicParams, i: int, delta: float, s: float,
+                     ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma`` with h = b1 s³ + b2 δ² s + b3 s."""
+    h = p.b1[i] * s ** 3 + p.b2[i] * delta * delta * s + p.b3[i] * s
+    return _stiffness_side(p, i, h, ds)
+
+
+@njit(cache=True, error_model="numpy")
+def cubic_solve_slots(p: CubicParams, i: int, phi: float,
+                      sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: the root of a1 s² + a2 s + a3 = σ with f′ ≥ 0, δ = φ/σ.
+
+    φ/c, σ/c nominal; ``low`` of an unreachable pair is max(min f, 0).
+    """
+    m = p.scale[i]
+    phi = phi / m
+    sigma = sigma / m
+    a1, a2, a3 = p.a1[i], p.a2[i], p.a3[i]
+    disc = a2 * a2 - 4.0 * a1 * (a3 - sigma)
+    if not (sigma > 0.0 and disc >= 0.0):
+        return SLOTS_UNREACHABLE, 0.0, 0.0, max(a3 - a2 * a2 / (4.0 * a1), 0.0)
+    return SLOTS_OK, phi / sigma, (-a2 + math.sqrt(disc)) / (2.0 * a1), 0.0
 
 
 class ExponentialTransmission(Transmission):
@@ -143,6 +385,7 @@ class ExponentialTransmission(Transmission):
     """
 
     name: ClassVar[str] = "exponential"
+    _params_class: ClassVar[type | None] = ExponentialParams
     conservative_condition: ClassVar[str] = "d = 2 a b / c"
 
     def __init__(self, a: Any = 1.7, b: Any = 2.64, c: Any = 5.0, d: Any = None):
@@ -155,31 +398,19 @@ class ExponentialTransmission(Transmission):
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor e^{as} with f′ = a e^{as}, f″ = a² e^{as}."""
-        e = np.exp(self.a * s)
-        return e, self.a * e, self.a * self.a * e
+        return self._kernel_f(s)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function b sinh(cδ) and its first three derivatives."""
-        sh = np.sinh(self.c * delta)
-        ch = np.cosh(self.c * delta)
-        b, c = self.b, self.c
-        return b * sh, b * c * ch, b * c * c * sh, b * c ** 3 * ch
+        return self._kernel_g(delta)
 
     def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Stiffness-side load d [cosh(cδ) e^{as} − 1] in [N m]."""
-        return self.d * (np.cosh(self.c * delta) * np.exp(self.a * s) - 1.0)
+        return self._kernel_h(delta, s)
 
     def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed form: tanh(cδ) = c φ/σ, then e^{as} = σ/(b c cosh(cδ))."""
-        c = np.broadcast_to(self.c, sigma.shape)
-        ratio = c * phi / np.where(sigma > 0.0, sigma, 1.0)
-        bad = np.flatnonzero(~(sigma > 0.0) | ~(np.abs(ratio) < 1.0))
-        if bad.size:
-            i = int(bad[0])
-            raise self._unreachable(i, sigma[i], c[i] * abs(phi[i]), np.inf, phi[i])
-        delta = np.arctanh(ratio) / self.c
-        s = np.log(sigma / (self.b * self.c * np.cosh(self.c * delta))) / self.a
-        return delta, s
+        return self._kernel_solve(phi, sigma)
 
     def is_conservative(self) -> bool:
         """True if d = 2ab/c."""
@@ -216,6 +447,7 @@ class QuadraticTransmission(Transmission):
     """
 
     name: ClassVar[str] = "quadratic"
+    _params_class: ClassVar[type | None] = QuadraticParams
     conservative_condition: ClassVar[str] = "b2 = a1"
 
     def __init__(self, a1: Any = 193.4, a2: Any = 13.2, b1: Any = 1.0, b2: Any = None):
@@ -228,25 +460,19 @@ class QuadraticTransmission(Transmission):
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor a1 s + a2 with f′ = a1, f″ = 0."""
-        s = np.asarray(s, dtype=float)
-        return self.a1 * s + self.a2, np.broadcast_to(self.a1, s.shape).copy(), np.zeros_like(s)
+        return self._kernel_f(s)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ (linear spring) and its derivatives."""
-        delta = np.asarray(delta, dtype=float)
-        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+        return self._kernel_g(delta)
 
     def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Stiffness-side load b1 s² + b2 δ² in [N m]."""
-        return self.b1 * s * s + self.b2 * delta * delta
+        return self._kernel_h(delta, s)
 
     def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed form: s = (σ − a2)/a1, δ = φ/σ."""
-        bad = np.flatnonzero(~(sigma > 0.0))
-        if bad.size:
-            i = int(bad[0])
-            raise self._unreachable(i, sigma[i], 0.0, np.inf, phi[i])
-        return phi / sigma, (sigma - self.a2) / self.a1
+        return self._kernel_solve(phi, sigma)
 
     def is_conservative(self) -> bool:
         """True if b2 = a1."""
@@ -286,6 +512,7 @@ class CubicTransmission(Transmission):
     """
 
     name: ClassVar[str] = "cubic"
+    _params_class: ClassVar[type | None] = CubicParams
     conservative_condition: ClassVar[str] = "a2 = 0 and b2 = 2 a1"
 
     def __init__(self, a1: Any = 96.7, a2: Any = 0.0, a3: Any = 13.2, b1: Any = 1.0,
@@ -299,32 +526,19 @@ class CubicTransmission(Transmission):
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stiffness factor a1 s² + a2 s + a3 with f′ = 2 a1 s + a2, f″ = 2 a1."""
-        s = np.asarray(s, dtype=float)
-        return (self.a1 * s * s + self.a2 * s + self.a3, 2.0 * self.a1 * s + self.a2,
-                np.broadcast_to(2.0 * self.a1, s.shape).copy())
+        return self._kernel_f(s)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ (linear spring) and its derivatives."""
-        delta = np.asarray(delta, dtype=float)
-        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+        return self._kernel_g(delta)
 
     def h(self, delta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Stiffness-side load b1 s³ + b2 δ² s + b3 s in [N m]."""
-        return self.b1 * s ** 3 + self.b2 * delta * delta * s + self.b3 * s
+        return self._kernel_h(delta, s)
 
     def solve(self, phi: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed form: the root of a1 s² + a2 s + a3 = σ with f′(s) ≥ 0, δ = φ/σ."""
-        a1 = np.broadcast_to(self.a1, sigma.shape)
-        a2 = np.broadcast_to(self.a2, sigma.shape)
-        a3 = np.broadcast_to(self.a3, sigma.shape)
-        disc = a2 * a2 - 4.0 * a1 * (a3 - sigma)
-        f_min = a3 - a2 * a2 / (4.0 * a1)
-        bad = np.flatnonzero(~(sigma > 0.0) | ~(disc >= 0.0))
-        if bad.size:
-            i = int(bad[0])
-            raise self._unreachable(i, sigma[i], max(f_min[i], 0.0), np.inf, phi[i])
-        s = (-a2 + np.sqrt(disc)) / (2.0 * a1)
-        return phi / sigma, s
+        return self._kernel_solve(phi, sigma)
 
     def is_conservative(self) -> bool:
         """True if a2 = 0 and b2 = 2 a1."""
@@ -375,6 +589,7 @@ class AntagonisticStiffness(StiffnessModel):
     """
 
     kind: ClassVar[str] = "antagonistic"
+    uses_vsa_range: ClassVar[bool] = False  # the transmission's own range
     inertia_factor: ClassVar[float] = 2.0
 
     def __init__(self, transmission: str | Transmission, motor_inertia: Any,
@@ -409,11 +624,17 @@ class AntagonisticStiffness(StiffnessModel):
     # transmission
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(f, f′, f″)`` of the transmission (times the map scale c)."""
+        if self._built_in():
+            out = self._kernel_fg(s, 0.0)
+            return out[0], out[1], out[2]
         out = self.transmission.f(np.asarray(s, dtype=float))
         return out if self._map_scale is StiffnessModel._map_scale else self._scaled(*out)
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(g, g′, g″, g‴)`` of the transmission."""
+        if self._built_in():
+            out = self._kernel_fg(0.0, delta)
+            return out[3], out[4], out[5], out[6]
         return self.transmission.g(np.asarray(delta, dtype=float))
 
     def h(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -425,10 +646,12 @@ class AntagonisticStiffness(StiffnessModel):
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = −(h(δ, s) + D_m ṡ)/B, γ = 1/B (eq. (41))."""
         q, theta, s, ds = self._same_shape(q=q, theta=theta, s=s, ds=ds)
-        B = self.motor_inertia
-        beta = -(self.transmission.h(q - theta, s) + self.motor_damping * ds) / B
-        gamma = np.broadcast_to(1.0 / B, s.shape).copy()
-        return beta, gamma
+        if self._built_in():
+            beta, gamma = self._kernel_beta_gamma(q - theta, s, ds)
+            return beta, gamma
+        beta, gamma = stiffness_side(self.transmission.h(q - theta, s), self.motor_inertia,
+                                     self.motor_damping, ds)
+        return np.asarray(beta, dtype=float), np.broadcast_to(gamma, s.shape).copy()
 
     @property
     def stiffness_range(self) -> tuple[np.ndarray, np.ndarray]:
@@ -447,6 +670,8 @@ class AntagonisticStiffness(StiffnessModel):
                 exponential transmission, σ below the minimum of f for the cubic one).
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
+        if self._built_in():
+            return self._kernel_slots(q, phi, sigma)
         c = self._map_scale
         delta, s = self.transmission.solve(phi / c, sigma / c)
         return q - delta, s
@@ -513,6 +738,57 @@ class AntagonisticStiffness(StiffnessModel):
         h = self.h(q, theta, s)
         return 0.5 * (h - phi), 0.5 * (h + phi)
 
+    def with_actuator_scale(self, inertia: Any, damping: Any) -> AntagonisticStiffness:
+        """The same joint with B and D_m times the per-joint factors (map scale kept)."""
+        n = np.shape(inertia)[0]
+        rebuilt = type(self)(
+            self.transmission,
+            motor_inertia=np.broadcast_to(self.motor_inertia, (n,)) * inertia,
+            motor_damping=np.broadcast_to(self.motor_damping, (n,)) * damping,
+            stiffness_min=self.stiffness_min, stiffness_max=self.stiffness_max)
+        if np.any(self.map_scale != 1.0):
+            rebuilt = rebuilt.with_map_scale(self.map_scale)
+        return rebuilt
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``transmission`` (a built-in name), the range (> 0) and its constants (numbers)."""
+        out: dict[str, Any] = {"transmission": tuple(TRANSMISSIONS),
+                               "stiffness_min": "positive", "stiffness_max": "positive"}
+        name = table.get("transmission", "exponential")
+        if name in TRANSMISSIONS:
+            out.update((p, "number") for p in
+                       inspect.signature(TRANSMISSIONS[name].__init__).parameters if p != "self")
+        return out
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> AntagonisticStiffness:
+        """The transmission with the table's constants; B and D_m are the VSA file's."""
+        spec = dict(spec)
+        name = spec.pop("transmission", "exponential")
+        limits = {k: spec.pop(k) for k in ("stiffness_min", "stiffness_max") if k in spec}
+        transmission = TRANSMISSIONS[name](**spec) if spec else name
+        return cls(transmission, motor_inertia=params.motor_inertia,
+                   motor_damping=params.motor_damping, **limits)
+
+    def slots_error(self, joint: int, sigma: float, low: float,
+                    phi: float) -> StiffnessRangeError:
+        """The transmission's error for an unreachable (φ, σ), in the nominal terms φ/c, σ/c.
+
+        ``low`` is the bound of the transmission's solve (already nominal).
+        """
+        c = np.atleast_1d(self._map_scale)
+        ci = float(c[joint if c.size > 1 else 0])
+        return self.transmission._unreachable(joint, sigma / ci, low, np.inf, phi / ci)
+
+    def _built_in(self) -> bool:
+        """Whether the transmission is a built-in one, exact class (else: the user path)."""
+        return type(self.transmission).__dict__.get("_params_class") is not None
+
+    def _compiled_params(self, n: int) -> Any:
+        return self.transmission.compiled_params(n, self.motor_inertia, self.motor_damping,
+                                                 self._map_scale)
+
     def parameters(self) -> dict[str, Any]:
         """Kind, transmission constants, B, D_m and range."""
         return {"kind": self.kind, "transmission": self.transmission.parameters(),
@@ -520,3 +796,14 @@ class AntagonisticStiffness(StiffnessModel):
                 "motor_damping": _jsonable(self.motor_damping),
                 "stiffness_min": _jsonable(self.stiffness_min),
                 "stiffness_max": _jsonable(self.stiffness_max)}
+
+
+KINDS = (
+    register(StiffnessKind("antagonistic/exponential", AntagonisticStiffness, ExponentialParams,
+                           exponential_fg, exponential_beta_gamma, exponential_solve_slots)),
+    register(StiffnessKind("antagonistic/quadratic", AntagonisticStiffness, QuadraticParams,
+                           quadratic_fg, quadratic_beta_gamma, quadratic_solve_slots)),
+    register(StiffnessKind("antagonistic/cubic", AntagonisticStiffness, CubicParams,
+                           cubic_fg, cubic_beta_gamma, cubic_solve_slots)),
+)
+"""The compiled families of :class:`AntagonisticStiffness`, one per built-in transmission."""

@@ -16,13 +16,23 @@ scalars (shared by every joint) or ``(n,)`` arrays (one per joint).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsc.exceptions import ParameterError, ShapeError, StiffnessRangeError
+from vsc.stiffness.kernels import (
+    broadcast_copies,
+    column,
+    evaluate_beta_gamma,
+    evaluate_fg,
+    evaluate_slots,
+)
+from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE
 
-__all__ = ["StiffnessModel", "LinearSpringModel", "as_parameter"]
+__all__ = ["StiffnessModel", "LinearSpringModel", "LinearSpringParams", "as_parameter",
+           "linear_spring_fg", "linear_spring_solve_slots"]
 
 
 def as_parameter(name: str, value: Any, *, positive: bool = False,
@@ -73,8 +83,183 @@ class StiffnessModel(ABC):
 
     kind: ClassVar[str] = "abstract"
     inertia_factor: ClassVar[float] = 1.0
+    #: Whether the stiffness input u_k acts on the model (False for constant stiffness).
+    has_stiffness_input: ClassVar[bool] = True
     #: The map scale c of every model built by its constructor (see :meth:`with_map_scale`).
     _map_scale: Any = 1.0
+
+    # ------------------------------------------------------------------ compiled form
+    def compiled_params(self, n: int) -> Any:
+        """The numba parameter NamedTuple of this model for n joints, or None.
+
+        None means the model has no compiled form (user callables, a user subclass, a
+        user transmission; see :func:`vsc.stiffness.registry.kind_of`): simulations of
+        it run on the Python path.
+
+        Args:
+            n: Number of joints (scalar parameters are broadcast to it).
+
+        Returns:
+            The parameter NamedTuple of the model's :class:`~vsc.stiffness.registry.
+            StiffnessKind` (fresh ``(n,)`` float64 arrays), or None.
+        """
+        from vsc.stiffness.registry import kind_of
+
+        return None if kind_of(self) is None else self._compiled_params(n)
+
+    def _compiled_params(self, n: int) -> Any:
+        """The parameter NamedTuple for n joints, or None (override with a compiled form).
+
+        Also used by the built-in models' own Python methods, which call their kernels;
+        unlike :meth:`compiled_params` it does not ask the registry whether the instance's
+        exact class is registered.
+        """
+        return None
+
+    # ------------------------------------------------------------------ kernel calls
+    # The built-in models' Python methods are thin wrappers around their njit kernels
+    # (vectorised over joints and rows by vsc.stiffness.kernels); these helpers do the
+    # shapes. A model whose _compiled_params is None (a user model) never reaches them.
+    def _kernel_params(self, n: int) -> Any:
+        """:meth:`_compiled_params` for n joints, built once per n (the constants are fixed)."""
+        cache = self.__dict__.get("_kernel_cache")
+        if cache is None or cache[0] != n:
+            cache = (n, self._compiled_params(n))
+            self.__dict__["_kernel_cache"] = cache
+        return cache[1]
+
+    def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
+        """The arguments broadcast together and against the per-joint parameters."""
+        n = self.n
+        extra = (np.empty(n),) if n is not None else ()
+        return broadcast_copies(*arrays, *extra)[1][:len(arrays)]
+
+    def _kernel_fg(self, s: Any, delta: Any) -> np.ndarray:
+        """``(f, f′, f″, g, g′, g″, g‴)`` stacked, shape ``(7, *shape)``, from the kernel.
+
+        A scalar ``s`` or ``delta`` (0, for f or g alone) is broadcast against the other.
+        """
+        s = np.asarray(s, dtype=float)
+        delta = np.asarray(delta, dtype=float)
+        if s.ndim == 1 and s.shape[0] > 1 and delta.ndim == 0:
+            delta = np.full(s.shape, float(delta))
+        elif delta.ndim == 1 and delta.shape[0] > 1 and s.ndim == 0:
+            s = np.full(delta.shape, float(s))
+        if s.ndim == 1 and s.shape == delta.shape and s.shape[0] > 1:
+            return evaluate_fg(self._kernel_params, s, delta)  # one joint vector
+        return evaluate_fg(self._kernel_params, *self._joint_arrays(s, delta))
+
+    def _kernel_beta_gamma(self, delta: Any, s: Any, ds: Any) -> np.ndarray:
+        """``(β, γ)`` stacked, shape ``(2, *shape)``, from the kernel."""
+        delta = np.asarray(delta, dtype=float)
+        s = np.asarray(s, dtype=float)
+        ds = np.asarray(ds, dtype=float)
+        if s.ndim == 1 and s.shape[0] > 1 and s.shape == delta.shape == ds.shape:
+            return evaluate_beta_gamma(self._kernel_params, delta, s, ds)
+        return evaluate_beta_gamma(self._kernel_params, *self._joint_arrays(delta, s, ds))
+
+    def _kernel_slots(self, q: np.ndarray, phi: np.ndarray,
+                      sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(θ, s)`` from the kernel's slot solve; :meth:`slots_error` for the first failure."""
+        status, (delta, s, low) = evaluate_slots(self._kernel_params,
+                                                 *self._joint_arrays(phi, sigma))
+        bad = np.flatnonzero(status)
+        if bad.size:
+            i = int(bad[0])
+            raise self.slots_error(i, float(sigma[i]), float(low.flat[i]), float(phi[i]))
+        return q - delta, s
+
+    # ------------------------------------------------------------------ capabilities
+    #: Which exact linearization applies to the arm (Table II of the paper): "static"
+    #: (u_k enters s̈ directly, law (23)) or "dynamic" (k = τ_k is algebraic and needs the
+    #: dynamic extension of Sec. IV-B, law (30); :class:`~vsc.stiffness.DirectStiffness`).
+    linearization: ClassVar[str] = "static"
+
+    def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The physical stiffness command τ_k at state x under input u, for logging.
+
+        The default is u_k itself (the second-order model's τ_k, or τ_α + τ_β of an
+        antagonistic joint).
+
+        Args:
+            x: The state ``(..., 6n)`` (rows of states allowed).
+            u: The input [τ; u_k] ``(..., 2n)``.
+
+        Returns:
+            τ_k, shape ``(..., n)`` (a new array).
+        """
+        u = np.asarray(u, dtype=float)
+        n = u.shape[-1] // 2
+        return np.array(u[..., n:], dtype=float)
+
+    def slots_error(self, joint: int, sigma: float, low: float,
+                    phi: float) -> StiffnessRangeError:
+        """The error of an unreachable (φ, σ) in :meth:`solve_slots` (and its compiled form).
+
+        Args:
+            joint: The joint's index.
+            sigma: The stiffness asked for [N m/rad].
+            low: The bound the ``solve_slots`` kernel reported.
+            phi: The elastic torque asked for [N m].
+
+        Returns:
+            A :class:`~vsc.exceptions.StiffnessRangeError` with the model's valid range.
+        """
+        lo, hi = (np.atleast_1d(np.asarray(b, dtype=float)) for b in self.stiffness_range)
+        return StiffnessRangeError(joint, sigma, lo[joint if lo.size > 1 else 0],
+                                   hi[joint if hi.size > 1 else 0])
+
+    def with_actuator_scale(self, inertia: Any, damping: Any) -> StiffnessModel:
+        """This model with its own actuators' inertia and damping scaled (a perturbed plant).
+
+        The default returns the model itself: it holds no actuator constants (the motors'
+        are in :class:`vsc.model.VsaParameters`). A model that does (an antagonistic
+        joint's B and D_m) rebuilds itself with them times the factors.
+
+        Args:
+            inertia: Factor of the actuator inertia, per joint ``(n,)``.
+            damping: Factor of the actuator damping, per joint ``(n,)``.
+
+        Returns:
+            A model (possibly ``self``).
+        """
+        return self
+
+    # ------------------------------------------------------------------ scenarios
+    #: Whether the model's stiffness range defaults to the arm's VSA file's; a scenario's
+    #: ``stiffness_min``/``stiffness_max`` then narrow the arm's range as well.
+    uses_vsa_range: ClassVar[bool] = True
+    #: Other names a scenario's ``[stiffness] model`` may use for this model.
+    scenario_aliases: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """The keys of a scenario's ``[stiffness]`` table (besides ``model``) and their rules.
+
+        Args:
+            table: The table as read (a rule may depend on another key, e.g. the
+                antagonistic joint's transmission).
+
+        Returns:
+            key → ``"positive"``, ``"nonnegative"`` or ``"number"`` (a finite number or a
+            per-joint list of them with that sign), or a tuple of valid strings (its first
+            entry is the default).
+        """
+        return {}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> StiffnessModel:
+        """The model of a checked scenario ``[stiffness]`` table.
+
+        Args:
+            spec: The table's values (without ``model``), checked by :meth:`scenario_keys`.
+            params: The arm's :class:`vsc.model.VsaParameters` (the defaults).
+
+        Raises:
+            ParameterError: If the model cannot be built from a scenario, or a value is
+                invalid.
+        """
+        raise ParameterError("stiffness.model", cls.kind, "a model with scenario support")
 
     # ------------------------------------------------------------------ map scale
     @property
@@ -121,6 +306,7 @@ class StiffnessModel(ABC):
                                  f"a number or {n} numbers (one per joint)")
         out = copy.copy(self)
         out._map_scale = c
+        out.__dict__.pop("_kernel_cache", None)
         return out
 
     def _scaled(self, fv: np.ndarray, fp: np.ndarray,
@@ -357,6 +543,39 @@ class StiffnessModel(ABC):
                                  "arrays of one common length n (or scalars)")
 
 
+class LinearSpringParams(NamedTuple):
+    """Compiled parameters of a plain linear spring (f = c s, g = δ), per joint ``(n,)``.
+
+    The parameters of :class:`~vsc.stiffness.DirectStiffness`; every
+    :class:`LinearSpringModel` evaluates its f and g with them.
+
+    Attributes:
+        scale: Map scale c.
+    """
+
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def linear_spring_fg(p: Any, i: int, s: float,
+                     delta: float) -> tuple[float, float, float, float, float, float, float]:
+    """Kernel ``fg`` of a linear spring: f = c s, f′ = c, f″ = 0; g = δ, g′ = 1, g″ = g‴ = 0.
+
+    ``p`` is any parameter NamedTuple with the map scale c in its field ``scale``.
+    """
+    m = p.scale[i]
+    return (s * m, m, 0.0, delta, 1.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def linear_spring_solve_slots(p: Any, i: int, phi: float,
+                              sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots`` of a linear spring: δ = φ/σ, s = σ/c (unreachable if σ ≤ 0)."""
+    if not sigma > 0.0:
+        return SLOTS_UNREACHABLE, 0.0, 0.0, 0.0
+    return SLOTS_OK, phi / sigma, sigma / p.scale[i], 0.0
+
+
 class LinearSpringModel(StiffnessModel):
     """A linear spring of variable stiffness: f(s) = s, g(δ) = δ, so s = k and φ = Φk.
 
@@ -379,16 +598,17 @@ class LinearSpringModel(StiffnessModel):
                                  f">= stiffness_min = {_jsonable(self.stiffness_min)}")
 
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stiffness factor s (so s = k), with f′ = 1, f″ = 0."""
-        s = np.asarray(s, dtype=float)
-        if self._map_scale is StiffnessModel._map_scale:
-            return s.copy(), np.ones_like(s), np.zeros_like(s)
-        return self._scaled(s, np.ones_like(s), np.zeros_like(s))
+        """Stiffness factor c s (so s = k; c = :attr:`map_scale`), with f′ = c, f″ = 0."""
+        out = self._kernel_fg(s, 0.0)
+        return out[0], out[1], out[2]
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Deflection function δ, with g′ = 1, g″ = g‴ = 0."""
-        delta = np.asarray(delta, dtype=float)
-        return delta.copy(), np.ones_like(delta), np.zeros_like(delta), np.zeros_like(delta)
+        out = self._kernel_fg(0.0, delta)
+        return out[3], out[4], out[5], out[6]
+
+    def _compiled_params(self, n: int) -> Any:
+        return LinearSpringParams(column(self._map_scale, n))
 
     def elastic_torque(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Elastic torque φ = k (q − θ) in [N m], eqs. (3)–(4)."""
@@ -421,12 +641,7 @@ class LinearSpringModel(StiffnessModel):
             StiffnessRangeError: If some σ ≤ 0.
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
-        bad = np.flatnonzero(~(sigma > 0.0))
-        if bad.size:
-            i = int(bad[0])
-            low, high = (np.broadcast_to(b, sigma.shape) for b in self.stiffness_range)
-            raise StiffnessRangeError(i, sigma[i], low[i], high[i])
-        return q - phi / sigma, sigma / self._map_scale
+        return self._kernel_slots(q, phi, sigma)
 
     def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
         """U = ½ c k δ² in [J] (at fixed k; the potential of a constant spring)."""

@@ -2,13 +2,47 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
-from vsc.stiffness.base import LinearSpringModel, _jsonable, as_parameter
+from vsc.stiffness.base import (
+    LinearSpringModel,
+    _jsonable,
+    as_parameter,
+    linear_spring_fg,
+)
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import SLOTS_OK, StiffnessKind, register
 
-__all__ = ["ConstantStiffness"]
+__all__ = ["ConstantStiffness", "ConstantParams"]
+
+
+class ConstantParams(NamedTuple):
+    """Compiled parameters of :class:`ConstantStiffness`, per joint ``(n,)``.
+
+    Attributes:
+        k: Joint stiffness k [N m/rad].
+        scale: Map scale c.
+    """
+
+    k: np.ndarray
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def constant_beta_gamma(p: ConstantParams, i: int, delta: float, s: float,
+                        ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma``: β = 0, γ = 0 (the stiffness does not move)."""
+    return 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def constant_solve_slots(p: ConstantParams, i: int, phi: float,
+                         sigma: float) -> tuple[int, float, float, float]:
+    """Kernel ``solve_slots``: δ = φ/(c k), s = k (σ is not read: it must be c k)."""
+    return SLOTS_OK, phi / (p.k[i] * p.scale[i]), p.k[i], 0.0
 
 
 class ConstantStiffness(LinearSpringModel):
@@ -27,6 +61,7 @@ class ConstantStiffness(LinearSpringModel):
     """
 
     kind: ClassVar[str] = "constant"
+    has_stiffness_input: ClassVar[bool] = False
 
     def __init__(self, k: Any, rtol: float = 1e-9):
         self.k = as_parameter("k", k, positive=True)
@@ -42,8 +77,8 @@ class ConstantStiffness(LinearSpringModel):
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = 0, γ = 0: the stiffness does not move."""
-        s = np.asarray(s, dtype=float)
-        return np.zeros_like(s), np.zeros_like(s)
+        beta, gamma = self._kernel_beta_gamma(np.asarray(q, dtype=float) - theta, s, ds)
+        return beta, gamma
 
     def solve_slots(self, q: np.ndarray, phi: np.ndarray,
                     sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,9 +97,30 @@ class ConstantStiffness(LinearSpringModel):
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
         self.check_stiffness(sigma)
-        k = np.broadcast_to(self.k, sigma.shape).copy()
-        return q - phi / (k * self._map_scale), k
+        return self._kernel_slots(q, phi, sigma)
+
+    def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Zeros ``(..., n)``: a constant stiffness has no stiffness command."""
+        u = np.asarray(u, dtype=float)
+        return np.zeros((*u.shape[:-1], u.shape[-1] // 2))
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``k`` (> 0)."""
+        return {"k": "positive"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> ConstantStiffness:
+        """The stiffness k from the table, default the VSA file's ``stiffness_nominal``."""
+        return cls(spec.get("k", params.stiffness_nominal))
 
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "constant", "k": ...}``."""
         return {"kind": self.kind, "k": _jsonable(self.k)}
+
+    def _compiled_params(self, n: int) -> ConstantParams:
+        return ConstantParams(column(self.k, n), column(self._map_scale, n))
+
+
+KIND = register(StiffnessKind("constant", ConstantStiffness, ConstantParams, linear_spring_fg,
+                              constant_beta_gamma, constant_solve_slots))

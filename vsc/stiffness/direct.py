@@ -5,10 +5,28 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
+from numba import njit
 
-from vsc.stiffness.base import LinearSpringModel
+from vsc.stiffness.base import (
+    LinearSpringModel,
+    LinearSpringParams,
+    linear_spring_fg,
+    linear_spring_solve_slots,
+)
+from vsc.stiffness.registry import StiffnessKind, register
 
-__all__ = ["DirectStiffness"]
+__all__ = ["DirectStiffness", "DirectParams"]
+
+
+#: The compiled parameters of :class:`DirectStiffness`: the map scale alone.
+DirectParams = LinearSpringParams
+
+
+@njit(cache=True, error_model="numpy")
+def direct_beta_gamma(p: DirectParams, i: int, delta: float, s: float,
+                      ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma``: β = 0, γ = 1 (the slot is the double integrator τ̈_k = u_k)."""
+    return 0.0, 1.0
 
 
 class DirectStiffness(LinearSpringModel):
@@ -30,13 +48,35 @@ class DirectStiffness(LinearSpringModel):
     """
 
     kind: ClassVar[str] = "direct"
+    linearization: ClassVar[str] = "dynamic"
+
+    def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The k slot of x ``(..., n)``: the dynamic extension's integrators hold τ_k there."""
+        x = np.asarray(x, dtype=float)
+        n = x.shape[-1] // 6
+        return np.array(x[..., 4 * n:5 * n], dtype=float)
 
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = 0, γ = 1: the slot is the double integrator τ̈_k = u_k."""
-        s = np.asarray(s, dtype=float)
-        return np.zeros_like(s), np.ones_like(s)
+        beta, gamma = self._kernel_beta_gamma(np.asarray(q, dtype=float) - theta, s, ds)
+        return beta, gamma
+
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``stiffness_min``, ``stiffness_max`` (> 0)."""
+        return {"stiffness_min": "positive", "stiffness_max": "positive"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> DirectStiffness:
+        """The range from the table, default the VSA file's."""
+        return cls(spec.get("stiffness_min", params.stiffness_min),
+                   spec.get("stiffness_max", params.stiffness_max))
 
     def parameters(self) -> dict[str, Any]:
         """``{"kind": "direct", "stiffness_min": ..., "stiffness_max": ...}``."""
         return {"kind": self.kind, **self._range_parameters()}
+
+
+KIND = register(StiffnessKind("direct", DirectStiffness, DirectParams, linear_spring_fg,
+                              direct_beta_gamma, linear_spring_solve_slots))

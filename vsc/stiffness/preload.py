@@ -2,14 +2,45 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numba import njit
 
-from vsc.stiffness.base import _jsonable, as_parameter
+from vsc.stiffness.base import (
+    _jsonable,
+    as_parameter,
+    linear_spring_fg,
+    linear_spring_solve_slots,
+)
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import StiffnessKind, register
 from vsc.stiffness.second_order import SecondOrderStiffness
 
-__all__ = ["PreloadMechanism"]
+__all__ = ["PreloadMechanism", "PreloadParams"]
+
+
+class PreloadParams(NamedTuple):
+    """Compiled parameters of :class:`PreloadMechanism`, per joint ``(n,)``.
+
+    Attributes:
+        inertia: J_k.
+        damping: c_k.
+        reaction: ε.
+        scale: Map scale c.
+    """
+
+    inertia: np.ndarray
+    damping: np.ndarray
+    reaction: np.ndarray
+    scale: np.ndarray
+
+
+@njit(cache=True, error_model="numpy")
+def preload_beta_gamma(p: PreloadParams, i: int, delta: float, s: float,
+                       ds: float) -> tuple[float, float]:
+    """Kernel ``beta_gamma``: β = −(c_k k̇ + ε δ²)/J_k, γ = 1/J_k."""
+    return -(p.damping[i] * ds + p.reaction[i] * delta * delta) / p.inertia[i], 1.0 / p.inertia[i]
 
 
 class PreloadMechanism(SecondOrderStiffness):
@@ -45,6 +76,7 @@ class PreloadMechanism(SecondOrderStiffness):
     """
 
     kind: ClassVar[str] = "preload"
+    scenario_aliases: ClassVar[tuple[str, ...]] = ("second_order",)
 
     def __init__(self, inertia: Any = 1e-6, damping: Any = 2e-5, reaction: Any = 0.5,
                  stiffness_min: Any = 13.2, stiffness_max: Any = 400.0):
@@ -58,20 +90,40 @@ class PreloadMechanism(SecondOrderStiffness):
 
     def _drift(self, q: np.ndarray, theta: np.ndarray, k: np.ndarray,
                dk: np.ndarray) -> np.ndarray:
-        delta = q - theta
-        return -(self.damping * dk + self.reaction * delta * delta) / self.inertia
+        return self._kernel_beta_gamma(q - theta, k, dk)[0]
 
     def _gain(self, q: np.ndarray, theta: np.ndarray, k: np.ndarray,
               dk: np.ndarray) -> np.ndarray:
-        return np.broadcast_to(1.0 / self.inertia, np.shape(k)).copy()
+        return self._kernel_beta_gamma(q - theta, k, dk)[1]
 
     def stiffness_kinetic_energy(self, s: np.ndarray, ds: np.ndarray) -> np.ndarray:
         """½ J_k k̇² in [J]."""
         ds = np.asarray(ds, dtype=float)
         return 0.5 * self.inertia * ds * ds
 
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """``inertia`` (> 0), ``damping``, ``reaction`` (>= 0) and the range (> 0)."""
+        return {"inertia": "positive", "damping": "nonnegative", "reaction": "nonnegative",
+                "stiffness_min": "positive", "stiffness_max": "positive"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> PreloadMechanism:
+        """The table's constants; the range defaults to the VSA file's."""
+        spec = {"stiffness_min": params.stiffness_min, "stiffness_max": params.stiffness_max,
+                **spec}
+        return cls(**spec)
+
     def parameters(self) -> dict[str, Any]:
         """Kind, J_k, c_k, ε and range."""
         return {"kind": self.kind, "inertia": _jsonable(self.inertia),
                 "damping": _jsonable(self.damping), "reaction": _jsonable(self.reaction),
                 **self._range_parameters()}
+
+    def _compiled_params(self, n: int) -> PreloadParams:
+        return PreloadParams(column(self.inertia, n), column(self.damping, n),
+                             column(self.reaction, n), column(self._map_scale, n))
+
+
+KIND = register(StiffnessKind("preload", PreloadMechanism, PreloadParams, linear_spring_fg,
+                              preload_beta_gamma, linear_spring_solve_slots))
