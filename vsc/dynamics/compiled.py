@@ -55,7 +55,8 @@ from vsc.dynamics._composite import (
 )
 from vsc.dynamics._layout import pack as _pack
 from vsc.dynamics._series import nb_time_derivatives
-from vsc.dynamics.rigid_body import TimeDerivatives, _model_of
+from vsc.dynamics._types import TimeDerivatives
+from vsc.dynamics._types import model_of as _model_of
 from vsc.exceptions import ModelTypeError, NotPositiveDefiniteError
 
 __all__ = [

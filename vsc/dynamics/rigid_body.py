@@ -24,13 +24,15 @@ Two implementations of the same quantities exist, on purpose:
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
 from vsc._validation import as_vector
 from vsc.dynamics import _reference
+from vsc.dynamics._types import TimeDerivatives
+from vsc.dynamics._types import model_of as _model_of
 from vsc.exceptions import ModelTypeError, ParameterError
 
 if TYPE_CHECKING:
@@ -41,17 +43,6 @@ __all__ = ["BACKENDS", "RigidBodyDynamics", "TimeDerivatives", "dynamics_for",
 
 BACKENDS: tuple[str, ...] = ("compiled", "reference")
 """The values of ``backend`` in :func:`dynamics_for` and :func:`time_derivatives`."""
-
-
-class TimeDerivatives(NamedTuple):
-    """Rigid-body joint torque along a motion and its first two time derivatives."""
-
-    tau: np.ndarray
-    """``M q'' + N`` ``(n,)`` in [N m] (prismatic joints: [N])."""
-    dtau: np.ndarray
-    """Its first time derivative ``(n,)`` in [N m/s]."""
-    ddtau: np.ndarray
-    """Its second time derivative ``(n,)`` in [N m/s²]."""
 
 
 class RigidBodyDynamics:
@@ -188,15 +179,6 @@ class RigidBodyDynamics:
 #: its model alive, so an ``id`` cannot be reused while it is cached).
 _CACHE: OrderedDict[int, RigidBodyDynamics] = OrderedDict()
 _CACHE_SIZE = 32
-
-
-def _model_of(arm_or_model: Any) -> pin.Model:
-    """The ``pin.Model`` itself, or the ``.model`` of an arm; else ModelTypeError."""
-    model = arm_or_model if isinstance(arm_or_model, pin.Model) else getattr(
-        arm_or_model, "model", None)
-    if not isinstance(model, pin.Model):
-        raise ModelTypeError(arm_or_model)
-    return model
 
 
 def dynamics_for(arm_or_model: Any,

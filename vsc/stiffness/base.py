@@ -29,7 +29,7 @@ from vsc.stiffness.kernels import (
     evaluate_fg,
     evaluate_slots,
 )
-from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE
+from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, kind_of
 
 __all__ = ["StiffnessModel", "LinearSpringModel", "LinearSpringParams", "as_parameter",
            "linear_spring_fg", "linear_spring_solve_slots"]
@@ -85,6 +85,8 @@ class StiffnessModel(ABC):
     inertia_factor: ClassVar[float] = 1.0
     #: Whether the stiffness input u_k acts on the model (False for constant stiffness).
     has_stiffness_input: ClassVar[bool] = True
+    #: Whether φ = s δ (a linear spring whose slot is the stiffness: s_d = σ_d, ṡ_d = σ̇_d).
+    linear_spring: ClassVar[bool] = False
     #: The map scale c of every model built by its constructor (see :meth:`with_map_scale`).
     _map_scale: Any = 1.0
 
@@ -103,8 +105,6 @@ class StiffnessModel(ABC):
             The parameter NamedTuple of the model's :class:`~vsc.stiffness.registry.
             StiffnessKind` (fresh ``(n,)`` float64 arrays), or None.
         """
-        from vsc.stiffness.registry import kind_of
-
         return None if kind_of(self) is None else self._compiled_params(n)
 
     def _compiled_params(self, n: int) -> Any:
@@ -588,6 +588,8 @@ class LinearSpringModel(StiffnessModel):
     Raises:
         ParameterError: Unless 0 < stiffness_min <= stiffness_max.
     """
+
+    linear_spring: ClassVar[bool] = True
 
     def __init__(self, stiffness_min: Any = 13.2, stiffness_max: Any = 400.0):
         self.stiffness_min = as_parameter("stiffness_min", stiffness_min, positive=True)

@@ -155,9 +155,7 @@ def _is_linear_spring(p):
     kind = _kind(p)
     if kind is None:
         return None
-    from vsc.stiffness.base import LinearSpringModel
-
-    value = issubclass(kind.model, LinearSpringModel)
+    value = bool(kind.model.linear_spring)
 
     def impl(p):
         return value
