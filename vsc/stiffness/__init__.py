@@ -2,7 +2,8 @@
 
 One model per file under the abstract :class:`~vsc.stiffness.base.StiffnessModel`:
 constant (SEA), direct (k = τ_k, eq. (6)), second order (eq. (17)) with the built-in
-preload mechanism, and antagonistic devices (appendix, eqs. (36)–(41)).
+preload mechanism, antagonistic devices (appendix, eqs. (36)–(41)) and a variable
+lever-arm device (AwAS style, k = k_s r²).
 """
 
 from vsc.stiffness.antagonistic import (
@@ -16,6 +17,7 @@ from vsc.stiffness.antagonistic import (
 from vsc.stiffness.base import LinearSpringModel, StiffnessModel
 from vsc.stiffness.constant import ConstantStiffness
 from vsc.stiffness.direct import DirectStiffness
+from vsc.stiffness.lever_arm import LeverArmStiffness
 from vsc.stiffness.preload import PreloadMechanism
 from vsc.stiffness.second_order import SecondOrderStiffness
 
@@ -32,4 +34,5 @@ __all__ = [
     "QuadraticTransmission",
     "CubicTransmission",
     "TRANSMISSIONS",
+    "LeverArmStiffness",
 ]
