@@ -358,10 +358,14 @@ class LeverArmStiffness(StiffnessModel):
         j = int(i) % p.scale.shape[0]
         c = float(p.scale[j])
         low, high = lever_arm_sigma_bounds(p, j, phi / c)
-        need = (math.sqrt(math.hypot(phi / c, 0.5 * sigma / c) / p.spring_stiffness[j])
-                if sigma > 0.0 else float("nan"))
-        what = (f"stiffness (with elastic torque {phi:.6g} N m the lever arm would be "
-                f"{need:.6g} m, valid [{p.lever_min[j]:.6g}, {p.lever_max[j]:.6g}] m)")
+        valid = f"valid [{p.lever_min[j]:.6g}, {p.lever_max[j]:.6g}] m"
+        if sigma > 0.0:
+            need = math.sqrt(math.hypot(phi / c, 0.5 * sigma / c) / p.spring_stiffness[j])
+            what = (f"stiffness (with elastic torque {phi:.6g} N m the lever arm would be "
+                    f"{need:.6g} m, {valid})")
+        else:
+            what = (f"stiffness (with elastic torque {phi:.6g} N m; no lever arm gives "
+                    f"σ <= 0, {valid})")
         return StiffnessRangeError(int(i), sigma, c * low, c * high, time=time, what=what)
 
     # ------------------------------------------------------------------ energy
