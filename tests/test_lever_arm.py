@@ -13,8 +13,15 @@ import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
 
-from vsc.exceptions import ParameterError, StiffnessRangeError
+import vsc
+from vsc.control import StaticFeedbackLinearization, initial_state
+from vsc.control.error_dynamics import predicted_errors
+from vsc.control.linearization import Linearizer
+from vsc.exceptions import ParameterError, ScenarioError, StiffnessRangeError
 from vsc.model import VariableStiffnessArm, VsaParameters
+from vsc.references import Polynomial, Sinusoid, Stack, StateVariableFilter, Sum
+from vsc.scenario import load_scenario, run_scenario
+from vsc.simulation import simulate
 from vsc.stiffness import LeverArmStiffness
 from vsc.stiffness.lever_arm import (
     LeverArmParams,
@@ -22,6 +29,7 @@ from vsc.stiffness.lever_arm import (
     lever_arm_fg,
     lever_arm_solve_slots,
 )
+from vsc.stiffness.registry import kind_named, kind_of, kinds
 
 KS = np.array([2.0e4, 3.5e4])
 R_MIN = np.array([0.018, 0.02])
@@ -240,18 +248,23 @@ def test_constructor_errors(kwargs, name, match):
     assert info.value.name == name
 
 
-def test_compiled_params_and_shapes():
-    """compiled_params(n) broadcasts every constant to (n,); wrong lengths are refused."""
+def test_registry_entry_and_compiled_params():
+    """The device is registered under "lever_arm"; compiled_params(n) broadcasts to (n,)."""
+    kind = kind_of(LeverArmStiffness())
+    assert kind is not None and kind.name == "lever_arm" and kind.params is LeverArmParams
+    assert kind_named("lever_arm") is kind and kind in kinds()
+    assert (kind.fg, kind.beta_gamma, kind.solve_slots) == (
+        lever_arm_fg, lever_arm_beta_gamma, lever_arm_solve_slots)
     p = LeverArmStiffness().compiled_params(3)
     assert isinstance(p, LeverArmParams)
     for field in p:
-        assert field.shape == (3,) and field.dtype == np.float64
+        assert field.shape == (3,) and field.dtype == np.float64 and field.flags.c_contiguous
     np.testing.assert_array_equal(p.scale, 1.0)
     assert model(0.5).compiled_params(2).scale.tolist() == [0.5, 0.5]
-    with pytest.raises(ParameterError, match="length n = 3"):
-        model().compiled_params(3)
-    with pytest.raises(ParameterError, match="last axis"):
-        model().f(np.ones(3))
+    m = LeverArmStiffness()
+    assert m.has_stiffness_input and m.linearization == "static" and m.inertia_factor == 1.0
+    u = np.arange(4.0)
+    np.testing.assert_array_equal(m.stiffness_command(np.zeros(12), u), u[2:])
 
 
 def test_parameters_are_json_and_repr():
@@ -322,3 +335,152 @@ def test_damped_lever_arm_dissipates_energy():
     """With friction on links, motors and carriage the total energy never increases."""
     e = energies(free_plant(0.05), 0.3)
     assert np.all(np.diff(e) < 1e-12) and e[-1] < e[0] * 0.999
+
+
+# ---------------------------------------------------------------------- closed loop
+DURATION = 0.5
+
+
+def table1_plant() -> VariableStiffnessArm:
+    """The bundled Table I two-link arm with lever-arm joints (default constants)."""
+    arm = vsc.load_arm("two_link_planar")
+    return VariableStiffnessArm(arm, LeverArmStiffness(),
+                                VsaParameters.from_file("two_link_planar", arm.n))
+
+
+def references():
+    q_ref = Stack([
+        Sum([StateVariableFilter(0.0, [(0.1, 0.5)], bandwidth=12.0, order=5),
+             Polynomial(0.0, 0.3, 0.5, 0.9)]),
+        Sinusoid(0.4, 0.5, 0.0, 0.0),
+    ])
+    k_ref = Stack([StateVariableFilter(50.0, [(0.1, 90.0)], bandwidth=10.0, order=3),
+                   Sinusoid(30.0, 0.6, 0.0, 60.0)])
+    return q_ref, k_ref
+
+
+def perturbed_start(plant, q_ref, k_ref) -> np.ndarray:
+    x0 = initial_state(plant, q_ref, k_ref)
+    x0[0:2] += [0.02, -0.01]
+    x0[4:6] += [0.05, 0.0]
+    x0[2:4] += [0.02, -0.01]
+    x0[8:10] += [0.004, -0.003]  # lever arms [m]: σ off by ≈ 20 N m/rad
+    return x0
+
+
+@pytest.fixture(scope="module")
+def perturbed_runs():
+    """Static FL from a perturbed state, on both backends (the compiled one first)."""
+    plant = table1_plant()
+    q_ref, k_ref = references()
+    controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
+    x0 = perturbed_start(plant, q_ref, k_ref)
+    runs = {backend: simulate(plant, controller, DURATION, x0, dt=1e-3, backend=backend)
+            for backend in ("compiled", "python")}
+    return plant, controller, x0, runs
+
+
+def test_static_fl_tracks_exactly_from_the_matching_state():
+    """Static FL (Sec. IV-A) on the Table I arm: |q − q_d| ≤ 1e-7 rad, |σ − σ_d| ≤ 1e-6."""
+    plant = table1_plant()
+    q_ref, k_ref = references()
+    controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
+    res = simulate(plant, controller, DURATION, initial_state(plant, q_ref, k_ref), dt=1e-3,
+                   backend="compiled")
+    assert np.max(np.abs(res.q - res.q_des)) <= 1e-7
+    assert np.max(np.abs(res.k - res.k_des)) <= 1e-6
+    assert np.ptp(res.q_des[:, 0]) > 0.1 and np.ptp(res.k_des[:, 0]) > 20.0
+    assert np.ptp(res.s[:, 0]) > 5e-3  # the carriage really moves [m]
+    assert res.meta["backend"] == "compiled"
+    lever = plant.stiffness
+    assert np.all(res.s >= lever.lever_min) and np.all(res.s <= lever.lever_max)
+
+
+@pytest.mark.parametrize("backend", ["compiled", "python"])
+def test_errors_follow_the_designed_poles(perturbed_runs, backend):
+    """From a perturbed state the errors equal the linear system (33)–(34)'s (≤ 1e-6)."""
+    plant, controller, x0, runs = perturbed_runs
+    res = runs[backend]
+    terms = Linearizer(plant).terms(x0)
+    qd, kd = controller.reference_derivatives(0.0)
+    e0_q = qd[:4] - np.stack([terms.q, terms.dq, terms.ddq, terms.d3q])
+    e0_k = kd[:2] - np.stack([terms.sigma, terms.dsigma])
+    e_q, e_k = predicted_errors(controller.gains, e0_q, e0_k, res.t)
+    assert np.max(np.abs(e_q)) > 1e-2 and np.max(np.abs(e_k)) > 10.0  # a real transient
+    assert np.max(np.abs((res.q_des - res.q) - e_q)) <= 1e-6
+    assert np.max(np.abs((res.k_des - res.k) - e_k)) <= 1e-6
+
+
+def test_compiled_backend_equals_python_backend(perturbed_runs):
+    """The compiled loop runs the lever's kernels: every logged signal equals Python's (1e-9)."""
+    _, _, _, runs = perturbed_runs
+    a, b = runs["compiled"], runs["python"]
+    assert a.meta["backend"] == "compiled" and b.meta["backend"] == "python"
+    for name in ("q", "dq", "theta", "dtheta", "s", "ds", "k", "tau", "u_k"):
+        x, y = getattr(a, name), getattr(b, name)
+        scale = max(1.0, float(np.max(np.abs(y))))
+        assert np.max(np.abs(x - y)) <= 1e-9 * scale, name
+
+
+# ---------------------------------------------------------------------- scenario
+SCENARIO = """
+name = "lever_arm"
+description = "Two-link arm (Table I) with lever-arm joints, static FL"
+
+[robot]
+source = "two_link_planar"
+
+[stiffness]
+model = "lever_arm"
+spring_stiffness = [20000.0, 25000.0]
+lever_max = 0.1
+carriage_damping = 150.0
+
+[controller]
+type = "static_fl"
+
+[references.q]
+type = "sine"
+amplitude = 0.3
+frequency = 0.5
+
+[references.k]
+type = "sine"
+offset = 60.0
+amplitude = 20.0
+frequency = 0.3
+
+[simulation]
+duration = 0.05
+dt = 1e-3
+"""
+
+
+def test_scenario_with_the_lever_arm_loads_and_runs(tmp_path):
+    """[stiffness] model = "lever_arm" builds the device from the table and runs static FL."""
+    path = tmp_path / "lever.toml"
+    path.write_text(SCENARIO)
+    scenario = load_scenario(path)
+    plant, controller, x0, options = scenario.build()
+    assert isinstance(plant.stiffness, LeverArmStiffness)
+    assert plant.stiffness.parameters() == {
+        "kind": "lever_arm", "spring_stiffness": [20000.0, 25000.0], "lever_min": 0.018,
+        "lever_max": 0.1, "carriage_mass": 10.0, "carriage_damping": 150.0}
+    res = run_scenario(scenario, built=(plant, controller, x0, options))
+    assert res.meta["backend"] == "compiled"
+    assert np.max(np.abs(res.q - res.q_des)) <= 1e-7
+    assert np.max(np.abs(res.k - res.k_des)) <= 1e-6
+
+
+@pytest.mark.parametrize("entry, match", [
+    ("lever_min = -0.01", "stiffness.lever_min"),
+    ("lever_min = 0.2", "lever_max"),
+    ("carriage_mass = \"heavy\"", "stiffness.carriage_mass"),
+    ("lever_length = 0.05", "stiffness.lever_length"),
+])
+def test_scenario_errors_name_the_key(tmp_path, entry, match):
+    """A bad [stiffness] value of the lever gives a ScenarioError naming its key."""
+    path = tmp_path / "lever.toml"
+    path.write_text(SCENARIO.replace('model = "lever_arm"', f'model = "lever_arm"\n{entry}'))
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(path).build()

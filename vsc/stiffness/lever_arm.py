@@ -57,6 +57,8 @@ from numba import njit
 
 from vsc.exceptions import ParameterError, StiffnessRangeError
 from vsc.stiffness.base import StiffnessModel, _jsonable, as_parameter
+from vsc.stiffness.kernels import column
+from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, StiffnessKind, register
 
 __all__ = [
     "LeverArmStiffness",
@@ -64,15 +66,13 @@ __all__ = [
     "lever_arm_fg",
     "lever_arm_beta_gamma",
     "lever_arm_solve_slots",
+    "lever_arm_sigma_bounds",
+    "KIND",
 ]
 
 #: Relative slack with which a solved lever arm counts as inside [r_min, r_max]
 #: (a σ_d exactly on the range's end must not fail on rounding).
 LEVER_SLACK = 1e-12
-
-#: Status codes of :func:`lever_arm_solve_slots` (those of the other stiffness kernels).
-SLOTS_OK = 0
-SLOTS_UNREACHABLE = 1
 
 
 class LeverArmParams(NamedTuple):
@@ -166,43 +166,6 @@ def lever_arm_solve_slots(p: LeverArmParams, i: int, phi: float,
     return SLOTS_OK, delta, r, 0.0
 
 
-# ---------------------------------------------------------------------- array loops
-@njit(cache=True, error_model="numpy")
-def _fg_many(p: LeverArmParams, s: np.ndarray, delta: np.ndarray, out: np.ndarray) -> None:
-    m = p.scale.shape[0]
-    for k in range(s.shape[0]):
-        f0, f1, f2, g0, g1, g2, g3 = lever_arm_fg(p, k % m, s[k], delta[k])
-        out[0, k] = f0
-        out[1, k] = f1
-        out[2, k] = f2
-        out[3, k] = g0
-        out[4, k] = g1
-        out[5, k] = g2
-        out[6, k] = g3
-
-
-@njit(cache=True, error_model="numpy")
-def _beta_gamma_many(p: LeverArmParams, delta: np.ndarray, s: np.ndarray, ds: np.ndarray,
-                     out: np.ndarray) -> None:
-    m = p.scale.shape[0]
-    for k in range(s.shape[0]):
-        beta, gamma = lever_arm_beta_gamma(p, k % m, delta[k], s[k], ds[k])
-        out[0, k] = beta
-        out[1, k] = gamma
-
-
-@njit(cache=True, error_model="numpy")
-def _solve_many(p: LeverArmParams, phi: np.ndarray, sigma: np.ndarray, out: np.ndarray,
-                status: np.ndarray) -> None:
-    m = p.scale.shape[0]
-    for k in range(phi.shape[0]):
-        st, delta, r, low = lever_arm_solve_slots(p, k % m, phi[k], sigma[k])
-        status[k] = st
-        out[0, k] = delta
-        out[1, k] = r
-        out[2, k] = low
-
-
 # ---------------------------------------------------------------------- the model
 class LeverArmStiffness(StiffnessModel):
     """A variable lever-arm joint: φ = k_s r² sin 2δ, σ = 2 k_s r² cos 2δ, s = r [m].
@@ -224,6 +187,8 @@ class LeverArmStiffness(StiffnessModel):
     """
 
     kind: ClassVar[str] = "lever_arm"
+    #: Its range is the lever's, 2 k_s [r_min², r_max²], not the VSA file's.
+    uses_vsa_range: ClassVar[bool] = False
 
     def __init__(self, spring_stiffness: Any = 2.0e4, lever_min: Any = 0.018,
                  lever_max: Any = 0.1, carriage_mass: Any = 10.0,
@@ -242,65 +207,29 @@ class LeverArmStiffness(StiffnessModel):
                                  f">= lever_min = {_jsonable(self.lever_min)} [m]")
 
     # ------------------------------------------------------------------ compiled form
-    def compiled_params(self, n: int) -> LeverArmParams:
-        """The per-joint constants (with the map scale) as a :class:`LeverArmParams`.
-
-        Args:
-            n: The number of joints.
-
-        Returns:
-            The record, each field a new contiguous float64 array of shape ``(n,)``.
-
-        Raises:
-            ParameterError: If the model's per-joint constants are not of length n.
-        """
-        values = (self.spring_stiffness, self.lever_min, self.lever_max, self.carriage_mass,
-                  self.carriage_damping, np.atleast_1d(np.asarray(self._map_scale, float)))
-        own = self.n
-        if own is not None and own != n:
-            raise ParameterError("lever-arm per-joint parameters", own,
-                                 f"scalars or arrays of length n = {n}")
-        return LeverArmParams(*(np.ascontiguousarray(np.broadcast_to(v, (n,)), dtype=float)
-                                for v in values))
-
-    def _params_for(self, shape: tuple[int, ...]) -> LeverArmParams:
-        """The record for arrays of ``shape`` (per joint along the last axis)."""
-        n = self.n if self.n is not None else max(
-            np.atleast_1d(np.asarray(self._map_scale)).size, 1)
-        if n > 1 and (not shape or shape[-1] != n):
-            raise ParameterError("lever-arm joint arrays", list(shape),
-                                 f"arrays whose last axis has the {n} joints")
-        return self.compiled_params(n)
-
-    def _fg(self, s: Any, delta: Any) -> np.ndarray:
-        s, delta = np.broadcast_arrays(np.asarray(s, dtype=float),
-                                       np.asarray(delta, dtype=float))
-        p = self._params_for(s.shape)
-        out = np.empty((7, s.size))
-        _fg_many(p, np.ascontiguousarray(s).ravel(), np.ascontiguousarray(delta).ravel(), out)
-        return out.reshape((7,) + s.shape)
+    def _compiled_params(self, n: int) -> LeverArmParams:
+        """The per-joint constants and map scale as a :class:`LeverArmParams` of n joints."""
+        return LeverArmParams(column(self.spring_stiffness, n), column(self.lever_min, n),
+                              column(self.lever_max, n), column(self.carriage_mass, n),
+                              column(self.carriage_damping, n), column(self._map_scale, n))
 
     # ------------------------------------------------------------------ transmission
     def f(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(c k_s r², 2 c k_s r, 2 c k_s)`` at lever arm s = r [m] (c the map scale)."""
-        out = self._fg(s, 0.0)
+        out = self._kernel_fg(s, 0.0)
         return out[0], out[1], out[2]
 
     def g(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(sin 2δ, 2 cos 2δ, −4 sin 2δ, −8 cos 2δ)`` at deflection δ [rad]."""
-        delta = np.asarray(delta, dtype=float)
-        out = self._fg(np.ones_like(delta), delta)
+        out = self._kernel_fg(1.0, delta)
         return out[3], out[4], out[5], out[6]
 
     def dynamics(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray,
                  ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """β = −(2 k_s r sin²δ + D_r ṙ)/B_r [m/s²], γ = 1/B_r [1/kg]."""
         q, theta, s, ds = self._same_shape(q=q, theta=theta, s=s, ds=ds)
-        p = self._params_for(s.shape)
-        out = np.empty((2, s.size))
-        _beta_gamma_many(p, np.ascontiguousarray(q - theta).ravel(),
-                         np.ascontiguousarray(s).ravel(), np.ascontiguousarray(ds).ravel(), out)
-        return out[0].reshape(s.shape), out[1].reshape(s.shape)
+        beta, gamma = self._kernel_beta_gamma(q - theta, s, ds)
+        return beta, gamma
 
     # ------------------------------------------------------------------ range
     @property
@@ -326,36 +255,28 @@ class LeverArmStiffness(StiffnessModel):
                 outside [r_min, r_max] (the message gives the σ reachable at that φ).
         """
         q, phi, sigma = self._same_shape(q=q, phi=phi, sigma=sigma)
-        p = self._params_for(sigma.shape)
-        out = np.empty((3, sigma.size))
-        status = np.empty(sigma.size, dtype=np.int64)
-        _solve_many(p, np.ascontiguousarray(phi).ravel(), np.ascontiguousarray(sigma).ravel(),
-                    out, status)
-        bad = np.flatnonzero(status != SLOTS_OK)
-        if bad.size:
-            k = int(bad[0])
-            raise self.unreachable_error(k, float(sigma.ravel()[k]), float(phi.ravel()[k]))
-        return q - out[0].reshape(q.shape), out[1].reshape(q.shape)
+        return self._kernel_slots(q, phi, sigma)
 
-    def unreachable_error(self, i: int, sigma: float, phi: float,
-                          time: float | None = None) -> StiffnessRangeError:
-        """The error for a (φ, σ) of joint i that the lever cannot produce.
+    def slots_error(self, joint: int, sigma: float, low: float,
+                    phi: float) -> StiffnessRangeError:
+        """The error for a (φ, σ) of a joint that the lever cannot produce.
 
-        :meth:`solve_slots` raises it, and the compiled loop's report of the same kernel's
-        status can build it from (i, σ, φ), so both backends say the same thing.
+        :meth:`solve_slots` and the compiled loop's report of the same kernel's status
+        both raise it, so the backends say the same thing. The range it gives is the σ
+        reachable at φ (:func:`lever_arm_sigma_bounds`, in device terms: times the map
+        scale), and the message names the lever arm that σ would need.
 
         Args:
-            i: The joint's index.
+            joint: The joint's index.
             sigma: The desired joint stiffness in [N m/rad].
+            low: The kernel's reported bound (recomputed here with the upper one).
             phi: The desired elastic torque in [N m].
-            time: The time in [s], if known.
 
         Returns:
-            A :class:`StiffnessRangeError` whose range is the σ reachable at φ (device
-            terms, i.e. times the map scale) and whose message names the lever arm needed.
+            A :class:`~vsc.exceptions.StiffnessRangeError`.
         """
-        p = self.compiled_params(self.n if self.n is not None else 1)
-        j = int(i) % p.scale.shape[0]
+        p = self._kernel_params(self.n if self.n is not None else 1)
+        j = int(joint) % p.scale.shape[0]
         c = float(p.scale[j])
         low, high = lever_arm_sigma_bounds(p, j, phi / c)
         valid = f"valid [{p.lever_min[j]:.6g}, {p.lever_max[j]:.6g}] m"
@@ -366,7 +287,7 @@ class LeverArmStiffness(StiffnessModel):
         else:
             what = (f"stiffness (with elastic torque {phi:.6g} N m; no lever arm gives "
                     f"σ <= 0, {valid})")
-        return StiffnessRangeError(int(i), sigma, c * low, c * high, time=time, what=what)
+        return StiffnessRangeError(int(joint), sigma, c * low, c * high, what=what)
 
     # ------------------------------------------------------------------ energy
     def elastic_potential(self, q: np.ndarray, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -385,6 +306,23 @@ class LeverArmStiffness(StiffnessModel):
         ds = np.asarray(ds, dtype=float)
         return 0.5 * self.carriage_mass * ds * ds
 
+    # ------------------------------------------------------------------ scenarios
+    @classmethod
+    def scenario_keys(cls, table: dict[str, Any]) -> dict[str, Any]:
+        """The constants: k_s, r_min, r_max, B_r (> 0) and D_r (>= 0), numbers or lists."""
+        return {"spring_stiffness": "positive", "lever_min": "positive",
+                "lever_max": "positive", "carriage_mass": "positive",
+                "carriage_damping": "nonnegative"}
+
+    @classmethod
+    def from_scenario(cls, spec: dict[str, Any], params: Any) -> LeverArmStiffness:
+        """The device with the table's constants (unset ones: the defaults above).
+
+        The range is the lever's own, 2 k_s [r_min², r_max²]; the arm's VSA-file range
+        still bounds the plant (:class:`vsc.model.VariableStiffnessArm` intersects them).
+        """
+        return cls(**spec)
+
     # ------------------------------------------------------------------ meta
     def parameters(self) -> dict[str, Any]:
         """Kind, k_s, r_min, r_max, B_r and D_r (JSON-able)."""
@@ -394,3 +332,8 @@ class LeverArmStiffness(StiffnessModel):
                 "lever_max": _jsonable(self.lever_max),
                 "carriage_mass": _jsonable(self.carriage_mass),
                 "carriage_damping": _jsonable(self.carriage_damping)}
+
+
+KIND = register(StiffnessKind("lever_arm", LeverArmStiffness, LeverArmParams, lever_arm_fg,
+                              lever_arm_beta_gamma, lever_arm_solve_slots))
+"""The registry entry of the lever-arm device (name, class, parameters, kernels)."""
