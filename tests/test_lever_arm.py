@@ -14,10 +14,21 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import vsc
-from vsc.control import StaticFeedbackLinearization, initial_state
+from vsc.control import (
+    DynamicFeedbackLinearization,
+    FeedforwardController,
+    MotorPDController,
+    StaticFeedbackLinearization,
+    initial_state,
+)
 from vsc.control.error_dynamics import predicted_errors
 from vsc.control.linearization import Linearizer
-from vsc.exceptions import ParameterError, ScenarioError, StiffnessRangeError
+from vsc.exceptions import (
+    IncompatibleControllerError,
+    ParameterError,
+    ScenarioError,
+    StiffnessRangeError,
+)
 from vsc.model import VariableStiffnessArm, VsaParameters
 from vsc.references import Polynomial, Sinusoid, Stack, StateVariableFilter, Sum
 from vsc.scenario import load_scenario, run_scenario
@@ -484,3 +495,26 @@ def test_scenario_errors_name_the_key(tmp_path, entry, match):
     path.write_text(SCENARIO.replace('model = "lever_arm"', f'model = "lever_arm"\n{entry}'))
     with pytest.raises(ScenarioError, match=match):
         load_scenario(path).build()
+
+
+# ---------------------------------------------------------------------- other controllers
+def test_dynamic_fl_is_refused_with_the_static_law_suggested():
+    """The lever has a second-order stiffness input: dynamic FL (Sec. IV-B) is refused."""
+    plant = table1_plant()
+    q_ref, k_ref = references()
+    with pytest.raises(IncompatibleControllerError, match="StaticFeedbackLinearization"):
+        DynamicFeedbackLinearization(plant, q_ref, k_ref)
+
+
+@pytest.mark.parametrize("controller", [FeedforwardController, MotorPDController])
+def test_sec3_feedforward_reproduces_the_references(controller):
+    """Sec. III feedforward (alone, or under the motor PD) reproduces q_d and σ_d exactly.
+
+    From the matching state, over 0.05 s on the Python backend: ≤ 1e-9 rad, 1e-7 N m/rad.
+    """
+    plant = table1_plant()
+    q_ref, k_ref = references()
+    res = simulate(plant, controller(plant, q_ref, k_ref), 0.05,
+                   initial_state(plant, q_ref, k_ref), dt=1e-4, backend="python")
+    assert np.max(np.abs(res.q - res.q_des)) <= 1e-9
+    assert np.max(np.abs(res.k - res.k_des)) <= 1e-7
