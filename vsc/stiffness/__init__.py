@@ -2,8 +2,7 @@
 
 One model per file under the abstract :class:`~vsc.stiffness.base.StiffnessModel`:
 constant (SEA), direct (k = τ_k, eq. (6)), second order (eq. (17)) with the built-in
-preload mechanism, antagonistic devices (appendix, eqs. (36)–(41)) and a variable
-lever-arm device (:class:`LeverArmStiffness`, AwAS style, k = k_s r²).
+preload mechanism, and antagonistic devices (appendix, eqs. (36)–(41)).
 
 **One implementation of each law.** Every built-in model's laws — f, g and their
 derivatives, the stiffness side (β, γ) and the closed-form slot solve — are written once,
@@ -23,7 +22,7 @@ helper) and raise vsc's errors.
 - Compiled (kernels, and the compiled simulation backend): :class:`ConstantStiffness`,
   :class:`DirectStiffness`, :class:`PreloadMechanism`, and :class:`AntagonisticStiffness`
   with a built-in :class:`ExponentialTransmission`, :class:`QuadraticTransmission` or
-  :class:`CubicTransmission`, and :class:`LeverArmStiffness` — exact classes; one registry family per transmission
+  :class:`CubicTransmission` — exact classes; one registry family per transmission
   (``"antagonistic/exponential"``, ...), the model asks its transmission for the parameter
   NamedTuple (:meth:`Transmission.compiled_params`). Any model registered later (one new
   file with its kernels and a :func:`~vsc.stiffness.registry.register` call) joins them.
