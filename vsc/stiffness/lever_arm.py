@@ -173,6 +173,9 @@ class LeverArmStiffness(StiffnessModel):
     See the module docstring for the derivation, the inverse map and the defaults.
     The s slot of the state holds the lever arm r [m] and ṡ its rate [m/s]; u_k is the
     force [N] on the carriage. One motor per joint drives the lever (inertia factor 1).
+    A perturbed plant's motor factors (:func:`vsc.model.perturbed_plant`) scale that
+    motor (the VSA file's B, D_m), not the carriage's B_r, D_r; its stiffness factor
+    scales the map (:meth:`with_map_scale`).
 
     Args:
         spring_stiffness: k_s, each spring's stiffness in [N/m], > 0.
