@@ -29,7 +29,7 @@ from vsc.exceptions import (
     ScenarioError,
     StiffnessRangeError,
 )
-from vsc.model import VariableStiffnessArm, VsaParameters
+from vsc.model import VariableStiffnessArm, VsaParameters, perturbed_plant
 from vsc.references import Polynomial, Sinusoid, Stack, StateVariableFilter, Sum
 from vsc.scenario import load_scenario, run_scenario
 from vsc.simulation import simulate
@@ -518,3 +518,16 @@ def test_sec3_feedforward_reproduces_the_references(controller):
                    initial_state(plant, q_ref, k_ref), dt=1e-4, backend="python")
     assert np.max(np.abs(res.q - res.q_des)) <= 1e-9
     assert np.max(np.abs(res.k - res.k_des)) <= 1e-7
+
+
+def test_perturbed_plant_scales_the_map_not_the_carriage():
+    """perturbed_plant: stiffness = c scales f (and the range); motor factors leave B_r, D_r."""
+    plant = table1_plant()
+    other = perturbed_plant(plant, motor_inertia=1.2, motor_damping=0.5, stiffness=0.9)
+    lever = other.stiffness
+    assert isinstance(lever, LeverArmStiffness)
+    np.testing.assert_array_equal(lever.map_scale, [0.9, 0.9])
+    assert lever.parameters() == plant.stiffness.parameters()
+    for got, nominal in zip(lever.stiffness_range, plant.stiffness.stiffness_range):
+        np.testing.assert_allclose(got, np.full(2, 0.9 * nominal[0]), rtol=1e-15)
+    np.testing.assert_allclose(other.params.motor_inertia, 1.2 * plant.params.motor_inertia)
