@@ -58,6 +58,7 @@ from vsc.stiffness.antagonistic import (
 from vsc.stiffness.base import LinearSpringModel, StiffnessModel
 from vsc.stiffness.constant import ConstantStiffness
 from vsc.stiffness.direct import DirectStiffness
+from vsc.stiffness.lever_arm import LeverArmStiffness
 from vsc.stiffness.preload import PreloadMechanism
 from vsc.stiffness.second_order import SecondOrderStiffness
 
@@ -74,4 +75,5 @@ __all__ = [
     "QuadraticTransmission",
     "CubicTransmission",
     "TRANSMISSIONS",
+    "LeverArmStiffness",
 ]
