@@ -22,7 +22,7 @@ Python methods wrap.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit, types
@@ -31,6 +31,9 @@ from numba.extending import overload
 from vsc.stiffness import registry
 
 __all__ = [
+    "StiffnessTable",
+    "stiffness_table",
+    "table_kinds",
     "joint_fg",
     "joint_beta_gamma",
     "joint_solve_slots",
@@ -104,6 +107,8 @@ def is_linear_spring(p: Any) -> bool:
 
 @overload(joint_fg, jit_options=_JIT)
 def _joint_fg(p, i, s, delta):
+    if _is_table(p):
+        return _table_impl("fg")
     kind = _kind(p)
     if kind is None:
         return None
@@ -116,6 +121,8 @@ def _joint_fg(p, i, s, delta):
 
 @overload(joint_beta_gamma, jit_options=_JIT)
 def _joint_beta_gamma(p, i, delta, s, ds):
+    if _is_table(p):
+        return _table_impl("beta_gamma")
     kind = _kind(p)
     if kind is None:
         return None
@@ -128,6 +135,8 @@ def _joint_beta_gamma(p, i, delta, s, ds):
 
 @overload(joint_solve_slots, jit_options=_JIT)
 def _joint_solve_slots(p, i, phi, sigma):
+    if _is_table(p):
+        return _table_impl("solve_slots")
     kind = _kind(p)
     if kind is None:
         return None
@@ -140,6 +149,8 @@ def _joint_solve_slots(p, i, phi, sigma):
 
 @overload(has_stiffness_input, jit_options=_JIT)
 def _has_stiffness_input(p):
+    if _is_table(p):
+        return _table_flag("has_stiffness_input")
     kind = _kind(p)
     if kind is None:
         return None
@@ -152,6 +163,8 @@ def _has_stiffness_input(p):
 
 @overload(is_linear_spring, jit_options=_JIT)
 def _is_linear_spring(p):
+    if _is_table(p):
+        return _table_flag("linear_spring")
     kind = _kind(p)
     if kind is None:
         return None
@@ -282,3 +295,99 @@ def evaluate_slots(params_for: Any, phi: Any, sigma: Any) -> tuple[np.ndarray, n
     out = np.empty((3, *s2.shape))
     _slots_rows(params_for(n), p2, s2, status, out)
     return status.reshape(shape), out.reshape((3, *shape))
+
+
+# ------------------------------------------------------------------ one type for all built-ins
+class StiffnessTable(NamedTuple):
+    """The parameters of any built-in model in one numba type (the compiled loop's form).
+
+    A loop compiled for a parameter NamedTuple is specialised for that one model; a test
+    suite or a study that runs many models would compile the whole loop once per model.
+    The loops therefore take this table for vsc's own models (every family of
+    :func:`table_kinds`): one compiled loop serves all of them, and the generic kernels
+    branch on ``kind`` at run time to the family's own kernel (the branches are generated
+    from the registry, so a new built-in model adds itself). Families registered from
+    outside vsc keep their own parameter type (their loop is compiled for them).
+
+    Attributes:
+        kind: The family's index in :func:`table_kinds` (int64).
+        rows: ``(P, n)`` float64, C-contiguous: row j is field j of the family's parameter
+            NamedTuple (unused rows zero).
+    """
+
+    kind: Any
+    rows: np.ndarray
+
+
+def table_kinds() -> tuple[registry.StiffnessKind, ...]:
+    """The families a :class:`StiffnessTable` can hold: those whose model class is vsc's own.
+
+    Their order (registration order, fixed by vsc's sources) gives the ``kind`` codes; the
+    compiled branches are keyed on vsc's source content (:mod:`vsc._numba_cache`), so a
+    cached loop always agrees with these codes.
+    """
+    return tuple(k for k in registry.kinds() if k.model.__module__.split(".")[0] == "vsc")
+
+
+def stiffness_table(params: Any) -> StiffnessTable | Any:
+    """The compiled loop's form of a parameter NamedTuple (a table for a built-in family).
+
+    A :class:`StiffnessTable` for a family of :func:`table_kinds`, the NamedTuple itself
+    for any other.
+
+    Args:
+        params: A model's ``compiled_params(n)``.
+
+    Returns:
+        The table (``rows`` a fresh ``(P, n)`` array) or ``params`` unchanged.
+    """
+    families = table_kinds()
+    kind = registry.kind_for_params(type(params))
+    if kind not in families:
+        return params
+    width = max(len(k.params._fields) for k in families)
+    n = len(params[0])
+    rows = np.zeros((width, n))
+    for j, field in enumerate(params):
+        rows[j] = field
+    return StiffnessTable(np.int64(families.index(kind)), rows)
+
+
+_NAN = float("nan")
+#: Per generic kernel: its argument names and what an unknown code returns (never reached:
+#: the codes come from :func:`stiffness_table` in a process with the same sources).
+_TABLE_METHODS = {
+    "fg": ("i, s, delta", "(NAN, NAN, NAN, NAN, NAN, NAN, NAN)"),
+    "beta_gamma": ("i, delta, s, ds", "(NAN, NAN)"),
+    "solve_slots": ("i, phi, sigma", "(UNREACHABLE, NAN, NAN, NAN)"),
+}
+
+
+def _table_impl(method: str) -> Any:
+    """The generated ``impl(p, ...)`` of a generic kernel for a :class:`StiffnessTable`."""
+    args, fallback = _TABLE_METHODS[method]
+    lines = [f"def _table_{method}(p, {args}):", "    k = p.kind", "    r = p.rows"]
+    scope: dict[str, Any] = {"NAN": _NAN, "UNREACHABLE": registry.SLOTS_UNREACHABLE}
+    for code, kind in enumerate(table_kinds()):
+        scope[f"K{code}"] = getattr(kind, method)
+        scope[f"P{code}"] = kind.params
+        fields = ", ".join(f"r[{j}]" for j in range(len(kind.params._fields)))
+        lines += [f"    if k == {code}:", f"        return K{code}(P{code}({fields}), {args})"]
+    lines.append(f"    return {fallback}")
+    exec(compile("\n".join(lines) + "\n", __file__, "exec"), scope)  # noqa: S102 - our text
+    return scope[f"_table_{method}"]
+
+
+def _table_flag(attribute: str) -> Any:
+    """The generated ``impl(p)`` of a capability query for a :class:`StiffnessTable`."""
+    lines = [f"def _table_{attribute}(p):", "    k = p.kind"]
+    for code, kind in enumerate(table_kinds()):
+        lines += [f"    if k == {code}:", f"        return {bool(getattr(kind.model, attribute))}"]
+    lines.append("    return False")
+    scope: dict[str, Any] = {}
+    exec(compile("\n".join(lines) + "\n", __file__, "exec"), scope)  # noqa: S102 - our text
+    return scope[f"_table_{attribute}"]
+
+
+def _is_table(p: Any) -> bool:
+    return isinstance(p, types.BaseNamedTuple) and p.instance_class is StiffnessTable
