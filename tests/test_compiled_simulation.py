@@ -460,21 +460,19 @@ def test_progress_prints_compiling_at_most_once(capsys, tmp_path):
 @pytest.mark.parametrize("model_name", ["constant", "direct", "antagonistic_cubic"])
 @pytest.mark.parametrize("controller_kind", CONTROLLERS)
 def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, controller_kind):
-    """The single step's packed entry (two constant arrays) gives nb_control's u exactly."""
+    """The single step's packed entry (two model arrays) gives nb_control's u exactly."""
     plant = make_plant(arm_name, model_name)
     controller = make_controller(plant, controller_kind)
     step = compiled_control_step(plant, controller)
     n = plant.n
-    model = step.setup.controller_model
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = step.setup.control_args
+    model = step.setup.models.controller
     rng = np.random.default_rng(23)
     for _ in range(2):
         x = random_state(plant, rng)
         qd, kd = step.setup.references(np.array([float(rng.uniform(0.0, 3.0))]))
-        u, err_x, info, bad = np.empty(2 * n), np.zeros(6 * n), np.zeros(4), np.zeros(
-            2 * n, dtype=np.int64)
-        status = C.nb_control(ctrl, model, x, qd[0], kd[0], Pq, Pk, so, kp, kv, ks, k_low,
-                              k_high, design, np.zeros((2, 5, n)), np.zeros((2, 3, n)),
-                              np.zeros(n), u, err_x, info, bad)[0]
+        u = np.empty(2 * n)
+        fail = C.Failure(np.zeros(6 * n), np.zeros(4), np.zeros(2 * n, dtype=np.int64))
+        rows = C.ReferenceRows(qd[0], kd[0], np.zeros((2, 5, n)), np.zeros((2, 3, n)))
+        status = C.nb_evaluate_law(step.setup.law, model, x, rows, np.zeros(n), u, fail)
         assert step.function(*step.arguments(x, qd[0], kd[0])) == status == C.OK
         np.testing.assert_array_equal(step.evaluate(x, qd[0], kd[0]), u)

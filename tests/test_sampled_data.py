@@ -16,12 +16,11 @@ import scipy.signal
 
 from vsc.control import SampledDataController
 from vsc.control import _sampled_data_kernels as K
-from vsc.control.sampled_data import PAPER_STIFFNESS_GAINS, delta_coefficients
+from vsc.control.sampled_data import PAPER_STIFFNESS_GAINS, SampledDataLaw, delta_coefficients
 from vsc.exceptions import ControlModeError, IncompatibleControllerError, ScenarioError
 from vsc.model import VariableStiffnessArm, perturbed_plant
 from vsc.references import Sinusoid
 from vsc.scenario import Scenario, load_scenario
-from vsc.simulation import _nb_control as C
 from vsc.simulation import simulate
 from vsc.simulation.compiled import compiled_control_step
 from vsc.stiffness import (
@@ -310,7 +309,8 @@ def test_single_compiled_step_equals_the_controller():
     with pytest.raises(ValueError, match="ahead"):
         qd, kd = step.setup.references(np.array([0.0]))
         step.evaluate(x0, qd[0], kd[0])
-    assert int(step.setup.control_args[0]) == C.SAMPLED_DATA
+    assert isinstance(step.setup.law, SampledDataLaw)
+    assert step.setup.lookahead == controller.control_period
 
 
 def test_scenario_defaults_and_errors():

@@ -34,6 +34,29 @@ def check_controller_arguments(plant, q_ref, k_ref, needs_q_ref: bool = True) ->
                                 "stiffness (None is only for ConstantStiffness)")
 
 
+def law_array(value, shape: tuple[int, ...]) -> np.ndarray:
+    """A fresh writable C-contiguous float64 array of ``shape`` (one numba specialization).
+
+    Args:
+        value: A scalar or an array that broadcasts to ``shape``.
+        shape: The shape.
+
+    Returns:
+        The copy, for a compiled law's bundle (:meth:`Controller.compiled_law`).
+    """
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), shape), order="C",
+                    copy=True)
+
+
+def stiffness_range_arrays(plant) -> tuple[np.ndarray, np.ndarray]:
+    """The ends of the plant's stiffness range per joint, ``(n,)`` each [N m/rad].
+
+    The feedforward's range check (``check_stiffness``) in a compiled law's bundle.
+    """
+    low, high = plant.stiffness.stiffness_range
+    return law_array(low, (plant.n,)), law_array(high, (plant.n,))
+
+
 def stiffness_command(plant, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """The physical stiffness command τ_k of the arm at state x under input u.
 
@@ -123,6 +146,16 @@ class Controller(ABC):
     @abstractmethod
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The input u = [τ; u_k] at time t [s] and state x, shape ``(2n,)``."""
+
+    def compiled_law(self):
+        """The constants of this law for the compiled loop (a numba NamedTuple), or None.
+
+        Each controller with a compiled form returns its own bundle class;
+        :func:`vsc.simulation._nb_control.nb_control` picks the law's kernel by that class
+        (so numba compiles only the laws a run uses). The default, None, means the law
+        has no compiled form (it runs on the Python backend only).
+        """
+        return None
 
     def tau_k(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The physical stiffness command τ_k for logging, shape ``(n,)``.

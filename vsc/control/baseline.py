@@ -2,12 +2,32 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from vsc._validation import as_vector, check_plant
-from vsc.control.base import Controller
+from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.feedforward import compute_feedforward
 from vsc.exceptions import ParameterError
+
+
+class MotorPDLaw(NamedTuple):
+    """The constants of the compiled motor PD plus feedforward.
+
+    Attributes:
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad] (the feedforward's range check).
+        kp: Motor position gains K_P ``(n,)`` [N m/rad].
+        kv: Motor velocity gains K_D ``(n,)`` [N m s/rad].
+        ks: Stiffness-side PD gains ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
+    """
+
+    k_low: np.ndarray
+    k_high: np.ndarray
+    kp: np.ndarray
+    kv: np.ndarray
+    ks: np.ndarray
 
 
 class MotorPDController(Controller):
@@ -83,6 +103,12 @@ class MotorPDController(Controller):
         _, gamma = self.plant.stiffness.dynamics(x[:n], th, s, ds)
         u_k = ff.u_k + (self.ks_p * (ff.s - s) + self.ks_d * (ff.ds - ds)) / gamma
         return np.concatenate([tau, u_k])
+
+    def compiled_law(self) -> MotorPDLaw:
+        """The gains of this law for the compiled loop."""
+        n = self.n
+        return MotorPDLaw(*stiffness_range_arrays(self.plant), law_array(self.kp, (n,)),
+                          law_array(self.kd, (n,)), law_array((self.ks_p, self.ks_d), (2,)))
 
     def describe(self) -> dict:
         """JSON-able description, with the gains."""

@@ -2,14 +2,30 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from vsc._validation import check_plant
-from vsc.control.base import Controller
+from vsc.control.base import Controller, law_array
 from vsc.control.gains import OuterLoopGains, paper_gains
 from vsc.control.linearization import LinearizationTerms, Linearizer
 from vsc.control.outer_loop import outer_loop
 from vsc.exceptions import ArgumentTypeError, IncompatibleControllerError
+
+
+class FeedbackLinearizationLaw(NamedTuple):
+    """The constants of the compiled law (23)/(30) with the outer loop (35).
+
+    Attributes:
+        Pq: Position gains ``(n, 4)`` of eq. (35) [s⁻⁴, s⁻³, s⁻², s⁻¹].
+        Pk: Stiffness gains ``(n, 2)`` of eq. (35) [s⁻², s⁻¹].
+        stiffness_output: False for constant stiffness (only q is linearized, u_k = 0).
+    """
+
+    Pq: np.ndarray
+    Pk: np.ndarray
+    stiffness_output: bool
 
 
 class FeedbackLinearizationController(Controller):
@@ -81,6 +97,13 @@ class FeedbackLinearizationController(Controller):
         v_q, v_k = outer_loop(self.gains, z_q, z_k, qd,
                               kd if self._stiffness_output else None)
         return self.linearizer.solve(terms, v_q, v_k, x, t, self._stiffness_output)
+
+    def compiled_law(self) -> FeedbackLinearizationLaw:
+        """The gains of this law for the compiled loop."""
+        n = self.n
+        return FeedbackLinearizationLaw(law_array(self.gains.position, (n, 4)),
+                                        law_array(self.gains.stiffness, (n, 2)),
+                                        bool(self._stiffness_output))
 
     def describe(self) -> dict:
         """JSON-able description, with the gains."""

@@ -22,7 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from vsc.control.base import Controller, stiffness_command
+from vsc.control.base import Controller, stiffness_command, stiffness_range_arrays
 from vsc.exceptions import SingularDecouplingError
 
 
@@ -179,6 +179,18 @@ def initial_state(plant, q_ref, k_ref, t0: float = 0.0) -> np.ndarray:
     return compute_feedforward(plant, qd, kd, time=t0).state()
 
 
+class FeedforwardLaw(NamedTuple):
+    """The constants of the compiled Sec. III feedforward (the open-loop law).
+
+    Attributes:
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad] (the range check of ``check_stiffness``).
+    """
+
+    k_low: np.ndarray
+    k_high: np.ndarray
+
+
 class FeedforwardController(Controller):
     """Open loop: applies the nominal inputs of Sec. III, eqs. (12)–(16).
 
@@ -204,3 +216,7 @@ class FeedforwardController(Controller):
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The nominal input u_d(t); the state is not used."""
         return self.feedforward(t).input()
+
+    def compiled_law(self) -> FeedforwardLaw:
+        """The stiffness range of this law for the compiled loop."""
+        return FeedforwardLaw(*stiffness_range_arrays(self.plant))

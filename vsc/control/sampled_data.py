@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from vsc.control.base import Controller
+from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.exceptions import ControlModeError, IncompatibleControllerError, ParameterError
 
-__all__ = ["SampledDataController", "delta_coefficients"]
+__all__ = ["SampledDataController", "SampledDataLaw", "delta_coefficients"]
 
 #: The paper's Sec. V stiffness gains (P_k0, P_k1): poles at the roots of λ² + 25.1 λ + 316.2.
 PAPER_STIFFNESS_GAINS = (316.2, 25.1)
@@ -45,6 +45,26 @@ def _negative_reals(name: str, value: Any, count: int) -> tuple[float, ...]:
     if arr.shape != (count,) or not np.all(np.isfinite(arr)) or np.any(arr >= 0.0):
         raise ParameterError(name, value, f"{count} finite negative real poles [1/s]")
     return tuple(float(v) for v in arr)
+
+
+class SampledDataLaw(NamedTuple):
+    """The constants of the compiled sampled-data law.
+
+    Attributes:
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad] (the feedforward's range check).
+        design: The period T [s] and the δ-coefficients of the link and stiffness loops
+            (:mod:`vsc.control._sampled_data_kernels`, ``DESIGN_SIZE``).
+    """
+
+    k_low: np.ndarray
+    k_high: np.ndarray
+    design: np.ndarray
+
+    @property
+    def lookahead(self) -> float:
+        """The period T [s]: the law reads the references at t + T and t + 2T."""
+        return float(self.design[0])
 
 
 class SampledDataController(Controller):
@@ -193,14 +213,19 @@ class SampledDataController(Controller):
         x = np.ascontiguousarray(x, dtype=float)
         u = np.empty(2 * self.n)
         err_x, info, bad = self._scratch
-        k_low, k_high, design = self._setup.control_args[7:10]
-        status = C.nb_sampled_data_control(self._setup.controller_model, k_low, k_high,
-                                           design, x, *self.references(t), self.integral, u,
-                                           err_x, info, bad)
+        law = self._setup.law
+        status = C.nb_sampled_data_control(self._setup.models.controller, law.k_low,
+                                           law.k_high, law.design, x, *self.references(t),
+                                           self.integral, u, err_x, info, bad)
         if status != C.OK:
             raise _failure(self._setup, self.plant, status, float(t), 0.0, x, err_x, info,
                            bad, None, True)
         return u
+
+    def compiled_law(self) -> SampledDataLaw:
+        """The design of this law for the compiled loop."""
+        return SampledDataLaw(*stiffness_range_arrays(self.plant),
+                              law_array(self.design, self.design.shape))
 
     def describe(self) -> dict:
         """JSON-able description with the design (period and poles)."""

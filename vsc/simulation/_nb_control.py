@@ -10,15 +10,20 @@ These reproduce, on plain arrays and without Python calls, what the Python class
   :func:`vsc.control.feedforward.compute_feedforward` (eqs. (10)–(16));
 - :func:`nb_sampled_data_control`: the two feedforwards (at t_j and t_j + T) and the law of
   :class:`vsc.control.SampledDataController` (:mod:`vsc.control._sampled_data_kernels`);
-- :func:`nb_control`: one controller output — feedback linearization, the open-loop
-  feedforward, or the motor PD of :class:`vsc.control.MotorPDController`;
+- :func:`nb_control`: one controller output, dispatched at compile time on the type of the
+  controller's law bundle (``controller.compiled_law()``: feedback linearization, the
+  open-loop feedforward, the motor PD of :class:`vsc.control.MotorPDController` or the
+  sampled-data law), so numba compiles only the law a run uses;
 - :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
   (link eq. (1) with friction, motor eq. (2), stiffness side eq. (17)) under one controller;
 - :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold);
 - :func:`nb_saturate`: the actuators' limits on u (torque and stiffness input).
 
-Failures are reported as a status code (``OK`` = 0, see the constants below) with the
-offending joints in ``bad`` (0/1 per joint), numbers in ``info`` and a state in ``err_x``;
+The arguments travel in named bundles (numba namedtuples): :class:`ModelArrays` (one arm
+model), :class:`Models` (plant and controller), :class:`ReferenceRows` and
+:class:`Failure`. Failures are reported as a status code (``OK`` = 0, see the constants
+below) with the offending joints in ``Failure.bad`` (0/1 per joint), numbers in
+``Failure.info`` and a state in ``Failure.err_x``;
 :mod:`vsc.simulation.compiled` turns them into the exceptions the Python classes raise.
 """
 
@@ -28,8 +33,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
+from vsc.control.baseline import MotorPDLaw
+from vsc.control.feedback_linearization import FeedbackLinearizationLaw
+from vsc.control.feedforward import FeedforwardLaw
+from vsc.control.sampled_data import SampledDataLaw
 from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
 from vsc.simulation._nb_stiffness import (
     CONSTANT,
@@ -47,12 +57,6 @@ from vsc.simulation.actuation import clip_input
 SINGULAR_TOLERANCE = 1e-12
 #: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
 FEEDFORWARD_TOLERANCE = 1e-14
-
-# Controller codes.
-FEEDBACK_LINEARIZATION = 0
-FEEDFORWARD = 1
-MOTOR_PD = 2
-SAMPLED_DATA = 3
 
 # Status codes.
 OK = 0
@@ -396,49 +400,109 @@ def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd
     return OK
 
 
-@njit(cache=True, error_model="numpy")
-def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_fl_law
-        ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp, kv, ks,
-        k_low, k_high, design, qd_next, kd_next, cstate, u, err_x, info, bad):
-    """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``).
+class ReferenceRows(NamedTuple):
+    """The reference rows one evaluation of a law reads (a numba namedtuple).
 
-    The remaining arguments are those of :func:`nb_fl_law`, :func:`nb_feedforward` and
-    :func:`nb_sampled_data_control`.
+    Attributes:
+        qd: q_d and derivatives 0..4 ``(5, n)`` [rad, rad/s, ...].
+        kd: σ_d and derivatives 0..2 ``(3, n)`` [N m/rad, ...].
+        qd_next: The q_d rows at t + T and t + 2T ``(2, 5, n)`` (read by the sampled-data
+            law only, T its period).
+        kd_next: The σ_d rows at t + T and t + 2T ``(2, 3, n)`` (likewise).
+    """
+
+    qd: np.ndarray
+    kd: np.ndarray
+    qd_next: np.ndarray
+    kd_next: np.ndarray
+
+
+class Failure(NamedTuple):
+    """Where a compiled law reports a failure besides its status (a numba namedtuple).
+
+    Attributes:
+        err_x: ``(6n,)``: the state to report (the feedforward's nominal state).
+        info: ``(4,)``: numbers of a range error (joint, σ, low, high or φ) or the bound.
+        bad: ``(2n,)`` int64: 1 for the joints (or input entries) that failed.
+    """
+
+    err_x: np.ndarray
+    info: np.ndarray
+    bad: np.ndarray
+
+
+class Models(NamedTuple):
+    """The two models of a closed loop (a numba namedtuple).
+
+    Attributes:
+        plant: The simulated plant's :class:`ModelArrays` (the vector field F).
+        controller: The controller's own :class:`ModelArrays` (the law κ).
+        same: Whether both hold equal arrays (then the q̈ the law computed on the way is
+            the plant's and is reused).
+    """
+
+    plant: ModelArrays
+    controller: ModelArrays
+    same: bool
+
+
+def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numba only
+    """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``); numba only.
+
+    The implementation is chosen by the type of ``law`` when numba compiles the caller
+    (:func:`_nb_control_of`), so a run compiles only its own law.
 
     Args:
-        ctrl: ``FEEDBACK_LINEARIZATION``, ``FEEDFORWARD``, ``MOTOR_PD`` or ``SAMPLED_DATA``.
+        law: The controller's bundle (``controller.compiled_law()``):
+            :class:`~vsc.control.feedback_linearization.FeedbackLinearizationLaw`,
+            :class:`~vsc.control.feedforward.FeedforwardLaw`,
+            :class:`~vsc.control.baseline.MotorPDLaw` or
+            :class:`~vsc.control.sampled_data.SampledDataLaw`.
         model: The controller's own :class:`ModelArrays` (the law's model).
-        kp: Motor PD position gains ``(n,)`` [N m/rad].
-        kv: Motor PD velocity gains ``(n,)`` [N m s/rad].
-        ks: Stiffness-side PD gains ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
-        design: The sampled-data design array (unused by the other laws).
-        qd_next: q_d rows at t + T and t + 2T ``(2, 5, n)`` (sampled data only).
-        kd_next: σ_d rows at t + T and t + 2T ``(2, 3, n)`` (sampled data only).
+        x: State ``(6n,)``.
+        refs: The :class:`ReferenceRows` at t.
         cstate: The controller's internal state ``(n,)`` (sampled data: the integrators,
             advanced in place at every call).
+        u: Output ``(2n,)``.
+        fail: The :class:`Failure` arrays, written on a failure.
 
     Returns:
         ``(status, has_ddq, ddq)``: when ``has_ddq`` the law computed q̈ at x on the way.
     """
-    cm, kind, sp, cB, cDm, Dl = model
-    n = cB.shape[0]
-    if ctrl == FEEDBACK_LINEARIZATION:
-        status, ddq = nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad)
-        return status, True, ddq
-    if ctrl == SAMPLED_DATA:
-        status = nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next,
-                                         kd_next, cstate, u, err_x, info, bad)
-        return status, False, np.empty(0)
+    raise TypeError("nb_control is compiled code: call it from numba (nb_evaluate_law)")
+
+
+def _feedback_linearization_control(law, model, x, refs, cstate, u, fail):
+    """Law (23)/(30) with the outer loop (35) (:func:`nb_fl_law`)."""
+    status, ddq = nb_fl_law(model, x, refs.qd, refs.kd, law.Pq, law.Pk,
+                            law.stiffness_output, u, fail.bad)
+    return status, True, ddq
+
+
+def _feedforward_control(law, model, x, refs, cstate, u, fail):
+    """The open-loop nominal input of Sec. III (:func:`nb_feedforward`)."""
+    n = model.cB.shape[0]
     ff = np.empty((6, n))
-    status = nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad)
-    empty = np.empty(0)
-    if status != OK:
-        return status, False, empty
-    if ctrl == FEEDFORWARD:
+    status = nb_feedforward(model, refs.qd, refs.kd, law.k_low, law.k_high, ff, fail.err_x,
+                            fail.info, fail.bad)
+    if status == OK:
         for i in range(n):
             u[i] = ff[4, i]
             u[n + i] = ff[5, i]
-        return OK, False, empty
+    return status, False, np.empty(0)
+
+
+def _motor_pd_control(law, model, x, refs, cstate, u, fail):
+    """The motor PD plus feedforward of :class:`vsc.control.MotorPDController`."""
+    cm, kind, sp, cB, cDm, Dl = model
+    n = cB.shape[0]
+    kp, kv, ks = law.kp, law.kv, law.ks
+    ff = np.empty((6, n))
+    status = nb_feedforward(model, refs.qd, refs.kd, law.k_low, law.k_high, ff, fail.err_x,
+                            fail.info, fail.bad)
+    empty = np.empty(0)
+    if status != OK:
+        return status, False, empty
     for i in range(n):
         th = x[2 * n + i]
         dth = x[3 * n + i]
@@ -451,6 +515,35 @@ def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_f
             _, gm = nb_beta_gamma(kind, sp[i], x[i] - th, s, ds)
             u[n + i] = ff[5, i] + (ks[0] * (ff[2, i] - s) + ks[1] * (ff[3, i] - ds)) / gm
     return OK, False, empty
+
+
+def _sampled_data_control(law, model, x, refs, cstate, u, fail):
+    """The held input of the sampled-data law (:func:`nb_sampled_data_control`)."""
+    status = nb_sampled_data_control(model, law.k_low, law.k_high, law.design, x, refs.qd,
+                                     refs.kd, refs.qd_next, refs.kd_next, cstate, u,
+                                     fail.err_x, fail.info, fail.bad)
+    return status, False, np.empty(0)
+
+
+#: The compiled implementation of each law bundle class (read by :func:`_nb_control_of`).
+LAWS = {
+    FeedbackLinearizationLaw: _feedback_linearization_control,
+    FeedforwardLaw: _feedforward_control,
+    MotorPDLaw: _motor_pd_control,
+    SampledDataLaw: _sampled_data_control,
+}
+
+
+@overload(nb_control, jit_options={"cache": True, "error_model": "numpy"})
+def _nb_control_of(law, model, x, refs, cstate, u, fail):
+    """The typing of :func:`nb_control` for numba: the implementation of ``law``'s class."""
+    return LAWS.get(getattr(law, "instance_class", None))
+
+
+@njit(cache=True, error_model="numpy")
+def nb_evaluate_law(law, model, x, refs, cstate, u, fail):
+    """:func:`nb_control` for Python callers; returns the status only."""
+    return nb_control(law, model, x, refs, cstate, u, fail)[0]
 
 
 @njit(cache=True, error_model="numpy")
@@ -489,30 +582,34 @@ nb_saturate = njit(cache=True, error_model="numpy")(clip_input)
 
 
 @njit(cache=True, error_model="numpy")
-def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_output,
-                   kp, kv, ks, k_low, k_high, design, u_max, saturated, u, dx, err_x, info,
-                   bad):
+def nb_closed_loop(law, models, x, refs, cstate, u_max, saturated, u, dx, fail):
     """Closed-loop ẋ = F(x, sat(κ(t, x))) into ``dx`` (and the applied u into ``u``).
 
-    ``plant`` is the simulated plant's :class:`ModelArrays` (the vector field F), ``model``
-    the controller's (the law κ); ``same_model`` says they hold equal arrays, so that the
-    q̈ the law computed on the way is the plant's and is reused. The law's output is
-    saturated by :func:`nb_saturate` with ``u_max`` (flags in ``saturated``) before the
-    plant takes it. Returns the status:
-    ``NONFINITE_INPUT`` (with ``bad`` marking the entries of u, length 2n needed: the
-    first n in ``bad`` are τ, and ``info[0]`` the count) when u is not finite.
+    Args:
+        law: The controller's law bundle (:func:`nb_control`).
+        models: The :class:`Models`: the plant's arrays give the vector field F, the
+            controller's the law κ (q̈ is reused when they are the same).
+        x: State ``(6n,)``.
+        refs: The :class:`ReferenceRows` at t.
+        cstate: The controller's internal state ``(n,)``.
+        u_max: The actuator limits ``(2n,)``: the law's output is saturated by
+            :func:`nb_saturate` (flags in ``saturated``) before the plant takes it.
+        saturated: ``(2n,)`` bool, written.
+        u: The applied input ``(2n,)``, written.
+        dx: ẋ ``(6n,)``, written.
+        fail: The :class:`Failure` arrays.
+
+    Returns:
+        The status: ``OK``, a failure of the law, or ``NONFINITE_INPUT`` (with
+        ``fail.bad`` marking the entries of u: the first n are τ) when u is not finite.
     """
-    # continuous mode: no sampled-data law here (simulate refuses it), so no look-ahead
-    n = x.shape[0] // 6
-    status, has_ddq, ddq = nb_control(ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp,
-                                      kv, ks, k_low, k_high, design, np.empty((2, 5, n)),
-                                      np.empty((2, 3, n)), np.empty(n), u, err_x, info, bad)
+    status, has_ddq, ddq = nb_control(law, models.controller, x, refs, cstate, u, fail)
     if status != OK:
         return status
     if not _all_finite(u):
         return NONFINITE_INPUT
     nb_saturate(u, u_max, saturated)
-    nb_plant(plant, x, u, has_ddq and same_model, ddq, dx)
+    nb_plant(models.plant, x, u, has_ddq and models.same, ddq, dx)
     return OK
 
 
@@ -522,42 +619,39 @@ def nb_held_derivative(plant, x, u, dx):
     nb_plant(plant, x, u, False, np.empty(0), dx)
 
 
-def pack_control(model: ModelArrays, control_args: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """All constants of :func:`nb_control` in two flat arrays (int, float), for Python callers.
+def pack_model(model: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
+    """A :class:`ModelArrays` in two flat arrays (int, float), for Python callers.
 
     numba's dispatcher costs per argument (a CompiledModel alone is eight arrays), so the
     single-step entry point :func:`nb_control_packed` takes these two and unpacks views.
 
     Args:
-        model: The controller's :class:`ModelArrays` (``CompiledSetup.controller_model``).
-        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high,
-            design)``.
+        model: The controller's :class:`ModelArrays` (``CompiledSetup.models.controller``).
 
     Returns:
-        ``(ints, floats)``: ``ints = [n, P, ctrl, kind, stiffness_output, parent (n),
-        revolute (n), len(design)]``; ``floats`` = the model's axis, rotation, translation,
-        inertia, gravity (6), armature, then sp ``(n, P)``, cB, cDm, Dl, Pq ``(n, 4)``,
-        Pk ``(n, 2)``, kp, kv, ks (2), k_low, k_high, design, each raveled in C order.
+        ``(ints, floats)``: ``ints = [n, P, kind, parent (n), revolute (n)]``; ``floats`` =
+        the model's axis, rotation, translation, inertia, gravity (6), armature, then sp
+        ``(n, P)``, cB, cDm, Dl, each raveled in C order.
     """
     cm, kind, sp, cB, cDm, Dl = model
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = control_args
     n = cB.shape[0]
     P = sp.shape[1]
-    ints = np.concatenate([np.array([n, P, int(ctrl), int(kind), int(bool(so))]),
-                           cm.parent, cm.revolute, [len(design)]]).astype(np.int64)
+    ints = np.concatenate([np.array([n, P, int(kind)]), cm.parent,
+                           cm.revolute]).astype(np.int64)
     floats = np.concatenate([np.ravel(a) for a in (
         cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, sp, cB, cDm,
-        Dl, Pq, Pk, kp, kv, ks, k_low, k_high, design)]).astype(np.float64)
+        Dl)]).astype(np.float64)
     return np.ascontiguousarray(ints), np.ascontiguousarray(floats)
 
 
 @njit(cache=True, error_model="numpy")
-def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, bad):
-    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, ten arguments).
+def nb_control_packed(law, ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, bad):
+    """:func:`nb_control` with the model of :func:`pack_model` (one call, few arguments).
 
     Args:
-        ints: The int constants of :func:`pack_control`.
-        floats: Its float constants.
+        law: The controller's law bundle.
+        ints: The int arrays of :func:`pack_model`.
+        floats: Its float arrays.
         x: State ``(6n,)``.
         qd: q_d and derivatives 0..4 ``(5, n)``.
         kd: σ_d and derivatives 0..2 ``(3, n)``.
@@ -565,7 +659,7 @@ def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, ba
         kd_next: σ_d at t + T and t + 2T ``(2, 3, n)`` (likewise).
         cstate: The controller state ``(n,)`` (the sampled-data integrators; advanced).
         out: ``(8n + 4,)`` float, written: u ``(2n,)``, then err_x ``(6n,)``, then info
-            ``(4,)`` (as :func:`nb_control` writes them).
+            ``(4,)`` (the :class:`Failure` arrays of :func:`nb_control`).
         bad: ``(2n,)`` int, written.
 
     Returns:
@@ -573,9 +667,7 @@ def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, ba
     """
     n = ints[0]
     P = ints[1]
-    ctrl = ints[2]
-    kind = ints[3]
-    so = ints[4] != 0
+    kind = ints[2]
     o = 0
     axis = floats[o:o + 3 * n].reshape((n, 3))
     o += 3 * n
@@ -594,26 +686,11 @@ def nb_control_packed(ints, floats, x, qd, kd, qd_next, kd_next, cstate, out, ba
     cB = floats[o:o + n]
     cDm = floats[o + n:o + 2 * n]
     Dl = floats[o + 2 * n:o + 3 * n]
-    o += 3 * n
-    Pq = floats[o:o + 4 * n].reshape((n, 4))
-    o += 4 * n
-    Pk = floats[o:o + 2 * n].reshape((n, 2))
-    o += 2 * n
-    kp = floats[o:o + n]
-    kv = floats[o + n:o + 2 * n]
-    o += 2 * n
-    ks = floats[o:o + 2]
-    o += 2
-    k_low = floats[o:o + n]
-    k_high = floats[o + n:o + 2 * n]
-    o += 2 * n
-    design = floats[o:o + ints[5 + 2 * n]]
-    cm = (ints[5:5 + n], ints[5 + n:5 + 2 * n], axis, rotation, translation, inertia, gravity,
+    cm = (ints[3:3 + n], ints[3 + n:3 + 2 * n], axis, rotation, translation, inertia, gravity,
           armature)
     u = out[0:2 * n]
-    err_x = out[2 * n:8 * n]
-    info = out[8 * n:8 * n + 4]
+    fail = Failure(out[2 * n:8 * n], out[8 * n:8 * n + 4], bad)
     model = ModelArrays(cm, kind, sp, cB, cDm, Dl)
-    status, _, _ = nb_control(ctrl, model, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                              design, qd_next, kd_next, cstate, u, err_x, info, bad)
+    status, _, _ = nb_control(law, model, x, ReferenceRows(qd, kd, qd_next, kd_next), cstate,
+                              u, fail)
     return status

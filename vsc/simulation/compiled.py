@@ -14,7 +14,10 @@ What compiles:
   :mod:`vsc.simulation._nb_stiffness` (constant, direct, preload, antagonistic with the
   exponential, quadratic or cubic transmission) — not a ``SecondOrderStiffness`` with user
   callables;
-- controllers: :class:`~vsc.control.DynamicFeedbackLinearization`,
+- controllers (each supplies its law's constants as a bundle,
+  :meth:`~vsc.control.Controller.compiled_law`, whose type selects the compiled law, so a
+  run compiles only its own law and only the loop of its mode):
+  :class:`~vsc.control.DynamicFeedbackLinearization`,
   :class:`~vsc.control.StaticFeedbackLinearization` (law (23)/(30) with the outer loop
   (35)), :class:`~vsc.control.FeedforwardController` (Sec. III) and
   :class:`~vsc.control.MotorPDController` and the sampled-data
@@ -46,10 +49,11 @@ One control step, for benchmarks (``scripts/bench.py``)::
     step = compiled_control_step(plant, controller)
     u = step(t, x)                 # references evaluated in Python at t, then one njit call
     u = step.evaluate(x, qd, kd)   # qd (5, n), kd (3, n) given: only the njit call
-    step.function(*step.arguments(x, qd, kd))  # the bare njit call (status, has_ddq, ddq)
+    step.function(*step.arguments(x, qd, kd))  # the bare njit call (the status)
 
-``step.function`` is :func:`vsc.simulation._nb_control.nb_control`; ``step.evaluate`` has
-a small Python overhead (argument packing) on top of it.
+``step.function`` is :func:`vsc.simulation._nb_control.nb_control_packed` (the law bundle
+and the controller's model packed in two arrays); ``step.evaluate`` has a small Python
+overhead on top of it.
 
 Every njit function is ``cache=True`` and uses numba's ``error_model="numpy"`` (a division
 by zero gives inf/NaN, which the status checks catch, instead of raising): the first use
@@ -116,17 +120,16 @@ class CompiledSetup(NamedTuple):
 
     Attributes:
         n: Number of joints.
-        plant_model: The simulated plant's :class:`ModelArrays` (``cm, kind, sp, cB, cDm,
-            Dl``: the ``CompiledModel``, the stiffness kind code and ``(n, P)`` table, c·B,
-            c·D_m, D_l): the loop integrates its vector field.
-        controller_model: The :class:`ModelArrays` of ``controller.plant``, the model the
-            law uses (the same object as ``plant_model`` when the controller was built
-            for the simulated plant).
-        same_model: Whether both hold equal arrays (then the law's q̈ is reused by the
-            plant, as before models could differ).
-        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high,
-            design)`` (``design``: the sampled-data controller's period and
-            δ-coefficients, zeros for the other laws).
+        models: The :class:`~vsc.simulation._nb_control.Models`: the simulated plant's
+            :class:`ModelArrays` (``cm, kind, sp, cB, cDm, Dl``: the ``CompiledModel``, the
+            stiffness kind code and ``(n, P)`` table, c·B, c·D_m, D_l; the loop integrates
+            its vector field), the :class:`ModelArrays` of ``controller.plant`` (the model
+            the law uses; the same object when the controller was built for the simulated
+            plant) and whether both hold equal arrays (then the law's q̈ is reused by the
+            plant).
+        law: The controller's law bundle (``controller.compiled_law()``, e.g.
+            :class:`~vsc.control.feedback_linearization.FeedbackLinearizationLaw`): its
+            class selects the compiled law (:func:`~vsc.simulation._nb_control.nb_control`).
         q_ref: The controller's q_d reference.
         k_ref: Its σ_d reference, or None.
         q_order: Derivatives of q_d the law uses.
@@ -136,10 +139,8 @@ class CompiledSetup(NamedTuple):
     """
 
     n: int
-    plant_model: ModelArrays
-    controller_model: ModelArrays
-    same_model: bool
-    control_args: tuple
+    models: C.Models
+    law: Any
     q_ref: Any
     k_ref: Any
     q_order: int
@@ -147,14 +148,24 @@ class CompiledSetup(NamedTuple):
     evaluators: tuple
 
     @property
-    def plant_args(self) -> tuple:
-        """The plant's arrays as the plain tuple ``(cm, kind, sp, cB, cDm, Dl)``."""
-        return tuple(self.plant_model)
+    def plant_model(self) -> ModelArrays:
+        """The simulated plant's :class:`ModelArrays`."""
+        return self.models.plant
 
     @property
-    def models(self) -> tuple:
-        """``(plant_model, controller_model, same_model)``: the loops' first arguments."""
-        return self.plant_model, self.controller_model, self.same_model
+    def controller_model(self) -> ModelArrays:
+        """The controller's own :class:`ModelArrays`."""
+        return self.models.controller
+
+    @property
+    def same_model(self) -> bool:
+        """Whether plant and controller models hold equal arrays (q̈ is reused)."""
+        return self.models.same
+
+    @property
+    def lookahead(self) -> float | None:
+        """The period T [s] of a law that reads the references at t + T and t + 2T, or None."""
+        return getattr(self.law, "lookahead", None)
 
     def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q_d ``(T, 5, n)`` and σ_d ``(T, 3, n)`` tables at ``times`` (zeros where unused)."""
@@ -175,10 +186,9 @@ class CompiledSetup(NamedTuple):
         they are zeros of the same shapes (nothing is evaluated).
         """
         times = np.ascontiguousarray(times, dtype=float)
-        ctrl, design = self.control_args[0], self.control_args[-1]
-        if int(ctrl) != C.SAMPLED_DATA:
+        period = self.lookahead
+        if period is None:
             return np.zeros((times.size, 2, 5, self.n)), np.zeros((times.size, 2, 3, self.n))
-        period = float(design[0])
         ahead = np.stack([times + period, times + 2.0 * period], axis=1).reshape(-1)
         qd, kd = self.references(ahead)
         return (np.ascontiguousarray(qd.reshape(times.size, 2, 5, self.n)),
@@ -207,24 +217,17 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
     Returns:
         A sentence naming what is unsupported, or None.
     """
-    from vsc.control import (
-        DynamicFeedbackLinearization,
-        FeedforwardController,
-        MotorPDController,
-        SampledDataController,
-        StaticFeedbackLinearization,
-    )
     from vsc.model import VariableStiffnessArm
 
     if integrator != "rk4":
         return f"integrator {integrator!r} (the compiled loop integrates with 'rk4' only)"
     if type(plant) is not VariableStiffnessArm:
         return f"plant of type {type(plant).__name__} (only vsc.model.VariableStiffnessArm)"
-    kinds = (DynamicFeedbackLinearization, StaticFeedbackLinearization, FeedforwardController,
-             MotorPDController, SampledDataController)
-    if type(controller) not in kinds:
-        return (f"controller of type {type(controller).__name__} (only "
-                + ", ".join(k.__name__ for k in kinds) + ")")
+    if not _has_compiled_law(type(controller)):
+        return (f"controller of type {type(controller).__name__} (its law has no compiled "
+                "form: only DynamicFeedbackLinearization, StaticFeedbackLinearization, "
+                "FeedforwardController, MotorPDController, SampledDataController, or a "
+                "subclass that keeps their __call__)")
     model = getattr(controller, "plant", None)
     if type(model) is not VariableStiffnessArm:
         return (f"the controller's model of type {type(model).__name__} (only "
@@ -246,6 +249,23 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
     except Exception as exc:  # noqa: BLE001 - any failure means: not compilable
         return f"the arm's model has no compiled form ({type(exc).__name__}: {exc})"
     return None
+
+
+def _has_compiled_law(cls: type) -> bool:
+    """Whether the class's ``compiled_law`` is the law its ``__call__`` runs.
+
+    The law is compiled when the class that supplies ``compiled_law`` (not the base
+    class's None) is the one that supplies ``__call__``, or derives from it: a subclass
+    that changes ``__call__`` alone runs on the Python backend.
+    """
+    from vsc.control.base import Controller
+
+    def owner(name: str) -> type | None:
+        return next((k for k in cls.__mro__ if name in vars(k)), None)
+
+    law, call = owner("compiled_law"), owner("__call__")
+    return (law is not None and law is not Controller and call is not None
+            and issubclass(law, call))
 
 
 def model_arrays(plant: Any) -> ModelArrays:
@@ -284,15 +304,14 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
     """The arrays of a supported plant/controller pair.
 
     The plant's arrays come from ``plant`` (the simulated arm), the law's from
-    ``controller.plant`` (its own model); they may differ (a perturbed plant).
+    ``controller.plant`` (its own model); they may differ (a perturbed plant). The law's
+    constants are the controller's :meth:`~vsc.control.Controller.compiled_law`.
 
     Raises:
         UnsupportedBackendError: If :func:`unsupported_reason` finds something.
         ParameterError: If the controller's model has other joints or another stiffness
             kind than the plant (:func:`vsc.model.check_compatible_models`).
     """
-    from vsc.control import FeedforwardController, MotorPDController, SampledDataController
-    from vsc.control._sampled_data_kernels import DESIGN_SIZE
     from vsc.model import check_compatible_models
 
     reason = unsupported_reason(plant, controller)
@@ -308,33 +327,6 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
         controller_model = model_arrays(model)
         same = _equal_arrays(plant_model, controller_model)
     kind = int(controller_model.kind)
-
-    Pq = np.zeros((n, 4))
-    Pk = np.zeros((n, 2))
-    kp = np.zeros(n)
-    kv = np.zeros(n)
-    ks = np.zeros(2)
-    design = np.zeros(DESIGN_SIZE)
-    stiffness_output = kind != CONSTANT
-    if isinstance(controller, MotorPDController):
-        ctrl = C.MOTOR_PD
-        kp[:] = controller.kp
-        kv[:] = controller.kd
-        ks[:] = (controller.ks_p, controller.ks_d)
-    elif isinstance(controller, FeedforwardController):
-        ctrl = C.FEEDFORWARD
-    elif isinstance(controller, SampledDataController):
-        ctrl = C.SAMPLED_DATA
-        design[:] = controller.design
-    else:
-        ctrl = C.FEEDBACK_LINEARIZATION
-        Pq[:] = controller.gains.position
-        Pk[:] = controller.gains.stiffness
-        stiffness_output = bool(controller._stiffness_output)
-    low, high = model.stiffness.stiffness_range
-    k_low, k_high = _array(low, n), _array(high, n)
-    control_args = (np.int64(ctrl), Pq, Pk, bool(stiffness_output), kp, kv, ks, k_low, k_high,
-                    design)
     k_ref = controller.k_ref if kind != CONSTANT else None
     q_order = int(controller.position_order)
     k_order = int(controller.stiffness_order) if k_ref is not None else 0
@@ -345,8 +337,9 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
                   grid_evaluator(k_ref, k_order) if k_ref is not None else None,
                   grid_evaluator(q_ref, 0),
                   grid_evaluator(k_shown, 0) if k_shown is not None else None)
-    return CompiledSetup(n, plant_model, controller_model, bool(same), control_args, q_ref,
-                         k_ref, q_order, k_order, evaluators)
+    return CompiledSetup(n, C.Models(plant_model, controller_model, bool(same)),
+                         controller.compiled_law(), q_ref, k_ref, q_order, k_order,
+                         evaluators)
 
 
 def _array(value: Any, n: int) -> np.ndarray:
@@ -388,24 +381,113 @@ def _max_abs(x):  # pragma: no cover - compiled
     return m
 
 
+class StageReferences(NamedTuple):
+    """The reference tables of the continuous loop (a numba namedtuple).
+
+    Attributes:
+        qd_sample: q_d rows at the sample times ``(S + 1, 5, n)``.
+        kd_sample: σ_d rows there ``(S + 1, 3, n)``.
+        qd_stage: q_d rows at the RK4 stage times ``(3 S steps, 5, n)`` (per step: its
+            start, middle and end).
+        kd_stage: σ_d rows there ``(3 S steps, 3, n)``.
+    """
+
+    qd_sample: np.ndarray
+    kd_sample: np.ndarray
+    qd_stage: np.ndarray
+    kd_stage: np.ndarray
+
+
+class LogArrays(NamedTuple):
+    """The logged rows the loops write (a numba namedtuple).
+
+    Attributes:
+        xs: States ``(T, 6n)``.
+        us: Applied inputs ``(T, 2n)``.
+        sk: σ and σ̇ ``(T, 2, n)``.
+        sat: Saturation flags ``(T, 2n)`` bool.
+    """
+
+    xs: np.ndarray
+    us: np.ndarray
+    sk: np.ndarray
+    sat: np.ndarray
+
+
+class HoldGrid(NamedTuple):
+    """The points of the sampled loop (a numba namedtuple).
+
+    Attributes:
+        points: Control and sample instants ``(P,)`` [s], merged and sorted.
+        is_sample: ``(P,)`` bool: the state is logged there.
+        is_control: ``(P,)`` bool: the controller runs there.
+        counts: RK4 steps of each interval ``(P,)`` int64 (the last one unused).
+    """
+
+    points: np.ndarray
+    is_sample: np.ndarray
+    is_control: np.ndarray
+    counts: np.ndarray
+
+
+class HoldState(NamedTuple):
+    """What the sampled loop carries from one chunk to the next (a numba namedtuple).
+
+    Attributes:
+        u_held: The held input ``(2n,)``.
+        sat_held: Its saturation flags ``(2n,)`` bool.
+        cstate: The controller's internal state ``(n,)`` (the sampled-data integrators).
+    """
+
+    u_held: np.ndarray
+    sat_held: np.ndarray
+    cstate: np.ndarray
+
+
+class SensingState(NamedTuple):
+    """The sensing of the sampled loop (:mod:`vsc.simulation.sensing`; a numba namedtuple).
+
+    Attributes:
+        sense: :meth:`~vsc.simulation.sensing.SensingSettings.array` ``(4,)``.
+        noise: The normal draws of each point ``(P, n)``.
+        estimate: The estimator state ``(6n + 1,)`` (updated across chunks; its last entry
+            the previous control instant's time).
+        delay_u: The input delay buffer ``(d + 1, 2n)``.
+        delay_sat: Its flags ``(d + 1, 2n)`` bool.
+        counter: ``(1,)`` int64: control instants so far.
+    """
+
+    sense: np.ndarray
+    noise: np.ndarray
+    estimate: np.ndarray
+    delay_u: np.ndarray
+    delay_sat: np.ndarray
+    counter: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
-def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                    design, u_max, x0, grid, steps, qd_sample, kd_sample, qd_stage, kd_stage,
-                    log_end, bound, row0, xs, us, sk, sat, x_out, err_x, info,
-                    bad):  # pragma: no cover
+def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, row0, log,
+                    x_out, fail):  # pragma: no cover
     """RK4 with the controller in every stage over the sample intervals of ``grid``.
 
-    ``plant``/``model``/``same``: the plant's and the controller's ``ModelArrays`` and
-    whether they are equal (:attr:`CompiledSetup.models`); ``u_max`` the actuator limits
-    ``(2n,)`` (:func:`~vsc.simulation._nb_control.nb_saturate`); ``sat[row]`` flags a
-    joint whose law output was clipped at the sample or at any RK4 stage of the interval
-    after it.
+    ``law`` is the controller's bundle and ``models`` the
+    :class:`~vsc.simulation._nb_control.Models` (:attr:`CompiledSetup.models`); ``u_max``
+    the actuator limits ``(2n,)`` (:func:`~vsc.simulation._nb_control.nb_saturate`);
+    ``refs`` the :class:`StageReferences`; ``log`` the :class:`LogArrays`, where
+    ``sat[row]`` flags a joint whose law output was clipped at the sample or at any RK4
+    stage of the interval after it; ``fail`` the
+    :class:`~vsc.simulation._nb_control.Failure` arrays.
     Logs samples ``grid[0..S-1]`` (and ``grid[S]`` if ``log_end``) at rows ``row0 + i``.
     Returns ``(status, time, h)``; ``x_out`` holds the final state, or on failure the
     state to report (last good state for divergence, the stage state for a controller
     error).
     """
+    plant = models.plant
+    xs, us, sk, sat = log
+    qd_sample, kd_sample, qd_stage, kd_stage = refs
+    info = fail.info
     n6 = x0.shape[0]
+    n = n6 // 6
     x = x0.copy()
     u = np.empty(n6 // 3)
     k1 = np.empty(n6)
@@ -414,13 +496,16 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
     k4 = np.empty(n6)
     xt = np.empty(n6)
     saturated = np.zeros(n6 // 3, dtype=np.bool_)
+    # continuous mode: no sampled-data law here (simulate refuses it), so no look-ahead
+    qd_next = np.zeros((2, 5, n))
+    kd_next = np.zeros((2, 3, n))
+    cstate = np.zeros(n)
     S = grid.shape[0] - 1
     for i in range(S + 1):
         if i == S and not log_end:
             break
-        st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_sample[i], kd_sample[i],
-                              Pq, Pk, so, kp, kv, ks, k_low, k_high, design, u_max, saturated,
-                              u, k1, err_x, info, bad)
+        rows = C.ReferenceRows(qd_sample[i], kd_sample[i], qd_next, kd_next)
+        st = C.nb_closed_loop(law, models, x, rows, cstate, u_max, saturated, u, k1, fail)
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
@@ -435,9 +520,9 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
             ti = t + j * h
             base = (i * steps + j) * 3
             if j > 0:
-                st = C.nb_closed_loop(ctrl, plant, model, same, x, qd_stage[base],
-                                      kd_stage[base], Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                                      design, u_max, saturated, u, k1, err_x, info, bad)
+                rows = C.ReferenceRows(qd_stage[base], kd_stage[base], qd_next, kd_next)
+                st = C.nb_closed_loop(law, models, x, rows, cstate, u_max, saturated, u, k1,
+                                      fail)
                 if st != C.OK:
                     x_out[:] = x
                     return st, ti, h
@@ -464,9 +549,9 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
                 if not C._all_finite(xt):
                     x_out[:] = x
                     return C.NONFINITE_STAGE, ti, h
-                st = C.nb_closed_loop(ctrl, plant, model, same, xt, qd_stage[r],
-                                      kd_stage[r], Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                                      design, u_max, saturated, u, kk, err_x, info, bad)
+                rows = C.ReferenceRows(qd_stage[r], kd_stage[r], qd_next, kd_next)
+                st = C.nb_closed_loop(law, models, xt, rows, cstate, u_max, saturated, u, kk,
+                                      fail)
                 if st != C.OK:
                     x_out[:] = xt
                     return st, tm, h
@@ -488,28 +573,34 @@ def _run_continuous(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_h
 
 
 @njit(cache=True, error_model="numpy")
-def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design,
-                 u_max, sense, noise, estimate, delay_u, delay_sat, counter, x0, u_held,
-                 sat_held, points, is_sample, is_control, counts, qd_ctrl, kd_ctrl, qd_next,
-                 kd_next, cstate, last, bound, row0, xs, us, sk, sat, x_out, err_x, info,
-                 bad):  # pragma: no cover
-    """Zero-order hold over the intervals between ``points`` (the last one only ends one).
+def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound, row0, log,
+                 x_out, fail):  # pragma: no cover
+    """Zero-order hold over the intervals between the points (the last one only ends one).
 
-    At a control point the controller is evaluated and held; at a sample point the state
-    and the held input are logged (rows ``row0, row0 + 1, ...``). The controller's output
-    is saturated to ``u_max`` (:func:`~vsc.simulation._nb_control.nb_saturate`) when it
-    is computed, so the held input is the applied one; ``u_held`` and its flags
-    ``sat_held`` are updated in place, and so is the controller's internal state
-    ``cstate`` (the sampled-data law's integrators; it lives here, in the loop, across
-    chunks). ``qd_next``/``kd_next`` hold the references at each point + T and + 2T
-    (``(P, 2, 5, n)``/``(P, 2, 3, n)``; read by the sampled-data law only). The final
+    ``grid`` is the :class:`HoldGrid`: at a control point the controller is evaluated and
+    held; at a sample point the state and the held input are logged (rows ``row0,
+    row0 + 1, ...`` of the :class:`LogArrays` ``log``). The controller's output is
+    saturated to ``u_max`` (:func:`~vsc.simulation._nb_control.nb_saturate`) when it is
+    computed, so the held input is the applied one; the :class:`HoldState` ``hold`` (held
+    input, its flags, the controller's internal state: the sampled-data law's integrators)
+    is updated in place and lives across chunks. ``refs`` is a
+    :class:`~vsc.simulation._nb_control.ReferenceRows` of tables, one row per point: q_d
+    ``(P, 5, n)``, σ_d ``(P, 3, n)``, and the same at each point + T and + 2T
+    ``(P, 2, 5, n)``, ``(P, 2, 3, n)`` (read by the sampled-data law only). The final
     point is processed (control, log) only if ``last``. The controller sees the measured
-    state of :func:`vsc.simulation.sensing.measure` (constants ``sense``, the normal draws
-    ``noise`` ``(P, n)`` of each point, the estimator state ``estimate`` ``(6n,)``) and its
-    output goes through :func:`~vsc.simulation.sensing.delay_input` (``delay_u``,
-    ``delay_sat``); ``counter`` = [control instants so far] (int64) and the time of the
-    last one (``estimate`` is updated across chunks). Returns ``(status, time, h, rows_logged)``.
+    state of :func:`vsc.simulation.sensing.measure` (the :class:`SensingState`
+    ``sensing``: its constants, the normal draws of each point, the estimator state) and
+    its output goes through :func:`~vsc.simulation.sensing.delay_input`; the counter
+    holds the control instants so far (``estimate`` is updated across chunks). Returns
+    ``(status, time, h, rows_logged)``.
     """
+    plant = models.plant
+    model = models.controller
+    xs, us, sk, sat = log
+    points, is_sample, is_control, counts = grid
+    sense, noise, estimate, delay_u, delay_sat, counter = sensing
+    u_held, sat_held, cstate = hold
+    info = fail.info
     n6 = x0.shape[0]
     x = x0.copy()
     k1 = np.empty(n6)
@@ -528,9 +619,8 @@ def _run_sampled(plant, model, same, ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high
         if is_control[i]:
             nb_measure(x, sense, noise[i], estimate, t - estimate[n6], counter[0] == 0, xm)
             estimate[n6] = t
-            st = C.nb_control(ctrl, model, xm, qd_ctrl[i], kd_ctrl[i], Pq, Pk, so, kp, kv, ks,
-                              k_low, k_high, design, qd_next[i], kd_next[i], cstate, u,
-                              err_x, info, bad)[0]
+            rows = C.ReferenceRows(refs.qd[i], refs.kd[i], refs.qd_next[i], refs.kd_next[i])
+            st = C.nb_control(law, model, xm, rows, cstate, u, fail)[0]
             if st == C.OK and not C._all_finite(u):
                 st = C.NONFINITE_INPUT
             if st != C.OK:
@@ -605,7 +695,7 @@ def _refresh_stale_caches() -> None:
     files.append(pathlib.Path(nb_fg.__code__.co_filename))
     stamp = ";".join(f"{f.name}:{f.stat().st_mtime_ns}:{f.stat().st_size}" for f in files)
     dispatchers = [_run_continuous, _run_sampled, _log, _or_flags, C.nb_fl_law, C.nb_feedforward,
-                   C.nb_control, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
+                   C.nb_evaluate_law, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
                    C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
                    nb_measure, nb_delay_input,
                    sampled.nb_sampled_data_law]
@@ -703,25 +793,52 @@ def _evaluate_input(setup: CompiledSetup, t: float, x: np.ndarray) -> np.ndarray
     qd, kd = setup.references(np.array([t]))
     qd_next, kd_next = setup.references_ahead(np.array([t]))
     u = np.empty(2 * setup.n)
-    scratch = _scratch(setup.n)
     # a copy of a zero controller state: reporting must not advance the law's integrators
-    _control(setup, x, qd[0], kd[0], u, *scratch, qd_next[0], kd_next[0], np.zeros(setup.n))
+    C.nb_evaluate_law(setup.law, setup.models.controller, x,
+                      C.ReferenceRows(qd[0], kd[0], qd_next[0], kd_next[0]),
+                      np.zeros(setup.n), u, _scratch(setup.n))
     return u
 
 
-def _scratch(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return np.zeros(6 * n), np.zeros(4), np.zeros(2 * n, dtype=np.int64)
+def _scratch(n: int) -> C.Failure:
+    return C.Failure(np.zeros(6 * n), np.zeros(4), np.zeros(2 * n, dtype=np.int64))
 
 
-def _control(setup: CompiledSetup, x, qd, kd, u, err_x, info, bad, qd_next, kd_next, cstate):
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = setup.control_args
-    return C.nb_control(ctrl, setup.controller_model, x, qd, kd, Pq, Pk, so, kp, kv, ks,
-                        k_low, k_high, design, qd_next, kd_next, cstate, u, err_x, info, bad)
+def _warm_up_call(setup: CompiledSetup, mode: str) -> tuple[Any, tuple]:
+    """The loop of ``mode`` and arguments of a tiny run with the setup's types."""
+    n = setup.n
+    x = np.zeros(6 * n)
+    x[4 * n:5 * n] = 1.0
+    grid = np.array([0.0, 1e-6])
+    log = LogArrays(np.zeros((2, 6 * n)), np.zeros((2, 2 * n)), np.zeros((2, 2, n)),
+                    np.zeros((2, 2 * n), dtype=np.bool_))
+    u_max = np.full(2 * n, np.inf)
+    if mode == "continuous":
+        refs = StageReferences(np.zeros((1, 5, n)), np.ones((1, 3, n)), np.zeros((3, 5, n)),
+                               np.ones((3, 3, n)))
+        return _run_continuous, (setup.law, setup.models, u_max, x, grid, 1, refs, False,
+                                 -1.0, 0, log, np.zeros(6 * n), _scratch(n))
+    flags = np.array([True, True])
+    sense, noise, estimate, delay_u, delay_sat, counter = sensing_arrays(None, n, 2)
+    hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), np.zeros(n))
+    refs = C.ReferenceRows(np.zeros((2, 5, n)), np.ones((2, 3, n)), np.zeros((2, 2, 5, n)),
+                           np.ones((2, 2, 3, n)))
+    return _run_sampled, (setup.law, setup.models, u_max,
+                          SensingState(sense, noise, estimate, delay_u, delay_sat, counter),
+                          x, hold, HoldGrid(grid, flags, flags, np.array([1, 1], np.int64)),
+                          refs, False, -1.0, 0, log, np.zeros(6 * n), _scratch(n))
 
 
-def is_compiled() -> bool:
-    """Whether the loops are compiled (or loaded from the cache) in this process."""
-    return bool(_run_continuous.signatures) and bool(_run_sampled.signatures)
+def _signature(args: tuple) -> tuple:
+    from numba import typeof
+
+    return tuple(typeof(a) for a in args)
+
+
+def is_compiled(setup: CompiledSetup, mode: str = "continuous") -> bool:
+    """Whether the loop of ``mode`` is compiled (or loaded) for this setup's law and types."""
+    loop, args = _warm_up_call(setup, mode)
+    return _signature(args) in loop.overloads
 
 
 def compiled_in_this_process() -> bool:
@@ -730,59 +847,43 @@ def compiled_in_this_process() -> bool:
         return any(sum(d.stats.cache_misses.values()) > 0
                    for d in (_run_continuous, _run_sampled))
     except AttributeError:  # pragma: no cover - a numba without stats
-        return is_compiled()
+        return bool(_run_continuous.signatures or _run_sampled.signatures)
 
 
-def _cached() -> bool:
-    """Whether numba's cache holds machine code of both loops (so warm_up only loads it)."""
+def _cached(setup: CompiledSetup, mode: str = "continuous") -> bool:
+    """Whether numba's cache holds this setup's loop of ``mode`` (warm_up only loads it)."""
     try:
-        return all(bool(d._cache._cache_file._load_index())
-                   for d in (_run_continuous, _run_sampled))
+        loop, args = _warm_up_call(setup, mode)
+        signature = _signature(args)
+        return any(key[0] == signature for key in loop._cache._cache_file._load_index())
     except Exception:  # noqa: BLE001 - numba internals: unknown counts as not cached
         return False
 
 
-def warm_up(setup: CompiledSetup, stream: Any = None) -> float:
-    """Compile (or load from the cache) both loops for this setup's types.
+def warm_up(setup: CompiledSetup, stream: Any = None, mode: str = "continuous") -> float:
+    """Compile (or load from the cache) the loop of ``mode`` for this setup's law and types.
+
+    Only the run's loop is compiled (continuous or sampled), and in it only the setup's
+    law (:func:`~vsc.simulation._nb_control.nb_control` dispatches on the law's type).
 
     Args:
-        setup: A setup (its array types select the specialization).
-        stream: Where to print "compiling ..." when the cache does not have the loops
+        setup: A setup (its law and array types select the specialization).
+        stream: Where to print "compiling ..." when the cache does not have the loop
             (None: print nothing).
+        mode: ``"continuous"`` or ``"sampled"``.
 
     Returns:
         The time it took in [s] (0 if nothing was to be done);
         :func:`compiled_in_this_process` says whether it compiled or loaded.
     """
-    if is_compiled():
+    loop, args = _warm_up_call(setup, mode)
+    if _signature(args) in loop.overloads:
         return 0.0
-    if stream is not None and not _cached():
+    if stream is not None and not _cached(setup, mode):
         stream.write("vsc: compiling the simulation kernel (first use; cached afterwards) ...\n")
         stream.flush()
     start = time.perf_counter()
-    n = setup.n
-    x = np.zeros(6 * n)
-    x[4 * n:5 * n] = 1.0
-    grid = np.array([0.0, 1e-6])
-    qd = np.zeros((1, 5, n))
-    kd = np.ones((1, 3, n))
-    st_q = np.zeros((3, 5, n))
-    st_k = np.ones((3, 3, n))
-    xs = np.zeros((2, 6 * n))
-    us = np.zeros((2, 2 * n))
-    sk = np.zeros((2, 2, n))
-    err_x, info, bad = _scratch(n)
-    u_max = np.full(2 * n, np.inf)
-    sat = np.zeros((2, 2 * n), dtype=np.bool_)
-    _run_continuous(*setup.models, *setup.control_args, u_max, x, grid, 1, qd, kd, st_q,
-                    st_k, False, -1.0, 0, xs, us, sk, sat, np.zeros(6 * n), err_x, info, bad)
-    flags = np.array([True, True])
-    _run_sampled(*setup.models, *setup.control_args, u_max, *sensing_arrays(None, n, 2),
-                 x, np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), grid, flags,
-                 flags, np.array([1, 1], dtype=np.int64), np.zeros((2, 5, n)),
-                 np.ones((2, 3, n)), np.zeros((2, 2, 5, n)), np.ones((2, 2, 3, n)),
-                 np.zeros(n), False, -1.0, 0, xs, us, sk, sat, np.zeros(6 * n), err_x, info,
-                 bad)
+    loop(*args)
     return time.perf_counter() - start
 
 
@@ -840,11 +941,13 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     sat = np.zeros((count, 2 * n), dtype=np.bool_)
     u_max = (np.full(2 * n, np.inf) if u_max is None
              else np.ascontiguousarray(u_max, dtype=float).copy())
-    err_x, info, bad = _scratch(n)
+    fail = _scratch(n)
+    err_x, info, bad = fail
+    log = LogArrays(xs, us, sk, sat)
     x_out = np.empty(6 * n)
     x = np.ascontiguousarray(x0, dtype=float).copy()
     b = -1.0 if bound is None else float(bound)
-    pa, ca = setup.models, setup.control_args
+    law, models = setup.law, setup.models
     bounds = plant.stiffness_bounds()
     if mode == "continuous":
         S = count - 1
@@ -866,11 +969,12 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             while i0 < b1:
                 i1 = min(b1, i0 + per_chunk)
                 a, z = i0 - b0, i1 - b0
+                refs = StageReferences(qd_sample[a:z + 1], kd_sample[a:z + 1],
+                                       qd_stage[3 * steps * a:3 * steps * z],
+                                       kd_stage[3 * steps * a:3 * steps * z])
                 status, t_fail, h_fail = _run_continuous(
-                    *pa, *ca, u_max, x, np.ascontiguousarray(samples[i0:i1 + 1]), steps,
-                    qd_sample[a:z + 1], kd_sample[a:z + 1], qd_stage[3 * steps * a:3 * steps * z],
-                    kd_stage[3 * steps * a:3 * steps * z], i1 == S, b, i0, xs, us, sk, sat,
-                    x_out, err_x, info, bad)
+                    law, models, u_max, x, np.ascontiguousarray(samples[i0:i1 + 1]), steps,
+                    refs, i1 == S, b, i0, log, x_out, fail)
                 end = i1 + 1 if i1 == S else i1
                 if status != C.OK:  # the rows logged before the failure
                     end = i0 + int(np.searchsorted(samples[i0:end], t_fail, side="left"))
@@ -896,9 +1000,9 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         is_control = _on_grid(points, control_times, tol)
         spans = np.diff(points)
         counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
-        u_held = np.zeros(2 * n)
-        sat_held = np.zeros(2 * n, dtype=np.bool_)
-        cstate = np.zeros(n)  # the controller's internal state (sampled-data integrators)
+        # the held input, its flags and the controller's internal state (sampled-data
+        # integrators)
+        hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), np.zeros(n))
         P = points.size
         sense, _, estimate, delay_u, delay_sat, counter = sensing_arrays(sensing, n, 0)
         rng = None
@@ -919,12 +1023,12 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             if rng is not None:  # n normals per control instant, in order (as the Python loop)
                 rows = np.flatnonzero(is_control[p0:p1 + 1] if last else is_control[p0:p1])
                 noise[rows] = rng.standard_normal((rows.size, n))
+            grid = HoldGrid(pts, np.ascontiguousarray(is_sample[sl]),
+                            np.ascontiguousarray(is_control[sl]), cnt)
+            state = SensingState(sense, noise, estimate, delay_u, delay_sat, counter)
             status, t_fail, h_fail, logged = _run_sampled(
-                *pa, *ca, u_max, sense, noise, estimate, delay_u, delay_sat, counter, x,
-                u_held, sat_held, pts,
-                np.ascontiguousarray(is_sample[sl]), np.ascontiguousarray(is_control[sl]), cnt,
-                qd_c, kd_c, qd_n, kd_n, cstate, last, b, row, xs, us, sk, sat, x_out, err_x,
-                info, bad)
+                law, models, u_max, state, x, hold, grid,
+                C.ReferenceRows(qd_c, kd_c, qd_n, kd_n), last, b, row, log, x_out, fail)
             _check_range(plant, bounds, samples, sk, xs, row, row + logged)
             if status != C.OK:
                 raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(),
@@ -962,7 +1066,9 @@ class CompiledControlStep:
         controller: A supported controller for it.
 
     Attributes:
-        function: The njit function (:func:`vsc.simulation._nb_control.nb_control`).
+        function: The njit function (:func:`vsc.simulation._nb_control.nb_control_packed`:
+            :func:`~vsc.simulation._nb_control.nb_control` of the law bundle on the
+            packed model).
         setup: The :class:`CompiledSetup`.
 
     Raises:
@@ -974,8 +1080,7 @@ class CompiledControlStep:
         self.function = C.nb_control_packed
         self.plant = controller.plant  # the law's model (range errors name its bounds)
         n = self.setup.n
-        self._ints, self._floats = C.pack_control(self.setup.controller_model,
-                                                  self.setup.control_args)
+        self._ints, self._floats = C.pack_model(self.setup.models.controller)
         # u, err_x and info in one array; bad beside it (C.nb_control_packed)
         self._out = np.zeros(8 * n + 4)
         self._bad = np.zeros(2 * n, dtype=np.int64)
@@ -994,8 +1099,8 @@ class CompiledControlStep:
         the sampled-data law needs them (zeros otherwise).
         """
         qd_next, kd_next = self._no_ahead if ahead is None else ahead
-        return (self._ints, self._floats, x, qd, kd, qd_next, kd_next, self.state, self._out,
-                self._bad)
+        return (self.setup.law, self._ints, self._floats, x, qd, kd, qd_next, kd_next,
+                self.state, self._out, self._bad)
 
     def evaluate(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
                  t: float | None = None,
@@ -1009,7 +1114,7 @@ class CompiledControlStep:
             StiffnessRangeError: If σ_d is outside the model's range (feedforward laws).
             ParameterError: If the sampled-data law is evaluated without ``ahead``.
         """
-        if ahead is None and int(self.setup.control_args[0]) == C.SAMPLED_DATA:
+        if ahead is None and self.setup.lookahead is not None:
             from vsc.exceptions import ParameterError
             raise ParameterError("ahead", None, "the references at t + T and t + 2T (the "
                                  "sampled-data law looks ahead): pass ahead=(qd, kd)")
@@ -1052,8 +1157,7 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
     """
     setup = build_setup(plant, controller)
     n = setup.n
-    plant_model, model, same = setup.models
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = setup.control_args
+    no_ahead = (np.zeros((2, 5, n)), np.zeros((2, 3, n)))
     u_max = np.full(2 * n, np.inf)  # the field of the unlimited plant
     saturated = np.zeros(2 * n, dtype=np.bool_)
 
@@ -1062,13 +1166,13 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
         x = np.ascontiguousarray(x, dtype=float)
         u = np.empty(2 * n)
         dx = np.empty(6 * n)
-        err_x, info, bad = _scratch(n)
-        status = C.nb_closed_loop(ctrl, plant_model, model, same, x, qd[0], kd[0], Pq, Pk,
-                                  so, kp, kv, ks, k_low, k_high, design, u_max, saturated, u,
-                                  dx, err_x, info, bad)
+        fail = _scratch(n)
+        status = C.nb_closed_loop(setup.law, setup.models, x,
+                                  C.ReferenceRows(qd[0], kd[0], *no_ahead), np.zeros(n),
+                                  u_max, saturated, u, dx, fail)
         if status != C.OK:
-            raise _failure(setup, controller.plant, status, float(t), 0.0, x, err_x, info,
-                           bad, None, False)
+            raise _failure(setup, controller.plant, status, float(t), 0.0, x, *fail, None,
+                           False)
         return dx
 
     return field

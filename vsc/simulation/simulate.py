@@ -634,7 +634,8 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
     t0, duration = run["t0"], run["duration"]
     t_final = t0 + duration
     samples = sample_grid(t0, t_final, run["sample_period"])
-    compile_time = compiled.warm_up(setup, sys.stderr if run["progress"] else None)
+    compile_time = compiled.warm_up(setup, sys.stderr if run["progress"] else None,
+                                    run["mode"])
     bar = ProgressBar(t0, t_final) if run["progress"] else None
     wall_start = time.perf_counter()
     try:
