@@ -1090,6 +1090,8 @@ class CompiledControlStep:
         #: by every evaluation of that law, as in the loop).
         self.state = np.zeros(n)
         self._no_ahead = (np.zeros((2, 5, n)), np.zeros((2, 3, n)))
+        self._entry: Any = None
+        self._looks_ahead = self.setup.lookahead is not None
 
     def arguments(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
                   ahead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple:
@@ -1101,6 +1103,33 @@ class CompiledControlStep:
         qd_next, kd_next = self._no_ahead if ahead is None else ahead
         return (self.setup.law, self._ints, self._floats, x, qd, kd, qd_next, kd_next,
                 self.state, self._out, self._bad)
+
+    def _call(self, x: Any, qd: Any, kd: Any, ahead: Any) -> int:
+        """The status of :attr:`function` on the arguments (u and failures in scratch).
+
+        C-contiguous float arrays of the expected dimensions go straight to the compiled
+        entry point of their types (no type dispatch per call).
+        """
+        x = np.ascontiguousarray(x, dtype=float)
+        qd = np.ascontiguousarray(qd, dtype=float)
+        kd = np.ascontiguousarray(kd, dtype=float)
+        if ahead is not None:
+            ahead = tuple(np.ascontiguousarray(a, dtype=float) for a in ahead)
+        args = self.arguments(x, qd, kd, ahead)
+        if x.ndim != 1 or qd.ndim != 2 or kd.ndim != 2 or (
+                ahead is not None and (ahead[0].ndim, ahead[1].ndim) != (3, 3)):
+            return self.function(*args)  # numba's dispatcher says what is wrong
+        if self._entry is None:
+            status = self.function(*args)
+            try:  # the machine code of exactly these types (numba's Dispatcher.overloads)
+                from numba import typeof
+
+                self._entry = self.function.overloads[
+                    tuple(typeof(a) for a in args)].entry_point
+            except Exception:  # noqa: BLE001 - numba internals: keep the dispatcher
+                self._entry = self.function
+            return status
+        return self._entry(*args)
 
     def evaluate(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
                  t: float | None = None,
@@ -1114,11 +1143,11 @@ class CompiledControlStep:
             StiffnessRangeError: If σ_d is outside the model's range (feedforward laws).
             ParameterError: If the sampled-data law is evaluated without ``ahead``.
         """
-        if ahead is None and self.setup.lookahead is not None:
+        if ahead is None and self._looks_ahead:
             from vsc.exceptions import ParameterError
             raise ParameterError("ahead", None, "the references at t + T and t + 2T (the "
                                  "sampled-data law looks ahead): pass ahead=(qd, kd)")
-        status = self.function(*self.arguments(x, qd, kd, ahead))
+        status = self._call(x, qd, kd, ahead)
         if status != C.OK:
             err_x, info, bad = self._scratch
             raise _failure(self.setup, self.plant, status, math.nan if t is None else t, 0.0,
@@ -1129,8 +1158,7 @@ class CompiledControlStep:
         """U ``(2n,)`` at time t [s] and state x (references evaluated in Python)."""
         qd, kd = self.setup.references(np.array([float(t)]))
         qd_next, kd_next = self.setup.references_ahead(np.array([float(t)]))
-        return self.evaluate(np.ascontiguousarray(x, dtype=float), qd[0], kd[0], float(t),
-                             (qd_next[0], kd_next[0]))
+        return self.evaluate(x, qd[0], kd[0], float(t), (qd_next[0], kd_next[0]))
 
 
 def compiled_control_step(plant: Any, controller: Any) -> CompiledControlStep:
