@@ -17,8 +17,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from vsc._validation import as_float_array, as_vector
+from vsc.dynamics.compiled import compiled_model, nb_forward_dynamics
 from vsc.exceptions import (
     ModelTypeError,
     NonFiniteError,
@@ -48,6 +50,54 @@ def _vector(name: str, value: Any, size: int) -> np.ndarray:
         return as_vector(name, arr, size)
     if not np.isfinite(arr).all():
         raise NonFiniteError(name, np.flatnonzero(~np.isfinite(arr)))
+    return arr
+
+
+@njit(cache=True, error_model="numpy")
+def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
+                   dx):  # pragma: no cover - compiled
+    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx``, from the joints' φ, β, γ.
+
+    The plant's vector field, written once: :meth:`VariableStiffnessArm.derivative` calls
+    it with the stiffness model's values (compiled for the built-in models, Python for
+    user callables) and the compiled loops with the compiled kernels' values.
+
+    Args:
+        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel`.
+        x: State ``(6n,)``.
+        u: Input [τ; u_k] ``(2n,)``.
+        phi: Elastic torque φ = f(s) g(δ) ``(n,)`` [N m].
+        beta: β of s̈ = β + γ u_k ``(n,)``.
+        gamma: γ ``(n,)``.
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+        has_ddq: Whether ``ddq`` already holds q̈ at x (the law computed it on the way).
+        ddq: q̈ ``(n,)`` [rad/s²] if ``has_ddq`` (else unused): the link equation (1),
+            M q̈ = −N − D_l q̇ − φ, is solved otherwise.
+        dx: Output ``(6n,)``.
+    """
+    n = cB.shape[0]
+    for i in range(n):
+        dx[i] = x[n + i]
+        dx[2 * n + i] = x[3 * n + i]
+        dx[3 * n + i] = (u[i] + phi[i] - cDm[i] * x[3 * n + i]) / cB[i]
+        dx[4 * n + i] = x[5 * n + i]
+        dx[5 * n + i] = beta[i] + gamma[i] * u[n + i]
+    if not has_ddq:
+        tau_ext = np.empty(n)
+        for i in range(n):
+            tau_ext[i] = -phi[i] - Dl[i] * x[n + i]
+        ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
+    for i in range(n):
+        dx[n + i] = ddq[i]
+
+
+def _row(value: Any, n: int) -> np.ndarray:
+    """A writable C-contiguous float64 ``(n,)`` array (the kernels' one specialization)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,) or not (arr.flags.c_contiguous and arr.flags.writeable):
+        arr = np.array(np.broadcast_to(arr, (n,)), order="C")
     return arr
 
 
@@ -310,6 +360,8 @@ class VariableStiffnessArm:
                 f"overlapping params' range [{params.stiffness_min.tolist()}, "
                 f"{params.stiffness_max.tolist()}] N m/rad")
         self.slices = State(*(slice(i * n, (i + 1) * n) for i in range(6)))
+        self._consts: tuple = ()  # c·B, c·D_m, D_l for nb_plant_field (on first use)
+        self._no_ddq = np.empty(0)
         try:
             from vsc.dynamics import RigidBodyDynamics
         except ImportError:  # the dynamics package is developed in parallel
@@ -340,16 +392,21 @@ class VariableStiffnessArm:
         return np.concatenate([as_vector(k, v, self.n) for k, v in parts.items()])
 
     # ------------------------------------------------------------------ dynamics
-    def _accelerations(self, x: np.ndarray,
-                       u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, State]:
-        st = self.split(x)
-        u = _vector("u", u, 2 * self.n)
-        phi = self.stiffness.elastic_torque(st.q, st.theta, st.s)
-        ddq = pin.aba(self.model, self.data, st.q, st.dq, -phi - self._Dl * st.dq)
-        ddtheta = (u[:self.n] + phi - self._cDm * st.dtheta) / self._cB
-        beta, gamma = self.stiffness.dynamics(st.q, st.theta, st.s, st.ds)
-        dds = beta + gamma * u[self.n:]
-        return np.asarray(ddq), ddtheta, dds, st
+    def _field(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """ẋ by :func:`nb_plant_field` (x and u validated here)."""
+        n = self.n
+        x = _row(_vector("x", x, 6 * n), 6 * n)
+        u = _row(_vector("u", u, 2 * n), 2 * n)
+        q, th, s, ds = x[:n], x[2 * n:3 * n], x[4 * n:5 * n], x[5 * n:]
+        phi = self.stiffness.elastic_torque(q, th, s)
+        beta, gamma = self.stiffness.dynamics(q, th, s, ds)
+        if not self._consts:
+            self._consts = (_row(self._cB, n), _row(self._cDm, n), _row(self._Dl, n))
+        dx = np.empty(6 * n)
+        # compiled_model follows changes of the model's gravity and armature
+        nb_plant_field(compiled_model(self.model), x, u, _row(phi, n), _row(beta, n),
+                       _row(gamma, n), *self._consts, False, self._no_ddq, dx)
+        return dx
 
     def derivative(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Time derivative ẋ of the state under input u.
@@ -366,8 +423,7 @@ class VariableStiffnessArm:
             ShapeError: If x or u has the wrong shape.
             NonFiniteError: If x or u has NaN or infinite entries.
         """
-        ddq, ddtheta, dds, st = self._accelerations(x, u)
-        return np.concatenate([st.dq, ddq, st.dtheta, ddtheta, st.ds, dds])
+        return self._field(x, u)
 
     def link_acceleration(self, x: np.ndarray) -> np.ndarray:
         """Link acceleration q̈ = M⁻¹(−N − D_l q̇ − φ) in [rad/s²] (independent of u).
@@ -376,7 +432,7 @@ class VariableStiffnessArm:
             ShapeError: If x has the wrong shape.
             NonFiniteError: If x has NaN or infinite entries.
         """
-        return self._accelerations(x, np.zeros(2 * self.n))[0]
+        return self._field(x, np.zeros(2 * self.n))[self.n:2 * self.n]
 
     def input_for_equilibrium(self, x: np.ndarray) -> np.ndarray:
         """The input u that keeps θ̈ = 0 and s̈ = 0 at state x.

@@ -38,18 +38,162 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
+from numba import njit
 
+from vsc.dynamics.compiled import compiled_model, nb_fl_rigid_terms
 from vsc.exceptions import SingularDecouplingError
 
 #: Relative size below which a joint's 2×2 decoupling block counts as singular.
 SINGULAR_TOLERANCE = 1e-12
+
+#: Status of :func:`nb_fl_solve`: a 2×2 block is singular (the joints in ``bad``).
+SINGULAR_DECOUPLING = 1
+#: Status of :func:`nb_fl_solve` without stiffness output: σ = 0 (the joints in ``bad``).
+SINGULAR_STIFFNESS = 2
+
+#: Rows of the per-joint stiffness values :func:`nb_fl_terms` reads: f, f′, f″ of the
+#: stiffness side, g, g′, g″, g‴ of the deflection, β and γ of s̈ = β + γ u_k.
+STIFFNESS_VALUES = ("f", "df", "ddf", "g", "dg", "ddg", "dddg", "beta", "gamma")
+#: Rows of the terms :func:`nb_fl_terms` writes (its ``out``).
+TERM_ROWS = ("ddq", "d3q", "sigma", "dsigma", "r0", "alpha_sigma", "A", "C", "E", "F")
 
 #: Why a block is singular (the message of SingularDecouplingError, both backends).
 SINGULAR_REASON = (
     "det of [[φ_δ/(cB), −φ_s γ], [−σ_δ/(cB), σ_s γ]] is zero or has the wrong sign: the "
     "state reached or crossed the singular set (condition (22): k > 0 and γ ≠ 0 for "
     "linear springs; f f′ ≠ 0 for antagonistic joints)")
+
+#: Why a joint without stiffness output is singular (both backends).
+SINGULAR_STIFFNESS_REASON = "joint stiffness σ = 0"
+
+
+@njit(cache=True, error_model="numpy")
+def nb_fl_terms(cm, x, sv, cB, cDm, Dl, out):  # pragma: no cover - compiled
+    """The linearization terms at state x from the per-joint stiffness values.
+
+    The algebra of eqs. (18)–(21) and (26)–(29) (module docstring), written once: the
+    compiled laws call it with the values of the compiled stiffness kernels, and
+    :meth:`Linearizer.terms` with those of any stiffness model (user callables too).
+
+    Args:
+        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel`.
+        x: State ``(6n,)``.
+        sv: Stiffness values ``(9, n)``, rows :data:`STIFFNESS_VALUES` at x.
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+        out: ``(10, n)``, written: rows :data:`TERM_ROWS`.
+
+    Returns:
+        M ``(n, n)`` [kg m²] at q.
+    """
+    n = cB.shape[0]
+    q = x[0:n]
+    dq = x[n:2 * n]
+    buf = np.empty((13, n))  # one allocation; rows are the per-joint vectors below
+    tau_ext = buf[0]
+    dphi = buf[1]
+    phi = buf[2]
+    phi_d = buf[3]
+    phi_s = buf[4]
+    sig_d = buf[5]
+    sig_s = buf[6]
+    quad_phi = buf[9]
+    quad_sig = buf[10]
+    beta = sv[7]
+    gamma = sv[8]
+    for i in range(n):
+        dth = x[3 * n + i]
+        ds = x[5 * n + i]
+        f0, f1, f2 = sv[0, i], sv[1, i], sv[2, i]
+        g0, g1, g2, g3 = sv[3, i], sv[4, i], sv[5, i], sv[6, i]
+        p = f0 * g0
+        pd, ps = f0 * g1, f1 * g0
+        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
+        sd, ss = f0 * g2, f1 * g1
+        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
+        dd = dq[i] - dth
+        phi[i] = p
+        phi_d[i] = pd
+        phi_s[i] = ps
+        sig_d[i] = sd
+        sig_s[i] = ss
+        out[2, i] = f0 * g1
+        dphi[i] = pd * dd + ps * ds
+        out[3, i] = sd * dd + ss * ds
+        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
+        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
+        tau_ext[i] = -p - Dl[i] * dq[i]
+    M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, tau_ext, Dl, dphi)
+    for j in range(n):
+        out[0, j] = ddq[j]
+        out[1, j] = d3q[j]
+        # θ̈ = (τ − cD_m θ̇ + φ)/(cB): its τ-free part
+        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
+        out[4, j] = (ddtau0[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0)
+                     + phi_s[j] * beta[j] + quad_phi[j])
+        out[5, j] = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
+        out[6, j] = phi_d[j] / cB[j]
+        out[7, j] = phi_s[j] * gamma[j]
+        out[8, j] = sig_d[j] / cB[j]
+        out[9, j] = sig_s[j] * gamma[j]
+    return M
+
+
+@njit(cache=True, error_model="numpy")
+def nb_fl_solve(M, r0, alpha_sigma, A, C, E, F, gamma, cB, v_q, v_k, stiffness_output, u,
+                bad):  # pragma: no cover - compiled
+    """The input [τ; u_k] that gives q⁽⁴⁾ = v_q and σ̈ = v_k, eq. (23)/(30), per joint.
+
+    Solves A τ − C u_k = M v_q + r₀, −E τ + F u_k = v_k − α_σ joint by joint (torque
+    space, nothing divides by M); without stiffness output only the first, with u_k = 0.
+
+    Args:
+        M: Link inertia ``(n, n)`` [kg m²].
+        r0: Torque-space drift −M α_q ``(n,)`` [N m/s²].
+        alpha_sigma: Stiffness drift α_σ ``(n,)``.
+        A: The decoupling blocks' diagonals ``(n,)`` (module docstring).
+        C: Likewise.
+        E: Likewise.
+        F: Likewise.
+        gamma: γ ``(n,)`` (a block counts as singular where det·sign(γ) is not positive,
+            relative to :data:`SINGULAR_TOLERANCE`).
+        cB: c·B ``(n,)`` [kg m²].
+        v_q: Desired q⁽⁴⁾ ``(n,)`` [rad/s⁴].
+        v_k: Desired σ̈ ``(n,)`` [N m/(rad s²)] (unused without stiffness output).
+        stiffness_output: False for models without a stiffness input.
+        u: Output ``(2n,)``.
+        bad: ``(≥ n,)`` int, written: 1 for the joints with a singular block.
+
+    Returns:
+        0, :data:`SINGULAR_DECOUPLING` or :data:`SINGULAR_STIFFNESS`.
+    """
+    n = cB.shape[0]
+    status = 0
+    for j in range(n):
+        acc = 0.0
+        for i in range(n):
+            acc += M[j, i] * v_q[i]
+        rhs_q = acc + r0[j]
+        bad[j] = 0
+        if not stiffness_output:
+            if np.abs(A[j]) <= SINGULAR_TOLERANCE * np.abs(cB[j]) ** -1:
+                bad[j] = 1
+                status = SINGULAR_STIFFNESS
+            u[j] = rhs_q / A[j]
+            u[n + j] = 0.0
+        else:
+            rhs_k = v_k[j] - alpha_sigma[j]
+            det = A[j] * F[j] - C[j] * E[j]
+            scale = np.abs(A[j] * F[j]) + np.abs(C[j] * E[j])
+            # det has the sign of γ on the valid set (module docstring)
+            signed = det if gamma[j] > 0.0 else (-det if gamma[j] < 0.0 else 0.0)
+            if not signed > SINGULAR_TOLERANCE * max(scale, 1e-300):
+                bad[j] = 1
+                status = SINGULAR_DECOUPLING
+            u[j] = (F[j] * rhs_q + C[j] * rhs_k) / det
+            u[n + j] = (E[j] * rhs_q + A[j] * rhs_k) / det
+    return status
 
 
 class LinearizationTerms(NamedTuple):
@@ -108,17 +252,18 @@ class Linearizer:
         self.plant = plant
         self.n = plant.n
         self.model = plant.arm.model
-        self.data = self.model.createData()
         self.stiffness = plant.stiffness
         c = float(plant.stiffness.inertia_factor)
-        self._cB = c * np.asarray(plant.params.motor_inertia, dtype=float)
-        self._cDm = c * np.asarray(plant.params.motor_damping, dtype=float)
-        self._Dl = np.asarray(plant.params.link_damping, dtype=float)
-        self._dyn = plant.dynamics
+        self._cB = _row(c * np.asarray(plant.params.motor_inertia, dtype=float), self.n)
+        self._cDm = _row(c * np.asarray(plant.params.motor_damping, dtype=float), self.n)
+        self._Dl = _row(plant.params.link_damping, self.n)
         self._zeros = np.zeros(self.n)
 
     def terms(self, x: np.ndarray) -> LinearizationTerms:
         """Linearization terms at state ``x`` = [q, q̇, θ, θ̇, s, ṡ].
+
+        The stiffness model gives f, g, β, γ (compiled for the built-in models, Python for
+        user callables); the terms are :func:`nb_fl_terms`, the compiled laws' own kernel.
 
         Args:
             x: The state, shape ``(6n,)``.
@@ -127,40 +272,19 @@ class Linearizer:
             The terms; σ and the derivatives of q are those of the state (Ψ(x_e)).
         """
         n = self.n
+        x = np.ascontiguousarray(x, dtype=float)
         q, dq, th, dth, s, ds = (x[i * n:(i + 1) * n] for i in range(6))
-        f0, f1, f2 = self.stiffness.f(s)
-        g0, g1, g2, g3 = self.stiffness.g(q - th)
-        beta, gamma = self.stiffness.dynamics(q, th, s, ds)
-        phi = f0 * g0
-        # first and second partials of φ = f g and σ = f g′ in (δ, s)
-        phi_d, phi_s = f0 * g1, f1 * g0
-        phi_dd, phi_ds, phi_ss = f0 * g2, f1 * g1, f2 * g0
-        sigma = f0 * g1
-        sig_d, sig_s = f0 * g2, f1 * g1
-        sig_dd, sig_ds, sig_ss = f0 * g3, f1 * g2, f2 * g1
-
-        Dl = self._Dl
-        ddq = pin.aba(self.model, self.data, q, dq, -phi - Dl * dq)
-        M = self._dyn.mass_matrix(q)
-        dd = dq - dth
-        dphi = phi_d * dd + phi_s * ds
-        dsigma = sig_d * dd + sig_s * ds
-        dtau0 = self._dyn.time_derivatives(q, dq, ddq, self._zeros, self._zeros).dtau
-        d3q = -np.linalg.solve(M, dtau0 + Dl * ddq + dphi)
-        ddtau0 = self._dyn.time_derivatives(q, dq, ddq, d3q, self._zeros).ddtau
-
-        # θ̈ = (τ − cD_m θ̇ + φ)/(cB): its τ-free part
-        thdd0 = (phi - self._cDm * dth) / self._cB
-        quad_phi = phi_dd * dd * dd + 2.0 * phi_ds * dd * ds + phi_ss * ds * ds
-        quad_sig = sig_dd * dd * dd + 2.0 * sig_ds * dd * ds + sig_ss * ds * ds
-        r0 = ddtau0 + Dl * d3q + phi_d * (ddq - thdd0) + phi_s * beta + quad_phi
-        alpha_sigma = sig_d * (ddq - thdd0) + sig_s * beta + quad_sig
-        A = phi_d / self._cB
-        C = phi_s * gamma
-        E = sig_d / self._cB
-        F = sig_s * gamma
+        sv = np.empty((len(STIFFNESS_VALUES), n))
+        values = (*self.stiffness.f(s), *self.stiffness.g(q - th),
+                  *self.stiffness.dynamics(q, th, s, ds))
+        for row, value in enumerate(values):
+            sv[row] = value
+        out = np.empty((len(TERM_ROWS), n))
+        # compiled_model follows changes of the model's gravity and armature
+        M = nb_fl_terms(compiled_model(self.model), x, sv, self._cB, self._cDm, self._Dl, out)
+        ddq, d3q, sigma, dsigma, r0, alpha_sigma, A, C, E, F = out
         return LinearizationTerms(q, dq, ddq, d3q, sigma, dsigma, M, r0, alpha_sigma,
-                                  A, C, E, F, A * F - C * E, np.asarray(gamma, dtype=float))
+                                  A, C, E, F, A * F - C * E, sv[8].copy())
 
     def solve(self, terms: LinearizationTerms, v_q: np.ndarray, v_k: np.ndarray,
               x: np.ndarray, time: float | None = None,
@@ -182,19 +306,29 @@ class Linearizer:
         Raises:
             SingularDecouplingError: If a joint's block of Q is singular at ``x``.
         """
-        rhs_q = terms.M @ v_q + terms.r0
-        if not stiffness_output:
-            bad = np.flatnonzero(np.abs(terms.A) <= SINGULAR_TOLERANCE * np.abs(self._cB) ** -1)
-            if bad.size:
-                raise SingularDecouplingError(x, bad, "joint stiffness σ = 0", time)
-            return np.concatenate([rhs_q / terms.A, self._zeros])
-        rhs_k = v_k - terms.alpha_sigma
-        det = terms.det
-        scale = np.abs(terms.A * terms.F) + np.abs(terms.C * terms.E)
-        signed = det * np.sign(terms.gamma) if terms.gamma is not None else np.abs(det)
-        bad = np.flatnonzero(~(signed > SINGULAR_TOLERANCE * np.maximum(scale, 1e-300)))
-        if bad.size:
-            raise SingularDecouplingError(x, bad, SINGULAR_REASON, time)
-        tau = (terms.F * rhs_q + terms.C * rhs_k) / det
-        u_k = (terms.E * rhs_q + terms.A * rhs_k) / det
-        return np.concatenate([tau, u_k])
+        n = self.n
+        gamma = terms.gamma if terms.gamma is not None else np.sign(terms.det)
+        u = np.empty(2 * n)
+        bad = np.zeros(n, dtype=np.int64)
+        v_k = self._zeros if v_k is None else v_k
+        M = np.asarray(terms.M, dtype=float)
+        if not (M.flags.c_contiguous and M.flags.writeable):
+            M = np.array(M, order="C")
+        status = nb_fl_solve(M, *(_row(a, n) for a in (terms.r0, terms.alpha_sigma, terms.A,
+                                                        terms.C, terms.E, terms.F, gamma)),
+                             self._cB, _row(v_q, n), _row(v_k, n), bool(stiffness_output),
+                             u, bad)
+        if status == SINGULAR_STIFFNESS:
+            raise SingularDecouplingError(x, np.flatnonzero(bad), SINGULAR_STIFFNESS_REASON,
+                                          time)
+        if status == SINGULAR_DECOUPLING:
+            raise SingularDecouplingError(x, np.flatnonzero(bad), SINGULAR_REASON, time)
+        return u
+
+
+def _row(value, n: int) -> np.ndarray:
+    """A writable C-contiguous float64 ``(n,)`` array (the kernels' one specialization)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,) or not (arr.flags.c_contiguous and arr.flags.writeable):
+        arr = np.array(np.broadcast_to(arr, (n,)), order="C")
+    return arr

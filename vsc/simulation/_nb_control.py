@@ -39,8 +39,12 @@ from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.control.baseline import MotorPDLaw
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
 from vsc.control.feedforward import FeedforwardLaw
+from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
+from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
+from vsc.control.linearization import nb_fl_solve, nb_fl_terms
 from vsc.control.sampled_data import SampledDataLaw
-from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
+from vsc.dynamics.compiled import nb_time_derivatives
+from vsc.model import nb_plant_field
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     has_stiffness_input,
@@ -51,15 +55,13 @@ from vsc.stiffness.kernels import (
 )
 from vsc.stiffness.registry import SLOTS_OK
 
-#: Relative size below which a joint's decoupling block is singular (as in linearization.py).
-SINGULAR_TOLERANCE = 1e-12
 #: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
 FEEDFORWARD_TOLERANCE = 1e-14
 
 # Status codes.
 OK = 0
-SINGULAR_DECOUPLING = 1  # Linearizer.solve, 2×2 blocks (bad joints)
-SINGULAR_STIFFNESS = 2  # Linearizer.solve without stiffness output: σ = 0 (bad joints)
+# SINGULAR_DECOUPLING = 1: nb_fl_solve, 2×2 blocks (bad joints)
+# SINGULAR_STIFFNESS = 2: nb_fl_solve without stiffness output: σ = 0 (bad joints)
 STIFFNESS_RANGE = 3  # check_stiffness in compute_feedforward: info = [joint, σ, low, high]
 UNREACHABLE = 4  # solve_slots: info = [joint, σ, low, φ]
 FEEDFORWARD_SINGULAR = 5  # ∂(φ, σ)/∂(δ, s) singular (bad joints, err_x nominal state)
@@ -126,94 +128,40 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    buf = np.empty((20, n))  # one allocation; rows are the per-joint vectors below
-    tau_ext = buf[0]
-    dphi = buf[1]
-    phi = buf[2]
-    phi_d = buf[3]
-    phi_s = buf[4]
-    sig_d = buf[5]
-    sig_s = buf[6]
-    beta = buf[7]
-    gamma = buf[8]
-    quad_phi = buf[9]
-    quad_sig = buf[10]
-    sigma = buf[11]
-    dsigma = buf[12]
+    sv = np.empty((9, n))  # the stiffness values of nb_fl_terms
     for i in range(n):
         th = x[2 * n + i]
-        dth = x[3 * n + i]
         s = x[4 * n + i]
         ds = x[5 * n + i]
         delta = q[i] - th
         f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
         b, gm = joint_beta_gamma(sp, i, delta, s, ds)
-        beta[i] = b
-        gamma[i] = gm
-        p = f0 * g0
-        pd, ps = f0 * g1, f1 * g0
-        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
-        sd, ss = f0 * g2, f1 * g1
-        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
-        dd = dq[i] - dth
-        phi[i] = p
-        phi_d[i] = pd
-        phi_s[i] = ps
-        sig_d[i] = sd
-        sig_s[i] = ss
-        sigma[i] = f0 * g1
-        dphi[i] = pd * dd + ps * ds
-        dsigma[i] = sd * dd + ss * ds
-        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
-        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
-        tau_ext[i] = -p - Dl[i] * dq[i]
-    M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, tau_ext, Dl, dphi)
-
-    v_q = buf[13]
-    r0 = buf[14]
-    A = buf[15]
-    C = buf[16]
-    E = buf[17]
-    F = buf[18]
-    rhs_k = buf[19]
+        sv[0, i] = f0
+        sv[1, i] = f1
+        sv[2, i] = f2
+        sv[3, i] = g0
+        sv[4, i] = g1
+        sv[5, i] = g2
+        sv[6, i] = g3
+        sv[7, i] = b
+        sv[8, i] = gm
+    terms = np.empty((10, n))
+    M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
+    ddq = terms[0]
+    d3q = terms[1]
+    sigma = terms[2]
+    dsigma = terms[3]
+    v = np.empty((2, n))
+    v_q = v[0]
+    v_k = v[1]
     for j in range(n):
-        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
-        r0[j] = (ddtau0[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0) + phi_s[j] * beta[j]
-                 + quad_phi[j])
-        alpha_sigma = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
-        A[j] = phi_d[j] / cB[j]
-        C[j] = phi_s[j] * gamma[j]
-        E[j] = sig_d[j] / cB[j]
-        F[j] = sig_s[j] * gamma[j]
         # outer loop (35): v = v_f + P (z_d − z)
         v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
                              + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
-        v_k = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j]) + Pk[j, 1] * (kd[1, j] - dsigma[j]))
-        rhs_k[j] = v_k - alpha_sigma
-    status = OK
-    for j in range(n):
-        rhs_q = r0[j]
-        acc = 0.0
-        for i in range(n):
-            acc += M[j, i] * v_q[i]
-        rhs_q = acc + r0[j]
-        bad[j] = 0
-        if not stiffness_output:
-            if np.abs(A[j]) <= SINGULAR_TOLERANCE * np.abs(cB[j]) ** -1:
-                bad[j] = 1
-                status = SINGULAR_STIFFNESS
-            u[j] = rhs_q / A[j]
-            u[n + j] = 0.0
-        else:
-            det = A[j] * F[j] - C[j] * E[j]
-            scale = np.abs(A[j] * F[j]) + np.abs(C[j] * E[j])
-            # det has the sign of γ on the valid set (vsc.control.linearization)
-            signed = det if gamma[j] > 0.0 else (-det if gamma[j] < 0.0 else 0.0)
-            if not signed > SINGULAR_TOLERANCE * max(scale, 1e-300):
-                bad[j] = 1
-                status = SINGULAR_DECOUPLING
-            u[j] = (F[j] * rhs_q + C[j] * rhs_k[j]) / det
-            u[n + j] = (E[j] * rhs_q + A[j] * rhs_k[j]) / det
+        v_k[j] = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j])
+                             + Pk[j, 1] * (kd[1, j] - dsigma[j]))
+    status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
+                         cB, v_q, v_k, stiffness_output, u, bad)
     return status, ddq
 
 
@@ -548,30 +496,22 @@ def nb_evaluate_law(law, model, x, refs, cstate, u, fail):
 def nb_plant(model, x, u, has_ddq, ddq, dx):
     """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given).
 
-    ``model`` is the simulated plant's :class:`ModelArrays`.
+    ``model`` is the simulated plant's :class:`ModelArrays`: its stiffness kernels give
+    φ, β, γ per joint, :func:`vsc.model.nb_plant_field` the field.
     """
     cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
-    phi = np.empty(n)
+    pbg = np.empty((3, n))
     for i in range(n):
         th = x[2 * n + i]
         s = x[4 * n + i]
         delta = x[i] - th
         f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
-        phi[i] = f0 * g0
+        pbg[0, i] = f0 * g0
         b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
-        dx[i] = x[n + i]
-        dx[2 * n + i] = x[3 * n + i]
-        dx[3 * n + i] = (u[i] + phi[i] - cDm[i] * x[3 * n + i]) / cB[i]
-        dx[4 * n + i] = x[5 * n + i]
-        dx[5 * n + i] = b + gm * u[n + i]
-    if not has_ddq:
-        tau_ext = np.empty(n)
-        for i in range(n):
-            tau_ext[i] = -phi[i] - Dl[i] * x[n + i]
-        ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
-    for i in range(n):
-        dx[n + i] = ddq[i]
+        pbg[1, i] = b
+        pbg[2, i] = gm
+    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
 
 
 #: The saturation law :func:`vsc.simulation.actuation.clip_input` under numba: u ←

@@ -75,6 +75,7 @@ import numpy as np
 from numba import njit
 
 from vsc.control.linearization import SINGULAR_REASON as _SINGULAR_REASON
+from vsc.control.linearization import SINGULAR_STIFFNESS_REASON as _STIFFNESS_REASON
 from vsc.exceptions import (
     SimulationDivergedError,
     SingularDecouplingError,
@@ -761,7 +762,7 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
     if status == C.SINGULAR_DECOUPLING:
         return _annotated(SingularDecouplingError(x, joints, _SINGULAR_REASON, t), t)
     if status == C.SINGULAR_STIFFNESS:
-        return _annotated(SingularDecouplingError(x, joints, "joint stiffness σ = 0", t), t)
+        return _annotated(SingularDecouplingError(x, joints, _STIFFNESS_REASON, t), t)
     if status == C.FEEDFORWARD_SINGULAR:
         return _annotated(SingularDecouplingError(err_x, joints, _FF_SINGULAR_REASON, t), t)
     if status == C.FEEDFORWARD_GAMMA:
