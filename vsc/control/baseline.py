@@ -5,11 +5,39 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsc._validation import as_vector, check_plant
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.feedforward import compute_feedforward
 from vsc.exceptions import ParameterError
+
+
+@njit(cache=True, error_model="numpy")
+def nb_motor_pd(ff, x, kp, kv, ks, gamma, stiffness_input, u):  # pragma: no cover - compiled
+    """The motor PD plus feedforward u = [τ; u_k] at state x (both backends' law).
+
+    Args:
+        ff: The Sec. III feedforward ``(6, n)``: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+        x: State ``(6n,)``.
+        kp: K_P ``(n,)`` [N m/rad].
+        kv: K_D ``(n,)`` [N m s/rad].
+        ks: ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
+        gamma: γ of s̈ = β + γ u_k at x ``(n,)`` (unused without stiffness input).
+        stiffness_input: False for a constant stiffness (u_k = 0).
+        u: Output ``(2n,)``.
+    """
+    n = kp.shape[0]
+    for i in range(n):
+        th = x[2 * n + i]
+        dth = x[3 * n + i]
+        u[i] = ff[4, i] + kp[i] * (ff[0, i] - th) + kv[i] * (ff[1, i] - dth)
+        if not stiffness_input:
+            u[n + i] = 0.0
+        else:
+            s = x[4 * n + i]
+            ds = x[5 * n + i]
+            u[n + i] = ff[5, i] + (ks[0] * (ff[2, i] - s) + ks[1] * (ff[3, i] - ds)) / gamma[i]
 
 
 class MotorPDLaw(NamedTuple):
@@ -86,6 +114,8 @@ class MotorPDController(Controller):
                 raise ParameterError(name, gain.tolist(), "gains >= 0")
         self.ks_p = stiffness_bandwidth**2
         self.ks_d = 2 * stiffness_damping_ratio * stiffness_bandwidth
+        law = self.compiled_law()
+        self._gains = (law.kp, law.kv, law.ks)
         self._settings = {"motor_bandwidth": motor_bandwidth,
                           "motor_damping_ratio": motor_damping_ratio,
                           "stiffness_bandwidth": stiffness_bandwidth,
@@ -96,13 +126,16 @@ class MotorPDController(Controller):
         n = self.n
         qd, kd = self.reference_derivatives(t)
         ff = compute_feedforward(self.plant, qd, kd, time=t)
-        th, dth, s, ds = x[2 * n:3 * n], x[3 * n:4 * n], x[4 * n:5 * n], x[5 * n:]
-        tau = ff.tau + self.kp * (ff.theta - th) + self.kd * (ff.dtheta - dth)
-        if self._constant:
-            return np.concatenate([tau, np.zeros(n)])
-        _, gamma = self.plant.stiffness.dynamics(x[:n], th, s, ds)
-        u_k = ff.u_k + (self.ks_p * (ff.s - s) + self.ks_d * (ff.ds - ds)) / gamma
-        return np.concatenate([tau, u_k])
+        x = np.array(x, dtype=float, order="C")
+        gamma = np.zeros(n)
+        if not self._constant:
+            gamma[:] = self.plant.stiffness.dynamics(x[:n], x[2 * n:3 * n], x[4 * n:5 * n],
+                                                     x[5 * n:])[1]
+        u = np.empty(2 * n)
+        nb_motor_pd(np.array([ff.theta, ff.dtheta, ff.s, ff.ds, ff.tau, ff.u_k]), x,
+                    self._gains[0], self._gains[1], self._gains[2], gamma,
+                    not self._constant, u)
+        return u
 
     def compiled_law(self) -> MotorPDLaw:
         """The gains of this law for the compiled loop."""

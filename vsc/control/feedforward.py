@@ -21,9 +21,127 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from vsc.control.base import Controller, stiffness_command, stiffness_range_arrays
+from vsc.dynamics.compiled import compiled_model, nb_time_derivatives
 from vsc.exceptions import SingularDecouplingError
+
+#: Why step 3 fails (the message of SingularDecouplingError, both backends).
+SINGULAR_RATES_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
+                         "cannot be tracked smoothly here")
+#: Why step 4 fails (both backends).
+GAMMA_ZERO_REASON = "γ = 0: the stiffness input has no effect"
+
+
+@njit(cache=True, error_model="numpy")
+def nb_feedforward_torque(cm, qd, Dl, out):  # pragma: no cover - compiled
+    """Step 1: the elastic torque φ_d the link needs and its rates, eqs. (10)–(11).
+
+    Args:
+        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel`.
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        Dl: D_l ``(n,)`` [N m s/rad].
+        out: ``(3, n)``, written: φ_d, φ̇_d, φ̈_d [N m, N m/s, N m/s²].
+    """
+    n = Dl.shape[0]
+    tau, dtau, ddtau = nb_time_derivatives(cm, qd[0], qd[1], qd[2], qd[3], qd[4])
+    for i in range(n):
+        out[0, i] = -(tau[i] + Dl[i] * qd[1, i])
+        out[1, i] = -(dtau[i] + Dl[i] * qd[2, i])
+        out[2, i] = -(ddtau[i] + Dl[i] * qd[3, i])
+
+
+@njit(cache=True, error_model="numpy")
+def nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates,
+                         bad):  # pragma: no cover - compiled
+    """Step 3: (δ̇, ṡ) and (δ̈, s̈) from the 2×2 systems per joint (eq. (13) generalized).
+
+    Args:
+        fg: f, f′, f″ and g, g′, g″, g‴ at the slots ``(7, n)``.
+        elastic: φ_d, φ̇_d, φ̈_d ``(3, n)`` (:func:`nb_feedforward_torque`).
+        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused without stiffness input).
+        stiffness_input: False for a constant stiffness (then ṡ = s̈ = 0).
+        rates: ``(4, n)``, written: δ̇, ṡ, δ̈, s̈.
+        bad: ``(≥ n,)`` int: set to 1 for the joints whose system is singular.
+
+    Returns:
+        Whether some joint's system is singular (relative tolerance 1e-14).
+    """
+    n = fg.shape[1]
+    singular = False
+    for i in range(n):
+        f0, f1, f2 = fg[0, i], fg[1, i], fg[2, i]
+        g0, g1, g2, g3 = fg[3, i], fg[4, i], fg[5, i], fg[6, i]
+        if not stiffness_input:
+            rates[0, i] = elastic[1, i] / (f0 * g1)
+            rates[2, i] = (elastic[2, i] - f0 * g2 * rates[0, i] * rates[0, i]) / (f0 * g1)
+            rates[1, i] = 0.0
+            rates[3, i] = 0.0
+            continue
+        # J = [[φ_δ, φ_s], [σ_δ, σ_s]]
+        a, b = f0 * g1, f1 * g0
+        cc, d = f0 * g2, f1 * g1
+        det = a * d - b * cc
+        if not np.abs(det) > 1e-14 * (np.abs(a * d) + np.abs(b * cc) + 1e-300):
+            bad[i] = 1
+            singular = True
+            continue
+        r1, r2 = elastic[1, i], kd[1, i]
+        dl = (d * r1 - b * r2) / det
+        dsi = (a * r2 - cc * r1) / det
+        quad_phi = (f0 * g2) * dl ** 2 + 2 * (f1 * g1) * dl * dsi + (f2 * g0) * dsi ** 2
+        quad_sig = (f0 * g3) * dl ** 2 + 2 * (f1 * g2) * dl * dsi + (f2 * g1) * dsi ** 2
+        r1, r2 = elastic[2, i] - quad_phi, kd[2, i] - quad_sig
+        rates[0, i] = dl
+        rates[1, i] = dsi
+        rates[2, i] = (d * r1 - b * r2) / det
+        rates[3, i] = (a * r2 - cc * r1) / det
+    return singular
+
+
+@njit(cache=True, error_model="numpy")
+def nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffness_input, ff,
+                          bad):  # pragma: no cover - compiled
+    """Step 4: θ̇_d, τ_d (eqs. (15)–(16)) and u_k,d = (s̈_d − β)/γ into ``ff``.
+
+    Args:
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        theta: θ_d ``(n,)``.
+        s: s_d ``(n,)``.
+        rates: δ̇, ṡ, δ̈, s̈ ``(4, n)`` (:func:`nb_feedforward_rates`).
+        phi: φ_d ``(n,)``.
+        beta_gamma: β and γ at the nominal state ``(2, n)`` (unused without stiffness
+            input).
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        stiffness_input: False for a constant stiffness (u_k,d = 0).
+        ff: ``(6, n)``, written: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+        bad: ``(≥ n,)`` int: set to 1 where u_k,d is not finite (γ = 0).
+
+    Returns:
+        Whether some u_k,d is not finite.
+    """
+    n = theta.shape[0]
+    gamma_zero = False
+    for i in range(n):
+        dth = qd[1, i] - rates[0, i]
+        ddth = qd[2, i] - rates[2, i]
+        ff[0, i] = theta[i]
+        ff[1, i] = dth
+        ff[2, i] = s[i]
+        ff[3, i] = rates[1, i]
+        ff[4, i] = cB[i] * ddth + cDm[i] * dth - phi[i]
+        if not stiffness_input:
+            ff[5, i] = 0.0
+        else:
+            b, gm = beta_gamma[0, i], beta_gamma[1, i]
+            uk = (rates[3, i] - b) / gm if gm != 0.0 else np.nan
+            if not np.isfinite(uk):
+                bad[i] = 1
+                gamma_zero = True
+            ff[5, i] = uk
+    return gamma_zero
 
 
 class Feedforward(NamedTuple):
@@ -78,79 +196,60 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
         SingularDecouplingError: If the 2×2 system of step 3 is singular.
         StiffnessRangeError: If σ_d leaves the stiffness model's range.
     """
-    from vsc.stiffness import ConstantStiffness
-
     model = plant.stiffness
     n = plant.n
     c = float(model.inertia_factor)
-    cB = c * np.asarray(plant.params.motor_inertia, dtype=float)
-    cDm = c * np.asarray(plant.params.motor_damping, dtype=float)
-    Dl = np.asarray(plant.params.link_damping, dtype=float)
-    q, dq, ddq, d3q, d4q = qd
-    td = plant.dynamics.time_derivatives(q, dq, ddq, d3q, d4q)
-    phi = -(td.tau + Dl * dq)
-    dphi = -(td.dtau + Dl * ddq)
-    ddphi = -(td.ddtau + Dl * d3q)
-
-    constant = isinstance(model, ConstantStiffness)
-    if constant:
+    cB = _row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
+    cDm = _row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
+    Dl = _row(plant.params.link_damping, n)
+    qd = np.array(qd, dtype=float, order="C")
+    q, dq = qd[0], qd[1]
+    elastic = np.empty((3, n))
+    nb_feedforward_torque(compiled_model(plant.arm.model), qd, Dl, elastic)
+    phi = elastic[0]
+    stiffness_input = bool(model.has_stiffness_input)
+    if not stiffness_input:  # σ is fixed: the model's own
         s = np.asarray(model.k, dtype=float) * np.ones(n)
-        sigma_d = None
+        sigma_d = np.zeros((3, n))
+        sigma_d[0] = model.f(s)[0] * model.g(np.zeros(n))[1]
     else:
-        sigma_d = np.asarray(kd, dtype=float)
+        sigma_d = np.array(kd, dtype=float, order="C")
         model.check_stiffness(sigma_d[0], time=time)
-    if constant:
-        f0 = model.f(s)[0]
-        g = model.g  # linear spring: g(δ) = δ
-        theta = q - phi / f0
-        delta = q - theta
-        g0, g1, g2, _ = g(delta)
-        ddelta = dphi / (f0 * g1)
-        dddelta = (ddphi - f0 * g2 * ddelta * ddelta) / (f0 * g1)
-        ds = np.zeros(n)
-        dds = np.zeros(n)
-    else:
-        theta, s = model.solve_slots(q, phi, sigma_d[0])
-        delta = q - theta
-        f0, f1, f2 = model.f(s)
-        g0, g1, g2, g3 = model.g(delta)
-        # J = [[φ_δ, φ_s], [σ_δ, σ_s]]
-        a, b = f0 * g1, f1 * g0
-        cc, d = f0 * g2, f1 * g1
-        det = a * d - b * cc
-        bad = np.flatnonzero(~(np.abs(det) > 1e-14 * (np.abs(a * d) + np.abs(b * cc) + 1e-300)))
-        if bad.size:
-            x = np.concatenate([q, dq, theta, np.zeros(n), s, np.zeros(n)])
-            raise SingularDecouplingError(
-                x, bad, "∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
-                "cannot be tracked smoothly here", time)
-        r1, r2 = dphi, sigma_d[1]
-        ddelta = (d * r1 - b * r2) / det
-        ds = (a * r2 - cc * r1) / det
-        quad_phi = (f0 * g2) * ddelta**2 + 2 * (f1 * g1) * ddelta * ds + (f2 * g0) * ds**2
-        quad_sig = (f0 * g3) * ddelta**2 + 2 * (f1 * g2) * ddelta * ds + (f2 * g1) * ds**2
-        r1, r2 = ddphi - quad_phi, sigma_d[2] - quad_sig
-        dddelta = (d * r1 - b * r2) / det
-        dds = (a * r2 - cc * r1) / det
-
-    dtheta = dq - ddelta
-    ddtheta = ddq - dddelta
-    tau = cB * ddtheta + cDm * dtheta - phi
-    beta, gamma = model.dynamics(q, theta, s, ds)
-    if constant:
-        u_k = np.zeros(n)
-    else:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u_k = (dds - beta) / gamma
-        bad = np.flatnonzero(~np.isfinite(u_k))
-        if bad.size:
-            x = np.concatenate([q, dq, theta, dtheta, s, ds])
-            raise SingularDecouplingError(x, bad, "γ = 0: the stiffness input has no effect",
-                                          time)
+    theta, s = model.solve_slots(q, phi, sigma_d[0])
+    delta = q - theta
+    fg = np.empty((7, n))
+    for row, value in enumerate((*model.f(s), *model.g(delta))):
+        fg[row] = value
+    rates = np.empty((4, n))
+    bad = np.zeros(n, dtype=np.int64)
+    if nb_feedforward_rates(fg, elastic, sigma_d, stiffness_input, rates, bad):
+        x = np.concatenate([q, dq, theta, np.zeros(n), s, np.zeros(n)])
+        raise SingularDecouplingError(x, np.flatnonzero(bad), SINGULAR_RATES_REASON, time)
+    ddelta, ds, dddelta, dds = rates
+    beta_gamma = np.zeros((2, n))
+    if stiffness_input:
+        for row, value in enumerate(model.dynamics(q, theta, s, ds)):
+            beta_gamma[row] = value
+    ff = np.empty((6, n))
+    if nb_feedforward_inputs(qd, _row(theta, n), _row(s, n), rates, phi, beta_gamma, cB, cDm,
+                             stiffness_input, ff, bad):
+        x = np.concatenate([q, dq, theta, ff[1], s, ds])
+        raise SingularDecouplingError(x, np.flatnonzero(bad), GAMMA_ZERO_REASON, time)
+    dtheta, tau, u_k = ff[1].copy(), ff[4].copy(), ff[5].copy()
+    ddtheta = qd[2] - dddelta
     x_d = np.concatenate([q, dq, theta, dtheta, s, ds])
     u_d = np.concatenate([tau, u_k])
     tau_k = stiffness_command(plant, x_d, u_d)
-    return Feedforward(q.copy(), dq.copy(), theta, dtheta, ddtheta, s, ds, dds, tau, u_k, tau_k)
+    return Feedforward(q.copy(), dq.copy(), theta, dtheta, ddtheta, s, ds.copy(), dds.copy(),
+                       tau, u_k, tau_k)
+
+
+def _row(value, n: int) -> np.ndarray:
+    """A writable C-contiguous float64 ``(n,)`` array (the kernels' one specialization)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (n,) or not (arr.flags.c_contiguous and arr.flags.writeable):
+        arr = np.array(np.broadcast_to(arr, (n,)), order="C")
+    return arr
 
 
 def initial_state(plant, q_ref, k_ref, t0: float = 0.0) -> np.ndarray:

@@ -36,14 +36,18 @@ from numba import njit
 from numba.extending import overload
 
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
-from vsc.control.baseline import MotorPDLaw
+from vsc.control.baseline import MotorPDLaw, nb_motor_pd
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
-from vsc.control.feedforward import FeedforwardLaw
+from vsc.control.feedforward import (
+    FeedforwardLaw,
+    nb_feedforward_inputs,
+    nb_feedforward_rates,
+    nb_feedforward_torque,
+)
 from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
 from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
 from vsc.control.linearization import nb_fl_solve, nb_fl_terms
 from vsc.control.sampled_data import SampledDataLaw
-from vsc.dynamics.compiled import nb_time_derivatives
 from vsc.model import nb_plant_field
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
@@ -188,31 +192,18 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     n = cB.shape[0]
     q = qd[0]
     dq = qd[1]
-    tau, dtau, ddtau = nb_time_derivatives(cm, qd[0], qd[1], qd[2], qd[3], qd[4])
-    phi = np.empty(n)
-    dphi = np.empty(n)
-    ddphi = np.empty(n)
-    for i in range(n):
-        phi[i] = -(tau[i] + Dl[i] * dq[i])
-        dphi[i] = -(dtau[i] + Dl[i] * qd[2, i])
-        ddphi[i] = -(ddtau[i] + Dl[i] * qd[3, i])
+    elastic = np.empty((3, n))
+    nb_feedforward_torque(cm, qd, Dl, elastic)
+    phi = elastic[0]
     theta = np.empty(n)
     s = np.empty(n)
-    ds = np.empty(n)
-    dds = np.empty(n)
-    ddelta = np.empty(n)
-    dddelta = np.empty(n)
     for i in range(n):
         bad[i] = 0
-    if not has_stiffness_input(sp):
+    stiffness_input = has_stiffness_input(sp)
+    if not stiffness_input:
         for i in range(n):
             _, delta, s[i], _ = joint_solve_slots(sp, i, phi[i], kd[0, i])
-            f0 = joint_fg(sp, i, s[i], delta)[0]
             theta[i] = q[i] - delta
-            ddelta[i] = dphi[i] / (f0 * 1.0)
-            dddelta[i] = (ddphi[i] - f0 * 0.0 * ddelta[i] * ddelta[i]) / (f0 * 1.0)
-            ds[i] = 0.0
-            dds[i] = 0.0
     else:
         for i in range(n):
             sig = kd[0, i]
@@ -232,61 +223,41 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
                 return UNREACHABLE
             theta[i] = q[i] - delta
             s[i] = si
-        singular = False
-        for i in range(n):
-            f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s[i], q[i] - theta[i])
-            a, b = f0 * g1, f1 * g0
-            cc, d = f0 * g2, f1 * g1
-            det = a * d - b * cc
-            if not np.abs(det) > 1e-14 * (np.abs(a * d) + np.abs(b * cc) + 1e-300):
-                bad[i] = 1
-                singular = True
-                continue
-            r1, r2 = dphi[i], kd[1, i]
-            dl = (d * r1 - b * r2) / det
-            dsi = (a * r2 - cc * r1) / det
-            quad_phi = (f0 * g2) * dl ** 2 + 2 * (f1 * g1) * dl * dsi + (f2 * g0) * dsi ** 2
-            quad_sig = (f0 * g3) * dl ** 2 + 2 * (f1 * g2) * dl * dsi + (f2 * g1) * dsi ** 2
-            r1, r2 = ddphi[i] - quad_phi, kd[2, i] - quad_sig
-            ddelta[i] = dl
-            ds[i] = dsi
-            dddelta[i] = (d * r1 - b * r2) / det
-            dds[i] = (a * r2 - cc * r1) / det
-        if singular:
-            for i in range(n):
-                err_x[i] = q[i]
-                err_x[n + i] = dq[i]
-                err_x[2 * n + i] = theta[i]
-                err_x[3 * n + i] = 0.0
-                err_x[4 * n + i] = s[i]
-                err_x[5 * n + i] = 0.0
-            return FEEDFORWARD_SINGULAR
-    gamma_zero = False
+    fg = np.empty((7, n))
     for i in range(n):
-        dth = dq[i] - ddelta[i]
-        ddth = qd[2, i] - dddelta[i]
-        ff[0, i] = theta[i]
-        ff[1, i] = dth
-        ff[2, i] = s[i]
-        ff[3, i] = ds[i]
-        ff[4, i] = cB[i] * ddth + cDm[i] * dth - phi[i]
-        if not has_stiffness_input(sp):
-            ff[5, i] = 0.0
-        else:
-            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], ds[i])
-            uk = (dds[i] - b) / gm if gm != 0.0 else np.nan
-            if not np.isfinite(uk):
-                bad[i] = 1
-                gamma_zero = True
-            ff[5, i] = uk
-    if gamma_zero:
+        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s[i], q[i] - theta[i])
+        fg[0, i] = f0
+        fg[1, i] = f1
+        fg[2, i] = f2
+        fg[3, i] = g0
+        fg[4, i] = g1
+        fg[5, i] = g2
+        fg[6, i] = g3
+    rates = np.empty((4, n))
+    if nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates, bad):
+        for i in range(n):
+            err_x[i] = q[i]
+            err_x[n + i] = dq[i]
+            err_x[2 * n + i] = theta[i]
+            err_x[3 * n + i] = 0.0
+            err_x[4 * n + i] = s[i]
+            err_x[5 * n + i] = 0.0
+        return FEEDFORWARD_SINGULAR
+    beta_gamma = np.zeros((2, n))
+    if stiffness_input:
+        for i in range(n):
+            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], rates[1, i])
+            beta_gamma[0, i] = b
+            beta_gamma[1, i] = gm
+    if nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffness_input,
+                             ff, bad):
         for i in range(n):
             err_x[i] = q[i]
             err_x[n + i] = dq[i]
             err_x[2 * n + i] = ff[0, i]
             err_x[3 * n + i] = ff[1, i]
             err_x[4 * n + i] = s[i]
-            err_x[5 * n + i] = ds[i]
+            err_x[5 * n + i] = rates[1, i]
         return FEEDFORWARD_GAMMA
     return OK
 
@@ -442,24 +413,19 @@ def _motor_pd_control(law, model, x, refs, cstate, u, fail):
     """The motor PD plus feedforward of :class:`vsc.control.MotorPDController`."""
     cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
-    kp, kv, ks = law.kp, law.kv, law.ks
     ff = np.empty((6, n))
     status = nb_feedforward(model, refs.qd, refs.kd, law.k_low, law.k_high, ff, fail.err_x,
                             fail.info, fail.bad)
     empty = np.empty(0)
     if status != OK:
         return status, False, empty
-    for i in range(n):
-        th = x[2 * n + i]
-        dth = x[3 * n + i]
-        u[i] = ff[4, i] + kp[i] * (ff[0, i] - th) + kv[i] * (ff[1, i] - dth)
-        if not has_stiffness_input(sp):
-            u[n + i] = 0.0
-        else:
-            s = x[4 * n + i]
-            ds = x[5 * n + i]
-            _, gm = joint_beta_gamma(sp, i, x[i] - th, s, ds)
-            u[n + i] = ff[5, i] + (ks[0] * (ff[2, i] - s) + ks[1] * (ff[3, i] - ds)) / gm
+    stiffness_input = has_stiffness_input(sp)
+    gamma = np.zeros(n)
+    if stiffness_input:
+        for i in range(n):
+            th = x[2 * n + i]
+            _, gamma[i] = joint_beta_gamma(sp, i, x[i] - th, x[4 * n + i], x[5 * n + i])
+    nb_motor_pd(ff, x, law.kp, law.kv, law.ks, gamma, stiffness_input, u)
     return OK, False, empty
 
 
