@@ -3,8 +3,39 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from vsc.control.gains import OuterLoopGains
+
+
+@njit(cache=True, error_model="numpy")
+def nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q,
+                  v_k):  # pragma: no cover - compiled
+    """Eq. (35) per joint: v_q = q_d⁽⁴⁾ + P_q (z_d − z), v_k = σ̈_d + P_k (σ_d − σ, σ̇_d − σ̇).
+
+    Args:
+        Pq: Position gains ``(n, 4)``.
+        Pk: Stiffness gains ``(n, 2)``.
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused without stiffness output).
+        q: Link position ``(n,)`` [rad] (Ψ(x_e)).
+        dq: Its first derivative ``(n,)``.
+        ddq: Its second derivative ``(n,)``.
+        d3q: Its third derivative ``(n,)``.
+        sigma: Joint stiffness ``(n,)`` [N m/rad].
+        dsigma: Its rate ``(n,)``.
+        stiffness_output: False: v_k = 0.
+        v_q: Output ``(n,)`` [rad/s⁴].
+        v_k: Output ``(n,)`` [N m/(rad s²)].
+    """
+    for j in range(q.shape[0]):
+        v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
+                             + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
+        if stiffness_output:
+            v_k[j] = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j])
+                                 + Pk[j, 1] * (kd[1, j] - dsigma[j]))
+        else:
+            v_k[j] = 0.0
 
 
 def outer_loop(gains: OuterLoopGains, z_q: np.ndarray, z_k: np.ndarray,
@@ -24,10 +55,14 @@ def outer_loop(gains: OuterLoopGains, z_q: np.ndarray, z_k: np.ndarray,
     Returns:
         v_q [rad/s⁴] and v_k [N m/(rad s²)], shapes ``(n,)`` (v_k zero without kd).
     """
-    Pq = gains.position
-    v_q = qd[4] + np.einsum("ji,ij->j", Pq, qd[:4] - z_q)
-    if kd is None:
-        return v_q, np.zeros_like(v_q)
-    Pk = gains.stiffness
-    v_k = kd[2] + np.einsum("ji,ij->j", Pk, kd[:2] - z_k)
+    n = qd.shape[1]
+    z_q = np.array(z_q, dtype=float, order="C")
+    z_k = np.array(z_k, dtype=float, order="C")
+    v_q = np.empty(n)
+    v_k = np.empty(n)
+    nb_outer_loop(np.array(gains.position, dtype=float, order="C"),
+                  np.array(gains.stiffness, dtype=float, order="C"),
+                  np.array(qd, dtype=float, order="C"),
+                  np.zeros((3, n)) if kd is None else np.array(kd, dtype=float, order="C"),
+                  z_q[0], z_q[1], z_q[2], z_q[3], z_k[0], z_k[1], kd is not None, v_q, v_k)
     return v_q, v_k

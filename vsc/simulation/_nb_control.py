@@ -47,6 +47,7 @@ from vsc.control.feedforward import (
 from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
 from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
 from vsc.control.linearization import nb_fl_solve, nb_fl_terms
+from vsc.control.outer_loop import nb_outer_loop
 from vsc.control.sampled_data import SampledDataLaw
 from vsc.model import nb_plant_field
 from vsc.simulation.actuation import clip_input
@@ -158,12 +159,7 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     v = np.empty((2, n))
     v_q = v[0]
     v_k = v[1]
-    for j in range(n):
-        # outer loop (35): v = v_f + P (z_d − z)
-        v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
-                             + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
-        v_k[j] = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j])
-                             + Pk[j, 1] * (kd[1, j] - dsigma[j]))
+    nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q, v_k)
     status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
                          cB, v_q, v_k, stiffness_output, u, bad)
     return status, ddq
