@@ -74,6 +74,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
+from vsc.control.feedforward import GAMMA_ZERO_REASON as _GAMMA_ZERO_REASON
+from vsc.control.feedforward import SINGULAR_RATES_REASON as _FF_SINGULAR_REASON
 from vsc.control.linearization import SINGULAR_REASON as _SINGULAR_REASON
 from vsc.control.linearization import SINGULAR_STIFFNESS_REASON as _STIFFNESS_REASON
 from vsc.exceptions import (
@@ -113,8 +115,6 @@ CHUNK_DURATION = 0.25
 #: RK4 steps whose reference tables are evaluated at once (bounds their memory).
 CHUNK_STEPS = 20000
 
-_FF_SINGULAR_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
-                       "cannot be tracked smoothly here")
 
 
 class CompiledSetup(NamedTuple):
@@ -767,7 +767,7 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
         return _annotated(SingularDecouplingError(err_x, joints, _FF_SINGULAR_REASON, t), t)
     if status == C.FEEDFORWARD_GAMMA:
         return _annotated(SingularDecouplingError(
-            err_x, joints, "γ = 0: the stiffness input has no effect", t), t)
+            err_x, joints, _GAMMA_ZERO_REASON, t), t)
     if status == C.STIFFNESS_RANGE:
         return _annotated(StiffnessRangeError(int(info[0]), info[1], info[2], info[3],
                                               time=t), t)
