@@ -686,12 +686,18 @@ def _refresh_stale_caches() -> None:
     """
     import pathlib
 
+    from vsc import model as plant_field
     from vsc.control import _sampled_data_kernels as sampled
+    from vsc.control import baseline, feedforward, linearization
     from vsc.dynamics import compiled as rigid
     from vsc.simulation import actuation, sensing
 
+    # the laws' kernels (one implementation each, called by both backends); the module
+    # vsc.control.outer_loop (the package exports a function of that name)
+    outer_loop = sys.modules["vsc.control.outer_loop"]
+    laws = (linearization, outer_loop, feedforward, baseline, plant_field)
     files = [pathlib.Path(m.__file__) for m in (rigid, C, sys.modules[__name__], sampled,
-                                                sensing, actuation)]
+                                                sensing, actuation, *laws)]
     # the stiffness kernels the loops inline (every registered model's file)
     from vsc.stiffness import kernels as stiffness_kernels
     from vsc.stiffness.registry import kinds
@@ -707,7 +713,11 @@ def _refresh_stale_caches() -> None:
                    C.nb_evaluate_law, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
                    C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
                    nb_measure, nb_delay_input,
-                   sampled.nb_sampled_data_law]
+                   sampled.nb_sampled_data_law, linearization.nb_fl_terms,
+                   linearization.nb_fl_solve, outer_loop.nb_outer_loop,
+                   feedforward.nb_feedforward_torque, feedforward.nb_feedforward_rates,
+                   feedforward.nb_feedforward_inputs, baseline.nb_motor_pd,
+                   plant_field.nb_plant_field]
     cache = getattr(_run_continuous, "_cache", None)
     path = getattr(cache, "_cache_path", None)
     if path is None:
