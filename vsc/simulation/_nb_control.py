@@ -111,6 +111,19 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
+def _joint_fg_into(sp, i, s, delta, out):
+    """Joint i's f, f′, f″, g, g′, g″, g‴ (the compiled stiffness kernel) into out[0:7, i]."""
+    f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+    out[0, i] = f0
+    out[1, i] = f1
+    out[2, i] = f2
+    out[3, i] = g0
+    out[4, i] = g1
+    out[5, i] = g2
+    out[6, i] = g3
+
+
+@njit(cache=True, error_model="numpy")
 def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     """Feedback-linearizing input u = [τ; u_k] at state x, eqs. (23)/(30) with (35).
 
@@ -139,15 +152,8 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         s = x[4 * n + i]
         ds = x[5 * n + i]
         delta = q[i] - th
-        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+        _joint_fg_into(sp, i, s, delta, sv)
         b, gm = joint_beta_gamma(sp, i, delta, s, ds)
-        sv[0, i] = f0
-        sv[1, i] = f1
-        sv[2, i] = f2
-        sv[3, i] = g0
-        sv[4, i] = g1
-        sv[5, i] = g2
-        sv[6, i] = g3
         sv[7, i] = b
         sv[8, i] = gm
     terms = np.empty((10, n))
@@ -221,14 +227,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
             s[i] = si
     fg = np.empty((7, n))
     for i in range(n):
-        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s[i], q[i] - theta[i])
-        fg[0, i] = f0
-        fg[1, i] = f1
-        fg[2, i] = f2
-        fg[3, i] = g0
-        fg[4, i] = g1
-        fg[5, i] = g2
-        fg[6, i] = g3
+        _joint_fg_into(sp, i, s[i], q[i] - theta[i], fg)
     rates = np.empty((4, n))
     if nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates, bad):
         for i in range(n):

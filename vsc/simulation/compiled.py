@@ -713,7 +713,7 @@ def _refresh_stale_caches() -> None:
                    C.nb_evaluate_law, C.nb_control_packed, C.nb_plant, C.nb_closed_loop,
                    C.nb_held_derivative, C.nb_sampled_data_control, C.nb_saturate,
                    nb_measure, nb_delay_input,
-                   sampled.nb_sampled_data_law, linearization.nb_fl_terms,
+                   sampled.nb_sampled_data_law, C._joint_fg_into, linearization.nb_fl_terms,
                    linearization.nb_fl_solve, outer_loop.nb_outer_loop,
                    feedforward.nb_feedforward_torque, feedforward.nb_feedforward_rates,
                    feedforward.nb_feedforward_inputs, baseline.nb_motor_pd,
