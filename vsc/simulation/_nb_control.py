@@ -10,15 +10,20 @@ These reproduce, on plain arrays and without Python calls, what the Python class
   :func:`vsc.control.feedforward.compute_feedforward` (eqs. (10)–(16));
 - :func:`nb_sampled_data_control`: the two feedforwards (at t_j and t_j + T) and the law of
   :class:`vsc.control.SampledDataController` (:mod:`vsc.control._sampled_data_kernels`);
-- :func:`nb_control`: one controller output — feedback linearization, the open-loop
-  feedforward, or the motor PD of :class:`vsc.control.MotorPDController`;
+- :func:`nb_control`: one controller output, dispatched at compile time on the type of the
+  controller's law bundle (``controller.compiled_law()``: feedback linearization, the
+  open-loop feedforward, the motor PD of :class:`vsc.control.MotorPDController` or the
+  sampled-data law), so numba compiles only the law a run uses;
 - :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
   (link eq. (1) with friction, motor eq. (2), stiffness side eq. (17)) under one controller;
 - :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold);
 - :func:`nb_saturate`: the actuators' limits on u (torque and stiffness input).
 
-Failures are reported as a status code (``OK`` = 0, see the constants below) with the
-offending joints in ``bad`` (0/1 per joint), numbers in ``info`` and a state in ``err_x``;
+The arguments travel in named bundles (numba namedtuples): :class:`ModelArrays` (one arm
+model), :class:`Models` (plant and controller), :class:`ReferenceRows` and
+:class:`Failure`. Failures are reported as a status code (``OK`` = 0, see the constants
+below) with the offending joints in ``Failure.bad`` (0/1 per joint), numbers in
+``Failure.info`` and a state in ``Failure.err_x``;
 :mod:`vsc.simulation.compiled` turns them into the exceptions the Python classes raise.
 """
 
@@ -28,10 +33,24 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
-from vsc.dynamics.compiled import nb_fl_rigid_terms, nb_forward_dynamics, nb_time_derivatives
+from vsc.control.baseline import MotorPDLaw, nb_motor_pd
+from vsc.control.feedback_linearization import FeedbackLinearizationLaw
+from vsc.control.feedforward import (
+    FeedforwardLaw,
+    nb_feedforward_inputs,
+    nb_feedforward_rates,
+    nb_feedforward_torque,
+)
+from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
+from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
+from vsc.control.linearization import nb_fl_solve, nb_fl_terms
+from vsc.control.outer_loop import nb_outer_loop
+from vsc.control.sampled_data import SampledDataLaw
+from vsc.model import nb_plant_field
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     has_stiffness_input,
@@ -42,21 +61,13 @@ from vsc.stiffness.kernels import (
 )
 from vsc.stiffness.registry import SLOTS_OK
 
-#: Relative size below which a joint's decoupling block is singular (as in linearization.py).
-SINGULAR_TOLERANCE = 1e-12
 #: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
 FEEDFORWARD_TOLERANCE = 1e-14
 
-# Controller codes.
-FEEDBACK_LINEARIZATION = 0
-FEEDFORWARD = 1
-MOTOR_PD = 2
-SAMPLED_DATA = 3
-
 # Status codes.
 OK = 0
-SINGULAR_DECOUPLING = 1  # Linearizer.solve, 2×2 blocks (bad joints)
-SINGULAR_STIFFNESS = 2  # Linearizer.solve without stiffness output: σ = 0 (bad joints)
+# SINGULAR_DECOUPLING = 1: nb_fl_solve, 2×2 blocks (bad joints)
+# SINGULAR_STIFFNESS = 2: nb_fl_solve without stiffness output: σ = 0 (bad joints)
 STIFFNESS_RANGE = 3  # check_stiffness in compute_feedforward: info = [joint, σ, low, high]
 UNREACHABLE = 4  # solve_slots: info = [joint, σ, low, φ]
 FEEDFORWARD_SINGULAR = 5  # ∂(φ, σ)/∂(δ, s) singular (bad joints, err_x nominal state)
@@ -101,6 +112,19 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
+def _joint_fg_into(sp, i, s, delta, out):
+    """Joint i's f, f′, f″, g, g′, g″, g‴ (the compiled stiffness kernel) into out[0:7, i]."""
+    f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+    out[0, i] = f0
+    out[1, i] = f1
+    out[2, i] = f2
+    out[3, i] = g0
+    out[4, i] = g1
+    out[5, i] = g2
+    out[6, i] = g3
+
+
+@njit(cache=True, error_model="numpy")
 def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     """Feedback-linearizing input u = [τ; u_k] at state x, eqs. (23)/(30) with (35).
 
@@ -123,94 +147,28 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    buf = np.empty((20, n))  # one allocation; rows are the per-joint vectors below
-    tau_ext = buf[0]
-    dphi = buf[1]
-    phi = buf[2]
-    phi_d = buf[3]
-    phi_s = buf[4]
-    sig_d = buf[5]
-    sig_s = buf[6]
-    beta = buf[7]
-    gamma = buf[8]
-    quad_phi = buf[9]
-    quad_sig = buf[10]
-    sigma = buf[11]
-    dsigma = buf[12]
+    sv = np.empty((9, n))  # the stiffness values of nb_fl_terms
     for i in range(n):
         th = x[2 * n + i]
-        dth = x[3 * n + i]
         s = x[4 * n + i]
         ds = x[5 * n + i]
         delta = q[i] - th
-        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+        _joint_fg_into(sp, i, s, delta, sv)
         b, gm = joint_beta_gamma(sp, i, delta, s, ds)
-        beta[i] = b
-        gamma[i] = gm
-        p = f0 * g0
-        pd, ps = f0 * g1, f1 * g0
-        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
-        sd, ss = f0 * g2, f1 * g1
-        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
-        dd = dq[i] - dth
-        phi[i] = p
-        phi_d[i] = pd
-        phi_s[i] = ps
-        sig_d[i] = sd
-        sig_s[i] = ss
-        sigma[i] = f0 * g1
-        dphi[i] = pd * dd + ps * ds
-        dsigma[i] = sd * dd + ss * ds
-        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
-        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
-        tau_ext[i] = -p - Dl[i] * dq[i]
-    M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, tau_ext, Dl, dphi)
-
-    v_q = buf[13]
-    r0 = buf[14]
-    A = buf[15]
-    C = buf[16]
-    E = buf[17]
-    F = buf[18]
-    rhs_k = buf[19]
-    for j in range(n):
-        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
-        r0[j] = (ddtau0[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0) + phi_s[j] * beta[j]
-                 + quad_phi[j])
-        alpha_sigma = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
-        A[j] = phi_d[j] / cB[j]
-        C[j] = phi_s[j] * gamma[j]
-        E[j] = sig_d[j] / cB[j]
-        F[j] = sig_s[j] * gamma[j]
-        # outer loop (35): v = v_f + P (z_d − z)
-        v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
-                             + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
-        v_k = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j]) + Pk[j, 1] * (kd[1, j] - dsigma[j]))
-        rhs_k[j] = v_k - alpha_sigma
-    status = OK
-    for j in range(n):
-        rhs_q = r0[j]
-        acc = 0.0
-        for i in range(n):
-            acc += M[j, i] * v_q[i]
-        rhs_q = acc + r0[j]
-        bad[j] = 0
-        if not stiffness_output:
-            if np.abs(A[j]) <= SINGULAR_TOLERANCE * np.abs(cB[j]) ** -1:
-                bad[j] = 1
-                status = SINGULAR_STIFFNESS
-            u[j] = rhs_q / A[j]
-            u[n + j] = 0.0
-        else:
-            det = A[j] * F[j] - C[j] * E[j]
-            scale = np.abs(A[j] * F[j]) + np.abs(C[j] * E[j])
-            # det has the sign of γ on the valid set (vsc.control.linearization)
-            signed = det if gamma[j] > 0.0 else (-det if gamma[j] < 0.0 else 0.0)
-            if not signed > SINGULAR_TOLERANCE * max(scale, 1e-300):
-                bad[j] = 1
-                status = SINGULAR_DECOUPLING
-            u[j] = (F[j] * rhs_q + C[j] * rhs_k[j]) / det
-            u[n + j] = (E[j] * rhs_q + A[j] * rhs_k[j]) / det
+        sv[7, i] = b
+        sv[8, i] = gm
+    terms = np.empty((10, n))
+    M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
+    ddq = terms[0]
+    d3q = terms[1]
+    sigma = terms[2]
+    dsigma = terms[3]
+    v = np.empty((2, n))
+    v_q = v[0]
+    v_k = v[1]
+    nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q, v_k)
+    status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
+                         cB, v_q, v_k, stiffness_output, u, bad)
     return status, ddq
 
 
@@ -237,31 +195,18 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     n = cB.shape[0]
     q = qd[0]
     dq = qd[1]
-    tau, dtau, ddtau = nb_time_derivatives(cm, qd[0], qd[1], qd[2], qd[3], qd[4])
-    phi = np.empty(n)
-    dphi = np.empty(n)
-    ddphi = np.empty(n)
-    for i in range(n):
-        phi[i] = -(tau[i] + Dl[i] * dq[i])
-        dphi[i] = -(dtau[i] + Dl[i] * qd[2, i])
-        ddphi[i] = -(ddtau[i] + Dl[i] * qd[3, i])
+    elastic = np.empty((3, n))
+    nb_feedforward_torque(cm, qd, Dl, elastic)
+    phi = elastic[0]
     theta = np.empty(n)
     s = np.empty(n)
-    ds = np.empty(n)
-    dds = np.empty(n)
-    ddelta = np.empty(n)
-    dddelta = np.empty(n)
     for i in range(n):
         bad[i] = 0
-    if not has_stiffness_input(sp):
+    stiffness_input = has_stiffness_input(sp)
+    if not stiffness_input:
         for i in range(n):
             _, delta, s[i], _ = joint_solve_slots(sp, i, phi[i], kd[0, i])
-            f0 = joint_fg(sp, i, s[i], delta)[0]
             theta[i] = q[i] - delta
-            ddelta[i] = dphi[i] / (f0 * 1.0)
-            dddelta[i] = (ddphi[i] - f0 * 0.0 * ddelta[i] * ddelta[i]) / (f0 * 1.0)
-            ds[i] = 0.0
-            dds[i] = 0.0
     else:
         for i in range(n):
             sig = kd[0, i]
@@ -281,61 +226,34 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
                 return UNREACHABLE
             theta[i] = q[i] - delta
             s[i] = si
-        singular = False
-        for i in range(n):
-            f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s[i], q[i] - theta[i])
-            a, b = f0 * g1, f1 * g0
-            cc, d = f0 * g2, f1 * g1
-            det = a * d - b * cc
-            if not np.abs(det) > 1e-14 * (np.abs(a * d) + np.abs(b * cc) + 1e-300):
-                bad[i] = 1
-                singular = True
-                continue
-            r1, r2 = dphi[i], kd[1, i]
-            dl = (d * r1 - b * r2) / det
-            dsi = (a * r2 - cc * r1) / det
-            quad_phi = (f0 * g2) * dl ** 2 + 2 * (f1 * g1) * dl * dsi + (f2 * g0) * dsi ** 2
-            quad_sig = (f0 * g3) * dl ** 2 + 2 * (f1 * g2) * dl * dsi + (f2 * g1) * dsi ** 2
-            r1, r2 = ddphi[i] - quad_phi, kd[2, i] - quad_sig
-            ddelta[i] = dl
-            ds[i] = dsi
-            dddelta[i] = (d * r1 - b * r2) / det
-            dds[i] = (a * r2 - cc * r1) / det
-        if singular:
-            for i in range(n):
-                err_x[i] = q[i]
-                err_x[n + i] = dq[i]
-                err_x[2 * n + i] = theta[i]
-                err_x[3 * n + i] = 0.0
-                err_x[4 * n + i] = s[i]
-                err_x[5 * n + i] = 0.0
-            return FEEDFORWARD_SINGULAR
-    gamma_zero = False
+    fg = np.empty((7, n))
     for i in range(n):
-        dth = dq[i] - ddelta[i]
-        ddth = qd[2, i] - dddelta[i]
-        ff[0, i] = theta[i]
-        ff[1, i] = dth
-        ff[2, i] = s[i]
-        ff[3, i] = ds[i]
-        ff[4, i] = cB[i] * ddth + cDm[i] * dth - phi[i]
-        if not has_stiffness_input(sp):
-            ff[5, i] = 0.0
-        else:
-            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], ds[i])
-            uk = (dds[i] - b) / gm if gm != 0.0 else np.nan
-            if not np.isfinite(uk):
-                bad[i] = 1
-                gamma_zero = True
-            ff[5, i] = uk
-    if gamma_zero:
+        _joint_fg_into(sp, i, s[i], q[i] - theta[i], fg)
+    rates = np.empty((4, n))
+    if nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates, bad):
+        for i in range(n):
+            err_x[i] = q[i]
+            err_x[n + i] = dq[i]
+            err_x[2 * n + i] = theta[i]
+            err_x[3 * n + i] = 0.0
+            err_x[4 * n + i] = s[i]
+            err_x[5 * n + i] = 0.0
+        return FEEDFORWARD_SINGULAR
+    beta_gamma = np.zeros((2, n))
+    if stiffness_input:
+        for i in range(n):
+            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], rates[1, i])
+            beta_gamma[0, i] = b
+            beta_gamma[1, i] = gm
+    if nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffness_input,
+                             ff, bad):
         for i in range(n):
             err_x[i] = q[i]
             err_x[n + i] = dq[i]
             err_x[2 * n + i] = ff[0, i]
             err_x[3 * n + i] = ff[1, i]
             err_x[4 * n + i] = s[i]
-            err_x[5 * n + i] = ds[i]
+            err_x[5 * n + i] = rates[1, i]
         return FEEDFORWARD_GAMMA
     return OK
 
@@ -395,91 +313,167 @@ def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd
     return OK
 
 
-@njit(cache=True, error_model="numpy")
-def nb_control(  # noqa: D417 - the shared arguments are described once, in nb_fl_law
-        ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp, kv, ks,
-        k_low, k_high, design, qd_next, kd_next, cstate, u, err_x, info, bad):
-    """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``).
+class ReferenceRows(NamedTuple):
+    """The reference rows one evaluation of a law reads (a numba namedtuple).
 
-    The remaining arguments are those of :func:`nb_fl_law`, :func:`nb_feedforward` and
-    :func:`nb_sampled_data_control`.
+    Attributes:
+        qd: q_d and derivatives 0..4 ``(5, n)`` [rad, rad/s, ...].
+        kd: σ_d and derivatives 0..2 ``(3, n)`` [N m/rad, ...].
+        qd_next: The q_d rows at t + T and t + 2T ``(2, 5, n)`` (read by the sampled-data
+            law only, T its period).
+        kd_next: The σ_d rows at t + T and t + 2T ``(2, 3, n)`` (likewise).
+    """
+
+    qd: np.ndarray
+    kd: np.ndarray
+    qd_next: np.ndarray
+    kd_next: np.ndarray
+
+
+class Failure(NamedTuple):
+    """Where a compiled law reports a failure besides its status (a numba namedtuple).
+
+    Attributes:
+        err_x: ``(6n,)``: the state to report (the feedforward's nominal state).
+        info: ``(4,)``: numbers of a range error (joint, σ, low, high or φ) or the bound.
+        bad: ``(2n,)`` int64: 1 for the joints (or input entries) that failed.
+    """
+
+    err_x: np.ndarray
+    info: np.ndarray
+    bad: np.ndarray
+
+
+class Models(NamedTuple):
+    """The two models of a closed loop (a numba namedtuple).
+
+    Attributes:
+        plant: The simulated plant's :class:`ModelArrays` (the vector field F).
+        controller: The controller's own :class:`ModelArrays` (the law κ).
+        same: Whether both hold equal arrays (then the q̈ the law computed on the way is
+            the plant's and is reused).
+    """
+
+    plant: ModelArrays
+    controller: ModelArrays
+    same: bool
+
+
+def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numba only
+    """One controller output u = κ(t, x) ``(2n,)`` (written into ``u``); numba only.
+
+    The implementation is chosen by the type of ``law`` when numba compiles the caller
+    (:func:`_nb_control_of`), so a run compiles only its own law.
 
     Args:
-        ctrl: ``FEEDBACK_LINEARIZATION``, ``FEEDFORWARD``, ``MOTOR_PD`` or ``SAMPLED_DATA``.
+        law: The controller's bundle (``controller.compiled_law()``):
+            :class:`~vsc.control.feedback_linearization.FeedbackLinearizationLaw`,
+            :class:`~vsc.control.feedforward.FeedforwardLaw`,
+            :class:`~vsc.control.baseline.MotorPDLaw` or
+            :class:`~vsc.control.sampled_data.SampledDataLaw`.
         model: The controller's own :class:`ModelArrays` (the law's model).
-        kp: Motor PD position gains ``(n,)`` [N m/rad].
-        kv: Motor PD velocity gains ``(n,)`` [N m s/rad].
-        ks: Stiffness-side PD gains ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
-        design: The sampled-data design array (unused by the other laws).
-        qd_next: q_d rows at t + T and t + 2T ``(2, 5, n)`` (sampled data only).
-        kd_next: σ_d rows at t + T and t + 2T ``(2, 3, n)`` (sampled data only).
+        x: State ``(6n,)``.
+        refs: The :class:`ReferenceRows` at t.
         cstate: The controller's internal state ``(n,)`` (sampled data: the integrators,
             advanced in place at every call).
+        u: Output ``(2n,)``.
+        fail: The :class:`Failure` arrays, written on a failure.
 
     Returns:
         ``(status, has_ddq, ddq)``: when ``has_ddq`` the law computed q̈ at x on the way.
     """
-    cm, sp, cB, cDm, Dl = model
-    n = cB.shape[0]
-    if ctrl == FEEDBACK_LINEARIZATION:
-        status, ddq = nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad)
-        return status, True, ddq
-    if ctrl == SAMPLED_DATA:
-        status = nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next,
-                                         kd_next, cstate, u, err_x, info, bad)
-        return status, False, np.empty(0)
+    raise TypeError("nb_control is compiled code: call it from numba (nb_evaluate_law)")
+
+
+def _feedback_linearization_control(law, model, x, refs, cstate, u, fail):
+    """Law (23)/(30) with the outer loop (35) (:func:`nb_fl_law`)."""
+    status, ddq = nb_fl_law(model, x, refs.qd, refs.kd, law.Pq, law.Pk,
+                            law.stiffness_output, u, fail.bad)
+    return status, True, ddq
+
+
+def _feedforward_control(law, model, x, refs, cstate, u, fail):
+    """The open-loop nominal input of Sec. III (:func:`nb_feedforward`)."""
+    n = model.cB.shape[0]
     ff = np.empty((6, n))
-    status = nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad)
-    empty = np.empty(0)
-    if status != OK:
-        return status, False, empty
-    if ctrl == FEEDFORWARD:
+    status = nb_feedforward(model, refs.qd, refs.kd, law.k_low, law.k_high, ff, fail.err_x,
+                            fail.info, fail.bad)
+    if status == OK:
         for i in range(n):
             u[i] = ff[4, i]
             u[n + i] = ff[5, i]
-        return OK, False, empty
-    for i in range(n):
-        th = x[2 * n + i]
-        dth = x[3 * n + i]
-        u[i] = ff[4, i] + kp[i] * (ff[0, i] - th) + kv[i] * (ff[1, i] - dth)
-        if not has_stiffness_input(sp):
-            u[n + i] = 0.0
-        else:
-            s = x[4 * n + i]
-            ds = x[5 * n + i]
-            _, gm = joint_beta_gamma(sp, i, x[i] - th, s, ds)
-            u[n + i] = ff[5, i] + (ks[0] * (ff[2, i] - s) + ks[1] * (ff[3, i] - ds)) / gm
+    return status, False, np.empty(0)
+
+
+def _motor_pd_control(law, model, x, refs, cstate, u, fail):
+    """The motor PD plus feedforward of :class:`vsc.control.MotorPDController`."""
+    cm, sp, cB, cDm, Dl = model
+    n = cB.shape[0]
+    ff = np.empty((6, n))
+    status = nb_feedforward(model, refs.qd, refs.kd, law.k_low, law.k_high, ff, fail.err_x,
+                            fail.info, fail.bad)
+    empty = np.empty(0)
+    if status != OK:
+        return status, False, empty
+    stiffness_input = has_stiffness_input(sp)
+    gamma = np.zeros(n)
+    if stiffness_input:
+        for i in range(n):
+            th = x[2 * n + i]
+            _, gamma[i] = joint_beta_gamma(sp, i, x[i] - th, x[4 * n + i], x[5 * n + i])
+    nb_motor_pd(ff, x, law.kp, law.kv, law.ks, gamma, stiffness_input, u)
     return OK, False, empty
+
+
+def _sampled_data_control(law, model, x, refs, cstate, u, fail):
+    """The held input of the sampled-data law (:func:`nb_sampled_data_control`)."""
+    status = nb_sampled_data_control(model, law.k_low, law.k_high, law.design, x, refs.qd,
+                                     refs.kd, refs.qd_next, refs.kd_next, cstate, u,
+                                     fail.err_x, fail.info, fail.bad)
+    return status, False, np.empty(0)
+
+
+#: The compiled implementation of each law bundle class (read by :func:`_nb_control_of`).
+LAWS = {
+    FeedbackLinearizationLaw: _feedback_linearization_control,
+    FeedforwardLaw: _feedforward_control,
+    MotorPDLaw: _motor_pd_control,
+    SampledDataLaw: _sampled_data_control,
+}
+
+
+@overload(nb_control, jit_options={"cache": True, "error_model": "numpy"})
+def _nb_control_of(law, model, x, refs, cstate, u, fail):
+    """The typing of :func:`nb_control` for numba: the implementation of ``law``'s class."""
+    return LAWS.get(getattr(law, "instance_class", None))
+
+
+@njit(cache=True, error_model="numpy")
+def nb_evaluate_law(law, model, x, refs, cstate, u, fail):
+    """:func:`nb_control` for Python callers; returns the status only."""
+    return nb_control(law, model, x, refs, cstate, u, fail)[0]
 
 
 @njit(cache=True, error_model="numpy")
 def nb_plant(model, x, u, has_ddq, ddq, dx):
     """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given).
 
-    ``model`` is the simulated plant's :class:`ModelArrays`.
+    ``model`` is the simulated plant's :class:`ModelArrays`: its stiffness kernels give
+    φ, β, γ per joint, :func:`vsc.model.nb_plant_field` the field.
     """
     cm, sp, cB, cDm, Dl = model
     n = cB.shape[0]
-    phi = np.empty(n)
+    pbg = np.empty((3, n))
     for i in range(n):
         th = x[2 * n + i]
         s = x[4 * n + i]
         delta = x[i] - th
         f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
-        phi[i] = f0 * g0
+        pbg[0, i] = f0 * g0
         b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
-        dx[i] = x[n + i]
-        dx[2 * n + i] = x[3 * n + i]
-        dx[3 * n + i] = (u[i] + phi[i] - cDm[i] * x[3 * n + i]) / cB[i]
-        dx[4 * n + i] = x[5 * n + i]
-        dx[5 * n + i] = b + gm * u[n + i]
-    if not has_ddq:
-        tau_ext = np.empty(n)
-        for i in range(n):
-            tau_ext[i] = -phi[i] - Dl[i] * x[n + i]
-        ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
-    for i in range(n):
-        dx[n + i] = ddq[i]
+        pbg[1, i] = b
+        pbg[2, i] = gm
+    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
 
 
 #: The saturation law :func:`vsc.simulation.actuation.clip_input` under numba: u ←
@@ -488,30 +482,34 @@ nb_saturate = njit(cache=True, error_model="numpy")(clip_input)
 
 
 @njit(cache=True, error_model="numpy")
-def nb_closed_loop(ctrl, plant, model, same_model, x, qd, kd, Pq, Pk, stiffness_output,
-                   kp, kv, ks, k_low, k_high, design, u_max, saturated, u, dx, err_x, info,
-                   bad):
+def nb_closed_loop(law, models, x, refs, cstate, u_max, saturated, u, dx, fail):
     """Closed-loop ẋ = F(x, sat(κ(t, x))) into ``dx`` (and the applied u into ``u``).
 
-    ``plant`` is the simulated plant's :class:`ModelArrays` (the vector field F), ``model``
-    the controller's (the law κ); ``same_model`` says they hold equal arrays, so that the
-    q̈ the law computed on the way is the plant's and is reused. The law's output is
-    saturated by :func:`nb_saturate` with ``u_max`` (flags in ``saturated``) before the
-    plant takes it. Returns the status:
-    ``NONFINITE_INPUT`` (with ``bad`` marking the entries of u, length 2n needed: the
-    first n in ``bad`` are τ, and ``info[0]`` the count) when u is not finite.
+    Args:
+        law: The controller's law bundle (:func:`nb_control`).
+        models: The :class:`Models`: the plant's arrays give the vector field F, the
+            controller's the law κ (q̈ is reused when they are the same).
+        x: State ``(6n,)``.
+        refs: The :class:`ReferenceRows` at t.
+        cstate: The controller's internal state ``(n,)``.
+        u_max: The actuator limits ``(2n,)``: the law's output is saturated by
+            :func:`nb_saturate` (flags in ``saturated``) before the plant takes it.
+        saturated: ``(2n,)`` bool, written.
+        u: The applied input ``(2n,)``, written.
+        dx: ẋ ``(6n,)``, written.
+        fail: The :class:`Failure` arrays.
+
+    Returns:
+        The status: ``OK``, a failure of the law, or ``NONFINITE_INPUT`` (with
+        ``fail.bad`` marking the entries of u: the first n are τ) when u is not finite.
     """
-    # continuous mode: no sampled-data law here (simulate refuses it), so no look-ahead
-    n = x.shape[0] // 6
-    status, has_ddq, ddq = nb_control(ctrl, model, x, qd, kd, Pq, Pk, stiffness_output, kp,
-                                      kv, ks, k_low, k_high, design, np.empty((2, 5, n)),
-                                      np.empty((2, 3, n)), np.empty(n), u, err_x, info, bad)
+    status, has_ddq, ddq = nb_control(law, models.controller, x, refs, cstate, u, fail)
     if status != OK:
         return status
     if not _all_finite(u):
         return NONFINITE_INPUT
     nb_saturate(u, u_max, saturated)
-    nb_plant(plant, x, u, has_ddq and same_model, ddq, dx)
+    nb_plant(models.plant, x, u, has_ddq and models.same, ddq, dx)
     return OK
 
 
@@ -521,8 +519,8 @@ def nb_held_derivative(plant, x, u, dx):
     nb_plant(plant, x, u, False, np.empty(0), dx)
 
 
-def pack_control(model: ModelArrays, control_args: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """All constants of :func:`nb_control` in two flat arrays (int, float), for Python callers.
+def pack_model(model: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
+    """A :class:`ModelArrays` in two flat arrays (int, float), for Python callers.
 
     numba's dispatcher costs per argument (a CompiledModel alone is eight arrays), so the
     single-step entry point :func:`nb_control_packed` takes these two and unpacks views.
@@ -531,34 +529,31 @@ def pack_control(model: ModelArrays, control_args: tuple) -> tuple[np.ndarray, n
     :func:`nb_control_packed` beside the two arrays.
 
     Args:
-        model: The controller's :class:`ModelArrays` (``CompiledSetup.controller_model``).
-        control_args: ``(ctrl, Pq, Pk, stiffness_output, kp, kv, ks, k_low, k_high,
-            design)``.
+        model: The controller's :class:`ModelArrays` (``CompiledSetup.models.controller``).
 
     Returns:
-        ``(ints, floats)``: ``ints = [n, ctrl, stiffness_output, parent (n), revolute (n),
-        len(design)]``; ``floats`` = the model's axis, rotation, translation, inertia,
-        gravity (6), armature, then cB, cDm, Dl, Pq ``(n, 4)``,
-        Pk ``(n, 2)``, kp, kv, ks (2), k_low, k_high, design, each raveled in C order.
+        ``(ints, floats)``: ``ints = [n, parent (n), revolute (n)]``; ``floats`` = the
+        model's axis, rotation, translation, inertia, gravity (6), armature, then cB, cDm,
+        Dl, each raveled in C order (the stiffness parameters travel beside them).
     """
     cm, sp, cB, cDm, Dl = model
-    ctrl, Pq, Pk, so, kp, kv, ks, k_low, k_high, design = control_args
     n = cB.shape[0]
-    ints = np.concatenate([np.array([n, int(ctrl), int(bool(so))]),
-                           cm.parent, cm.revolute, [len(design)]]).astype(np.int64)
+    ints = np.concatenate([np.array([n]), cm.parent, cm.revolute]).astype(np.int64)
     floats = np.concatenate([np.ravel(a) for a in (
-        cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, cB, cDm, Dl,
-        Pq, Pk, kp, kv, ks, k_low, k_high, design)]).astype(np.float64)
+        cm.axis, cm.rotation, cm.translation, cm.inertia, cm.gravity, cm.armature, cB, cDm,
+        Dl)]).astype(np.float64)
     return np.ascontiguousarray(ints), np.ascontiguousarray(floats)
 
 
 @njit(cache=True, error_model="numpy")
-def nb_control_packed(ints, floats, stiffness, x, qd, kd, qd_next, kd_next, cstate, out, bad):
-    """:func:`nb_control` on :func:`pack_control`'s arrays (one call, eleven arguments).
+def nb_control_packed(law, ints, floats, stiffness, x, qd, kd, qd_next, kd_next, cstate, out,
+                      bad):
+    """:func:`nb_control` with the model of :func:`pack_model` (one call, few arguments).
 
     Args:
-        ints: The int constants of :func:`pack_control`.
-        floats: Its float constants.
+        law: The controller's law bundle.
+        ints: The int arrays of :func:`pack_model`.
+        floats: Its float arrays.
         stiffness: The model's stiffness parameters (``ModelArrays.stiffness``).
         x: State ``(6n,)``.
         qd: q_d and derivatives 0..4 ``(5, n)``.
@@ -567,15 +562,13 @@ def nb_control_packed(ints, floats, stiffness, x, qd, kd, qd_next, kd_next, csta
         kd_next: σ_d at t + T and t + 2T ``(2, 3, n)`` (likewise).
         cstate: The controller state ``(n,)`` (the sampled-data integrators; advanced).
         out: ``(8n + 4,)`` float, written: u ``(2n,)``, then err_x ``(6n,)``, then info
-            ``(4,)`` (as :func:`nb_control` writes them).
+            ``(4,)`` (the :class:`Failure` arrays of :func:`nb_control`).
         bad: ``(2n,)`` int, written.
 
     Returns:
         The status (``OK`` or a failure code of :func:`nb_control`).
     """
     n = ints[0]
-    ctrl = ints[1]
-    so = ints[2] != 0
     o = 0
     axis = floats[o:o + 3 * n].reshape((n, 3))
     o += 3 * n
@@ -592,26 +585,11 @@ def nb_control_packed(ints, floats, stiffness, x, qd, kd, qd_next, kd_next, csta
     cB = floats[o:o + n]
     cDm = floats[o + n:o + 2 * n]
     Dl = floats[o + 2 * n:o + 3 * n]
-    o += 3 * n
-    Pq = floats[o:o + 4 * n].reshape((n, 4))
-    o += 4 * n
-    Pk = floats[o:o + 2 * n].reshape((n, 2))
-    o += 2 * n
-    kp = floats[o:o + n]
-    kv = floats[o + n:o + 2 * n]
-    o += 2 * n
-    ks = floats[o:o + 2]
-    o += 2
-    k_low = floats[o:o + n]
-    k_high = floats[o + n:o + 2 * n]
-    o += 2 * n
-    design = floats[o:o + ints[3 + 2 * n]]
-    cm = (ints[3:3 + n], ints[3 + n:3 + 2 * n], axis, rotation, translation, inertia, gravity,
+    cm = (ints[1:1 + n], ints[1 + n:1 + 2 * n], axis, rotation, translation, inertia, gravity,
           armature)
     u = out[0:2 * n]
-    err_x = out[2 * n:8 * n]
-    info = out[8 * n:8 * n + 4]
+    fail = Failure(out[2 * n:8 * n], out[8 * n:8 * n + 4], bad)
     model = ModelArrays(cm, stiffness, cB, cDm, Dl)
-    status, _, _ = nb_control(ctrl, model, x, qd, kd, Pq, Pk, so, kp, kv, ks, k_low, k_high,
-                              design, qd_next, kd_next, cstate, u, err_x, info, bad)
+    status, _, _ = nb_control(law, model, x, ReferenceRows(qd, kd, qd_next, kd_next), cstate,
+                              u, fail)
     return status
