@@ -60,9 +60,9 @@ def unpack(floats, ints, gravity, armature):  # pragma: no cover - compiled
 
 # ------------------------------------------------------------------- series workspace
 # per body: qs, qd, cs, sn (4 each), v (4 x 6), g (3 x 6), F (3 x 6); shared: Z (4 x 6),
-# h (3 x 6), base_g (6), zero (6), Y (3 x 6)
+# h (3 x 6), base_g (6), zero (6), Y (3 x 6), a (3 x 6)
 _SERIES_PER_BODY = 4 * 4 + 24 + 18 + 18
-_SERIES_SHARED = 24 + 18 + 6 + 6 + 18
+_SERIES_SHARED = 24 + 18 + 6 + 6 + 18 + 18
 
 
 @njit(cache=True)
@@ -76,11 +76,12 @@ def series_views(work, n):  # pragma: no cover - compiled
     """The arrays of the series Newton-Euler pass, as views of ``work``.
 
     Returns:
-        ``(qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y)``: per body the Taylor
+        ``(qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y, a)``: per body the Taylor
         coefficients ``(n, 4)`` of ``q``, ``q'``, ``cos q``, ``sin q``, of the body velocity
         ``v`` ``(n, 4, 6)``, of the gravity acceleration ``g`` and of the subtree force
         ``F`` ``(n, 3, 6)``; scratch ``Z`` ``(4, 6)``, momentum ``h`` ``(3, 6)``, the base's
-        acceleration ``-gravity`` ``(6,)``, a zero motion ``(6,)`` and ``Y`` ``(3, 6)``.
+        acceleration ``-gravity`` ``(6,)``, a zero motion ``(6,)``, ``Y`` ``(3, 6)`` and the
+        body acceleration coefficients ``a`` ``(3, 6)``.
     """
     qs = work[0:4 * n].reshape((n, 4))
     qd = work[4 * n:8 * n].reshape((n, 4))
@@ -95,7 +96,8 @@ def series_views(work, n):  # pragma: no cover - compiled
     base_g = work[o + 42:o + 48]
     zero = work[o + 48:o + 54]
     Y = work[o + 54:o + 72].reshape((3, 6))
-    return qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y
+    a = work[o + 72:o + 90].reshape((3, 6))
+    return qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y, a
 
 
 # ---------------------------------------------------------------- composite workspace

@@ -20,11 +20,10 @@ follow from ``q(t)``'s by the recurrences of ``cos' = -sin q'``, ``sin' = cos q'
 Products become Cauchy products; carrying ``v`` to degree 3 and ``F`` to degree 2 gives
 ``tau_0 = tau``, ``tau_1 = dtau/dt``, ``2 tau_2 = d2tau/dt2`` exactly (up to rounding).
 
-Holds the joint-transform series, the pass in named stages (:func:`_motion_series`,
-:func:`_parent_velocity`, :func:`_add_joint_rate`, :func:`_body_gravity`, :func:`_body_forces`,
-:func:`_backward_series`), its entry points :func:`_rnea_series_work` and
-:func:`_rnea_series_resume` (the workspace layout they share is
-:func:`vsc.dynamics._layout.series_views`) and :func:`nb_time_derivatives`.
+Holds the joint-transform series, the pass (:func:`_series_pass`, written out in one body
+for speed, see the comment above it), its entry points :func:`_rnea_series_work`,
+:func:`_rnea_series_first` and :func:`_rnea_series_resume` (the workspace layout they share
+is :func:`vsc.dynamics._layout.series_views`) and :func:`nb_time_derivatives`.
 """
 
 from __future__ import annotations
@@ -34,9 +33,7 @@ from numba import njit
 
 from vsc.dynamics._layout import plain, series_views, series_workspace
 from vsc.dynamics._spatial import (
-    _force_cross_add,
     _inertia_times,
-    _motion_cross_add,
     _placement_force,
     _placement_inverse_motion,
 )
@@ -176,109 +173,6 @@ def _joint_force_series(revolute, u, qs, cs, sn, F, nc, out):  # pragma: no cove
                 out[a + b, 5] += qa * cz
 
 
-# ------------------------------------------------------------------------- pass stages
-@njit(cache=True, inline="always")
-def _motion_series(q, dq, ddq, d3q, d4q, qs, qd):  # pragma: no cover - compiled
-    """Taylor coefficients 0..3 of ``q(t)`` and ``q'(t)`` from the derivatives at the instant."""
-    for i in range(q.shape[0]):
-        qs[i, 0] = q[i]
-        qs[i, 1] = dq[i]
-        qs[i, 2] = 0.5 * ddq[i]
-        qs[i, 3] = d3q[i] / 6.0
-        qd[i, 0] = dq[i]
-        qd[i, 1] = ddq[i]
-        qd[i, 2] = 0.5 * d3q[i]
-        qd[i, 3] = d4q[i] / 6.0
-
-
-@njit(cache=True, inline="always")
-def _parent_velocity(j, R, p, v, zero, nv, Z):  # pragma: no cover - compiled
-    """``Z[k] = X_T^-1 v_j[k]``, ``k < nv``: the parent's velocity in the joint's fixed frame.
-
-    ``j`` is the parent body (-1: the base, at rest) and ``(R, p)`` the joint placement.
-    """
-    for k in range(nv):
-        _placement_inverse_motion(R, p, v[j, k] if j >= 0 else zero, Z[k])
-
-
-@njit(cache=True, inline="always")
-def _add_joint_rate(u, rev, qdi, vi, k0, nv):  # pragma: no cover - compiled
-    """``vi[k] += S q'_k``, ``k = k0 .. nv - 1``; ``S = [0; u]`` revolute, ``[u; 0]`` prismatic."""
-    o = 3 if rev else 0
-    for k in range(k0, nv):
-        vi[k, o] += u[0] * qdi[k]
-        vi[k, o + 1] += u[1] * qdi[k]
-        vi[k, o + 2] += u[2] * qdi[k]
-
-
-@njit(cache=True, inline="always")
-def _body_gravity(j, R, p, u, rev, qsi, csi, sni, vi, g, i, Z, base_g,
-                  nf):  # pragma: no cover - compiled
-    """Gravity coefficients ``0 .. nf - 1`` of body ``i`` (parent ``j``, placement ``(R, p)``).
-
-    ``g_i(0) = X_J (X_T^-1 g_j(0))``; ``g_i`` holds the body coordinates of a constant
-    world vector, so ``g_i' = -v_i x g_i``: ``(k+1) g_{k+1} = -sum_a v_a x g_{k-a}``
-    (:func:`_gravity_coefficient`). Overwrites ``Z[0]``.
-    """
-    _placement_inverse_motion(R, p, g[j, 0] if j >= 0 else base_g, Z[0])
-    gi = g[i]
-    _joint_inverse_motion_series(rev, u, qsi, csi, sni, Z, 1, gi)
-    for k in range(1, nf):
-        _gravity_coefficient(vi, gi, k)
-
-
-@njit(cache=True, inline="always")
-def _gravity_coefficient(vi, gi, k):  # pragma: no cover - compiled
-    """``gi[k] = -(1/k) sum_{b < k} vi[b] x gi[k-1-b]`` (coefficient ``k`` of ``g' = -v x g``)."""
-    for r in range(6):
-        gi[k, r] = 0.0
-    scale = -1.0 / k
-    for b in range(k):
-        _motion_cross_add(vi, b, gi, k - 1 - b, scale, gi, k)
-
-
-@njit(cache=True, inline="always")
-def _body_forces(Ii, vi, gi, h, Fi, k0, nf):  # pragma: no cover - compiled
-    """Body force coefficients ``k0 .. nf - 1``: ``f = I (v' + g) + v x* (I v)``, into ``Fi``.
-
-    Momentum ``h_k = I v_k`` for ``k < nf`` (into ``h``), then per coefficient
-    ``f_k = I ((k+1) v_{k+1} + g_k) + sum_b v_b x* h_{k-b}``. ``Fi[k]`` is overwritten.
-    """
-    for k in range(nf):
-        hv = _inertia_times(Ii, vi[k, 0], vi[k, 1], vi[k, 2], vi[k, 3], vi[k, 4], vi[k, 5])
-        for r in range(6):
-            h[k, r] = hv[r]
-    for k in range(k0, nf):
-        c = k + 1.0
-        fv = _inertia_times(Ii, c * vi[k + 1, 0] + gi[k, 0], c * vi[k + 1, 1] + gi[k, 1],
-                            c * vi[k + 1, 2] + gi[k, 2], c * vi[k + 1, 3] + gi[k, 3],
-                            c * vi[k + 1, 4] + gi[k, 4], c * vi[k + 1, 5] + gi[k, 5])
-        for r in range(6):
-            Fi[k, r] = fv[r]
-        for b in range(k + 1):
-            _force_cross_add(vi, b, h, k - b, Fi, k)
-
-
-@njit(cache=True, inline="always")
-def _backward_series(kc, qs, cs, sn, F, Y, k0, nf, out):  # pragma: no cover - compiled
-    """Leaves to root: ``out[k, i] = S_i . F_i[k]`` and ``F_parent[k] += X_i^T F_i[k]``.
-
-    For the coefficients ``k = k0 .. nf - 1`` (armature not included).
-    """
-    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
-    for i in range(F.shape[0] - 1, -1, -1):
-        u = axis[i]
-        rev = revolute[i] != 0
-        o = 3 if rev else 0
-        for k in range(k0, nf):
-            out[k, i] = u[0] * F[i, k, o] + u[1] * F[i, k, o + 1] + u[2] * F[i, k, o + 2]
-        j = parent[i]
-        if j >= 0:
-            _joint_force_series(rev, u, qs[i], cs[i], sn[i], F[i], nf, Y)
-            for k in range(k0, nf):
-                _placement_force(rotation[i], translation[i], Y[k], F[j, k])
-
-
 # ------------------------------------------------------------------------- entry points
 @njit(cache=True)
 def _rnea_series(kc, q, dq, ddq, d3q, d4q, out):  # pragma: no cover - compiled
@@ -289,29 +183,126 @@ def _rnea_series(kc, q, dq, ddq, d3q, d4q, out):  # pragma: no cover - compiled
     _rnea_series_work(kc, q, dq, ddq, d3q, d4q, out, series_workspace(q.shape[0]))
 
 
+# _series_pass and _rnea_series_resume are the hot loops of the feedback-linearization step
+# and of nb_time_derivatives; they stay written out in one body each (longer than the
+# ~80-line guide), as at f42479c. Cut into inlined stages taking row views (v[i], g[i],
+# F[i], ...), the same pass gave bitwise-identical results but ran 8-10 % slower (Panda:
+# FL 13.0 -> 14.5-15.2 us), and as ordinary calls slower still. The laws are the ones
+# documented in the module docstring and in vsc.dynamics._spatial.
 @njit(cache=True, inline="always")
-def _series_pass(kc, q, dq, ddq, d3q, d4q, out, work, nv, nf):  # pragma: no cover - compiled
-    """The whole pass: velocity coefficients ``0 .. nv - 1``, the others ``0 .. nf - 1``."""
-    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
-    inertia, gravity = kc[5], kc[6]
+def _series_pass(kc, q, dq, ddq, d3q, d4q, degree, out, work):  # pragma: no cover - compiled
+    """The pass to ``degree`` (1 or 2, a constant at each call site) in a zeroed workspace.
+
+    Velocity coefficients ``0 .. degree + 1``, the others ``0 .. degree``; ``d3q`` is read
+    from degree 1 on, ``d4q`` at degree 2.
+    """
+    parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = q.shape[0]
-    qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y = series_views(work, n)
-    _motion_series(q, dq, ddq, d3q, d4q, qs, qd)
+    nv = degree + 2  # velocity coefficients 0..degree+1
+    nf = degree + 1  # force / acceleration coefficients 0..degree
+    qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y, a = series_views(work, n)
+    for i in range(n):
+        qs[i, 0] = q[i]
+        qs[i, 1] = dq[i]
+        qs[i, 2] = 0.5 * ddq[i]
+        qd[i, 0] = dq[i]
+        qd[i, 1] = ddq[i]
+        if degree >= 1:
+            qs[i, 3] = d3q[i] / 6.0
+            qd[i, 2] = 0.5 * d3q[i]
+        if degree >= 2:
+            qd[i, 3] = d4q[i] / 6.0
     for r in range(6):
         base_g[r] = -gravity[r]
-    for i in range(n):
-        j, R, p, u, rev = parent[i], rotation[i], translation[i], axis[i], revolute[i] != 0
-        qsi, csi, sni, vi = qs[i], cs[i], sn[i], v[i]
-        if rev:
-            _trig_series(qsi, nv, csi, sni)
-        # velocity: v_i = X_J (X_T^-1 v_j) + S q'
-        _parent_velocity(j, R, p, v, zero, nv, Z)
-        _joint_inverse_motion_series(rev, u, qsi, csi, sni, Z, nv, vi)
-        _add_joint_rate(u, rev, qd[i], vi, 0, nv)
-        _body_gravity(j, R, p, u, rev, qsi, csi, sni, vi, g, i, Z, base_g, nf)
-        _body_forces(inertia[i], vi, g[i], h, F[i], 0, nf)
-    _backward_series(kc, qs, cs, sn, F, Y, 0, nf, out)
 
+    for i in range(n):
+        j = parent[i]
+        R = rotation[i]
+        p = translation[i]
+        u = axis[i]
+        rev = revolute[i] != 0
+        if rev:
+            _trig_series(qs[i], nv, cs[i], sn[i])
+        # velocity: v_i = X_J (X_T^-1 v_parent) + S q'
+        for k in range(nv):
+            _placement_inverse_motion(R, p, v[j, k] if j >= 0 else zero, Z[k])
+        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, nv, v[i])
+        o = 3 if rev else 0
+        for k in range(nv):
+            v[i, k, o] += u[0] * qd[i, k]
+            v[i, k, o + 1] += u[1] * qd[i, k]
+            v[i, k, o + 2] += u[2] * qd[i, k]
+        # gravity: g_i(0) = X_J (X_T^-1 g_parent(0)); g_i holds the body coordinates of a
+        # constant world vector, so g_i' = -v_i x g_i: (k+1) g_{k+1} = -sum_a v_a x g_{k-a}
+        _placement_inverse_motion(R, p, g[j, 0] if j >= 0 else base_g, Z[0])
+        _joint_inverse_motion_series(rev, u, qs[i], cs[i], sn[i], Z, 1, g[i])
+        for k in range(nf - 1):
+            scale = -1.0 / (k + 1)
+            for b in range(k + 1):
+                e = k - b
+                lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+                wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+                ml0, ml1, ml2 = g[i, e, 0], g[i, e, 1], g[i, e, 2]
+                mw0, mw1, mw2 = g[i, e, 3], g[i, e, 4], g[i, e, 5]
+                g[i, k + 1, 0] += scale * (wy * ml2 - wz * ml1 + ly * mw2 - lz * mw1)
+                g[i, k + 1, 1] += scale * (wz * ml0 - wx * ml2 + lz * mw0 - lx * mw2)
+                g[i, k + 1, 2] += scale * (wx * ml1 - wy * ml0 + lx * mw1 - ly * mw0)
+                g[i, k + 1, 3] += scale * (wy * mw2 - wz * mw1)
+                g[i, k + 1, 4] += scale * (wz * mw0 - wx * mw2)
+                g[i, k + 1, 5] += scale * (wx * mw1 - wy * mw0)
+        # a = v' + g; h = I v; f = I a + v x* h
+        for k in range(nf):
+            for r in range(6):
+                a[k, r] = (k + 1) * v[i, k + 1, r] + g[i, k, r]
+        # I x = [m l - c x w; c x l + I_o w] (c = m com: the 6x6 is [[m, -[c]x], [[c]x, I_o]])
+        Ii = inertia[i]
+        m = Ii[0, 0]
+        cx, cy, cz = Ii[5, 1], Ii[3, 2], Ii[4, 0]
+        i00, i01, i02 = Ii[3, 3], Ii[3, 4], Ii[3, 5]
+        i10, i11, i12 = Ii[4, 3], Ii[4, 4], Ii[4, 5]
+        i20, i21, i22 = Ii[5, 3], Ii[5, 4], Ii[5, 5]
+        for k in range(nf):
+            lx, ly, lz = a[k, 0], a[k, 1], a[k, 2]
+            wx, wy, wz = a[k, 3], a[k, 4], a[k, 5]
+            F[i, k, 0] += m * lx - (cy * wz - cz * wy)
+            F[i, k, 1] += m * ly - (cz * wx - cx * wz)
+            F[i, k, 2] += m * lz - (cx * wy - cy * wx)
+            F[i, k, 3] += (cy * lz - cz * ly) + (i00 * wx + i01 * wy + i02 * wz)
+            F[i, k, 4] += (cz * lx - cx * lz) + (i10 * wx + i11 * wy + i12 * wz)
+            F[i, k, 5] += (cx * ly - cy * lx) + (i20 * wx + i21 * wy + i22 * wz)
+            lx, ly, lz = v[i, k, 0], v[i, k, 1], v[i, k, 2]
+            wx, wy, wz = v[i, k, 3], v[i, k, 4], v[i, k, 5]
+            h[k, 0] = m * lx - (cy * wz - cz * wy)
+            h[k, 1] = m * ly - (cz * wx - cx * wz)
+            h[k, 2] = m * lz - (cx * wy - cy * wx)
+            h[k, 3] = (cy * lz - cz * ly) + (i00 * wx + i01 * wy + i02 * wz)
+            h[k, 4] = (cz * lx - cx * lz) + (i10 * wx + i11 * wy + i12 * wz)
+            h[k, 5] = (cx * ly - cy * lx) + (i20 * wx + i21 * wy + i22 * wz)
+        for k in range(nf):
+            for b in range(k + 1):
+                e = k - b
+                lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+                wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+                fx, fy, fz = h[e, 0], h[e, 1], h[e, 2]
+                mx, my, mz = h[e, 3], h[e, 4], h[e, 5]
+                F[i, k, 0] += wy * fz - wz * fy
+                F[i, k, 1] += wz * fx - wx * fz
+                F[i, k, 2] += wx * fy - wy * fx
+                F[i, k, 3] += wy * mz - wz * my + ly * fz - lz * fy
+                F[i, k, 4] += wz * mx - wx * mz + lz * fx - lx * fz
+                F[i, k, 5] += wx * my - wy * mx + lx * fy - ly * fx
+
+    for i in range(n - 1, -1, -1):
+        u = axis[i]
+        rev = revolute[i] != 0
+        o = 3 if rev else 0
+        for k in range(nf):
+            out[k, i] = u[0] * F[i, k, o] + u[1] * F[i, k, o + 1] + u[2] * F[i, k, o + 2]
+        j = parent[i]
+        if j >= 0:
+            _joint_force_series(rev, u, qs[i], cs[i], sn[i], F[i], nf, Y)
+            for k in range(nf):
+                _placement_force(rotation[i], translation[i], Y[k], F[j, k])
 
 @njit(cache=True)
 def _rnea_series_work(kc, q, dq, ddq, d3q, d4q, out, work):  # pragma: no cover - compiled
@@ -319,7 +310,7 @@ def _rnea_series_work(kc, q, dq, ddq, d3q, d4q, out, work):  # pragma: no cover 
 
     Velocity coefficients 0..3; gravity, force and torque coefficients 0..2.
     """
-    _series_pass(kc, q, dq, ddq, d3q, d4q, out, work, 4, 3)
+    _series_pass(kc, q, dq, ddq, d3q, d4q, 2, out, work)
 
 
 @njit(cache=True)
@@ -327,43 +318,94 @@ def _rnea_series_first(kc, q, dq, ddq, out, work):  # pragma: no cover - compile
     """Coefficients 0, 1 of the pass at ``q''' = 0``, in a zeroed :func:`series_workspace`.
 
     ``out[1] = dtau(q, q', q'', 0)``; :func:`_rnea_series_resume` then gives coefficient 2
-    for any ``q'''`` from the same workspace. (One coefficient fewer than
-    :func:`_rnea_series_work`, specialised by constants: the feedback-linearization step's
-    first pass.)
+    for any ``q'''`` from the same workspace (the feedback-linearization step's first pass).
     """
     zero = np.zeros(q.shape[0])
-    _series_pass(kc, q, dq, ddq, zero, zero, out, work, 3, 2)
+    _series_pass(kc, q, dq, ddq, zero, zero, 1, out, work)
 
 
 @njit(cache=True)
 def _rnea_series_resume(kc, d3q, out, work):  # pragma: no cover - compiled
-    """Coefficients 1, 2 of the rnea series, after :func:`_rnea_series_first`.
+    """Coefficient 2 of the rnea series, after :func:`_rnea_series_first`.
 
     Sets q''' = ``d3q`` (q'''' = 0) and recomputes only what depends on it: velocity
     coefficients 2 and 3, gravity coefficient 2, force coefficients 1 and 2 (order-0 forces
-    and the coefficients 0, 1 of velocity and gravity are kept). Writes ``out[1]`` and
-    ``out[2]``: what a pass with the same q''' gives, to rounding.
+    and the coefficients 0, 1 of velocity and gravity are kept). Writes ``out[2]``: what a
+    pass with the same q''' gives, to rounding. (Long on purpose: see above.)
     """
-    parent, revolute, axis, rotation, translation = kc[0], kc[1], kc[2], kc[3], kc[4]
-    inertia = kc[5]
+    parent, revolute, axis, rotation, translation, inertia, gravity, armature = kc
     n = d3q.shape[0]
-    qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y = series_views(work, n)
+    qs, qd, cs, sn, v, g, F, Z, h, base_g, zero, Y, a = series_views(work, n)
     for i in range(n):
         qs[i, 3] = d3q[i] / 6.0
         qd[i, 2] = 0.5 * d3q[i]
         qd[i, 3] = 0.0
-        j, R, p, u, rev = parent[i], rotation[i], translation[i], axis[i], revolute[i] != 0
-        qsi, csi, sni, vi = qs[i], cs[i], sn[i], v[i]
+        j = parent[i]
+        R = rotation[i]
+        p = translation[i]
+        u = axis[i]
+        rev = revolute[i] != 0
         if rev:
-            _trig_series(qsi, 4, csi, sni)
-        # velocity coefficients 2, 3 (0, 1 do not depend on q''')
-        _parent_velocity(j, R, p, v, zero, 4, Z)
+            _trig_series(qs[i], 4, cs[i], sn[i])
+        for k in range(4):
+            _placement_inverse_motion(R, p, v[j, k] if j >= 0 else zero, Z[k])
+        ob = 3 if rev else 0
         for k in range(2, 4):
-            _joint_inverse_motion_coefficient(rev, u, qsi, csi, sni, Z, k, vi[k])
-        _add_joint_rate(u, rev, qd[i], vi, 2, 4)
-        _gravity_coefficient(vi, g[i], 2)
-        _body_forces(inertia[i], vi, g[i], h, F[i], 1, 3)
-    _backward_series(kc, qs, cs, sn, F, Y, 1, 3, out)
+            _joint_inverse_motion_coefficient(rev, u, qs[i], cs[i], sn[i], Z, k, v[i, k])
+            v[i, k, ob] += u[0] * qd[i, k]
+            v[i, k, ob + 1] += u[1] * qd[i, k]
+            v[i, k, ob + 2] += u[2] * qd[i, k]
+        # gravity coefficient 2: 2 g_2 = -(v_0 x g_1 + v_1 x g_0)
+        for r in range(6):
+            g[i, 2, r] = 0.0
+        for b in range(2):
+            e = 1 - b
+            lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+            wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+            ml0, ml1, ml2 = g[i, e, 0], g[i, e, 1], g[i, e, 2]
+            mw0, mw1, mw2 = g[i, e, 3], g[i, e, 4], g[i, e, 5]
+            g[i, 2, 0] -= 0.5 * (wy * ml2 - wz * ml1 + ly * mw2 - lz * mw1)
+            g[i, 2, 1] -= 0.5 * (wz * ml0 - wx * ml2 + lz * mw0 - lx * mw2)
+            g[i, 2, 2] -= 0.5 * (wx * ml1 - wy * ml0 + lx * mw1 - ly * mw0)
+            g[i, 2, 3] -= 0.5 * (wy * mw2 - wz * mw1)
+            g[i, 2, 4] -= 0.5 * (wz * mw0 - wx * mw2)
+            g[i, 2, 5] -= 0.5 * (wx * mw1 - wy * mw0)
+        # local forces of orders 1, 2 (order 0 keeps its composite value)
+        Ii = inertia[i]
+        for k in range(3):
+            hv = _inertia_times(Ii, v[i, k, 0], v[i, k, 1], v[i, k, 2], v[i, k, 3], v[i, k, 4],
+                                v[i, k, 5])
+            for r in range(6):
+                h[k, r] = hv[r]
+        for k in range(1, 3):
+            for r in range(6):
+                a[k, r] = (k + 1) * v[i, k + 1, r] + g[i, k, r]
+            fv = _inertia_times(Ii, a[k, 0], a[k, 1], a[k, 2], a[k, 3], a[k, 4], a[k, 5])
+            for r in range(6):
+                F[i, k, r] = fv[r]
+            for b in range(k + 1):
+                e = k - b
+                lx, ly, lz = v[i, b, 0], v[i, b, 1], v[i, b, 2]
+                wx, wy, wz = v[i, b, 3], v[i, b, 4], v[i, b, 5]
+                fx, fy, fz = h[e, 0], h[e, 1], h[e, 2]
+                mx, my, mz = h[e, 3], h[e, 4], h[e, 5]
+                F[i, k, 0] += wy * fz - wz * fy
+                F[i, k, 1] += wz * fx - wx * fz
+                F[i, k, 2] += wx * fy - wy * fx
+                F[i, k, 3] += wy * mz - wz * my + ly * fz - lz * fy
+                F[i, k, 4] += wz * mx - wx * mz + lz * fx - lx * fz
+                F[i, k, 5] += wx * my - wy * mx + lx * fy - ly * fx
+
+    for i in range(n - 1, -1, -1):
+        u = axis[i]
+        rev = revolute[i] != 0
+        ob = 3 if rev else 0
+        out[2, i] = u[0] * F[i, 2, ob] + u[1] * F[i, 2, ob + 1] + u[2] * F[i, 2, ob + 2]
+        j = parent[i]
+        if j >= 0:
+            _joint_force_series(rev, u, qs[i], cs[i], sn[i], F[i], 3, Y)
+            for k in range(1, 3):
+                _placement_force(rotation[i], translation[i], Y[k], F[j, k])
 
 
 @njit(cache=True)
