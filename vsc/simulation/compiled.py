@@ -782,6 +782,10 @@ def _signature(args: tuple) -> tuple:
     return tuple(typeof(a) for a in args)
 
 
+#: What ``progress=True`` prints before numba compiles the kernels of a run (first use).
+COMPILING_NOTICE = "vsc: compiling the simulation kernel (first use; cached afterwards) ...\n"
+
+
 def is_compiled(setup: CompiledSetup, mode: str = "continuous") -> bool:
     """Whether the loop of ``mode`` is compiled (or loaded) for this setup's law and types."""
     loop, args = _warm_up_call(setup, mode)
@@ -827,7 +831,7 @@ def warm_up(setup: CompiledSetup, stream: Any = None, mode: str = "continuous") 
     if _signature(args) in loop.overloads:
         return 0.0
     if stream is not None and not _cached(setup, mode):
-        stream.write("vsc: compiling the simulation kernel (first use; cached afterwards) ...\n")
+        stream.write(COMPILING_NOTICE)
         stream.flush()
     start = time.perf_counter()
     loop(*args)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from typing import Any, Protocol
 
@@ -514,20 +515,32 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             _, steps = default_time_step(plant, x0, interval)
         step = interval / steps
 
+    compiled = _compiled_backend(plant, controller, integrator, backend) \
+        if backend != "python" else None
+    # The first evaluations below (u0, the step check) run the laws' compiled kernels: on a
+    # first use that is where most of the compiling happens, so it is announced (and timed
+    # into meta["compile_time"]) here, not only when the loop itself is compiled.
+    first_compile = compiled is not None and _first_compile(compiled, mode)
+    setup_start = time.perf_counter()
+    if first_compile and progress:
+        from vsc.simulation.compiled import COMPILING_NOTICE  # loaded by _first_compile
+
+        sys.stderr.write(COMPILING_NOTICE)
+        sys.stderr.flush()
     u0 = _controller_output(controller, t0, x0, n)
     check_before_running(plant, controller, x0, u0, mode=mode, integrator=integrator,
                          step=step, dt=dt, substeps=substeps, t0=t0, duration=duration,
                          sample_period=sample_period, control_period=control_period)
 
-    if backend != "python":
-        compiled = _compiled_backend(plant, controller, integrator, backend)
-        if compiled is not None:
-            return _simulate_compiled(compiled, plant, controller, x0, mode=mode,
-                                      control_period=control_period, integrator=integrator,
-                                      step=step, steps=steps, rtol=rtol, atol=atol,
-                                      sample_period=sample_period, t0=t0,
-                                      duration=duration, bound=bound, progress=progress,
-                                      limits=limits, sensing=sensing)
+    if compiled is not None:
+        setup_time = time.perf_counter() - setup_start if first_compile else 0.0
+        return _simulate_compiled(compiled, plant, controller, x0, mode=mode,
+                                  control_period=control_period, integrator=integrator,
+                                  step=step, steps=steps, rtol=rtol, atol=atol,
+                                  sample_period=sample_period, t0=t0,
+                                  duration=duration, bound=bound, progress=progress,
+                                  limits=limits, sensing=sensing, setup_time=setup_time,
+                                  announced=first_compile)
 
     derivative = plant.derivative
     recorder = _Recorder(plant, controller, sample_grid(t0, t_final, sample_period), n)
@@ -605,6 +618,13 @@ def _check_controller_model(plant: Any, controller: Any) -> None:
     check_compatible_models(plant, model)
 
 
+def _first_compile(setup: Any, mode: str) -> bool:
+    """Whether this run's loop is neither compiled in this process nor in numba's cache."""
+    from vsc.simulation import compiled  # local: see _compiled_backend (optional, start-up)
+
+    return not compiled.is_compiled(setup, mode) and not compiled._cached(setup, mode)
+
+
 def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str) -> Any:
     """The compiled setup when the compiled loop runs, None for the Python loop."""
     try:  # local: numba is optional for the Python loop, and the kernels cost ~0.5 s to import
@@ -626,15 +646,13 @@ def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str
 def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
                        **run: Any) -> Results:
     """The compiled loop (vsc.simulation.compiled) with this module's grid and meta."""
-    import sys
-
     from vsc.simulation import compiled  # local: see _compiled_backend (optional, start-up)
 
     t0, duration = run["t0"], run["duration"]
     t_final = t0 + duration
     samples = sample_grid(t0, t_final, run["sample_period"])
-    compile_time = compiled.warm_up(setup, sys.stderr if run["progress"] else None,
-                                    run["mode"])
+    stream = sys.stderr if run["progress"] and not run["announced"] else None
+    compile_time = run["setup_time"] + compiled.warm_up(setup, stream, run["mode"])
     bar = ProgressBar(t0, t_final) if run["progress"] else None
     wall_start = time.perf_counter()
     try:
