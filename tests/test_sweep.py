@@ -220,10 +220,11 @@ def test_rows_equal_direct_runs(tmp_path, cluster):
     # Repeats are the same run with another seed: deterministic today.
     twin = next(r for r in rows if r["run"] == row["run"] - 1)
     assert twin["seed"] == row["seed"] - 1 and twin["q_max"] == row["q_max"]
-    # Worker processes loaded the kernels once: only a first run paid for it.
-    by_worker: dict[str, list] = {}
+    # Worker processes load each law's kernels once (a run compiles only its own law):
+    # per worker and controller, only a first run paid for it.
+    by_worker: dict[tuple, list] = {}
     for r in sorted(rows, key=lambda r: r["run"]):
-        by_worker.setdefault(r["worker"], []).append(r["compile_time"])
+        by_worker.setdefault((r["worker"], r["controller"]), []).append(r["compile_time"])
     for times in by_worker.values():
         assert sum(t > 0 for t in times) <= 1
 
