@@ -131,3 +131,75 @@ def test_unwritable_user_cache_falls_back_to_a_temporary_folder(tmp_path, monkey
     assert base.name.startswith("vsc-numba-cache-")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "ok"))
     assert nc.cache_base() == tmp_path / "ok" / "vsc" / "numba"
+
+
+def _fake_precompiled(root: Path, key: str) -> Path:
+    """A precompiled folder of ``key`` as setup.py ships it: an index, its data, no marker."""
+    source = root / key
+    (source / "simulation").mkdir(parents=True)
+    (source / "simulation" / "m.f-1.py311.nbi").write_bytes(b"index")
+    (source / "simulation" / "m.f-1.py311.1.nbc").write_bytes(b"data")
+    return source
+
+
+def test_seed_copies_the_precompiled_key_once_into_an_empty_user_cache(tmp_path, monkeypatch):
+    """The package's _precompiled/<key> fills an empty key directory, once, nothing more."""
+    monkeypatch.setattr(nc, "PRECOMPILED", tmp_path / "pkg" / "_precompiled")
+    key = nc.source_key()
+    _fake_precompiled(nc.PRECOMPILED, key)
+    user = nc.cache_dir(key, tmp_path / "user")  # new: only the marker
+    copied = nc.seed(user)
+    assert sorted(p.relative_to(user).as_posix() for p in copied) == [
+        "simulation/m.f-1.py311.1.nbc", "simulation/m.f-1.py311.nbi"]
+    assert (user / "simulation" / "m.f-1.py311.nbi").read_bytes() == b"index"
+    assert (user / nc.MARKER).is_file()
+    assert not list(user.rglob("*.tmp"))
+    (user / "simulation" / "m.f-1.py311.nbi").write_bytes(b"numba wrote this later")
+    assert nc.seed(user) == []  # once: the directory holds an index now
+    assert (user / "simulation" / "m.f-1.py311.nbi").read_bytes() == b"numba wrote this later"
+
+
+def test_seed_never_overwrites_and_ignores_a_foreign_key(tmp_path, monkeypatch):
+    """An existing user cache stays as it is; a precompiled folder of another key is unused."""
+    monkeypatch.setattr(nc, "PRECOMPILED", tmp_path / "pkg" / "_precompiled")
+    key = nc.source_key()
+    _fake_precompiled(nc.PRECOMPILED, key)
+    compiled = nc.cache_dir(key, tmp_path / "a")  # the user compiled something already
+    (compiled / "dynamics").mkdir()
+    (compiled / "dynamics" / "own.g-2.py311.nbi").write_bytes(b"mine")
+    assert nc.seed(compiled) == []
+    assert sorted(p.name for p in compiled.rglob("*") if p.is_file()) == [
+        "own.g-2.py311.nbi", nc.MARKER]
+    partial = nc.cache_dir(key, tmp_path / "b")  # no index, but a file of the same name
+    (partial / "simulation").mkdir()
+    (partial / "simulation" / "m.f-1.py311.1.nbc").write_bytes(b"not from the wheel")
+    assert [p.name for p in nc.seed(partial)] == ["m.f-1.py311.nbi"]
+    assert (partial / "simulation" / "m.f-1.py311.1.nbc").read_bytes() == b"not from the wheel"
+    other = "0123456789abcdef" if key != "0123456789abcdef" else "fedcba9876543210"
+    foreign = nc.cache_dir(other, tmp_path / "c")
+    assert nc.seed(foreign) == []  # _precompiled holds only `key`
+    assert [p.name for p in foreign.iterdir()] == [nc.MARKER]
+    assert nc.seed(nc.cache_dir(key, tmp_path / "d"), source=tmp_path / "missing") == []
+
+
+def test_a_seeded_cache_is_a_numba_cache_hit(tmp_path):
+    """Code compiled under one base, copied by seed under another, loads without compiling."""
+    built = _probe(_env(NUMBA_CACHE_DIR=str(tmp_path / "build")))
+    assert built["misses"] == 1
+    key = nc.source_key()
+    user = nc.cache_dir(key, tmp_path / "user" / "vsc")
+    assert nc.seed(user, source=tmp_path / "build" / "vsc" / key)
+    loaded = _probe(_env(NUMBA_CACHE_DIR=str(tmp_path / "user")))
+    assert (loaded["hits"], loaded["misses"]) == (1, 0)
+    assert loaded["u"] == built["u"] == [1.0, -1.0]
+
+
+def test_the_source_key_ignores_the_precompiled_folder(tmp_path):
+    """Build output under _precompiled/ (even a .py) does not change the key."""
+    package = tmp_path / "pkg"
+    package.mkdir()
+    (package / "a.py").write_text("x = 1\n")
+    key = nc.source_key(package)
+    (package / "_precompiled" / key).mkdir(parents=True)
+    (package / "_precompiled" / key / "stray.py").write_text("y = 2\n")
+    assert nc.source_key(package) == key

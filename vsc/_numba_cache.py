@@ -21,6 +21,13 @@ the same sources finds the code compiled before. ``<base>`` is, in this order:
 2. ``$XDG_CACHE_HOME/vsc/numba`` (``~/.cache/vsc/numba`` if ``XDG_CACHE_HOME`` is unset);
 3. ``<tempdir>/vsc-numba-cache-<uid>`` if that is not writable.
 
+A wheel built by ``pip install .`` ships the kernels of the default ``vsc simulate``,
+compiled at build time (see ``setup.py``), in ``vsc/_precompiled/<key>/``. When this
+process's key directory holds no compiled code yet, :func:`seed` copies that folder in
+(once; only files that are missing). The key includes the Python, numba and NumPy versions
+and numba's index checks the CPU, so the shipped code is used only where the build and run
+environments match; anywhere else vsc compiles on first use, as without it.
+
 Each key directory holds a marker file (:data:`MARKER`) written by vsc; :func:`prune`
 removes old key directories, only ones with the marker, keeping the :data:`KEEP` most
 recently used (and any used in the last :data:`RECENT` seconds). Nothing vsc did not write
@@ -41,8 +48,8 @@ import numba
 import numpy as np
 from numba.core import caching, config
 
-__all__ = ["KEEP", "MARKER", "RECENT", "VscCacheLocator", "cache_base", "cache_dir",
-           "prune", "source_key"]
+__all__ = ["KEEP", "MARKER", "PRECOMPILED", "RECENT", "VscCacheLocator", "cache_base",
+           "cache_dir", "prune", "seed", "source_key"]
 
 #: Name of the file that marks a directory as written by vsc (only those are pruned).
 MARKER = "vsc-numba-cache.txt"
@@ -54,6 +61,8 @@ RECENT = 3600.0
 
 #: The folder of the vsc package whose sources key the cache.
 PACKAGE = Path(__file__).resolve().parent
+#: Where a wheel keeps the kernels compiled at build time (one folder per source key).
+PRECOMPILED = PACKAGE / "_precompiled"
 
 
 def source_key(package: Path = PACKAGE) -> str:
@@ -68,6 +77,8 @@ def source_key(package: Path = PACKAGE) -> str:
     digest = hashlib.sha256()
     digest.update(f"{sys.version}|numba {numba.__version__}|numpy {np.__version__}".encode())
     for path in sorted(package.rglob("*.py")):
+        if path.relative_to(package).parts[0] == PRECOMPILED.name:
+            continue  # build output, not source (it holds no .py files anyway)
         digest.update(path.relative_to(package).as_posix().encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")
     return digest.hexdigest()[:16]
@@ -153,6 +164,43 @@ def prune(base: Path, keep: int = KEEP, recent: float = RECENT,
     return removed
 
 
+def seed(directory: Path, source: Path | None = None) -> list[Path]:
+    """Copy precompiled kernels into a key directory that holds no compiled code yet.
+
+    Args:
+        directory: A key directory (``base / key``, made by :func:`cache_dir`).
+        source: The precompiled folder of the same key (``PRECOMPILED / key`` by default).
+
+    Returns:
+        The files copied; none if ``source`` is missing or ``directory`` already holds a
+        numba index (``*.nbi``). Existing files are never overwritten; on an OS error the
+        copy stops and numba compiles what is missing.
+    """
+    source = PRECOMPILED / directory.name if source is None else source
+    copied: list[Path] = []
+    try:
+        if not source.is_dir() or any(directory.rglob("*.nbi")):
+            return copied
+        # data files (.nbc) before the indexes (.nbi) that point at them
+        files = sorted((p for p in source.rglob("*") if p.is_file() and p.name != MARKER),
+                       key=lambda p: (p.suffix == ".nbi", p.as_posix()))
+        for path in files:
+            target = directory / path.relative_to(source)
+            if target.exists():
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            partial = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+            try:
+                shutil.copyfile(path, partial)
+                os.replace(partial, target)
+            finally:
+                partial.unlink(missing_ok=True)
+            copied.append(target)
+    except OSError:
+        pass
+    return copied
+
+
 #: numba's (private) cache classes; named ``_CacheImpl`` before numba 0.59.
 _CACHE_IMPL = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
 
@@ -198,6 +246,7 @@ def _root() -> Path:
     if _ROOT is None:
         base = cache_base()
         _ROOT = cache_dir(_KEY, base)
+        seed(_ROOT)
         prune(base, current=_ROOT)
     return _ROOT
 

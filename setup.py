@@ -1,0 +1,118 @@
+"""Build hook of vsc: compile the numba kernels of the default ``vsc simulate`` into the wheel.
+
+Everything else about the package is in ``pyproject.toml``; this file only replaces
+setuptools' ``build_py`` command. After copying the sources to the build tree it runs, in a
+child process of the build environment's Python (``PYTHONPATH`` = the build tree,
+``NUMBA_CACHE_DIR`` = a temporary folder, at most :data:`TIMEOUT` seconds)::
+
+    vsc simulate fig2 --duration 0.01 --no-plot --no-html --no-progress --out <tmp>
+
+which compiles exactly the kernels the README's first ``vsc simulate`` uses (a full 12 s run
+afterwards compiles nothing more). The resulting ``<tmp>/vsc/<source key>/`` (see
+``vsc/_numba_cache.py``) is shipped as ``vsc/_precompiled/<source key>/``; at run time vsc
+copies it into the user's empty cache directory of the same key. The key hashes vsc's
+sources and the Python, numba and NumPy versions, and numba's own index checks the CPU, so
+the precompiled code is used only where the build and run environments match; anywhere
+else vsc compiles on first use as without it.
+
+The hook never fails the build: any error, a timeout or a missing dependency prints one line
+and the wheel is built without precompiled code. It is skipped for editable installs
+(``pip install -e .``) and when the environment variable ``VSC_NO_PRECOMPILE=1`` is set.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+
+#: Longest time the precompiling child process may take [s].
+TIMEOUT = 600.0
+#: Folder of the precompiled caches inside the package.
+PRECOMPILED = "_precompiled"
+#: Name of the marker file vsc writes into its cache directories (not shipped).
+MARKER = "vsc-numba-cache.txt"
+
+#: Run in the child: check that ``vsc`` is the build tree's, then a tiny default run.
+_CHILD = """
+import sys
+from pathlib import Path
+import vsc
+build_lib, out = Path(sys.argv[1]).resolve(), sys.argv[2]
+if build_lib not in Path(vsc.__file__).resolve().parents:
+    sys.exit(f"imported vsc from {vsc.__file__}, not from the build tree")
+from vsc.__main__ import main
+sys.exit(main(["simulate", "fig2", "--duration", "0.01", "--no-plot", "--no-html",
+               "--no-progress", "--out", out, "--force"]))
+"""
+
+
+def _say(message: str) -> None:
+    print(f"vsc build: {message}", file=sys.stderr, flush=True)
+
+
+def precompile(build_lib: Path) -> list[str]:
+    """Compile the default run's kernels and copy them to ``build_lib/vsc/_precompiled``.
+
+    Args:
+        build_lib: The build tree (holding the ``vsc`` package to be put in the wheel).
+
+    Returns:
+        The files written, relative to ``build_lib`` (empty if precompiling failed).
+    """
+    target = build_lib / "vsc" / PRECOMPILED
+    shutil.rmtree(target, ignore_errors=True)  # a stale key from an earlier in-tree build
+    with tempfile.TemporaryDirectory(prefix="vsc-precompile-") as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"),
+                   PYTHONDONTWRITEBYTECODE="1")
+        env["PYTHONPATH"] = os.pathsep.join(
+            p for p in (str(build_lib), os.environ.get("PYTHONPATH", "")) if p)
+        done = subprocess.run(
+            [sys.executable, "-c", _CHILD, str(build_lib), str(Path(tmp) / "out")],
+            cwd=tmp, env=env, capture_output=True, text=True, timeout=TIMEOUT)
+        if done.returncode != 0:
+            lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
+            raise RuntimeError(f"exit status {done.returncode}: {lines[-1]}")
+        keys = [d for d in (Path(tmp) / "numba" / "vsc").iterdir() if d.is_dir()]
+        if len(keys) != 1:
+            raise RuntimeError(f"expected one cache directory, found {len(keys)}")
+        shutil.copytree(keys[0], target / keys[0].name, ignore=shutil.ignore_patterns(MARKER))
+    return sorted(p.relative_to(build_lib).as_posix() for p in target.rglob("*")
+                  if p.is_file())
+
+
+class BuildPyPrecompiled(build_py):
+    """setuptools' ``build_py`` plus :func:`precompile` (never failing the build)."""
+
+    def run(self) -> None:  # noqa: D102
+        super().run()
+        self._precompiled: list[str] = []
+        if getattr(self, "editable_mode", False):
+            return
+        if os.environ.get("VSC_NO_PRECOMPILE", "") not in ("", "0"):
+            _say("VSC_NO_PRECOMPILE is set: no precompiled kernels in the wheel")
+            return
+        _say("precompiling the numba kernels of `vsc simulate` (takes a minute or two) ...")
+        try:
+            self._precompiled = precompile(Path(self.build_lib))
+        except Exception as exc:  # noqa: BLE001 - never fail the install because of this
+            shutil.rmtree(Path(self.build_lib) / "vsc" / PRECOMPILED, ignore_errors=True)
+            reason = " ".join(str(exc).split())[:300] or type(exc).__name__
+            _say(f"no precompiled kernels ({type(exc).__name__}: {reason}); vsc will "
+                 "compile on first use")
+            return
+        _say(f"precompiled {len(self._precompiled)} cache files into vsc/{PRECOMPILED}/")
+
+    def get_outputs(self, include_bytecode: bool = True) -> list[str]:  # noqa: D102
+        extra = [os.path.join(self.build_lib, *p.split("/"))
+                 for p in getattr(self, "_precompiled", [])]
+        return super().get_outputs(include_bytecode) + extra
+
+
+setup(cmdclass={"build_py": BuildPyPrecompiled})
