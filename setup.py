@@ -66,6 +66,7 @@ def precompile(build_lib: Path) -> list[str]:
     Returns:
         The files written, relative to ``build_lib`` (empty if precompiling failed).
     """
+    build_lib = build_lib.resolve()  # setuptools gives a relative path; the child runs in tmp
     target = build_lib / "vsc" / PRECOMPILED
     shutil.rmtree(target, ignore_errors=True)  # a stale key from an earlier in-tree build
     with tempfile.TemporaryDirectory(prefix="vsc-precompile-") as tmp:
@@ -100,7 +101,7 @@ class BuildPyPrecompiled(build_py):
             return
         _say("precompiling the numba kernels of `vsc simulate` (takes a minute or two) ...")
         try:
-            self._precompiled = precompile(Path(self.build_lib))
+            self._precompiled = precompile(Path(self.build_lib).resolve())
         except Exception as exc:  # noqa: BLE001 - never fail the install because of this
             shutil.rmtree(Path(self.build_lib) / "vsc" / PRECOMPILED, ignore_errors=True)
             reason = " ".join(str(exc).split())[:300] or type(exc).__name__
