@@ -68,7 +68,7 @@ def precompile(build_lib: Path) -> list[str]:
     """
     build_lib = build_lib.resolve()  # setuptools gives a relative path; the child runs in tmp
     target = build_lib / "vsc" / PRECOMPILED
-    shutil.rmtree(target, ignore_errors=True)  # a stale key from an earlier in-tree build
+    shutil.rmtree(target, ignore_errors=True)  # a stale key from an earlier build
     with tempfile.TemporaryDirectory(prefix="vsc-precompile-") as tmp:
         env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "numba"),
                    PYTHONDONTWRITEBYTECODE="1")
@@ -94,6 +94,8 @@ class BuildPyPrecompiled(build_py):
     def run(self) -> None:  # noqa: D102
         super().run()
         self._precompiled: list[str] = []
+        # a key folder left by an earlier in-tree build (build/lib) must not be shipped
+        shutil.rmtree(Path(self.build_lib) / "vsc" / PRECOMPILED, ignore_errors=True)
         if getattr(self, "editable_mode", False):
             return
         if os.environ.get("VSC_NO_PRECOMPILE", "") not in ("", "0"):
