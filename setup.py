@@ -101,7 +101,7 @@ class BuildPyPrecompiled(build_py):
         if os.environ.get("VSC_NO_PRECOMPILE", "") not in ("", "0"):
             _say("VSC_NO_PRECOMPILE is set: no precompiled kernels in the wheel")
             return
-        _say("precompiling the numba kernels of `vsc simulate` (takes a minute or two) ...")
+        _say("precompiling the numba kernels of `vsc simulate` (a few minutes) ...")
         try:
             self._precompiled = precompile(Path(self.build_lib).resolve())
         except Exception as exc:  # noqa: BLE001 - never fail the install because of this
