@@ -554,3 +554,46 @@ def test_scenario_names_and_builders_come_from_the_registry():
     keys = AntagonisticStiffness.scenario_keys({"transmission": "quadratic"})
     assert {"a1", "a2", "b1", "b2", "transmission"} <= set(keys)
     assert keys["transmission"][0] == "exponential"
+
+
+def test_stiffness_table_dispatches_to_each_models_own_kernels():
+    """The loops' StiffnessTable gives, bit for bit, what each model's parameter type gives."""
+    from numba import njit
+
+    from vsc.stiffness import LeverArmStiffness, kernels
+    from vsc.stiffness.registry import kind_of, kinds
+
+    @njit
+    def probe(p, n, s, delta, ds, phi, sigma):
+        out = np.empty((n, 13))
+        for i in range(n):
+            v = kernels.joint_fg(p, i, s[i], delta[i])
+            b = kernels.joint_beta_gamma(p, i, delta[i], s[i], ds[i])
+            st, d, si, low = kernels.joint_solve_slots(p, i, phi[i], sigma[i])
+            for c in range(7):
+                out[i, c] = v[c]
+            out[i, 7], out[i, 8] = b
+            out[i, 9], out[i, 10], out[i, 11], out[i, 12] = st, d, si, low
+        return out, kernels.has_stiffness_input(p), kernels.is_linear_spring(p)
+
+    built_in = {k.name for k in kinds() if (k.model.__module__ or "").startswith("vsc.")}
+    assert {k.name for k in kernels.table_kinds()} == built_in
+    seen = set()
+    models = [case.make() for case in CASES] + [LeverArmStiffness()]
+    for model in models:
+        kind = kind_of(model)
+        if kind is None:
+            continue
+        seen.add(kind.name)
+        p = model.compiled_params(N)
+        table = kernels.stiffness_table(p)
+        assert isinstance(table, kernels.StiffnessTable)
+        assert kernels.table_kinds()[int(table.kind)] is kind
+        s = np.linspace(0.2, 0.4, N) if not model.linear_spring else np.linspace(40, 60, N)
+        args = (N, s, np.linspace(-0.02, 0.03, N), np.linspace(-0.1, 0.1, N),
+                np.linspace(-2.0, 3.0, N), np.linspace(30.0, 80.0, N))
+        want, *flags = probe(p, *args)
+        got, *table_flags = probe(table, *args)
+        np.testing.assert_array_equal(got, want)
+        assert table_flags == flags
+    assert seen == built_in  # every built-in family went through the table

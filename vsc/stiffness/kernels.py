@@ -326,7 +326,8 @@ def table_kinds() -> tuple[registry.StiffnessKind, ...]:
     compiled branches are keyed on vsc's source content (:mod:`vsc._numba_cache`), so a
     cached loop always agrees with these codes.
     """
-    return tuple(k for k in registry.kinds() if k.model.__module__.split(".")[0] == "vsc")
+    return tuple(k for k in registry.kinds()
+                 if (getattr(k.model, "__module__", None) or "").split(".")[0] == "vsc")
 
 
 def stiffness_table(params: Any) -> StiffnessTable | Any:
