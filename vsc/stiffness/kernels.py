@@ -368,15 +368,26 @@ def _table_impl(method: str) -> Any:
     """The generated ``impl(p, ...)`` of a generic kernel for a :class:`StiffnessTable`."""
     args, fallback = _TABLE_METHODS[method]
     lines = [f"def _table_{method}(p, {args}):", "    k = p.kind", "    r = p.rows"]
-    scope: dict[str, Any] = {"NAN": _NAN, "UNREACHABLE": registry.SLOTS_UNREACHABLE}
     for code, kind in enumerate(table_kinds()):
-        scope[f"K{code}"] = getattr(kind, method)
-        scope[f"P{code}"] = kind.params
+        kernel, params = f"_TABLE_{method.upper()}_{code}", f"_TABLE_PARAMS_{code}"
+        _GENERATED[kernel] = getattr(kind, method)
+        _GENERATED[params] = kind.params
         fields = ", ".join(f"r[{j}]" for j in range(len(kind.params._fields)))
-        lines += [f"    if k == {code}:", f"        return K{code}(P{code}({fields}), {args})"]
+        lines += [f"    if k == {code}:", f"        return {kernel}({params}({fields}), {args})"]
     lines.append(f"    return {fallback}")
-    exec(compile("\n".join(lines) + "\n", __file__, "exec"), scope)  # noqa: S102 - our text
-    return scope[f"_table_{method}"]
+    return _define("\n".join(lines), f"_table_{method}")
+
+
+#: This module's namespace: the generated functions live in it (numba rebuilds a cached
+#: function's environment from its module, so they must be this module's own globals).
+_GENERATED = globals()
+_GENERATED.update(NAN=_NAN, UNREACHABLE=registry.SLOTS_UNREACHABLE)
+
+
+def _define(source: str, name: str) -> Any:
+    """Define the generated function ``name`` from ``source`` in this module."""
+    exec(compile(source + "\n", __file__, "exec"), _GENERATED)  # noqa: S102 - our own text
+    return _GENERATED[name]
 
 
 def _table_flag(attribute: str) -> Any:
@@ -385,9 +396,7 @@ def _table_flag(attribute: str) -> Any:
     for code, kind in enumerate(table_kinds()):
         lines += [f"    if k == {code}:", f"        return {bool(getattr(kind.model, attribute))}"]
     lines.append("    return False")
-    scope: dict[str, Any] = {}
-    exec(compile("\n".join(lines) + "\n", __file__, "exec"), scope)  # noqa: S102 - our text
-    return scope[f"_table_{attribute}"]
+    return _define("\n".join(lines), f"_table_{attribute}")
 
 
 def _is_table(p: Any) -> bool:
