@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from vsc import _numba_cache as nc
 
 REPO = Path(__file__).resolve().parents[1]
@@ -203,3 +205,33 @@ def test_the_source_key_ignores_the_precompiled_folder(tmp_path):
     (package / "_precompiled" / key).mkdir(parents=True)
     (package / "_precompiled" / key / "stray.py").write_text("y = 2\n")
     assert nc.source_key(package) == key
+
+
+#: A fresh (uncached) njit caller of the generic stiffness kernels on a StiffnessTable: it
+#: loads the table's generated branch functions from the cache when a process before
+#: compiled them (the case that once failed while numba rebuilt their environment).
+_TABLE_PROBE = """
+import json
+import numpy as np
+from numba import njit
+from vsc.stiffness import PreloadMechanism
+from vsc.stiffness.kernels import joint_beta_gamma, joint_fg, stiffness_table
+
+@njit
+def probe(p):
+    return joint_fg(p, 1, 40.0, 0.01)[0] + joint_beta_gamma(p, 1, 0.01, 40.0, 0.5)[0]
+
+print(json.dumps({"value": probe(stiffness_table(PreloadMechanism().compiled_params(2)))}))
+"""
+
+
+def test_generated_table_kernels_load_from_the_cache_in_a_later_process(tmp_path):
+    """A second process compiling a new caller reuses the cached table branches, same value."""
+    env = _env(XDG_CACHE_HOME=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", _TABLE_PROBE], env=env, capture_output=True,
+                           text=True, timeout=300) for _ in range(2)]
+    for run in runs:
+        assert run.returncode == 0, run.stderr[-2000:]
+    values = [json.loads(r.stdout.strip().splitlines()[-1])["value"] for r in runs]
+    assert values[0] == values[1] and np.isfinite(values[0])
+    assert list((tmp_path / "vsc" / "numba").glob("*/stiffness/kernels._table_fg-*.nbi"))
