@@ -13,7 +13,10 @@ import numpy as np
 
 from vsc import _numba_cache as nc
 
-REPO = Path(__file__).resolve().parents[1]
+#: The folder holding the vsc these tests import (the repo, or site-packages after
+#: `pip install .`): the child processes run there (`python -c` puts its folder first on
+#: sys.path) so that they import the same vsc, whose key is compared.
+VSC_ROOT = Path(nc.__file__).resolve().parents[1]
 
 #: Compiles (or loads) one small vsc njit function and prints where and how.
 _PROBE = """
@@ -31,13 +34,14 @@ print(json.dumps({"u": u.tolist(), "hits": sum(nb_saturate.stats.cache_hits.valu
 
 def _probe(env: dict[str, str]) -> dict:
     out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
-                         text=True, timeout=300, check=True)
+                         text=True, timeout=300, check=True, cwd=VSC_ROOT)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _env(**extra: str) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    env["VSC_NO_PRECOMPILE"] = "1"  # an installed wheel's kernels would make the first run warm
+    env["PYTHONPATH"] = os.pathsep.join([str(VSC_ROOT), env.get("PYTHONPATH", "")])
     env.update(extra)
     return env
 
@@ -229,7 +233,7 @@ def test_generated_table_kernels_load_from_the_cache_in_a_later_process(tmp_path
     """A second process compiling a new caller reuses the cached table branches, same value."""
     env = _env(XDG_CACHE_HOME=str(tmp_path))
     runs = [subprocess.run([sys.executable, "-c", _TABLE_PROBE], env=env, capture_output=True,
-                           text=True, timeout=300) for _ in range(2)]
+                           text=True, timeout=300, cwd=VSC_ROOT) for _ in range(2)]
     for run in runs:
         assert run.returncode == 0, run.stderr[-2000:]
     values = [json.loads(r.stdout.strip().splitlines()[-1])["value"] for r in runs]

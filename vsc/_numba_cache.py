@@ -241,12 +241,17 @@ _ROOT: Path | None = None
 
 
 def _root() -> Path:
-    """This process's key directory, created (and old ones pruned) on first use."""
+    """This process's key directory, created (and old ones pruned) on first use.
+
+    An empty one is seeded from the wheel's precompiled kernels (:func:`seed`) unless
+    ``VSC_NO_PRECOMPILE`` is set (to anything but ``0``), as at build time.
+    """
     global _ROOT
     if _ROOT is None:
         base = cache_base()
         _ROOT = cache_dir(_KEY, base)
-        seed(_ROOT)
+        if os.environ.get("VSC_NO_PRECOMPILE", "") in ("", "0"):
+            seed(_ROOT)
         prune(base, current=_ROOT)
     return _ROOT
 
