@@ -662,7 +662,7 @@ def test_installed_layout_finds_bundled_robots(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     module, urdf = out.stdout.split()
-    assert Path(module) == (site / "vsc" / "arm.py").resolve()
+    assert Path(module) == (site / "vsc" / "arm" / "__init__.py").resolve()
     assert Path(urdf) == (site / "vsc" / "robots" / "two_link_planar.urdf").resolve()
 
 
