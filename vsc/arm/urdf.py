@@ -116,9 +116,11 @@ def _load_robot(root: ET.Element, path: Path, resolver: MeshResolver, inertials:
                 link.remove(inertial)
     data = ET.tostring(root, encoding="utf-8")
     try:
-        urdf = yourdfpy.URDF.load(io.BytesIO(data), load_meshes=False,
-                                  build_scene_graph=False, build_collision_scene_graph=False,
-                                  load_collision_meshes=False, filename_handler=resolver)
+        with np.errstate(all="ignore"):  # yourdfpy's origin matrices of NaN/inf (unused)
+            urdf = yourdfpy.URDF.load(io.BytesIO(data), load_meshes=False,
+                                      build_scene_graph=False,
+                                      build_collision_scene_graph=False,
+                                      load_collision_meshes=False, filename_handler=resolver)
     except _YOURDFPY_FAILURES as exc:
         reasons = _urdfdom_refusal(data.decode("utf-8"))
         if reasons:
