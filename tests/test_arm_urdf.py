@@ -66,7 +66,7 @@ def _pinocchio_mesh(urdf: Path, package_dirs: tuple[str, ...]) -> str:
 
 @pytest.mark.parametrize("form", ["package", "relative", "parent", "file", "absolute"])
 def test_filename_handler_resolves_as_pinocchio_does(tmp_path, form):
-    """vsc's handler names the file Pinocchio loads, for every URI form.
+    """The handler of vsc names the file Pinocchio loads, for every URI form.
 
     ``package://NAME/meshes/x.stl`` is ``<dir>/NAME/meshes/x.stl`` (not the decoy
     ``<urdf dir>/meshes/x.stl`` yourdfpy's own handler picks), and the loaded arm's
