@@ -133,7 +133,9 @@ def _load_robot(root: ET.Element, path: Path, resolver: MeshResolver, inertials:
 
 def _check_axis(joint: Any, path: Path) -> None:
     axis = np.asarray(joint.axis, dtype=float).ravel()
-    if axis.shape != (3,) or not math.isfinite(float(axis @ axis)) or not np.any(axis):
+    with np.errstate(over="ignore", invalid="ignore"):  # an inf norm is refused below
+        norm2 = float(axis @ axis)
+    if axis.shape != (3,) or not math.isfinite(norm2) or not np.any(axis):
         text = " ".join(f"{v:g}" for v in axis)
         raise URDFError(path, f"joint {joint.name!r}: axis xyz={text!r} must be three "
                         "finite numbers, not all zero, whose norm is finite (e.g. \"0 0 1\")")
