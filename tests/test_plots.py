@@ -58,6 +58,25 @@ def test_fig2_has_the_papers_four_panels_with_units(n, nan_reference):
                                   results.q[:, 0] - results.q_des[:, 0])
 
 
+def _overlaps(a, b) -> bool:
+    return not (a.x1 <= b.x0 or b.x1 <= a.x0 or a.y1 <= b.y0 or b.y1 <= a.y0)
+
+
+@pytest.mark.parametrize("n", [2, 7])
+def test_fig2_legend_covers_no_panel(n):
+    """One legend names every joint and lies outside all four panels (it hides no curve)."""
+    fig = fig2_figure(make_results(n))
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [f"joint {i + 1}" for i in range(n)]
+    box = legend.get_window_extent(renderer)
+    for ax in fig.axes:
+        assert not _overlaps(box, ax.get_window_extent(renderer))
+        assert not _overlaps(box, ax.title.get_window_extent(renderer))
+
+
 @pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".svg", b"<?xml")])
 def test_plot_fig2_writes_a_non_blank_file(tmp_path, suffix, magic):
     """plot_fig2 replaces the file atomically (nothing else left) and returns its path."""
@@ -89,8 +108,8 @@ def test_comparison_draws_every_run_on_shared_axes(tmp_path, scale):
     per_run = 1 if scale == "log" else 2
     for ax in fig.axes:
         assert len(ax.lines) == per_run * len(runs)
-        legend = [t.get_text() for t in ax.get_legend().get_texts()]
-        assert all(any(lab in entry for entry in legend) for lab in labels)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert all(any(lab in entry for entry in legend) for lab in labels)
     assert "[rad]" in fig.axes[0].get_ylabel() and "[N m/rad]" in fig.axes[1].get_ylabel()
     if scale == "log":
         assert fig.axes[0].get_yscale() == "log"

@@ -24,6 +24,8 @@ from vsc.viewer._data import trajectory
 
 #: Smallest value drawn on logarithmic error axes (exact zeros are drawn here).
 LOG_FLOOR: float = 1e-16
+#: Most entries per row of a figure's legend (it sits below the panels).
+LEGEND_COLUMNS: int = 7
 
 
 def _new_figure(width: float, height: float):
@@ -101,12 +103,24 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
     ax_ek.set_ylabel("σ − σ$_{des}$ [N m/rad]")
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
+    handles, labels = ax_q.get_legend_handles_labels()
+    _figure_legend(fig, handles, labels)
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _figure_legend(fig: Any, handles: list, labels: list[str]) -> None:
+    """One legend for the whole figure, below the panels, so that it covers no curve.
+
+    Its columns grow with the entries (at most :data:`LEGEND_COLUMNS` per row).
+    """
+    if not handles:
+        return
+    fig.legend(handles, labels, loc="outside lower center", fontsize="small",
+               ncol=min(len(handles), LEGEND_COLUMNS), frameon=False)
 
 
 def comparison_figure(results: Sequence[Any], labels: Sequence[str], *,
@@ -177,7 +191,8 @@ def comparison_figure(results: Sequence[Any], labels: Sequence[str], *,
     ax_k.set_xlabel("time [s]")
     for ax in (ax_q, ax_k):
         ax.grid(True, alpha=0.3, which="both")
-        ax.legend(loc="upper right", fontsize="small")
+    handles, entries = ax_q.get_legend_handles_labels()
+    _figure_legend(fig, handles, entries)
     return fig
 
 
