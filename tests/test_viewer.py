@@ -110,6 +110,23 @@ def test_scale_from_values_spans_finite_data_and_pads_constants():
         StiffnessScale.from_values(np.full(3, np.nan))
 
 
+def test_default_scale_spans_the_runs_stiffness_not_the_devices():
+    """The 3-D colour scale spans the run's σ and σ_des, so a 30–90 run is not all blue."""
+    arm = arm_named("two_link_planar")
+    results = make_results(arm)  # σ in [20, 180] on a device said to be 20–180
+    results.k[:] = 60.0 + 30.0 * np.sin(results.t)[:, None]
+    results.k_des[:] = results.k
+    results.meta["vsa"] = {"stiffness_min": [13.2] * arm.n, "stiffness_max": [400.0] * arm.n}
+    scene, vis = build_recorded_scene(results, arm, fps=10)
+    low, high = np.nanmin(results.k), np.nanmax(results.k)
+    assert (scene.scale.low, scene.scale.high) == (low, high)
+    assert "device range 13.2–400 N m/rad" in vis.window.overlay_html
+    results.k[:] = np.nan
+    results.k_des[:] = np.nan
+    scene, _ = build_recorded_scene(results, arm, fps=10)
+    assert (scene.scale.low, scene.scale.high) == (13.2, 400.0)
+
+
 # -- scene geometry ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", ARMS)
@@ -311,7 +328,8 @@ def test_offline_html_is_self_contained(name, tmp_path):
 
 
 def test_offline_html_overwrites_atomically_and_resolves_arm_from_meta(tmp_path):
-    """Without arm= the arm comes from meta['robot']; the caption shows the stiffness range."""
+    """Without arm= the arm comes from meta['robot']; the caption shows the run's stiffness
+    range on the colour bar and the device's range beside it."""
     arm = arm_named("two_link_planar")
     results = make_results(arm, duration=0.2, samples=11)
     target = tmp_path / "anim.html"
@@ -319,7 +337,9 @@ def test_offline_html_overwrites_atomically_and_resolves_arm_from_meta(tmp_path)
     write_animation_html(results, target, fps=20, title="fig2 run")
     page = target.read_text(encoding="utf-8")
     assert page.startswith("<!DOCTYPE html>") and "fig2 run" in page
-    assert "vsc-colorbar" in page and ">20<" in page and ">180<" in page
+    low, high = np.min(results.k), np.max(results.k)
+    assert "vsc-colorbar" in page and f">{low:.4g}<" in page and f">{high:.4g}<" in page
+    assert "device range 20–180 N m/rad" in page
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anim.html"]
 
 
@@ -582,6 +602,35 @@ def test_browser_draws_the_offline_animation(chromium, tmp_path):
     colours, _ = vsc_browser.pixel_stats(png)
     assert colours > 200 and vsc_browser.saturated_fraction(png) > 0.002
     assert [u for u in requests if u != path.as_uri()] == [], requests
+
+
+@needs_browser
+@pytest.mark.browser
+def test_browser_page_controls_pause_play_and_seek(chromium, tmp_path):
+    """The page's controls work: pause stops the clock, the slider seeks, play resumes."""
+    arm = arm_named("two_link_planar")
+    results = make_results(arm, duration=4.0, samples=401)
+    results.t[:] += 1.5  # the readout shows the simulated time, t0 included
+    path = write_animation_html(results, tmp_path / "anim.html", arm, fps=30)
+    with vsc_browser.new_page(chromium) as page:
+        page.goto(path.as_uri(), wait_until="commit", timeout=60000)
+        page.wait_for_function("window.vsc && window.vsc.loaded && window.vsc.controls",
+                               timeout=60000)
+        assert "5.500 s" in page.inner_text("#vsc-controls")
+        page.wait_for_function("window.vsc.controls.time() > 1.6", timeout=20000)
+        assert page.inner_text("#vsc-play") == "Pause"
+        page.click("#vsc-play")
+        assert page.inner_text("#vsc-play") == "Play"
+        paused = page.evaluate("window.vsc.controls.time()")
+        page.wait_for_timeout(400)
+        assert page.evaluate("window.vsc.controls.time()") == paused
+        page.fill("#vsc-scrub", "2.25")  # seek to t0 + 2.25 s
+        page.wait_for_timeout(100)
+        assert page.evaluate("window.vsc.controls.time()") == pytest.approx(3.75, abs=1e-6)
+        assert page.inner_text("#vsc-time") == "t = 3.750 s"
+        page.click("#vsc-play")
+        page.wait_for_function("window.vsc.controls.time() > 3.9", timeout=20000)
+        assert page.inner_text("#vsc-play") == "Pause"
 
 
 @needs_browser

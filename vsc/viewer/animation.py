@@ -92,7 +92,13 @@ def _interp(t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 
 def default_scale(results: Any, scene_length: float) -> StiffnessScale:
-    """The stiffness scale of a run: the model's range from the metadata, else the data's.
+    """The stiffness scale of a run: the range its stiffness σ and σ_des actually span.
+
+    A run that keeps σ in 30–90 N m/rad on a device of 13.2–400 N m/rad is drawn from blue
+    at 30 to red at 90, so its changes show; the device's range is written beside the colour
+    bar (:func:`stiffness_range`). A constant stiffness gets ±10 % (at least ±1 N m/rad)
+    around its value (:meth:`StiffnessScale.from_values`). Only a run with no finite
+    stiffness sample falls back to the device's range.
 
     Args:
         results: The results (``k``, ``k_des`` and ``meta`` are used).
@@ -102,12 +108,16 @@ def default_scale(results: Any, scene_length: float) -> StiffnessScale:
         The :class:`StiffnessScale`.
     """
     radius_min, radius_max = (f * scene_length for f in MARKER_RADII)
-    found = stiffness_range(results)
-    if found is not None:
-        return StiffnessScale(found[0], found[1], radius_min=radius_min, radius_max=radius_max)
     traj = trajectory(results)
-    return StiffnessScale.from_values(traj.k, traj.k_des, radius_min=radius_min,
-                                      radius_max=radius_max)
+    if np.isfinite(traj.k).any() or np.isfinite(traj.k_des).any():
+        return StiffnessScale.from_values(traj.k, traj.k_des, radius_min=radius_min,
+                                          radius_max=radius_max)
+    found = stiffness_range(results)
+    if found is None:
+        raise ParameterError("results.k", "no finite stiffness sample",
+                             "a run with finite stiffness values or a stiffness range in "
+                             "its metadata")
+    return StiffnessScale(found[0], found[1], radius_min=radius_min, radius_max=radius_max)
 
 
 def build_animation(scene: RobotScene, results: Any, fps: float = 30.0) -> Animation:
@@ -183,7 +193,58 @@ def _overlay(scene: RobotScene, results: Any, title: str | None) -> str:
             f"<span>{scene.scale.low:.4g}</span><span>N m/rad</span>"
             f"<span>{scene.scale.high:.4g}</span></div>"
         )
-    return f'<div class="vsc-overlay" id="vsc-caption">{text}{legend}</div>'
+        device = stiffness_range(results)
+        if device is not None:
+            legend += (f'<div id="vsc-device-range">device range {device[0]:.4g}–'
+                       f"{device[1]:.4g} N m/rad</div>")
+    return (f'<div class="vsc-overlay" id="vsc-caption">{text}{legend}'
+            f"{_controls_html(traj.t)}</div>")
+
+
+def _controls_html(t: np.ndarray) -> str:
+    """Play/pause, a time slider and the simulated time (driven by :data:`CONTROLS_JS`)."""
+    span = float(t[-1] - t[0])
+    return ('<div id="vsc-controls" style="margin-top:6px;display:flex;gap:6px;'
+            'align-items:center">'
+            '<button id="vsc-play" type="button" style="width:56px">Pause</button>'
+            f'<input id="vsc-scrub" type="range" min="0" max="{span:.9g}" step="any" '
+            'value="0" style="width:150px" aria-label="animation time">'
+            f'<span id="vsc-time" data-t0="{float(t[0]):.9g}">t = {float(t[0]):.3f} s</span>'
+            f"<span>/ {float(t[-1]):.3f} s</span></div>")
+
+
+#: The page's animation controls: ``#vsc-play`` toggles meshcat's animator, ``#vsc-scrub``
+#: seeks (and pauses), ``#vsc-time`` shows the simulated time t0 + the animator's time in
+#: [s]; ``window.vsc.controls.time()`` returns that time (for checks).
+CONTROLS_JS = """
+  (function () {
+    var animator = viewer.animator;
+    var play = document.getElementById("vsc-play");
+    var scrub = document.getElementById("vsc-scrub");
+    var label = document.getElementById("vsc-time");
+    if (!play || !scrub || !label) return;
+    var t0 = parseFloat(label.getAttribute("data-t0"));
+    function time() { return t0 + animator.time; }
+    function show() {
+      label.textContent = "t = " + time().toFixed(3) + " s";
+      if (document.activeElement !== scrub) scrub.value = animator.time;
+      play.textContent = animator.playing ? "Pause" : "Play";
+    }
+    play.addEventListener("click", function () {
+      if (animator.playing) { animator.pause(); } else { animator.play(); }
+      show();
+    });
+    scrub.addEventListener("input", function () {
+      var at = parseFloat(scrub.value);
+      animator.pause();
+      animator.seek(at);
+      animator.display_progress(at);
+      show();
+    });
+    (function tick() { show(); window.requestAnimationFrame(tick); })();
+    window.vsc.controls = {time: time, show: show};
+  })();
+"""
 
 
 def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
@@ -213,7 +274,7 @@ def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
     recorder.overlay_html = _overlay(scene, results, title)
     x, y, z = scene.center  # the camera's frame is y-up: world (x, y, z) is (x, z, -y) there
     recorder.extra_js = (f"  viewer.controls.target.set({x:.6g}, {z:.6g}, {-y:.6g});"
-                         " viewer.controls.update(); viewer.set_dirty();")
+                         " viewer.controls.update(); viewer.set_dirty();" + CONTROLS_JS)
     return scene, vis
 
 
@@ -255,7 +316,8 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
     """Write a self-contained HTML file that replays a run in 3-D.
 
     The file embeds meshcat's viewer and the arm's meshes (no network access needed); the
-    animation plays in real time, with the stiffness markers and a colour-bar legend.
+    animation plays in real time, with the stiffness markers, a colour-bar legend and
+    controls: play/pause, a time slider and the simulated time in [s].
 
     Args:
         results: A :class:`vsc.simulation.Results`.
@@ -264,8 +326,8 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
         fps: Animation frames per second of simulated time (e.g. 30–60).
         ghost: Whether to draw the translucent desired pose q_des (never drawn when q_des
             is NaN throughout).
-        scale: The stiffness colour/size map; by default the model's range from the
-            metadata, else the range of ``k`` and ``k_des``.
+        scale: The stiffness colour/size map; by default the range the run's ``k`` and
+            ``k_des`` span (:func:`default_scale`; the device's range is printed beside it).
         loop: Whether the animation repeats forever (else it plays once).
         title: Caption title (default: the arm's name).
         max_frames: Most frames of the page (default :data:`MAX_FRAMES`; None: no cap): a
