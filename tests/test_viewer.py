@@ -328,8 +328,10 @@ def test_offline_html_is_self_contained(name, tmp_path):
 
 
 def test_offline_html_overwrites_atomically_and_resolves_arm_from_meta(tmp_path):
-    """Without arm= the arm comes from meta['robot']; the caption shows the run's stiffness
-    range on the colour bar and the device's range beside it."""
+    """Without arm= the arm comes from meta['robot']; the caption shows both ranges.
+
+    The colour bar spans the run's stiffness; the device's range is printed beside it.
+    """
     arm = arm_named("two_link_planar")
     results = make_results(arm, duration=0.2, samples=11)
     target = tmp_path / "anim.html"
