@@ -51,27 +51,19 @@ from vsc.simulation.compiled import (
 from vsc.stiffness import (
     AntagonisticStiffness,
     ConstantStiffness,
-    DirectStiffness,
     PreloadMechanism,
     SecondOrderStiffness,
 )
-from vsc.stiffness.registry import SLOTS_OK, kind_of
+from vsc.stiffness.registry import SLOTS_OK, kind_named, kind_of, kinds
 
-MODELS = ["constant", "direct", "preload", "antagonistic_exponential",
-          "antagonistic_quadratic", "antagonistic_cubic"]
+#: Every registered stiffness family (a new device joins these tests by registering).
+MODELS = [kind.name for kind in kinds()]
 CONTROLLERS = ["fl", "feedforward", "motor_pd"]
 ARMS = ["two_link_planar", "panda"]
 
 
 def make_model(name, params, n):
-    if name == "constant":
-        return ConstantStiffness(np.sqrt(params.stiffness_min * params.stiffness_max))
-    if name == "direct":
-        return DirectStiffness(params.stiffness_min, params.stiffness_max)
-    if name == "preload":
-        return PreloadMechanism(stiffness_min=params.stiffness_min,
-                                stiffness_max=params.stiffness_max)
-    return AntagonisticStiffness(name.split("_")[1], params.motor_inertia, params.motor_damping)
+    return kind_named(name).example(params)
 
 
 def make_plant(arm_name, model_name):
@@ -93,9 +85,9 @@ def references(plant):
 
 def make_controller(plant, kind):
     q_ref, k_ref = references(plant)
-    constant = isinstance(plant.stiffness, ConstantStiffness)
+    constant = not plant.stiffness.has_stiffness_input
     if kind == "fl":
-        if isinstance(plant.stiffness, DirectStiffness):
+        if plant.stiffness.linearization == "dynamic":
             return DynamicFeedbackLinearization(plant, q_ref, k_ref)
         return StaticFeedbackLinearization(plant, q_ref, None if constant else k_ref)
     if kind == "feedforward":
@@ -104,19 +96,22 @@ def make_controller(plant, kind):
 
 
 def random_state(plant, rng):
-    """A state with every joint stiffness well inside the plant's bounds."""
+    """A state with every joint stiffness well inside the plant's bounds.
+
+    The stiffness-side rates are about 1 % of the slot's size per second (s is a stiffness
+    in [N m/rad], an actuator angle in [rad] or a lever length in [m], by model).
+    """
     n = plant.n
     model = plant.stiffness
     low, high = plant.stiffness_bounds()
     q = rng.uniform(-0.3, 0.3, n)
     dq = rng.normal(0, 0.5, n)
-    constant = isinstance(model, ConstantStiffness)
-    sigma = model.k * np.ones(n) if constant else low + (high - low) * rng.uniform(0.3, 0.7, n)
+    sigma = low + (high - low) * rng.uniform(0.3, 0.7, n)
     phi = sigma * rng.normal(0, 0.01, n)
     theta, s = model.solve_slots(q, phi, sigma)
     dtheta = dq + rng.normal(0, 0.01, n)
-    scale = 0.02 if isinstance(model, AntagonisticStiffness) else 0.5
-    ds = np.zeros(n) if constant else rng.normal(0, scale, n)
+    ds = (rng.normal(0, 0.01, n) * np.abs(s) if model.has_stiffness_input
+          else np.zeros(n))
     return np.concatenate([q, dq, theta, dtheta, s, ds])
 
 
@@ -255,7 +250,7 @@ def assert_results_close(fast, slow, rtol=1e-10):
 TRAJECTORIES = [
     ("direct", "fl", "continuous"),
     ("direct", "fl", "sampled"),
-    ("antagonistic_exponential", "fl", "continuous"),
+    ("antagonistic/exponential", "fl", "continuous"),
     ("preload", "motor_pd", "sampled"),
     ("constant", "feedforward", "continuous"),
 ]
@@ -449,7 +444,7 @@ def test_progress_prints_compiling_at_most_once(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("arm_name", ARMS)
-@pytest.mark.parametrize("model_name", ["constant", "direct", "antagonistic_cubic"])
+@pytest.mark.parametrize("model_name", ["constant", "direct", "antagonistic/cubic"])
 @pytest.mark.parametrize("controller_kind", CONTROLLERS)
 def test_packed_step_equals_unpacked_law_bit_for_bit(arm_name, model_name, controller_kind):
     """The single step's packed entry (two model arrays) gives nb_control's u exactly."""

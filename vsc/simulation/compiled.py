@@ -92,26 +92,46 @@ from vsc.simulation._reference_grid import grid_evaluator
 from vsc.simulation.integrators import on_grid, sample_grid
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
 from vsc.stiffness.kernels import joint_fg, stiffness_table
-from vsc.stiffness.registry import kind_of
+from vsc.stiffness.registry import kind_names, kind_of
 
 __all__ = [
     "CompiledControlStep",
     "CompiledSetup",
     "ModelArrays",
-    "SUPPORTED",
+    "compiled_laws",
     "build_setup",
     "compiled_closed_loop",
     "compiled_control_step",
     "model_arrays",
     "run_compiled",
+    "supported",
     "unsupported_reason",
 ]
 
-#: What the compiled backend runs (for error messages).
-SUPPORTED = ("VariableStiffnessArm with constant, direct, preload or antagonistic "
-             "(exponential/quadratic/cubic) stiffness, under DynamicFeedbackLinearization, "
-             "StaticFeedbackLinearization, FeedforwardController, MotorPDController or "
-             "SampledDataController, integrated with 'rk4'")
+def compiled_laws() -> list[str]:
+    """The names of vsc's controller classes whose law runs compiled (from the classes)."""
+    from vsc.control.base import Controller
+
+    found, todo = set(), [Controller]
+    while todo:
+        cls = todo.pop()
+        todo.extend(cls.__subclasses__())
+        if cls.__module__.startswith("vsc.") and _has_compiled_law(cls):
+            found.add(cls.__name__)
+    return sorted(found)
+
+
+def supported() -> str:
+    """What the compiled backend runs (for error messages), read from the registries.
+
+    The stiffness families come from :func:`vsc.stiffness.registry.kinds`, the laws from
+    the controller classes with a compiled law (:func:`compiled_laws`), so a new device or
+    law is listed the moment it exists.
+    """
+    laws = compiled_laws()
+    return (f"VariableStiffnessArm with {kind_names()} stiffness, under "
+            f"{', '.join(laws[:-1])} or {laws[-1]}, integrated with 'rk4'")
+
 
 #: Simulated time per call of the compiled loop [s] (the progress bar moves between calls).
 CHUNK_DURATION = 0.25
@@ -230,9 +250,8 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         return f"plant of type {type(plant).__name__} (only vsc.model.VariableStiffnessArm)"
     if not _has_compiled_law(type(controller)):
         return (f"controller of type {type(controller).__name__} (its law has no compiled "
-                "form: only DynamicFeedbackLinearization, StaticFeedbackLinearization, "
-                "FeedforwardController, MotorPDController, SampledDataController, or a "
-                "subclass that keeps their __call__)")
+                f"form: only {', '.join(compiled_laws())}, or a subclass that keeps their "
+                "__call__)")
     model = getattr(controller, "plant", None)
     if type(model) is not VariableStiffnessArm:
         return (f"the controller's model of type {type(model).__name__} (only "
@@ -321,7 +340,7 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
 
     reason = unsupported_reason(plant, controller)
     if reason is not None:
-        raise UnsupportedBackendError("compiled", reason, SUPPORTED)
+        raise UnsupportedBackendError("compiled", reason, supported())
     model = controller.plant
     check_compatible_models(plant, model)
     n = int(plant.n)

@@ -639,7 +639,7 @@ def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str
     if reason is None:
         return compiled.build_setup(plant, controller)
     if backend == "compiled":
-        raise UnsupportedBackendError("compiled", reason, compiled.SUPPORTED)
+        raise UnsupportedBackendError("compiled", reason, compiled.supported())
     return None
 
 

@@ -19,13 +19,14 @@ helper) and raise vsc's errors.
 
 **What runs compiled and what does not.**
 
-- Compiled (kernels, and the compiled simulation backend): :class:`ConstantStiffness`,
-  :class:`DirectStiffness`, :class:`PreloadMechanism`, and :class:`AntagonisticStiffness`
-  with a built-in :class:`ExponentialTransmission`, :class:`QuadraticTransmission` or
-  :class:`CubicTransmission` — exact classes; one registry family per transmission
-  (``"antagonistic/exponential"``, ...), the model asks its transmission for the parameter
-  NamedTuple (:meth:`Transmission.compiled_params`). Any model registered later (one new
-  file with its kernels and a :func:`~vsc.stiffness.registry.register` call) joins them.
+- Compiled (kernels, and the compiled simulation backend): every family in
+  :func:`vsc.stiffness.registry.kinds` — exact classes; an :class:`AntagonisticStiffness`
+  has one family per built-in transmission (``"antagonistic/exponential"``, ...), the
+  model asks its transmission for the parameter NamedTuple
+  (:meth:`Transmission.compiled_params`). :func:`vsc.stiffness.registry.kind_names` lists
+  them (the compiled backend's messages use it); a model registered later (one new file
+  with its kernels and a :func:`~vsc.stiffness.registry.register` call, with an
+  ``example_spec`` for the family tests) joins them.
 - Python (the "user path", the base classes' numpy code): a
   :class:`SecondOrderStiffness` with user callables β, γ (its f, g are the linear
   spring's kernel), a user subclass of any model (it inherits the kernel-backed methods it

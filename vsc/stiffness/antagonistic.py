@@ -800,10 +800,13 @@ class AntagonisticStiffness(StiffnessModel):
 
 KINDS = (
     register(StiffnessKind("antagonistic/exponential", AntagonisticStiffness, ExponentialParams,
-                           exponential_fg, exponential_beta_gamma, exponential_solve_slots)),
+                           exponential_fg, exponential_beta_gamma, exponential_solve_slots,
+                           example_spec={"transmission": "exponential"})),
     register(StiffnessKind("antagonistic/quadratic", AntagonisticStiffness, QuadraticParams,
-                           quadratic_fg, quadratic_beta_gamma, quadratic_solve_slots)),
+                           quadratic_fg, quadratic_beta_gamma, quadratic_solve_slots,
+                           example_spec={"transmission": "quadratic"})),
     register(StiffnessKind("antagonistic/cubic", AntagonisticStiffness, CubicParams,
-                           cubic_fg, cubic_beta_gamma, cubic_solve_slots)),
+                           cubic_fg, cubic_beta_gamma, cubic_solve_slots,
+                           example_spec={"transmission": "cubic"})),
 )
 """The compiled families of :class:`AntagonisticStiffness`, one per built-in transmission."""

@@ -28,13 +28,14 @@ instance has no compiled form, e.g. an antagonistic joint with a user transmissi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 from vsc.exceptions import ParameterError
 
 __all__ = ["StiffnessKind", "SLOTS_OK", "SLOTS_UNREACHABLE", "register", "kind_of",
-           "kind_named", "kind_for_params", "kinds"]
+           "kind_named", "kind_for_params", "kind_names", "kinds"]
 
 #: Status of a solved slot pair (``solve_slots`` kernels).
 SLOTS_OK = 0
@@ -55,6 +56,9 @@ class StiffnessKind:
         fg: The njit kernel ``fg(p, i, s, delta)``.
         beta_gamma: The njit kernel ``beta_gamma(p, i, delta, s, ds)``.
         solve_slots: The njit kernel ``solve_slots(p, i, phi, sigma)``.
+        example_spec: A ``[stiffness]`` table (without ``model``) that
+            :meth:`example` hands to the model's ``from_scenario``: the family's typical
+            instance, on which the family tests (tests/test_stiffness_family.py) run.
     """
 
     name: str
@@ -63,6 +67,19 @@ class StiffnessKind:
     fg: Any
     beta_gamma: Any
     solve_slots: Any
+    example_spec: Mapping[str, Any] = field(default_factory=dict)
+
+    def example(self, params: Any) -> Any:
+        """A typical model of this family for an arm's VSA parameters.
+
+        Args:
+            params: The arm's :class:`vsc.model.VsaParameters` (range, B, D_m).
+
+        Returns:
+            ``model.from_scenario(example_spec, params)``, of this family
+            (:func:`kind_of` gives this kind).
+        """
+        return self.model.from_scenario(dict(self.example_spec), params)
 
 
 _KINDS: dict[str, StiffnessKind] = {}
@@ -137,3 +154,9 @@ def kind_for_params(params_class: type) -> StiffnessKind | None:
 def kinds() -> tuple[StiffnessKind, ...]:
     """Every registered family, in registration order."""
     return tuple(_KINDS.values())
+
+
+def kind_names() -> str:
+    """The registered families' names as one phrase ("constant, direct, ... or lever_arm")."""
+    names = [kind.name for kind in _KINDS.values()]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
