@@ -3,14 +3,21 @@
 Drawn with matplotlib's object API on an Agg canvas (as :mod:`vsc.viewer.plots`), written
 atomically into ``OUT/plots/``:
 
-- ``<metric>_vs_axes.png``: one panel per axis; per controller, every run as a dot and
-  the worst (largest) value at each axis value as a line (for list and grid axes);
-  runs that diverged or failed are crosses at the top edge of the panel.
+- ``<metric>_vs_axes.png``: one panel per axis; per controller, every finished run as a
+  dot and the worst (largest) value at each axis value as a line (for list and grid axes).
+  Runs that diverged, failed or timed out are no data: they are counted in the legend and
+  marked with crosses in a shaded strip at the top of each panel, above every value.
 - ``<metric>_heatmap_<controller>.png``: one panel per pair of list/grid axes, the
-  worst value over the other axes in each cell (a cell where some run failed is hatched
-  and labelled "x"); a pair with a sampled axis is a scatter coloured by the metric.
+  worst value over the other axes in each cell; a cell where some run did not finish is
+  grey and hatched, labelled with the count ("2 failed"), never coloured by the runs that
+  did finish. A pair with a sampled axis is a scatter coloured by the metric.
 
-The metric is on a log colour/y scale (values below 1e-16 are drawn at 1e-16).
+The metric is on a log colour/y scale (values below :data:`FLOOR` are drawn at it). Every
+heat map of a study shares one colour scale (the range of the metric over all finished
+runs and controllers, at least :data:`MIN_DECADES` decades wide), so a 0.1 % spread does
+not look like a dramatic one and two controllers' maps can be compared by colour. Axes
+whose values are positive and span a ratio of :data:`LOG_RATIO` or more (a control period
+of 0.25–4 ms, encoder counts) are drawn on a log scale.
 """
 
 from __future__ import annotations
@@ -27,19 +34,25 @@ import numpy as np
 from vsc.exceptions import ParameterError
 from vsc.sweep.runner import read_runs
 from vsc.sweep.study import METRICS, Study, load_study
-from vsc.viewer.plots import save_figure
+from vsc.viewer.plots import LEGEND_COLUMNS, save_figure
 
 __all__ = ["plot_study"]
 
+#: Smallest value drawn on the log scales (exact zeros are drawn here).
 FLOOR = 1e-16
-
-
-def _column(rows: list[dict[str, Any]], name: str) -> np.ndarray:
-    out = []
-    for row in rows:
-        value = row.get(name)
-        out.append(math.nan if value is None else value)
-    return np.asarray(out, dtype=object if any(isinstance(v, str) for v in out) else float)
+#: Narrowest colour scale of the heat maps, in decades of the metric.
+MIN_DECADES = 1.0
+#: Where the strip of unfinished runs starts on an axis panel (fraction of its height, from
+#: the bottom; the strip holds no data).
+STRIP: tuple[float] = (0.88,)
+#: An axis of positive numbers spanning at least this ratio is drawn on a log scale.
+LOG_RATIO = 5.0
+#: Units of the metric columns (see :mod:`vsc.sweep.metrics`).
+METRIC_UNITS: dict[str, str] = {
+    "q_max": "rad", "q_rms": "rad", "q_settled": "rad", "k_max": "N m/rad",
+    "k_rms": "N m/rad", "k_settled": "N m/rad", "saturation": "fraction of the run",
+    "wall_time": "s", "run_time": "s", "cpu_time": "s", "compile_time": "s",
+}
 
 
 def _positions(values: list[Any]) -> tuple[list[Any], bool]:
@@ -51,8 +64,43 @@ def _positions(values: list[Any]) -> tuple[list[Any], bool]:
 
 def _log_axis(values: list[float]) -> bool:
     positive = [v for v in values if v > 0]
-    return len(positive) == len(values) and len(values) > 2 and max(positive) / min(
-        positive) > 20
+    return (len(positive) == len(values) and len(set(values)) > 2
+            and max(positive) / min(positive) >= LOG_RATIO)
+
+
+def _label(metric: str) -> str:
+    return f"{metric} [{METRIC_UNITS.get(metric, '?')}]"
+
+
+def _finished(row: dict[str, Any], metric: str) -> bool:
+    value = row.get(metric)
+    return (row.get("status") == "ok" and isinstance(value, (int, float))
+            and math.isfinite(value))
+
+
+def _tick(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def colour_norm(rows: list[dict[str, Any]], metric: str) -> Any:
+    """The one log colour scale of a study's heat maps (every finished run, all controllers).
+
+    Args:
+        rows: The study's rows.
+        metric: The metric column.
+
+    Returns:
+        A ``matplotlib.colors.LogNorm`` spanning the finished runs' values, widened
+        symmetrically (in decades) to at least :data:`MIN_DECADES`.
+    """
+    from matplotlib.colors import LogNorm
+
+    values = [max(r[metric], FLOOR) for r in rows if _finished(r, metric)] or [1.0]
+    low, high = math.log10(min(values)), math.log10(max(values))
+    if high - low < MIN_DECADES:
+        middle = 0.5 * (low + high)
+        low, high = middle - 0.5 * MIN_DECADES, middle + 0.5 * MIN_DECADES
+    return LogNorm(vmin=10.0 ** low, vmax=10.0 ** high)
 
 
 def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str = "q_max",
@@ -73,10 +121,6 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
         ParameterError: If the metric is unknown or not kept by the study.
         ScenarioError: If ``out`` is not a study output.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-
     out = Path(out)
     rows = read_runs(out).to_pylist()
     if study is None:  # the study file it was run from, else the copy in the folder
@@ -90,109 +134,181 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     folder = out / "plots"
     folder.mkdir(exist_ok=True)
     axes = [a for a in study.axes if a.key != "controller"]
-    controllers = list(dict.fromkeys(r["controller"] for r in rows)) or ["?"]
     written: list[Path] = []
-    colours = [f"C{i}" for i in range(10)]
-
-    def figure(panels: int, width: float = 4.2, height: float = 3.2) -> tuple[Any, list]:
-        cols = min(3, max(panels, 1))
-        lines = math.ceil(max(panels, 1) / cols)
-        fig = Figure(figsize=(width * cols, height * lines), layout="constrained")
-        FigureCanvasAgg(fig)
-        grid = fig.subplots(lines, cols, squeeze=False)
-        flat = list(grid.ravel())
-        for extra in flat[panels:]:
-            extra.set_visible(False)
-        return fig, flat[:panels]
-
-    # ---------------------------------------------------------- metric vs each axis
     if axes:
-        fig, panels = figure(len(axes))
-        for ax, axis in zip(panels, axes):
-            xs_all = [r[axis.key] for r in rows]
-            distinct, numeric = _positions(xs_all)
-            place = (lambda v: v) if numeric else (lambda v: distinct.index(v))
-            top = max([r[metric] for r in rows if r.get(metric) is not None
-                       and math.isfinite(r[metric])] or [1.0])
-            for c, name in enumerate(controllers):
-                mine = [r for r in rows if r["controller"] == name]
-                ok = [r for r in mine if r["status"] == "ok" and r.get(metric) is not None]
-                bad = [r for r in mine if r["status"] != "ok"]
-                colour = colours[c % len(colours)]
-                ax.scatter([place(r[axis.key]) for r in ok],
-                           [max(r[metric], FLOOR) for r in ok], s=10, alpha=0.5,
-                           color=colour)
-                if axis.kind != "sample":
-                    worst = []
-                    for v in distinct:
-                        vals = [max(r[metric], FLOOR) for r in ok if r[axis.key] == v]
-                        worst.append(max(vals) if vals else math.nan)
-                    ax.plot([place(v) for v in distinct], worst, "-", color=colour,
-                            label=f"{name} (worst)")
-                else:
-                    ax.plot([], [], "o", color=colour, label=name)
-                if bad:
-                    ax.scatter([place(r[axis.key]) for r in bad], [max(top, FLOOR) * 2] *
-                               len(bad), marker="x", color=colour, s=30,
-                               label=f"{name}: {len(bad)} failed")
-            ax.set_yscale("log")
-            ax.set_xlabel(axis.key)
-            ax.set_ylabel(metric)
-            if numeric and _log_axis([float(v) for v in distinct]):
-                ax.set_xscale("log")
-            if not numeric:
-                ax.set_xticks(range(len(distinct)), [str(v) for v in distinct])
-            ax.grid(True, which="both", alpha=0.3)
-        panels[0].legend(fontsize="small")
-        fig.suptitle(f"{study.name}: {metric} against each axis")
+        fig = axes_figure(study.name, rows, axes, metric)
         written.append(save_figure(fig, folder / f"{metric}_vs_axes.png", dpi=dpi))
-
-    # ---------------------------------------------------------- heat maps
-    pairs = list(itertools.combinations(axes, 2))
-    if pairs:
-        for name in controllers:
-            mine = [r for r in rows if r["controller"] == name]
-            fig, panels = figure(len(pairs), 4.4, 3.6)
-            for ax, (a, b) in zip(panels, pairs):
-                if a.kind == "sample" or b.kind == "sample":
-                    ok = [r for r in mine if r["status"] == "ok" and r.get(metric) is not None]
-                    art = ax.scatter([r[a.key] for r in ok], [r[b.key] for r in ok],
-                                     c=np.log10([max(r[metric], FLOOR) for r in ok]),
-                                     s=14, cmap="viridis")
-                    bad = [r for r in mine if r["status"] != "ok"]
-                    ax.scatter([r[a.key] for r in bad], [r[b.key] for r in bad],
-                               marker="x", color="red", s=20)
-                    fig.colorbar(art, ax=ax, label=f"log10 {metric}")
-                    ax.set_xlabel(a.key)
-                    ax.set_ylabel(b.key)
-                    continue
-                xa, _ = _positions([r[a.key] for r in rows])
-                xb, _ = _positions([r[b.key] for r in rows])
-                cell = np.full((len(xb), len(xa)), math.nan)
-                failed = np.zeros((len(xb), len(xa)), dtype=bool)
-                for r in mine:
-                    i, j = xb.index(r[b.key]), xa.index(r[a.key])
-                    if r["status"] != "ok":
-                        failed[i, j] = True
-                    elif r.get(metric) is not None:
-                        value = max(r[metric], FLOOR)
-                        cell[i, j] = value if math.isnan(cell[i, j]) else max(cell[i, j],
-                                                                              value)
-                art = ax.imshow(np.log10(cell), origin="lower", aspect="auto",
-                                cmap="viridis")
-                for i, j in zip(*np.nonzero(failed)):
-                    ax.text(j, i, "x", ha="center", va="center", color="red",
-                            fontsize="large", fontweight="bold")
-                ax.set_xticks(range(len(xa)), [f"{v:g}" if isinstance(v, float) else str(v)
-                                               for v in xa], rotation=30)
-                ax.set_yticks(range(len(xb)), [f"{v:g}" if isinstance(v, float) else str(v)
-                                               for v in xb])
-                ax.set_xlabel(a.key)
-                ax.set_ylabel(b.key)
-                fig.colorbar(art, ax=ax, label=f"log10 worst {metric}")
-            fig.suptitle(f"{study.name}, {name}: worst {metric} over the other axes "
-                         "(x: some run failed)")
+    if len(axes) >= 2:
+        norm = colour_norm(rows, metric)
+        for name in _controllers(rows):
+            fig = heatmap_figure(study.name, name, [r for r in rows if r["controller"] == name],
+                                 axes, metric, norm)
             safe = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in str(name))
             written.append(save_figure(fig, folder / f"{metric}_heatmap_{safe}.png",
                                        dpi=dpi))
     return written
+
+
+def _controllers(rows: list[dict[str, Any]]) -> list[Any]:
+    return list(dict.fromkeys(r["controller"] for r in rows)) or ["?"]
+
+
+def _figure(panels: int, width: float, height: float) -> tuple[Any, list]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cols = min(3, max(panels, 1))
+    lines = math.ceil(max(panels, 1) / cols)
+    fig = Figure(figsize=(width * cols, height * lines + 0.6), layout="constrained")
+    FigureCanvasAgg(fig)
+    flat = list(fig.subplots(lines, cols, squeeze=False).ravel())
+    for extra in flat[panels:]:
+        extra.set_visible(False)
+    return fig, flat[:panels]
+
+
+def axes_figure(name: str, rows: list[dict[str, Any]], axes: list, metric: str) -> Any:
+    """The metric against each axis, per controller (see the module doc).
+
+    Args:
+        name: The study's name (for the title).
+        rows: The study's rows (``controller``, ``status``, the axis keys, ``metric``).
+        axes: The study's axes to draw (no ``controller`` axis).
+        metric: The metric column.
+
+    Returns:
+        The ``Figure``: one panel per axis, one legend below them.
+    """
+    fig, panels = _figure(len(axes), 4.2, 3.2)
+    controllers = _controllers(rows)
+    for ax, axis in zip(panels, axes):
+        distinct, numeric = _positions([r[axis.key] for r in rows])
+        place = (lambda v: v) if numeric else distinct.index
+        for c, controller in enumerate(controllers):
+            _draw_controller(ax, axis, [r for r in rows if r["controller"] == controller],
+                             controller, f"C{c % 10}", metric, place, distinct)
+        ax.set_yscale("log")
+        _strip(ax, rows, metric)
+        ax.set_xlabel(axis.key)
+        ax.set_ylabel(_label(metric))
+        if numeric and _log_axis([float(v) for v in distinct]):
+            ax.set_xscale("log")
+            ax.set_xticks(distinct, [_tick(v) for v in distinct])
+            ax.minorticks_off()
+        if not numeric:
+            ax.set_xticks(range(len(distinct)), [str(v) for v in distinct])
+        ax.grid(True, which="both", alpha=0.3)
+    handles, labels = panels[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", fontsize="small",
+               ncol=min(len(handles), LEGEND_COLUMNS), frameon=False)
+    fig.suptitle(f"{name}: {metric} against each axis")
+    return fig
+
+
+def _draw_controller(ax: Any, axis: Any, mine: list[dict[str, Any]], controller: Any,
+                     colour: str, metric: str, place: Any, distinct: list[Any]) -> None:
+    """One controller's dots, worst line and unfinished runs on one axis panel."""
+    ok = [r for r in mine if _finished(r, metric)]
+    bad = [r for r in mine if r.get("status") != "ok"]
+    ax.scatter([place(r[axis.key]) for r in ok], [max(r[metric], FLOOR) for r in ok],
+               s=10, alpha=0.5, color=colour)
+    if axis.kind != "sample":
+        worst = []
+        for v in distinct:
+            vals = [max(r[metric], FLOOR) for r in ok if r[axis.key] == v]
+            worst.append(max(vals) if vals else math.nan)
+        ax.plot([place(v) for v in distinct], worst, "-", color=colour,
+                label=f"{controller} (worst)")
+    else:
+        ax.plot([], [], "o", color=colour, label=str(controller))
+    if bad:  # in the strip at the top of the panel: x in data, y in axes coordinates
+        ax.scatter([place(r[axis.key]) for r in bad], [STRIP[0] + 0.5 * (1.0 - STRIP[0])]
+                   * len(bad), marker="x", color=colour, s=30,
+                   transform=ax.get_xaxis_transform(),
+                   label=f"{controller}: {len(bad)} did not finish")
+
+
+def _strip(ax: Any, rows: list[dict[str, Any]], metric: str) -> None:
+    """Keep the top :data:`STRIP` of a log panel free of data, shaded, for unfinished runs."""
+    from matplotlib.patches import Rectangle
+
+    values = [max(r[metric], FLOOR) for r in rows if _finished(r, metric)] or [1.0]
+    low, high = math.log10(min(values)), math.log10(max(values))
+    span = max(high - low, 1.0)
+    low, high = low - 0.05 * span, high + 0.05 * span
+    top = low + (high - low) / STRIP[0]
+    ax.set_ylim(10.0 ** low, 10.0 ** top)
+    ax.add_patch(Rectangle((0.0, STRIP[0]), 1.0, 1.0 - STRIP[0], transform=ax.transAxes,
+                           facecolor="0.92", edgecolor="none", zorder=0))
+    ax.text(0.01, 0.5 * (1.0 + STRIP[0]), "did not finish", transform=ax.transAxes,
+            fontsize="x-small", color="0.4", va="center")
+
+
+def heatmap_figure(name: str, controller: Any, mine: list[dict[str, Any]], axes: list,
+                   metric: str, norm: Any) -> Any:
+    """One controller's worst metric over each pair of axes, on the study's colour scale.
+
+    Args:
+        name: The study's name (for the title).
+        controller: The controller's name or label.
+        mine: That controller's rows.
+        axes: The study's axes (no ``controller`` axis).
+        metric: The metric column.
+        norm: The shared colour scale (:func:`colour_norm`).
+
+    Returns:
+        The ``Figure``: one panel per pair of axes and one colour bar for all of them.
+    """
+    pairs = list(itertools.combinations(axes, 2))
+    fig, panels = _figure(len(pairs), 4.0, 3.4)
+    art = None
+    for ax, (a, b) in zip(panels, pairs):
+        if a.kind == "sample" or b.kind == "sample":
+            art = _scatter_panel(ax, a, b, mine, metric, norm)
+        else:
+            art = _cell_panel(ax, a, b, mine, metric, norm)
+        ax.set_xlabel(a.key)
+        ax.set_ylabel(b.key)
+    if art is not None:
+        fig.colorbar(art, ax=panels, label=f"worst {_label(metric)}", shrink=0.9)
+    fig.suptitle(f"{name}, {controller}: worst {metric} over the other axes (grey, "
+                 "hatched: some run did not finish)")
+    return fig
+
+
+def _scatter_panel(ax: Any, a: Any, b: Any, mine: list[dict[str, Any]], metric: str,
+                   norm: Any) -> Any:
+    ok = [r for r in mine if _finished(r, metric)]
+    art = ax.scatter([r[a.key] for r in ok], [r[b.key] for r in ok],
+                     c=[max(r[metric], FLOOR) for r in ok], s=14, cmap="viridis", norm=norm)
+    bad = [r for r in mine if r.get("status") != "ok"]
+    ax.scatter([r[a.key] for r in bad], [r[b.key] for r in bad], marker="x", color="0.3",
+               s=20)
+    return art
+
+
+def _cell_panel(ax: Any, a: Any, b: Any, mine: list[dict[str, Any]], metric: str,
+                norm: Any) -> Any:
+    from matplotlib.patches import Rectangle
+
+    xa, _ = _positions([r[a.key] for r in mine])
+    xb, _ = _positions([r[b.key] for r in mine])
+    cell = np.full((len(xb), len(xa)), math.nan)
+    failed = np.zeros((len(xb), len(xa)), dtype=int)
+    for r in mine:
+        i, j = xb.index(r[b.key]), xa.index(r[a.key])
+        if r.get("status") != "ok":
+            failed[i, j] += 1
+        elif _finished(r, metric):
+            cell[i, j] = np.fmax(cell[i, j], max(r[metric], FLOOR))
+    art = ax.imshow(np.ma.masked_where(failed > 0, cell), origin="lower", aspect="auto",
+                    cmap="viridis", norm=norm)
+    for i, j in zip(*np.nonzero(failed)):
+        ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1.0, 1.0, facecolor="0.8",
+                               edgecolor="0.4", hatch="//", linewidth=0.5))
+        ax.text(j, i, f"{failed[i, j]} failed", ha="center", va="center", color="0.1",
+                fontsize="small", bbox={"facecolor": "white", "alpha": 0.7, "pad": 1,
+                                        "linewidth": 0})
+    ax.set_xticks(range(len(xa)), [_tick(v) for v in xa], rotation=30)
+    ax.set_yticks(range(len(xb)), [_tick(v) for v in xb])
+    return art
