@@ -633,6 +633,9 @@ def test_browser_page_controls_pause_play_and_seek(chromium, tmp_path):
         page.click("#vsc-play")
         page.wait_for_function("window.vsc.controls.time() > 3.9", timeout=20000)
         assert page.inner_text("#vsc-play") == "Pause"
+        page.evaluate("viewer.animator.pause(); viewer.animator.seek(0.5)")  # meshcat's own
+        page.wait_for_timeout(100)
+        assert page.inner_text("#vsc-time") == "t = 2.000 s"
 
 
 @needs_browser

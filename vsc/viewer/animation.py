@@ -224,10 +224,15 @@ CONTROLS_JS = """
     var label = document.getElementById("vsc-time");
     if (!play || !scrub || !label) return;
     var t0 = parseFloat(label.getAttribute("data-t0"));
-    function time() { return t0 + animator.time; }
+    function clip() {  // the actions' time: right after a seek too (animator.time lags)
+      var t = 0;
+      animator.actions.forEach(function (a) { t = Math.max(t, a.time); });
+      return t;
+    }
+    function time() { return t0 + clip(); }
     function show() {
       label.textContent = "t = " + time().toFixed(3) + " s";
-      if (document.activeElement !== scrub) scrub.value = animator.time;
+      if (document.activeElement !== scrub) scrub.value = clip();
       play.textContent = animator.playing ? "Pause" : "Play";
     }
     play.addEventListener("click", function () {
