@@ -239,3 +239,132 @@ def test_generated_table_kernels_load_from_the_cache_in_a_later_process(tmp_path
     values = [json.loads(r.stdout.strip().splitlines()[-1])["value"] for r in runs]
     assert values[0] == values[1] and np.isfinite(values[0])
     assert list((tmp_path / "vsc" / "numba").glob("*/stiffness/kernels._table_fg-*.nbi"))
+
+
+# --------------------------------------------------------------------------------------
+# A cache that heals itself: unreadable entries, concurrent writers, an unusable key path.
+# --------------------------------------------------------------------------------------
+
+#: A child process that loads vsc._numba_cache on its own (numba and numpy only, not the
+#: rest of vsc: cheap) and calls the small cached njit functions of the module `tiny` in
+#: the folder argv[1] on the arguments of `CALLS`; it prints, per function, the values and
+#: numba's cache hits and misses. With argv[2] = a file name it first waits for that file
+#: (a start line for concurrent children).
+_TINY_CHILD = """
+import importlib.util, json, os, sys, time
+spec = importlib.util.spec_from_file_location("vsc_numba_cache_alone", {module!r})
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+sys.path.insert(0, sys.argv[1])
+if len(sys.argv) > 2:
+    while not os.path.exists(sys.argv[2]):
+        time.sleep(0.005)
+import numpy as np
+import tiny
+calls = {calls!r}
+out = {{}}
+for name, args in calls:
+    f = getattr(tiny, name)
+    values = [float(np.sum(f(*[eval(a) for a in arg]))) for arg in args]
+    out[name] = {{"values": values, "hits": sum(f.stats.cache_hits.values()),
+                 "misses": sum(f.stats.cache_misses.values())}}
+print(json.dumps(out))
+"""
+
+_TINY_MODULE = '''
+from numba import njit
+
+@njit(cache=True)
+def f1(x):
+    return 2.0 * x + 1.0
+
+@njit(cache=True)
+def f2(x):
+    return x * x - 3.0
+
+@njit(cache=True)
+def f3(x):
+    return x / 4.0 + 0.5
+
+@njit(cache=True)
+def f4(x):
+    return 7.0 - x
+
+@njit(cache=True)
+def f5(x):
+    return x * 0.125
+'''
+
+#: The five unreadable states of a cache entry and how to make each from a good file.
+CORRUPTIONS = {
+    "empty index": (".nbi", lambda data: b""),
+    "truncated index": (".nbi", lambda data: data[: len(data) // 2]),
+    "garbage index": (".nbi", lambda data: b"\x80\x05not a numba index at all" * 8),
+    "empty data": (".nbc", lambda data: b""),
+    "garbage data": (".nbc", lambda data: bytes(range(256)) * 4),
+}
+
+
+def _tiny(tmp_path: Path, calls, start: Path | None = None, spawn: bool = False):
+    """Run the tiny child in `tmp_path` (cache under tmp_path/cache); its JSON and stderr."""
+    folder = tmp_path / "src"
+    folder.mkdir(exist_ok=True)
+    (folder / "tiny.py").write_text(_TINY_MODULE)
+    code = _TINY_CHILD.format(module=str(Path(nc.__file__).resolve()), calls=calls)
+    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    argv = [sys.executable, "-c", code, str(folder)] + ([str(start)] if start else [])
+    if spawn:
+        return subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+    run = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(run.stdout.strip().splitlines()[-1]), run.stderr
+
+
+def test_every_unreadable_cache_entry_is_discarded_and_recompiled(tmp_path):
+    """Each of the 5 corrupt variants is a noted miss, recompiled, rewritten, same value."""
+    names = [f"f{i}" for i in range(1, 6)]
+    calls = [(name, [["1.5"]]) for name in names]
+    clean, _ = _tiny(tmp_path, calls)
+    assert all(clean[name]["misses"] == 1 for name in names)
+    spoilt = {}
+    for name, (variant, (suffix, spoil)) in zip(names, CORRUPTIONS.items()):
+        [path] = (tmp_path / "cache").rglob(f"tiny.{name}-*{suffix}")
+        path.write_bytes(spoil(path.read_bytes()))
+        spoilt[name] = (variant, path)
+    healed, stderr = _tiny(tmp_path, calls)
+    for name, (variant, path) in spoilt.items():
+        assert healed[name]["values"] == clean[name]["values"], variant
+        assert (healed[name]["hits"], healed[name]["misses"]) == (0, 1), variant
+        assert str(path) in stderr, f"{variant}: no note naming {path}"
+    assert stderr.count("vsc: note: ignoring the unreadable numba cache") == 5
+    again, stderr = _tiny(tmp_path, calls)  # healed: every entry loads, no note
+    assert all((again[n]["hits"], again[n]["misses"]) == (1, 0) for n in names)
+    assert "vsc: note" not in stderr
+    assert [again[n]["values"] for n in names] == [clean[n]["values"] for n in names]
+
+
+def test_concurrent_writers_of_one_function_keep_its_index_whole(tmp_path):
+    """Two processes saving different overloads of one function at once: all stay loadable.
+
+    numba reads the index, adds its entry and writes the index back; without the lock two
+    writers can lose each other's entries or pair one's index entry with the other's data
+    file. Afterwards a third process must load every overload with the right value.
+    """
+    signatures = ["1.5", "np.int64(3)", "np.float32(2.5)", "np.ones(3)", "np.ones(3, np.float32)",
+                  "np.ones((2, 2))", "np.int32(5)", "np.arange(4)", "np.ones(2, np.int32)",
+                  "np.ones(5)[::2]"]
+    start = tmp_path / "start"
+    children = [_tiny(tmp_path, [("f1", [[s] for s in order])], start=start, spawn=True)
+                for order in (signatures, signatures[::-1])]
+    time.sleep(2.0)  # both are waiting at the start line
+    start.write_text("go")
+    for child in children:
+        out, err = child.communicate(timeout=300)
+        assert child.returncode == 0, err[-3000:]
+    loaded, stderr = _tiny(tmp_path, [("f1", [[s] for s in signatures])])
+    expected = [float(np.sum(2.0 * eval(s) + 1.0)) for s in signatures]  # noqa: S307
+    assert np.allclose(loaded["f1"]["values"], expected, rtol=1e-6)
+    assert (loaded["f1"]["hits"], loaded["f1"]["misses"]) == (len(signatures), 0)
+    assert "vsc: note" not in stderr
+    assert not list((tmp_path / "cache").rglob("*.tmp.*"))

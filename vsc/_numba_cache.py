@@ -32,10 +32,26 @@ Each key directory holds a marker file (:data:`MARKER`) written by vsc; :func:`p
 removes old key directories, only ones with the marker, keeping the :data:`KEEP` most
 recently used (and any used in the last :data:`RECENT` seconds). Nothing vsc did not write
 is ever deleted. Functions outside the vsc package keep numba's own locators.
+
+If the chosen key directory cannot be used (say ``<base>/<key>`` is a file), vsc notes it on
+stderr and uses the temporary base instead; if that fails too, vsc's functions are compiled
+and not cached. A function of the vsc package is never cached next to its source file (in
+site-packages or the source tree), which numba's own locators would do.
+
+The cache heals itself (:class:`HealingCacheFile`, which replaces numba's
+``IndexDataCacheFile`` in this process, for every cached function): an index (``.nbi``) or
+data (``.nbc``) file that cannot be read (empty, truncated, garbage) is reported on stderr
+with its path and treated as a miss, so the function is recompiled and the entry rewritten;
+a cache that cannot be written (read-only, full disk) is noted and the run goes on. numba
+writes each file to a temporary name and renames it; vsc also holds a lock
+(``fcntl.flock`` on :data:`LOCK` in the cache folder; shared to load, exclusive to save), so
+two processes saving overloads of one function cannot pair one's index with the other's
+data file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -48,11 +64,14 @@ import numba
 import numpy as np
 from numba.core import caching, config
 
-__all__ = ["KEEP", "MARKER", "PRECOMPILED", "RECENT", "VscCacheLocator", "cache_base",
-           "cache_dir", "prune", "seed", "source_key"]
+__all__ = ["KEEP", "LOCK", "MARKER", "PRECOMPILED", "RECENT", "HealingCacheFile",
+           "VscCacheLocator", "cache_base", "cache_dir", "prune", "seed", "source_key",
+           "temp_base", "usable_dir"]
 
 #: Name of the file that marks a directory as written by vsc (only those are pruned).
 MARKER = "vsc-numba-cache.txt"
+#: Name of the lock file vsc keeps in each cache folder (see :class:`HealingCacheFile`).
+LOCK = ".vsc-numba-cache.lock"
 #: Number of key directories :func:`prune` keeps (the most recently used).
 KEEP = 4
 #: Key directories used less than this long ago [s] are never pruned (another process may
@@ -106,8 +125,35 @@ def cache_base() -> Path:
     base = user / "vsc" / "numba"
     if _writable(base):
         return base
+    return temp_base()
+
+
+def temp_base() -> Path:
+    """The last-resort base folder, ``<tempdir>/vsc-numba-cache-<uid>``."""
     uid = os.getuid() if hasattr(os, "getuid") else "user"
     return Path(tempfile.gettempdir()) / f"vsc-numba-cache-{uid}"
+
+
+def usable_dir(directory: Path) -> bool:
+    """Whether ``directory`` is (or can be made) a folder in which files can be created.
+
+    Args:
+        directory: The folder.
+
+    Returns:
+        False if it is a file, cannot be created, or refuses a new file.
+    """
+    return _writable(directory) and directory.is_dir()
+
+
+def _note(message: str) -> None:
+    """One line on stderr, once per process for each message."""
+    if message not in _NOTED:
+        _NOTED.add(message)
+        print(f"vsc: note: {message}", file=sys.stderr, flush=True)
+
+
+_NOTED: set[str] = set()
 
 
 def cache_dir(key: str | None = None, base: Path | None = None) -> Path:
@@ -226,14 +272,100 @@ class VscCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocat
         """The content key of vsc's sources (not the file's mtime and size)."""
         return _KEY
 
+    def ensure_cache_path(self) -> None:
+        """Create the cache folder if possible; an unusable one only means no caching.
+
+        numba's own locators would otherwise take over and write next to vsc's sources.
+        """
+        try:
+            super().ensure_cache_path()
+        except OSError:
+            _note(f"numba cache folder {self._cache_path} is not writable; vsc's compiled "
+                  "code in it is not cached in this process")
+
     @classmethod
     def from_function(cls, py_func, py_file: str):
-        """A locator for functions in vsc's own files, None for any other (numba's turn)."""
+        """A locator for functions in vsc's own files, None for any other (numba's turn).
+
+        A vsc function always gets this locator, even when its folder cannot be written
+        (then it is compiled and not cached), never one of numba's in-tree locators.
+        """
         try:
             Path(py_file).resolve().relative_to(PACKAGE)
         except (ValueError, OSError):
             return None
-        return super().from_function(py_func, py_file)
+        locator = cls(py_func, py_file)
+        locator.ensure_cache_path()
+        return locator
+
+
+@contextlib.contextmanager
+def _locked(folder: str, exclusive: bool):
+    """Hold ``fcntl.flock`` on the folder's :data:`LOCK` file (no lock where impossible)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: numba's atomic renames only
+        yield
+        return
+    try:
+        handle = open(os.path.join(folder, LOCK), "a+b")  # noqa: SIM115 - closed below
+    except OSError:  # a missing or read-only folder: nothing is written there anyway
+        yield
+        return
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        except OSError:  # a file system without locks (some network mounts)
+            pass
+        yield  # closing the file releases the lock
+
+
+class HealingCacheFile(caching.IndexDataCacheFile):
+    """numba's index/data cache file that survives unreadable entries and concurrent writers.
+
+    Loading an index or data file that cannot be unpickled (empty, truncated, garbage, of
+    another numba) is a cache miss with a note on stderr naming the file; the function is
+    then recompiled and its entry rewritten (numba replaces files atomically). A save that
+    fails with an OS error (read-only folder, full disk) is a note, not a failure. Loads
+    hold a shared lock and saves an exclusive one on the folder's :data:`LOCK` file.
+    """
+
+    def _load_index(self) -> dict:
+        try:
+            return super()._load_index()  # a missing index is {} there
+        except Exception as exc:  # noqa: BLE001 - whatever unpickling raises
+            _note(f"ignoring the unreadable numba cache index {self._index_path} "
+                  f"({type(exc).__name__}: {exc}); recompiling")
+            return {}
+
+    def _load_data(self, name: str):
+        try:
+            return super()._load_data(name)
+        except FileNotFoundError:
+            return None  # removed while the index still names it: numba's own miss
+        except Exception as exc:  # noqa: BLE001 - whatever unpickling raises
+            _note(f"ignoring the unreadable numba cache file {self._data_path(name)} "
+                  f"({type(exc).__name__}: {exc}); recompiling")
+            return None
+
+    def load(self, key):
+        """The cached data of ``key``, or None (a miss) if absent or unreadable."""
+        with _locked(self._cache_path, exclusive=False):
+            return super().load(key)
+
+    def save(self, key, data) -> None:
+        """Save ``key``'s entry (index, then data) under the exclusive lock; OS errors noted."""
+        try:
+            with _locked(self._cache_path, exclusive=True):
+                super().save(key, data)
+        except OSError as exc:
+            _note(f"cannot write the numba cache in {self._cache_path} ({exc}); the "
+                  "compiled code is not cached")
+
+    def flush(self) -> None:
+        """Empty the index (numba's ``cache.flush()``), under the exclusive lock."""
+        with _locked(self._cache_path, exclusive=True):
+            super().flush()
 
 
 _KEY = source_key()
@@ -243,13 +375,26 @@ _ROOT: Path | None = None
 def _root() -> Path:
     """This process's key directory, created (and old ones pruned) on first use.
 
+    A key path that is not a writable folder (a file, say) is replaced by the same key
+    under :func:`temp_base`, with a note on stderr.
+
     An empty one is seeded from the wheel's precompiled kernels (:func:`seed`) unless
     ``VSC_NO_PRECOMPILE`` is set (to anything but ``0``), as at build time.
     """
     global _ROOT
     if _ROOT is None:
         base = cache_base()
-        _ROOT = cache_dir(_KEY, base)
+        root = cache_dir(_KEY, base)
+        if not usable_dir(root):
+            fallback = temp_base()
+            if fallback != base:
+                _note(f"numba cache folder {root} is not a writable folder; using "
+                      f"{fallback / _KEY} instead")
+                base, root = fallback, cache_dir(_KEY, fallback)
+            if not usable_dir(root):
+                _note(f"numba cache folder {root} is not a writable folder either; vsc's "
+                      "compiled code is not cached in this process")
+        _ROOT = root
         if os.environ.get("VSC_NO_PRECOMPILE", "") in ("", "0"):
             seed(_ROOT)
         prune(base, current=_ROOT)
@@ -259,3 +404,5 @@ def _root() -> Path:
 _LOCATORS = getattr(_CACHE_IMPL, "_locator_classes", None)
 if isinstance(_LOCATORS, list) and VscCacheLocator not in _LOCATORS:
     _LOCATORS.insert(0, VscCacheLocator)  # else: a numba without this hook keeps its own
+if getattr(caching, "IndexDataCacheFile", None) is HealingCacheFile.__base__:
+    caching.IndexDataCacheFile = HealingCacheFile  # numba's Cache builds one per function
