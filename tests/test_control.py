@@ -17,7 +17,9 @@ from vsc.control import (
 from vsc.control.linearization import Linearizer
 from vsc.exceptions import (
     IncompatibleControllerError,
+    NonFiniteError,
     ReferenceSmoothnessError,
+    ShapeError,
     SingularDecouplingError,
     StiffnessRangeError,
 )
@@ -321,3 +323,58 @@ def test_paper_gains_are_default():
     q_ref, k_ref = two_link_refs()
     ctrl = DynamicFeedbackLinearization(plant, q_ref, k_ref)
     np.testing.assert_allclose(ctrl.gains.position, paper_gains(2).position)
+
+
+# --------------------------------------------------------------------------------------
+# The state a law is called at: a wrong length or a non-finite entry is named as such.
+# --------------------------------------------------------------------------------------
+
+#: A bundled scenario (and a controller table replacing its own) for every registered law.
+_LAW_SCENARIOS = {"dynamic_fl": ("fig2", None), "static_fl": ("antagonistic", None),
+                  "motor_pd": ("fig2_baseline", None), "sampled_data": ("fig2_digital", None),
+                  "feedforward": ("fig2", {"type": "feedforward"})}
+
+
+def _built_controller(kind: str):
+    """The controller of kind ``kind`` and the initial state of its scenario."""
+    from vsc.scenario import Scenario, bundled_scenario_path
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    name, table = _LAW_SCENARIOS[kind]
+    data = tomllib.loads(bundled_scenario_path(name).read_text(encoding="utf-8"))
+    if table is not None:
+        data["controller"] = table
+    _, controller, x0, _ = Scenario.from_dict(data).build()
+    return controller, x0
+
+
+def test_every_law_is_covered_by_the_state_checks():
+    """The table below names a scenario for each registered controller."""
+    from vsc.control import CONTROLLERS
+
+    assert set(_LAW_SCENARIOS) == set(CONTROLLERS)
+
+
+@pytest.mark.parametrize("kind", sorted(_LAW_SCENARIOS))
+def test_a_law_called_at_a_wrong_length_state_names_the_expected_shape(kind):
+    """ctrl(t, x0[:4]) raises ShapeError naming the (6n,) length, not a reshape error."""
+    controller, x0 = _built_controller(kind)
+    n = controller.n
+    assert type(controller).name == kind
+    for bad in (x0[:4], np.append(x0, 0.0), x0.reshape(6, n)):
+        with pytest.raises(ShapeError, match=rf"state x at t = 0.5 s .*expected \({6 * n},\)"):
+            controller(0.5, bad)
+
+
+@pytest.mark.parametrize("kind", sorted(_LAW_SCENARIOS))
+def test_a_law_called_at_a_non_finite_state_says_so(kind):
+    """A NaN or infinite state entry is a NonFiniteError naming it (not a singular matrix)."""
+    controller, x0 = _built_controller(kind)
+    for index, value in ((1, np.nan), (len(x0) - 1, np.inf)):
+        x = x0.copy()
+        x[index] = value
+        with pytest.raises(NonFiniteError, match=rf"state x at t = 0 s .*\[{index}\]"):
+            controller(0.0, x)

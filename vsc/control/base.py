@@ -6,7 +6,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from vsc._validation import check_plant, check_reference
+from vsc._validation import as_array, check_plant, check_reference
 from vsc.exceptions import ArgumentTypeError, ParameterError, ReferenceSmoothnessError
 
 
@@ -142,6 +142,23 @@ class Controller(ABC):
     @abstractmethod
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The input u = [τ; u_k] at time t [s] and state x, shape ``(2n,)``."""
+
+    def checked_state(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The state a law is evaluated at, as a new float64 ``(6n,)`` array.
+
+        Every ``__call__`` starts with it, so a wrong-length or non-finite state is named
+        as such (not as a reshape error or a singular decoupling matrix).
+
+        Args:
+            t: Time in [s] (for the message).
+            x: State ``[q, q̇, θ, θ̇, s, ṡ]``, shape ``(6n,)``.
+
+        Raises:
+            ShapeError: If x is not ``(6n,)``.
+            NonFiniteError: If x has NaN or infinite entries.
+            ParameterError: If x is not made of real numbers.
+        """
+        return as_array(f"state x at t = {float(t):.9g} s", x, (6 * self.n,))
 
     def compiled_law(self):
         """The constants of this law for the compiled loop (a numba NamedTuple), or None.

@@ -122,9 +122,9 @@ class MotorPDController(Controller):
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The PD + feedforward input at time t [s] and state x."""
         n = self.n
+        x = self.checked_state(t, x)
         qd, kd = self.reference_derivatives(t)
         ff = compute_feedforward(self.plant, qd, kd, time=t)
-        x = np.array(x, dtype=float, order="C")
         gamma = np.zeros(n)
         if not self._constant:
             gamma[:] = self.plant.stiffness.dynamics(x[:n], x[2 * n:3 * n], x[4 * n:5 * n],

@@ -86,6 +86,7 @@ class FeedbackLinearizationController(Controller):
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Law (23)/(30) with the outer loop (35), at time t [s] and state x."""
+        x = self.checked_state(t, x)
         qd, kd = self.reference_derivatives(t)
         terms = self.linearizer.terms(x)
         z_q = np.stack([terms.q, terms.dq, terms.ddq, terms.d3q])

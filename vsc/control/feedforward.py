@@ -313,7 +313,8 @@ class FeedforwardController(Controller):
         return compute_feedforward(self.plant, qd, kd, time=t)
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
-        """The nominal input u_d(t); the state is not used."""
+        """The nominal input u_d(t); the state is only checked (shape, finite)."""
+        self.checked_state(t, x)
         return self.feedforward(t).input()
 
     def compiled_law(self) -> FeedforwardLaw:

@@ -208,7 +208,7 @@ class SampledDataController(Controller):
         from vsc.simulation import _nb_control as C
         from vsc.simulation.compiled import _failure
 
-        x = np.ascontiguousarray(x, dtype=float)
+        x = self.checked_state(t, x)
         u = np.empty(2 * self.n)
         err_x, info, bad = self._scratch
         law = self._setup.law
