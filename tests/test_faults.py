@@ -416,3 +416,84 @@ def test_plot_and_page_never_replace_a_users_file(tmp_path, capsys, command):
     assert "--force" in one_error_line(capsys.readouterr().err)
     assert main(argv + ["--force"]) == 0
     assert hidden(tmp_path) == []
+
+
+# ------------------------------------------------------------------- single runs
+
+def _variant(folder: Path, base: str, name: str, edit) -> Path:
+    """A bundled scenario cut to 0.05 s, renamed and changed by ``edit(text) -> text``."""
+    text = bundled_scenario_path(base).read_text(encoding="utf-8")
+    text = text.replace(f'name = "{base}"', f'name = "{name}"')
+    text = re.sub(r"(?m)^duration = 12\.0", "duration = 0.05", text)
+    path = folder / f"{name}.toml"
+    path.write_text(edit(text), encoding="utf-8")
+    return path
+
+
+#: Single-run faults of the fault campaign: (bundled base, edit, what the one line says).
+SINGLE_RUN_CASES = {
+    "dt_1e-300": ("fig2", lambda t: re.sub(r"(?m)^dt = 2\.5e-3", "dt = 1e-300", t),
+                  [r"dt = 1e-300: must be in \[5e-08, 0\.005\] s", "RK4 steps"]),
+    "perturbation_1e6": ("fig2", lambda t: t + "perturbation = 1e6\n",
+                         [r"\[initial\.perturbation\]", "not physical",
+                          r"deflection q - theta = 1e\+06 rad", "outside the device's range"]),
+    "plant_stiffness_1e-6": ("fig2", lambda t: t + "\n[plant]\nstiffness = 1e-6\n",
+                             [r"\[plant\.stiffness\]", r"\[1\.32e-05, 0\.0004\]",
+                              r"a factor in \[0\.15, 3\.788\] keeps every joint's"]),
+    "encoder_counts_1": ("fig2_digital", lambda t: t + "\n[sensing]\nencoder_counts = 1\n",
+                         [r"\[sensing\.encoder_counts\]", ">= 256", "quantum"]),
+    "delay_1000": ("fig2_digital", lambda t: t + "\n[sensing]\ndelay = 1000\n",
+                   [r"sensing\.delay = 1000: must be an integer in \[0, 49\]",
+                    "50 periods"]),
+}
+
+
+@pytest.mark.parametrize("case", list(SINGLE_RUN_CASES))
+def test_a_single_run_fault_is_one_clear_line_before_the_run(tmp_path, capsys, case):
+    """Each case ends in exit 2 and one line naming the key and what is valid; no output."""
+    base, edit, says = SINGLE_RUN_CASES[case]
+    scenario = _variant(tmp_path, base, case.replace(".", "_"), edit)
+    out = tmp_path / "out"
+    rc = main(["simulate", str(scenario), "--out", str(out), "--no-progress", "--no-html",
+               "--no-plot"])
+    captured = capsys.readouterr()
+    assert rc == 2, captured.err
+    line = one_error_line(captured.err)
+    for pattern in says:
+        assert re.search(pattern, line), (pattern, line)
+    assert "max position error" not in captured.out
+    assert not out.exists() and hidden(tmp_path) == []
+
+
+def test_the_valid_stiffness_factors_named_are_valid(tmp_path):
+    """The [plant] stiffness range the error names is the range that builds (edges inside)."""
+    from vsc.scenario import load_scenario
+
+    def build(factor: float):
+        return load_scenario(_variant(tmp_path, "fig2", "factor", lambda t: t + (
+            f"\n[plant]\nstiffness = {factor!r}\n"))).build()
+
+    for factor in (0.151, 3.78):
+        build(factor)
+    for factor in (0.149, 3.79):
+        with pytest.raises(vsc.exceptions.ScenarioError, match=r"\[plant\.stiffness\]"):
+            build(factor)
+
+
+def test_the_step_count_bound_of_the_api(tmp_path):
+    """simulate() refuses dt and substeps beyond the bound with the range, before any work."""
+    from vsc.exceptions import ParameterError
+    from vsc.scenario import load_scenario
+    from vsc.simulation import simulate
+
+    plant, controller, x0, _ = load_scenario("fig2").build()
+    with pytest.raises(ParameterError, match=r"dt = 1e-12: must be in \[1\.2e-08, 0\.001\] s "
+                       r"for this 12 s run"):
+        simulate(plant, controller, 12.0, x0, dt=1e-12, sample_period=1e-3)
+    with pytest.raises(ParameterError, match=r"substeps = 1000000: must be an integer in "
+                       r"\[1, 100000\]"):
+        simulate(plant, controller, 1.0, x0, substeps=10**6)
+    with pytest.raises(ParameterError, match="sensing.delay = 5: must be an integer in "
+                       r"\[0, 4\]"):
+        simulate(plant, controller, 0.005, x0, mode="sampled", control_period=1e-3,
+                 sensing={"delay": 5})

@@ -233,6 +233,29 @@ class StiffnessRangeError(VscError, ValueError):
         )
 
 
+class DeflectionRangeError(VscError, ValueError):
+    """A state whose joint spring is deflected further than any physical spring can be.
+
+    Attributes:
+        joint: The joint's index or name.
+        deflection: The spring deflection q − θ in [rad].
+        limit: The largest valid |q − θ| in [rad].
+        time: The time in [s] of the state, if known.
+    """
+
+    def __init__(self, joint: Any, deflection: float, limit: float,
+                 time: float | None = None):
+        self.joint = joint
+        self.deflection = float(deflection)
+        self.limit = float(limit)
+        self.time = time
+        when = f" at t = {time:.6g} s" if time is not None else ""
+        super().__init__(
+            f"joint {joint!r} spring deflection q - theta = {self.deflection:.6g} rad{when}: "
+            f"must be within +-{self.limit:.4g} rad (half a turn); the state is outside "
+            "the device's range, physically impossible for its spring")
+
+
 class ReferenceSmoothnessError(VscError, ValueError):
     """A reference that cannot supply the derivatives a controller needs.
 

@@ -24,6 +24,7 @@ from vsc.arm import load_vsa_file
 from vsc.dynamics import RigidBodyDynamics
 from vsc.dynamics.compiled import compiled_model, nb_forward_dynamics
 from vsc.exceptions import (
+    DeflectionRangeError,
     ModelTypeError,
     NonFiniteError,
     ParameterError,
@@ -114,6 +115,10 @@ class State(NamedTuple):
     s: np.ndarray
     ds: np.ndarray
 
+
+#: Largest spring deflection |q − θ| of a physical state [rad] (half a turn): checked on
+#: initial states (:meth:`VariableStiffnessArm.check_state`).
+MAX_DEFLECTION: float = float(np.pi)
 
 _KEYS = ("motor_inertia", "motor_damping", "link_damping", "stiffness_min", "stiffness_max")
 #: Optional actuator limits of a VSA file: |τ| <= torque_max [N m] and
@@ -493,7 +498,11 @@ class VariableStiffnessArm:
         return self._low.copy(), self._high.copy()
 
     def check_state(self, x: np.ndarray, time: float | None = None) -> None:
-        """Raise if a state is not finite or its joint stiffness leaves the valid range.
+        """Raise if a state is not finite, not physical or its stiffness leaves the range.
+
+        A state is not physical when a joint spring is deflected by more than
+        :data:`MAX_DEFLECTION` (half a turn); the arm then starts far outside any range
+        a device can reach, which no step or gain can fix.
 
         Args:
             x: State, shape ``(6n,)``.
@@ -502,6 +511,7 @@ class VariableStiffnessArm:
         Raises:
             ShapeError: If x has the wrong shape.
             NonFiniteError: If x has NaN or infinite entries.
+            DeflectionRangeError: If some |q − θ| exceeds :data:`MAX_DEFLECTION`.
             StiffnessRangeError: If some σ ≤ 0 or σ is outside :meth:`stiffness_bounds`.
         """
         arr = as_float_array("x", x)
@@ -512,6 +522,12 @@ class VariableStiffnessArm:
             name = "x" if time is None else f"x at t = {time:.6g} s"
             raise NonFiniteError(name, bad)
         st = self.split(arr)
+        deflection = st.q - st.theta
+        beyond = np.flatnonzero(np.abs(deflection) > MAX_DEFLECTION)
+        if beyond.size:
+            i = int(beyond[0])
+            raise DeflectionRangeError(self.joint_names[i], deflection[i], MAX_DEFLECTION,
+                                       time=time)
         sigma = self.stiffness.joint_stiffness(st.q, st.theta, st.s)
         low, high = self.stiffness_bounds()
         out = ~(sigma > 0.0) | (sigma < low) | (sigma > high)

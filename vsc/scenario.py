@@ -154,15 +154,18 @@ both modes). The applied input is saturated; the results log where (``tau_satura
 ``[sensing]`` (optional, ``mode = "sampled"`` only: what the controller sees at its
 control instants, see :mod:`vsc.simulation.sensing`; the plant integrates the true state):
 
-- ``encoder_counts`` (integer >= 1, default: exact): counts per revolution of the q and θ
-  encoders (positions quantised to 2π/counts [rad]).
+- ``encoder_counts`` (integer >= 256, default: exact): counts per revolution of the q and
+  θ encoders (positions quantised to 2π/counts [rad]; fewer counts are refused: the
+  quantum would exceed the tracking errors, see
+  :data:`vsc.simulation.sensing.MIN_ENCODER_COUNTS`).
 - ``stiffness_noise`` (number >= 0, default 0): standard deviation of Gaussian noise on
   the measured stiffness slot s [N m/rad for linear springs].
 - ``velocity`` (``"true"`` (default) or ``"difference"``): velocities as they are, or a
   backward difference of the measured positions through a first-order low-pass.
 - ``velocity_filter`` (number [rad/s] > 0, default inf: no filter): that low-pass's
   cut-off.
-- ``delay`` (integer >= 0, default 0): computation delay in control periods.
+- ``delay`` (integer >= 0, default 0): computation delay in control periods; it must be
+  shorter than the run (fewer periods than ``duration / control_period``).
 - ``seed`` (integer >= 0, default 0): seed of the noise.
 """
 
@@ -194,17 +197,24 @@ from vsc.arm import load_arm, load_vsa_file
 from vsc.control import CONTROLLERS, care_gains, initial_state, paper_gains, pole_placement_gains
 from vsc.control.gains import CONVENTIONS
 from vsc.exceptions import (
+    DeflectionRangeError,
     GainError,
     NonFiniteError,
     ParameterError,
     ScenarioError,
     ShapeError,
+    StiffnessRangeError,
     VscError,
 )
 from vsc.model import PERTURBATION_KEYS, VariableStiffnessArm, VsaParameters, perturbed_plant
 from vsc.references import REFERENCE_TYPES, Stack, TimeScaled, reference_from_dict
 from vsc.simulation import METHODS, MODES, simulate
-from vsc.simulation.sensing import SENSING_KEYS, VELOCITY_ESTIMATORS
+from vsc.simulation.sensing import (
+    ENCODER_COUNTS_REASON,
+    MIN_ENCODER_COUNTS,
+    SENSING_KEYS,
+    VELOCITY_ESTIMATORS,
+)
 from vsc.simulation.simulate import DEFAULT_SAMPLE_PERIOD
 from vsc.stiffness.registry import kinds
 
@@ -839,9 +849,49 @@ class Scenario:
                 x0 = np.array(x0, dtype=float)
                 x0[:n] += as_vector("initial.perturbation", init["perturbation"], n)
             plant.check_state(x0, 0.0)
+        except StiffnessRangeError as exc:
+            if "stiffness" in self.plant:  # the scaled range, not the initial state, is off
+                raise check.error("plant.stiffness", self._stiffness_factor_reason(
+                    plant, k_ref, params, exc)) from exc
+            raise check.error("initial", _message(exc)) from exc
+        except DeflectionRangeError as exc:
+            key = "initial.perturbation" if "perturbation" in init else "initial"
+            raise check.error(key, f"the initial state is not physical: {_message(exc)}"
+                              + ("; [initial] perturbation is added to the link positions "
+                                 "q (in [rad]) with the motors where they are" if
+                                 "perturbation" in init else "")) from exc
         except VscError as exc:
             raise check.error("initial", _message(exc)) from exc
         return x0
+
+    def _stiffness_factor_reason(self, plant: Any, k_ref: Any, params: Any,
+                                 exc: StiffnessRangeError) -> str:
+        """Why ``[plant] stiffness`` leaves the initial stiffness outside the device's range.
+
+        The factor c scales each joint's range [σ_min, σ_max] to [c σ_min, c σ_max]; its
+        initial stiffness σ₀ (σ_d(0), or ``[initial] k``) is inside for c in
+        [σ₀ / σ_max, σ₀ / σ_min], and every joint's for the intersection.
+        """
+        n = plant.n
+        factor = np.broadcast_to(np.asarray(self.plant["stiffness"], float), (n,))
+        low, high = (np.asarray(b, float) / factor for b in plant.stiffness_bounds())
+        if self.initial["from_reference"] and k_ref is not None:
+            sigma0 = np.asarray(k_ref.evaluate(0.0, 0)[0], float)
+        else:
+            sigma0 = np.broadcast_to(np.asarray(self.initial.get(
+                "k", params.stiffness_nominal), float), (n,))
+        lowest, highest = sigma0 / high, sigma0 / low
+        valid = (f"a factor in [{lowest.max():.4g}, {highest.min():.4g}] keeps every "
+                 "joint's inside" if lowest.max() <= highest.min() else
+                 "no single factor keeps every joint's inside; per joint: " + ", ".join(
+                     f"[{a:.4g}, {b:.4g}]" for a, b in zip(lowest, highest)))
+        names = list(plant.joint_names)
+        i = names.index(exc.joint) if exc.joint in names else int(exc.joint)
+        return (f"[plant] stiffness = {self.plant['stiffness']!r} scales the device's "
+                f"stiffness range, here joint {exc.joint!r}'s [{low[i]:.6g}, "
+                f"{high[i]:.6g}] N m/rad, to [{exc.low:.6g}, {exc.high:.6g}] "
+                f"N m/rad, which leaves out its initial stiffness {exc.value:.6g} N m/rad; "
+                f"{valid} (initial stiffness {np.round(sigma0, 6).tolist()} N m/rad)")
 
 
 # --------------------------------------------------------------------------------------
@@ -1104,10 +1154,14 @@ def _check_sensing(check: _Checker, table: dict[str, Any], mode: str) -> dict[st
         dotted = f"sensing.{key}"
         if key == "velocity":
             out[key] = check.string(value, dotted, VELOCITY_ESTIMATORS)
-        elif key in ("encoder_counts", "delay", "seed"):
-            low = 1 if key == "encoder_counts" else 0
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise check.error(dotted, f"{value!r} must be an integer >= {low}")
+        elif key == "encoder_counts":
+            if (isinstance(value, bool) or not isinstance(value, int)
+                    or value < MIN_ENCODER_COUNTS):
+                raise check.error(dotted, f"{value!r} must be {ENCODER_COUNTS_REASON}")
+            out[key] = value
+        elif key in ("delay", "seed"):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise check.error(dotted, f"{value!r} must be an integer >= 0")
             out[key] = value
         elif key == "stiffness_noise":
             out[key] = check.number(value, dotted, nonnegative=True)

@@ -902,7 +902,9 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     bounds = plant.stiffness_bounds()
     if mode == "continuous":
         S = count - 1
-        per_chunk = max(1, int(round(CHUNK_DURATION / max(samples[1] - samples[0], 1e-300))))
+        per_chunk = max(1, min(int(round(CHUNK_DURATION / max(samples[1] - samples[0],
+                                                                1e-300))),
+                               CHUNK_STEPS // steps))  # bounds the stage tables' memory
         per_block = max(per_chunk, CHUNK_STEPS // steps)
         b0 = 0
         while b0 < S:

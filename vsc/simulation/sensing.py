@@ -38,14 +38,26 @@ import numpy as np
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.exceptions import ParameterError
 
-__all__ = ["SENSING_KEYS", "VELOCITY_ESTIMATORS", "SensingSettings", "delay_input",
-           "measure", "sensing_arrays", "sensing_settings"]
+__all__ = ["ENCODER_COUNTS_REASON", "MIN_ENCODER_COUNTS", "SENSING_KEYS",
+           "VELOCITY_ESTIMATORS", "SensingSettings", "check_delay", "delay_input", "measure",
+           "sensing_arrays", "sensing_settings"]
 
 #: Keys of :class:`SensingSettings` (and of a scenario's ``[sensing]`` table).
 SENSING_KEYS: tuple[str, ...] = ("encoder_counts", "stiffness_noise", "velocity",
                                  "velocity_filter", "delay", "seed")
 #: The velocity estimators.
 VELOCITY_ESTIMATORS: tuple[str, ...] = ("true", "difference")
+#: Fewest encoder counts per revolution: 256 counts are a quantum 2π/256 ≈ 0.025 rad
+#: (1.4°). A coarser encoder measures steps larger than the position errors the laws
+#: track (1e-3 rad and below) and a sizeable fraction of the motions themselves (tenths
+#: of a radian), so such a run shows the quantisation, not the controller.
+MIN_ENCODER_COUNTS: int = 256
+#: Why :data:`MIN_ENCODER_COUNTS` (for the error messages).
+ENCODER_COUNTS_REASON: str = (
+    f"an integer >= {MIN_ENCODER_COUNTS} counts per revolution, or none (exact positions): "
+    f"below it the quantum 2π/counts exceeds {2 * math.pi / MIN_ENCODER_COUNTS:.3g} rad, "
+    "coarser than the tracking errors (1e-3 rad and below) and a sizeable part of the "
+    "motions, so the run would show the quantisation, not the controller")
 
 
 @dataclass(frozen=True)
@@ -53,8 +65,8 @@ class SensingSettings:
     """The sensors of a sampled-mode run (defaults: ideal, the true state).
 
     Attributes:
-        encoder_counts: Counts per revolution of the q and θ encoders (int >= 1), or None
-            for exact positions.
+        encoder_counts: Counts per revolution of the q and θ encoders (int >=
+            :data:`MIN_ENCODER_COUNTS`), or None for exact positions.
         stiffness_noise: Standard deviation of the noise on the measured s [N m/rad for
             linear springs; the units of s], >= 0.
         velocity: ``"true"`` or ``"difference"`` (filtered backward difference).
@@ -77,9 +89,8 @@ class SensingSettings:
     def __post_init__(self) -> None:
         counts = self.encoder_counts
         if counts is not None and (isinstance(counts, bool) or int(counts) != counts
-                                   or counts < 1):
-            raise ParameterError("encoder_counts", counts, "an integer >= 1 (counts per "
-                                 "revolution) or None (exact positions)")
+                                   or counts < MIN_ENCODER_COUNTS):
+            raise ParameterError("encoder_counts", counts, ENCODER_COUNTS_REASON)
         noise = float(self.stiffness_noise)
         if not (math.isfinite(noise) and noise >= 0.0):
             raise ParameterError("stiffness_noise", self.stiffness_noise, "a finite number "
@@ -143,6 +154,29 @@ def sensing_settings(value: Any) -> SensingSettings | None:
     if unknown:
         raise ParameterError("sensing", unknown, f"keys of {list(SENSING_KEYS)}")
     return SensingSettings(**value)
+
+
+def check_delay(sensing: SensingSettings | None, duration: float,
+                control_period: float) -> None:
+    """Refuse a delay of as many control periods as the run has, or more.
+
+    Args:
+        sensing: The settings (None: ideal).
+        duration: Simulated time in [s].
+        control_period: The hold interval T in [s].
+
+    Raises:
+        ParameterError: Named ``sensing.delay``, with the valid range.
+    """
+    if sensing is None or sensing.delay == 0:
+        return
+    periods = max(1, math.ceil(duration / control_period - 1e-9))
+    if sensing.delay >= periods:
+        raise ParameterError("sensing.delay", sensing.delay, (
+            f"an integer in [0, {periods - 1}] control periods for this {duration:.6g} s run "
+            f"of {periods} periods of {control_period:.6g} s: with a longer delay no input "
+            "computed from a measurement is ever applied (the whole run holds the first "
+            "input)"))
 
 
 def sensing_arrays(sensing: SensingSettings | None, n: int, points: int) -> tuple:

@@ -63,13 +63,27 @@ from vsc.simulation.integrators import (
 )
 from vsc.simulation.progress import ProgressBar
 from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
-from vsc.simulation.sensing import delay_input, measure, sensing_arrays, sensing_settings
+from vsc.simulation.sensing import (
+    check_delay,
+    delay_input,
+    measure,
+    sensing_arrays,
+    sensing_settings,
+)
 
 #: Default RK4 step is ``STEP_FACTOR / ω_max`` (ω_max the fastest open-loop mode) [rad].
 #: At ω h = 0.25 RK4 loses a fraction (ω h)⁶/72 ≈ 3.4e-6 of an undamped mode's energy per
 #: step and its phase drifts by (ω h)⁵/120 ≈ 8e-6 rad per step; at ω h = 0.5 these are 64
 #: and 32 times larger (≈ 7 % of the motor-mode energy lost in 0.05 s on the two-link arm).
 STEP_FACTOR: float = 0.25
+
+#: Most RK4 steps a run may take (``dt`` or ``substeps`` asking for more is refused before
+#: the run, with the valid range): beyond that a run is hours of computing, and a step
+#: that short resolves no mode of a physical arm.
+MAX_RK4_STEPS: int = 10**9
+#: Most RK4 steps per sample period (continuous) or control period (sampled): the
+#: compiled loop tabulates the references at every stage time of an interval at once.
+MAX_STEPS_PER_INTERVAL: int = 10**5
 
 #: Sample interval used when ``sample_period`` is not given, continuous mode [s].
 DEFAULT_SAMPLE_PERIOD: float = 1e-3
@@ -448,6 +462,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         StiffnessRangeError: If the stiffness reference leaves the device's range at some
             sample time (checked before the run), or the state leaves it.
         SensingModeError: If ``sensing`` is given in continuous mode.
+        ParameterError: If the sensing delay is as long as the run or longer
+            (``sensing.delay``), or ``dt``/``substeps`` ask for more than
+            :data:`MAX_STEPS_PER_INTERVAL` steps per interval or :data:`MAX_RK4_STEPS`
+            in the run.
         UnsupportedBackendError: If ``backend="compiled"`` and the combination is not
             supported (the message says what is not).
         ShapeError: If ``x0`` is not ``(6n,)`` or the controller's output is not ``(2n,)``.
@@ -489,6 +507,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     sensing = sensing_settings(sensing)
     if sensing is not None and mode != "sampled":
         raise SensingModeError(mode)
+    check_delay(sensing, duration, control_period)
     u_max = limits.u_max
     limited = limits.limited
     _check_controller_model(plant, controller)
@@ -510,9 +529,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             steps = int(substeps)
         elif dt is not None:
             dt = _positive("dt", dt)
-            steps = max(1, math.ceil(interval / dt - 1e-9))
+            steps = max(1, math.ceil(min(interval / dt, 2.0 * MAX_RK4_STEPS) - 1e-9))
         else:
             _, steps = default_time_step(plant, x0, interval)
+        _check_step_count(steps, interval, duration, dt, substeps)
         step = interval / steps
 
     compiled = _compiled_backend(plant, controller, integrator, backend) \
@@ -828,15 +848,19 @@ def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int) -> np.nd
     """The controller's output at a time after the start: a non-finite u is a divergence.
 
     Raises:
-        SimulationDivergedError: If u has non-finite entries, or the law raises
+        SimulationDivergedError: If x is non-finite (an RK4 stage overflowed: the law is
+            not evaluated there), or u has non-finite entries, or the law raises
             NonFiniteError, while x is finite (with the time and the state).
         ShapeError: If u is not a (2n,) vector.
     """
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise SimulationDivergedError(t, x, (
+            f"the state is non-finite at indices {bad.tolist()} (an integration stage "
+            "overflowed): the closed loop has diverged"))
     try:
         u = _guarded(controller, t, x)
     except NonFiniteError as exc:  # an intermediate of the law overflowed at this state
-        if not np.all(np.isfinite(x)):
-            raise
         raise SimulationDivergedError(t, x, (
             f"the controller's computation is non-finite at this finite state ({exc}): the "
             "closed loop has diverged, or the law is singular here")) from exc
@@ -853,6 +877,34 @@ def _guarded(controller: Any, t: float, x: np.ndarray) -> np.ndarray:
     except Exception as exc:
         annotate_time(exc, t)
         raise
+
+
+def _check_step_count(steps: int, interval: float, duration: float, dt: float | None,
+                      substeps: int | None) -> None:
+    """Refuse an RK4 step beyond :data:`MAX_STEPS_PER_INTERVAL` or :data:`MAX_RK4_STEPS`.
+
+    Args:
+        steps: RK4 steps per interval.
+        interval: The sample period (continuous) or control period (sampled) in [s].
+        duration: Simulated time in [s].
+        dt: The ``dt`` asked for in [s], or None.
+        substeps: The ``substeps`` asked for, or None.
+
+    Raises:
+        ParameterError: Naming ``dt`` (or ``substeps``) with the valid range.
+    """
+    intervals = max(1, math.ceil(duration / interval - 1e-9))
+    most = max(1, min(MAX_STEPS_PER_INTERVAL, MAX_RK4_STEPS // intervals))
+    if steps <= most:
+        return
+    limit = (f"at most {MAX_STEPS_PER_INTERVAL:.0e} RK4 steps per {interval:.6g} s interval "
+             f"and {MAX_RK4_STEPS:.0e} in the run")
+    if substeps is not None:
+        raise ParameterError("substeps", substeps, f"an integer in [1, {most}] for this "
+                             f"{duration:.6g} s run of {intervals} intervals ({limit})")
+    raise ParameterError("dt", dt, f"in [{interval / most:.3g}, {interval:.6g}] s for this "
+                         f"{duration:.6g} s run ({limit}; a shorter step is below any mode "
+                         "of a physical arm)")
 
 
 def _positive(name: str, value: float) -> float:
