@@ -304,6 +304,38 @@ def test_disk_too_full_for_the_results(tmp_path, mount):
     assert sorted(p.name for p in folder.iterdir()) == []
 
 
+def test_force_onto_a_read_only_run_folder(tmp_path, capsys):
+    """--force onto a vsc run that is read-only: one line before the run, nothing moved.
+
+    The run folder is made read-only by a read-only bind mount of itself (skipped where
+    mounting is not permitted); the earlier run stays byte for byte and no
+    ``.<out>.vsc-old-*`` or staging folder is left next to it.
+    """
+    scenario = scenario_file(tmp_path)
+    out = tmp_path / "out"
+    fast = ["--no-html", "--no-plot", "--no-progress"]
+    assert main(["simulate", str(scenario), "--out", str(out), *fast]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for cmd in (["mount", "--bind", str(out), str(out)],
+                ["mount", "-o", "remount,bind,ro", str(out)]):
+        done = subprocess.run(cmd, capture_output=True, timeout=10)
+        if done.returncode != 0:
+            subprocess.run(["umount", str(out)], capture_output=True, timeout=10)
+            pytest.skip(f"cannot bind-mount read-only here: {done.stderr.decode().strip()}")
+    try:
+        rc = main(["simulate", str(scenario), "--out", str(out), "--force", *fast])
+        captured = capsys.readouterr()
+        assert rc == 2
+        line = one_error_line(captured.err)
+        assert "read-only" in line and "nothing was moved" in line, line
+        assert "max position error" not in captured.out  # refused before the run
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+        assert hidden(tmp_path) == []
+    finally:
+        subprocess.run(["umount", str(out)], capture_output=True, timeout=10)
+
+
 # ------------------------------------------------------------------- concurrency
 
 

@@ -138,6 +138,8 @@ def check_run_folder(out: Path, force: bool) -> None:
             folder, ``/``, or an existing file.
         OutputExistsError: If ``out`` is a vsc run folder and ``force`` is false.
         OutputNotOursError: If ``out`` holds anything vsc did not write, or is a link.
+        OutputLocationError: If ``force`` is true but the vsc run at ``out`` cannot be
+            deleted (a read-only folder or file system): checked before anything moves.
     """
     reason = unsafe_reason(out)
     if reason is not None:
@@ -159,6 +161,24 @@ def check_run_folder(out: Path, force: bool) -> None:
     if not force:
         raise OutputExistsError(out, "it holds an earlier vsc run: pass --force to replace "
                                 "it, or choose another output folder")
+    reason = _not_replaceable(out)
+    if reason is not None:
+        raise OutputLocationError(out, f"{reason}: --force replaces a run by deleting its "
+                                  "files, which this folder refuses; nothing was moved. "
+                                  "Make it writable (chmod u+w) or choose another output "
+                                  "folder")
+
+
+def _not_replaceable(folder: Path) -> str | None:
+    """Why vsc could not delete the files of the run folder ``folder`` (None: it can)."""
+    try:
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return "it is on a read-only file system"
+    except (OSError, AttributeError):  # no statvfs (Windows): the access check only
+        pass
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return "it is read-only (no write permission on the folder)"
+    return None
 
 
 def check_writable(folder: Path, out_name: str) -> None:
@@ -448,7 +468,9 @@ class RunFolder:
             _remove_run_folder(backup)
 
     def _taken(self, exc: OSError) -> OSError:
-        if self.out.exists():
+        moved = isinstance(exc, (FileExistsError, FileNotFoundError)) or exc.errno in (
+            errno.ENOTEMPTY, errno.EEXIST)
+        if moved and self.out.exists():
             return OutputExistsError(self.out, "another process wrote it while this run was "
                                      "being written; this run was not saved: run again with "
                                      "another output folder (or --force)")
