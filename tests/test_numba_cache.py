@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import time
@@ -255,6 +257,12 @@ import importlib.util, json, os, sys, time
 spec = importlib.util.spec_from_file_location("vsc_numba_cache_alone", {module!r})
 module = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(module)
+if os.environ.get("SLOW_SAVE"):  # a slow file system: the index is written late
+    save_index = module.HealingCacheFile._save_index
+    def slow(self, overloads):
+        time.sleep(float(os.environ["SLOW_SAVE"]))
+        save_index(self, overloads)
+    module.HealingCacheFile._save_index = slow
 sys.path.insert(0, sys.argv[1])
 if len(sys.argv) > 2:
     while not os.path.exists(sys.argv[2]):
@@ -293,6 +301,10 @@ def f4(x):
 @njit(cache=True)
 def f5(x):
     return x * 0.125
+
+@njit(cache=True)
+def f6(x):
+    return x - 0.25
 '''
 
 #: The five unreadable states of a cache entry and how to make each from a good file.
@@ -302,16 +314,18 @@ CORRUPTIONS = {
     "garbage index": (".nbi", lambda data: b"\x80\x05not a numba index at all" * 8),
     "empty data": (".nbc", lambda data: b""),
     "garbage data": (".nbc", lambda data: bytes(range(256)) * 4),
+    "truncated data": (".nbc", lambda data: data[: len(data) // 2]),
 }
 
 
-def _tiny(tmp_path: Path, calls, start: Path | None = None, spawn: bool = False):
+def _tiny(tmp_path: Path, calls, start: Path | None = None, spawn: bool = False,
+          **extra: str):
     """Run the tiny child in `tmp_path` (cache under tmp_path/cache); its JSON and stderr."""
     folder = tmp_path / "src"
     folder.mkdir(exist_ok=True)
     (folder / "tiny.py").write_text(_TINY_MODULE)
     code = _TINY_CHILD.format(module=str(Path(nc.__file__).resolve()), calls=calls)
-    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "cache"), **extra)
     argv = [sys.executable, "-c", code, str(folder)] + ([str(start)] if start else [])
     if spawn:
         return subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -322,8 +336,8 @@ def _tiny(tmp_path: Path, calls, start: Path | None = None, spawn: bool = False)
 
 
 def test_every_unreadable_cache_entry_is_discarded_and_recompiled(tmp_path):
-    """Each of the 5 corrupt variants is a noted miss, recompiled, rewritten, same value."""
-    names = [f"f{i}" for i in range(1, 6)]
+    """Each corrupt variant is a noted miss, recompiled, rewritten, same value, no failure."""
+    names = [f"f{i}" for i in range(1, len(CORRUPTIONS) + 1)]
     calls = [(name, [["1.5"]]) for name in names]
     clean, _ = _tiny(tmp_path, calls)
     assert all(clean[name]["misses"] == 1 for name in names)
@@ -337,7 +351,7 @@ def test_every_unreadable_cache_entry_is_discarded_and_recompiled(tmp_path):
         assert healed[name]["values"] == clean[name]["values"], variant
         assert (healed[name]["hits"], healed[name]["misses"]) == (0, 1), variant
         assert str(path) in stderr, f"{variant}: no note naming {path}"
-    assert stderr.count("vsc: note: ignoring the unreadable numba cache") == 5
+    assert stderr.count("vsc: note: ignoring the unreadable numba cache") == len(CORRUPTIONS)
     again, stderr = _tiny(tmp_path, calls)  # healed: every entry loads, no note
     assert all((again[n]["hits"], again[n]["misses"]) == (1, 0) for n in names)
     assert "vsc: note" not in stderr
@@ -349,14 +363,15 @@ def test_concurrent_writers_of_one_function_keep_its_index_whole(tmp_path):
 
     numba reads the index, adds its entry and writes the index back; without the lock two
     writers can lose each other's entries or pair one's index entry with the other's data
-    file. Afterwards a third process must load every overload with the right value.
+    file. The children write their index 0.3 s late (a slow file system) so that their
+    saves overlap. Afterwards a third process must load every overload with its value.
     """
     signatures = ["1.5", "np.int64(3)", "np.float32(2.5)", "np.ones(3)", "np.ones(3, np.float32)",
-                  "np.ones((2, 2))", "np.int32(5)", "np.arange(4)", "np.ones(2, np.int32)",
-                  "np.ones(5)[::2]"]
+                  "np.ones((2, 2))", "np.int32(5)", "np.arange(4)"]
     start = tmp_path / "start"
-    children = [_tiny(tmp_path, [("f1", [[s] for s in order])], start=start, spawn=True)
-                for order in (signatures, signatures[::-1])]
+    halves = (signatures[0::2], signatures[1::2])  # different overloads, one index
+    children = [_tiny(tmp_path, [("f1", [[s] for s in half])], start=start, spawn=True,
+                      SLOW_SAVE="0.3") for half in halves]
     time.sleep(2.0)  # both are waiting at the start line
     start.write_text("go")
     for child in children:
@@ -368,3 +383,97 @@ def test_concurrent_writers_of_one_function_keep_its_index_whole(tmp_path):
     assert (loaded["f1"]["hits"], loaded["f1"]["misses"]) == (len(signatures), 0)
     assert "vsc: note" not in stderr
     assert not list((tmp_path / "cache").rglob("*.tmp.*"))
+
+
+def _probe_run(env: dict[str, str]) -> tuple[dict, str]:
+    """The probe's JSON and its stderr (the run must succeed)."""
+    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
+                         text=True, timeout=300, cwd=VSC_ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1]), out.stderr
+
+
+def _package_indexes() -> set[Path]:
+    """Every numba index file inside the vsc package folder (vsc must never write one)."""
+    return set((VSC_ROOT / "vsc").rglob("*.nbi"))
+
+
+def test_a_key_path_that_is_a_file_falls_back_to_the_temporary_base(tmp_path):
+    """<base>/<key> a file: a note, the temp base is used; both blocked: compiled, uncached.
+
+    Never an index in the package folder (numba's own locators would write there).
+    """
+    key = nc.source_key()
+    blocked = tmp_path / "cache" / "vsc" / key
+    blocked.parent.mkdir(parents=True)
+    blocked.write_text("a file where the key folder belongs")
+    before = _package_indexes()
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "cache"), TMPDIR=str(temp))
+    first, stderr = _probe_run(env)
+    fallback = temp / f"vsc-numba-cache-{os.getuid()}" / key
+    assert Path(first["path"]) == fallback / "simulation"
+    assert f"numba cache folder {blocked} is not a writable folder; using {fallback}" in stderr
+    assert first["u"] == [1.0, -1.0] and first["misses"] == 1
+    assert _probe_run(env)[0]["hits"] == 1  # the fallback is a working cache
+    assert blocked.read_text() == "a file where the key folder belongs"
+    other = tmp_path / "tmp2"
+    (other / f"vsc-numba-cache-{os.getuid()}").mkdir(parents=True)
+    (other / f"vsc-numba-cache-{os.getuid()}" / key).write_text("blocked too")
+    env = _env(NUMBA_CACHE_DIR=str(tmp_path / "cache"), TMPDIR=str(other))
+    for _ in range(2):  # compiled each time, never cached, never failing
+        uncached, stderr = _probe_run(env)
+        assert uncached["u"] == [1.0, -1.0] and uncached["misses"] == 1, stderr
+        assert "is not a writable folder either" in stderr
+    assert _package_indexes() == before
+
+
+#: The five unreadable cache entries of the issue, each given to one entry of a real run.
+RUN_CORRUPTIONS = ["empty index", "truncated index", "garbage index", "truncated data",
+                   "garbage data"]
+
+
+def _simulate(env: dict[str, str], out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vsc", "simulate", "fig2", "--duration",
+                           "0.01", "--no-plot", "--no-html", "--no-progress", "--out",
+                           str(out)], env=env, capture_output=True, text=True, timeout=900,
+                          cwd=VSC_ROOT)
+
+
+def test_vsc_simulate_over_each_corrupt_cache_entry_gives_the_same_numbers(tmp_path):
+    """Five entries a real run loads spoilt (one per variant): exit 0, a note each, same results.
+
+    The cache starts as a copy of this process's key folder when that holds compiled
+    code (the user's own cache is never touched), so the clean run is usually warm.
+    """
+    from vsc.simulation import Results
+
+    key = nc.source_key()
+    cache = tmp_path / "cache"
+    mine = nc._ROOT or nc.cache_base() / key
+    if mine.is_dir() and any(mine.rglob("*.nbi")):
+        shutil.copytree(mine, cache / "vsc" / key,
+                        ignore=shutil.ignore_patterns("*.tmp.*", nc.LOCK))
+    env = _env(NUMBA_CACHE_DIR=str(cache), NUMBA_DEBUG_CACHE="1")
+    clean = _simulate(env, tmp_path / "clean")
+    assert clean.returncode == 0, clean.stderr[-3000:]
+    pattern = r"\[cache\] data (?:loaded from|saved to) '([^']+\.nbc)'"
+    used = sorted({Path(p) for p in re.findall(pattern, clean.stdout)},
+                  key=lambda p: (p.stat().st_size, p.name))
+    assert len(used) >= len(RUN_CORRUPTIONS), clean.stdout[-2000:]
+    spoilt = []
+    for data, variant in zip(used, RUN_CORRUPTIONS):  # the smallest: quick to recompile
+        suffix, spoil = CORRUPTIONS[variant]
+        # <base>.<number>.nbc holds the data of the index <base>.nbi
+        path = data if suffix == ".nbc" else data.with_name(data.name.rsplit(".", 2)[0]
+                                                            + ".nbi")
+        path.write_bytes(spoil(path.read_bytes()))
+        spoilt.append(path)
+    healed = _simulate(env, tmp_path / "healed")
+    assert healed.returncode == 0, healed.stderr[-3000:]
+    for path in spoilt:
+        assert str(path) in healed.stderr, f"no note naming {path}: {healed.stderr[-3000:]}"
+    a, b = (Results.load(tmp_path / name / "results.npz") for name in ("clean", "healed"))
+    for field in ("t", "q", "dq", "theta", "dtheta", "s", "ds", "tau", "u_k", "k"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field

@@ -1033,3 +1033,30 @@ def test_corrupt_or_foreign_results_files_are_format_errors(tmp_path, linear_pla
         bad.write_bytes(data)
         with pytest.raises(ResultsFormatError, match=re.escape(str(bad))):
             Results.load(bad)
+
+
+def test_a_stage_state_that_overflowed_is_a_divergence_not_a_singular_law():
+    """A stage at a non-finite state stops the run as diverged, with a time and a state.
+
+    The law is not evaluated there (a feedback-linearizing law would report a singular
+    decoupling matrix at a NaN state). Here the input jumps to 1e300 N m at 2 ms, so the
+    next stage's state overflows; RK4 reports the step's start and its finite state.
+    """
+    from vsc.control import DynamicFeedbackLinearization
+    from vsc.scenario import load_scenario
+
+    plant, nominal, x0, _ = load_scenario("fig2").build()
+
+    class Runaway(DynamicFeedbackLinearization):
+        def __call__(self, t, x):
+            u = super().__call__(t, x)
+            return u if t < 2e-3 else np.full_like(u, 1e300)
+
+    controller = Runaway(nominal.plant, nominal.q_ref, nominal.k_ref, gains=nominal.gains)
+    with pytest.raises(SimulationDivergedError, match="non-finite") as info:
+        with np.errstate(over="ignore", invalid="ignore"):
+            vsc.simulate(plant, controller, 0.01, x0, dt=2.5e-3, sample_period=5e-3,
+                         backend="python")
+    assert "decoupling" not in str(info.value)
+    assert 2e-3 - 2.5e-3 <= info.value.time <= 5e-3 + 1e-12
+    assert np.all(np.isfinite(info.value.x))  # the last good state
