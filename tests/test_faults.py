@@ -513,7 +513,11 @@ def test_the_valid_stiffness_factors_named_are_valid(tmp_path):
 
 
 def test_the_step_count_bound_of_the_api(tmp_path):
-    """simulate() refuses dt and substeps beyond the bound with the range, before any work."""
+    """simulate() refuses dt or substeps beyond the step bound, with the valid range.
+
+    All before any work (no law is evaluated, nothing compiles); a run that would not fit
+    in memory is refused for that first (tests/test_simulation.py).
+    """
     from vsc.exceptions import ParameterError
     from vsc.scenario import load_scenario
     from vsc.simulation import simulate

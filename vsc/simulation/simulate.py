@@ -532,6 +532,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             steps = max(1, math.ceil(min(interval / dt, 2.0 * MAX_RK4_STEPS) - 1e-9))
         else:
             _, steps = default_time_step(plant, x0, interval)
+        _check_memory(n, duration, sample_period, mode, control_period)  # the first word
         _check_step_count(steps, interval, duration, dt, substeps)
         step = interval / steps
 
@@ -891,7 +892,8 @@ def _check_step_count(steps: int, interval: float, duration: float, dt: float | 
         substeps: The ``substeps`` asked for, or None.
 
     Raises:
-        ParameterError: Naming ``dt`` (or ``substeps``) with the valid range.
+        ParameterError: Naming ``dt`` (or ``substeps``) with the valid range (one step
+            per interval is always allowed: longer runs are bounded by their memory).
     """
     intervals = max(1, math.ceil(duration / interval - 1e-9))
     most = max(1, min(MAX_STEPS_PER_INTERVAL, MAX_RK4_STEPS // intervals))
