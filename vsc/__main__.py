@@ -25,6 +25,8 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+import numpy as np
+
 import vsc
 from vsc._io import check_output_file
 from vsc._output import RunFolder, check_run_folder, check_writable
@@ -350,6 +352,36 @@ def _fmt_complex(p: complex) -> str:
     return f"{p.real:.4g}{p.imag:+.4g}j"
 
 
+def cmd_poles(args: argparse.Namespace) -> int:
+    """``vsc poles``: closed-loop eigenvalues of a sampled scenario, beside the designed ones."""
+    from vsc.control.analysis import scenario_poles  # local: the compiled kernels (start-up)
+
+    report = scenario_poles(args.scenario, at=args.at, pose=args.pose,
+                            stiffness=args.stiffness)
+    T = report.control_period
+    where = (f"set-point q = {list(args.pose)}" if args.pose is not None
+             else f"the reference at t = {report.time:g} s")
+    _out(f"one-sample map of {args.scenario} at {where}, T = {T:g} s "
+         f"({report.eigenvalues.size} eigenvalues, |z| < 1 is stable)")
+    _out(f"  {'true z':>26}  {'|z|':>9}  {'lambda = ln(z)/T [1/s]':>24}    loop")
+    stiff = set(complex(z) for z in report.stiffness)
+    for z, lam in zip(report.eigenvalues, report.rates(report.eigenvalues)):
+        loop = "stiffness" if complex(z) in stiff else ""
+        _out(f"  {_fmt_complex(z):>26}  {abs(z):9.6f}  {_fmt_complex(lam):>24}    {loop}")
+    if report.designed is not None:
+        designed = report.designed[np.argsort(-np.abs(report.designed), kind="stable")]
+        _out(f"  {'designed z':>26}  {'|z|':>9}  {'lambda [1/s]':>24}")
+        for z, lam in zip(designed, report.rates(designed)):
+            _out(f"  {_fmt_complex(z):>26}  {abs(z):9.6f}  {_fmt_complex(lam):>24}")
+    else:
+        _out("  the controller states no designed poles")
+    _out(f"slowest outside the stiffness loop: max Re lambda = {report.slowest_rate:.4g} 1/s; "
+         f"spectral radius {report.spectral_radius:.6f}"
+         + (f"; stiffness loop vs designed: {report.stiffness_mismatch():.2e} relative"
+            if report.designed_stiffness.size else ""))
+    return 0
+
+
 def cmd_robots(args: argparse.Namespace) -> int:
     """``vsc robots``: the bundled and example-robot-data arms vsc can load by name."""
     robots = list_robots()
@@ -499,6 +531,22 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--stiffness-poles", nargs=2, metavar="P",
                    help="2 stiffness-error poles [rad/s]")
     p.set_defaults(func=cmd_gains)
+
+    p = sub.add_parser("poles", help="closed-loop eigenvalues of a sampled scenario (and the "
+                       "designed ones)",
+                       description="Linearize the one-sample map of a sampled scenario's "
+                       "controller on its plant (central differences, the run's RK4) at a time "
+                       "on its references or at a set-point, and print its eigenvalues beside "
+                       "the controller's designed poles.")
+    p.add_argument("scenario", help="a sampled scenario .toml file or bundled name")
+    p.add_argument("--at", type=float, metavar="T_S", help="time on the references [s] "
+                   "(default 0)")
+    p.add_argument("--pose", type=float, nargs="+", metavar="Q",
+                   help="a set-point q [rad] (one per joint) instead of the references")
+    p.add_argument("--stiffness", type=float, nargs="+", metavar="K",
+                   help="the set-point's stiffness [N m/rad] (one, or one per joint; "
+                        "default: the references' at --at)")
+    p.set_defaults(func=cmd_poles)
 
     p = sub.add_parser("robots", help="arms vsc can load by name")
     p.set_defaults(func=cmd_robots)

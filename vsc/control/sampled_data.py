@@ -185,6 +185,29 @@ class SampledDataController(Controller):
         """Zero the integrators of the position error."""
         self.integral[:] = 0.0
 
+    @property
+    def internal_state(self) -> np.ndarray:
+        """A copy of the integrators of the position error w ``(n,)`` [rad s]."""
+        return self.integral.copy()
+
+    @internal_state.setter
+    def internal_state(self, value: np.ndarray) -> None:
+        self.integral[:] = np.asarray(value, dtype=float).reshape(self.n)
+
+    def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The designed discrete poles e^{λT}: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
+
+        Per joint, the link loop's five (``link_poles``, ``motor_poles``,
+        ``integrator_pole``) and the stiffness loop's two; the same at every t [s]. They
+        are the closed loop's only on the decoupled per-joint model (see the class doc).
+        """
+        T = self.control_period
+        link = np.exp(np.array([*self.link_poles, *self.motor_poles, self.integrator_pole],
+                               dtype=complex) * T)
+        stiff = np.exp(np.asarray(self.stiffness_poles, dtype=complex) * T)
+        return (np.concatenate([np.tile(link, self.n), np.tile(stiff, self.n)]),
+                np.tile(stiff, self.n))
+
     def references(self, t: float) -> tuple[np.ndarray, ...]:
         """The kernel's reference rows at the sample t [s] (exact, as in the compiled loop).
 

@@ -1,0 +1,270 @@
+"""Closed-loop eigenvalues of a digital controller on its plant (the one-sample map).
+
+A sampled-data loop is a discrete map: the state x_j at the sample t_j (and the
+controller's internal state w_j, e.g. the integrators of the position error) gives the
+held input u_j = κ(t_j, x_j, w_j), and the plant integrated over [t_j, t_j + T) under that
+input gives x_{j+1}. :func:`closed_loop_poles` linearizes this map of the TRUE nonlinear
+plant and the controller by central differences, with the integrator a run uses (RK4 at
+its substeps), at a set-point or along the reference at a time t, and returns its
+eigenvalues z (|z| < 1: stable) beside the controller's designed ones
+(``controller.designed_poles(t)``, when it has that method).
+
+The map is the one the simulation runs (:mod:`vsc.simulation.simulate`, sampled mode,
+full state measured, no delay, no saturation). Its eigenvalues at a set-point decide the
+local stability there; along a moving reference they are the frozen-time eigenvalues
+of the time-varying map (an indicator, not a proof).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vsc.exceptions import ParameterError
+
+__all__ = ["PoleReport", "closed_loop_poles", "one_sample_map", "internal_state",
+           "set_internal_state"]
+
+#: Relative step of the central differences (per state component, at least this absolute).
+DIFFERENCE_STEP = 1e-6
+
+
+def internal_state(controller: Any) -> np.ndarray:
+    """A copy of a controller's internal state (``controller.internal_state``), or ``(0,)``."""
+    value = getattr(controller, "internal_state", None)
+    if value is None:
+        return np.zeros(0)
+    return np.array(value, dtype=float).ravel()
+
+
+def set_internal_state(controller: Any, value: np.ndarray) -> None:
+    """Set a controller's internal state (no-op for a controller without one)."""
+    if getattr(controller, "internal_state", None) is None:
+        return
+    controller.internal_state = np.asarray(value, dtype=float)
+
+
+def one_sample_map(plant: Any, controller: Any, t: float, x: np.ndarray, w: np.ndarray,
+                   control_period: float, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x_{j+1}, w_{j+1}) from (x_j, w_j) at the sample t_j = t: one hold interval.
+
+    Args:
+        plant: The simulated (true) plant.
+        controller: The controller (its internal state is set to ``w`` and left advanced).
+        t: The sample time t_j [s].
+        x: The plant state at t_j ``(6n,)``.
+        w: The controller's internal state at t_j.
+        control_period: The hold interval T [s].
+        substeps: RK4 steps over the interval.
+
+    Returns:
+        The state at t_j + T and the controller's internal state after the sample.
+    """
+    from vsc.simulation.integrators import rk4_advance
+
+    set_internal_state(controller, w)
+    u = np.array(controller(float(t), np.array(x, dtype=float)), dtype=float)
+    w_next = internal_state(controller)
+    x_next = rk4_advance(lambda s, y: plant.derivative(s, y, u), float(t),
+                         np.array(x, dtype=float), control_period / substeps, substeps)
+    return x_next, w_next
+
+
+@dataclass(frozen=True)
+class PoleReport:
+    """The discrete closed-loop eigenvalues at one sample, and the designed ones.
+
+    Attributes:
+        time: The sample time t [s] of the linearization.
+        control_period: The hold interval T [s].
+        eigenvalues: Eigenvalues z of the linearized one-sample map of the true plant and
+            the controller (with its internal state), largest |z| first.
+        designed: The controller's designed discrete poles (None if it states none).
+        designed_stiffness: Of those, the stiffness loop's (empty if none).
+        stiffness: The eigenvalues matched one to one to ``designed_stiffness`` (nearest
+            first); ``others`` are the rest.
+        others: The eigenvalues outside the stiffness loop.
+        jacobian: The linearized map ``(m, m)`` over (x, w).
+    """
+
+    time: float
+    control_period: float
+    eigenvalues: np.ndarray
+    designed: np.ndarray | None
+    designed_stiffness: np.ndarray
+    stiffness: np.ndarray
+    others: np.ndarray
+    jacobian: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.control_period) and self.control_period > 0.0):
+            raise ParameterError("control_period", self.control_period, "a period > 0 [s]")
+
+    def rates(self, z: np.ndarray) -> np.ndarray:
+        """Continuous equivalents λ = ln(z)/T [1/s] of discrete eigenvalues z."""
+        z = np.asarray(z, dtype=complex)
+        with np.errstate(divide="ignore"):
+            return np.log(z) / self.control_period
+
+    @property
+    def slowest_rate(self) -> float:
+        """Max Re λ [1/s] over the eigenvalues outside the stiffness loop."""
+        if self.others.size == 0:
+            return -math.inf
+        return float(np.max(np.log(np.abs(self.others))) / self.control_period)
+
+    @property
+    def spectral_radius(self) -> float:
+        """Max |z| over all eigenvalues (< 1: locally stable)."""
+        return float(np.max(np.abs(self.eigenvalues))) if self.eigenvalues.size else 0.0
+
+    def stiffness_mismatch(self) -> float:
+        """Max |z − z_designed| / |z_designed| over the stiffness loop's eigenvalues."""
+        if self.designed_stiffness.size == 0:
+            return 0.0
+        return float(np.max(np.abs(self.stiffness - self.designed_stiffness)
+                            / np.abs(self.designed_stiffness)))
+
+
+def _match(values: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy nearest matching of ``targets`` into ``values``: (matched, the rest)."""
+    free = list(range(values.size))
+    matched = np.empty(targets.size, dtype=complex)
+    for k, target in enumerate(targets):
+        best = min(free, key=lambda i: abs(values[i] - target))
+        matched[k] = values[best]
+        free.remove(best)
+    return matched, values[free]
+
+
+def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
+                      x: np.ndarray | None = None, control_period: float,
+                      substeps: int | None = None, w: np.ndarray | None = None,
+                      step: float = DIFFERENCE_STEP) -> PoleReport:
+    """Eigenvalues of the linearized one-sample map of (true plant + controller) at t.
+
+    Args:
+        plant: The simulated plant (a :class:`vsc.model.VariableStiffnessArm`; it may
+            differ from ``controller.plant``, the controller's model).
+        controller: A controller called once per sample (``controller(t, x) -> u``), with
+            optional ``internal_state`` (get/set) and ``designed_poles(t)``.
+        t: The sample time [s] (default 0): the controller's references are read there
+            (a set-point if they are constant).
+        x: The state to linearize at ``(6n,)`` (default: the plant's nominal state
+            x_d(t) of the controller's references, :func:`vsc.control.initial_state`).
+        control_period: The hold interval T [s].
+        substeps: RK4 steps per interval (default: the run's,
+            :func:`vsc.simulation.simulate.default_time_step`).
+        w: The controller's internal state at t (default zeros).
+        step: Relative central-difference step (of max(|x_i|, 1)).
+
+    Returns:
+        The :class:`PoleReport`.
+
+    Raises:
+        ParameterError: For a non-positive period, substeps < 1 or a step outside
+            (0, 1e-2).
+    """
+    from vsc.control.feedforward import initial_state
+    from vsc.simulation.simulate import default_time_step
+
+    period = float(control_period)
+    if not (math.isfinite(period) and period > 0.0):
+        raise ParameterError("control_period", control_period, "a finite period > 0 [s]")
+    if not (0.0 < float(step) < 1e-2):
+        raise ParameterError("step", step, "a relative step in (0, 1e-2)")
+    t = 0.0 if t is None else float(t)
+    if x is None:
+        x = initial_state(plant, controller.q_ref, controller.k_ref, t)
+    x = np.array(x, dtype=float)
+    if substeps is None:
+        substeps = default_time_step(plant, x, period)[1]
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ParameterError("substeps", substeps, "an integer >= 1")
+    saved = internal_state(controller)
+    w = np.zeros_like(saved) if w is None else np.array(w, dtype=float).ravel()
+    nx, nw = x.size, w.size
+    base = np.concatenate([x, w])
+    J = np.empty((nx + nw, nx + nw))
+    try:
+        for i in range(nx + nw):
+            h = step * max(abs(base[i]), 1.0)
+            cols = []
+            for sign in (1.0, -1.0):
+                z = base.copy()
+                z[i] += sign * h
+                xn, wn = one_sample_map(plant, controller, t, z[:nx], z[nx:], period,
+                                        int(substeps))
+                cols.append(np.concatenate([xn, wn]))
+            J[:, i] = (cols[0] - cols[1]) / (2.0 * h)
+    finally:
+        set_internal_state(controller, saved)
+    eig = np.linalg.eigvals(J)
+    eig = eig[np.argsort(-np.abs(eig), kind="stable")]
+    designed = designed_stiffness = None
+    poles = getattr(controller, "designed_poles", None)
+    if callable(poles):
+        designed, designed_stiffness = poles(t)
+        designed = np.asarray(designed, dtype=complex)
+    designed_stiffness = (np.zeros(0, complex) if designed_stiffness is None
+                          else np.asarray(designed_stiffness, dtype=complex))
+    stiff, others = _match(eig, designed_stiffness)
+    return PoleReport(t, period, eig, designed, designed_stiffness, stiff, others, J)
+
+
+def scenario_poles(scenario: Any, *, at: float | None = None, pose: Any = None,
+                   stiffness: Any = None) -> PoleReport:
+    """:func:`closed_loop_poles` of a sampled scenario's controller on its (true) plant.
+
+    Args:
+        scenario: A :class:`vsc.scenario.Scenario`, a bundled name or a file path.
+        at: The time [s] on the scenario's references (default 0).
+        pose: A set-point q [rad] ``(n,)`` instead: the references are replaced by the
+            constants q and ``stiffness`` (default σ_d of the scenario at ``at``).
+        stiffness: The set-point's joint stiffness [N m/rad] (a number or ``(n,)``).
+
+    Returns:
+        The report (at the state x_d of the references on the simulated plant, the
+        controller's internal state zero; RK4 at the scenario's substeps).
+
+    Raises:
+        ParameterError: If the scenario is not in sampled mode, or ``stiffness`` is given
+            without ``pose``.
+    """
+    import dataclasses
+
+    from vsc.scenario import Scenario, load_scenario
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    sim = scenario.simulation
+    if sim.get("mode", "continuous") != "sampled":
+        raise ParameterError("simulation.mode", sim.get("mode", "continuous"),
+                             "'sampled' (the poles of a one-sample map need a control "
+                             "period)")
+    if stiffness is not None and pose is None:
+        raise ParameterError("stiffness", stiffness, "given together with a pose")
+    t = 0.0 if at is None else float(at)
+    plant, controller, _, _ = scenario.build()
+    if pose is not None:
+        n = plant.n
+        q = np.broadcast_to(np.asarray(pose, dtype=float), (n,))
+        if stiffness is None:
+            k = controller.k_ref.evaluate(t, 0)[0] if controller.k_ref is not None else None
+        else:
+            k = np.broadcast_to(np.asarray(stiffness, dtype=float), (n,))
+        refs = {"q_reference": {"type": "constant", "value": [float(v) for v in q]},
+                "k_reference": (None if k is None else
+                                {"type": "constant", "value": [float(v) for v in k]}),
+                "built_references": {}}
+        plant, controller, _, _ = dataclasses.replace(scenario, **refs).build()
+        t = 0.0
+    period = float(sim.get("control_period", 1e-3))
+    substeps = None
+    if sim.get("dt") is not None:
+        substeps = max(1, math.ceil(period / float(sim["dt"]) - 1e-9))
+    return closed_loop_poles(plant, controller, t=t, control_period=period,
+                             substeps=substeps)
