@@ -166,9 +166,9 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     Configuration("paper DFL, ZOH 10 kHz", "fig2_sampled", {"control_period": 1e-4}),
     Configuration("motor PD + feedforward, 1 kHz", "fig2_baseline", {"control_period": 1e-3}),
     Configuration("sampled-data, 1 kHz", "fig2_digital", {"control_period": 1e-3},
-                  {"type": "sampled_data"}, fallback="fig2_sampled"),
+                  {"type": "sampled_data_per_joint"}, fallback="fig2_sampled"),
     Configuration("sampled-data, 4 kHz", "fig2_digital", {"control_period": 2.5e-4},
-                  {"type": "sampled_data"}, fallback="fig2_sampled"),
+                  {"type": "sampled_data_per_joint"}, fallback="fig2_sampled"),
 )
 
 #: The columns: ``(label, [plant] factors, displaced start)``.

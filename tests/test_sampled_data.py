@@ -1,4 +1,4 @@
-"""The sampled-data controller (vsc.control.SampledDataController) and its numba kernels.
+"""The per-joint sampled-data controller (``sampled_data_per_joint``) and its numba kernels.
 
 The per-joint design is checked against independent references (scipy's matrix
 exponential, ``scipy.signal.place_poles``, ``solve_ivp`` over one hold interval); the
@@ -59,7 +59,7 @@ _FIG2 = {}
 
 
 def fig2(period=1e-3):
-    """Plant, digital controller and x0 of the bundled fig2_digital scenario."""
+    """Plant, digital controller (per joint) and x0 of the bundled fig2_digital scenario."""
     if period not in _FIG2:
         scen = load_scenario("fig2_digital").with_simulation(control_period=period)
         plant, controller, x0, _ = scen.build()
@@ -314,22 +314,22 @@ def test_single_compiled_step_equals_the_controller():
 
 
 def test_scenario_defaults_and_errors():
-    """fig2_digital builds the controller at its [simulation] period; continuous is refused."""
+    """'sampled_data_per_joint' builds this law at the [simulation] period; bad poles refused."""
     scen = load_scenario("fig2_digital")
-    _, controller, _, kw = scen.build()
+    data = dict(scen.data)
+    data["controller"] = {"type": "sampled_data_per_joint"}
+    _, controller, _, kw = Scenario.from_dict(data).build()
     assert isinstance(controller, SampledDataController)
     assert controller.control_period == kw["control_period"] == 1e-3
     assert controller.describe()["link_poles"] == [-60.0, -90.0]
-    data = dict(scen.data) if hasattr(scen, "data") else None
-    if data is None:
-        return
-    data["controller"] = {"type": "sampled_data", "motor_poles": [-500.0]}
+    assert controller.describe()["name"] == "sampled_data_per_joint"
+    data["controller"] = {"type": "sampled_data_per_joint", "motor_poles": [-500.0]}
     with pytest.raises(ScenarioError, match="motor_poles"):
         Scenario.from_dict(data).build()
 
 
 def test_cli_simulates_fig2_digital(tmp_path, capsys):
-    """`vsc simulate fig2_digital` runs it (compiled) and prints the errors, like fig2."""
+    """`vsc simulate fig2_digital` runs the per-joint law (compiled) and prints the errors."""
     from vsc.__main__ import main
 
     out = tmp_path / "run"
@@ -340,7 +340,7 @@ def test_cli_simulates_fig2_digital(tmp_path, capsys):
     from vsc.simulation import Results
 
     res = Results.load(out / "results.npz")
-    assert res.meta["controller"]["name"] == "sampled_data"
+    assert res.meta["controller"]["name"] == "sampled_data_per_joint"
     assert res.meta["backend"] == "compiled"
     assert errors(res)[0] <= 1e-6
 

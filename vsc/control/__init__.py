@@ -2,6 +2,7 @@
 
 from vsc.control.base import Controller, stiffness_command
 from vsc.control.baseline import MotorPDController
+from vsc.control.coupled_sampled_data import CoupledSampledDataController
 from vsc.control.dynamic_fl import DynamicFeedbackLinearization
 from vsc.control.feedforward import (
     Feedforward,
@@ -27,12 +28,14 @@ CONTROLLERS = {
     "static_fl": StaticFeedbackLinearization,
     "motor_pd": MotorPDController,
     "feedforward": FeedforwardController,
-    "sampled_data": SampledDataController,
+    "sampled_data": CoupledSampledDataController,
+    "sampled_data_per_joint": SampledDataController,
 }
 
 __all__ = [
     "CONTROLLERS",
     "Controller",
+    "CoupledSampledDataController",
     "DynamicFeedbackLinearization",
     "Feedforward",
     "FeedforwardController",

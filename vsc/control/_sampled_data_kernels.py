@@ -246,6 +246,52 @@ def nb_ackermann(Phi, Gam, T, coeffs):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def nb_dare(A, G, H, tol, max_iter):  # pragma: no cover - compiled
+    """Stabilizing solution X of the DARE X = AᵀXA − AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q by doubling.
+
+    The structure-preserving doubling algorithm: with A₀ = A, G₀ = B R⁻¹ Bᵀ, H₀ = Q and
+    W_k = I + G_k H_k, A_{k+1} = A_k W_k⁻¹ A_k, G_{k+1} = G_k + A_k W_k⁻¹ G_k A_kᵀ,
+    H_{k+1} = H_k + A_kᵀ H_k W_k⁻¹ A_k; H_k → X quadratically (the error falls like
+    ρ(A − B K)^{2^k}).
+
+    Args:
+        A: ``(m, m)``.
+        G: B R⁻¹ Bᵀ ``(m, m)``.
+        H: Q ``(m, m)``.
+        tol: Relative change of H at which to stop.
+        max_iter: Most doublings.
+
+    Returns:
+        ``(X, converged)``.
+    """
+    m = A.shape[0]
+    Ak = A.copy()
+    Gk = G.copy()
+    Hk = H.copy()
+    for _ in range(max_iter):
+        W = np.eye(m) + _matmul(Gk, Hk)
+        Y = np.empty((m, 2 * m))
+        Y[:, :m] = Ak
+        Y[:, m:] = Gk
+        _lu_solve_columns(W, Y)
+        Y1 = np.ascontiguousarray(Y[:, :m])
+        Y2 = np.ascontiguousarray(Y[:, m:])
+        At = np.ascontiguousarray(Ak.T)
+        Hn = Hk + _matmul(At, _matmul(Hk, Y1))
+        Gn = Gk + _matmul(Ak, _matmul(Y2, At))
+        Ak = _matmul(Ak, Y1)
+        Hn = 0.5 * (Hn + Hn.T)
+        Gk = 0.5 * (Gn + Gn.T)
+        change = np.max(np.abs(Hn - Hk))
+        Hk = Hn
+        if not np.isfinite(change):
+            return Hk, False
+        if change <= tol * np.max(np.abs(Hk)):
+            return Hk, True
+    return Hk, False
+
+
+@njit(cache=True, error_model="numpy")
 def nb_joint_discretization(k, m, b, dm, dl, T):  # pragma: no cover - compiled
     """Exact ZOH model of one joint's linear link–spring–motor model, balanced coordinates.
 
@@ -462,13 +508,6 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
     for i in range(n):
         Minv[i, i] = 1.0
     _lu_solve_columns(M, Minv)
-    # the stiffness side's model only changes with (β_s, β_ṡ): reuse it across joints
-    # (for the direct model it is the same double integrator for every joint)
-    cached = (np.nan, np.nan)
-    Phi_s = np.empty((2, 2))
-    Gam_s = np.empty(2)
-    Psi = np.empty((2, 2))
-    Ks = np.empty(2)
     for i in range(n):
         kbar = 0.5 * (kd0[0, i] + kd1[0, i])
         tau_bar = 0.5 * (ff0[4, i] + ff1[4, i])
@@ -482,6 +521,37 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
         u[i] = tau_bar + mu - (K[0] * eq + K[1] * e1 + K[2] * e2 + K[3] * e3
                                + K[4] * integral[i])
         integral[i] += T * eq
+    nb_stiffness_loop(sp, T, sc, x, qd0, qd1, ff0, ff1, ff2, u)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_stiffness_loop(sp, T, sc, x, qd0, qd1, ff0, ff1, ff2, u):  # pragma: no cover - compiled
+    """The stiffness loop's held inputs u_k into ``u[n:]`` (the module doc's last item).
+
+    It reads only the stiffness side (s, ṡ) and, through β, the deflection at the sample,
+    so a link/motor law beside it leaves its poles at the designed e^{λT}.
+
+    Args:
+        sp: The stiffness model's parameters (:mod:`vsc.stiffness.kernels`).
+        T: Hold interval [s].
+        sc: The stiffness loop's two δ-coefficients (:func:`nb_ackermann`).
+        x: Measured state ``(6n,)`` at t_j.
+        qd0: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        qd1: The same at t_j + T.
+        ff0: The feedforward at t_j ``(6, n)`` (:func:`nb_sampled_data_law`).
+        ff1: The same at t_j + T.
+        ff2: The same at t_j + 2T (only s_d, ṡ_d are read).
+        u: ``(2n,)``: ``u[n:]`` is written (zeros without a stiffness input).
+    """
+    n = qd0.shape[1]
+    # the stiffness side's model only changes with (β_s, β_ṡ): reuse it across joints
+    # (for the direct model it is the same double integrator for every joint)
+    cached = (np.nan, np.nan)
+    Phi_s = np.empty((2, 2))
+    Gam_s = np.empty(2)
+    Psi = np.empty((2, 2))
+    Ks = np.empty(2)
+    for i in range(n):
         if not has_stiffness_input(sp):
             u[n + i] = 0.0
             continue

@@ -122,7 +122,7 @@ class SampledDataController(Controller):
             (the law runs in numba, also under the Python simulation backend).
     """
 
-    name = "sampled_data"
+    name = "sampled_data_per_joint"
 
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  link_poles: Sequence[float] = (-60.0, -90.0),

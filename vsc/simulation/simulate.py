@@ -594,6 +594,9 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                  sample_period=sample_period, t0=t0, duration=duration, wall=wall,
                  bound=bound)
     meta["backend"] = "python"
+    note = getattr(controller, "backend_note", None)
+    if backend == "auto" and note:  # a law without a compiled form says why it ran here
+        meta["backend_note"] = str(note)
     results = recorder.results(meta)
     _actuation_meta(results, limits, sensing)
     return results

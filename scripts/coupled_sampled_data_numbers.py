@@ -1,0 +1,85 @@
+"""The issue-16 table rows of the coupled sampled-data controller (``sampled_data``).
+
+Each row is one run on the Python backend (the law has no compiled form yet): the
+controller is built on the nominal model of a bundled scenario, the simulated plant may
+carry a model error or payload, and the start may be displaced.
+
+Usage: ``python scripts/coupled_sampled_data_numbers.py ROW [--controller NAME]`` with
+ROW one of ``fig2``, ``panda_setpoint``, ``panda_digital``, ``payload``,
+``panda_payload``, ``period5ms`` (NAME: ``sampled_data`` or ``sampled_data_per_joint``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from vsc.control import CONTROLLERS, initial_state
+from vsc.model import perturbed_plant
+from vsc.references.analytic import Constant
+from vsc.scenario import load_scenario
+from vsc.simulation import simulate
+
+PANDA_POSE = [0.6, -0.3, 0.4, -1.8, 0.3, 1.9, 0.3]
+PANDA_K = [1500.0] * 4 + [500.0] * 3
+
+
+def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0,
+         plant_changes: dict | None = None, setpoint: bool = False,
+         period: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    nominal, ctrl, _, opts = load_scenario(scenario).build()
+    nominal = ctrl.plant
+    q_ref, k_ref = ctrl.q_ref, ctrl.k_ref
+    if setpoint:
+        q_ref, k_ref = Constant(PANDA_POSE), Constant(PANDA_K)
+    T = period or opts.get("control_period", 1e-3)
+    law = CONTROLLERS[controller](nominal, q_ref, k_ref, T)
+    plant = perturbed_plant(nominal, **plant_changes) if plant_changes else nominal
+    x0 = initial_state(plant if not plant_changes else nominal, q_ref, k_ref, 0.0)
+    x0[:plant.n] += offset
+    res = simulate(plant, law, duration, x0, mode="sampled", control_period=T,
+                   dt=min(2.5e-4, T / 4), sample_period=T, backend="python")
+    return res.t, np.max(np.abs(res.q - res.q_des), axis=1), np.max(
+        np.abs(res.k - res.k_des), axis=1)
+
+
+ROWS = {
+    "fig2": dict(scenario="fig2_digital", duration=12.0),
+    "panda_setpoint": dict(scenario="panda_digital", duration=4.0, offset=1e-4,
+                           setpoint=True),
+    "panda_digital": dict(scenario="panda_digital", duration=5.0, offset=1e-4),
+    "payload": dict(scenario="fig2_digital", duration=12.0,
+                    plant_changes=dict(payload=0.5, payload_position=[0.3, 0.0, 0.0])),
+    "panda_payload": dict(scenario="panda_digital", duration=5.0,
+                          plant_changes=dict(payload=1.0,
+                                             payload_position=[0.0, 0.0, 0.107])),
+    "period5ms": dict(scenario="fig2_digital", duration=12.0, period=5e-3),
+}
+
+
+def main() -> None:
+    """Run one row and print its numbers."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("row", choices=sorted(ROWS))
+    parser.add_argument("--controller", default="sampled_data",
+                        choices=["sampled_data", "sampled_data_per_joint"])
+    parser.add_argument("--duration", type=float)
+    args = parser.parse_args()
+    row = dict(ROWS[args.row])
+    if args.duration:
+        row["duration"] = args.duration
+    start = time.perf_counter()
+    t, eq, ek = _run(row.pop("scenario"), args.controller, **row)
+    wall = time.perf_counter() - start
+    print(f"{args.row} ({args.controller}, {t[-1]:g} s, wall {wall:.0f} s): "
+          f"max |q - q_d| = {eq.max():.2e} rad, max |k - k_d| = {ek.max():.2e} N m/rad")
+    for after in (1.0, 2.0, 3.0, 4.0):
+        if after <= t[-1]:
+            print(f"  after {after:g} s: {eq[t >= after].max():.2e} rad; at the end "
+                  f"{eq[-1]:.2e} rad")
+
+
+if __name__ == "__main__":
+    main()
