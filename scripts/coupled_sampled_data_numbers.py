@@ -6,7 +6,8 @@ carry a model error or payload, and the start may be displaced.
 
 Usage: ``python scripts/coupled_sampled_data_numbers.py ROW [--controller NAME]`` with
 ROW one of ``fig2``, ``panda_setpoint``, ``panda_digital``, ``payload``,
-``panda_payload``, ``period5ms`` (NAME: ``sampled_data`` or ``sampled_data_per_joint``).
+``panda_payload``, ``period5ms`` or ``poles`` (the eigenvalue row); NAME ``sampled_data``
+or ``sampled_data_per_joint``.
 """
 
 from __future__ import annotations
@@ -59,14 +60,50 @@ ROWS = {
 }
 
 
+def eigenvalue_bound(controller: str) -> None:
+    """The eigenvalue row: two-link 10 poses x k min/mid/max, Panda and UR5 neutral + 20."""
+    from vsc.arm import load_arm
+    from vsc.control.analysis import closed_loop_poles
+    from vsc.model import VariableStiffnessArm, VsaParameters
+    from vsc.stiffness import DirectStiffness
+
+    rng = np.random.default_rng(16)
+    for name in ("two_link_planar", "panda", "ur5"):
+        arm = load_arm(name)
+        params = VsaParameters.from_file(name, arm.n)
+        plant = VariableStiffnessArm(arm, DirectStiffness(params.stiffness_min,
+                                                          params.stiffness_max), params)
+        low = np.maximum(plant.model.lowerPositionLimit, -np.pi)
+        high = np.minimum(plant.model.upperPositionLimit, np.pi)
+        if name == "two_link_planar":
+            lo, hi = plant.stiffness_bounds()
+            cases = [(low + (high - low) * rng.random(plant.n), k)
+                     for _ in range(10) for k in (lo, 0.5 * (lo + hi), hi)]
+        else:
+            k = params.stiffness_nominal
+            cases = [(np.zeros(plant.n), k)] + [(low + (high - low) * rng.random(plant.n), k)
+                                                for _ in range(20)]
+        worst, mismatch = -np.inf, 0.0
+        for q, k in cases:
+            law = CONTROLLERS[controller](plant, Constant(q), Constant(k), 1e-3)
+            report = closed_loop_poles(plant, law, control_period=1e-3)
+            worst = max(worst, report.slowest_rate)
+            mismatch = max(mismatch, report.stiffness_mismatch())
+        print(f"{name}: {len(cases)} set-points, max Re lambda outside the stiffness loop "
+              f"= {worst:.2f} 1/s (bound -20), stiffness loop vs designed {mismatch:.1e}")
+
+
 def main() -> None:
     """Run one row and print its numbers."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("row", choices=sorted(ROWS))
+    parser.add_argument("row", choices=sorted(ROWS) + ["poles"])
     parser.add_argument("--controller", default="sampled_data",
                         choices=["sampled_data", "sampled_data_per_joint"])
     parser.add_argument("--duration", type=float)
     args = parser.parse_args()
+    if args.row == "poles":
+        eigenvalue_bound(args.controller)
+        return
     row = dict(ROWS[args.row])
     if args.duration:
         row["duration"] = args.duration

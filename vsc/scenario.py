@@ -62,8 +62,10 @@ Top level:
   ``"dynamic_fl"`` (Sec. IV-B, needs ``direct``), ``"static_fl"`` (Sec. IV-A: constant,
   second-order and antagonistic models), ``"motor_pd"`` (motor PD + feedforward
   baseline), ``"feedforward"`` (Sec. III, open loop), ``"sampled_data"`` (the digital
-  controller of :class:`vsc.control.SampledDataController`: every model with a stiffness
-  input, ``mode = "sampled"`` only, designed for ``[simulation] control_period``).
+  controller of :class:`vsc.control.CoupledSampledDataController`, designed on the
+  coupled arm; Python backend) and ``"sampled_data_per_joint"``
+  (:class:`vsc.control.SampledDataController`, per joint): every model with a stiffness
+  input, ``mode = "sampled"`` only, designed for ``[simulation] control_period``.
 - ``gains`` (feedback-linearizing controllers only; default ``"paper"``): ``"paper"``
   (the Sec. V gains, CARE with Table I's weights), or a table
   ``{method = "care", w_q = 1e6, w_k = 1e4, w_tau = 1.0, convention = "paper"}``
@@ -76,7 +78,10 @@ Top level:
   ``kp`` [N m/rad], ``kd`` [N m s/rad] (numbers or per-joint lists),
   ``motor_bandwidth`` [rad/s] (300), ``motor_damping_ratio`` (1),
   ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1);
-  ``sampled_data`` takes ``link_poles`` (two poles [1/s], default [-60, -90]),
+  ``sampled_data`` takes ``decay_rate`` [1/s] (30), ``weights`` (five LQR weights,
+  default [1, 0, 0, 0, 10]), ``schedule_step`` [s] (0.01), ``stiffness_gains`` and
+  ``control_period``; ``sampled_data_per_joint`` takes ``link_poles`` (two poles [1/s],
+  default [-60, -90]),
   ``motor_poles`` ([-500, -700]), ``integrator_pole`` (-30), ``stiffness_gains``
   ([P_k0, P_k1] = [316.2, 25.1], the paper's) and ``control_period`` [s] (default: the
   ``[simulation]`` one; another value is refused when the run starts).

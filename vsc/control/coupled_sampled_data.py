@@ -120,9 +120,10 @@ class CoupledSampledDataController(Controller):
         self._designs: dict[int, ChainDesign] = {}
         self._feedforwards: dict[int, np.ndarray] = {}
         self._t0 = 0.0
-        from vsc.simulation.compiled import model_arrays
+        from vsc.stiffness.kernels import stiffness_table
 
-        self._stiffness_params = model_arrays(plant).stiffness
+        # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
+        self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
 
     # ------------------------------------------------------------------ state
     @property

@@ -68,7 +68,7 @@ class SampledDataLaw(NamedTuple):
 
 
 class SampledDataController(Controller):
-    """A digital controller at control period T: exact ZOH design, per joint, plus integrator.
+    """A digital controller at period T: exact ZOH design per joint, plus integrator.
 
     At every sample t_j (state measured, input held until t_j + T):
 
@@ -93,6 +93,14 @@ class SampledDataController(Controller):
       t_j + T, t_j + 2T) a trajectory of that model. For the direct model (s = k = τ_k,
       u_k = τ̈_k, see :class:`vsc.stiffness.DirectStiffness`) it is the exact discrete
       double integrator: the dynamic extension, sampled.
+
+    Limits (issue 16): designed per joint, it ignores the off-diagonal terms of M(q)⁻¹
+    and the gravity/Coriolis Jacobians, so on a coupled arm the closed loop's poles are
+    not the designed ones (two-link at q = 0, σ = (50, 60): −7.26 ± 38.1j s⁻¹; Panda at
+    q = (0.6, −0.3, 0.4, −1.8, 0.3, 1.9, 0.3), σ = 1500/500: +3.60 ± 18.1j s⁻¹, unstable;
+    :func:`vsc.control.analysis.closed_loop_poles`). Its small errors rely on starting on
+    x_d(0). :class:`~vsc.control.coupled_sampled_data.CoupledSampledDataController`
+    (``"sampled_data"``) is the design that is stable on the coupled arm.
 
     Assumptions: the full state x = [q, q̇, θ, θ̇, s, ṡ] is measured at the samples, with
     no delay, and the input is held (ZOH) over [t_j, t_j + T). Differences from the
