@@ -235,3 +235,21 @@ def test_decoupling_from_the_stiffness_reference():
     b = run(plant, other, 0.3, initial_state(plant, controller.q_ref, other_k))
     assert np.max(np.abs(a.k_des - b.k_des)) > 5.0
     assert np.max(np.abs(a.q - b.q)) <= 1e-6
+
+
+def test_anti_windup_freezes_the_integrators_of_saturated_joints(two_link):
+    """Far from the reference the torque exceeds a limit: only the free joint integrates."""
+    q, k = Constant([0.0, 0.0]), Constant([50.0, 60.0])
+    x = initial_state(two_link, q, k)
+    x[0] += 0.2  # joint 1 far off: its torque is beyond the limit below
+    x[1] += 1e-6
+    free = CoupledSampledDataController(two_link, q, k)
+    u = free(0.0, x)
+    limit = [0.5 * abs(u[0]), 10.0 * abs(u[1]) + 1.0]
+    clamped = CoupledSampledDataController(two_link, q, k, torque_max=limit)
+    clamped(0.0, x)
+    assert clamped.integral[0] == 0.0
+    assert clamped.integral[1] == pytest.approx(T * 1e-6, rel=1e-9)
+    assert free.integral[0] == pytest.approx(T * 0.2, rel=1e-12)
+    with pytest.raises(ParameterError, match="torque_max"):
+        CoupledSampledDataController(two_link, q, k, torque_max=[1.0, -1.0])

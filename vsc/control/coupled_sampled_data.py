@@ -77,11 +77,14 @@ class CoupledSampledDataController(Controller):
         weights: Five LQR weights (see above; default :data:`DEFAULT_WEIGHTS`).
         stiffness_gains: ``(P_k0, P_k1)`` [s⁻², s⁻¹] of the stiffness loop (the paper's).
         schedule_step: Spacing [s] of the gain schedule's grid (default 0.01).
+        torque_max: Motor torque limit [N m] (a number or ``(n,)``; default the model's
+            ``params.torque_max``, else unlimited): anti-windup, a joint whose computed
+            torque exceeds it does not integrate its position error at that sample.
 
     Raises:
         IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
         ParameterError: For a missing reference, or a non-positive period, decay rate,
-            schedule step, weight or stiffness gain.
+            schedule step, weight, stiffness gain or torque limit.
     """
 
     name = "sampled_data"
@@ -91,7 +94,7 @@ class CoupledSampledDataController(Controller):
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  decay_rate: float = 30.0, weights: Sequence[float] = DEFAULT_WEIGHTS,
                  stiffness_gains: Sequence[float] = PAPER_STIFFNESS_GAINS,
-                 schedule_step: float = 0.01):
+                 schedule_step: float = 0.01, torque_max: Any = None):
         if not getattr(plant.stiffness, "has_stiffness_input", True):
             raise IncompatibleControllerError(
                 type(self).__name__, type(plant.stiffness).__name__,
@@ -116,6 +119,7 @@ class CoupledSampledDataController(Controller):
         self.stiffness_gains = (float(gains[0]), float(gains[1]))
         self.stiffness_poles = tuple(np.roots([1.0, gains[1], gains[0]]))
         self._stiffness_coeffs = delta_coefficients(self.stiffness_poles, self.control_period)
+        self.torque_max = _limits(plant, torque_max, self.n)
         self.integral = np.zeros(self.n)
         self._designs: dict[int, ChainDesign] = {}
         self._feedforwards: dict[int, np.ndarray] = {}
@@ -244,7 +248,10 @@ class CoupledSampledDataController(Controller):
                             x[3 * n:4 * n] - ff0[1] - off[2 * n:3 * n], self.integral])
         u = np.empty(2 * n)
         u[:n] = tau_bar + off[3 * n:] - K @ e
-        self.integral += T * (x[:n] - qd0[0])
+        # anti-windup (conditional integration): a joint whose torque is beyond its limit
+        # (the actuator clips it) does not integrate its error this sample
+        free = np.abs(u[:n]) <= self.torque_max
+        self.integral += np.where(free, T * (x[:n] - qd0[0]), 0.0)
         nb_stiffness_loop(self._stiffness_params, T, self._stiffness_coeffs, x, qd0, qd1,
                           ff0, ff1, ff2, u)
         return u
@@ -254,7 +261,8 @@ class CoupledSampledDataController(Controller):
         out = super().describe()
         out.update(control_period=self.control_period, decay_rate=self.decay_rate,
                    weights=list(self.weights), stiffness_gains=list(self.stiffness_gains),
-                   schedule_step=self.schedule_step)
+                   schedule_step=self.schedule_step,
+                   torque_max=[float(v) if np.isfinite(v) else None for v in self.torque_max])
         return out
 
 
@@ -266,3 +274,19 @@ def _positive(name: str, value: Any, unit: str) -> float:
     if isinstance(value, bool) or not (math.isfinite(v) and v > 0.0):
         raise ParameterError(name, value, f"a finite number > 0 {unit}")
     return v
+
+
+def _limits(plant: Any, value: Any, n: int) -> np.ndarray:
+    """The torque limits ``(n,)`` [N m] (inf: unlimited), default the model's VSA file's."""
+    if value is None:
+        value = getattr(getattr(plant, "params", None), "torque_max", None)
+    if value is None:
+        return np.full(n, np.inf)
+    try:
+        arr = np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)))
+    except (TypeError, ValueError):
+        arr = np.full(n, np.nan)
+    if isinstance(value, bool) or np.any(np.isnan(arr)) or np.any(arr <= 0.0):
+        raise ParameterError("torque_max", value, f"a number or {n} numbers > 0 [N m] "
+                             "(inf: unlimited)")
+    return arr
