@@ -68,7 +68,7 @@ class SampledDataLaw(NamedTuple):
 
 
 class SampledDataController(Controller):
-    """A digital controller at control period T: exact ZOH design, per joint, plus integrator.
+    """A digital controller at period T: exact ZOH design per joint, plus integrator.
 
     At every sample t_j (state measured, input held until t_j + T):
 
@@ -93,6 +93,14 @@ class SampledDataController(Controller):
       t_j + T, t_j + 2T) a trajectory of that model. For the direct model (s = k = τ_k,
       u_k = τ̈_k, see :class:`vsc.stiffness.DirectStiffness`) it is the exact discrete
       double integrator: the dynamic extension, sampled.
+
+    Limits (issue 16): designed per joint, it ignores the off-diagonal terms of M(q)⁻¹
+    and the gravity/Coriolis Jacobians, so on a coupled arm the closed loop's poles are
+    not the designed ones (two-link at q = 0, σ = (50, 60): −7.26 ± 38.1j s⁻¹; Panda at
+    q = (0.6, −0.3, 0.4, −1.8, 0.3, 1.9, 0.3), σ = 1500/500: +3.60 ± 18.1j s⁻¹, unstable;
+    :func:`vsc.control.analysis.closed_loop_poles`). Its small errors rely on starting on
+    x_d(0). :class:`~vsc.control.coupled_sampled_data.CoupledSampledDataController`
+    (``"sampled_data"``) is the design that is stable on the coupled arm.
 
     Assumptions: the full state x = [q, q̇, θ, θ̇, s, ṡ] is measured at the samples, with
     no delay, and the input is held (ZOH) over [t_j, t_j + T). Differences from the
@@ -122,7 +130,7 @@ class SampledDataController(Controller):
             (the law runs in numba, also under the Python simulation backend).
     """
 
-    name = "sampled_data"
+    name = "sampled_data_per_joint"
 
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  link_poles: Sequence[float] = (-60.0, -90.0),
@@ -184,6 +192,29 @@ class SampledDataController(Controller):
     def reset(self) -> None:
         """Zero the integrators of the position error."""
         self.integral[:] = 0.0
+
+    @property
+    def internal_state(self) -> np.ndarray:
+        """A copy of the integrators of the position error w ``(n,)`` [rad s]."""
+        return self.integral.copy()
+
+    @internal_state.setter
+    def internal_state(self, value: np.ndarray) -> None:
+        self.integral[:] = np.asarray(value, dtype=float).reshape(self.n)
+
+    def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The designed discrete poles e^{λT}: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
+
+        Per joint, the link loop's five (``link_poles``, ``motor_poles``,
+        ``integrator_pole``) and the stiffness loop's two; the same at every t [s]. They
+        are the closed loop's only on the decoupled per-joint model (see the class doc).
+        """
+        T = self.control_period
+        link = np.exp(np.array([*self.link_poles, *self.motor_poles, self.integrator_pole],
+                               dtype=complex) * T)
+        stiff = np.exp(np.asarray(self.stiffness_poles, dtype=complex) * T)
+        return (np.concatenate([np.tile(link, self.n), np.tile(stiff, self.n)]),
+                np.tile(stiff, self.n))
 
     def references(self, t: float) -> tuple[np.ndarray, ...]:
         """The kernel's reference rows at the sample t [s] (exact, as in the compiled loop).
