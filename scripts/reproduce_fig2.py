@@ -414,7 +414,7 @@ def run_robustness(out: Path, duration: float | None) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the reproduction; return 0 if every check passes."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (a rerun replaces the files this script writes there)")
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated time [s] (default: the scenario's, 12 s)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -432,8 +432,8 @@ def main(argv: list[str] | None = None) -> int:
     fig2 = scenario_variant(load_scenario("fig2"), args.duration)
     print(f"Fig. 2 scenario: {fig2.description}")
     results, plant, ctrl = run(fig2, progress=progress)
-    results.save(args.out / "results.npz")
-    plot_fig2(results, args.out / "fig2.png")
+    results.save(args.out / "results.npz", overwrite=True)  # --out is this script's folder
+    plot_fig2(results, args.out / "fig2.png", overwrite=True)
     eq, ek = max_errors(results)
 
     n = plant.n
@@ -462,7 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         tables[start_label] = rows
     comparison = tables["links and motors displaced by 0.05 rad"]
     plot_comparison([r[3] for r in comparison], [r[0] for r in comparison],
-                    args.out / "comparison.png")
+                    args.out / "comparison.png", overwrite=True)
 
     for start_label, rows in tables.items():
         print(f"\nmax tracking errors, from {start_label}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -172,6 +173,23 @@ def test_output_file_rule(tmp_path):
         check_output_file(tmp_path / "no" / "x.png", force=True)
     with pytest.raises(OutputLocationError, match="folder"):
         check_output_file(tmp_path, force=True)
+
+
+def test_write_atomic_without_overwrite_never_replaces(tmp_path):
+    """overwrite=False refuses a file, a dangling link and a folder's entry by name; the
+    existing entry is untouched and no temporary file is left; a new name is written."""
+    target = tmp_path / "run.bin"
+    target.write_bytes(b"mine")
+    link = tmp_path / "link.bin"
+    link.symlink_to(tmp_path / "nowhere")
+    for path in (target, link):
+        with pytest.raises(OutputExistsError, match=re.escape(str(path))):
+            write_atomic(path, b"new", overwrite=False)
+    assert target.read_bytes() == b"mine" and link.is_symlink()
+    assert not (tmp_path / "nowhere").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.bin", "run.bin"]
+    assert write_atomic(tmp_path / "new.bin", b"new", overwrite=False).read_bytes() == b"new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.bin", "new.bin", "run.bin"]
 
 
 def test_write_atomic_reports_os_errors_with_the_file(tmp_path, monkeypatch):

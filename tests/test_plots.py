@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from vsc.exceptions import ParameterError
+from vsc.exceptions import OutputExistsError, ParameterError
 from vsc.simulation import Results
 from vsc.viewer.plots import (
     comparison_figure,
@@ -60,10 +62,10 @@ def test_fig2_has_the_papers_four_panels_with_units(n, nan_reference):
 
 @pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".svg", b"<?xml")])
 def test_plot_fig2_writes_a_non_blank_file(tmp_path, suffix, magic):
-    """plot_fig2 replaces the file atomically (nothing else left) and returns its path."""
+    """With overwrite=True plot_fig2 replaces a file atomically (nothing else left)."""
     target = tmp_path / f"fig2{suffix}"
     target.write_bytes(b"old")
-    path = plot_fig2(make_results(), target, dpi=50)
+    path = plot_fig2(make_results(), target, dpi=50, overwrite=True)
     assert path == target and path.read_bytes().startswith(magic)
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
     if suffix == ".png":
@@ -121,3 +123,29 @@ def test_plots_need_no_display(tmp_path, monkeypatch):
     fig = fig2_figure(make_results())
     assert type(fig.canvas).__name__ == "FigureCanvasAgg"
     assert image_spread(plot_fig2(make_results(), tmp_path / "x.png", dpi=50)) > 1e-3
+
+
+WRITERS = {
+    "plot_fig2": lambda r, path, **kw: plot_fig2(r, path, dpi=30, **kw),
+    "plot_comparison": lambda r, path, **kw: plot_comparison([r, r], ["a", "b"], path, dpi=30,
+                                                             **kw),
+    "Results.save": lambda r, path, **kw: r.save(path, **kw),
+}
+
+
+@pytest.mark.parametrize("writer", sorted(WRITERS))
+def test_python_writers_keep_an_existing_file_unless_overwrite(tmp_path, writer):
+    """An existing file is refused by name (OutputExistsError) and kept byte for byte;
+    overwrite=True replaces it, and a new path needs no flag."""
+    write = WRITERS[writer]
+    suffix = ".npz" if writer == "Results.save" else ".png"
+    mine = tmp_path / f"mine{suffix}"
+    mine.write_bytes(b"the user's own file")
+    with pytest.raises(OutputExistsError, match=re.escape(str(mine)) + ".*overwrite=True"):
+        write(make_results(), mine)
+    assert mine.read_bytes() == b"the user's own file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [mine.name], "no temporary file"
+    write(make_results(), mine, overwrite=True)
+    assert mine.read_bytes() != b"the user's own file"
+    fresh = write(make_results(), tmp_path / f"fresh{suffix}")
+    assert fresh.stat().st_size > 0

@@ -686,7 +686,7 @@ def test_save_replaces_atomically_and_cleans_up_on_failure(results, tmp_path):
                      meta=results.meta)
     broken.dk = np.array([lambda: 0], dtype=object)  # fails in the middle of the archive
     with pytest.raises(Exception):
-        broken.save(path)
+        broken.save(path, overwrite=True)
     assert path.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["run.npz"]
     with pytest.raises(Exception):

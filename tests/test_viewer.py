@@ -19,7 +19,7 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
-from vsc.exceptions import ParameterError, ViewerError
+from vsc.exceptions import OutputExistsError, ParameterError, ViewerError
 from vsc.simulation import Results
 from vsc.viewer import (
     LiveViewer,
@@ -316,7 +316,10 @@ def test_offline_html_overwrites_atomically_and_resolves_arm_from_meta(tmp_path)
     results = make_results(arm, duration=0.2, samples=11)
     target = tmp_path / "anim.html"
     target.write_text("old")
-    write_animation_html(results, target, fps=20, title="fig2 run")
+    with pytest.raises(OutputExistsError, match=re.escape(str(target)) + ".*overwrite=True"):
+        write_animation_html(results, target, fps=20, title="fig2 run")
+    assert target.read_text() == "old", "a file of the user's is kept without overwrite=True"
+    write_animation_html(results, target, fps=20, title="fig2 run", overwrite=True)
     page = target.read_text(encoding="utf-8")
     assert page.startswith("<!DOCTYPE html>") and "fig2 run" in page
     assert "vsc-colorbar" in page and ">20<" in page and ">180<" in page

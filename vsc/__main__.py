@@ -205,17 +205,18 @@ def cmd_plot(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else src.with_name(f"{src.stem}_comparison.png")
     else:
         out = Path(args.out) if args.out else src.with_suffix(".png")
+    # the --force rule (a file vsc wrote, with --force) decides; the write then may replace
     _check_output_file(out, args.force, [src, *map(Path, args.compare or ())])
     if args.compare:
         from vsc.viewer import plot_comparison  # local: meshcat, matplotlib (start-up)
 
         labels = [_label(src, results)] + [_label(Path(p), r)
                                            for p, r in zip(args.compare, others)]
-        plot_comparison([results, *others], labels, out)
+        plot_comparison([results, *others], labels, out, overwrite=args.force)
     else:
         from vsc.viewer import plot_fig2  # local: meshcat, matplotlib (start-up)
 
-        plot_fig2(results, out, title=_label(src, results))
+        plot_fig2(results, out, title=_label(src, results), overwrite=args.force)
     _out(f"wrote {out}")
     return 0
 
@@ -250,7 +251,8 @@ def cmd_view(args: argparse.Namespace) -> int:
         from vsc.viewer import write_animation_html  # local: meshcat, matplotlib (start-up)
 
         _check_output_file(Path(args.html), args.force, [Path(args.results)])
-        path = write_animation_html(results, args.html, arm, fps=args.fps, note=_note)
+        path = write_animation_html(results, args.html, arm, fps=args.fps, note=_note,
+                                    overwrite=args.force)
         _out(f"wrote {path}")
         return 0
     from vsc.viewer import view_results  # local: meshcat, matplotlib (start-up)

@@ -33,16 +33,45 @@ def describe_os_error(exc: OSError) -> str:
     return reason
 
 
-def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in its folder and ``os.replace``.
+def _refuse_existing(path: Path) -> OutputExistsError:
+    return OutputExistsError(path, "vsc does not replace an existing file unless asked: "
+                             "pass overwrite=True to replace it, or choose another path")
+
+
+def check_new_file(path: str | os.PathLike) -> Path:
+    """Raise unless nothing exists at ``path`` (the ``overwrite=False`` rule of the API).
+
+    Returns:
+        ``path`` as a ``Path``.
+
+    Raises:
+        OutputExistsError: If a file, folder or link is at ``path``; it names the path.
+    """
+    path = Path(path)
+    if path.is_symlink() or path.exists():
+        raise _refuse_existing(path)
+    return path
+
+
+def write_atomic(path: str | os.PathLike, data: bytes, *, overwrite: bool = True) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in its folder, then one rename.
 
     Either the complete file is at ``path`` afterwards, or the old one is untouched and no
-    temporary file is left.
+    temporary file is left. Without ``overwrite`` the temporary file is hard-linked to
+    ``path``, which fails if anything exists there (also one created meanwhile by another
+    process); where the file system has no hard links, the check and the rename are two
+    steps.
+
+    Args:
+        path: The file to write.
+        data: Its content.
+        overwrite: Whether an existing file at ``path`` may be replaced.
 
     Returns:
         The path written.
 
     Raises:
+        OutputExistsError: If ``overwrite`` is false and ``path`` exists (or is a link).
         OutputLocationError: If the folder does not exist or the file cannot be written
             (read-only or full disk, no permission); the message names ``path``.
     """
@@ -52,6 +81,8 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
         raise OutputLocationError(path, f"its folder {folder} does not exist: create it first")
     if path.is_dir():
         raise OutputLocationError(path, "it is a folder: give a file name")
+    if not overwrite:
+        check_new_file(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
@@ -64,16 +95,36 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            _publish_new(tmp, path)
     except BaseException as exc:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError) and not isinstance(exc, OutputExistsError):
             raise OutputLocationError(path, describe_os_error(exc)) from exc
         raise
     return path
+
+
+def _publish_new(tmp: str, path: Path) -> None:
+    """Move ``tmp`` to ``path`` only if nothing is at ``path`` (atomically where possible)."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise _refuse_existing(path) from None
+    except OSError as exc:
+        if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EXDEV,
+                             errno.EMLINK):
+            raise
+        if path.is_symlink() or path.exists():  # no hard links here: check, then rename
+            raise _refuse_existing(path) from None
+        os.replace(tmp, path)
+        return
+    os.unlink(tmp)
 
 
 def written_by_vsc(path: str | os.PathLike) -> bool:

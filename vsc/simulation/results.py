@@ -125,20 +125,22 @@ class Results:
             out[key] = float(err.max()) if err.size else math.nan
         return out
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the results to ``path`` atomically (a temporary file, then ``os.replace``).
+    def save(self, path: str | os.PathLike, *, overwrite: bool = False) -> Path:
+        """Write the results to ``path`` atomically (a temporary file, then a rename).
 
         Either the complete new file is at ``path`` afterwards, or (on failure) whatever was
         there before is untouched and no temporary file is left behind.
 
         Args:
             path: Destination, ending in ``.npz``; its folder must exist.
+            overwrite: Whether an existing file at ``path`` may be replaced.
 
         Returns:
             The path written.
 
         Raises:
             ParameterError: If ``path`` does not end in ``.npz``.
+            OutputExistsError: If ``path`` exists and ``overwrite`` is false.
             TypeError: If ``meta`` is not JSON-able.
             OutputLocationError: If the folder does not exist or the file cannot be written
                 (read-only or full disk); the message names ``path``.
@@ -154,7 +156,7 @@ class Results:
                        if getattr(self, name) is not None})
         buffer = io.BytesIO()
         np.savez_compressed(buffer, meta=np.array(text), **arrays)
-        return write_atomic(path, buffer.getvalue())
+        return write_atomic(path, buffer.getvalue(), overwrite=overwrite)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Results:

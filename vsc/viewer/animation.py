@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation, AnimationClip, AnimationTrack
 
-from vsc._io import MARK, write_atomic
+from vsc._io import MARK, check_new_file, write_atomic
 from vsc._version import __version__
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import resolve_arm, stiffness_range, trajectory
@@ -251,7 +251,8 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
                          fps: float = 30.0, ghost: bool = True,
                          scale: StiffnessScale | None = None, loop: bool = True,
                          title: str | None = None, max_frames: int | None = MAX_FRAMES,
-                         note: Callable[[str], None] | None = None) -> Path:
+                         note: Callable[[str], None] | None = None,
+                         overwrite: bool = False) -> Path:
     """Write a self-contained HTML file that replays a run in 3-D.
 
     The file embeds meshcat's viewer and the arm's meshes (no network access needed); the
@@ -271,6 +272,7 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
         max_frames: Most frames of the page (default :data:`MAX_FRAMES`; None: no cap): a
             longer run is animated at a lower frame rate (see :func:`frame_rate`).
         note: Called with a sentence when the frame rate was lowered (None: silent).
+        overwrite: Whether an existing file at ``path`` may be replaced.
 
     Returns:
         The path written.
@@ -279,8 +281,12 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
         ParameterError: If ``fps`` is outside :data:`FPS_RANGE`, the arm cannot be
             resolved, or the results have another number of joints than the arm.
         URDFError: If a mesh of the arm cannot be read.
+        OutputExistsError: If ``path`` exists and ``overwrite`` is false (checked before
+            the page is built, and again when it is written).
         OutputLocationError: If the file cannot be written.
     """
+    if not overwrite:
+        check_new_file(path)
     fps, lowered = frame_rate(results, fps, max_frames)
     if lowered is not None and note is not None:
         note(lowered)
@@ -289,7 +295,7 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
     page = vis.static_html()
     page = page.replace("<head>", f'<head>\n<meta name="generator" content="vsc '
                         f'{html.escape(_version())} {MARK}">', 1)
-    return write_atomic(path, page.encode("utf-8"))
+    return write_atomic(path, page.encode("utf-8"), overwrite=overwrite)
 
 
 def _version() -> str:

@@ -181,11 +181,21 @@ def comparison_figure(results: Sequence[Any], labels: Sequence[str], *,
     return fig
 
 
-def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 120) -> Path:
+def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 120, *,
+                overwrite: bool = True) -> Path:
     """Write a figure atomically; the format follows the suffix (.png, .pdf, .svg, ...).
+
+    Args:
+        fig: A matplotlib ``Figure``.
+        path: Image file.
+        dpi: Resolution of raster formats [dots per inch].
+        overwrite: Whether an existing file may be replaced (the internal default: callers
+            that write into a folder of their own, e.g. a study's plots; the public
+            :func:`plot_fig2` and :func:`plot_comparison` default to ``False``).
 
     Raises:
         ParameterError: If the suffix is not a format matplotlib writes.
+        OutputExistsError: If ``overwrite`` is false and ``path`` exists.
     """
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
@@ -196,7 +206,7 @@ def save_figure(fig: Any, path: str | os.PathLike, dpi: int = 120) -> Path:
                              ", ".join("." + s for s in sorted(supported)))
     buffer = io.BytesIO()
     fig.savefig(buffer, format=fmt, dpi=dpi, metadata=_metadata(fmt))
-    return write_atomic(path, buffer.getvalue())
+    return write_atomic(path, buffer.getvalue(), overwrite=overwrite)
 
 
 def _metadata(fmt: str) -> dict[str, str] | None:
@@ -210,7 +220,7 @@ def _metadata(fmt: str) -> dict[str, str] | None:
 
 
 def plot_fig2(results: Any, path: str | os.PathLike, *, joints: Sequence[int] | None = None,
-              title: str | None = None, dpi: int = 120) -> Path:
+              title: str | None = None, dpi: int = 120, overwrite: bool = False) -> Path:
     """Draw the paper's Fig. 2 for a run (see :func:`fig2_figure`) and write it atomically.
 
     Args:
@@ -218,20 +228,23 @@ def plot_fig2(results: Any, path: str | os.PathLike, *, joints: Sequence[int] | 
         path: Image file (.png, .pdf, .svg, ...).
         joints: Joint indices to draw (default all).
         title: Figure title.
-        dpi: Resolution of raster formats.
+        dpi: Resolution of raster formats [dots per inch].
+        overwrite: Whether an existing file at ``path`` may be replaced.
 
     Returns:
         The path written.
 
     Raises:
         ParameterError: If the suffix is unknown or a joint index is out of range.
+        OutputExistsError: If ``path`` exists and ``overwrite`` is false.
     """
-    return save_figure(fig2_figure(results, joints=joints, title=title), path, dpi=dpi)
+    return save_figure(fig2_figure(results, joints=joints, title=title), path, dpi=dpi,
+                       overwrite=overwrite)
 
 
 def plot_comparison(results: Sequence[Any], labels: Sequence[str], path: str | os.PathLike,
                     *, scale: str = "log", joints: Sequence[int] | None = None,
-                    dpi: int = 120) -> Path:
+                    dpi: int = 120, overwrite: bool = False) -> Path:
     """Draw the errors of several runs on shared axes (see :func:`comparison_figure`).
 
     Args:
@@ -240,13 +253,15 @@ def plot_comparison(results: Sequence[Any], labels: Sequence[str], path: str | o
         path: Image file (.png, .pdf, .svg, ...).
         scale: ``"log"`` (largest error per run) or ``"linear"`` (signed, every joint).
         joints: Joint indices to include.
-        dpi: Resolution of raster formats.
+        dpi: Resolution of raster formats [dots per inch].
+        overwrite: Whether an existing file at ``path`` may be replaced.
 
     Returns:
         The path written.
 
     Raises:
         ParameterError: As :func:`comparison_figure`, or for an unknown suffix.
+        OutputExistsError: If ``path`` exists and ``overwrite`` is false.
     """
     fig = comparison_figure(results, labels, scale=scale, joints=joints)
-    return save_figure(fig, path, dpi=dpi)
+    return save_figure(fig, path, dpi=dpi, overwrite=overwrite)
