@@ -6,6 +6,7 @@ import fnmatch
 import importlib.resources
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -627,16 +628,22 @@ def test_vsa_lookup_errors(tmp_path):
     """
     with pytest.raises(RobotNotFoundError, match=r"'no_such_arm'.*'panda'.*'two_link_planar'"):
         load_vsa_file("no_such_arm")
-    with pytest.raises(VsaFileError, match=r"robot 'ur5' has no variable-stiffness parameter "
-                       r"file \(looked for .*ur5\.vsa\.toml.*\[robot\] vsa"):
+    with pytest.raises(VsaFileError, match=r"ur5\.vsa\.toml: not found: robot 'ur5' has no "
+                       r"variable-stiffness parameters .*\[robot\] vsa") as by_name:
         load_vsa_file("ur5")
     with pytest.raises(VsaFileError, match="file not found"):
         load_vsa_file(tmp_path / "none.vsa.toml")
     arm = load_arm("ur5")
-    with pytest.raises(VsaFileError, match=r"robot 'ur5' has no variable-stiffness parameter "
-                       r"file \(looked for .*ur5\.vsa\.toml and .*ur5_robot\.vsa\.toml"):
+    with pytest.raises(VsaFileError, match=r"ur5_robot\.vsa\.toml: not found \(nor .*ur5\."
+                       r"vsa\.toml\): robot 'ur5' has no variable-stiffness") as by_arm:
         load_vsa_file(arm)
-    with pytest.raises(VsaFileError, match="no variable-stiffness parameter file"):
+    for info in (by_name, by_arm):  # each place once; the example is the installed file
+        text = str(info.value)
+        paths = re.findall(r"(/\S+?\.vsa\.toml)", text)
+        assert len(paths) == len(set(paths)) == (2 if info is by_name else 3), text
+        assert Path(paths[-1]).name == "two_link_planar.vsa.toml" and Path(paths[-1]).is_file()
+        assert Path(paths[-1]).parent == Path(str(importlib.resources.files("vsc.robots")))
+    with pytest.raises(VsaFileError, match="no variable-stiffness parameters"):
         VsaParameters.from_file(arm, arm.n)
 
 

@@ -1181,13 +1181,14 @@ def _validate_vsa(path: Path, data: dict[str, Any]) -> dict[str, Any]:
     return {k: data[k] for k in VSA_KEYS + VSA_OPTIONAL_KEYS if k in data}
 
 
-def _missing_vsa(name: str, looked: list[Path], with_file: list[str]) -> str:
-    """The reason of a robot without a VSA parameter file: where vsc looked, what to do."""
-    places = " and ".join(str(p) for p in looked)
-    return (f"robot {name!r} has no variable-stiffness parameter file (looked for {places}; "
-            f"bundled ones: {', '.join(with_file)}): write a <name>.vsa.toml with the keys "
-            f"{', '.join(VSA_KEYS)} (see robots/two_link_planar.vsa.toml) and pass its path, "
-            "or give those keys inline in a scenario's [robot] vsa table")
+def _missing_vsa(name: str, also: list[Path], with_file: list[str], bundled: Path) -> str:
+    """The reason of a robot without a VSA parameter file (the error names the file looked
+    for first; ``also``: the other places looked), with an installed example to copy."""
+    nor = f" (nor {' nor '.join(str(p) for p in also)})" if also else ""
+    return (f"not found{nor}: robot {name!r} has no variable-stiffness parameters (bundled "
+            f"for: {', '.join(with_file)}); write a <name>.vsa.toml with the keys "
+            f"{', '.join(VSA_KEYS)} (e.g. a copy of {bundled / 'two_link_planar.vsa.toml'}) "
+            "and pass its path, or give those keys inline in a scenario's [robot] vsa table")
 
 
 def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
@@ -1224,8 +1225,8 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
         else:
             path = arm.urdf_path.with_name(f"{arm.urdf_path.stem}.vsa.toml")
             if not path.is_file():
-                raise VsaFileError(path, _missing_vsa(arm.name, [Path(str(entry)), path],
-                                                      with_file))
+                raise VsaFileError(path, _missing_vsa(arm.name, [Path(str(entry))],
+                                                      with_file, Path(str(bundled))))
     elif isinstance(source_or_path, os.PathLike) or _looks_like_path(source_or_path) or (
             source_or_path.endswith(".toml")):
         path = Path(source_or_path)
@@ -1233,8 +1234,8 @@ def load_vsa_file(source_or_path: str | os.PathLike | Arm) -> dict[str, Any]:
         entry = bundled / f"{source_or_path}.vsa.toml"
         if not entry.is_file():
             if source_or_path in robot_names():  # a robot vsc knows, without parameters
-                raise VsaFileError(entry, _missing_vsa(source_or_path, [Path(str(entry))],
-                                                       with_file))
+                raise VsaFileError(entry, _missing_vsa(source_or_path, [], with_file,
+                                                       Path(str(bundled))))
             raise RobotNotFoundError(source_or_path, with_file)
         path = Path(str(entry))
     if not path.is_file():
