@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
+from vsc._labels import joint_label
 from vsc.exceptions import OutputExistsError, ParameterError
 from vsc.simulation import Results
 from vsc.viewer.plots import (
@@ -135,8 +136,10 @@ WRITERS = {
 
 @pytest.mark.parametrize("writer", sorted(WRITERS))
 def test_python_writers_keep_an_existing_file_unless_overwrite(tmp_path, writer):
-    """An existing file is refused by name (OutputExistsError) and kept byte for byte;
-    overwrite=True replaces it, and a new path needs no flag."""
+    """An existing file is refused by name (OutputExistsError) and kept byte for byte.
+
+    overwrite=True replaces it, and a new path needs no flag.
+    """
     write = WRITERS[writer]
     suffix = ".npz" if writer == "Results.save" else ".png"
     mine = tmp_path / f"mine{suffix}"
@@ -149,3 +152,22 @@ def test_python_writers_keep_an_existing_file_unless_overwrite(tmp_path, writer)
     assert mine.read_bytes() != b"the user's own file"
     fresh = write(make_results(), tmp_path / f"fresh{suffix}")
     assert fresh.stat().st_size > 0
+
+
+@pytest.mark.parametrize("names, expected", [
+    (None, ["joint 1", "joint 2", "joint 3"]),
+    (["joint1", "Joint_2", "elbow"], ["joint 1", "joint 2", "joint 3 (elbow)"]),
+    (["panda_joint1", "panda_joint2", "panda_joint3"],
+     ["joint 1 (panda_joint1)", "joint 2 (panda_joint2)", "joint 3 (panda_joint3)"]),
+])
+def test_legends_name_joints_by_number_and_name_as_errors_do(names, expected):
+    """Each curve's legend label is joint_label(i, name), as the range errors name joints.
+
+    The 1-based number, then the URDF name unless it only repeats the number.
+    """
+    results = make_results(3)
+    if names is not None:
+        results.meta = {"robot": {"joint_names": names}}
+    fig = fig2_figure(results)
+    assert [line.get_label() for line in fig.axes[1].lines] == expected
+    assert [joint_label(i, None if names is None else names[i]) for i in range(3)] == expected

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import shutil
 import textwrap
 from pathlib import Path
@@ -11,7 +12,7 @@ import pinocchio as pin
 import pytest
 
 from vsc.control import CONTROLLERS, care_gains, paper_gains, pole_placement_gains
-from vsc.exceptions import RobotNotFoundError, ScenarioError
+from vsc.exceptions import RobotNotFoundError, ScenarioError, StiffnessRangeError
 from vsc.scenario import Scenario, bundled_scenarios, load_scenario, run_scenario
 
 BUNDLED = sorted(bundled_scenarios())
@@ -544,3 +545,93 @@ def test_the_every_section_table_runs():
     results = simulate(plant, controller, x0=x0, **{**options, "duration": 0.004},
                        backend="python")
     assert np.all(np.isfinite(results.q))
+
+
+RANGE = """\
+name = "range"
+description = "a stiffness reference below the range of the third joint"
+
+[robot]
+source = "panda"
+
+[robot.vsa]
+motor_inertia = 0.5
+motor_damping = 0.0
+link_damping = 0.0
+stiffness_min = 10.0
+stiffness_max = 3000.0
+
+[stiffness]
+model = "direct"
+
+[controller]
+type = "dynamic_fl"
+
+[[references.q]]
+type = "filtered_steps"
+initial = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
+steps = []
+bandwidth = 10.0
+
+[[references.k]]
+type = "constant"
+value = [100.0, 100.0]
+
+[[references.k]]
+type = "constant"
+value = [5.0, 100.0, 100.0, 100.0, 100.0]
+
+[simulation]
+duration = 0.01
+"""
+
+
+def test_stiffness_reference_out_of_range_names_its_table_and_the_joint(tmp_path):
+    """σ_d(0) below the range on the third joint is reported where σ_d is written.
+
+    The error is at that joint's own [[references.k]] table and line (not [initial]) and
+    names the joint as the plots do: 1-based number and name.
+    """
+    path = write(tmp_path, RANGE)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path).build()
+    error = info.value
+    assert error.key == "references.k[1]"
+    second = [i for i, line in enumerate(RANGE.splitlines(), 1) if line == "[[references.k]]"][1]
+    assert error.line == second
+    assert str(error).startswith(f"{path}:{second} [references.k[1]]: joint 3 (panda_joint3)")
+    assert "stiffness reference 5 N m/rad" in str(error) and "[10, 3000]" in str(error)
+    assert isinstance(error.__cause__, StiffnessRangeError) and error.__cause__.joint == 2
+
+
+def test_stiffness_reference_leaving_the_range_later_keeps_its_error_and_says_where(tmp_path):
+    """σ_d inside the range at t = 0 but below it later: the error says where σ_d is.
+
+    simulate's check before the run raises StiffnessRangeError (time kept), and its note
+    names the reference's table and line and the joint as the plots do.
+    """
+    text = MINIMAL.replace('k = { type = "constant", value = 60.0 }\n', "").replace(
+        "[simulation]", textwrap.dedent("""\
+            [[references.k]]
+            type = "constant"
+            value = 60.0
+
+            [[references.k]]
+            type = "sine"
+            offset = 20.0
+            amplitude = 15.0
+            frequency = 10.0
+
+            [simulation]"""))
+    text = text.replace("duration = 0.05", "duration = 0.1")
+    path = write(tmp_path, text)
+    with pytest.raises(StiffnessRangeError) as info:
+        run_scenario(load_scenario(path))
+    error = info.value
+    crossing = (math.pi + math.asin((20.0 - 13.2) / 15.0)) / (2 * math.pi * 10.0)  # [s]
+    assert error.what == "stiffness reference" and crossing <= error.time < crossing + 5e-3
+    assert error.value == pytest.approx(20.0 + 15.0 * math.sin(2 * math.pi * 10.0 * error.time))
+    assert error.value < 13.2 and error.joint == "joint2"
+    line = [i for i, s in enumerate(text.splitlines(), 1) if s == "[[references.k]]"][1]
+    assert error.__notes__ == [f"(joint 2: the stiffness reference [references.k[1]] at "
+                               f"{path}:{line})"]

@@ -189,6 +189,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
+from vsc._labels import joint_label
 from vsc._validation import as_vector
 from vsc.arm import load_arm, load_vsa_file
 from vsc.control import CONTROLLERS, care_gains, initial_state, paper_gains, pole_placement_gains
@@ -199,6 +200,7 @@ from vsc.exceptions import (
     ParameterError,
     ScenarioError,
     ShapeError,
+    StiffnessRangeError,
     VscError,
 )
 from vsc.model import PERTURBATION_KEYS, VariableStiffnessArm, VsaParameters, perturbed_plant
@@ -839,9 +841,42 @@ class Scenario:
                 x0 = np.array(x0, dtype=float)
                 x0[:n] += as_vector("initial.perturbation", init["perturbation"], n)
             plant.check_state(x0, 0.0)
+        except StiffnessRangeError as exc:
+            if init["from_reference"] and k_ref is not None:  # σ_d(0) is at fault
+                raise self.locate_stiffness_reference(exc, plant, check) from exc
+            key = "initial.k" if "k" in init else "initial"
+            raise check.error(key, _range_reason(exc, plant)) from exc
         except VscError as exc:
             raise check.error("initial", _message(exc)) from exc
         return x0
+
+    def locate_stiffness_reference(self, exc: StiffnessRangeError, plant: Any,
+                                   check: _Checker | None = None) -> ScenarioError:
+        """The error of a stiffness reference out of range, at its own table and line.
+
+        Args:
+            exc: The range error (its ``joint`` an index or a name of ``plant``'s joints).
+            plant: The plant the scenario built.
+            check: The file's checker (default: a new one of :attr:`path`).
+
+        Returns:
+            A :class:`ScenarioError` at the ``references.k`` table that gives the joint,
+            naming the joint as the plots do (:func:`vsc._labels.joint_label`).
+        """
+        check = self._check() if check is None else check
+        index = _joint_index(exc.joint, plant)
+        key = "references.k"
+        spec = self.k_reference
+        if isinstance(spec, list) and index is not None:
+            parts = self.built_references.get(key) or [
+                reference_from_dict(d, f"{key}[{i}]") for i, d in enumerate(spec)]
+            start = 0
+            for i, part in enumerate(parts):
+                if start <= index < start + part.n:
+                    key = f"{key}[{i}]"
+                    break
+                start += part.n
+        return check.error(key, _range_reason(exc, plant, "stiffness reference"))
 
 
 # --------------------------------------------------------------------------------------
@@ -856,6 +891,32 @@ def _is_path(source: str) -> bool:
 
 def _message(exc: BaseException) -> str:
     return " ".join(str(exc).split())
+
+
+def _joint_index(joint: Any, plant: Any) -> int | None:
+    """The 0-based index of a joint given by index or by name (None if not found)."""
+    if isinstance(joint, (int, np.integer)) and not isinstance(joint, bool):
+        return int(joint)
+    names = list(getattr(plant, "joint_names", ()) or ())
+    return names.index(joint) if joint in names else None
+
+
+def _range_label(exc: StiffnessRangeError, plant: Any) -> str:
+    """The joint of a stiffness range error, named as the plots name it."""
+    index = _joint_index(exc.joint, plant)
+    names = list(getattr(plant, "joint_names", ()) or ())
+    if index is None:
+        return f"joint {exc.joint!r}"
+    return joint_label(index, names[index] if index < len(names) else None)
+
+
+def _range_reason(exc: StiffnessRangeError, plant: Any, what: str | None = None) -> str:
+    """A stiffness range error's reason, the joint named as the plots name it."""
+    label = _range_label(exc, plant)
+    when = f" at t = {exc.time:.6g} s" if exc.time is not None else ""
+    return (f"{label}: {what or exc.what} {exc.value:.6g} N m/rad{when} is outside the "
+            f"range [{exc.low:.6g}, {exc.high:.6g}] N m/rad of the stiffness model "
+            "(and must be > 0)")
 
 
 def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
@@ -1223,7 +1284,17 @@ def run_scenario(scenario: Scenario | str | os.PathLike, progress: bool = False,
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     plant, controller, x0, options = scenario.build() if built is None else built
-    results = simulate(plant, controller, x0=x0, progress=progress, **options)
+    try:
+        results = simulate(plant, controller, x0=x0, progress=progress, **options)
+    except StiffnessRangeError as exc:
+        # the check of σ_d over the whole run, before it starts: say where σ_d is written
+        if (exc.what == "stiffness reference" and exc.x is None and scenario.k_reference
+                and hasattr(exc, "add_note")):  # Python >= 3.11
+            located = scenario.locate_stiffness_reference(exc, plant)
+            where = located.path + (f":{located.line}" if located.line is not None else "")
+            exc.add_note(f"({_range_label(exc, plant)}: the stiffness reference [{located.key}] "
+                         f"at {where})")
+        raise
     results.meta["scenario"] = scenario.describe()
     results.meta["time_scaling"] = time_scaling_of(scenario, controller)
     return results

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from vsc._io import MARK, write_atomic
+from vsc._labels import joint_label
 from vsc._version import __version__
 from vsc.exceptions import ParameterError
 from vsc.viewer._data import trajectory
@@ -36,14 +37,15 @@ def _new_figure(width: float, height: float):
 
 
 def _joint_names(results: Any, n: int) -> list[str]:
+    """The legend label of each joint (:func:`vsc._labels.joint_label`, as errors name it)."""
     meta = getattr(results, "meta", None) or {}
     names = meta.get("joint_names")
     robot = meta.get("robot")
     if names is None and isinstance(robot, dict):
         names = robot.get("joint_names")
-    if isinstance(names, (list, tuple)) and len(names) == n:
-        return [str(x) for x in names]
-    return [f"joint {i + 1}" for i in range(n)]
+    if not (isinstance(names, (list, tuple)) and len(names) == n):
+        names = [None] * n
+    return [joint_label(i, None if name is None else str(name)) for i, name in enumerate(names)]
 
 
 def _joints(joints: Sequence[int] | None, n: int) -> list[int]:
