@@ -570,3 +570,47 @@ def test_force_replaces_a_run_of_an_older_vsc(tmp_path, run_dir, capsys):
     assert "--force" in one_error_line(capsys.readouterr().err)
     assert main(["simulate", str(scenario), "--out", str(old), "--force", *fast]) == 0
     assert sorted(p.name for p in old.iterdir()) == [".vsc-run.json", "results.npz"]
+
+
+@pytest.mark.parametrize("argv, usage, hint", [
+    (["simulate", "--frce"], "usage: vsc simulate", "unrecognized arguments: --frce (did you "
+                                                    "mean --force?)"),
+    (["plot", "r.npz", "--outt=x.png"], "usage: vsc plot", "--outt=x.png (did you mean --out?)"),
+    (["simulat"], "usage: vsc [", "invalid choice: 'simulat'"),
+    (["gains", "--convention", "papr"], "usage: vsc gains", "(did you mean paper?)"),
+])
+def test_usage_errors_show_the_subcommands_usage_and_the_nearest_word(capsys, argv, usage,
+                                                                      hint):
+    """An unknown flag gets the usage of its subcommand and the nearest valid option.
+
+    Not the top-level usage; an unknown choice (subcommand, --convention) gets the nearest
+    valid word too.
+    """
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(usage) and hint in err, err
+    if argv == ["simulat"]:
+        assert "(did you mean simulate?)" in err
+
+
+def test_a_shortened_rk4_step_is_one_warning_line(tmp_path, capsys):
+    """An RK4 dt longer than the sample period: one `vsc: warning:` line on stderr.
+
+    The run takes steps of the sample period and still succeeds.
+    """
+    scenario = short_fig2(tmp_path, "coarse")
+    text = scenario.read_text(encoding="utf-8")
+    text = re.sub(r"(?m)^sample_period = 5e-3", "sample_period = 1e-3", text)
+    scenario.write_text(text, encoding="utf-8")
+    assert "dt = 2.5e-3" in text and "sample_period = 1e-3" in text
+    out = tmp_path / "out"
+    assert main(["simulate", str(scenario), "--out", str(out), "--no-html", "--no-plot",
+                 "--no-progress", "--duration", "0.01"]) == 0
+    err = capsys.readouterr().err
+    warned = [line for line in err.splitlines() if line.startswith("vsc: warning:")]
+    assert warned == ["vsc: warning: RK4 step dt = 0.0025 s is longer than the sample period "
+                      "0.001 s: taking steps of 0.001 s instead (the log is written at its "
+                      "ends; a longer sample_period allows a longer step); give dt <= 0.001 s "
+                      "to silence this"], err
+    meta = Results.load(out / "results.npz").meta
+    assert meta["integrator"]["steps_per_interval"] == 1

@@ -11,6 +11,7 @@ import json
 import math
 import os
 import re
+import warnings
 import zipfile
 from collections import namedtuple
 from types import SimpleNamespace
@@ -31,6 +32,7 @@ from vsc.exceptions import (
     SimulationDivergedError,
     SingularDecouplingError,
     StiffnessRangeError,
+    TimeStepWarning,
 )
 from vsc.simulation import (
     ARRAYS,
@@ -1033,3 +1035,26 @@ def test_corrupt_or_foreign_results_files_are_format_errors(tmp_path, linear_pla
         bad.write_bytes(data)
         with pytest.raises(ResultsFormatError, match=re.escape(str(bad))):
             Results.load(bad)
+
+
+def test_rk4_dt_longer_than_the_control_period_warns(linear_plant, rng):
+    """An RK4 dt above the control period gives one TimeStepWarning with dt and the step.
+
+    The run is the one with dt = the control period. A dt that only rounds to divide the
+    period is not warned about.
+    """
+    x0 = random_state(rng)
+    controller = LinearFeedback(stabilizing_gain(linear_plant))
+    options = dict(mode="sampled", control_period=1e-3, backend="python")
+    with pytest.warns(TimeStepWarning, match=r"dt = 0\.004 s is longer than the control "
+                      r"period 0\.001 s: taking steps of 0\.001 s") as caught:
+        coarse = simulate(linear_plant, controller, 0.01, x0, dt=4e-3, **options)
+    assert len(caught) == 1
+    warning = caught[0].message
+    assert (warning.dt, warning.step, warning.interval) == (4e-3, 1e-3, "control period")
+    assert caught[0].filename == __file__, "the warning points at the caller's line"
+    exact = simulate(linear_plant, controller, 0.01, x0, dt=1e-3, **options)
+    np.testing.assert_array_equal(coarse.q, exact.q)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TimeStepWarning)
+        simulate(linear_plant, controller, 0.01, x0, dt=0.7e-3, **options)

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import difflib
 import os
+import re
 import signal
 import sys
 import threading
 import time
 import traceback
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -36,7 +39,7 @@ from vsc.control.gains import (
     PAPER_WQ,
     PAPER_WTAU,
 )
-from vsc.exceptions import OutputLocationError, ParameterError, VscError
+from vsc.exceptions import OutputLocationError, ParameterError, VscError, VscWarning
 from vsc.scenario import bundled_scenarios, load_scenario, run_scenario, time_scaling_of
 from vsc.simulation import Results
 
@@ -431,9 +434,49 @@ def _add_mesh_flag(parser: argparse.ArgumentParser) -> None:
                              "embedded into the shareable animation.html)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors suggest the nearest valid word."""
+
+    def error(self, message: str) -> None:  # noqa: D102 - argparse's, plus "did you mean"
+        found = re.search(r"invalid choice: '?([^'\s]+)'?", message)
+        if found:
+            choices = [str(c) for a in self._actions for c in (a.choices or ())]
+            message += _did_you_mean(found.group(1), choices)
+        super().error(message)
+
+
+def _did_you_mean(word: str, valid: Sequence[str]) -> str:
+    near = difflib.get_close_matches(word, list(valid), n=1, cutoff=0.6)
+    return f" (did you mean {near[0]}?)" if near else ""
+
+
+def _options(parser: argparse.ArgumentParser) -> list[str]:
+    return [o for a in parser._actions for o in a.option_strings]
+
+
+def _subcommand(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(getattr(action, "choices", None), dict) and name in action.choices:
+            return action.choices[name]
+    return parser
+
+
+def _refuse_unknown(parser: argparse.ArgumentParser, command: str | None,
+                    extra: Sequence[str]) -> None:
+    """Report arguments no parser took with the subcommand's usage (exits with status 2)."""
+    target = _subcommand(parser, command) if command else parser
+    valid = _options(target) + _options(parser)
+    words = []
+    for arg in extra:
+        arg = arg.strip()
+        words.append(arg + (_did_you_mean(arg.split("=", 1)[0], valid)
+                            if arg.startswith("-") else ""))
+    target.error(f"unrecognized arguments: {' '.join(words)}")
+
+
 def get_argument_parser() -> argparse.ArgumentParser:
     """The parser of the ``vsc`` command and its subcommands."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="vsc",
         description="Robots with variable joint stiffness: simulation and feedback "
                     "linearization (Palli, Melchiorri, De Luca, ICRA 2008).")
@@ -584,12 +627,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = get_argument_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        args = parser.parse_args([_protect_number(a) for a in argv])
+        args, extra = parser.parse_known_args([_protect_number(a) for a in argv])
+        if extra:
+            _refuse_unknown(parser, getattr(args, "command", None), extra)
     except SystemExit as exc:  # --help, --version, usage errors
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USER_ERROR
     previous = _terminate_on_sigterm()
     try:
-        return int(args.func(args))
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", VscWarning)
+            warnings.showwarning = _show_warning
+            return int(args.func(args))
     except KeyboardInterrupt:
         print("vsc: interrupted", file=sys.stderr)
         return 130
@@ -608,6 +656,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str,
+                  lineno: int, file: Any = None, line: str | None = None) -> None:
+    """Print a vsc warning as one line ``vsc: warning: ...``; others as Python does."""
+    if issubclass(category, VscWarning):
+        print(f"vsc: warning: {' '.join(str(message).split())}", file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
 
 
 class _Terminated(BaseException):

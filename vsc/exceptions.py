@@ -18,6 +18,37 @@ class VscError(Exception):
     """Base class of all vsc errors."""
 
 
+class VscWarning(UserWarning):
+    """Base class of vsc's warnings: vsc did something other than literally asked.
+
+    The ``vsc`` command prints each as one line ``vsc: warning: ...`` on stderr.
+    """
+
+
+class TimeStepWarning(VscWarning):
+    """An RK4 step ``dt`` longer than the interval it must divide, so it was shortened.
+
+    Attributes:
+        dt: The step asked for in [s].
+        step: The step taken in [s] (one per interval).
+        interval: What ``dt`` must divide: ``"control period"`` (sampled mode),
+            ``"sample period"`` (continuous: the logging interval) or ``"duration"``.
+    """
+
+    def __init__(self, dt: float, step: float, interval: str):
+        self.dt = float(dt)
+        self.step = float(step)
+        self.interval = interval
+        hint = {"control period": "the controller is held over it",
+                "sample period": "the log is written at its ends; a longer sample_period "
+                                 "allows a longer step",
+                }.get(interval, "the run is shorter than dt")
+        super().__init__(
+            f"RK4 step dt = {self.dt:g} s is longer than the {interval} {self.step:g} s: "
+            f"taking steps of {self.step:g} s instead ({hint}); give dt <= {self.step:g} s "
+            "to silence this")
+
+
 def _list(values: Sequence[str], limit: int = 40) -> str:
     values = list(values)
     shown = ", ".join(repr(v) for v in values[:limit])
@@ -210,6 +241,7 @@ class StiffnessRangeError(VscError, ValueError):
         low: The lowest valid stiffness in [N m/rad].
         high: The highest valid stiffness in [N m/rad].
         time: The time in [s] at which it happened, if known.
+        what: What left the range (``"stiffness"``, ``"stiffness reference"``, ...).
         x: The state at which it happened (a copy), if known (a simulation's state).
     """
 
@@ -217,6 +249,7 @@ class StiffnessRangeError(VscError, ValueError):
                  time: float | None = None, what: str = "stiffness",
                  x: np.ndarray | None = None):
         self.joint = joint
+        self.what = what
         self.value = float(value)
         self.low = float(low)
         self.high = float(high)

@@ -29,6 +29,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from typing import Any, Protocol
 
 import numpy as np
@@ -42,6 +43,7 @@ from vsc.exceptions import (
     SensingModeError,
     SimulationDivergedError,
     StiffnessRangeError,
+    TimeStepWarning,
     UnsupportedBackendError,
 )
 from vsc.model import check_compatible_models, describe_model
@@ -408,7 +410,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         control_period: Hold interval T of sampled mode in [s] (recorded, unused otherwise).
         integrator: ``"rk4"`` or one of ``"RK45"``, ``"DOP853"``, ``"Radau"``, ``"LSODA"``.
         dt: RK4 step in [s]; shortened to divide the sample period (continuous) or the
-            control period (sampled). Default: :func:`default_time_step`.
+            control period (sampled), with a :class:`~vsc.exceptions.TimeStepWarning` when
+            it is longer than that period. Default: :func:`default_time_step`.
         substeps: Alternatively to ``dt``, the number of RK4 steps per sample period
             (continuous) or per control period (sampled).
         rtol: Relative tolerance of the scipy methods.
@@ -511,6 +514,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         elif dt is not None:
             dt = _positive("dt", dt)
             steps = max(1, math.ceil(interval / dt - 1e-9))
+            if dt > interval * (1.0 + 1e-9):  # not only rounded to divide it: say so
+                period = "control period" if mode == "sampled" else "sample period"
+                period_length = sample_period if mode == "continuous" else control_period
+                warnings.warn(TimeStepWarning(dt, interval, period if period_length <= duration
+                                              else "duration"), stacklevel=2)
         else:
             _, steps = default_time_step(plant, x0, interval)
         step = interval / steps
