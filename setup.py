@@ -8,7 +8,11 @@ child process of the build environment's Python (``PYTHONPATH`` = the build tree
     vsc simulate fig2 --duration 0.01 --no-plot --no-html --no-progress --out <tmp>
 
 which compiles exactly the kernels the README's first ``vsc simulate`` uses (a full 12 s run
-afterwards compiles nothing more). The resulting ``<tmp>/vsc/<source key>/`` (see
+afterwards compiles nothing more). If the user's own cache already holds a key directory of
+the same sources and versions (written by a run of an earlier install of the same vsc, e.g.
+``pip install .`` then ``pip install ".[test]"``), the child first copies it into its
+temporary cache (it only reads the user's, never writes it), so the run loads the kernels
+in seconds instead of compiling them for minutes. The resulting ``<tmp>/vsc/<source key>/`` (see
 ``vsc/_numba_cache.py``) is shipped as ``vsc/_precompiled/<source key>/``; at run time vsc
 copies it into the user's empty cache directory of the same key. The key hashes vsc's
 sources and the Python, numba and NumPy versions, and numba's own index checks the CPU, so
@@ -38,15 +42,28 @@ TIMEOUT = 600.0
 PRECOMPILED = "_precompiled"
 #: Name of the marker file vsc writes into its cache directories (not shipped).
 MARKER = "vsc-numba-cache.txt"
+#: Largest user key directory reused [bytes] (a bigger one holds far more than the default
+#: run's kernels, which would bloat the wheel: the build then compiles them afresh).
+REUSE_MAX_BYTES = 64 * 2**20
+#: Environment variable telling the child the user's own ``NUMBA_CACHE_DIR`` ("" if unset).
+USER_CACHE_ENV = "VSC_BUILD_USER_NUMBA_CACHE_DIR"
 
-#: Run in the child: check that ``vsc`` is the build tree's, then a tiny default run.
+#: Run in the child: check that ``vsc`` is the build tree's, reuse the user's cache of the
+#: same key (read only), then a tiny default run.
 _CHILD = """
+import os
 import sys
 from pathlib import Path
 import vsc
+from vsc import _numba_cache as cache
 build_lib, out = Path(sys.argv[1]).resolve(), sys.argv[2]
 if build_lib not in Path(vsc.__file__).resolve().parents:
     sys.exit(f"imported vsc from {vsc.__file__}, not from the build tree")
+user = cache.cache_base(os.environ.get(sys.argv[3], ""), create=False) / cache.source_key()
+size = sum(p.stat().st_size for p in user.rglob("*") if p.is_file()) if user.is_dir() else 0
+if 0 < size <= int(sys.argv[4]):
+    copied = cache.seed(cache.cache_dir(), user)
+    print(f"reused {len(copied)} files of {user}", flush=True)
 from vsc.__main__ import main
 sys.exit(main(["simulate", "fig2", "--duration", "0.01", "--no-plot", "--no-html",
                "--no-progress", "--out", out, "--force"]))
@@ -74,9 +91,14 @@ def precompile(build_lib: Path) -> list[str]:
                    PYTHONDONTWRITEBYTECODE="1")
         env["PYTHONPATH"] = os.pathsep.join(
             p for p in (str(build_lib), os.environ.get("PYTHONPATH", "")) if p)
+        env[USER_CACHE_ENV] = os.environ.get("NUMBA_CACHE_DIR", "")
         done = subprocess.run(
-            [sys.executable, "-c", _CHILD, str(build_lib), str(Path(tmp) / "out")],
+            [sys.executable, "-c", _CHILD, str(build_lib), str(Path(tmp) / "out"),
+             USER_CACHE_ENV, str(REUSE_MAX_BYTES)],
             cwd=tmp, env=env, capture_output=True, text=True, timeout=TIMEOUT)
+        for line in done.stdout.splitlines():
+            if line.startswith("reused "):
+                _say(f"{line} (the kernels compiled by an earlier install's run)")
         if done.returncode != 0:
             lines = (done.stderr or done.stdout).strip().splitlines() or ["no output"]
             raise RuntimeError(f"exit status {done.returncode}: {lines[-1]}")

@@ -139,6 +139,24 @@ def test_unwritable_user_cache_falls_back_to_a_temporary_folder(tmp_path, monkey
     assert nc.cache_base() == tmp_path / "ok" / "vsc" / "numba"
 
 
+def test_cache_base_of_the_build_hook_only_reads(tmp_path, monkeypatch):
+    """cache_base(setting, create=False) names the cache a user's run would use.
+
+    It creates nothing: an explicit NUMBA_CACHE_DIR, else the existing user cache (else the
+    temporary fallback).
+    """
+    from numba.core import config
+
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "this-process"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert nc.cache_base("", create=False).name.startswith("vsc-numba-cache-")
+    assert nc.cache_base(str(tmp_path / "user"), create=False) == tmp_path / "user" / "vsc"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "nothing created"
+    (tmp_path / "xdg" / "vsc" / "numba").mkdir(parents=True)
+    assert nc.cache_base("", create=False) == tmp_path / "xdg" / "vsc" / "numba"
+    assert nc.cache_base() == tmp_path / "this-process" / "vsc"
+
+
 def _fake_precompiled(root: Path, key: str) -> Path:
     """A precompiled folder of ``key`` as setup.py ships it: an index, its data, no marker."""
     source = root / key

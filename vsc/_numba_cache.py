@@ -93,18 +93,25 @@ def _writable(directory: Path) -> bool:
     return True
 
 
-def cache_base() -> Path:
+def cache_base(numba_cache_dir: str | None = None, create: bool = True) -> Path:
     """The folder holding vsc's key directories (see the module docstring for the order).
+
+    Args:
+        numba_cache_dir: The ``NUMBA_CACHE_DIR`` to assume (default: this process's; ``""``
+            for none).
+        create: Whether the user cache may be created to test that it is writable (else an
+            existing one is taken as it is: the build hook only reads it).
 
     Returns:
         ``$NUMBA_CACHE_DIR/vsc``, the user cache or a temporary folder (the first writable).
     """
-    if config.CACHE_DIR:
-        return Path(config.CACHE_DIR) / "vsc"
+    setting = config.CACHE_DIR if numba_cache_dir is None else numba_cache_dir
+    if setting:
+        return Path(setting) / "vsc"
     xdg = os.environ.get("XDG_CACHE_HOME")
     user = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
     base = user / "vsc" / "numba"
-    if _writable(base):
+    if _writable(base) if create else base.is_dir():
         return base
     uid = os.getuid() if hasattr(os, "getuid") else "user"
     return Path(tempfile.gettempdir()) / f"vsc-numba-cache-{uid}"
