@@ -414,7 +414,9 @@ def run_robustness(out: Path, duration: float | None) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run the reproduction; return 0 if every check passes."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, required=True, help="output folder (a rerun replaces the files this script writes there)")
+    parser.add_argument("--out", type=Path, required=True,
+                        help="output folder (a rerun replaces the files this script writes "
+                             "there)")
     parser.add_argument("--duration", type=float, default=None,
                         help="simulated time [s] (default: the scenario's, 12 s)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -176,8 +176,10 @@ def test_output_file_rule(tmp_path):
 
 
 def test_write_atomic_without_overwrite_never_replaces(tmp_path):
-    """overwrite=False refuses a file, a dangling link and a folder's entry by name; the
-    existing entry is untouched and no temporary file is left; a new name is written."""
+    """overwrite=False refuses an existing file and a dangling link, by name.
+
+    The existing entry is untouched and no temporary file is left; a new name is written.
+    """
     target = tmp_path / "run.bin"
     target.write_bytes(b"mine")
     link = tmp_path / "link.bin"

@@ -1182,8 +1182,10 @@ def _validate_vsa(path: Path, data: dict[str, Any]) -> dict[str, Any]:
 
 
 def _missing_vsa(name: str, also: list[Path], with_file: list[str], bundled: Path) -> str:
-    """The reason of a robot without a VSA parameter file (the error names the file looked
-    for first; ``also``: the other places looked), with an installed example to copy."""
+    """The reason of a robot without a VSA parameter file, with an installed example.
+
+    The error names the file looked for first; ``also`` lists the other places looked.
+    """
     nor = f" (nor {' nor '.join(str(p) for p in also)})" if also else ""
     return (f"not found{nor}: robot {name!r} has no variable-stiffness parameters (bundled "
             f"for: {', '.join(with_file)}); write a <name>.vsa.toml with the keys "
