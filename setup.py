@@ -126,6 +126,11 @@ class BuildPyPrecompiled(build_py):
         _say("precompiling the numba kernels of `vsc simulate` (a few minutes) ...")
         try:
             self._precompiled = precompile(Path(self.build_lib).resolve())
+        except subprocess.TimeoutExpired:
+            shutil.rmtree(Path(self.build_lib) / "vsc" / PRECOMPILED, ignore_errors=True)
+            _say(f"no precompiled kernels: compiling took longer than {TIMEOUT:g} s (a busy "
+                 "machine?); vsc will compile on first use")
+            return
         except Exception as exc:  # noqa: BLE001 - never fail the install because of this
             shutil.rmtree(Path(self.build_lib) / "vsc" / PRECOMPILED, ignore_errors=True)
             reason = " ".join(str(exc).split())[:300] or type(exc).__name__
