@@ -121,3 +121,63 @@ def test_readme_scenario_numbers_match_the_tested_table():
         expected = [float(rows[name]["q"]), float(rows[name]["k"])]
         assert any(math.isclose(a, expected[0], rel_tol=0.1) for a in numbers), (name, line)
         assert any(math.isclose(a, expected[1], rel_tol=0.1) for a in numbers), (name, line)
+
+
+def _python_quick_start() -> str:
+    """The code of README's "Quick start: Python" block."""
+    text = README.read_text(encoding="utf-8").split("## Quick start: Python", 1)[1]
+    return text.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_readme_python_quick_start_prints_the_errors_it_quotes(tmp_path, monkeypatch):
+    """The Python quick start runs as written (in an empty folder: nothing to overwrite).
+
+    The largest errors it prints are those its comment quotes ("~4e-9": within a factor 2
+    of the one digit quoted).
+    """
+    code = _python_quick_start()
+    line = next(s for s in code.splitlines() if s.startswith("print(results.max_error())"))
+    quoted = dict(re.findall(r"'(q|k)': ~([0-9.]+e[-+]?\d+)", line))
+    assert sorted(quoted) == ["k", "q"], line
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(code, str(README), "exec"), namespace)  # noqa: S102 - the README's own code
+    errors = namespace["results"].max_error()
+    for key, value in quoted.items():
+        assert 0.5 <= errors[key] / float(value) <= 2.0, (key, errors[key], value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.html", "run.npz", "run.png"]
+
+
+@pytest.mark.parametrize("study, pattern", [
+    ("control_rate", r"Bundled: `control_rate`[^)]*?(\d+) runs"),
+    ("robustness", r"\(`vsc sweep robustness --plot`, bundled\)[^`]*?(\d+) runs"),
+    ("robustness_continuous", r"companion `robustness_continuous`[^)]*?\((\d+) runs"),
+])
+def test_readme_study_run_counts_are_the_studies(study, pattern):
+    """The run counts README quotes for the bundled studies are what the study files expand to."""
+    from vsc.sweep.study import load_study
+
+    found = re.search(pattern, README.read_text(encoding="utf-8"))
+    assert found, f"README no longer quotes the run count of {study}"
+    assert int(found.group(1)) == load_study(study).run_count
+
+
+@pytest.mark.parametrize("name, compiles", [("antagonistic", False), ("fig2_digital", True)])
+def test_readme_which_runs_compile_after_the_wheel(name, compiles):
+    """README: after the wheel, antagonistic compiles nothing and fig2_digital its loop.
+
+    The wheel ships the default fig2 run's kernels; a run needs no compiling when its
+    compiled loop is fig2's loop with the same argument types (numba's cache key).
+    """
+    from vsc.scenario import load_scenario
+    from vsc.simulation import compiled
+
+    def loop_key(scenario_name):
+        plant, controller, _, options = load_scenario(scenario_name).build()
+        setup = compiled.build_setup(plant, controller)
+        loop, args = compiled._warm_up_call(setup, options.get("mode", "continuous"))
+        return loop, compiled._signature(args)
+
+    assert (loop_key(name) != loop_key("fig2")) is compiles
+    readme = " ".join(README.read_text(encoding="utf-8").split())
+    assert f"`vsc simulate {name}`" in readme
