@@ -506,6 +506,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
     step = steps = None
+    shortened = None  # the TimeStepWarning of a dt longer than the interval (once checked)
     if integrator == "rk4":
         if substeps is not None:
             if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
@@ -517,8 +518,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             if dt > interval * (1.0 + 1e-9):  # not only rounded to divide it: say so
                 period = "control period" if mode == "sampled" else "sample period"
                 period_length = sample_period if mode == "continuous" else control_period
-                warnings.warn(TimeStepWarning(dt, interval, period if period_length <= duration
-                                              else "duration"), stacklevel=2)
+                shortened = TimeStepWarning(dt, interval, period if period_length <= duration
+                                            else "duration")
         else:
             _, steps = default_time_step(plant, x0, interval)
         step = interval / steps
@@ -539,6 +540,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     check_before_running(plant, controller, x0, u0, mode=mode, integrator=integrator,
                          step=step, dt=dt, substeps=substeps, t0=t0, duration=duration,
                          sample_period=sample_period, control_period=control_period)
+    if shortened is not None:  # after the checks: a step they refuse is an error, not this
+        warnings.warn(shortened, stacklevel=2)
 
     if compiled is not None:
         setup_time = time.perf_counter() - setup_start if first_compile else 0.0
