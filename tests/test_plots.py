@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from vsc.exceptions import ParameterError
+from vsc._labels import joint_label
+from vsc.exceptions import OutputExistsError, ParameterError
 from vsc.simulation import Results
 from vsc.viewer.plots import (
     comparison_figure,
@@ -79,10 +82,10 @@ def test_fig2_legend_covers_no_panel(n):
 
 @pytest.mark.parametrize("suffix, magic", [(".png", b"\x89PNG"), (".svg", b"<?xml")])
 def test_plot_fig2_writes_a_non_blank_file(tmp_path, suffix, magic):
-    """plot_fig2 replaces the file atomically (nothing else left) and returns its path."""
+    """With overwrite=True plot_fig2 replaces a file atomically (nothing else left)."""
     target = tmp_path / f"fig2{suffix}"
     target.write_bytes(b"old")
-    path = plot_fig2(make_results(), target, dpi=50)
+    path = plot_fig2(make_results(), target, dpi=50, overwrite=True)
     assert path == target and path.read_bytes().startswith(magic)
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
     if suffix == ".png":
@@ -140,3 +143,50 @@ def test_plots_need_no_display(tmp_path, monkeypatch):
     fig = fig2_figure(make_results())
     assert type(fig.canvas).__name__ == "FigureCanvasAgg"
     assert image_spread(plot_fig2(make_results(), tmp_path / "x.png", dpi=50)) > 1e-3
+
+
+WRITERS = {
+    "plot_fig2": lambda r, path, **kw: plot_fig2(r, path, dpi=30, **kw),
+    "plot_comparison": lambda r, path, **kw: plot_comparison([r, r], ["a", "b"], path, dpi=30,
+                                                             **kw),
+    "Results.save": lambda r, path, **kw: r.save(path, **kw),
+}
+
+
+@pytest.mark.parametrize("writer", sorted(WRITERS))
+def test_python_writers_keep_an_existing_file_unless_overwrite(tmp_path, writer):
+    """An existing file is refused by name (OutputExistsError) and kept byte for byte.
+
+    overwrite=True replaces it, and a new path needs no flag.
+    """
+    write = WRITERS[writer]
+    suffix = ".npz" if writer == "Results.save" else ".png"
+    mine = tmp_path / f"mine{suffix}"
+    mine.write_bytes(b"the user's own file")
+    with pytest.raises(OutputExistsError, match=re.escape(str(mine)) + ".*overwrite=True"):
+        write(make_results(), mine)
+    assert mine.read_bytes() == b"the user's own file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [mine.name], "no temporary file"
+    write(make_results(), mine, overwrite=True)
+    assert mine.read_bytes() != b"the user's own file"
+    fresh = write(make_results(), tmp_path / f"fresh{suffix}")
+    assert fresh.stat().st_size > 0
+
+
+@pytest.mark.parametrize("names, expected", [
+    (None, ["joint 1", "joint 2", "joint 3"]),
+    (["joint1", "Joint_2", "elbow"], ["joint 1", "joint 2", "joint 3 (elbow)"]),
+    (["panda_joint1", "panda_joint2", "panda_joint3"],
+     ["joint 1 (panda_joint1)", "joint 2 (panda_joint2)", "joint 3 (panda_joint3)"]),
+])
+def test_legends_name_joints_by_number_and_name_as_errors_do(names, expected):
+    """Each curve's legend label is joint_label(i, name), as the range errors name joints.
+
+    The 1-based number, then the URDF name unless it only repeats the number.
+    """
+    results = make_results(3)
+    if names is not None:
+        results.meta = {"robot": {"joint_names": names}}
+    fig = fig2_figure(results)
+    assert [line.get_label() for line in fig.axes[1].lines] == expected
+    assert [joint_label(i, None if names is None else names[i]) for i in range(3)] == expected

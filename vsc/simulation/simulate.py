@@ -29,6 +29,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from typing import Any, Protocol
 
 import numpy as np
@@ -42,6 +43,7 @@ from vsc.exceptions import (
     SensingModeError,
     SimulationDivergedError,
     StiffnessRangeError,
+    TimeStepWarning,
     UnsupportedBackendError,
 )
 from vsc.model import check_compatible_models, describe_model
@@ -422,7 +424,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         control_period: Hold interval T of sampled mode in [s] (recorded, unused otherwise).
         integrator: ``"rk4"`` or one of ``"RK45"``, ``"DOP853"``, ``"Radau"``, ``"LSODA"``.
         dt: RK4 step in [s]; shortened to divide the sample period (continuous) or the
-            control period (sampled). Default: :func:`default_time_step`.
+            control period (sampled), with a :class:`~vsc.exceptions.TimeStepWarning` when
+            it is longer than that period. Default: :func:`default_time_step`.
         substeps: Alternatively to ``dt``, the number of RK4 steps per sample period
             (continuous) or per control period (sampled).
         rtol: Relative tolerance of the scipy methods.
@@ -522,6 +525,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
     step = steps = None
+    shortened = None  # the TimeStepWarning of a dt longer than the interval (once checked)
     if integrator == "rk4":
         if substeps is not None:
             if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
@@ -530,6 +534,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         elif dt is not None:
             dt = _positive("dt", dt)
             steps = max(1, math.ceil(min(interval / dt, 2.0 * MAX_RK4_STEPS) - 1e-9))
+            if dt > interval * (1.0 + 1e-9):  # not only rounded to divide it: say so
+                period = "control period" if mode == "sampled" else "sample period"
+                period_length = sample_period if mode == "continuous" else control_period
+                shortened = TimeStepWarning(dt, interval, period if period_length <= duration
+                                            else "duration")
         else:
             _, steps = default_time_step(plant, x0, interval)
         _check_memory(n, duration, sample_period, mode, control_period)  # the first word
@@ -552,6 +561,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     check_before_running(plant, controller, x0, u0, mode=mode, integrator=integrator,
                          step=step, dt=dt, substeps=substeps, t0=t0, duration=duration,
                          sample_period=sample_period, control_period=control_period)
+    if shortened is not None:  # after the checks: a step they refuse is an error, not this
+        warnings.warn(shortened, stacklevel=2)
 
     if compiled is not None:
         setup_time = time.perf_counter() - setup_start if first_compile else 0.0
