@@ -628,14 +628,15 @@ def test_vsa_lookup_errors(tmp_path):
     """
     with pytest.raises(RobotNotFoundError, match=r"'no_such_arm'.*'panda'.*'two_link_planar'"):
         load_vsa_file("no_such_arm")
-    with pytest.raises(VsaFileError, match=r"ur5\.vsa\.toml: not found: robot 'ur5' has no "
-                       r"variable-stiffness parameters .*\[robot\] vsa") as by_name:
-        load_vsa_file("ur5")
+    with pytest.raises(VsaFileError, match=r"ur10\.vsa\.toml: not found: robot 'ur10' has "
+                       r"no variable-stiffness parameters .*\[robot\] vsa") as by_name:
+        load_vsa_file("ur10")  # a robot vsc knows, without a bundled VSA file
     with pytest.raises(VsaFileError, match="file not found"):
         load_vsa_file(tmp_path / "none.vsa.toml")
-    arm = load_arm("ur5")
-    with pytest.raises(VsaFileError, match=r"ur5_robot\.vsa\.toml: not found \(nor .*ur5\."
-                       r"vsa\.toml\): robot 'ur5' has no variable-stiffness") as by_arm:
+    arm = load_arm("ur10")
+    stem = re.escape(arm.urdf_path.stem)
+    with pytest.raises(VsaFileError, match=stem + r"\.vsa\.toml: not found \(nor .*ur10\."
+                       r"vsa\.toml\): robot 'ur10' has no variable-stiffness") as by_arm:
         load_vsa_file(arm)
     for info in (by_name, by_arm):  # each place once; the example is the installed file
         text = str(info.value)
