@@ -625,3 +625,39 @@ class TimeScalingError(VscError, ValueError):
             f"{self.stiffness_input_max.tolist()}): the static load (gravity, spring "
             "preload) alone exceeds a limit; raise torque_max / stiffness_input_max or "
             "change the trajectory")
+
+
+class StudyLockedError(StudyOutputError):
+    """A study output folder that another sweep is writing into (its lock is held).
+
+    Attributes:
+        path: The folder.
+        reason: Who holds it and what to do.
+        holder: The holder's record ``{"host", "pid", "token", "started"}`` (may be empty).
+    """
+
+    def __init__(self, path: Any, reason: str, holder: dict | None = None):
+        self.holder = dict(holder or {})
+        super().__init__(path, reason)
+
+
+class ClusterError(VscError, ConnectionError):
+    """A Dask cluster that is gone, or has no workers, during a sweep.
+
+    Attributes:
+        address: The scheduler's address (or ``"local cluster"``).
+        reason: What happened and what to do.
+        kept: Rows of the study output when the sweep stopped (all finished rows are kept).
+        lost: Runs that were in flight and got no row (``--resume`` runs them).
+    """
+
+    def __init__(self, address: str, reason: str, kept: int = 0, lost: int = 0):
+        self.address = str(address)
+        self.reason = reason
+        self.kept = int(kept)
+        self.lost = int(lost)
+        super().__init__(f"cluster {self.address}: {reason}")
+
+
+class StudyOutputWarning(UserWarning):
+    """Something read from a study output was set aside: a duplicate row, a corrupt part."""
