@@ -3,6 +3,10 @@
 Drawn with matplotlib's object API on an Agg canvas (as :mod:`vsc.viewer.plots`), written
 atomically into ``OUT/plots/``:
 
+Runs are grouped by controller: by the ``controller_label`` column when the study has a
+table-valued ``controller`` axis (so two tables of one type stay apart), else by the
+``controller`` column; a table-valued axis is drawn at its labels (``<key>_label``).
+
 - ``<metric>_vs_axes.png``: one panel per axis; per controller, every run as a dot and
   the worst (largest) value at each axis value as a line (for list and grid axes);
   runs that diverged or failed are crosses at the top edge of the panel.
@@ -24,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc._io import check_output_file
 from vsc.exceptions import ParameterError
 from vsc.sweep.runner import read_runs
 from vsc.sweep.study import METRICS, Study, load_study
@@ -72,6 +77,8 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     Raises:
         ParameterError: If the metric is unknown or not kept by the study.
         ScenarioError: If ``out`` is not a study output.
+        OutputNotOursError: If ``plots/`` holds a file of a plot's name that vsc did not
+            write (it is never replaced).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -90,6 +97,13 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     folder = out / "plots"
     folder.mkdir(exist_ok=True)
     axes = [a for a in study.axes if a.key != "controller"]
+    group = ("controller_label" if any(a.key == "controller" and a.tabular
+                                       for a in study.axes) else "controller")
+    for row in rows:  # draw table-valued axes at their labels
+        row["controller"] = row.get(group, row.get("controller"))
+        for axis in axes:
+            if axis.tabular and axis.label_column in row:
+                row[axis.key] = row[axis.label_column]
     controllers = list(dict.fromkeys(r["controller"] for r in rows)) or ["?"]
     written: list[Path] = []
     colours = [f"C{i}" for i in range(10)]
@@ -145,7 +159,8 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
             ax.grid(True, which="both", alpha=0.3)
         panels[0].legend(fontsize="small")
         fig.suptitle(f"{study.name}: {metric} against each axis")
-        written.append(save_figure(fig, folder / f"{metric}_vs_axes.png", dpi=dpi))
+        written.append(save_figure(fig, _target(folder / f"{metric}_vs_axes.png"),
+                                   dpi=dpi))
 
     # ---------------------------------------------------------- heat maps
     pairs = list(itertools.combinations(axes, 2))
@@ -193,6 +208,15 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
             fig.suptitle(f"{study.name}, {name}: worst {metric} over the other axes "
                          "(x: some run failed)")
             safe = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in str(name))
-            written.append(save_figure(fig, folder / f"{metric}_heatmap_{safe}.png",
+            written.append(save_figure(fig, _target(folder / f"{metric}_heatmap_{safe}.png"),
                                        dpi=dpi))
     return written
+
+
+def _target(path: Path) -> Path:
+    """``path`` if vsc may write it: absent, or a plot vsc wrote (never a user's file).
+
+    Raises:
+        OutputNotOursError: If a file vsc did not write is there.
+    """
+    return check_output_file(path, force=True)

@@ -216,7 +216,8 @@ class Axis:
             ``"sample"`` (``low``/``high``/``samples``, drawn jointly with the other
             sampled axes).
         values: The values of a list or grid axis (empty for a sampled axis).
-        labels: The column value of each list value (for tables and lists), or empty.
+        labels: The label of each list value (given, or made for tables and lists: the
+            table's ``type`` where it tells the values apart, else its JSON), or empty.
         low: Lower end of a sampled axis.
         high: Upper end of a sampled axis.
         samples: Number of samples of a sampled axis.
@@ -242,6 +243,30 @@ class Axis:
         if self.labels:
             return self.labels[index]
         return self.values[index]
+
+    @property
+    def tabular(self) -> bool:
+        """Whether its values are tables or lists (its rows get a ``<key>_label`` column)."""
+        return any(isinstance(v, (Mapping, list)) for v in self.values)
+
+    @property
+    def label_column(self) -> str:
+        """The column of the labels of a tabular axis: ``<key>_label``."""
+        return f"{self.key}_label"
+
+    def column_value(self, index: int) -> Any:
+        """The ``<key>`` column value of list value ``index``.
+
+        A table's ``type`` (or its JSON if it has none), a list's JSON; scalars as they
+        are (or their label, when labels are given).
+        """
+        value = self.values[index]
+        if isinstance(value, Mapping):
+            kind = value.get("type")
+            return kind if isinstance(kind, str) else _canonical(value)
+        if isinstance(value, list):
+            return json.dumps(value)
+        return self.label(index)
 
 
 def _axis_label(value: Any, key: str) -> Any:
@@ -330,12 +355,19 @@ def _parse_axis(check: _StudyChecker, key: str, spec: Any) -> Axis:
         labels = spec.get("labels")
         if labels is None:
             labels = [_axis_label(v, key) for v in values]
+            # Tables of one type: the type alone would merge them, their JSON does not.
+            labels = [_canonical(v) if isinstance(v, Mapping) and labels.count(lab) > 1
+                      else lab for v, lab in zip(values, labels)]
             if all(a is b for a, b in zip(labels, values)):
                 labels = []
         elif not (isinstance(labels, list) and len(labels) == len(values)
                   and all(isinstance(s, str) for s in labels)):
             raise check.error(f"labels must be a list of {len(values)} strings (one per "
                               f"value), got {labels!r}", "axes", key,
+                              dotted=f"axes.{key}.labels")
+        elif len(set(labels)) != len(labels):
+            raise check.error(f"labels {labels!r} repeat a label: give each value its own "
+                              "(rows and plots tell values apart by it)", "axes", key,
                               dotted=f"axes.{key}.labels")
         if len(set(map(_canonical, values))) != len(values):
             raise check.error(f"values {values!r} repeat a value: each run would be done "
@@ -450,7 +482,8 @@ class RunSpec:
         repeat: Repeat number, 0 .. ``repeats - 1``.
         seed: The run's seed (``seed + repeat``).
         values: ``{axis key: value}`` put into the scenario.
-        columns: ``{axis key: column value}`` (the value, or its label for tables/lists).
+        columns: ``{axis key: column value}`` (see :meth:`Axis.column_value`), and
+            ``{"<key>_label": label}`` for each tabular axis.
     """
 
     index: int
@@ -649,7 +682,9 @@ class Study:
                         values[axis.key] = columns[axis.key] = float(drawn[axis.key])
                     else:
                         values[axis.key] = axis.values[picked[axis.key]]
-                        columns[axis.key] = axis.label(picked[axis.key])
+                        columns[axis.key] = axis.column_value(picked[axis.key])
+                        if axis.tabular:
+                            columns[axis.label_column] = axis.label(picked[axis.key])
                 for repeat in range(self.repeats):
                     seed = self.seed + repeat
                     run_id = _hash({"base": fingerprint, "values": values,
