@@ -9,6 +9,7 @@ Unexpected failures exit with status 1 and a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import signal
@@ -537,6 +538,17 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="rows per Parquet part file (default: 100; a part is also written "
                         "after 10 s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--retries", type=int, default=3, metavar="N",
+                   help="new submissions of a run whose worker, future or connection was "
+                        "lost (infrastructure, never a row; default: 3)")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="with --resume: run again the runs whose row has status 'error'")
+    p.add_argument("--run-timeout", type=float, metavar="SECONDS",
+                   help="stop a run after this wall time: a 'timeout' row (default: 600 s "
+                        "+ 300 s per simulated second of the run)")
+    p.add_argument("--worker-timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="with --scheduler: how long to wait for a first worker (default: "
+                        "60)")
     p.set_defaults(func=cmd_sweep)
     for command in sub.choices.values():  # `vsc simulate --verbose` as `vsc --verbose simulate`
         command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
@@ -587,10 +599,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USER_ERROR
     previous = _terminate_on_sigterm()
     try:
-        return int(args.func(args))
+        status = int(args.func(args))
+        sys.stdout.flush()  # a closed pipe (`| head`) fails here, not at exit
+        return status
     except KeyboardInterrupt:
         print("vsc: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `vsc ... | head`: the reader left early, nothing is wrong
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except _Terminated:
         print("vsc: terminated", file=sys.stderr)
         return 128 + signal.SIGTERM

@@ -10,14 +10,24 @@ Output folder (``vsc-out/<study name>`` by default)::
 
     study.json            what vsc wrote here (the marker), the study and its runs count
     study.toml            the study file as it was read
-    runs/part-NNNNNN.parquet
+    .vsc-sweep.lock       the running sweep's host and pid (see :mod:`vsc.sweep.lock`)
+    runs/part-NNNNNN-TOKEN.parquet
                           the rows, one part per batch, each written to a temporary file
-                          and renamed (a part is complete or absent, also after SIGKILL)
+                          and renamed (a part is complete or absent, also after SIGKILL);
+                          TOKEN is the writing sweep's own, so names cannot collide
 
 ``pyarrow.parquet.read_table(OUT / "runs")`` (or :func:`read_runs`, or
 ``pandas.read_parquet``) reads them as one table. ``resume=True`` skips the runs whose
-``run_id`` is already there; every run id is written at most once (a run that a killed
-worker started is redone by Dask on another worker, and its row is kept once).
+``run_id`` has a result row (``ok``, ``diverged``, ``failed``, ``timeout``, and ``error``
+unless ``retry_errors``); one sweep at a time writes into a folder (:class:`OutputLock`),
+and every run id is written once (a run that a killed worker started is redone by Dask on
+another worker, and its row is kept once; a row that a rerun replaces is removed from its
+old part when the sweep ends, and :func:`read_runs` drops any duplicate with a warning).
+
+Infrastructure failures are not results: a run whose future is cancelled, whose worker
+dies (``KilledWorker``) or whose connection closes is submitted again, at most
+``retries`` times, and never becomes a row; if the scheduler is gone the sweep stops with
+:class:`~vsc.exceptions.ClusterError`, every finished row written.
 """
 
 from __future__ import annotations
@@ -30,18 +40,28 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from vsc._io import describe_os_error, written_by_vsc
 from vsc._version import __version__
-from vsc.exceptions import ParameterError, ScenarioError, StudyOutputError
+from vsc.exceptions import (
+    ClusterError,
+    OutputLocationError,
+    ParameterError,
+    ScenarioError,
+    StudyOutputError,
+    StudyOutputWarning,
+)
+from vsc.sweep.lock import LOCK_FILE, OutputLock
 from vsc.sweep.study import METRICS, RunSpec, Study
 from vsc.sweep.worker import execute_run, failure_row
 
-__all__ = ["MARKER_FILE", "RUNS_DIR", "SweepSummary", "read_runs", "run_study",
-           "study_output"]
+__all__ = ["DEFAULT_RETRIES", "MARKER_FILE", "RESULT_STATUSES", "RUNS_DIR", "SweepSummary",
+           "default_run_timeout", "read_runs", "run_study", "study_output"]
 
 #: The file that marks a folder as a study output vsc wrote.
 MARKER_FILE = "study.json"
@@ -50,6 +70,26 @@ RUNS_DIR = "runs"
 #: Format of ``study.json``.
 OUTPUT_FORMAT = 1
 _PART_PREFIX = "part-"
+#: Suffix given to a part file that cannot be read (set aside by ``--resume``, never
+#: deleted).
+CORRUPT_SUFFIX = ".corrupt"
+#: Row statuses that are results of the run (``--resume`` skips these runs).
+RESULT_STATUSES: tuple[str, ...] = ("ok", "diverged", "failed", "timeout")
+#: Times a run is submitted again after an infrastructure failure (``--retries``).
+DEFAULT_RETRIES = 3
+#: Wall time [s] a run may take before it is a ``timeout`` row, besides
+#: :data:`TIMEOUT_PER_SECOND` per simulated second (room for the first run's compiling).
+TIMEOUT_BASE = 600.0
+#: Wall time [s] allowed per simulated second of a run by the default ``--run-timeout``.
+TIMEOUT_PER_SECOND = 300.0
+#: Seconds to wait for a scheduler's first worker before saying it has none.
+WORKER_TIMEOUT = 60.0
+#: Bytes written (and removed) to check that the output folder takes data.
+_PROBE_BYTES = 1 << 20
+#: Messages of ``error`` rows that older vsc versions wrote for infrastructure failures
+#: (they are no results: ``--resume`` runs those runs again).
+_INFRA_ERRORS = ("KilledWorker", "CommClosedError", "FutureCancelledError",
+                 "CancelledError", "ClosedClientError", "StreamClosedError")
 
 
 def _pyarrow() -> tuple[Any, Any]:
@@ -83,13 +123,14 @@ def row_schema(study: Study) -> Any:
     fields = [pa.field("run_id", pa.string()), pa.field("run", pa.int64()),
               pa.field("repeat", pa.int64()), pa.field("seed", pa.int64())]
     for axis in study.axes:
-        if axis.key == "controller":  # a whole-table axis: the column is the type below
-            continue
         if axis.kind == "sample":
             fields.append(pa.field(axis.key, pa.float64()))
-        else:
-            labels = [axis.label(i) for i in range(len(axis.values))]
-            fields.append(pa.field(axis.key, _column_type(pa, labels)))
+            continue
+        if axis.key != "controller":  # a whole-table axis: the column is the type below
+            values = [axis.column_value(i) for i in range(len(axis.values))]
+            fields.append(pa.field(axis.key, _column_type(pa, values)))
+        if axis.tabular:
+            fields.append(pa.field(axis.label_column, pa.string()))
     fields += [pa.field("controller", pa.string()), pa.field("status", pa.string()),
                pa.field("diverged", pa.bool_()), pa.field("diverged_time", pa.float64()),
                pa.field("error", pa.string()), pa.field("worker", pa.string())]
@@ -97,8 +138,62 @@ def row_schema(study: Study) -> Any:
     return pa.schema(fields)
 
 
+def _part_files(folder: Path) -> list[Path]:
+    """The part files of a ``runs`` folder, in the order they were written."""
+    def order(path: Path) -> tuple[int, str]:
+        number = path.stem[len(_PART_PREFIX):].split("-", 1)[0]
+        return (int(number) if number.isdigit() else -1, path.name)
+
+    return sorted(folder.glob(f"{_PART_PREFIX}*.parquet"), key=order)
+
+
+def _read_part(pq: Any, path: Path, columns: list[str] | None) -> Any:
+    """One part as a table, or None (with a warning naming it) if it cannot be read."""
+    try:
+        return pq.read_table(path, columns=columns)
+    except Exception as exc:  # ArrowInvalid, OSError, ...: a truncated or foreign file
+        warnings.warn(f"{path}: not a readable Parquet part ({type(exc).__name__}: "
+                      f"{' '.join(str(exc).split())[:200]}): skipped (not deleted)",
+                      StudyOutputWarning, stacklevel=3)
+        return None
+
+
+def _preferred(statuses: list[Any]) -> int:
+    """Of the rows of one run id (in write order), the one to keep.
+
+    The first result row (:data:`RESULT_STATUSES`: a run is deterministic, a later
+    duplicate is the same run written twice), else the last row (a rerun error).
+    """
+    for i, status in enumerate(statuses):
+        if status in RESULT_STATUSES:
+            return i
+    return len(statuses) - 1
+
+
+def _duplicates(ids: list[str], statuses: list[Any]) -> tuple[list[int], int]:
+    """Row indices to keep (one per run id, in row order) and how many run ids repeat."""
+    where: dict[str, list[int]] = {}
+    for i, run_id in enumerate(ids):
+        where.setdefault(run_id, []).append(i)
+    keep = []
+    repeated = 0
+    for rows in where.values():
+        if len(rows) > 1:
+            repeated += 1
+            keep.append(rows[_preferred([statuses[i] for i in rows])])
+        else:
+            keep.append(rows[0])
+    return sorted(keep), repeated
+
+
 def read_runs(out: str | os.PathLike, columns: list[str] | None = None) -> Any:
-    """The rows of a study output folder as one :class:`pyarrow.Table`.
+    """The rows of a study output folder as one :class:`pyarrow.Table`, one per run id.
+
+    A part that cannot be read (truncated, empty, not Parquet) is skipped with a
+    :class:`~vsc.exceptions.StudyOutputWarning` naming it (never deleted; ``--resume``
+    sets it aside and runs its runs again). A run id found in several rows (left by a
+    sweep of vsc before the output lock, or by a rerun killed before it removed the row
+    it replaces) is kept once, with a warning: its first result row, else its last row.
 
     Args:
         out: The output folder (or its ``runs`` folder).
@@ -116,28 +211,48 @@ def read_runs(out: str | os.PathLike, columns: list[str] | None = None) -> Any:
         if not (folder / MARKER_FILE).is_file():
             raise ScenarioError(folder, f"not a vsc study output (no {MARKER_FILE})")
         folder = folder / RUNS_DIR
-    parts = sorted(folder.glob(f"{_PART_PREFIX}*.parquet"))
-    if not parts:
+    wanted = None if columns is None else list(dict.fromkeys(["run_id", "status", *columns]))
+    tables = [t for t in (_read_part(pq, p, wanted) for p in _part_files(folder))
+              if t is not None]
+    if not tables:
         return pa.table({c: [] for c in (columns or ["run_id"])})
-    return pa.concat_tables([pq.read_table(p, columns=columns) for p in parts],
-                            promote_options="default")
+    table = pa.concat_tables(tables, promote_options="default")
+    ids = table.column("run_id").to_pylist()
+    if len(set(ids)) != len(ids):
+        statuses = (table.column("status").to_pylist() if "status" in table.column_names
+                    else [None] * len(ids))
+        keep, repeated = _duplicates(ids, statuses)
+        warnings.warn(f"{folder}: {repeated} run id(s) appear in more than one row "
+                      f"({len(ids) - len(keep)} extra rows): each is read once (its first "
+                      "result row); `vsc sweep --resume` removes the extra rows",
+                      StudyOutputWarning, stacklevel=2)
+        table = table.take(pa.array(keep, type=pa.int64()))
+    return table if columns is None else table.select(columns)
 
 
 class _PartWriter:
-    """Buffers rows and writes them as atomically renamed Parquet part files."""
+    """Buffers rows and writes them as atomically renamed Parquet part files.
 
-    def __init__(self, folder: Path, schema: Any, batch_size: int, batch_seconds: float):
+    Parts are named ``part-NNNNNN-TOKEN.parquet``: ``NNNNNN`` continues the numbers in
+    the folder (the order of writing), ``TOKEN`` is the writing sweep's lock token, so
+    two writers cannot make the same name even if they ran at once.
+    """
+
+    def __init__(self, folder: Path, schema: Any, batch_size: int, batch_seconds: float,
+                 token: str = "0"):
         self.folder = folder
         self.schema = schema
         self.batch_size = batch_size
         self.batch_seconds = batch_seconds
+        self.token = token
         self.rows: list[dict[str, Any]] = []
         self.last = time.monotonic()
-        numbers = [int(p.stem[len(_PART_PREFIX):]) for p in
-                   folder.glob(f"{_PART_PREFIX}*.parquet")
-                   if p.stem[len(_PART_PREFIX):].isdigit()]
+        numbers = [int(n) for n in (p.stem[len(_PART_PREFIX):].split("-", 1)[0]
+                                    for p in folder.glob(f"{_PART_PREFIX}*.parquet*"))
+                   if n.isdigit()]
         self.next = max(numbers, default=-1) + 1
         self.written = 0
+        self.ids: set[str] = set()
 
     def add(self, row: dict[str, Any]) -> None:
         self.rows.append(row)
@@ -153,7 +268,7 @@ class _PartWriter:
         names = self.schema.names
         table = pa.Table.from_pylist([{k: r.get(k) for k in names} for r in self.rows],
                                      schema=self.schema)
-        final = self.folder / f"{_PART_PREFIX}{self.next:06d}.parquet"
+        final = self.folder / f"{_PART_PREFIX}{self.next:06d}-{self.token}.parquet"
         tmp = self.folder / f".{final.name}.{os.getpid()}.tmp"
         try:
             pq.write_table(table, tmp)
@@ -164,6 +279,7 @@ class _PartWriter:
             raise
         self.next += 1
         self.written += len(self.rows)
+        self.ids.update(r["run_id"] for r in self.rows)
         self.rows = []
 
 
@@ -177,12 +293,61 @@ def study_output(study: Study, out: str | os.PathLike | None) -> Path:
     return Path(out) if out is not None else Path("vsc-out") / study.name
 
 
+def _scan_rows(folder: Path) -> tuple[list[str], list[Any], list[Any], list[Path]]:
+    """Run ids, statuses and errors of every row in write order, and the unreadable parts."""
+    _, pq = _pyarrow()
+    ids: list[str] = []
+    statuses: list[Any] = []
+    errors: list[Any] = []
+    corrupt: list[Path] = []
+    for part in _part_files(folder):
+        try:
+            table = pq.read_table(part, columns=["run_id", "status", "error"])
+        except Exception:  # noqa: BLE001 - any unreadable part is set aside, not fatal
+            corrupt.append(part)
+            continue
+        ids += table.column("run_id").to_pylist()
+        statuses += table.column("status").to_pylist()
+        errors += table.column("error").to_pylist()
+    return ids, statuses, errors, corrupt
+
+
+def _infra_error(message: Any) -> bool:
+    """Whether an ``error`` row's message is an infrastructure failure (no result)."""
+    return isinstance(message, str) and message.split(":", 1)[0] in _INFRA_ERRORS
+
+
+def _finished(ids: list[str], statuses: list[Any], errors: list[Any],
+              retry_errors: bool) -> tuple[set[str], set[str]]:
+    """Run ids to skip and run ids whose (error) row a rerun replaces."""
+    results: set[str] = set()
+    bugs: set[str] = set()
+    infra: set[str] = set()
+    for run_id, status, error in zip(ids, statuses, errors):
+        if status in RESULT_STATUSES:
+            results.add(run_id)
+        elif _infra_error(error):
+            infra.add(run_id)
+        else:
+            bugs.add(run_id)
+    redo = (infra | bugs) - results if retry_errors else infra - results - bugs
+    return set(ids) - redo, redo
+
+
+def _is_empty(out: Path) -> bool:
+    return not any(entry.name != LOCK_FILE for entry in out.iterdir())
+
+
 def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
-                    write: bool = True) -> set[str]:
+                    write: bool = True, retry_errors: bool = False,
+                    note: Callable[[str], None] | None = None) -> tuple[set[str], set[str]]:
     """Check (and with ``write``, create or clear) the output folder.
 
     Returns:
-        The run ids finished already (``resume``).
+        The run ids to skip (``resume``: those with a result row, see
+        :data:`RESULT_STATUSES`, or an ``error`` row unless ``retry_errors``), and the run
+        ids whose rows this sweep replaces (``error`` rows with ``retry_errors``, and rows
+        of older vsc versions that recorded an infrastructure failure as an error).
 
     Raises:
         StudyOutputError: ``out`` is a file or holds something vsc did not write, or is
@@ -198,7 +363,8 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
                                "overwrite it; choose another --out")
     marker = out / MARKER_FILE
     done: set[str] = set()
-    if out.is_dir() and any(out.iterdir()):
+    redo: set[str] = set()
+    if out.is_dir() and not _is_empty(out):
         if not marker.is_file():  # not written by vsc: never touched
             raise StudyOutputError(out, f"exists and is no vsc study output (no "
                                    f"{MARKER_FILE}): vsc does not write into it, not even "
@@ -219,13 +385,21 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
                 raise StudyOutputError(out, "cannot resume: it is the output of another "
                                        "study, or its base scenario or [set] changed since "
                                        "(use --force to start over, or another --out)")
+            runs = out / RUNS_DIR
             if write:
-                for tmp in (out / RUNS_DIR).glob(f".{_PART_PREFIX}*.tmp"):
+                for tmp in runs.glob(f".{_PART_PREFIX}*.tmp"):
                     tmp.unlink()
-            ids = read_runs(out, columns=["run_id"]).column("run_id").to_pylist()
-            done = set(ids)
+            ids, statuses, errors, corrupt = _scan_rows(runs)
+            if write:
+                for part in corrupt:
+                    aside = part.with_name(part.name + CORRUPT_SUFFIX)
+                    os.replace(part, aside)
+                    if note is not None:
+                        note(f"{part} is not a readable Parquet part: set aside as "
+                             f"{aside.name} (not deleted); its runs are run again")
+            done, redo = _finished(ids, statuses, errors, retry_errors)
     if not write:
-        return done
+        return done, redo
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
     info = {"vsc_study_output": OUTPUT_FORMAT, **study.describe(),
             "vsc_version": _version()}
@@ -234,14 +408,20 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
     os.replace(tmp, marker)
     if study.text is not None:
         (out / "study.toml").write_text(study.text, encoding="utf-8")
-    return done
+    return done, redo
 
 
 def _clear_output(out: Path) -> None:
-    """Remove what vsc writes into a study output (and nothing else)."""
+    """Remove what vsc writes into a study output (and nothing else).
+
+    Parts (also set-aside corrupt ones), ``study.json``, ``study.toml`` and the plots
+    that carry vsc's mark (:func:`vsc._io.written_by_vsc`); any other file in ``plots/``
+    stays.
+    """
     runs = out / RUNS_DIR
-    for part in list(runs.glob(f"{_PART_PREFIX}*.parquet")) + list(
-            runs.glob(f".{_PART_PREFIX}*.tmp")):
+    for part in (list(runs.glob(f"{_PART_PREFIX}*.parquet"))
+                 + list(runs.glob(f"{_PART_PREFIX}*.parquet{CORRUPT_SUFFIX}"))
+                 + list(runs.glob(f".{_PART_PREFIX}*.tmp"))):
         part.unlink()
     for name in (MARKER_FILE, "study.toml"):
         with contextlib.suppress(FileNotFoundError):
@@ -249,7 +429,69 @@ def _clear_output(out: Path) -> None:
     plots = out / "plots"
     if plots.is_dir():
         for png in plots.glob("*.png"):
-            png.unlink()
+            if png.is_file() and not png.is_symlink() and written_by_vsc(png):
+                png.unlink()
+
+
+def _compact(folder: Path, note: Callable[[str], None] | None = None) -> int:
+    """Remove the extra rows of run ids that appear more than once; return how many.
+
+    Keeps the row :func:`read_runs` reads (the first result row, else the last); each
+    part that loses rows is rewritten atomically (or removed if none is left).
+    """
+    pa, pq = _pyarrow()
+    parts = _part_files(folder)
+    where: list[tuple[int, int]] = []  # (part, row) of every row, in write order
+    ids: list[str] = []
+    statuses: list[Any] = []
+    for p, part in enumerate(parts):
+        try:
+            table = pq.read_table(part, columns=["run_id", "status"])
+        except Exception:  # noqa: BLE001 - unreadable: read_runs skips it anyway
+            continue
+        ids += table.column("run_id").to_pylist()
+        statuses += table.column("status").to_pylist()
+        where += [(p, r) for r in range(table.num_rows)]
+    if len(set(ids)) == len(ids):
+        return 0
+    keep, _ = _duplicates(ids, statuses)
+    kept = {where[i] for i in keep}
+    dropped = 0
+    for p, part in enumerate(parts):
+        rows = [r for (q, r) in where if q == p]
+        stay = [r for r in rows if (p, r) in kept]
+        if len(stay) == len(rows):
+            continue
+        dropped += len(rows) - len(stay)
+        if not stay:
+            part.unlink()
+            continue
+        table = pq.read_table(part).take(pa.array(stay, type=pa.int64()))
+        tmp = folder / f".{part.name}.{os.getpid()}.tmp"
+        pq.write_table(table, tmp)
+        os.replace(tmp, part)
+    if note is not None and dropped:
+        note(f"removed {dropped} superseded or duplicate row(s) from {folder}")
+    return dropped
+
+
+def _check_space(out: Path) -> None:
+    """Write and remove a probe of :data:`_PROBE_BYTES` in ``out`` (a full disk fails).
+
+    Raises:
+        OutputLocationError: If it cannot be written.
+    """
+    probe = out / f".vsc-probe-{os.getpid()}"
+    try:
+        with open(probe, "wb") as handle:
+            handle.write(b"\0" * _PROBE_BYTES)
+            handle.flush()
+            os.fsync(handle.fileno())
+    except OSError as exc:
+        raise OutputLocationError(out, describe_os_error(exc)) from exc
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
 
 
 def _version() -> str:
@@ -262,7 +504,14 @@ def _version() -> str:
 
 
 class SweepProgress:
-    """A one-line progress bar on stderr: runs done, failures, elapsed and time left."""
+    """A one-line progress bar on stderr: runs done, failures, elapsed and time left.
+
+    Until the first row arrives the line says ``compiling ...`` (the workers' first runs
+    compile or load the kernels); the time left comes from the rows finished since the
+    first one only (``remaining × (t_last - t_first) / (done - 1)``), so a compile stall
+    does not enter it; while no row arrives for a while the line says for how long. A
+    background thread redraws the line, so it moves while no row arrives.
+    """
 
     def __init__(self, total: int, skipped: int = 0, stream: Any = None, rate: float = 4.0):
         self.total = total
@@ -276,35 +525,73 @@ class SweepProgress:
         self.interval = 1.0 / rate if self.tty else 10.0
         self.start = time.perf_counter()
         self.last = -math.inf
+        self.first_row = math.nan
+        self.last_row = math.nan
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start_ticking(self) -> None:
+        """Redraw the line from a background thread until :meth:`close`."""
+        def tick() -> None:
+            while not self._stop.wait(max(self.interval, 1.0)):
+                with contextlib.suppress(Exception):
+                    self.draw()
+
+        self._thread = threading.Thread(target=tick, name="vsc-sweep-progress", daemon=True)
+        self._thread.start()
 
     def update(self, failed: bool, force: bool = False) -> None:
-        self.done += 1
-        self.failed += int(failed)
+        now = time.perf_counter()
+        with self._lock:
+            self.done += 1
+            self.failed += int(failed)
+            if self.done == 1:
+                self.first_row = now
+            self.last_row = now
         self.draw(force)
 
+    def eta(self, now: float) -> str:
+        """The time-left text."""
+        todo = self.total - self.skipped - self.done
+        if self.done == 0:
+            return "compiling ..."
+        if self.done < 2 or self.last_row <= self.first_row:
+            text = "time left ?"
+        else:
+            per_row = (self.last_row - self.first_row) / (self.done - 1)
+            text = f"{todo * per_row:.0f} s left"
+            if now - self.last_row > max(10.0, 5 * per_row):
+                text += f", no row for {now - self.last_row:.0f} s (compiling?)"
+        return text
+
     def draw(self, force: bool = False) -> None:
-        now = time.perf_counter()
-        if not force and now - self.last < self.interval:
-            return
-        self.last = now
-        todo = self.total - self.skipped
-        fraction = self.done / todo if todo else 1.0
-        elapsed = now - self.start
-        eta = (f"{elapsed * (1 - fraction) / fraction:.0f} s left" if self.done else
-               "time left ?")
-        width = 24
-        bar = "#" * int(round(fraction * width))
-        resumed = f" ({self.skipped} earlier)" if self.skipped else ""
-        line = (f"vsc sweep [{bar:-<{width}}] {self.skipped + self.done}/{self.total} runs"
-                f"{resumed}, {self.failed} failed, {elapsed:.0f} s, {eta}")
-        self.stream.write(f"\r{line}   " if self.tty else line + "\n")
-        self.stream.flush()
+        with self._lock:
+            now = time.perf_counter()
+            if not force and now - self.last < self.interval:
+                return
+            self.last = now
+            todo = self.total - self.skipped
+            fraction = self.done / todo if todo else 1.0
+            elapsed = now - self.start
+            width = 24
+            bar = "#" * int(round(fraction * width))
+            resumed = f" ({self.skipped} earlier)" if self.skipped else ""
+            line = (f"vsc sweep [{bar:-<{width}}] {self.skipped + self.done}/{self.total} "
+                    f"runs{resumed}, {self.failed} failed, {elapsed:.0f} s, "
+                    f"{self.eta(now)}")
+            self.stream.write(f"\r{line}   " if self.tty else line + "\n")
+            self.stream.flush()
 
     def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
         self.draw(force=True)
-        if self.tty:
-            self.stream.write("\n")
-        self.stream.flush()
+        with self._lock:
+            if self.tty:
+                self.stream.write("\n")
+            self.stream.flush()
 
 
 # --------------------------------------------------------------------------------------
@@ -325,6 +612,10 @@ class SweepSummary:
         errors: Of those, rows with status ``"error"`` (unexpected exceptions).
         wall_time: Duration of the sweep [s] (after validation and cluster start).
         interrupted: Whether it was stopped (Ctrl-C / SIGTERM) before the end.
+        retried: Submissions again after an infrastructure failure.
+        lost: Runs that got no row: still failing for the infrastructure after
+            ``retries`` new submissions (``--resume`` runs them).
+        timeouts: Of the rows written, those with status ``"timeout"``.
     """
 
     out: Path
@@ -335,17 +626,43 @@ class SweepSummary:
     errors: int
     wall_time: float
     interrupted: bool = False
+    retried: int = 0
+    lost: int = 0
+    timeouts: int = 0
 
 
-def _tasks(study: Study, runs: Iterator[RunSpec]) -> Iterator[dict[str, Any]]:
+def default_run_timeout(duration: float) -> float:
+    """The default ``--run-timeout`` of a run of ``duration`` simulated seconds [s].
+
+    :data:`TIMEOUT_BASE` (room for compiling the kernels in the worker's first run) plus
+    :data:`TIMEOUT_PER_SECOND` per simulated second: 600 s + 300 × duration.
+    """
+    return TIMEOUT_BASE + TIMEOUT_PER_SECOND * max(float(duration), 0.0)
+
+
+def _duration(study: Study, data: dict[str, Any]) -> float:
+    simulation = data.get("simulation")
+    value = simulation.get("duration") if isinstance(simulation, dict) else None
+    if value is None:
+        value = study.scenario.simulation.get("duration", 0.0)
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return 0.0
+
+
+def _tasks(study: Study, runs: Iterator[RunSpec],
+           run_timeout: float | None = None) -> Iterator[dict[str, Any]]:
     path = str(study.scenario.path) if study.scenario.path else None
     for run in runs:
         data = study.scenario_data(run)
         controller = data.get("controller", {}).get("type", "dynamic_fl")
+        timeout = (run_timeout if run_timeout is not None
+                   else default_run_timeout(_duration(study, data)))
         yield {"run_id": run.run_id, "index": run.index, "repeat": run.repeat,
                "seed": run.seed, "columns": run.columns, "controller": controller,
                "scenario": data, "scenario_path": path,
-               "settling_time": study.settling_time}
+               "settling_time": study.settling_time, "timeout": timeout}
 
 
 @contextlib.contextmanager
@@ -382,7 +699,8 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         try:
             yield client
         finally:
-            client.close()
+            with contextlib.suppress(Exception):  # a scheduler that is gone
+                client.close(timeout=5)
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
     # dashboard ":0": the scheduler's HTTP server on a free port, not a fixed 8787 that
@@ -399,12 +717,73 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         cluster.close()
 
 
+def _infrastructure_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions of a future that say the cluster failed, not the run."""
+    import asyncio
+    import concurrent.futures
+
+    from distributed.client import ClosedClientError
+    from distributed.scheduler import KilledWorker
+
+    return (KilledWorker, concurrent.futures.CancelledError, asyncio.CancelledError,
+            ClosedClientError, OSError, TimeoutError)
+
+
+def _address(client: Any) -> str:
+    try:
+        return str(client.scheduler.address)
+    except Exception:  # noqa: BLE001 - only for messages
+        return "the scheduler"
+
+
+def _wait_for_workers(client: Any, timeout: float) -> None:
+    """Return once the cluster has a worker.
+
+    Raises:
+        ClusterError: If it has none after ``timeout`` [s].
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            if client.scheduler_info().get("workers"):
+                return
+        except Exception as exc:  # noqa: BLE001 - the scheduler went away
+            raise ClusterError(_address(client), f"the scheduler does not answer ({exc})"
+                               ) from exc
+        if time.monotonic() >= deadline:
+            address = _address(client)
+            raise ClusterError(address, f"the scheduler has no workers after {timeout:g} s: "
+                               f"start some (`dask worker {address} --nthreads 1`) or check "
+                               "that they can reach it; nothing was run")
+        time.sleep(0.25)
+
+
+def _alive(client: Any, wait: float = 20.0) -> bool:
+    """Whether the client is (or within ``wait`` [s] is again) connected to a scheduler."""
+    deadline = time.monotonic() + wait
+    while True:
+        status = getattr(client, "status", "running")
+        if status == "running":
+            return True
+        if status in ("closing", "closed") or time.monotonic() >= deadline:
+            return False
+        time.sleep(0.2)
+
+
+def _check_retries(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ParameterError(name, value, "a whole number >= 0")
+
+
 def run_study(study: Study, out: str | os.PathLike | None = None, *,
               workers: int | None = None, scheduler: str | None = None,
               client: Any = None, resume: bool = False, force: bool = False,
               progress: bool = True, batch_size: int = 100, batch_seconds: float = 10.0,
               in_flight: int | None = None,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepSummary:
+              on_row: Callable[[dict[str, Any]], None] | None = None,
+              retries: int = DEFAULT_RETRIES, retry_errors: bool = False,
+              run_timeout: float | None = None, worker_timeout: float = WORKER_TIMEOUT,
+              note: Callable[[str], None] | None = None) -> SweepSummary:
     """Validate a study, run every run not finished yet on Dask, and write the rows.
 
     Args:
@@ -423,6 +802,17 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
         in_flight: Most runs submitted and not yet collected (default: 4 per worker
             thread, at least 8).
         on_row: Called with each row as it is collected (tests, custom progress).
+        retries: New submissions of a run after an infrastructure failure (a lost
+            worker, a cancelled future, a closed connection) before it is given up
+            (no row; ``--resume`` runs it).
+        retry_errors: With ``resume``, run again the runs whose row has status
+            ``"error"`` (their old row is replaced).
+        run_timeout: Wall time [s] after which a run is stopped and becomes a
+            ``"timeout"`` row (default: :func:`default_run_timeout` of each run's
+            duration).
+        worker_timeout: How long [s] to wait for a scheduler's first worker.
+        note: Called with one line for things the user should know (a stale lock
+            taken over, a corrupt part set aside, rows removed); default: stderr.
 
     Returns:
         A :class:`SweepSummary`.
@@ -432,35 +822,89 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
             anything runs).
         StudyOutputError: If ``out`` holds a non-vsc file or folder, or a study output
             without ``resume``/``force`` (or, resuming, of another study).
+        StudyLockedError: If another sweep writes into ``out`` (before the cluster starts).
+        OutputLocationError: If ``out`` cannot be created or written (read-only, full
+            disk), before the cluster starts.
+        ClusterError: If the scheduler has no worker after ``worker_timeout``, or is lost
+            mid-sweep (every finished row is written first).
+        ParameterError: Bad option values.
         KeyboardInterrupt: On Ctrl-C or SIGTERM, after writing every collected row.
     """
+    _check_retries("--retries", retries)
+    if run_timeout is not None and not (isinstance(run_timeout, (int, float))
+                                        and not isinstance(run_timeout, bool)
+                                        and math.isfinite(run_timeout) and run_timeout > 0):
+        raise ParameterError("--run-timeout", run_timeout, "a number of seconds > 0")
+    if isinstance(worker_timeout, bool) or not (isinstance(worker_timeout, (int, float))
+                                                and worker_timeout > 0):
+        raise ParameterError("--worker-timeout", worker_timeout, "a number of seconds > 0")
+    if retry_errors and not resume:
+        raise ParameterError("--retry-errors", True, "given with --resume (it reruns the "
+                             "rows of an existing output whose status is 'error')")
+    if note is None:
+        def note(text: str) -> None:
+            print(f"vsc: note: {text}", file=sys.stderr)
     total = study.validate()
     out = study_output(study, out)
-    done_ids = _prepare_output(study, out, resume, force, write=False)
-    own = {run.run_id for run in study.runs()}
-    stale = done_ids - own
-    if stale:
-        raise StudyOutputError(out, f"cannot resume: {len(stale)} of its rows are no run "
-                               "of the study as it is now (axes changed?): use --force to "
-                               "start over, or another --out")
-    skipped = len(done_ids)
+    _prepare_output(study, out, resume, force, write=False)  # refuse early, before locking
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputLocationError(out, describe_os_error(exc)) from exc
+    try:
+        return _run(study, out, total, client, workers, scheduler, resume, force, progress,
+                    batch_size, batch_seconds, in_flight, on_row, retries, retry_errors,
+                    run_timeout, worker_timeout, note)
+    except BaseException:
+        if created:  # nothing was written: leave no empty folder behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+
+
+def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
+         scheduler: str | None, resume: bool, force: bool, progress: bool, batch_size: int,
+         batch_seconds: float, in_flight: int | None,
+         on_row: Callable[[dict[str, Any]], None] | None, retries: int, retry_errors: bool,
+         run_timeout: float | None, worker_timeout: float,
+         note: Callable[[str], None]) -> SweepSummary:
+    """:func:`run_study` once the output folder exists (same arguments)."""
     bar = None
     writer = None
-    failed = errors = 0
+    failed = errors = timeouts = retried = 0
+    lost: list[str] = []
     interrupted = False
-    seen = set(done_ids)
+    start = time.perf_counter()
+    futures: dict[str, Any] = {}
     with contextlib.ExitStack() as stack:
+        _check_space(out)
+        lock = stack.enter_context(OutputLock(out, note=note))
         stack.enter_context(_sigterm_interrupts())
+        done_ids, redo = _prepare_output(study, out, resume, force, write=False,
+                                         retry_errors=retry_errors)
+        own = {run.run_id for run in study.runs()}
+        stale = done_ids - own
+        if stale:
+            raise StudyOutputError(out, f"cannot resume: {len(stale)} of its rows are no run "
+                                   "of the study as it is now (axes changed?): use --force "
+                                   "to start over, or another --out")
         try:
             if client is None:
                 client = stack.enter_context(_client(workers, scheduler))
+                if scheduler is not None:
+                    _wait_for_workers(client, worker_timeout)
+            else:
+                _wait_for_workers(client, worker_timeout)
             from distributed import as_completed
 
-            done_ids = _prepare_output(study, out, resume, force)
+            infrastructure = _infrastructure_errors()
+            done_ids, redo = _prepare_output(study, out, resume, force,
+                                             retry_errors=retry_errors, note=note)
             seen = set(done_ids)
             skipped = len(done_ids)
             writer = _PartWriter(out / RUNS_DIR, row_schema(study), batch_size,
-                                 batch_seconds)
+                                 batch_seconds, token=lock.token)
             bar = SweepProgress(total, skipped) if progress else None
             start = time.perf_counter()
 
@@ -468,18 +912,37 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
                           client.scheduler_info().get("workers", {}).values()) or 1
             limit = in_flight if in_flight is not None else max(8, 4 * threads)
             todo = (run for run in study.runs() if run.run_id not in done_ids)
-            tasks = _tasks(study, todo)
+            tasks = _tasks(study, todo, run_timeout)
             pending: dict[str, dict[str, Any]] = {}
+            attempts: dict[str, int] = {}
             queue = as_completed()
+
+            def lost_cluster(exc: BaseException | None) -> ClusterError:
+                kept = skipped + writer.written + len(writer.rows)
+                reason = "the scheduler is gone" + (f" ({type(exc).__name__})" if exc
+                                                    else "")
+                return ClusterError(_address(client), f"{reason}: {kept} finished rows kept "
+                                    f"in {out}, {len(pending) + len(lost)} runs in flight "
+                                    "got no row; start the cluster again and continue with "
+                                    "--resume", kept=kept, lost=len(pending) + len(lost))
+
+            def send(task: dict[str, Any]) -> None:
+                attempt = attempts.get(task["run_id"], 0)
+                try:
+                    future = client.submit(execute_run, task, pure=False,
+                                           key=f"vsc-run-{task['run_id']}-{attempt}")
+                except Exception as exc:  # noqa: BLE001 - a closed client
+                    pending[task["run_id"]] = task
+                    raise lost_cluster(exc) from exc
+                pending[future.key] = task
+                futures[future.key] = future
+                queue.add(future)
 
             def submit() -> bool:
                 task = next(tasks, None)
                 if task is None:
                     return False
-                future = client.submit(execute_run, task, key=f"vsc-run-{task['run_id']}",
-                                       pure=False)
-                pending[future.key] = task
-                queue.add(future)
+                send(task)
                 return True
 
             for _ in range(limit):
@@ -487,18 +950,41 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
                     break
             if bar is not None:
                 bar.draw(force=True)
+                bar.start_ticking()
             for future in queue:
-                task = pending.pop(future.key)
+                task = pending.pop(future.key, None)
+                futures.pop(future.key, None)
+                if task is None:
+                    continue
                 try:
                     row = future.result()
-                except Exception as exc:  # KilledWorker etc.: the run, not the sweep
+                except infrastructure as exc:
+                    with contextlib.suppress(Exception):
+                        future.release()
+                    if not _alive(client):
+                        pending[future.key] = task
+                        raise lost_cluster(exc) from exc
+                    attempts[task["run_id"]] = attempts.get(task["run_id"], 0) + 1
+                    if attempts[task["run_id"]] <= retries:
+                        retried += 1
+                        send(task)
+                        continue
+                    lost.append(task["run_id"])
+                    note(f"run {task['index']} ({task['run_id']}) got no row: "
+                         f"{type(exc).__name__} {retries + 1} times (infrastructure, not "
+                         "the run); --resume runs it again")
+                    submit()
+                    continue
+                except Exception as exc:  # not the cluster: execute_run itself failed
                     row = failure_row(task, "error", exc)
-                future.release()
+                with contextlib.suppress(Exception):
+                    future.release()
                 if row["run_id"] not in seen:
                     seen.add(row["run_id"])
                     writer.add(row)
                     failed += row["status"] != "ok"
                     errors += row["status"] == "error"
+                    timeouts += row["status"] == "timeout"
                     if on_row is not None:
                         on_row(row)
                     if bar is not None:
@@ -508,13 +994,18 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
             interrupted = True
             raise
         finally:
-            if writer is not None:
-                writer.flush()
+            if futures and getattr(client, "status", None) == "running":
+                with contextlib.suppress(Exception):  # runs nobody will collect
+                    client.cancel(list(futures.values()))
             if bar is not None:
                 bar.close()
+            if writer is not None:
+                writer.flush()
+                _compact(out / RUNS_DIR, note)
     return SweepSummary(out=out, total=total, skipped=skipped, done=writer.written,
                         failed=failed, errors=errors, wall_time=time.perf_counter() - start,
-                        interrupted=interrupted)
+                        interrupted=interrupted, retried=retried, lost=len(lost),
+                        timeouts=timeouts)
 
 
 def missing_metrics(study: Study) -> list[str]:

@@ -4,7 +4,14 @@
 vsc's terms: a :class:`~vsc.exceptions.VscError` (divergence, a stiffness out of range, a
 singular decoupling matrix, a scenario the robot cannot build) gives a row with
 ``diverged = True``, the time and the message; any other exception gives a row with
-``status = "error"`` (a bug in vsc, reported by the sweep).
+``status = "error"`` (a bug in vsc, reported by the sweep); a run still going after the
+task's ``timeout`` [s] of wall time is stopped and gives a row with ``status = "timeout"``.
+
+The timeout is a watchdog thread that raises an exception in the running thread
+(:c:func:`PyThreadState_SetAsyncExc`): it takes effect at the next Python instruction,
+i.e. between two chunks of a compiled simulation loop (a chunk is a short span of
+simulated time) or anywhere in Python code (a Python controller or model); code that
+never returns to Python (a single compiled call that hangs) cannot be stopped this way.
 
 Compiled kernels are loaded once per worker process: numba's dispatchers are module-level
 objects, so the first run of a process loads them from numba's disk cache (or compiles
@@ -14,10 +21,14 @@ later run in that process reuses them (``compile_time`` 0).
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import socket
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from vsc.exceptions import SimulationDivergedError, VscError
@@ -41,7 +52,7 @@ def failure_row(task: dict[str, Any], status: str, exc: BaseException | str,
 
     Args:
         task: The task (see :func:`execute_run`).
-        status: ``"diverged"``, ``"failed"`` or ``"error"``.
+        status: ``"diverged"``, ``"failed"``, ``"timeout"`` or ``"error"``.
         exc: The exception (or a message).
         time_s: Simulated time [s] at which it happened, if known.
 
@@ -55,6 +66,47 @@ def failure_row(task: dict[str, Any], status: str, exc: BaseException | str,
                diverged_time=float(time_s) if time_s is not None else math.nan,
                error=message[:2000])
     return row
+
+
+class _RunTimeout(BaseException):
+    """Raised into a run's thread by its watchdog.
+
+    A BaseException, so that no ``except Exception`` inside the run catches it.
+    """
+
+
+@contextmanager
+def _watchdog(seconds: float | None) -> Iterator[dict[str, bool]]:
+    """Raise :class:`_RunTimeout` in this thread once ``seconds`` [s] have passed.
+
+    Yields a dict whose ``"fired"`` tells whether it did. On exit an exception that was
+    raised into the thread but not delivered yet is withdrawn.
+    """
+    state = {"fired": False, "active": True}
+    if seconds is None or not math.isfinite(seconds):
+        yield state
+        return
+    thread = threading.get_ident()
+    guard = threading.Lock()
+
+    def fire() -> None:
+        with guard:
+            if state["active"]:
+                state["fired"] = True
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread),
+                                                           ctypes.py_object(_RunTimeout))
+
+    timer = threading.Timer(seconds, fire)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield state
+    finally:
+        with guard:
+            state["active"] = False
+            timer.cancel()
+            if state["fired"]:  # withdraw it if it was not delivered yet
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread), None)
 
 
 def _row_base(task: dict[str, Any]) -> dict[str, Any]:
@@ -71,30 +123,38 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     Args:
         task: ``{"run_id", "index", "repeat", "seed", "columns" (axis column values),
             "controller", "scenario" (the scenario table), "scenario_path" (the base
-            scenario file, for relative paths; or None), "settling_time" ([s] or None)}``.
+            scenario file, for relative paths; or None), "settling_time" ([s] or None),
+            "timeout" (wall time [s] before the run is stopped; absent or None: none)}``.
 
     Returns:
         The row: the task's identifiers and columns, ``status`` (``"ok"``,
         ``"diverged"`` (:class:`~vsc.exceptions.SimulationDivergedError`), ``"failed"``
-        (another :class:`~vsc.exceptions.VscError`) or ``"error"``), ``diverged``,
+        (another :class:`~vsc.exceptions.VscError`), ``"timeout"`` (stopped after
+        ``timeout``) or ``"error"``), ``diverged``,
         ``diverged_time`` [s], ``error``, ``worker`` and the metrics of
         :mod:`vsc.sweep.metrics`.
     """
     start = time.perf_counter()
     cpu = time.process_time()
     _STATE["runs"] += 1
+    timeout = task.get("timeout")
     try:
-        scenario = Scenario.from_dict(task["scenario"], task.get("scenario_path"))
-        results = run_scenario(scenario)
-    except SimulationDivergedError as exc:
-        row = failure_row(task, "diverged", exc, exc.time)
-    except VscError as exc:
-        row = failure_row(task, "failed", exc, getattr(exc, "time", None))
-    except Exception as exc:  # a bug: still a row, the sweep reports it
-        row = failure_row(task, "error", exc)
-    else:
-        row = _row_base(task)
-        row.update(compute_metrics(results, task.get("settling_time")))
+        with _watchdog(timeout):
+            try:
+                scenario = Scenario.from_dict(task["scenario"], task.get("scenario_path"))
+                results = run_scenario(scenario)
+            except SimulationDivergedError as exc:
+                row = failure_row(task, "diverged", exc, exc.time)
+            except VscError as exc:
+                row = failure_row(task, "failed", exc, getattr(exc, "time", None))
+            except Exception as exc:  # a bug: still a row, the sweep reports it
+                row = failure_row(task, "error", exc)
+            else:
+                row = _row_base(task)
+                row.update(compute_metrics(results, task.get("settling_time")))
+    except _RunTimeout:
+        row = failure_row(task, "timeout", f"RunTimeout: the run took more than "
+                          f"{timeout:g} s of wall time (--run-timeout) and was stopped")
     row["run_time"] = time.perf_counter() - start
     row["cpu_time"] = time.process_time() - cpu
     return row
