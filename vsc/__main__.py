@@ -544,8 +544,8 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-errors", action="store_true",
                    help="with --resume: run again the runs whose row has status 'error'")
     p.add_argument("--run-timeout", type=float, metavar="SECONDS",
-                   help="stop a run after this wall time: a 'timeout' row (default: 600 s "
-                        "+ 300 s per simulated second of the run)")
+                   help="stop a run after this wall time, compiling not counted: a "
+                        "'timeout' row (default: 600 s + 300 s per simulated second)")
     p.add_argument("--worker-timeout", type=float, default=60.0, metavar="SECONDS",
                    help="with --scheduler: how long to wait for a first worker (default: "
                         "60)")

@@ -930,7 +930,8 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
                 attempt = attempts.get(task["run_id"], 0)
                 try:
                     future = client.submit(execute_run, task, pure=False,
-                                           key=f"vsc-run-{task['run_id']}-{attempt}")
+                                           key=f"vsc-run-{task['run_id']}-{lock.token}"
+                                               f"-{attempt}")
                 except Exception as exc:  # noqa: BLE001 - a closed client
                     pending[task["run_id"]] = task
                     raise lost_cluster(exc) from exc

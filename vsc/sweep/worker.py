@@ -5,7 +5,8 @@ vsc's terms: a :class:`~vsc.exceptions.VscError` (divergence, a stiffness out of
 singular decoupling matrix, a scenario the robot cannot build) gives a row with
 ``diverged = True``, the time and the message; any other exception gives a row with
 ``status = "error"`` (a bug in vsc, reported by the sweep); a run still going after the
-task's ``timeout`` [s] of wall time is stopped and gives a row with ``status = "timeout"``.
+task's ``timeout`` [s] of wall time (not counting numba compiling or loading kernels) is
+stopped and gives a row with ``status = "timeout"``.
 
 The timeout is a watchdog thread that raises an exception in the running thread
 (:c:func:`PyThreadState_SetAsyncExc`): it takes effect at the next Python instruction,
@@ -75,12 +76,29 @@ class _RunTimeout(BaseException):
     """
 
 
+def _compiling() -> bool:
+    """Whether numba's compiler lock is held (compiling, or loading from its cache)."""
+    try:
+        from numba.core.compiler_lock import global_compiler_lock
+
+        lock = global_compiler_lock._lock  # an RLock: _is_owned() only sees its own thread
+    except (ImportError, AttributeError):  # pragma: no cover - numba is a dependency
+        return False
+    if lock.acquire(blocking=False):
+        lock.release()
+        return False
+    return True
+
+
 @contextmanager
 def _watchdog(seconds: float | None) -> Iterator[dict[str, bool]]:
-    """Raise :class:`_RunTimeout` in this thread once ``seconds`` [s] have passed.
+    """Raise :class:`_RunTimeout` in this thread after ``seconds`` [s] of running time.
 
-    Yields a dict whose ``"fired"`` tells whether it did. On exit an exception that was
-    raised into the thread but not delivered yet is withdrawn.
+    Time during which numba compiles or loads kernels (its compiler lock is held) does
+    not count, so a worker's first run on a busy machine is not stopped for compiling
+    (and a compile is never interrupted). Yields a dict whose ``"fired"`` tells whether
+    it fired. On exit an exception raised into the thread but not delivered yet is
+    withdrawn.
     """
     state = {"fired": False, "active": True}
     if seconds is None or not math.isfinite(seconds):
@@ -88,23 +106,33 @@ def _watchdog(seconds: float | None) -> Iterator[dict[str, bool]]:
         return
     thread = threading.get_ident()
     guard = threading.Lock()
+    stop = threading.Event()
+    step = max(0.01, min(0.25, seconds / 10))
 
-    def fire() -> None:
-        with guard:
-            if state["active"]:
-                state["fired"] = True
-                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread),
-                                                           ctypes.py_object(_RunTimeout))
+    def watch() -> None:
+        used = 0.0
+        last = time.monotonic()
+        while not stop.wait(step):
+            now = time.monotonic()
+            if not _compiling():
+                used += now - last
+            last = now
+            if used >= seconds:
+                with guard:
+                    if state["active"]:
+                        state["fired"] = True
+                        ctypes.pythonapi.PyThreadState_SetAsyncExc(
+                            ctypes.c_ulong(thread), ctypes.py_object(_RunTimeout))
+                return
 
-    timer = threading.Timer(seconds, fire)
-    timer.daemon = True
-    timer.start()
+    watcher = threading.Thread(target=watch, name="vsc-run-timeout", daemon=True)
+    watcher.start()
     try:
         yield state
     finally:
         with guard:
             state["active"] = False
-            timer.cancel()
+            stop.set()
             if state["fired"]:  # withdraw it if it was not delivered yet
                 ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread), None)
 
@@ -154,7 +182,8 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
                 row.update(compute_metrics(results, task.get("settling_time")))
     except _RunTimeout:
         row = failure_row(task, "timeout", f"RunTimeout: the run took more than "
-                          f"{timeout:g} s of wall time (--run-timeout) and was stopped")
+                          f"{timeout:g} s of wall time besides compiling (--run-timeout) "
+                          "and was stopped")
     row["run_time"] = time.perf_counter() - start
     row["cpu_time"] = time.process_time() - cpu
     return row
