@@ -691,16 +691,23 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     import logging
 
     if scheduler is not None:
+        # A lost scheduler is reported as one line (ClusterError), not by Dask's loggers.
+        quiet = logging.getLogger("distributed")
+        level = quiet.level
+        quiet.setLevel(logging.CRITICAL)
         try:
-            client = distributed.Client(scheduler, timeout="15s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ParameterError("--scheduler", scheduler, "the address of a running Dask "
-                                 f"scheduler, e.g. tcp://host:8786 ({exc})") from exc
-        try:
-            yield client
+            try:
+                client = distributed.Client(scheduler, timeout="15s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ParameterError("--scheduler", scheduler, "the address of a running "
+                                     f"Dask scheduler, e.g. tcp://host:8786 ({exc})") from exc
+            try:
+                yield client
+            finally:
+                with contextlib.suppress(Exception):  # a scheduler that is gone
+                    client.close(timeout=5)
         finally:
-            with contextlib.suppress(Exception):  # a scheduler that is gone
-                client.close(timeout=5)
+            quiet.setLevel(level)
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
     # dashboard ":0": the scheduler's HTTP server on a free port, not a fixed 8787 that
