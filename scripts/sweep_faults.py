@@ -1,11 +1,12 @@
 """Fault cases of ``vsc sweep`` at the sizes of issue 18, with real processes (minutes).
 
-1. ``--tries`` times: an output holding some rows of a 300-run study, then two
+1. ``--tries`` times: a clean output of a 300-run study without its last 60 rows, then two
    ``vsc sweep --resume`` processes into it started at the same moment (a real race, no
    help from the script). Prints per try both exit statuses, the refused one's error
    line, the rows, the duplicate run ids and whether the content hash equals that of a
    clean sweep.
-2. ``kill -9`` of a real ``dask scheduler`` (127.0.0.1) mid-sweep, then a new scheduler
+2. ``kill -9`` of a real ``dask scheduler`` (127.0.0.1) mid-sweep (resuming a clean
+   output without its last 100 rows, 10 rows after it started), then a new scheduler
    and worker and ``--resume``: the first sweep's exit status and error line, its
    ``error`` rows, then the rows, ``error`` rows and hash after the resume.
 
@@ -21,6 +22,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -62,6 +64,18 @@ def content(out: Path) -> tuple[int, int, int, str]:
         digest
 
 
+def partial(src: Path, dst: Path, drop: int) -> None:
+    """A copy of a finished output without the parts of its last ``drop`` rows."""
+    shutil.copytree(src, dst)
+    parts = sorted((dst / "runs").glob("part-*.parquet"))
+    import pyarrow.parquet as pq
+
+    while drop > 0 and parts:
+        part = parts.pop()
+        drop -= pq.read_metadata(part).num_rows
+        part.unlink()
+
+
 def vsc(*args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "vsc", *args], env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -84,7 +98,7 @@ def dask_cluster(folder: Path):
                                      env=ENV, stdout=log, stderr=subprocess.STDOUT)
         worker = subprocess.Popen(["dask", "worker", address, "--nthreads", "1",
                                    "--nworkers", "1", "--host", "127.0.0.1",
-                                   "--no-dashboard", "--death-timeout", "5"], env=ENV,
+                                   "--no-dashboard", "--death-timeout", "60"], env=ENV,
                                   stdout=log, stderr=subprocess.STDOUT)
         try:
             yield address, scheduler
@@ -113,22 +127,13 @@ def main() -> None:
                                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
                                   env={"PYTHONPATH": ENV["PYTHONPATH"]}) as local, \
             distributed.Client(local) as client:
-        run_study(study, folder / "clean", client=client, progress=False)
+        run_study(study, folder / "clean", client=client, progress=False, batch_size=10)
         reference = content(folder / "clean")[3]
         print(f"clean sweep: {content(folder / 'clean')[0]} rows")
         print("try | exit A | exit B | refused line | rows | dup | same hash")
         for attempt in range(args.tries):
             out = folder / f"race{attempt}"
-            count = [0]
-
-            def stop(row, count=count):
-                count[0] += 1
-                if count[0] == 40:
-                    raise KeyboardInterrupt
-
-            with contextlib.suppress(KeyboardInterrupt):
-                run_study(study, out, client=client, progress=False, batch_size=10,
-                          on_row=stop)
+            partial(folder / "clean", out, drop=60)
             command = ["sweep", str(path), "--out", str(out), "--scheduler",
                        local.scheduler_address, "--resume", "--batch", "10", "--no-progress"]
             a, b = vsc(*command), vsc(*command)
@@ -138,10 +143,13 @@ def main() -> None:
             print(f"{attempt} | {a.returncode} | {b.returncode} | {line[:110]} | {rows} | "
                   f"{dup} | {digest == reference}")
     out = folder / "killed"
+    partial(folder / "clean", out, drop=100)
+    before = len(list((out / "runs").glob("part-*.parquet")))
     with dask_cluster(folder) as (address, scheduler):
         sweep = vsc("sweep", str(path), "--out", str(out), "--scheduler", address, "--batch",
-                    "10", "--no-progress", "--worker-timeout", "300")
-        while len(list((out / "runs").glob("part-*.parquet"))) < 2 and sweep.poll() is None:
+                    "5", "--no-progress", "--worker-timeout", "300", "--resume")
+        while (len(list((out / "runs").glob("part-*.parquet"))) < before + 2
+               and sweep.poll() is None):
             time.sleep(0.01)
         os.kill(scheduler.pid, signal.SIGKILL)
         _, err = sweep.communicate(timeout=300)

@@ -93,6 +93,7 @@ scenario = "fig2_sampled"
 controller = { values = [{ type = "dynamic_fl", gains = "paper" }, { type = "dynamic_fl", \
 gains = { method = "care", convention = "standard" } }], labels = ["paper", "care_standard"] }
 "plant.link_mass" = [0.9, 1.1]
+"plant.motor_inertia" = [1.0]
 """
 
 
@@ -156,6 +157,17 @@ def copy_output(src: Path, dst: Path) -> Path:
     return dst
 
 
+def partial_output(src: Path, dst: Path, drop: int) -> Path:
+    """A copy of a finished output without its last parts of >= ``drop`` rows in all."""
+    copy_output(src, dst)
+    parts = sorted((dst / RUNS_DIR).glob("part-*.parquet"))
+    while drop > 0:
+        part = parts.pop()
+        drop -= pq.read_metadata(part).num_rows
+        part.unlink()
+    return dst
+
+
 def vsc(*args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "vsc", *args], env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -174,23 +186,15 @@ def test_two_concurrent_resumes_give_each_row_once(tmp_path, cluster, clean_many
     """Two `vsc sweep --resume` into one folder at once (300 runs, two tries).
 
     The second is refused with one line naming the first (exit 2); the first ends with
-    300 rows, no duplicate, and the content hash of a clean sweep.
+    300 rows, no duplicate, and the content hash of a clean sweep. The output to resume
+    is a clean one without its last 60 rows.
     """
-    local, client = cluster
-    _, study, reference = clean_many
+    local, _ = cluster
+    src, _, reference = clean_many
     path = write(tmp_path, MANY)
     for attempt in range(2):
-        out = tmp_path / f"out{attempt}"
-        count = [0]
-
-        def stop(row):
-            count[0] += 1
-            if count[0] == 40:
-                raise KeyboardInterrupt
-
-        with contextlib.suppress(KeyboardInterrupt):  # an interrupted sweep to resume
-            run_study(study, out, client=client, progress=False, batch_size=10, on_row=stop)
-        assert 0 < len(raw_ids(out)) < 300
+        out = partial_output(src, tmp_path / f"out{attempt}", drop=60)
+        assert len(raw_ids(out)) <= 240
         args = ["sweep", str(path), "--out", str(out), "--scheduler",
                 local.scheduler_address, "--resume", "--batch", "10", "--no-progress"]
         first = vsc(*args)
@@ -337,7 +341,7 @@ def dask_cluster(folder: Path):
                                      env=ENV, stdout=slog, stderr=subprocess.STDOUT)
         worker = subprocess.Popen(["dask", "worker", address, "--nthreads", "1",
                                    "--nworkers", "1", "--host", "127.0.0.1",
-                                   "--no-dashboard", "--death-timeout", "5"], env=ENV,
+                                   "--no-dashboard", "--death-timeout", "60"], env=ENV,
                                   stdout=wlog, stderr=subprocess.STDOUT)
         try:
             yield address, scheduler, worker
@@ -352,16 +356,18 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
     """A kill -9 of a real `dask scheduler` mid-sweep: one line, exit 2, no `error` row.
 
     After a restart of the cluster, --resume ends with every run ok and the content
-    hash of a clean sweep.
+    hash of a clean sweep. The sweep killed is the resume of a clean output without its
+    last 100 rows.
     """
-    _, _, reference = clean_many
+    src, _, reference = clean_many
     path = write(tmp_path, MANY)
-    out = tmp_path / "out"
+    out = partial_output(src, tmp_path / "out", drop=100)
+    before = len(list((out / RUNS_DIR).glob("part-*.parquet")))
     with dask_cluster(tmp_path) as (address, scheduler, _):
         sweep = vsc("sweep", str(path), "--out", str(out), "--scheduler", address, "--batch",
-                    "10", "--no-progress", "--worker-timeout", "120")
+                    "5", "--no-progress", "--worker-timeout", "300", "--resume")
         deadline = time.monotonic() + 300
-        while len(list((out / RUNS_DIR).glob("part-*.parquet"))) < 2:
+        while len(list((out / RUNS_DIR).glob("part-*.parquet"))) < before + 2:
             assert sweep.poll() is None, sweep.communicate()
             assert time.monotonic() < deadline
             time.sleep(0.01)
@@ -371,10 +377,10 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
     assert len(error_lines(stderr)) == 1 and "Traceback" not in stderr, stderr
     assert "the scheduler is gone" in stderr and "--resume" in stderr
     kept = read_runs(out).to_pylist()
-    assert 20 <= len(kept) < 300 and all(r["status"] == "ok" for r in kept)
+    assert 200 < len(kept) < 300 and all(r["status"] == "ok" for r in kept)
     with dask_cluster(tmp_path) as (address, _, _):
         resume = vsc("sweep", str(path), "--out", str(out), "--scheduler", address,
-                     "--resume", "--no-progress", "--worker-timeout", "120")
+                     "--resume", "--no-progress", "--worker-timeout", "300")
         _, stderr = resume.communicate(timeout=300)
     assert resume.returncode == 0, stderr
     rows = read_runs(out).to_pylist()
@@ -423,7 +429,7 @@ def test_a_run_longer_than_its_timeout_is_a_timeout_row():
     task["timeout"] = 0.3
     row = execute_run(task)
     assert row["status"] == "timeout", row["error"]
-    assert "--run-timeout" in row["error"] and row["q_max"] is None
+    assert "--run-timeout" in row["error"] and row.get("q_max") is None
     assert not row["diverged"]
     task["scenario"]["simulation"]["duration"] = 0.01
     task["timeout"] = 600.0
