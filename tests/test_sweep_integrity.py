@@ -375,7 +375,7 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
         _, stderr = sweep.communicate(timeout=120)
     assert sweep.returncode == 2, stderr
     assert len(error_lines(stderr)) == 1 and "Traceback" not in stderr, stderr
-    assert "the scheduler is gone" in stderr and "--resume" in stderr
+    assert f"cluster {address}: the scheduler is gone" in stderr and "--resume" in stderr
     kept = read_runs(out).to_pylist()
     assert 200 < len(kept) < 300 and all(r["status"] == "ok" for r in kept)
     with dask_cluster(tmp_path) as (address, _, _):

@@ -906,6 +906,7 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
             from distributed import as_completed
 
             infrastructure = _infrastructure_errors()
+            address = _address(client)  # for messages, while the scheduler is there
             done_ids, redo = _prepare_output(study, out, resume, force,
                                              retry_errors=retry_errors, note=note)
             seen = set(done_ids)
@@ -928,7 +929,7 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
                 kept = skipped + writer.written + len(writer.rows)
                 reason = "the scheduler is gone" + (f" ({type(exc).__name__})" if exc
                                                     else "")
-                return ClusterError(_address(client), f"{reason}: {kept} finished rows kept "
+                return ClusterError(address, f"{reason}: {kept} finished rows kept "
                                     f"in {out}, {len(pending) + len(lost)} runs in flight "
                                     "got no row; start the cluster again and continue with "
                                     "--resume", kept=kept, lost=len(pending) + len(lost))
