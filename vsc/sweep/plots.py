@@ -12,6 +12,11 @@ atomically into ``OUT/plots/``:
   grey and hatched, labelled with the count ("2 failed"), never coloured by the runs that
   did finish. A pair with a sampled axis is a scatter coloured by the metric.
 
+Runs are grouped by controller: by the ``controller_label`` column when the study has a
+table-valued ``controller`` axis (so two tables of one type stay apart), else by the
+``controller`` column; a table-valued axis is drawn at its labels (``<key>_label``). A plot
+is never written over a file vsc did not write.
+
 The metric is on a log colour/y scale (values below :data:`FLOOR` are drawn at it). Every
 heat map of a study shares one colour scale (the range of the metric over all finished
 runs and controllers, at least :data:`MIN_DECADES` decades wide), so a 0.1 % spread does
@@ -31,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc._io import check_output_file
 from vsc.exceptions import ParameterError
 from vsc.sweep.runner import read_runs
 from vsc.sweep.study import METRICS, Study, load_study
@@ -120,6 +126,8 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     Raises:
         ParameterError: If the metric is unknown or not kept by the study.
         ScenarioError: If ``out`` is not a study output.
+        OutputNotOursError: If ``plots/`` holds a file of a plot's name that vsc did not
+            write (it is never replaced).
     """
     out = Path(out)
     rows = read_runs(out).to_pylist()
@@ -134,19 +142,35 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     folder = out / "plots"
     folder.mkdir(exist_ok=True)
     axes = [a for a in study.axes if a.key != "controller"]
+    group = ("controller_label" if any(a.key == "controller" and a.tabular
+                                       for a in study.axes) else "controller")
+    for row in rows:  # draw table-valued axes at their labels
+        row["controller"] = row.get(group, row.get("controller"))
+        for axis in axes:
+            if axis.tabular and axis.label_column in row:
+                row[axis.key] = row[axis.label_column]
     written: list[Path] = []
     if axes:
         fig = axes_figure(study.name, rows, axes, metric)
-        written.append(save_figure(fig, folder / f"{metric}_vs_axes.png", dpi=dpi))
+        written.append(save_figure(fig, _target(folder / f"{metric}_vs_axes.png"), dpi=dpi))
     if len(axes) >= 2:
         norm = colour_norm(rows, metric)
         for name in _controllers(rows):
             fig = heatmap_figure(study.name, name, [r for r in rows if r["controller"] == name],
                                  axes, metric, norm)
             safe = "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in str(name))
-            written.append(save_figure(fig, folder / f"{metric}_heatmap_{safe}.png",
+            written.append(save_figure(fig, _target(folder / f"{metric}_heatmap_{safe}.png"),
                                        dpi=dpi))
     return written
+
+
+def _target(path: Path) -> Path:
+    """``path`` if vsc may write it: absent, or a plot vsc wrote (never a user's file).
+
+    Raises:
+        OutputNotOursError: If a file vsc did not write is there.
+    """
+    return check_output_file(path, force=True)
 
 
 def _controllers(rows: list[dict[str, Any]]) -> list[Any]:
