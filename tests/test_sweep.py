@@ -206,10 +206,10 @@ def test_rows_equal_direct_runs(tmp_path, cluster):
         assert row["saturation"] == 0.0  # no actuation limits: never saturated
     # Recompute one row without the study machinery.
     row = next(r for r in rows if r["controller"] == "dynamic_fl" and r["repeat"] == 1
-               and r["simulation.control_period"] == 1e-3)
+               and r["simulation__control_period"] == 1e-3)
     scenario = (load_scenario("fig2_sampled")
                 .with_simulation(duration=0.1, control_period=1e-3)
-                .with_plant(motor_inertia=row["plant.motor_inertia"]))
+                .with_plant(motor_inertia=row["plant__motor_inertia"]))
     results = run_scenario(scenario)
     errors = results.max_error()
     assert row["q_max"] == errors["q"] and row["k_max"] == errors["k"]

@@ -537,6 +537,24 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="rows per Parquet part file (default: 100; a part is also written "
                         "after 10 s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--allow-version-change", action="store_true",
+                   help="with --resume: add rows of this vsc version to an output another "
+                        "version started (each row keeps its vsc_version)")
+    p.add_argument("--dashboard", nargs="?", const="127.0.0.1:8787", metavar="ADDRESS",
+                   help="announce the local cluster's Dask dashboard (default address "
+                        "127.0.0.1:8787; without this option it listens on a free "
+                        "127.0.0.1 port and is not announced)")
+    p.add_argument("--compile-first", action="store_true",
+                   help="with --scheduler: compile the study's kernels here first, for "
+                        "workers that share this machine's NUMBA_CACHE_DIR (the local "
+                        "cluster always does)")
+    p.add_argument("--tls-ca-file", metavar="PEM",
+                   help="with --scheduler tls://...: the CA that signed the cluster's "
+                        "certificates (default: Dask's distributed.comm.tls config)")
+    p.add_argument("--tls-cert", metavar="PEM", help="with --tls-ca-file: this client's "
+                                                      "certificate")
+    p.add_argument("--tls-key", metavar="PEM",
+                   help="this client's private key (if not in --tls-cert)")
     p.set_defaults(func=cmd_sweep)
     for command in sub.choices.values():  # `vsc simulate --verbose` as `vsc --verbose simulate`
         command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,

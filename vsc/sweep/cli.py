@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 from vsc.exceptions import ParameterError
 from vsc.sweep import load_study, plot_study, read_runs, run_study, study_output
+from vsc.sweep.runner import tls_security
 
 __all__ = ["sweep_command"]
 
@@ -17,7 +18,8 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
 
     Args:
         args: ``study, out, workers, scheduler, resume, force, plot, plot_only, metric,
-            check, batch, no_progress``.
+            check, batch, no_progress, allow_version_change, dashboard, tls_ca_file,
+            tls_cert, tls_key``.
         out: Prints one line to stdout.
 
     Returns:
@@ -38,6 +40,16 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
                              "cluster has its own workers)")
     if args.batch < 1:
         raise ParameterError("--batch", args.batch, "a whole number >= 1")
+    dashboard = getattr(args, "dashboard", None)
+    if dashboard is not None and args.scheduler is not None:
+        raise ParameterError("--dashboard", dashboard, "absent with --scheduler (the "
+                             "cluster's scheduler serves its own dashboard)")
+    tls = [getattr(args, f"tls_{name}", None) for name in ("ca_file", "cert", "key")]
+    if any(tls) and args.scheduler is None:
+        raise ParameterError("--tls-ca-file/--tls-cert/--tls-key", "given", "used with "
+                             "--scheduler tls://... (the local cluster listens on "
+                             "127.0.0.1 only)")
+    security = tls_security(*tls)
     if args.plot_only:
         for path in plot_study(target, study, metric=args.metric):
             out(f"wrote {path}")
@@ -49,7 +61,12 @@ def sweep_command(args: argparse.Namespace, out: Callable[[str], None]) -> int:
     try:
         summary = run_study(study, target, workers=args.workers, scheduler=args.scheduler,
                             resume=args.resume, force=args.force,
-                            progress=not args.no_progress, batch_size=args.batch)
+                            progress=not args.no_progress, batch_size=args.batch,
+                            allow_version_change=getattr(args, "allow_version_change",
+                                                         False),
+                            dashboard=dashboard, security=security,
+                            compile_first=True if getattr(args, "compile_first", False)
+                            else None)
     except KeyboardInterrupt:
         kept = read_runs(target, columns=["run_id"]).num_rows if (
             target / "study.json").is_file() else 0

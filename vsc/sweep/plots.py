@@ -90,6 +90,10 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     folder = out / "plots"
     folder.mkdir(exist_ok=True)
     axes = [a for a in study.axes if a.key != "controller"]
+    for row in rows:  # the rows by dotted key (a format-1 output's columns are dotted)
+        for axis in axes:
+            if axis.key not in row and axis.column in row:
+                row[axis.key] = row[axis.column]
     controllers = list(dict.fromkeys(r["controller"] for r in rows)) or ["?"]
     written: list[Path] = []
     colours = [f"C{i}" for i in range(10)]

@@ -23,6 +23,7 @@ worker started is redone by Dask on another worker, and its row is kept once).
 from __future__ import annotations
 
 import contextlib
+import importlib.metadata
 import json
 import math
 import os
@@ -37,18 +38,26 @@ from typing import Any
 
 from vsc._version import __version__
 from vsc.exceptions import ParameterError, ScenarioError, StudyOutputError
-from vsc.sweep.study import METRICS, RunSpec, Study
-from vsc.sweep.worker import execute_run, failure_row
+from vsc.sweep.study import METRIC_UNITS, METRICS, RunSpec, Study
+from vsc.sweep.worker import compile_kernels, execute_run, failure_row
 
-__all__ = ["MARKER_FILE", "RUNS_DIR", "SweepSummary", "read_runs", "run_study",
-           "study_output"]
+__all__ = ["MARKER_FILE", "RUNS_DIR", "SweepSummary", "provenance", "read_runs",
+           "run_study", "study_output"]
 
 #: The file that marks a folder as a study output vsc wrote.
 MARKER_FILE = "study.json"
 #: The folder of the Parquet part files.
 RUNS_DIR = "runs"
-#: Format of ``study.json``.
-OUTPUT_FORMAT = 1
+#: Format of ``study.json`` and the table: 1 had dotted axis columns
+#: (``plant.link_mass``), 2 has ``plant__link_mass``, ``vsc_version`` and schema metadata.
+OUTPUT_FORMAT = 2
+#: Key of vsc's JSON in each part's Parquet schema metadata.
+METADATA_KEY = b"vsc"
+#: Units of the columns every row has ("" for identifiers and text).
+ROW_UNITS: dict[str, str] = {
+    "run_id": "", "run": "", "repeat": "", "seed": "", "controller": "", "status": "",
+    "diverged": "", "diverged_time": "s", "error": "", "worker": "", "vsc_version": "",
+}
 _PART_PREFIX = "part-"
 
 
@@ -77,24 +86,78 @@ def _column_type(pa: Any, values: list[Any]) -> Any:
     return pa.string()
 
 
+def _distribution_version(*names: str) -> str | None:
+    for name in names:
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return None
+
+
+def provenance(study: Study) -> dict[str, Any]:
+    """What every part's schema metadata records (``b"vsc"``, JSON).
+
+    Returns:
+        ``output_format``; the versions of vsc (this sweep's), Python, numba, Pinocchio,
+        NumPy, pyarrow and distributed; the study's name, fingerprint, base scenario (name,
+        path), ``[set]``, repeats and seed; ``columns`` (``{column: dotted scenario key}``
+        of the axis columns) and ``units`` (``{column: unit}`` of every column: ``""``
+        for identifiers and text, ``"1"`` for a fraction, ``"scenario"`` for an axis
+        column: the unit of its scenario key, docs/scenarios.md).
+    """
+    import platform
+
+    columns = {a.column: a.key for a in study.axes if a.key != "controller"}
+    units = dict(ROW_UNITS)
+    units.update({c: "scenario" for c in columns})
+    units.update({m: METRIC_UNITS[m] for m in study.metrics})
+    return {"output_format": OUTPUT_FORMAT, "vsc_version": _version(),
+            "python_version": platform.python_version(),
+            "numba_version": _distribution_version("numba"),
+            "pinocchio_version": _distribution_version("pin", "pinocchio"),
+            "numpy_version": _distribution_version("numpy"),
+            "pyarrow_version": _distribution_version("pyarrow"),
+            "distributed_version": _distribution_version("distributed"),
+            "study": study.name, "fingerprint": study.fingerprint,
+            "scenario": {"name": study.scenario.name,
+                         "path": str(study.scenario.path) if study.scenario.path else None},
+            "set": study.fixed, "repeats": study.repeats, "seed": study.seed,
+            "columns": columns, "units": units}
+
+
 def row_schema(study: Study) -> Any:
-    """The Parquet schema of a study's rows (identifiers, axes, status, metrics)."""
+    """The Parquet schema of a study's rows (identifiers, axes, status, metrics).
+
+    Each field's metadata holds its ``unit`` (and an axis column its scenario ``key``);
+    the schema's metadata ``b"vsc"`` is :func:`provenance` as JSON.
+    """
     pa, _ = _pyarrow()
-    fields = [pa.field("run_id", pa.string()), pa.field("run", pa.int64()),
-              pa.field("repeat", pa.int64()), pa.field("seed", pa.int64())]
+    info = provenance(study)
+    units = info["units"]
+
+    def field(name: str, kind: Any, key: str | None = None) -> Any:
+        meta = {"unit": units.get(name, "")}
+        if key is not None:
+            meta["key"] = key
+        return pa.field(name, kind, metadata=meta)
+
+    fields = [field("run_id", pa.string()), field("run", pa.int64()),
+              field("repeat", pa.int64()), field("seed", pa.int64())]
     for axis in study.axes:
         if axis.key == "controller":  # a whole-table axis: the column is the type below
             continue
         if axis.kind == "sample":
-            fields.append(pa.field(axis.key, pa.float64()))
+            fields.append(field(axis.column, pa.float64(), axis.key))
         else:
             labels = [axis.label(i) for i in range(len(axis.values))]
-            fields.append(pa.field(axis.key, _column_type(pa, labels)))
-    fields += [pa.field("controller", pa.string()), pa.field("status", pa.string()),
-               pa.field("diverged", pa.bool_()), pa.field("diverged_time", pa.float64()),
-               pa.field("error", pa.string()), pa.field("worker", pa.string())]
-    fields += [pa.field(m, pa.float64()) for m in study.metrics]
-    return pa.schema(fields)
+            fields.append(field(axis.column, _column_type(pa, labels), axis.key))
+    fields += [field("controller", pa.string()), field("status", pa.string()),
+               field("diverged", pa.bool_()), field("diverged_time", pa.float64()),
+               field("error", pa.string()), field("worker", pa.string()),
+               field("vsc_version", pa.string())]
+    fields += [field(m, pa.float64()) for m in study.metrics]
+    return pa.schema(fields, metadata={METADATA_KEY: json.dumps(info, default=str)})
 
 
 def read_runs(out: str | os.PathLike, columns: list[str] | None = None) -> Any:
@@ -178,7 +241,7 @@ def study_output(study: Study, out: str | os.PathLike | None) -> Path:
 
 
 def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
-                    write: bool = True) -> set[str]:
+                    write: bool = True, allow_version_change: bool = False) -> set[str]:
     """Check (and with ``write``, create or clear) the output folder.
 
     Returns:
@@ -187,7 +250,8 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
     Raises:
         StudyOutputError: ``out`` is a file or holds something vsc did not write, or is
             a study output and neither ``resume`` nor ``force`` is given, or (resume) an
-            output of another study.
+            output of another study, of an older output format, of another vsc version
+            (unless ``allow_version_change``) or with other ``[metrics]``.
         ParameterError: ``resume`` and ``force`` are both given.
     """
     if resume and force:
@@ -198,6 +262,7 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
                                "overwrite it; choose another --out")
     marker = out / MARKER_FILE
     done: set[str] = set()
+    versions = [_version()]
     if out.is_dir() and any(out.iterdir()):
         if not marker.is_file():  # not written by vsc: never touched
             raise StudyOutputError(out, f"exists and is no vsc study output (no "
@@ -215,10 +280,9 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
             except (OSError, ValueError) as exc:
                 raise StudyOutputError(out, f"cannot resume: {MARKER_FILE} is not readable "
                                        f"({exc}); use --force to start over") from exc
-            if info.get("fingerprint") != study.fingerprint:
-                raise StudyOutputError(out, "cannot resume: it is the output of another "
-                                       "study, or its base scenario or [set] changed since "
-                                       "(use --force to start over, or another --out)")
+            _check_resumable(study, out, info, allow_version_change)
+            versions = list(dict.fromkeys(
+                list(info.get("vsc_versions") or [info["vsc_version"]]) + [_version()]))
             if write:
                 for tmp in (out / RUNS_DIR).glob(f".{_PART_PREFIX}*.tmp"):
                     tmp.unlink()
@@ -227,14 +291,55 @@ def _prepare_output(study: Study, out: Path, resume: bool, force: bool,
     if not write:
         return done
     (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    # vsc_version: the version that started the output (its run ids hash it);
+    # vsc_versions: every version that wrote rows into it (each row has its own).
     info = {"vsc_study_output": OUTPUT_FORMAT, **study.describe(),
-            "vsc_version": _version()}
+            "vsc_version": versions[0], "vsc_versions": versions}
     tmp = out / f".{MARKER_FILE}.tmp"
     tmp.write_text(json.dumps(info, indent=1, default=str), encoding="utf-8")
     os.replace(tmp, marker)
     if study.text is not None:
         (out / "study.toml").write_text(study.text, encoding="utf-8")
     return done
+
+
+def _check_resumable(study: Study, out: Path, info: dict[str, Any],
+                     allow_version_change: bool) -> None:
+    """Refuse to resume an output whose rows the sweep would not continue as they are."""
+    written = info.get("vsc_study_output")
+    if written != OUTPUT_FORMAT:
+        raise StudyOutputError(out, f"cannot resume: written by vsc "
+                               f"{info.get('vsc_version', '?')} in output format {written} "
+                               f"(this vsc writes format {OUTPUT_FORMAT}: other column "
+                               "names and run ids); read_runs and --plot-only still read "
+                               "it; to run the study, use --force or another --out")
+    origin = info.get("vsc_version")
+    if origin != _version() and not allow_version_change:
+        raise StudyOutputError(out, f"cannot resume: its rows were computed by vsc {origin}, "
+                               f"this is vsc {_version()}: pass --allow-version-change to "
+                               "add rows of this version (each row keeps its vsc_version), "
+                               "or use --force or another --out")
+    if info.get("fingerprint") != study.fingerprint:
+        raise StudyOutputError(out, "cannot resume: it is the output of another study, or "
+                               "its base scenario, [set] or a file they name (URDF, VSA "
+                               "file) changed since (use --force to start over, or another "
+                               "--out)")
+    keep = list(study.metrics)
+    if info.get("metrics") != keep or info.get("settling_time") != study.settling_time:
+        raise StudyOutputError(out, f"cannot resume: [metrics] changed (keep "
+                               f"{info.get('metrics')} -> {keep}, settling_time "
+                               f"{info.get('settling_time')} -> {study.settling_time}): the "
+                               "rows would have different columns; restore [metrics], or "
+                               "use --force or another --out")
+
+
+def _origin_version(out: Path) -> str:
+    """The vsc version that started a study output (its run ids hash it)."""
+    try:
+        info = json.loads((out / MARKER_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return _version()
+    return str(info.get("vsc_version") or _version())
 
 
 def _clear_output(out: Path) -> None:
@@ -339,13 +444,57 @@ class SweepSummary:
 
 def _tasks(study: Study, runs: Iterator[RunSpec]) -> Iterator[dict[str, Any]]:
     path = str(study.scenario.path) if study.scenario.path else None
+    names = {a.key: a.column for a in study.axes}
+    version = _version()
     for run in runs:
         data = study.scenario_data(run)
         controller = data.get("controller", {}).get("type", "dynamic_fl")
         yield {"run_id": run.run_id, "index": run.index, "repeat": run.repeat,
-               "seed": run.seed, "columns": run.columns, "controller": controller,
-               "scenario": data, "scenario_path": path,
-               "settling_time": study.settling_time}
+               "seed": run.seed,
+               "columns": {names[k]: v for k, v in run.columns.items()},
+               "controller": controller, "scenario": data, "scenario_path": path,
+               "settling_time": study.settling_time, "vsc_version": version}
+
+
+def _law_tasks(study: Study, limit: int = 8) -> list[dict[str, Any]]:
+    """One task per distinct law of the study (for :func:`compile_kernels`).
+
+    The combinations of the list axes of tables, strings and booleans (controller
+    tables, types, stiffness models, modes: what selects kernels), the other axes at
+    their first value; at most ``limit``.
+    """
+    import itertools
+
+    grid_axes = [a for a in study.axes if a.kind != "sample"]
+    laws = [a for a in grid_axes if a.kind == "list" and any(
+        isinstance(v, (str, bool, dict, list)) for v in a.values)]
+    sampled = [a for a in study.axes if a.kind == "sample"]
+    first = [0.5 * (a.low + a.high) for a in sampled]
+    runs = []
+    for point in itertools.islice(itertools.product(*(range(a.size) for a in laws)), limit):
+        picked = dict(zip([a.key for a in laws], point))
+        runs.append(study._run_at([picked.get(a.key, 0) for a in grid_axes], first))
+    return list(_tasks(study, iter(runs)))
+
+
+def _compile_first(study: Study, progress: bool) -> float:
+    """Compile (or load) in this process the kernels of each law of the study.
+
+    Numba writes them into its cache on disk (``NUMBA_CACHE_DIR``, see
+    :mod:`vsc._numba_cache`), from which the worker processes then load them instead of
+    all compiling the same code at once.
+
+    Returns:
+        The time it took [s].
+    """
+    start = time.perf_counter()
+    tasks = _law_tasks(study)
+    if progress:
+        print(f"vsc sweep: compiling the kernels of {len(tasks)} law(s) once, before the "
+              "workers start ...", file=sys.stderr, flush=True)
+    for task in tasks:
+        compile_kernels(task)
+    return time.perf_counter() - start
 
 
 @contextlib.contextmanager
@@ -365,8 +514,47 @@ def _sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+#: Where the local cluster listens: the loopback interface only.
+LOCAL_HOST = "127.0.0.1"
+
+
+def tls_security(ca_file: str | None = None, cert: str | None = None,
+                 key: str | None = None) -> Any:
+    """A :class:`distributed.Security` for a ``tls://`` scheduler, or None.
+
+    Args:
+        ca_file: The CA certificate (PEM) the scheduler's and workers' certificates are
+            signed by.
+        cert: This client's certificate (PEM; may hold the key too).
+        key: This client's private key (PEM), if not in ``cert``.
+
+    Returns:
+        None if no file is given (then ``distributed.Client`` takes
+        ``distributed.comm.tls.*`` from Dask's configuration), else the security with
+        encryption required.
+
+    Raises:
+        ParameterError: If a file is missing, or ``ca_file``/``cert`` is given alone.
+    """
+    if ca_file is None and cert is None and key is None:
+        return None
+    for option, value in (("--tls-ca-file", ca_file), ("--tls-cert", cert),
+                          ("--tls-key", key)):
+        if value is not None and not Path(value).is_file():
+            raise ParameterError(option, value, "an existing PEM file")
+    if ca_file is None or cert is None:
+        raise ParameterError("--tls-ca-file/--tls-cert", f"{ca_file}/{cert}", "both (the "
+                             "CA that signed the cluster's certificates, and this client's "
+                             "certificate; --tls-key if the key is a file of its own)")
+    import distributed
+
+    return distributed.Security(tls_ca_file=ca_file, tls_client_cert=cert,
+                                tls_client_key=key, require_encryption=True)
+
+
 @contextlib.contextmanager
-def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+def _client(workers: int | None, scheduler: str | None, dashboard: str | None = None,
+            security: Any = None) -> Iterator[Any]:
     try:
         import distributed
     except ImportError as exc:  # pragma: no cover - a dependency of vsc
@@ -374,23 +562,34 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     import logging
 
     if scheduler is not None:
+        if security is not None and not scheduler.startswith("tls://"):
+            raise ParameterError("--scheduler", scheduler, "a tls:// address with the "
+                                 "--tls-* options")
         try:
-            client = distributed.Client(scheduler, timeout="15s")
+            client = distributed.Client(scheduler, timeout="15s", security=security)
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError("--scheduler", scheduler, "the address of a running Dask "
-                                 f"scheduler, e.g. tcp://host:8786 ({exc})") from exc
+                                 f"scheduler, e.g. tls://host:8786 ({exc})") from exc
         try:
+            _check_worker_versions(client, scheduler)
             yield client
         finally:
             client.close()
         return
     n = workers if workers is not None else (os.cpu_count() or 1)
-    # dashboard ":0": the scheduler's HTTP server on a free port, not a fixed 8787 that
-    # another cluster on the machine may hold.
-    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
+    # Scheduler, workers, nannies and the scheduler's HTTP server (dashboard) on the
+    # loopback interface only, on free ports: nothing of a local sweep is reachable from
+    # another machine (its scheduler runs any code it is sent). `--dashboard` asks for
+    # an announced dashboard (127.0.0.1:8787 by default).
+    cluster = distributed.LocalCluster(
+        n_workers=n, threads_per_worker=1, processes=True, host=LOCAL_HOST,
+        dashboard_address=dashboard if dashboard is not None else f"{LOCAL_HOST}:0",
+        worker_dashboard_address=f"{LOCAL_HOST}:0", silence_logs=logging.ERROR)
     try:
         client = distributed.Client(cluster)
+        if dashboard is not None:
+            print(f"vsc sweep: dashboard at {cluster.dashboard_link}", file=sys.stderr,
+                  flush=True)
         try:
             yield client
         finally:
@@ -399,12 +598,33 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         cluster.close()
 
 
+def _vsc_version() -> str:
+    return __version__
+
+
+def _check_worker_versions(client: Any, scheduler: str) -> None:
+    """Refuse a cluster whose workers run another vsc version than this sweep."""
+    try:
+        found = client.run(_vsc_version)
+    except Exception:  # noqa: BLE001 - a worker without vsc fails the check below
+        found = {}
+    other = {address: v for address, v in found.items() if v != __version__}
+    if other:
+        address, version = next(iter(other.items()))
+        raise ParameterError("--scheduler", scheduler, f"a cluster whose workers run vsc "
+                             f"{__version__} like this sweep; worker {address} runs vsc "
+                             f"{version} ({len(other)} of {len(found)} differ): install the "
+                             "same vsc on every machine (docs/studies.md)")
+
+
 def run_study(study: Study, out: str | os.PathLike | None = None, *,
               workers: int | None = None, scheduler: str | None = None,
               client: Any = None, resume: bool = False, force: bool = False,
               progress: bool = True, batch_size: int = 100, batch_seconds: float = 10.0,
               in_flight: int | None = None,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepSummary:
+              on_row: Callable[[dict[str, Any]], None] | None = None,
+              allow_version_change: bool = False, compile_first: bool | None = None,
+              dashboard: str | None = None, security: Any = None) -> SweepSummary:
     """Validate a study, run every run not finished yet on Dask, and write the rows.
 
     Args:
@@ -423,6 +643,16 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
         in_flight: Most runs submitted and not yet collected (default: 4 per worker
             thread, at least 8).
         on_row: Called with each row as it is collected (tests, custom progress).
+        allow_version_change: Resume an output that another vsc version started (each
+            row keeps its ``vsc_version``; ``study.json`` lists every version).
+        compile_first: Compile (or load) the kernels of each of the study's laws in this
+            process before the workers start, so that they load them from numba's disk
+            cache (default: when vsc starts the local cluster; with ``scheduler`` it
+            helps if the workers share the cache folder, docs/studies.md).
+        dashboard: The local cluster's dashboard address to announce (e.g.
+            ``127.0.0.1:8787``); default: an unannounced one on 127.0.0.1.
+        security: A :class:`distributed.Security` for a ``tls://`` scheduler (see
+            :func:`tls_security`); default: Dask's configuration.
 
     Returns:
         A :class:`SweepSummary`.
@@ -436,13 +666,15 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
     """
     total = study.validate()
     out = study_output(study, out)
-    done_ids = _prepare_output(study, out, resume, force, write=False)
-    own = {run.run_id for run in study.runs()}
-    stale = done_ids - own
-    if stale:
-        raise StudyOutputError(out, f"cannot resume: {len(stale)} of its rows are no run "
-                               "of the study as it is now (axes changed?): use --force to "
-                               "start over, or another --out")
+    done_ids = _prepare_output(study, out, resume, force, write=False,
+                               allow_version_change=allow_version_change)
+    origin = _origin_version(out) if resume else _version()
+    if done_ids:  # streamed: the run ids are generated, never held
+        stale = len(done_ids) - sum(run.run_id in done_ids for run in study.runs(origin))
+        if stale:
+            raise StudyOutputError(out, f"cannot resume: {stale} of its rows are no run "
+                                   "of the study as it is now (axes changed?): use --force "
+                                   "to start over, or another --out")
     skipped = len(done_ids)
     bar = None
     writer = None
@@ -452,11 +684,16 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
     with contextlib.ExitStack() as stack:
         stack.enter_context(_sigterm_interrupts())
         try:
+            if (compile_first if compile_first is not None
+                    else client is None and scheduler is None):
+                _compile_first(study, progress)
             if client is None:
-                client = stack.enter_context(_client(workers, scheduler))
+                client = stack.enter_context(_client(workers, scheduler, dashboard,
+                                                     security))
             from distributed import as_completed
 
-            done_ids = _prepare_output(study, out, resume, force)
+            done_ids = _prepare_output(study, out, resume, force,
+                                       allow_version_change=allow_version_change)
             seen = set(done_ids)
             skipped = len(done_ids)
             writer = _PartWriter(out / RUNS_DIR, row_schema(study), batch_size,
@@ -467,7 +704,7 @@ def run_study(study: Study, out: str | os.PathLike | None = None, *,
             threads = sum(w.get("nthreads", 1) for w in
                           client.scheduler_info().get("workers", {}).values()) or 1
             limit = in_flight if in_flight is not None else max(8, 4 * threads)
-            todo = (run for run in study.runs() if run.run_id not in done_ids)
+            todo = (run for run in study.runs(origin) if run.run_id not in done_ids)
             tasks = _tasks(study, todo)
             pending: dict[str, dict[str, Any]] = {}
             queue = as_completed()

@@ -46,15 +46,20 @@ from vsc.scenario import Scenario, load_scenario, read_toml_file
 
 __all__ = [
     "AXIS_METHODS",
+    "CHECK_LIMIT",
+    "MAX_RUNS",
     "METRICS",
+    "METRIC_UNITS",
     "Axis",
     "RunSpec",
     "Study",
     "bundled_studies",
     "bundled_study_path",
+    "column_name",
     "get_path",
     "load_study",
     "parse_path",
+    "scenario_files",
     "set_path",
 ]
 
@@ -63,6 +68,22 @@ METRICS: tuple[str, ...] = (
     "q_max", "q_rms", "k_max", "k_rms", "q_settled", "k_settled", "saturation",
     "wall_time", "run_time", "cpu_time", "compile_time",
 )
+#: Unit of each metric column ("1": a fraction); see :mod:`vsc.sweep.metrics`.
+METRIC_UNITS: dict[str, str] = {
+    "q_max": "rad", "q_rms": "rad", "q_settled": "rad", "k_max": "N m/rad",
+    "k_rms": "N m/rad", "k_settled": "N m/rad", "saturation": "1", "wall_time": "s",
+    "run_time": "s", "cpu_time": "s", "compile_time": "s",
+}
+#: Most runs a study may have (axis sizes × samples × repeats); a larger study is refused
+#: when it is read, before any value is generated.
+MAX_RUNS = 10_000_000
+#: Most scenarios :meth:`Study.validate` builds for the combinations of axis values (each
+#: costs a few ms); past it, each axis value is checked on its own (see docs/studies.md).
+CHECK_LIMIT = 1000
+#: Columns of every row (an axis column may not take these names).
+ROW_COLUMNS: tuple[str, ...] = (
+    "run_id", "run", "repeat", "seed", "controller", "controller_label", "status",
+    "diverged", "diverged_time", "error", "worker", "vsc_version")
 #: ``method`` values of a sampled axis.
 AXIS_METHODS: tuple[str, ...] = ("random", "lhs")
 #: ``scale`` values of a grid or sampled axis.
@@ -113,6 +134,20 @@ def _show(path: tuple[str | int, ...]) -> str:
     for part in path:
         text += f"[{part}]" if isinstance(part, int) else (("." if text else "") + part)
     return text
+
+
+def column_name(key: str) -> str:
+    """The table column of an axis: its dotted key with ``.`` and ``[i]`` as ``__``.
+
+    ``plant.link_mass`` -> ``plant__link_mass``, ``references.k[0].amplitude`` ->
+    ``references__k__0__amplitude``, ``-`` -> ``_``: names that pandas attribute access
+    (``df.plant__link_mass``) and ``DataFrame.query`` accept. The schema metadata maps each
+    column back to its key (docs/studies.md).
+
+    Raises:
+        ValueError: If the key is not a dotted key (see :func:`parse_path`).
+    """
+    return "__".join(str(part) for part in parse_path(key)).replace("-", "_")
 
 
 def get_path(data: Mapping[str, Any], path: tuple[str | int, ...]) -> Any:
@@ -237,6 +272,16 @@ class Axis:
     scale: str = "linear"
     line: int | None = None
 
+    @property
+    def column(self) -> str:
+        """The axis's column in the table (:func:`column_name` of its key)."""
+        return column_name(self.key)
+
+    @property
+    def size(self) -> int:
+        """Number of values (samples for a sampled axis)."""
+        return self.samples if self.kind == "sample" else len(self.values)
+
     def label(self, index: int) -> Any:
         """The column value of list value ``index`` (the value itself for scalars)."""
         if self.labels:
@@ -297,6 +342,10 @@ def _number(check: _StudyChecker, value: Any, key: str, name: str,
                           "axes", key, dotted=f"axes.{key}.{name}")
     if integer and not (isinstance(value, int) and value >= 1):
         raise check.error(f"{name} = {value!r} must be a whole number >= 1", "axes", key,
+                          dotted=f"axes.{key}.{name}")
+    if integer and value > MAX_RUNS:
+        raise check.error(f"{name} = {value!r} is more than the {MAX_RUNS} runs a study may "
+                          "have (vsc.sweep.MAX_RUNS)", "axes", key,
                           dotted=f"axes.{key}.{name}")
     if not math.isfinite(value):
         raise check.error(f"{name} = {value!r} must be finite", "axes", key,
@@ -412,6 +461,94 @@ def _value_type(value: Any) -> str:
 
 def _canonical(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"))
+
+
+def _alone_values(axis: Axis) -> list[Any]:
+    """The values :meth:`Study.validate` places alone.
+
+    Every list value, every grid point (at most :data:`CHECK_LIMIT`, evenly spread, ends
+    included), the ends of a sampled axis.
+    """
+    if axis.kind == "sample":
+        return [axis.low, float(np.nextafter(axis.high, axis.low))]
+    if axis.kind == "grid" and len(axis.values) > CHECK_LIMIT:
+        picks = np.unique(np.linspace(0, len(axis.values) - 1, CHECK_LIMIT).round())
+        return [axis.values[int(i)] for i in picks]
+    return list(axis.values)
+
+
+def _run_count(axes: Any, repeats: int) -> int:
+    count = repeats
+    for axis in axes:
+        if axis.kind != "sample":
+            count *= axis.size
+    sampled = [a for a in axes if a.kind == "sample"]
+    return count * (sampled[0].samples if sampled else 1)
+
+
+#: ``(path, size, mtime_ns) -> sha256`` of files already read by this process.
+_FILE_HASHES: dict[tuple[str, int, int], str] = {}
+
+
+def _file_hash(path: Path) -> str:
+    try:
+        stat = path.stat()
+    except OSError:
+        return "missing"
+    key = (str(path), stat.st_size, stat.st_mtime_ns)
+    if key not in _FILE_HASHES:
+        try:
+            _FILE_HASHES[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError as exc:
+            return f"unreadable: {type(exc).__name__}"
+    return _FILE_HASHES[key]
+
+
+def scenario_files(robot: Mapping[str, Any], base: Path) -> list[Path]:
+    """The files a scenario's ``[robot]`` table names: its URDF and its VSA file.
+
+    The same lookup as :func:`vsc.arm.load_arm` and :func:`vsc.arm.load_vsa_file`: a path
+    (relative to ``base``, the scenario's folder), a bundled robot, an example-robot-data
+    arm; the VSA file given, else the bundled ``<name>.vsa.toml``, else the one next to
+    the URDF. Meshes are not included. Names that are no robot give no file (the run
+    reports them).
+
+    Args:
+        robot: The ``[robot]`` table (``source``, ``vsa``).
+        base: The folder relative paths start from.
+
+    Returns:
+        The files, URDF first (they may not exist).
+    """
+    from vsc import arm as arm_module
+    from vsc.scenario import _is_path
+
+    files: list[Path] = []
+    source = robot.get("source")
+    bundled = Path(str(arm_module._bundled_dir()))
+    name = None
+    urdf = None
+    if isinstance(source, str) and source:
+        if _is_path(source) or (base / source).is_file():
+            urdf = (base / source).resolve()
+            name = urdf.stem
+        elif (bundled / f"{source}.urdf").is_file():
+            urdf, name = bundled / f"{source}.urdf", source
+        else:
+            erd = arm_module.erd_arms().get(source)
+            if erd is not None:
+                urdf = arm_module.example_robot_data_dirs()[0] / erd.relpath
+                name = source
+    if urdf is not None:
+        files.append(urdf)
+    vsa = robot.get("vsa")
+    if isinstance(vsa, str) and vsa:
+        files.append((base / vsa).resolve() if _is_path(vsa)
+                     else bundled / f"{vsa}.vsa.toml")
+    elif vsa is None and urdf is not None:
+        own = bundled / f"{name}.vsa.toml"
+        files.append(own if own.is_file() else urdf.with_name(f"{urdf.stem}.vsa.toml"))
+    return files
 
 
 def _draw(axes: list[Axis], seed: int) -> np.ndarray:
@@ -542,6 +679,9 @@ class Study:
         if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
             raise check.error(f"repeats = {repeats!r} must be a whole number >= 1", "",
                               "repeats")
+        if repeats > MAX_RUNS:
+            raise check.error(f"repeats = {repeats!r} is more than the {MAX_RUNS} runs a "
+                              "study may have (vsc.sweep.MAX_RUNS)", "", "repeats")
         seed = data.get("seed", 0)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise check.error(f"seed = {seed!r} must be a whole number >= 0", "", "seed")
@@ -584,6 +724,25 @@ class Study:
             counts = {a.key: a.samples for a in sampled}
             raise check.error(f"sampled axes are drawn jointly and need the same number of "
                               f"samples, got {counts}", "axes", sampled[-1].key)
+        count = _run_count(axes, repeats)
+        if count > MAX_RUNS:
+            sizes = " x ".join(f"{a.size} ({a.key})" for a in axes
+                               if a.kind != "sample" or a is sampled[0])
+            raise check.error(f"the study has {count} runs ({sizes or '1'} x {repeats} "
+                              f"repeats), more than the {MAX_RUNS} a study may have "
+                              "(vsc.sweep.MAX_RUNS): split it into several studies", "axes"
+                              if axes else "", None if axes else "repeats")
+        columns: dict[str, str] = {}
+        for axis in axes:
+            if axis.key == "controller":  # its column is the row's controller type
+                continue
+            column = axis.column
+            if column in ROW_COLUMNS or column in METRICS or column in columns:
+                other = columns.get(column, "a column of every row")
+                raise check.error(f"axis {axis.key!r} would be the column {column!r}, which "
+                                  f"is {other if other.startswith('a ') else repr(other)}: "
+                                  "rename one", "axes", axis.key)
+            columns[column] = axis.key
 
         metrics_t = data.get("metrics", {})
         if not isinstance(metrics_t, Mapping):
@@ -614,29 +773,56 @@ class Study:
     # ---------------------------------------------------------------- runs
     @property
     def run_count(self) -> int:
-        """Number of runs: product of list/grid sizes × samples × repeats."""
-        count = self.repeats
-        for axis in self.axes:
-            if axis.kind != "sample":
-                count *= len(axis.values)
-        sampled = [a for a in self.axes if a.kind == "sample"]
-        return count * (sampled[0].samples if sampled else 1)
+        """Number of runs: product of list/grid sizes × samples × repeats (not generated)."""
+        return _run_count(self.axes, self.repeats)
 
     @property
     def fingerprint(self) -> str:
-        """A hash of the base scenario's table and ``[set]`` (part of every run id)."""
-        return _hash({"scenario": self.scenario.data, "set": self.fixed})[:16]
+        """A hash of the base scenario, ``[set]`` and the files they name (run ids use it).
 
-    def runs(self) -> Iterator[RunSpec]:
-        """The runs, in order.
+        The files (URDF, VSA file) count by their content.
+        """
+        return _hash({"scenario": self.scenario.data, "set": self.fixed,
+                      "files": self.files_digest({})})[:16]
+
+    def files_digest(self, values: Mapping[str, Any]) -> str:
+        """A hash of the content of the files a run's ``[robot]`` table names.
+
+        Args:
+            values: The run's ``{axis key: value}`` (only ``robot...`` keys matter).
+
+        Returns:
+            The hash (of the files' bytes, or of "missing" for a file that is not there).
+        """
+        robot: dict[str, Any] = {"robot": copy.deepcopy(self.scenario.data.get("robot", {}))}
+        for key, value in list(self.fixed.items()) + list(values.items()):
+            path = parse_path(key)
+            if path[0] == "robot":
+                set_path(robot, path, value)
+        base = self.scenario.path.parent if self.scenario.path is not None else Path.cwd()
+        table = robot["robot"] if isinstance(robot["robot"], Mapping) else {}
+        files = scenario_files(table, base)
+        return _hash([[str(f), _file_hash(f)] for f in files])
+
+    def runs(self, vsc_version: str | None = None) -> Iterator[RunSpec]:
+        """The runs, in order, generated one at a time.
 
         The list/grid axes as a product (the last axis fastest), then the joint samples
         of the sampled axes, then the repeats (fastest).
+
+        Args:
+            vsc_version: The vsc version hashed into the run ids (default: this one; a
+                resumed output passes the version it was started with).
         """
+        if vsc_version is None:
+            from vsc._version import __version__ as vsc_version
         grid_axes = [a for a in self.axes if a.kind != "sample"]
         sampled = [a for a in self.axes if a.kind == "sample"]
         draws = _draw(sampled, self.seed) if sampled else np.empty((1, 0))
         fingerprint = self.fingerprint
+        robot_axes = [a.key for a in self.axes if a.path[0] == "robot"]
+        digests: dict[str, str] = {}
+        constant = self.files_digest({})
         index = 0
         for point in itertools.product(*(range(len(a.values)) for a in grid_axes)):
             for row in draws:
@@ -650,10 +836,16 @@ class Study:
                     else:
                         values[axis.key] = axis.values[picked[axis.key]]
                         columns[axis.key] = axis.label(picked[axis.key])
+                files = constant
+                if robot_axes:
+                    token = _canonical([values[k] for k in robot_axes])
+                    if token not in digests:
+                        digests[token] = self.files_digest(values)
+                    files = digests[token]
                 for repeat in range(self.repeats):
                     seed = self.seed + repeat
-                    run_id = _hash({"base": fingerprint, "values": values,
-                                    "seed": seed})[:16]
+                    run_id = _hash({"base": fingerprint, "values": values, "seed": seed,
+                                    "files": files, "vsc": vsc_version})[:16]
                     yield RunSpec(index, run_id, repeat, seed, values, columns)
                     index += 1
 
@@ -690,9 +882,15 @@ class Study:
 
         Each ``[set]`` entry and axis is first placed alone into the base scenario (so
         that an unknown key is reported at its own line, with the scenario's nearest-key
-        suggestion); then every distinct combination of axis values is checked with
-        :meth:`vsc.scenario.Scenario.from_dict`. Repeats share their point's check
-        (unless ``seed_key`` puts the seed into the scenario).
+        suggestion); then, for a study of at most :data:`CHECK_LIMIT` runs, every
+        distinct combination of axis values is checked with
+        :meth:`vsc.scenario.Scenario.from_dict` (repeats share their point's check unless
+        ``seed_key`` puts the seed into the scenario). A larger study is never generated
+        here: each distinct value of each axis is checked alone (see
+        :func:`_alone_values`), then the combinations of the list and grid axes if there
+        are at most :data:`CHECK_LIMIT`, else those of the axes of tables, strings and
+        booleans if there are at most that many; a run that fails to build later is a
+        ``failed`` row.
 
         Returns:
             The number of runs.
@@ -742,25 +940,21 @@ class Study:
             Scenario.from_dict(fixed_data, where)
         except ScenarioError as exc:
             raise scenario_error(exc, "with [set]: ") from None
-        for axis in self.axes:  # each key on its own, at its first value
-            first = axis.values[0] if axis.values else axis.low
-            data = copy.deepcopy(fixed_data)
-            place(data, axis.key, first, "axes")
-            try:
-                Scenario.from_dict(data, where)
-            except ScenarioError as exc:
-                if exc.key and (exc.key == axis.key or axis.key.startswith(exc.key)
-                                or exc.key.startswith(axis.key)):
-                    raise check.error(f"{axis.key} = {first!r}: {exc.reason}", "axes",
-                                      axis.key) from None
-        checked: set[str] = set()
-        count = 0
-        for run in self.runs():
-            count += 1
-            token = _canonical(run.values) + (f"|{run.seed}" if self.seed_key else "")
-            if token in checked:
-                continue
-            checked.add(token)
+        count = self.run_count
+        small = count <= CHECK_LIMIT
+        for axis in self.axes:  # each key on its own: its first value, or (large) each
+            for value in (_alone_values(axis)[:1] if small else _alone_values(axis)):
+                data = copy.deepcopy(fixed_data)
+                place(data, axis.key, value, "axes")
+                try:
+                    Scenario.from_dict(data, where)
+                except ScenarioError as exc:
+                    if exc.key and (exc.key == axis.key or axis.key.startswith(exc.key)
+                                    or exc.key.startswith(axis.key)):
+                        raise check.error(f"{axis.key} = {value!r}: {exc.reason}", "axes",
+                                          axis.key) from None
+
+        def check_run(run: RunSpec) -> None:
             try:
                 data = self.scenario_data(run)
             except ValueError as exc:
@@ -770,7 +964,60 @@ class Study:
                 Scenario.from_dict(data, where)
             except ScenarioError as exc:
                 raise scenario_error(exc, f"run {run.index} ({_describe(run)}): ") from None
+
+        if small:  # every distinct run
+            checked: set[str] = set()
+            for run in self.runs():
+                token = _canonical(run.values) + (f"|{run.seed}" if self.seed_key else "")
+                if token not in checked:
+                    checked.add(token)
+                    check_run(run)
+            return count
+        # Large: the combinations of the list/grid axes if they are few, else those of
+        # the axes of tables, strings and booleans (where values conflict); the other
+        # axes at their first value, the first sample, the first repeat.
+        grid_axes = [a for a in self.axes if a.kind != "sample"]
+        chosen = grid_axes
+        if math.prod(a.size for a in chosen) > CHECK_LIMIT:
+            chosen = [a for a in grid_axes if a.kind == "list" and any(
+                _value_type(v) not in ("int", "float") for v in a.values)]
+            if math.prod(a.size for a in chosen) > CHECK_LIMIT:
+                chosen = []
+        sampled = [a for a in self.axes if a.kind == "sample"]
+        first = _draw(sampled, self.seed)[0] if sampled else ()
+        for point in itertools.product(*(range(a.size) for a in chosen)):
+            picked = dict(zip([a.key for a in chosen], point))
+            check_run(self._run_at([picked.get(a.key, 0) for a in grid_axes], first))
         return count
+
+    def _run_at(self, point: list[int], drawn: Any = (), sample: int = 0,
+                repeat: int = 0) -> RunSpec:
+        """The run at list/grid indices ``point``, without its run id (for messages).
+
+        Args:
+            point: One index per list/grid axis.
+            drawn: Row ``sample`` of the sampled axes' draws.
+            sample: The sample's number.
+            repeat: The repeat.
+        """
+        grid_axes = [a for a in self.axes if a.kind != "sample"]
+        sampled = [a for a in self.axes if a.kind == "sample"]
+        flat = 0
+        for axis, i in zip(grid_axes, point):
+            flat = flat * axis.size + i
+        samples = sampled[0].samples if sampled else 1
+        values: dict[str, Any] = {}
+        columns: dict[str, Any] = {}
+        picked = dict(zip([a.key for a in grid_axes], point))
+        ranks = {a.key: j for j, a in enumerate(sampled)}
+        for axis in self.axes:
+            if axis.kind == "sample":
+                values[axis.key] = columns[axis.key] = float(drawn[ranks[axis.key]])
+            else:
+                values[axis.key] = axis.values[picked[axis.key]]
+                columns[axis.key] = axis.label(picked[axis.key])
+        index = (flat * samples + sample) * self.repeats + repeat
+        return RunSpec(index, "", repeat, self.seed + repeat, values, columns)
 
     def describe(self) -> dict[str, Any]:
         """JSON-able summary (for the output folder's ``study.json``)."""

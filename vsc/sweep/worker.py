@@ -20,11 +20,12 @@ import socket
 import time
 from typing import Any
 
+from vsc._version import __version__
 from vsc.exceptions import SimulationDivergedError, VscError
 from vsc.scenario import Scenario, run_scenario
 from vsc.sweep.metrics import compute_metrics
 
-__all__ = ["execute_run", "failure_row", "worker_name"]
+__all__ = ["compile_kernels", "execute_run", "failure_row", "worker_name"]
 
 #: Runs done by this process (a module-level cache of the worker's state).
 _STATE: dict[str, Any] = {"runs": 0}
@@ -61,8 +62,37 @@ def _row_base(task: dict[str, Any]) -> dict[str, Any]:
     row = {"run_id": task["run_id"], "run": task["index"], "repeat": task["repeat"],
            "seed": task["seed"], **task["columns"], "controller": task.get("controller"),
            "status": "ok", "diverged": False, "diverged_time": math.nan, "error": None,
-           "worker": worker_name()}
+           "worker": worker_name(), "vsc_version": task.get("vsc_version", __version__)}
     return row
+
+
+def compile_kernels(task: dict[str, Any]) -> bool:
+    """Run a few steps of a task's scenario, so that numba compiles (or loads) its kernels.
+
+    The simulated time is cut to ``max(0.01 s, 10 control or sample periods)`` (at most
+    the run's own duration): the same functions run, so the same kernels are compiled
+    and written to numba's disk cache, where every later process finds them.
+
+    Args:
+        task: A task (see :func:`execute_run`).
+
+    Returns:
+        Whether the short run finished; a run that fails here is left to the worker,
+        which reports it as its row.
+    """
+    data = dict(task["scenario"])
+    simulation = dict(data.get("simulation", {}))
+    periods = [simulation.get(k) for k in ("control_period", "sample_period", "dt")]
+    longest = max([p for p in periods if isinstance(p, (int, float))] + [0.0])
+    duration = simulation.get("duration")
+    if isinstance(duration, (int, float)):
+        simulation["duration"] = min(float(duration), max(0.01, 10.0 * longest))
+    data["simulation"] = simulation
+    try:
+        run_scenario(Scenario.from_dict(data, task.get("scenario_path")))
+    except Exception:  # noqa: BLE001 - the worker runs it again and reports the failure
+        return False
+    return True
 
 
 def execute_run(task: dict[str, Any]) -> dict[str, Any]:
@@ -71,13 +101,14 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     Args:
         task: ``{"run_id", "index", "repeat", "seed", "columns" (axis column values),
             "controller", "scenario" (the scenario table), "scenario_path" (the base
-            scenario file, for relative paths; or None), "settling_time" ([s] or None)}``.
+            scenario file, for relative paths; or None), "settling_time" ([s] or None),
+            "vsc_version" (of the sweep; the row's ``vsc_version``)}``.
 
     Returns:
         The row: the task's identifiers and columns, ``status`` (``"ok"``,
         ``"diverged"`` (:class:`~vsc.exceptions.SimulationDivergedError`), ``"failed"``
         (another :class:`~vsc.exceptions.VscError`) or ``"error"``), ``diverged``,
-        ``diverged_time`` [s], ``error``, ``worker`` and the metrics of
+        ``diverged_time`` [s], ``error``, ``worker``, ``vsc_version`` and the metrics of
         :mod:`vsc.sweep.metrics`.
     """
     start = time.perf_counter()
