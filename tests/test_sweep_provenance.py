@@ -98,7 +98,8 @@ def test_every_part_records_versions_units_and_the_study(tmp_path, cluster):
     _, client = cluster
     study = load_study(write(tmp_path, SMALL))
     out = tmp_path / "out"
-    run_study(study, out, client=client, progress=False, batch_size=3)
+    run_study(study, out, client=client, progress=False, batch_size=3,
+              batch_seconds=3600)
     parts = part_files(out)
     assert len(parts) == 3  # 8 runs in parts of 3
     for part in parts:
@@ -191,7 +192,8 @@ def test_resume_refuses_another_vsc_version_unless_allowed(tmp_path, cluster, mo
     study = load_study(path)
     out = tmp_path / "out"
     monkeypatch.setattr(runner_module, "_version", lambda: "0.0.1")
-    run_study(study, out, client=client, progress=False, batch_size=3)
+    run_study(study, out, client=client, progress=False, batch_size=3,
+              batch_seconds=3600)
     monkeypatch.undo()
     part_files(out)[-1].unlink()  # the last 2 rows are missing now
     old = {r["run_id"] for r in rows_of(out)}
@@ -210,6 +212,17 @@ def test_resume_refuses_another_vsc_version_unless_allowed(tmp_path, cluster, mo
     assert {r["vsc_version"] for r in rows if r["run_id"] not in old} == {__version__}
     info = json.loads((out / MARKER_FILE).read_text())
     assert info["vsc_version"] == "0.0.1" and info["vsc_versions"] == ["0.0.1", __version__]
+
+
+def test_workers_of_another_vsc_version_are_refused(cluster, monkeypatch):
+    """A cluster whose workers run another vsc than the sweep is refused, naming both."""
+    from vsc.exceptions import ParameterError
+
+    _, client = cluster
+    runner_module._check_worker_versions(client, "tcp://here")  # the same vsc: fine
+    monkeypatch.setattr(runner_module, "__version__", "9.9.9")
+    with pytest.raises(ParameterError, match=f"runs vsc {__version__} .*install the same"):
+        runner_module._check_worker_versions(client, "tcp://here")
 
 
 def test_resume_refuses_changed_metrics(tmp_path, cluster):
@@ -450,10 +463,20 @@ def test_tls_scheduler_and_worker_give_the_rows_of_the_local_cluster(tmp_path, c
         assert ([{k: r[k] for k in keep} for r in rows_of(out)]
                 == [{k: r[k] for k in keep} for r in rows_of(local)])
         capsys.readouterr()
-        assert main(["sweep", str(path), "--out", str(tmp_path / "plain"), "--scheduler",
+        assert main(["sweep", str(path), "--out", str(tmp_path / "half"), "--scheduler",
                      address, "--no-progress", "--tls-ca-file", str(tls["ca"])]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "--tls-cert" in err[0]
+        # No certificate at all (and none in Dask's configuration): no connection. (In a
+        # child process: a failed distributed.Client breaks later clients of its process.)
+        plain = subprocess.run(
+            [sys.executable, "-m", "vsc", "sweep", str(path), "--out", str(tmp_path / "p"),
+             "--scheduler", address, "--no-progress"], env=child_env(), text=True,
+            capture_output=True, timeout=300)
+        err = plain.stderr.strip().splitlines()
+        assert plain.returncode == 2 and len(err) == 1, plain.stderr
+        assert err[0].startswith("vsc: error: ") and "--tls-cert" in err[0]
+        assert not (tmp_path / "p" / RUNS_DIR).exists()
     finally:
         for proc in reversed(procs):
             proc.terminate()

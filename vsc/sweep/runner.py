@@ -567,6 +567,11 @@ def _client(workers: int | None, scheduler: str | None, dashboard: str | None = 
                                  "--tls-* options")
         try:
             client = distributed.Client(scheduler, timeout="15s", security=security)
+        except TypeError as exc:  # a tls:// address without certificates
+            raise ParameterError("--scheduler", scheduler, "a scheduler this client can "
+                                 "reach: a tls:// address needs --tls-ca-file and "
+                                 "--tls-cert (or Dask's distributed.comm.tls "
+                                 f"configuration) ({' '.join(str(exc).split())})") from exc
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError("--scheduler", scheduler, "the address of a running Dask "
                                  f"scheduler, e.g. tls://host:8786 ({exc})") from exc
