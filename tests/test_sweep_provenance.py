@@ -374,11 +374,14 @@ def test_local_sweep_listens_on_loopback_only_and_compiles_first(tmp_path, capsy
         seen.extend(listening(pids))
 
     study = load_study(write(tmp_path, SMALL)).with_overrides(repeats=1)
-    summary = run_study(study, tmp_path / "out", workers=1, progress=True, on_row=look)
+    summary = run_study(study, tmp_path / "out", workers=1, progress=True, on_row=look,
+                        dashboard="127.0.0.1:0")
     assert summary.done == 8
     assert len(seen) >= 3 * 8  # scheduler, its HTTP server, worker, nanny ...
     assert {ip for ip, _ in seen} == {"127.0.0.1"}, seen
-    assert "compiling the kernels of 2 law(s) once" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "compiling the kernels of 2 law(s) once" in err
+    assert "vsc sweep: dashboard at http://127.0.0.1:" in err  # the announced one
     # The first row of each law in the worker found the kernels compiled: it loaded
     # them from the disk cache (the compile_time column is that load).
     assert all(r["status"] == "ok" for r in rows_of(tmp_path / "out"))

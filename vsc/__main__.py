@@ -540,9 +540,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-version-change", action="store_true",
                    help="with --resume: add rows of this vsc version to an output another "
                         "version started (each row keeps its vsc_version)")
-    p.add_argument("--dashboard", nargs="?", const="127.0.0.1:8787", metavar="ADDRESS",
-                   help="announce the local cluster's Dask dashboard (default address "
-                        "127.0.0.1:8787; without this option it listens on a free "
+    p.add_argument("--dashboard", action="store_const", const="127.0.0.1:8787",
+                   help="announce the local cluster's Dask dashboard, on 127.0.0.1:8787 "
+                        "(or a free port; without this option it listens on a free "
                         "127.0.0.1 port and is not announced)")
     p.add_argument("--compile-first", action="store_true",
                    help="with --scheduler: compile the study's kernels here first, for "
