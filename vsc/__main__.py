@@ -642,6 +642,24 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--worker-timeout", type=float, default=60.0, metavar="SECONDS",
                    help="with --scheduler: how long to wait for a first worker (default: "
                         "60)")
+    p.add_argument("--allow-version-change", action="store_true",
+                   help="with --resume: add rows of this vsc version to an output another "
+                        "version started (each row keeps its vsc_version)")
+    p.add_argument("--dashboard", action="store_const", const="127.0.0.1:8787",
+                   help="announce the local cluster's Dask dashboard, on 127.0.0.1:8787 "
+                        "(or a free port; without this option it listens on a free "
+                        "127.0.0.1 port and is not announced)")
+    p.add_argument("--compile-first", action="store_true",
+                   help="with --scheduler: compile the study's kernels here first, for "
+                        "workers that share this machine's NUMBA_CACHE_DIR (the local "
+                        "cluster always does)")
+    p.add_argument("--tls-ca-file", metavar="PEM",
+                   help="with --scheduler tls://...: the CA that signed the cluster's "
+                        "certificates (default: Dask's distributed.comm.tls config)")
+    p.add_argument("--tls-cert", metavar="PEM", help="with --tls-ca-file: this client's "
+                                                      "certificate")
+    p.add_argument("--tls-key", metavar="PEM",
+                   help="this client's private key (if not in --tls-cert)")
     p.set_defaults(func=cmd_sweep)
     for command in sub.choices.values():  # `vsc simulate --verbose` as `vsc --verbose simulate`
         command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,

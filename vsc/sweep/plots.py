@@ -39,7 +39,7 @@ import numpy as np
 from vsc._io import check_output_file
 from vsc.exceptions import ParameterError
 from vsc.sweep.runner import read_runs
-from vsc.sweep.study import METRICS, Study, load_study
+from vsc.sweep.study import METRIC_UNITS, METRICS, Study, load_study
 from vsc.viewer.plots import LEGEND_COLUMNS, save_figure
 
 __all__ = ["plot_study"]
@@ -53,12 +53,6 @@ MIN_DECADES = 1.0
 STRIP: tuple[float] = (0.88,)
 #: An axis of positive numbers spanning at least this ratio is drawn on a log scale.
 LOG_RATIO = 5.0
-#: Units of the metric columns (see :mod:`vsc.sweep.metrics`).
-METRIC_UNITS: dict[str, str] = {
-    "q_max": "rad", "q_rms": "rad", "q_settled": "rad", "k_max": "N m/rad",
-    "k_rms": "N m/rad", "k_settled": "N m/rad", "saturation": "fraction of the run",
-    "wall_time": "s", "run_time": "s", "cpu_time": "s", "compile_time": "s",
-}
 
 
 def _positions(values: list[Any]) -> tuple[list[Any], bool]:
@@ -142,6 +136,10 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
     folder = out / "plots"
     folder.mkdir(exist_ok=True)
     axes = [a for a in study.axes if a.key != "controller"]
+    for row in rows:  # the rows by dotted key (a format-1 output's columns are dotted)
+        for axis in axes:
+            if axis.key not in row and axis.column in row:
+                row[axis.key] = row[axis.column]
     group = ("controller_label" if any(a.key == "controller" and a.tabular
                                        for a in study.axes) else "controller")
     for row in rows:  # draw table-valued axes at their labels
