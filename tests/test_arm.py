@@ -504,7 +504,7 @@ def test_list_robots_has_bundled_and_erd_arms():
     assert names[0] == "two_link_planar" and ROBOTS[0].origin == "bundled"
     assert {"panda", "ur3", "ur5", "ur10", "kinova", "z1", "xarm7", "talos_arm"} <= set(names)
     assert names == robot_names()
-    assert {r.name for r in ROBOTS if r.has_vsa_file} == {"two_link_planar", "panda"}
+    assert {r.name for r in ROBOTS if r.has_vsa_file} == {"two_link_planar", "panda", "ur5"}
 
 
 @pytest.mark.parametrize("info", ROBOTS, ids=[r.name for r in ROBOTS])

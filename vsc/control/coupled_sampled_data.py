@@ -230,13 +230,15 @@ class CoupledSampledDataController(Controller):
         """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
 
         Raises:
+            ShapeError: If ``x`` is not ``(6n,)``.
+            NonFiniteError: If ``x`` has a NaN or infinite entry.
             StiffnessRangeError: If σ_d leaves the model's range (feedforward).
             SingularDecouplingError: If the feedforward is singular at the reference.
         """
         from vsc.control._sampled_data_kernels import nb_stiffness_loop
 
         n, T = self.n, self.control_period
-        x = np.ascontiguousarray(x, dtype=float)
+        x = self.checked_state(t, x)
         _, ff0, qd0 = self._feedforward(t)
         _, ff1, qd1 = self._feedforward(t + T)
         _, ff2, _ = self._feedforward(t + 2 * T)
