@@ -19,8 +19,12 @@ import numpy as np
 from vsc.control.base import Controller
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
-from vsc.control.sampled_data import PAPER_STIFFNESS_GAINS, delta_coefficients
-from vsc.exceptions import ControlModeError, IncompatibleControllerError, ParameterError
+from vsc.control.sampled_data import (
+    PAPER_STIFFNESS_GAINS,
+    check_sampled_data_inputs,
+    delta_coefficients,
+)
+from vsc.exceptions import ControlModeError, ParameterError
 
 __all__ = ["CoupledSampledDataController", "DEFAULT_WEIGHTS"]
 
@@ -95,14 +99,7 @@ class CoupledSampledDataController(Controller):
                  decay_rate: float = 30.0, weights: Sequence[float] = DEFAULT_WEIGHTS,
                  stiffness_gains: Sequence[float] = PAPER_STIFFNESS_GAINS,
                  schedule_step: float = 0.01, torque_max: Any = None):
-        if not getattr(plant.stiffness, "has_stiffness_input", True):
-            raise IncompatibleControllerError(
-                type(self).__name__, type(plant.stiffness).__name__,
-                "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "
-                "constant-stiffness joint has no stiffness input")
-        for label, ref in (("q_ref", q_ref), ("k_ref", k_ref)):
-            if ref is None:
-                raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
+        check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         self.control_period = _positive("control_period", control_period, "[s]")
         self.decay_rate = _positive("decay_rate", decay_rate, "[1/s]")

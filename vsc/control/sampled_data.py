@@ -47,6 +47,23 @@ def _negative_reals(name: str, value: Any, count: int) -> tuple[float, ...]:
     return tuple(float(v) for v in arr)
 
 
+def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> None:
+    """Refuse what no sampled-data design of vsc can control (both designs call this).
+
+    Raises:
+        IncompatibleControllerError: If the plant's stiffness model has no stiffness input.
+        ParameterError: If ``q_ref`` or ``k_ref`` is None.
+    """
+    if not getattr(plant.stiffness, "has_stiffness_input", True):
+        raise IncompatibleControllerError(
+            name, type(plant.stiffness).__name__,
+            "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "
+            "constant-stiffness joint has no stiffness input")
+    for label, ref in (("q_ref", q_ref), ("k_ref", k_ref)):
+        if ref is None:
+            raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
+
+
 class SampledDataLaw(NamedTuple):
     """The constants of the compiled sampled-data law.
 
@@ -137,14 +154,7 @@ class SampledDataController(Controller):
                  motor_poles: Sequence[float] = (-500.0, -700.0),
                  integrator_pole: float = -30.0,
                  stiffness_gains: Sequence[float] = PAPER_STIFFNESS_GAINS):
-        if not getattr(plant.stiffness, "has_stiffness_input", True):
-            raise IncompatibleControllerError(
-                type(self).__name__, type(plant.stiffness).__name__,
-                "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "
-                "constant-stiffness joint has no stiffness input")
-        for label, ref in (("q_ref", q_ref), ("k_ref", k_ref)):
-            if ref is None:
-                raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
+        check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         period = float(control_period)
         if not (math.isfinite(period) and period > 0.0):
