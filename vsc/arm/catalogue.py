@@ -111,8 +111,19 @@ def erd_arms() -> dict[str, ErdArm]:
     return {a.name: a for a in _ERD_CANDIDATES if (dirs[0] / a.relpath).is_file()}
 
 
+#: The bundled robots of a source checkout run without installing (``PYTHONPATH=<checkout>``):
+#: the top-level ``robots/`` folder, which an install ships as the package ``vsc.robots``.
+_CHECKOUT_ROBOTS = Path(__file__).resolve().parents[2] / "robots"
+
+
 def _bundled_dir():
-    return importlib.resources.files("vsc.robots")
+    """The folder of the bundled robots: ``vsc.robots``, or a source checkout's ``robots/``."""
+    try:
+        return importlib.resources.files("vsc.robots")
+    except ModuleNotFoundError:
+        if (_CHECKOUT_ROBOTS / "__init__.py").is_file():
+            return _CHECKOUT_ROBOTS
+        raise
 
 
 def _bundled_names() -> list[str]:
