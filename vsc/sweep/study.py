@@ -825,7 +825,8 @@ class Study:
             values: The run's ``{axis key: value}`` (only ``robot...`` keys matter).
 
         Returns:
-            The hash (of the files' bytes, or of "missing" for a file that is not there).
+            The hash of the files' names and bytes ("missing" for a file that is not
+            there); not of their folders.
         """
         robot: dict[str, Any] = {"robot": copy.deepcopy(self.scenario.data.get("robot", {}))}
         for key, value in list(self.fixed.items()) + list(values.items()):
@@ -835,7 +836,9 @@ class Study:
         base = self.scenario.path.parent if self.scenario.path is not None else Path.cwd()
         table = robot["robot"] if isinstance(robot["robot"], Mapping) else {}
         files = scenario_files(table, base)
-        return _hash([[str(f), _file_hash(f)] for f in files])
+        # The files' names and bytes, not where they lie: the same robot read from an
+        # installed vsc or from a source checkout (or another machine) is the same run.
+        return _hash([[f.name, _file_hash(f)] for f in files])
 
     def runs(self, vsc_version: str | None = None) -> Iterator[RunSpec]:
         """The runs, in order, generated one at a time.
