@@ -21,6 +21,7 @@ from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
 from vsc.control.sampled_data import (
     PAPER_STIFFNESS_GAINS,
+    IntegratorState,
     check_sampled_data_inputs,
     delta_coefficients,
 )
@@ -38,7 +39,7 @@ BACKEND_NOTE = ("CoupledSampledDataController has no compiled form yet: backend 
                 "ran the Python loop")
 
 
-class CoupledSampledDataController(Controller):
+class CoupledSampledDataController(IntegratorState, Controller):
     """A digital controller at period T: discrete LQR of the coupled arm, gain-scheduled.
 
     At every sample t_j (state measured, input held until t_j + T):
@@ -127,15 +128,6 @@ class CoupledSampledDataController(Controller):
         self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
 
     # ------------------------------------------------------------------ state
-    @property
-    def internal_state(self) -> np.ndarray:
-        """A copy of the integrators of the position error w ``(n,)`` [rad s]."""
-        return self.integral.copy()
-
-    @internal_state.setter
-    def internal_state(self, value: np.ndarray) -> None:
-        self.integral[:] = np.asarray(value, dtype=float).reshape(self.n)
-
     def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:
         """Check a simulation's settings, reset the integrators, anchor the schedule at t0.
 

@@ -64,6 +64,24 @@ def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> 
             raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
 
 
+class IntegratorState:
+    """The internal state of a sampled-data controller: its integrators ``integral`` (n,).
+
+    Both sampled-data designs keep the integrators of the position error in
+    ``self.integral`` [rad s]; :mod:`vsc.control.analysis` reads and restores them through
+    :attr:`internal_state`.
+    """
+
+    @property
+    def internal_state(self) -> np.ndarray:
+        """A copy of the integrators of the position error w ``(n,)`` [rad s]."""
+        return self.integral.copy()
+
+    @internal_state.setter
+    def internal_state(self, value: np.ndarray) -> None:
+        self.integral[:] = np.asarray(value, dtype=float).reshape(self.n)
+
+
 class SampledDataLaw(NamedTuple):
     """The constants of the compiled sampled-data law.
 
@@ -84,7 +102,7 @@ class SampledDataLaw(NamedTuple):
         return float(self.design[0])
 
 
-class SampledDataController(Controller):
+class SampledDataController(IntegratorState, Controller):
     """A digital controller at period T: exact ZOH design per joint, plus integrator.
 
     At every sample t_j (state measured, input held until t_j + T):
@@ -202,15 +220,6 @@ class SampledDataController(Controller):
     def reset(self) -> None:
         """Zero the integrators of the position error."""
         self.integral[:] = 0.0
-
-    @property
-    def internal_state(self) -> np.ndarray:
-        """A copy of the integrators of the position error w ``(n,)`` [rad s]."""
-        return self.integral.copy()
-
-    @internal_state.setter
-    def internal_state(self, value: np.ndarray) -> None:
-        self.integral[:] = np.asarray(value, dtype=float).reshape(self.n)
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """The designed discrete poles e^{λT}: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
