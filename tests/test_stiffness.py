@@ -56,6 +56,10 @@ def _cubic_h(d, s):
     return 1.0 * s ** 3 + 2 * 96.7 * d ** 2 * s + 1.0 * s
 
 
+def _qbmove_h(d, s):  # τ_2 − τ_1 of the plugin's two springs, k = 0.022 N m, a = 6.85 rad⁻¹
+    return 0.022 * (np.sinh(6.85 * (d + s / 2)) - np.sinh(6.85 * (d - s / 2)))
+
+
 CASES = [
     Case("constant", lambda: ConstantStiffness([50.0, 120.0, 300.0]),
          lambda d, s: s * d, lambda q, t, s, ds, u: 0.0 * s, (50.0, 50.0)),
@@ -76,9 +80,12 @@ CASES = [
     Case("cubic", lambda: AntagonisticStiffness("cubic", B, DM),
          lambda d, s: (96.7 * s ** 2 + 13.2) * d,
          lambda q, t, s, ds, u: (u - _cubic_h(q - t, s) - DM * ds) / B, (0.2, 1.9)),
+    Case("qbmove", lambda: AntagonisticStiffness("qbmove", B, DM),
+         lambda d, s: 0.022 * (np.sinh(6.85 * (d - s / 2)) + np.sinh(6.85 * (d + s / 2))),
+         lambda q, t, s, ds, u: (u - _qbmove_h(q - t, s) - DM * ds) / B, (0.1, 1.0)),
 ]
 IDS = [c.name for c in CASES]
-ANTAGONISTIC = [c for c in CASES if c.name in ("exponential", "quadratic", "cubic")]
+ANTAGONISTIC = [c for c in CASES if c.name in ("exponential", "quadratic", "cubic", "qbmove")]
 
 
 def _sample(case: Case, seed: int):

@@ -2,7 +2,9 @@
 
 One model per file under the abstract :class:`~vsc.stiffness.base.StiffnessModel`:
 constant (SEA), direct (k = τ_k, eq. (6)), second order (eq. (17)) with the built-in
-preload mechanism, and antagonistic devices (appendix, eqs. (36)–(41)).
+preload mechanism, antagonistic devices (appendix, eqs. (36)–(41)) with the transmissions
+of the appendix and, in its own file, the qbmove's (:mod:`vsc.stiffness.qbmove`), and a
+variable lever arm.
 
 **One implementation of each law.** Every built-in model's laws — f, g and their
 derivatives, the stiffness side (β, γ) and the closed-form slot solve — are written once,
@@ -61,6 +63,7 @@ from vsc.stiffness.constant import ConstantStiffness
 from vsc.stiffness.direct import DirectStiffness
 from vsc.stiffness.lever_arm import LeverArmStiffness
 from vsc.stiffness.preload import PreloadMechanism
+from vsc.stiffness.qbmove import QbmoveTransmission
 from vsc.stiffness.second_order import SecondOrderStiffness
 
 __all__ = [
@@ -75,6 +78,7 @@ __all__ = [
     "ExponentialTransmission",
     "QuadraticTransmission",
     "CubicTransmission",
+    "QbmoveTransmission",
     "TRANSMISSIONS",
     "LeverArmStiffness",
 ]

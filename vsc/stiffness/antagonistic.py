@@ -61,6 +61,7 @@ from vsc.stiffness.registry import SLOTS_OK, SLOTS_UNREACHABLE, StiffnessKind, r
 __all__ = [
     "AntagonisticStiffness",
     "Transmission",
+    "register_transmission",
     "ExponentialTransmission",
     "QuadraticTransmission",
     "CubicTransmission",
@@ -120,6 +121,11 @@ class Transmission(ABC):
         return self._potential(delta, s)
 
     conservative_condition: ClassVar[str] = ""
+
+    #: ``(stiffness_min, stiffness_max)`` in [N m/rad] of a joint with this transmission
+    #: when :class:`AntagonisticStiffness` is given no range (the span of ref. [8] unless
+    #: a transmission sets its own device's range).
+    default_stiffness_range: ClassVar[tuple[float, float]] = (_REF_LOW, _REF_HIGH)
 
     @abstractmethod
     def singular_s(self) -> np.ndarray:
@@ -514,6 +520,7 @@ class CubicTransmission(Transmission):
     name: ClassVar[str] = "cubic"
     _params_class: ClassVar[type | None] = CubicParams
     conservative_condition: ClassVar[str] = "a2 = 0 and b2 = 2 a1"
+    default_stiffness_range: ClassVar[tuple[float, float]] = (13.2 + 96.7 * 0.01, _REF_HIGH)
 
     def __init__(self, a1: Any = 96.7, a2: Any = 0.0, a3: Any = 13.2, b1: Any = 1.0,
                  b2: Any = None, b3: Any = 1.0):
@@ -564,9 +571,8 @@ TRANSMISSIONS: dict[str, type[Transmission]] = {
     "quadratic": QuadraticTransmission,
     "cubic": CubicTransmission,
 }
-"""The built-in transmissions by name."""
-
-_DEFAULT_LOW = {"exponential": _REF_LOW, "quadratic": _REF_LOW, "cubic": 13.2 + 96.7 * 0.01}
+"""The built-in transmissions by name (a device file adds its own with
+:func:`register_transmission`)."""
 
 
 class AntagonisticStiffness(StiffnessModel):
@@ -576,13 +582,16 @@ class AntagonisticStiffness(StiffnessModel):
 
     Args:
         transmission: A :class:`Transmission` or the name of a built-in one
-            ("exponential", "quadratic", "cubic", with default constants).
+            (:data:`TRANSMISSIONS`: "exponential", "quadratic", "cubic", and the devices
+            registered by their own files, e.g. "qbmove"; with default constants).
         motor_inertia: B, the inertia of each of the two actuators in [kg m²]; take it from
             the arm's :class:`vsc.model.VsaParameters` (``params.motor_inertia``).
         motor_damping: D_m, each actuator's viscous friction in [N m s/rad] (enters β as
             −D_m ṡ/B); use the same value as ``params.motor_damping``.
-        stiffness_min: Lowest valid σ in [N m/rad] (default: the transmission's low end).
-        stiffness_max: Highest valid σ in [N m/rad] (default: 400).
+        stiffness_min: Lowest valid σ in [N m/rad] (default: the transmission's
+            ``default_stiffness_range``).
+        stiffness_max: Highest valid σ in [N m/rad] (default: the same, 400 for the
+            transmissions of the appendix).
 
     Raises:
         ParameterError: For an unknown transmission name or invalid numbers.
@@ -599,13 +608,11 @@ class AntagonisticStiffness(StiffnessModel):
             if transmission not in TRANSMISSIONS:
                 raise ParameterError("transmission", transmission,
                                      f"one of {sorted(TRANSMISSIONS)} or a Transmission")
-            low_default = _DEFAULT_LOW[transmission]
             transmission = TRANSMISSIONS[transmission]()
-        elif isinstance(transmission, Transmission):
-            low_default = _REF_LOW
-        else:
+        elif not isinstance(transmission, Transmission):
             raise ParameterError("transmission", transmission,
                                  f"one of {sorted(TRANSMISSIONS)} or a Transmission")
+        low_default, high_default = type(transmission).default_stiffness_range
         self.transmission = transmission
         self.motor_inertia = as_parameter("motor_inertia", motor_inertia, positive=True)
         self.motor_damping = as_parameter("motor_damping", motor_damping, nonnegative=True)
@@ -613,7 +620,7 @@ class AntagonisticStiffness(StiffnessModel):
             "stiffness_min", low_default if stiffness_min is None else stiffness_min,
             positive=True)
         self.stiffness_max = as_parameter(
-            "stiffness_max", _REF_HIGH if stiffness_max is None else stiffness_max,
+            "stiffness_max", high_default if stiffness_max is None else stiffness_max,
             positive=True)
         self._check_sizes(self.motor_inertia, self.motor_damping, self.stiffness_min,
                           self.stiffness_max)
@@ -810,3 +817,43 @@ KINDS = (
                            example_spec={"transmission": "cubic"})),
 )
 """The compiled families of :class:`AntagonisticStiffness`, one per built-in transmission."""
+
+
+def register_transmission(transmission: type[Transmission], fg: Any, beta_gamma: Any,
+                          solve_slots: Any,
+                          example_spec: dict[str, Any] | None = None) -> StiffnessKind:
+    """Add a device's transmission: its name in :data:`TRANSMISSIONS` and its compiled family.
+
+    A device file (e.g. :mod:`vsc.stiffness.qbmove`) defines its :class:`Transmission`
+    (with ``name`` and ``_params_class``) and its three kernels, and ends with this call.
+
+    Args:
+        transmission: The transmission class; its ``name`` becomes the scenario name and
+            the family ``"antagonistic/<name>"``.
+        fg: The njit kernel ``fg(p, i, s, delta)``.
+        beta_gamma: The njit kernel ``beta_gamma(p, i, delta, s, ds)``.
+        solve_slots: The njit kernel ``solve_slots(p, i, phi, sigma)``.
+        example_spec: The family tests' ``[stiffness]`` table (default: the transmission
+            with its default constants and range).
+
+    Returns:
+        The registered :class:`~vsc.stiffness.registry.StiffnessKind`.
+
+    Raises:
+        ParameterError: If ``transmission`` is not a Transmission class with a parameter
+            class of its own, or its name is taken.
+    """
+    if not (isinstance(transmission, type) and issubclass(transmission, Transmission)
+            and transmission.__dict__.get("_params_class") is not None):
+        raise ParameterError("transmission", transmission,
+                             "a Transmission subclass that sets its own _params_class")
+    name = transmission.name
+    if name in TRANSMISSIONS:
+        raise ParameterError("transmission name", name,
+                             f"a name not yet taken (taken: {sorted(TRANSMISSIONS)})")
+    kind = register(StiffnessKind(
+        f"antagonistic/{name}", AntagonisticStiffness, transmission._params_class, fg,
+        beta_gamma, solve_slots,
+        example_spec={"transmission": name} if example_spec is None else example_spec))
+    TRANSMISSIONS[name] = transmission
+    return kind
