@@ -204,8 +204,10 @@ def test_two_qbmove_is_two_qbmove_joints_under_static_fl(two_qbmove):
 
 
 def test_two_qbmove_references_stay_within_the_devices_torque(two_qbmove):
-    """Along the nominal trajectory x_d(t), a|φ_d| stays below 0.8 σ_d (|φ| < σ/a is the
-    most a qbmove carries) and σ_d inside the device's range."""
+    """Along x_d(t), a|φ_d| <= 0.8 σ_d and σ_d is inside the device's range.
+
+    |φ| < σ/a is the most a qbmove carries at stiffness σ.
+    """
     _, plant, controller, _, options = two_qbmove
     model = plant.stiffness
     low, high = plant.stiffness_bounds()
@@ -218,8 +220,11 @@ def test_two_qbmove_references_stay_within_the_devices_torque(two_qbmove):
 
 
 def test_two_qbmove_tracks_and_both_backends_agree(two_qbmove):
-    """From x_d(0): q tracks to <= 1e-8 rad and σ to <= 1e-6 N m/rad (compiled, 2 s); the
-    Python backend gives the same run to 1e-10 (0.6 s, across the first step)."""
+    """From x_d(0): q tracks to <= 1e-8 rad and σ to <= 1e-6 N m/rad, both backends alike.
+
+    Compiled for 2 s (the first position and stiffness steps); the Python backend gives the
+    same run to 1e-10 over 0.6 s (across the first step).
+    """
     _, plant, controller, x0, options = two_qbmove
     options = {**options, "duration": 2.0}
     fast = simulate(plant, controller, x0=x0, backend="compiled", **options)

@@ -50,10 +50,12 @@ Top level:
 - ``second_order``/``preload``: ``inertia`` J_k (1e-6), ``damping`` c_k (2e-5),
   ``reaction`` ε (0.5), numbers or per-joint lists in the k coordinate's units (see
   :class:`~vsc.stiffness.PreloadMechanism`).
-- ``antagonistic``: ``transmission`` (``"exponential"`` (default), ``"quadratic"`` or
-  ``"cubic"``) and that transmission's constants (numbers or per-joint lists; defaults of
-  :mod:`vsc.stiffness.antagonistic`): exponential ``a, b, c, d``; quadratic
-  ``a1, a2, b1, b2``; cubic ``a1, a2, a3, b1, b2, b3``. The actuators' inertia and
+- ``antagonistic``: ``transmission`` (``"exponential"`` (default), ``"quadratic"``,
+  ``"cubic"`` or ``"qbmove"``) and that transmission's constants (numbers or per-joint
+  lists; defaults of :mod:`vsc.stiffness.antagonistic` and :mod:`vsc.stiffness.qbmove`):
+  exponential ``a, b, c, d``; quadratic ``a1, a2, b1, b2``; cubic
+  ``a1, a2, a3, b1, b2, b3``; qbmove ``k, a`` (the qbmove's sinh springs, use with
+  ``[robot] vsa = "qbmove"``). The actuators' inertia and
   damping are the VSA file's ``motor_inertia`` and ``motor_damping``.
 
 ``[controller]``:
