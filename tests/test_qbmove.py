@@ -183,6 +183,25 @@ def test_constants_are_validated_and_scenario_keys_list_them():
     assert kind_of(model) is kind_named("antagonistic/qbmove")
 
 
+def test_register_transmission_refuses_a_taken_name_or_a_non_transmission():
+    """register_transmission raises ParameterError and leaves the registry as it was."""
+    from vsc.stiffness import TRANSMISSIONS
+    from vsc.stiffness.antagonistic import register_transmission
+    from vsc.stiffness.qbmove import qbmove_beta_gamma, qbmove_fg, qbmove_solve_slots
+    from vsc.stiffness.registry import kinds
+
+    before = (dict(TRANSMISSIONS), kinds())
+    kernels = (qbmove_fg, qbmove_beta_gamma, qbmove_solve_slots)
+    with pytest.raises(ParameterError, match="not yet taken"):
+        register_transmission(QbmoveTransmission, *kernels)
+    with pytest.raises(ParameterError, match="own _params_class"):
+        register_transmission(type("Plain", (QbmoveTransmission,), {}), *kernels)
+    with pytest.raises(ParameterError, match="Transmission subclass"):
+        register_transmission(int, *kernels)
+    assert (dict(TRANSMISSIONS), kinds()) == before
+    assert TRANSMISSIONS["qbmove"] is QbmoveTransmission
+
+
 # ---------------------------------------------------------------------- the scenario
 @pytest.fixture(scope="module")
 def two_qbmove():

@@ -14,7 +14,9 @@ viscous friction D_m, which enters both (40) and (41) through τα − τβ and 
 
 Three transmissions of the appendix are provided: :class:`ExponentialTransmission`
 (the device of refs. [8], [17]), :class:`QuadraticTransmission` (ref. [7]) and
-:class:`CubicTransmission` (the VSA of ref. [3], cubic fit of ref. [20]).
+:class:`CubicTransmission` (the VSA of ref. [3], cubic fit of ref. [20]). A real device
+with a transmission of its own has its own file that ends with
+:func:`register_transmission` (:mod:`vsc.stiffness.qbmove`, the qbmove).
 
 **The paper gives no numbers for a, b, c, d, a_i, b_i.** The defaults below are chosen so
 that, at zero deflection, σ spans the 13.2–400 N m/rad of ref. [8] (quoted in Sec. II)
