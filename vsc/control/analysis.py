@@ -48,7 +48,8 @@ def set_internal_state(controller: Any, value: np.ndarray) -> None:
 
 
 def one_sample_map(plant: Any, controller: Any, t: float, x: np.ndarray, w: np.ndarray,
-                   control_period: float, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+                   control_period: float, substeps: int, delay: int = 0
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """(x_{j+1}, w_{j+1}) from (x_j, w_j) at the sample t_j = t: one hold interval.
 
     Args:
@@ -56,19 +57,32 @@ def one_sample_map(plant: Any, controller: Any, t: float, x: np.ndarray, w: np.n
         controller: The controller (its internal state is set to ``w`` and left advanced).
         t: The sample time t_j [s].
         x: The plant state at t_j ``(6n,)``.
-        w: The controller's internal state at t_j.
+        w: The controller's internal state at t_j, then (with ``delay``) the actuator's
+            delay line: the d inputs computed before, oldest first ``(d·2n,)``.
         control_period: The hold interval T [s].
         substeps: RK4 steps over the interval.
+        delay: d, whole periods between a measurement and the input it gives (the
+            plant is driven by the oldest input of the line, the new one enters it).
 
     Returns:
-        The state at t_j + T and the controller's internal state after the sample.
+        The state at t_j + T and the internal state (controller's, then the line's)
+        after the sample.
     """
     from vsc.simulation.integrators import rk4_advance
 
-    set_internal_state(controller, w)
+    w = np.asarray(w, dtype=float)
+    m = 2 * np.asarray(x).size // 6
+    own, line = w[:w.size - delay * m], w[w.size - delay * m:].reshape(delay, m)
+    set_internal_state(controller, own)
     u = np.array(controller(float(t), np.array(x, dtype=float)), dtype=float)
     w_next = internal_state(controller)
-    x_next = rk4_advance(lambda s, y: plant.derivative(s, y, u), float(t),
+    if delay:
+        applied = line[0].copy()
+        line = np.vstack([line[1:], u])
+        w_next = np.concatenate([w_next, line.ravel()])
+    else:
+        applied = u
+    x_next = rk4_advance(lambda s, y: plant.derivative(s, y, applied), float(t),
                          np.array(x, dtype=float), control_period / substeps, substeps)
     return x_next, w_next
 
@@ -143,7 +157,7 @@ def _match(values: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndar
 def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
                       x: np.ndarray | None = None, control_period: float,
                       substeps: int | None = None, w: np.ndarray | None = None,
-                      step: float = DIFFERENCE_STEP) -> PoleReport:
+                      step: float = DIFFERENCE_STEP, sensing: Any = None) -> PoleReport:
     """Eigenvalues of the linearized one-sample map of (true plant + controller) at t.
 
     Args:
@@ -158,18 +172,25 @@ def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
         control_period: The hold interval T [s].
         substeps: RK4 steps per interval (default: the run's,
             :func:`vsc.simulation.simulate.default_time_step`).
-        w: The controller's internal state at t (default zeros).
+        w: The controller's internal state at t (default: its
+            ``equilibrium_internal_state(t, x)`` if it has one, else zeros).
         step: Relative central-difference step (of max(|x_i|, 1)).
+        sensing: The run's ``[sensing]`` (a :class:`vsc.simulation.sensing.SensingSettings`
+            or a dict): ``velocity`` ``"true"`` or ``"none"`` (the controller then reads
+            only the positions; quantisation and noise are not linearized and must be
+            off) and ``delay`` d. The controller is prepared for it (``prepare_run``)
+            and the map's state holds the d inputs of the actuator's delay line too.
 
     Returns:
         The :class:`PoleReport`.
 
     Raises:
-        ParameterError: For a non-positive period, substeps < 1 or a step outside
-            (0, 1e-2).
+        ParameterError: For a non-positive period, substeps < 1, a step outside
+            (0, 1e-2), or sensing with encoders, noise or ``"difference"`` velocities.
     """
     from vsc.control.feedforward import initial_state
-    from vsc.simulation.simulate import default_time_step
+    from vsc.simulation.sensing import sensing_settings
+    from vsc.simulation.simulate import default_time_step, prepare_controller
 
     period = float(control_period)
     if not (math.isfinite(period) and period > 0.0):
@@ -184,8 +205,26 @@ def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
         substeps = default_time_step(plant, x, period)[1]
     if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
         raise ParameterError("substeps", substeps, "an integer >= 1")
+    sensing = sensing_settings(sensing)
+    delay = 0
+    if sensing is not None:
+        if (sensing.encoder_counts is not None or sensing.stiffness_noise != 0.0
+                or sensing.velocity == "difference"):
+            raise ParameterError("sensing", sensing.describe(), (
+                "no encoders (encoder_counts = none), no stiffness noise and velocity "
+                "'true' or 'none': a linearization cannot hold quantisation, noise or "
+                "the difference filter's state"))
+        prepare_controller(controller, "sampled", period, t, sensing)
+        delay = sensing.delay
     saved = internal_state(controller)
-    w = np.zeros_like(saved) if w is None else np.array(w, dtype=float).ravel()
+    if w is None:
+        rest = getattr(controller, "equilibrium_internal_state", None)
+        w = np.asarray(rest(t, x), dtype=float) if callable(rest) else np.zeros_like(saved)
+        if delay:
+            u_rest = np.array(controller(t, x), dtype=float)
+            set_internal_state(controller, w)
+            w = np.concatenate([w, np.tile(u_rest, delay)])
+    w = np.array(w, dtype=float).ravel()
     nx, nw = x.size, w.size
     base = np.concatenate([x, w])
     J = np.empty((nx + nw, nx + nw))
@@ -197,7 +236,7 @@ def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
                 z = base.copy()
                 z[i] += sign * h
                 xn, wn = one_sample_map(plant, controller, t, z[:nx], z[nx:], period,
-                                        int(substeps))
+                                        int(substeps), delay)
                 cols.append(np.concatenate([xn, wn]))
             J[:, i] = (cols[0] - cols[1]) / (2.0 * h)
     finally:

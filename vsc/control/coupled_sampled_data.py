@@ -19,6 +19,7 @@ import numpy as np
 from vsc.control.base import Controller
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
+from vsc.control.observer import ObserverDesign, StateEstimator, design_observer
 from vsc.control.sampled_data import (
     PAPER_STIFFNESS_GAINS,
     IntegratorState,
@@ -33,6 +34,11 @@ __all__ = ["CoupledSampledDataController", "DEFAULT_WEIGHTS"]
 #: w [rad s]) and the torque weight [1/(N m)²], before the scaling by the arm (see the
 #: class doc).
 DEFAULT_WEIGHTS = (1.0, 0.0, 0.0, 0.0, 10.0)
+
+#: Default observer decay rate α_o [1/s] and measurement weight r [rad²]
+#: (:mod:`vsc.control.observer`).
+DEFAULT_OBSERVER_DECAY_RATE = 100.0
+DEFAULT_OBSERVER_TRUST = 1e-4
 
 #: The backend note of ``meta["backend_note"]`` (the law runs in Python).
 BACKEND_NOTE = ("CoupledSampledDataController has no compiled form yet: backend 'auto' "
@@ -68,10 +74,19 @@ class CoupledSampledDataController(IntegratorState, Controller):
     ω_l = √(σ_d/m_i) with m_i = M_ii(q_d). Whatever the weights, the bound holds on the
     design model; they shape the response inside it.
 
-    Assumptions: the full state is measured at the samples with no delay; the input is
-    held (ZOH). Proved (on the design model at each grid instant): |z| < e^{−αT};
-    measured (on the true plant): the eigenvalues of the one-sample map at set-points
-    (:func:`vsc.control.analysis.closed_loop_poles`) and the runs of tests/.
+    What it sees (the run's ``[sensing]``, given to :meth:`prepare_run`): with
+    ``velocity = "none"`` only the encoders' q, θ and the measured s, and its own observer
+    (:mod:`vsc.control.observer`: the model's vector field between the samples, a
+    gain-scheduled correction with |z| < e^{−α_o T}) estimates the rest; with
+    ``delay = d`` it carries its estimate over the d inputs already sent and evaluates the
+    law at t_j + dT, the instant its input acts. With ``"true"`` or ``"difference"``
+    velocities and no delay the law reads the measurement as it is.
+
+    Assumptions: the input is held (ZOH); the delay is whole periods and known.
+    Proved (on the design model at each grid instant): |z| < e^{−αT} for the loop,
+    |z| < e^{−α_o T} for the observer; measured (on the true plant): the eigenvalues of
+    the one-sample map at set-points, with the observer and the delay line in the state
+    (:func:`vsc.control.analysis.closed_loop_poles`), and the runs of tests/.
 
     Args:
         plant: The controller's model of the arm.
@@ -85,11 +100,21 @@ class CoupledSampledDataController(IntegratorState, Controller):
         torque_max: Motor torque limit [N m] (a number or ``(n,)``; default the model's
             ``params.torque_max``, else unlimited): anti-windup, a joint whose computed
             torque exceeds it does not integrate its position error at that sample.
+        observer_decay_rate: α_o [1/s] of the observer (``velocity = "none"``; default
+            :data:`DEFAULT_OBSERVER_DECAY_RATE`).
+        observer_trust: r [rad²]: the observer's measurement weight R_o = r I against
+            its model (smaller: it follows the encoders more closely; default
+            :data:`DEFAULT_OBSERVER_TRUST`).
+        observer_substeps: RK4 steps of the observer's and the delay predictor's model
+            per interval (default None: as a simulation of the model would take,
+            :func:`vsc.simulation.simulate.default_time_step` at the start's reference;
+            the model must be integrated as accurately as the plant, or its error acts
+            as a model error on the loop).
 
     Raises:
         IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
         ParameterError: For a missing reference, or a non-positive period, decay rate,
-            schedule step, weight, stiffness gain or torque limit.
+            schedule step, weight, stiffness gain, torque limit or observer setting.
     """
 
     name = "sampled_data"
@@ -99,7 +124,10 @@ class CoupledSampledDataController(IntegratorState, Controller):
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  decay_rate: float = 30.0, weights: Sequence[float] = DEFAULT_WEIGHTS,
                  stiffness_gains: Sequence[float] = PAPER_STIFFNESS_GAINS,
-                 schedule_step: float = 0.01, torque_max: Any = None):
+                 schedule_step: float = 0.01, torque_max: Any = None,
+                 observer_decay_rate: float = DEFAULT_OBSERVER_DECAY_RATE,
+                 observer_trust: float = DEFAULT_OBSERVER_TRUST,
+                 observer_substeps: int | None = None):
         check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         self.control_period = _positive("control_period", control_period, "[s]")
@@ -118,8 +146,20 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.stiffness_poles = tuple(np.roots([1.0, gains[1], gains[0]]))
         self._stiffness_coeffs = delta_coefficients(self.stiffness_poles, self.control_period)
         self.torque_max = _limits(plant, torque_max, self.n)
+        self.observer_decay_rate = _positive("observer_decay_rate", observer_decay_rate,
+                                             "[1/s]")
+        self.observer_trust = _positive("observer_trust", observer_trust, "[rad²]")
+        if observer_substeps is not None and (
+                isinstance(observer_substeps, bool) or not isinstance(observer_substeps, int)
+                or observer_substeps < 1):
+            raise ParameterError("observer_substeps", observer_substeps,
+                                 "an integer >= 1, or None (chosen from the model)")
+        self.observer_substeps = observer_substeps
         self.integral = np.zeros(self.n)
+        #: The run's state estimator (None: the law reads the measurement as it is).
+        self.estimator: StateEstimator | None = None
         self._designs: dict[int, ChainDesign] = {}
+        self._observers: dict[int, ObserverDesign] = {}
         self._feedforwards: dict[int, np.ndarray] = {}
         self._t0 = 0.0
         from vsc.stiffness.kernels import stiffness_table
@@ -128,8 +168,22 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
 
     # ------------------------------------------------------------------ state
-    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:
-        """Check a simulation's settings, reset the integrators, anchor the schedule at t0.
+    #: It estimates what it does not measure (``[sensing] velocity = "none"`` is allowed).
+    observes_velocities = True
+
+    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
+                    sensing: Any = None, u_max: Any = None) -> None:
+        """Check a simulation's settings, reset the state, anchor the schedule at t0.
+
+        Args:
+            mode: The simulation mode (must be ``"sampled"``).
+            control_period: The run's hold interval [s] (must be the design period).
+            t0: The run's start [s].
+            sensing: The run's :class:`vsc.simulation.sensing.SensingSettings` (None:
+                the true state, undelayed): its ``velocity`` and ``delay`` choose the
+                estimator.
+            u_max: The actuator's limits ``(2n,)`` [N m, stiffness input] (default: the
+                controller's ``torque_max`` on τ, none on u_k).
 
         Raises:
             ControlModeError: Unless ``mode == "sampled"`` at the design period.
@@ -141,11 +195,62 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if float(t0) != self._t0:
             self._t0 = float(t0)
             self._designs.clear()
+            self._observers.clear()
+        observe = sensing is not None and sensing.velocity == "none"
+        delay = 0 if sensing is None else int(sensing.delay)
+        self.estimator = None
+        if observe or delay:
+            if u_max is None:
+                u_max = np.concatenate([self.torque_max, np.full(self.n, np.inf)])
+            substeps = self.observer_substeps
+            if substeps is None:
+                from vsc.simulation.simulate import default_time_step
+
+                substeps = default_time_step(self.plant, self._feedforward(t0)[0],
+                                             self.control_period)[1]
+            self.estimator = StateEstimator(self.plant, self.control_period, delay, observe,
+                                            self.observer_gain, substeps,
+                                            np.broadcast_to(np.asarray(u_max, float),
+                                                            (2 * self.n,)))
         self.reset()
 
     def reset(self) -> None:
-        """Zero the integrators of the position error."""
+        """Zero the integrators of the position error; the estimator starts afresh."""
         self.integral[:] = 0.0
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    @property
+    def internal_state(self) -> np.ndarray:
+        """The integrators w ``(n,)`` [rad s], then the estimator's state (if any)."""
+        if self.estimator is None:
+            return self.integral.copy()
+        return np.concatenate([self.integral, self.estimator.state])
+
+    @internal_state.setter
+    def internal_state(self, value: np.ndarray) -> None:
+        value = np.asarray(value, dtype=float).ravel()
+        self.integral[:] = value[:self.n]
+        if self.estimator is not None:
+            self.estimator.state = value[self.n:]
+
+    def equilibrium_internal_state(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The internal state of a loop resting at the sample (t [s], x ``(6n,)``).
+
+        Zero integrators and, with an estimator, the prior x and every sent input the
+        law's output there (:func:`vsc.control.analysis.closed_loop_poles` linearizes
+        about it).
+        """
+        if self.estimator is None:
+            return np.zeros(self.n)
+        saved, estimator = self.integral.copy(), self.estimator
+        self.estimator = None
+        try:
+            self.integral[:] = 0.0
+            u = np.clip(self._law(t, x), -estimator.u_max, estimator.u_max)
+        finally:
+            self.integral[:], self.estimator = saved, estimator
+        return np.concatenate([np.zeros(self.n), estimator.equilibrium_state(x, u)])
 
     # ------------------------------------------------------------------ design
     def _weights(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -189,14 +294,46 @@ class CoupledSampledDataController(IntegratorState, Controller):
         return ((1.0 - a) * lo.gain + a * hi.gain, (1.0 - a) * lo.offset + a * hi.offset)
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Designed discrete poles at t [s]: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
+        """Designed discrete poles at t [s]: all, and the stiffness loop's ``(2n,)``.
 
         The link/motor ones are the design model's closed-loop eigenvalues at t (each
-        |z| < e^{−αT}), the stiffness ones e^{λT} of λ² + P_k1 λ + P_k0 per joint.
+        |z| < e^{−αT}, ``(5n,)``), the stiffness ones e^{λT} of λ² + P_k1 λ + P_k0 per
+        joint; with the observer on, its ``(6n,)`` (each |z| < e^{−α_o T}) follow.
         """
         stiff = np.tile(np.exp(np.asarray(self.stiffness_poles, dtype=complex)
                                * self.control_period), self.n)
-        return np.concatenate([self.design(t).poles, stiff]), stiff
+        parts = [self.design(t).poles, stiff]
+        if self.estimator is not None and self.estimator.observe:
+            parts.append(self.observer_design(t).poles)
+        return np.concatenate(parts), stiff
+
+    # ------------------------------------------------------------------ observer
+    def observer_design(self, t: float) -> ObserverDesign:
+        """The observer's gain at the instant t [s] of the references (not cached)."""
+        x, ff, _ = self._feedforward(t, cache=False)
+        return design_observer(self.plant, x, np.concatenate([ff[4], ff[5]]),
+                               self.control_period, self.observer_decay_rate,
+                               self.observer_trust)
+
+    def _grid_observer(self, index: int) -> ObserverDesign:
+        found = self._observers.get(index)
+        if found is None:
+            found = self.observer_design(self._t0 + index * self.schedule_step)
+            if len(self._observers) > 4:
+                for key in [k for k in self._observers if abs(k - index) > 2]:
+                    del self._observers[key]
+            self._observers[index] = found
+        return found
+
+    def observer_gain(self, t: float) -> np.ndarray:
+        """L ``(6n, 3n)`` at t [s], interpolated linearly between the grid's designs."""
+        r = (float(t) - self._t0) / self.schedule_step
+        i = math.floor(r + 1e-9)
+        a = max(0.0, r - i)
+        lo = self._grid_observer(i).gain
+        if a < 1e-9:
+            return lo
+        return (1.0 - a) * lo + a * self._grid_observer(i + 1).gain
 
     # ------------------------------------------------------------------ law
     def _feedforward(self, t: float, cache: bool = True) -> np.ndarray:
@@ -216,18 +353,41 @@ class CoupledSampledDataController(IntegratorState, Controller):
         return found
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
-        """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
+        """The input computed at the sample (t [s], x); advances the integrators.
+
+        Without an estimator (:meth:`prepare_run`) it is the input to hold over
+        [t, t + T) for the measured state x; with one, x's velocities are not read when
+        observing (they may be NaN) and the input is the one for [t + dT, t + (d+1)T).
 
         Raises:
             ShapeError: If ``x`` is not ``(6n,)``.
-            NonFiniteError: If ``x`` has a NaN or infinite entry.
+            NonFiniteError: If ``x`` has a NaN or infinite entry (a position, when
+                observing).
             StiffnessRangeError: If σ_d leaves the model's range (feedforward).
             SingularDecouplingError: If the feedforward is singular at the reference.
         """
+        estimator = self.estimator
+        if estimator is None:
+            return self._law(t, self.checked_state(t, x))
+        x = np.array(x, dtype=float)
+        if estimator.observe:
+            y = x[:5 * self.n].copy()
+            y[self.n:2 * self.n] = y[3 * self.n:4 * self.n] = 0.0
+            self.checked_state(t, np.concatenate([y, np.zeros(self.n)]))
+        else:
+            x = self.checked_state(t, x)
+        t_law = float(t) + (estimator.delay * self.control_period if estimator.started
+                            else 0.0)
+        x_hat = estimator.estimate(t, x, self._feedforward(t)[0])
+        u = self._law(t_law, estimator.predict(t, x_hat))
+        estimator.record(t, x_hat, u)
+        return u
+
+    def _law(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The law at the sample (t [s], x ``(6n,)`` checked): u ``(2n,)``; integrates."""
         from vsc.control._sampled_data_kernels import nb_stiffness_loop
 
         n, T = self.n, self.control_period
-        x = self.checked_state(t, x)
         _, ff0, qd0 = self._feedforward(t)
         _, ff1, qd1 = self._feedforward(t + T)
         _, ff2, _ = self._feedforward(t + 2 * T)
@@ -253,7 +413,12 @@ class CoupledSampledDataController(IntegratorState, Controller):
         out.update(control_period=self.control_period, decay_rate=self.decay_rate,
                    weights=list(self.weights), stiffness_gains=list(self.stiffness_gains),
                    schedule_step=self.schedule_step,
-                   torque_max=[float(v) if np.isfinite(v) else None for v in self.torque_max])
+                   torque_max=[float(v) if np.isfinite(v) else None for v in self.torque_max],
+                   observer_decay_rate=self.observer_decay_rate,
+                   observer_trust=self.observer_trust,
+                   observer_substeps=self.observer_substeps,
+                   estimator=None if self.estimator is None else {
+                       "observer": self.estimator.observe, "delay": self.estimator.delay})
         return out
 
 

@@ -10,7 +10,10 @@ plant integrates the true state; the controller is evaluated at the *measured* o
   [N m/rad]. For antagonistic joints ``s`` is the common-mode (co-contraction)
   coordinate of the two motors, so the noise perturbs that coordinate, in its own units
   (not σ directly; σ = f(s) g′(δ) then moves by f′(s) g′(δ) times it).
-- velocities: ``velocity = "true"`` passes q̇, θ̇, ṡ through; ``"difference"`` estimates
+- velocities: ``velocity = "true"`` passes q̇, θ̇, ṡ through; ``"none"`` gives the
+  controller no velocities at all (NaN in their slots: only a controller with its own
+  observer, ``observes_velocities``, accepts it; :mod:`vsc.control.observer`);
+  ``"difference"`` estimates
   each from the measured positions (q, θ quantised, s noisy) by a backward difference
   ``(p_j − p_{j−1})/(t_j − t_{j−1})`` through a first-order low-pass of cut-off
   ``velocity_filter`` ω_c [rad/s], discretised exactly for a held input:
@@ -39,14 +42,16 @@ from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before a
 from vsc.exceptions import ParameterError
 
 __all__ = ["ENCODER_COUNTS_REASON", "MIN_ENCODER_COUNTS", "SENSING_KEYS",
-           "VELOCITY_ESTIMATORS", "SensingSettings", "check_delay", "delay_input", "measure",
-           "sensing_arrays", "sensing_settings"]
+           "VELOCITY_CODES", "VELOCITY_ESTIMATORS", "SensingSettings", "check_delay",
+           "delay_input", "measure", "sensing_arrays", "sensing_settings"]
 
 #: Keys of :class:`SensingSettings` (and of a scenario's ``[sensing]`` table).
 SENSING_KEYS: tuple[str, ...] = ("encoder_counts", "stiffness_noise", "velocity",
                                  "velocity_filter", "delay", "seed")
 #: The velocity estimators.
-VELOCITY_ESTIMATORS: tuple[str, ...] = ("true", "difference")
+VELOCITY_ESTIMATORS: tuple[str, ...] = ("true", "difference", "none")
+#: The code of each estimator in :meth:`SensingSettings.array` (its third entry).
+VELOCITY_CODES: dict[str, float] = {"true": 0.0, "difference": 1.0, "none": 2.0}
 #: Fewest encoder counts per revolution: 256 counts are a quantum 2π/256 ≈ 0.025 rad
 #: (1.4°). A coarser encoder measures steps larger than the position errors the laws
 #: track (1e-3 rad and below) and a sizeable fraction of the motions themselves (tenths
@@ -69,7 +74,8 @@ class SensingSettings:
             :data:`MIN_ENCODER_COUNTS`), or None for exact positions.
         stiffness_noise: Standard deviation of the noise on the measured s [N m/rad for
             linear springs; the units of s], >= 0.
-        velocity: ``"true"`` or ``"difference"`` (filtered backward difference).
+        velocity: ``"true"``, ``"difference"`` (filtered backward difference) or
+            ``"none"`` (positions only: the controller's observer estimates the rest).
         velocity_filter: Cut-off ω_c of the difference's low-pass [rad/s], > 0
             (inf: none).
         delay: Computation delay in whole control periods, int >= 0.
@@ -123,9 +129,12 @@ class SensingSettings:
                 and self.velocity == "true" and self.delay == 0)
 
     def array(self) -> np.ndarray:
-        """The measurement constants ``[Δ, noise std, difference (0/1), ω_c]``."""
-        return np.array([self.quantum, self.stiffness_noise,
-                         1.0 if self.velocity == "difference" else 0.0, self.velocity_filter])
+        """The measurement constants ``[Δ, noise std, velocity code, ω_c]``.
+
+        The code is the estimator's :data:`VELOCITY_CODES` entry.
+        """
+        return np.array([self.quantum, self.stiffness_noise, VELOCITY_CODES[self.velocity],
+                         self.velocity_filter])
 
     def describe(self) -> dict[str, Any]:
         """The settings as a JSON-able dict (``meta["sensing"]``)."""
@@ -133,9 +142,12 @@ class SensingSettings:
                 "stiffness_noise": self.stiffness_noise, "velocity": self.velocity,
                 "velocity_filter": (None if math.isinf(self.velocity_filter)
                                     else self.velocity_filter),
-                "velocity_estimator": ("true velocities" if self.velocity == "true" else
-                                       "backward difference of the measured positions "
-                                       "through a first-order low-pass"),
+                "velocity_estimator": {
+                    "true": "true velocities",
+                    "difference": "backward difference of the measured positions through "
+                                  "a first-order low-pass",
+                    "none": "none measured (NaN): the controller's own observer"}[
+                        self.velocity],
                 "delay": self.delay, "seed": self.seed}
 
 
@@ -218,7 +230,8 @@ def measure(x, sense, noise, estimate, dt, initialize, measured):  # pragma: no 
     n = x.shape[0] // 6
     quantum = sense[0]
     std = sense[1]
-    difference = sense[2] != 0.0
+    difference = sense[2] == 1.0
+    unmeasured = sense[2] == 2.0
     a = 0.0
     if difference and not initialize:
         a = math.exp(-sense[3] * dt)
@@ -235,6 +248,8 @@ def measure(x, sense, noise, estimate, dt, initialize, measured):  # pragma: no 
                 if not initialize:
                     raw = (p - estimate[k * n + i]) / dt
                     v = a * estimate[3 * n + k * n + i] + (1.0 - a) * raw
+            elif unmeasured:
+                v = math.nan
             estimate[k * n + i] = p
             estimate[3 * n + k * n + i] = v
             measured[2 * k * n + i] = p

@@ -518,9 +518,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     if check_state is not None:
         check_state(x0, t0)
 
-    prepare = getattr(controller, "prepare_run", None)
-    if prepare is not None:  # controllers with a design period or internal state
-        prepare(mode=mode, control_period=control_period, t0=t0)
+    prepare_controller(controller, mode, control_period, t0, sensing, u_max)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
@@ -644,6 +642,41 @@ def _actuation_meta(results: Results, limits: Any, sensing: Any) -> None:
     results.meta["sensing"] = None if sensing is None else to_jsonable(sensing.describe())
 
 
+def prepare_controller(controller: Any, mode: str, control_period: float, t0: float,
+                       sensing: Any = None, u_max: Any = None) -> None:
+    """Tell a controller the run's settings before its first sample (``prepare_run``).
+
+    A controller with a design period or internal state has ``prepare_run(mode,
+    control_period, t0)``; one whose ``prepare_run`` also takes ``sensing`` and ``u_max``
+    (the run's :class:`~vsc.simulation.sensing.SensingSettings` and actuator limits
+    ``(2n,)``) gets them, so it can compensate the delay or observe what is not measured.
+
+    Raises:
+        ParameterError: Named ``sensing.velocity``, for ``"none"`` with a controller that
+            reads velocities (one without ``observes_velocities``).
+    """
+    if (sensing is not None and sensing.velocity == "none"
+            and not getattr(controller, "observes_velocities", False)):
+        raise ParameterError("sensing.velocity", "none", (
+            f"'true' or 'difference' for {type(controller).__name__}, which reads the "
+            "velocities; 'none' (positions only) needs a controller with its own observer: "
+            "[controller] type = \"sampled_data\""))
+    prepare = getattr(controller, "prepare_run", None)
+    if prepare is None:
+        return
+    import inspect
+
+    try:
+        names = inspect.signature(prepare).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
+        names = {}
+    if "sensing" in names:
+        prepare(mode=mode, control_period=control_period, t0=t0, sensing=sensing,
+                u_max=u_max)
+    else:
+        prepare(mode=mode, control_period=control_period, t0=t0)
+
+
 def _check_controller_model(plant: Any, controller: Any) -> None:
     """The controller's model must have the plant's joints and stiffness model."""
     model = getattr(controller, "plant", None)
@@ -747,9 +780,7 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
         zeros = np.zeros(n)
         measured = np.empty(6 * n)
         instants = 0  # control instants so far
-        prepare = getattr(controller, "prepare_run", None)
-        if prepare is not None:
-            prepare(mode="sampled", control_period=period, t0=t0)
+        prepare_controller(controller, "sampled", period, t0, sensing, u_max)
 
     def hold(t: float, state: np.ndarray) -> np.ndarray:
         return derivative(t, state, held[0])
@@ -760,7 +791,8 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
             noise = zeros if rng is None else rng.standard_normal(n)
             measure(x, sense, noise, estimate, t - estimate[6 * n], instants == 0, measured)
             estimate[6 * n] = t
-            u, flags = saturate(_input_during_run(controller, t, measured, n), u_max)
+            u, flags = saturate(_input_during_run(controller, t, measured, n,
+                                                  sensing.velocity == "none"), u_max)
             u, flags = u.copy(), flags.copy()
             delay_input(delay_u, delay_sat, instants, u, flags)
             instants += 1
@@ -859,8 +891,12 @@ def _controller_output(controller: Any, t: float, x: np.ndarray, n: int) -> np.n
     return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
 
 
-def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
+def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int,
+                      positions_only: bool = False) -> np.ndarray:
     """The controller's output at a time after the start: a non-finite u is a divergence.
+
+    With ``positions_only`` (``[sensing] velocity = "none"``) the velocity slots of the
+    measured x are NaN by design and only the positions are checked.
 
     Raises:
         SimulationDivergedError: If x is non-finite (an RK4 stage overflowed: the law is
@@ -869,6 +905,8 @@ def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int) -> np.nd
         ShapeError: If u is not a (2n,) vector.
     """
     bad = np.flatnonzero(~np.isfinite(x))
+    if positions_only:
+        bad = bad[(bad // n) % 2 == 0]
     if bad.size:
         raise SimulationDivergedError(t, x, (
             f"the state is non-finite at indices {bad.tolist()} (an integration stage "

@@ -1,0 +1,184 @@
+"""Encoders only and a sample of delay: the coupled controller's observer and predictor.
+
+The claims of :mod:`vsc.control.observer` checked on the true plant: the observer's
+estimation error of the nonlinear model decays at its designed rate from a wrong start
+(the 7-joint Panda, random poses); the closed loop with the observer and the actuator's
+delay line in the one-sample map has every eigenvalue outside the stiffness loop within
+|z| ≤ e^{−20 T} (two-link random poses and k, Panda random poses); the delay predictor
+makes a delayed run track as the undelayed one; the refusals.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from shared import direct_plant
+
+from vsc.control import CONTROLLERS, CoupledSampledDataController, initial_state
+from vsc.control.analysis import closed_loop_poles
+from vsc.control.observer import StateEstimator, design_observer, measured_positions
+from vsc.exceptions import ParameterError
+from vsc.references.analytic import Constant
+from vsc.scenario import load_scenario
+from vsc.simulation import simulate
+from vsc.simulation.sensing import SensingSettings, measure, sensing_arrays
+
+T = 1e-3
+BOUND = math.exp(-20.0 * T)
+
+
+def random_pose(plant, rng):
+    low = np.maximum(plant.model.lowerPositionLimit, -np.pi)
+    high = np.minimum(plant.model.upperPositionLimit, np.pi)
+    return low + (high - low) * rng.random(plant.n)
+
+
+def setpoint(plant, q, k, **options):
+    return CoupledSampledDataController(plant, Constant(list(q)), Constant(list(k)), T,
+                                        **options)
+
+
+# ------------------------------------------------------------------------------ the observer
+@pytest.mark.parametrize("seed", range(2))
+def test_design_has_the_prescribed_degree_of_stability(panda, seed):
+    """On the design model every estimation-error eigenvalue has |z| < e^{−α_o T}."""
+    rng = np.random.default_rng(seed)
+    low, high = panda.stiffness_bounds()
+    k = low + (high - low) * (0.05 + 0.9 * rng.random(7))
+    c = setpoint(panda, random_pose(panda, rng), k)
+    x, ff, _ = c._feedforward(0.0, cache=False)
+    for rate in (60.0, 150.0):
+        design = design_observer(panda, x, np.concatenate([ff[4], ff[5]]), T, rate, 1e-4)
+        assert design.gain.shape == (42, 21)
+        assert np.max(np.abs(design.poles)) < math.exp(-rate * T)
+
+
+def test_estimation_error_decays_at_the_designed_rate(panda):
+    """Nonlinear Panda, exact encoders, a held input: the error of a wrong start decays.
+
+    The estimate starts with every velocity wrong (the truth moves at 0.05–0.3 rad/s, the
+    estimate at rest); after m samples its error is at most C e^{−α_o m T} with C from
+    the first samples, as the observer's design says.
+    """
+    rng = np.random.default_rng(7)
+    k = np.array([1500.0] * 4 + [500.0] * 3)
+    q = random_pose(panda, rng)
+    rate = 100.0
+    c = setpoint(panda, q, k, observer_decay_rate=rate)
+    c.prepare_run("sampled", T, 0.0, SensingSettings(velocity="none"))
+    estimator = c.estimator
+    x = initial_state(panda, c.q_ref, c.k_ref)
+    x[7:14] = 0.05 + 0.25 * rng.random(7)
+    x[21:28] = x[7:14]
+    u = panda.input_for_equilibrium(x)
+    est = estimator.estimate(0.0, x, initial_state(panda, c.q_ref, c.k_ref))
+    errors = []
+    for j in range(60):
+        t = j * T
+        if j:
+            est = estimator.estimate(t, x, x)
+        errors.append(np.max(np.abs(est - x)))
+        estimator.record(t, est, u)
+        x = estimator.advance(t, x, u)  # the truth: the same model, the same held input
+    errors = np.array(errors)
+    assert errors[0] > 0.04
+    envelope = errors[:5].max() * np.exp(-rate * T * (np.arange(60) - 4)) * 3.0
+    assert np.all(errors[5:] <= np.maximum(envelope[5:], 1e-9)), errors
+    assert errors[-1] <= 1e-3 * errors[0]
+
+
+# ------------------------------------------------------------------------------ eigenvalues
+def check(plant, controller, velocity, delay):
+    report = closed_loop_poles(plant, controller, control_period=T,
+                               sensing={"velocity": velocity, "delay": delay})
+    assert np.all(np.abs(report.others) <= BOUND), report.slowest_rate
+    assert report.stiffness_mismatch() <= 1e-2
+    return report
+
+
+@pytest.mark.parametrize("velocity,delay", [("none", 1), ("true", 2)])
+def test_bound_two_link_random_poses(two_link, velocity, delay):
+    """Two-link, 2 random poses × k at min, mid and max of the range."""
+    rng = np.random.default_rng(hash((velocity, delay)) % 2**32)
+    low, high = two_link.stiffness_bounds()
+    for _ in range(2):
+        q = random_pose(two_link, rng)
+        for a in (0.02, 0.5, 0.98):
+            report = check(two_link, setpoint(two_link, q, low + a * (high - low)),
+                           velocity, delay)
+    # x, the integrators, the estimator's prior and sent inputs, the actuator's line
+    assert report.eigenvalues.size == 12 + 2 + 12 + 2 * (4 * delay)
+
+
+def test_bound_panda_random_poses_encoders_and_a_sample_of_delay(panda):
+    """Panda, 2 random poses and the issue's pose, velocity 'none', delay 1."""
+    rng = np.random.default_rng(16)
+    k = [1500.0] * 4 + [500.0] * 3
+    for q in (random_pose(panda, rng), random_pose(panda, rng),
+              [0.6, -0.3, 0.4, -1.8, 0.3, 1.9, 0.3]):
+        check(panda, setpoint(panda, q, k), "none", 1)
+
+
+# ------------------------------------------------------------------------------ runs
+def _fig2_run(sensing, duration=0.4):
+    plant, per_joint, x0, _ = load_scenario("fig2_digital").build()
+    c = CONTROLLERS["sampled_data"](plant, per_joint.q_ref, per_joint.k_ref, T)
+    x0 = x0.copy()
+    x0[:2] += 1e-4
+    res = simulate(plant, c, duration, x0, mode="sampled", control_period=T, dt=2.5e-4,
+                   sample_period=T, sensing=sensing)
+    return res, np.max(np.abs(res.q - res.q_des), axis=1)
+
+
+def test_delay_predictor_tracks_as_without_delay():
+    """fig2 references from 1e-4 rad off: delay 2 (predicted) follows the undelayed run."""
+    plain, e0 = _fig2_run(None)
+    delayed, e2 = _fig2_run({"delay": 2})
+    assert delayed.meta["sensing"]["delay"] == 2
+    late = plain.t >= 0.25
+    assert np.max(e2[late]) <= 1e-6
+    assert np.max(np.abs(e2[late] - e0[late])) <= 1e-6
+
+
+def test_encoders_only_tracks():
+    """Positions only, exact encoders, from 1e-4 rad off: the observer carries the rest."""
+    res, e = _fig2_run({"velocity": "none"})
+    assert res.meta["sensing"]["velocity"] == "none"
+    assert np.max(e[res.t >= 0.25]) <= 1e-6
+
+
+def test_velocity_none_refused_for_a_law_that_reads_velocities():
+    plant, controller, x0, _ = load_scenario("fig2_digital").build()  # per-joint design
+    with pytest.raises(ParameterError, match=r"sensing\.velocity.*sampled_data"):
+        simulate(plant, controller, 0.01, x0, mode="sampled", control_period=T,
+                 sensing={"velocity": "none"})
+
+
+def test_measurement_without_velocities_is_nan():
+    """velocity 'none': the velocity slots are NaN (nothing silently zero), positions kept."""
+    n = 2
+    sensing = SensingSettings(velocity="none", encoder_counts=4096)
+    sense, _, estimate, *_ = sensing_arrays(sensing, n, 1)
+    x = np.arange(1.0, 13.0) * 0.1
+    out = np.empty(12)
+    measure(x, sense, np.zeros(n), estimate, T, True, out)
+    positions = measured_positions(n)
+    rates = np.setdiff1d(np.arange(12), positions)
+    assert np.all(np.isnan(out[rates]))
+    assert np.max(np.abs(out[positions] - x[positions])) <= sensing.quantum
+
+
+def test_estimator_state_round_trip(two_link):
+    """The analysis reads and sets the estimator's state; a setting survives a copy."""
+    c = setpoint(two_link, [0.1, 0.2], [100.0, 100.0])
+    c.prepare_run("sampled", T, 0.0, SensingSettings(velocity="none", delay=2))
+    assert isinstance(c.estimator, StateEstimator)
+    state = np.arange(c.internal_state.size, dtype=float)
+    c.internal_state = state
+    np.testing.assert_array_equal(c.internal_state, state)
+    c.prepare_run("sampled", T, 0.0, None)
+    assert c.estimator is None and c.internal_state.size == 2
+    with pytest.raises(ParameterError, match="observer_substeps"):
+        setpoint(two_link, [0.1, 0.2], [100.0, 100.0], observer_substeps=0)
+    with pytest.raises(ParameterError, match="observer_trust"):
+        setpoint(two_link, [0.1, 0.2], [100.0, 100.0], observer_trust=-1.0)
