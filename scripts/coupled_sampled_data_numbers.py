@@ -6,7 +6,9 @@ carry a model error or payload, and the start may be displaced.
 
 Usage: ``python scripts/coupled_sampled_data_numbers.py ROW [--controller NAME]`` with
 ROW one of ``fig2``, ``panda_setpoint``, ``panda_digital``, ``payload``,
-``panda_payload``, ``period5ms`` or ``poles`` (the eigenvalue row); NAME ``sampled_data``
+``panda_payload``, ``period5ms``, ``encoders16`` (2^16 counts, velocity "none", delay 1),
+``encoders14_error`` (2^14 counts, velocity "none", delay 1, B and link masses ×1.1) or
+``poles`` (the eigenvalue row); NAME ``sampled_data``
 or ``sampled_data_per_joint``.
 """
 
@@ -29,7 +31,8 @@ PANDA_K = [1500.0] * 4 + [500.0] * 3
 
 def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0,
          plant_changes: dict | None = None, setpoint: bool = False,
-         period: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+         period: float | None = None, sensing: dict | None = None
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     nominal, ctrl, _, opts = load_scenario(scenario).build()
     nominal = ctrl.plant
     q_ref, k_ref = ctrl.q_ref, ctrl.k_ref
@@ -41,7 +44,7 @@ def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0
     x0 = initial_state(plant if not plant_changes else nominal, q_ref, k_ref, 0.0)
     x0[:plant.n] += offset
     res = simulate(plant, law, duration, x0, mode="sampled", control_period=T,
-                   dt=min(2.5e-4, T / 4), sample_period=T, backend="python")
+                   dt=min(2.5e-4, T / 4), sample_period=T, backend="python", sensing=sensing)
     return res.t, np.max(np.abs(res.q - res.q_des), axis=1), np.max(
         np.abs(res.k - res.k_des), axis=1)
 
@@ -57,6 +60,11 @@ ROWS = {
                           plant_changes=dict(payload=1.0,
                                              payload_position=[0.0, 0.0, 0.107])),
     "period5ms": dict(scenario="fig2_digital", duration=12.0, period=5e-3),
+    "encoders16": dict(scenario="fig2_digital", duration=12.0,
+                       sensing=dict(encoder_counts=2**16, velocity="none", delay=1)),
+    "encoders14_error": dict(scenario="fig2_digital", duration=12.0,
+                             sensing=dict(encoder_counts=2**14, velocity="none", delay=1),
+                             plant_changes=dict(motor_inertia=1.1, link_mass=1.1)),
 }
 
 

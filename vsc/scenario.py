@@ -165,12 +165,16 @@ control instants, see :mod:`vsc.simulation.sensing`; the plant integrates the tr
   :data:`vsc.simulation.sensing.MIN_ENCODER_COUNTS`).
 - ``stiffness_noise`` (number >= 0, default 0): standard deviation of Gaussian noise on
   the measured stiffness slot s [N m/rad for linear springs].
-- ``velocity`` (``"true"`` (default) or ``"difference"``): velocities as they are, or a
-  backward difference of the measured positions through a first-order low-pass.
+- ``velocity`` (``"true"`` (default), ``"difference"`` or ``"none"``): velocities as
+  they are, a backward difference of the measured positions through a first-order
+  low-pass, or none at all (positions only: the ``sampled_data`` controller's observer
+  estimates the rest, :mod:`vsc.control.observer`; other controllers refuse it).
 - ``velocity_filter`` (number [rad/s] > 0, default inf: no filter): that low-pass's
   cut-off.
 - ``delay`` (integer >= 0, default 0): computation delay in control periods; it must be
-  shorter than the run (fewer periods than ``duration / control_period``).
+  shorter than the run (fewer periods than ``duration / control_period``). The
+  ``sampled_data`` controller compensates it (it predicts its state over the inputs
+  already sent); the others only endure it.
 - ``seed`` (integer >= 0, default 0): seed of the noise.
 """
 
