@@ -14,6 +14,12 @@ median time per call in [µs] (warm, ``time.perf_counter_ns`` loops, median of m
 - ``SD``: one step of the sampled-data controller of issue 10 at 1 kHz (compiled; the
   feedforward at t, t + T, t + 2T, M(q̄_d), per joint a 6×6 matrix exponential and a 5×5
   pole placement),
+- ``cSD``: one step of the coupled sampled-data controller of issue 16 (the gain-scheduled
+  discrete LQR, ``sampled_data``) at 1 kHz, compiled: the same three feedforwards, the
+  schedule's gains interpolated between two grid designs (designed in Python before, not
+  timed), the n × 5n feedback with anti-windup and the stiffness loop (arms up to 7
+  joints; the design's Riccati equation on 5n states makes the random chains' set-up
+  slow),
 - ``static FL`` / ``dynamic FL``: one control step (law (23) with the second-order
   preload mechanism, eq. (17) / law (30) with k = tau_k, both with the outer loop (35)), compiled
   (``vsc.simulation.compiled.compiled_control_step``, references given) when that module
@@ -77,6 +83,10 @@ try:  # the sampled-data controller (issue 10)
     from vsc.control import SampledDataController
 except ImportError:  # pragma: no cover - older checkouts
     SampledDataController = None
+try:  # the coupled sampled-data controller (issue 16)
+    from vsc.control import CoupledSampledDataController
+except ImportError:  # pragma: no cover - older checkouts
+    CoupledSampledDataController = None
 
 ROOT = Path(__file__).resolve().parents[1]
 FD_STEP = 1e-4  # [s] central-difference step of the peer's ddtau (about eps^(1/4))
@@ -387,6 +397,24 @@ def bench_arm(name: str, source: str, n: int, repeats: int, target: float,
                 np.max(np.abs(u_sd - sd(t, x))) / max(1.0, np.max(np.abs(u_sd))))
             group["sampled_data_compiled"] = lambda: sd_step.evaluate(x, qd, kd,
                                                                       ahead=sd_ahead)
+        if CoupledSampledDataController is not None and n <= 7:
+            # the coupled law of issue 16 at 1 kHz on the same arm and references, its
+            # schedule's grid points at t ∓ half a grid step (the step interpolates)
+            cs = CoupledSampledDataController(plant, controller.q_ref, controller.k_ref)
+            cs.prepare_run(mode="sampled", control_period=cs.control_period,
+                           t0=t - 0.5 * cs.schedule_step, t_final=t)
+            cs.design(t)  # the design's kernels loaded (or compiled) before the timing
+            start = time.perf_counter()
+            cs.compiled_law()  # the schedule: the two grid designs around t
+            row["coupled_design_ms"] = 1e3 * (time.perf_counter() - start) / 2
+            cs_step = compiled_control_step(plant, cs)
+            cs_ahead = tuple(a[0] for a in cs_step.setup.references_ahead(np.array([t])))
+            u_cs = cs_step.evaluate(x, qd, kd, t=t, ahead=cs_ahead)
+            cs.reset()
+            row["coupled_sampled_data_vs_python_rel_err"] = float(
+                np.max(np.abs(u_cs - cs(t, x))) / max(1.0, np.max(np.abs(u_cs))))
+            group["coupled_sampled_data_compiled"] = lambda: cs_step.evaluate(
+                x, qd, kd, t=t, ahead=cs_ahead)
     row.update(group_us(group, repeats, target))
     # the slow Python paths: fewer rounds
     row.update(group_us({
@@ -653,9 +681,10 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
     head = (f"{'arm':16s} {'n':>3s} {'floor':>8s} {'peer':>8s} {'td nb':>8s} {'td np':>8s} "
             f"{'sFL nb':>8s} {'sFL py':>8s} {'dFL nb':>8s} {'dFL py':>8s} {'SD nb':>8s} "
-            f"{'td/fl':>6s} {'dFL/fl':>6s} {'dFL/peer':>8s} {'RTF':>7s}")
+            f"{'cSD nb':>8s} {'td/fl':>6s} {'dFL/fl':>6s} {'dFL/peer':>8s} {'RTF':>7s}")
     print("\nµs per call (median, warm); td = time_derivatives, sFL/dFL = static/dynamic FL step,"
-          " SD = sampled-data step (1 kHz), nb = compiled, py/np = Python/numpy")
+          " SD = sampled-data step (1 kHz), cSD = coupled sampled-data step (1 kHz), "
+          "nb = compiled, py/np = Python/numpy")
     print(head)
     for r in rows:
         dfl = r.get("dyn_fl_compiled", r["dyn_fl_python"])
@@ -663,6 +692,7 @@ def print_table(rows: list[dict[str, Any]]) -> None:
               f"{f(r['td_compiled'])} {f(r['td_numpy'])} {f(r.get('static_fl_compiled'))} "
               f"{f(r['static_fl_python'])} {f(r.get('dyn_fl_compiled'))} "
               f"{f(r['dyn_fl_python'])} {f(r.get('sampled_data_compiled'))} "
+              f"{f(r.get('coupled_sampled_data_compiled'))} "
               f"{r['td_compiled'] / r['floor']:6.2f} "
               f"{dfl / r['floor']:6.2f} {dfl / r['peer']:8.3f} {f(r.get('rtf'), '7.1f')}")
     print("peer's u vs vsc's exact u (rel. error, FD of rnea): "
@@ -671,6 +701,19 @@ def print_table(rows: list[dict[str, Any]]) -> None:
         print("sampled-data step, compiled vs the Python wrapper (rel. error): " + ", ".join(
             f"{r['arm']} {r['sampled_data_vs_python_rel_err']:.1e}" for r in rows
             if "sampled_data_vs_python_rel_err" in r))
+    coupled = []
+    for r in rows:
+        if "coupled_sampled_data_compiled" not in r:
+            continue
+        us = r["coupled_sampled_data_compiled"]
+        coupled.append(
+            f"{r['arm']} {us:.1f} µs = {us / r['floor']:.1f}x the floor, "
+            f"{us / r['sampled_data_compiled']:.2f}x the per-joint SD step, vs the Python "
+            f"wrapper {r['coupled_sampled_data_vs_python_rel_err']:.1e} (design "
+            f"{r['coupled_design_ms']:.1f} ms per grid point, before the loop)")
+    if coupled:
+        print("coupled sampled-data step (compiled; issue 16: <= 100 µs on the Panda): "
+              + "; ".join(coupled))
     sims = [r for r in rows if "rtf" in r]
     if sims:
         print("simulations: " + "; ".join(

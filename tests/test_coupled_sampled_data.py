@@ -29,6 +29,7 @@ from vsc.references import Sinusoid
 from vsc.references.analytic import Constant
 from vsc.scenario import Scenario, load_scenario
 from vsc.simulation import simulate
+from vsc.simulation.compiled import compiled_control_step, compiled_laws, unsupported_reason
 from vsc.stiffness import AntagonisticStiffness, ConstantStiffness, PreloadMechanism
 
 T = 1e-3
@@ -176,10 +177,10 @@ def run(plant, controller, duration, x0):
 
 
 def test_fig2_references_track():
-    """fig2 references (backend auto: Python, noted in meta), 0.6 s: ≤ 1e-6 rad, 2e-4 N m/rad."""
+    """fig2 references (backend auto: compiled), 0.6 s: ≤ 1e-6 rad, 2e-4 N m/rad."""
     plant, controller, x0 = _fig2()
     res = run(plant, controller, 0.6, x0)
-    assert res.meta["backend"] == "python" and "no compiled form" in res.meta["backend_note"]
+    assert res.meta["backend"] == "compiled" and "backend_note" not in res.meta
     assert np.max(np.abs(res.q - res.q_des)) <= 1e-6
     assert np.max(np.abs(res.k - res.k_des)) <= 2e-4
 
@@ -253,3 +254,82 @@ def test_anti_windup_freezes_the_integrators_of_saturated_joints(two_link):
     assert free.integral[0] == pytest.approx(T * 0.2, rel=1e-12)
     with pytest.raises(ParameterError, match="torque_max"):
         CoupledSampledDataController(two_link, q, k, torque_max=[1.0, -1.0])
+
+
+# ------------------------------------------------------------------------------ compiled form
+def _agree(plant, controller, x0, t0, duration):
+    """Both backends from the same start: the same run to 1e-12 relative, per signal."""
+    runs = {}
+    for backend in ("compiled", "python"):
+        runs[backend] = simulate(plant, controller, duration, x0, mode="sampled",
+                                 control_period=T, dt=2.5e-4, sample_period=T, t0=t0,
+                                 backend=backend)
+        assert runs[backend].meta["backend"] == backend
+    a, b = runs["compiled"], runs["python"]
+    for name in ("q", "dq", "theta", "dtheta", "s", "ds", "tau", "u_k"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= 1e-12 * np.max(np.abs(y)), name
+    return a
+
+
+def test_backends_agree_on_the_panda_from_a_perturbed_start():
+    """panda_digital with the coupled law, 1e-4 rad off, as the motion starts: same run."""
+    data = dict(load_scenario("panda_digital").data)
+    data["controller"] = {"type": "sampled_data"}
+    plant, controller, x0, _ = Scenario.from_dict(data).build()
+    x0 = np.array(x0)
+    x0[:plant.n] += 1e-4 * np.random.default_rng(7).choice([-1.0, 1.0], plant.n)
+    res = _agree(plant, controller, x0, 0.45, 0.15)  # q_d moves from 0.5 s on
+    assert np.max(np.abs(res.q[-1] - res.q_des[-1])) < 1e-4  # and it converges
+
+
+def test_backends_agree_on_the_two_link_arm():
+    """fig2_digital's plant and references under the coupled law, displaced start."""
+    plant, controller, x0 = _fig2()
+    x0 = np.array(x0)
+    x0[:2] += [1e-3, -2e-3]
+    _agree(plant, controller, x0, 0.0, 0.3)
+
+
+def test_backend_auto_and_compiled_run_the_coupled_law(two_link):
+    """The compiled backend supports the law (no refusal); auto picks it, meta records it."""
+    assert "CoupledSampledDataController" in compiled_laws()
+    q, k = Constant([0.3, -0.2]), Constant([50.0, 60.0])
+    c = CoupledSampledDataController(two_link, q, k)
+    assert unsupported_reason(two_link, c) is None
+    x0 = initial_state(two_link, q, k)
+    for backend in ("compiled", "auto"):
+        res = simulate(two_link, c, 0.02, x0, mode="sampled", control_period=T,
+                       backend=backend)
+        assert res.meta["backend"] == "compiled" and "backend_note" not in res.meta
+
+
+def test_the_schedule_interpolates_between_grid_designs(two_link):
+    """Between grid points the law's K is the linear blend of the two designs there."""
+    q = Sinusoid(amplitude=[0.4, 0.3], frequency=[0.5, 0.7], offset=[0.1, -0.2])
+    k = Sinusoid(amplitude=[10.0, 15.0], frequency=[0.3, 0.4], offset=[60.0, 50.0])
+    c = CoupledSampledDataController(two_link, q, k, schedule_step=0.02)
+    lo, hi = c.design(0.04), c.design(0.06)
+    assert np.max(np.abs(lo.gain - hi.gain)) > 1e-6 * np.max(np.abs(lo.gain))
+    for a in (0.0, 0.25, 0.7):
+        K, offset = c.scheduled_gains(0.04 + a * 0.02)
+        np.testing.assert_allclose(K, (1 - a) * lo.gain + a * hi.gain, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(offset, (1 - a) * lo.offset + a * hi.offset, rtol=1e-12,
+                                   atol=1e-300)
+
+
+def test_compiled_step_reads_the_prepared_span_only(two_link):
+    """compiled_law carries the designs of [t0, t_final]; a step outside is refused."""
+    q, k = Constant([0.3, -0.2]), Constant([50.0, 60.0])
+    c = CoupledSampledDataController(two_link, q, k, schedule_step=0.01)
+    c.prepare_run(mode="sampled", control_period=T, t0=0.0, t_final=0.025)
+    law = c.compiled_law()
+    assert law.schedule.gains.shape[0] == 4 and law.schedule.span == (0.0, 0.03)
+    step = compiled_control_step(two_link, c)
+    x = initial_state(two_link, q, k)
+    x[:2] += 1e-3
+    u = step(0.012, x)
+    c.reset()
+    np.testing.assert_allclose(u, c(0.012, x), rtol=1e-13, atol=0)
+    with pytest.raises(ParameterError, match="gain schedule"):
+        step(0.05, x)

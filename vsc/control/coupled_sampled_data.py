@@ -6,6 +6,9 @@ the closed loop's on a coupled arm (issue 16: −7.2 ± 38j s⁻¹ on the two-li
 q = 0, unstable on the Panda). This one designs on the full coupled linearization
 (:mod:`vsc.control.coupled_design`) along the reference, so every closed-loop eigenvalue
 of the linearized one-sample map outside the stiffness loop has |z| ≤ e^{−αT}.
+
+The design is Python (:mod:`vsc.control.coupled_design`); the law a sample runs is numba
+(:mod:`vsc.control._coupled_kernels`), called by this class and by the compiled loop alike.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from vsc.control.base import Controller
+from vsc.control._coupled_kernels import CoupledSampledDataLaw, GainSchedule
+from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
 from vsc.control.sampled_data import (
@@ -33,11 +37,6 @@ __all__ = ["CoupledSampledDataController", "DEFAULT_WEIGHTS"]
 #: w [rad s]) and the torque weight [1/(N m)²], before the scaling by the arm (see the
 #: class doc).
 DEFAULT_WEIGHTS = (1.0, 0.0, 0.0, 0.0, 10.0)
-
-#: The backend note of ``meta["backend_note"]`` (the law runs in Python).
-BACKEND_NOTE = ("CoupledSampledDataController has no compiled form yet: backend 'auto' "
-                "ran the Python loop")
-
 
 class CoupledSampledDataController(IntegratorState, Controller):
     """A digital controller at period T: discrete LQR of the coupled arm, gain-scheduled.
@@ -68,6 +67,15 @@ class CoupledSampledDataController(IntegratorState, Controller):
     ω_l = √(σ_d/m_i) with m_i = M_ii(q_d). Whatever the weights, the bound holds on the
     design model; they shape the response inside it.
 
+    Compiled: the law of a sample (interpolation, feedback, anti-windup, stiffness loop) is
+    the numba kernel :func:`vsc.control._coupled_kernels.nb_coupled_law`, which this
+    class's ``__call__`` and the compiled loop both run; the grid designs of a run's span
+    are computed in Python before it (:meth:`prepare_run` with ``t_final``, then
+    :meth:`compiled_law`; about 4 ms per grid point on the Panda, 1.6 s for a 4 s run at
+    the default 10 ms grid) and travel in the law bundle (:class:`~vsc.control.
+    _coupled_kernels.GainSchedule`). A call at a time outside that span (e.g. by
+    :func:`vsc.control.analysis.closed_loop_poles`) designs the grid points it needs.
+
     Assumptions: the full state is measured at the samples with no delay; the input is
     held (ZOH). Proved (on the design model at each grid instant): |z| < e^{−αT};
     measured (on the true plant): the eigenvalues of the one-sample map at set-points
@@ -93,8 +101,6 @@ class CoupledSampledDataController(IntegratorState, Controller):
     """
 
     name = "sampled_data"
-    #: Why ``backend="auto"`` runs this law in Python (recorded in meta).
-    backend_note = BACKEND_NOTE
 
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  decay_rate: float = 30.0, weights: Sequence[float] = DEFAULT_WEIGHTS,
@@ -122,14 +128,22 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self._designs: dict[int, ChainDesign] = {}
         self._feedforwards: dict[int, np.ndarray] = {}
         self._t0 = 0.0
-        from vsc.stiffness.kernels import stiffness_table
-
-        # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
-        self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
+        self._t_final: float | None = None
+        self._run_schedule: GainSchedule | None = None  # the designs of the run's span
+        self._setup: Any = None  # the compiled arrays of the model (first __call__)
+        self._scratch = (np.zeros(6 * self.n), np.zeros(4), np.zeros(2 * self.n, np.int64))
 
     # ------------------------------------------------------------------ state
-    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:
+    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
+                    t_final: float | None = None) -> None:
         """Check a simulation's settings, reset the integrators, anchor the schedule at t0.
+
+        Args:
+            mode: The simulation mode.
+            control_period: Its control period [s].
+            t0: Its start time [s] (the schedule's grid starts there).
+            t_final: Its end [s]: :meth:`compiled_law` designs the schedule over
+                [t0, t_final] (None: over the grid point at t0 only).
 
         Raises:
             ControlModeError: Unless ``mode == "sampled"`` at the design period.
@@ -141,6 +155,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if float(t0) != self._t0:
             self._t0 = float(t0)
             self._designs.clear()
+            self._run_schedule = None
+        self._t_final = None if t_final is None else float(t_final)
         self.reset()
 
     def reset(self) -> None:
@@ -167,7 +183,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
         Q, R = self._weights(x)
         return design_at(self.plant, x, self.control_period, self.decay_rate, Q, R)
 
-    def _grid_design(self, index: int) -> ChainDesign:
+    def _grid_design(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(K, offset map) of grid point ``index``: the run's schedule's, else designed."""
+        run = self._run_schedule
+        if run is not None and 0 <= index - run.first < run.gains.shape[0]:
+            return run.gains[index - run.first], run.offsets[index - run.first]
         found = self._designs.get(index)
         if found is None:
             found = self.design(self._t0 + index * self.schedule_step)
@@ -175,18 +195,73 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 for key in [k for k in self._designs if abs(k - index) > 2]:
                     del self._designs[key]
             self._designs[index] = found
-        return found
+        return found.gain, found.offset
+
+    def gain_schedule(self, t_start: float, t_end: float) -> GainSchedule:
+        """The grid designs a law evaluated anywhere in [t_start, t_end] [s] reads.
+
+        Grid points origin + i · ``schedule_step`` (origin: the run's t0), from the one at
+        or before t_start to the one at or after t_end.
+        """
+        step = self.schedule_step
+        first, _ = GainSchedule.grid_position(self._t0, step, t_start)
+        last, a = GainSchedule.grid_position(self._t0, step, max(t_end, t_start))
+        last += 1 if a > 0.0 else 0
+        n = self.n
+        gains = np.empty((last - first + 1, n, 5 * n))
+        offsets = np.empty((last - first + 1, 4 * n, n))
+        for j in range(last - first + 1):
+            gains[j], offsets[j] = self._grid_design(first + j)
+        return GainSchedule(self._t0, step, int(first), gains, offsets)
+
+    @staticmethod
+    def _covers(schedule: GainSchedule | None, first: int, last: int) -> bool:
+        return (schedule is not None and schedule.first <= first
+                and last < schedule.first + schedule.gains.shape[0])
+
+    def _run_span_schedule(self) -> GainSchedule:
+        """The schedule of the prepared run's span [t0, t_final] (designed once)."""
+        t_end = self._t0 if self._t_final is None else self._t_final
+        first, _ = GainSchedule.grid_position(self._t0, self.schedule_step, self._t0)
+        last, a = GainSchedule.grid_position(self._t0, self.schedule_step, t_end)
+        if not self._covers(self._run_schedule, first, last + (1 if a > 0.0 else 0)):
+            self._run_schedule = self.gain_schedule(self._t0, t_end)
+        return self._run_schedule
+
+    def _schedule_at(self, t: float) -> GainSchedule:
+        """A schedule holding the designs the law reads at t: the run's if t is in it."""
+        i, a = GainSchedule.grid_position(self._t0, self.schedule_step, t)
+        last = i + (1 if a > 0.0 else 0)
+        if self._covers(self._run_schedule, i, last):
+            return self._run_schedule
+        if self._t_final is not None and self._t0 <= t <= self._t_final:
+            return self._run_span_schedule()
+        return self.gain_schedule(t, t)
 
     def scheduled_gains(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(K, offset map) at t [s], interpolated linearly between the grid's designs."""
-        r = (float(t) - self._t0) / self.schedule_step
-        i = math.floor(r + 1e-9)
-        a = max(0.0, r - i)
-        lo = self._grid_design(i)
-        if a < 1e-9:
-            return lo.gain, lo.offset
-        hi = self._grid_design(i + 1)
-        return ((1.0 - a) * lo.gain + a * hi.gain, (1.0 - a) * lo.offset + a * hi.offset)
+        """(K, offset map) at t [s], interpolated linearly between the grid's designs.
+
+        The law's own interpolation (:func:`vsc.control._coupled_kernels.nb_scheduled_gains`).
+        """
+        from vsc.control._coupled_kernels import nb_scheduled_gains
+
+        n = self.n
+        K, offset = np.empty((n, 5 * n)), np.empty((4 * n, n))
+        nb_scheduled_gains(self._schedule_at(float(t)), float(t), K, offset)
+        return K, offset
+
+    def compiled_law(self) -> CoupledSampledDataLaw:
+        """The law's constants for the compiled loop, with the schedule of the run's span.
+
+        The span is [t0, t_final] of the last :meth:`prepare_run` (the grid point at t0
+        alone without ``t_final``); its designs are computed here once (kept for the run
+        and reused by ``__call__``).
+        """
+        schedule = self._run_span_schedule()
+        low, high = stiffness_range_arrays(self.plant)
+        design = law_array([self.control_period, *self._stiffness_coeffs], (3,))
+        return CoupledSampledDataLaw(low, high, design, law_array(self.torque_max, (self.n,)),
+                                     schedule)
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Designed discrete poles at t [s]: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
@@ -215,36 +290,52 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 self._feedforwards[key] = found
         return found
 
+    def references(self, t: float) -> tuple[np.ndarray, ...]:
+        """The kernel's reference rows at the sample t [s] (exact, as in the compiled loop).
+
+        Returns:
+            ``(qd, kd, qd_next, kd_next)``: q_d and derivatives 0..4 ``(5, n)`` and σ_d and
+            derivatives 0..2 ``(3, n)`` at t, and the same at t + T and t + 2T,
+            ``(2, 5, n)`` and ``(2, 3, n)``.
+        """
+        if self._setup is None:
+            from vsc.simulation.compiled import build_setup
+
+            # the compiled arrays of this controller's own model (the kernel's constants)
+            self._setup = build_setup(self.plant, self)
+        times = np.array([float(t)])
+        qd, kd = self._setup.references(times)
+        qd_next, kd_next = self._setup.references_ahead(times)
+        return qd[0], kd[0], qd_next[0], kd_next[0]
+
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
+
+        The law is :func:`vsc.simulation._nb_control.nb_coupled_sampled_data_control` (the
+        compiled loop's).
 
         Raises:
             ShapeError: If ``x`` is not ``(6n,)``.
             NonFiniteError: If ``x`` has a NaN or infinite entry.
             StiffnessRangeError: If σ_d leaves the model's range (feedforward).
             SingularDecouplingError: If the feedforward is singular at the reference.
+            UnsupportedBackendError: If the arm or its stiffness model has no compiled
+                form (the law runs in numba, also under the Python simulation backend).
         """
-        from vsc.control._sampled_data_kernels import nb_stiffness_loop
+        from vsc.simulation import _nb_control as C
+        from vsc.simulation.compiled import _failure
 
-        n, T = self.n, self.control_period
         x = self.checked_state(t, x)
-        _, ff0, qd0 = self._feedforward(t)
-        _, ff1, qd1 = self._feedforward(t + T)
-        _, ff2, _ = self._feedforward(t + 2 * T)
-        K, offset = self.scheduled_gains(t)
-        tau_bar = 0.5 * (ff0[4] + ff1[4])
-        off = offset @ ((ff1[4] - ff0[4]) / T)
-        e = np.concatenate([x[:n] - qd0[0], x[n:2 * n] - qd0[1] - off[:n],
-                            x[2 * n:3 * n] - ff0[0] - off[n:2 * n],
-                            x[3 * n:4 * n] - ff0[1] - off[2 * n:3 * n], self.integral])
-        u = np.empty(2 * n)
-        u[:n] = tau_bar + off[3 * n:] - K @ e
-        # anti-windup (conditional integration): a joint whose torque is beyond its limit
-        # (the actuator clips it) does not integrate its error this sample
-        free = np.abs(u[:n]) <= self.torque_max
-        self.integral += np.where(free, T * (x[:n] - qd0[0]), 0.0)
-        nb_stiffness_loop(self._stiffness_params, T, self._stiffness_coeffs, x, qd0, qd1,
-                          ff0, ff1, ff2, u)
+        rows = self.references(t)
+        law = self._setup.law._replace(schedule=self._schedule_at(float(t)))
+        u = np.empty(2 * self.n)
+        err_x, info, bad = self._scratch
+        status = C.nb_coupled_sampled_data_control(self._setup.models.controller, law,
+                                                   float(t), x, *rows, self.integral, u,
+                                                   err_x, info, bad)
+        if status != C.OK:
+            raise _failure(self._setup, self.plant, status, float(t), 0.0, x, err_x, info,
+                           bad, None, True)
         return u
 
     def describe(self) -> dict:

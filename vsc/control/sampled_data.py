@@ -199,13 +199,15 @@ class SampledDataController(IntegratorState, Controller):
         self._setup = build_setup(plant, self)
 
     # ------------------------------------------------------------------ runs
-    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:
+    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
+                    t_final: float | None = None) -> None:
         """Check a simulation's settings and reset the integrators (called by ``simulate``).
 
         Args:
             mode: The simulation mode.
             control_period: Its control period [s].
             t0: Its start time [s].
+            t_final: Its end [s] (unused: this law's constants do not depend on time).
 
         Raises:
             ControlModeError: Unless ``mode == "sampled"`` and the period is the design

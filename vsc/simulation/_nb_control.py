@@ -8,12 +8,14 @@ These reproduce, on plain arrays and without Python calls, what the Python class
   ``Linearizer.solve`` (law (23) static, (30) dynamic);
 - :func:`nb_feedforward`: the Sec. III inverse dynamics of
   :func:`vsc.control.feedforward.compute_feedforward` (eqs. (10)–(16));
-- :func:`nb_sampled_data_control`: the two feedforwards (at t_j and t_j + T) and the law of
-  :class:`vsc.control.SampledDataController` (:mod:`vsc.control._sampled_data_kernels`);
+- :func:`nb_sampled_data_control`: the feedforwards (at t_j, t_j + T and t_j + 2T) and the
+  law of :class:`vsc.control.SampledDataController` (:mod:`vsc.control._sampled_data_kernels`);
+- :func:`nb_coupled_sampled_data_control`: the same feedforwards and the gain-scheduled law
+  of :class:`vsc.control.CoupledSampledDataController` (:mod:`vsc.control._coupled_kernels`);
 - :func:`nb_control`: one controller output, dispatched at compile time on the type of the
   controller's law bundle (``controller.compiled_law()``: feedback linearization, the
-  open-loop feedforward, the motor PD of :class:`vsc.control.MotorPDController` or the
-  sampled-data law), so numba compiles only the law a run uses;
+  open-loop feedforward, the motor PD of :class:`vsc.control.MotorPDController` or one of
+  the two sampled-data laws), so numba compiles only the law a run uses;
 - :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
   (link eq. (1) with friction, motor eq. (2), stiffness side eq. (17)) under one controller;
 - :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold);
@@ -36,6 +38,7 @@ from numba import njit
 from numba.extending import overload
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+from vsc.control._coupled_kernels import CoupledSampledDataLaw, nb_coupled_law
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.control.baseline import MotorPDLaw, nb_motor_pd
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
@@ -76,6 +79,7 @@ DIVERGED = 7  # non-finite state after an RK4 step
 BOUND = 8  # max |x| beyond the bound after an RK4 step (info[0] = max |x|)
 NONFINITE_STAGE = 9  # an RK4 stage state is non-finite
 NONFINITE_INPUT = 10  # the controller output is non-finite at a finite state (bad entries)
+SCHEDULE_RANGE = 11  # a gain-scheduled law read outside its schedule: info = [t, start, end]
 
 
 class ModelArrays(NamedTuple):
@@ -259,13 +263,55 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
 
 
 @njit(cache=True, error_model="numpy")
+def nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff, err_x, info,
+                            bad):
+    """The Sec. III feedforward at t_j, t_j + T and t_j + 2T (both sampled-data laws).
+
+    Args:
+        model: The controller's :class:`ModelArrays`.
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad].
+        qd: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        kd: σ_d and derivatives 0..2 at t_j ``(3, n)``.
+        qd_next: The same at t_j + T and t_j + 2T ``(2, 5, n)``.
+        kd_next: The same ``(2, 3, n)``.
+        ff: ``(3, 6, n)``, written: :func:`nb_feedforward` at the three times (at t_j + 2T
+            only the rows s_d, ṡ_d the laws read are certain to be filled).
+        err_x: As in :func:`nb_feedforward`.
+        info: As in :func:`nb_feedforward`.
+        bad: As in :func:`nb_feedforward`.
+
+    Returns:
+        The status: ``OK`` or a failure code of :func:`nb_feedforward`.
+    """
+    n = model.cB.shape[0]
+    status = nb_feedforward(model, qd, kd, k_low, k_high, ff[0], err_x, info, bad)
+    if status != OK:
+        return status
+    status = nb_feedforward(model, qd_next[0], kd_next[0], k_low, k_high, ff[1], err_x, info,
+                            bad)
+    if status != OK:
+        return status
+    if has_stiffness_input(model.stiffness) and is_linear_spring(model.stiffness):
+        # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the laws
+        # read at t_j + 2T
+        for i in range(n):
+            ff[2, 2, i] = kd_next[1, 0, i]
+            ff[2, 3, i] = kd_next[1, 1, i]
+        return OK
+    return nb_feedforward(model, qd_next[1], kd_next[1], k_low, k_high, ff[2], err_x, info,
+                          bad)
+
+
+@njit(cache=True, error_model="numpy")
 def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd_next,
                             integral, u, err_x, info, bad):
     """The held input of :class:`vsc.control.SampledDataController` at a sample t_j.
 
-    Evaluates the Sec. III feedforward (:func:`nb_feedforward`) at t_j, t_j + T and
-    t_j + 2T and calls :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law`
-    (which advances the integrator states ``integral`` in place).
+    Evaluates the Sec. III feedforward at t_j, t_j + T and t_j + 2T
+    (:func:`nb_sampled_feedforwards`) and calls
+    :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law` (which advances the
+    integrator states ``integral`` in place).
 
     Args:
         model: The controller's :class:`ModelArrays`.
@@ -290,26 +336,59 @@ def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd
     """
     n = model.cB.shape[0]
     ff = np.empty((3, 6, n))
-    status = nb_feedforward(model, qd, kd, k_low, k_high, ff[0], err_x, info, bad)
+    status = nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff,
+                                     err_x, info, bad)
     if status != OK:
         return status
-    status = nb_feedforward(model, qd_next[0], kd_next[0], k_low, k_high, ff[1], err_x, info,
-                            bad)
-    if status != OK:
-        return status
-    if has_stiffness_input(model.stiffness) and is_linear_spring(model.stiffness):
-        # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the law
-        # reads at t_j + 2T
-        for i in range(n):
-            ff[2, 2, i] = kd_next[1, 0, i]
-            ff[2, 3, i] = kd_next[1, 1, i]
-    else:
-        status = nb_feedforward(model, qd_next[1], kd_next[1], k_low, k_high, ff[2], err_x,
-                                info, bad)
-        if status != OK:
-            return status
     nb_sampled_data_law(model, design, x, qd, kd, qd_next[0], kd_next[0], ff[0], ff[1], ff[2],
                         integral, u)
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def nb_coupled_sampled_data_control(model, law, t, x, qd, kd, qd_next, kd_next, integral, u,
+                                    err_x, info, bad):
+    """The held input of :class:`vsc.control.CoupledSampledDataController` at t_j = t.
+
+    The feedforwards of :func:`nb_sampled_feedforwards`, then
+    :func:`vsc.control._coupled_kernels.nb_coupled_law` (gain schedule read at t,
+    integrators advanced in place).
+
+    Args:
+        model: The controller's :class:`ModelArrays`.
+        law: Its :class:`~vsc.control._coupled_kernels.CoupledSampledDataLaw`.
+        t: The sample time [s].
+        x: The state the law acts on ``(6n,)``.
+        qd: q_d and derivatives 0..4 at t ``(5, n)``.
+        kd: σ_d and derivatives 0..2 at t ``(3, n)``.
+        qd_next: The same at t + T and t + 2T ``(2, 5, n)``.
+        kd_next: The same ``(2, 3, n)``.
+        integral: The integrator states ``(n,)`` (advanced in place).
+        u: Output ``(2n,)``.
+        err_x: As in :func:`nb_feedforward`.
+        info: As in :func:`nb_feedforward`; for ``SCHEDULE_RANGE`` [t, first, last time
+            of the schedule].
+        bad: As in :func:`nb_feedforward`.
+
+    Returns:
+        The status: ``OK``, a failure code of :func:`nb_feedforward` or ``SCHEDULE_RANGE``
+        (t outside the law's gain schedule); on a failure ``u`` and ``integral`` are
+        unchanged.
+    """
+    n = model.cB.shape[0]
+    ff = np.empty((3, 6, n))
+    status = nb_sampled_feedforwards(model, law.k_low, law.k_high, qd, kd, qd_next, kd_next,
+                                     ff, err_x, info, bad)
+    if status != OK:
+        return status
+    if not nb_coupled_law(law, model.stiffness, t, x, qd, qd_next[0], ff[0], ff[1], ff[2],
+                          integral, u):
+        sched = law.schedule
+        info[0] = t
+        info[1] = sched.origin + sched.first * sched.step
+        info[2] = sched.origin + (sched.first + sched.gains.shape[0] - 1) * sched.step
+        info[3] = sched.step
+        return SCHEDULE_RANGE
     return OK
 
 
@@ -320,14 +399,17 @@ class ReferenceRows(NamedTuple):
         qd: q_d and derivatives 0..4 ``(5, n)`` [rad, rad/s, ...].
         kd: σ_d and derivatives 0..2 ``(3, n)`` [N m/rad, ...].
         qd_next: The q_d rows at t + T and t + 2T ``(2, 5, n)`` (read by the sampled-data
-            law only, T its period).
+            laws only, T their period).
         kd_next: The σ_d rows at t + T and t + 2T ``(2, 3, n)`` (likewise).
+        t: The time of the rows [s] (read by the gain-scheduled coupled sampled-data law
+            only; the sampled loop's tables of rows hold the times ``(P,)`` here).
     """
 
     qd: np.ndarray
     kd: np.ndarray
     qd_next: np.ndarray
     kd_next: np.ndarray
+    t: float = 0.0
 
 
 class Failure(NamedTuple):
@@ -369,8 +451,9 @@ def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numb
         law: The controller's bundle (``controller.compiled_law()``):
             :class:`~vsc.control.feedback_linearization.FeedbackLinearizationLaw`,
             :class:`~vsc.control.feedforward.FeedforwardLaw`,
-            :class:`~vsc.control.baseline.MotorPDLaw` or
-            :class:`~vsc.control.sampled_data.SampledDataLaw`.
+            :class:`~vsc.control.baseline.MotorPDLaw`,
+            :class:`~vsc.control.sampled_data.SampledDataLaw` or
+            :class:`~vsc.control._coupled_kernels.CoupledSampledDataLaw`.
         model: The controller's own :class:`ModelArrays` (the law's model).
         x: State ``(6n,)``.
         refs: The :class:`ReferenceRows` at t.
@@ -433,12 +516,21 @@ def _sampled_data_control(law, model, x, refs, cstate, u, fail):
     return status, False, np.empty(0)
 
 
+def _coupled_sampled_data_control(law, model, x, refs, cstate, u, fail):
+    """The held input of the coupled sampled-data law (:func:`nb_coupled_sampled_data_control`)."""
+    status = nb_coupled_sampled_data_control(model, law, refs.t, x, refs.qd, refs.kd,
+                                             refs.qd_next, refs.kd_next, cstate, u,
+                                             fail.err_x, fail.info, fail.bad)
+    return status, False, np.empty(0)
+
+
 #: The compiled implementation of each law bundle class (read by :func:`_nb_control_of`).
 LAWS = {
     FeedbackLinearizationLaw: _feedback_linearization_control,
     FeedforwardLaw: _feedforward_control,
     MotorPDLaw: _motor_pd_control,
     SampledDataLaw: _sampled_data_control,
+    CoupledSampledDataLaw: _coupled_sampled_data_control,
 }
 
 
@@ -547,7 +639,7 @@ def pack_model(model: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
 
 @njit(cache=True, error_model="numpy")
 def nb_control_packed(law, ints, floats, stiffness, x, qd, kd, qd_next, kd_next, cstate, out,
-                      bad):
+                      bad, t):
     """:func:`nb_control` with the model of :func:`pack_model` (one call, few arguments).
 
     Args:
@@ -564,6 +656,7 @@ def nb_control_packed(law, ints, floats, stiffness, x, qd, kd, qd_next, kd_next,
         out: ``(8n + 4,)`` float, written: u ``(2n,)``, then err_x ``(6n,)``, then info
             ``(4,)`` (the :class:`Failure` arrays of :func:`nb_control`).
         bad: ``(2n,)`` int, written.
+        t: The time of the rows [s] (read by the gain-scheduled law only).
 
     Returns:
         The status (``OK`` or a failure code of :func:`nb_control`).
@@ -590,6 +683,6 @@ def nb_control_packed(law, ints, floats, stiffness, x, qd, kd, qd_next, kd_next,
     u = out[0:2 * n]
     fail = Failure(out[2 * n:8 * n], out[8 * n:8 * n + 4], bad)
     model = ModelArrays(cm, stiffness, cB, cDm, Dl)
-    status, _, _ = nb_control(law, model, x, ReferenceRows(qd, kd, qd_next, kd_next), cstate,
-                              u, fail)
+    status, _, _ = nb_control(law, model, x, ReferenceRows(qd, kd, qd_next, kd_next, t),
+                              cstate, u, fail)
     return status

@@ -21,8 +21,11 @@ What compiles:
   :class:`~vsc.control.StaticFeedbackLinearization` (law (23)/(30) with the outer loop
   (35)), :class:`~vsc.control.FeedforwardController` (Sec. III) and
   :class:`~vsc.control.MotorPDController` and the sampled-data
-  :class:`~vsc.control.SampledDataController` (sampled mode at its period; its integrator
-  states live in the loop) (exact classes);
+  :class:`~vsc.control.SampledDataController` and
+  :class:`~vsc.control.CoupledSampledDataController` (sampled mode at their period; their
+  integrator states live in the loop; the coupled one's gain schedule, designed in Python
+  for the run's span by ``prepare_run``/``compiled_law``, is an array of the law bundle,
+  read at the sample time ``ReferenceRows.t``) (exact classes);
 - the integrator ``"rk4"``.
 
 Plant and controller models may differ: the loop integrates the simulated plant's vector
@@ -80,6 +83,7 @@ from vsc.control.feedforward import SINGULAR_RATES_REASON as _FF_SINGULAR_REASON
 from vsc.control.linearization import SINGULAR_REASON as _SINGULAR_REASON
 from vsc.control.linearization import SINGULAR_STIFFNESS_REASON as _STIFFNESS_REASON
 from vsc.exceptions import (
+    ParameterError,
     SimulationDivergedError,
     SingularDecouplingError,
     StiffnessRangeError,
@@ -207,7 +211,7 @@ class CompiledSetup(NamedTuple):
     def references_ahead(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The tables at ``times`` + T and + 2T, ``(T, 2, 5, n)`` and ``(T, 2, 3, n)``.
 
-        Only the sampled-data law reads them (T its design period); for the other laws
+        Only the sampled-data laws read them (T their design period); for the other laws
         they are zeros of the same shapes (nothing is evaluated).
         """
         times = np.ascontiguousarray(times, dtype=float)
@@ -527,7 +531,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
     for i in range(S + 1):
         if i == S and not log_end:
             break
-        rows = C.ReferenceRows(qd_sample[i], kd_sample[i], qd_next, kd_next)
+        rows = C.ReferenceRows(qd_sample[i], kd_sample[i], qd_next, kd_next, grid[i])
         st = C.nb_closed_loop(law, models, x, rows, cstate, u_max, saturated, u, k1, fail)
         if st != C.OK:
             x_out[:] = x
@@ -543,7 +547,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
             ti = t + j * h
             base = (i * steps + j) * 3
             if j > 0:
-                rows = C.ReferenceRows(qd_stage[base], kd_stage[base], qd_next, kd_next)
+                rows = C.ReferenceRows(qd_stage[base], kd_stage[base], qd_next, kd_next, ti)
                 st = C.nb_closed_loop(law, models, x, rows, cstate, u_max, saturated, u, k1,
                                       fail)
                 if st != C.OK:
@@ -572,7 +576,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
                 if not C._all_finite(xt):
                     x_out[:] = x
                     return C.NONFINITE_STAGE, ti, h
-                rows = C.ReferenceRows(qd_stage[r], kd_stage[r], qd_next, kd_next)
+                rows = C.ReferenceRows(qd_stage[r], kd_stage[r], qd_next, kd_next, tm)
                 st = C.nb_closed_loop(law, models, xt, rows, cstate, u_max, saturated, u, kk,
                                       fail)
                 if st != C.OK:
@@ -642,7 +646,8 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
         if is_control[i]:
             nb_measure(x, sense, noise[i], estimate, t - estimate[n6], counter[0] == 0, xm)
             estimate[n6] = t
-            rows = C.ReferenceRows(refs.qd[i], refs.kd[i], refs.qd_next[i], refs.kd_next[i])
+            rows = C.ReferenceRows(refs.qd[i], refs.kd[i], refs.qd_next[i], refs.kd_next[i],
+                                   t)
             st = C.nb_control(law, model, xm, rows, cstate, u, fail)[0]
             if st == C.OK and not C._all_finite(u):
                 st = C.NONFINITE_INPUT
@@ -737,6 +742,10 @@ def _failure(setup: CompiledSetup, plant: Any, status: int, t: float, h: float,
     if status == C.UNREACHABLE:
         i, sigma, low, phi = int(info[0]), float(info[1]), float(info[2]), float(info[3])
         return _annotated(plant.stiffness.slots_error(i, sigma, low, phi), t)
+    if status == C.SCHEDULE_RANGE:
+        return ParameterError("t", t, f"a time in the law's gain schedule [{info[1]:.9g}, "
+                              f"{info[2]:.9g}] s (grid step {info[3]:.3g} s; "
+                              "prepare_run(..., t_final=...) designs the schedule of a run)")
     if status == C.NONFINITE_INPUT:  # mid-run: simulate checked the first output itself
         u = _evaluate_input(setup, t, x)
         return SimulationDivergedError(t, x, nonfinite_input_reason(
@@ -761,7 +770,7 @@ def _evaluate_input(setup: CompiledSetup, t: float, x: np.ndarray) -> np.ndarray
     u = np.empty(2 * setup.n)
     # a copy of a zero controller state: reporting must not advance the law's integrators
     C.nb_evaluate_law(setup.law, setup.models.controller, x,
-                      C.ReferenceRows(qd[0], kd[0], qd_next[0], kd_next[0]),
+                      C.ReferenceRows(qd[0], kd[0], qd_next[0], kd_next[0], float(t)),
                       np.zeros(setup.n), u, _scratch(setup.n))
     return u
 
@@ -788,7 +797,7 @@ def _warm_up_call(setup: CompiledSetup, mode: str) -> tuple[Any, tuple]:
     sense, noise, estimate, delay_u, delay_sat, counter = sensing_arrays(None, n, 2)
     hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), np.zeros(n))
     refs = C.ReferenceRows(np.zeros((2, 5, n)), np.ones((2, 3, n)), np.zeros((2, 2, 5, n)),
-                           np.ones((2, 2, 3, n)))
+                           np.ones((2, 2, 3, n)), grid.copy())
     return _run_sampled, (setup.law, setup.models, u_max,
                           SensingState(sense, noise, estimate, delay_u, delay_sat, counter),
                           x, hold, HoldGrid(grid, flags, flags, np.array([1, 1], np.int64)),
@@ -997,7 +1006,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
             state = SensingState(sense, noise, estimate, delay_u, delay_sat, counter)
             status, t_fail, h_fail, logged = _run_sampled(
                 law, models, u_max, state, x, hold, grid,
-                C.ReferenceRows(qd_c, kd_c, qd_n, kd_n), last, b, row, log, x_out, fail)
+                C.ReferenceRows(qd_c, kd_c, qd_n, kd_n, pts), last, b, row, log, x_out, fail)
             _check_range(plant, bounds, samples, sk, xs, row, row + logged)
             if status != C.OK:
                 raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(),
@@ -1056,19 +1065,22 @@ class CompiledControlStep:
         self._no_ahead = (np.zeros((2, 5, n)), np.zeros((2, 3, n)))
         self._entry: Any = None
         self._looks_ahead = self.setup.lookahead is not None
+        self._scheduled = hasattr(self.setup.law, "schedule")
 
     def arguments(self, x: np.ndarray, qd: np.ndarray, kd: np.ndarray,
-                  ahead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple:
+                  ahead: tuple[np.ndarray, np.ndarray] | None = None,
+                  t: float = 0.0) -> tuple:
         """The positional arguments of :attr:`function` for state x and reference rows.
 
         ``ahead`` = (q_d rows ``(2, 5, n)``, σ_d rows ``(2, 3, n)``) at t + T and t + 2T:
-        the sampled-data law needs them (zeros otherwise).
+        the sampled-data laws need them (zeros otherwise); ``t`` [s] is the rows' time
+        (the gain-scheduled coupled law reads its schedule there).
         """
         qd_next, kd_next = self._no_ahead if ahead is None else ahead
         return (self.setup.law, self._ints, self._floats, self._stiffness, x, qd, kd, qd_next,
-                kd_next, self.state, self._out, self._bad)
+                kd_next, self.state, self._out, self._bad, float(t))
 
-    def _call(self, x: Any, qd: Any, kd: Any, ahead: Any) -> int:
+    def _call(self, x: Any, qd: Any, kd: Any, ahead: Any, t: float = 0.0) -> int:
         """The status of :attr:`function` on the arguments (u and failures in scratch).
 
         C-contiguous float arrays of the expected dimensions go straight to the compiled
@@ -1079,7 +1091,7 @@ class CompiledControlStep:
         kd = np.ascontiguousarray(kd, dtype=float)
         if ahead is not None:
             ahead = tuple(np.ascontiguousarray(a, dtype=float) for a in ahead)
-        args = self.arguments(x, qd, kd, ahead)
+        args = self.arguments(x, qd, kd, ahead, t)
         if x.ndim != 1 or qd.ndim != 2 or kd.ndim != 2 or (
                 ahead is not None and (ahead[0].ndim, ahead[1].ndim) != (3, 3)):
             return self.function(*args)  # numba's dispatcher says what is wrong
@@ -1100,18 +1112,22 @@ class CompiledControlStep:
                  ahead: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """U ``(2n,)`` at state x ``(6n,)`` for q_d rows ``(5, n)`` and σ_d rows ``(3, n)``.
 
-        ``ahead``: see :meth:`arguments` (required by the sampled-data law).
+        ``ahead``: see :meth:`arguments` (required by the sampled-data laws); ``t`` [s]
+        the rows' time (required by the gain-scheduled coupled law, else for messages).
 
         Raises:
             SingularDecouplingError: If the law is undefined at x.
             StiffnessRangeError: If σ_d is outside the model's range (feedforward laws).
-            ParameterError: If the sampled-data law is evaluated without ``ahead``.
+            ParameterError: If a sampled-data law is evaluated without ``ahead``, the
+                gain-scheduled law without ``t`` or at a t outside its schedule.
         """
         if ahead is None and self._looks_ahead:
-            from vsc.exceptions import ParameterError
             raise ParameterError("ahead", None, "the references at t + T and t + 2T (the "
                                  "sampled-data law looks ahead): pass ahead=(qd, kd)")
-        status = self._call(x, qd, kd, ahead)
+        if t is None and self._scheduled:
+            raise ParameterError("t", None, "the rows' time [s] (the law's gains are "
+                                 "scheduled in time): pass t=...")
+        status = self._call(x, qd, kd, ahead, 0.0 if t is None else float(t))
         if status != C.OK:
             err_x, info, bad = self._scratch
             raise _failure(self.setup, self.plant, status, math.nan if t is None else t, 0.0,
@@ -1160,7 +1176,8 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
         dx = np.empty(6 * n)
         fail = _scratch(n)
         status = C.nb_closed_loop(setup.law, setup.models, x,
-                                  C.ReferenceRows(qd[0], kd[0], *no_ahead), np.zeros(n),
+                                  C.ReferenceRows(qd[0], kd[0], *no_ahead, float(t)),
+                                  np.zeros(n),
                                   u_max, saturated, u, dx, fail)
         if status != C.OK:
             raise _failure(setup, controller.plant, status, float(t), 0.0, x, *fail, None,

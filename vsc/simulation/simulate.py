@@ -520,7 +520,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
 
     prepare = getattr(controller, "prepare_run", None)
     if prepare is not None:  # controllers with a design period or internal state
-        prepare(mode=mode, control_period=control_period, t0=t0)
+        prepare(mode=mode, control_period=control_period, t0=t0, t_final=t_final)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
@@ -749,7 +749,7 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
         instants = 0  # control instants so far
         prepare = getattr(controller, "prepare_run", None)
         if prepare is not None:
-            prepare(mode="sampled", control_period=period, t0=t0)
+            prepare(mode="sampled", control_period=period, t0=t0, t_final=t_final)
 
     def hold(t: float, state: np.ndarray) -> np.ndarray:
         return derivative(t, state, held[0])

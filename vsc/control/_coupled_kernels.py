@@ -1,0 +1,197 @@
+"""The law of :class:`vsc.control.coupled_sampled_data.CoupledSampledDataController` in numba.
+
+One law, one place: these njit functions are the law. The Python class designs the gain
+schedule (:mod:`vsc.control.coupled_design`, in Python: ``scipy``/Pinocchio), validates
+and calls :func:`vsc.simulation._nb_control.nb_coupled_sampled_data_control` (the Sec. III
+feedforward at t_j, t_j + T and t_j + 2T, then this module's :func:`nb_coupled_law`); the
+compiled loop calls the same function from its controller dispatch
+(:func:`vsc.simulation._nb_control.nb_control`).
+
+At a sample t_j, with the schedule's gains interpolated at t_j (:func:`nb_scheduled_gains`):
+
+- τ = τ̄_d + μ − K [e − e*; w], τ̄_d = (τ_d(t_j) + τ_d(t_j + T))/2, (e*, μ) the offset
+  map times the secant τ̇_d = (τ_d(t_j + T) − τ_d(t_j))/T, e = (q, q̇, θ, θ̇) − x_d(t_j);
+- anti-windup (conditional integration): a joint whose |τ| exceeds its limit does not
+  integrate its position error at this sample, the others do, w⁺ = w + T e_q;
+- the stiffness loop: :func:`vsc.control._sampled_data_kernels.nb_stiffness_loop` (the
+  per-joint design's, unchanged).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+from vsc.control._sampled_data_kernels import nb_stiffness_loop
+
+__all__ = ["CoupledSampledDataLaw", "GainSchedule", "GRID_TOLERANCE", "nb_coupled_law",
+           "nb_scheduled_gains"]
+
+#: A time within this fraction of a grid step of a grid point reads that point's design
+#: alone (no interpolation with the next one).
+GRID_TOLERANCE = 1e-9
+
+
+class GainSchedule(NamedTuple):
+    """The designs of a stretch of the schedule's grid t_i = origin + i · step.
+
+    Attributes:
+        origin: t_0 of the grid [s] (the run's start).
+        step: The grid's spacing [s].
+        first: Index i of the first design held.
+        gains: K at t_first, t_first+1, ... ``(G, n, 5n)`` (:class:`~vsc.control.
+            coupled_design.ChainDesign`'s ``gain``).
+        offsets: The offset maps there ``(G, 4n, n)``.
+    """
+
+    origin: float
+    step: float
+    first: int
+    gains: np.ndarray
+    offsets: np.ndarray
+
+    @property
+    def span(self) -> tuple[float, float]:
+        """The times [s] the schedule can serve: its first and last grid points."""
+        return (self.origin + self.first * self.step,
+                self.origin + (self.first + self.gains.shape[0] - 1) * self.step)
+
+    @staticmethod
+    def grid_position(origin: float, step: float, t: float) -> tuple[int, float]:
+        """The grid interval (index i, weight a ∈ [0, 1)) of t [s], as the kernel finds it.
+
+        ``a`` is 0 within :data:`GRID_TOLERANCE` of t_i (then only design i is read).
+        """
+        r = (float(t) - origin) / step
+        i = math.floor(r + GRID_TOLERANCE)
+        a = max(0.0, r - i)
+        return i, (0.0 if a < GRID_TOLERANCE else a)
+
+
+class CoupledSampledDataLaw(NamedTuple):
+    """The constants of the compiled coupled sampled-data law (a numba namedtuple).
+
+    Attributes:
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad] (the feedforward's range check).
+        design: ``(3,)``: the period T [s] and the stiffness loop's two δ-coefficients
+            (:func:`vsc.control._sampled_data_kernels.nb_ackermann`).
+        torque_max: The anti-windup's torque limits ``(n,)`` [N m] (inf: unlimited).
+        schedule: The :class:`GainSchedule` of the run's span.
+    """
+
+    k_low: np.ndarray
+    k_high: np.ndarray
+    design: np.ndarray
+    torque_max: np.ndarray
+    schedule: GainSchedule
+
+    @property
+    def lookahead(self) -> float:
+        """The period T [s]: the law reads the references at t + T and t + 2T."""
+        return float(self.design[0])
+
+
+@njit(cache=True, error_model="numpy")
+def nb_scheduled_gains(schedule, t, K, offset):  # pragma: no cover - compiled
+    """K and the offset map at t [s], linear between the schedule's grid designs.
+
+    With t = origin + (i + a) step (:meth:`GainSchedule.grid_position`):
+    K = (1 − a) K_i + a K_{i+1}, and the same for the offset map.
+
+    Args:
+        schedule: The :class:`GainSchedule`.
+        t: The sample time [s].
+        K: ``(n, 5n)``, written.
+        offset: ``(4n, n)``, written.
+
+    Returns:
+        Whether the schedule holds the designs t needs (else K, offset are unchanged).
+    """
+    r = (t - schedule.origin) / schedule.step
+    i = math.floor(r + GRID_TOLERANCE)
+    a = max(0.0, r - i)
+    j = i - schedule.first
+    count = schedule.gains.shape[0]
+    interpolate = a >= GRID_TOLERANCE
+    if j < 0 or j >= count or (interpolate and j + 1 >= count):
+        return False
+    lo_K = schedule.gains[j]
+    lo_off = schedule.offsets[j]
+    if not interpolate:
+        K[:, :] = lo_K
+        offset[:, :] = lo_off
+        return True
+    hi_K = schedule.gains[j + 1]
+    hi_off = schedule.offsets[j + 1]
+    b = 1.0 - a
+    for r_ in range(K.shape[0]):
+        for c in range(K.shape[1]):
+            K[r_, c] = b * lo_K[r_, c] + a * hi_K[r_, c]
+    for r_ in range(offset.shape[0]):
+        for c in range(offset.shape[1]):
+            offset[r_, c] = b * lo_off[r_, c] + a * hi_off[r_, c]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def nb_coupled_law(law, sp, t, x, qd0, qd1, ff0, ff1, ff2, integral,
+                   u):  # pragma: no cover - compiled
+    """The held input u = [τ; u_k] at the sample t_j (the module doc), integrators in place.
+
+    Args:
+        law: The :class:`CoupledSampledDataLaw`.
+        sp: The controller model's stiffness parameters (:mod:`vsc.stiffness.kernels`).
+        t: The sample time t_j [s] (where the schedule is read).
+        x: The state the law acts on ``(6n,)`` at t_j.
+        qd0: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        qd1: The same at t_j + T.
+        ff0: :func:`vsc.simulation._nb_control.nb_feedforward` output at t_j ``(6, n)``:
+            θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+        ff1: The same at t_j + T.
+        ff2: The same at t_j + 2T (only s_d, ṡ_d are read: the stiffness loop).
+        integral: The integrators w ``(n,)`` [rad s]: read, then advanced (anti-windup).
+        u: Output ``(2n,)``, written.
+
+    Returns:
+        False if the schedule does not cover t (then ``u`` and ``integral`` are unchanged).
+    """
+    n = qd0.shape[1]
+    T = law.design[0]
+    K = np.empty((n, 5 * n))
+    offset = np.empty((4 * n, n))
+    if not nb_scheduled_gains(law.schedule, t, K, offset):
+        return False
+    # the periodic offset (e*_q̇, e*_θ, e*_θ̇, μ) of the secant τ̇_d
+    rate = np.empty(n)
+    for i in range(n):
+        rate[i] = (ff1[4, i] - ff0[4, i]) / T
+    off = np.zeros(4 * n)
+    for r in range(4 * n):
+        acc = 0.0
+        for c in range(n):
+            acc += offset[r, c] * rate[c]
+        off[r] = acc
+    e = np.empty(5 * n)
+    for i in range(n):
+        e[i] = x[i] - qd0[0, i]
+        e[n + i] = x[n + i] - qd0[1, i] - off[i]
+        e[2 * n + i] = x[2 * n + i] - ff0[0, i] - off[n + i]
+        e[3 * n + i] = x[3 * n + i] - ff0[1, i] - off[2 * n + i]
+        e[4 * n + i] = integral[i]
+    for i in range(n):
+        acc = 0.0
+        for c in range(5 * n):
+            acc += K[i, c] * e[c]
+        u[i] = 0.5 * (ff0[4, i] + ff1[4, i]) + off[3 * n + i] - acc
+    # anti-windup (conditional integration): a joint whose torque is beyond its limit (the
+    # actuator clips it) does not integrate its error this sample
+    for i in range(n):
+        if abs(u[i]) <= law.torque_max[i]:
+            integral[i] += T * e[i]
+    nb_stiffness_loop(sp, T, law.design[1:3], x, qd0, qd1, ff0, ff1, ff2, u)
+    return True
