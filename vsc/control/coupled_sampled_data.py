@@ -126,12 +126,15 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.torque_max = _limits(plant, torque_max, self.n)
         self.integral = np.zeros(self.n)
         self._designs: dict[int, ChainDesign] = {}
-        self._feedforwards: dict[int, np.ndarray] = {}
+        self._feedforwards: dict[float, tuple] = {}
         self._t0 = 0.0
         self._t_final: float | None = None
         self._run_schedule: GainSchedule | None = None  # the designs of the run's span
-        self._setup: Any = None  # the compiled arrays of the model (first __call__)
-        self._scratch = (np.zeros(6 * self.n), np.zeros(4), np.zeros(2 * self.n, np.int64))
+        from vsc.stiffness.kernels import stiffness_table
+
+        # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
+        self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
+        self._stiffness_range = stiffness_range_arrays(plant)  # (k_low, k_high) of the law
 
     # ------------------------------------------------------------------ state
     def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
@@ -257,11 +260,14 @@ class CoupledSampledDataController(IntegratorState, Controller):
         alone without ``t_final``); its designs are computed here once (kept for the run
         and reused by ``__call__``).
         """
-        schedule = self._run_span_schedule()
-        low, high = stiffness_range_arrays(self.plant)
-        design = law_array([self.control_period, *self._stiffness_coeffs], (3,))
-        return CoupledSampledDataLaw(low, high, design, law_array(self.torque_max, (self.n,)),
-                                     schedule)
+        return self._law(self._run_span_schedule())
+
+    def _law(self, schedule: GainSchedule) -> CoupledSampledDataLaw:
+        """The law's constants with the given schedule."""
+        return CoupledSampledDataLaw(
+            *self._stiffness_range,
+            law_array([self.control_period, *self._stiffness_coeffs], (3,)),
+            law_array(self.torque_max, (self.n,)), schedule)
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Designed discrete poles at t [s]: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
@@ -275,8 +281,13 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
     # ------------------------------------------------------------------ law
     def _feedforward(self, t: float, cache: bool = True) -> np.ndarray:
-        """Rows (x_d, ff (6, n), q_d rows (5, n)) at t: ff = θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d."""
-        key = round(float(t) / self.control_period * 1e3)
+        """Rows (x_d, ff (6, n), q_d rows (5, n)) at t: ff = θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+
+        Cached by the exact time: t_j + T and the next sample t_{j+1} may differ in the last
+        bit, and the stiffness loop's rate references (differences of s_d over T) would
+        show it (the compiled loop evaluates each instant exactly).
+        """
+        key = float(t)
         found = self._feedforwards.get(key) if cache else None
         if found is None:
             qd, kd = self.reference_derivatives(t)
@@ -290,52 +301,33 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 self._feedforwards[key] = found
         return found
 
-    def references(self, t: float) -> tuple[np.ndarray, ...]:
-        """The kernel's reference rows at the sample t [s] (exact, as in the compiled loop).
-
-        Returns:
-            ``(qd, kd, qd_next, kd_next)``: q_d and derivatives 0..4 ``(5, n)`` and σ_d and
-            derivatives 0..2 ``(3, n)`` at t, and the same at t + T and t + 2T,
-            ``(2, 5, n)`` and ``(2, 3, n)``.
-        """
-        if self._setup is None:
-            from vsc.simulation.compiled import build_setup
-
-            # the compiled arrays of this controller's own model (the kernel's constants)
-            self._setup = build_setup(self.plant, self)
-        times = np.array([float(t)])
-        qd, kd = self._setup.references(times)
-        qd_next, kd_next = self._setup.references_ahead(times)
-        return qd[0], kd[0], qd_next[0], kd_next[0]
-
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The input to hold over [t, t + T) at the sample (t [s], x); advances the integrators.
 
-        The law is :func:`vsc.simulation._nb_control.nb_coupled_sampled_data_control` (the
-        compiled loop's).
+        The law is the compiled loop's kernel
+        (:func:`vsc.control._coupled_kernels.nb_coupled_law`), on the feedforward rows of
+        :func:`vsc.control.compute_feedforward` at t, t + T and t + 2T (the compiled loop
+        computes the same rows with its twin,
+        :func:`vsc.simulation._nb_control.nb_feedforward`).
 
         Raises:
             ShapeError: If ``x`` is not ``(6n,)``.
             NonFiniteError: If ``x`` has a NaN or infinite entry.
             StiffnessRangeError: If σ_d leaves the model's range (feedforward).
             SingularDecouplingError: If the feedforward is singular at the reference.
-            UnsupportedBackendError: If the arm or its stiffness model has no compiled
-                form (the law runs in numba, also under the Python simulation backend).
         """
-        from vsc.simulation import _nb_control as C
-        from vsc.simulation.compiled import _failure
+        from vsc.control._coupled_kernels import nb_coupled_law
 
+        T = self.control_period
         x = self.checked_state(t, x)
-        rows = self.references(t)
-        law = self._setup.law._replace(schedule=self._schedule_at(float(t)))
+        _, ff0, qd0 = self._feedforward(t)
+        _, ff1, qd1 = self._feedforward(t + T)
+        _, ff2, _ = self._feedforward(t + 2 * T)
+        schedule = self._schedule_at(float(t))
         u = np.empty(2 * self.n)
-        err_x, info, bad = self._scratch
-        status = C.nb_coupled_sampled_data_control(self._setup.models.controller, law,
-                                                   float(t), x, *rows, self.integral, u,
-                                                   err_x, info, bad)
-        if status != C.OK:
-            raise _failure(self._setup, self.plant, status, float(t), 0.0, x, err_x, info,
-                           bad, None, True)
+        if not nb_coupled_law(self._law(schedule), self._stiffness_params, float(t), x, qd0,
+                              qd1, ff0, ff1, ff2, self.integral, u):  # (not reached)
+            raise ParameterError("t", t, f"a time in the gain schedule {schedule.span} s")
         return u
 
     def describe(self) -> dict:
