@@ -77,14 +77,20 @@ def nb_solve(A, b):  # pragma: no cover - compiled
 
 @njit(cache=True, error_model="numpy")
 def _matmul_into(A, B, C):  # pragma: no cover - compiled
-    """C = A B for square matrices of one size (C must not alias A or B)."""
+    """C = A B for square matrices of one size (C must not alias A or B).
+
+    Row by row, k outer and j inner (contiguous rows of B and C, which the compiler
+    vectorizes): each C[i, j] is still the sum over k in ascending order from 0.0, the
+    same rounding as the dot products.
+    """
     n = A.shape[0]
     for i in range(n):
         for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += A[i, k] * B[k, j]
-            C[i, j] = acc
+            C[i, j] = 0.0
+        for k in range(n):
+            a = A[i, k]
+            for j in range(n):
+                C[i, j] += a * B[k, j]
 
 
 @njit(cache=True, error_model="numpy")
