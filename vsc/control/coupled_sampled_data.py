@@ -71,8 +71,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
     the numba kernel :func:`vsc.control._coupled_kernels.nb_coupled_law`, which this
     class's ``__call__`` and the compiled loop both run; the grid designs of a run's span
     are computed in Python before it (:meth:`prepare_run` with ``t_final``, then
-    :meth:`compiled_law`; about 4 ms per grid point on the Panda, 1.6 s for a 4 s run at
-    the default 10 ms grid) and travel in the law bundle (:class:`~vsc.control.
+    :meth:`compiled_law`; 4–9 ms per grid point on the Panda: 1.5–3.6 s for a 4 s run at
+    the default 10 ms grid, several times the compiled loop's own 0.4–0.75 s) and travel in the law bundle (:class:`~vsc.control.
     _coupled_kernels.GainSchedule`). A call at a time outside that span (e.g. by
     :func:`vsc.control.analysis.closed_loop_poles`) designs the grid points it needs.
 
