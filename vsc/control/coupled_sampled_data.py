@@ -6,6 +6,9 @@ the closed loop's on a coupled arm (issue 16: −7.2 ± 38j s⁻¹ on the two-li
 q = 0, unstable on the Panda). This one designs on the full coupled linearization
 (:mod:`vsc.control.coupled_design`) along the reference, so every closed-loop eigenvalue
 of the linearized one-sample map outside the stiffness loop has |z| ≤ e^{−αT}.
+
+The design is Python (:mod:`vsc.control.coupled_design`); the law a sample runs is numba
+(:mod:`vsc.control._coupled_kernels`), called by this class and by the compiled loop alike.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from vsc.control.base import Controller
+from vsc.control._coupled_kernels import CoupledSampledDataLaw, GainSchedule
+from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
 from vsc.control.observer import ObserverDesign, StateEstimator, design_observer
@@ -39,10 +43,6 @@ DEFAULT_WEIGHTS = (1.0, 0.0, 0.0, 0.0, 10.0)
 #: (:mod:`vsc.control.observer`).
 DEFAULT_OBSERVER_DECAY_RATE = 100.0
 DEFAULT_OBSERVER_TRUST = 1e-4
-
-#: The backend note of ``meta["backend_note"]`` (the law runs in Python).
-BACKEND_NOTE = ("CoupledSampledDataController has no compiled form yet: backend 'auto' "
-                "ran the Python loop")
 
 
 class CoupledSampledDataController(IntegratorState, Controller):
@@ -82,6 +82,17 @@ class CoupledSampledDataController(IntegratorState, Controller):
     law at t_j + dT, the instant its input acts. With ``"true"`` or ``"difference"``
     velocities and no delay the law reads the measurement as it is.
 
+    Compiled: the law of a sample (interpolation, feedback, anti-windup, stiffness loop) is
+    the numba kernel :func:`vsc.control._coupled_kernels.nb_coupled_law`, which this
+    class's ``__call__`` and the compiled loop both run; the grid designs of a run's span
+    are computed in Python before it (:meth:`prepare_run` with ``t_final``, then
+    :meth:`compiled_law`; 4–9 ms per grid point on the Panda: 1.5–3.6 s for a 4 s run at
+    the default 10 ms grid, several times the compiled loop's own 0.4–0.75 s) and travel
+    in the law bundle (:class:`~vsc.control._coupled_kernels.GainSchedule`). A call at a
+    time outside that span (e.g. by :func:`vsc.control.analysis.closed_loop_poles`)
+    designs the grid points it needs. The observer and the delay predictor run in Python
+    (a run with them takes the Python loop, ``meta["backend_note"]`` says so).
+
     Assumptions: the input is held (ZOH); the delay is whole periods and known.
     Proved (on the design model at each grid instant): |z| < e^{−αT} for the loop,
     |z| < e^{−α_o T} for the observer; measured (on the true plant): the eigenvalues of
@@ -118,8 +129,6 @@ class CoupledSampledDataController(IntegratorState, Controller):
     """
 
     name = "sampled_data"
-    #: Why ``backend="auto"`` runs this law in Python (recorded in meta).
-    backend_note = BACKEND_NOTE
 
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  decay_rate: float = 30.0, weights: Sequence[float] = DEFAULT_WEIGHTS,
@@ -160,25 +169,39 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.estimator: StateEstimator | None = None
         self._designs: dict[int, ChainDesign] = {}
         self._observers: dict[int, ObserverDesign] = {}
-        self._feedforwards: dict[int, np.ndarray] = {}
+        self._feedforwards: dict[float, tuple] = {}
         self._t0 = 0.0
+        self._t_final: float | None = None
+        self._run_schedule: GainSchedule | None = None  # the designs of the run's span
         from vsc.stiffness.kernels import stiffness_table
 
         # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
         self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
+        self._stiffness_range = stiffness_range_arrays(plant)  # (k_low, k_high) of the law
 
     # ------------------------------------------------------------------ state
     #: It estimates what it does not measure (``[sensing] velocity = "none"`` is allowed).
     observes_velocities = True
 
+    @property
+    def backend_note(self) -> str | None:
+        """Why ``backend="auto"`` runs the Python loop (recorded in meta), or None."""
+        if self.estimator is None:
+            return None
+        return ("the observer and the delay predictor of CoupledSampledDataController run in "
+                "Python: backend 'auto' ran the Python loop")
+
     def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
-                    sensing: Any = None, u_max: Any = None) -> None:
+                    t_final: float | None = None, sensing: Any = None,
+                    u_max: Any = None) -> None:
         """Check a simulation's settings, reset the state, anchor the schedule at t0.
 
         Args:
             mode: The simulation mode (must be ``"sampled"``).
-            control_period: The run's hold interval [s] (must be the design period).
-            t0: The run's start [s].
+            control_period: Its control period [s] (must be the design period).
+            t0: Its start time [s] (the schedule's grid starts there).
+            t_final: Its end [s]: :meth:`compiled_law` designs the schedule over
+                [t0, t_final] (None: over the grid point at t0 only).
             sensing: The run's :class:`vsc.simulation.sensing.SensingSettings` (None:
                 the true state, undelayed): its ``velocity`` and ``delay`` choose the
                 estimator.
@@ -196,6 +219,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
             self._t0 = float(t0)
             self._designs.clear()
             self._observers.clear()
+            self._run_schedule = None
+        self._t_final = None if t_final is None else float(t_final)
         observe = sensing is not None and sensing.velocity == "none"
         delay = 0 if sensing is None else int(sensing.delay)
         self.estimator = None
@@ -247,7 +272,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.estimator = None
         try:
             self.integral[:] = 0.0
-            u = np.clip(self._law(t, x), -estimator.u_max, estimator.u_max)
+            u = np.clip(self._evaluate(t, x), -estimator.u_max, estimator.u_max)
         finally:
             self.integral[:], self.estimator = saved, estimator
         return np.concatenate([np.zeros(self.n), estimator.equilibrium_state(x, u)])
@@ -272,7 +297,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
         Q, R = self._weights(x)
         return design_at(self.plant, x, self.control_period, self.decay_rate, Q, R)
 
-    def _grid_design(self, index: int) -> ChainDesign:
+    def _grid_design(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """(K, offset map) of grid point ``index``: the run's schedule's, else designed."""
+        run = self._run_schedule
+        if run is not None and 0 <= index - run.first < run.gains.shape[0]:
+            return run.gains[index - run.first], run.offsets[index - run.first]
         found = self._designs.get(index)
         if found is None:
             found = self.design(self._t0 + index * self.schedule_step)
@@ -280,18 +309,76 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 for key in [k for k in self._designs if abs(k - index) > 2]:
                     del self._designs[key]
             self._designs[index] = found
-        return found
+        return found.gain, found.offset
+
+    def gain_schedule(self, t_start: float, t_end: float) -> GainSchedule:
+        """The grid designs a law evaluated anywhere in [t_start, t_end] [s] reads.
+
+        Grid points origin + i · ``schedule_step`` (origin: the run's t0), from the one at
+        or before t_start to the one at or after t_end.
+        """
+        step = self.schedule_step
+        first, _ = GainSchedule.grid_position(self._t0, step, t_start)
+        last, a = GainSchedule.grid_position(self._t0, step, max(t_end, t_start))
+        last += 1 if a > 0.0 else 0
+        n = self.n
+        gains = np.empty((last - first + 1, n, 5 * n))
+        offsets = np.empty((last - first + 1, 4 * n, n))
+        for j in range(last - first + 1):
+            gains[j], offsets[j] = self._grid_design(first + j)
+        return GainSchedule(self._t0, step, int(first), gains, offsets)
+
+    @staticmethod
+    def _covers(schedule: GainSchedule | None, first: int, last: int) -> bool:
+        return (schedule is not None and schedule.first <= first
+                and last < schedule.first + schedule.gains.shape[0])
+
+    def _run_span_schedule(self) -> GainSchedule:
+        """The schedule of the prepared run's span [t0, t_final] (designed once)."""
+        t_end = self._t0 if self._t_final is None else self._t_final
+        first, _ = GainSchedule.grid_position(self._t0, self.schedule_step, self._t0)
+        last, a = GainSchedule.grid_position(self._t0, self.schedule_step, t_end)
+        if not self._covers(self._run_schedule, first, last + (1 if a > 0.0 else 0)):
+            self._run_schedule = self.gain_schedule(self._t0, t_end)
+        return self._run_schedule
+
+    def _schedule_at(self, t: float) -> GainSchedule:
+        """A schedule holding the designs the law reads at t: the run's if t is in it."""
+        i, a = GainSchedule.grid_position(self._t0, self.schedule_step, t)
+        last = i + (1 if a > 0.0 else 0)
+        if self._covers(self._run_schedule, i, last):
+            return self._run_schedule
+        if self._t_final is not None and self._t0 <= t <= self._t_final:
+            return self._run_span_schedule()
+        return self.gain_schedule(t, t)
 
     def scheduled_gains(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(K, offset map) at t [s], interpolated linearly between the grid's designs."""
-        r = (float(t) - self._t0) / self.schedule_step
-        i = math.floor(r + 1e-9)
-        a = max(0.0, r - i)
-        lo = self._grid_design(i)
-        if a < 1e-9:
-            return lo.gain, lo.offset
-        hi = self._grid_design(i + 1)
-        return ((1.0 - a) * lo.gain + a * hi.gain, (1.0 - a) * lo.offset + a * hi.offset)
+        """(K, offset map) at t [s], interpolated linearly between the grid's designs.
+
+        The law's own interpolation (:func:`vsc.control._coupled_kernels.nb_scheduled_gains`).
+        """
+        from vsc.control._coupled_kernels import nb_scheduled_gains
+
+        n = self.n
+        K, offset = np.empty((n, 5 * n)), np.empty((4 * n, n))
+        nb_scheduled_gains(self._schedule_at(float(t)), float(t), K, offset)
+        return K, offset
+
+    def compiled_law(self) -> CoupledSampledDataLaw:
+        """The law's constants for the compiled loop, with the schedule of the run's span.
+
+        The span is [t0, t_final] of the last :meth:`prepare_run` (the grid point at t0
+        alone without ``t_final``); its designs are computed here once (kept for the run
+        and reused by ``__call__``).
+        """
+        return self._law(self._run_span_schedule())
+
+    def _law(self, schedule: GainSchedule) -> CoupledSampledDataLaw:
+        """The law's constants with the given schedule."""
+        return CoupledSampledDataLaw(
+            *self._stiffness_range,
+            law_array([self.control_period, *self._stiffness_coeffs], (3,)),
+            law_array(self.torque_max, (self.n,)), schedule)
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Designed discrete poles at t [s]: all, and the stiffness loop's ``(2n,)``.
@@ -337,8 +424,13 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
     # ------------------------------------------------------------------ law
     def _feedforward(self, t: float, cache: bool = True) -> np.ndarray:
-        """Rows (x_d, ff (6, n), q_d rows (5, n)) at t: ff = θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d."""
-        key = round(float(t) / self.control_period * 1e3)
+        """Rows (x_d, ff (6, n), q_d rows (5, n)) at t: ff = θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+
+        Cached by the exact time: t_j + T and the next sample t_{j+1} may differ in the last
+        bit, and the stiffness loop's rate references (differences of s_d over T) would
+        show it (the compiled loop evaluates each instant exactly).
+        """
+        key = float(t)
         found = self._feedforwards.get(key) if cache else None
         if found is None:
             qd, kd = self.reference_derivatives(t)
@@ -359,6 +451,12 @@ class CoupledSampledDataController(IntegratorState, Controller):
         [t, t + T) for the measured state x; with one, x's velocities are not read when
         observing (they may be NaN) and the input is the one for [t + dT, t + (d+1)T).
 
+        The law is the compiled loop's kernel
+        (:func:`vsc.control._coupled_kernels.nb_coupled_law`), on the feedforward rows of
+        :func:`vsc.control.compute_feedforward` at t, t + T and t + 2T (the compiled loop
+        computes the same rows with its twin,
+        :func:`vsc.simulation._nb_control.nb_feedforward`).
+
         Raises:
             ShapeError: If ``x`` is not ``(6n,)``.
             NonFiniteError: If ``x`` has a NaN or infinite entry (a position, when
@@ -368,7 +466,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
         """
         estimator = self.estimator
         if estimator is None:
-            return self._law(t, self.checked_state(t, x))
+            return self._evaluate(t, self.checked_state(t, x))
         x = np.array(x, dtype=float)
         if estimator.observe:
             y = x[:5 * self.n].copy()
@@ -379,32 +477,23 @@ class CoupledSampledDataController(IntegratorState, Controller):
         t_law = float(t) + (estimator.delay * self.control_period if estimator.started
                             else 0.0)
         x_hat = estimator.estimate(t, x, self._feedforward(t)[0])
-        u = self._law(t_law, estimator.predict(t, x_hat))
+        u = self._evaluate(t_law, estimator.predict(t, x_hat))
         estimator.record(t, x_hat, u)
         return u
 
-    def _law(self, t: float, x: np.ndarray) -> np.ndarray:
-        """The law at the sample (t [s], x ``(6n,)`` checked): u ``(2n,)``; integrates."""
-        from vsc.control._sampled_data_kernels import nb_stiffness_loop
+    def _evaluate(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The law's kernel at the sample (t [s], x ``(6n,)`` checked): u ``(2n,)``."""
+        from vsc.control._coupled_kernels import nb_coupled_law
 
-        n, T = self.n, self.control_period
+        T = self.control_period
         _, ff0, qd0 = self._feedforward(t)
         _, ff1, qd1 = self._feedforward(t + T)
         _, ff2, _ = self._feedforward(t + 2 * T)
-        K, offset = self.scheduled_gains(t)
-        tau_bar = 0.5 * (ff0[4] + ff1[4])
-        off = offset @ ((ff1[4] - ff0[4]) / T)
-        e = np.concatenate([x[:n] - qd0[0], x[n:2 * n] - qd0[1] - off[:n],
-                            x[2 * n:3 * n] - ff0[0] - off[n:2 * n],
-                            x[3 * n:4 * n] - ff0[1] - off[2 * n:3 * n], self.integral])
-        u = np.empty(2 * n)
-        u[:n] = tau_bar + off[3 * n:] - K @ e
-        # anti-windup (conditional integration): a joint whose torque is beyond its limit
-        # (the actuator clips it) does not integrate its error this sample
-        free = np.abs(u[:n]) <= self.torque_max
-        self.integral += np.where(free, T * (x[:n] - qd0[0]), 0.0)
-        nb_stiffness_loop(self._stiffness_params, T, self._stiffness_coeffs, x, qd0, qd1,
-                          ff0, ff1, ff2, u)
+        schedule = self._schedule_at(float(t))
+        u = np.empty(2 * self.n)
+        if not nb_coupled_law(self._law(schedule), self._stiffness_params, float(t), x, qd0,
+                              qd1, ff0, ff1, ff2, self.integral, u):  # (not reached)
+            raise ParameterError("t", t, f"a time in the gain schedule {schedule.span} s")
         return u
 
     def describe(self) -> dict:

@@ -518,7 +518,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     if check_state is not None:
         check_state(x0, t0)
 
-    prepare_controller(controller, mode, control_period, t0, sensing, u_max)
+    prepare_controller(controller, mode, control_period, t0, sensing, u_max, t_final)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
@@ -643,13 +643,16 @@ def _actuation_meta(results: Results, limits: Any, sensing: Any) -> None:
 
 
 def prepare_controller(controller: Any, mode: str, control_period: float, t0: float,
-                       sensing: Any = None, u_max: Any = None) -> None:
+                       sensing: Any = None, u_max: Any = None,
+                       t_final: float | None = None) -> None:
     """Tell a controller the run's settings before its first sample (``prepare_run``).
 
     A controller with a design period or internal state has ``prepare_run(mode,
-    control_period, t0)``; one whose ``prepare_run`` also takes ``sensing`` and ``u_max``
-    (the run's :class:`~vsc.simulation.sensing.SensingSettings` and actuator limits
-    ``(2n,)``) gets them, so it can compensate the delay or observe what is not measured.
+    control_period, t0)``; each of ``t_final`` (the run's end [s]: the span a gain
+    schedule is designed over), ``sensing`` and ``u_max`` (the run's
+    :class:`~vsc.simulation.sensing.SensingSettings` and actuator limits ``(2n,)``: to
+    compensate the delay or observe what is not measured) that its ``prepare_run``
+    accepts by name is passed too.
 
     Raises:
         ParameterError: Named ``sensing.velocity``, for ``"none"`` with a controller that
@@ -670,11 +673,9 @@ def prepare_controller(controller: Any, mode: str, control_period: float, t0: fl
         names = inspect.signature(prepare).parameters
     except (TypeError, ValueError):  # pragma: no cover - builtins without a signature
         names = {}
-    if "sensing" in names:
-        prepare(mode=mode, control_period=control_period, t0=t0, sensing=sensing,
-                u_max=u_max)
-    else:
-        prepare(mode=mode, control_period=control_period, t0=t0)
+    extra = {"t_final": t_final, "sensing": sensing, "u_max": u_max}
+    prepare(mode=mode, control_period=control_period, t0=t0,
+            **{key: value for key, value in extra.items() if key in names})
 
 
 def _check_controller_model(plant: Any, controller: Any) -> None:
@@ -780,7 +781,7 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
         zeros = np.zeros(n)
         measured = np.empty(6 * n)
         instants = 0  # control instants so far
-        prepare_controller(controller, "sampled", period, t0, sensing, u_max)
+        prepare_controller(controller, "sampled", period, t0, sensing, u_max, t_final)
 
     def hold(t: float, state: np.ndarray) -> np.ndarray:
         return derivative(t, state, held[0])
