@@ -65,7 +65,7 @@ def test_estimation_error_decays_at_the_designed_rate(panda):
     q = random_pose(panda, rng)
     rate = 100.0
     c = setpoint(panda, q, k, observer_decay_rate=rate)
-    c.prepare_run("sampled", T, 0.0, SensingSettings(velocity="none"))
+    c.prepare_run("sampled", T, 0.0, sensing=SensingSettings(velocity="none"))
     estimator = c.estimator
     x = initial_state(panda, c.q_ref, c.k_ref)
     x[7:14] = 0.05 + 0.25 * rng.random(7)
@@ -171,12 +171,12 @@ def test_measurement_without_velocities_is_nan():
 def test_estimator_state_round_trip(two_link):
     """The analysis reads and sets the estimator's state; a setting survives a copy."""
     c = setpoint(two_link, [0.1, 0.2], [100.0, 100.0])
-    c.prepare_run("sampled", T, 0.0, SensingSettings(velocity="none", delay=2))
+    c.prepare_run("sampled", T, 0.0, sensing=SensingSettings(velocity="none", delay=2))
     assert isinstance(c.estimator, StateEstimator)
     state = np.arange(c.internal_state.size, dtype=float)
     c.internal_state = state
     np.testing.assert_array_equal(c.internal_state, state)
-    c.prepare_run("sampled", T, 0.0, None)
+    c.prepare_run("sampled", T, 0.0, sensing=None)
     assert c.estimator is None and c.internal_state.size == 2
     with pytest.raises(ParameterError, match="observer_substeps"):
         setpoint(two_link, [0.1, 0.2], [100.0, 100.0], observer_substeps=0)
