@@ -68,7 +68,7 @@ def one_sample_map(plant: Any, controller: Any, t: float, x: np.ndarray, w: np.n
         The state at t_j + T and the internal state (controller's, then the line's)
         after the sample.
     """
-    from vsc.simulation.integrators import rk4_advance
+    from vsc._rk4 import rk4_advance
 
     w = np.asarray(w, dtype=float)
     m = 2 * np.asarray(x).size // 6

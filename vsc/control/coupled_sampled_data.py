@@ -118,7 +118,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
             :data:`DEFAULT_OBSERVER_TRUST`).
         observer_substeps: RK4 steps of the observer's and the delay predictor's model
             per interval (default None: as a simulation of the model would take,
-            :func:`vsc.simulation.simulate.default_time_step` at the start's reference;
+            :func:`vsc._rk4.default_time_step` at the start's reference;
             the model must be integrated as accurately as the plant, or its error acts
             as a model error on the loop).
 
@@ -229,7 +229,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 u_max = np.concatenate([self.torque_max, np.full(self.n, np.inf)])
             substeps = self.observer_substeps
             if substeps is None:
-                from vsc.simulation.simulate import default_time_step
+                from vsc._rk4 import default_time_step
 
                 substeps = default_time_step(self.plant, self._feedforward(t0)[0],
                                              self.control_period)[1]

@@ -209,7 +209,7 @@ class StateEstimator:
     # ------------------------------------------------------------------ steps
     def advance(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """F: the model carried from (t [s], x) over one interval under the held u."""
-        from vsc.simulation.integrators import rk4_advance  # the simulation's RK4
+        from vsc._rk4 import rk4_advance  # the simulation's RK4
 
         derivative = self.plant.derivative
         return rk4_advance(lambda s, y: derivative(s, y, u), float(t), x,

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from vsc._rk4 import Derivative, rk4_advance
 from vsc.exceptions import ParameterError, SimulationDivergedError
 
 #: The adaptive methods of :func:`scipy.integrate.solve_ivp` that vsc accepts.
@@ -28,7 +29,6 @@ SCIPY_METHODS: tuple[str, ...] = ("RK45", "DOP853", "Radau", "LSODA")
 #: Every integrator name :func:`integrate` accepts.
 METHODS: tuple[str, ...] = ("rk4",) + SCIPY_METHODS
 
-Derivative = Callable[[float, np.ndarray], np.ndarray]
 SampleCallback = Callable[[int, float, np.ndarray], None]
 
 
@@ -75,62 +75,6 @@ def sample_grid(t0: float, t_final: float, dt: float) -> np.ndarray:
     count = math.floor(ratio)
     grid = t0 + dt * np.arange(count + 1, dtype=float)
     return np.append(grid, t_final)
-
-
-def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
-                bound: float | None = None) -> np.ndarray:
-    """Advance ``x`` by ``steps`` classical Runge–Kutta steps of size ``h``.
-
-    The times of the steps are ``t + i h`` (computed, not accumulated). After each step the
-    new state must be finite (and, if ``bound`` is given, satisfy ``max |x| <= bound``).
-
-    Args:
-        f: The derivative ``f(t, x) -> dx/dt``.
-        t: Start time in [s].
-        x: Start state, shape ``(m,)`` (not modified).
-        h: Step in [s].
-        steps: Number of steps, ``>= 1``.
-        bound: Optional bound on ``max |x|`` (state units).
-
-    Returns:
-        The state at ``t + steps * h``.
-
-    Raises:
-        SimulationDivergedError: With the last good time and state, if a step produces a
-            non-finite state or one beyond ``bound``, or ``f`` raises on a non-finite
-            intermediate stage.
-        Exception: Whatever ``f`` raises on finite stages propagates unchanged.
-    """
-    half = 0.5 * h
-    sixth = h / 6.0
-    for i in range(steps):
-        ti = t + i * h
-        k1 = k2 = k3 = None
-        try:
-            k1 = f(ti, x)
-            k2 = f(ti + half, x + half * k1)
-            k3 = f(ti + half, x + half * k2)
-            k4 = f(ti + h, x + h * k3)
-        except Exception as exc:
-            # An error on a non-finite intermediate stage is divergence, not a bug of f.
-            stages = [x] + [x + c * k for c, k in ((half, k1), (half, k2), (h, k3))
-                            if k is not None]
-            if any(not np.isfinite(z).all() for z in stages):
-                raise SimulationDivergedError(
-                    ti, x, f"RK4 step of {h:.3g} s from here reached a non-finite "
-                    f"intermediate stage ({type(exc).__name__}: {exc})") from exc
-            raise
-        x_new = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
-        if not math.isfinite(x_new.sum()):
-            raise SimulationDivergedError(
-                ti, x, f"RK4 step of {h:.3g} s from here gave a non-finite state "
-                "(unstable closed loop, or the step is too large for the fastest mode)")
-        if bound is not None and np.abs(x_new).max() > bound:
-            raise SimulationDivergedError(
-                ti, x, f"RK4 step of {h:.3g} s from here gave max |x| = "
-                f"{np.abs(x_new).max():.6g} > bound {bound:.6g}")
-        x = x_new
-    return x
 
 
 def integrate_rk4(f: Derivative, t0: float, x0: np.ndarray, t_final: float, dt: float,
