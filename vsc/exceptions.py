@@ -637,6 +637,70 @@ class ControlModeError(VscError, ValueError):
             f"mode='sampled' and control_period={self.design_period:g}")
 
 
+class _AliasData:
+    """The data of an aliasing period (:class:`SamplingAliasError`, :class:`SamplingAliasWarning`)."""
+
+    def _alias_text(self, controller: str, control_period: float, joint: str,
+                    stiffness: Sequence[float], frequency: Sequence[float], harmonic: int,
+                    working_periods: Sequence[tuple[float, float]]) -> tuple[str, str]:
+        from vsc.control.sampling import format_periods
+
+        self.controller = str(controller)
+        self.control_period = float(control_period)
+        self.joint = str(joint)
+        self.stiffness = tuple(float(v) for v in stiffness)
+        self.frequency = tuple(float(v) for v in frequency)
+        self.harmonic = int(harmonic)
+        self.working_periods = tuple((float(a), float(b)) for a, b in working_periods)
+        head = (f"{self.controller} at T = {self.control_period * 1e3:.4g} ms: joint "
+                f"{self.joint!r} at stiffness {self.stiffness[0]:.4g}..{self.stiffness[1]:.4g}"
+                f" N m/rad has its elastic mode at {self.frequency[0]:.4g}.."
+                f"{self.frequency[1]:.4g} rad/s, aliased onto the link modes "
+                f"(|ω T − 2π·{self.harmonic}| < π/3)")
+        return head, format_periods(self.working_periods)
+
+
+class SamplingAliasError(_AliasData, VscError, ValueError):
+    """A sampled-data design asked for at a period that aliases an elastic mode.
+
+    Raised before the run (:func:`vsc.control.sampling.check_sampling`): ωT is within
+    π/3 of 2πj for a motor–spring (or link–spring) mode the design's gains must move,
+    where the exact ZOH model is near its pathological point and the gains blow up.
+
+    Attributes:
+        controller: The controller's name.
+        control_period: T [s].
+        joint: The joint's name.
+        stiffness: (low, high) σ_d band that aliases [N m/rad].
+        frequency: (low, high) band of its mode there [rad/s].
+        harmonic: The alias index j (ωT ≈ 2πj).
+        working_periods: Intervals (lo, hi) of T [s] that keep every mode out of the margin.
+    """
+
+    def __init__(self, controller: str, control_period: float, joint: str,
+                 stiffness: Sequence[float], frequency: Sequence[float], harmonic: int,
+                 working_periods: Sequence[tuple[float, float]]):
+        head, periods = self._alias_text(controller, control_period, joint, stiffness,
+                                         frequency, harmonic, working_periods)
+        super().__init__(f"{head}: its ZOH design's gains blow up there; periods that work "
+                         f"for these references: {periods}")
+
+
+class SamplingAliasWarning(_AliasData, VscWarning):
+    """A continuous law held at a period that aliases an elastic mode (it still runs).
+
+    The attributes are those of :class:`SamplingAliasError`.
+    """
+
+    def __init__(self, controller: str, control_period: float, joint: str,
+                 stiffness: Sequence[float], frequency: Sequence[float], harmonic: int,
+                 working_periods: Sequence[tuple[float, float]]):
+        head, periods = self._alias_text(controller, control_period, joint, stiffness,
+                                         frequency, harmonic, working_periods)
+        super().__init__(f"{head}: the held continuous law may lose it; periods that keep "
+                         f"the modes out: {periods}")
+
+
 class SensingModeError(VscError, ValueError):
     """Sensing (quantised, noisy, estimated or delayed measurements) asked for outside sampled mode.
 

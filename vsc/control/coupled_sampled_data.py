@@ -93,6 +93,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
     """
 
     name = "sampled_data"
+    #: Designed on the exact ZOH model: checked before a run
+    #: (:func:`vsc.control.sampling.check_sampling`).
+    zoh_design = True
     #: Why ``backend="auto"`` runs this law in Python (recorded in meta).
     backend_note = BACKEND_NOTE
 
@@ -126,6 +129,13 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
         # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
         self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
+
+    @property
+    def tolerated_decay(self) -> float:
+        """α [1/s]: an aliased mode decaying faster by itself needs no gain (the DARE of
+        (e^{αT} Φ, e^{αT} Γ) only needs it stabilizable), so the pre-flight check does not
+        count it (:func:`vsc.control.sampling.check_sampling`)."""
+        return self.decay_rate
 
     # ------------------------------------------------------------------ state
     def prepare_run(self, mode: str, control_period: float, t0: float = 0.0) -> None:

@@ -166,6 +166,11 @@ class SampledDataController(IntegratorState, Controller):
     """
 
     name = "sampled_data_per_joint"
+    #: Designed on the exact ZOH model: refused at a period that aliases an elastic mode
+    #: (:func:`vsc.control.sampling.check_sampling`; pole placement moves every mode).
+    zoh_design = True
+    #: Modes it tolerates at an alias by their own decay: none (it places every pole).
+    tolerated_decay = None
 
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  link_poles: Sequence[float] = (-60.0, -90.0),

@@ -46,6 +46,7 @@ from vsc.exceptions import (
     TimeStepWarning,
     UnsupportedBackendError,
 )
+from vsc.control.sampling import check_sampling
 from vsc.model import check_compatible_models, describe_model
 from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
     RANGE_SLACK,
@@ -465,6 +466,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         StiffnessRangeError: If the stiffness reference leaves the device's range at some
             sample time (checked before the run), or the state leaves it.
         SensingModeError: If ``sensing`` is given in continuous mode.
+        SamplingAliasError: In sampled mode, if the controller is designed on the exact
+            ZOH model and the period aliases an elastic mode along its references
+            (:func:`vsc.control.sampling.check_sampling`, before the first law
+            evaluation); a continuous law held there gets a
+            :class:`~vsc.exceptions.SamplingAliasWarning` instead.
         ParameterError: If the sensing delay is as long as the run or longer
             (``sensing.delay``), or ``dt``/``substeps`` ask for more than
             :data:`MAX_STEPS_PER_INTERVAL` steps per interval or :data:`MAX_RK4_STEPS`
@@ -521,6 +527,9 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     prepare = getattr(controller, "prepare_run", None)
     if prepare is not None:  # controllers with a design period or internal state
         prepare(mode=mode, control_period=control_period, t0=t0)
+    # the pre-flight of the sampling: before the first law evaluation (a design at an
+    # aliasing period may fail there with a less telling error) and any integration
+    check_sampling(plant, controller, mode, control_period, t0, duration)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
