@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from vsc.control import CONTROLLERS, initial_state
+from vsc.exceptions import SamplingAliasError
 from vsc.model import perturbed_plant
 from vsc.references.analytic import Constant
 from vsc.scenario import load_scenario
@@ -108,7 +109,11 @@ def main() -> None:
     if args.duration:
         row["duration"] = args.duration
     start = time.perf_counter()
-    t, eq, ek = _run(row.pop("scenario"), args.controller, **row)
+    try:
+        t, eq, ek = _run(row.pop("scenario"), args.controller, **row)
+    except SamplingAliasError as exc:  # the pre-flight (e.g. period5ms, per-joint design)
+        print(f"{args.row} ({args.controller}): refused before the run: {exc}")
+        return
     wall = time.perf_counter() - start
     print(f"{args.row} ({args.controller}, {t[-1]:g} s, wall {wall:.0f} s): "
           f"max |q - q_d| = {eq.max():.2e} rad, max |k - k_d| = {ek.max():.2e} N m/rad")

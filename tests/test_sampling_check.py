@@ -9,13 +9,13 @@ controller is evaluated or anything is integrated or written; a period away from
 alias runs; a continuous law held there is warned about and runs.
 """
 
+import importlib
 import math
 import warnings
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from shared import direct_plant
 
 from vsc.__main__ import main
 from vsc.control import CoupledSampledDataController, MotorPDController, SampledDataController
@@ -30,8 +30,9 @@ from vsc.exceptions import SamplingAliasError, SamplingAliasWarning
 from vsc.model import VariableStiffnessArm, VsaParameters
 from vsc.references.analytic import Constant
 from vsc.simulation import simulate
-from vsc.simulation import simulate as simulate_module
 from vsc.stiffness import DirectStiffness
+
+simulate_module = importlib.import_module("vsc.simulation.simulate")
 
 B_TWO_LINK = 6.6e-5  # Table I motor inertia [kg m²]
 
@@ -51,7 +52,7 @@ class _OneJoint:
         self.inertia = mass * length ** 2 + 1e-4
 
 
-def one_joint_plant(mass=1.2, length=0.4, b=0.05, dm=0.3, dl=0.02):
+def one_joint_plant(mass=1.2, length=0.4, b=0.05, dm=0.05, dl=0.005):
     params = VsaParameters(motor_inertia=[b], motor_damping=[dm], link_damping=[dl],
                            stiffness_min=[10.0], stiffness_max=[2000.0])
     arm = _OneJoint(mass, length)
@@ -81,7 +82,7 @@ def test_one_joint_mode_matches_closed_form(sigma):
     """ω² = σ (1/m + 1/B) exactly (undamped); ω and ζω against the quartic's roots."""
     plant, m = one_joint_plant()
     modes = compute_elastic_modes(plant, [0.3], [sigma])
-    b, dm, dl = 0.05, 0.3, 0.02
+    b, dm, dl = 0.05, 0.05, 0.005
     assert modes.frequencies[0, 0] == pytest.approx(math.sqrt(sigma * (1 / m + 1 / b)),
                                                     rel=1e-12)
     # det[(m s² + d_l s + σ)(b s² + d_m s + σ) − σ²] = s (m b s³ + ... ): its complex pair
@@ -141,10 +142,12 @@ def test_report_band_and_periods(two_link):
     report = sampling_report(two_link, q_ref, k_ref, 0.0, 1.0, 5e-3)
     np.testing.assert_allclose(report.stiffness_band, [[60.0, 60.0], [100.0, 100.0]])
     w = report.frequency_band[:, 1]
-    assert w == pytest.approx(np.sqrt([60.0, 100.0]) / math.sqrt(B_TWO_LINK), rel=2e-3)
+    # light motors (B ≪ M_ii): the motor–spring mode √(σ/B), raised by the link's 1/M_ii
+    ratio = w / (np.sqrt([60.0, 100.0]) / math.sqrt(B_TWO_LINK))
+    assert np.all((ratio > 1.0) & (ratio < 1.01))
     assert report.aliased.tolist() == [False, True]  # 2π/(5 ms) = 1257 rad/s, σ = 100: 1231
     assert report.harmonic.tolist() == [0, 1]
-    for lo, hi in report.working_periods:
+    for lo, hi in [w_ for w_ in report.working_periods if w_[0] < 0.1]:
         for T in np.linspace(lo, min(hi, 0.1), 9)[1:]:
             phase = w * T
             j = np.maximum(np.rint(phase / (2 * math.pi)), 1)
@@ -178,7 +181,8 @@ def test_aliasing_period_refused_before_anything_runs(two_link, monkeypatch):
     assert err.stiffness == (100.0, 100.0)
     assert "\n" not in str(err)
     hi = err.working_periods[0][1]
-    assert hi < T and hi == pytest.approx((2 * math.pi - ALIAS_MARGIN) / err.frequency[1])
+    fastest = compute_elastic_modes(two_link, [0.3, 0.5], [100.0, 100.0]).frequencies.max()
+    assert hi < T and hi == pytest.approx((2 * math.pi - ALIAS_MARGIN) / fastest)
 
 
 def test_safe_period_accepted(two_link):

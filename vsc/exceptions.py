@@ -638,7 +638,7 @@ class ControlModeError(VscError, ValueError):
 
 
 class _AliasData:
-    """The data of an aliasing period (:class:`SamplingAliasError`, :class:`SamplingAliasWarning`)."""
+    """The data of an aliasing period (:class:`SamplingAliasError` and its warning)."""
 
     def _alias_text(self, controller: str, control_period: float, joint: str,
                     stiffness: Sequence[float], frequency: Sequence[float], harmonic: int,

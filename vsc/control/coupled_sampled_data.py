@@ -132,9 +132,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
     @property
     def tolerated_decay(self) -> float:
-        """α [1/s]: an aliased mode decaying faster by itself needs no gain (the DARE of
-        (e^{αT} Φ, e^{αT} Γ) only needs it stabilizable), so the pre-flight check does not
-        count it (:func:`vsc.control.sampling.check_sampling`)."""
+        """α [1/s]: the decay rate above which an aliased mode costs the design nothing.
+
+        The DARE of (e^{αT} Φ, e^{αT} Γ) only needs such a mode stabilizable, so the
+        pre-flight check does not count it (:func:`vsc.control.sampling.check_sampling`).
+        """
         return self.decay_rate
 
     # ------------------------------------------------------------------ state

@@ -339,14 +339,15 @@ def sampling_report(plant: Any, q_ref: Any, k_ref: Any, t0: float, duration: flo
 
 
 def check_sampling(plant: Any, controller: Any, mode: str, control_period: float,
-                   t0: float, duration: float) -> SamplingReport | None:
+                   t0: float, duration: float) -> Any:
     """The pre-flight of a sampled run (called by :func:`vsc.simulation.simulate`).
 
     A controller designed on the exact ZOH model (``zoh_design = True``: both sampled-data
-    designs) is refused at a period that aliases a mode it must move; a continuous law
-    held by the hold (``dynamic_fl``, ``static_fl``, ``motor_pd``, a user's law) gets a
-    :class:`~vsc.exceptions.SamplingAliasWarning` and runs: its gains are fixed, nothing
-    in it blows up at the alias, and whether the held loop survives is what a study like
+    designs) is refused at a period that aliases a mode it must move; for a continuous law
+    held by the hold (``dynamic_fl``, ``static_fl``, ``motor_pd``, a user's law) a
+    :class:`~vsc.exceptions.SamplingAliasWarning` is returned, which ``simulate`` emits
+    once its other checks passed, and the law runs: its gains are fixed, nothing in it
+    blows up at the alias, and whether the held loop survives is what a study like
     ``control_rate`` measures. Skipped outside sampled mode and for a controller without
     ``q_ref`` and ``k_ref`` references.
 
@@ -360,14 +361,13 @@ def check_sampling(plant: Any, controller: Any, mode: str, control_period: float
         duration: Run length [s].
 
     Returns:
-        The report, or None when skipped.
+        The :class:`~vsc.exceptions.SamplingAliasWarning` to emit, or None (no alias,
+        or skipped).
 
     Raises:
         SamplingAliasError: For a ZOH design at an aliasing period (the joint, the σ_d
             band that aliases and the periods that work).
     """
-    import warnings
-
     from vsc.exceptions import SamplingAliasError, SamplingAliasWarning
 
     q_ref, k_ref = getattr(controller, "q_ref", None), getattr(controller, "k_ref", None)
@@ -382,12 +382,11 @@ def check_sampling(plant: Any, controller: Any, mode: str, control_period: float
                              tolerated_decay=tolerated)
     i = report.first_aliased()
     if i is None:
-        return report
+        return None
     args = (getattr(controller, "name", type(controller).__name__), report.control_period,
             report.joint_names[i], tuple(report.aliased_stiffness[i]),
             tuple(report.aliased_frequency[i]), int(report.harmonic[i]),
             report.working_periods)
     if zoh:
         raise SamplingAliasError(*args)
-    warnings.warn(SamplingAliasWarning(*args), stacklevel=3)
-    return report
+    return SamplingAliasWarning(*args)

@@ -36,6 +36,7 @@ import numpy as np
 
 from vsc._validation import as_vector, check_simulate_arguments
 from vsc._version import __version__
+from vsc.control.sampling import check_sampling
 from vsc.exceptions import (
     InsufficientMemoryError,
     NonFiniteError,
@@ -46,7 +47,6 @@ from vsc.exceptions import (
     TimeStepWarning,
     UnsupportedBackendError,
 )
-from vsc.control.sampling import check_sampling
 from vsc.model import check_compatible_models, describe_model
 from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
     RANGE_SLACK,
@@ -529,7 +529,7 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         prepare(mode=mode, control_period=control_period, t0=t0)
     # the pre-flight of the sampling: before the first law evaluation (a design at an
     # aliasing period may fail there with a less telling error) and any integration
-    check_sampling(plant, controller, mode, control_period, t0, duration)
+    aliased = check_sampling(plant, controller, mode, control_period, t0, duration)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
@@ -572,6 +572,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                          sample_period=sample_period, control_period=control_period)
     if shortened is not None:  # after the checks: a step they refuse is an error, not this
         warnings.warn(shortened, stacklevel=2)
+    if aliased is not None:  # a held continuous law at an aliasing period: it still runs
+        warnings.warn(aliased, stacklevel=2)
 
     if compiled is not None:
         setup_time = time.perf_counter() - setup_start if first_compile else 0.0
