@@ -249,3 +249,31 @@ def test_cli_refusal_writes_nothing(tmp_path, capsys):
     line = [s for s in err.splitlines() if "SamplingAlias" in s or "aliased" in s]
     assert len(line) == 1 and "N m/rad" in line[0] and "T < 4.4" in line[0], err
     assert not out.exists()
+
+
+def test_stiffness_out_of_range_left_to_the_range_check(two_link):
+    """σ_d beyond the device's range is reported by the range check, not as an alias."""
+    from vsc.exceptions import StiffnessRangeError
+
+    T = alias_period(two_link, [0.3, 0.5], [100.0, 100.0])
+    c = per_joint(two_link, T, k=(100.0, 450.0))
+    x0 = initial_state(two_link, c.q_ref, Constant([100.0, 100.0]))
+    with pytest.raises(StiffnessRangeError):
+        simulate(two_link, c, 0.1, x0, mode="sampled", control_period=T)
+
+
+def test_sweep_row_of_a_refused_run_is_failed_with_the_message():
+    """A robustness-study run of the per-joint design moved to T = 5 ms is a failed row."""
+    from vsc.sweep import load_study
+    from vsc.sweep.runner import _tasks
+    from vsc.sweep.worker import execute_run
+
+    study = load_study("robustness")
+    task = next(t for t in _tasks(study, iter(study.runs()))
+                if t["scenario"]["controller"]["type"] == "sampled_data_per_joint")
+    task["scenario"]["simulation"].update(control_period=5e-3, sample_period=5e-3)
+    row = execute_run(task)
+    assert row["status"] == "failed" and row["diverged"]
+    assert row["error"].startswith("SamplingAliasError: sampled_data_per_joint at T = 5 ms")
+    assert "periods that work for these references: T < " in row["error"]
+    assert math.isnan(row["diverged_time"])

@@ -265,6 +265,18 @@ class SamplingReport:
         return format_periods(self.working_periods)
 
 
+def sample_times(t0: float, duration: float, samples: int | None = None) -> np.ndarray:
+    """The reference points [s] of the check: t0 .. t0 + duration, evenly spaced.
+
+    Default count: one every :data:`SAMPLE_SPACING` s, within [:data:`MIN_SAMPLES`,
+    :data:`MAX_SAMPLES`].
+    """
+    if samples is None:
+        samples = int(min(MAX_SAMPLES, max(MIN_SAMPLES,
+                                           math.ceil(float(duration) / SAMPLE_SPACING) + 1)))
+    return np.linspace(float(t0), float(t0) + float(duration), int(samples))
+
+
 def sampling_report(plant: Any, q_ref: Any, k_ref: Any, t0: float, duration: float,
                     control_period: float, tolerated_decay: float | None = None,
                     samples: int | None = None) -> SamplingReport:
@@ -297,15 +309,19 @@ def sampling_report(plant: Any, q_ref: Any, k_ref: Any, t0: float, duration: flo
     length = float(duration)
     if not (math.isfinite(length) and length > 0.0):
         raise ParameterError("duration", duration, "a finite duration > 0 [s]")
-    if samples is None:
-        samples = int(min(MAX_SAMPLES, max(MIN_SAMPLES, math.ceil(length / SAMPLE_SPACING)
-                                           + 1)))
-    if isinstance(samples, bool) or int(samples) != samples or samples < 2:
+    if samples is not None and (isinstance(samples, bool) or int(samples) != samples
+                                or samples < 2):
         raise ParameterError("samples", samples, "an integer >= 2")
-    n = int(plant.n)
-    times = np.linspace(float(t0), float(t0) + length, int(samples))
+    times = sample_times(t0, length, samples)
     q = grid_evaluator(q_ref, 0)(times)[:, 0, :]
     sigma = grid_evaluator(k_ref, 0)(times)[:, 0, :]
+    return _report(plant, q, sigma, T, tolerated_decay)
+
+
+def _report(plant: Any, q: np.ndarray, sigma: np.ndarray, T: float,
+            tolerated_decay: float | None) -> SamplingReport:
+    """:func:`sampling_report` from the sampled references q, σ_d ``(m, n)``."""
+    n = int(plant.n)
     modes = compute_elastic_modes(plant, q, sigma)
     w, s, d = modes.frequencies, modes.stiffness, modes.decay_rates
     counted = (np.ones_like(w, dtype=bool) if tolerated_decay is None
@@ -378,8 +394,21 @@ def check_sampling(plant: Any, controller: Any, mode: str, control_period: float
         return None
     zoh = bool(getattr(controller, "zoh_design", False))
     tolerated = getattr(controller, "tolerated_decay", None) if zoh else None
-    report = sampling_report(model, q_ref, k_ref, t0, duration, control_period,
-                             tolerated_decay=tolerated)
+    from vsc.simulation._reference_grid import grid_evaluator
+
+    bounds = getattr(model, "stiffness_bounds", None)
+    if bounds is None:
+        return None
+    times = sample_times(t0, duration)
+    count = times.size
+    q = grid_evaluator(q_ref, 0)(times)[:, 0, :]
+    sigma = grid_evaluator(k_ref, 0)(times)[:, 0, :]
+    n = int(model.n)
+    low, high = (np.broadcast_to(np.asarray(b, dtype=float), (n,)) for b in bounds())
+    if (q.shape != (count, n) or sigma.shape != (count, n) or not np.all(np.isfinite(q))
+            or not np.all((sigma >= low) & (sigma <= high) & (sigma > 0.0))):
+        return None  # the run's own checks report wrong shapes or σ_d out of range
+    report = _report(model, q, sigma, float(control_period), tolerated)
     i = report.first_aliased()
     if i is None:
         return None
