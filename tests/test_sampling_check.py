@@ -212,7 +212,10 @@ def test_lqr_design_tolerates_a_damped_alias(two_link):
 
 
 def test_lqr_design_refused_on_the_lightly_damped_panda(panda):
-    """On the Panda (ζω ≈ 0.1 1/s) the coupled design at an alias is refused."""
+    """On the Panda (ζω ≈ 0.1 1/s) the coupled design at an alias is refused.
+
+    Measured there (docs/robustness.md): its gains grow ×45 and the loop is unstable.
+    """
     q = [0.6, -0.3, 0.4, -1.8, 0.3, 1.9, 0.3]
     k = [1500.0] * 4 + [500.0] * 3
     T = alias_period(panda, q, k)
