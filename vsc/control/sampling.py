@@ -63,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from vsc.exceptions import ParameterError
+from vsc.exceptions import ParameterError, SamplingAliasWarning
 
 __all__ = ["ALIAS_MARGIN", "ElasticModes", "SamplingReport", "check_sampling",
            "compute_elastic_modes", "sampling_report"]
@@ -355,7 +355,7 @@ def _report(plant: Any, q: np.ndarray, sigma: np.ndarray, T: float,
 
 
 def check_sampling(plant: Any, controller: Any, mode: str, control_period: float,
-                   t0: float, duration: float) -> Any:
+                   t0: float, duration: float) -> SamplingAliasWarning | None:
     """The pre-flight of a sampled run (called by :func:`vsc.simulation.simulate`).
 
     A controller designed on the exact ZOH model (``zoh_design = True``: both sampled-data
@@ -384,7 +384,7 @@ def check_sampling(plant: Any, controller: Any, mode: str, control_period: float
         SamplingAliasError: For a ZOH design at an aliasing period (the joint, the σ_d
             band that aliases and the periods that work).
     """
-    from vsc.exceptions import SamplingAliasError, SamplingAliasWarning
+    from vsc.exceptions import SamplingAliasError
 
     q_ref, k_ref = getattr(controller, "q_ref", None), getattr(controller, "k_ref", None)
     if mode != "sampled" or q_ref is None or k_ref is None:
