@@ -637,14 +637,23 @@ class ControlModeError(VscError, ValueError):
             f"mode='sampled' and control_period={self.design_period:g}")
 
 
+def format_periods(windows: Sequence[tuple[float, float]], limit: int = 4) -> str:
+    """``"T < 4.48 ms or 10.9..12.1 ms"``: intervals (lo, hi) of periods [s], in [ms]."""
+    parts = []
+    for lo, hi in list(windows)[:limit]:
+        parts.append(f"T < {hi * 1e3:.3g} ms" if lo == 0.0
+                     else f"{lo * 1e3:.3g}..{hi * 1e3:.3g} ms")
+    if len(windows) > limit:
+        parts.append("...")
+    return " or ".join(parts) if parts else "none below the alias bands"
+
+
 class _AliasData:
     """The data of an aliasing period (:class:`SamplingAliasError` and its warning)."""
 
     def _alias_text(self, controller: str, control_period: float, joint: str,
                     stiffness: Sequence[float], frequency: Sequence[float], harmonic: int,
                     working_periods: Sequence[tuple[float, float]]) -> tuple[str, str]:
-        from vsc.control.sampling import format_periods
-
         self.controller = str(controller)
         self.control_period = float(control_period)
         self.joint = str(joint)

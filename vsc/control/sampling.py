@@ -58,12 +58,14 @@ alias: the discrete LQR with prescribed degree of stability α
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-from vsc.exceptions import ParameterError, SamplingAliasWarning
+from vsc.exceptions import ParameterError, SamplingAliasWarning, format_periods
 
 __all__ = ["ALIAS_MARGIN", "ElasticModes", "SamplingReport", "check_sampling",
            "compute_elastic_modes", "sampling_report"]
@@ -134,27 +136,31 @@ def compute_elastic_modes(plant: Any, q: np.ndarray, sigma: np.ndarray) -> Elast
     dm = c * np.broadcast_to(np.asarray(params.motor_damping, float), (n,))
     dl = np.broadcast_to(np.asarray(params.link_damping, float), (n,))
     m = q.shape[0]
+    model, data = plant.model, plant.model.createData()
+    M = np.empty((m, n, n))
+    for r in range(m):  # pin.crba fills the upper triangle (as RigidBodyDynamics.mass_matrix)
+        M[r] = pin.crba(model, data, np.ascontiguousarray(q[r]))
+    M = np.triu(M) + np.swapaxes(np.triu(M, 1), 1, 2)
+    Minv = np.linalg.inv(M)
+    Minv = 0.5 * (Minv + np.swapaxes(Minv, 1, 2))
+    root = np.sqrt(sigma)  # (m, n)
+    S = root[:, :, None] * (Minv + np.diag(inv_c)) * root[:, None, :]
+    w2, Y = np.linalg.eigh(S)  # Y[r, i, k]: joint i's component of mode k
+    energy = Y ** 2  # joint i's share of mode k's spring energy
+    F = root[:, :, None] * Y  # f = Σ δ = Σ^{1/2} y, one column per mode
+    a = Minv @ F
+    b = inv_c[None, :, None] * F
+    num = (np.einsum("rik,i,rik->rk", a, dl, a) + np.einsum("rik,i,rik->rk", b, dm, b))
+    den = np.einsum("rik,rik->rk", F, a) + np.einsum("rik,rik->rk", F, b)
+    rates = 0.5 * num / den
     freq = np.empty((m, n))
     decay = np.empty((m, n))
     share = np.empty((m, n))
     for r in range(m):
-        Minv = np.linalg.inv(plant.dynamics.mass_matrix(q[r]))
-        Minv = 0.5 * (Minv + Minv.T)
-        root = np.sqrt(sigma[r])
-        A = Minv + np.diag(inv_c)
-        S = root[:, None] * A * root[None, :]
-        w2, Y = np.linalg.eigh(S)
-        energy = Y ** 2  # (joint i, mode k): joint i's share of mode k's spring energy
-        joints, modes = linear_sum_assignment(-energy)
-        F = root[:, None] * Y  # f = Σ δ = Σ^{1/2} y, one column per mode
-        a = Minv @ F
-        b = inv_c[:, None] * F
-        num = np.einsum("ik,i,ik->k", a, dl, a) + np.einsum("ik,i,ik->k", b, dm, b)
-        den = np.einsum("ik,ik->k", F, a) + np.einsum("ik,ik->k", F, b)
-        rates = 0.5 * num / den
-        freq[r, joints] = np.sqrt(np.maximum(w2[modes], 0.0))
-        decay[r, joints] = rates[modes]
-        share[r, joints] = energy[joints, modes]
+        joints, modes = linear_sum_assignment(-energy[r])
+        freq[r, joints] = np.sqrt(np.maximum(w2[r, modes], 0.0))
+        decay[r, joints] = rates[r, modes]
+        share[r, joints] = energy[r, joints, modes]
     return ElasticModes(freq, decay, sigma.copy(), share)
 
 
@@ -190,17 +196,6 @@ def _working_periods(bands: list[tuple[float, float]]) -> tuple[tuple[float, flo
         windows = [(max(w0, a0), min(w1, a1)) for w0, w1 in windows for a0, a1 in allowed
                    if max(w0, a0) < min(w1, a1)]
     return tuple(windows)
-
-
-def format_periods(windows: tuple[tuple[float, float], ...], limit: int = 4) -> str:
-    """``"T < 4.48 ms or 10.9..12.1 ms"``: the periods that work, in [ms]."""
-    parts = []
-    for lo, hi in windows[:limit]:
-        parts.append(f"T < {hi * 1e3:.3g} ms" if lo == 0.0
-                     else f"{lo * 1e3:.3g}..{hi * 1e3:.3g} ms")
-    if len(windows) > limit:
-        parts.append("...")
-    return " or ".join(parts) if parts else "none below the alias bands"
 
 
 @dataclass(frozen=True)
@@ -265,6 +260,11 @@ class SamplingReport:
         return format_periods(self.working_periods)
 
 
+def _values(ref: Any, times: np.ndarray) -> np.ndarray:
+    """The reference's values ``(m, n)`` at the times (its own ``evaluate``)."""
+    return np.array([np.asarray(ref.evaluate(float(t), 0), dtype=float)[0] for t in times])
+
+
 def sample_times(t0: float, duration: float, samples: int | None = None) -> np.ndarray:
     """The reference points [s] of the check: t0 .. t0 + duration, evenly spaced.
 
@@ -301,8 +301,6 @@ def sampling_report(plant: Any, q_ref: Any, k_ref: Any, t0: float, duration: flo
     Raises:
         ParameterError: For a non-positive duration or period, or samples < 2.
     """
-    from vsc.simulation._reference_grid import grid_evaluator
-
     T = float(control_period)
     if not (math.isfinite(T) and T > 0.0):
         raise ParameterError("control_period", control_period, "a finite period > 0 [s]")
@@ -313,9 +311,7 @@ def sampling_report(plant: Any, q_ref: Any, k_ref: Any, t0: float, duration: flo
                                 or samples < 2):
         raise ParameterError("samples", samples, "an integer >= 2")
     times = sample_times(t0, length, samples)
-    q = grid_evaluator(q_ref, 0)(times)[:, 0, :]
-    sigma = grid_evaluator(k_ref, 0)(times)[:, 0, :]
-    return _report(plant, q, sigma, T, tolerated_decay)
+    return _report(plant, _values(q_ref, times), _values(k_ref, times), T, tolerated_decay)
 
 
 def _report(plant: Any, q: np.ndarray, sigma: np.ndarray, T: float,
@@ -355,7 +351,9 @@ def _report(plant: Any, q: np.ndarray, sigma: np.ndarray, T: float,
 
 
 def check_sampling(plant: Any, controller: Any, mode: str, control_period: float,
-                   t0: float, duration: float) -> SamplingAliasWarning | None:
+                   t0: float, duration: float,
+                   evaluate: Callable[[Any, np.ndarray], np.ndarray] | None = None
+                   ) -> SamplingAliasWarning | None:
     """The pre-flight of a sampled run (called by :func:`vsc.simulation.simulate`).
 
     A controller designed on the exact ZOH model (``zoh_design = True``: both sampled-data
@@ -375,6 +373,8 @@ def check_sampling(plant: Any, controller: Any, mode: str, control_period: float
         control_period: T [s].
         t0: Start [s].
         duration: Run length [s].
+        evaluate: ``(reference, times) -> values (m, n)`` (default: the reference's own
+            ``evaluate`` time by time; ``simulate`` passes its vectorized grid evaluator).
 
     Returns:
         The :class:`~vsc.exceptions.SamplingAliasWarning` to emit, or None (no alias,
@@ -390,19 +390,17 @@ def check_sampling(plant: Any, controller: Any, mode: str, control_period: float
     if mode != "sampled" or q_ref is None or k_ref is None:
         return None
     model = getattr(controller, "plant", None) or plant
-    if getattr(model, "dynamics", None) is None or getattr(model, "params", None) is None:
+    if getattr(model, "model", None) is None or getattr(model, "params", None) is None:
         return None
     zoh = bool(getattr(controller, "zoh_design", False))
     tolerated = getattr(controller, "tolerated_decay", None) if zoh else None
-    from vsc.simulation._reference_grid import grid_evaluator
-
     bounds = getattr(model, "stiffness_bounds", None)
     if bounds is None:
         return None
     times = sample_times(t0, duration)
     count = times.size
-    q = grid_evaluator(q_ref, 0)(times)[:, 0, :]
-    sigma = grid_evaluator(k_ref, 0)(times)[:, 0, :]
+    evaluate = evaluate or _values
+    q, sigma = evaluate(q_ref, times), evaluate(k_ref, times)
     n = int(model.n)
     low, high = (np.broadcast_to(np.asarray(b, dtype=float), (n,)) for b in bounds())
     if (q.shape != (count, n) or sigma.shape != (count, n) or not np.all(np.isfinite(q))

@@ -288,6 +288,11 @@ def _check_memory(n: int, duration: float, sample_period: float, mode: str,
             f"or log less often (a longer sample_period than {sample_period:g} s)")
 
 
+def _reference_values(ref: Any, times: np.ndarray) -> np.ndarray:
+    """A reference's values ``(m, n)`` at the times, vectorized (:func:`grid_evaluator`)."""
+    return grid_evaluator(ref, 0)(np.ascontiguousarray(times, dtype=float))[:, 0, :]
+
+
 def _check_stiffness_reference(plant: Any, controller: Any, t0: float, t_final: float,
                                sample_period: float) -> None:
     k_ref = getattr(controller, "k_ref", None)
@@ -529,7 +534,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         prepare(mode=mode, control_period=control_period, t0=t0)
     # the pre-flight of the sampling: before the first law evaluation (a design at an
     # aliasing period may fail there with a less telling error) and any integration
-    aliased = check_sampling(plant, controller, mode, control_period, t0, duration)
+    aliased = check_sampling(plant, controller, mode, control_period, t0, duration,
+                             evaluate=_reference_values)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
