@@ -129,6 +129,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
     """
 
     name = "sampled_data"
+    #: Designed on the exact ZOH model: checked before a run
+    #: (:func:`vsc.control.sampling.check_sampling`).
+    zoh_design = True
 
     def __init__(self, plant, q_ref, k_ref, control_period: float = 1e-3,
                  decay_rate: float = 30.0, weights: Sequence[float] = DEFAULT_WEIGHTS,
@@ -178,6 +181,15 @@ class CoupledSampledDataController(IntegratorState, Controller):
         # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
         self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
         self._stiffness_range = stiffness_range_arrays(plant)  # (k_low, k_high) of the law
+
+    @property
+    def tolerated_decay(self) -> float:
+        """α [1/s]: the decay rate above which an aliased mode costs the design nothing.
+
+        The DARE of (e^{αT} Φ, e^{αT} Γ) only needs such a mode stabilizable, so the
+        pre-flight check does not count it (:func:`vsc.control.sampling.check_sampling`).
+        """
+        return self.decay_rate
 
     # ------------------------------------------------------------------ state
     #: It estimates what it does not measure (``[sensing] velocity = "none"`` is allowed).

@@ -41,6 +41,7 @@ from vsc._rk4 import (  # noqa: F401 - re-exported: the step a plant needs, docu
 )
 from vsc._validation import as_vector, check_simulate_arguments
 from vsc._version import __version__
+from vsc.control.sampling import check_sampling
 from vsc.exceptions import (
     InsufficientMemoryError,
     NonFiniteError,
@@ -211,6 +212,11 @@ def _check_memory(n: int, duration: float, sample_period: float, mode: str,
             needed, limit, samples,
             f"shorten the duration (at most about {longest:.3g} s at this sample period) "
             f"or log less often (a longer sample_period than {sample_period:g} s)")
+
+
+def _reference_values(ref: Any, times: np.ndarray) -> np.ndarray:
+    """A reference's values ``(m, n)`` at the times, vectorized (:func:`grid_evaluator`)."""
+    return grid_evaluator(ref, 0)(np.ascontiguousarray(times, dtype=float))[:, 0, :]
 
 
 def _check_stiffness_reference(plant: Any, controller: Any, t0: float, t_final: float,
@@ -391,6 +397,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         StiffnessRangeError: If the stiffness reference leaves the device's range at some
             sample time (checked before the run), or the state leaves it.
         SensingModeError: If ``sensing`` is given in continuous mode.
+        SamplingAliasError: In sampled mode, if the controller is designed on the exact
+            ZOH model and the period aliases an elastic mode along its references
+            (:func:`vsc.control.sampling.check_sampling`, before the first law
+            evaluation); a continuous law held there gets a
+            :class:`~vsc.exceptions.SamplingAliasWarning` instead.
         ParameterError: If the sensing delay is as long as the run or longer
             (``sensing.delay``), or ``dt``/``substeps`` ask for more than
             :data:`MAX_STEPS_PER_INTERVAL` steps per interval or :data:`MAX_RK4_STEPS`
@@ -445,6 +456,10 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
         check_state(x0, t0)
 
     prepare_controller(controller, mode, control_period, t0, sensing, u_max, t_final)
+    # the pre-flight of the sampling: before the first law evaluation (a design at an
+    # aliasing period may fail there with a less telling error) and any integration
+    aliased = check_sampling(plant, controller, mode, control_period, t0, duration,
+                             evaluate=_reference_values)
 
     interval = sample_period if mode == "continuous" else control_period
     interval = min(interval, duration)
@@ -487,6 +502,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                          sample_period=sample_period, control_period=control_period)
     if shortened is not None:  # after the checks: a step they refuse is an error, not this
         warnings.warn(shortened, stacklevel=2)
+    if aliased is not None:  # a held continuous law at an aliasing period: it still runs
+        warnings.warn(aliased, stacklevel=2)
 
     if compiled is not None:
         setup_time = time.perf_counter() - setup_start if first_compile else 0.0
