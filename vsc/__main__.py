@@ -449,6 +449,29 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    """``vsc identify``: least squares of a run's link masses, motor inertia and damping."""
+    from vsc.identification import identify  # local: scipy's filters (start-up)
+
+    src = Path(args.results)
+    out = Path(args.out) if args.out else src.with_name(f"{src.stem}_plant.toml")
+    outputs = [out] + ([Path(args.vsa)] if args.vsa else [])
+    if args.vsa and Path(args.vsa).absolute() == out.absolute():
+        raise ParameterError("--vsa", args.vsa, "another file than --out")
+    results = Results.load(src)
+    for path in outputs:  # before the work: a file vsc may not replace is refused now
+        _check_output_file(path, args.force, [src])
+    result = identify(results, parameters=args.parameters, signals=args.signals,
+                      encoder_counts=args.encoder_counts, window=args.window, source=str(src))
+    _out(result.table())
+    result.write_plant_table(out, overwrite=args.force)
+    _out(f"wrote {out}")
+    if args.vsa:
+        result.write_vsa_file(args.vsa, overwrite=args.force)
+        _out(f"wrote {args.vsa}")
+    return 0
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``vsc sweep``: run a study on Dask (or only plot it); see :mod:`vsc.sweep.cli`."""
     from vsc.sweep.cli import sweep_command  # local: dask, pyarrow (start-up)
@@ -605,6 +628,35 @@ def get_argument_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("identify", help="estimate link masses, motor inertia and damping "
+                       "from a run (batch least squares)",
+                       description="Identify the link-mass factors, link damping, motor "
+                       "inertia and motor damping of a run's arm from its results.npz (batch "
+                       "least squares of the integrated link and motor equations, with "
+                       "Pinocchio's regressors; see docs/adaptive.md). Prints each parameter "
+                       "with its standard error and the regressor's condition number, warns "
+                       "about parameters the motion does not excite, and writes the factors "
+                       "as a scenario's [plant] table.")
+    p.add_argument("results", metavar="RUN.npz", help="a results file of `vsc simulate`")
+    p.add_argument("--out", metavar="FILE",
+                   help="the [plant] table to write (default: RUN_plant.toml beside RUN.npz)")
+    p.add_argument("--vsa", metavar="FILE",
+                   help="also write a .vsa.toml file with the identified motor inertia, "
+                        "motor damping and link damping")
+    p.add_argument("--force", action="store_true",
+                   help="replace files an earlier vsc identify wrote")
+    p.add_argument("--parameters", metavar="LIST",
+                   help="comma-separated groups to estimate (default: all): link_mass, "
+                        "link_damping, motor_inertia, motor_damping")
+    p.add_argument("--signals", choices=("auto", "state", "encoders"), default="auto",
+                   help="what to read: the logged states, or encoder positions only "
+                        "(default auto: encoders when the run had [sensing] encoder_counts)")
+    p.add_argument("--encoder-counts", type=int, metavar="COUNTS",
+                   help="quantise q and theta with this many counts per revolution")
+    p.add_argument("--window", type=float, default=0.05, metavar="SECONDS",
+                   help="window of the integrated equations [s] (default 0.05)")
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("sweep", help="run a study of many runs on Dask (see docs/studies.md)",
                        description="Run every run of a study file (or a bundled study) on a "

@@ -717,3 +717,31 @@ class ClusterError(VscError, ConnectionError):
 
 class StudyOutputWarning(VscWarning):
     """Something read from a study output was set aside: a duplicate row, a corrupt part."""
+
+
+class IdentificationError(VscError, ValueError):
+    """A run from which :func:`vsc.identify` cannot estimate parameters.
+
+    Attributes:
+        path: The results file (or ``"<results>"`` in memory).
+        reason: What is missing or wrong, and what would do.
+    """
+
+    def __init__(self, path: Any, reason: str):
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"cannot identify from {self.path}: {reason}")
+
+
+class ExcitationWarning(VscWarning):
+    """A parameter the run's motion does not excite: it is not (or poorly) determined.
+
+    Attributes:
+        parameters: The names of the parameters concerned.
+        reason: Why (no effect on the measured torques, or a large standard error).
+    """
+
+    def __init__(self, parameters: Sequence[str], reason: str):
+        self.parameters = list(parameters)
+        self.reason = reason
+        super().__init__(f"{', '.join(self.parameters)}: {reason}")

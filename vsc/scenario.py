@@ -684,6 +684,43 @@ class Scenario:
                 e.g. :class:`~vsc.exceptions.RobotNotFoundError`, is chained).
         """
         check = self._check()
+        plant, params = self._nominal_plant(check)
+        n = plant.n
+
+        q_ref = self._build_reference(check, self.q_reference, "references.q", n)
+        k_ref = (self._build_reference(check, self.k_reference, "references.k", n)
+                 if self.k_reference is not None else None)
+        options = {**self.simulation, **self.actuation}
+        if options.pop("time_scaling", False):
+            q_ref, k_ref, options["duration"] = self._time_scaled(plant, q_ref, k_ref, options)
+        controller = self._build_controller(check, plant, q_ref, k_ref, n)
+        if self.plant:
+            try:
+                plant = perturbed_plant(plant, **self.plant)
+            except VscError as exc:
+                name = getattr(exc, "name", None)
+                key = f"plant.{name}" if name in self.plant else "plant"
+                raise check.error(key, _message(exc)) from exc
+            params = plant.params
+        x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
+        if self.sensing:
+            options["sensing"] = dict(self.sensing)
+        return plant, controller, x0, options
+
+    def build_plant(self) -> Any:
+        """The arm the controller is designed on: ``[robot]`` and ``[stiffness]``, no ``[plant]``.
+
+        Returns:
+            The nominal :class:`vsc.model.VariableStiffnessArm` (what ``build()`` gives the
+            controller as its model).
+
+        Raises:
+            ScenarioError: If the robot, VSA file or stiffness model cannot be made.
+        """
+        return self._nominal_plant(self._check())[0]
+
+    def _nominal_plant(self, check: _Checker) -> tuple[Any, Any]:
+        """The nominal plant and its VSA parameters (see :meth:`build_plant`)."""
         try:
             arm = load_arm(self.robot, lock=list(self.lock) if self.lock is not None else None,
                            allow_external_meshes=self.allow_external_meshes)
@@ -726,25 +763,7 @@ class Scenario:
         except VscError as exc:
             raise check.error("stiffness", _message(exc)) from exc
 
-        q_ref = self._build_reference(check, self.q_reference, "references.q", n)
-        k_ref = (self._build_reference(check, self.k_reference, "references.k", n)
-                 if self.k_reference is not None else None)
-        options = {**self.simulation, **self.actuation}
-        if options.pop("time_scaling", False):
-            q_ref, k_ref, options["duration"] = self._time_scaled(plant, q_ref, k_ref, options)
-        controller = self._build_controller(check, plant, q_ref, k_ref, n)
-        if self.plant:
-            try:
-                plant = perturbed_plant(plant, **self.plant)
-            except VscError as exc:
-                name = getattr(exc, "name", None)
-                key = f"plant.{name}" if name in self.plant else "plant"
-                raise check.error(key, _message(exc)) from exc
-            params = plant.params
-        x0 = self._build_initial(check, plant, q_ref, k_ref, params, n)
-        if self.sensing:
-            options["sensing"] = dict(self.sensing)
-        return plant, controller, x0, options
+        return plant, params
 
     def _time_scaled(self, plant: Any, q_ref: Any, k_ref: Any,
                      options: dict[str, Any]) -> tuple[Any, Any, float]:

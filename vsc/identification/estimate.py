@@ -1,0 +1,523 @@
+"""Batch least squares of a run's link-mass factors, link damping, motor inertia and damping.
+
+The run's two equations, integrated over windows [a, b] of the samples (no accelerations):
+
+    link j:   Σ_i λ_i (ΔP_ji − ∫ F_ji dt) + D_l,j Δq_j = −∫ φ_j dt − b_a,j Δq̇_j
+    motor j:  c B_j Δθ̇_j + c D_m,j Δθ_j = ∫ τ_j dt + ∫ φ_j dt
+
+with P_ji, F_ji link i's columns of the momentum form at its nominal inertial parameters
+(:func:`vsc.identification.regressor.link_factor_columns`: the momentum M q̇ and
+∂T/∂q − g), φ the spring torque of the device model at the measured q, θ, s, b_a
+Pinocchio's armature (known) and c the stiffness model's inertia factor. λ_i scales link
+i's mass and whole inertia together (a ``[plant] link_mass`` factor). Every unknown
+enters linearly; the few that enter the quadrature of ∫ φ (θ̈ and θ⃛ at the ends of each
+interval, from the motor equation) are updated by a fixed-point iteration that
+contracts by about (ω h)²/100 per pass (ω the motor–spring mode).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsc.exceptions import ExcitationWarning, IdentificationError, ParameterError
+from vsc.identification.quadrature import cumulative, hermite_increments
+from vsc.identification.regressor import link_factor_columns
+from vsc.identification.signals import SMOOTHING_HALF_WIDTH, Signals, run_signals
+from vsc.identification.spring import spring_torque_derivatives
+
+__all__ = ["PARAMETER_GROUPS", "Identification", "ParameterEstimate", "identify",
+           "nominal_plant_of"]
+
+#: The parameters :func:`identify` estimates, one per joint (link) each.
+PARAMETER_GROUPS: tuple[str, ...] = ("link_mass", "link_damping", "motor_inertia",
+                                     "motor_damping")
+
+_UNITS = {"link_mass": "x nominal", "link_damping": "N m s/rad",
+          "motor_inertia": "kg m^2", "motor_damping": "N m s/rad"}
+
+#: Window length of the integrated equations [s].
+DEFAULT_WINDOW: float = 0.05
+
+#: A parameter whose nominal effect on its equations is below this fraction of the
+#: measured torque impulses is not excited (it is left at its nominal value).
+EXCITATION_THRESHOLD: float = 1e-7
+
+#: Relative standard error above which a parameter is reported as poorly excited.
+POOR_EXCITATION: float = 0.1
+
+#: Passes of the fixed-point iteration on the motor parameters (state signals).
+ITERATIONS: int = 8
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    """One identified parameter.
+
+    Attributes:
+        group: One of :data:`PARAMETER_GROUPS`.
+        joint: The joint's (link's) index in q order.
+        name: ``"group[joint name]"``.
+        value: The estimate (a factor for ``link_mass``; NaN if not excited).
+        std_error: Its standard error (NaN if not excited).
+        nominal: The nominal model's value (1 for ``link_mass``).
+        unit: The unit of ``value``.
+        excited: Whether the motion determines it.
+    """
+
+    group: str
+    joint: int
+    name: str
+    value: float
+    std_error: float
+    nominal: float
+    unit: str
+    excited: bool
+
+    @property
+    def factor(self) -> float:
+        """``value / nominal``: the ``[plant]`` factor (1 when not excited)."""
+        if not self.excited or not math.isfinite(self.value) or self.nominal == 0.0:
+            return 1.0
+        return self.value / self.nominal
+
+
+@dataclass(eq=False)
+class Identification:
+    """What :func:`identify` found.
+
+    Attributes:
+        parameters: The estimates, group by group, joint by joint.
+        condition_number: Of the weighted regressor with unit-norm columns.
+        signals: ``"state"`` or ``"encoders"``.
+        quantum: The encoder quantum [rad] (0 for state signals).
+        samples: Samples used; ``windows`` the windows of ``window`` [s] each.
+        window: Window length [s].
+        hermite_degree: Degree of the Hermite rule of the integrals.
+        residual_rms: RMS residual of each equation block (``"link j"``, ``"motor j"``) in
+            [N m s].
+        source: The results file, if read from one.
+        joint_names: The joints in q order.
+        nominal_params: The nominal VSA parameters (a dict of ``.vsa.toml`` keys).
+    """
+
+    parameters: list[ParameterEstimate]
+    condition_number: float
+    signals: str
+    quantum: float
+    samples: int
+    windows: int
+    window: float
+    hermite_degree: int
+    residual_rms: dict[str, float]
+    joint_names: tuple[str, ...]
+    nominal_params: dict[str, Any] = field(default_factory=dict)
+    source: str | None = None
+
+    def __getitem__(self, name: str) -> ParameterEstimate:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise KeyError(f"{name!r}: the parameters are {[p.name for p in self.parameters]}")
+
+    def group(self, group: str) -> list[ParameterEstimate]:
+        """The estimates of one group, joint by joint."""
+        return [p for p in self.parameters if p.group == group]
+
+    def factors(self) -> dict[str, list[float]]:
+        """``{group: [factor per joint]}`` of the estimated groups (1 where not excited)."""
+        out: dict[str, list[float]] = {}
+        for group in PARAMETER_GROUPS:
+            items = self.group(group)
+            if items:
+                out[group] = [p.factor for p in items]
+        return out
+
+    def table(self) -> str:
+        """The estimates as a text table, with the condition number."""
+        where = f" from {self.source}" if self.source else ""
+        quantum = (f", encoders of {2 * math.pi / self.quantum:.0f} counts/rev"
+                   if self.quantum else "")
+        lines = [f"identified{where}: {self.signals} signals{quantum}, {self.samples} samples,"
+                 f" {self.windows} windows of {self.window:g} s, Hermite rule of degree "
+                 f"{self.hermite_degree}",
+                 f"{'parameter':<28}{'estimate':>16}{'std. error':>12}{'nominal':>13}"
+                 f"{'factor':>13}  unit"]
+        for p in self.parameters:
+            if p.excited:
+                lines.append(f"{p.name:<28}{p.value:>16.9g}{p.std_error:>12.2g}"
+                             f"{p.nominal:>13.6g}{p.factor:>13.9g}  {p.unit}")
+            else:
+                lines.append(f"{p.name:<28}{'not excited':>16}{'':>12}{p.nominal:>13.6g}"
+                             f"{'(1)':>13}  {p.unit}")
+        lines.append(f"condition number of the regressor (unit columns): "
+                     f"{self.condition_number:.3g}")
+        return "\n".join(lines)
+
+    def plant_toml(self) -> str:
+        """A ``[plant]`` table of the factors, as TOML text a scenario can use."""
+        from vsc._io import MARK
+        from vsc._version import __version__
+
+        lines = [f"# {MARK} written by vsc identify (vsc {__version__})"
+                 + (f" from {self.source}" if self.source else ""),
+                 "# Factors of the run's nominal model (its controller's model) that the run's",
+                 "# motion identified: use it as a scenario's [plant] table. A factor the",
+                 "# motion did not excite is 1 (the nominal value).", "[plant]"]
+        for group, values in self.factors().items():
+            lines.append(f"{group} = [{', '.join(repr(float(v)) for v in values)}]")
+            poor = [p.name for p in self.group(group) if not p.excited]
+            if poor:
+                lines[-1] += f"  # not excited: {', '.join(poor)}"
+        return "\n".join(lines) + "\n"
+
+    def vsa_toml(self) -> str:
+        """A ``.vsa.toml`` file with the identified motor and link constants."""
+        from vsc._io import MARK
+        from vsc._version import __version__
+
+        nominal = dict(self.nominal_params)
+        values = {key: list(np.broadcast_to(np.asarray(nominal[key], dtype=float),
+                                            (len(self.joint_names),)))
+                  for key in ("motor_inertia", "motor_damping", "link_damping")}
+        for group in ("motor_inertia", "motor_damping", "link_damping"):
+            for p in self.group(group):
+                if p.excited:
+                    values[group][p.joint] = p.value
+        lines = [f"# {MARK} written by vsc identify (vsc {__version__})"
+                 + (f" from {self.source}" if self.source else ""),
+                 "# The run's nominal VSA parameters with the identified motor inertia, motor",
+                 "# damping and link damping (those the motion did not excite are nominal).",
+                 f"source = {_toml_string('identified by vsc identify' + (' from ' + self.source if self.source else ''))}"]
+        for key in ("motor_inertia", "motor_damping", "link_damping"):
+            lines.append(f"{key} = [{', '.join(repr(float(v)) for v in values[key])}]")
+        for key in ("stiffness_min", "stiffness_max", "stiffness_nominal", "torque_max",
+                    "stiffness_input_max"):
+            value = nominal.get(key)
+            if value is None:
+                continue
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            if np.all(np.isfinite(arr)):
+                lines.append(f"{key} = [{', '.join(repr(float(v)) for v in arr)}]")
+        return "\n".join(lines) + "\n"
+
+    def write_plant_table(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write :meth:`plant_toml` to ``path`` atomically.
+
+        Raises:
+            OutputExistsError: If ``path`` exists and ``overwrite`` is false.
+            OutputLocationError: If its folder does not exist or cannot be written.
+        """
+        from vsc._io import write_atomic
+
+        return write_atomic(path, self.plant_toml().encode("utf-8"), overwrite=overwrite)
+
+    def write_vsa_file(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write :meth:`vsa_toml` to ``path`` atomically (same errors as above)."""
+        from vsc._io import write_atomic
+
+        return write_atomic(path, self.vsa_toml().encode("utf-8"), overwrite=overwrite)
+
+
+def _toml_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def nominal_plant_of(results: Any, where: str = "<results>") -> Any:
+    """The nominal (controller's) plant of a run made by a scenario.
+
+    Raises:
+        IdentificationError: If the run has no scenario in its metadata.
+    """
+    from vsc.exceptions import VscError
+    from vsc.scenario import Scenario
+
+    meta = results.meta if isinstance(results.meta, dict) else {}
+    scenario = meta.get("scenario")
+    if not isinstance(scenario, dict) or not isinstance(scenario.get("data"), dict):
+        raise IdentificationError(where, "its metadata has no scenario (a run of `vsc "
+                                  "simulate` or run_scenario has one): pass the nominal "
+                                  "plant from Python, vsc.identify(results, plant=...)")
+    try:
+        return Scenario.from_dict(scenario["data"], path=scenario.get("path")).build_plant()
+    except VscError as exc:
+        raise IdentificationError(where, f"its scenario cannot be rebuilt: {exc}") from exc
+
+
+def _selected(parameters: Any) -> tuple[str, ...]:
+    if parameters is None:
+        return PARAMETER_GROUPS
+    if isinstance(parameters, str):
+        parameters = [p.strip() for p in parameters.split(",") if p.strip()]
+    chosen = tuple(parameters)
+    bad = [p for p in chosen if p not in PARAMETER_GROUPS]
+    if bad or not chosen:
+        raise ParameterError("parameters", list(chosen),
+                             f"a non-empty subset of {list(PARAMETER_GROUPS)}")
+    return tuple(g for g in PARAMETER_GROUPS if g in chosen)
+
+
+def _input_integral(sig: Signals, values: np.ndarray, order: int) -> np.ndarray:
+    """∫ of τ or u_k from the first sample: exact for a held input, else Hermite."""
+    if sig.held:
+        return cumulative(sig.h * values[:-1])
+    d = sig.derivatives(values, order - 1)
+    return cumulative(hermite_increments(sig.h, [x[:-1] for x in d], [x[1:] for x in d]))
+
+
+def _stiffness_accelerations(stiffness: Any, sig: Signals) -> tuple[np.ndarray, np.ndarray]:
+    """s̈ at the start and at the end of each interval (one-sided for a held u_k)."""
+    count, n = sig.q.shape
+    beta = np.empty((count, n))
+    gamma = np.empty((count, n))
+    for k in range(count):
+        beta[k], gamma[k] = stiffness.dynamics(sig.q[k], sig.theta[k], sig.s[k], sig.ds[k])
+    u = sig.u_k
+    start = beta[:-1] + gamma[:-1] * u[:-1]
+    end = beta[1:] + gamma[1:] * (u[:-1] if sig.held else u[1:])
+    return start, end
+
+
+def identify(results: Any, parameters: Any = None, plant: Any = None, signals: str = "auto",
+             encoder_counts: int | None = None, window: float = DEFAULT_WINDOW,
+             half_width: int = SMOOTHING_HALF_WIDTH,
+             source: str | None = None) -> Identification:
+    """Identify a run's link-mass factors, link damping, motor inertia and motor damping.
+
+    Batch least squares of the integrated link and motor equations (module docstring)
+    over windows of ``window`` seconds, weighted by the residual of each equation, with
+    standard errors from the weighted residuals. On ``"state"`` signals every interval's
+    integral uses the degree-7 Hermite rule (exact one-sided derivatives of φ from the
+    state and the motor equation; q̈, q⃛ and those of the link columns by central
+    differences); on ``"encoders"`` signals the degree-3 rule on smoothed positions.
+
+    Args:
+        results: A :class:`vsc.simulation.Results` or the path of a results file.
+        parameters: The groups to estimate (a subset of :data:`PARAMETER_GROUPS`, or a
+            comma-separated string); the others are held at their nominal values.
+        plant: The nominal plant (default: rebuilt from the run's scenario).
+        signals: ``"auto"``, ``"state"`` or ``"encoders"`` (see
+            :func:`vsc.identification.signals.run_signals`).
+        encoder_counts: Quantise with this many counts per revolution (default: the
+            run's ``[sensing] encoder_counts``).
+        window: Window length [s], at least two samples.
+        half_width: Half-width of the encoders' smoothing filter [samples].
+        source: The name of the run's file, for messages and the written files (default:
+            the path, when ``results`` is one).
+
+    Returns:
+        The :class:`Identification`.
+
+    Raises:
+        IdentificationError: If the run cannot be identified (no scenario and no
+            ``plant``, too short, uneven samples, an input not known between samples).
+        ResultsFormatError: If ``results`` is a path to a file that is not a results file.
+        ParameterError: If ``parameters``, ``signals`` or ``window`` is invalid.
+
+    Warns:
+        ExcitationWarning: For the parameters the motion does not excite (left nominal)
+            or determines poorly (relative standard error above 10 %).
+    """
+    from vsc.simulation import Results
+
+    if isinstance(results, (str, Path)):
+        source = str(results) if source is None else source
+        results = Results.load(results)
+    where = source or "<results>"
+    groups = _selected(parameters)
+    if plant is None:
+        plant = nominal_plant_of(results, where)
+    if int(plant.n) != results.n:
+        raise IdentificationError(where, f"the run has {results.n} joints and the plant "
+                                  f"{plant.n}")
+    sig = run_signals(results, signals, encoder_counts, half_width, where)
+    if isinstance(window, bool) or not (isinstance(window, (int, float)) and window > 0):
+        raise ParameterError("window", window, "a duration > 0 [s]")
+    step = max(1, int(round(window / sig.h)))
+    count, n = sig.q.shape
+    edges = np.arange(0, count, step)
+    if edges.size < 2:
+        raise IdentificationError(where, f"it lasts {sig.t[-1] - sig.t[0]:g} s: fewer than "
+                                  f"two windows of {window:g} s")
+    a, b = edges[:-1], edges[1:]
+
+    model = plant.model
+    stiffness = plant.stiffness
+    c = float(stiffness.inertia_factor)
+    params = plant.params
+    nominal = {"link_mass": np.ones(n), "link_damping": np.asarray(params.link_damping, float),
+               "motor_inertia": c * np.asarray(params.motor_inertia, float),
+               "motor_damping": c * np.asarray(params.motor_damping, float)}
+    armature = np.asarray(model.armature, dtype=float)
+    order = 4 if sig.source == "state" else 2
+    h = sig.h
+
+    p_cols, f_cols = link_factor_columns(model, sig.q, sig.dq)
+    f_d = sig.derivatives(f_cols, order - 1)
+    int_f = cumulative(hermite_increments(h, [x[:-1] for x in f_d], [x[1:] for x in f_d]))
+    int_tau = _input_integral(sig, sig.tau, order)
+    delta = sig.q - sig.theta
+    ddelta = sig.dq - sig.dtheta
+    phi, dphi = spring_torque_derivatives(stiffness, [delta, ddelta], [sig.s, sig.ds])
+    if order > 2:
+        _, ddq, d3q = sig.derivatives(sig.dq, 2)
+        s2_start, s2_end = _stiffness_accelerations(stiffness, sig)
+        s3 = (s2_end - s2_start) / h if sig.held else \
+            np.gradient(np.vstack([s2_start, s2_end[-1:]]), h, axis=0)[:-1]
+        tau_start = sig.tau[:-1]
+        tau_end = sig.tau[:-1] if sig.held else sig.tau[1:]
+
+    columns = [(g, j) for g in groups for j in range(n)]
+    index = {col: i for i, col in enumerate(columns)}
+    cB, cDm = nominal["motor_inertia"].copy(), nominal["motor_damping"].copy()
+    passes = ITERATIONS if order > 2 and ("motor_inertia" in groups
+                                          or "motor_damping" in groups) else 1
+    for _ in range(passes):
+        if order > 2:
+            sides = []
+            for sl, tau_side, s2 in ((slice(0, -1), tau_start, s2_start),
+                                     (slice(1, None), tau_end, s2_end)):
+                th2 = (tau_side + phi[sl] - cDm * sig.dtheta[sl]) / cB
+                th3 = (dphi[sl] - cDm * th2) / cB
+                d_side = [delta[sl], ddelta[sl], ddq[sl] - th2, d3q[sl] - th3]
+                s_side = [sig.s[sl], sig.ds[sl], s2, s3]
+                sides.append(spring_torque_derivatives(stiffness, d_side, s_side))
+            int_phi = cumulative(hermite_increments(h, sides[0], sides[1]))
+        else:
+            int_phi = cumulative(hermite_increments(h, [phi[:-1], dphi[:-1]],
+                                                    [phi[1:], dphi[1:]]))
+        blocks, rhs, names = [], [], []
+        for j in range(n):
+            link = np.zeros((a.size, len(columns)))
+            y = -(int_phi[b, j] - int_phi[a, j]) - armature[j] * (sig.dq[b, j] - sig.dq[a, j])
+            mass = (p_cols[b, j, :] - p_cols[a, j, :]) - (int_f[b, j, :] - int_f[a, j, :])
+            for i in range(mass.shape[1]):
+                if ("link_mass", i) in index:
+                    link[:, index[("link_mass", i)]] = mass[:, i]
+                else:
+                    y = y - mass[:, i]
+            dq_win = sig.q[b, j] - sig.q[a, j]
+            if ("link_damping", j) in index:
+                link[:, index[("link_damping", j)]] = dq_win
+            else:
+                y = y - nominal["link_damping"][j] * dq_win
+            blocks.append(link)
+            rhs.append(y)
+            names.append(f"link {j + 1}")
+            motor = np.zeros((a.size, len(columns)))
+            y = (int_tau[b, j] - int_tau[a, j]) + (int_phi[b, j] - int_phi[a, j])
+            for group, values in (("motor_inertia", sig.dtheta), ("motor_damping", sig.theta)):
+                win = values[b, j] - values[a, j]
+                if (group, j) in index:
+                    motor[:, index[(group, j)]] = win
+                else:
+                    y = y - (cB if group == "motor_inertia" else cDm)[j] * win
+            blocks.append(motor)
+            rhs.append(y)
+            names.append(f"motor {j + 1}")
+        solution = _weighted_least_squares(blocks, rhs, columns, nominal)
+        x = solution["x"]
+        new_cB, new_cDm = cB.copy(), cDm.copy()
+        for j in range(n):
+            for group, target in (("motor_inertia", new_cB), ("motor_damping", new_cDm)):
+                col = index.get((group, j))
+                if col is not None and solution["excited"][col] and np.isfinite(x[col]):
+                    target[j] = x[col]
+        if np.any(new_cB <= 0.0) or np.any(new_cDm < 0.0):
+            break  # no physical correction from this estimate: keep the last one
+        cB, cDm = new_cB, new_cDm
+
+    names_j = tuple(plant.joint_names)
+    estimates = []
+    for i, (group, j) in enumerate(columns):
+        scale = c if group in ("motor_inertia", "motor_damping") else 1.0
+        excited = bool(solution["excited"][i])
+        estimates.append(ParameterEstimate(
+            group=group, joint=j, name=f"{group}[{names_j[j]}]",
+            value=float(x[i] / scale) if excited else math.nan,
+            std_error=float(solution["std"][i] / scale) if excited else math.nan,
+            nominal=float(nominal[group][j] / scale), unit=_UNITS[group], excited=excited))
+    out = Identification(
+        parameters=estimates, condition_number=solution["cond"], signals=sig.source,
+        quantum=sig.quantum, samples=count, windows=int(a.size), window=step * h,
+        hermite_degree=2 * order - 1,
+        residual_rms=dict(zip(names, solution["rms"])), joint_names=names_j,
+        nominal_params=params.to_dict(), source=source)
+    _warn_excitation(out)
+    return out
+
+
+def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],
+                            columns: list[tuple[str, int]],
+                            nominal: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Least squares with one weight per equation block (1/its residual RMS).
+
+    A column whose nominal effect is below :data:`EXCITATION_THRESHOLD` of the impulses of
+    its equations is not excited: held at its nominal value, not estimated.
+    """
+    a_full = np.vstack(blocks)
+    y = np.concatenate(rhs)
+    sizes = [blk.shape[0] for blk in blocks]
+    starts = np.cumsum([0] + sizes)
+    excited = np.ones(len(columns), dtype=bool)
+    for i, (group, j) in enumerate(columns):
+        rows = np.flatnonzero(a_full[:, i] != 0.0)
+        used = np.unique(np.searchsorted(starts, rows, side="right") - 1)
+        scale = max(np.linalg.norm(rhs[u]) for u in used) if used.size else 0.0
+        effect = np.linalg.norm(a_full[:, i]) * abs(nominal[group][j])
+        if not (scale > 0.0) or effect < EXCITATION_THRESHOLD * scale:
+            excited[i] = False
+    y = y - a_full[:, ~excited] @ np.array([nominal[g][j] for (g, j), e in
+                                            zip(columns, excited) if not e])
+    a_exc = a_full[:, excited]
+    x = np.full(len(columns), np.nan)
+    std = np.full(len(columns), np.nan)
+    weights = np.ones(y.size)
+    rms = [math.nan] * len(blocks)
+    cond = math.nan
+    if a_exc.shape[1]:
+        for _ in range(2):  # ordinary, then weighted by the blocks' residuals
+            aw = a_exc * weights[:, None]
+            norms = np.linalg.norm(aw, axis=0)
+            norms[norms == 0.0] = 1.0
+            sol = np.linalg.lstsq(aw / norms, y * weights, rcond=None)[0] / norms
+            residual = y - a_exc @ sol
+            for k in range(len(blocks)):
+                part = residual[starts[k]:starts[k + 1]]
+                rms[k] = float(np.sqrt(np.mean(part ** 2)))
+                weights[starts[k]:starts[k + 1]] = 1.0 / rms[k] if rms[k] > 0.0 else 1.0
+        aw = a_exc * weights[:, None]
+        norms = np.linalg.norm(aw, axis=0)
+        norms[norms == 0.0] = 1.0
+        scaled = aw / norms
+        singular = np.linalg.svd(scaled, compute_uv=False)
+        cond = float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf
+        dof = max(1, y.size - a_exc.shape[1])
+        sigma2 = float(np.sum((weights * (y - a_exc @ sol)) ** 2) / dof)
+        with np.errstate(all="ignore"):
+            cov = np.linalg.pinv(scaled.T @ scaled) * sigma2
+        x[excited] = sol
+        std[excited] = np.sqrt(np.maximum(np.diag(cov), 0.0)) / norms
+    return {"x": x, "std": std, "excited": excited, "rms": rms, "cond": cond}
+
+
+def _warn_excitation(result: Identification) -> None:
+    """ExcitationWarning for parameters that are not, or poorly, excited."""
+    absent = [p.name for p in result.parameters if not p.excited]
+    if absent:
+        warnings.warn(ExcitationWarning(
+            absent, "the run's motion does not excite them (their effect on the measured "
+            "torques is below 1e-7 of them): left at the nominal values; identify from a "
+            "run that moves these joints"), stacklevel=3)
+    poor = [p.name for p in result.parameters if p.excited
+            and not (p.std_error <= POOR_EXCITATION * abs(p.value))]
+    if poor:
+        warnings.warn(ExcitationWarning(
+            poor, f"poorly excited: standard error above {POOR_EXCITATION:.0%} of the "
+            "estimate (a richer or longer motion, or finer encoders, would determine them)"),
+            stacklevel=3)
