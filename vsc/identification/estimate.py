@@ -391,7 +391,7 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
         else:
             int_phi = cumulative(hermite_increments(h, [phi[:-1], dphi[:-1]],
                                                     [phi[1:], dphi[1:]]))
-        blocks, rhs, names = [], [], []
+        blocks, rhs, names, scales = [], [], [], []
         for j in range(n):
             link = np.zeros((a.size, len(columns)))
             y = -(int_phi[b, j] - int_phi[a, j]) - armature[j] * (sig.dq[b, j] - sig.dq[a, j])
@@ -409,6 +409,8 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             blocks.append(link)
             rhs.append(y)
             names.append(f"link {j + 1}")
+            scales.append(np.linalg.norm(int_phi[b, j] - int_phi[a, j])
+                          + np.linalg.norm(mass.sum(axis=1)))
             motor = np.zeros((a.size, len(columns)))
             y = (int_tau[b, j] - int_tau[a, j]) + (int_phi[b, j] - int_phi[a, j])
             for group, values in (("motor_inertia", sig.dtheta), ("motor_damping", sig.theta)):
@@ -420,7 +422,9 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             blocks.append(motor)
             rhs.append(y)
             names.append(f"motor {j + 1}")
-        solution = _weighted_least_squares(blocks, rhs, columns, nominal)
+            scales.append(np.linalg.norm(int_tau[b, j] - int_tau[a, j])
+                          + np.linalg.norm(int_phi[b, j] - int_phi[a, j]))
+        solution = _weighted_least_squares(blocks, rhs, scales, columns, nominal)
         x = solution["x"]
         new_cB, new_cDm = cB.copy(), cDm.copy()
         for j in range(n):
@@ -453,12 +457,13 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
 
 
 def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],
-                            columns: list[tuple[str, int]],
+                            scales: list[float], columns: list[tuple[str, int]],
                             nominal: dict[str, np.ndarray]) -> dict[str, Any]:
     """Least squares with one weight per equation block (1/its residual RMS).
 
-    A column whose nominal effect is below :data:`EXCITATION_THRESHOLD` of the impulses of
-    its equations is not excited: held at its nominal value, not estimated.
+    A column whose nominal effect is below :data:`EXCITATION_THRESHOLD` of the torque
+    impulses of its equations (``scales``: the norms of their measured terms, ∫ τ, ∫ φ and
+    the links' own) is not excited: held at its nominal value, not estimated.
     """
     a_full = np.vstack(blocks)
     y = np.concatenate(rhs)
@@ -468,7 +473,7 @@ def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],
     for i, (group, j) in enumerate(columns):
         rows = np.flatnonzero(a_full[:, i] != 0.0)
         used = np.unique(np.searchsorted(starts, rows, side="right") - 1)
-        scale = max(np.linalg.norm(rhs[u]) for u in used) if used.size else 0.0
+        scale = max(scales[u] for u in used) if used.size else 0.0
         effect = np.linalg.norm(a_full[:, i]) * abs(nominal[group][j])
         if not (scale > 0.0) or effect < EXCITATION_THRESHOLD * scale:
             excited[i] = False
