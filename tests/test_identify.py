@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 import warnings
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from shared import get_arm
 
 import vsc
 from vsc.__main__ import main
@@ -29,7 +29,10 @@ from vsc.model import VsaParameters
 from vsc.scenario import Scenario, load_scenario, run_scenario
 from vsc.simulation import Results
 
-from shared import get_arm
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 #: The plant of the recovery tests: links heavier (×1.1 and ×1.05), motors 10 % lighter,
 #: motor damping 20 % more, link damping 20 % less than the nominal model.

@@ -193,7 +193,8 @@ class Identification:
                  + (f" from {self.source}" if self.source else ""),
                  "# The run's nominal VSA parameters with the identified motor inertia, motor",
                  "# damping and link damping (those the motion did not excite are nominal).",
-                 f"source = {_toml_string('identified by vsc identify' + (' from ' + self.source if self.source else ''))}"]
+                 "source = " + _toml_string("identified by vsc identify"
+                                            + (f" from {self.source}" if self.source else ""))]
         for key in ("motor_inertia", "motor_damping", "link_damping"):
             lines.append(f"{key} = [{', '.join(repr(float(v)) for v in values[key])}]")
         for key in ("stiffness_min", "stiffness_max", "stiffness_nominal", "torque_max",
