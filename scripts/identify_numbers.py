@@ -11,7 +11,8 @@ control instants (1 ms):
 - with 2^16-count encoders in the loop (``[sensing] encoder_counts = 65536``), identified
   from the quantised positions only (velocities estimated, no logged velocity used);
 - the noise-free run with a ×0.9 motor inertia, ×1.2 motor damping and ×0.8 link damping
-  as well (the estimates are absolute, not pulled to the nominal values).
+  as well (the estimates are absolute, not pulled to the nominal values);
+- the 7-joint Panda (``panda_digital``, 5 s), every link with its own factor.
 
 For each: the largest relative error of the link-mass factors, of the motor inertia and
 of the motor damping, the condition number, and the wall time of the identification.
@@ -34,9 +35,9 @@ from vsc.scenario import Scenario, load_scenario, run_scenario
 
 
 def scenario(duration: float, plant: dict, sensing: dict | None = None,
-             dt: float | None = None) -> Scenario:
-    """fig2_digital for ``duration`` seconds on the plant ``plant``."""
-    base = load_scenario("fig2_digital")
+             dt: float | None = None, name: str = "fig2_digital") -> Scenario:
+    """The bundled scenario ``name`` for ``duration`` seconds on the plant ``plant``."""
+    base = load_scenario(name)
     data = copy.deepcopy(base.data)
     data["simulation"]["duration"] = duration
     if dt is not None:
@@ -84,8 +85,13 @@ def main() -> None:
         ("x1.1 links, x0.9 B, x1.2 D_m, x0.8 D_l, noise-free, RK4 62.5 us",
          scenario(args.duration, {"link_mass": 1.1, "motor_inertia": 0.9,
                                   "motor_damping": 1.2, "link_damping": 0.8}, dt=6.25e-5), {}),
+        ("Panda (panda_digital, 5 s), links x1.1 x0.9 x1.05 x0.95 x1.1 x0.9 x1.2, x0.9 B, "
+         "noise-free, RK4 62.5 us",
+         scenario(min(args.duration, 5.0), {"link_mass": [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2],
+                                            "motor_inertia": 0.9}, dt=6.25e-5,
+                  name="panda_digital"), {}),
     ]
-    lines = ["| run (fig2_digital, 1 kHz, %g s) | signals | link-mass factors | motor "
+    lines = ["| run (fig2_digital unless said, 1 kHz, %g s) | signals | link-mass factors | motor "
              "inertia | motor damping | link damping | condition | identify [s] | "
              "ExcitationWarning |" % args.duration, "|---|---|---|---|---|---|---|---|---|"]
     for label, case, options in cases:

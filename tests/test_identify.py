@@ -150,6 +150,22 @@ def _perturbed_nominal():
                            motor_inertia=0.9, motor_damping=1.2, link_damping=0.8)
 
 
+def test_recovers_seven_different_link_factors_on_the_panda():
+    """Every Panda link scaled by its own factor: each recovered from 0.5 s of motion."""
+    base = load_scenario("panda_digital")
+    data = copy.deepcopy(base.data)
+    data["simulation"].update(duration=0.5, dt=6.25e-5)
+    factors = [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2]
+    data["plant"] = {"link_mass": factors, "motor_inertia": 0.9}
+    run = run_scenario(Scenario.from_dict(data, path=base.path))
+    result = vsc.identify(run, parameters="link_mass,motor_inertia,motor_damping,link_damping")
+    true = _true_values(run)
+    assert len(result.group("link_mass")) == 7
+    for p in result.parameters:  # link damping, the smallest torque, less well
+        bound = 1e-3 if p.group == "link_damping" else 1e-4
+        assert abs(p.value / true[p.group][p.joint] - 1.0) < bound, p
+
+
 def test_encoder_run_identifies_link_masses_to_one_percent(encoder_run):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
