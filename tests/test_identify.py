@@ -166,6 +166,20 @@ def test_recovers_seven_different_link_factors_on_the_panda():
         assert abs(p.value / true[p.group][p.joint] - 1.0) < bound, p
 
 
+def test_recovers_a_continuous_mode_run_logged_finely():
+    """Motor PD in continuous mode (τ a smooth function, not held), logged at 125 µs."""
+    base = load_scenario("fig2_baseline")
+    data = copy.deepcopy(base.data)
+    data["simulation"].update(duration=1.0, mode="continuous", dt=1.25e-4,
+                              sample_period=1.25e-4)
+    data["plant"] = PLANT
+    run = run_scenario(Scenario.from_dict(data, path=base.path))
+    result = vsc.identify(run)
+    true = _true_values(run)
+    for p in result.group("link_mass") + result.group("motor_inertia"):
+        assert abs(p.value / true[p.group][p.joint] - 1.0) < 1e-3, p
+
+
 def test_encoder_run_identifies_link_masses_to_one_percent(encoder_run):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -295,7 +295,10 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     standard errors from the weighted residuals. On ``"state"`` signals every interval's
     integral uses the degree-7 Hermite rule (exact one-sided derivatives of φ from the
     state and the motor equation; q̈, q⃛ and those of the link columns by central
-    differences); on ``"encoders"`` signals the degree-3 rule on smoothed positions.
+    differences); on ``"encoders"`` signals the degree-3 rule on smoothed positions. A
+    held input (sampled mode) is integrated exactly; a continuous one from its samples
+    (derivatives by differences), so a continuous-mode run needs a sample period that
+    resolves its input (docs/adaptive.md).
 
     Args:
         results: A :class:`vsc.simulation.Results` or the path of a results file.
@@ -368,8 +371,11 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     if order > 2:
         _, ddq, d3q = sig.derivatives(sig.dq, 2)
         s2_start, s2_end = _stiffness_accelerations(stiffness, sig)
-        s3 = (s2_end - s2_start) / h if sig.held else \
-            np.gradient(np.vstack([s2_start, s2_end[-1:]]), h, axis=0)[:-1]
+        if sig.held:  # s⃛ inside each interval, from its two one-sided s̈
+            s3_start = s3_end = (s2_end - s2_start) / h
+        else:
+            s3_all = np.gradient(np.vstack([s2_start, s2_end[-1:]]), h, axis=0)
+            s3_start, s3_end = s3_all[:-1], s3_all[1:]
         tau_start = sig.tau[:-1]
         tau_end = sig.tau[:-1] if sig.held else sig.tau[1:]
 
@@ -381,8 +387,8 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     for _ in range(passes):
         if order > 2:
             sides = []
-            for sl, tau_side, s2 in ((slice(0, -1), tau_start, s2_start),
-                                     (slice(1, None), tau_end, s2_end)):
+            for sl, tau_side, s2, s3 in ((slice(0, -1), tau_start, s2_start, s3_start),
+                                         (slice(1, None), tau_end, s2_end, s3_end)):
                 th2 = (tau_side + phi[sl] - cDm * sig.dtheta[sl]) / cB
                 th3 = (dphi[sl] - cDm * th2) / cB
                 d_side = [delta[sl], ddelta[sl], ddq[sl] - th2, d3q[sl] - th3]
