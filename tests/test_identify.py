@@ -180,6 +180,23 @@ def test_recovers_a_continuous_mode_run_logged_finely():
         assert abs(p.value / true[p.group][p.joint] - 1.0) < 1e-3, p
 
 
+def test_recovers_a_payload_at_the_tip():
+    """0.5 kg at (0.3, 0, 0) of the last joint's frame (issue 17's payload row), with the links."""
+    run = run_scenario(_fig2_digital(2.0, {"payload": 0.5, "payload_position": [0.3, 0.0, 0.0]},
+                                     dt=6.25e-5))
+    groups = "link_mass,payload,motor_inertia,motor_damping,link_damping"
+    result = vsc.identify(run, parameters=groups, payload_position=[0.3, 0.0, 0.0])
+    payload = result["payload[joint2]"]
+    assert payload.value == pytest.approx(0.5, rel=1e-5)
+    assert np.allclose(result.factors()["link_mass"], 1.0, atol=1e-5)
+    table = tomllib.loads(result.plant_toml())["plant"]
+    assert table["payload"] == pytest.approx(0.5, rel=1e-5)
+    assert table["payload_position"] == [0.3, 0.0, 0.0]
+    load_scenario("fig2_digital").with_plant(**table)  # a valid [plant] table
+    with pytest.raises(ParameterError, match="payload_position"):
+        vsc.identify(run, parameters="payload", payload_position=[0.3, 0.0])
+
+
 def test_encoder_run_identifies_link_masses_to_one_percent(encoder_run):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

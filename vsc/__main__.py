@@ -462,7 +462,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     for path in outputs:  # before the work: a file vsc may not replace is refused now
         _check_output_file(path, args.force, [src])
     result = identify(results, parameters=args.parameters, signals=args.signals,
-                      encoder_counts=args.encoder_counts, window=args.window, source=str(src))
+                      encoder_counts=args.encoder_counts, window=args.window, source=str(src),
+                      payload_position=args.payload_position)
     _out(result.table())
     result.write_plant_table(out, overwrite=args.force)
     _out(f"wrote {out}")
@@ -647,8 +648,12 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace files an earlier vsc identify wrote")
     p.add_argument("--parameters", metavar="LIST",
-                   help="comma-separated groups to estimate (default: all): link_mass, "
-                        "link_damping, motor_inertia, motor_damping")
+                   help="comma-separated groups to estimate (default: link_mass, "
+                        "link_damping, motor_inertia, motor_damping; also: payload, the mass of "
+                        "a point load on the last link)")
+    p.add_argument("--payload-position", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="where the payload sits [m], in the last joint's frame (default: the "
+                        "last link's centre of mass)")
     p.add_argument("--signals", choices=("auto", "state", "encoders"), default="auto",
                    help="what to read: the logged states, or encoder positions only "
                         "(default auto: encoders when the run had [sensing] encoder_counts)")

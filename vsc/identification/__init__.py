@@ -2,7 +2,8 @@
 
 :func:`identify` estimates, by batch least squares, the link-mass factors (one per link:
 its mass and whole inertia scaled together), the link damping, and the motor inertia
-and damping of every joint, with standard errors and the regressor's condition number;
+and damping of every joint (and, if asked, the mass of a point payload on the last
+link), with standard errors and the regressor's condition number;
 :meth:`Identification.write_plant_table` writes the factors as a scenario's ``[plant]``
 table and :meth:`Identification.write_vsa_file` a ``.vsa.toml`` file.
 
@@ -14,6 +15,7 @@ intervals), :mod:`~vsc.identification.spring` (the spring torque's time derivati
 """
 
 from vsc.identification.estimate import (
+    DEFAULT_GROUPS,
     PARAMETER_GROUPS,
     Identification,
     ParameterEstimate,
@@ -24,10 +26,12 @@ from vsc.identification.regressor import (
     inertial_parameters,
     link_factor_columns,
     momentum_regressors,
+    point_mass_parameters,
     torque_regressor,
 )
 from vsc.identification.signals import SIGNAL_SOURCES, Signals, run_signals
 
-__all__ = ["PARAMETER_GROUPS", "SIGNAL_SOURCES", "Identification", "ParameterEstimate",
-           "Signals", "identify", "inertial_parameters", "link_factor_columns",
-           "momentum_regressors", "nominal_plant_of", "run_signals", "torque_regressor"]
+__all__ = ["DEFAULT_GROUPS", "PARAMETER_GROUPS", "SIGNAL_SOURCES", "Identification",
+           "ParameterEstimate", "Signals", "identify", "inertial_parameters",
+           "link_factor_columns", "momentum_regressors", "nominal_plant_of",
+           "point_mass_parameters", "run_signals", "torque_regressor"]

@@ -27,19 +27,24 @@ import numpy as np
 
 from vsc.exceptions import ExcitationWarning, IdentificationError, ParameterError
 from vsc.identification.quadrature import cumulative, hermite_increments
-from vsc.identification.regressor import link_factor_columns
+from vsc.identification.regressor import link_factor_columns, point_mass_parameters
 from vsc.identification.signals import SMOOTHING_HALF_WIDTH, Signals, run_signals
 from vsc.identification.spring import spring_torque_derivatives
 
-__all__ = ["PARAMETER_GROUPS", "Identification", "ParameterEstimate", "identify",
-           "nominal_plant_of"]
+__all__ = ["DEFAULT_GROUPS", "PARAMETER_GROUPS", "Identification", "ParameterEstimate",
+           "identify", "nominal_plant_of"]
 
-#: The parameters :func:`identify` estimates, one per joint (link) each.
+#: The parameters :func:`identify` can estimate: one per joint (link) each, but
+#: ``payload``, the mass [kg] of a point load on the last link at a given position.
 PARAMETER_GROUPS: tuple[str, ...] = ("link_mass", "link_damping", "motor_inertia",
-                                     "motor_damping")
+                                     "motor_damping", "payload")
+
+#: What :func:`identify` estimates by default (a payload at the last link's centre of
+#: mass is nearly the same column as that link's mass factor: ask for one of them).
+DEFAULT_GROUPS: tuple[str, ...] = PARAMETER_GROUPS[:4]
 
 _UNITS = {"link_mass": "x nominal", "link_damping": "N m s/rad",
-          "motor_inertia": "kg m^2", "motor_damping": "N m s/rad"}
+          "motor_inertia": "kg m^2", "motor_damping": "N m s/rad", "payload": "kg"}
 
 #: Window length of the integrated equations [s].
 DEFAULT_WINDOW: float = 0.05
@@ -104,6 +109,8 @@ class Identification:
         source: The results file, if read from one.
         joint_names: The joints in q order.
         nominal_params: The nominal VSA parameters (a dict of ``.vsa.toml`` keys).
+        payload_position: Where the payload was placed [m], in the last joint's frame
+            (None when it was not estimated).
     """
 
     parameters: list[ParameterEstimate]
@@ -118,6 +125,7 @@ class Identification:
     joint_names: tuple[str, ...]
     nominal_params: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
+    payload_position: list[float] | None = None
 
     def __getitem__(self, name: str) -> ParameterEstimate:
         for p in self.parameters:
@@ -132,7 +140,7 @@ class Identification:
     def factors(self) -> dict[str, list[float]]:
         """``{group: [factor per joint]}`` of the estimated groups (1 where not excited)."""
         out: dict[str, list[float]] = {}
-        for group in PARAMETER_GROUPS:
+        for group in DEFAULT_GROUPS:
             items = self.group(group)
             if items:
                 out[group] = [p.factor for p in items]
@@ -174,6 +182,12 @@ class Identification:
             poor = [p.name for p in self.group(group) if not p.excited]
             if poor:
                 lines[-1] += f"  # not excited: {', '.join(poor)}"
+        for p in self.group("payload"):
+            if p.excited and self.payload_position is not None:
+                note = "" if p.value >= 0.0 else f"  # the estimate was {p.value!r} kg"
+                lines.append(f"payload = {max(p.value, 0.0)!r}{note}")
+                lines.append("payload_position = ["
+                             + ", ".join(repr(float(v)) for v in self.payload_position) + "]")
         return "\n".join(lines) + "\n"
 
     def vsa_toml(self) -> str:
@@ -252,7 +266,7 @@ def nominal_plant_of(results: Any, where: str = "<results>") -> Any:
 
 def _selected(parameters: Any) -> tuple[str, ...]:
     if parameters is None:
-        return PARAMETER_GROUPS
+        return DEFAULT_GROUPS
     if isinstance(parameters, str):
         parameters = [p.strip() for p in parameters.split(",") if p.strip()]
     chosen = tuple(parameters)
@@ -287,7 +301,7 @@ def _stiffness_accelerations(stiffness: Any, sig: Signals) -> tuple[np.ndarray, 
 def identify(results: Any, parameters: Any = None, plant: Any = None, signals: str = "auto",
              encoder_counts: int | None = None, window: float = DEFAULT_WINDOW,
              half_width: int = SMOOTHING_HALF_WIDTH,
-             source: str | None = None) -> Identification:
+             source: str | None = None, payload_position: Any = None) -> Identification:
     """Identify a run's link-mass factors, link damping, motor inertia and motor damping.
 
     Batch least squares of the integrated link and motor equations (module docstring)
@@ -303,7 +317,8 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     Args:
         results: A :class:`vsc.simulation.Results` or the path of a results file.
         parameters: The groups to estimate (a subset of :data:`PARAMETER_GROUPS`, or a
-            comma-separated string); the others are held at their nominal values.
+            comma-separated string; default :data:`DEFAULT_GROUPS`); the others are held
+            at their nominal values (no payload).
         plant: The nominal plant (default: rebuilt from the run's scenario).
         signals: ``"auto"``, ``"state"`` or ``"encoders"`` (see
             :func:`vsc.identification.signals.run_signals`).
@@ -313,6 +328,8 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
         half_width: Half-width of the encoders' smoothing filter [samples].
         source: The name of the run's file, for messages and the written files (default:
             the path, when ``results`` is one).
+        payload_position: Where the ``payload`` point mass sits [m], in the last joint's
+            frame (default: the last link's centre of mass, as in ``[plant]``).
 
     Returns:
         The :class:`Identification`.
@@ -361,7 +378,18 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     order = 4 if sig.source == "state" else 2
     h = sig.h
 
-    p_cols, f_cols = link_factor_columns(model, sig.q, sig.dq)
+    links = model.njoints - 1
+    extra = []
+    position = None
+    if "payload" in groups:
+        position = (np.asarray(model.inertias[links].lever, dtype=float)
+                    if payload_position is None
+                    else np.asarray(payload_position, dtype=float))
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ParameterError("payload_position", payload_position,
+                                 "a finite 3-vector [m] in the last joint's frame")
+        extra.append((links - 1, point_mass_parameters(1.0, position)))
+    p_cols, f_cols = link_factor_columns(model, sig.q, sig.dq, extra)
     f_d = sig.derivatives(f_cols, order - 1)
     int_f = cumulative(hermite_increments(h, [x[:-1] for x in f_d], [x[1:] for x in f_d]))
     int_tau = _input_integral(sig, sig.tau, order)
@@ -379,7 +407,10 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
         tau_start = sig.tau[:-1]
         tau_end = sig.tau[:-1] if sig.held else sig.tau[1:]
 
-    columns = [(g, j) for g in groups for j in range(n)]
+    columns = [(g, j) for g in groups for j in ((links - 1,) if g == "payload" else range(n))]
+    nominal["payload"] = np.zeros(n)
+    # the size of a parameter's effect for the excitation check (a payload: the last link's)
+    reference = {**nominal, "payload": np.full(n, float(model.inertias[links].mass))}
     index = {col: i for i, col in enumerate(columns)}
     cB, cDm = nominal["motor_inertia"].copy(), nominal["motor_damping"].copy()
     passes = ITERATIONS if order > 2 and ("motor_inertia" in groups
@@ -403,7 +434,9 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             link = np.zeros((a.size, len(columns)))
             y = -(int_phi[b, j] - int_phi[a, j]) - armature[j] * (sig.dq[b, j] - sig.dq[a, j])
             mass = (p_cols[b, j, :] - p_cols[a, j, :]) - (int_f[b, j, :] - int_f[a, j, :])
-            for i in range(mass.shape[1]):
+            if ("payload", links - 1) in index:
+                link[:, index[("payload", links - 1)]] = mass[:, links]
+            for i in range(links):
                 if ("link_mass", i) in index:
                     link[:, index[("link_mass", i)]] = mass[:, i]
                 else:
@@ -431,7 +464,7 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             names.append(f"motor {j + 1}")
             scales.append(np.linalg.norm(int_tau[b, j] - int_tau[a, j])
                           + np.linalg.norm(int_phi[b, j] - int_phi[a, j]))
-        solution = _weighted_least_squares(blocks, rhs, scales, columns, nominal)
+        solution = _weighted_least_squares(blocks, rhs, scales, columns, nominal, reference)
         x = solution["x"]
         new_cB, new_cDm = cB.copy(), cDm.copy()
         for j in range(n):
@@ -458,14 +491,16 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
         quantum=sig.quantum, samples=count, windows=int(a.size), window=step * h,
         hermite_degree=2 * order - 1,
         residual_rms=dict(zip(names, solution["rms"])), joint_names=names_j,
-        nominal_params=params.to_dict(), source=source)
+        nominal_params=params.to_dict(), source=source,
+        payload_position=None if position is None else position.tolist())
     _warn_excitation(out)
     return out
 
 
 def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],
                             scales: list[float], columns: list[tuple[str, int]],
-                            nominal: dict[str, np.ndarray]) -> dict[str, Any]:
+                            nominal: dict[str, np.ndarray],
+                            reference: dict[str, np.ndarray]) -> dict[str, Any]:
     """Least squares with one weight per equation block (1/its residual RMS).
 
     A column whose nominal effect is below :data:`EXCITATION_THRESHOLD` of the torque
@@ -481,7 +516,7 @@ def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],
         rows = np.flatnonzero(a_full[:, i] != 0.0)
         used = np.unique(np.searchsorted(starts, rows, side="right") - 1)
         scale = max(scales[u] for u in used) if used.size else 0.0
-        effect = np.linalg.norm(a_full[:, i]) * abs(nominal[group][j])
+        effect = np.linalg.norm(a_full[:, i]) * abs(reference[group][j])
         if not (scale > 0.0) or effect < EXCITATION_THRESHOLD * scale:
             excited[i] = False
     y = y - a_full[:, ~excited] @ np.array([nominal[g][j] for (g, j), e in

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 __all__ = ["inertial_parameters", "link_factor_columns", "momentum_regressors",
-           "torque_regressor"]
+           "point_mass_parameters", "torque_regressor"]
 
 
 def inertial_parameters(model: pin.Model) -> np.ndarray:
@@ -34,6 +34,12 @@ def inertial_parameters(model: pin.Model) -> np.ndarray:
     """
     return np.concatenate([np.asarray(model.inertias[j].toDynamicParameters(), dtype=float)
                            for j in range(1, model.njoints)])
+
+
+def point_mass_parameters(mass: float, position: np.ndarray) -> np.ndarray:
+    """The 10 inertial parameters of a point mass [kg] at ``position`` [m] (a body's frame)."""
+    return np.asarray(pin.Inertia(float(mass), np.asarray(position, dtype=float),
+                                  np.zeros((3, 3))).toDynamicParameters(), dtype=float)
 
 
 def torque_regressor(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
@@ -70,8 +76,9 @@ def momentum_regressors(model: pin.Model, data: pin.Data, q: np.ndarray,
     return y_p, y_t, y_g
 
 
-def link_factor_columns(model: pin.Model, q: np.ndarray,
-                        dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def link_factor_columns(model: pin.Model, q: np.ndarray, dq: np.ndarray,
+                        extra: list[tuple[int, np.ndarray]] | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Per-link columns of the momentum form along a trajectory, at the model's π.
 
     A link whose mass and whole inertia are scaled by λ_i (a ``[plant] link_mass``
@@ -81,22 +88,23 @@ def link_factor_columns(model: pin.Model, q: np.ndarray,
         model: The arm's (nominal) model.
         q: Link positions ``(N, n)`` [rad].
         dq: Link velocities ``(N, n)`` [rad/s].
+        extra: Further columns ``(link index, 10 parameters)``, e.g. a payload's
+            (:func:`point_mass_parameters`) on the last link, appended after the links'.
 
     Returns:
-        ``(P, F)``, each ``(N, n, links)``: ``P[k, :, i]`` is link i's part of the
+        ``(P, F)``, each ``(N, n, links + extras)``: ``P[k, :, i]`` is link i's part of the
         momentum M q̇ [N m s] and ``F[k, :, i]`` its part of ∂T/∂q − g(q) [N m] at sample k.
     """
     data = model.createData()
-    links = model.njoints - 1
-    blocks = [np.asarray(model.inertias[j].toDynamicParameters(), dtype=float)
-              for j in range(1, model.njoints)]
+    blocks = [(j - 1, np.asarray(model.inertias[j].toDynamicParameters(), dtype=float))
+              for j in range(1, model.njoints)] + list(extra or [])
     count, n = q.shape
-    p_cols = np.empty((count, n, links))
-    f_cols = np.empty((count, n, links))
+    p_cols = np.empty((count, n, len(blocks)))
+    f_cols = np.empty((count, n, len(blocks)))
     for k in range(count):
         y_p, y_t, y_g = momentum_regressors(model, data, q[k], dq[k])
         y_f = y_t - y_g
-        for i, pi in enumerate(blocks):
-            p_cols[k, :, i] = y_p[:, 10 * i:10 * i + 10] @ pi
-            f_cols[k, :, i] = y_f[:, 10 * i:10 * i + 10] @ pi
+        for c, (i, pi) in enumerate(blocks):
+            p_cols[k, :, c] = y_p[:, 10 * i:10 * i + 10] @ pi
+            f_cols[k, :, c] = y_f[:, 10 * i:10 * i + 10] @ pi
     return p_cols, f_cols
