@@ -12,6 +12,8 @@ control instants (1 ms):
   from the quantised positions only (velocities estimated, no logged velocity used);
 - the noise-free run with a ×0.9 motor inertia, ×1.2 motor damping and ×0.8 link damping
   as well (the estimates are absolute, not pulled to the nominal values);
+- a 0.5 kg payload at (0.3, 0, 0) of the last joint's frame (issue 17's payload row),
+  identified with the link factors (its position given);
 - the 7-joint Panda (``panda_digital``, 5 s), every link with its own factor.
 
 For each: the largest relative error of the link-mass factors, of the motor inertia and
@@ -60,6 +62,9 @@ def row(label: str, results, **options) -> str:
         result = vsc.identify(results, **options)
     wall = time.perf_counter() - start
     worst = {}
+    for p in result.group("payload"):
+        print(f"payload: {p.value!r} kg against {truth['perturbation']['payload']!r} kg "
+              f"(relative error {abs(p.value / truth['perturbation']['payload'] - 1):.1e})")
     for group in ("link_mass", "motor_inertia", "motor_damping", "link_damping"):
         errors = [abs(p.value / true[group][p.joint] - 1.0) for p in result.group(group)]
         worst[group] = max(errors)
@@ -85,6 +90,11 @@ def main() -> None:
         ("x1.1 links, x0.9 B, x1.2 D_m, x0.8 D_l, noise-free, RK4 62.5 us",
          scenario(args.duration, {"link_mass": 1.1, "motor_inertia": 0.9,
                                   "motor_damping": 1.2, "link_damping": 0.8}, dt=6.25e-5), {}),
+        ("0.5 kg payload at (0.3, 0, 0), noise-free, RK4 62.5 us",
+         scenario(args.duration, {"payload": 0.5, "payload_position": [0.3, 0.0, 0.0]},
+                  dt=6.25e-5),
+         {"parameters": "link_mass,payload,motor_inertia,motor_damping,link_damping",
+          "payload_position": [0.3, 0.0, 0.0]}),
         ("Panda (panda_digital, 5 s), links x1.1 x0.9 x1.05 x0.95 x1.1 x0.9 x1.2, x0.9 B, "
          "noise-free, RK4 62.5 us",
          scenario(min(args.duration, 5.0), {"link_mass": [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2],
