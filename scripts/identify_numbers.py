@@ -16,7 +16,8 @@ control instants (1 ms):
   identified with the link factors (its position given);
 - the 7-joint Panda (``panda_digital``, 5 s), every link with its own factor.
 
-For each: the largest relative error of the link-mass factors, of the motor inertia and
+On the first, also the lower-degree Hermite rules (1: the trapezoid rule). For each: the
+largest relative error of the link-mass factors, of the motor inertia and
 of the motor damping, the condition number, and the wall time of the identification.
 
 Usage: ``python scripts/identify_numbers.py [--duration 12]``.
@@ -107,6 +108,10 @@ def main() -> None:
     for label, case, options in cases:
         results = run_scenario(case)
         lines.append(row(label, results, **options))
+        if label.startswith("x1.1 links, noise-free, RK4 62.5"):
+            for m in (1, 2, 3):  # what each degree of the quadrature gives on this run
+                lines.append(row(f"the same, Hermite degree {2 * m - 1}", results,
+                                 hermite_order=m))
     print("\nlargest relative errors against the simulated plant:")
     print("\n".join(lines))
 

@@ -137,6 +137,11 @@ def test_recovers_a_perturbed_plant_from_exact_states(exact_run):
     assert np.allclose(factors["motor_inertia"], 0.9, rtol=1e-6)
     assert math.isfinite(result.condition_number) and result.condition_number < 1e3
     assert all(p.std_error > 0 for p in result.parameters)
+    # the rule's degree is what makes the motor inertia exact at 1 ms samples
+    trapezoid = vsc.identify(exact_run, hermite_order=1)
+    worst = max(abs(p.value / true["motor_inertia"][p.joint] - 1.0)
+                for p in trapezoid.group("motor_inertia"))
+    assert worst > 1e-4
     # the same run read as a nominal plant's: the factors are relative to the model given
     heavier = vsc.identify(exact_run, parameters=["link_mass"], plant=_perturbed_nominal())
     assert np.allclose(heavier.factors()["link_mass"], np.array(PLANT["link_mass"]) / 1.1,
@@ -264,6 +269,8 @@ def test_refusals(exact_run, tmp_path):
     bare.meta = {k: v for k, v in exact_run.meta.items() if k != "scenario"}
     with pytest.raises(IdentificationError, match="no scenario"):
         vsc.identify(bare)
+    with pytest.raises(ParameterError, match="hermite_order"):
+        vsc.identify(exact_run, hermite_order=5)
     with pytest.raises(IdentificationError, match="two windows"):
         vsc.identify(exact_run, window=5.0)
     coarse = run_scenario(_fig2_digital(0.1, sample_period=2e-3))

@@ -301,7 +301,8 @@ def _stiffness_accelerations(stiffness: Any, sig: Signals) -> tuple[np.ndarray, 
 def identify(results: Any, parameters: Any = None, plant: Any = None, signals: str = "auto",
              encoder_counts: int | None = None, window: float = DEFAULT_WINDOW,
              half_width: int = SMOOTHING_HALF_WIDTH,
-             source: str | None = None, payload_position: Any = None) -> Identification:
+             source: str | None = None, payload_position: Any = None,
+             hermite_order: int | None = None) -> Identification:
     """Identify a run's link-mass factors, link damping, motor inertia and motor damping.
 
     Batch least squares of the integrated link and motor equations (module docstring)
@@ -330,6 +331,8 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             the path, when ``results`` is one).
         payload_position: Where the ``payload`` point mass sits [m], in the last joint's
             frame (default: the last link's centre of mass, as in ``[plant]``).
+        hermite_order: m of the Hermite rule (degree 2m − 1), 1 to 4 (default: 4 on state
+            signals, 2 on encoder signals; a lower one shows what the rule buys).
 
     Returns:
         The :class:`Identification`.
@@ -376,6 +379,10 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
                "motor_damping": c * np.asarray(params.motor_damping, float)}
     armature = np.asarray(model.armature, dtype=float)
     order = 4 if sig.source == "state" else 2
+    if hermite_order is not None:
+        if isinstance(hermite_order, bool) or hermite_order not in (1, 2, 3, 4):
+            raise ParameterError("hermite_order", hermite_order, "1, 2, 3 or 4")
+        order = int(hermite_order)
     h = sig.h
 
     links = model.njoints - 1
@@ -422,13 +429,13 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
                                          (slice(1, None), tau_end, s2_end, s3_end)):
                 th2 = (tau_side + phi[sl] - cDm * sig.dtheta[sl]) / cB
                 th3 = (dphi[sl] - cDm * th2) / cB
-                d_side = [delta[sl], ddelta[sl], ddq[sl] - th2, d3q[sl] - th3]
-                s_side = [sig.s[sl], sig.ds[sl], s2, s3]
+                d_side = [delta[sl], ddelta[sl], ddq[sl] - th2, d3q[sl] - th3][:order]
+                s_side = [sig.s[sl], sig.ds[sl], s2, s3][:order]
                 sides.append(spring_torque_derivatives(stiffness, d_side, s_side))
             int_phi = cumulative(hermite_increments(h, sides[0], sides[1]))
         else:
-            int_phi = cumulative(hermite_increments(h, [phi[:-1], dphi[:-1]],
-                                                    [phi[1:], dphi[1:]]))
+            int_phi = cumulative(hermite_increments(h, [phi[:-1], dphi[:-1]][:order],
+                                                    [phi[1:], dphi[1:]][:order]))
         blocks, rhs, names, scales = [], [], [], []
         for j in range(n):
             link = np.zeros((a.size, len(columns)))
