@@ -235,7 +235,7 @@ def test_parser_has_one_function_per_subcommand():
     sub = next(a for a in parser._actions if a.dest == "command")
     funcs = {name: p.get_default("func") for name, p in sub.choices.items()}
     assert set(funcs) == {"simulate", "plot", "view", "gains", "poles", "robots", "inspect",
-                          "scenarios", "sweep"}
+                          "scenarios", "sweep", "identify"}
     assert len(set(funcs.values())) == len(funcs)
 
 
