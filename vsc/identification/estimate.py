@@ -157,7 +157,11 @@ class Identification:
                  f"{'parameter':<28}{'estimate':>16}{'std. error':>12}{'nominal':>13}"
                  f"{'factor':>13}  unit"]
         for p in self.parameters:
-            if p.excited:
+            if p.excited and p.group == "payload":
+                where = ", ".join(f"{v:g}" for v in self.payload_position or ())
+                lines.append(f"{p.name:<28}{p.value:>16.9g}{p.std_error:>12.2g}"
+                             f"{p.nominal:>13.6g}{'-':>13}  {p.unit} at ({where}) m")
+            elif p.excited:
                 lines.append(f"{p.name:<28}{p.value:>16.9g}{p.std_error:>12.2g}"
                              f"{p.nominal:>13.6g}{p.factor:>13.9g}  {p.unit}")
             else:
@@ -500,7 +504,13 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
         residual_rms=dict(zip(names, solution["rms"])), joint_names=names_j,
         nominal_params=params.to_dict(), source=source,
         payload_position=None if position is None else position.tolist())
-    _warn_excitation(out)
+    # poorly determined: a standard error above 10 % of the estimate, or of the nominal
+    # size (the last link's mass for a payload, whose nominal value is 0)
+    poor = [p.name for i, p in enumerate(estimates) if p.excited and not (
+        p.std_error <= POOR_EXCITATION * max(abs(p.value), abs(p.nominal),
+                                             abs(reference[columns[i][0]][columns[i][1]])
+                                             / (c if columns[i][0].startswith("motor") else 1.0)))]
+    _warn_excitation(out, poor)
     return out
 
 
@@ -560,18 +570,17 @@ def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],
     return {"x": x, "std": std, "excited": excited, "rms": rms, "cond": cond}
 
 
-def _warn_excitation(result: Identification) -> None:
-    """ExcitationWarning for parameters that are not, or poorly, excited."""
+def _warn_excitation(result: Identification, poor: list[str]) -> None:
+    """ExcitationWarning for parameters that are not excited, and for the ``poor`` ones."""
     absent = [p.name for p in result.parameters if not p.excited]
     if absent:
         warnings.warn(ExcitationWarning(
             absent, "the run's motion does not excite them (their effect on the measured "
             "torques is below 1e-7 of them): left at the nominal values; identify from a "
             "run that moves these joints"), stacklevel=3)
-    poor = [p.name for p in result.parameters if p.excited
-            and not (p.std_error <= POOR_EXCITATION * abs(p.value))]
     if poor:
         warnings.warn(ExcitationWarning(
             poor, f"poorly excited: standard error above {POOR_EXCITATION:.0%} of the "
-            "estimate (a richer or longer motion, or finer encoders, would determine them)"),
+            "estimate (or of the nominal size; a richer or longer motion, or finer encoders, "
+            "would determine them)"),
             stacklevel=3)
