@@ -287,16 +287,38 @@ scenario = "fig2_sampled"
 
 def test_check_of_a_million_run_grid_counts_without_generating(tmp_path, capsys,
                                                               monkeypatch):
-    """--check of 100 x 100 x 100 runs counts them and never generates a run."""
+    """--check of 100 x 100 x 100 runs counts them and never generates a run.
+
+    What it validates is bounded by the distinct values, not the runs: one scenario per
+    value of each axis (300, all different), the ``[set]`` base and one combination.
+    (``python scripts/bench_check.py`` times it: the issue's bound is 10 s.)
+    """
     from vsc.__main__ import main
+    from vsc.scenario import Scenario
     from vsc.sweep.study import Study
 
     def forbidden(self, *args, **kwargs):
         raise AssertionError("--check generated the runs")
 
+    built = []
+    from_dict = Scenario.from_dict.__func__
+
+    def counted(cls, data, *args, **kwargs):
+        built.append(json.dumps(data, sort_keys=True, default=str))
+        return from_dict(cls, data, *args, **kwargs)
+
     monkeypatch.setattr(Study, "runs", forbidden)
-    assert main(["sweep", str(write(tmp_path, MILLION)), "--check"]) == 0
+    monkeypatch.setattr(Scenario, "from_dict", classmethod(counted))
+    path = write(tmp_path, MILLION)
+    study = load_study(path)
+    built.clear()  # loading the study builds its base scenario once
+    assert main(["sweep", str(path), "--check"]) == 0
     assert "1000000 runs, all scenarios valid" in capsys.readouterr().out
+    distinct = sum(axis.size for axis in study.axes)
+    assert study.run_count == 10**6 and distinct == 300
+    # + the base scenario read by `vsc sweep`, the base with [set], one combination
+    assert distinct <= len(built) <= distinct + 3
+    assert len(set(built)) >= distinct  # each value of each axis placed on its own
 
 
 def test_large_study_still_finds_a_bad_value_and_a_conflicting_combination(tmp_path):

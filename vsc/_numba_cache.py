@@ -65,8 +65,8 @@ import numpy as np
 from numba.core import caching, config
 
 __all__ = ["KEEP", "LOCK", "MARKER", "PRECOMPILED", "RECENT", "HealingCacheFile",
-           "VscCacheLocator", "cache_base", "cache_dir", "prune", "seed", "source_key",
-           "temp_base", "usable_dir"]
+           "VscCacheLocator", "cache_base", "cache_counts", "cache_dir", "prune", "seed",
+           "source_key", "temp_base", "usable_dir"]
 
 #: Name of the file that marks a directory as written by vsc (only those are pruned).
 MARKER = "vsc-numba-cache.txt"
@@ -373,6 +373,41 @@ class HealingCacheFile(caching.IndexDataCacheFile):
         """Empty the index (numba's ``cache.flush()``), under the exclusive lock."""
         with _locked(self._cache_path, exclusive=True):
             super().flush()
+
+
+def cache_counts() -> dict[str, int]:
+    """How this process got the compiled code of vsc's cached functions so far.
+
+    Sums numba's per-dispatcher statistics over the functions of the vsc modules imported
+    in this process that are cached on disk (``cache=True``): ``loaded`` signatures were
+    read from the cache, ``compiled`` ones were not found there and were compiled (and
+    saved). A worker whose cache was filled beforehand (a shared ``NUMBA_CACHE_DIR``, the
+    wheel's precompiled kernels) reports ``compiled = 0``; on a Dask cluster
+    ``client.run(vsc._numba_cache.cache_counts)`` asks every worker.
+
+    Returns:
+        ``{"loaded": ..., "compiled": ..., "functions": ...}`` (``functions``: the cached
+        functions that have run at least once).
+    """
+    from numba.core.dispatcher import Dispatcher
+
+    seen: set[int] = set()
+    counts = {"loaded": 0, "compiled": 0, "functions": 0}
+    for name, module in list(sys.modules.items()):
+        if not (name == "vsc" or name.startswith("vsc.")) or module is None:
+            continue
+        for value in list(vars(module).values()):
+            if not isinstance(value, Dispatcher) or id(value) in seen:
+                continue
+            seen.add(id(value))
+            if isinstance(getattr(value, "_cache", None), caching.NullCache):
+                continue  # not cached: compiled in every process by design
+            loaded = sum(value.stats.cache_hits.values())
+            compiled = sum(value.stats.cache_misses.values())
+            counts["loaded"] += loaded
+            counts["compiled"] += compiled
+            counts["functions"] += bool(loaded or compiled)
+    return counts
 
 
 _KEY = source_key()

@@ -8,7 +8,7 @@ axis and heat maps over pairs of axes, per controller.
 
 from vsc.sweep.metrics import compute_metrics, error_metrics
 from vsc.sweep.plots import plot_study
-from vsc.sweep.runner import SweepSummary, read_runs, run_study, study_output
+from vsc.sweep.runner import SweepSummary, compile_study, read_runs, run_study, study_output
 from vsc.sweep.study import (
     METRICS,
     Axis,
@@ -29,6 +29,7 @@ __all__ = [
     "SweepSummary",
     "bundled_studies",
     "bundled_study_path",
+    "compile_study",
     "compute_metrics",
     "error_metrics",
     "load_study",

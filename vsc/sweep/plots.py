@@ -40,7 +40,6 @@ from vsc._io import check_output_file
 from vsc.exceptions import ParameterError
 from vsc.sweep.runner import read_runs
 from vsc.sweep.study import METRIC_UNITS, METRICS, Study, load_study
-from vsc.viewer.plots import LEGEND_COLUMNS, save_figure
 
 __all__ = ["plot_study"]
 
@@ -123,6 +122,8 @@ def plot_study(out: str | os.PathLike, study: Study | None = None, metric: str =
         OutputNotOursError: If ``plots/`` holds a file of a plot's name that vsc did not
             write (it is never replaced).
     """
+    from vsc.viewer.plots import save_figure  # here: the viewer package needs meshcat
+
     out = Path(out)
     rows = read_runs(out).to_pylist()
     if study is None:  # the study file it was run from, else the copy in the folder
@@ -201,6 +202,8 @@ def axes_figure(name: str, rows: list[dict[str, Any]], axes: list, metric: str) 
     Returns:
         The ``Figure``: one panel per axis, one legend below them.
     """
+    from vsc.viewer.plots import LEGEND_COLUMNS
+
     fig, panels = _figure(len(axes), 4.2, 3.2)
     controllers = _controllers(rows)
     for ax, axis in zip(panels, axes):

@@ -62,7 +62,8 @@ from vsc.sweep.study import METRIC_UNITS, METRICS, RunSpec, Study
 from vsc.sweep.worker import compile_kernels, execute_run, failure_row
 
 __all__ = ["DEFAULT_RETRIES", "MARKER_FILE", "RESULT_STATUSES", "RUNS_DIR", "SweepSummary",
-           "default_run_timeout", "provenance", "read_runs", "run_study", "study_output"]
+           "compile_study", "default_run_timeout", "provenance", "read_runs", "run_study",
+           "study_output"]
 
 #: The file that marks a folder as a study output vsc wrote.
 MARKER_FILE = "study.json"
@@ -797,12 +798,19 @@ def _law_tasks(study: Study, limit: int = 8) -> list[dict[str, Any]]:
     return list(_tasks(study, iter(runs)))
 
 
-def _compile_first(study: Study, progress: bool) -> float:
+def compile_study(study: Study, progress: bool = False) -> float:
     """Compile (or load) in this process the kernels of each law of the study.
 
-    Numba writes them into its cache on disk (``NUMBA_CACHE_DIR``, see
-    :mod:`vsc._numba_cache`), from which the worker processes then load them instead of
-    all compiling the same code at once.
+    Runs a few steps of one run per law (:func:`vsc.sweep.worker.compile_kernels` on the
+    tasks the sweep would submit), so numba writes the kernels into its cache on disk
+    (``NUMBA_CACHE_DIR``, see :mod:`vsc._numba_cache`), from which worker processes then
+    load them instead of all compiling the same code at once. ``vsc sweep`` calls it
+    before the workers start (``--compile-first``); the wheel's build calls it for every
+    bundled study (``setup.py``), so their kernels ship precompiled.
+
+    Args:
+        study: The study.
+        progress: Print one line on stderr first.
 
     Returns:
         The time it took [s].
@@ -1152,7 +1160,7 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
         try:
             if (options.compile_first if options.compile_first is not None
                     else client is None and scheduler is None):
-                _compile_first(study, progress)
+                compile_study(study, progress)
             if client is None:
                 client = stack.enter_context(_client(workers, scheduler, options.dashboard,
                                                      options.security))
