@@ -331,17 +331,21 @@ def _free_port() -> int:
 
 
 @contextlib.contextmanager
-def dask_cluster(folder: Path):
-    """A real `dask scheduler` and one `dask worker` on 127.0.0.1 (their processes)."""
+def dask_cluster(folder: Path, env: dict[str, str] | None = None):
+    """A real `dask scheduler` and one `dask worker` on 127.0.0.1 (their processes).
+
+    ``env``: the environment of both (default :data:`ENV`).
+    """
+    env = ENV if env is None else env
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     with open(folder / "scheduler.log", "a") as slog, open(folder / "worker.log", "a") as wlog:
         scheduler = subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port",
                                       str(port), "--dashboard-address", "127.0.0.1:0"],
-                                     env=ENV, stdout=slog, stderr=subprocess.STDOUT)
+                                     env=env, stdout=slog, stderr=subprocess.STDOUT)
         worker = subprocess.Popen(["dask", "worker", address, "--nthreads", "1",
                                    "--nworkers", "1", "--host", "127.0.0.1",
-                                   "--no-dashboard", "--death-timeout", "60"], env=ENV,
+                                   "--no-dashboard", "--death-timeout", "60"], env=env,
                                   stdout=wlog, stderr=subprocess.STDOUT)
         try:
             yield address, scheduler, worker
@@ -387,6 +391,55 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
     assert len(rows) == 300 and all(r["status"] == "ok" for r in rows)
     assert len(raw_ids(out)) == 300
     assert content_hash(out) == reference
+
+
+def _cache_files(folder: Path) -> dict[str, int]:
+    """Every numba index and data file under ``folder``: relative path -> mtime [ns]."""
+    return {p.relative_to(folder).as_posix(): p.stat().st_mtime_ns
+            for p in folder.rglob("*") if p.suffix in (".nbi", ".nbc")}
+
+
+def test_remote_worker_loads_the_kernels_the_client_put_in_a_shared_cache(tmp_path):
+    """The cluster route of docs/studies.md: one NUMBA_CACHE_DIR for the client and workers.
+
+    The client's compile-first fills a shared cache folder (here: the kernels the test
+    process compiled or loaded for the study's law, copied there, then `vsc sweep
+    --compile-first` with NUMBA_CACHE_DIR = that folder); a `dask worker` process
+    started with the same NUMBA_CACHE_DIR then runs the study and compiles nothing: numba
+    counts only cache loads in it, and no cache file is added or rewritten.
+    """
+    distributed = pytest.importorskip("distributed")
+    from vsc import _numba_cache as nc
+    from vsc.sweep import compile_study
+
+    text = SMALL.replace("repeats = 2", "repeats = 1").replace(
+        ', { type = "motor_pd" }', "").replace("samples = 4", "samples = 2")
+    path = write(tmp_path, text)
+    study = load_study(path)
+    assert study.run_count == 2
+    compile_study(study)  # this process: compiles or loads the law's kernels
+    shared = tmp_path / "shared-cache"
+    shutil.copytree(nc._root(), shared / "vsc" / nc.source_key(),
+                    ignore=shutil.ignore_patterns(nc.MARKER))
+    env = dict(ENV, NUMBA_CACHE_DIR=str(shared), VSC_NO_PRECOMPILE="1")
+    before = _cache_files(shared)
+    assert before
+    out = tmp_path / "out"
+    with dask_cluster(tmp_path, env) as (address, _, worker):
+        sweep = subprocess.run([sys.executable, "-m", "vsc", "sweep", str(path), "--out",
+                                str(out), "--scheduler", address, "--compile-first",
+                                "--no-progress", "--worker-timeout", "120"], env=env,
+                               capture_output=True, text=True, timeout=600)
+        assert sweep.returncode == 0, sweep.stderr
+        with distributed.Client(address, timeout=60) as client:
+            counts = client.run(nc.cache_counts)
+        assert worker.poll() is None
+    rows = read_runs(out).to_pylist()
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    assert len({r["worker"] for r in rows}) == 1
+    [(_, count)] = counts.items()
+    assert count["compiled"] == 0 and count["loaded"] > 0, count
+    assert _cache_files(shared) == before  # neither the client nor the worker compiled
 
 
 def test_a_scheduler_without_workers_is_reported_after_the_timeout(tmp_path, capsys):
