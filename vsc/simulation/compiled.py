@@ -857,6 +857,27 @@ def warm_up(setup: CompiledSetup, stream: Any = None, mode: str = "continuous") 
     return time.perf_counter() - start
 
 
+def warm_up_report(setup: CompiledSetup, x: np.ndarray) -> float:
+    """Compile (or load) the kernel that reports a run's non-finite input mid-run.
+
+    When a compiled run stops at a non-finite input, the report evaluates the law once
+    from Python (:func:`_evaluate_input`, ``nb_evaluate_law`` for this setup's types):
+    code no successful run needs. :func:`vsc.sweep.worker.compile_kernels` calls this so
+    that a study's diverging runs load it from the cache instead of every worker
+    compiling it at its first diverged run.
+
+    Args:
+        setup: A setup (its law and array types select the specialization).
+        x: A state ``(6n,)`` to evaluate the law at (the run's initial state).
+
+    Returns:
+        The time it took [s].
+    """
+    start = time.perf_counter()
+    _evaluate_input(setup, 0.0, np.ascontiguousarray(x, dtype=float))
+    return time.perf_counter() - start
+
+
 def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final: float,
                  mode: str, control_period: float, samples: np.ndarray, steps: int,
                  step: float, bound: float | None, bar: Any = None,

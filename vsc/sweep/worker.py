@@ -22,6 +22,7 @@ later run in that process reuses them (``compile_time`` 0).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import os
@@ -151,7 +152,10 @@ def compile_kernels(task: dict[str, Any]) -> bool:
 
     The simulated time is cut to ``max(0.01 s, 10 control or sample periods)`` (at most
     the run's own duration): the same functions run, so the same kernels are compiled
-    and written to numba's disk cache, where every later process finds them.
+    and written to numba's disk cache, where every later process finds them. For a
+    compiled run it also compiles (or loads) the kernel that reports a diverged run
+    (:func:`vsc.simulation.compiled.warm_up_report`), which a study's diverging runs
+    would otherwise compile in every worker.
 
     Args:
         task: A task (see :func:`execute_run`).
@@ -169,9 +173,17 @@ def compile_kernels(task: dict[str, Any]) -> bool:
         simulation["duration"] = min(float(duration), max(0.01, 10.0 * longest))
     data["simulation"] = simulation
     try:
-        run_scenario(Scenario.from_dict(data, task.get("scenario_path")))
+        scenario = Scenario.from_dict(data, task.get("scenario_path"))
+        built = scenario.build()
+        results = run_scenario(scenario, built=built)
     except Exception:  # noqa: BLE001 - the worker runs it again and reports the failure
         return False
+    if results.meta.get("backend") == "compiled":
+        from vsc.simulation import compiled
+
+        plant, controller, x0, _ = built
+        with contextlib.suppress(Exception):  # only a report's kernel: never the run's
+            compiled.warm_up_report(compiled.build_setup(plant, controller), x0)
     return True
 
 
