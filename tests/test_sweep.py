@@ -382,3 +382,42 @@ def test_default_local_cluster_runs_the_study(tmp_path, capsys):
     rows = rows_of(out)
     assert len(rows) == 4 and len({r["worker"] for r in rows}) == 1
     assert all(r["status"] == "ok" for r in rows)
+
+
+#: Imports vsc.sweep with the packages the wheel's build environment lacks made
+#: unimportable, and lists each bundled study's law tasks (what setup.py's child compiles).
+_WITHOUT_EXTRAS = """
+import importlib.abc, json, sys
+BLOCKED = ("meshcat", "matplotlib", "pyarrow", "dask", "distributed", "tomli_w")
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"{name} is not in the build environment")
+        return None
+sys.meta_path.insert(0, Block())
+from vsc.sweep import bundled_studies, compile_study, load_study
+from vsc.sweep.runner import _law_tasks
+print(json.dumps({n: [t["controller"] for t in _law_tasks(load_study(n))]
+                  for n in sorted(bundled_studies())}))
+print(json.dumps(sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED)))
+"""
+
+
+def test_the_build_can_compile_the_studies_without_the_runtime_extras():
+    """setup.py's study child needs only `vsc simulate`'s packages (its build requirements).
+
+    `vsc.sweep` (and `compile_study`) import without meshcat, matplotlib, pyarrow, dask,
+    distributed or tomli_w, and every bundled study yields one task per law.
+    """
+    import json
+
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_EXTRAS], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    laws, extras = (json.loads(line) for line in done.stdout.strip().splitlines()[-2:])
+    assert extras == []
+    assert sorted(laws) == sorted(bundled_studies())
+    assert laws["robustness"] == ["dynamic_fl", "motor_pd", "sampled_data_per_joint"]
+    assert all(laws.values())
