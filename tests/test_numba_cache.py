@@ -268,8 +268,9 @@ def test_generated_table_kernels_load_from_the_cache_in_a_later_process(tmp_path
 #: A child process that loads vsc._numba_cache on its own (numba and numpy only, not the
 #: rest of vsc: cheap) and calls the small cached njit functions of the module `tiny` in
 #: the folder argv[1] on the arguments of `CALLS`; it prints, per function, the values and
-#: numba's cache hits and misses. With argv[2] = a file name it first waits for that file
-#: (a start line for concurrent children).
+#: numba's cache hits and misses. With argv[2] = a file name it first writes
+#: ``<argv[2]>.<pid>.ready`` and then waits for that file (a start line for concurrent
+#: children).
 _TINY_CHILD = """
 import importlib.util, json, os, sys, time
 spec = importlib.util.spec_from_file_location("vsc_numba_cache_alone", {module!r})
@@ -283,6 +284,7 @@ if os.environ.get("SLOW_SAVE"):  # a slow file system: the index is written late
     module.HealingCacheFile._save_index = slow
 sys.path.insert(0, sys.argv[1])
 if len(sys.argv) > 2:
+    open(sys.argv[2] + "." + str(os.getpid()) + ".ready", "w").close()
     while not os.path.exists(sys.argv[2]):
         time.sleep(0.005)
 import numpy as np
@@ -390,7 +392,11 @@ def test_concurrent_writers_of_one_function_keep_its_index_whole(tmp_path):
     halves = (signatures[0::2], signatures[1::2])  # different overloads, one index
     children = [_tiny(tmp_path, [("f1", [[s] for s in half])], start=start, spawn=True,
                       SLOW_SAVE="0.3") for half in halves]
-    time.sleep(2.0)  # both are waiting at the start line
+    deadline = time.monotonic() + 120
+    while len(list(tmp_path.glob("start.*.ready"))) < len(children):  # at the start line
+        assert all(child.poll() is None for child in children)
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
     start.write_text("go")
     for child in children:
         out, err = child.communicate(timeout=300)
@@ -476,7 +482,13 @@ def test_vsc_simulate_over_each_corrupt_cache_entry_gives_the_same_numbers(tmp_p
     env = _env(NUMBA_CACHE_DIR=str(cache), NUMBA_DEBUG_CACHE="1")
     clean = _simulate(env, tmp_path / "clean")
     assert clean.returncode == 0, clean.stderr[-3000:]
-    pattern = r"\[cache\] data (?:loaded from|saved to) '([^']+\.nbc)'"
+    if "[cache] data saved to" in clean.stdout:
+        # The copy was not warm: the run compiled its loop, and the functions inlined in
+        # it are then never loaded again. Spoil what a warm run loads: run it once more.
+        shutil.rmtree(tmp_path / "clean")
+        clean = _simulate(env, tmp_path / "clean")
+        assert clean.returncode == 0, clean.stderr[-3000:]
+    pattern = r"\[cache\] data loaded from '([^']+\.nbc)'"
     used = sorted({Path(p) for p in re.findall(pattern, clean.stdout)},
                   key=lambda p: (p.stat().st_size, p.name))
     assert len(used) >= len(RUN_CORRUPTIONS), clean.stdout[-2000:]

@@ -173,6 +173,41 @@ def vsc(*args: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+#: ``python -m vsc ARGS`` that imports vsc first, writes ``<argv[1]>.ready`` and waits for
+#: the file argv[1] before it runs (so that its start-up overlaps other work); the file
+#: holds a JSON list of further arguments (known only then, e.g. a scheduler's address).
+_AT_START = """
+import json, os, sys, time
+from vsc.__main__ import main
+import vsc.sweep.cli, distributed
+start = sys.argv[1]
+open(start + ".ready", "w").close()
+while not os.path.exists(start):
+    time.sleep(0.005)
+with open(start) as f:
+    sys.exit(main(sys.argv[2:] + json.load(f)))
+"""
+
+
+def vsc_at_start(start: Path, *args: str) -> subprocess.Popen:
+    """A ``vsc ARGS`` process started now that runs once ``start`` exists (see _AT_START)."""
+    return subprocess.Popen([sys.executable, "-c", _AT_START, str(start), *args], env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def go(start: Path, process: subprocess.Popen, args: tuple[str, ...] = (),
+       timeout: float = 120) -> None:
+    """Let a :func:`vsc_at_start` process run, with ``args`` more, once it is ready."""
+    deadline = time.monotonic() + timeout
+    while not Path(f"{start}.ready").exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    partial = start.with_name(start.name + ".tmp")
+    partial.write_text(json.dumps(list(args)))
+    partial.replace(start)
+
+
 def error_lines(stderr: str) -> list[str]:
     return [line for line in stderr.splitlines() if line.startswith("vsc: error:")]
 
@@ -197,15 +232,17 @@ def test_two_concurrent_resumes_give_each_row_once(tmp_path, cluster, clean_many
         assert len(raw_ids(out)) <= 240
         args = ["sweep", str(path), "--out", str(out), "--scheduler",
                 local.scheduler_address, "--resume", "--batch", "10", "--no-progress"]
+        start = tmp_path / f"start{attempt}"
+        second = vsc_at_start(start, *args)  # imports while the first starts
         first = vsc(*args)
         deadline = time.monotonic() + 120
         while (read_lock(out) or {}).get("pid") != first.pid:
             assert first.poll() is None, first.communicate()
             assert time.monotonic() < deadline
             time.sleep(0.02)
-        os.kill(first.pid, signal.SIGSTOP)  # it holds the lock while the second starts
+        os.kill(first.pid, signal.SIGSTOP)  # it holds the lock while the second runs
         try:
-            second = vsc(*args)
+            go(start, second)
             _, stderr = second.communicate(timeout=120)
         finally:
             os.kill(first.pid, signal.SIGCONT)
@@ -367,9 +404,11 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
     path = write(tmp_path, MANY)
     out = partial_output(src, tmp_path / "out", drop=100)
     before = len(list((out / RUNS_DIR).glob("part-*.parquet")))
+    start = tmp_path / "start-sweep"
+    sweep = vsc_at_start(start, "sweep", str(path), "--out", str(out), "--batch", "5",
+                         "--no-progress", "--worker-timeout", "300", "--resume")
     with dask_cluster(tmp_path) as (address, scheduler, _):
-        sweep = vsc("sweep", str(path), "--out", str(out), "--scheduler", address, "--batch",
-                    "5", "--no-progress", "--worker-timeout", "300", "--resume")
+        go(start, sweep, ("--scheduler", address))
         deadline = time.monotonic() + 300
         while len(list((out / RUNS_DIR).glob("part-*.parquet"))) < before + 2:
             assert sweep.poll() is None, sweep.communicate()
@@ -382,9 +421,11 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
     assert f"cluster {address}: the scheduler is gone" in stderr and "--resume" in stderr
     kept = read_runs(out).to_pylist()
     assert 200 < len(kept) < 300 and all(r["status"] == "ok" for r in kept)
+    start = tmp_path / "start-resume"
+    resume = vsc_at_start(start, "sweep", str(path), "--out", str(out), "--resume",
+                          "--no-progress", "--worker-timeout", "300")
     with dask_cluster(tmp_path) as (address, _, _):
-        resume = vsc("sweep", str(path), "--out", str(out), "--scheduler", address,
-                     "--resume", "--no-progress", "--worker-timeout", "300")
+        go(start, resume, ("--scheduler", address))
         _, stderr = resume.communicate(timeout=300)
     assert resume.returncode == 0, stderr
     rows = read_runs(out).to_pylist()
