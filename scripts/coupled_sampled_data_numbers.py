@@ -1,8 +1,11 @@
 """The issue-16 table rows of the coupled sampled-data controller (``sampled_data``).
 
-Each row is one run on the Python backend (the law has no compiled form yet): the
-controller is built on the nominal model of a bundled scenario, the simulated plant may
-carry a model error or payload, and the start may be displaced.
+Each row is one run with ``backend="auto"``: compiled (both laws have a compiled form),
+except a row with ``velocity = "none"`` or a delay, where the coupled law's observer and
+delay predictor take the Python loop (the output names the backend that ran). The
+controller is built on the nominal model of a bundled scenario (its plant and references;
+the law is the one ``--controller`` names, whatever the scenario's own), the simulated
+plant may carry a model error or payload, and the start may be displaced.
 
 Usage: ``python scripts/coupled_sampled_data_numbers.py ROW [--controller NAME]`` with
 ROW one of ``fig2``, ``panda_setpoint``, ``panda_digital``, ``payload``,
@@ -32,7 +35,7 @@ PANDA_K = [1500.0] * 4 + [500.0] * 3
 def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0,
          plant_changes: dict | None = None, setpoint: bool = False,
          period: float | None = None, sensing: dict | None = None
-         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
     nominal, ctrl, _, opts = load_scenario(scenario).build()
     nominal = ctrl.plant
     q_ref, k_ref = ctrl.q_ref, ctrl.k_ref
@@ -44,9 +47,9 @@ def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0
     x0 = initial_state(plant if not plant_changes else nominal, q_ref, k_ref, 0.0)
     x0[:plant.n] += offset
     res = simulate(plant, law, duration, x0, mode="sampled", control_period=T,
-                   dt=min(2.5e-4, T / 4), sample_period=T, backend="python", sensing=sensing)
+                   dt=min(2.5e-4, T / 4), sample_period=T, backend="auto", sensing=sensing)
     return res.t, np.max(np.abs(res.q - res.q_des), axis=1), np.max(
-        np.abs(res.k - res.k_des), axis=1)
+        np.abs(res.k - res.k_des), axis=1), str(res.meta.get("backend"))
 
 
 ROWS = {
@@ -116,9 +119,9 @@ def main() -> None:
     if args.duration:
         row["duration"] = args.duration
     start = time.perf_counter()
-    t, eq, ek = _run(row.pop("scenario"), args.controller, **row)
+    t, eq, ek, backend = _run(row.pop("scenario"), args.controller, **row)
     wall = time.perf_counter() - start
-    print(f"{args.row} ({args.controller}, {t[-1]:g} s, wall {wall:.0f} s): "
+    print(f"{args.row} ({args.controller}, {backend}, {t[-1]:g} s, wall {wall:.0f} s): "
           f"max |q - q_d| = {eq.max():.2e} rad, max |k - k_d| = {ek.max():.2e} N m/rad")
     for after in (1.0, 2.0, 3.0, 4.0):
         if after <= t[-1]:
