@@ -332,8 +332,8 @@ def test_paper_gains_are_default():
 #: A bundled scenario (and a controller table replacing its own) for every registered law.
 _LAW_SCENARIOS = {"dynamic_fl": ("fig2", None), "static_fl": ("antagonistic", None),
                   "motor_pd": ("fig2_baseline", None),
-                  "sampled_data_per_joint": ("fig2_digital", None),
-                  "sampled_data": ("fig2_digital", {"type": "sampled_data"}),
+                  "sampled_data_per_joint": ("fig2_digital_per_joint", None),
+                  "sampled_data": ("fig2_digital", None),
                   "feedforward": ("fig2", {"type": "feedforward"})}
 
 

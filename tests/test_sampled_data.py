@@ -59,9 +59,9 @@ _FIG2 = {}
 
 
 def fig2(period=1e-3):
-    """Plant, digital controller (per joint) and x0 of the bundled fig2_digital scenario."""
+    """Plant, digital controller (per joint) and x0 of the bundled fig2_digital_per_joint scenario."""
     if period not in _FIG2:
-        scen = load_scenario("fig2_digital").with_simulation(control_period=period)
+        scen = load_scenario("fig2_digital_per_joint").with_simulation(control_period=period)
         plant, controller, x0, _ = scen.build()
         _FIG2[period] = plant, controller, x0
     return _FIG2[period]
@@ -213,9 +213,9 @@ def test_decoupling_from_the_stiffness_reference():
     assert np.max(np.abs(a.q - b.q)) <= 1e-6
 
 
-def test_panda_digital_short():
+def test_panda_digital_per_joint_short():
     """Panda (hypothetical VSA), 1 kHz, first 1.5 s: within 1e-5 rad and 1e-3 N m/rad."""
-    plant, controller, x0, kw = load_scenario("panda_digital").build()
+    plant, controller, x0, kw = load_scenario("panda_digital_per_joint").build()
     kw.pop("duration")
     res = simulate(plant, controller, 1.5, x0, backend="compiled", **kw)
     eq, ek = errors(res)
@@ -315,7 +315,7 @@ def test_single_compiled_step_equals_the_controller():
 
 def test_scenario_defaults_and_errors():
     """'sampled_data_per_joint' builds this law at the [simulation] period; bad poles refused."""
-    scen = load_scenario("fig2_digital")
+    scen = load_scenario("fig2_digital_per_joint")
     data = dict(scen.data)
     data["controller"] = {"type": "sampled_data_per_joint"}
     _, controller, _, kw = Scenario.from_dict(data).build()
@@ -328,12 +328,12 @@ def test_scenario_defaults_and_errors():
         Scenario.from_dict(data).build()
 
 
-def test_cli_simulates_fig2_digital(tmp_path, capsys):
-    """`vsc simulate fig2_digital` runs the per-joint law (compiled) and prints the errors."""
+def test_cli_simulates_fig2_digital_per_joint(tmp_path, capsys):
+    """`vsc simulate fig2_digital_per_joint` runs the per-joint law (compiled) and prints the errors."""
     from vsc.__main__ import main
 
     out = tmp_path / "run"
-    code = main(["simulate", "fig2_digital", "--duration", "0.3", "--out", str(out),
+    code = main(["simulate", "fig2_digital_per_joint", "--duration", "0.3", "--out", str(out),
                  "--no-html", "--no-plot", "--no-progress"])
     text = capsys.readouterr().out
     assert code == 0 and "max position error" in text and "max stiffness error" in text

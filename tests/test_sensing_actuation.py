@@ -214,7 +214,8 @@ def to_meta(settings):
 
 def test_sensing_is_seeded_and_both_backends_agree():
     """Same seed: the same run, bit for bit; another seed differs; python == compiled."""
-    plant, controller, x0, options = _built("fig2_digital", duration=0.2)
+    # the per-joint law: with SENSING's delay the coupled one predicts in Python only
+    plant, controller, x0, options = _built("fig2_digital_per_joint", duration=0.2)
     a = simulate(plant, controller, x0=x0, backend="compiled", sensing=SENSING, **options)
     b = simulate(plant, controller, x0=x0, backend="compiled", sensing=SENSING, **options)
     c = simulate(plant, controller, x0=x0, backend="compiled",
