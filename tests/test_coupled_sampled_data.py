@@ -166,9 +166,11 @@ def test_bound_every_stiffness_model(two_link, name):
 
 # ------------------------------------------------------------------------------ table rows
 def _fig2():
-    """fig2_digital's plant, the coupled design on its references, x_d(0)."""
-    plant, per_joint, x0, _ = load_scenario("fig2_digital").build()
-    return plant, CoupledSampledDataController(plant, per_joint.q_ref, per_joint.k_ref), x0
+    """fig2_digital's plant, its controller (the coupled design at 1 kHz), x_d(0)."""
+    plant, controller, x0, options = load_scenario("fig2_digital").build()
+    assert isinstance(controller, CoupledSampledDataController)
+    assert controller.control_period == options["control_period"] == T
+    return plant, controller, x0
 
 
 def run(plant, controller, duration, x0):
@@ -273,10 +275,9 @@ def _agree(plant, controller, x0, t0, duration):
 
 
 def test_backends_agree_on_the_panda_from_a_perturbed_start():
-    """panda_digital with the coupled law, 1e-4 rad off, as the motion starts: same run."""
-    data = dict(load_scenario("panda_digital").data)
-    data["controller"] = {"type": "sampled_data"}
-    plant, controller, x0, _ = Scenario.from_dict(data).build()
+    """panda_digital (the coupled law), 1e-4 rad off, as the motion starts: same run."""
+    plant, controller, x0, _ = load_scenario("panda_digital").build()
+    assert isinstance(controller, CoupledSampledDataController)
     x0 = np.array(x0)
     x0[:plant.n] += 1e-4 * np.random.default_rng(7).choice([-1.0, 1.0], plant.n)
     res = _agree(plant, controller, x0, 0.45, 0.15)  # q_d moves from 0.5 s on

@@ -121,8 +121,8 @@ def test_bound_panda_random_poses_encoders_and_a_sample_of_delay(panda):
 
 # ------------------------------------------------------------------------------ runs
 def _fig2_run(sensing, duration=0.4):
-    plant, per_joint, x0, _ = load_scenario("fig2_digital").build()
-    c = CONTROLLERS["sampled_data"](plant, per_joint.q_ref, per_joint.k_ref, T)
+    plant, bundled, x0, _ = load_scenario("fig2_digital").build()
+    c = CONTROLLERS["sampled_data"](plant, bundled.q_ref, bundled.k_ref, T)
     x0 = x0.copy()
     x0[:2] += 1e-4
     res = simulate(plant, c, duration, x0, mode="sampled", control_period=T, dt=2.5e-4,
@@ -148,7 +148,7 @@ def test_encoders_only_tracks():
 
 
 def test_velocity_none_refused_for_a_law_that_reads_velocities():
-    plant, controller, x0, _ = load_scenario("fig2_digital").build()  # per-joint design
+    plant, controller, x0, _ = load_scenario("fig2_digital_per_joint").build()
     with pytest.raises(ParameterError, match=r"sensing\.velocity.*sampled_data"):
         simulate(plant, controller, 0.01, x0, mode="sampled", control_period=T,
                  sensing={"velocity": "none"})
