@@ -21,8 +21,8 @@ then checks the paper's properties:
 
 Then (issue 10 §3) it measures the paper's law honestly, side by side with the other
 controllers (:data:`CONFIGURATIONS`: paper DFL continuous and with a zero-order hold at
-1/4/10 kHz, the motor-PD baseline, the sampled-data controller at 1/4 kHz when vsc has
-it), each on the nominal arm, with the plant's motor inertia ×0.9 and ×1.1, its link
+1/4/10 kHz, the motor-PD baseline, the per-joint and the coupled sampled-data
+controllers at 1/4 kHz: ``fig2_digital_per_joint`` and ``fig2_digital``), each on the nominal arm, with the plant's motor inertia ×0.9 and ×1.1, its link
 masses and inertias ×0.9 and ×1.1 (:func:`vsc.model.perturbed_plant`; the controller
 keeps the nominal model), and from a start with links and motors displaced by 0.05 rad.
 A run that diverges or raises is a cell that says so. Then the robustness margin of the
@@ -165,10 +165,16 @@ CONFIGURATIONS: tuple[Configuration, ...] = (
     Configuration("paper DFL, ZOH 4 kHz", "fig2_sampled", {"control_period": 2.5e-4}),
     Configuration("paper DFL, ZOH 10 kHz", "fig2_sampled", {"control_period": 1e-4}),
     Configuration("motor PD + feedforward, 1 kHz", "fig2_baseline", {"control_period": 1e-3}),
-    Configuration("sampled-data, 1 kHz", "fig2_digital", {"control_period": 1e-3},
-                  {"type": "sampled_data_per_joint"}, fallback="fig2_sampled"),
-    Configuration("sampled-data, 4 kHz", "fig2_digital", {"control_period": 2.5e-4},
-                  {"type": "sampled_data_per_joint"}, fallback="fig2_sampled"),
+    Configuration("sampled-data per joint, 1 kHz", "fig2_digital_per_joint",
+                  {"control_period": 1e-3}, {"type": "sampled_data_per_joint"},
+                  fallback="fig2_sampled"),
+    Configuration("sampled-data per joint, 4 kHz", "fig2_digital_per_joint",
+                  {"control_period": 2.5e-4}, {"type": "sampled_data_per_joint"},
+                  fallback="fig2_sampled"),
+    Configuration("sampled-data coupled, 1 kHz", "fig2_digital", {"control_period": 1e-3},
+                  {"type": "sampled_data"}, fallback="fig2_sampled"),
+    Configuration("sampled-data coupled, 4 kHz", "fig2_digital", {"control_period": 2.5e-4},
+                  {"type": "sampled_data"}, fallback="fig2_sampled"),
 )
 
 #: The columns: ``(label, [plant] factors, displaced start)``.

@@ -1,13 +1,13 @@
-"""The issue-10 §2 numbers of the sampled-data controller (vsc.control.SampledDataController).
+"""The issue-10 §2 numbers of the per-joint sampled-data controller (SampledDataController).
 
-Table I arm with the fig2 references (the bundled ``fig2_digital`` scenario), 12 s, zero-order
-hold on τ and u_k, RK4 with 4 substeps per hold interval, compiled backend:
+Table I arm with the fig2 references (the bundled ``fig2_digital_per_joint`` scenario),
+12 s, zero-order hold on τ and u_k, RK4 with 4 substeps per hold interval, compiled backend:
 
 - 1 kHz and 4 kHz nominal;
 - 1 kHz with the plant's motor inertia ×0.9 and ×1.1, and link masses and inertias ×0.9
   and ×1.1 (:func:`vsc.model.perturbed_plant`; the controller keeps the nominal model);
 - 1 kHz with links and motors displaced 0.05 rad at the start;
-- the Panda with its hypothetical VSA (``panda_digital``), 1 kHz;
+- the Panda with its hypothetical VSA (``panda_digital_per_joint``), 1 kHz;
 - decoupling: the same q_d with another σ_d (max |q − q'| against the nominal bound);
 - checks: RK4 step halved, logging between the control instants;
 - the direct model's strictly held stiffness command: k = τ_k held over each interval,
@@ -84,7 +84,7 @@ def main() -> None:
     print(f"{'case (fig2 references, ' + str(D) + ' s)':46s} {'max|dq|':>9s} {'>2 s':>9s} "
           f"{'max|dk|':>9s}   target", flush=True)
     start = time.perf_counter()
-    scen = load_scenario("fig2_digital").with_simulation(duration=D)
+    scen = load_scenario("fig2_digital_per_joint").with_simulation(duration=D)
     plant, controller, x0, _ = scen.build()
     nominal = run(plant, controller, x0, D)
     row("1 kHz, nominal", nominal, limits="<= 1e-6, 2e-4")
@@ -108,7 +108,7 @@ def main() -> None:
     x_displaced[2 * n:3 * n] += 0.05
     row("1 kHz, links and motors displaced 0.05 rad",
         run(plant, controller, x_displaced, D), after=2.0, limits="<= 1e-5 after 2 s; 2e-4")
-    pp, pc, px, pkw = load_scenario("panda_digital").build()
+    pp, pc, px, pkw = load_scenario("panda_digital_per_joint").build()
     row(f"Panda (hypothetical VSA), 1 kHz, {pkw['duration']:g} s",
         run(pp, pc, px, pkw["duration"]), limits="<= 1e-5, 1e-3")
     other_k = Sinusoid(amplitude=[20.0, 25.0], frequency=[0.4, 0.2], offset=[70.0, 50.0])

@@ -113,7 +113,12 @@ def test_readme_scenario_numbers_match_the_tested_table():
         "fig2_sampled": next(line for line in readme.splitlines()
                              if line.startswith("| dynamic FL, sampled 1 kHz")),
         "fig2_digital": next(line for line in readme.splitlines()
-                             if line.startswith("$ vsc simulate fig2_digital")),
+                             if line.startswith("$ vsc simulate fig2_digital ")),
+        "fig2_digital_per_joint": next(
+            line for line in readme.splitlines()
+            if line.startswith("$ vsc simulate fig2_digital_per_joint ")),
+        "panda_digital": next(line for line in readme.splitlines()
+                              if line.startswith("$ vsc simulate panda_digital ")),
     }
     for name, line in quoted.items():
         numbers = _numbers(line.split("|", 2)[-1] if line.startswith("|") else
@@ -162,9 +167,10 @@ def test_readme_study_run_counts_are_the_studies(study, pattern):
     assert int(found.group(1)) == load_study(study).run_count
 
 
-@pytest.mark.parametrize("name, compiles", [("antagonistic", False), ("fig2_digital", True)])
+@pytest.mark.parametrize("name, compiles", [("antagonistic", False),
+                                            ("fig2_digital_per_joint", True)])
 def test_readme_which_runs_compile_after_the_wheel(name, compiles):
-    """README: after the wheel, antagonistic compiles nothing and fig2_digital its loop.
+    """README: after the wheel, antagonistic compiles nothing, fig2_digital_per_joint its loop.
 
     The wheel ships the default fig2 run's kernels; a run needs no compiling when its
     compiled loop is fig2's loop with the same argument types (numba's cache key).

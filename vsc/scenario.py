@@ -65,8 +65,9 @@ Top level:
   second-order and antagonistic models), ``"motor_pd"`` (motor PD + feedforward
   baseline), ``"feedforward"`` (Sec. III, open loop), ``"sampled_data"`` (the digital
   controller of :class:`vsc.control.CoupledSampledDataController`, designed on the
-  coupled arm; Python backend) and ``"sampled_data_per_joint"``
-  (:class:`vsc.control.SampledDataController`, per joint): every model with a stiffness
+  coupled arm; the ``fig2_digital`` and ``panda_digital`` scenarios) and
+  ``"sampled_data_per_joint"`` (:class:`vsc.control.SampledDataController`, per joint;
+  the ``*_digital_per_joint`` scenarios): every model with a stiffness
   input, ``mode = "sampled"`` only, designed for ``[simulation] control_period``.
 - ``gains`` (feedback-linearizing controllers only; default ``"paper"``): ``"paper"``
   (the Sec. V gains, CARE with Table I's weights), or a table
