@@ -22,9 +22,10 @@ then checks the paper's properties:
 Then (issue 10 §3) it measures the paper's law honestly, side by side with the other
 controllers (:data:`CONFIGURATIONS`: paper DFL continuous and with a zero-order hold at
 1/4/10 kHz, the motor-PD baseline, the per-joint and the coupled sampled-data
-controllers at 1/4 kHz: ``fig2_digital_per_joint`` and ``fig2_digital``), each on the nominal arm, with the plant's motor inertia ×0.9 and ×1.1, its link
-masses and inertias ×0.9 and ×1.1 (:func:`vsc.model.perturbed_plant`; the controller
-keeps the nominal model), and from a start with links and motors displaced by 0.05 rad.
+controllers at 1/4 kHz: ``fig2_digital_per_joint`` and ``fig2_digital``), each on the
+nominal arm, with the plant's motor inertia ×0.9 and ×1.1, its link masses and inertias
+×0.9 and ×1.1 (:func:`vsc.model.perturbed_plant`; the controller keeps the nominal
+model), and from a start with links and motors displaced by 0.05 rad.
 A run that diverges or raises is a cell that says so. Then the robustness margin of the
 continuous law: the smallest motor-inertia and link-mass errors, each direction, that
 make it lose tracking (max |q − q_d| > 1e-2 rad over the run), by bisection.

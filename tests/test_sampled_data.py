@@ -59,7 +59,7 @@ _FIG2 = {}
 
 
 def fig2(period=1e-3):
-    """Plant, digital controller (per joint) and x0 of the bundled fig2_digital_per_joint scenario."""
+    """Plant, per-joint digital controller and x0 of the bundled fig2_digital_per_joint."""
     if period not in _FIG2:
         scen = load_scenario("fig2_digital_per_joint").with_simulation(control_period=period)
         plant, controller, x0, _ = scen.build()
@@ -329,7 +329,7 @@ def test_scenario_defaults_and_errors():
 
 
 def test_cli_simulates_fig2_digital_per_joint(tmp_path, capsys):
-    """`vsc simulate fig2_digital_per_joint` runs the per-joint law (compiled) and prints the errors."""
+    """`vsc simulate fig2_digital_per_joint` runs the per-joint law (compiled), prints errors."""
     from vsc.__main__ import main
 
     out = tmp_path / "run"
