@@ -133,3 +133,22 @@ def test_no_circle_at_module_level():
 def test_no_circle_through_function_level_imports():
     """Counting the imports inside functions too, only the listed KNOWN_CIRCLES remain."""
     assert circles(import_graph(function_level=True)) == []
+
+
+def test_every_package_ships_in_the_wheel():
+    """Each folder of vsc/ with an __init__.py is listed in pyproject's packages.
+
+    setuptools ships only the listed packages: a new subpackage left out installs a vsc
+    whose ``import vsc`` fails (the source checkout still works, so only a wheel shows it).
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    config = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())
+    listed = set(config["tool"]["setuptools"]["packages"])
+    found = {".".join(path.parent.relative_to(PACKAGE.parent).parts)
+             for path in PACKAGE.rglob("__init__.py")
+             if "_precompiled" not in path.parts}
+    assert found - listed == set()
