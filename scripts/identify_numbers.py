@@ -1,7 +1,7 @@
 """The issue-17 numbers of ``vsc identify`` (batch least squares from a logged run).
 
 The Table I arm with the fig2 references under the 1 kHz sampled-data controller (the
-bundled ``fig2_digital`` scenario), 12 s, on a plant whose links are ×1.1 heavier
+bundled ``fig2_digital_per_joint`` scenario), 12 s, on a plant whose links are ×1.1 heavier
 (``[plant] link_mass = 1.1``; the controller keeps the nominal model), logged at the
 control instants (1 ms):
 
@@ -14,7 +14,7 @@ control instants (1 ms):
   as well (the estimates are absolute, not pulled to the nominal values);
 - a 0.5 kg payload at (0.3, 0, 0) of the last joint's frame (issue 17's payload row),
   identified with the link factors (its position given);
-- the 7-joint Panda (``panda_digital``, 5 s), every link with its own factor.
+- the 7-joint Panda (``panda_digital_per_joint``, 5 s), every link with its own factor.
 
 On the first, also the lower-degree Hermite rules (1: the trapezoid rule). For each: the
 largest relative error of the link-mass factors, of the motor inertia and
@@ -38,7 +38,7 @@ from vsc.scenario import Scenario, load_scenario, run_scenario
 
 
 def scenario(duration: float, plant: dict, sensing: dict | None = None,
-             dt: float | None = None, name: str = "fig2_digital") -> Scenario:
+             dt: float | None = None, name: str = "fig2_digital_per_joint") -> Scenario:
     """The bundled scenario ``name`` for ``duration`` seconds on the plant ``plant``."""
     base = load_scenario(name)
     data = copy.deepcopy(base.data)
@@ -96,13 +96,13 @@ def main() -> None:
                   dt=6.25e-5),
          {"parameters": "link_mass,payload,motor_inertia,motor_damping,link_damping",
           "payload_position": [0.3, 0.0, 0.0]}),
-        ("Panda (panda_digital, 5 s), links x1.1 x0.9 x1.05 x0.95 x1.1 x0.9 x1.2, x0.9 B, "
+        ("Panda (panda_digital_per_joint, 5 s), links x1.1 x0.9 x1.05 x0.95 x1.1 x0.9 x1.2, x0.9 B, "
          "noise-free, RK4 62.5 us",
          scenario(min(args.duration, 5.0), {"link_mass": [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2],
                                             "motor_inertia": 0.9}, dt=6.25e-5,
-                  name="panda_digital"), {}),
+                  name="panda_digital_per_joint"), {}),
     ]
-    lines = ["| run (fig2_digital unless said, 1 kHz, %g s) | signals | link-mass factors | motor "
+    lines = ["| run (fig2_digital_per_joint unless said, 1 kHz, %g s) | signals | link-mass factors | motor "
              "inertia | motor damping | link damping | condition | identify [s] | "
              "ExcitationWarning |" % args.duration, "|---|---|---|---|---|---|---|---|---|"]
     for label, case, options in cases:

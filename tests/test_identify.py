@@ -49,7 +49,7 @@ def _true_values(results: Results) -> dict[str, np.ndarray]:
 
 def _fig2_digital(duration: float, plant: dict | None = None, sensing: dict | None = None,
                   **simulation) -> Scenario:
-    base = load_scenario("fig2_digital")
+    base = load_scenario("fig2_digital_per_joint")
     data = copy.deepcopy(base.data)
     data["simulation"].update(duration=duration, **simulation)
     if plant:
@@ -61,7 +61,7 @@ def _fig2_digital(duration: float, plant: dict | None = None, sensing: dict | No
 
 @pytest.fixture(scope="module")
 def exact_run() -> Results:
-    """2 s of fig2_digital on the perturbed plant, RK4 at 62.5 µs (16 steps per sample)."""
+    """2 s of fig2_digital_per_joint on the perturbed plant, RK4 at 62.5 µs (16 steps per sample)."""
     return run_scenario(_fig2_digital(2.0, PLANT, dt=6.25e-5))
 
 
@@ -151,13 +151,13 @@ def test_recovers_a_perturbed_plant_from_exact_states(exact_run):
 def _perturbed_nominal():
     from vsc.model import perturbed_plant
 
-    return perturbed_plant(load_scenario("fig2_digital").build_plant(), link_mass=1.1,
+    return perturbed_plant(load_scenario("fig2_digital_per_joint").build_plant(), link_mass=1.1,
                            motor_inertia=0.9, motor_damping=1.2, link_damping=0.8)
 
 
 def test_recovers_seven_different_link_factors_on_the_panda():
     """Every Panda link scaled by its own factor: each recovered from 0.5 s of motion."""
-    base = load_scenario("panda_digital")
+    base = load_scenario("panda_digital_per_joint")
     data = copy.deepcopy(base.data)
     data["simulation"].update(duration=0.5, dt=6.25e-5)
     factors = [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2]
@@ -197,7 +197,7 @@ def test_recovers_a_payload_at_the_tip():
     table = tomllib.loads(result.plant_toml())["plant"]
     assert table["payload"] == pytest.approx(0.5, rel=1e-5)
     assert table["payload_position"] == [0.3, 0.0, 0.0]
-    load_scenario("fig2_digital").with_plant(**table)  # a valid [plant] table
+    load_scenario("fig2_digital_per_joint").with_plant(**table)  # a valid [plant] table
     with pytest.raises(ParameterError, match="payload_position"):
         vsc.identify(run, parameters="payload", payload_position=[0.3, 0.0])
 
@@ -226,11 +226,11 @@ def test_encoder_run_identifies_link_masses_to_one_percent(encoder_run):
 
 
 def test_a_run_without_motion_warns_that_parameters_are_not_excited():
-    data = copy.deepcopy(load_scenario("fig2_digital").data)
+    data = copy.deepcopy(load_scenario("fig2_digital_per_joint").data)
     data["references"] = {"q": {"type": "constant", "value": [0.3, -0.2]},
                           "k": {"type": "constant", "value": [60.0, 60.0]}}
     data["simulation"]["duration"] = 0.5
-    still = run_scenario(Scenario.from_dict(data, path=load_scenario("fig2_digital").path))
+    still = run_scenario(Scenario.from_dict(data, path=load_scenario("fig2_digital_per_joint").path))
     with pytest.warns(ExcitationWarning) as caught:
         result = vsc.identify(still)
     names = {n for w in caught for n in w.message.parameters}
@@ -249,7 +249,7 @@ def test_plant_table_and_vsa_file_are_usable(exact_run, tmp_path):
         result.write_plant_table(table)
     factors = tomllib.loads(table.read_text())["plant"]
     assert factors["link_mass"] == pytest.approx(PLANT["link_mass"], rel=1e-6)
-    scenario = load_scenario("fig2_digital").with_plant(**factors)
+    scenario = load_scenario("fig2_digital_per_joint").with_plant(**factors)
     plant = scenario.build()[0]
     assert plant.perturbation["motor_inertia"] == pytest.approx([0.9, 0.9], rel=1e-6)
     vsa = result.write_vsa_file(tmp_path / "identified.vsa.toml")

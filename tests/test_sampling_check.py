@@ -240,7 +240,7 @@ def test_cli_refusal_writes_nothing(tmp_path, capsys):
     """`vsc simulate` at fig2 T = 5 ms (per-joint design): exit 1, one line, no output folder."""
     from vsc.scenario import bundled_scenario_path
 
-    text = bundled_scenario_path("fig2_digital").read_text()
+    text = bundled_scenario_path("fig2_digital_per_joint").read_text()
     text = text.replace("control_period = 1e-3", "control_period = 5e-3") \
                .replace("sample_period = 1e-3", "sample_period = 5e-3")
     path = tmp_path / "fig2_5ms.toml"

@@ -96,8 +96,11 @@ def source_key(package: Path = PACKAGE) -> str:
     digest = hashlib.sha256()
     digest.update(f"{sys.version}|numba {numba.__version__}|numpy {np.__version__}".encode())
     for path in sorted(package.rglob("*.py")):
-        if path.relative_to(package).parts[0] == PRECOMPILED.name:
-            continue  # build output, not source (it holds no .py files anyway)
+        if path.relative_to(package).parts[0] in (PRECOMPILED.name, "robots"):
+            # build output, not source; the bundled robots are data (an installed vsc has
+            # vsc/robots/__init__.py, a source checkout its top-level robots/: skipping it
+            # gives both the same key, so a worker on the checkout loads an install's code)
+            continue
         digest.update(path.relative_to(package).as_posix().encode() + b"\0")
         digest.update(path.read_bytes() + b"\0")
     return digest.hexdigest()[:16]
