@@ -96,13 +96,15 @@ def main() -> None:
                   dt=6.25e-5),
          {"parameters": "link_mass,payload,motor_inertia,motor_damping,link_damping",
           "payload_position": [0.3, 0.0, 0.0]}),
-        ("Panda (panda_digital_per_joint, 5 s), links x1.1 x0.9 x1.05 x0.95 x1.1 x0.9 x1.2, x0.9 B, "
+        ("Panda (panda_digital_per_joint, 5 s), links x1.1 x0.9 x1.05 x0.95 x1.1 x0.9 x1.2, "
+         "x0.9 B, "
          "noise-free, RK4 62.5 us",
          scenario(min(args.duration, 5.0), {"link_mass": [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2],
                                             "motor_inertia": 0.9}, dt=6.25e-5,
                   name="panda_digital_per_joint"), {}),
     ]
-    lines = ["| run (fig2_digital_per_joint unless said, 1 kHz, %g s) | signals | link-mass factors | motor "
+    lines = ["| run (fig2_digital_per_joint unless said, 1 kHz, %g s) | signals "
+             "| link-mass factors | motor "
              "inertia | motor damping | link damping | condition | identify [s] | "
              "ExcitationWarning |" % args.duration, "|---|---|---|---|---|---|---|---|---|"]
     for label, case, options in cases:

@@ -61,7 +61,7 @@ def _fig2_digital(duration: float, plant: dict | None = None, sensing: dict | No
 
 @pytest.fixture(scope="module")
 def exact_run() -> Results:
-    """2 s of fig2_digital_per_joint on the perturbed plant, RK4 at 62.5 µs (16 steps per sample)."""
+    """2 s of fig2_digital_per_joint on the perturbed plant, RK4 at 62.5 µs (16 per sample)."""
     return run_scenario(_fig2_digital(2.0, PLANT, dt=6.25e-5))
 
 
@@ -230,7 +230,8 @@ def test_a_run_without_motion_warns_that_parameters_are_not_excited():
     data["references"] = {"q": {"type": "constant", "value": [0.3, -0.2]},
                           "k": {"type": "constant", "value": [60.0, 60.0]}}
     data["simulation"]["duration"] = 0.5
-    still = run_scenario(Scenario.from_dict(data, path=load_scenario("fig2_digital_per_joint").path))
+    base = load_scenario("fig2_digital_per_joint")
+    still = run_scenario(Scenario.from_dict(data, path=base.path))
     with pytest.warns(ExcitationWarning) as caught:
         result = vsc.identify(still)
     names = {n for w in caught for n in w.message.parameters}

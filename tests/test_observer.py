@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-from shared import direct_plant
 
 from vsc.control import CONTROLLERS, CoupledSampledDataController, initial_state
 from vsc.control.analysis import closed_loop_poles
@@ -155,7 +154,7 @@ def test_velocity_none_refused_for_a_law_that_reads_velocities():
 
 
 def test_measurement_without_velocities_is_nan():
-    """velocity 'none': the velocity slots are NaN (nothing silently zero), positions kept."""
+    """Velocity 'none': the velocity slots are NaN (nothing silently zero), positions kept."""
     n = 2
     sensing = SensingSettings(velocity="none", encoder_counts=4096)
     sense, _, estimate, *_ = sensing_arrays(sensing, n, 1)
