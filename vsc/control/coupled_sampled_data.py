@@ -314,14 +314,19 @@ class CoupledSampledDataController(IntegratorState, Controller):
         run = self._run_schedule
         if run is not None and 0 <= index - run.first < run.gains.shape[0]:
             return run.gains[index - run.first], run.offsets[index - run.first]
-        found = self._designs.get(index)
-        if found is None:
-            found = self.design(self._t0 + index * self.schedule_step)
-            if len(self._designs) > 4:  # the run moves forward: keep the neighbours only
-                for key in [k for k in self._designs if abs(k - index) > 2]:
-                    del self._designs[key]
-            self._designs[index] = found
+        found = self._grid_point(self._designs, index, self.design)
         return found.gain, found.offset
+
+    def _grid_point(self, cache: dict, index: int, make: Any) -> Any:
+        """``make(t_index)`` of grid point ``index``, cached with its neighbours only."""
+        found = cache.get(index)
+        if found is None:
+            found = make(self._t0 + index * self.schedule_step)
+            if len(cache) > 4:  # the run moves forward: keep the neighbours only
+                for key in [k for k in cache if abs(k - index) > 2]:
+                    del cache[key]
+            cache[index] = found
+        return found
 
     def gain_schedule(self, t_start: float, t_end: float) -> GainSchedule:
         """The grid designs a law evaluated anywhere in [t_start, t_end] [s] reads.
@@ -414,25 +419,17 @@ class CoupledSampledDataController(IntegratorState, Controller):
                                self.control_period, self.observer_decay_rate,
                                self.observer_trust)
 
-    def _grid_observer(self, index: int) -> ObserverDesign:
-        found = self._observers.get(index)
-        if found is None:
-            found = self.observer_design(self._t0 + index * self.schedule_step)
-            if len(self._observers) > 4:
-                for key in [k for k in self._observers if abs(k - index) > 2]:
-                    del self._observers[key]
-            self._observers[index] = found
-        return found
-
     def observer_gain(self, t: float) -> np.ndarray:
-        """L ``(6n, 3n)`` at t [s], interpolated linearly between the grid's designs."""
-        r = (float(t) - self._t0) / self.schedule_step
-        i = math.floor(r + 1e-9)
-        a = max(0.0, r - i)
-        lo = self._grid_observer(i).gain
-        if a < 1e-9:
+        """L ``(6n, 3n)`` at t [s], interpolated linearly between the grid's designs.
+
+        The grid interval is the law's (:meth:`GainSchedule.grid_position`).
+        """
+        i, a = GainSchedule.grid_position(self._t0, self.schedule_step, t)
+        lo = self._grid_point(self._observers, i, self.observer_design).gain
+        if a == 0.0:
             return lo
-        return (1.0 - a) * lo + a * self._grid_observer(i + 1).gain
+        return (1.0 - a) * lo + a * self._grid_point(self._observers, i + 1,
+                                                     self.observer_design).gain
 
     # ------------------------------------------------------------------ law
     def _feedforward(self, t: float, cache: bool = True) -> np.ndarray:
