@@ -15,6 +15,7 @@ from vsc.control import (
     paper_gains,
 )
 from vsc.control.linearization import Linearizer
+from vsc.dynamics import dynamics_for
 from vsc.exceptions import (
     IncompatibleControllerError,
     NonFiniteError,
@@ -139,8 +140,9 @@ def plant_output_derivatives(plant, x, xdot):
               + f2 * g0 * ds**2)
     sig_dd = (f0 * g2 * ddd + f1 * g1 * dds + f0 * g3 * dd**2 + 2 * f1 * g2 * dd * ds
               + f2 * g1 * ds**2)
-    drift = plant.dynamics.time_derivatives(q, dq, ddq, d3q, np.zeros(n)).ddtau
-    M = plant.dynamics.mass_matrix(q)
+    oracle = dynamics_for(plant, backend="reference")
+    drift = oracle.time_derivatives(q, dq, ddq, d3q, np.zeros(n)).ddtau
+    M = oracle.mass_matrix(q)
     q4 = -np.linalg.solve(M, drift + plant.params.link_damping * d3q + phi_dd)
     return q4, sig_dd
 
@@ -240,7 +242,7 @@ def test_feedforward_matches_paper_equations_12_to_16():
     qd = rng.normal(0, 1, (5, 2))
     kd = np.array([[60.0, 80.0], rng.normal(0, 5, 2), rng.normal(0, 20, 2)])
     ff = compute_feedforward(plant, qd, kd)
-    dyn = plant.dynamics
+    dyn = dynamics_for(plant, backend="reference")
     B = plant.params.motor_inertia
     Dm = plant.params.motor_damping
     Dl = plant.params.link_damping

@@ -152,3 +152,25 @@ def test_every_package_ships_in_the_wheel():
              for path in PACKAGE.rglob("__init__.py")
              if "_precompiled" not in path.parts}
     assert found - listed == set()
+
+
+def test_a_simulation_never_loads_the_oracle():
+    """The numpy reference (vsc.dynamics._reference) is the tests' oracle only.
+
+    A fresh interpreter runs a short scenario (the Sec. III feedforward, the controller and
+    the plant's dynamics all on their production path) and reports whether the oracle's
+    module was imported.
+    """
+    import subprocess
+    import sys
+
+    code = ("import sys, vsc\n"
+            "s = vsc.load_scenario('fig2').with_simulation(duration=0.05)\n"
+            "r = vsc.run_scenario(s)\n"
+            "assert r.t[-1] > 0.04\n"
+            "s.build_plant().dynamics.mass_matrix([0.1, 0.2])\n"
+            "print('vsc.dynamics._reference' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

@@ -439,10 +439,15 @@ def test_attributes_and_description():
     import json
 
     from vsc.dynamics import RigidBodyDynamics
+    from vsc.dynamics.compiled import CompiledDynamics
 
     plant = _plant("two_link_planar", "cubic")
     assert plant.n == 2 and plant.joint_names == ("joint1", "joint2")
-    assert isinstance(plant.dynamics, RigidBodyDynamics)
+    # the production dynamics is the compiled kernel; the oracle agrees with it
+    assert isinstance(plant.dynamics, CompiledDynamics) and plant.dynamics.model is plant.model
+    q = np.array([0.3, -0.7])
+    np.testing.assert_allclose(plant.dynamics.mass_matrix(q),
+                               RigidBodyDynamics(plant.model).mass_matrix(q), rtol=1e-13)
     desc = plant.describe()
     assert json.loads(json.dumps(desc)) == desc
     assert desc["stiffness"]["kind"] == "antagonistic"

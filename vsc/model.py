@@ -21,7 +21,7 @@ from numba import njit
 
 from vsc._validation import as_float_array, as_vector
 from vsc.arm import load_vsa_file
-from vsc.dynamics import RigidBodyDynamics
+from vsc.dynamics import dynamics_for
 from vsc.dynamics.compiled import compiled_model, nb_forward_dynamics
 from vsc.exceptions import (
     DeflectionRangeError,
@@ -289,8 +289,10 @@ class VariableStiffnessArm:
         arm: The arm.
         stiffness: The stiffness model.
         params: The parameters.
-        dynamics: A ``vsc.dynamics.RigidBodyDynamics`` of the arm's model (None if that
-            module is not available).
+        dynamics: The compiled dynamics of the arm's model
+            (:class:`vsc.dynamics.compiled.CompiledDynamics`: M(q), N(q, q̇) and the exact
+            τ, τ̇, τ̈; built on first use). The numpy reference, the tests' oracle, is
+            ``vsc.dynamics.RigidBodyDynamics(plant.model)``.
         n: The number of joints.
         joint_names: The joint names in q order.
 
@@ -347,7 +349,11 @@ class VariableStiffnessArm:
         self.slices = State(*(slice(i * n, (i + 1) * n) for i in range(6)))
         self._consts: tuple = ()  # c·B, c·D_m, D_l for nb_plant_field (on first use)
         self._no_ddq = np.empty(0)
-        self.dynamics = RigidBodyDynamics(model)
+
+    @property
+    def dynamics(self) -> Any:
+        """The compiled dynamics of the arm's model (cached per model; see the class doc)."""
+        return dynamics_for(self.model)
 
     # ------------------------------------------------------------------ layout
     def split(self, x: np.ndarray) -> State:

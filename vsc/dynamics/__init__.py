@@ -5,7 +5,7 @@
 reference :class:`RigidBodyDynamics`, the test oracle.
 """
 
-from vsc.dynamics._reference import SUPPORTED_JOINT_KINDS
+from vsc.dynamics._constants import SUPPORTED_JOINT_KINDS
 from vsc.dynamics.rigid_body import (
     BACKENDS,
     RigidBodyDynamics,

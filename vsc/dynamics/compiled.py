@@ -39,7 +39,6 @@ import pinocchio as pin
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc._validation import as_vector
-from vsc.dynamics import _reference
 from vsc.dynamics._checked import (
     _checked_forward_dynamics,
     _checked_mass_and_bias,
@@ -53,6 +52,7 @@ from vsc.dynamics._composite import (
     nb_mass_and_bias,
     nb_mass_matrix,
 )
+from vsc.dynamics._constants import KernelConstants, extract_constants
 from vsc.dynamics._layout import pack as _pack
 from vsc.dynamics._series import nb_time_derivatives
 from vsc.dynamics._types import TimeDerivatives
@@ -104,7 +104,7 @@ class CompiledModel(NamedTuple):
 
 def _extract(model: pin.Model) -> CompiledModel:
     """Read a fixed-base model's constants (the joints checked as the numpy kernel does)."""
-    c = _reference.extract_constants(model)  # validates the joint kinds and numbering
+    c = extract_constants(model)  # validates the joint kinds and numbering
     n = int(model.nv)
     rotation = np.ascontiguousarray(c.placement[:, :3, :3])
     translation = np.ascontiguousarray(c.placement[:, :3, 3])
@@ -185,7 +185,7 @@ def _vector(name: str, value: Any, n: int) -> np.ndarray:
 _FROM_CONSTANTS: OrderedDict[int, tuple[Any, tuple[np.ndarray, ...]]] = OrderedDict()
 
 
-def kernel(c: _reference.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
+def kernel(c: KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
            d3q: np.ndarray, d4q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`vsc.dynamics._reference.kernel` on the compiled kernel (same signature and result).
 
@@ -193,7 +193,7 @@ def kernel(c: _reference.KernelConstants, q: np.ndarray, dq: np.ndarray, ddq: np
     (the swap point of DESIGN.md). The constants are converted once per object.
 
     Args:
-        c: The numpy kernel's constants (``_reference.extract_constants(model)``).
+        c: The numpy kernel's constants (``extract_constants(model)``).
         q: Joint positions ``(n,)`` in [rad] or [m].
         dq: Velocities ``(n,)`` in [rad/s].
         ddq: Accelerations ``(n,)`` in [rad/s²].

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from vsc._validation import as_vector
-from vsc.dynamics import _reference
+from vsc.dynamics._constants import KernelConstants, extract_constants
 from vsc.dynamics._types import TimeDerivatives
 from vsc.dynamics._types import model_of as _model_of
 from vsc.exceptions import ModelTypeError, ParameterError
@@ -71,13 +71,13 @@ class RigidBodyDynamics:
     def __init__(self, model: pin.Model) -> None:
         if not isinstance(model, pin.Model):
             raise ModelTypeError(model)
-        self._constants = _reference.extract_constants(model)
+        self._constants = extract_constants(model)
         self.model = model
         self.data = model.createData()
         self.n = int(model.nv)
         self._zeros = np.zeros(self.n)
 
-    def _current_constants(self) -> _reference.KernelConstants:
+    def _current_constants(self) -> KernelConstants:
         """The kernel constants, with gravity and armature as the model has them now."""
         c = self._constants
         gravity = self.model.gravity.vector
@@ -112,6 +112,10 @@ class RigidBodyDynamics:
             ShapeError: If an argument is not of shape ``(n,)`` (or a scalar).
             NonFiniteError: If an argument has NaN or infinite entries.
         """
+        # The oracle's module is imported on first use only: no production path needs it
+        # (tests/test_imports.py checks that a simulation never loads it).
+        from vsc.dynamics import _reference
+
         n = self.n
         tau, dtau, ddtau = _reference.kernel(
             self._current_constants(),
