@@ -429,11 +429,12 @@ def bench_arm(name: str, source: str, n: int, repeats: int, target: float,
         duration = sim_kwargs.pop("duration")
         backend = "compiled" if compiled_control_step is not None else "python"
         try:
-            simulate(plant, controller, min(duration, 0.01), x0, backend=backend, **sim_kwargs)
+            simulate(plant, controller, duration=min(duration, 0.01), x0=x0, backend=backend,
+                     **sim_kwargs)
         except TypeError:  # no backend argument yet
             backend = None
         kwargs = {} if backend is None else {"backend": backend}
-        res = simulate(plant, controller, duration, x0, **kwargs, **sim_kwargs)
+        res = simulate(plant, controller, duration=duration, x0=x0, **kwargs, **sim_kwargs)
         row["sim_backend"] = res.meta.get("backend", "python")
         row["sim_duration"] = duration
         row["sim_dt"] = res.meta["integrator"]["dt"]

@@ -47,7 +47,7 @@ def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0
     plant = perturbed_plant(nominal, **plant_changes) if plant_changes else nominal
     x0 = initial_state(plant if not plant_changes else nominal, q_ref, k_ref, 0.0)
     x0[:plant.n] += offset
-    res = simulate(plant, law, duration, x0, mode="sampled", control_period=T,
+    res = simulate(plant, law, duration=duration, x0=x0, mode="sampled", control_period=T,
                    dt=min(2.5e-4, T / 4), sample_period=T, backend="auto", sensing=sensing)
     return res.t, np.max(np.abs(res.q - res.q_des), axis=1), np.max(
         np.abs(res.k - res.k_des), axis=1), str(res.meta.get("backend"))

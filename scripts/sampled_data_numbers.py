@@ -40,7 +40,7 @@ def errors(res, after: float = 0.0) -> tuple[float, float]:
 def run(plant, controller, x0, duration, substeps=4, sample_period=None):
     """A sampled run at the controller's period (compiled backend)."""
     T = controller.control_period
-    return simulate(plant, controller, duration, x0, mode="sampled", control_period=T,
+    return simulate(plant, controller, duration=duration, x0=x0, mode="sampled", control_period=T,
                     substeps=substeps, sample_period=T if sample_period is None else
                     sample_period, backend="compiled")
 

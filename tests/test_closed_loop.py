@@ -50,7 +50,7 @@ def run(plant, q_ref, k_ref, x0=None, controller=DynamicFeedbackLinearization, g
     if x0 is None:
         x0 = initial_state(plant, q_ref, k_ref)
     options.setdefault("dt", 1e-3)
-    return simulate(plant, ctrl, DURATION, x0, **options), ctrl
+    return simulate(plant, ctrl, duration=DURATION, x0=x0, **options), ctrl
 
 
 def test_tracking_is_exact_in_continuous_mode(two_link):

@@ -290,10 +290,10 @@ def test_auto_uses_compiled_and_falls_back():
     plant = make_plant("two_link_planar", "direct")
     controller = make_controller(plant, "fl")
     x0 = initial_state(plant, controller.q_ref, controller.k_ref)
-    res = simulate(plant, controller, 0.01, x0, dt=1e-3)
+    res = simulate(plant, controller, duration=0.01, x0=x0, dt=1e-3)
     assert res.meta["backend"] == "compiled"
     assert "compile_time" in res.meta
-    res = simulate(plant, controller, 0.01, x0, dt=1e-3, integrator="RK45")
+    res = simulate(plant, controller, duration=0.01, x0=x0, dt=1e-3, integrator="RK45")
     assert res.meta["backend"] == "python"
 
     arm = get_arm("two_link_planar")
@@ -305,7 +305,7 @@ def test_auto_uses_compiled_and_falls_back():
     q_ref, k_ref = references(user)
     ctrl = StaticFeedbackLinearization(user, q_ref, k_ref)
     x0 = initial_state(user, q_ref, k_ref)
-    res = simulate(user, ctrl, 0.01, x0, dt=1e-3)
+    res = simulate(user, ctrl, duration=0.01, x0=x0, dt=1e-3)
     assert res.meta["backend"] == "python"
 
 
@@ -323,13 +323,14 @@ def test_compiled_backend_refuses_unsupported(case):
         controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
         x0 = initial_state(plant, q_ref, k_ref)
         with pytest.raises(UnsupportedBackendError, match="SecondOrderStiffness") as info:
-            simulate(plant, controller, 0.01, x0, backend="compiled")
+            simulate(plant, controller, duration=0.01, x0=x0, backend="compiled")
     else:
         plant = make_plant("two_link_planar", "direct")
         controller = make_controller(plant, "fl")
         x0 = initial_state(plant, controller.q_ref, controller.k_ref)
         with pytest.raises(UnsupportedBackendError, match="DOP853") as info:
-            simulate(plant, controller, 0.01, x0, integrator="DOP853", backend="compiled")
+            simulate(plant, controller, duration=0.01, x0=x0, integrator="DOP853",
+                     backend="compiled")
     assert info.value.backend == "compiled"
     assert isinstance(info.value, ValueError)
 
@@ -346,7 +347,7 @@ def test_divergence_carries_time_and_state(mode):
     errors = []
     for backend in ("compiled", "python"):
         with pytest.raises(SimulationDivergedError) as info:
-            simulate(plant, controller, 0.5, x0, mode=mode, dt=1e-3, bound=bound,
+            simulate(plant, controller, duration=0.5, x0=x0, mode=mode, dt=1e-3, bound=bound,
                      backend=backend)
         errors.append(info.value)
     fast, slow = errors
@@ -368,7 +369,7 @@ def test_nonfinite_state_is_divergence():
     controller = make_controller(plant, "motor_pd")
     x0 = initial_state(plant, controller.q_ref, controller.k_ref)
     with pytest.raises(ParameterError, match=r"dt = 0\.1: must be at most .* RK4 is unstable"):
-        simulate(plant, controller, 20.0, x0, mode="sampled", control_period=0.1,
+        simulate(plant, controller, duration=20.0, x0=x0, mode="sampled", control_period=0.1,
                  dt=0.1, backend="compiled")
     with pytest.raises(SimulationDivergedError, match="non-finite") as info:
         compiled.run_compiled(plant, controller, x0, 0.0, 20.0, "sampled", 0.1,
@@ -389,7 +390,7 @@ def test_singular_decoupling_carries_time_and_state():
     errors = []
     for backend in ("compiled", "python"):
         with pytest.raises(SingularDecouplingError) as info:
-            simulate(plant, controller, 0.1, x0, t0=0.25, dt=1e-3, backend=backend)
+            simulate(plant, controller, duration=0.1, x0=x0, t0=0.25, dt=1e-3, backend=backend)
         errors.append(info.value)
     fast, slow = errors
     assert fast.joints == slow.joints == (0,)
@@ -407,7 +408,7 @@ def test_feedforward_range_error_carries_time():
     errors = []
     for backend in ("compiled", "python"):
         with pytest.raises(StiffnessRangeError) as info:
-            simulate(plant, controller, 0.5, x0, dt=1e-3, backend=backend)
+            simulate(plant, controller, duration=0.5, x0=x0, dt=1e-3, backend=backend)
         errors.append(info.value)
     fast, slow = errors
     assert (fast.joint, fast.time) == (slow.joint, slow.time)
@@ -433,9 +434,10 @@ def test_progress_prints_compiling_at_most_once(capsys, tmp_path):
     plant = make_plant("two_link_planar", "direct")
     controller = make_controller(plant, "fl")
     x0 = initial_state(plant, controller.q_ref, controller.k_ref)
-    simulate(plant, controller, 0.01, x0, dt=1e-3, backend="compiled", progress=True)
+    simulate(plant, controller, duration=0.01, x0=x0, dt=1e-3, backend="compiled", progress=True)
     capsys.readouterr()
-    res = simulate(plant, controller, 0.02, x0, dt=1e-3, backend="compiled", progress=True)
+    res = simulate(plant, controller, duration=0.02, x0=x0, dt=1e-3, backend="compiled",
+                   progress=True)
     err = capsys.readouterr().err
     assert "compiling" not in err and "vsc [" in err
     assert res.meta["compile_time"] == 0.0

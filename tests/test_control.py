@@ -230,7 +230,7 @@ def test_feedforward_reproduces_references_open_loop(model_name):
     q_ref, k_ref = two_link_refs()
     ctrl = FeedforwardController(plant, q_ref, k_ref)
     x0 = initial_state(plant, q_ref, k_ref, 0.0)
-    res = simulate(plant, ctrl, 1.0, x0, dt=1e-4)
+    res = simulate(plant, ctrl, duration=1.0, x0=x0, dt=1e-4)
     assert np.max(np.abs(res.q - res.q_des)) <= 1e-6
     assert np.max(np.abs(res.k - res.k_des)) <= 1e-6
 
@@ -313,7 +313,7 @@ def test_baseline_tracks_roughly():
     ctrl = MotorPDController(plant, q_ref, k_ref)
     x0 = initial_state(plant, q_ref, k_ref)
     x0[0] += 0.01
-    res = simulate(plant, ctrl, 0.5, x0, dt=1e-4)
+    res = simulate(plant, ctrl, duration=0.5, x0=x0, dt=1e-4)
     assert np.all(np.isfinite(res.q))
     assert np.max(np.abs(res.q[-1] - res.q_des[-1])) < 0.01
     assert ctrl.describe()["kp"] == pytest.approx(list(ctrl.kp))

@@ -174,7 +174,7 @@ def _fig2():
 
 
 def run(plant, controller, duration, x0):
-    return simulate(plant, controller, duration, x0, mode="sampled", control_period=T,
+    return simulate(plant, controller, duration=duration, x0=x0, mode="sampled", control_period=T,
                     dt=2.5e-4, sample_period=T)
 
 
@@ -226,7 +226,7 @@ def test_registry_and_refusals(two_link):
     c = CoupledSampledDataController(two_link, q, k)
     x0 = initial_state(two_link, q, k)
     with pytest.raises(ControlModeError, match="mode 'continuous'"):
-        simulate(two_link, c, 0.01, x0)
+        simulate(two_link, c, duration=0.01, x0=x0)
 
 
 def test_decoupling_from_the_stiffness_reference():
@@ -263,7 +263,7 @@ def _agree(plant, controller, x0, t0, duration):
     """Both backends from the same start: the same run to 1e-12 relative, per signal."""
     runs = {}
     for backend in ("compiled", "python"):
-        runs[backend] = simulate(plant, controller, duration, x0, mode="sampled",
+        runs[backend] = simulate(plant, controller, duration=duration, x0=x0, mode="sampled",
                                  control_period=T, dt=2.5e-4, sample_period=T, t0=t0,
                                  backend=backend)
         assert runs[backend].meta["backend"] == backend
@@ -300,7 +300,7 @@ def test_backend_auto_and_compiled_run_the_coupled_law(two_link):
     assert unsupported_reason(two_link, c) is None
     x0 = initial_state(two_link, q, k)
     for backend in ("compiled", "auto"):
-        res = simulate(two_link, c, 0.02, x0, mode="sampled", control_period=T,
+        res = simulate(two_link, c, duration=0.02, x0=x0, mode="sampled", control_period=T,
                        backend=backend)
         assert res.meta["backend"] == "compiled" and "backend_note" not in res.meta
 

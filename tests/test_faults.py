@@ -525,11 +525,11 @@ def test_the_step_count_bound_of_the_api(tmp_path):
     plant, controller, x0, _ = load_scenario("fig2").build()
     with pytest.raises(ParameterError, match=r"dt = 1e-12: must be in \[1\.2e-08, 0\.001\] s "
                        r"for this 12 s run"):
-        simulate(plant, controller, 12.0, x0, dt=1e-12, sample_period=1e-3)
+        simulate(plant, controller, duration=12.0, x0=x0, dt=1e-12, sample_period=1e-3)
     with pytest.raises(ParameterError, match=r"substeps = 1000000: must be an integer in "
                        r"\[1, 100000\]"):
-        simulate(plant, controller, 1.0, x0, substeps=10**6)
+        simulate(plant, controller, duration=1.0, x0=x0, substeps=10**6)
     with pytest.raises(ParameterError, match="sensing.delay = 5: must be an integer in "
                        r"\[0, 4\]"):
-        simulate(plant, controller, 0.005, x0, mode="sampled", control_period=1e-3,
+        simulate(plant, controller, duration=0.005, x0=x0, mode="sampled", control_period=1e-3,
                  sensing={"delay": 5})

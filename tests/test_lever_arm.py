@@ -386,7 +386,7 @@ def perturbed_runs():
     q_ref, k_ref = references()
     controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
     x0 = perturbed_start(plant, q_ref, k_ref)
-    runs = {backend: simulate(plant, controller, DURATION, x0, dt=1e-3, backend=backend)
+    runs = {backend: simulate(plant, controller, duration=DURATION, x0=x0, dt=1e-3, backend=backend)
             for backend in ("compiled", "python")}
     return plant, controller, x0, runs
 
@@ -396,7 +396,8 @@ def test_static_fl_tracks_exactly_from_the_matching_state():
     plant = table1_plant()
     q_ref, k_ref = references()
     controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
-    res = simulate(plant, controller, DURATION, initial_state(plant, q_ref, k_ref), dt=1e-3,
+    res = simulate(plant, controller, duration=DURATION, x0=initial_state(plant, q_ref, k_ref),
+                   dt=1e-3,
                    backend="compiled")
     assert np.max(np.abs(res.q - res.q_des)) <= 1e-7
     assert np.max(np.abs(res.k - res.k_des)) <= 1e-6
@@ -514,8 +515,8 @@ def test_sec3_feedforward_reproduces_the_references(controller):
     """
     plant = table1_plant()
     q_ref, k_ref = references()
-    res = simulate(plant, controller(plant, q_ref, k_ref), 0.05,
-                   initial_state(plant, q_ref, k_ref), dt=1e-4, backend="python")
+    res = simulate(plant, controller(plant, q_ref, k_ref), duration=0.05,
+                   x0=initial_state(plant, q_ref, k_ref), dt=1e-4, backend="python")
     assert np.max(np.abs(res.q - res.q_des)) <= 1e-9
     assert np.max(np.abs(res.k - res.k_des)) <= 1e-7
 

@@ -304,7 +304,7 @@ def test_structurally_different_model_is_refused(backend):
     controller = make_controller(other, "fl")
     x0 = initial_state(plant, controller.q_ref, controller.k_ref)
     with pytest.raises(ParameterError, match="CubicTransmission.*ExponentialTransmission"):
-        simulate(plant, controller, 0.01, x0, dt=1e-3, backend=backend)
+        simulate(plant, controller, duration=0.01, x0=x0, dt=1e-3, backend=backend)
 
 
 # ---------------------------------------------------------------------- scenarios

@@ -124,7 +124,7 @@ def _fig2_run(sensing, duration=0.4):
     c = CONTROLLERS["sampled_data"](plant, bundled.q_ref, bundled.k_ref, T)
     x0 = x0.copy()
     x0[:2] += 1e-4
-    res = simulate(plant, c, duration, x0, mode="sampled", control_period=T, dt=2.5e-4,
+    res = simulate(plant, c, duration=duration, x0=x0, mode="sampled", control_period=T, dt=2.5e-4,
                    sample_period=T, sensing=sensing)
     return res, np.max(np.abs(res.q - res.q_des), axis=1)
 
@@ -149,7 +149,7 @@ def test_encoders_only_tracks():
 def test_velocity_none_refused_for_a_law_that_reads_velocities():
     plant, controller, x0, _ = load_scenario("fig2_digital_per_joint").build()
     with pytest.raises(ParameterError, match=r"sensing\.velocity.*sampled_data"):
-        simulate(plant, controller, 0.01, x0, mode="sampled", control_period=T,
+        simulate(plant, controller, duration=0.01, x0=x0, mode="sampled", control_period=T,
                  sensing={"velocity": "none"})
 
 

@@ -47,7 +47,7 @@ def kicked_run(low, k0, dk0, mode, backend):
     x0 = initial_state(plant, Q_REF, k_ref)
     x0[5 * plant.n] = dk0
     kwargs = dict(dt=1e-3) if mode == "continuous" else dict(mode="sampled", dt=2.5e-4)
-    return simulate(plant, controller, 0.1, x0, backend=backend, **kwargs)
+    return simulate(plant, controller, duration=0.1, x0=x0, backend=backend, **kwargs)
 
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
@@ -93,7 +93,7 @@ def test_cubic_singular_set_is_singular_decoupling():
     times = []
     for backend in BACKENDS:
         with pytest.raises(SingularDecouplingError) as info:
-            simulate(plant, controller, 0.25, x0, dt=1e-4, backend=backend)
+            simulate(plant, controller, duration=0.25, x0=x0, dt=1e-4, backend=backend)
         assert info.value.joints == (0,)
         assert info.value.x[4] <= 0.0  # s reached or crossed the singular point 0
         times.append(info.value.time)
@@ -108,7 +108,7 @@ def test_reference_on_the_bound_does_not_trip(backend):
     k_ref = Stack([Constant(13.2), Sinusoid(amplitude=10.0, frequency=0.5, offset=60.0)])
     controller = DynamicFeedbackLinearization(plant, Q_REF, k_ref)
     x0 = initial_state(plant, Q_REF, k_ref)
-    res = simulate(plant, controller, 0.2, x0, dt=1e-3, backend=backend)
+    res = simulate(plant, controller, duration=0.2, x0=x0, dt=1e-3, backend=backend)
     assert np.abs(res.k[:, 0] - 13.2).max() < 1e-9
 
 

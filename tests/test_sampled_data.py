@@ -45,7 +45,7 @@ def continuous_model(k, m, b, dm, dl):
 
 def run(plant, controller, duration, x0, dt=2.5e-4, backend="compiled", **kw):
     T = controller.control_period
-    return simulate(plant, controller, duration, x0, mode="sampled", control_period=T,
+    return simulate(plant, controller, duration=duration, x0=x0, mode="sampled", control_period=T,
                     dt=dt, sample_period=T, backend=backend, **kw)
 
 
@@ -217,7 +217,7 @@ def test_panda_digital_per_joint_short():
     """Panda (hypothetical VSA), 1 kHz, first 1.5 s: within 1e-5 rad and 1e-3 N m/rad."""
     plant, controller, x0, kw = load_scenario("panda_digital_per_joint").build()
     kw.pop("duration")
-    res = simulate(plant, controller, 1.5, x0, backend="compiled", **kw)
+    res = simulate(plant, controller, duration=1.5, x0=x0, backend="compiled", **kw)
     eq, ek = errors(res)
     assert eq <= 1e-5 and ek <= 1e-3, (eq, ek)
 
@@ -270,9 +270,9 @@ def test_continuous_mode_and_other_periods_are_refused():
     plant, controller, x0 = fig2()
     for backend in ("python", "compiled"):
         with pytest.raises(ControlModeError, match="mode 'continuous'"):
-            simulate(plant, controller, 0.01, x0, backend=backend)
+            simulate(plant, controller, duration=0.01, x0=x0, backend=backend)
         with pytest.raises(ControlModeError, match="control_period = 0.0005 s"):
-            simulate(plant, controller, 0.01, x0, mode="sampled", control_period=5e-4,
+            simulate(plant, controller, duration=0.01, x0=x0, mode="sampled", control_period=5e-4,
                      backend=backend)
 
 

@@ -175,7 +175,7 @@ def test_aliasing_period_refused_before_anything_runs(two_link, monkeypatch):
     monkeypatch.setattr(simulate_module, "_simulate_compiled", never)
     with pytest.raises(SamplingAliasError, match=r"joint 'joint1' at stiffness 100\.\.100 "
                        r"N m/rad .*periods that work for these references: T < ") as info:
-        simulate(two_link, c, 0.1, x0, mode="sampled", control_period=T)
+        simulate(two_link, c, duration=0.1, x0=x0, mode="sampled", control_period=T)
     err = info.value
     assert err.joint == "joint1" and err.harmonic == 1
     assert err.stiffness == (100.0, 100.0)
@@ -191,7 +191,7 @@ def test_safe_period_accepted(two_link):
     x0 = initial_state(two_link, c.q_ref, c.k_ref)
     with warnings.catch_warnings():
         warnings.simplefilter("error", SamplingAliasWarning)
-        res = simulate(two_link, c, 0.05, x0, mode="sampled", control_period=1e-3)
+        res = simulate(two_link, c, duration=0.05, x0=x0, mode="sampled", control_period=1e-3)
     assert res.max_error()["q"] < 1e-6
 
 
@@ -202,12 +202,14 @@ def test_lqr_design_tolerates_a_damped_alias(two_link):
     c = CoupledSampledDataController(two_link, q_ref, k_ref, T)
     report = sampling_report(two_link, q_ref, k_ref, 0.0, 0.1, T)
     assert report.aliased.all() and report.decay_band.min() > c.decay_rate
-    res = simulate(two_link, c, 0.1, initial_state(two_link, q_ref, k_ref), mode="sampled",
+    res = simulate(two_link, c, duration=0.1, x0=initial_state(two_link, q_ref, k_ref),
+                   mode="sampled",
                    control_period=T)
     assert res.max_error()["q"] < 1e-6
     fast = CoupledSampledDataController(two_link, q_ref, k_ref, T, decay_rate=40.0)
     with pytest.raises(SamplingAliasError, match="joint 'joint1'"):
-        simulate(two_link, fast, 0.1, initial_state(two_link, q_ref, k_ref), mode="sampled",
+        simulate(two_link, fast, duration=0.1, x0=initial_state(two_link, q_ref, k_ref),
+                 mode="sampled",
                  control_period=T)
 
 
@@ -221,7 +223,8 @@ def test_lqr_design_refused_on_the_lightly_damped_panda(panda):
     T = alias_period(panda, q, k)
     c = CoupledSampledDataController(panda, Constant(q), Constant(k), T)
     with pytest.raises(SamplingAliasError, match=r"panda_joint1' at stiffness 1500\.\.1500"):
-        simulate(panda, c, 5 * T, initial_state(panda, c.q_ref, c.k_ref), mode="sampled",
+        simulate(panda, c, duration=5 * T, x0=initial_state(panda, c.q_ref, c.k_ref),
+                 mode="sampled",
                  control_period=T)
 
 
@@ -231,7 +234,7 @@ def test_held_continuous_law_is_warned_and_runs(two_link):
     q_ref, k_ref = Constant([0.3, 0.5]), Constant([100.0, 100.0])
     c = MotorPDController(two_link, q_ref, k_ref)
     with pytest.warns(SamplingAliasWarning, match="joint 'joint1'.*the held continuous law"):
-        res = simulate(two_link, c, 0.05, initial_state(two_link, q_ref, k_ref),
+        res = simulate(two_link, c, duration=0.05, x0=initial_state(two_link, q_ref, k_ref),
                        mode="sampled", control_period=T, dt=T / 20)
     assert res.t[-1] == pytest.approx(0.05)
 
@@ -262,7 +265,7 @@ def test_stiffness_out_of_range_left_to_the_range_check(two_link):
     c = per_joint(two_link, T, k=(100.0, 450.0))
     x0 = initial_state(two_link, c.q_ref, Constant([100.0, 100.0]))
     with pytest.raises(StiffnessRangeError):
-        simulate(two_link, c, 0.1, x0, mode="sampled", control_period=T)
+        simulate(two_link, c, duration=0.1, x0=x0, mode="sampled", control_period=T)
 
 
 def test_sweep_row_of_a_refused_run_is_failed_with_the_message():

@@ -366,7 +366,7 @@ def test_continuous_loop_matches_matrix_exponential(linear_plant, rng, integrato
     v = np.array([0.3, -0.1, 2.0, -1.0])
     ctrl = LinearFeedback(K, lambda t: v)
     x0 = random_state(rng)
-    res = simulate(plant, ctrl, 0.1, x0, integrator=integrator, sample_period=0.01,
+    res = simulate(plant, ctrl, duration=0.1, x0=x0, integrator=integrator, sample_period=0.01,
                    dt=2e-4, rtol=1e-11, atol=1e-12)
     Acl = A - B @ K
     m = Acl.shape[0]
@@ -411,7 +411,7 @@ def test_zero_order_hold_is_the_exact_sampled_data_system(linear_plant, rng, int
     T = 0.02
     x0 = random_state(rng)
     ctrl = LinearFeedback(K, wave)
-    res = simulate(plant, ctrl, 0.2, x0, mode="sampled", control_period=T,
+    res = simulate(plant, ctrl, duration=0.2, x0=x0, mode="sampled", control_period=T,
                    integrator=integrator, dt=T / 100, rtol=rtol or 1e-10,
                    atol=rtol or 1e-10, t0=0.1)
     xs, us = zoh_recurrence(A, B, K, wave, x0, T, 10, t0=0.1)
@@ -420,7 +420,7 @@ def test_zero_order_hold_is_the_exact_sampled_data_system(linear_plant, rng, int
     # The logged input is the held one, u_j = c(t_j, x_j).
     np.testing.assert_allclose(np.hstack([res.tau, res.u_k]), us, rtol=1e-8, atol=1e-8)
     # ... which is not what the continuous loop does (the hold matters at this period).
-    cont = simulate(plant, LinearFeedback(K, wave), 0.2, x0, sample_period=T, dt=T / 20,
+    cont = simulate(plant, LinearFeedback(K, wave), duration=0.2, x0=x0, sample_period=T, dt=T / 20,
                     t0=0.1)
     assert np.max(np.abs(state_of(cont) - xs)) > 1e3 * tol
 
@@ -432,7 +432,7 @@ def test_zero_order_hold_with_samples_inside_the_hold(linear_plant, rng):
     K = stabilizing_gain(plant)
     T = 0.01
     x0 = random_state(rng)
-    res = simulate(plant, LinearFeedback(K, wave), 0.05, x0, mode="sampled",
+    res = simulate(plant, LinearFeedback(K, wave), duration=0.05, x0=x0, mode="sampled",
                    control_period=T, sample_period=T / 4, dt=T / 100)
     assert res.t.size == 21
     xs, us = zoh_recurrence(A, B, K, wave, x0, T, 5)
@@ -453,7 +453,7 @@ def test_zero_order_hold_with_samples_inside_the_hold(linear_plant, rng):
 def test_sampled_mode_evaluates_controller_once_per_period(linear_plant, rng):
     """In sampled mode the controller runs once per control period (plus the first check)."""
     ctrl = LinearFeedback(stabilizing_gain(linear_plant))
-    simulate(linear_plant, ctrl, 0.1, random_state(rng), mode="sampled",
+    simulate(linear_plant, ctrl, duration=0.1, x0=random_state(rng), mode="sampled",
              control_period=0.01, dt=1e-3)
     assert ctrl.calls == 11
 
@@ -467,8 +467,8 @@ def test_sampled_mode_evaluates_controller_once_per_period(linear_plant, rng):
 ])
 def test_default_and_custom_sample_grid(linear_plant, rng, mode, kwargs, expected):
     """Samples every ms (continuous) or every control period (sampled), or as configured."""
-    res = simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), 0.05,
-                   random_state(rng), mode=mode, **kwargs)
+    res = simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), duration=0.05,
+                   x0=random_state(rng), mode=mode, **kwargs)
     np.testing.assert_allclose(res.t, expected, rtol=0, atol=1e-14)
     assert res.q.shape == (len(expected), 2)
     assert res.duration == pytest.approx(0.05, abs=1e-14)
@@ -479,7 +479,7 @@ def test_logged_signals_follow_the_protocol(rng):
     plant = ElasticJoints(CubicSpring(2.0, high=np.full(2, 80.0)))
     ctrl = LinearFeedback(stabilizing_gain(plant), wave)
     x0 = random_state(rng)
-    res = simulate(plant, ctrl, 0.05, x0, dt=2e-4)
+    res = simulate(plant, ctrl, duration=0.05, x0=x0, dt=2e-4)
     for i in (0, 17, 50):
         x = state_of(res)[i]
         u = ctrl(res.t[i], x)
@@ -499,7 +499,7 @@ def test_stiffness_rate_is_the_time_derivative_of_stiffness(rng, stiffness):
     plant = ElasticJoints(stiffness)
     ctrl = LinearFeedback(stabilizing_gain(plant), wave)
     h = 1e-4
-    res = simulate(plant, ctrl, 0.01, random_state(rng), sample_period=h, dt=h / 4)
+    res = simulate(plant, ctrl, duration=0.01, x0=random_state(rng), sample_period=h, dt=h / 4)
     k = res.k
     five_point = (k[:-4] - 8.0 * k[1:-3] + 8.0 * k[3:-1] - k[4:]) / (12.0 * h)
     scale = max(1.0, np.max(np.abs(res.dk)))
@@ -526,8 +526,8 @@ def test_default_time_step_is_accurate_on_a_stiff_joint(rng):
                           motor_damping=(1e-4, 1e-4))
     ctrl = LinearFeedback(np.zeros((4, 12)), wave)
     x0 = random_state(rng) * 0.1
-    fast = simulate(plant, ctrl, 0.02, x0)
-    ref = simulate(plant, ctrl, 0.02, x0, integrator="DOP853", rtol=1e-9, atol=1e-10)
+    fast = simulate(plant, ctrl, duration=0.02, x0=x0)
+    ref = simulate(plant, ctrl, duration=0.02, x0=x0, integrator="DOP853", rtol=1e-9, atol=1e-10)
     assert fast.meta["integrator"]["dt"] == pytest.approx(1e-4)
     err = np.max(np.abs(fast.q - ref.q)) / np.max(np.abs(ref.q))
     assert err < 1e-3
@@ -543,8 +543,8 @@ def test_controller_errors_propagate_with_time(linear_plant, rng):
 
     for mode in ("continuous", "sampled"):
         with pytest.raises(SingularDecouplingError, match="test singularity") as info:
-            simulate(linear_plant, Singular(stabilizing_gain(linear_plant)), 0.05,
-                     random_state(rng), mode=mode, dt=1e-4)
+            simulate(linear_plant, Singular(stabilizing_gain(linear_plant)), duration=0.05,
+                     x0=random_state(rng), mode=mode, dt=1e-4)
         assert 0.0123 < info.value.time < 0.0123 + 1e-3
         assert any("vsc.simulate at t = " in note for note in info.value.__notes__)
 
@@ -555,7 +555,7 @@ def test_unstable_loop_raises_diverged(linear_plant, rng, integrator, mode):
     """Huge positive feedback blows up: SimulationDivergedError with a finite last state."""
     K = -1e4 * stabilizing_gain(linear_plant)
     with pytest.raises(SimulationDivergedError, match="diverged at t = ") as info:
-        simulate(linear_plant, LinearFeedback(K), 5.0, random_state(rng), mode=mode,
+        simulate(linear_plant, LinearFeedback(K), duration=5.0, x0=random_state(rng), mode=mode,
                  integrator=integrator, dt=1e-3, bound=1e8, control_period=1e-3)
     err = info.value
     assert 0.0 <= err.time < 5.0
@@ -568,7 +568,7 @@ def test_unstable_loop_without_bound_raises_on_overflow(linear_plant, rng):
     """Without a bound the overflow to non-finite numbers is caught after a step."""
     K = -1e6 * stabilizing_gain(linear_plant)
     with pytest.raises(SimulationDivergedError, match="non-finite") as info:
-        simulate(linear_plant, LinearFeedback(K), 100.0, random_state(rng), dt=1e-3)
+        simulate(linear_plant, LinearFeedback(K), duration=100.0, x0=random_state(rng), dt=1e-3)
     assert np.isfinite(info.value.x).all()
 
 
@@ -593,7 +593,7 @@ def test_controller_output_of_wrong_shape_is_refused(linear_plant):
     """A controller returning other than 2n inputs raises ShapeError before integrating."""
     ctrl = LinearFeedback(np.zeros((3, 12)), v=lambda t: np.zeros(3))
     with pytest.raises(ShapeError, match=r"controller output u at t = 0 s has shape \(3,\)"):
-        simulate(linear_plant, ctrl, 0.01, np.zeros(12))
+        simulate(linear_plant, ctrl, duration=0.01, x0=np.zeros(12))
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "RK45"])
@@ -601,10 +601,10 @@ def test_progress_bar_goes_to_stderr_only_when_asked(linear_plant, rng, capsys, 
     """progress=True draws the bar on stderr (ending at 100%); progress=False prints nothing."""
     ctrl = LinearFeedback(stabilizing_gain(linear_plant))
     x0 = random_state(rng)
-    simulate(linear_plant, ctrl, 0.02, x0, integrator=integrator)
+    simulate(linear_plant, ctrl, duration=0.02, x0=x0, integrator=integrator)
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
-    simulate(linear_plant, ctrl, 0.02, x0, progress=True, integrator=integrator)
+    simulate(linear_plant, ctrl, duration=0.02, x0=x0, progress=True, integrator=integrator)
     out = capsys.readouterr()
     assert out.out == ""
     assert "100.0%" in out.err and out.err.endswith("\n") and "[" + "#" * 30 + "]" in out.err
@@ -614,7 +614,7 @@ def test_progress_bar_line_is_ended_on_failure(linear_plant, rng, capsys):
     """A run that diverges ends the bar's line without claiming 100 %."""
     K = -1e4 * stabilizing_gain(linear_plant)
     with pytest.raises(SimulationDivergedError):
-        simulate(linear_plant, LinearFeedback(K), 5.0, random_state(rng), dt=1e-3,
+        simulate(linear_plant, LinearFeedback(K), duration=5.0, x0=random_state(rng), dt=1e-3,
                  bound=1e6, progress=True)
     err = capsys.readouterr().err
     assert err.endswith("\n") and "100.0%" not in err and "  0.0%" in err
@@ -639,8 +639,9 @@ def test_progress_bar_redraws_at_most_at_its_rate():
 
 @pytest.fixture
 def results(linear_plant, rng):
-    return simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant), wave), 0.02,
-                    random_state(rng), sample_period=2e-3, dt=5e-4)
+    return simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant), wave),
+                    duration=0.02,
+                    x0=random_state(rng), sample_period=2e-3, dt=5e-4)
 
 
 def test_meta_describes_the_run(results):
@@ -829,7 +830,7 @@ def test_real_arm_stays_at_its_static_equilibrium(stiffness_name, k, mode):
     """Under the holding input the real two-link arm stays at equilibrium (σ = k, σ̇ = 0)."""
     plant = two_link(stiffness_name)
     x_eq = plant.equilibrium_state(np.array([0.4, -0.7]), k)
-    res = simulate(plant, HoldInput(plant.input_for_equilibrium(x_eq)), 0.03, x_eq,
+    res = simulate(plant, HoldInput(plant.input_for_equilibrium(x_eq)), duration=0.03, x0=x_eq,
                    mode=mode)
     np.testing.assert_allclose(state_of(res), np.tile(x_eq, (res.t.size, 1)),
                                rtol=0, atol=1e-9)
@@ -853,7 +854,8 @@ def test_real_arm_default_step_conserves_energy():
     x0[:2] += [0.1, 0.05]
     drift = []
     for dt in (None, 5e-5):
-        res = simulate(plant, HoldInput(np.zeros(4)), 0.03, x0, dt=dt, sample_period=3e-3)
+        res = simulate(plant, HoldInput(np.zeros(4)), duration=0.03, x0=x0, dt=dt,
+                       sample_period=3e-3)
         energy = np.array([plant.energy(x) for x in state_of(res)])
         drift.append(np.max(np.abs(energy - energy[0])) / energy[0])
     assert drift[0] < 3e-3
@@ -868,7 +870,7 @@ def test_real_arm_stiffness_rate_matches_differences(stiffness_name):
     x_eq = plant.equilibrium_state(np.array([0.4, -0.7]), 100.0)
     u = plant.input_for_equilibrium(x_eq) + np.array([0.05, -0.03, 0.5, 0.4])
     h = 1e-4
-    res = simulate(plant, HoldInput(u), 0.006, x_eq, sample_period=h)
+    res = simulate(plant, HoldInput(u), duration=0.006, x0=x_eq, sample_period=h)
     k = res.k
     five_point = (k[:-4] - 8.0 * k[1:-3] + 8.0 * k[3:-1] - k[4:]) / (12.0 * h)
     scale = np.max(np.abs(res.dk))
@@ -886,7 +888,7 @@ def test_real_controller_closed_loop_logs_and_round_trips(mode, tmp_path):
     q_ref = Sinusoid(0.1, 1.0, offset=[0.4, -0.7])
     ctrl = MotorPDController(plant, q_ref)
     x0 = plant.equilibrium_state(q_ref.evaluate(0.0, 0)[0], 400.0)
-    res = simulate(plant, ctrl, 0.005, x0, mode=mode)
+    res = simulate(plant, ctrl, duration=0.005, x0=x0, mode=mode)
     for i in (0, 3, res.t.size - 1):
         np.testing.assert_allclose(res.q_des[i], q_ref.evaluate(res.t[i], 0)[0], rtol=1e-12)
         x = state_of(res)[i]
@@ -992,8 +994,8 @@ def test_a_run_too_long_for_memory_is_refused(backend):
 
 def test_results_save_into_a_missing_folder_names_the_file(tmp_path, linear_plant, rng):
     """Results.save into a folder that does not exist: OutputLocationError naming the file."""
-    results = simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), 0.01,
-                       random_state(rng))
+    results = simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), duration=0.01,
+                       x0=random_state(rng))
     target = tmp_path / "missing" / "run.npz"
     with pytest.raises(OutputLocationError, match=re.escape(str(target))) as info:
         results.save(target)
@@ -1028,8 +1030,8 @@ def _corrupt_variants(data: bytes) -> dict[str, bytes]:
 def test_corrupt_or_foreign_results_files_are_format_errors(tmp_path, linear_plant, rng):
     """Every damaged or foreign file gives ResultsFormatError naming it (never zlib/zip)."""
     path = tmp_path / "good.npz"
-    simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), 0.05,
-             random_state(rng)).save(path)
+    simulate(linear_plant, LinearFeedback(stabilizing_gain(linear_plant)), duration=0.05,
+             x0=random_state(rng)).save(path)
     for name, data in _corrupt_variants(path.read_bytes()).items():
         bad = tmp_path / f"{name.replace(' ', '_')}.npz"
         bad.write_bytes(data)
@@ -1057,7 +1059,7 @@ def test_a_stage_state_that_overflowed_is_a_divergence_not_a_singular_law():
     controller = Runaway(nominal.plant, nominal.q_ref, nominal.k_ref, gains=nominal.gains)
     with pytest.raises(SimulationDivergedError, match="non-finite") as info:
         with np.errstate(over="ignore", invalid="ignore"):
-            vsc.simulate(plant, controller, 0.01, x0, dt=2.5e-3, sample_period=5e-3,
+            vsc.simulate(plant, controller, duration=0.01, x0=x0, dt=2.5e-3, sample_period=5e-3,
                          backend="python")
     assert "decoupling" not in str(info.value)
     assert 2e-3 - 2.5e-3 <= info.value.time <= 5e-3 + 1e-12
@@ -1075,13 +1077,13 @@ def test_rk4_dt_longer_than_the_control_period_warns(linear_plant, rng):
     options = dict(mode="sampled", control_period=1e-3, backend="python")
     with pytest.warns(TimeStepWarning, match=r"dt = 0\.004 s is longer than the control "
                       r"period 0\.001 s: taking steps of 0\.001 s") as caught:
-        coarse = simulate(linear_plant, controller, 0.01, x0, dt=4e-3, **options)
+        coarse = simulate(linear_plant, controller, duration=0.01, x0=x0, dt=4e-3, **options)
     assert len(caught) == 1
     warning = caught[0].message
     assert (warning.dt, warning.step, warning.interval) == (4e-3, 1e-3, "control period")
     assert caught[0].filename == __file__, "the warning points at the caller's line"
-    exact = simulate(linear_plant, controller, 0.01, x0, dt=1e-3, **options)
+    exact = simulate(linear_plant, controller, duration=0.01, x0=x0, dt=1e-3, **options)
     np.testing.assert_array_equal(coarse.q, exact.q)
     with warnings.catch_warnings():
         warnings.simplefilter("error", TimeStepWarning)
-        simulate(linear_plant, controller, 0.01, x0, dt=0.7e-3, **options)
+        simulate(linear_plant, controller, duration=0.01, x0=x0, dt=0.7e-3, **options)

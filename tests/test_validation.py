@@ -67,24 +67,29 @@ def _arm():
     (lambda p, c, x: VariableStiffnessArm(None, DirectStiffness(10, 100),
                                           VsaParameters.from_file("two_link_planar")),
      ModelTypeError, "got a NoneType"),
-    (lambda p, c, x: vsc.simulate(None, c, 0.01, x), ArgumentTypeError, "plant: got NoneType"),
-    (lambda p, c, x: vsc.simulate("two_link_planar", c, 0.01, x), ArgumentTypeError,
+    (lambda p, c, x: vsc.simulate(None, c, duration=0.01, x0=x), ArgumentTypeError,
+     "plant: got NoneType"),
+    (lambda p, c, x: vsc.simulate("two_link_planar", c, duration=0.01, x0=x), ArgumentTypeError,
      r"plant: got str.*vsc.load_arm\('two_link_planar'\)"),
-    (lambda p, c, x: vsc.simulate(_arm(), c, 0.01, x), ArgumentTypeError,
+    (lambda p, c, x: vsc.simulate(_arm(), c, duration=0.01, x0=x), ArgumentTypeError,
      "an Arm: wrap it as VariableStiffnessArm"),
-    (lambda p, c, x: vsc.simulate(p, None, 0.01, x), ArgumentTypeError, "controller: got None"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, None), ArgumentTypeError,
+    (lambda p, c, x: vsc.simulate(p, None, duration=0.01, x0=x), ArgumentTypeError,
+     "controller: got None"),
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=None), ArgumentTypeError,
      r"x0: got NoneType.*shape \(12,\)"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, list(x)[:5]), ShapeError,
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=list(x)[:5]), ShapeError,
      r"x0 has shape \(5,\): expected \(12,\)"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, np.array([x])), ShapeError, r"\(1, 12\)"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, "zeros"), ParameterError, "x0 = 'zeros'"),
-    (lambda p, c, x: vsc.simulate(p, c, "1", x), ParameterError, "duration = '1'"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, x, dt="1e-3"), ParameterError, "dt = '1e-3'"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, x, mode=["sampled"]), ParameterError,
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=np.array([x])), ShapeError, r"\(1, 12\)"),
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0="zeros"), ParameterError, "x0 = 'zeros'"),
+    (lambda p, c, x: vsc.simulate(p, c, duration="1", x0=x), ParameterError, "duration = '1'"),
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=x, dt="1e-3"), ParameterError,
+     "dt = '1e-3'"),
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=x, mode=["sampled"]), ParameterError,
      "mode = \\['sampled'\\]: must be one of"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, x, backend=None), ParameterError, "backend = None"),
-    (lambda p, c, x: vsc.simulate(p, c, 0.01, x, substeps="4"), ParameterError, "substeps"),
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=x, backend=None), ParameterError,
+     "backend = None"),
+    (lambda p, c, x: vsc.simulate(p, c, duration=0.01, x0=x, substeps="4"), ParameterError,
+     "substeps"),
     (lambda p, c, x: CONTROLLERS["dynamic_fl"](None, c.q_ref, c.k_ref), ArgumentTypeError,
      "plant: got NoneType"),
     (lambda p, c, x: CONTROLLERS["dynamic_fl"]("two_link_planar", c.q_ref, c.k_ref),
@@ -132,7 +137,7 @@ def test_wrong_arguments_raise_typed_errors(fig2, call, error, match):
 def test_python_lists_are_accepted_as_states(fig2):
     """A state given as a Python list works like the array (simulate, split)."""
     plant, controller, x0, _ = fig2
-    a = vsc.simulate(plant, controller, 0.004, list(x0), backend="python")
-    b = vsc.simulate(plant, controller, 0.004, np.asarray(x0), backend="python")
+    a = vsc.simulate(plant, controller, duration=0.004, x0=list(x0), backend="python")
+    b = vsc.simulate(plant, controller, duration=0.004, x0=np.asarray(x0), backend="python")
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(plant.split(list(x0)).q, plant.split(x0).q)

@@ -30,7 +30,7 @@ import os
 import sys
 import time
 import warnings
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -335,8 +335,8 @@ def _check_step(plant: Any, controller: Any, x0: np.ndarray, u0: np.ndarray, t0:
         "shorter is also accurate)")
 
 
-def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np.ndarray,
-             mode: str = "continuous", control_period: float = 1e-3,
+def simulate(plant: Any, controller: ControllerProtocol, *, duration: float,
+             x0: np.ndarray, mode: str = "continuous", control_period: float = 1e-3,
              integrator: str = "rk4", dt: float | None = None, substeps: int | None = None,
              rtol: float = 1e-10, atol: float = 1e-10, sample_period: float | None = None,
              progress: bool = False, t0: float = 0.0,
@@ -344,6 +344,8 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
              torque_max: Any = None, stiffness_input_max: Any = None,
              sensing: Any = None) -> Results:
     """Simulate ``plant`` in closed loop with ``controller`` and log the trajectory.
+
+    Every argument after ``controller`` is keyword-only.
 
     Args:
         plant: A ``vsc.model.VariableStiffnessArm`` (state ``[q, q̇, θ, θ̇, s, ṡ]``, eq. (8);
@@ -420,6 +422,105 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
             propagates, with its ``time`` attribute set when it was None and a note with
             the simulation time.
     """
+    run = _checked_run(plant, controller, duration, x0, mode=mode,
+                       control_period=control_period, integrator=integrator, dt=dt,
+                       substeps=substeps, rtol=rtol, atol=atol, sample_period=sample_period,
+                       progress=progress, t0=t0, bound=bound, backend=backend,
+                       torque_max=torque_max, stiffness_input_max=stiffness_input_max,
+                       sensing=sensing)
+    prepare_controller(controller, run.mode, run.control_period, run.t0, run.sensing,
+                       run.limits.u_max, run.t_final)
+    # the pre-flight of the sampling: before the first law evaluation (a design at an
+    # aliasing period may fail there with a less telling error) and any integration
+    aliased = check_sampling(plant, controller, run.mode, run.control_period, run.t0,
+                             run.duration, evaluate=_reference_values)
+    run = run._replace(**_rk4_steps(plant, run))
+
+    compiled = _compiled_backend(plant, controller, run.integrator, run.backend) \
+        if run.backend != "python" else None
+    # The first evaluations below (u0, the step check) run the laws' compiled kernels: on a
+    # first use that is where most of the compiling happens, so it is announced (and timed
+    # into meta["compile_time"]) here, not only when the loop itself is compiled.
+    first_compile = compiled is not None and _first_compile(compiled, run.mode)
+    setup_start = time.perf_counter()
+    if first_compile and run.progress:
+        from vsc.simulation.compiled import COMPILING_NOTICE  # loaded by _first_compile
+
+        sys.stderr.write(COMPILING_NOTICE)
+        sys.stderr.flush()
+    u0 = _controller_output(controller, run.t0, run.x0, run.n)
+    check_before_running(plant, controller, run.x0, u0, mode=run.mode,
+                         integrator=run.integrator, step=run.step, dt=run.dt,
+                         substeps=run.substeps, t0=run.t0, duration=run.duration,
+                         sample_period=run.sample_period, control_period=run.control_period)
+    if run.shortened is not None:  # after the checks: a step they refuse is an error, not this
+        warnings.warn(run.shortened, stacklevel=2)
+    if aliased is not None:  # a held continuous law at an aliasing period: it still runs
+        warnings.warn(aliased, stacklevel=2)
+    if compiled is not None:
+        setup_time = time.perf_counter() - setup_start if first_compile else 0.0
+        return _simulate_compiled(compiled, plant, controller, run, setup_time=setup_time,
+                                  announced=first_compile)
+    return _simulate_python(plant, controller, run, u0)
+
+
+class _Run(NamedTuple):
+    """A run's settings as :func:`simulate` checked them, before its loop starts.
+
+    Attributes:
+        n: Number of joints.
+        x0: Initial state ``(6n,)``.
+        t0: Start time [s].
+        duration: Simulated time [s].
+        t_final: ``t0 + duration`` [s].
+        mode: ``"continuous"`` or ``"sampled"``.
+        control_period: Hold interval T [s].
+        integrator: ``"rk4"`` or a scipy method.
+        dt: The ``dt`` asked for [s] (None: the default).
+        substeps: The ``substeps`` asked for (None: not given).
+        rtol: Relative tolerance of the scipy methods.
+        atol: Absolute tolerance of the scipy methods.
+        sample_period: Logging interval [s].
+        bound: Bound on max |x| (None: none).
+        backend: ``"auto"``, ``"python"`` or ``"compiled"``.
+        progress: Whether a progress bar is drawn.
+        limits: The actuator limits (:func:`~vsc.simulation.actuation.actuation_limits`).
+        sensing: The :class:`~vsc.simulation.sensing.SensingSettings`, or None.
+        step: The RK4 step [s] (None: a scipy method, or not chosen yet).
+        steps: RK4 steps per interval (None likewise).
+        shortened: The :class:`~vsc.exceptions.TimeStepWarning` of a ``dt`` longer than
+            the interval, warned once the run is checked (None: none).
+    """
+
+    n: int
+    x0: np.ndarray
+    t0: float
+    duration: float
+    t_final: float
+    mode: str
+    control_period: float
+    integrator: str
+    dt: float | None
+    substeps: int | None
+    rtol: float
+    atol: float
+    sample_period: float
+    bound: float | None
+    backend: str
+    progress: bool
+    limits: Any
+    sensing: Any
+    step: float | None = None
+    steps: int | None = None
+    shortened: TimeStepWarning | None = None
+
+
+def _checked_run(plant: Any, controller: Any, duration: Any, x0: Any, *, mode: Any,
+                 control_period: Any, integrator: Any, dt: Any, substeps: Any, rtol: Any,
+                 atol: Any, sample_period: Any, progress: Any, t0: Any, bound: Any,
+                 backend: Any, torque_max: Any, stiffness_input_max: Any,
+                 sensing: Any) -> _Run:
+    """:func:`simulate`'s arguments checked and normalised (its errors, nothing run yet)."""
     check_simulate_arguments(plant, controller, duration, x0, mode=mode,
                              control_period=control_period, integrator=integrator, dt=dt,
                              substeps=substeps, rtol=rtol, atol=atol,
@@ -431,130 +532,77 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     t0 = float(t0)
     duration = _positive("duration", duration)
     control_period = _positive("control_period", control_period)
-    if mode not in MODES:
-        raise ParameterError("mode", mode, f"one of {list(MODES)}")
-    if integrator not in METHODS:
-        raise ParameterError("integrator", integrator, f"one of {list(METHODS)}")
-    if backend not in BACKENDS:
-        raise ParameterError("backend", backend, f"one of {list(BACKENDS)}")
+    for name, value, valid in (("mode", mode, MODES), ("integrator", integrator, METHODS),
+                               ("backend", backend, BACKENDS)):
+        if value not in valid:
+            raise ParameterError(name, value, f"one of {list(valid)}")
     if sample_period is None:
         sample_period = DEFAULT_SAMPLE_PERIOD if mode == "continuous" else control_period
     sample_period = _positive("sample_period", sample_period)
     if dt is not None and substeps is not None:
         raise ParameterError("substeps", substeps, "None when dt is given (give one of them)")
-    t_final = t0 + duration
     limits = actuation_limits(plant, torque_max, stiffness_input_max)
     sensing = sensing_settings(sensing)
     if sensing is not None and mode != "sampled":
         raise SensingModeError(mode)
     check_delay(sensing, duration, control_period)
-    u_max = limits.u_max
-    limited = limits.limited
     _check_controller_model(plant, controller)
     check_state = getattr(plant, "check_state", None)
     if check_state is not None:
         check_state(x0, t0)
+    return _Run(n=n, x0=x0, t0=t0, duration=duration, t_final=t0 + duration, mode=mode,
+                control_period=control_period, integrator=integrator, dt=dt,
+                substeps=substeps, rtol=rtol, atol=atol, sample_period=sample_period,
+                bound=bound, backend=backend, progress=progress, limits=limits,
+                sensing=sensing)
 
-    prepare_controller(controller, mode, control_period, t0, sensing, u_max, t_final)
-    # the pre-flight of the sampling: before the first law evaluation (a design at an
-    # aliasing period may fail there with a less telling error) and any integration
-    aliased = check_sampling(plant, controller, mode, control_period, t0, duration,
-                             evaluate=_reference_values)
 
-    interval = sample_period if mode == "continuous" else control_period
-    interval = min(interval, duration)
-    step = steps = None
-    shortened = None  # the TimeStepWarning of a dt longer than the interval (once checked)
-    if integrator == "rk4":
-        if substeps is not None:
-            if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-                raise ParameterError("substeps", substeps, "an integer >= 1")
-            steps = int(substeps)
-        elif dt is not None:
-            dt = _positive("dt", dt)
-            steps = max(1, math.ceil(min(interval / dt, 2.0 * MAX_RK4_STEPS) - 1e-9))
-            if dt > interval * (1.0 + 1e-9):  # not only rounded to divide it: say so
-                period = "control period" if mode == "sampled" else "sample period"
-                period_length = sample_period if mode == "continuous" else control_period
-                shortened = TimeStepWarning(dt, interval, period if period_length <= duration
-                                            else "duration")
-        else:
-            _, steps = default_time_step(plant, x0, interval)
-        _check_memory(n, duration, sample_period, mode, control_period)  # the first word
-        _check_step_count(steps, interval, duration, dt, substeps)
-        step = interval / steps
+def _rk4_steps(plant: Any, run: _Run) -> dict[str, Any]:
+    """The RK4 step of a run: ``step`` [s], ``steps`` per interval, and ``shortened``.
 
-    compiled = _compiled_backend(plant, controller, integrator, backend) \
-        if backend != "python" else None
-    # The first evaluations below (u0, the step check) run the laws' compiled kernels: on a
-    # first use that is where most of the compiling happens, so it is announced (and timed
-    # into meta["compile_time"]) here, not only when the loop itself is compiled.
-    first_compile = compiled is not None and _first_compile(compiled, mode)
-    setup_start = time.perf_counter()
-    if first_compile and progress:
-        from vsc.simulation.compiled import COMPILING_NOTICE  # loaded by _first_compile
+    Nothing for a scipy method. Raises what ``substeps``, ``dt`` and the memory and
+    step-count checks raise.
+    """
+    if run.integrator != "rk4":
+        return {}
+    interval = run.sample_period if run.mode == "continuous" else run.control_period
+    interval = min(interval, run.duration)
+    shortened = None
+    if run.substeps is not None:
+        substeps = run.substeps
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+            raise ParameterError("substeps", substeps, "an integer >= 1")
+        steps = int(substeps)
+    elif run.dt is not None:
+        dt = _positive("dt", run.dt)
+        steps = max(1, math.ceil(min(interval / dt, 2.0 * MAX_RK4_STEPS) - 1e-9))
+        if dt > interval * (1.0 + 1e-9):  # not only rounded to divide it: say so
+            period = "control period" if run.mode == "sampled" else "sample period"
+            period_length = (run.sample_period if run.mode == "continuous"
+                             else run.control_period)
+            shortened = TimeStepWarning(dt, interval, period if period_length <= run.duration
+                                        else "duration")
+    else:
+        _, steps = default_time_step(plant, run.x0, interval)
+    _check_memory(run.n, run.duration, run.sample_period, run.mode, run.control_period)
+    _check_step_count(steps, interval, run.duration, run.dt, run.substeps)
+    return {"step": interval / steps, "steps": steps, "shortened": shortened}
 
-        sys.stderr.write(COMPILING_NOTICE)
-        sys.stderr.flush()
-    u0 = _controller_output(controller, t0, x0, n)
-    check_before_running(plant, controller, x0, u0, mode=mode, integrator=integrator,
-                         step=step, dt=dt, substeps=substeps, t0=t0, duration=duration,
-                         sample_period=sample_period, control_period=control_period)
-    if shortened is not None:  # after the checks: a step they refuse is an error, not this
-        warnings.warn(shortened, stacklevel=2)
-    if aliased is not None:  # a held continuous law at an aliasing period: it still runs
-        warnings.warn(aliased, stacklevel=2)
 
-    if compiled is not None:
-        setup_time = time.perf_counter() - setup_start if first_compile else 0.0
-        return _simulate_compiled(compiled, plant, controller, x0, mode=mode,
-                                  control_period=control_period, integrator=integrator,
-                                  step=step, steps=steps, rtol=rtol, atol=atol,
-                                  sample_period=sample_period, t0=t0,
-                                  duration=duration, bound=bound, progress=progress,
-                                  limits=limits, sensing=sensing, setup_time=setup_time,
-                                  announced=first_compile)
-
-    derivative = plant.derivative
-    recorder = _Recorder(plant, controller, sample_grid(t0, t_final, sample_period), n)
-    bar = ProgressBar(t0, t_final) if progress else None
+def _simulate_python(plant: Any, controller: Any, run: _Run, u0: np.ndarray) -> Results:
+    """This module's loop (continuous or sampled) over a checked run, with its meta."""
+    recorder = _Recorder(plant, controller, sample_grid(run.t0, run.t_final,
+                                                        run.sample_period), run.n)
+    bar = ProgressBar(run.t0, run.t_final) if run.progress else None
     wall_start = time.perf_counter()
-
     try:
-        if mode == "continuous":
-            def closed_loop(t: float, x: np.ndarray) -> np.ndarray:
-                u = _input_during_run(controller, t, x, n)
-                if limited:
-                    u, flags = saturate(u, u_max)
-                    stage_flags[0] |= flags
-                return derivative(t, x, u)
-
-            stage_flags = [np.zeros(2 * n, dtype=bool)]  # the interval's stages' clips
-
-            def on_sample(i: int, t: float, x: np.ndarray) -> None:
-                if i > 0 and integrator == "rk4":  # [t_(i−1), t_i)'s stages: sample i − 1
-                    recorder.merge_flags(i - 1, stage_flags[0])
-                    stage_flags[0] = np.zeros(2 * n, dtype=bool)
-                u = u0 if i == 0 else _input_during_run(controller, t, x, n)
-                recorder.record(i, x, *saturate(u, u_max))
-                if bar is not None:
-                    bar.update(t)
-
-            if integrator == "rk4":
-                integrate_rk4(closed_loop, t0, x0, t_final, sample_period, steps, on_sample, bound)
-            else:
-                rhs = closed_loop
-                if bar is not None:
-                    # scipy reports the samples only at the end: follow its evaluations instead.
-                    def rhs(t: float, x: np.ndarray) -> np.ndarray:
-                        bar.update(t)
-                        return closed_loop(t, x)
-                integrate_scipy(rhs, t0, x0, t_final, sample_period, integrator, rtol,
-                                atol, on_sample=on_sample, bound=bound)
+        if run.mode == "continuous":
+            _run_continuous(plant, controller, recorder, bar, run, u0)
         else:
-            _run_sampled(plant, controller, recorder, bar, x0, u0, t0, t_final, control_period,
-                         sample_period, integrator, step, rtol, atol, bound, n, u_max,
-                         sensing)
+            _run_sampled(plant, controller, recorder, bar, run.x0, u0, run.t0, run.t_final,
+                         run.control_period, run.sample_period, run.integrator, run.step,
+                         run.rtol, run.atol, run.bound, run.n, run.limits.u_max,
+                         run.sensing)
     except BaseException:
         if bar is not None:
             bar.abort()
@@ -562,17 +610,58 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
     wall = time.perf_counter() - wall_start
     if bar is not None:
         bar.close()
-    meta = _meta(plant, controller, mode=mode, control_period=control_period,
-                 integrator=integrator, step=step, steps=steps, rtol=rtol, atol=atol,
-                 sample_period=sample_period, t0=t0, duration=duration, wall=wall,
-                 bound=bound)
+    meta = _meta(plant, controller, wall=wall, **_meta_run(run))
     meta["backend"] = "python"
     note = getattr(controller, "backend_note", None)
-    if backend == "auto" and note:  # a law without a compiled form says why it ran here
+    if run.backend == "auto" and note:  # a law without a compiled form says why it ran here
         meta["backend_note"] = str(note)
     results = recorder.results(meta)
-    _actuation_meta(results, limits, sensing)
+    _actuation_meta(results, run.limits, run.sensing)
     return results
+
+
+def _meta_run(run: _Run) -> dict[str, Any]:
+    """The settings of a run that :func:`_meta` records."""
+    return {"mode": run.mode, "control_period": run.control_period,
+            "integrator": run.integrator, "step": run.step, "steps": run.steps,
+            "rtol": run.rtol, "atol": run.atol, "sample_period": run.sample_period,
+            "t0": run.t0, "duration": run.duration, "bound": run.bound}
+
+
+def _run_continuous(plant: Any, controller: Any, recorder: _Recorder,
+                    bar: ProgressBar | None, run: _Run, u0: np.ndarray) -> None:
+    """The continuous loop: the law inside every derivative evaluation, logged per sample."""
+    n, u_max, derivative = run.n, run.limits.u_max, plant.derivative
+    stage_flags = [np.zeros(2 * n, dtype=bool)]  # the interval's stages' clips
+
+    def closed_loop(t: float, x: np.ndarray) -> np.ndarray:
+        u = _input_during_run(controller, t, x, n)
+        if run.limits.limited:
+            u, flags = saturate(u, u_max)
+            stage_flags[0] |= flags
+        return derivative(t, x, u)
+
+    def on_sample(i: int, t: float, x: np.ndarray) -> None:
+        if i > 0 and run.integrator == "rk4":  # [t_(i−1), t_i)'s stages: sample i − 1
+            recorder.merge_flags(i - 1, stage_flags[0])
+            stage_flags[0] = np.zeros(2 * n, dtype=bool)
+        u = u0 if i == 0 else _input_during_run(controller, t, x, n)
+        recorder.record(i, x, *saturate(u, u_max))
+        if bar is not None:
+            bar.update(t)
+
+    if run.integrator == "rk4":
+        integrate_rk4(closed_loop, run.t0, run.x0, run.t_final, run.sample_period, run.steps,
+                      on_sample, run.bound)
+        return
+    rhs = closed_loop
+    if bar is not None:
+        # scipy reports the samples only at the end: follow its evaluations instead.
+        def rhs(t: float, x: np.ndarray) -> np.ndarray:
+            bar.update(t)
+            return closed_loop(t, x)
+    integrate_scipy(rhs, run.t0, run.x0, run.t_final, run.sample_period, run.integrator,
+                    run.rtol, run.atol, on_sample=on_sample, bound=run.bound)
 
 
 def _actuation_meta(results: Results, limits: Any, sensing: Any) -> None:
@@ -655,24 +744,25 @@ def _compiled_backend(plant: Any, controller: Any, integrator: str, backend: str
     return None
 
 
-def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
-                       **run: Any) -> Results:
-    """The compiled loop (vsc.simulation.compiled) with this module's grid and meta."""
+def _simulate_compiled(setup: Any, plant: Any, controller: Any, run: _Run, *,
+                       setup_time: float, announced: bool) -> Results:
+    """The compiled loop (vsc.simulation.compiled) with this module's grid and meta.
+
+    ``setup_time`` [s] is the compiling already done (announced on stderr when
+    ``announced``) and goes into ``meta["compile_time"]``.
+    """
     from vsc.simulation import compiled  # local: see _compiled_backend (optional, start-up)
 
-    t0, duration = run["t0"], run["duration"]
-    t_final = t0 + duration
-    samples = sample_grid(t0, t_final, run["sample_period"])
-    stream = sys.stderr if run["progress"] and not run["announced"] else None
-    compile_time = run["setup_time"] + compiled.warm_up(setup, stream, run["mode"])
-    bar = ProgressBar(t0, t_final) if run["progress"] else None
+    samples = sample_grid(run.t0, run.t_final, run.sample_period)
+    stream = sys.stderr if run.progress and not announced else None
+    compile_time = setup_time + compiled.warm_up(setup, stream, run.mode)
+    bar = ProgressBar(run.t0, run.t_final) if run.progress else None
     wall_start = time.perf_counter()
     try:
-        arrays = compiled.run_compiled(plant, controller, x0, t0, t_final, run["mode"],
-                                       run["control_period"], samples, run["steps"],
-                                       run["step"], run["bound"], bar, setup,
-                                       run["sample_period"], run["limits"].u_max,
-                                       run["sensing"])
+        arrays = compiled.run_compiled(plant, controller, run.x0, run.t0, run.t_final,
+                                       run.mode, run.control_period, samples, run.steps,
+                                       run.step, run.bound, bar, setup, run.sample_period,
+                                       run.limits.u_max, run.sensing)
     except BaseException:
         if bar is not None:
             bar.abort()
@@ -680,15 +770,12 @@ def _simulate_compiled(setup: Any, plant: Any, controller: Any, x0: np.ndarray,
     wall = time.perf_counter() - wall_start
     if bar is not None:
         bar.close()
-    meta = _meta(plant, controller, mode=run["mode"], control_period=run["control_period"],
-                 integrator=run["integrator"], step=run["step"], steps=run["steps"],
-                 rtol=run["rtol"], atol=run["atol"], sample_period=run["sample_period"],
-                 t0=t0, duration=duration, wall=wall, bound=run["bound"])
+    meta = _meta(plant, controller, wall=wall, **_meta_run(run))
     meta["backend"] = "compiled"
     meta["compile_time"] = compile_time
     meta["compiled_now"] = compile_time > 0.0 and compiled.compiled_in_this_process()
     results = Results(t=samples.copy(), meta=meta, **arrays)
-    _actuation_meta(results, run["limits"], run["sensing"])
+    _actuation_meta(results, run.limits, run.sensing)
     return results
 
 
