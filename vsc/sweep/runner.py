@@ -1135,13 +1135,8 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
          run_timeout: float | None, worker_timeout: float,
          note: Callable[[str], None], options: _ClusterOptions) -> SweepSummary:
     """:func:`run_study` once the output folder exists (same arguments)."""
-    bar = None
-    writer = None
-    failed = errors = timeouts = retried = 0
-    lost: list[str] = []
-    interrupted = False
+    dispatch = None
     start = time.perf_counter()
-    futures: dict[str, Any] = {}
     with contextlib.ExitStack() as stack:
         _check_space(out)
         lock = stack.enter_context(OutputLock(out, note=note))
@@ -1150,13 +1145,7 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
                                          retry_errors=retry_errors,
                                          allow_version_change=options.allow_version_change)
         origin = _origin_version(out) if resume else _version()
-        if done_ids:  # streamed: the run ids are generated, never held
-            stale = len(done_ids) - sum(run.run_id in done_ids
-                                        for run in study.runs(origin))
-            if stale:
-                raise StudyOutputError(out, f"cannot resume: {stale} of its rows are no run "
-                                       "of the study as it is now (axes changed?): use "
-                                       "--force to start over, or another --out")
+        _check_resumable(study, out, done_ids, origin)
         try:
             if (options.compile_first if options.compile_first is not None
                     else client is None and scheduler is None):
@@ -1168,119 +1157,182 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
                     _wait_for_workers(client, worker_timeout)
             else:
                 _wait_for_workers(client, worker_timeout)
-            from distributed import as_completed
-
-            infrastructure = _infrastructure_errors()
-            address = _address(client)  # for messages, while the scheduler is there
             done_ids, redo = _prepare_output(
                 study, out, resume, force, retry_errors=retry_errors, note=note,
                 allow_version_change=options.allow_version_change)
-            seen = set(done_ids)
-            skipped = len(done_ids)
             writer = _PartWriter(out / RUNS_DIR, row_schema(study), batch_size,
                                  batch_seconds, token=lock.token)
-            bar = SweepProgress(total, skipped) if progress else None
+            dispatch = _Dispatch(client, writer, lock.token, out, len(done_ids), retries,
+                                 on_row, note)
+            dispatch.seen.update(done_ids)
             start = time.perf_counter()
-
-            threads = sum(w.get("nthreads", 1) for w in
-                          client.scheduler_info().get("workers", {}).values()) or 1
-            limit = in_flight if in_flight is not None else max(8, 4 * threads)
             todo = (run for run in study.runs(origin) if run.run_id not in done_ids)
-            tasks = _tasks(study, todo, run_timeout)
-            pending: dict[str, dict[str, Any]] = {}
-            attempts: dict[str, int] = {}
-            queue = as_completed()
-
-            def lost_cluster(exc: BaseException | None) -> ClusterError:
-                kept = skipped + writer.written + len(writer.rows)
-                reason = "the scheduler is gone" + (f" ({type(exc).__name__})" if exc
-                                                    else "")
-                return ClusterError(address, f"{reason}: {kept} finished rows kept "
-                                    f"in {out}, {len(pending) + len(lost)} runs in flight "
-                                    "got no row; start the cluster again and continue with "
-                                    "--resume", kept=kept, lost=len(pending) + len(lost))
-
-            def send(task: dict[str, Any]) -> None:
-                attempt = attempts.get(task["run_id"], 0)
-                try:
-                    future = client.submit(execute_run, task, pure=False,
-                                           key=f"vsc-run-{task['run_id']}-{lock.token}"
-                                               f"-{attempt}")
-                except Exception as exc:  # noqa: BLE001 - a closed client
-                    pending[task["run_id"]] = task
-                    raise lost_cluster(exc) from exc
-                pending[future.key] = task
-                futures[future.key] = future
-                queue.add(future)
-
-            def submit() -> bool:
-                task = next(tasks, None)
-                if task is None:
-                    return False
-                send(task)
-                return True
-
-            for _ in range(limit):
-                if not submit():
-                    break
-            if bar is not None:
-                bar.draw(force=True)
-                bar.start_ticking()
-            for future in queue:
-                task = pending.pop(future.key, None)
-                futures.pop(future.key, None)
-                if task is None:
-                    continue
-                try:
-                    row = future.result()
-                except infrastructure as exc:
-                    with contextlib.suppress(Exception):
-                        future.release()
-                    if not _alive(client):
-                        pending[future.key] = task
-                        raise lost_cluster(exc) from exc
-                    attempts[task["run_id"]] = attempts.get(task["run_id"], 0) + 1
-                    if attempts[task["run_id"]] <= retries:
-                        retried += 1
-                        send(task)
-                        continue
-                    lost.append(task["run_id"])
-                    note(f"run {task['index']} ({task['run_id']}) got no row: "
-                         f"{type(exc).__name__} {retries + 1} times (infrastructure, not "
-                         "the run); --resume runs it again")
-                    submit()
-                    continue
-                except Exception as exc:  # not the cluster: execute_run itself failed
-                    row = failure_row(task, "error", exc)
-                with contextlib.suppress(Exception):
-                    future.release()
-                if row["run_id"] not in seen:
-                    seen.add(row["run_id"])
-                    writer.add(row)
-                    failed += row["status"] != "ok"
-                    errors += row["status"] == "error"
-                    timeouts += row["status"] == "timeout"
-                    if on_row is not None:
-                        on_row(row)
-                    if bar is not None:
-                        bar.update(row["status"] != "ok")
-                submit()
+            dispatch.drain(_tasks(study, todo, run_timeout), in_flight,
+                           SweepProgress(total, len(done_ids)) if progress else None)
         except KeyboardInterrupt:
-            interrupted = True
+            if dispatch is not None:
+                dispatch.interrupted = True
             raise
         finally:
-            if futures and getattr(client, "status", None) == "running":
-                with contextlib.suppress(Exception):  # runs nobody will collect
-                    client.cancel(list(futures.values()))
-            if bar is not None:
-                bar.close()
-            if writer is not None:
-                writer.flush()
+            if dispatch is not None:
+                dispatch.close()
                 _compact(out / RUNS_DIR, note)
-    return SweepSummary(out=out, total=total, skipped=skipped, done=writer.written,
-                        failed=failed, errors=errors, wall_time=time.perf_counter() - start,
-                        interrupted=interrupted, retried=retried, lost=len(lost),
-                        timeouts=timeouts)
+    return SweepSummary(out=out, total=total, skipped=dispatch.skipped,
+                        done=dispatch.writer.written, failed=dispatch.failed,
+                        errors=dispatch.errors, wall_time=time.perf_counter() - start,
+                        interrupted=dispatch.interrupted, retried=dispatch.retried,
+                        lost=len(dispatch.lost), timeouts=dispatch.timeouts)
+
+
+def _check_resumable(study: Study, out: Path, done_ids: Any, origin: str) -> None:
+    """Refuse to resume a folder whose rows are no runs of the study as it is now.
+
+    Raises:
+        StudyOutputError: If some finished row's run id is not generated by the study.
+    """
+    if not done_ids:  # streamed: the run ids are generated, never held
+        return
+    stale = len(done_ids) - sum(run.run_id in done_ids for run in study.runs(origin))
+    if stale:
+        raise StudyOutputError(out, f"cannot resume: {stale} of its rows are no run "
+                               "of the study as it is now (axes changed?): use "
+                               "--force to start over, or another --out")
+
+
+class _Dispatch:
+    """The runs of one sweep in flight on a Dask client, and the rows they come back as.
+
+    At most ``in_flight`` runs are submitted at once; each finished future's row is
+    written once (by run id), a run whose worker died is sent again up to ``retries``
+    times (infrastructure, not the run), and a cluster that is gone ends the sweep with
+    a :class:`~vsc.exceptions.ClusterError` that says what was kept.
+
+    Attributes:
+        writer: The rows' :class:`_PartWriter`.
+        seen: Run ids with a row (finished before, or written now).
+        skipped: Rows already in the folder when the sweep started.
+        failed, errors, timeouts: Rows written with a status other than ``"ok"``, of
+            them ``"error"``, and ``"timeout"``.
+        retried: Runs sent again after an infrastructure error.
+        lost: Run ids that got no row (infrastructure errors beyond ``retries``).
+        interrupted: Whether the sweep was interrupted (Ctrl-C, SIGTERM).
+    """
+
+    def __init__(self, client: Any, writer: _PartWriter, token: str, out: Path,
+                 skipped: int, retries: int,
+                 on_row: Callable[[dict[str, Any]], None] | None,
+                 note: Callable[[str], None]) -> None:
+        from distributed import as_completed
+
+        self.client, self.writer, self.token, self.out = client, writer, token, out
+        self.skipped, self.retries, self.on_row, self.note = skipped, retries, on_row, note
+        self.seen: set[str] = set()
+        self.failed = self.errors = self.timeouts = self.retried = 0
+        self.lost: list[str] = []
+        self.interrupted = False
+        self.bar: SweepProgress | None = None
+        self.futures: dict[str, Any] = {}
+        self.pending: dict[str, dict[str, Any]] = {}
+        self.attempts: dict[str, int] = {}
+        self.queue = as_completed()
+        self.infrastructure = _infrastructure_errors()
+        self.address = _address(client)  # for messages, while the scheduler is there
+        self.tasks: Any = iter(())
+
+    def lost_cluster(self, exc: BaseException | None) -> ClusterError:
+        """The error of a cluster that is gone, with what was kept and what was in flight."""
+        kept = self.skipped + self.writer.written + len(self.writer.rows)
+        reason = "the scheduler is gone" + (f" ({type(exc).__name__})" if exc else "")
+        in_flight = len(self.pending) + len(self.lost)
+        return ClusterError(self.address, f"{reason}: {kept} finished rows kept in "
+                            f"{self.out}, {in_flight} runs in flight got no row; start the "
+                            "cluster again and continue with --resume", kept=kept,
+                            lost=in_flight)
+
+    def send(self, task: dict[str, Any]) -> None:
+        """Submit one run (a fresh key per attempt)."""
+        attempt = self.attempts.get(task["run_id"], 0)
+        try:
+            future = self.client.submit(execute_run, task, pure=False,
+                                        key=f"vsc-run-{task['run_id']}-{self.token}"
+                                            f"-{attempt}")
+        except Exception as exc:  # noqa: BLE001 - a closed client
+            self.pending[task["run_id"]] = task
+            raise self.lost_cluster(exc) from exc
+        self.pending[future.key] = task
+        self.futures[future.key] = future
+        self.queue.add(future)
+
+    def submit(self) -> bool:
+        """Submit the next run; False when none is left."""
+        task = next(self.tasks, None)
+        if task is None:
+            return False
+        self.send(task)
+        return True
+
+    def drain(self, tasks: Any, in_flight: int | None, bar: SweepProgress | None) -> None:
+        """Run every task, ``in_flight`` at a time (default: 4 per worker thread, >= 8)."""
+        self.tasks, self.bar = tasks, bar
+        threads = sum(w.get("nthreads", 1) for w in
+                      self.client.scheduler_info().get("workers", {}).values()) or 1
+        for _ in range(in_flight if in_flight is not None else max(8, 4 * threads)):
+            if not self.submit():
+                break
+        if bar is not None:
+            bar.draw(force=True)
+            bar.start_ticking()
+        for future in self.queue:
+            task = self.pending.pop(future.key, None)
+            self.futures.pop(future.key, None)
+            if task is not None:
+                self.collect(future, task)
+
+    def collect(self, future: Any, task: dict[str, Any]) -> None:
+        """One finished future: its row written (or the run sent again), the next sent."""
+        try:
+            row = future.result()
+        except self.infrastructure as exc:
+            with contextlib.suppress(Exception):
+                future.release()
+            if not _alive(self.client):
+                self.pending[future.key] = task
+                raise self.lost_cluster(exc) from exc
+            self.attempts[task["run_id"]] = self.attempts.get(task["run_id"], 0) + 1
+            if self.attempts[task["run_id"]] <= self.retries:
+                self.retried += 1
+                self.send(task)
+                return
+            self.lost.append(task["run_id"])
+            self.note(f"run {task['index']} ({task['run_id']}) got no row: "
+                      f"{type(exc).__name__} {self.retries + 1} times (infrastructure, not "
+                      "the run); --resume runs it again")
+            self.submit()
+            return
+        except Exception as exc:  # not the cluster: execute_run itself failed
+            row = failure_row(task, "error", exc)
+        with contextlib.suppress(Exception):
+            future.release()
+        if row["run_id"] not in self.seen:
+            self.seen.add(row["run_id"])
+            self.writer.add(row)
+            self.failed += row["status"] != "ok"
+            self.errors += row["status"] == "error"
+            self.timeouts += row["status"] == "timeout"
+            if self.on_row is not None:
+                self.on_row(row)
+            if self.bar is not None:
+                self.bar.update(row["status"] != "ok")
+        self.submit()
+
+    def close(self) -> None:
+        """Cancel the runs nobody will collect, close the bar, write the rows held."""
+        if self.futures and getattr(self.client, "status", None) == "running":
+            with contextlib.suppress(Exception):
+                self.client.cancel(list(self.futures.values()))
+        if self.bar is not None:
+            self.bar.close()
+        self.writer.flush()
 
 
 def missing_metrics(study: Study) -> list[str]:

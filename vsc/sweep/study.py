@@ -378,6 +378,146 @@ def _number(check: _StudyChecker, value: Any, key: str, name: str,
     return value
 
 
+def _place(check: _StudyChecker, data: dict[str, Any], key: str, value: Any,
+           section: str) -> None:
+    """Put ``value`` at the dotted ``key`` of a scenario table (an error at the key's line)."""
+    try:
+        set_path(data, parse_path(key), value)
+    except ValueError as exc:
+        raise check.error(f"{exc}", section, key) from None
+
+
+def _check_header(check: _StudyChecker, data: Mapping[str, Any],
+                  path: str | os.PathLike | None) -> tuple:
+    """A study's name, description, base scenario, repeats, seed and seed_key, checked."""
+    base_dir = Path(path).resolve().parent if path is not None else Path.cwd()
+    default_name = Path(path).stem if path is not None else "study"
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not re.fullmatch(r"[\w.+-]+", name):
+        raise check.error(f"name = {name!r} must be a non-empty name of letters, digits "
+                          "and _ . + - (it names the output folder)", "", "name")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise check.error(f"description must be a string, got {description!r}", "",
+                          "description")
+    if "scenario" not in data:
+        raise check.error("missing key 'scenario': a bundled scenario name (see `vsc "
+                          "scenarios`) or a scenario .toml path (relative to the study)")
+    source = data["scenario"]
+    if not isinstance(source, str):
+        raise check.error(f"scenario must be a string, got {source!r}", "", "scenario")
+    candidate = base_dir / source
+    try:
+        scenario = load_scenario(candidate if candidate.is_file() else source)
+    except ScenarioError as exc:
+        raise check.error(f"base scenario: {exc}", "", "scenario") from exc
+    repeats = data.get("repeats", 1)
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise check.error(f"repeats = {repeats!r} must be a whole number >= 1", "",
+                          "repeats")
+    if repeats > MAX_RUNS:
+        raise check.error(f"repeats = {repeats!r} is more than the {MAX_RUNS} runs a "
+                          "study may have (vsc.sweep.MAX_RUNS)", "", "repeats")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise check.error(f"seed = {seed!r} must be a whole number >= 0", "", "seed")
+    seed_key = data.get("seed_key")
+    if seed_key is not None:
+        try:
+            parse_path(seed_key)
+        except ValueError as exc:
+            raise check.error(str(exc), "", "seed_key") from None
+    return name, description, scenario, repeats, seed, seed_key
+
+
+def _check_set(check: _StudyChecker, data: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[set]`` table as flat dotted keys, checked."""
+    set_table = data.get("set", {})
+    if not isinstance(set_table, Mapping):
+        raise check.error(f"[set] must be a table of dotted keys, got {set_table!r}", "set")
+    fixed = dict(_flatten(set_table))
+    for key in fixed:
+        try:
+            parse_path(key)
+        except ValueError as exc:
+            raise check.error(str(exc), "set", key) from None
+    return fixed
+
+
+def _check_axes(check: _StudyChecker, data: Mapping[str, Any], fixed: dict[str, Any],
+                seed_key: str | None, repeats: int) -> list[Axis]:
+    """The ``[axes]`` table: each axis, their overlaps, the run count and the columns."""
+    axes_table = data.get("axes", {})
+    if not isinstance(axes_table, Mapping):
+        raise check.error(f"[axes] must be a table of dotted keys, got {axes_table!r}",
+                          "axes")
+    axes = [_parse_axis(check, key, spec) for key, spec in _flatten(axes_table)]
+    for axis in axes:
+        if axis.key in fixed:
+            raise check.error(f"{axis.key!r} is both an axis and in [set]: keep one",
+                              "axes", axis.key)
+        if seed_key is not None and axis.key == seed_key:
+            raise check.error(f"{axis.key!r} is the seed_key: it cannot be an axis too",
+                              "axes", axis.key)
+    for a, b in itertools.combinations(axes, 2):
+        shorter, longer = sorted((a.path, b.path), key=len)
+        if longer[:len(shorter)] == shorter:
+            raise check.error(f"axes {a.key!r} and {b.key!r} overlap (one is inside the "
+                              "other)", "axes", b.key)
+    sampled = [a for a in axes if a.kind == "sample"]
+    if len({a.samples for a in sampled}) > 1:
+        counts = {a.key: a.samples for a in sampled}
+        raise check.error(f"sampled axes are drawn jointly and need the same number of "
+                          f"samples, got {counts}", "axes", sampled[-1].key)
+    count = _run_count(axes, repeats)
+    if count > MAX_RUNS:
+        sizes = " x ".join(f"{a.size} ({a.key})" for a in axes
+                           if a.kind != "sample" or a is sampled[0])
+        raise check.error(f"the study has {count} runs ({sizes or '1'} x {repeats} "
+                          f"repeats), more than the {MAX_RUNS} a study may have "
+                          "(vsc.sweep.MAX_RUNS): split it into several studies", "axes"
+                          if axes else "", None if axes else "repeats")
+    columns: dict[str, str] = {}
+    for axis in axes:
+        if axis.key == "controller":  # its column is the row's controller type
+            continue
+        column = axis.column
+        if column in ROW_COLUMNS or column in METRICS or column in columns:
+            other = columns.get(column, "a column of every row")
+            raise check.error(f"axis {axis.key!r} would be the column {column!r}, which "
+                              f"is {other if other.startswith('a ') else repr(other)}: "
+                              "rename one", "axes", axis.key)
+        columns[column] = axis.key
+    return axes
+
+
+def _check_metrics(check: _StudyChecker, data: Mapping[str, Any]
+                   ) -> tuple[tuple[str, ...], float | None]:
+    """The ``[metrics]`` table: the metrics kept and the settling time [s] (None: default)."""
+    metrics_t = data.get("metrics", {})
+    if not isinstance(metrics_t, Mapping):
+        raise check.error(f"[metrics] must be a table, got {metrics_t!r}", "metrics")
+    check.keys(metrics_t, _METRIC_KEYS, "metrics")
+    keep = metrics_t.get("keep", list(METRICS))
+    if not isinstance(keep, list) or not all(isinstance(k, str) for k in keep):
+        raise check.error(f"keep must be a list of metric names, got {keep!r}", "metrics",
+                          "keep")
+    for metric in keep:
+        if metric not in METRICS:
+            near = difflib.get_close_matches(metric, METRICS, n=1, cutoff=0.6)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise check.error(f"unknown metric {metric!r}: {hint}metrics are "
+                              f"{list(METRICS)}", "metrics", "keep")
+    settling = metrics_t.get("settling_time")
+    if settling is not None and (isinstance(settling, bool)
+                                 or not isinstance(settling, (int, float))
+                                 or not math.isfinite(settling) or settling < 0):
+        raise check.error(f"settling_time = {settling!r} must be a number >= 0 [s]",
+                          "metrics", "settling_time")
+    return tuple(dict.fromkeys(keep)), None if settling is None else float(settling)
+
+
+
 def _parse_axis(check: _StudyChecker, key: str, spec: Any) -> Axis:
     line = _key_line(check.text, "axes", key)
     try:
@@ -396,87 +536,105 @@ def _parse_axis(check: _StudyChecker, key: str, spec: Any) -> Axis:
         raise check.error(f"scale = {scale!r} must be one of {list(AXIS_SCALES)}", "axes", key,
                           dotted=f"axes.{key}.scale")
     if "values" in spec:
-        check.keys(spec, _LIST_KEYS, "axes", key)
-        values = spec["values"]
-        if not isinstance(values, list) or not values:
-            raise check.error(f"values must be a non-empty list, got {values!r}", "axes", key,
-                              dotted=f"axes.{key}.values")
-        labels = spec.get("labels")
-        if labels is None:
-            labels = [_axis_label(v, key) for v in values]
-            # Tables of one type: the type alone would merge them, their JSON does not.
-            labels = [_canonical(v) if isinstance(v, Mapping) and labels.count(lab) > 1
-                      else lab for v, lab in zip(values, labels)]
-            if all(a is b for a, b in zip(labels, values)):
-                labels = []
-        elif not (isinstance(labels, list) and len(labels) == len(values)
-                  and all(isinstance(s, str) for s in labels)):
-            raise check.error(f"labels must be a list of {len(values)} strings (one per "
-                              f"value), got {labels!r}", "axes", key,
-                              dotted=f"axes.{key}.labels")
-        elif len(set(labels)) != len(labels):
-            raise check.error(f"labels {labels!r} repeat a label: give each value its own "
-                              "(rows and plots tell values apart by it)", "axes", key,
-                              dotted=f"axes.{key}.labels")
-        if len(set(map(_canonical, values))) != len(values):
-            raise check.error(f"values {values!r} repeat a value: each run would be done "
-                              "twice (use repeats for that)", "axes", key,
-                              dotted=f"axes.{key}.values")
-        kinds = {_value_type(v) for v in values}
-        if not labels and len(kinds) > 1 and kinds != {"int", "float"}:
-            raise check.error(f"values {values!r} mix types {sorted(kinds)}: give values of "
-                              "one type (or labels)", "axes", key, dotted=f"axes.{key}.values")
-        return Axis(key, path, "list", values=tuple(values), labels=tuple(labels), line=line)
+        return _list_axis(check, key, path, spec, line)
     if "start" in spec or "stop" in spec or "num" in spec:
-        check.keys(spec, _GRID_KEYS, "axes", key)
-        for name in ("start", "stop", "num"):
-            if name not in spec:
-                raise check.error(f"a grid axis needs start, stop and num: {name!r} is "
-                                  "missing", "axes", key, dotted=f"axes.{key}")
-        start = _number(check, spec["start"], key, "start")
-        stop = _number(check, spec["stop"], key, "stop")
-        num = int(_number(check, spec["num"], key, "num", integer=True))
-        if scale == "log":
-            if not (start > 0 and stop > 0):
-                raise check.error(f"a log grid needs start > 0 and stop > 0, got start = "
-                                  f"{start!r}, stop = {stop!r}", "axes", key,
-                                  dotted=f"axes.{key}")
-            values = np.geomspace(start, stop, num)
-        else:
-            values = np.linspace(start, stop, num)
-        if num > 1 and start == stop:
-            raise check.error(f"start = stop = {start!r} with num = {num}: every grid point "
-                              "is the same value", "axes", key, dotted=f"axes.{key}")
-        return Axis(key, path, "grid", values=tuple(float(v) for v in values), scale=scale,
-                    line=line)
+        return _grid_axis(check, key, path, spec, scale, line)
     if "low" in spec or "high" in spec or "samples" in spec:
-        check.keys(spec, _SAMPLE_KEYS, "axes", key)
-        for name in ("low", "high", "samples"):
-            if name not in spec:
-                raise check.error(f"a sampled axis needs low, high and samples: {name!r} is "
-                                  "missing", "axes", key, dotted=f"axes.{key}")
-        low = _number(check, spec["low"], key, "low")
-        high = _number(check, spec["high"], key, "high")
-        samples = int(_number(check, spec["samples"], key, "samples", integer=True))
-        if not low < high:
-            raise check.error(f"low = {low!r} must be < high = {high!r}", "axes", key,
-                              dotted=f"axes.{key}")
-        if scale == "log" and not low > 0:
-            raise check.error(f"log-uniform samples need low > 0, got {low!r}", "axes", key,
-                              dotted=f"axes.{key}.low")
-        method = spec.get("method", "random")
-        if method not in AXIS_METHODS:
-            near = difflib.get_close_matches(str(method), AXIS_METHODS, n=1)
-            hint = f" (did you mean {near[0]!r}?)" if near else ""
-            raise check.error(f"method = {method!r} must be one of {list(AXIS_METHODS)}"
-                              f"{hint}", "axes", key, dotted=f"axes.{key}.method")
-        return Axis(key, path, "sample", low=float(low), high=float(high), samples=samples,
-                    method=method, scale=scale, line=line)
+        return _sample_axis(check, key, path, spec, scale, line)
     near = difflib.get_close_matches(next(iter(spec), ""), _SPEC_KEYS, n=1, cutoff=0.6)
     hint = f" (did you mean {near[0]!r}?)" if near else ""
     raise check.error(f"an axis table needs values, or start/stop/num (a grid), or "
                       f"low/high/samples (random or lhs samples); got keys {list(spec)}{hint}",
                       "axes", key, dotted=f"axes.{key}")
+
+
+def _list_axis(check: _StudyChecker, key: str, path: Any, spec: dict[str, Any],
+               line: int | None) -> Axis:
+    """An axis of listed ``values`` (optional ``labels``), checked."""
+    check.keys(spec, _LIST_KEYS, "axes", key)
+    values = spec["values"]
+    if not isinstance(values, list) or not values:
+        raise check.error(f"values must be a non-empty list, got {values!r}", "axes", key,
+                          dotted=f"axes.{key}.values")
+    labels = spec.get("labels")
+    if labels is None:
+        labels = [_axis_label(v, key) for v in values]
+        # Tables of one type: the type alone would merge them, their JSON does not.
+        labels = [_canonical(v) if isinstance(v, Mapping) and labels.count(lab) > 1
+                  else lab for v, lab in zip(values, labels)]
+        if all(a is b for a, b in zip(labels, values)):
+            labels = []
+    elif not (isinstance(labels, list) and len(labels) == len(values)
+              and all(isinstance(s, str) for s in labels)):
+        raise check.error(f"labels must be a list of {len(values)} strings (one per "
+                          f"value), got {labels!r}", "axes", key,
+                          dotted=f"axes.{key}.labels")
+    elif len(set(labels)) != len(labels):
+        raise check.error(f"labels {labels!r} repeat a label: give each value its own "
+                          "(rows and plots tell values apart by it)", "axes", key,
+                          dotted=f"axes.{key}.labels")
+    if len(set(map(_canonical, values))) != len(values):
+        raise check.error(f"values {values!r} repeat a value: each run would be done "
+                          "twice (use repeats for that)", "axes", key,
+                          dotted=f"axes.{key}.values")
+    kinds = {_value_type(v) for v in values}
+    if not labels and len(kinds) > 1 and kinds != {"int", "float"}:
+        raise check.error(f"values {values!r} mix types {sorted(kinds)}: give values of "
+                          "one type (or labels)", "axes", key, dotted=f"axes.{key}.values")
+    return Axis(key, path, "list", values=tuple(values), labels=tuple(labels), line=line)
+
+
+def _grid_axis(check: _StudyChecker, key: str, path: Any, spec: dict[str, Any], scale: str,
+               line: int | None) -> Axis:
+    """A grid axis ``{start, stop, num}`` (linear or log), checked."""
+    check.keys(spec, _GRID_KEYS, "axes", key)
+    for name in ("start", "stop", "num"):
+        if name not in spec:
+            raise check.error(f"a grid axis needs start, stop and num: {name!r} is "
+                              "missing", "axes", key, dotted=f"axes.{key}")
+    start = _number(check, spec["start"], key, "start")
+    stop = _number(check, spec["stop"], key, "stop")
+    num = int(_number(check, spec["num"], key, "num", integer=True))
+    if scale == "log":
+        if not (start > 0 and stop > 0):
+            raise check.error(f"a log grid needs start > 0 and stop > 0, got start = "
+                              f"{start!r}, stop = {stop!r}", "axes", key,
+                              dotted=f"axes.{key}")
+        values = np.geomspace(start, stop, num)
+    else:
+        values = np.linspace(start, stop, num)
+    if num > 1 and start == stop:
+        raise check.error(f"start = stop = {start!r} with num = {num}: every grid point "
+                          "is the same value", "axes", key, dotted=f"axes.{key}")
+    return Axis(key, path, "grid", values=tuple(float(v) for v in values), scale=scale,
+                line=line)
+
+
+def _sample_axis(check: _StudyChecker, key: str, path: Any, spec: dict[str, Any], scale: str,
+                 line: int | None) -> Axis:
+    """A sampled axis ``{low, high, samples, method}``, checked."""
+    check.keys(spec, _SAMPLE_KEYS, "axes", key)
+    for name in ("low", "high", "samples"):
+        if name not in spec:
+            raise check.error(f"a sampled axis needs low, high and samples: {name!r} is "
+                              "missing", "axes", key, dotted=f"axes.{key}")
+    low = _number(check, spec["low"], key, "low")
+    high = _number(check, spec["high"], key, "high")
+    samples = int(_number(check, spec["samples"], key, "samples", integer=True))
+    if not low < high:
+        raise check.error(f"low = {low!r} must be < high = {high!r}", "axes", key,
+                          dotted=f"axes.{key}")
+    if scale == "log" and not low > 0:
+        raise check.error(f"log-uniform samples need low > 0, got {low!r}", "axes", key,
+                          dotted=f"axes.{key}.low")
+    method = spec.get("method", "random")
+    if method not in AXIS_METHODS:
+        near = difflib.get_close_matches(str(method), AXIS_METHODS, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise check.error(f"method = {method!r} must be one of {list(AXIS_METHODS)}"
+                          f"{hint}", "axes", key, dotted=f"axes.{key}.method")
+    return Axis(key, path, "sample", low=float(low), high=float(high), samples=samples,
+                method=method, scale=scale, line=line)
 
 
 def _value_type(value: Any) -> str:
@@ -687,120 +845,13 @@ class Study:
         if not isinstance(data, Mapping):
             raise check.error("a study must be a table")
         check.keys(data, _TOP_KEYS, "")
-        base_dir = Path(path).resolve().parent if path is not None else Path.cwd()
-        default_name = Path(path).stem if path is not None else "study"
-        name = data.get("name", default_name)
-        if not isinstance(name, str) or not re.fullmatch(r"[\w.+-]+", name):
-            raise check.error(f"name = {name!r} must be a non-empty name of letters, digits "
-                              "and _ . + - (it names the output folder)", "", "name")
-        description = data.get("description", "")
-        if not isinstance(description, str):
-            raise check.error(f"description must be a string, got {description!r}", "",
-                              "description")
-        if "scenario" not in data:
-            raise check.error("missing key 'scenario': a bundled scenario name (see `vsc "
-                              "scenarios`) or a scenario .toml path (relative to the study)")
-        source = data["scenario"]
-        if not isinstance(source, str):
-            raise check.error(f"scenario must be a string, got {source!r}", "", "scenario")
-        candidate = base_dir / source
-        try:
-            scenario = load_scenario(candidate if candidate.is_file() else source)
-        except ScenarioError as exc:
-            raise check.error(f"base scenario: {exc}", "", "scenario") from exc
-        repeats = data.get("repeats", 1)
-        if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
-            raise check.error(f"repeats = {repeats!r} must be a whole number >= 1", "",
-                              "repeats")
-        if repeats > MAX_RUNS:
-            raise check.error(f"repeats = {repeats!r} is more than the {MAX_RUNS} runs a "
-                              "study may have (vsc.sweep.MAX_RUNS)", "", "repeats")
-        seed = data.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise check.error(f"seed = {seed!r} must be a whole number >= 0", "", "seed")
-        seed_key = data.get("seed_key")
-        if seed_key is not None:
-            try:
-                parse_path(seed_key)
-            except ValueError as exc:
-                raise check.error(str(exc), "", "seed_key") from None
-
-        set_table = data.get("set", {})
-        if not isinstance(set_table, Mapping):
-            raise check.error(f"[set] must be a table of dotted keys, got {set_table!r}", "set")
-        fixed = dict(_flatten(set_table))
-        for key in fixed:
-            try:
-                parse_path(key)
-            except ValueError as exc:
-                raise check.error(str(exc), "set", key) from None
-
-        axes_table = data.get("axes", {})
-        if not isinstance(axes_table, Mapping):
-            raise check.error(f"[axes] must be a table of dotted keys, got {axes_table!r}",
-                              "axes")
-        axes = [_parse_axis(check, key, spec) for key, spec in _flatten(axes_table)]
-        for axis in axes:
-            if axis.key in fixed:
-                raise check.error(f"{axis.key!r} is both an axis and in [set]: keep one",
-                                  "axes", axis.key)
-            if seed_key is not None and axis.key == seed_key:
-                raise check.error(f"{axis.key!r} is the seed_key: it cannot be an axis too",
-                                  "axes", axis.key)
-        for a, b in itertools.combinations(axes, 2):
-            shorter, longer = sorted((a.path, b.path), key=len)
-            if longer[:len(shorter)] == shorter:
-                raise check.error(f"axes {a.key!r} and {b.key!r} overlap (one is inside the "
-                                  "other)", "axes", b.key)
-        sampled = [a for a in axes if a.kind == "sample"]
-        if len({a.samples for a in sampled}) > 1:
-            counts = {a.key: a.samples for a in sampled}
-            raise check.error(f"sampled axes are drawn jointly and need the same number of "
-                              f"samples, got {counts}", "axes", sampled[-1].key)
-        count = _run_count(axes, repeats)
-        if count > MAX_RUNS:
-            sizes = " x ".join(f"{a.size} ({a.key})" for a in axes
-                               if a.kind != "sample" or a is sampled[0])
-            raise check.error(f"the study has {count} runs ({sizes or '1'} x {repeats} "
-                              f"repeats), more than the {MAX_RUNS} a study may have "
-                              "(vsc.sweep.MAX_RUNS): split it into several studies", "axes"
-                              if axes else "", None if axes else "repeats")
-        columns: dict[str, str] = {}
-        for axis in axes:
-            if axis.key == "controller":  # its column is the row's controller type
-                continue
-            column = axis.column
-            if column in ROW_COLUMNS or column in METRICS or column in columns:
-                other = columns.get(column, "a column of every row")
-                raise check.error(f"axis {axis.key!r} would be the column {column!r}, which "
-                                  f"is {other if other.startswith('a ') else repr(other)}: "
-                                  "rename one", "axes", axis.key)
-            columns[column] = axis.key
-
-        metrics_t = data.get("metrics", {})
-        if not isinstance(metrics_t, Mapping):
-            raise check.error(f"[metrics] must be a table, got {metrics_t!r}", "metrics")
-        check.keys(metrics_t, _METRIC_KEYS, "metrics")
-        keep = metrics_t.get("keep", list(METRICS))
-        if not isinstance(keep, list) or not all(isinstance(k, str) for k in keep):
-            raise check.error(f"keep must be a list of metric names, got {keep!r}", "metrics",
-                              "keep")
-        for metric in keep:
-            if metric not in METRICS:
-                near = difflib.get_close_matches(metric, METRICS, n=1, cutoff=0.6)
-                hint = f"did you mean {near[0]!r}? " if near else ""
-                raise check.error(f"unknown metric {metric!r}: {hint}metrics are "
-                                  f"{list(METRICS)}", "metrics", "keep")
-        settling = metrics_t.get("settling_time")
-        if settling is not None and (isinstance(settling, bool)
-                                     or not isinstance(settling, (int, float))
-                                     or not math.isfinite(settling) or settling < 0):
-            raise check.error(f"settling_time = {settling!r} must be a number >= 0 [s]",
-                              "metrics", "settling_time")
+        name, description, scenario, repeats, seed, seed_key = _check_header(check, data, path)
+        fixed = _check_set(check, data)
+        axes = _check_axes(check, data, fixed, seed_key, repeats)
+        keep, settling = _check_metrics(check, data)
         return cls(name=name, description=description, scenario=scenario, fixed=fixed,
                    axes=tuple(axes), repeats=repeats, seed=seed, seed_key=seed_key,
-                   metrics=tuple(dict.fromkeys(keep)),
-                   settling_time=None if settling is None else float(settling),
+                   metrics=keep, settling_time=settling,
                    path=Path(path).resolve() if path is not None else None, text=text)
 
     # ---------------------------------------------------------------- runs
@@ -938,52 +989,22 @@ class Study:
                 invalid run's axis values.
         """
         check = _StudyChecker(str(self.path) if self.path else "<study>", self.text)
-        base = self.scenario
-        where = base.path
-
-        def place(data: dict[str, Any], key: str, value: Any, section: str) -> None:
-            try:
-                set_path(data, parse_path(key), value)
-            except ValueError as exc:
-                raise check.error(f"{exc}", section, key) from None
-
-        def scenario_error(exc: ScenarioError, run: str) -> ScenarioError:
-            # The line of the axis (or [set] entry) sharing the longest leading part of
-            # its dotted path with the scenario's key at fault.
-            best, where, common = None, "", 0
-            try:
-                fault = parse_path(exc.key) if exc.key else ()
-            except ValueError:
-                fault = ()
-            for section, keys in (("axes", [a.key for a in self.axes]),
-                                  ("set", list(self.fixed))):
-                for key in keys:
-                    size = 0
-                    for a, b in zip(parse_path(key), fault):
-                        if a != b:
-                            break
-                        size += 1
-                    if size > common:
-                        best, where, common = key, section, size
-            if best is None:
-                return check.error(f"{run}{exc}", "axes" if self.axes else "")
-            return check.error(f"{run}{exc.reason}", where, best)
-
-        fixed_data = copy.deepcopy(base.data)
+        where = self.scenario.path
+        fixed_data = copy.deepcopy(self.scenario.data)
         for key, value in self.fixed.items():
-            place(fixed_data, key, value, "set")
+            _place(check, fixed_data, key, value, "set")
         if self.seed_key is not None:
-            place(fixed_data, self.seed_key, self.seed, "")
+            _place(check, fixed_data, self.seed_key, self.seed, "")
         try:
             Scenario.from_dict(fixed_data, where)
         except ScenarioError as exc:
-            raise scenario_error(exc, "with [set]: ") from None
+            raise self._scenario_error(check, exc, "with [set]: ") from None
         count = self.run_count
         small = count <= CHECK_LIMIT
         for axis in self.axes:  # each key on its own: its first value, or (large) each
             for value in (_alone_values(axis)[:1] if small else _alone_values(axis)):
                 data = copy.deepcopy(fixed_data)
-                place(data, axis.key, value, "axes")
+                _place(check, data, axis.key, value, "axes")
                 try:
                     Scenario.from_dict(data, where)
                 except ScenarioError as exc:
@@ -991,29 +1012,62 @@ class Study:
                                     or exc.key.startswith(axis.key)):
                         raise check.error(f"{axis.key} = {value!r}: {exc.reason}", "axes",
                                           axis.key) from None
-
-        def check_run(run: RunSpec) -> None:
-            try:
-                data = self.scenario_data(run)
-            except ValueError as exc:
-                raise check.error(f"run {run.index} ({_describe(run)}): {exc}",
-                                  "axes") from None
-            try:
-                Scenario.from_dict(data, where)
-            except ScenarioError as exc:
-                raise scenario_error(exc, f"run {run.index} ({_describe(run)}): ") from None
-
         if small:  # every distinct run
             checked: set[str] = set()
             for run in self.runs():
                 token = _canonical(run.values) + (f"|{run.seed}" if self.seed_key else "")
                 if token not in checked:
                     checked.add(token)
-                    check_run(run)
+                    self._check_run(check, run)
             return count
-        # Large: the combinations of the list/grid axes if they are few, else those of
-        # the axes of tables, strings and booleans (where values conflict); the other
-        # axes at their first value, the first sample, the first repeat.
+        self._check_large(check)
+        return count
+
+    def _scenario_error(self, check: _StudyChecker, exc: ScenarioError,
+                        run: str) -> ScenarioError:
+        """A run's scenario error at the study's line of the axis or ``[set]`` key at fault.
+
+        That is the key sharing the longest leading part of its dotted path with the
+        scenario's key at fault; ``run`` prefixes the message.
+        """
+        best, where, common = None, "", 0
+        try:
+            fault = parse_path(exc.key) if exc.key else ()
+        except ValueError:
+            fault = ()
+        for section, keys in (("axes", [a.key for a in self.axes]),
+                              ("set", list(self.fixed))):
+            for key in keys:
+                size = 0
+                for a, b in zip(parse_path(key), fault):
+                    if a != b:
+                        break
+                    size += 1
+                if size > common:
+                    best, where, common = key, section, size
+        if best is None:
+            return check.error(f"{run}{exc}", "axes" if self.axes else "")
+        return check.error(f"{run}{exc.reason}", where, best)
+
+    def _check_run(self, check: _StudyChecker, run: RunSpec) -> None:
+        """One run's scenario built from the study's data and checked."""
+        try:
+            data = self.scenario_data(run)
+        except ValueError as exc:
+            raise check.error(f"run {run.index} ({_describe(run)}): {exc}", "axes") from None
+        try:
+            Scenario.from_dict(data, self.scenario.path)
+        except ScenarioError as exc:
+            raise self._scenario_error(check, exc,
+                                       f"run {run.index} ({_describe(run)}): ") from None
+
+    def _check_large(self, check: _StudyChecker) -> None:
+        """A large study's runs checked without generating them all.
+
+        The combinations of the list/grid axes if they are few, else those of the axes of
+        tables, strings and booleans (where values conflict); the other axes at their
+        first value, the first sample, the first repeat.
+        """
         grid_axes = [a for a in self.axes if a.kind != "sample"]
         chosen = grid_axes
         if math.prod(a.size for a in chosen) > CHECK_LIMIT:
@@ -1025,8 +1079,8 @@ class Study:
         first = _draw(sampled, self.seed)[0] if sampled else ()
         for point in itertools.product(*(range(a.size) for a in chosen)):
             picked = dict(zip([a.key for a in chosen], point))
-            check_run(self._run_at([picked.get(a.key, 0) for a in grid_axes], first))
-        return count
+            self._check_run(check, self._run_at([picked.get(a.key, 0) for a in grid_axes],
+                                                first))
 
     def _run_at(self, point: list[int], drawn: Any = (), sample: int = 0,
                 repeat: int = 0) -> RunSpec:
