@@ -193,7 +193,10 @@ def test_rows_equal_direct_runs(tmp_path, cluster):
     _, client = cluster
     study = load_study(write(tmp_path, TINY))
     out = tmp_path / "out"
-    summary = run_study(study, out, client=client, progress=False, batch_size=5)
+    # batch_seconds: a part is written per 5 rows only (not also after 10 s, which a loaded
+    # machine reaches between rows)
+    summary = run_study(study, out, client=client, progress=False, batch_size=5,
+                        batch_seconds=3600.0)
     assert summary.done == summary.total == 16 and summary.errors == 0
     assert len(list((out / RUNS_DIR).glob("part-*.parquet"))) == 4
     rows = rows_of(out)

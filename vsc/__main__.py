@@ -139,6 +139,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     results = run_scenario(scenario, progress=not args.no_progress, built=built)
     wall = time.perf_counter() - start
 
+    failures, written = _write_run_outputs(args, scenario, results, out, arm, plot_name)
+    _print_run_summary(scenario, results, out, written, wall)
+    status = 0
+    for what, exc in failures:
+        status = max(status, _report_failure(what, exc, args.verbose))
+    return status
+
+
+def _write_run_outputs(args: argparse.Namespace, scenario: Any, results: Any, out: Path,
+                       arm: Any, plot_name: str) -> tuple[list, list[str]]:
+    """results.npz, the plot and the page of a run, published together into ``out``.
+
+    Returns:
+        The failures ``(what, exception)`` of the plot and the page (the run is kept),
+        and the names of the files written.
+    """
     failures: list[tuple[str, BaseException]] = []
     with RunFolder(out, args.force, {"scenario": scenario.name}) as run:
         try:
@@ -164,8 +180,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             except Exception as exc:  # noqa: BLE001 - reported below, the run is kept
                 failures.append((f"could not write {out / ANIMATION_FILE}", _reason(exc)))
         run.publish()
-    written = run.files
+    return failures, run.files
 
+
+def _print_run_summary(scenario: Any, results: Any, out: Path, written: list[str],
+                       wall: float) -> None:
+    """The run's errors [rad, N m/rad], times [s] and files on stdout."""
     errors = results.max_error()
     simulated = results.duration
     _out(f"scenario            {scenario.name}")
@@ -183,10 +203,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     _out(f"real-time factor    {simulated / loop:.3g}" if loop > 0 else
          "real-time factor    inf")
     _out(f"wrote               {', '.join(str(out / name) for name in written)}")
-    status = 0
-    for what, exc in failures:
-        status = max(status, _report_failure(what, exc, args.verbose))
-    return status
 
 
 def _reason(exc: BaseException) -> BaseException:
@@ -542,7 +558,25 @@ def get_argument_parser() -> argparse.ArgumentParser:
                         help="print the traceback of errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    _add_simulate_command(sub)
+    _add_plot_command(sub)
+    _add_view_command(sub)
+    _add_gains_command(sub)
+    _add_poles_command(sub)
+    _add_robots_command(sub)
+    _add_inspect_command(sub)
+    _add_scenarios_command(sub)
+    _add_identify_command(sub)
+    _add_sweep_command(sub)
+    for command in sub.choices.values():  # `vsc simulate --verbose` as `vsc --verbose simulate`
+        command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                             help="print the traceback of errors")
+    return parser
 
+
+
+def _add_simulate_command(sub: Any) -> None:
+    """The ``vsc simulate`` subcommand's arguments."""
     p = sub.add_parser("simulate", help="run a scenario (default: the paper's fig2)",
                        description="Run a scenario file (or a bundled scenario) and write "
                        "DIR/results.npz, DIR/<scenario>.png (the tracking plot, Fig. 2 style) and "
@@ -562,6 +596,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     _add_mesh_flag(p)
     p.set_defaults(func=cmd_simulate)
 
+
+def _add_plot_command(sub: Any) -> None:
+    """The ``vsc plot`` subcommand's arguments."""
     p = sub.add_parser("plot", help="plot results (Fig. 2 style) or compare runs")
     p.add_argument("results", metavar="RESULTS.npz")
     p.add_argument("--out", metavar="PNG",
@@ -572,6 +609,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="replace an image vsc wrote earlier (never a file of yours)")
     p.set_defaults(func=cmd_plot)
 
+
+def _add_view_command(sub: Any) -> None:
+    """The ``vsc view`` subcommand's arguments."""
     p = sub.add_parser("view", help="replay results in 3-D (live Meshcat or an HTML file)")
     p.add_argument("results", metavar="RESULTS.npz")
     p.add_argument("--html", metavar="FILE", help="write an offline animation instead")
@@ -589,6 +629,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     _add_mesh_flag(p)
     p.set_defaults(func=cmd_view)
 
+
+def _add_gains_command(sub: Any) -> None:
+    """The ``vsc gains`` subcommand's arguments."""
     p = sub.add_parser("gains", help="outer-loop gains (default: the paper's Sec. V gains)",
                        description="Without options: the Sec. V gains from Table I's weights.")
     p.add_argument("--wq", type=float, help="position error weight w_q [rad^-1]")
@@ -602,6 +645,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="2 stiffness-error poles [rad/s]")
     p.set_defaults(func=cmd_gains)
 
+
+def _add_poles_command(sub: Any) -> None:
+    """The ``vsc poles`` subcommand's arguments."""
     p = sub.add_parser("poles", help="closed-loop eigenvalues of a sampled scenario (and the "
                        "designed ones)",
                        description="Linearize the one-sample map of a sampled scenario's "
@@ -618,18 +664,30 @@ def get_argument_parser() -> argparse.ArgumentParser:
                         "default: the references' at --at)")
     p.set_defaults(func=cmd_poles)
 
+
+def _add_robots_command(sub: Any) -> None:
+    """The ``vsc robots`` subcommand's arguments."""
     p = sub.add_parser("robots", help="arms vsc can load by name")
     p.set_defaults(func=cmd_robots)
 
+
+def _add_inspect_command(sub: Any) -> None:
+    """The ``vsc inspect`` subcommand's arguments."""
     p = sub.add_parser("inspect", help="joints, limits and masses of a robot; is it usable?")
     p.add_argument("source", help="a robot name or a URDF file")
     p.add_argument("--lock", nargs="+", metavar="JOINT", help="joints to lock")
     _add_mesh_flag(p)
     p.set_defaults(func=cmd_inspect)
 
+
+def _add_scenarios_command(sub: Any) -> None:
+    """The ``vsc scenarios`` subcommand's arguments."""
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=cmd_scenarios)
 
+
+def _add_identify_command(sub: Any) -> None:
+    """The ``vsc identify`` subcommand's arguments."""
     p = sub.add_parser("identify", help="estimate link masses, motor inertia and damping "
                        "from a run (batch least squares)",
                        description="Identify the link-mass factors, link damping, motor "
@@ -663,6 +721,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="window of the integrated equations [s] (default 0.05)")
     p.set_defaults(func=cmd_identify)
 
+
+def _add_sweep_command(sub: Any) -> None:
+    """The ``vsc sweep`` subcommand's arguments."""
     p = sub.add_parser("sweep", help="run a study of many runs on Dask (see docs/studies.md)",
                        description="Run every run of a study file (or a bundled study) on a "
                        "local Dask cluster (one single-threaded worker process per core) or "
@@ -718,10 +779,6 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--tls-key", metavar="PEM",
                    help="this client's private key (if not in --tls-cert)")
     p.set_defaults(func=cmd_sweep)
-    for command in sub.choices.values():  # `vsc simulate --verbose` as `vsc --verbose simulate`
-        command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                             help="print the traceback of errors")
-    return parser
 
 
 def _one_line(exc: BaseException) -> str:

@@ -366,85 +366,167 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     sig = run_signals(results, signals, encoder_counts, half_width, where)
     if isinstance(window, bool) or not (isinstance(window, (int, float)) and window > 0):
         raise ParameterError("window", window, "a duration > 0 [s]")
-    step = max(1, int(round(window / sig.h)))
-    count, n = sig.q.shape
-    edges = np.arange(0, count, step)
-    if edges.size < 2:
-        raise IdentificationError(where, f"it lasts {sig.t[-1] - sig.t[0]:g} s: fewer than "
-                                  f"two windows of {window:g} s")
-    a, b = edges[:-1], edges[1:]
-
-    model = plant.model
-    stiffness = plant.stiffness
-    c = float(stiffness.inertia_factor)
-    params = plant.params
-    nominal = {"link_mass": np.ones(n), "link_damping": np.asarray(params.link_damping, float),
-               "motor_inertia": c * np.asarray(params.motor_inertia, float),
-               "motor_damping": c * np.asarray(params.motor_damping, float)}
-    armature = np.asarray(model.armature, dtype=float)
     order = 4 if sig.source == "state" else 2
     if hermite_order is not None:
         if isinstance(hermite_order, bool) or hermite_order not in (1, 2, 3, 4):
             raise ParameterError("hermite_order", hermite_order, "1, 2, 3 or 4")
         order = int(hermite_order)
-    h = sig.h
+    problem = _Problem.build(plant, sig, groups, window, order, payload_position, where)
 
-    links = model.njoints - 1
-    extra = []
-    position = None
-    if "payload" in groups:
-        position = (np.asarray(model.inertias[links].lever, dtype=float)
-                    if payload_position is None
-                    else np.asarray(payload_position, dtype=float))
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ParameterError("payload_position", payload_position,
-                                 "a finite 3-vector [m] in the last joint's frame")
-        extra.append((links - 1, point_mass_parameters(1.0, position)))
-    p_cols, f_cols = link_factor_columns(model, sig.q, sig.dq, extra)
-    f_d = sig.derivatives(f_cols, order - 1)
-    int_f = cumulative(hermite_increments(h, [x[:-1] for x in f_d], [x[1:] for x in f_d]))
-    int_tau = _input_integral(sig, sig.tau, order)
-    delta = sig.q - sig.theta
-    ddelta = sig.dq - sig.dtheta
-    phi, dphi = spring_torque_derivatives(stiffness, [delta, ddelta], [sig.s, sig.ds])
-    if order > 2:
-        _, ddq, d3q = sig.derivatives(sig.dq, 2)
-        s2_start, s2_end = _stiffness_accelerations(stiffness, sig)
-        if sig.held:  # s⃛ inside each interval, from its two one-sided s̈
-            s3_start = s3_end = (s2_end - s2_start) / h
-        else:
-            s3_all = np.gradient(np.vstack([s2_start, s2_end[-1:]]), h, axis=0)
-            s3_start, s3_end = s3_all[:-1], s3_all[1:]
-        tau_start = sig.tau[:-1]
-        tau_end = sig.tau[:-1] if sig.held else sig.tau[1:]
-
-    columns = [(g, j) for g in groups for j in ((links - 1,) if g == "payload" else range(n))]
-    nominal["payload"] = np.zeros(n)
-    # the size of a parameter's effect for the excitation check (a payload: the last link's)
-    reference = {**nominal, "payload": np.full(n, float(model.inertias[links].mass))}
-    index = {col: i for i, col in enumerate(columns)}
-    cB, cDm = nominal["motor_inertia"].copy(), nominal["motor_damping"].copy()
+    cB, cDm = problem.nominal["motor_inertia"].copy(), problem.nominal["motor_damping"].copy()
     passes = ITERATIONS if order > 2 and ("motor_inertia" in groups
                                           or "motor_damping" in groups) else 1
     for _ in range(passes):
-        if order > 2:
-            sides = []
-            for sl, tau_side, s2, s3 in ((slice(0, -1), tau_start, s2_start, s3_start),
-                                         (slice(1, None), tau_end, s2_end, s3_end)):
-                th2 = (tau_side + phi[sl] - cDm * sig.dtheta[sl]) / cB
-                th3 = (dphi[sl] - cDm * th2) / cB
-                d_side = [delta[sl], ddelta[sl], ddq[sl] - th2, d3q[sl] - th3][:order]
-                s_side = [sig.s[sl], sig.ds[sl], s2, s3][:order]
-                sides.append(spring_torque_derivatives(stiffness, d_side, s_side))
-            int_phi = cumulative(hermite_increments(h, sides[0], sides[1]))
-        else:
-            int_phi = cumulative(hermite_increments(h, [phi[:-1], dphi[:-1]][:order],
-                                                    [phi[1:], dphi[1:]][:order]))
+        blocks, rhs, names, scales = problem.equations(problem.spring_integral(cB, cDm),
+                                                       cB, cDm)
+        solution = _weighted_least_squares(blocks, rhs, scales, problem.columns,
+                                           problem.nominal, problem.reference)
+        new_cB, new_cDm = problem.motor_update(solution, cB, cDm)
+        if np.any(new_cB <= 0.0) or np.any(new_cDm < 0.0):
+            break  # no physical correction from this estimate: keep the last one
+        cB, cDm = new_cB, new_cDm
+    out = problem.result(solution, names, plant, source)
+    c = problem.c
+    columns, reference = problem.columns, problem.reference
+    # poorly determined: a standard error above 10 % of the estimate, or of the nominal
+    # size (the last link's mass for a payload, whose nominal value is 0)
+    poor = [p.name for i, p in enumerate(out.parameters) if p.excited and not (
+        p.std_error <= POOR_EXCITATION * max(abs(p.value), abs(p.nominal),
+                                             abs(reference[columns[i][0]][columns[i][1]])
+                                             / (c if columns[i][0].startswith("motor") else 1.0)))]
+    _warn_excitation(out, poor)
+    return out
+
+
+@dataclass
+class _Problem:
+    """The integrated equations of one run, set up once for every pass of :func:`identify`.
+
+    Attributes:
+        sig: The run's signals.
+        stiffness: The plant's stiffness model.
+        c: Its inertia factor.
+        order: m of the Hermite rule.
+        a, b: Each window's first and last sample index.
+        links: Number of links.
+        columns: The unknowns ``(group, joint)`` in column order; ``index`` their columns.
+        nominal: The nominal value of each group per joint (c·B, c·D_m for the motors).
+        reference: The size of each parameter's effect, for the excitation check.
+        armature: Pinocchio's armature b_a [kg m²].
+        p_cols, int_f: The momentum columns P and ∫F of the link equations.
+        int_tau: ∫τ per joint, cumulative [N m s].
+        delta, ddelta: q − θ [rad] and its rate [rad/s].
+        phi, dphi: φ [N m] and φ̇ [N m/s] at the samples.
+        ends: For the order > 2 rules, q̈, q⃛, s̈ and s⃛ at both ends of every interval
+            and τ there (None otherwise).
+        position: The payload's position [m] (None without a payload).
+        window: The windows' length [s].
+    """
+
+    sig: Signals
+    stiffness: Any
+    c: float
+    order: int
+    a: np.ndarray
+    b: np.ndarray
+    links: int
+    columns: list
+    index: dict
+    nominal: dict
+    reference: dict
+    armature: np.ndarray
+    p_cols: np.ndarray
+    int_f: np.ndarray
+    int_tau: np.ndarray
+    delta: np.ndarray
+    ddelta: np.ndarray
+    phi: np.ndarray
+    dphi: np.ndarray
+    ends: dict | None
+    position: np.ndarray | None
+    window: float
+
+    @classmethod
+    def build(cls, plant: Any, sig: Signals, groups: tuple[str, ...], window: float,
+              order: int, payload_position: Any, where: str) -> _Problem:
+        """Set up the equations (raises what :func:`identify` documents)."""
+        step = max(1, int(round(window / sig.h)))
+        count, n = sig.q.shape
+        edges = np.arange(0, count, step)
+        if edges.size < 2:
+            raise IdentificationError(where, f"it lasts {sig.t[-1] - sig.t[0]:g} s: fewer "
+                                      f"than two windows of {window:g} s")
+        model, stiffness, params = plant.model, plant.stiffness, plant.params
+        c = float(stiffness.inertia_factor)
+        nominal = {"link_mass": np.ones(n),
+                   "link_damping": np.asarray(params.link_damping, float),
+                   "motor_inertia": c * np.asarray(params.motor_inertia, float),
+                   "motor_damping": c * np.asarray(params.motor_damping, float)}
+        links = model.njoints - 1
+        extra, position = [], None
+        if "payload" in groups:
+            position = (np.asarray(model.inertias[links].lever, dtype=float)
+                        if payload_position is None
+                        else np.asarray(payload_position, dtype=float))
+            if position.shape != (3,) or not np.all(np.isfinite(position)):
+                raise ParameterError("payload_position", payload_position,
+                                     "a finite 3-vector [m] in the last joint's frame")
+            extra.append((links - 1, point_mass_parameters(1.0, position)))
+        p_cols, f_cols = link_factor_columns(model, sig.q, sig.dq, extra)
+        f_d = sig.derivatives(f_cols, order - 1)
+        int_f = cumulative(hermite_increments(sig.h, [x[:-1] for x in f_d],
+                                              [x[1:] for x in f_d]))
+        delta, ddelta = sig.q - sig.theta, sig.dq - sig.dtheta
+        phi, dphi = spring_torque_derivatives(stiffness, [delta, ddelta], [sig.s, sig.ds])
+        columns = [(g, j) for g in groups
+                   for j in ((links - 1,) if g == "payload" else range(n))]
+        nominal["payload"] = np.zeros(n)
+        return cls(sig=sig, stiffness=stiffness, c=c, order=order, a=edges[:-1],
+                   b=edges[1:], links=links, columns=columns,
+                   index={col: i for i, col in enumerate(columns)}, nominal=nominal,
+                   reference={**nominal,
+                              "payload": np.full(n, float(model.inertias[links].mass))},
+                   armature=np.asarray(model.armature, dtype=float), p_cols=p_cols,
+                   int_f=int_f, int_tau=_input_integral(sig, sig.tau, order), delta=delta,
+                   ddelta=ddelta, phi=phi, dphi=dphi,
+                   ends=_interval_ends(stiffness, sig) if order > 2 else None,
+                   position=position, window=step * sig.h)
+
+    def spring_integral(self, cB: np.ndarray, cDm: np.ndarray) -> np.ndarray:
+        """∫φ dt per joint, cumulative [N m s], with θ̈, θ⃛ from the motor equation at c·B, c·D_m."""
+        sig, h, order = self.sig, self.sig.h, self.order
+        phi, dphi = self.phi, self.dphi
+        if order <= 2:
+            return cumulative(hermite_increments(h, [phi[:-1], dphi[:-1]][:order],
+                                                 [phi[1:], dphi[1:]][:order]))
+        e = self.ends
+        sides = []
+        for sl, tau_side, s2, s3 in ((slice(0, -1), e["tau_start"], e["s2_start"],
+                                      e["s3_start"]),
+                                     (slice(1, None), e["tau_end"], e["s2_end"], e["s3_end"])):
+            th2 = (tau_side + phi[sl] - cDm * sig.dtheta[sl]) / cB
+            th3 = (dphi[sl] - cDm * th2) / cB
+            d_side = [self.delta[sl], self.ddelta[sl], e["ddq"][sl] - th2,
+                      e["d3q"][sl] - th3][:order]
+            s_side = [sig.s[sl], sig.ds[sl], s2, s3][:order]
+            sides.append(spring_torque_derivatives(self.stiffness, d_side, s_side))
+        return cumulative(hermite_increments(h, sides[0], sides[1]))
+
+    def equations(self, int_phi: np.ndarray, cB: np.ndarray, cDm: np.ndarray) -> tuple:
+        """The link and motor equations of every joint over the windows.
+
+        Returns:
+            ``(blocks, rhs, names, scales)``: each equation's rows (one per window, one
+            column per unknown), right-hand sides, name and size (for the weights).
+        """
+        sig, a, b, index, links = self.sig, self.a, self.b, self.index, self.links
         blocks, rhs, names, scales = [], [], [], []
-        for j in range(n):
-            link = np.zeros((a.size, len(columns)))
-            y = -(int_phi[b, j] - int_phi[a, j]) - armature[j] * (sig.dq[b, j] - sig.dq[a, j])
-            mass = (p_cols[b, j, :] - p_cols[a, j, :]) - (int_f[b, j, :] - int_f[a, j, :])
+        for j in range(sig.q.shape[1]):
+            link = np.zeros((a.size, len(self.columns)))
+            y = (-(int_phi[b, j] - int_phi[a, j])
+                 - self.armature[j] * (sig.dq[b, j] - sig.dq[a, j]))
+            mass = ((self.p_cols[b, j, :] - self.p_cols[a, j, :])
+                    - (self.int_f[b, j, :] - self.int_f[a, j, :]))
             if ("payload", links - 1) in index:
                 link[:, index[("payload", links - 1)]] = mass[:, links]
             for i in range(links):
@@ -456,14 +538,14 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             if ("link_damping", j) in index:
                 link[:, index[("link_damping", j)]] = dq_win
             else:
-                y = y - nominal["link_damping"][j] * dq_win
+                y = y - self.nominal["link_damping"][j] * dq_win
             blocks.append(link)
             rhs.append(y)
             names.append(f"link {j + 1}")
             scales.append(np.linalg.norm(int_phi[b, j] - int_phi[a, j])
                           + np.linalg.norm(mass.sum(axis=1)))
-            motor = np.zeros((a.size, len(columns)))
-            y = (int_tau[b, j] - int_tau[a, j]) + (int_phi[b, j] - int_phi[a, j])
+            motor = np.zeros((a.size, len(self.columns)))
+            y = (self.int_tau[b, j] - self.int_tau[a, j]) + (int_phi[b, j] - int_phi[a, j])
             for group, values in (("motor_inertia", sig.dtheta), ("motor_damping", sig.theta)):
                 win = values[b, j] - values[a, j]
                 if (group, j) in index:
@@ -473,45 +555,57 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
             blocks.append(motor)
             rhs.append(y)
             names.append(f"motor {j + 1}")
-            scales.append(np.linalg.norm(int_tau[b, j] - int_tau[a, j])
+            scales.append(np.linalg.norm(self.int_tau[b, j] - self.int_tau[a, j])
                           + np.linalg.norm(int_phi[b, j] - int_phi[a, j]))
-        solution = _weighted_least_squares(blocks, rhs, scales, columns, nominal, reference)
+        return blocks, rhs, names, scales
+
+    def motor_update(self, solution: dict[str, Any], cB: np.ndarray,
+                     cDm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """c·B and c·D_m with the excited, finite estimates of this pass put in."""
         x = solution["x"]
         new_cB, new_cDm = cB.copy(), cDm.copy()
-        for j in range(n):
+        for j in range(cB.shape[0]):
             for group, target in (("motor_inertia", new_cB), ("motor_damping", new_cDm)):
-                col = index.get((group, j))
+                col = self.index.get((group, j))
                 if col is not None and solution["excited"][col] and np.isfinite(x[col]):
                     target[j] = x[col]
-        if np.any(new_cB <= 0.0) or np.any(new_cDm < 0.0):
-            break  # no physical correction from this estimate: keep the last one
-        cB, cDm = new_cB, new_cDm
+        return new_cB, new_cDm
 
-    names_j = tuple(plant.joint_names)
-    estimates = []
-    for i, (group, j) in enumerate(columns):
-        scale = c if group in ("motor_inertia", "motor_damping") else 1.0
-        excited = bool(solution["excited"][i])
-        estimates.append(ParameterEstimate(
-            group=group, joint=j, name=f"{group}[{names_j[j]}]",
-            value=float(x[i] / scale) if excited else math.nan,
-            std_error=float(solution["std"][i] / scale) if excited else math.nan,
-            nominal=float(nominal[group][j] / scale), unit=_UNITS[group], excited=excited))
-    out = Identification(
-        parameters=estimates, condition_number=solution["cond"], signals=sig.source,
-        quantum=sig.quantum, samples=count, windows=int(a.size), window=step * h,
-        hermite_degree=2 * order - 1,
-        residual_rms=dict(zip(names, solution["rms"])), joint_names=names_j,
-        nominal_params=params.to_dict(), source=source,
-        payload_position=None if position is None else position.tolist())
-    # poorly determined: a standard error above 10 % of the estimate, or of the nominal
-    # size (the last link's mass for a payload, whose nominal value is 0)
-    poor = [p.name for i, p in enumerate(estimates) if p.excited and not (
-        p.std_error <= POOR_EXCITATION * max(abs(p.value), abs(p.nominal),
-                                             abs(reference[columns[i][0]][columns[i][1]])
-                                             / (c if columns[i][0].startswith("motor") else 1.0)))]
-    _warn_excitation(out, poor)
-    return out
+    def result(self, solution: dict[str, Any], names: list[str], plant: Any,
+               source: str | None) -> Identification:
+        """The :class:`Identification` of a solution (motor values divided by c)."""
+        x, c, names_j = solution["x"], self.c, tuple(plant.joint_names)
+        estimates = []
+        for i, (group, j) in enumerate(self.columns):
+            scale = c if group in ("motor_inertia", "motor_damping") else 1.0
+            excited = bool(solution["excited"][i])
+            estimates.append(ParameterEstimate(
+                group=group, joint=j, name=f"{group}[{names_j[j]}]",
+                value=float(x[i] / scale) if excited else math.nan,
+                std_error=float(solution["std"][i] / scale) if excited else math.nan,
+                nominal=float(self.nominal[group][j] / scale), unit=_UNITS[group],
+                excited=excited))
+        return Identification(
+            parameters=estimates, condition_number=solution["cond"],
+            signals=self.sig.source, quantum=self.sig.quantum, samples=self.sig.q.shape[0],
+            windows=int(self.a.size), window=self.window, hermite_degree=2 * self.order - 1,
+            residual_rms=dict(zip(names, solution["rms"])), joint_names=names_j,
+            nominal_params=plant.params.to_dict(), source=source,
+            payload_position=None if self.position is None else self.position.tolist())
+
+
+def _interval_ends(stiffness: Any, sig: Signals) -> dict[str, np.ndarray]:
+    """q̈, q⃛ at the samples and s̈, s⃛, τ at both ends of every interval (order > 2 rules)."""
+    _, ddq, d3q = sig.derivatives(sig.dq, 2)
+    s2_start, s2_end = _stiffness_accelerations(stiffness, sig)
+    if sig.held:  # s⃛ inside each interval, from its two one-sided s̈
+        s3_start = s3_end = (s2_end - s2_start) / sig.h
+    else:
+        s3_all = np.gradient(np.vstack([s2_start, s2_end[-1:]]), sig.h, axis=0)
+        s3_start, s3_end = s3_all[:-1], s3_all[1:]
+    return {"ddq": ddq, "d3q": d3q, "s2_start": s2_start, "s2_end": s2_end,
+            "s3_start": s3_start, "s3_end": s3_end, "tau_start": sig.tau[:-1],
+            "tau_end": sig.tau[:-1] if sig.held else sig.tau[1:]}
 
 
 def _weighted_least_squares(blocks: list[np.ndarray], rhs: list[np.ndarray],

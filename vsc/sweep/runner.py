@@ -1145,7 +1145,7 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
                                          retry_errors=retry_errors,
                                          allow_version_change=options.allow_version_change)
         origin = _origin_version(out) if resume else _version()
-        _check_resumable(study, out, done_ids, origin)
+        _check_rows_are_runs(study, out, done_ids, origin)
         try:
             if (options.compile_first if options.compile_first is not None
                     else client is None and scheduler is None):
@@ -1184,7 +1184,7 @@ def _run(study: Study, out: Path, total: int, client: Any, workers: int | None,
                         lost=len(dispatch.lost), timeouts=dispatch.timeouts)
 
 
-def _check_resumable(study: Study, out: Path, done_ids: Any, origin: str) -> None:
+def _check_rows_are_runs(study: Study, out: Path, done_ids: Any, origin: str) -> None:
     """Refuse to resume a folder whose rows are no runs of the study as it is now.
 
     Raises:
