@@ -106,7 +106,8 @@ def estimate_fastest_mode(plant: Any, x0: np.ndarray) -> float:
     n = plant.n
     state = plant.split(x0)
     params = plant.params
-    factor = float(getattr(plant.stiffness, "inertia_factor", 1.0))
+    factor = np.broadcast_to(np.asarray(getattr(plant.stiffness, "inertia_factor", 1.0),
+                                        dtype=float), (n,))  # per joint on a mixed arm
     motor = factor * np.broadcast_to(np.asarray(params.motor_inertia, dtype=float), (n,))
     candidates = [np.abs(np.asarray(
         plant.stiffness.joint_stiffness(state.q, state.theta, state.s), dtype=float))]

@@ -331,7 +331,8 @@ class VariableStiffnessArm:
         names = getattr(arm, "joint_names", None)
         self.joint_names = (tuple(names) if names is not None
                             else tuple(model.names[1:1 + n]))
-        self.c = float(stiffness.inertia_factor)
+        # c per joint: 2 on antagonistic joints, 1 elsewhere (a mixed arm has both)
+        self.c = stiffness.inertia_factors(n)
         self._cB = self.c * params.motor_inertia
         self._cDm = self.c * params.motor_damping
         self._Dl = np.asarray(params.link_damping)
@@ -749,6 +750,8 @@ def describe_model(plant: Any) -> dict[str, Any]:
 def _stiffness_signature(stiffness: Any) -> tuple[str, ...]:
     """What must agree between two stiffness models for one law to drive the other."""
     out = (type(stiffness).__name__, str(getattr(stiffness, "kind", "")))
+    for joints, model in getattr(stiffness, "groups", ()):  # a mixed arm: joint by joint
+        out += (f"{joints.tolist()}:" + "/".join(s for s in _stiffness_signature(model) if s),)
     transmission = getattr(stiffness, "transmission", None)
     if transmission is not None:
         out += (type(transmission).__name__,)

@@ -126,6 +126,10 @@ class Controller(ABC):
                 raise ReferenceSmoothnessError(
                     f"{label} ({type(ref).__name__}) for {type(self).__name__}", have, order)
         self._nan = np.full(self.n, np.nan)
+        # a mixed arm's constant-stiffness joints have no stiffness reference (σ = k)
+        inputs = getattr(getattr(plant, "stiffness", None), "stiffness_inputs", None)
+        fixed = ~np.asarray(inputs(self.n), dtype=bool) if inputs is not None else None
+        self._fixed = fixed if fixed is not None and fixed.any() else None
 
     def reference_derivatives(self, t: float) -> tuple[np.ndarray | None, np.ndarray | None]:
         """q_d and its derivatives ``(position_order+1, n)`` and σ_d likewise, at t [s]."""
@@ -134,9 +138,15 @@ class Controller(ABC):
         return qd, kd
 
     def desired(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Desired q_d(t) [rad] and σ_d(t) [N m/rad]; NaN where there is no reference."""
+        """Desired q_d(t) [rad] and σ_d(t) [N m/rad]; NaN where there is no reference.
+
+        On a mixed arm σ_d is NaN on the constant-stiffness joints (their k_ref entries are
+        not used: their stiffness is their k).
+        """
         qd = self.q_ref.evaluate(t, 0)[0] if self.q_ref is not None else self._nan
         kd = self.k_ref.evaluate(t, 0)[0] if self.k_ref is not None else self._nan
+        if self._fixed is not None and self.k_ref is not None:
+            kd = np.where(self._fixed, np.nan, kd)
         return qd, kd
 
     @abstractmethod

@@ -103,7 +103,8 @@ class MotorPDController(Controller):
                             ("stiffness_damping_ratio", stiffness_damping_ratio)):
             if not (np.isfinite(value) and value > 0):
                 raise ParameterError(name, value, "a finite number > 0")
-        cB = plant.stiffness.inertia_factor * np.asarray(plant.params.motor_inertia, float)
+        cB = plant.stiffness.inertia_factors(plant.n) * np.asarray(plant.params.motor_inertia,
+                                                                    float)
         self.kp = (cB * motor_bandwidth**2 if kp is None else as_vector("kp", kp, self.n))
         self.kd = (2 * motor_damping_ratio * cB * motor_bandwidth if kd is None
                    else as_vector("kd", kd, self.n))

@@ -14,18 +14,32 @@ from vsc.control.outer_loop import outer_loop
 from vsc.exceptions import ArgumentTypeError, IncompatibleControllerError
 
 
+def _model_name(plant) -> str:
+    """The stiffness model's class, with each joint's model on a mixed arm."""
+    model = plant.stiffness
+    name = type(model).__name__
+    if not hasattr(model, "joint_kinds"):
+        return name
+    lins = model.joint_linearizations(plant.n)
+    names = tuple(getattr(plant, "joint_names", ()) or range(plant.n))
+    joints = ", ".join(f"{names[i]!r}: {kind} ({lin} linearization)"
+                       for i, (kind, lin) in enumerate(zip(model.joint_kinds(), lins)))
+    return f"{name} ({joints})"
+
+
 class FeedbackLinearizationLaw(NamedTuple):
     """The constants of the compiled law (23)/(30) with the outer loop (35).
 
     Attributes:
         Pq: Position gains ``(n, 4)`` of eq. (35) [s⁻⁴, s⁻³, s⁻², s⁻¹].
         Pk: Stiffness gains ``(n, 2)`` of eq. (35) [s⁻², s⁻¹].
-        stiffness_output: False for constant stiffness (only q is linearized, u_k = 0).
+        stiffness_output: False for constant stiffness (only q is linearized, u_k = 0);
+            on a mixed arm one 0/1 per joint ``(n,)`` (0 on its constant joints).
     """
 
     Pq: np.ndarray
     Pk: np.ndarray
-    stiffness_output: bool
+    stiffness_output: bool | np.ndarray
 
 
 class FeedbackLinearizationController(Controller):
@@ -57,8 +71,7 @@ class FeedbackLinearizationController(Controller):
                                     "pole_placement_gains(n, ...)) or None")
         if getattr(plant.stiffness, "linearization", None) != self.linearization:
             raise IncompatibleControllerError(
-                type(self).__name__, type(plant.stiffness).__name__,
-                self._suggest(plant.stiffness))
+                type(self).__name__, _model_name(plant), self._suggest(plant.stiffness))
         super().__init__(plant, q_ref, k_ref)
         self.gains = (gains if gains is not None else paper_gains(plant.n)).for_joints(plant.n)
         self.linearizer = Linearizer(plant)
@@ -71,8 +84,10 @@ class FeedbackLinearizationController(Controller):
         return ("StaticFeedbackLinearization (Sec. IV-A), which handles second-order, "
                 "antagonistic and constant stiffness models")
 
-    def _has_stiffness_output(self) -> bool:
-        return True
+    def _has_stiffness_output(self) -> bool | np.ndarray:
+        """Which joints have the stiffness output σ: True (all), or per joint on a mixed arm."""
+        inputs = self.plant.stiffness.stiffness_inputs(self.n)
+        return True if inputs.all() else inputs
 
     def terms(self, x: np.ndarray) -> LinearizationTerms:
         """The linearization terms (Ψ(x_e), α, Q) at state x."""
@@ -91,16 +106,20 @@ class FeedbackLinearizationController(Controller):
         terms = self.linearizer.terms(x)
         z_q = np.stack([terms.q, terms.dq, terms.ddq, terms.d3q])
         z_k = np.stack([terms.sigma, terms.dsigma])
+        per_joint = np.ndim(self._stiffness_output) > 0
         v_q, v_k = outer_loop(self.gains, z_q, z_k, qd,
-                              kd if self._stiffness_output else None)
+                              kd if np.any(self._stiffness_output) else None,
+                              self._stiffness_output if per_joint else None)
         return self.linearizer.solve(terms, v_q, v_k, x, t, self._stiffness_output)
 
     def compiled_law(self) -> FeedbackLinearizationLaw:
         """The gains of this law for the compiled loop."""
         n = self.n
+        flag = self._stiffness_output
         return FeedbackLinearizationLaw(law_array(self.gains.position, (n, 4)),
                                         law_array(self.gains.stiffness, (n, 2)),
-                                        bool(self._stiffness_output))
+                                        np.ascontiguousarray(flag, dtype=np.int64)
+                                        if np.ndim(flag) else bool(flag))
 
     def describe(self) -> dict:
         """JSON-able description, with the gains."""

@@ -26,6 +26,7 @@ from numba import njit
 from vsc.control.base import Controller, stiffness_command, stiffness_range_arrays
 from vsc.dynamics.compiled import compiled_model, nb_time_derivatives
 from vsc.exceptions import SingularDecouplingError
+from vsc.stiffness.kernels import joint_flag
 
 #: Why step 3 fails (the message of SingularDecouplingError, both backends).
 SINGULAR_RATES_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
@@ -61,7 +62,9 @@ def nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates,
         fg: f, f′, f″ and g, g′, g″, g‴ at the slots ``(7, n)``.
         elastic: φ_d, φ̇_d, φ̈_d ``(3, n)`` (:func:`nb_feedforward_torque`).
         kd: σ_d and derivatives 0..2 ``(3, n)`` (unused without stiffness input).
-        stiffness_input: False for a constant stiffness (then ṡ = s̈ = 0).
+        stiffness_input: False for a constant stiffness (then ṡ = s̈ = 0); a bool, or
+            one 0/1 per joint ``(n,)`` for a mixed arm (:func:`~vsc.stiffness.kernels.
+            joint_flag`).
         rates: ``(4, n)``, written: δ̇, ṡ, δ̈, s̈.
         bad: ``(≥ n,)`` int: set to 1 for the joints whose system is singular.
 
@@ -73,7 +76,7 @@ def nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates,
     for i in range(n):
         f0, f1, f2 = fg[0, i], fg[1, i], fg[2, i]
         g0, g1, g2, g3 = fg[3, i], fg[4, i], fg[5, i], fg[6, i]
-        if not stiffness_input:
+        if not joint_flag(stiffness_input, i):
             rates[0, i] = elastic[1, i] / (f0 * g1)
             rates[2, i] = (elastic[2, i] - f0 * g2 * rates[0, i] * rates[0, i]) / (f0 * g1)
             rates[1, i] = 0.0
@@ -115,7 +118,8 @@ def nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffne
             input).
         cB: c·B ``(n,)`` [kg m²].
         cDm: c·D_m ``(n,)`` [N m s/rad].
-        stiffness_input: False for a constant stiffness (u_k,d = 0).
+        stiffness_input: False for a constant stiffness (u_k,d = 0); a bool or one 0/1
+            per joint ``(n,)``.
         ff: ``(6, n)``, written: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
         bad: ``(≥ n,)`` int: set to 1 where u_k,d is not finite (γ = 0).
 
@@ -132,7 +136,7 @@ def nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffne
         ff[2, i] = s[i]
         ff[3, i] = rates[1, i]
         ff[4, i] = cB[i] * ddth + cDm[i] * dth - phi[i]
-        if not stiffness_input:
+        if not joint_flag(stiffness_input, i):
             ff[5, i] = 0.0
         else:
             b, gm = beta_gamma[0, i], beta_gamma[1, i]
@@ -186,7 +190,8 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
         plant: The :class:`vsc.model.VariableStiffnessArm`.
         qd: q_d and its derivatives 0..4, shape ``(5, n)`` [rad, rad/s, ..., rad/s⁴].
         kd: σ_d and its derivatives 0..2, shape ``(3, n)`` [N m/rad, ...]; ignored
-            (may be None) for a constant-stiffness model, whose σ is fixed.
+            (may be None) for a constant-stiffness model, whose σ is fixed. On a mixed
+            arm the entries of its constant-stiffness joints are ignored (their σ is k).
         time: The time [s], only for error reports.
 
     Returns:
@@ -198,7 +203,7 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
     """
     model = plant.stiffness
     n = plant.n
-    c = float(model.inertia_factor)
+    c = model.inertia_factors(n)  # per joint (a mixed arm)
     cB = _row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
     cDm = _row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
     Dl = _row(plant.params.link_damping, n)
@@ -207,13 +212,22 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
     elastic = np.empty((3, n))
     nb_feedforward_torque(compiled_model(plant.arm.model), qd, Dl, elastic)
     phi = elastic[0]
-    stiffness_input = bool(model.has_stiffness_input)
-    if not stiffness_input:  # σ is fixed: the model's own
-        s = np.asarray(model.k, dtype=float) * np.ones(n)
+    inputs = model.stiffness_inputs(n)
+    if inputs.all() or not inputs.any():  # one flag for the arm
+        stiffness_input: bool | np.ndarray = bool(inputs[0])
+    else:  # a mixed arm: per joint
+        stiffness_input = inputs.astype(np.int64)
+    if not inputs.any():  # σ is fixed: the model's own
+        s = model.fixed_slot(n)
         sigma_d = np.zeros((3, n))
         sigma_d[0] = model.f(s)[0] * model.g(np.zeros(n))[1]
     else:
         sigma_d = np.array(kd, dtype=float, order="C")
+        if not inputs.all():  # the fixed joints' σ is their own, whatever σ_d says
+            fixed = ~inputs
+            s = model.fixed_slot(n)
+            sigma_d[:, fixed] = 0.0
+            sigma_d[0, fixed] = model.joint_stiffness(q, q, np.where(fixed, s, 1.0))[fixed]
         model.check_stiffness(sigma_d[0], time=time)
     theta, s = model.solve_slots(q, phi, sigma_d[0])
     delta = q - theta
@@ -227,7 +241,7 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
         raise SingularDecouplingError(x, np.flatnonzero(bad), SINGULAR_RATES_REASON, time)
     ddelta, ds, dddelta, dds = rates
     beta_gamma = np.zeros((2, n))
-    if stiffness_input:
+    if inputs.any():
         for row, value in enumerate(model.dynamics(q, theta, s, ds)):
             beta_gamma[row] = value
     ff = np.empty((6, n))

@@ -42,6 +42,7 @@ from numba import njit
 
 from vsc.dynamics.compiled import compiled_model, nb_fl_rigid_terms
 from vsc.exceptions import SingularDecouplingError
+from vsc.stiffness.kernels import joint_flag
 
 #: Relative size below which a joint's 2×2 decoupling block counts as singular.
 SINGULAR_TOLERANCE = 1e-12
@@ -161,7 +162,8 @@ def nb_fl_solve(M, r0, alpha_sigma, A, C, E, F, gamma, cB, v_q, v_k, stiffness_o
         cB: c·B ``(n,)`` [kg m²].
         v_q: Desired q⁽⁴⁾ ``(n,)`` [rad/s⁴].
         v_k: Desired σ̈ ``(n,)`` [N m/(rad s²)] (unused without stiffness output).
-        stiffness_output: False for models without a stiffness input.
+        stiffness_output: False for models without a stiffness input; a bool, or one 0/1
+            per joint ``(n,)`` for a mixed arm (:func:`~vsc.stiffness.kernels.joint_flag`).
         u: Output ``(2n,)``.
         bad: ``(≥ n,)`` int, written: 1 for the joints with a singular block.
 
@@ -176,7 +178,7 @@ def nb_fl_solve(M, r0, alpha_sigma, A, C, E, F, gamma, cB, v_q, v_k, stiffness_o
             acc += M[j, i] * v_q[i]
         rhs_q = acc + r0[j]
         bad[j] = 0
-        if not stiffness_output:
+        if not joint_flag(stiffness_output, j):
             if np.abs(A[j]) <= SINGULAR_TOLERANCE * np.abs(cB[j]) ** -1:
                 bad[j] = 1
                 status = SINGULAR_STIFFNESS
@@ -253,7 +255,7 @@ class Linearizer:
         self.n = plant.n
         self.model = plant.arm.model
         self.stiffness = plant.stiffness
-        c = float(plant.stiffness.inertia_factor)
+        c = plant.stiffness.inertia_factors(self.n)  # per joint (a mixed arm)
         self._cB = _row(c * np.asarray(plant.params.motor_inertia, dtype=float), self.n)
         self._cDm = _row(c * np.asarray(plant.params.motor_damping, dtype=float), self.n)
         self._Dl = _row(plant.params.link_damping, self.n)
@@ -298,7 +300,8 @@ class Linearizer:
             x: The state (only for the error report).
             time: The time [s] (only for the error report).
             stiffness_output: False for models without a stiffness input (constant
-                stiffness): then only q is linearized and u_k = 0.
+                stiffness): then only q is linearized and u_k = 0. One bool per joint
+                ``(n,)`` for a mixed arm (False on its constant-stiffness joints).
 
         Returns:
             The input, shape ``(2n,)``.
@@ -314,10 +317,13 @@ class Linearizer:
         M = np.asarray(terms.M, dtype=float)
         if not (M.flags.c_contiguous and M.flags.writeable):
             M = np.array(M, order="C")
+        if np.ndim(stiffness_output) == 0:
+            flag = bool(stiffness_output)
+        else:  # per joint (a mixed arm)
+            flag = np.ascontiguousarray(stiffness_output, dtype=np.int64)
         status = nb_fl_solve(M, *(_row(a, n) for a in (terms.r0, terms.alpha_sigma, terms.A,
                                                         terms.C, terms.E, terms.F, gamma)),
-                             self._cB, _row(v_q, n), _row(v_k, n), bool(stiffness_output),
-                             u, bad)
+                             self._cB, _row(v_q, n), _row(v_k, n), flag, u, bad)
         if status == SINGULAR_STIFFNESS:
             raise SingularDecouplingError(x, np.flatnonzero(bad), SINGULAR_STIFFNESS_REASON,
                                           time)

@@ -6,6 +6,7 @@ import numpy as np
 from numba import njit
 
 from vsc.control.gains import OuterLoopGains
+from vsc.stiffness.kernels import joint_flag
 
 
 @njit(cache=True, error_model="numpy")
@@ -24,14 +25,14 @@ def nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_outp
         d3q: Its third derivative ``(n,)``.
         sigma: Joint stiffness ``(n,)`` [N m/rad].
         dsigma: Its rate ``(n,)``.
-        stiffness_output: False: v_k = 0.
+        stiffness_output: False: v_k = 0 (a bool, or one 0/1 per joint ``(n,)``).
         v_q: Output ``(n,)`` [rad/s⁴].
         v_k: Output ``(n,)`` [N m/(rad s²)].
     """
     for j in range(q.shape[0]):
         v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
                              + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
-        if stiffness_output:
+        if joint_flag(stiffness_output, j):
             v_k[j] = kd[2, j] + (Pk[j, 0] * (kd[0, j] - sigma[j])
                                  + Pk[j, 1] * (kd[1, j] - dsigma[j]))
         else:
@@ -39,7 +40,8 @@ def nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_outp
 
 
 def outer_loop(gains: OuterLoopGains, z_q: np.ndarray, z_k: np.ndarray,
-               qd: np.ndarray, kd: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+               qd: np.ndarray, kd: np.ndarray | None,
+               stiffness_output: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """New inputs v_q, v_k of the linearized arm, eqs. (31)–(32).
 
     Note that eq. (35) prints v_f = [q_d⁽⁴⁾; k̇_d]; eq. (32) and the relative
@@ -51,6 +53,8 @@ def outer_loop(gains: OuterLoopGains, z_q: np.ndarray, z_k: np.ndarray,
         z_k: [σ, σ̇] of the arm, shape ``(2, n)``.
         qd: [q_d, ..., q_d⁽⁴⁾], shape ``(5, n)``.
         kd: [σ_d, σ̇_d, σ̈_d], shape ``(3, n)``, or None (no stiffness output).
+        stiffness_output: Which joints have a stiffness output, ``(n,)`` 0/1 (a mixed arm:
+            v_k = 0 on the others); None: every joint when ``kd`` is given.
 
     Returns:
         v_q [rad/s⁴] and v_k [N m/(rad s²)], shapes ``(n,)`` (v_k zero without kd).
@@ -64,5 +68,15 @@ def outer_loop(gains: OuterLoopGains, z_q: np.ndarray, z_k: np.ndarray,
                   np.array(gains.stiffness, dtype=float, order="C"),
                   np.array(qd, dtype=float, order="C"),
                   np.zeros((3, n)) if kd is None else np.array(kd, dtype=float, order="C"),
-                  z_q[0], z_q[1], z_q[2], z_q[3], z_k[0], z_k[1], kd is not None, v_q, v_k)
+                  z_q[0], z_q[1], z_q[2], z_q[3], z_k[0], z_k[1],
+                  _output_flag(kd, stiffness_output), v_q, v_k)
     return v_q, v_k
+
+
+def _output_flag(kd: np.ndarray | None, stiffness_output: np.ndarray | None) -> bool | np.ndarray:
+    """The kernel's flag: False without kd, else the per-joint mask (int64) or True."""
+    if kd is None:
+        return False
+    if stiffness_output is None:
+        return True
+    return np.ascontiguousarray(stiffness_output, dtype=np.int64)

@@ -54,6 +54,12 @@ def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> 
         IncompatibleControllerError: If the plant's stiffness model has no stiffness input.
         ParameterError: If ``q_ref`` or ``k_ref`` is None.
     """
+    if hasattr(plant.stiffness, "joint_kinds"):  # PerJointStiffness
+        raise IncompatibleControllerError(
+            name, f"{type(plant.stiffness).__name__} (a mixed arm: "
+            f"{', '.join(plant.stiffness.joint_kinds())})",
+            "'static_fl' or 'dynamic_fl' (continuous mode): the sampled-data designs do "
+            "not handle mixed arms yet")
     if not getattr(plant.stiffness, "has_stiffness_input", True):
         raise IncompatibleControllerError(
             name, type(plant.stiffness).__name__,

@@ -41,5 +41,7 @@ class StaticFeedbackLinearization(FeedbackLinearizationController):
 
     linearization = "static"
 
-    def _has_stiffness_output(self) -> bool:
-        return bool(self.plant.stiffness.has_stiffness_input)
+    def _has_stiffness_output(self):
+        if not self.plant.stiffness.has_stiffness_input:
+            return False
+        return super()._has_stiffness_output()

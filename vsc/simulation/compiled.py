@@ -265,6 +265,10 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
+        if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness
+            return (f"{who}a mixed arm (PerJointStiffness: "
+                    f"{', '.join(stiffness.joint_kinds())}): the compiled loop takes one "
+                    "stiffness family for the whole arm, so mixed arms run on the Python path")
         if kind_of(stiffness) is None:
             what = type(stiffness).__name__
             if hasattr(stiffness, "transmission"):

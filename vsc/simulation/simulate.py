@@ -229,12 +229,17 @@ def _check_stiffness_reference(plant: Any, controller: Any, t0: float, t_final: 
     evaluate = grid_evaluator(k_ref, 0)
     times = sample_grid(t0, t_final, sample_period)
     names = tuple(getattr(plant, "joint_names", ()) or range(plant.n))
+    inputs = getattr(getattr(plant, "stiffness", None), "stiffness_inputs", None)
+    # a mixed arm's constant-stiffness joints do not read their k_ref entries
+    used = (np.asarray(inputs(plant.n), dtype=bool) if inputs is not None
+            else np.ones(plant.n, dtype=bool))
     for start in range(0, times.size, _REFERENCE_CHUNK):
         chunk = times[start:start + _REFERENCE_CHUNK]
         sigma = evaluate(chunk)[:, 0, :]
         if sigma.shape[1] != plant.n:
             return  # the controller's own checks report the shape
         bad = ~np.isfinite(sigma) | ~(sigma > 0.0) | (sigma < low) | (sigma > high)
+        bad &= used
         if bad.any():
             i, j = np.argwhere(bad)[0]
             raise StiffnessRangeError(names[j], sigma[i, j], low[j], high[j],
@@ -946,7 +951,7 @@ def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
         "stiffness": {
             "kind": getattr(stiffness, "kind", type(stiffness).__name__),
             "parameters": parameters() if callable(parameters) else None,
-            "inertia_factor": getattr(stiffness, "inertia_factor", None),
+            "inertia_factor": _jsonable_factor(getattr(stiffness, "inertia_factor", None)),
         },
         "controller": controller.describe(),
         "plant": _describe_model(plant),
@@ -969,3 +974,10 @@ def _meta(plant: Any, controller: Any, **run: Any) -> dict[str, Any]:
     return to_jsonable(meta)
 
 
+
+
+def _jsonable_factor(value: Any) -> Any:
+    """The stiffness model's inertia factor c for the meta: a number, or one per joint."""
+    if value is None or np.ndim(value) == 0:
+        return None if value is None else float(value)
+    return np.asarray(value, dtype=float).tolist()

@@ -4,7 +4,8 @@ One model per file under the abstract :class:`~vsc.stiffness.base.StiffnessModel
 constant (SEA), direct (k = τ_k, eq. (6)), second order (eq. (17)) with the built-in
 preload mechanism, antagonistic devices (appendix, eqs. (36)–(41)) with the transmissions
 of the appendix and, in its own file, the qbmove's (:mod:`vsc.stiffness.qbmove`), and a
-variable lever arm.
+variable lever arm; and :class:`PerJointStiffness` (:mod:`vsc.stiffness.per_joint`), a
+mixed arm composed of one such model per joint or group of joints.
 
 **One implementation of each law.** Every built-in model's laws — f, g and their
 derivatives, the stiffness side (β, γ) and the closed-form slot solve — are written once,
@@ -62,6 +63,7 @@ from vsc.stiffness.base import LinearSpringModel, StiffnessModel
 from vsc.stiffness.constant import ConstantStiffness
 from vsc.stiffness.direct import DirectStiffness
 from vsc.stiffness.lever_arm import LeverArmStiffness
+from vsc.stiffness.per_joint import PerJointStiffness
 from vsc.stiffness.preload import PreloadMechanism
 from vsc.stiffness.qbmove import QbmoveTransmission
 from vsc.stiffness.second_order import SecondOrderStiffness
@@ -81,4 +83,5 @@ __all__ = [
     "QbmoveTransmission",
     "TRANSMISSIONS",
     "LeverArmStiffness",
+    "PerJointStiffness",
 ]

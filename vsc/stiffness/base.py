@@ -175,6 +175,44 @@ class StiffnessModel(ABC):
     #: dynamic extension of Sec. IV-B, law (30); :class:`~vsc.stiffness.DirectStiffness`).
     linearization: ClassVar[str] = "static"
 
+    # per-joint views of the capabilities (one model: the same on every joint; a mixed arm,
+    # vsc.stiffness.PerJointStiffness, answers joint by joint)
+    def stiffness_inputs(self, n: int) -> np.ndarray:
+        """Which joints' stiffness input u_k acts, ``(n,)`` bool (:attr:`has_stiffness_input`).
+
+        Args:
+            n: Number of joints.
+        """
+        return np.full(n, bool(self.has_stiffness_input))
+
+    def inertia_factors(self, n: int) -> np.ndarray:
+        """The factor c of each joint's motor equation c B θ̈ + c D_m θ̇ − φ = τ, ``(n,)``.
+
+        Args:
+            n: Number of joints.
+        """
+        return column(self.inertia_factor, n)
+
+    def joint_linearizations(self, n: int) -> tuple[str, ...]:
+        """Each joint's :attr:`linearization` ("static" or "dynamic"), length n.
+
+        Args:
+            n: Number of joints.
+        """
+        return (str(self.linearization),) * n
+
+    def fixed_slot(self, n: int) -> np.ndarray:
+        """The s slot of the joints whose stiffness is fixed, NaN where u_k acts, ``(n,)``.
+
+        A joint without stiffness input (constant stiffness) keeps its slot at this value
+        (k for :class:`~vsc.stiffness.ConstantStiffness`); the inverse dynamics read it
+        instead of a stiffness reference.
+
+        Args:
+            n: Number of joints.
+        """
+        return np.full(n, np.nan)
+
     def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The physical stiffness command τ_k at state x under input u, for logging.
 

@@ -99,6 +99,10 @@ class ConstantStiffness(LinearSpringModel):
         self.check_stiffness(sigma)
         return self._kernel_slots(q, phi, sigma)
 
+    def fixed_slot(self, n: int) -> np.ndarray:
+        """k for every joint ``(n,)``: the slot the model keeps (s̈ = 0)."""
+        return column(self.k, n)
+
     def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Zeros ``(..., n)``: a constant stiffness has no stiffness command."""
         u = np.asarray(u, dtype=float)

@@ -39,6 +39,7 @@ __all__ = [
     "joint_solve_slots",
     "has_stiffness_input",
     "is_linear_spring",
+    "joint_flag",
     "column",
     "broadcast_copies",
     "evaluate_fg",
@@ -103,6 +104,39 @@ def has_stiffness_input(p: Any) -> bool:
 def is_linear_spring(p: Any) -> bool:
     """Whether f(s) = c s and g(δ) = δ, so the slot is s = σ/c (njit only)."""
     raise _python_only("is_linear_spring")
+
+
+def joint_flag(flag: Any, i: int) -> bool:
+    """Joint i's entry of a capability flag: one bool for every joint, or one per joint.
+
+    The laws' kernels take a flag such as "u_k acts" either as a bool (one model for the
+    arm: the compiled loops pass :func:`has_stiffness_input`'s compile-time constant) or as
+    an ``(n,)`` array of 0/1 (a mixed arm, :class:`~vsc.stiffness.PerJointStiffness`); this
+    reads either, in numba (inlined: a bool costs nothing) and in Python.
+
+    Args:
+        flag: A bool, or an ``(n,)`` integer/bool array.
+        i: The joint's index.
+
+    Returns:
+        The flag of joint i.
+    """
+    if np.ndim(flag) == 0:
+        return bool(flag)
+    return bool(flag[i])
+
+
+@overload(joint_flag, jit_options=_JIT)
+def _joint_flag(flag, i):
+    if isinstance(flag, types.Boolean):
+        def impl(flag, i):
+            return flag
+        return impl
+    if isinstance(flag, types.Array):
+        def impl(flag, i):
+            return flag[i] != 0
+        return impl
+    return None
 
 
 @overload(joint_fg, jit_options=_JIT)
