@@ -57,6 +57,15 @@ Top level:
   ``a1, a2, a3, b1, b2, b3``; qbmove ``k, a`` (the qbmove's sinh springs, use with
   ``[robot] vsa = "qbmove"``). The actuators' inertia and
   damping are the VSA file's ``motor_inertia`` and ``motor_damping``.
+- ``joints`` (a mixed arm, :class:`~vsc.stiffness.PerJointStiffness`): one table per
+  joint, ``[stiffness.joints.<URDF joint name>]`` (or the joint's index in q order,
+  ``[stiffness.joints.0]``; a name wins), each with its own ``model`` and that model's
+  keys above (numbers for its one joint; VSA defaults are that joint's entries). The
+  other keys of ``[stiffness]``, if any, are the model of the joints not listed (its
+  ``model`` is then required); without them every joint must be listed.
+  ``references.k`` still has one entry per joint: those of constant-stiffness joints are
+  not used (their stiffness is their ``k``; their ``k_des`` is logged as NaN). Rigid
+  joints (no motor, no spring) are not supported yet.
 
 ``[controller]``:
 
@@ -600,13 +609,14 @@ class Scenario:
                               "(a list of per-joint reference tables, or one table)")
         built: dict[str, list[Any]] = {}
         q_ref = _check_reference(check, refs["q"], "references.q", built)
-        constant = not _stiffness_models()[stiffness["model"]].has_stiffness_input
+        constant = not _stiffness_has_input(stiffness)
         if constant and "k" in refs:
             raise check.error("references.k", "a constant-stiffness model has no stiffness "
                               "reference: remove references.k (or choose another model)")
         if not constant and "k" not in refs:
             raise check.error("references", "missing key 'k': the desired joint stiffness "
-                              f"[N m/rad] (required by stiffness model {stiffness['model']!r})")
+                              "[N m/rad] (required by stiffness model "
+                              f"{stiffness.get('model') or 'of the joints'!r})")
         k_ref = (_check_reference(check, refs["k"], "references.k", built)
                  if "k" in refs else None)
 
@@ -747,14 +757,16 @@ class Scenario:
                     "a .vsa.toml file, a bundled name or a table")
             raise check.error(key, _message(exc) + hint) from exc
 
-        stiffness = self._build_stiffness(check, params, n)
-        overrides = {k: self.stiffness[k] for k in ("stiffness_min", "stiffness_max")
-                     if k in self.stiffness}
-        if overrides and type(stiffness).uses_vsa_range:
-            low = np.broadcast_to(np.asarray(overrides.get("stiffness_min",
-                                                           params.stiffness_min), float), (n,))
-            high = np.broadcast_to(np.asarray(overrides.get("stiffness_max",
-                                                            params.stiffness_max), float), (n,))
+        if "joints" in self.stiffness:
+            stiffness, low, high = self._build_mixed_stiffness(check, arm, params, n)
+        else:
+            stiffness = self._build_stiffness(check, params, n)
+            low, high = self._range_overrides(self.stiffness, type(stiffness), params,
+                                              np.arange(n), params.stiffness_min,
+                                              params.stiffness_max)
+        if low is not None:
+            low = np.broadcast_to(low, (n,))
+            high = np.broadcast_to(high, (n,))
             nominal = params.stiffness_nominal
             if np.any(nominal < low) or np.any(nominal > high):
                 nominal = None
@@ -800,16 +812,104 @@ class Scenario:
         k_scaled = TimeScaled(k_ref, scale.factor) if k_ref is not None else None
         return TimeScaled(q_ref, scale.factor), k_scaled, scale.factor * duration
 
-    def _build_stiffness(self, check: _Checker, params: Any, n: int) -> Any:
-        spec = dict(self.stiffness)
+    def _build_stiffness(self, check: _Checker, params: Any, n: int,
+                         table: dict[str, Any] | None = None,
+                         where: str = "stiffness") -> Any:
+        table = self.stiffness if table is None else table
+        spec = {k: v for k, v in table.items() if k != "joints"}
         model = _stiffness_models()[spec.pop("model")]
         try:
             return model.from_scenario(spec, params)
         except VscError as exc:
-            key = f"stiffness.{exc.name}" if isinstance(exc, ParameterError) else "stiffness"
-            if key != "stiffness" and key.split(".", 1)[1] not in self.stiffness:
-                key = "stiffness"
+            key = f"{where}.{exc.name}" if isinstance(exc, ParameterError) else where
+            if key != where and key.split(".")[-1] not in table:
+                key = where
             raise check.error(key, _message(exc)) from exc
+
+    @staticmethod
+    def _range_overrides(table: dict[str, Any], model: type, params: Any,
+                         joints: np.ndarray, low: np.ndarray,
+                         high: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The arm's range with a ``[stiffness]`` table's ``stiffness_min/max`` on ``joints``.
+
+        Returns ``(None, None)`` when the table narrows nothing (no keys, or a model with a
+        range of its own, ``uses_vsa_range`` False).
+        """
+        keys = [k for k in ("stiffness_min", "stiffness_max") if k in table]
+        if not keys or not model.uses_vsa_range:
+            return None, None
+        low, high = np.array(low, dtype=float), np.array(high, dtype=float)
+        if "stiffness_min" in table:
+            low[joints] = np.broadcast_to(np.asarray(table["stiffness_min"], float),
+                                          joints.shape)
+        if "stiffness_max" in table:
+            high[joints] = np.broadcast_to(np.asarray(table["stiffness_max"], float),
+                                           joints.shape)
+        return low, high
+
+    def _build_mixed_stiffness(self, check: _Checker, arm: Any, params: Any,
+                               n: int) -> tuple[Any, np.ndarray | None, np.ndarray | None]:
+        """The :class:`~vsc.stiffness.PerJointStiffness` of ``[stiffness.joints.*]``.
+
+        Returns:
+            The model and the arm's range narrowed by the tables' ``stiffness_min/max``
+            (``(None, None)`` if none narrows it).
+
+        Raises:
+            ScenarioError: If a table names no joint of the arm, two tables name one
+                joint, or a joint has no model (the message lists the arm's joints).
+        """
+        from vsc.stiffness import PerJointStiffness
+
+        names = tuple(arm.joint_names)
+        listed: dict[int, str] = {}
+        for key in self.stiffness["joints"]:
+            where = f"stiffness.joints.{key}"
+            if key in names:
+                index = names.index(key)
+            elif re.fullmatch(r"\d+", key) and int(key) < n:
+                index = int(key)
+            else:
+                near = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+                hint = f" (did you mean {near[0]!r}?)" if near else ""
+                raise check.error(where, f"robot {arm.name!r} has no joint {key!r}{hint}: "
+                                  f"name a joint of {list(names)} or give its index "
+                                  f"0..{n - 1} in q order")
+            if index in listed:
+                raise check.error(where, f"joint {names[index]!r} has two tables: "
+                                  f"[stiffness.joints.{listed[index]}] and [{where}]")
+            listed[index] = key
+        rest = np.array([i for i in range(n) if i not in listed], dtype=np.int64)
+        default = {k: v for k, v in self.stiffness.items() if k != "joints"}
+        if rest.size and "model" not in default:
+            raise check.error("stiffness.joints", "joints "
+                              f"{[names[i] for i in rest]} have no stiffness model: add a "
+                              "[stiffness.joints.<name>] table for each, or a default "
+                              "[stiffness] model for the joints not listed")
+        groups = []
+        low, high = params.stiffness_min, params.stiffness_max
+        narrowed = False
+        if rest.size:
+            model = self._build_stiffness(check, _joint_params(params, rest), rest.size,
+                                          default, "stiffness")
+            groups.append((rest, model))
+            lo, hi = self._range_overrides(default, type(model), params, rest, low, high)
+            if lo is not None:
+                low, high, narrowed = lo, hi, True
+        for index, key in sorted(listed.items()):
+            table = self.stiffness["joints"][key]
+            joints = np.array([index], dtype=np.int64)
+            model = self._build_stiffness(check, _joint_params(params, joints), 1, table,
+                                          f"stiffness.joints.{key}")
+            groups.append((joints, model))
+            lo, hi = self._range_overrides(table, type(model), params, joints, low, high)
+            if lo is not None:
+                low, high, narrowed = lo, hi, True
+        try:
+            model = PerJointStiffness(groups)
+        except VscError as exc:
+            raise check.error("stiffness.joints", _message(exc)) from exc
+        return (model, low, high) if narrowed else (model, None, None)
 
     def _build_reference(self, check: _Checker, spec: Any, key: str, n: int) -> Any:
         try:
@@ -997,23 +1097,83 @@ def _range_reason(exc: StiffnessRangeError, plant: Any, what: str | None = None)
             "(and must be > 0)")
 
 
-def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+#: Joint kinds a scenario may name that vsc does not model yet (the message says so).
+_UNSUPPORTED_MODELS = {
+    "rigid": "rigid joints (no motor, no spring: the state would hold no θ, s for them) are "
+             "not supported yet; model the joint as 'constant' with a stiff spring, or lock "
+             "it ([robot] lock)",
+}
+
+
+def _stiffness_has_input(stiffness: dict[str, Any]) -> bool:
+    """Whether some model a checked ``[stiffness]`` names has a stiffness input."""
     models = _stiffness_models()
-    name = check.string(table.get("model", "direct"), "stiffness.model", tuple(models))
+    named = [stiffness["model"]] if stiffness.get("model") else []
+    named += [t["model"] for t in stiffness.get("joints", {}).values()]
+    return any(models[name].has_stiffness_input for name in named)
+
+
+def _check_stiffness(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
+    if "joints" not in table:
+        return _check_one_stiffness(check, table, "stiffness")
+    joints = table["joints"]
+    if not isinstance(joints, Mapping) or not joints:
+        raise check.error("stiffness.joints", "must be one table per joint, "
+                          "[stiffness.joints.<URDF joint name>] with its 'model' and keys, "
+                          f"got {type(joints).__name__} {joints!r}")
+    rest = {k: v for k, v in table.items() if k != "joints"}
+    out: dict[str, Any] = {}
+    if rest:
+        if "model" not in rest:
+            raise check.error("stiffness", "with [stiffness.joints.*] tables the other keys "
+                              f"of [stiffness] ({sorted(rest)}) are the model of the joints "
+                              "not listed: give its 'model'")
+        out = _check_one_stiffness(check, rest, "stiffness")
+    per_joint: dict[str, Any] = {}
+    for name, spec in joints.items():
+        where = f"stiffness.joints.{name}"
+        if not isinstance(spec, Mapping):
+            raise check.error(where, f"must be a table ([{where}]) with the joint's 'model', "
+                              f"got {type(spec).__name__} {spec!r}")
+        if "model" not in spec:
+            raise check.error(where, f"missing key 'model': joint {name!r}'s stiffness "
+                              f"model, one of {list(_stiffness_models())}")
+        per_joint[str(name)] = _check_one_stiffness(check, dict(spec), where)
+    out["joints"] = per_joint
+    return out
+
+
+def _check_one_stiffness(check: _Checker, table: dict[str, Any], where: str) -> dict[str, Any]:
+    models = _stiffness_models()
+    name = table.get("model", "direct")
+    if isinstance(name, str) and name in _UNSUPPORTED_MODELS:
+        raise check.error(f"{where}.model", f"{name!r}: {_UNSUPPORTED_MODELS[name]}; valid "
+                          f"models are {list(models)}")
+    name = check.string(name, f"{where}.model", tuple(models))
     model = models[name]
     out: dict[str, Any] = {"model": name}
     # choices first (the other keys may depend on them: a transmission's constants)
     for key, rule in model.scenario_keys(table).items():
         if isinstance(rule, tuple):
-            out[key] = check.string(table.get(key, rule[0]), f"stiffness.{key}", rule)
+            out[key] = check.string(table.get(key, rule[0]), f"{where}.{key}", rule)
     rules = model.scenario_keys({**table, **out})
-    check.keys(table, ("model", *rules), "stiffness")
+    check.keys(table, ("model", *rules), where)
     signs = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True}}
     for key, value in table.items():
         if key == "model" or isinstance(rules[key], tuple):
             continue
-        out[key] = check.numbers(value, f"stiffness.{key}", **signs.get(rules[key], {}))
+        out[key] = check.numbers(value, f"{where}.{key}", **signs.get(rules[key], {}))
     return out
+
+
+def _joint_params(params: Any, joints: np.ndarray) -> Any:
+    """The VSA parameters of some joints (their entries of every per-joint array)."""
+    values = {}
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if f.init and isinstance(value, np.ndarray):
+            values[f.name] = value[joints]
+    return dataclasses.replace(params, **values)
 
 
 def _controller_options(kind: str) -> tuple[tuple[str, ...], bool]:

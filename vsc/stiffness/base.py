@@ -131,6 +131,12 @@ class StiffnessModel(ABC):
     def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
         """The arguments broadcast together and against the per-joint parameters."""
         n = self.n
+        first = arrays[0]
+        if (isinstance(first, np.ndarray) and first.ndim == 1 and (n is None or first.shape
+                                                                    == (n,))
+                and all(isinstance(a, np.ndarray) and a.shape == first.shape
+                        and a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)):
+            return list(arrays)  # already joint vectors of one shape (the kernels only read)
         extra = (np.empty(n),) if n is not None else ()
         return broadcast_copies(*arrays, *extra)[1][:len(arrays)]
 

@@ -252,9 +252,9 @@ def _beta_gamma_joints(p, delta, s, ds, out):  # pragma: no cover - compiled
 
 
 def _joint_vectors(arrays: tuple[np.ndarray, ...]) -> int:
-    """The n of one ``(n,)`` joint vector that every array is (n > 1: the fast path), or 0."""
+    """The n of one ``(n,)`` joint vector that every array is (the fast path), or 0."""
     shape = arrays[0].shape
-    if len(shape) != 1 or shape[0] < 2:
+    if len(shape) != 1 or shape[0] < 1:
         return 0
     for a in arrays[1:]:
         if a.shape != shape:

@@ -139,8 +139,13 @@ class PerJointStiffness(StiffnessModel):
 
     def _apply(self, method: str, outputs: int, *arrays: Any) -> Any:
         """``method`` of each group's model on its joints' columns (last axis), reassembled."""
-        shape, arrays = broadcast_copies(*arrays)
-        if not shape or shape[-1] != self._n:
+        n = self._n
+        if all(isinstance(a, np.ndarray) and a.shape == (n,) and a.dtype == np.float64
+               for a in arrays):  # the common case: joint vectors (the columns are copies)
+            shape = (n,)
+        else:
+            shape, arrays = broadcast_copies(*arrays)
+        if not shape or shape[-1] != n:
             raise ShapeError(f"{method} arguments", shape, (self._n,))
         outs = [np.empty(shape) for _ in range(outputs)]
         for joints, model in self.groups:
