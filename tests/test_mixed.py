@@ -1,0 +1,383 @@
+"""Mixed arms (issue 19): a different stiffness device on each joint (PerJointStiffness).
+
+Properties, not snapshots: a composite of one shared model is the single-model arm bit for
+bit; on a mixed 7-joint Panda the laws linearize exactly (q⁽⁴⁾ and σ̈ from the plant's own
+equations, as in test_control); the inverse dynamics' nominal motion satisfies the plant's
+equations; the bundled two_link_mixed tracks; the scenario form's errors name the joint.
+"""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shared import get_arm
+from test_control import plant_output_derivatives
+
+from vsc.control import (
+    DynamicFeedbackLinearization,
+    SampledDataController,
+    StaticFeedbackLinearization,
+    compute_feedforward,
+    initial_state,
+)
+from vsc.exceptions import (
+    IncompatibleControllerError,
+    ParameterError,
+    ScenarioError,
+    StiffnessRangeError,
+    UnsupportedBackendError,
+)
+from vsc.model import VariableStiffnessArm, VsaParameters, perturbed_plant
+from vsc.references import Sinusoid, Stack
+from vsc.scenario import Scenario, bundled_scenarios, load_scenario
+from vsc.simulation import simulate
+from vsc.stiffness import (
+    AntagonisticStiffness,
+    ConstantStiffness,
+    DirectStiffness,
+    PerJointStiffness,
+)
+
+SEEDS = range(3)
+
+
+def _params(name: str) -> VsaParameters:
+    return VsaParameters.from_file(name, get_arm(name).n)
+
+
+def _device(kind: str, params: VsaParameters, joints) -> object:
+    """One joint group's model of ``kind`` with the VSA file's entries of those joints."""
+    joints = np.atleast_1d(joints)
+    if kind == "direct":
+        return DirectStiffness(params.stiffness_min[joints], params.stiffness_max[joints])
+    if kind == "constant":
+        return ConstantStiffness(params.stiffness_nominal[joints])
+    return AntagonisticStiffness(kind, params.motor_inertia[joints],
+                                 params.motor_damping[joints])
+
+
+def mixed_plant(name: str, kinds: list[str]) -> VariableStiffnessArm:
+    """The arm ``name`` with ``kinds[i]`` on joint i (one model per joint)."""
+    params = _params(name)
+    model = PerJointStiffness([(i, _device(kind, params, i)) for i, kind in enumerate(kinds)])
+    return VariableStiffnessArm(get_arm(name), model, params)
+
+
+def random_state(plant: VariableStiffnessArm, rng) -> np.ndarray:
+    """A state with every variable joint's stiffness inside its range, σ = k on constant ones."""
+    n = plant.n
+    model = plant.stiffness
+    low, high = model.stiffness_range
+    inputs = model.stiffness_inputs(n)
+    q = rng.uniform(-1.0, 1.0, n)
+    dq = rng.normal(0.0, 1.0, n)
+    sigma = np.where(inputs, low + (high - low) * rng.uniform(0.2, 0.8, n), low)
+    sigma = np.where(inputs, sigma, model.joint_stiffness(q, q, model.fixed_slot(n)))
+    phi = sigma * rng.normal(0.0, 0.01, n)  # deflections of about 0.01 rad
+    theta, s = model.solve_slots(q, phi, sigma)
+    dtheta = dq + rng.normal(0.0, 0.01, n)
+    factor = np.asarray(model.inertia_factor)
+    ds = np.where(inputs, rng.normal(0.0, 0.5, n) * np.where(factor == 2.0, 0.02, 1.0), 0.0)
+    return np.concatenate([q, dq, theta, dtheta, s, ds])
+
+
+def references(plant: VariableStiffnessArm):
+    """Smooth q_d and σ_d (inside each joint's valid range) for the plant's joints."""
+    low, high = plant.stiffness_bounds()
+    q_ref = Stack([Sinusoid(amplitude=0.3, frequency=0.4 + 0.1 * i, offset=0.1 * i)
+                   for i in range(plant.n)])
+    k_ref = Stack([Sinusoid(amplitude=0.1 * (high[i] - low[i]), frequency=0.3,
+                            offset=0.5 * (low[i] + high[i])) for i in range(plant.n)])
+    return q_ref, k_ref
+
+
+# ------------------------------------------------------------------ bit for bit
+def _all_direct(name: str, form: str) -> VariableStiffnessArm:
+    params = _params(name)
+    n = params.n
+    if form == "single":
+        model = DirectStiffness(params.stiffness_min, params.stiffness_max)
+    elif form == "one group":
+        model = PerJointStiffness([(list(range(n)), DirectStiffness(params.stiffness_min,
+                                                                    params.stiffness_max))])
+    else:
+        model = PerJointStiffness([(i, _device("direct", params, i)) for i in range(n)])
+    return VariableStiffnessArm(get_arm(name), model, params)
+
+
+@pytest.mark.parametrize("form", ["one group", "per joint"])
+def test_all_direct_mixed_arm_is_the_single_model_arm_bit_for_bit(form):
+    """Dynamic FL from a perturbed start: every logged array equal to the last bit."""
+    runs = []
+    for which in ("single", form):
+        plant = _all_direct("two_link_planar", which)
+        q_ref, k_ref = references(plant)
+        x0 = initial_state(plant, q_ref, k_ref)
+        x0[:plant.n] += [0.02, -0.01]
+        controller = DynamicFeedbackLinearization(plant, q_ref, k_ref)
+        runs.append(simulate(plant, controller, 0.2, x0, dt=1e-3, backend="python"))
+    single, mixed = runs
+    for name in ("q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
+                 "q_des", "k_des"):
+        np.testing.assert_array_equal(getattr(mixed, name), getattr(single, name),
+                                      err_msg=name, strict=True)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_all_direct_panda_terms_and_feedforward_are_bit_for_bit(seed):
+    """On the 7-joint Panda: the law's input and the Sec. III feedforward, bit for bit."""
+    rng = np.random.default_rng(seed)
+    single = _all_direct("panda", "single")
+    mixed = _all_direct("panda", "per joint")
+    q_ref, k_ref = references(single)
+    x = random_state(single, rng)
+    v_q, v_k = rng.normal(0.0, 50.0, 7), rng.normal(0.0, 50.0, 7)
+    laws = [DynamicFeedbackLinearization(p, q_ref, k_ref) for p in (single, mixed)]
+    u = [law.linearizing_input(x, v_q, v_k) for law in laws]
+    np.testing.assert_array_equal(u[1], u[0], strict=True)
+    assert np.array_equal(mixed.derivative(0.0, x, u[0]), single.derivative(0.0, x, u[0]))
+    t = float(rng.uniform(0.0, 2.0))
+    qd, kd = q_ref.evaluate(t, 4), k_ref.evaluate(t, 2)
+    for a, b in zip(compute_feedforward(mixed, qd, kd), compute_feedforward(single, qd, kd)):
+        np.testing.assert_array_equal(a, b, strict=True)
+
+
+def test_all_direct_scenario_forms_give_the_same_run(tmp_path):
+    """[stiffness.joints.*] tables that all say "direct" run fig2 exactly as model = "direct"."""
+    fig2 = load_scenario("fig2").with_simulation(duration=0.2)
+    data = dict(fig2.data)
+    data["stiffness"] = {"joints": {"joint1": {"model": "direct"}, "1": {"model": "direct"}}}
+    mixed = Scenario.from_dict(data)
+    runs = []
+    for scenario in (fig2, mixed):
+        plant, controller, x0, options = scenario.build()
+        runs.append(simulate(plant, controller, x0=x0, **{**options, "backend": "python"}))
+    assert isinstance(mixed.build_plant().stiffness, PerJointStiffness)
+    for name in ("q", "theta", "k", "tau", "u_k"):
+        np.testing.assert_array_equal(getattr(runs[1], name), getattr(runs[0], name))
+
+
+# ------------------------------------------------------------------ exact linearization
+MIXED_PANDAS = [
+    (["direct"] * 4 + ["exponential"] * 3, DynamicFeedbackLinearization),
+    (["direct"] * 4 + ["constant"] * 3, DynamicFeedbackLinearization),
+    (["exponential", "quadratic", "cubic", "exponential"] + ["constant"] * 3,
+     StaticFeedbackLinearization),
+]
+
+
+@pytest.mark.parametrize("kinds,law", MIXED_PANDAS)
+def test_mixed_panda_law_linearizes_exactly(kinds, law):
+    """q⁽⁴⁾ − v_q and σ̈ − v_k (joints with a stiffness input) ≤ 1e-8 relative; σ̈ = 0 else."""
+    plant = mixed_plant("panda", kinds)
+    q_ref, k_ref = references(plant)
+    controller = law(plant, q_ref, k_ref)
+    inputs = plant.stiffness.stiffness_inputs(7)
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        x = random_state(plant, rng)
+        v_q, v_k = rng.normal(0.0, 50.0, 7), rng.normal(0.0, 50.0, 7)
+        u = controller.linearizing_input(x, v_q, v_k)
+        assert np.all(u[7:][~inputs] == 0.0)
+        xdot = plant.derivative(0.0, x, u)
+        q4, ddsigma = plant_output_derivatives(plant, x, xdot)
+        assert np.max(np.abs(q4 - v_q)) <= 1e-8 * max(1.0, np.max(np.abs(v_q))), (q4, v_q)
+        scale_k = max(1.0, np.max(np.abs(v_k)))
+        assert np.max(np.abs(ddsigma - v_k)[inputs]) <= 1e-8 * scale_k
+        assert np.all(xdot[4 * 7:][np.tile(~inputs, 2)] == 0.0)  # k stays on constant joints
+
+
+@pytest.mark.parametrize("kinds", [["exponential", "constant"], ["direct", "constant"],
+                                   ["constant", "quadratic"]])
+def test_inverse_dynamics_per_joint_kind_satisfy_the_plant(kinds):
+    """ẋ_d = f(x_d, u_d): the Sec. III nominal state and input, against the plant's field."""
+    plant = mixed_plant("two_link_planar", kinds)
+    q_ref, k_ref = references(plant)
+    fixed = ~plant.stiffness.stiffness_inputs(2)
+
+    def nominal(t):
+        return compute_feedforward(plant, q_ref.evaluate(t, 4), k_ref.evaluate(t, 2))
+
+    for t in (0.3, 1.1):
+        ff = nominal(t)
+        h = 1e-5
+        rate = (nominal(t + h).state() - nominal(t - h).state()) / (2 * h)
+        xdot = plant.derivative(t, ff.state(), ff.input())
+        np.testing.assert_allclose(xdot, rate, rtol=1e-6, atol=1e-6 * np.abs(rate).max())
+        sigma = plant.stiffness.joint_stiffness(ff.q, ff.theta, ff.s)
+        np.testing.assert_allclose(sigma[~fixed], k_ref.evaluate(t, 0)[0][~fixed], rtol=1e-12)
+        k = plant.params.stiffness_nominal[fixed]
+        np.testing.assert_allclose(sigma[fixed], k, rtol=1e-12)  # k, not σ_d
+
+
+# ------------------------------------------------------------------ the bundled scenario
+def test_two_link_mixed_tracks_and_logs_each_joints_own_stiffness():
+    """Static FL on the bundled mixed arm: ≤ 1e-8 rad, σ₁ ≤ 1e-6 N m/rad, k₂ = 60 exactly."""
+    assert "two_link_mixed" in bundled_scenarios()
+    scenario = load_scenario("two_link_mixed").with_simulation(duration=1.5)
+    plant, controller, x0, options = scenario.build()
+    kinds = plant.stiffness.joint_kinds()
+    assert kinds == ("antagonistic/exponential", "constant")
+    assert plant.stiffness.inertia_factor.tolist() == [2.0, 1.0]
+    results = simulate(plant, controller, x0=x0, **options)
+    assert results.meta["backend"] == "python"
+    assert np.max(np.abs(results.q - results.q_des)) <= 1e-8
+    assert np.max(np.abs(results.k[:, 0] - results.k_des[:, 0])) <= 1e-6
+    assert np.all(results.k[:, 1] == 60.0) and np.all(np.isnan(results.k_des[:, 1]))
+    assert np.all(results.u_k[:, 1] == 0.0) and np.all(results.tau_k[:, 1] == 0.0)
+    assert results.meta["stiffness"]["inertia_factor"] == [2.0, 1.0]
+
+
+def test_compiled_backend_refuses_a_mixed_arm_and_auto_falls_back():
+    """backend="compiled" says why (one family per loop); "auto" runs on Python."""
+    plant = mixed_plant("two_link_planar", ["exponential", "constant"])
+    q_ref, k_ref = references(plant)
+    controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
+    x0 = initial_state(plant, q_ref, k_ref)
+    with pytest.raises(UnsupportedBackendError, match="mixed arm"):
+        simulate(plant, controller, 0.01, x0, backend="compiled")
+    assert simulate(plant, controller, 0.01, x0).meta["backend"] == "python"
+
+
+# ------------------------------------------------------------------ refusals
+def test_static_fl_refuses_direct_joints_naming_them():
+    plant = mixed_plant("two_link_planar", ["direct", "exponential"])
+    q_ref, k_ref = references(plant)
+    with pytest.raises(IncompatibleControllerError,
+                       match=r"'joint1': direct \(dynamic linearization\).*Dynamic"):
+        StaticFeedbackLinearization(plant, q_ref, k_ref)
+    DynamicFeedbackLinearization(plant, q_ref, k_ref)  # the extension on joint 1 alone
+
+
+def test_dynamic_fl_refuses_an_arm_without_direct_joints():
+    plant = mixed_plant("two_link_planar", ["exponential", "constant"])
+    q_ref, k_ref = references(plant)
+    with pytest.raises(IncompatibleControllerError, match="StaticFeedbackLinearization"):
+        DynamicFeedbackLinearization(plant, q_ref, k_ref)
+
+
+def test_sampled_data_design_refuses_a_mixed_arm():
+    plant = mixed_plant("two_link_planar", ["direct", "exponential"])
+    q_ref, k_ref = references(plant)
+    with pytest.raises(IncompatibleControllerError, match="mixed arm"):
+        SampledDataController(plant, q_ref, k_ref, control_period=1e-3)
+
+
+def test_composite_construction_errors():
+    d = DirectStiffness()
+    with pytest.raises(ParameterError, match="missing"):
+        PerJointStiffness([(0, d), (2, d)])
+    with pytest.raises(ParameterError, match="joint 1 is in groups"):
+        PerJointStiffness([([0, 1], d), (1, d)])
+    with pytest.raises(ParameterError, match="one device family"):
+        PerJointStiffness([(0, PerJointStiffness.of([d]))])
+    with pytest.raises(ParameterError, match="2 values"):
+        PerJointStiffness([([0, 1], DirectStiffness([1.0, 2.0, 3.0], [5.0, 6.0, 7.0]))])
+
+
+def test_slot_error_names_the_joint_of_the_arm():
+    plant = mixed_plant("two_link_planar", ["constant", "exponential"])
+    with pytest.raises(StiffnessRangeError) as info:
+        plant.stiffness.solve_slots(np.zeros(2), np.array([0.0, 100.0]),  # σ < c|φ|
+                                    np.array([plant.params.stiffness_nominal[0], 50.0]))
+    assert info.value.joint == 1
+
+
+def test_perturbed_mixed_plant_scales_each_group():
+    """[plant] factors reach each joint's model: the antagonistic actuators' B, the maps' c."""
+    plant = mixed_plant("two_link_planar", ["exponential", "constant"])
+    other = perturbed_plant(plant, motor_inertia=[0.9, 0.8], stiffness=[1.1, 1.2])
+    ant, const = (model for _, model in other.stiffness.groups)
+    np.testing.assert_allclose(ant.motor_inertia, 0.9 * plant.params.motor_inertia[0])
+    np.testing.assert_allclose(other.stiffness.map_scale, [1.1, 1.2])
+    k = plant.params.stiffness_nominal[1]
+    np.testing.assert_allclose(const.stiffness_range[0], k * 1.2 * (1 - 1e-9))
+
+
+# ------------------------------------------------------------------ scenario form
+BASE = """\
+name = "mixed"
+
+[robot]
+source = "two_link_planar"
+
+{stiffness}
+
+[controller]
+type = "static_fl"
+
+[references]
+q = {{ type = "sine", amplitude = 0.2, frequency = 0.5, n = 2 }}
+{k}
+[simulation]
+duration = 0.05
+"""
+K_REF = 'k = { type = "constant", value = 80.0, n = 2 }\n'
+
+
+def write(tmp_path: Path, stiffness: str, k: str = K_REF) -> Path:
+    path = tmp_path / "mixed.toml"
+    path.write_text(BASE.format(stiffness=textwrap.dedent(stiffness), k=k), encoding="utf-8")
+    return path
+
+
+def test_default_model_and_index_keys(tmp_path):
+    """Top-level keys are the model of the joints not listed; a table may name an index."""
+    path = write(tmp_path, """\
+        [stiffness]
+        model = "antagonistic"
+        [stiffness.joints.1]
+        model = "constant"
+        k = 70.0
+        """)
+    plant = load_scenario(path).build_plant()
+    assert plant.stiffness.joint_kinds() == ("antagonistic/exponential", "constant")
+    assert plant.stiffness.fixed_slot(2)[1] == 70.0
+
+
+@pytest.mark.parametrize("stiffness,key,message", [
+    ("[stiffness.joints.elbow]\nmodel = 'constant'\n[stiffness.joints.joint1]\n"
+     "model = 'antagonistic'\n", "stiffness.joints.elbow",
+     r"no joint 'elbow'.*\['joint1', 'joint2'\]"),
+    ("[stiffness.joints.joint1]\nmodel = 'antagonistic'\n", "stiffness.joints",
+     r"joints \['joint2'\] have no stiffness model"),
+    ("[stiffness.joints.joint1]\nmodel = 'antagonistic'\n[stiffness.joints.0]\n"
+     "model = 'antagonistic'\n[stiffness.joints.joint2]\nmodel = 'constant'\n",
+     "stiffness.joints.0", "joint 'joint1' has two tables"),
+])
+def test_build_errors_name_the_joint(tmp_path, stiffness, key, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(write(tmp_path, stiffness)).build()
+    assert info.value.key == key
+
+
+@pytest.mark.parametrize("stiffness,key,message", [
+    ("[stiffness.joints.joint2]\nk = 50.0\n", "stiffness.joints.joint2", "missing key 'model'"),
+    ("[stiffness.joints.joint2]\nmodel = 'rigid'\n", "stiffness.joints.joint2.model",
+     "rigid joints .* not supported yet"),
+    ("[stiffness.joints.joint2]\nmodel = 'constant'\nkk = 50.0\n",
+     "stiffness.joints.joint2.kk", r"unknown key 'kk': did you mean 'k'"),
+    ("[stiffness.joints.joint2]\nmodel = 'constant'\nk = -5.0\n",
+     "stiffness.joints.joint2.k", "must be > 0"),
+    ("[stiffness]\ntransmission = 'cubic'\n[stiffness.joints.joint2]\nmodel = 'constant'\n",
+     "stiffness", "give its 'model'"),
+])
+def test_load_errors_name_the_joint_table(tmp_path, stiffness, key, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(write(tmp_path, stiffness))
+    assert info.value.key == key
+
+
+def test_stiffness_reference_rules_of_the_per_joint_form(tmp_path):
+    """references.k: required if some joint has a stiffness input, refused if none has."""
+    both_constant = ("[stiffness.joints.joint1]\nmodel = 'constant'\n"
+                     "[stiffness.joints.joint2]\nmodel = 'constant'\n")
+    with pytest.raises(ScenarioError, match="no stiffness reference"):
+        load_scenario(write(tmp_path, both_constant))
+    load_scenario(write(tmp_path, both_constant, k=""))
+    one_variable = both_constant.replace("model = 'constant'", "model = 'antagonistic'", 1)
+    with pytest.raises(ScenarioError, match="missing key 'k'"):
+        load_scenario(write(tmp_path, one_variable, k=""))
