@@ -18,6 +18,8 @@ from test_control import plant_output_derivatives
 
 from vsc.control import (
     DynamicFeedbackLinearization,
+    FeedforwardController,
+    MotorPDController,
     SampledDataController,
     StaticFeedbackLinearization,
     compute_feedforward,
@@ -229,6 +231,18 @@ def test_two_link_mixed_tracks_and_logs_each_joints_own_stiffness():
     assert np.all(results.k[:, 1] == 60.0) and np.all(np.isnan(results.k_des[:, 1]))
     assert np.all(results.u_k[:, 1] == 0.0) and np.all(results.tau_k[:, 1] == 0.0)
     assert results.meta["stiffness"]["inertia_factor"] == [2.0, 1.0]
+
+
+@pytest.mark.parametrize("law", [FeedforwardController, MotorPDController])
+def test_feedforward_and_motor_pd_on_the_mixed_arm(law):
+    """From x_d(0) both follow the references to the integrator's accuracy (u_k₂ = 0)."""
+    scenario = load_scenario("two_link_mixed").with_simulation(duration=0.6)
+    plant, fl, x0, options = scenario.build()
+    controller = law(plant, fl.q_ref, fl.k_ref)
+    exact = simulate(plant, controller, x0=x0, **options)
+    assert np.max(np.abs(exact.q - exact.q_des)) <= 1e-8
+    assert np.max(np.abs(exact.k[:, 0] - exact.k_des[:, 0])) <= 1e-4
+    assert np.all(exact.k[:, 1] == 60.0) and np.all(exact.u_k[:, 1] == 0.0)
 
 
 def test_compiled_backend_refuses_a_mixed_arm_and_auto_falls_back():

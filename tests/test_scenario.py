@@ -90,7 +90,10 @@ def test_bundled_scenario_builds(built, name):
     perturbation = np.asarray(scenario.initial.get("perturbation", 0.0))
     np.testing.assert_allclose(x0[:n], q_des + perturbation, atol=1e-12)
     sigma0 = plant.stiffness.joint_stiffness(x0[:n], x0[2 * n:3 * n], x0[4 * n:5 * n])
-    np.testing.assert_allclose(sigma0, k_des, rtol=1e-9)
+    # a mixed arm's constant-stiffness joints have no σ_d (NaN): their σ is their k
+    tracked = plant.stiffness.stiffness_inputs(n)
+    assert np.array_equal(np.isnan(k_des), ~tracked)
+    np.testing.assert_allclose(sigma0[tracked], k_des[tracked], rtol=1e-9)
 
 
 @pytest.mark.parametrize("name", BUNDLED)

@@ -11,6 +11,7 @@ from vsc._validation import as_vector, check_plant
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.feedforward import compute_feedforward
 from vsc.exceptions import ParameterError
+from vsc.stiffness.kernels import joint_flag
 
 
 @njit(cache=True, error_model="numpy")
@@ -24,7 +25,8 @@ def nb_motor_pd(ff, x, kp, kv, ks, gamma, stiffness_input, u):  # pragma: no cov
         kv: K_D ``(n,)`` [N m s/rad].
         ks: ``[ω_s², 2 ζ_s ω_s]`` [s⁻², s⁻¹].
         gamma: γ of s̈ = β + γ u_k at x ``(n,)`` (unused without stiffness input).
-        stiffness_input: False for a constant stiffness (u_k = 0).
+        stiffness_input: False for a constant stiffness (u_k = 0); a bool, or one 0/1 per
+            joint ``(n,)`` for a mixed arm.
         u: Output ``(2n,)``.
     """
     n = kp.shape[0]
@@ -32,7 +34,7 @@ def nb_motor_pd(ff, x, kp, kv, ks, gamma, stiffness_input, u):  # pragma: no cov
         th = x[2 * n + i]
         dth = x[3 * n + i]
         u[i] = ff[4, i] + kp[i] * (ff[0, i] - th) + kv[i] * (ff[1, i] - dth)
-        if not stiffness_input:
+        if not joint_flag(stiffness_input, i):
             u[n + i] = 0.0
         else:
             s = x[4 * n + i]
@@ -93,6 +95,10 @@ class MotorPDController(Controller):
                  stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0):
         check_plant(plant)
         self._constant = not getattr(plant.stiffness, "has_stiffness_input", True)
+        inputs = plant.stiffness.stiffness_inputs(plant.n)
+        # one flag for the arm, or one per joint on a mixed arm (0 on its constant joints)
+        self._inputs = bool(inputs[0]) if inputs.all() or not inputs.any() \
+            else inputs.astype(np.int64)
         if self._constant:
             self.stiffness_order = 0
             k_ref = None
@@ -133,7 +139,7 @@ class MotorPDController(Controller):
         u = np.empty(2 * n)
         nb_motor_pd(np.array([ff.theta, ff.dtheta, ff.s, ff.ds, ff.tau, ff.u_k]), x,
                     self._gains[0], self._gains[1], self._gains[2], gamma,
-                    not self._constant, u)
+                    self._inputs, u)
         return u
 
     def compiled_law(self) -> MotorPDLaw:
