@@ -125,7 +125,7 @@ def design_observer(plant: Any, x: np.ndarray, u: np.ndarray, T: float, decay_ra
     st = plant.split(np.asarray(x, dtype=float))
     sigma = np.abs(np.asarray(plant.stiffness.joint_stiffness(st.q, st.theta, st.s),
                               dtype=float)) * np.ones(n)
-    c = float(plant.stiffness.inertia_factor)
+    c = plant.stiffness.inertia_factors(n)  # per joint (a mixed arm)
     cB = c * np.broadcast_to(np.asarray(plant.params.motor_inertia, dtype=float), (n,))
     small = np.full(n, POSITION_WEIGHT)
     Qo = np.diag(np.concatenate([small, np.ones(n), small, sigma / cB, small, np.ones(n)]))

@@ -130,7 +130,7 @@ def compute_elastic_modes(plant: Any, q: np.ndarray, sigma: np.ndarray) -> Elast
         raise ParameterError("q, sigma", (q.shape, sigma.shape), f"two (m, {n}) arrays")
     if not np.all(np.isfinite(sigma) & (sigma > 0.0)):
         raise ParameterError("sigma", sigma.tolist(), "joint stiffness > 0 [N m/rad]")
-    c = float(plant.stiffness.inertia_factor)
+    c = plant.stiffness.inertia_factors(n)  # per joint (a mixed arm)
     params = plant.params
     inv_c = 1.0 / (c * np.broadcast_to(np.asarray(params.motor_inertia, float), (n,)))
     dm = c * np.broadcast_to(np.asarray(params.motor_damping, float), (n,))

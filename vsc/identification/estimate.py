@@ -376,7 +376,7 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
 
     model = plant.model
     stiffness = plant.stiffness
-    c = float(stiffness.inertia_factor)
+    c = stiffness.inertia_factors(n)  # per joint (a mixed arm)
     params = plant.params
     nominal = {"link_mass": np.ones(n), "link_damping": np.asarray(params.link_damping, float),
                "motor_inertia": c * np.asarray(params.motor_inertia, float),
@@ -490,7 +490,7 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     names_j = tuple(plant.joint_names)
     estimates = []
     for i, (group, j) in enumerate(columns):
-        scale = c if group in ("motor_inertia", "motor_damping") else 1.0
+        scale = c[j] if group in ("motor_inertia", "motor_damping") else 1.0
         excited = bool(solution["excited"][i])
         estimates.append(ParameterEstimate(
             group=group, joint=j, name=f"{group}[{names_j[j]}]",
@@ -506,10 +506,12 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
         payload_position=None if position is None else position.tolist())
     # poorly determined: a standard error above 10 % of the estimate, or of the nominal
     # size (the last link's mass for a payload, whose nominal value is 0)
+    def reference_size(group: str, j: int) -> float:
+        return abs(reference[group][j]) / (c[j] if group.startswith("motor") else 1.0)
+
     poor = [p.name for i, p in enumerate(estimates) if p.excited and not (
         p.std_error <= POOR_EXCITATION * max(abs(p.value), abs(p.nominal),
-                                             abs(reference[columns[i][0]][columns[i][1]])
-                                             / (c if columns[i][0].startswith("motor") else 1.0)))]
+                                             reference_size(*columns[i])))]
     _warn_excitation(out, poor)
     return out
 

@@ -100,7 +100,7 @@ class ConstantStiffness(LinearSpringModel):
         return self._kernel_slots(q, phi, sigma)
 
     def fixed_slot(self, n: int) -> np.ndarray:
-        """k for every joint ``(n,)``: the slot the model keeps (s̈ = 0)."""
+        """The stiffness k of every joint ``(n,)``: the slot the model keeps (s̈ = 0)."""
         return column(self.k, n)
 
     def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
