@@ -253,7 +253,8 @@ def test_compiled_backend_refuses_a_mixed_arm_and_auto_falls_back():
     x0 = initial_state(plant, q_ref, k_ref)
     with pytest.raises(UnsupportedBackendError, match="mixed arm"):
         simulate(plant, controller, 0.01, x0, backend="compiled")
-    assert simulate(plant, controller, 0.01, x0).meta["backend"] == "python"
+    meta = simulate(plant, controller, 0.01, x0).meta
+    assert meta["backend"] == "python" and "mixed arm" in meta["backend_note"]
 
 
 # ------------------------------------------------------------------ refusals

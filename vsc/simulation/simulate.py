@@ -573,6 +573,11 @@ def simulate(plant: Any, controller: ControllerProtocol, duration: float, x0: np
                  bound=bound)
     meta["backend"] = "python"
     note = getattr(controller, "backend_note", None)
+    if backend == "auto" and not note and hasattr(getattr(plant, "stiffness", None),
+                                                  "joint_kinds"):
+        from vsc.simulation import compiled  # a mixed arm: the compiled loop's reason
+
+        note = compiled.unsupported_reason(plant, controller, integrator)
     if backend == "auto" and note:  # a law without a compiled form says why it ran here
         meta["backend_note"] = str(note)
     results = recorder.results(meta)
