@@ -386,6 +386,23 @@ def test_load_errors_name_the_joint_table(tmp_path, stiffness, key, message):
     assert info.value.key == key
 
 
+def test_equilibrium_start_takes_each_constant_joints_own_k(tmp_path):
+    """[initial] from_reference = false without k: σ₀ is the nominal, k on constant joints."""
+    path = write(tmp_path, """\
+        [stiffness.joints.joint1]
+        model = "antagonistic"
+        [stiffness.joints.joint2]
+        model = "constant"
+        k = 70.0
+        """)
+    text = path.read_text(encoding="utf-8")
+    path.write_text(text + "\n[initial]\nfrom_reference = false\nq = [0.1, -0.2]\n",
+                    encoding="utf-8")
+    plant, _, x0, _ = load_scenario(path).build()
+    sigma = plant.stiffness.joint_stiffness(x0[:2], x0[4:6], x0[8:10])
+    np.testing.assert_allclose(sigma, [plant.params.stiffness_nominal[0], 70.0], rtol=1e-12)
+
+
 def test_stiffness_reference_rules_of_the_per_joint_form(tmp_path):
     """references.k: required if some joint has a stiffness input, refused if none has."""
     both_constant = ("[stiffness.joints.joint1]\nmodel = 'constant'\n"

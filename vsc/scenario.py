@@ -976,6 +976,13 @@ class Scenario:
             else:
                 q = as_vector("initial.q", init["q"], n)
                 k = as_vector("initial.k", init.get("k", params.stiffness_nominal), n)
+                if "k" not in init:  # a constant-stiffness joint's σ is its own k
+                    model = plant.stiffness
+                    fixed = ~model.stiffness_inputs(n)
+                    if fixed.any():
+                        own = model.joint_stiffness(q, q, np.where(fixed, model.fixed_slot(n),
+                                                                   1.0))
+                        k = np.where(fixed, own, k)
                 x0 = plant.equilibrium_state(q, k)
             if "perturbation" in init:
                 x0 = np.array(x0, dtype=float)
