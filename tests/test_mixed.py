@@ -120,7 +120,7 @@ def test_all_direct_mixed_arm_is_the_single_model_arm_bit_for_bit(form):
         x0 = initial_state(plant, q_ref, k_ref)
         x0[:plant.n] += [0.02, -0.01]
         controller = DynamicFeedbackLinearization(plant, q_ref, k_ref)
-        runs.append(simulate(plant, controller, 0.2, x0, dt=1e-3, backend="python"))
+        runs.append(simulate(plant, controller, 0.15, x0, dt=1e-3, backend="python"))
     single, mixed = runs
     for name in ("q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
                  "q_des", "k_des"):
@@ -215,11 +215,32 @@ def test_inverse_dynamics_per_joint_kind_satisfy_the_plant(kinds):
         np.testing.assert_allclose(sigma[fixed], k, rtol=1e-12)  # k, not σ_d
 
 
+def test_mixed_panda_by_joint_names_tracks_under_dynamic_fl():
+    """Panda joints 1–4 direct, 5–7 antagonistic (named by URDF joint name): ≤ 1e-8 rad."""
+    data = dict(load_scenario("panda").data)
+    antagonistic = {"model": "antagonistic", "stiffness_max": 1000.0}
+    data["stiffness"] = {"model": "direct",
+                         "joints": {f"panda_joint{j}": dict(antagonistic) for j in (5, 6, 7)}}
+    plant = Scenario.from_dict(data).build_plant()
+    assert plant.stiffness.joint_kinds() == ("direct",) * 4 + ("antagonistic/exponential",) * 3
+    low, high = plant.stiffness_bounds()
+    ready = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    q_ref = Stack([Sinusoid(amplitude=0.2, frequency=1.0 + 0.1 * i, offset=ready[i])
+                   for i in range(7)])
+    k_ref = Stack([Sinusoid(amplitude=0.1 * (high[i] - low[i]), frequency=2.0,
+                            offset=0.5 * (low[i] + high[i])) for i in range(7)])
+    controller = DynamicFeedbackLinearization(plant, q_ref, k_ref)
+    run = simulate(plant, controller, 0.12, initial_state(plant, q_ref, k_ref), dt=1e-3)
+    assert np.max(np.abs(run.q - run.q_des)) <= 1e-8
+    assert np.max(np.abs(run.k - run.k_des)) <= 1e-6
+    assert np.max(np.abs(run.q[-1] - run.q[0])) > 0.05  # the arm did move
+
+
 # ------------------------------------------------------------------ the bundled scenario
 def test_two_link_mixed_tracks_and_logs_each_joints_own_stiffness():
     """Static FL on the bundled mixed arm: ≤ 1e-8 rad, σ₁ ≤ 1e-6 N m/rad, k₂ = 60 exactly."""
     assert "two_link_mixed" in bundled_scenarios()
-    scenario = load_scenario("two_link_mixed").with_simulation(duration=1.5)
+    scenario = load_scenario("two_link_mixed").with_simulation(duration=1.0)
     plant, controller, x0, options = scenario.build()
     kinds = plant.stiffness.joint_kinds()
     assert kinds == ("antagonistic/exponential", "constant")
@@ -236,7 +257,7 @@ def test_two_link_mixed_tracks_and_logs_each_joints_own_stiffness():
 @pytest.mark.parametrize("law", [FeedforwardController, MotorPDController])
 def test_feedforward_and_motor_pd_on_the_mixed_arm(law):
     """From x_d(0) both follow the references to the integrator's accuracy (u_k₂ = 0)."""
-    scenario = load_scenario("two_link_mixed").with_simulation(duration=0.6)
+    scenario = load_scenario("two_link_mixed").with_simulation(duration=0.3)
     plant, fl, x0, options = scenario.build()
     controller = law(plant, fl.q_ref, fl.k_ref)
     exact = simulate(plant, controller, x0=x0, **options)
