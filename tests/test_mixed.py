@@ -331,6 +331,15 @@ def test_perturbed_mixed_plant_scales_each_group():
     np.testing.assert_allclose(other.stiffness.map_scale, [1.1, 1.2])
     k = plant.params.stiffness_nominal[1]
     np.testing.assert_allclose(const.stiffness_range[0], k * 1.2 * (1 - 1e-9))
+    # the nominal law drives the perturbed plant (same structure), not a reordered one
+    q_ref, k_ref = references(plant)
+    law = StaticFeedbackLinearization(plant, q_ref, k_ref)
+    x0 = initial_state(plant, q_ref, k_ref)
+    nominal = perturbed_plant(plant, motor_inertia=[0.9, 0.8])
+    assert simulate(nominal, law, 0.01, x0).meta["backend"] == "python"
+    swapped = mixed_plant("two_link_planar", ["constant", "exponential"])
+    with pytest.raises(ParameterError, match="stiffness model"):
+        simulate(swapped, law, 0.01, initial_state(swapped, *references(swapped)))
 
 
 # ------------------------------------------------------------------ scenario form
