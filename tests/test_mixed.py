@@ -280,6 +280,7 @@ def test_compiled_backend_refuses_a_mixed_arm_and_auto_falls_back():
 
 # ------------------------------------------------------------------ refusals
 def test_static_fl_refuses_direct_joints_naming_them():
+    """Static FL on an arm with a direct joint: refused, naming each joint's family."""
     plant = mixed_plant("two_link_planar", ["direct", "exponential"])
     q_ref, k_ref = references(plant)
     with pytest.raises(IncompatibleControllerError,
@@ -289,6 +290,7 @@ def test_static_fl_refuses_direct_joints_naming_them():
 
 
 def test_dynamic_fl_refuses_an_arm_without_direct_joints():
+    """Dynamic FL needs a direct joint to extend: refused, pointing at static FL."""
     plant = mixed_plant("two_link_planar", ["exponential", "constant"])
     q_ref, k_ref = references(plant)
     with pytest.raises(IncompatibleControllerError, match="StaticFeedbackLinearization"):
@@ -296,6 +298,7 @@ def test_dynamic_fl_refuses_an_arm_without_direct_joints():
 
 
 def test_sampled_data_design_refuses_a_mixed_arm():
+    """The sampled-data designs do not take mixed arms yet, and say so."""
     plant = mixed_plant("two_link_planar", ["direct", "exponential"])
     q_ref, k_ref = references(plant)
     with pytest.raises(IncompatibleControllerError, match="mixed arm"):
@@ -303,6 +306,7 @@ def test_sampled_data_design_refuses_a_mixed_arm():
 
 
 def test_composite_construction_errors():
+    """Groups must cover every joint once, hold one family each, fit their parameters."""
     d = DirectStiffness()
     with pytest.raises(ParameterError, match="missing"):
         PerJointStiffness([(0, d), (2, d)])
@@ -315,6 +319,7 @@ def test_composite_construction_errors():
 
 
 def test_slot_error_names_the_joint_of_the_arm():
+    """An unreachable (φ, σ) in a group reports the joint's index in the arm, not the group's."""
     plant = mixed_plant("two_link_planar", ["constant", "exponential"])
     with pytest.raises(StiffnessRangeError) as info:
         plant.stiffness.solve_slots(np.zeros(2), np.array([0.0, 100.0]),  # σ < c|φ|
@@ -394,6 +399,7 @@ def test_default_model_and_index_keys(tmp_path):
      "stiffness.joints.0", "joint 'joint1' has two tables"),
 ])
 def test_build_errors_name_the_joint(tmp_path, stiffness, key, message):
+    """Unknown, doubly listed or uncovered joints: errors at their table, listing the joints."""
     with pytest.raises(ScenarioError, match=message) as info:
         load_scenario(write(tmp_path, stiffness)).build()
     assert info.value.key == key
@@ -411,6 +417,7 @@ def test_build_errors_name_the_joint(tmp_path, stiffness, key, message):
      "stiffness", "give its 'model'"),
 ])
 def test_load_errors_name_the_joint_table(tmp_path, stiffness, key, message):
+    """Errors inside a joint's table (or the default's) name that table's key."""
     with pytest.raises(ScenarioError, match=message) as info:
         load_scenario(write(tmp_path, stiffness))
     assert info.value.key == key

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from vsc._validation import check_plant
 from vsc.control.feedback_linearization import FeedbackLinearizationController
 
@@ -41,7 +43,8 @@ class StaticFeedbackLinearization(FeedbackLinearizationController):
 
     linearization = "static"
 
-    def _has_stiffness_output(self):
+    def _has_stiffness_output(self) -> bool | np.ndarray:
+        """False without a stiffness input, else per joint (a mixed arm) or True."""
         if not self.plant.stiffness.has_stiffness_input:
             return False
         return super()._has_stiffness_output()
