@@ -390,10 +390,12 @@ def identify(results: Any, parameters: Any = None, plant: Any = None, signals: s
     columns, reference = problem.columns, problem.reference
     # poorly determined: a standard error above 10 % of the estimate, or of the nominal
     # size (the last link's mass for a payload, whose nominal value is 0)
+    def reference_size(group: str, j: int) -> float:
+        return abs(reference[group][j]) / (c[j] if group.startswith("motor") else 1.0)
+
     poor = [p.name for i, p in enumerate(out.parameters) if p.excited and not (
         p.std_error <= POOR_EXCITATION * max(abs(p.value), abs(p.nominal),
-                                             abs(reference[columns[i][0]][columns[i][1]])
-                                             / (c if columns[i][0].startswith("motor") else 1.0)))]
+                                             reference_size(*columns[i])))]
     _warn_excitation(out, poor)
     return out
 
@@ -405,7 +407,7 @@ class _Problem:
     Attributes:
         sig: The run's signals.
         stiffness: The plant's stiffness model.
-        c: Its inertia factor.
+        c: Its inertia factor per joint ``(n,)``.
         order: m of the Hermite rule.
         a, b: Each window's first and last sample index.
         links: Number of links.
@@ -425,7 +427,7 @@ class _Problem:
 
     sig: Signals
     stiffness: Any
-    c: float
+    c: np.ndarray
     order: int
     a: np.ndarray
     b: np.ndarray
@@ -457,7 +459,7 @@ class _Problem:
             raise IdentificationError(where, f"it lasts {sig.t[-1] - sig.t[0]:g} s: fewer "
                                       f"than two windows of {window:g} s")
         model, stiffness, params = plant.model, plant.stiffness, plant.params
-        c = float(stiffness.inertia_factor)
+        c = stiffness.inertia_factors(n)  # per joint (a mixed arm)
         nominal = {"link_mass": np.ones(n),
                    "link_damping": np.asarray(params.link_damping, float),
                    "motor_inertia": c * np.asarray(params.motor_inertia, float),
@@ -577,7 +579,7 @@ class _Problem:
         x, c, names_j = solution["x"], self.c, tuple(plant.joint_names)
         estimates = []
         for i, (group, j) in enumerate(self.columns):
-            scale = c if group in ("motor_inertia", "motor_damping") else 1.0
+            scale = c[j] if group in ("motor_inertia", "motor_damping") else 1.0
             excited = bool(solution["excited"][i])
             estimates.append(ParameterEstimate(
                 group=group, joint=j, name=f"{group}[{names_j[j]}]",
