@@ -32,6 +32,7 @@ from vsc.exceptions import (
     StiffnessRangeError,
 )
 from vsc.stiffness.base import StiffnessModel
+from vsc.stiffness.kernels import joint_beta_gamma, joint_fg
 
 __all__ = ["PERTURBATION_KEYS", "State", "VsaParameters", "VariableStiffnessArm",
            "check_compatible_models", "describe_model", "perturbed_plant"]
@@ -86,6 +87,75 @@ def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
         ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
     for i in range(n):
         dx[n + i] = ddq[i]
+
+
+@njit(cache=True, error_model="numpy")
+def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
+    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given).
+
+    ``model`` is a :class:`vsc.simulation._nb_control.ModelArrays` (the compiled loop's
+    plant, or a controller's own model: :mod:`vsc.control._observer_kernels` integrates
+    it): its stiffness kernels give φ, β, γ per joint, :func:`nb_plant_field` the field.
+    """
+    cm, sp, cB, cDm, Dl = model
+    n = cB.shape[0]
+    pbg = np.empty((3, n))
+    for i in range(n):
+        th = x[2 * n + i]
+        s = x[4 * n + i]
+        delta = x[i] - th
+        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+        pbg[0, i] = f0 * g0
+        b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
+        pbg[1, i] = b
+        pbg[2, i] = gm
+    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_rk4_held(model, x, u, h, steps, out):  # pragma: no cover - compiled
+    """``steps`` classical RK4 steps of size h [s] of :func:`nb_plant` under the held u.
+
+    The stages are the compiled sampled loop's (k1 at x, k2, k3 at the half step, k4 at
+    the full one; the field is autonomous under a held input). ``out`` ``(6n,)`` may be
+    ``x`` itself.
+
+    Returns:
+        Whether every stage and step stayed finite (else ``out`` holds the last finite
+        state).
+    """
+    n6 = x.shape[0]
+    y = x.copy()
+    k1 = np.empty(n6)
+    k2 = np.empty(n6)
+    k3 = np.empty(n6)
+    k4 = np.empty(n6)
+    yt = np.empty(n6)
+    empty = np.empty(0)
+    half = 0.5 * h
+    sixth = h / 6.0
+    finite = True
+    for _ in range(steps):
+        nb_plant(model, y, u, False, empty, k1)
+        for e in range(n6):
+            yt[e] = y[e] + half * k1[e]
+        nb_plant(model, yt, u, False, empty, k2)
+        for e in range(n6):
+            yt[e] = y[e] + half * k2[e]
+        nb_plant(model, yt, u, False, empty, k3)
+        for e in range(n6):
+            yt[e] = y[e] + h * k3[e]
+        nb_plant(model, yt, u, False, empty, k4)
+        for e in range(n6):
+            yt[e] = y[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
+        for e in range(n6):
+            if not np.isfinite(yt[e]):
+                finite = False
+        if not finite:
+            break
+        y[:] = yt
+    out[:] = y
+    return finite
 
 
 def _row(value: Any, n: int) -> np.ndarray:

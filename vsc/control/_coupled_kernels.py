@@ -26,10 +26,17 @@ import numpy as np
 from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+from vsc.control._observer_kernels import (
+    EstimatorLaw,
+    estimator_state_size,
+    nb_estimate,
+    nb_predict,
+    nb_record,
+)
 from vsc.control._sampled_data_kernels import nb_stiffness_loop
 
 __all__ = ["CoupledSampledDataLaw", "GainSchedule", "GRID_TOLERANCE", "nb_coupled_law",
-           "nb_scheduled_gains"]
+           "nb_estimated_law", "nb_scheduled_gains"]
 
 #: A time within this fraction of a grid step of a grid point reads that point's design
 #: alone (no interpolation with the next one).
@@ -81,7 +88,10 @@ class CoupledSampledDataLaw(NamedTuple):
         design: ``(3,)``: the period T [s] and the stiffness loop's two δ-coefficients
             (:func:`vsc.control._sampled_data_kernels.nb_ackermann`).
         torque_max: The anti-windup's torque limits ``(n,)`` [N m] (inf: unlimited).
-        schedule: The :class:`GainSchedule` of the run's span.
+        schedule: The :class:`GainSchedule` of the run's span (with a delay d, to
+            t_final + dT: the law acts d periods after the sample).
+        estimator: The :class:`~vsc.control._observer_kernels.EstimatorLaw` (its
+            ``active`` False: the law reads the measurement as it is).
     """
 
     k_low: np.ndarray
@@ -89,11 +99,26 @@ class CoupledSampledDataLaw(NamedTuple):
     design: np.ndarray
     torque_max: np.ndarray
     schedule: GainSchedule
+    estimator: EstimatorLaw
 
     @property
     def lookahead(self) -> float:
         """The period T [s]: the law reads the references at t + T and t + 2T."""
         return float(self.design[0])
+
+    @property
+    def lookahead_steps(self) -> int:
+        """Rows ahead the law reads, at t + iT, i = 1 … d + 2 (d the estimator's delay)."""
+        return 2 + (int(self.estimator.delay) if self.estimator.active else 0)
+
+    @property
+    def state_size(self) -> int:
+        """Entries of the controller's state in the loop: the integrators ``(n,)``, then
+        the estimator's flat state (:mod:`vsc.control._observer_kernels`) if active."""
+        n = self.torque_max.shape[0]
+        if not self.estimator.active:
+            return n
+        return n + estimator_state_size(n, self.estimator.delay)
 
 
 @njit(cache=True, error_model="numpy")
@@ -194,4 +219,59 @@ def nb_coupled_law(law, sp, t, x, qd0, qd1, ff0, ff1, ff2, integral,
         if abs(u[i]) <= law.torque_max[i]:
             integral[i] += T * e[i]
     nb_stiffness_loop(sp, T, law.design[1:3], x, qd0, qd1, ff0, ff1, ff2, u)
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def nb_estimated_law(law, model, t, t_law, measured, qd0, qd1, ff0, ff1, ff2, integral,
+                     state, u):  # pragma: no cover - compiled
+    """The input of a sample with the estimator: estimate, predict, the law, record.
+
+    The steps of :mod:`vsc.control.observer` around :func:`nb_coupled_law`, each a kernel
+    of :mod:`vsc.control._observer_kernels`: x̂_j (:func:`~vsc.control._observer_kernels.
+    nb_estimate`), z carried over the inputs already sent (``nb_predict``), the law at
+    (t_law, z), then the next prior and the delay line (``nb_record``).
+
+    Args:
+        law: The :class:`CoupledSampledDataLaw` (its ``estimator`` active).
+        model: The controller's :class:`~vsc.simulation._nb_control.ModelArrays`.
+        t: The sample time t_j [s] (where the observer gain is read).
+        t_law: The law's instant [s]: t_j + dT once started (the flag of ``state``),
+            t_j at the first sample.
+        measured: The measured state ``(6n,)`` (rates NaN when observing).
+        qd0: q_d and derivatives 0..4 at t_law ``(5, n)``.
+        qd1: The same at t_law + T.
+        ff0: The Sec. III feedforward rows at t_law ``(6, n)`` (θ_d, θ̇_d, s_d, ṡ_d, τ_d,
+            u_k,d; with ``qd0`` the first sample's nominal state, read when t_law = t_j).
+        ff1: The same at t_law + T.
+        ff2: The same at t_law + 2T.
+        integral: The law's integrators ``(n,)`` [rad s] (advanced).
+        state: The estimator's flat state (updated).
+        u: Output ``(2n,)``: the input computed for [t_law, t_law + T) (NaN where the
+            model's integration left the finite numbers).
+
+    Returns:
+        False if a schedule does not cover t (observer) or t_law (law); then ``u``,
+        ``integral`` and ``state`` are unchanged.
+    """
+    n = qd0.shape[1]
+    n6 = 6 * n
+    nominal = np.empty(n6)
+    for i in range(n):
+        nominal[i] = qd0[0, i]
+        nominal[n + i] = qd0[1, i]
+        nominal[2 * n + i] = ff0[0, i]
+        nominal[3 * n + i] = ff0[1, i]
+        nominal[4 * n + i] = ff0[2, i]
+        nominal[5 * n + i] = ff0[3, i]
+    est = law.estimator
+    x_hat = np.empty(n6)
+    if not nb_estimate(est, t, measured, nominal, state, x_hat):
+        return False
+    z = np.empty(n6)
+    nb_predict(est, model, x_hat, state, z)
+    if not nb_coupled_law(law, model.stiffness, t_law, z, qd0, qd1, ff0, ff1, ff2, integral,
+                          u):
+        return False
+    nb_record(est, model, x_hat, u, state)
     return True

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from vsc.control._coupled_kernels import CoupledSampledDataLaw, GainSchedule
+from vsc.control._observer_kernels import EstimatorLaw, ObserverSchedule
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
@@ -175,7 +176,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self._feedforwards: dict[float, tuple] = {}
         self._t0 = 0.0
         self._t_final: float | None = None
+        self._span_end: float | None = None  # the law's last instant: t_final + dT
         self._run_schedule: GainSchedule | None = None  # the designs of the run's span
+        self._run_observers: ObserverSchedule | None = None  # the observer gains there
         from vsc.stiffness.kernels import stiffness_table
 
         # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
@@ -195,14 +198,6 @@ class CoupledSampledDataController(IntegratorState, Controller):
     #: It estimates what it does not measure (``[sensing] velocity = "none"`` is allowed).
     observes_velocities = True
 
-    @property
-    def backend_note(self) -> str | None:
-        """Why ``backend="auto"`` runs the Python loop (recorded in meta), or None."""
-        if self.estimator is None:
-            return None
-        return ("the observer and the delay predictor of CoupledSampledDataController run in "
-                "Python: backend 'auto' ran the Python loop")
-
     def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
                     t_final: float | None = None, sensing: Any = None,
                     u_max: Any = None) -> None:
@@ -213,7 +208,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
             control_period: Its control period [s] (must be the design period).
             t0: Its start time [s] (the schedule's grid starts there).
             t_final: Its end [s]: :meth:`compiled_law` designs the schedule over
-                [t0, t_final] (None: over the grid point at t0 only).
+                [t0, t_final + dT] (the law's last instant with a delay d; the observer
+                gains over [t0, t_final]; None: over the grid point at t0 only).
             sensing: The run's :class:`vsc.simulation.sensing.SensingSettings` (None:
                 the true state, undelayed): its ``velocity`` and ``delay`` choose the
                 estimator.
@@ -232,9 +228,12 @@ class CoupledSampledDataController(IntegratorState, Controller):
             self._designs.clear()
             self._observers.clear()
             self._run_schedule = None
+            self._run_observers = None
         self._t_final = None if t_final is None else float(t_final)
         observe = sensing is not None and sensing.velocity == "none"
         delay = 0 if sensing is None else int(sensing.delay)
+        self._span_end = (None if t_final is None
+                          else float(t_final) + delay * self.control_period)
         self.estimator = None
         if observe or delay:
             if u_max is None:
@@ -246,7 +245,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 substeps = default_time_step(self.plant, self._feedforward(t0)[0],
                                              self.control_period)[1]
             self.estimator = StateEstimator(self.plant, self.control_period, delay, observe,
-                                            self.observer_gain, substeps,
+                                            self._observer_schedule_at, substeps,
                                             np.broadcast_to(np.asarray(u_max, float),
                                                             (2 * self.n,)))
         self.reset()
@@ -351,8 +350,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
                 and last < schedule.first + schedule.gains.shape[0])
 
     def _run_span_schedule(self) -> GainSchedule:
-        """The schedule of the prepared run's span [t0, t_final] (designed once)."""
-        t_end = self._t0 if self._t_final is None else self._t_final
+        """The schedule of the prepared run's span [t0, t_final + dT] (designed once)."""
+        t_end = self._t0 if self._span_end is None else self._span_end
         first, _ = GainSchedule.grid_position(self._t0, self.schedule_step, self._t0)
         last, a = GainSchedule.grid_position(self._t0, self.schedule_step, t_end)
         if not self._covers(self._run_schedule, first, last + (1 if a > 0.0 else 0)):
@@ -365,7 +364,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
         last = i + (1 if a > 0.0 else 0)
         if self._covers(self._run_schedule, i, last):
             return self._run_schedule
-        if self._t_final is not None and self._t0 <= t <= self._t_final:
+        if self._span_end is not None and self._t0 <= t <= self._span_end:
             return self._run_span_schedule()
         return self.gain_schedule(t, t)
 
@@ -382,20 +381,38 @@ class CoupledSampledDataController(IntegratorState, Controller):
         return K, offset
 
     def compiled_law(self) -> CoupledSampledDataLaw:
-        """The law's constants for the compiled loop, with the schedule of the run's span.
+        """The law's constants for the compiled loop, with the schedules of the run's span.
 
         The span is [t0, t_final] of the last :meth:`prepare_run` (the grid point at t0
-        alone without ``t_final``); its designs are computed here once (kept for the run
-        and reused by ``__call__``).
+        alone without ``t_final``; the law's to t_final + dT with a delay d); its designs
+        (and with ``velocity = "none"`` the observer's) are computed here once (kept for
+        the run and reused by ``__call__``). With an estimator the bundle carries its
+        constants (:class:`~vsc.control._observer_kernels.EstimatorLaw`) and the loop
+        runs it (:func:`~vsc.control._coupled_kernels.nb_estimated_law`).
         """
-        return self._law(self._run_span_schedule())
+        estimator = self.estimator
+        if estimator is None:
+            constants = self._no_estimator()
+        else:
+            constants = estimator.constants(self._run_observer_schedule()
+                                            if estimator.observe else None)
+        return self._law(self._run_span_schedule(), constants)
 
-    def _law(self, schedule: GainSchedule) -> CoupledSampledDataLaw:
-        """The law's constants with the given schedule."""
+    def _no_estimator(self) -> EstimatorLaw:
+        """The inactive estimator constants (the law reads the measurement as it is)."""
+        n = self.n
+        return EstimatorLaw(False, False, 0, 1, self.control_period, np.zeros(2 * n),
+                            ObserverSchedule(self._t0, self.schedule_step, 0,
+                                             np.zeros((0, 6 * n, 3 * n))))
+
+    def _law(self, schedule: GainSchedule,
+             estimator: EstimatorLaw | None = None) -> CoupledSampledDataLaw:
+        """The law's constants with the given schedule (and estimator: None, inactive)."""
         return CoupledSampledDataLaw(
             *self._stiffness_range,
             law_array([self.control_period, *self._stiffness_coeffs], (3,)),
-            law_array(self.torque_max, (self.n,)), schedule)
+            law_array(self.torque_max, (self.n,)), schedule,
+            self._no_estimator() if estimator is None else estimator)
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Designed discrete poles at t [s]: all, and the stiffness loop's ``(2n,)``.
@@ -422,14 +439,51 @@ class CoupledSampledDataController(IntegratorState, Controller):
     def observer_gain(self, t: float) -> np.ndarray:
         """L ``(6n, 3n)`` at t [s], interpolated linearly between the grid's designs.
 
-        The grid interval is the law's (:meth:`GainSchedule.grid_position`).
+        The grid interval is the law's (:meth:`GainSchedule.grid_position`); the
+        interpolation is the estimator's kernel
+        (:func:`vsc.control._observer_kernels.nb_observer_gain`).
         """
+        from vsc.control._observer_kernels import nb_observer_gain
+
+        L = np.empty((6 * self.n, 3 * self.n))
+        nb_observer_gain(self._observer_schedule_at(float(t)), float(t), L)
+        return L
+
+    def observer_schedule(self, t_start: float, t_end: float) -> ObserverSchedule:
+        """The observer gains an estimate anywhere in [t_start, t_end] [s] reads.
+
+        On the law's grid (:meth:`gain_schedule`), from the point at or before t_start to
+        the one at or after t_end.
+        """
+        step = self.schedule_step
+        first, _ = GainSchedule.grid_position(self._t0, step, t_start)
+        last, a = GainSchedule.grid_position(self._t0, step, max(t_end, t_start))
+        last += 1 if a > 0.0 else 0
+        n = self.n
+        gains = np.empty((last - first + 1, 6 * n, 3 * n))
+        for j in range(last - first + 1):
+            gains[j] = self._grid_point(self._observers, first + j,
+                                        self.observer_design).gain
+        return ObserverSchedule(self._t0, step, int(first), gains)
+
+    def _run_observer_schedule(self) -> ObserverSchedule:
+        """The observer gains of the prepared run's span [t0, t_final] (designed once)."""
+        t_end = self._t0 if self._t_final is None else self._t_final
+        first, _ = GainSchedule.grid_position(self._t0, self.schedule_step, self._t0)
+        last, a = GainSchedule.grid_position(self._t0, self.schedule_step, t_end)
+        if not self._covers(self._run_observers, first, last + (1 if a > 0.0 else 0)):
+            self._run_observers = self.observer_schedule(self._t0, t_end)
+        return self._run_observers
+
+    def _observer_schedule_at(self, t: float) -> ObserverSchedule:
+        """Observer gains covering t [s]: the run's if t is in its span, else designed."""
         i, a = GainSchedule.grid_position(self._t0, self.schedule_step, t)
-        lo = self._grid_point(self._observers, i, self.observer_design).gain
-        if a == 0.0:
-            return lo
-        return (1.0 - a) * lo + a * self._grid_point(self._observers, i + 1,
-                                                     self.observer_design).gain
+        last = i + (1 if a > 0.0 else 0)
+        if self._covers(self._run_observers, i, last):
+            return self._run_observers
+        if self._t_final is not None and self._t0 <= t <= self._t_final:
+            return self._run_observer_schedule()
+        return self.observer_schedule(t, t)
 
     # ------------------------------------------------------------------ law
     def _feedforward(self, t: float, cache: bool = True) -> np.ndarray:
@@ -485,14 +539,17 @@ class CoupledSampledDataController(IntegratorState, Controller):
             x = self.checked_state(t, x)
         t_law = float(t) + (estimator.delay * self.control_period if estimator.started
                             else 0.0)
-        x_hat = estimator.estimate(t, x, self._feedforward(t)[0])
-        u = self._evaluate(t_law, estimator.predict(t, x_hat))
-        estimator.record(t, x_hat, u)
-        return u
+        return self._evaluate(t_law, np.ascontiguousarray(x, dtype=float), t_sample=float(t))
 
-    def _evaluate(self, t: float, x: np.ndarray) -> np.ndarray:
-        """The law's kernel at the sample (t [s], x ``(6n,)`` checked): u ``(2n,)``."""
-        from vsc.control._coupled_kernels import nb_coupled_law
+    def _evaluate(self, t: float, x: np.ndarray, t_sample: float | None = None) -> np.ndarray:
+        """The law's kernel at (t [s], x ``(6n,)`` checked): u ``(2n,)``.
+
+        With ``t_sample`` (the sample time t_j; t is then the law's instant t_j + dT) the
+        kernel with the estimator (:func:`vsc.control._coupled_kernels.nb_estimated_law`)
+        on the measurement x, else the law alone
+        (:func:`vsc.control._coupled_kernels.nb_coupled_law`).
+        """
+        from vsc.control._coupled_kernels import nb_coupled_law, nb_estimated_law
 
         T = self.control_period
         _, ff0, qd0 = self._feedforward(t)
@@ -500,8 +557,17 @@ class CoupledSampledDataController(IntegratorState, Controller):
         _, ff2, _ = self._feedforward(t + 2 * T)
         schedule = self._schedule_at(float(t))
         u = np.empty(2 * self.n)
-        if not nb_coupled_law(self._law(schedule), self._stiffness_params, float(t), x, qd0,
-                              qd1, ff0, ff1, ff2, self.integral, u):  # (not reached)
+        estimator = self.estimator
+        if t_sample is None or estimator is None:
+            ok = nb_coupled_law(self._law(schedule), self._stiffness_params, float(t), x,
+                                qd0, qd1, ff0, ff1, ff2, self.integral, u)
+        else:
+            constants = estimator.constants(self._observer_schedule_at(t_sample)
+                                            if estimator.observe else None)
+            ok = nb_estimated_law(self._law(schedule, constants), estimator.model, t_sample,
+                                  float(t), x, qd0, qd1, ff0, ff1, ff2, self.integral,
+                                  estimator.buffer, u)
+        if not ok:  # (not reached: the schedules are designed for t)
             raise ParameterError("t", t, f"a time in the gain schedule {schedule.span} s")
         return u
 

@@ -54,7 +54,16 @@ from typing import Any, NamedTuple
 import numpy as np
 import scipy.linalg
 
-from vsc.exceptions import GainError
+from vsc.control._observer_kernels import (
+    EstimatorLaw,
+    ObserverSchedule,
+    estimator_state_size,
+    nb_estimate,
+    nb_predict,
+    nb_record,
+)
+from vsc.exceptions import GainError, ParameterError
+from vsc.model import nb_rk4_held
 
 __all__ = ["ObserverDesign", "StateEstimator", "design_observer", "measured_positions",
            "model_jacobian"]
@@ -153,48 +162,77 @@ def _expm_balanced(G: np.ndarray) -> np.ndarray:
 class StateEstimator:
     """The runtime of the module doc's steps 1–3 for one controller and one run.
 
-    Its state (:attr:`state`, for the analysis) is the prior x̂⁻_j ``(6n,)`` and the d
-    inputs already sent ``(d, 2n)``.
+    Each step is a numba kernel of :mod:`vsc.control._observer_kernels` (the compiled
+    loop runs the same ones), on the controller's model as compiled arrays
+    (:func:`vsc.simulation.compiled.model_arrays`). Its state (:attr:`state`, for the
+    analysis) is the prior x̂⁻_j ``(6n,)`` and the d inputs already sent ``(d, 2n)``;
+    the kernels' flat array (:attr:`buffer`) holds them and the flag of the first sample.
 
     Args:
-        plant: The controller's model (its ``derivative`` is F's vector field).
+        plant: The controller's model (a ``VariableStiffnessArm`` with compiled forms:
+            F is its vector field, :func:`vsc.model.nb_plant`).
         period: Hold interval T [s].
         delay: d, whole periods between a measurement and the input it gives.
         observe: Whether the velocities must be estimated (``velocity = "none"``).
-        gain: ``gain(t) -> L (6n, 3n)``: the scheduled observer gain at t [s] (read only
-            if ``observe``).
+        schedule: ``schedule(t) -> ObserverSchedule``: observer gains on the law's grid
+            covering t [s] (read only if ``observe``).
         substeps: RK4 steps of F per interval.
         u_max: The actuator's limits ``(2n,)`` (inf: none): the inputs the model is
             carried over are the computed ones clipped to them, as the actuator does.
     """
 
-    def __init__(self, plant: Any, period: float, delay: int, observe: bool, gain: Any,
+    def __init__(self, plant: Any, period: float, delay: int, observe: bool, schedule: Any,
                  substeps: int, u_max: np.ndarray):
+        from vsc.simulation.compiled import model_arrays  # local: simulation imports control
+
         self.plant = plant
         self.n = plant.n
         self.period = float(period)
         self.delay = int(delay)
         self.observe = bool(observe)
-        self.gain = gain
+        self.schedule = schedule
         self.substeps = int(substeps)
-        self.u_max = np.asarray(u_max, dtype=float)
+        self.u_max = np.ascontiguousarray(np.broadcast_to(np.asarray(u_max, dtype=float),
+                                                          (2 * self.n,)))
+        self.model = model_arrays(plant)
         self._positions = measured_positions(self.n)
-        self.prior = np.zeros(6 * self.n)
-        self.sent = np.zeros((self.delay, 2 * self.n))
-        self.started = False
+        self.buffer = np.zeros(estimator_state_size(self.n, self.delay))
+        n6 = 6 * self.n
+        self._no_gains = ObserverSchedule(0.0, 1.0, 0, np.zeros((0, n6, 3 * self.n)))
+
+    def constants(self, schedule: ObserverSchedule | None = None) -> EstimatorLaw:
+        """The kernels' :class:`EstimatorLaw` with the given observer schedule (None: none)."""
+        return EstimatorLaw(True, self.observe, self.delay, self.substeps, self.period,
+                            self.u_max, self._no_gains if schedule is None else schedule)
+
+    def _constants_at(self, t: float) -> EstimatorLaw:
+        return self.constants(self.schedule(float(t)) if self.observe else None)
 
     # ------------------------------------------------------------------ state
     @property
+    def prior(self) -> np.ndarray:
+        """x̂⁻ of the next sample ``(6n,)`` (a view of :attr:`buffer`)."""
+        return self.buffer[:6 * self.n]
+
+    @property
+    def sent(self) -> np.ndarray:
+        """The inputs already sent, oldest first ``(d, 2n)`` (a view of :attr:`buffer`)."""
+        return self.buffer[6 * self.n:-1].reshape(self.delay, 2 * self.n)
+
+    @property
+    def started(self) -> bool:
+        """Whether the first sample has been taken (the estimate runs from the prior)."""
+        return bool(self.buffer[-1] != 0.0)
+
+    @property
     def state(self) -> np.ndarray:
         """``[x̂⁻ (6n), sent inputs (d·2n)]`` (a copy)."""
-        return np.concatenate([self.prior, self.sent.ravel()])
+        return self.buffer[:-1].copy()
 
     @state.setter
     def state(self, value: np.ndarray) -> None:
-        value = np.asarray(value, dtype=float).ravel()
-        self.prior[:] = value[:6 * self.n]
-        self.sent[:] = value[6 * self.n:].reshape(self.sent.shape)
-        self.started = True
+        self.buffer[:-1] = np.asarray(value, dtype=float).ravel()
+        self.buffer[-1] = 1.0
 
     def equilibrium_state(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state at which the estimator sits on (x, u): prior x, every sent input u."""
@@ -203,17 +241,21 @@ class StateEstimator:
 
     def reset(self) -> None:
         """Forget the run: the next sample starts the estimate from its measurement."""
-        self.started = False
-        self.sent[:] = 0.0
+        self.buffer[:] = 0.0
 
     # ------------------------------------------------------------------ steps
     def advance(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """F: the model carried from (t [s], x) over one interval under the held u."""
-        from vsc._rk4 import rk4_advance  # the simulation's RK4
+        """F: the model carried from (t [s], x) over one interval under the held u.
 
-        derivative = self.plant.derivative
-        return rk4_advance(lambda s, y: derivative(s, y, u), float(t), x,
-                           self.period / self.substeps, self.substeps)
+        The kernels' RK4 (:func:`vsc.model.nb_rk4_held`); NaN if it left the finite
+        numbers.
+        """
+        out = np.empty(6 * self.n)
+        if not nb_rk4_held(self.model, np.ascontiguousarray(x, dtype=float),
+                           np.ascontiguousarray(u, dtype=float), self.period / self.substeps,
+                           self.substeps, out):
+            out[:] = np.nan
+        return out
 
     def estimate(self, t: float, measured: np.ndarray, nominal: np.ndarray) -> np.ndarray:
         """x̂_j at the sample t_j [s] from the measured state (velocities read unless observing).
@@ -224,21 +266,24 @@ class StateEstimator:
                 q, θ, s are read; the rest may be NaN).
             nominal: The reference state x_d(t_j) ``(6n,)``: the first sample's rates
                 when observing (the measurement has none).
+
+        Raises:
+            ParameterError: If the observer's schedule does not cover t.
         """
-        y = measured[self._positions]
-        if not self.observe:
-            return np.array(measured, dtype=float)
-        if not self.started:
-            x = np.array(nominal, dtype=float)
-            x[self._positions] = y
-            return x
-        return self.prior + self.gain(t) @ (y - self.prior[self._positions])
+        out = np.empty(6 * self.n)
+        constants = self._constants_at(t)
+        if not nb_estimate(constants, float(t), np.ascontiguousarray(measured, dtype=float),
+                           np.ascontiguousarray(nominal, dtype=float), self.buffer, out):
+            raise ParameterError("t", t, "a time in the observer's gain schedule "
+                                 f"{constants.schedule.span} s")
+        return out
 
     def predict(self, t: float, x: np.ndarray) -> np.ndarray:
         """z: x̂_j (at t_j [s]) carried over the d inputs already sent (step 3)."""
-        for i in range(self.delay if self.started else 0):
-            x = self.advance(t + i * self.period, x, self.sent[i])
-        return x
+        out = np.empty(6 * self.n)
+        nb_predict(self.constants(), self.model, np.ascontiguousarray(x, dtype=float),
+                   self.buffer, out)
+        return out
 
     def record(self, t: float, x: np.ndarray, u: np.ndarray) -> None:
         """After the law: the prior of the next sample and the inputs sent (steps 1, 3).
@@ -248,12 +293,5 @@ class StateEstimator:
             x: The estimate x̂_j ``(6n,)``.
             u: The input just computed ``(2n,)`` (clipped here as the actuator clips it).
         """
-        u = np.clip(u, -self.u_max, self.u_max)
-        if not self.started:  # the first input acts at once and over the first d periods
-            self.sent[:] = u
-            self.started = True
-        applied = self.sent[0].copy() if self.delay else u
-        if self.delay:
-            self.sent[:-1] = self.sent[1:]
-            self.sent[-1] = u
-        self.prior = self.advance(t, x, applied)
+        nb_record(self.constants(), self.model, np.ascontiguousarray(x, dtype=float),
+                  np.ascontiguousarray(u, dtype=float), self.buffer)

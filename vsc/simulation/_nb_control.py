@@ -38,7 +38,11 @@ from numba import njit
 from numba.extending import overload
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
-from vsc.control._coupled_kernels import CoupledSampledDataLaw, nb_coupled_law
+from vsc.control._coupled_kernels import (
+    CoupledSampledDataLaw,
+    nb_coupled_law,
+    nb_estimated_law,
+)
 from vsc.control._sampled_data_kernels import nb_sampled_data_law
 from vsc.control.baseline import MotorPDLaw, nb_motor_pd
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
@@ -53,7 +57,7 @@ from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
 from vsc.control.linearization import nb_fl_solve, nb_fl_terms
 from vsc.control.outer_loop import nb_outer_loop
 from vsc.control.sampled_data import SampledDataLaw
-from vsc.model import nb_plant_field
+from vsc.model import nb_plant  # noqa: F401 - the plant's field (re-exported here)
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     has_stiffness_input,
@@ -346,24 +350,30 @@ def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd
 
 
 @njit(cache=True, error_model="numpy")
-def nb_coupled_sampled_data_control(model, law, t, x, qd, kd, qd_next, kd_next, integral, u,
+def nb_coupled_sampled_data_control(model, law, t, x, qd, kd, qd_next, kd_next, cstate, u,
                                     err_x, info, bad):
     """The held input of :class:`vsc.control.CoupledSampledDataController` at t_j = t.
 
-    The feedforwards of :func:`nb_sampled_feedforwards`, then
-    :func:`vsc.control._coupled_kernels.nb_coupled_law` (gain schedule read at t,
-    integrators advanced in place).
+    The feedforwards of :func:`nb_sampled_feedforwards` at the law's instant t_law, then
+    :func:`vsc.control._coupled_kernels.nb_coupled_law` (gain schedule read at t_law,
+    integrators advanced in place). With the law's estimator active
+    (:class:`~vsc.control._observer_kernels.EstimatorLaw`: ``velocity = "none"`` or a
+    delay d) the law runs inside :func:`vsc.control._coupled_kernels.nb_estimated_law`
+    (observer, delay predictor) on the estimator's state, the tail of ``cstate``, and
+    once started t_law = t + dT (the rows there are ``qd_next[d − 1]``, …).
 
     Args:
         model: The controller's :class:`ModelArrays`.
         law: Its :class:`~vsc.control._coupled_kernels.CoupledSampledDataLaw`.
         t: The sample time [s].
-        x: The state the law acts on ``(6n,)``.
+        x: The measured state ``(6n,)`` (rates NaN when observing).
         qd: q_d and derivatives 0..4 at t ``(5, n)``.
         kd: σ_d and derivatives 0..2 at t ``(3, n)``.
-        qd_next: The same at t + T and t + 2T ``(2, 5, n)``.
-        kd_next: The same ``(2, 3, n)``.
-        integral: The integrator states ``(n,)`` (advanced in place).
+        qd_next: The same at t + iT, i = 1 … d + 2 ``(d + 2, 5, n)`` (the law's
+            ``lookahead_steps``; i = 1, 2 without a delay).
+        kd_next: The same ``(d + 2, 3, n)``.
+        cstate: The controller's state (``law.state_size``): the integrators ``(n,)``,
+            then the estimator's (advanced in place).
         u: Output ``(2n,)``.
         err_x: As in :func:`nb_feedforward`.
         info: As in :func:`nb_feedforward`; for ``SCHEDULE_RANGE`` [t, first, last time
@@ -372,19 +382,37 @@ def nb_coupled_sampled_data_control(model, law, t, x, qd, kd, qd_next, kd_next, 
 
     Returns:
         The status: ``OK``, a failure code of :func:`nb_feedforward` or ``SCHEDULE_RANGE``
-        (t outside the law's gain schedule); on a failure ``u`` and ``integral`` are
+        (t outside the law's gain schedule); on a failure ``u`` and ``cstate`` are
         unchanged.
     """
     n = model.cB.shape[0]
+    est = law.estimator
+    t_law = t
+    q_now = qd
+    k_now = kd
+    q_ahead = qd_next[0:2]
+    k_ahead = kd_next[0:2]
+    if est.active and est.delay > 0 and cstate[cstate.shape[0] - 1] != 0.0:
+        d = est.delay
+        t_law = t + d * law.design[0]
+        q_now = qd_next[d - 1]
+        k_now = kd_next[d - 1]
+        q_ahead = qd_next[d:d + 2]
+        k_ahead = kd_next[d:d + 2]
     ff = np.empty((3, 6, n))
-    status = nb_sampled_feedforwards(model, law.k_low, law.k_high, qd, kd, qd_next, kd_next,
-                                     ff, err_x, info, bad)
+    status = nb_sampled_feedforwards(model, law.k_low, law.k_high, q_now, k_now, q_ahead,
+                                     k_ahead, ff, err_x, info, bad)
     if status != OK:
         return status
-    if not nb_coupled_law(law, model.stiffness, t, x, qd, qd_next[0], ff[0], ff[1], ff[2],
-                          integral, u):
+    if est.active:
+        ok = nb_estimated_law(law, model, t, t_law, x, q_now, q_ahead[0], ff[0], ff[1],
+                              ff[2], cstate[0:n], cstate[n:], u)
+    else:
+        ok = nb_coupled_law(law, model.stiffness, t, x, q_now, q_ahead[0], ff[0], ff[1],
+                            ff[2], cstate, u)
+    if not ok:
         sched = law.schedule
-        info[0] = t
+        info[0] = t_law
         info[1] = sched.origin + sched.first * sched.step
         info[2] = sched.origin + (sched.first + sched.gains.shape[0] - 1) * sched.step
         info[3] = sched.step
@@ -544,28 +572,6 @@ def _nb_control_of(law, model, x, refs, cstate, u, fail):
 def nb_evaluate_law(law, model, x, refs, cstate, u, fail):
     """:func:`nb_control` for Python callers; returns the status only."""
     return nb_control(law, model, x, refs, cstate, u, fail)[0]
-
-
-@njit(cache=True, error_model="numpy")
-def nb_plant(model, x, u, has_ddq, ddq, dx):
-    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given).
-
-    ``model`` is the simulated plant's :class:`ModelArrays`: its stiffness kernels give
-    φ, β, γ per joint, :func:`vsc.model.nb_plant_field` the field.
-    """
-    cm, sp, cB, cDm, Dl = model
-    n = cB.shape[0]
-    pbg = np.empty((3, n))
-    for i in range(n):
-        th = x[2 * n + i]
-        s = x[4 * n + i]
-        delta = x[i] - th
-        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
-        pbg[0, i] = f0 * g0
-        b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
-        pbg[1, i] = b
-        pbg[2, i] = gm
-    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
 
 
 #: The saturation law :func:`vsc.simulation.actuation.clip_input` under numba: u ←

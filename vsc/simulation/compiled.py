@@ -196,6 +196,18 @@ class CompiledSetup(NamedTuple):
         """The period T [s] of a law that reads the references at t + T and t + 2T, or None."""
         return getattr(self.law, "lookahead", None)
 
+    @property
+    def lookahead_steps(self) -> int:
+        """How many rows ahead the law reads: at t + iT, i = 1 … this (2, or d + 2 for the
+        coupled law with a delay d: it acts at t + dT)."""
+        return int(getattr(self.law, "lookahead_steps", 2))
+
+    @property
+    def state_size(self) -> int:
+        """Entries of the controller's state in the loop (the law bundle's ``state_size``;
+        n otherwise: the sampled-data integrators)."""
+        return int(getattr(self.law, "state_size", self.n))
+
     def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q_d ``(T, 5, n)`` and σ_d ``(T, 3, n)`` tables at ``times`` (zeros where unused)."""
         times = np.ascontiguousarray(times, dtype=float)
@@ -209,19 +221,22 @@ class CompiledSetup(NamedTuple):
         return qd, kd
 
     def references_ahead(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The tables at ``times`` + T and + 2T, ``(T, 2, 5, n)`` and ``(T, 2, 3, n)``.
+        """The tables at ``times`` + iT, i = 1 … L (L = :attr:`lookahead_steps`).
 
-        Only the sampled-data laws read them (T their design period); for the other laws
-        they are zeros of the same shapes (nothing is evaluated).
+        Shapes ``(T, L, 5, n)`` and ``(T, L, 3, n)``. Only the sampled-data laws read them
+        (T their design period); for the other laws they are zeros ``(T, 2, ·, n)``
+        (nothing is evaluated).
         """
         times = np.ascontiguousarray(times, dtype=float)
         period = self.lookahead
         if period is None:
             return np.zeros((times.size, 2, 5, self.n)), np.zeros((times.size, 2, 3, self.n))
-        ahead = np.stack([times + period, times + 2.0 * period], axis=1).reshape(-1)
+        count = self.lookahead_steps
+        ahead = np.stack([times + i * period for i in range(1, count + 1)],
+                         axis=1).reshape(-1)
         qd, kd = self.references(ahead)
-        return (np.ascontiguousarray(qd.reshape(times.size, 2, 5, self.n)),
-                np.ascontiguousarray(kd.reshape(times.size, 2, 3, self.n)))
+        return (np.ascontiguousarray(qd.reshape(times.size, count, 5, self.n)),
+                np.ascontiguousarray(kd.reshape(times.size, count, 3, self.n)))
 
     def desired(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Desired q_d and σ_d values ``(T, n)`` (NaN where there is no reference)."""
@@ -256,9 +271,6 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         return (f"controller of type {type(controller).__name__} (its law has no compiled "
                 f"form: only {', '.join(compiled_laws())}, or a subclass that keeps their "
                 "__call__)")
-    if getattr(controller, "estimator", None) is not None:
-        return ("the controller's observer or delay predictor ([sensing] velocity = 'none' "
-                "or delay > 0: they run in Python)")
     model = getattr(controller, "plant", None)
     if type(model) is not VariableStiffnessArm:
         return (f"the controller's model of type {type(model).__name__} (only "
@@ -466,7 +478,8 @@ class HoldState(NamedTuple):
     Attributes:
         u_held: The held input ``(2n,)``.
         sat_held: Its saturation flags ``(2n,)`` bool.
-        cstate: The controller's internal state ``(n,)`` (the sampled-data integrators).
+        cstate: The controller's internal state ``(CompiledSetup.state_size,)`` (the
+            sampled-data integrators; the coupled law's estimator state after them).
     """
 
     u_held: np.ndarray
@@ -774,7 +787,7 @@ def _evaluate_input(setup: CompiledSetup, t: float, x: np.ndarray) -> np.ndarray
     # a copy of a zero controller state: reporting must not advance the law's integrators
     C.nb_evaluate_law(setup.law, setup.models.controller, x,
                       C.ReferenceRows(qd[0], kd[0], qd_next[0], kd_next[0], float(t)),
-                      np.zeros(setup.n), u, _scratch(setup.n))
+                      np.zeros(setup.state_size), u, _scratch(setup.n))
     return u
 
 
@@ -798,9 +811,11 @@ def _warm_up_call(setup: CompiledSetup, mode: str) -> tuple[Any, tuple]:
                                  -1.0, 0, log, np.zeros(6 * n), _scratch(n))
     flags = np.array([True, True])
     sense, noise, estimate, delay_u, delay_sat, counter = sensing_arrays(None, n, 2)
-    hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), np.zeros(n))
-    refs = C.ReferenceRows(np.zeros((2, 5, n)), np.ones((2, 3, n)), np.zeros((2, 2, 5, n)),
-                           np.ones((2, 2, 3, n)), grid.copy())
+    hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_),
+                     np.zeros(setup.state_size))
+    ahead = setup.lookahead_steps if setup.lookahead is not None else 2
+    refs = C.ReferenceRows(np.zeros((2, 5, n)), np.ones((2, 3, n)),
+                           np.zeros((2, ahead, 5, n)), np.ones((2, ahead, 3, n)), grid.copy())
     return _run_sampled, (setup.law, setup.models, u_max,
                           SensingState(sense, noise, estimate, delay_u, delay_sat, counter),
                           x, hold, HoldGrid(grid, flags, flags, np.array([1, 1], np.int64)),
@@ -1004,7 +1019,8 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
         counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
         # the held input, its flags and the controller's internal state (sampled-data
         # integrators)
-        hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_), np.zeros(n))
+        hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_),
+                         np.zeros(setup.state_size))
         P = points.size
         sense, _, estimate, delay_u, delay_sat, counter = sensing_arrays(sensing, n, 0)
         rng = None
@@ -1085,7 +1101,7 @@ class CompiledControlStep:
         self._scratch = (self._out[2 * n:8 * n], self._out[8 * n:], self._bad)
         #: The controller's internal state (the sampled-data law's integrators; advanced
         #: by every evaluation of that law, as in the loop).
-        self.state = np.zeros(n)
+        self.state = np.zeros(self.setup.state_size)
         self._no_ahead = (np.zeros((2, 5, n)), np.zeros((2, 3, n)))
         self._entry: Any = None
         self._looks_ahead = self.setup.lookahead is not None
