@@ -20,6 +20,12 @@ median time per call in [µs] (warm, ``time.perf_counter_ns`` loops, median of m
   timed), the n × 5n feedback with anti-windup and the stiffness loop (arms up to 7
   joints; the design's Riccati equation on 5n states makes the random chains' set-up
   slow),
+- ``cSD+obs``: the same step with the law's state estimator of ``[sensing] velocity =
+  "none"``, ``delay = 1`` (compiled, :mod:`vsc.control._observer_kernels`): the correction
+  with the scheduled observer gain (6n × 3n), the controller model's RK4 over the one
+  input already sent and over the interval (2 × substeps × 4 evaluations of the forward
+  dynamics), the law at t + T; printed as its ratio to ``cSD`` and to the floor (the
+  same process),
 - ``static FL`` / ``dynamic FL``: one control step (law (23) with the second-order
   preload mechanism, eq. (17) / law (30) with k = tau_k, both with the outer loop (35)), compiled
   (``vsc.simulation.compiled.compiled_control_step``, references given) when that module
@@ -74,6 +80,7 @@ from vsc.control.outer_loop import outer_loop
 from vsc.dynamics import RigidBodyDynamics
 from vsc.dynamics.compiled import CompiledDynamics
 from vsc.scenario import Scenario, load_scenario
+from vsc.simulation.sensing import SensingSettings
 
 try:  # the compiled closed loop (issue 5, part B)
     from vsc.simulation.compiled import compiled_control_step
@@ -415,6 +422,25 @@ def bench_arm(name: str, source: str, n: int, repeats: int, target: float,
                 np.max(np.abs(u_cs - cs(t, x))) / max(1.0, np.max(np.abs(u_cs))))
             group["coupled_sampled_data_compiled"] = lambda: cs_step.evaluate(
                 x, qd, kd, t=t, ahead=cs_ahead)
+            # the same law with its observer and delay predictor (encoders only, one
+            # sample of delay): the correction with the scheduled observer gain, the
+            # model's RK4 over the delay and over the interval, and the law at t + T
+            co = CoupledSampledDataController(plant, controller.q_ref, controller.k_ref)
+            co.prepare_run(mode="sampled", control_period=co.control_period,
+                           t0=t - 0.5 * co.schedule_step, t_final=t,
+                           sensing=SensingSettings(velocity="none", delay=1))
+            co_step = compiled_control_step(plant, co)
+            co_ahead = tuple(a[0] for a in co_step.setup.references_ahead(np.array([t])))
+            x_enc = x.copy()
+            x_enc[[*range(n, 2 * n), *range(3 * n, 4 * n), *range(5 * n, 6 * n)]] = np.nan
+            errs = []
+            for _ in range(3):  # the first sample starts the estimate, then it runs
+                u_co = co_step.evaluate(x_enc, qd, kd, t=t, ahead=co_ahead)
+                errs.append(np.max(np.abs(u_co - co(t, x_enc))) / max(1.0, np.max(np.abs(u_co))))
+            row["coupled_observer_vs_python_rel_err"] = float(max(errs))
+            row["observer_substeps"] = co.estimator.substeps
+            group["coupled_observer_compiled"] = lambda: co_step.evaluate(
+                x_enc, qd, kd, t=t, ahead=co_ahead)
     row.update(group_us(group, repeats, target))
     # the slow Python paths: fewer rounds
     row.update(group_us({
@@ -714,6 +740,16 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     if coupled:
         print("coupled sampled-data step (compiled; issue 16: <= 100 µs on the Panda): "
               + "; ".join(coupled))
+    observed = [
+        f"{r['arm']} {r['coupled_observer_compiled']:.1f} µs = "
+        f"{r['coupled_observer_compiled'] / r['coupled_sampled_data_compiled']:.2f}x the "
+        f"step without it, {r['coupled_observer_compiled'] / r['floor']:.1f}x the floor "
+        f"({r['observer_substeps']} RK4 substeps per interval; vs the Python wrapper "
+        f"{r['coupled_observer_vs_python_rel_err']:.1e})"
+        for r in rows if "coupled_observer_compiled" in r]
+    if observed:
+        print("coupled step with its observer and delay predictor (velocity 'none', delay "
+              "1; issue 16: <= 100 µs on the Panda): " + "; ".join(observed))
     sims = [r for r in rows if "rtf" in r]
     if sims:
         print("simulations: " + "; ".join(

@@ -5,7 +5,10 @@ estimation error of the nonlinear model decays at its designed rate from a wrong
 (the 7-joint Panda, random poses); the closed loop with the observer and the actuator's
 delay line in the one-sample map has every eigenvalue outside the stiffness loop within
 |z| ≤ e^{−20 T} (two-link random poses and k, Panda random poses); the delay predictor
-makes a delayed run track as the undelayed one; the refusals.
+makes a delayed run track as the undelayed one; the refusals. The estimator is one set of
+numba kernels (:mod:`vsc.control._observer_kernels`): the Python loop and the compiled
+loop run it alike and agree to rounding, on a controller model equal to the plant and on
+one that is not.
 """
 
 import math
@@ -17,6 +20,7 @@ from vsc.control import CONTROLLERS, CoupledSampledDataController, initial_state
 from vsc.control.analysis import closed_loop_poles
 from vsc.control.observer import StateEstimator, design_observer, measured_positions
 from vsc.exceptions import ParameterError
+from vsc.model import perturbed_plant
 from vsc.references.analytic import Constant
 from vsc.scenario import load_scenario
 from vsc.simulation import simulate
@@ -181,3 +185,118 @@ def test_estimator_state_round_trip(two_link):
         setpoint(two_link, [0.1, 0.2], [100.0, 100.0], observer_substeps=0)
     with pytest.raises(ParameterError, match="observer_trust"):
         setpoint(two_link, [0.1, 0.2], [100.0, 100.0], observer_trust=-1.0)
+
+
+# ------------------------------------------------------------------------------ backends
+def _both_backends(plant, controller_model, q_ref, k_ref, x0, duration, sensing):
+    """The same run on the Python and the compiled loop (a fresh controller each)."""
+    out = {}
+    for backend in ("python", "compiled"):
+        c = CONTROLLERS["sampled_data"](controller_model, q_ref, k_ref, T)
+        out[backend] = simulate(plant, c, duration, x0, mode="sampled", control_period=T,
+                                dt=2.5e-4, sample_period=T, sensing=sensing,
+                                backend=backend)
+        assert out[backend].meta["backend"] == backend
+    return out["python"], out["compiled"]
+
+
+def _assert_agree(a, b, tol):
+    scale = {"q": 1.0, "theta": 1.0, "s": 1.0, "tau": max(1.0, np.max(np.abs(a.tau))),
+             "u_k": max(1.0, np.max(np.abs(a.u_k)))}
+    for name, ref in scale.items():
+        diff = np.max(np.abs(getattr(a, name) - getattr(b, name))) / ref
+        assert diff <= tol, (name, diff)
+
+
+@pytest.mark.parametrize("velocity,delay,perturbed", [
+    ("none", 1, False), ("none", 2, False), ("true", 2, True), ("none", 1, True)])
+def test_backends_agree_two_link(two_link, velocity, delay, perturbed):
+    """Two-link, fig2 references, 1e-3 rad off: the two loops agree to rounding.
+
+    ``perturbed``: the simulated plant's motor inertia ×1.1 and link masses ×0.9, the
+    controller's model nominal (its observer integrates its own model, not the plant's).
+    """
+    _, bundled, x0, _ = load_scenario("fig2_digital").build()
+    x0 = x0.copy()
+    x0[:2] += 1e-3
+    x0[2:4] -= 5e-4
+    plant = (perturbed_plant(two_link, motor_inertia=1.1, link_mass=0.9) if perturbed
+             else two_link)
+    sensing = {"velocity": velocity, "delay": delay}
+    a, b = _both_backends(plant, two_link, bundled.q_ref, bundled.k_ref, x0, 0.05, sensing)
+    assert "backend_note" not in b.meta
+    _assert_agree(a, b, 1e-12)
+    # the estimator acts: the run differs from one without it
+    c = CONTROLLERS["sampled_data"](two_link, bundled.q_ref, bundled.k_ref, T)
+    plain = simulate(plant, c, 0.05, x0, mode="sampled", control_period=T, dt=2.5e-4,
+                     sample_period=T)
+    assert np.max(np.abs(plain.tau - b.tau)) > 1e-9
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_backends_agree_panda(panda, delay):
+    """Panda, panda_digital references from a perturbed start, encoders only + delay."""
+    _, bundled, x0, _ = load_scenario("panda_digital").build()
+    rng = np.random.default_rng(delay)
+    x0 = x0.copy()
+    x0[:7] += 1e-3 * rng.standard_normal(7)
+    x0[14:21] += 5e-4 * rng.standard_normal(7)
+    a, b = _both_backends(panda, panda, bundled.q_ref, bundled.k_ref, x0, 0.02,
+                          {"velocity": "none", "delay": delay})
+    _assert_agree(a, b, 1e-12)
+
+
+def test_compiled_step_with_the_observer_is_the_python_step(panda):
+    """One compiled control step (scripts/bench.py's) = the Python __call__, sample by sample."""
+    from vsc.simulation.compiled import compiled_control_step
+
+    _, bundled, x0, _ = load_scenario("panda_digital").build()
+    sensing = SensingSettings(velocity="none", delay=1)
+    py = CONTROLLERS["sampled_data"](panda, bundled.q_ref, bundled.k_ref, T)
+    nb = CONTROLLERS["sampled_data"](panda, bundled.q_ref, bundled.k_ref, T)
+    for c in (py, nb):
+        c.prepare_run("sampled", T, 0.0, t_final=0.01, sensing=sensing)
+    step = compiled_control_step(panda, nb)
+    assert step.state.size == 7 + 42 + 14 + 1  # integrators, prior, sent input, flag
+    rng = np.random.default_rng(3)
+    for j in range(4):
+        t = j * T
+        x = x0.copy()
+        x[:7] += 1e-3 * rng.standard_normal(7)
+        x[[*range(7, 14), *range(21, 28), *range(35, 42)]] = np.nan  # encoders only
+        qd, kd = step.setup.references(np.array([t]))
+        ahead = tuple(a[0] for a in step.setup.references_ahead(np.array([t])))
+        u_nb = step.evaluate(x, qd[0], kd[0], t=t, ahead=ahead)
+        u_py = py(t, x)
+        assert np.max(np.abs(u_nb - u_py)) <= 1e-10 * max(1.0, np.max(np.abs(u_py)))
+    np.testing.assert_allclose(step.state[7:], py.estimator.buffer, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_call_is_the_estimator_steps(two_link, delay):
+    """__call__'s one kernel = StateEstimator.estimate, predict, the law, record, in turn.
+
+    The kernel reuses the prediction's first interval as the next prior; the steps
+    integrate it again: both give the same input and estimator state.
+    """
+    _, bundled, x0, _ = load_scenario("fig2_digital").build()
+    sensing = SensingSettings(velocity="none", delay=delay)
+    one = CONTROLLERS["sampled_data"](two_link, bundled.q_ref, bundled.k_ref, T)
+    steps = CONTROLLERS["sampled_data"](two_link, bundled.q_ref, bundled.k_ref, T)
+    for c in (one, steps):
+        c.prepare_run("sampled", T, 0.0, t_final=0.02, sensing=sensing)
+    est = steps.estimator
+    rng = np.random.default_rng(delay)
+    for j in range(6):
+        t = j * T
+        x = x0.copy()
+        x[:2] += 1e-3 * rng.standard_normal(2)
+        x[[2, 3, 6, 7, 10, 11]] = np.nan
+        t_law = t + (delay * T if est.started else 0.0)
+        x_hat = est.estimate(t, x, steps._feedforward(t)[0])
+        u_steps = steps._evaluate(t_law, est.predict(t, x_hat))
+        est.record(t, x_hat, u_steps)
+        u_one = one(t, x)
+        np.testing.assert_allclose(u_one, u_steps, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(one.estimator.buffer, est.buffer, rtol=1e-12, atol=1e-12)
+    assert est.started and np.all(np.isfinite(est.buffer))

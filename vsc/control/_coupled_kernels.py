@@ -269,9 +269,10 @@ def nb_estimated_law(law, model, t, t_law, measured, qd0, qd1, ff0, ff1, ff2, in
     if not nb_estimate(est, t, measured, nominal, state, x_hat):
         return False
     z = np.empty(n6)
-    nb_predict(est, model, x_hat, state, z)
+    first = np.empty(n6)  # the model over [t_j, t_j+1): the prediction's first interval
+    has_first = nb_predict(est, model, x_hat, state, z, first)
     if not nb_coupled_law(law, model.stiffness, t_law, z, qd0, qd1, ff0, ff1, ff2, integral,
                           u):
         return False
-    nb_record(est, model, x_hat, u, state)
+    nb_record(est, model, x_hat, u, state, first, has_first)  # its next prior
     return True

@@ -170,8 +170,12 @@ def nb_estimate(est, t, measured, nominal, state, out):  # pragma: no cover - co
 
 
 @njit(cache=True, error_model="numpy")
-def nb_predict(est, model, x_hat, state, out):  # pragma: no cover - compiled
+def nb_predict(est, model, x_hat, state, out, first):  # pragma: no cover - compiled
     """Step 3: z, x̂_j carried over the d inputs already sent (none before the first sample).
+
+    The first of those intervals, F(x̂_j, u_applied) under the input the actuator holds
+    over [t_j, t_{j+1}), is also the next prior (step 1): it is kept in ``first`` for
+    :func:`nb_record` (each interval of the model is integrated once).
 
     Args:
         est: The :class:`EstimatorLaw`.
@@ -179,31 +183,40 @@ def nb_predict(est, model, x_hat, state, out):  # pragma: no cover - compiled
         x_hat: The estimate x̂_j ``(6n,)``.
         state: The estimator's flat state (the sent inputs, the flag).
         out: ``(6n,)``, written (may be ``x_hat``).
+        first: ``(6n,)``, written when the return value is True.
 
-    A model that leaves the finite numbers gives NaN in ``out`` (the law's input is then
-    non-finite: a divergence, as the loops report it).
+    Returns:
+        Whether ``first`` holds F(x̂_j, u_applied) (started, d >= 1).
+
+    A model that leaves the finite numbers gives NaN in ``out`` and ``first`` (the law's
+    input is then non-finite: a divergence, as the loops report it).
     """
     n6 = x_hat.shape[0]
     m = n6 // 3
     out[:] = x_hat
-    if state[state.shape[0] - 1] == 0.0:
-        return
+    if state[state.shape[0] - 1] == 0.0 or est.delay == 0:
+        return False
     h = est.period / est.substeps
     for i in range(est.delay):
         sent = state[n6 + i * m:n6 + (i + 1) * m]
         if not nb_rk4_held(model, out, sent, h, est.substeps, out):
             out[:] = np.nan
-            return
+            first[:] = np.nan
+            return True
+        if i == 0:
+            first[:] = out
+    return True
 
 
 @njit(cache=True, error_model="numpy")
-def nb_record(est, model, x_hat, u, state):  # pragma: no cover - compiled
+def nb_record(est, model, x_hat, u, state, first, has_first):  # pragma: no cover - compiled
     """Steps 1 and 3 after the law: the next prior and the inputs sent, in ``state``.
 
     The input just computed is clipped to ``est.u_max`` (as the actuator clips it); the
     first one fills the whole delay line (it acts at once and over the first d periods).
     The input applied over [t_j, t_{j+1}) (the oldest sent one, or the new one without
-    delay) carries x̂_j to the prior x̂⁻_{j+1} = F(x̂_j, u_applied).
+    delay) carries x̂_j to the prior x̂⁻_{j+1} = F(x̂_j, u_applied), or that prior is
+    ``first`` when :func:`nb_predict` computed it (``has_first``).
 
     Args:
         est: The :class:`EstimatorLaw`.
@@ -212,6 +225,9 @@ def nb_record(est, model, x_hat, u, state):  # pragma: no cover - compiled
         u: The input just computed ``(2n,)`` (not modified).
         state: The estimator's flat state, updated (a prior that left the finite
             numbers is NaN: the next sample's input is non-finite).
+        first: F(x̂_j, u_applied) ``(6n,)`` from :func:`nb_predict` (read if
+            ``has_first``).
+        has_first: :func:`nb_predict`'s return value on this sample (False: integrate).
     """
     n6 = x_hat.shape[0]
     m = n6 // 3
@@ -226,6 +242,7 @@ def nb_record(est, model, x_hat, u, state):  # pragma: no cover - compiled
         elif v < -lim:
             v = -lim
         clipped[e] = v
+    reuse = has_first and d > 0 and state[last] != 0.0
     if state[last] == 0.0:
         for i in range(d):
             for e in range(m):
@@ -240,6 +257,10 @@ def nb_record(est, model, x_hat, u, state):  # pragma: no cover - compiled
                 state[n6 + i * m + e] = state[n6 + (i + 1) * m + e]
         for e in range(m):
             state[n6 + (d - 1) * m + e] = clipped[e]
+    if reuse:
+        for e in range(n6):
+            state[e] = first[e]
+        return
     prior = np.empty(n6)
     if not nb_rk4_held(model, x_hat, applied, est.period / est.substeps, est.substeps,
                        prior):

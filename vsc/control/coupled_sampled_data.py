@@ -91,8 +91,13 @@ class CoupledSampledDataController(IntegratorState, Controller):
     the default 10 ms grid, several times the compiled loop's own 0.4–0.75 s) and travel
     in the law bundle (:class:`~vsc.control._coupled_kernels.GainSchedule`). A call at a
     time outside that span (e.g. by :func:`vsc.control.analysis.closed_loop_poles`)
-    designs the grid points it needs. The observer and the delay predictor run in Python
-    (a run with them takes the Python loop, ``meta["backend_note"]`` says so).
+    designs the grid points it needs. The observer and the delay predictor are compiled
+    too (:mod:`vsc.control._observer_kernels`, inside
+    :func:`~vsc.control._coupled_kernels.nb_estimated_law`, which ``__call__`` and the
+    compiled loop both run): the model's RK4 on its compiled arrays
+    (:func:`vsc.model.nb_rk4_held`), the observer gains designed over the run's span
+    before it like the law's (:meth:`observer_schedule`), the inputs already sent in the
+    loop's controller state.
 
     Assumptions: the input is held (ZOH); the delay is whole periods and known.
     Proved (on the design model at each grid instant): |z| < e^{−αT} for the loop,

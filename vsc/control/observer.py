@@ -18,6 +18,14 @@ the law needs at the instant its input will act:
    over the d inputs already sent (they act over [t_j, t_{j+d})), so the law is
    evaluated at (t_j + dT, z): its input is the one for the instant it is applied at.
 
+The three steps are numba kernels (:mod:`vsc.control._observer_kernels`; F is the
+compiled loop's RK4 of the held input on the controller model's compiled arrays,
+:func:`vsc.model.nb_rk4_held`), run by :class:`StateEstimator`, by the controller's
+``__call__`` and by the compiled loop alike; the gains L_j are designed in Python before
+a run, on the law's grid over the run's span (an
+:class:`~vsc.control._observer_kernels.ObserverSchedule`), and interpolated between grid
+points by the kernel.
+
 Observer gain (the dual of the controller's design, with a prescribed degree of stability
 α_o): on the controller's model linearized at the reference state x_d(t) and input u_d(t)
 (central differences of the vector field, A ``(6n, 6n)``), Φ = e^{AT}, and C picking
@@ -199,6 +207,7 @@ class StateEstimator:
         self.buffer = np.zeros(estimator_state_size(self.n, self.delay))
         n6 = 6 * self.n
         self._no_gains = ObserverSchedule(0.0, 1.0, 0, np.zeros((0, n6, 3 * self.n)))
+        self._no_first = np.zeros(n6)  # record() integrates its own interval
 
     def constants(self, schedule: ObserverSchedule | None = None) -> EstimatorLaw:
         """The kernels' :class:`EstimatorLaw` with the given observer schedule (None: none)."""
@@ -282,7 +291,7 @@ class StateEstimator:
         """z: x̂_j (at t_j [s]) carried over the d inputs already sent (step 3)."""
         out = np.empty(6 * self.n)
         nb_predict(self.constants(), self.model, np.ascontiguousarray(x, dtype=float),
-                   self.buffer, out)
+                   self.buffer, out, np.empty(6 * self.n))
         return out
 
     def record(self, t: float, x: np.ndarray, u: np.ndarray) -> None:
@@ -294,4 +303,4 @@ class StateEstimator:
             u: The input just computed ``(2n,)`` (clipped here as the actuator clips it).
         """
         nb_record(self.constants(), self.model, np.ascontiguousarray(x, dtype=float),
-                  np.ascontiguousarray(u, dtype=float), self.buffer)
+                  np.ascontiguousarray(u, dtype=float), self.buffer, self._no_first, False)

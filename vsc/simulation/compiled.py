@@ -25,7 +25,10 @@ What compiles:
   :class:`~vsc.control.CoupledSampledDataController` (sampled mode at their period; their
   integrator states live in the loop; the coupled one's gain schedule, designed in Python
   for the run's span by ``prepare_run``/``compiled_law``, is an array of the law bundle,
-  read at the sample time ``ReferenceRows.t``) (exact classes);
+  read at the sample time ``ReferenceRows.t``; with ``[sensing] velocity = "none"`` or a
+  delay its observer and delay predictor run in the loop too, their state after the
+  integrators, ``CompiledSetup.state_size``, and the references are tabled d + 2 periods
+  ahead) (exact classes);
 - the integrator ``"rk4"``.
 
 Plant and controller models may differ: the loop integrates the simulated plant's vector
