@@ -39,7 +39,8 @@ n = 2..30 (random chains; plotted to ``docs/perf_scaling.png``), and on the two-
 sympy-derived closed form of the same dynamic-FL law, lambdified, checked against vsc's
 law to 1e-10 before it is timed.
 
-Usage: ``python scripts/bench.py [--json FILE] [--quick] [--plot PATH] [--cold-start]``.
+Usage: ``python scripts/bench.py [--json FILE] [--quick] [--plot PATH] [--cold-start]
+[--arms ARM ...]`` (``--arms panda --no-scaling --no-cold-start``: the Panda's row only).
 
 ``--cold-start`` runs only the start-up measurement, which the full run also ends with
 (``--no-cold-start`` skips it): ``python -m vsc simulate --out <tmp> --force`` (the README's
@@ -552,6 +553,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="scaling plot path (default docs/perf_scaling.png)")
     parser.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
     parser.add_argument("--no-scaling", action="store_true", help="skip the n = 2..30 sweep")
+    parser.add_argument("--arms", nargs="+", metavar="ARM",
+                        help="only these arms of the table (e.g. panda; default all)")
     parser.add_argument("--sweep", action="store_true",
                         help="only the study (Dask sweep) benchmarks of issue 11 §5")
     parser.add_argument("--cold-start", action="store_true",
@@ -585,6 +588,8 @@ def main(argv: list[str] | None = None) -> int:
                 ("ur5", "ur5", 6, None),
                 ("random_chain_12", str(random_chain_urdf(12, 12, directory)), 12, None),
                 ("random_chain_30", str(random_chain_urdf(30, 30, directory)), 30, None)]
+        if args.arms:
+            arms = [arm for arm in arms if arm[0] in args.arms]
         rows = []
         for name, source, n, bundled in arms:
             print(f"{name} ...", flush=True)

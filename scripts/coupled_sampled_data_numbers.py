@@ -1,8 +1,8 @@
 """The issue-16 table rows of the coupled sampled-data controller (``sampled_data``).
 
-Each row is one run with ``backend="auto"``: compiled (both laws have a compiled form),
-except a row with ``velocity = "none"`` or a delay, where the coupled law's observer and
-delay predictor take the Python loop (the output names the backend that ran). The
+Each row is one run with ``backend="auto"``: compiled (both laws have a compiled form,
+the coupled law's observer and delay predictor included; the output names the backend
+that ran and the wall time, the gain schedule's design before the loop included). The
 controller is built on the nominal model of a bundled scenario (its plant and references;
 the law is the one ``--controller`` names, whatever the scenario's own), the simulated
 plant may carry a model error or payload, and the start may be displaced.
