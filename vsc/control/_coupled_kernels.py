@@ -15,6 +15,11 @@ At a sample t_j, with the schedule's gains interpolated at t_j (:func:`nb_schedu
   integrate its position error at this sample, the others do, w⁺ = w + T e_q;
 - the stiffness loop: :func:`vsc.control._sampled_data_kernels.nb_stiffness_loop` (the
   per-joint design's, unchanged).
+
+With ``[sensing] velocity = "none"`` or a delay, :func:`nb_estimated_law` runs the law
+inside the state estimator of :mod:`vsc.control._observer_kernels` (observer correction,
+prediction over the inputs already sent, the next prior), on the constants the bundle
+carries (:class:`~vsc.control._observer_kernels.EstimatorLaw`).
 """
 
 from __future__ import annotations
@@ -113,8 +118,11 @@ class CoupledSampledDataLaw(NamedTuple):
 
     @property
     def state_size(self) -> int:
-        """Entries of the controller's state in the loop: the integrators ``(n,)``, then
-        the estimator's flat state (:mod:`vsc.control._observer_kernels`) if active."""
+        """Entries of the controller's state in the loop.
+
+        The integrators ``(n,)``, then the estimator's flat state
+        (:mod:`vsc.control._observer_kernels`) if active.
+        """
         n = self.torque_max.shape[0]
         if not self.estimator.active:
             return n

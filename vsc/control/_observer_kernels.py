@@ -5,7 +5,7 @@ One law, one place: these njit functions are the estimator's steps. The Python
 ``predict``, ``record``), :class:`vsc.control.CoupledSampledDataController` calls
 :func:`vsc.control._coupled_kernels.nb_estimated_law` (the three steps around the law of
 :func:`vsc.control._coupled_kernels.nb_coupled_law`) from ``__call__``, and the compiled
-loop calls the same :func:`~vsc.control._coupled_kernels.nb_estimated_law` from its controller dispatch
+loop calls the same ``nb_estimated_law`` from its controller dispatch
 (:func:`vsc.simulation._nb_control.nb_control`), so both backends run the same code.
 
 The controller's model is integrated on its compiled arrays

@@ -485,7 +485,8 @@ def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numb
         model: The controller's own :class:`ModelArrays` (the law's model).
         x: State ``(6n,)``.
         refs: The :class:`ReferenceRows` at t.
-        cstate: The controller's internal state ``(n,)`` (sampled data: the integrators,
+        cstate: The controller's internal state (sampled data: the integrators ``(n,)``,
+            and the coupled law's estimator state after them, ``law.state_size``;
             advanced in place at every call).
         u: Output ``(2n,)``.
         fail: The :class:`Failure` arrays, written on a failure.
@@ -589,7 +590,7 @@ def nb_closed_loop(law, models, x, refs, cstate, u_max, saturated, u, dx, fail):
             controller's the law κ (q̈ is reused when they are the same).
         x: State ``(6n,)``.
         refs: The :class:`ReferenceRows` at t.
-        cstate: The controller's internal state ``(n,)``.
+        cstate: The controller's internal state (see :func:`nb_control`).
         u_max: The actuator limits ``(2n,)``: the law's output is saturated by
             :func:`nb_saturate` (flags in ``saturated``) before the plant takes it.
         saturated: ``(2n,)`` bool, written.
@@ -658,7 +659,8 @@ def nb_control_packed(law, ints, floats, stiffness, x, qd, kd, qd_next, kd_next,
         kd: σ_d and derivatives 0..2 ``(3, n)``.
         qd_next: q_d at t + T and t + 2T ``(2, 5, n)`` (read by the sampled-data law only).
         kd_next: σ_d at t + T and t + 2T ``(2, 3, n)`` (likewise).
-        cstate: The controller state ``(n,)`` (the sampled-data integrators; advanced).
+        cstate: The controller state (the sampled-data integrators, the coupled law's
+            estimator state after them: ``law.state_size``; advanced).
         out: ``(8n + 4,)`` float, written: u ``(2n,)``, then err_x ``(6n,)``, then info
             ``(4,)`` (the :class:`Failure` arrays of :func:`nb_control`).
         bad: ``(2n,)`` int, written.

@@ -201,14 +201,18 @@ class CompiledSetup(NamedTuple):
 
     @property
     def lookahead_steps(self) -> int:
-        """How many rows ahead the law reads: at t + iT, i = 1 … this (2, or d + 2 for the
-        coupled law with a delay d: it acts at t + dT)."""
+        """How many rows ahead the law reads, at t + iT, i = 1 … this.
+
+        2, or d + 2 for the coupled law with a delay d (it acts at t + dT).
+        """
         return int(getattr(self.law, "lookahead_steps", 2))
 
     @property
     def state_size(self) -> int:
-        """Entries of the controller's state in the loop (the law bundle's ``state_size``;
-        n otherwise: the sampled-data integrators)."""
+        """Entries of the controller's state in the loop.
+
+        The law bundle's ``state_size``; n otherwise (the sampled-data integrators).
+        """
         return int(getattr(self.law, "state_size", self.n))
 
     def references(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
