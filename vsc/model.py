@@ -32,10 +32,10 @@ from vsc.exceptions import (
     StiffnessRangeError,
 )
 from vsc.stiffness.base import StiffnessModel
-from vsc.stiffness.kernels import joint_beta_gamma, joint_fg
+from vsc.stiffness.kernels import joint_beta_gamma, joint_fg, stiffness_table
 
-__all__ = ["PERTURBATION_KEYS", "State", "VsaParameters", "VariableStiffnessArm",
-           "check_compatible_models", "describe_model", "perturbed_plant"]
+__all__ = ["PERTURBATION_KEYS", "ModelArrays", "State", "VsaParameters", "VariableStiffnessArm",
+           "check_compatible_models", "describe_model", "model_arrays", "perturbed_plant"]
 
 def _vector(name: str, value: Any, size: int) -> np.ndarray:
     """Fast path of ``as_vector`` for the integrator's hot loop (same errors)."""
@@ -87,6 +87,58 @@ def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
         ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
     for i in range(n):
         dx[n + i] = ddq[i]
+
+
+class ModelArrays(NamedTuple):
+    """The arrays of one arm model that the ``nb_*`` functions read (a numba namedtuple).
+
+    The compiled loop holds two: the simulated plant's (its vector field) and the
+    controller's own model (its law); they differ when the plant is perturbed (see
+    :func:`vsc.model.perturbed_plant`).
+
+    Attributes:
+        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel` (or the same eight
+            arrays as a plain tuple).
+        stiffness: The stiffness model's parameter NamedTuple
+            (:meth:`vsc.stiffness.StiffnessModel.compiled_params`; its class picks the
+            kernels of :mod:`vsc.stiffness.kernels` at compile time).
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+    """
+
+    cm: Any
+    stiffness: Any
+    cB: np.ndarray
+    cDm: np.ndarray
+    Dl: np.ndarray
+
+
+def model_arrays(plant: Any) -> ModelArrays:
+    """The :class:`ModelArrays` of a ``VariableStiffnessArm`` (fresh C-contiguous copies).
+
+    Args:
+        plant: A plant whose stiffness model and arm have compiled forms
+            (:func:`vsc.simulation.compiled.unsupported_reason`).
+
+    Returns:
+        Its compiled model, stiffness parameters, c·B, c·D_m and D_l.
+    """
+    n = int(plant.n)
+    c = float(plant.stiffness.inertia_factor)
+    cB = _fresh_row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
+    cDm = _fresh_row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
+    Dl = _fresh_row(plant.params.link_damping, n)
+    cm = compiled_model(plant.arm.model)
+    cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
+    # one numba type for every built-in model: one compiled loop serves them all
+    return ModelArrays(cm, stiffness_table(plant.stiffness.compiled_params(n)), cB, cDm, Dl)
+
+
+def _fresh_row(value: Any, n: int) -> np.ndarray:
+    """A fresh writable C-contiguous float64 ``(n,)`` array (one numba specialization)."""
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)), order="C",
+                    copy=True)
 
 
 @njit(cache=True, error_model="numpy")

@@ -71,7 +71,7 @@ from vsc.control._observer_kernels import (
     nb_record,
 )
 from vsc.exceptions import GainError, ParameterError
-from vsc.model import nb_rk4_held
+from vsc.model import model_arrays, nb_rk4_held
 
 __all__ = ["ObserverDesign", "StateEstimator", "design_observer", "measured_positions",
            "model_jacobian"]
@@ -172,7 +172,7 @@ class StateEstimator:
 
     Each step is a numba kernel of :mod:`vsc.control._observer_kernels` (the compiled
     loop runs the same ones), on the controller's model as compiled arrays
-    (:func:`vsc.simulation.compiled.model_arrays`). Its state (:attr:`state`, for the
+    (:func:`vsc.model.model_arrays`). Its state (:attr:`state`, for the
     analysis) is the prior x̂⁻_j ``(6n,)`` and the d inputs already sent ``(d, 2n)``;
     the kernels' flat array (:attr:`buffer`) holds them and the flag of the first sample.
 
@@ -191,8 +191,6 @@ class StateEstimator:
 
     def __init__(self, plant: Any, period: float, delay: int, observe: bool, schedule: Any,
                  substeps: int, u_max: np.ndarray):
-        from vsc.simulation.compiled import model_arrays  # local: simulation imports control
-
         self.plant = plant
         self.n = plant.n
         self.period = float(period)

@@ -31,7 +31,7 @@ below) with the offending joints in ``Failure.bad`` (0/1 per joint), numbers in
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -57,7 +57,7 @@ from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
 from vsc.control.linearization import nb_fl_solve, nb_fl_terms
 from vsc.control.outer_loop import nb_outer_loop
 from vsc.control.sampled_data import SampledDataLaw
-from vsc.model import nb_plant  # noqa: F401 - the plant's field (re-exported here)
+from vsc.model import ModelArrays, nb_plant  # noqa: F401 - re-exported here
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     has_stiffness_input,
@@ -84,31 +84,6 @@ BOUND = 8  # max |x| beyond the bound after an RK4 step (info[0] = max |x|)
 NONFINITE_STAGE = 9  # an RK4 stage state is non-finite
 NONFINITE_INPUT = 10  # the controller output is non-finite at a finite state (bad entries)
 SCHEDULE_RANGE = 11  # a gain-scheduled law read outside its schedule: info = [t, start, end]
-
-
-class ModelArrays(NamedTuple):
-    """The arrays of one arm model that the ``nb_*`` functions read (a numba namedtuple).
-
-    The compiled loop holds two: the simulated plant's (its vector field) and the
-    controller's own model (its law); they differ when the plant is perturbed (see
-    :func:`vsc.model.perturbed_plant`).
-
-    Attributes:
-        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel` (or the same eight
-            arrays as a plain tuple).
-        stiffness: The stiffness model's parameter NamedTuple
-            (:meth:`vsc.stiffness.StiffnessModel.compiled_params`; its class picks the
-            kernels of :mod:`vsc.stiffness.kernels` at compile time).
-        cB: c·B ``(n,)`` [kg m²].
-        cDm: c·D_m ``(n,)`` [N m s/rad].
-        Dl: D_l ``(n,)`` [N m s/rad].
-    """
-
-    cm: Any
-    stiffness: Any
-    cB: np.ndarray
-    cDm: np.ndarray
-    Dl: np.ndarray
 
 
 @njit(cache=True, error_model="numpy")

@@ -92,13 +92,13 @@ from vsc.exceptions import (
     StiffnessRangeError,
     UnsupportedBackendError,
 )
+from vsc.model import ModelArrays, model_arrays
 from vsc.simulation import _nb_control as C
 from vsc.simulation._failures import annotate_time, nonfinite_input_reason, stiffness_range_error
-from vsc.simulation._nb_control import ModelArrays
 from vsc.simulation._reference_grid import grid_evaluator
 from vsc.simulation.integrators import on_grid, sample_grid
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
-from vsc.stiffness.kernels import joint_fg, stiffness_table
+from vsc.stiffness.kernels import joint_fg
 from vsc.stiffness.registry import kind_names, kind_of
 
 __all__ = [
@@ -316,29 +316,6 @@ def _has_compiled_law(cls: type) -> bool:
     law, call = owner("compiled_law"), owner("__call__")
     return (law is not None and law is not Controller and call is not None
             and issubclass(law, call))
-
-
-def model_arrays(plant: Any) -> ModelArrays:
-    """The :class:`ModelArrays` of a ``VariableStiffnessArm`` (fresh C-contiguous copies).
-
-    Args:
-        plant: A plant whose stiffness model and arm have compiled forms
-            (:func:`unsupported_reason`).
-
-    Returns:
-        Its compiled model, stiffness parameters, c·B, c·D_m and D_l.
-    """
-    from vsc.dynamics.compiled import compiled_model
-
-    n = int(plant.n)
-    c = float(plant.stiffness.inertia_factor)
-    cB = _array(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
-    cDm = _array(c * np.asarray(plant.params.motor_damping, dtype=float), n)
-    Dl = _array(plant.params.link_damping, n)
-    cm = compiled_model(plant.arm.model)
-    cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
-    # one numba type for every built-in model: one compiled loop serves them all
-    return ModelArrays(cm, stiffness_table(plant.stiffness.compiled_params(n)), cB, cDm, Dl)
 
 
 def _equal_arrays(a: ModelArrays, b: ModelArrays) -> bool:
