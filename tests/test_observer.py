@@ -147,6 +147,8 @@ def test_encoders_only_tracks():
     """Positions only, exact encoders, from 1e-4 rad off: the observer carries the rest."""
     res, e = _fig2_run({"velocity": "none"})
     assert res.meta["sensing"]["velocity"] == "none"
+    # backend "auto": the observer has a compiled form, no Python fallback
+    assert res.meta["backend"] == "compiled" and "backend_note" not in res.meta
     assert np.max(e[res.t >= 0.25]) <= 1e-6
 
 
