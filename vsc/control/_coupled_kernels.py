@@ -1,11 +1,12 @@
 """The law of :class:`vsc.control.coupled_sampled_data.CoupledSampledDataController` in numba.
 
 One law, one place: these njit functions are the law. The Python class designs the gain
-schedule (:mod:`vsc.control.coupled_design`, in Python: ``scipy``/Pinocchio), validates
-and calls :func:`vsc.simulation._nb_control.nb_coupled_sampled_data_control` (the Sec. III
-feedforward at t_j, t_j + T and t_j + 2T, then this module's :func:`nb_coupled_law`); the
-compiled loop calls the same function from its controller dispatch
-(:func:`vsc.simulation._nb_control.nb_control`).
+schedule (:mod:`vsc.control.coupled_design`, in Python: ``scipy``/Pinocchio), validates,
+computes the Sec. III feedforward rows at t_j, t_j + T and t_j + 2T and calls this
+module's :func:`nb_coupled_law` (or :func:`nb_estimated_law`) on them; the compiled loop
+calls the same kernels through
+:func:`vsc.simulation._nb_control.nb_coupled_sampled_data_control`, from its controller
+dispatch (:func:`vsc.simulation._nb_control.nb_control`).
 
 At a sample t_j, with the schedule's gains interpolated at t_j (:func:`nb_scheduled_gains`):
 
