@@ -723,10 +723,12 @@ def describe_model(plant: Any) -> dict[str, Any]:
         plant: A :class:`VariableStiffnessArm` (other objects: what they have of it).
 
     Returns:
-        ``{"n", "joint_names", "perturbation", "stiffness", "params", "link_mass",
-        "link_com", "link_inertia"}``: the :func:`perturbed_plant` factors (None for a
-        nominal plant), the stiffness model's parameters (with ``"map_scale"``, one per
-        joint, when its stiffness map is scaled), the VSA parameters, and per
+        ``{"n", "joint_names", "perturbation", "stiffness", "joint_stiffness_kinds",
+        "params", "link_mass", "link_com", "link_inertia"}``: the :func:`perturbed_plant`
+        factors (None for a nominal plant), the stiffness model's parameters (with
+        ``"map_scale"``, one per joint, when its stiffness map is scaled), each joint's
+        "variable" / "elastic" kind (``StiffnessModel.joint_stiffness_kinds``), the VSA
+        parameters, and per
         link the mass [kg], centre of mass [m] (joint frame) and rotational inertia about
         it [kg m²] (3×3).
     """
@@ -742,6 +744,8 @@ def describe_model(plant: Any) -> dict[str, Any]:
     scale = getattr(stiffness, "map_scale", None)
     if out["stiffness"] is not None and scale is not None and np.any(scale != 1.0):
         out["stiffness"]["map_scale"] = np.broadcast_to(scale, (n,)).tolist()
+    kinds = getattr(stiffness, "joint_stiffness_kinds", None)
+    out["joint_stiffness_kinds"] = list(kinds(n)) if callable(kinds) else None
     params = getattr(plant, "params", None)
     out["params"] = params.to_dict() if hasattr(params, "to_dict") else None
     model = getattr(plant, "model", None)

@@ -191,6 +191,19 @@ class StiffnessModel(ABC):
         """
         return np.full(n, bool(self.has_stiffness_input))
 
+    def joint_stiffness_kinds(self, n: int) -> tuple[str, ...]:
+        """Per joint, what its stiffness is: "variable" (u_k acts on it) or "elastic".
+
+        An "elastic" joint has a spring whose stiffness no input changes (series-elastic,
+        :class:`~vsc.stiffness.ConstantStiffness`). The results' meta records this list
+        (``meta["plant"]["joint_stiffness_kinds"]``) and the 3-D viewer draws the two kinds
+        apart; a third kind, "rigid" (no spring), is accepted there for arms that have one.
+
+        Args:
+            n: Number of joints.
+        """
+        return tuple("variable" if acts else "elastic" for acts in self.stiffness_inputs(n))
+
     def inertia_factors(self, n: int) -> np.ndarray:
         """The factor c of each joint's motor equation c B θ̈ + c D_m θ̇ − φ = τ, ``(n,)``.
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from vsc.arm import load_arm
 from vsc.exceptions import ParameterError, ShapeError
+from vsc.viewer.markers import check_joint_kinds
 
 
 class Trajectory(NamedTuple):
@@ -99,6 +100,30 @@ def stiffness_range(results: Any) -> tuple[float, float] | None:
     if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
         return None
     return lo, hi
+
+
+def joint_kinds(results: Any, n: int) -> tuple[str, ...]:
+    """Each joint's kind from ``results.meta["plant"]["joint_stiffness_kinds"]``.
+
+    A results object (or file) written before the kinds were recorded, or without a plant
+    description, has every joint "variable" (what every single-model arm is).
+
+    Args:
+        results: A :class:`vsc.simulation.Results` (its ``meta`` is read).
+        n: Number of joints of the arm drawn.
+
+    Returns:
+        n entries of :data:`vsc.viewer.markers.JOINT_KINDS`, in q order.
+
+    Raises:
+        ParameterError: If the recorded list has another length than n or an unknown kind.
+    """
+    meta = getattr(results, "meta", None) or {}
+    plant = meta.get("plant") if isinstance(meta, dict) else None
+    kinds = plant.get("joint_stiffness_kinds") if isinstance(plant, dict) else None
+    if kinds is None:
+        return ("variable",) * n
+    return check_joint_kinds(kinds, n, 'results.meta["plant"]["joint_stiffness_kinds"]')
 
 
 def robot_source(results: Any) -> tuple[str, tuple[str, ...] | None] | None:

@@ -3,8 +3,11 @@
 The animation is sampled at ``fps`` frames per second of simulated time (the recorded
 samples are linearly interpolated), and the three.js player runs it in real time. Each
 frame poses the URDF visuals at q(t), the translucent ghost at q_des(t), and sets the
-colour and radius of every joint's stiffness marker from σ(t) (Sec. II of the paper: the
-joint stiffness is the second controlled output, next to the link position).
+colour and radius of every variable joint's stiffness marker from σ(t) (Sec. II of the
+paper: the joint stiffness is the second controlled output, next to the link position). On
+a mixed arm the joints' kinds come from the run (``meta["plant"]["joint_stiffness_kinds"]``):
+an elastic joint's grey sphere keeps its colour and size, a rigid joint's dark cube only
+moves, and the colour scale spans the variable joints' σ alone.
 """
 
 from __future__ import annotations
@@ -24,11 +27,11 @@ from meshcat.animation import Animation, AnimationClip, AnimationTrack
 from vsc._io import MARK, check_new_file, write_atomic
 from vsc._version import __version__
 from vsc.exceptions import ParameterError
-from vsc.viewer._data import resolve_arm, stiffness_range, trajectory
+from vsc.viewer._data import joint_kinds, resolve_arm, stiffness_range, trajectory
 from vsc.viewer._meshcat import Visualizer
-from vsc.viewer.markers import StiffnessScale
+from vsc.viewer.markers import ELASTIC_COLOR, RIGID_COLOR, StiffnessScale, check_joint_kinds
 from vsc.viewer.recorder import SceneRecorder
-from vsc.viewer.scene import MARKER_MESH_NAME, MARKER_RADII, RobotScene
+from vsc.viewer.scene import KIND_LABELS, MARKER_MESH_NAME, MARKER_RADII, RobotScene
 
 
 class _NamedTrack(AnimationTrack):
@@ -91,26 +94,35 @@ def _interp(t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def default_scale(results: Any, scene_length: float) -> StiffnessScale:
-    """The stiffness scale of a run: the range its stiffness σ and σ_des actually span.
+def default_scale(results: Any, scene_length: float, kinds: Any = None) -> StiffnessScale:
+    """The stiffness scale of a run: the range its variable joints' σ and σ_des span.
 
     A run that keeps σ in 30–90 N m/rad on a device of 13.2–400 N m/rad is drawn from blue
     at 30 to red at 90, so its changes show; the device's range is written beside the colour
     bar (:func:`stiffness_range`). A constant stiffness gets ±10 % (at least ±1 N m/rad)
     around its value (:meth:`StiffnessScale.from_values`). Only a run with no finite
-    stiffness sample falls back to the device's range.
+    stiffness sample falls back to the device's range. Elastic and rigid joints
+    (``kinds``) are left out: their fixed stiffness would only squeeze the variable
+    joints' colours (an arm without variable joints spans all of its joints).
 
     Args:
         results: The results (``k``, ``k_des`` and ``meta`` are used).
         scene_length: The arm's size in [m] (:attr:`RobotScene.length`), for the radii.
+        kinds: Each joint's kind (:data:`~vsc.viewer.markers.JOINT_KINDS`); None: the
+            run's (:func:`vsc.viewer._data.joint_kinds`).
 
     Returns:
         The :class:`StiffnessScale`.
     """
     radius_min, radius_max = (f * scene_length for f in MARKER_RADII)
     traj = trajectory(results)
-    if np.isfinite(traj.k).any() or np.isfinite(traj.k_des).any():
-        return StiffnessScale.from_values(traj.k, traj.k_des, radius_min=radius_min,
+    n = traj.q.shape[1]
+    kinds = joint_kinds(results, n) if kinds is None else check_joint_kinds(kinds, n)
+    variable = np.array([kind == "variable" for kind in kinds])
+    columns = variable if variable.any() else np.ones(n, dtype=bool)
+    k, k_des = traj.k[:, columns], traj.k_des[:, columns]
+    if np.isfinite(k).any() or np.isfinite(k_des).any():
+        return StiffnessScale.from_values(k, k_des, radius_min=radius_min,
                                           radius_max=radius_max)
     found = stiffness_range(results)
     if found is None:
@@ -184,7 +196,7 @@ def _overlay(scene: RobotScene, results: Any, title: str | None) -> str:
         lines.append("translucent blue: desired pose q<sub>des</sub>")
     text = "<br>".join(lines)
     legend = ""
-    if scene.scale is not None:
+    if scene.scale is not None and "variable" in scene.joint_kinds:
         legend = (
             '<div style="margin-top:6px">joint stiffness &sigma; (sphere colour and size)</div>'
             f'<div id="vsc-colorbar" style="width:220px;height:12px;'
@@ -197,8 +209,32 @@ def _overlay(scene: RobotScene, results: Any, title: str | None) -> str:
         if device is not None:
             legend += (f'<div id="vsc-device-range">device range {device[0]:.4g}–'
                        f"{device[1]:.4g} N m/rad</div>")
+    if scene.scale is not None:
+        legend += _kind_legend(scene)
     return (f'<div class="vsc-overlay" id="vsc-caption">{text}{legend}'
             f"{_controls_html(traj.t)}</div>")
+
+
+def _css_rgb(rgb: tuple[float, float, float]) -> str:
+    r, g, b = (int(round(255 * c)) for c in rgb)
+    return f"rgb({r},{g},{b})"
+
+
+def _kind_legend(scene: RobotScene) -> str:
+    """One line per non-variable joint kind present: its mark and which joints have it."""
+    swatch = {"elastic": f"border-radius:50%;background:{_css_rgb(ELASTIC_COLOR)}",
+              "rigid": f"background:{_css_rgb(RIGID_COLOR)}"}
+    lines = []
+    for kind in KIND_LABELS:
+        joints = [name for name, k in zip(scene.joint_names, scene.joint_kinds) if k == kind]
+        if not joints:
+            continue
+        lines.append(
+            f'<div id="vsc-{kind}-mark" style="margin-top:4px">'
+            f'<span style="display:inline-block;width:10px;height:10px;{swatch[kind]}">'
+            f"</span> {html.escape(KIND_LABELS[kind])} ({html.escape(', '.join(joints))})"
+            "</div>")
+    return "".join(lines)
 
 
 def _controls_html(t: np.ndarray) -> str:
@@ -264,11 +300,13 @@ def build_recorded_scene(results: Any, arm: Any = None, *, fps: float = 30.0,
     """
     arm = resolve_arm(results, arm)
     probe = RobotScene(arm, None, ghost=False)
+    kinds = joint_kinds(results, probe.n)
     if scale is None:
-        scale = default_scale(results, probe.length)
+        scale = default_scale(results, probe.length, kinds)
     traj = trajectory(results)
     # Without any position reference the ghost would only hide inside the arm.
-    scene = RobotScene(arm, scale, ghost=ghost and bool(np.isfinite(traj.q_des).any()))
+    scene = RobotScene(arm, scale, ghost=ghost and bool(np.isfinite(traj.q_des).any()),
+                       joint_kinds=kinds)
     recorder = SceneRecorder()
     vis = Visualizer(recorder)
     scene.load(vis)
@@ -322,8 +360,9 @@ def write_animation_html(results: Any, path: str | os.PathLike, arm: Any = None,
     """Write a self-contained HTML file that replays a run in 3-D.
 
     The file embeds meshcat's viewer and the arm's meshes (no network access needed); the
-    animation plays in real time, with the stiffness markers, a colour-bar legend and
-    controls: play/pause, a time slider and the simulated time in [s].
+    animation plays in real time, with the stiffness markers, a colour-bar legend (and a
+    line naming the elastic and rigid joints' marks on a mixed arm) and controls:
+    play/pause, a time slider and the simulated time in [s].
 
     Args:
         results: A :class:`vsc.simulation.Results`.

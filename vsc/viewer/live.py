@@ -25,7 +25,7 @@ import numpy as np
 import zmq
 
 from vsc.exceptions import ParameterError, ViewerError
-from vsc.viewer._data import resolve_arm, trajectory
+from vsc.viewer._data import joint_kinds, resolve_arm, trajectory
 from vsc.viewer._meshcat import Visualizer, ZmqWindow
 from vsc.viewer.animation import default_scale
 from vsc.viewer.markers import StiffnessScale
@@ -195,7 +195,7 @@ class LiveViewer:
                               f"{REPLY_TIMEOUT_MS / 1000:.0f} s", self._server_log()) from err
 
     def load(self, arm: Any, scale: StiffnessScale | tuple[float, float] | None = None, *,
-             ghost: bool = True) -> RobotScene:
+             ghost: bool = True, joint_kinds: Any = None) -> RobotScene:
         """Draw an arm (replacing what was drawn before).
 
         Args:
@@ -203,12 +203,14 @@ class LiveViewer:
             scale: Stiffness colour/size map, a ``(low, high)`` range in [N m/rad], or None
                 (no markers).
             ghost: Whether to draw the translucent desired pose.
+            joint_kinds: Each joint's kind, "variable", "elastic" or "rigid" (see
+                :class:`RobotScene`); None: every joint variable.
 
         Returns:
             The :class:`RobotScene`.
         """
         self._check_open()
-        scene = RobotScene(arm, scale, ghost=ghost)
+        scene = RobotScene(arm, scale, ghost=ghost, joint_kinds=joint_kinds)
         vis = self.visualizer
         self._send(vis["/vsc"].delete)
         self._send(scene.load, vis)
@@ -332,10 +334,13 @@ def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
     start = time.monotonic()
     viewer = LiveViewer(port, on_url=on_url)
     try:
+        probe = RobotScene(arm, None, ghost=False)
+        kinds = joint_kinds(results, probe.n)
         if scale is None:
-            scale = default_scale(results, RobotScene(arm, None, ghost=False).length)
+            scale = default_scale(results, probe.length, kinds)
         traj = trajectory(results)
-        viewer.load(arm, scale, ghost=ghost and bool(np.isfinite(traj.q_des).any()))
+        viewer.load(arm, scale, ghost=ghost and bool(np.isfinite(traj.q_des).any()),
+                    joint_kinds=kinds)
         viewer.show(traj.q[0], traj.k[0] if np.all(np.isfinite(traj.k[0])) else None,
                     traj.q_des[0])
         if open_browser:

@@ -4,12 +4,19 @@ The joint stiffness σ = ∂φ/∂q (the controlled output of the paper, eqs. (3
 stiffness models of Sec. II) is mapped linearly over a range ``[low, high]`` in [N m/rad]:
 ``low`` (soft) is blue and small, ``high`` (stiff) is red and large. Values outside the range
 are clipped to its ends.
+
+Only *variable* joints (a stiffness input acts on them) are drawn that way. On a mixed arm
+(:class:`vsc.stiffness.PerJointStiffness`) an *elastic* joint, a series-elastic spring of
+fixed stiffness, gets a grey sphere of fixed size (:data:`ELASTIC_COLOR`), and a *rigid*
+joint, no spring at all, a small dark cube (:data:`RIGID_COLOR`) instead of a sphere; the
+colour range spans the variable joints' σ only (:data:`JOINT_KINDS`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -19,6 +26,16 @@ from vsc.exceptions import ParameterError
 SOFT_COLOR: tuple[float, float, float] = (0.12, 0.35, 0.95)
 #: Colour of the stiffest joint, RGB in [0, 1] (red).
 STIFF_COLOR: tuple[float, float, float] = (0.92, 0.10, 0.08)
+#: Colour of an elastic (fixed-stiffness) joint's sphere, RGB in [0, 1] (neutral grey: no
+#: colour of the blue-to-red map).
+ELASTIC_COLOR: tuple[float, float, float] = (0.60, 0.60, 0.60)
+#: Colour of a rigid joint's cube, RGB in [0, 1] (near black).
+RIGID_COLOR: tuple[float, float, float] = (0.13, 0.13, 0.15)
+
+#: The joint kinds drawn apart: "variable" (a sphere coloured and sized by σ), "elastic"
+#: (a spring of fixed stiffness: a grey sphere of fixed size) and "rigid" (no spring: a
+#: small dark cube, no sphere).
+JOINT_KINDS: tuple[str, ...] = ("variable", "elastic", "rigid")
 
 
 def _check_color(name: str, color: Sequence[float]) -> tuple[float, float, float]:
@@ -26,6 +43,29 @@ def _check_color(name: str, color: Sequence[float]) -> tuple[float, float, float
     if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > 1):
         raise ParameterError(name, tuple(np.ravel(arr).tolist()), "an RGB triple in [0, 1]")
     return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def check_joint_kinds(kinds: Any, n: int, name: str = "joint_kinds") -> tuple[str, ...]:
+    """``kinds`` as a tuple of n entries of :data:`JOINT_KINDS` (None: all "variable").
+
+    Args:
+        kinds: One kind per joint, in q order, or None.
+        n: Number of joints.
+        name: The argument's name in the error.
+
+    Raises:
+        ParameterError: If it has another length than n or an unknown entry.
+    """
+    if kinds is None:
+        return ("variable",) * n
+    if isinstance(kinds, str) or not isinstance(kinds, (list, tuple)) or len(kinds) != n:
+        raise ParameterError(name, kinds, f"a list of {n} joint kinds, each one of "
+                             f"{', '.join(JOINT_KINDS)}")
+    out = tuple(str(k) for k in kinds)
+    for j, kind in enumerate(out):
+        if kind not in JOINT_KINDS:
+            raise ParameterError(f"{name}[{j}]", kind, "one of " + ", ".join(JOINT_KINDS))
+    return out
 
 
 @dataclass(frozen=True)

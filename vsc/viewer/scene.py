@@ -9,9 +9,14 @@
   needs no other file.
 - ``ghost/<geometry>``: an optional translucent copy posed at the desired configuration
   q_des (triangle meshes read from the loaded geometry, so the file is not embedded twice).
-- ``stiffness/<joint>``: a sphere at each joint whose colour and radius follow the joint
-  stiffness σ through a :class:`~vsc.viewer.markers.StiffnessScale`.
-- ``legend/...``: a colour bar with the range in [N m/rad] as text sprites.
+- ``stiffness/<joint>``: a sphere at each variable-stiffness joint whose colour and radius
+  follow the joint stiffness σ through a :class:`~vsc.viewer.markers.StiffnessScale`; at an
+  elastic (fixed-stiffness, series-elastic) joint a grey sphere of fixed radius that does
+  not follow σ (:data:`~vsc.viewer.markers.ELASTIC_COLOR`).
+- ``rigid/<joint>``: at a rigid joint (no spring) a small dark cube, turning with the joint
+  frame, and no stiffness sphere.
+- ``legend/...``: a colour bar with the range in [N m/rad] as text sprites (only when some
+  joint is variable), and one label per other joint kind drawn.
 
 Poses come from Pinocchio: ``pin.forwardKinematics`` and ``pin.updateGeometryPlacements``.
 """
@@ -33,7 +38,7 @@ import umsgpack
 from vsc._validation import as_vector
 from vsc.exceptions import ParameterError
 from vsc.viewer._meshcat import Visualizer
-from vsc.viewer.markers import StiffnessScale
+from vsc.viewer.markers import ELASTIC_COLOR, RIGID_COLOR, StiffnessScale, check_joint_kinds
 
 #: Opacity of the desired-pose ghost.
 GHOST_OPACITY: float = 0.3
@@ -43,6 +48,13 @@ GHOST_COLOR: int = 0x7FB2FF
 MARKER_OPACITY: float = 0.92
 #: Marker radii at the softest and stiffest σ, as fractions of the arm's size.
 MARKER_RADII: tuple[float, float] = (0.025, 0.065)
+#: Side of a rigid joint's cube, as a multiple of the scale's smallest marker radius.
+RIGID_CUBE_SIDE: float = 1.6
+#: Legend labels of the joint kinds that are not drawn by σ.
+KIND_LABELS: dict[str, str] = {
+    "elastic": "grey sphere: elastic joint, fixed k",
+    "rigid": "dark cube: rigid joint, no spring",
+}
 #: three.js name of the marker sphere, used by the colour animation track.
 MARKER_MESH_NAME: str = "vsc_marker"
 
@@ -51,6 +63,12 @@ def sanitize(name: str) -> str:
     """A scene-tree path element made of ``[A-Za-z0-9_-]`` only (other characters → ``_``)."""
     clean = re.sub(r"[^A-Za-z0-9_-]", "_", str(name))
     return clean or "_"
+
+
+def _hex(rgb: tuple[float, float, float]) -> int:
+    """An RGB triple in [0, 1] as a 0xRRGGBB integer."""
+    r, g, b = (int(round(255 * c)) for c in rgb)
+    return (r << 16) | (g << 8) | b
 
 
 def _column_major(matrix: np.ndarray) -> list[float]:
@@ -292,9 +310,11 @@ class SceneItem:
 
     Attributes:
         path: Path below the scene root, e.g. ``"visual/panda_link0_0"``.
-        kind: ``"visual"``, ``"ghost"``, ``"marker"`` or ``"legend"``.
+        kind: ``"visual"``, ``"ghost"``, ``"marker"`` (a stiffness sphere), ``"rigid"`` (a
+            rigid joint's cube) or ``"legend"``.
         obj: The meshcat object.
-        index: The geometry index (visual, ghost) or joint index (marker); -1 for legend.
+        index: The geometry index (visual, ghost) or joint index (marker, rigid); -1 for
+            legend.
     """
 
     path: str
@@ -313,6 +333,8 @@ class RobotScene:
             radii proportional to the arm's size. None draws no markers and no legend.
         ghost: Whether to add the translucent desired-pose copy.
         root: Name of the scene-tree folder under meshcat's root.
+        joint_kinds: Each joint's kind, "variable", "elastic" or "rigid" (q order; see
+            :data:`~vsc.viewer.markers.JOINT_KINDS`); None: every joint variable.
 
     Attributes:
         name: The arm's name.
@@ -321,14 +343,18 @@ class RobotScene:
         length: Characteristic size of the arm in [m] (farthest joint origin at q = 0).
         center: Centre in [m] of the box around the joint and visual origins at q = 0.
         scale: The :class:`StiffnessScale` or None.
+        joint_kinds: Each joint's kind, in q order.
+        elastic_radius: Radius in [m] of an elastic joint's sphere: the middle of the
+            scale's radii (0 without a scale).
         items: Every :class:`SceneItem`, visuals first.
 
     Raises:
-        ParameterError: If the model has ``nq != nv`` (lock free joints first).
+        ParameterError: If the model has ``nq != nv`` (lock free joints first), or
+            ``joint_kinds`` is not n known kinds.
     """
 
     def __init__(self, arm: Any, scale: StiffnessScale | tuple[float, float] | None = None,
-                 *, ghost: bool = True, root: str = "vsc"):
+                 *, ghost: bool = True, root: str = "vsc", joint_kinds: Any = None):
         self.model: pin.Model = arm.model
         if self.model.nq != self.model.nv:
             raise ParameterError("arm.model", f"nq = {self.model.nq}, nv = {self.model.nv}",
@@ -349,6 +375,9 @@ class RobotScene:
             scale = StiffnessScale(low, high, radius_min=MARKER_RADII[0] * self.length,
                                    radius_max=MARKER_RADII[1] * self.length)
         self.scale: StiffnessScale | None = scale
+        self.joint_kinds = check_joint_kinds(joint_kinds, self.n)
+        self.elastic_radius = (0.0 if scale is None
+                               else 0.5 * (scale.radius_min + scale.radius_max))
         self.ghost = bool(ghost)
         self.items: list[SceneItem] = list(self._build_items())
 
@@ -381,18 +410,34 @@ class RobotScene:
                     yield SceneItem("ghost/" + sanitize(obj.name), "ghost", item, i)
         if self.scale is None:
             return
-        for i, name in enumerate(self.joint_names):
-            material = mg.MeshPhongMaterial(color=self.scale.hex_color(self.scale.low),
-                                            opacity=MARKER_OPACITY, transparent=True,
-                                            side=0, depthTest=False)
+        for i, (name, kind) in enumerate(zip(self.joint_names, self.joint_kinds)):
+            if kind == "rigid":
+                side = RIGID_CUBE_SIDE * self.scale.radius_min
+                cube = SceneMesh(mg.Box([side, side, side]),
+                                 mg.MeshLambertMaterial(color=_hex(RIGID_COLOR)))
+                yield SceneItem("rigid/" + sanitize(name), "rigid", cube, i)
+                continue
+            color = (_hex(ELASTIC_COLOR) if kind == "elastic"
+                     else self.scale.hex_color(self.scale.low))
+            material = mg.MeshPhongMaterial(color=color, opacity=MARKER_OPACITY,
+                                            transparent=True, side=0, depthTest=False)
             sphere = SceneMesh(mg.Sphere(1.0), material, name=MARKER_MESH_NAME,
                                render_order=10)
             yield SceneItem("stiffness/" + sanitize(name), "marker", sphere, i)
         yield from self._legend_items()
 
+    def _legend_kinds(self) -> list[str]:
+        """The kinds other than "variable" present, in :data:`KIND_LABELS` order."""
+        return [kind for kind in KIND_LABELS if kind in self.joint_kinds]
+
     def _legend_items(self) -> Iterator[SceneItem]:
-        scale = self.scale
         L = self.length
+        for kind in self._legend_kinds():
+            yield SceneItem(f"legend/{kind}", "legend", TextSprite(KIND_LABELS[kind], 0.45 * L),
+                            -1)
+        if "variable" not in self.joint_kinds:
+            return
+        scale = self.scale
         bars = 12
         height = 0.6 * L
         for b in range(bars):
@@ -425,7 +470,12 @@ class RobotScene:
             T = np.eye(4)
             T[:3, 3] = base + [0.0, 0.0, dz]
             out[f"legend/{key}"] = T
-        return out
+        for row, kind in enumerate(self._legend_kinds()):
+            T = np.eye(4)
+            T[:3, 3] = base + [0.0, 0.0, -(0.16 + 0.09 * row) * L]
+            out[f"legend/{kind}"] = T
+        present = {it.path for it in self.items if it.kind == "legend"}
+        return {path: T for path, T in out.items() if path in present}
 
     # -- paths ----------------------------------------------------------------------------
 
@@ -481,7 +531,9 @@ class RobotScene:
         Returns:
             ``{relative path: (4×4 world pose, rgba or None)}``. Visual and ghost poses are
             the geometry placements; a marker's pose is the translation of its joint
-            origin (its radius comes from :meth:`marker_radii`) with its RGBA colour.
+            origin (its radius comes from :meth:`marker_radii`) with its RGBA colour (σ's
+            on a variable joint, :data:`~vsc.viewer.markers.ELASTIC_COLOR` on an elastic
+            one); a rigid joint's cube takes the joint frame's placement and no colour.
         """
         q = as_vector("q", q, self.n)
         out: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
@@ -503,21 +555,35 @@ class RobotScene:
             kk = (np.full(self.n, self.scale.low) if k is None
                   else np.asarray(k, dtype=float).reshape(self.n))
             colors = self.scale.color(kk)
+            for i, kind in enumerate(self.joint_kinds):
+                if kind == "elastic":
+                    colors[i] = ELASTIC_COLOR
             for it in self.items:
                 if it.kind == "marker":
                     T = np.eye(4)
                     T[:3, 3] = joints[it.index][:3, 3]
                     rgba = np.append(colors[it.index], MARKER_OPACITY)
                     out[it.path] = (T, rgba)
+                elif it.kind == "rigid":
+                    out[it.path] = (joints[it.index].copy(), None)
         return out
 
     def marker_radii(self, k: np.ndarray | None) -> np.ndarray:
-        """Marker radii in [m] for stiffness k (shape ``(n,)``); ``radius_min`` for None."""
+        """Marker radii in [m] for stiffness k (shape ``(n,)``); ``radius_min`` for None.
+
+        An elastic joint's radius is :attr:`elastic_radius` whatever its σ; a rigid joint
+        (no sphere) gets 0.
+        """
         if self.scale is None:
             return np.zeros(self.n)
         if k is None:
-            return np.full(self.n, self.scale.radius_min)
-        return self.scale.radius(np.asarray(k, dtype=float).reshape(self.n))
+            radii = np.full(self.n, self.scale.radius_min)
+        else:
+            radii = self.scale.radius(np.asarray(k, dtype=float).reshape(self.n))
+        kinds = np.asarray(self.joint_kinds)
+        radii[kinds == "elastic"] = self.elastic_radius
+        radii[kinds == "rigid"] = 0.0
+        return radii
 
     # -- meshcat --------------------------------------------------------------------------
 
