@@ -20,7 +20,8 @@ import pytest
 import vsc
 from vsc.exceptions import ParameterError
 from vsc.simulation import Results
-from vsc.viewer import RobotScene, build_animation, write_animation_html
+from vsc.stiffness import ConstantStiffness, DirectStiffness, PerJointStiffness
+from vsc.viewer import RobotScene, build_animation, view_results, write_animation_html
 from vsc.viewer._data import joint_kinds
 from vsc.viewer.animation import build_recorded_scene, sample_times
 from vsc.viewer.markers import ELASTIC_COLOR, RIGID_COLOR, StiffnessScale
@@ -28,6 +29,7 @@ from vsc.viewer.scene import MARKER_MESH_NAME
 
 sys.path.insert(0, str(Path(__file__).parent / "browser"))
 import vsc_browser  # noqa: E402
+from test_stiffness import CASES, IDS, N  # noqa: E402
 
 FPS = 200.0
 COLOUR_TRACK = MARKER_MESH_NAME + ".material.color"
@@ -66,6 +68,26 @@ def _distance_to_map(scale: StiffnessScale, rgb: np.ndarray) -> float:
     d = stiff - soft
     x = np.clip(np.dot(rgb - soft, d) / np.dot(d, d), 0.0, 1.0)
     return float(np.linalg.norm(rgb - (soft + x * d)))
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_every_model_names_its_joints_variable_or_elastic(case):
+    """A model with a stiffness input is "variable" on every joint, one without "elastic"."""
+    model = case.make()
+    expected = "variable" if model.has_stiffness_input else "elastic"
+    assert model.joint_stiffness_kinds(N) == (expected,) * N
+    assert (expected == "elastic") == (case.name == "constant")
+
+
+def test_a_mixed_model_names_each_joint_by_its_own_model():
+    """PerJointStiffness answers joint by joint: its constant joints are the elastic ones."""
+    rng = np.random.default_rng(11)
+    constant = rng.random(7) < 0.5
+    assert constant.any() and not constant.all()  # both kinds on this draw
+    models = [ConstantStiffness(float(rng.uniform(20, 300))) if c else DirectStiffness()
+              for c in constant]
+    kinds = PerJointStiffness.of(models).joint_stiffness_kinds(7)
+    assert kinds == tuple("elastic" if c else "variable" for c in constant)
 
 
 def test_a_mixed_run_records_each_joints_kind(mixed, single, tmp_path):
@@ -177,6 +199,20 @@ def test_unknown_or_misshapen_kinds_are_refused(single, kinds):
         joint_kinds(results, 2)
     with pytest.raises(ParameterError, match="joint_kinds"):
         RobotScene(vsc.load_arm("two_link_planar"), (1.0, 2.0), joint_kinds=kinds)
+
+
+def test_the_live_viewer_draws_the_runs_kinds(mixed):
+    """view_results loads the mixed run with joint 2 elastic: its sphere grey, fixed size."""
+    viewer = view_results(mixed, port=17400, block=False, on_url=lambda url: None)
+    try:
+        scene = viewer.scene
+        assert scene.joint_kinds == ("variable", "elastic")
+        pose = scene.frame(mixed.q[-1], mixed.k[-1])
+        np.testing.assert_allclose(pose[f"stiffness/{scene.joint_names[1]}"][1][:3],
+                                   ELASTIC_COLOR)
+        assert scene.marker_radii(mixed.k[-1])[1] == scene.elastic_radius
+    finally:
+        viewer.close()
 
 
 needs_browser = pytest.mark.skipif(not vsc_browser.available(),
