@@ -49,12 +49,14 @@ MARKER_OPACITY: float = 0.92
 #: Marker radii at the softest and stiffest σ, as fractions of the arm's size.
 MARKER_RADII: tuple[float, float] = (0.025, 0.065)
 #: Side of a rigid joint's cube, as a multiple of the scale's smallest marker radius.
-RIGID_CUBE_SIDE: float = 1.6
-#: Legend labels of the joint kinds that are not drawn by σ.
+RIGID_CUBE_SIDE: float = 2.0
+#: Legend labels (the page's overlay) of the joint kinds that are not drawn by σ.
 KIND_LABELS: dict[str, str] = {
     "elastic": "grey sphere: elastic joint, fixed k",
     "rigid": "dark cube: rigid joint, no spring",
 }
+#: The same, short enough for a 3-D text sprite.
+KIND_SPRITES: dict[str, str] = {"elastic": "grey: elastic (fixed k)", "rigid": "cube: rigid"}
 #: three.js name of the marker sphere, used by the colour animation track.
 MARKER_MESH_NAME: str = "vsc_marker"
 
@@ -413,8 +415,8 @@ class RobotScene:
         for i, (name, kind) in enumerate(zip(self.joint_names, self.joint_kinds)):
             if kind == "rigid":
                 side = RIGID_CUBE_SIDE * self.scale.radius_min
-                cube = SceneMesh(mg.Box([side, side, side]),
-                                 mg.MeshLambertMaterial(color=_hex(RIGID_COLOR)))
+                material = mg.MeshPhongMaterial(color=_hex(RIGID_COLOR), depthTest=False)
+                cube = SceneMesh(mg.Box([side, side, side]), material, render_order=10)
                 yield SceneItem("rigid/" + sanitize(name), "rigid", cube, i)
                 continue
             color = (_hex(ELASTIC_COLOR) if kind == "elastic"
@@ -433,7 +435,7 @@ class RobotScene:
     def _legend_items(self) -> Iterator[SceneItem]:
         L = self.length
         for kind in self._legend_kinds():
-            yield SceneItem(f"legend/{kind}", "legend", TextSprite(KIND_LABELS[kind], 0.45 * L),
+            yield SceneItem(f"legend/{kind}", "legend", TextSprite(KIND_SPRITES[kind], 0.45 * L),
                             -1)
         if "variable" not in self.joint_kinds:
             return
