@@ -314,8 +314,9 @@ def view_results(results: Any, arm: Any = None, open_browser: bool = False, *,
         loop: Passed to :meth:`LiveViewer.play`.
         speed: Playback speed (1 = real time).
         ghost: Whether to draw the translucent desired pose.
-        scale: The stiffness colour/size map (default: model range from the metadata, else
-            the data's).
+        scale: The stiffness colour/size map (default: the range the variable joints' σ and
+            σ_des span, else the device's range from the metadata; see
+            :func:`vsc.viewer.animation.default_scale`).
         block: If True, play, then keep serving until Ctrl-C (or ``duration``), then stop
             the server. If False, return the open viewer right after loading (the caller
             plays and closes it).
