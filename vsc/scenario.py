@@ -83,7 +83,11 @@ Top level:
   ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1);
   ``sampled_data`` takes ``decay_rate`` [1/s] (30), ``weights`` (five LQR weights,
   default [1, 0, 0, 0, 10]), ``schedule_step`` [s] (0.01), ``stiffness_gains`` and
-  ``control_period``; ``sampled_data_per_joint`` takes ``link_poles`` (two poles [1/s],
+  ``control_period``, and ``adapt`` (a list of names: ``["payload"]`` estimates a payload's
+  mass and centre of mass on the last link online and the controller's model follows
+  it, :mod:`vsc.control.adaptation`; with ``adapt_every`` [samples] (10),
+  ``adapt_filter_bandwidth`` [1/s] (20), ``adapt_forgetting_time`` [s] (2) and
+  ``adapt_mass_max`` [kg]; docs/adaptive.md); ``sampled_data_per_joint`` takes ``link_poles`` (two poles [1/s],
   default [-60, -90]),
   ``motor_poles`` ([-500, -700]), ``integrator_pole`` (-30), ``stiffness_gains``
   ([P_k0, P_k1] = [316.2, 25.1], the paper's) and ``control_period`` [s] (default: the
@@ -1041,12 +1045,27 @@ def _check_controller(check: _Checker, table: dict[str, Any]
         if key not in table:
             continue
         value = table[key]
-        if isinstance(value, (list, int, float)) and not isinstance(value, bool):
+        if key == "adapt":  # names of what the controller estimates online
+            out[key] = _check_adapt(check, value)
+        elif isinstance(value, (list, int, float)) and not isinstance(value, bool):
             out[key] = check.numbers(value, f"controller.{key}")
         else:
             raise check.error(f"controller.{key}", f"must be a number or a list of numbers, "
                               f"got {type(value).__name__} {value!r}")
     return kind, gains, out
+
+
+def _check_adapt(check: _Checker, value: Any) -> list[str]:
+    """``[controller] adapt``: a list of :data:`vsc.control.adaptation.ADAPT_PARAMETERS`."""
+    from vsc.control.adaptation import ADAPT_PARAMETERS
+
+    if not isinstance(value, list):
+        raise check.error("controller.adapt", f"must be a list of names from "
+                          f"{list(ADAPT_PARAMETERS)}, got {type(value).__name__} {value!r}")
+    names = [check.string(v, "controller.adapt", ADAPT_PARAMETERS) for v in value]
+    if len(set(names)) != len(names):
+        raise check.error("controller.adapt", f"{value!r} names a parameter twice")
+    return names
 
 
 def _pole(value: Any, key: str, check: _Checker) -> complex:

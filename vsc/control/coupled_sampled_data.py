@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from vsc.control._coupled_kernels import CoupledSampledDataLaw, GainSchedule
+from vsc.control.adaptation import adaptation_for
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
@@ -121,6 +122,16 @@ class CoupledSampledDataController(IntegratorState, Controller):
             :func:`vsc._rk4.default_time_step` at the start's reference;
             the model must be integrated as accurately as the plant, or its error acts
             as a model error on the loop).
+        adapt: What to estimate online (:data:`vsc.control.adaptation.ADAPT_PARAMETERS`;
+            default none): ``["payload"]`` estimates a point payload's mass and centre of
+            mass on the last link (:class:`vsc.control.adaptation.PayloadEstimator`) and
+            the model of the feedforward and of the grid designs reached after an update
+            carries it. A run with it takes the Python loop.
+        adapt_every: Samples between two updates of the controller's model (default 10).
+        adapt_filter_bandwidth: λ [1/s] of the estimator's filtered momentum form.
+        adapt_forgetting_time: Its forgetting time constant [s].
+        adapt_mass_max: Upper bound of the estimated mass [kg] (default: the arm's link
+            mass).
 
     Raises:
         IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
@@ -139,7 +150,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
                  schedule_step: float = 0.01, torque_max: Any = None,
                  observer_decay_rate: float = DEFAULT_OBSERVER_DECAY_RATE,
                  observer_trust: float = DEFAULT_OBSERVER_TRUST,
-                 observer_substeps: int | None = None):
+                 observer_substeps: int | None = None, adapt: Sequence[str] = (),
+                 adapt_every: int = 10, adapt_filter_bandwidth: float = 20.0,
+                 adapt_forgetting_time: float = 2.0, adapt_mass_max: float | None = None):
         check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         self.control_period = _positive("control_period", control_period, "[s]")
@@ -181,6 +194,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
         # the compiled stiffness parameters nb_stiffness_loop reads (as the compiled loop's)
         self._stiffness_params = stiffness_table(plant.stiffness.compiled_params(self.n))
         self._stiffness_range = stiffness_range_arrays(plant)  # (k_low, k_high) of the law
+        #: The online estimator (``adapt``; None: the model stays the nominal one).
+        self.adaptation = adaptation_for(plant, adapt, control_period, adapt_every,
+                                         adapt_filter_bandwidth, adapt_forgetting_time,
+                                         adapt_mass_max)
+        self.nominal_plant = plant
 
     @property
     def tolerated_decay(self) -> float:
@@ -198,6 +216,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
     @property
     def backend_note(self) -> str | None:
         """Why ``backend="auto"`` runs the Python loop (recorded in meta), or None."""
+        if self.adaptation is not None:
+            return ("the online estimation ([controller] adapt) runs in Python: backend "
+                    "'auto' ran the Python loop")
         if self.estimator is None:
             return None
         return ("the observer and the delay predictor of CoupledSampledDataController run in "
@@ -256,6 +277,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.integral[:] = 0.0
         if self.estimator is not None:
             self.estimator.reset()
+        if self.adaptation is not None:  # the run starts from the nominal model
+            self.adaptation.reset()
+            self._use_model(self.nominal_plant)
 
     @property
     def internal_state(self) -> np.ndarray:
@@ -361,6 +385,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
     def _schedule_at(self, t: float) -> GainSchedule:
         """A schedule holding the designs the law reads at t: the run's if t is in it."""
+        if self.adaptation is not None:  # designed on demand, on the model of the moment
+            return self.gain_schedule(t, t)
         i, a = GainSchedule.grid_position(self._t0, self.schedule_step, t)
         last = i + (1 if a > 0.0 else 0)
         if self._covers(self._run_schedule, i, last):
@@ -475,7 +501,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
         """
         estimator = self.estimator
         if estimator is None:
-            return self._evaluate(t, self.checked_state(t, x))
+            x = self.checked_state(t, x)
+            self._adapt(x)
+            return self._evaluate(t, x)
         x = np.array(x, dtype=float)
         if estimator.observe:
             y = x[:5 * self.n].copy()
@@ -486,9 +514,27 @@ class CoupledSampledDataController(IntegratorState, Controller):
         t_law = float(t) + (estimator.delay * self.control_period if estimator.started
                             else 0.0)
         x_hat = estimator.estimate(t, x, self._feedforward(t)[0])
+        self._adapt(x_hat)
         u = self._evaluate(t_law, estimator.predict(t, x_hat))
         estimator.record(t, x_hat, u)
         return u
+
+    def _adapt(self, x: np.ndarray) -> None:
+        """The estimator's sample at the state x (measured or estimated); the model update."""
+        if self.adaptation is None:
+            return
+        n = self.n
+        if self.adaptation.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n]):
+            self._use_model(self.adaptation.plant())
+
+    def _use_model(self, plant: Any) -> None:
+        """Take ``plant`` as the controller's model: the feedforward's cache is dropped.
+
+        Grid designs already made are kept (the law interpolates between two of them);
+        those reached later are designed on the new model.
+        """
+        self.plant = plant
+        self._feedforwards.clear()
 
     def _evaluate(self, t: float, x: np.ndarray) -> np.ndarray:
         """The law's kernel at the sample (t [s], x ``(6n,)`` checked): u ``(2n,)``."""
@@ -516,7 +562,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
                    observer_trust=self.observer_trust,
                    observer_substeps=self.observer_substeps,
                    estimator=None if self.estimator is None else {
-                       "observer": self.estimator.observe, "delay": self.estimator.delay})
+                       "observer": self.estimator.observe, "delay": self.estimator.delay},
+                   adapt=None if self.adaptation is None else self.adaptation.describe())
         return out
 
 

@@ -256,6 +256,8 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         return (f"controller of type {type(controller).__name__} (its law has no compiled "
                 f"form: only {', '.join(compiled_laws())}, or a subclass that keeps their "
                 "__call__)")
+    if getattr(controller, "adaptation", None) is not None:
+        return "the controller's online estimation ([controller] adapt: it runs in Python)"
     if getattr(controller, "estimator", None) is not None:
         return ("the controller's observer or delay predictor ([sensing] velocity = 'none' "
                 "or delay > 0: they run in Python)")

@@ -34,6 +34,11 @@ JOINT_ARRAYS: tuple[str, ...] = (
 #: Every array of a results file.
 ARRAYS: tuple[str, ...] = ("t",) + JOINT_ARRAYS
 
+#: Optional float array ``(N, p)``: the controller's online estimates of p parameters at
+#: each sample (``[controller] adapt``), named with their units in ``meta["estimates"]``
+#: (:func:`vsc.control.adaptation.estimates_meta`); files without it read as None.
+ESTIMATE_ARRAY: str = "estimates"
+
 #: Optional bool arrays ``(N, n)``: whether the law's τ / u_k exceeded the actuator limit
 #: at that sample (:mod:`vsc.simulation.actuation`); files without them read as None.
 FLAG_ARRAYS: tuple[str, ...] = ("tau_saturated", "u_k_saturated")
@@ -65,6 +70,9 @@ class Results:
         tau_saturated: Bool ``(N, n)``: the law's τ was beyond ``torque_max`` (so ``tau``
             is the clipped, applied torque), or None.
         u_k_saturated: Bool ``(N, n)``: the same for u_k and ``stiffness_input_max``.
+        estimates: ``(N, p)``: the controller's online estimates after each sample's
+            update (``meta["estimates"]`` has their ``names``, ``units`` and the plant's
+            ``true`` values when known), or None.
     """
 
     t: np.ndarray
@@ -84,6 +92,7 @@ class Results:
     meta: dict[str, Any] = field(default_factory=dict)
     tau_saturated: np.ndarray | None = None
     u_k_saturated: np.ndarray | None = None
+    estimates: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         arrays = {name: np.asarray(getattr(self, name), dtype=float) for name in ARRAYS}
@@ -98,6 +107,12 @@ class Results:
                     raise ResultsFormatError("<in memory>", f"array {name!r} has shape "
                                              f"{value.shape}: must be {self.q.shape}")
                 setattr(self, name, value)
+        if self.estimates is not None:
+            self.estimates = np.asarray(self.estimates, dtype=float)
+            if self.estimates.ndim != 2 or self.estimates.shape[0] != self.t.size:
+                raise ResultsFormatError("<in memory>", f"array 'estimates' has shape "
+                                         f"{self.estimates.shape}: must be "
+                                         f"({self.t.size}, p)")
         self.meta = dict(self.meta)
         self.meta.setdefault("format_version", FORMAT_VERSION)
 
@@ -154,6 +169,8 @@ class Results:
         arrays = {name: getattr(self, name) for name in ARRAYS}
         arrays.update({name: getattr(self, name) for name in FLAG_ARRAYS
                        if getattr(self, name) is not None})
+        if self.estimates is not None:
+            arrays[ESTIMATE_ARRAY] = self.estimates
         buffer = io.BytesIO()
         np.savez_compressed(buffer, meta=np.array(text), **arrays)
         return write_atomic(path, buffer.getvalue(), overwrite=overwrite)
@@ -189,6 +206,7 @@ class Results:
                 text = archive["meta"]
                 data = {name: archive[name] for name in ARRAYS if name in names}
                 flags = {name: archive[name] for name in FLAG_ARRAYS if name in names}
+                estimates = archive[ESTIMATE_ARRAY] if ESTIMATE_ARRAY in names else None
         except ResultsFormatError:
             raise
         except MemoryError as exc:
@@ -232,7 +250,13 @@ class Results:
                 raise ResultsFormatError(path, f"array {name!r} has dtype {value.dtype} and "
                                          f"shape {value.shape}: must be bool "
                                          f"{arrays['q'].shape}")
-        return cls(**arrays, meta=meta, **{k: v.astype(bool) for k, v in flags.items()})
+        if estimates is not None and (estimates.dtype.kind not in "fiu" or estimates.ndim != 2
+                                      or estimates.shape[0] != arrays["t"].size):
+            raise ResultsFormatError(path, f"array 'estimates' has dtype {estimates.dtype} "
+                                     f"and shape {estimates.shape}: must be float "
+                                     f"({arrays['t'].size}, p)")
+        return cls(**arrays, meta=meta, **{k: v.astype(bool) for k, v in flags.items()},
+                   estimates=None if estimates is None else estimates.astype(float))
 
 
 def _check_arrays(arrays: dict[str, np.ndarray], where: Any) -> None:

@@ -777,6 +777,10 @@ class _Recorder:
             "q_des", "k_des")}
         self.flags = {name: np.zeros((count, n), dtype=bool) for name in (
             "tau_saturated", "u_k_saturated")}
+        # the controller's online estimates (``adapt``), logged after each sample's update
+        self.adaptation = getattr(controller, "adaptation", None)
+        self.estimates = (None if self.adaptation is None
+                          else np.full((count, len(self.adaptation.names)), np.nan))
 
     def record(self, i: int, x: np.ndarray, u: np.ndarray,
                saturated: np.ndarray | None = None) -> None:
@@ -818,6 +822,8 @@ class _Recorder:
             raise
         a["q_des"][i] = q_des
         a["k_des"][i] = k_des
+        if self.estimates is not None:
+            self.estimates[i] = self.adaptation.logged
 
     def merge_flags(self, i: int, saturated: np.ndarray) -> None:
         """OR the clips of the integrator stages after sample ``i`` into its flags."""
@@ -826,7 +832,12 @@ class _Recorder:
 
     def results(self, meta: dict) -> Results:
         """Bundle the log into :class:`Results`."""
-        return Results(t=self.t.copy(), meta=meta, **self.arrays, **self.flags)
+        if self.estimates is not None:
+            from vsc.control.adaptation import estimates_meta
+
+            meta["estimates"] = estimates_meta(self.controller, self.plant)
+        return Results(t=self.t.copy(), meta=meta, **self.arrays, **self.flags,
+                       estimates=self.estimates)
 
 
 def _controller_output(controller: Any, t: float, x: np.ndarray, n: int) -> np.ndarray:
