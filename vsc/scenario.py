@@ -86,7 +86,7 @@ Top level:
   ``control_period``, and ``adapt`` (a list of names: ``["payload"]`` estimates a payload's
   mass and centre of mass on the last link online and the controller's model follows
   it, :mod:`vsc.control.adaptation`; with ``adapt_every`` [samples] (10),
-  ``adapt_filter_bandwidth`` [1/s] (20), ``adapt_forgetting_time`` [s] (2) and
+  ``adapt_filter_bandwidth`` [1/s] (5), ``adapt_forgetting_time`` [s] (none) and
   ``adapt_mass_max`` [kg]; docs/adaptive.md); ``sampled_data_per_joint`` takes ``link_poles`` (two poles [1/s],
   default [-60, -90]),
   ``motor_poles`` ([-500, -700]), ``integrator_pole`` (-30), ``stiffness_gains``

@@ -24,7 +24,12 @@ estimator (:class:`PayloadEstimator`) is recursive least squares on the lineariz
 regressor Φ = G ∂ψ/∂p at the current estimate (a Gauss–Newton step per sample; exact in
 m and h, whose columns alone a purely linear law would use), with
 
-- a dead zone: no update while the prediction error is below ``dead_zone`` [N m],
+- a dead zone: no update while every joint's prediction error is below ``dead_zone``
+  [N m] plus, with encoders of quantum Δ (:meth:`PayloadEstimator.set_sensing`), the
+  spring torque's quantization bound σ_j Δ (σ_j the joint stiffness at the sample: q and
+  θ each rounded by Δ/2 move δ = q − θ by at most Δ, φ by about σ Δ; the filter H has a
+  positive impulse response of unit integral, so the filtered error obeys the same
+  bound),
 - exponential forgetting (time constant ``forgetting_time``) only while the covariance's
   trace is below its initial value (bounded covariance: no wind-up without excitation),
 - a projection after every update onto 0 ≤ m ≤ ``mass_max`` and |c| ≤ ``radius_max``
@@ -51,10 +56,11 @@ __all__ = ["ADAPT_PARAMETERS", "PayloadEstimator", "adaptation_for", "check_adap
 ADAPT_PARAMETERS: tuple[str, ...] = ("payload",)
 
 #: Default filter bandwidth λ [1/s] of the filtered momentum form.
-DEFAULT_FILTER_BANDWIDTH = 20.0
+DEFAULT_FILTER_BANDWIDTH = 5.0
 
-#: Default forgetting time constant [s] (forgetting factor e^{−T/τ} per sample).
-DEFAULT_FORGETTING_TIME = 2.0
+#: Default forgetting time constant [s] (forgetting factor e^{−T/τ} per sample): none
+#: (the payload is taken as constant; the covariance then only decreases).
+DEFAULT_FORGETTING_TIME = math.inf
 
 #: Default samples between two updates of the controller's model.
 DEFAULT_UPDATE_EVERY = 10
@@ -176,7 +182,7 @@ class PayloadEstimator:
         control_period: T [s] between two samples.
         filter_bandwidth: λ [1/s] of the filtered momentum form.
         forgetting_time: τ [s]: forgetting factor e^{−T/τ} (applied while the
-            covariance's trace is below its initial value).
+            covariance's trace is below its initial value; default inf: none).
         mass_max: Upper bound of the estimated mass [kg] (default: the arm's total link
             mass).
         radius_max: Bound of |c| [m] (default: the distance from the last joint's
@@ -208,7 +214,8 @@ class PayloadEstimator:
         model = plant.model
         self.period = _positive("control_period", control_period, "[s]")
         self.bandwidth = _positive("adapt_filter_bandwidth", filter_bandwidth, "[1/s]")
-        self.forgetting_time = _positive("adapt_forgetting_time", forgetting_time, "[s]")
+        self.forgetting_time = _positive("adapt_forgetting_time", forgetting_time, "[s]",
+                                         infinite=True)
         masses = [float(model.inertias[j].mass) for j in range(1, model.njoints)]
         if mass_max is None:
             mass_max = sum(masses)
@@ -241,6 +248,7 @@ class PayloadEstimator:
         g1 = (1.0 - e) - (1.0 - e - lt * e) / lt
         self._filter = (e, (1.0 - e) - g1, g1)  # x_f ← e x_f + g0 x_prev + g1 x
         self._forget = math.exp(-self.period / self.forgetting_time)
+        self.quantum = 0.0
         self._p0 = np.diag([self.mass_max ** 2] + [(self.mass_max * self.radius_max) ** 2] * 3)
         self.reset()
 
@@ -253,6 +261,15 @@ class PayloadEstimator:
         self._filtered: tuple | None = None
         self.samples = 0
         self.updates = 0
+
+    def set_sensing(self, sensing: Any) -> None:
+        """Take the run's sensors into the dead zone: the encoder quantum Δ = 2π/counts.
+
+        Args:
+            sensing: A :class:`vsc.simulation.sensing.SensingSettings` or None (exact).
+        """
+        counts = getattr(sensing, "encoder_counts", None)
+        self.quantum = 0.0 if counts is None else 2.0 * math.pi / float(counts)
 
     # ------------------------------------------------------------------ estimate
     @property
@@ -322,7 +339,12 @@ class PayloadEstimator:
         G = lam * (A - Af) - Bf
         y = cf - lam * (a - af) + bf
         error = y - G @ payload_parameters(self.p)
-        if self.samples > 1 and float(np.max(np.abs(error))) > self.dead_zone:
+        bound = self.dead_zone
+        if self.quantum > 0.0:
+            sigma = np.abs(np.asarray(self.nominal.stiffness.joint_stiffness(q, theta, s),
+                                      dtype=float))
+            bound = bound + sigma * self.quantum
+        if self.samples > 1 and bool(np.any(np.abs(error) > bound)):
             phi_reg = G @ payload_jacobian(self.p)
             P = self.cov
             S = self.torque_scale ** 2 * np.eye(self.n) + phi_reg @ P @ phi_reg.T
@@ -344,6 +366,7 @@ class PayloadEstimator:
                 "units": list(self.units), "filter_bandwidth": self.bandwidth,
                 "forgetting_time": self.forgetting_time, "mass_max": self.mass_max,
                 "radius_max": self.radius_max, "dead_zone": self.dead_zone,
+                "quantum": self.quantum,
                 "update_every": self.update_every, "torque_scale": self.torque_scale}
 
 
@@ -397,11 +420,13 @@ def true_payload(plant: Any) -> np.ndarray | None:
     return np.concatenate([[mass], np.asarray(where, dtype=float)])
 
 
-def _positive(name: str, value: Any, unit: str) -> float:
+def _positive(name: str, value: Any, unit: str, infinite: bool = False) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
         v = math.nan
-    if isinstance(value, bool) or not (math.isfinite(v) and v > 0.0):
-        raise ParameterError(name, value, f"a finite number > 0 {unit}")
+    if isinstance(value, bool) or not ((math.isfinite(v) or (infinite and v == math.inf))
+                                       and v > 0.0):
+        what = "a number > 0 (inf: none)" if infinite else "a finite number > 0"
+        raise ParameterError(name, value, f"{what} {unit}")
     return v

@@ -128,8 +128,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
             the model of the feedforward and of the grid designs reached after an update
             carries it. A run with it takes the Python loop.
         adapt_every: Samples between two updates of the controller's model (default 10).
-        adapt_filter_bandwidth: λ [1/s] of the estimator's filtered momentum form.
-        adapt_forgetting_time: Its forgetting time constant [s].
+        adapt_filter_bandwidth: λ [1/s] of the estimator's filtered momentum form
+            (default 5).
+        adapt_forgetting_time: Its forgetting time constant [s] (default inf: none).
         adapt_mass_max: Upper bound of the estimated mass [kg] (default: the arm's link
             mass).
 
@@ -151,8 +152,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
                  observer_decay_rate: float = DEFAULT_OBSERVER_DECAY_RATE,
                  observer_trust: float = DEFAULT_OBSERVER_TRUST,
                  observer_substeps: int | None = None, adapt: Sequence[str] = (),
-                 adapt_every: int = 10, adapt_filter_bandwidth: float = 20.0,
-                 adapt_forgetting_time: float = 2.0, adapt_mass_max: float | None = None):
+                 adapt_every: int = 10, adapt_filter_bandwidth: float = 5.0,
+                 adapt_forgetting_time: float = math.inf, adapt_mass_max: float | None = None):
         check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         self.control_period = _positive("control_period", control_period, "[s]")
@@ -270,6 +271,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
                                             self.observer_gain, substeps,
                                             np.broadcast_to(np.asarray(u_max, float),
                                                             (2 * self.n,)))
+        if self.adaptation is not None:
+            self.adaptation.set_sensing(sensing)
         self.reset()
 
     def reset(self) -> None:
@@ -280,6 +283,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if self.adaptation is not None:  # the run starts from the nominal model
             self.adaptation.reset()
             self._use_model(self.nominal_plant)
+            self._designs.clear()
+            self._observers.clear()
 
     @property
     def internal_state(self) -> np.ndarray:

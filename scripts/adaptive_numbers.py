@@ -1,0 +1,140 @@
+"""Issue 17's rows of the online payload estimation (``[controller] adapt = ["payload"]``).
+
+Each row runs the coupled digital controller (``sampled_data``) on the nominal model of a
+bundled scenario while the simulated plant carries a payload, once without and once with
+the online estimator; it prints the estimated mass against the truth, the largest
+position error over the row's tail and the wall time (the adaptive runs take the Python
+loop, the nominal ones the compiled one).
+
+Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
+
+- ``fig2_payload``: fig2_digital (12 s), 0.5 kg at (0.3, 0, 0) of the last joint's frame;
+  bound: mass within 2 %, max |q − q_d| ≤ 1e-5 rad over t ≥ 6 s;
+- ``panda_payload``: panda_digital (5 s), 1 kg at (0, 0, 0.107); bound: mass within 5 %,
+  ≤ 1e-4 rad over t ≥ 3 s;
+- ``hold``: the two-link arm moves for 2 s (rest-to-rest polynomials), then holds a
+  constant reference (60 s by default) with 2^16-count encoders and difference
+  velocities, 0.5 kg payload: the estimate's change over the hold (bound ≤ 1 %);
+- ``hold_nominal``: the same hold with no payload and no model error: the largest
+  estimated mass (relative to the last link's);
+- ``noise``: the hold with a stiffness sensor noise of 0.5 N m/rad: the estimates' range.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from vsc.control import CoupledSampledDataController, initial_state
+from vsc.model import perturbed_plant
+from vsc.references.factory import reference_from_dict
+from vsc.scenario import load_scenario
+from vsc.simulation import simulate
+
+ROWS = {
+    "fig2_payload": dict(scenario="fig2_digital", duration=12.0, payload=0.5,
+                         position=[0.3, 0.0, 0.0], tail=6.0, mass_tol=0.02, q_tol=1e-5),
+    "panda_payload": dict(scenario="panda_digital", duration=5.0, payload=1.0,
+                          position=[0.0, 0.0, 0.107], tail=3.0, mass_tol=0.05, q_tol=1e-4),
+    "hold": dict(scenario="fig2_digital", duration=62.0, payload=0.5,
+                 position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
+                 sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
+    "hold_nominal": dict(scenario="fig2_digital", duration=62.0, payload=0.0,
+                         position=None, tail=2.0, hold=True,
+                         sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
+    "noise": dict(scenario="fig2_digital", duration=22.0, payload=0.5,
+                  position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
+                  sensing={"encoder_counts": 2 ** 16, "velocity": "difference",
+                           "stiffness_noise": 0.5, "seed": 1}),
+}
+
+#: The hold rows' reference: two rest-to-rest moves in [0, 2] s, then constant.
+HOLD_Q = [{"type": "sum", "terms": [
+    {"type": "polynomial", "start": 0.0, "end": 0.6, "t0": 0.0, "t1": 1.0},
+    {"type": "polynomial", "start": 0.0, "end": -0.3, "t0": 1.0, "t1": 2.0}]},
+    {"type": "sum", "terms": [
+        {"type": "polynomial", "start": 0.0, "end": -0.5, "t0": 0.0, "t1": 1.0},
+        {"type": "polynomial", "start": 0.0, "end": 0.8, "t0": 1.0, "t1": 2.0}]}]
+HOLD_K = {"type": "constant", "value": [60.0, 60.0]}
+
+
+def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
+    """One run of a row: the errors, the estimates and the wall time."""
+    spec = ROWS[row]
+    _, ctrl, _, opts = load_scenario(spec["scenario"]).build()
+    nominal = ctrl.plant
+    q_ref, k_ref = ctrl.q_ref, ctrl.k_ref
+    if spec.get("hold"):
+        from vsc.references.composite import Stack
+
+        q_ref = Stack([reference_from_dict(d) for d in HOLD_Q])
+        k_ref = reference_from_dict(HOLD_K)
+    T = opts.get("control_period", 1e-3)
+    law = CoupledSampledDataController(nominal, q_ref, k_ref, T,
+                                       adapt=["payload"] if adapt else ())
+    plant = (perturbed_plant(nominal, payload=spec["payload"],
+                             payload_position=spec["position"])
+             if spec["payload"] > 0 else perturbed_plant(nominal))
+    x0 = initial_state(nominal, q_ref, k_ref, 0.0)
+    start = time.perf_counter()
+    res = simulate(plant, law, duration or spec["duration"], x0, mode="sampled",
+                   control_period=T, dt=2.5e-4, sample_period=T, backend="auto",
+                   sensing=spec.get("sensing"))
+    wall = time.perf_counter() - start
+    err = np.max(np.abs(res.q - res.q_des), axis=1)
+    tail = res.t >= spec["tail"]
+    out = {"t": res.t, "err": err, "tail_err": float(err[tail].max()), "wall": wall,
+           "backend": res.meta["backend"], "samples": res.t.size, "estimates": res.estimates}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("row", choices=sorted(ROWS))
+    parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip the non-adaptive run")
+    args = parser.parse_args()
+    spec = ROWS[args.row]
+    if not spec.get("hold") and not args.no_baseline:
+        base = run(args.row, args.duration, adapt=False)
+        print(f"{args.row} nominal model: max |q - q_d| over t >= {spec['tail']} s = "
+              f"{base['tail_err']:.2e} rad (peak {base['err'].max():.2e}; "
+              f"{base['backend']}, {base['wall']:.1f} s)")
+    res = run(args.row, args.duration)
+    est = res["estimates"]
+    print(f"{args.row} adaptive: max |q - q_d| over t >= {spec['tail']} s = "
+          f"{res['tail_err']:.2e} rad (peak {res['err'].max():.2e}; {res['backend']}, "
+          f"{res['wall']:.1f} s, {1e3 * res['wall'] / res['samples']:.2f} ms per sample)")
+    t = res["t"]
+    for when in (0.5, 1.0, 2.0, 3.0, 6.0, t[-1]):
+        i = min(int(np.searchsorted(t, when - 1e-9)), t.size - 1)
+        print(f"  t = {t[i]:6.2f} s: m = {est[i, 0]:.6f} kg, c = {np.round(est[i, 1:], 6)} m,"
+              f" |q - q_d| = {res['err'][i]:.2e} rad")
+    truth = spec["payload"]
+    if spec.get("hold"):
+        hold = t >= spec["tail"]
+        m = est[hold, 0]
+        ref = m[0] if truth > 0 else nominal_last_mass(spec["scenario"])
+        print(f"  hold ({t[-1] - spec['tail']:.0f} s): m in [{m.min():.6f}, {m.max():.6f}] "
+              f"kg, change {(m.max() - m.min()) / ref:.2e} of "
+              f"{'the estimate' if truth > 0 else 'the last link mass'}; "
+              f"c in [{est[hold, 1:].min(axis=0)}, {est[hold, 1:].max(axis=0)}] m")
+    else:
+        rel = abs(est[-1, 0] - truth) / truth
+        print(f"  mass error {rel:.2e} (bound {spec['mass_tol']}), tail error "
+              f"{res['tail_err']:.2e} rad (bound {spec['q_tol']:g}): "
+              f"{'PASS' if rel <= spec['mass_tol'] and res['tail_err'] <= spec['q_tol'] else 'FAIL'}")
+
+
+def nominal_last_mass(scenario: str) -> float:
+    """The nominal last link's mass [kg]."""
+    _, ctrl, _, _ = load_scenario(scenario).build()
+    model = ctrl.plant.model
+    return float(model.inertias[model.njoints - 1].mass)
+
+
+if __name__ == "__main__":
+    main()
