@@ -261,6 +261,8 @@ class PayloadEstimator:
         self._filtered: tuple | None = None
         self.samples = 0
         self.updates = 0
+        self.last_error = np.zeros(self.n)
+        self.last_regressor = np.zeros((self.n, 10))
 
     def set_sensing(self, sensing: Any) -> None:
         """Take the run's sensors into the dead zone: the encoder quantum Δ = 2π/counts.
@@ -339,6 +341,8 @@ class PayloadEstimator:
         G = lam * (A - Af) - Bf
         y = cf - lam * (a - af) + bf
         error = y - G @ payload_parameters(self.p)
+        self.last_error = error  # the prediction error of this sample [N m]
+        self.last_regressor = G  # G (n, 10): the filtered equation is G ψ = y
         bound = self.dead_zone
         if self.quantum > 0.0:
             sigma = np.abs(np.asarray(self.nominal.stiffness.joint_stiffness(q, theta, s),

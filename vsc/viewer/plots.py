@@ -66,7 +66,11 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
 
     Panels: (a) q and q_des [rad], (b) q − q_des [rad], (c) σ and σ_des [N m/rad],
     (d) σ − σ_des [N m/rad], all against time [s]. Desired values are dashed; NaN (no
-    reference) is left blank.
+    reference) is left blank. A run whose controller estimated parameters online
+    (``results.estimates``, ``[controller] adapt``) has a third row: (e) the estimated
+    masses [kg] and (f) the other estimates (the centre of mass [m]), each with the
+    plant's true value dashed when the run had a ``[plant]`` table
+    (``meta["estimates"]["true"]``).
 
     Args:
         results: A :class:`vsc.simulation.Results`.
@@ -74,7 +78,8 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
         title: Figure title (default none).
 
     Returns:
-        The ``matplotlib.figure.Figure``; ``fig.axes`` are panels (a)–(d).
+        The ``matplotlib.figure.Figure``; ``fig.axes`` are panels (a)–(d), then (e), (f)
+        with estimates.
 
     Raises:
         ParameterError: If a joint index is out of range.
@@ -83,9 +88,10 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
     n = traj.q.shape[1]
     picked = _joints(joints, n)
     names = _joint_names(results, n)
-    fig = _new_figure(11.0, 7.0)
-    axes = fig.subplots(2, 2, sharex=True)
-    (ax_q, ax_eq), (ax_k, ax_ek) = axes
+    estimates = getattr(results, "estimates", None)
+    fig = _new_figure(11.0, 7.0 if estimates is None else 10.0)
+    axes = fig.subplots(2 if estimates is None else 3, 2, sharex=True)
+    (ax_q, ax_eq), (ax_k, ax_ek) = axes[:2]
     colors = [f"C{i % 10}" for i in range(n)]
     for j in picked:
         c = colors[j]
@@ -103,15 +109,44 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
     ax_k.set_ylabel("σ [N m/rad]")
     ax_ek.set_title("(d) Stiffness errors")
     ax_ek.set_ylabel("σ − σ$_{des}$ [N m/rad]")
+    if estimates is not None:
+        _estimate_panels(axes[2], traj.t, np.asarray(estimates, dtype=float),
+                         (getattr(results, "meta", None) or {}).get("estimates") or {})
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
+    for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     handles, labels = ax_q.get_legend_handles_labels()
     _figure_legend(fig, handles, labels)
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _estimate_panels(axes: Any, t: np.ndarray, estimates: np.ndarray,
+                     info: dict[str, Any]) -> None:
+    """(e) the estimates in [kg], (f) the others, each with its true value dashed."""
+    count = estimates.shape[1]
+    names = list(info.get("names") or [f"estimate {i}" for i in range(count)])
+    units = list(info.get("units") or [""] * count)
+    true = info.get("true")
+    ax_m, ax_o = axes
+    others = []
+    for i in range(count):
+        ax = ax_m if units[i] == "kg" else ax_o
+        if ax is ax_o:
+            others.append(units[i])
+        color = f"C{i % 10}"
+        ax.plot(t, estimates[:, i], color=color, label=names[i])
+        if true is not None and i < len(true) and true[i] is not None:
+            ax.axhline(float(true[i]), color=color, linestyle="--", linewidth=1.0)
+    ax_m.set_title("(e) Estimated mass (dashed: the plant's)")
+    ax_m.set_ylabel("[kg]")
+    ax_o.set_title("(f) Other estimates (dashed: the plant's)")
+    ax_o.set_ylabel(f"[{', '.join(sorted(set(others)))}]" if others else "")
+    for ax in axes:
+        if ax.get_lines():
+            ax.legend(fontsize="small", loc="best")
 
 
 def _figure_legend(fig: Any, handles: list, labels: list[str]) -> None:

@@ -1,0 +1,255 @@
+"""Online payload estimation ([controller] adapt): the law's parts, convergence, no drift."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from vsc.control import CoupledSampledDataController, initial_state
+from vsc.control.adaptation import (
+    PayloadEstimator,
+    check_adapt,
+    payload_jacobian,
+    payload_parameters,
+    plant_with_payload,
+    project_payload,
+)
+from vsc.exceptions import ParameterError, ScenarioError
+from vsc.model import perturbed_plant
+from vsc.references.composite import Stack
+from vsc.references.factory import reference_from_dict
+from vsc.scenario import Scenario, load_scenario
+from vsc.simulation import Results, simulate
+
+TIP = [0.3, 0.0, 0.0]  # issue 17's payload on the two-link arm [m], last joint's frame
+FLANGE = [0.0, 0.0, 0.107]  # and on the Panda
+
+
+def _random_payloads(rng, count):
+    masses = rng.uniform(0.01, 3.0, count)
+    positions = rng.normal(0.0, 0.3, (count, 3))
+    return masses, positions
+
+
+def test_payload_parameters_are_pinocchios_point_mass():
+    rng = np.random.default_rng(0)
+    for m, c in zip(*_random_payloads(rng, 20)):
+        expected = pin.Inertia(float(m), c, np.zeros((3, 3))).toDynamicParameters()
+        got = payload_parameters(np.concatenate([[m], m * c]))
+        assert np.allclose(got, expected, rtol=0, atol=1e-12 * max(1.0, np.abs(expected).max()))
+
+
+def test_payload_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(1)
+    for m, c in zip(*_random_payloads(rng, 10)):
+        p = np.concatenate([[m], m * c])
+        jac = payload_jacobian(p)
+        h = 1e-6
+        numeric = np.column_stack([(payload_parameters(p + h * e) - payload_parameters(p - h * e))
+                                   / (2 * h) for e in np.eye(4)])
+        assert np.allclose(jac, numeric, rtol=1e-6, atol=1e-7)
+
+
+def test_projection_gives_consistent_nearest_payloads():
+    rng = np.random.default_rng(2)
+    mass_max, radius = 2.0, 0.5
+    for _ in range(200):
+        p = rng.normal(0.0, 1.5, 4)
+        out = project_payload(p, mass_max, radius)
+        assert 0.0 <= out[0] <= mass_max
+        assert np.linalg.norm(out[1:]) <= radius * out[0] + 1e-12
+        assert np.allclose(project_payload(out, mass_max, radius), out, atol=1e-12)
+        if out[0] < mass_max:  # inside the cone's projection: no point of it is nearer
+            m = rng.uniform(0, mass_max, 500)
+            d = rng.normal(size=(500, 3))
+            d *= (radius * m * rng.uniform(0, 1, 500) / np.linalg.norm(d, axis=1))[:, None]
+            others = np.column_stack([m, d])
+            assert np.linalg.norm(out - p) <= np.min(np.linalg.norm(others - p, axis=1)) + 1e-12
+    inside = np.array([1.0, 0.1, -0.2, 0.3])
+    assert np.array_equal(project_payload(inside, mass_max, radius), inside)
+
+
+def test_controller_model_with_payload_is_the_perturbed_plants(panda):
+    rng = np.random.default_rng(3)
+    model = plant_with_payload(panda, 1.3, np.array([0.01, -0.02, 0.107]))
+    truth = perturbed_plant(panda, payload=1.3, payload_position=[0.01, -0.02, 0.107])
+    for _ in range(5):
+        q = rng.uniform(-1.5, 1.5, panda.n)
+        assert np.allclose(model.dynamics.mass_matrix(q), truth.dynamics.mass_matrix(q),
+                           atol=1e-12)
+        assert np.allclose(model.gravity(q), truth.gravity(q), atol=1e-12)
+    assert panda.model.inertias[panda.n].mass == pytest.approx(
+        truth.model.inertias[panda.n].mass - 1.3)  # the nominal model is not changed
+
+
+def test_adapt_names_are_checked():
+    assert check_adapt(["payload"]) == ("payload",)
+    assert check_adapt(None) == ()
+    for bad in (["paylod"], "payload", ["payload", "payload"], [3]):
+        with pytest.raises(ParameterError) as info:
+            check_adapt(bad)
+        assert "payload" in str(info.value)
+
+
+def _scenario_with(adapt, **options):
+    data = dict(load_scenario("fig2_digital").data)
+    data["controller"] = {**data["controller"], "adapt": adapt, **options}
+    return Scenario.from_dict(data)
+
+
+def test_scenario_adapt_key():
+    sc = _scenario_with(["payload"], adapt_every=5)
+    _, controller, _, _ = sc.build()
+    assert controller.adaptation is not None and controller.adaptation.update_every == 5
+    for bad in (["paylod"], "payload", [1.0]):
+        with pytest.raises(ScenarioError) as info:
+            _scenario_with(bad)
+        assert "'payload'" in str(info.value) and "controller.adapt" in str(info.value)
+
+
+# ----------------------------------------------------------------------------- runs
+def _logged_run(scenario, duration, mass, position, q_ref=None, k_ref=None):
+    """A compiled run of the nominal controller on a plant with a payload."""
+    _, ctrl, _, opts = load_scenario(scenario).build()
+    nominal = ctrl.plant
+    q_ref = q_ref or ctrl.q_ref
+    k_ref = k_ref or ctrl.k_ref
+    law = CoupledSampledDataController(nominal, q_ref, k_ref, 1e-3)
+    plant = perturbed_plant(nominal, payload=mass, payload_position=position)
+    x0 = initial_state(nominal, q_ref, k_ref, 0.0)
+    res = simulate(plant, law, duration, x0, mode="sampled", control_period=1e-3, dt=2.5e-4,
+                   sample_period=1e-3)
+    return nominal, res
+
+
+def _feed(estimator, q, dq, theta, s):
+    out = np.empty((q.shape[0], 4))
+    for i in range(q.shape[0]):
+        estimator.update(q[i], dq[i], theta[i], s[i])
+        out[i] = estimator.logged
+    return out
+
+
+def test_filtered_momentum_equation_holds_at_the_true_payload():
+    """The regression's equation G ψ = y is met by the plant's payload, not the nominal 0."""
+    nominal, res = _logged_run("fig2_digital", 1.0, 0.5, TIP)
+    est = PayloadEstimator(nominal, 1e-3, dead_zone=1e9)  # never updates
+    true_p = np.array([0.5, 0.5 * TIP[0], 0.0, 0.0])
+    at_truth, at_nominal = [], []
+    for i in range(res.t.size):
+        est.p = true_p
+        est.update(res.q[i], res.dq[i], res.theta[i], res.s[i])
+        at_truth.append(est.last_error.copy())
+        # the same filters' prediction at p = 0
+        at_nominal.append(est.last_error + est.last_regressor @ payload_parameters(true_p))
+    at_truth, at_nominal = np.abs(at_truth), np.abs(at_nominal)
+    assert at_truth[100:].max() < 1e-3 * at_nominal[100:].max()
+
+
+def test_estimate_converges_on_the_panda():
+    _, ctrl, _, _ = load_scenario("panda_digital").build()
+    nominal, res = _logged_run("panda_digital", 1.2, 1.0, FLANGE)
+    est = _feed(PayloadEstimator(nominal, 1e-3), res.q, res.dq, res.theta, res.s)
+    assert abs(est[-1, 0] - 1.0) < 0.05
+    assert abs(est[-1, 3] - FLANGE[2]) < 0.02
+
+
+HOLD_Q = [{"type": "sum", "terms": [
+    {"type": "polynomial", "start": 0.0, "end": 0.6, "t0": 0.0, "t1": 0.6},
+    {"type": "polynomial", "start": 0.0, "end": -0.3, "t0": 0.6, "t1": 1.2}]},
+    {"type": "sum", "terms": [
+        {"type": "polynomial", "start": 0.0, "end": -0.5, "t0": 0.0, "t1": 0.6},
+        {"type": "polynomial", "start": 0.0, "end": 0.8, "t0": 0.6, "t1": 1.2}]}]
+
+
+@pytest.fixture(scope="module")
+def hold_run():
+    """Two-link: moves for 1.2 s then holds for 2.8 s, 0.5 kg at the tip (compiled)."""
+    q_ref = Stack([reference_from_dict(d) for d in HOLD_Q])
+    k_ref = reference_from_dict({"type": "constant", "value": [60.0, 60.0]})
+    return _logged_run("fig2_digital", 4.0, 0.5, TIP, q_ref, k_ref)
+
+
+def _encoders(res, counts=2 ** 16):
+    """What the controller sees: rounded q, θ and their backward differences."""
+    step = 2 * np.pi / counts
+    q = np.floor(res.q / step + 0.5) * step
+    theta = np.floor(res.theta / step + 0.5) * step
+    dq = np.vstack([res.dq[:1], np.diff(q, axis=0) / 1e-3])
+    return q, dq, theta
+
+
+def test_no_drift_while_holding_with_encoders(hold_run):
+    nominal, res = hold_run
+    q, dq, theta = _encoders(res)
+    est = PayloadEstimator(nominal, 1e-3)
+    est.set_sensing(dataclasses.make_dataclass("S", [("encoder_counts", int)])(2 ** 16))
+    logged = _feed(est, q, dq, theta, res.s)
+    held = logged[res.t >= 1.3, 0]
+    assert abs(held[-1] - 0.5) < 0.025
+    assert (held.max() - held.min()) <= 0.01 * held[0]
+    # without the dead zone the estimate keeps moving with the quantization
+    free = _feed(PayloadEstimator(nominal, 1e-3, dead_zone=0.0), q, dq, theta, res.s)
+    drift = np.ptp(free[res.t >= 1.3, 0])
+    assert drift > 3 * (held.max() - held.min())
+
+
+def test_estimates_stay_bounded_with_noise(hold_run):
+    nominal, res = hold_run
+    q, dq, theta = _encoders(res)
+    rng = np.random.default_rng(4)
+    est = PayloadEstimator(nominal, 1e-3)
+    logged = _feed(est, q, dq, theta, res.s + rng.normal(0.0, 0.5, res.s.shape))
+    assert np.all((logged[:, 0] >= 0) & (logged[:, 0] <= est.mass_max))
+    assert np.all(np.linalg.norm(logged[:, 1:], axis=1) <= est.radius_max + 1e-12)
+    assert abs(logged[-1, 0] - 0.5) < 0.1
+
+
+@pytest.fixture(scope="module")
+def adaptive_runs():
+    """fig2_digital for 0.6 s on a plant with 0.5 kg at the tip: nominal and adaptive law."""
+    base = load_scenario("fig2_digital").with_simulation(duration=0.6).with_plant(
+        payload=0.5, payload_position=TIP)
+    out = {}
+    for adapt in (False, True):
+        sc = base
+        if adapt:
+            sc = dataclasses.replace(base, controller_options={**base.controller_options,
+                                                               "adapt": ["payload"]})
+        plant, controller, x0, opts = sc.build()
+        out[adapt] = simulate(plant, controller, x0=x0, **opts)
+    return out
+
+
+def test_adaptive_controller_learns_the_payload_and_tracks_better(adaptive_runs):
+    nominal, adaptive = adaptive_runs[False], adaptive_runs[True]
+    assert nominal.estimates is None and "estimates" not in nominal.meta
+    est = adaptive.estimates
+    assert est.shape == (adaptive.t.size, 4)
+    assert est[0, 0] < 0.5 and abs(est[-1, 0] - 0.5) < 0.01 and abs(est[-1, 1] - 0.3) < 0.01
+    info = adaptive.meta["estimates"]
+    assert info["names"][0] == "payload_mass" and info["units"] == ["kg", "m", "m", "m"]
+    assert info["true"] == [0.5, 0.3, 0.0, 0.0]
+    assert adaptive.meta["backend"] == "python" and "adapt" in adaptive.meta["backend_note"]
+    late = adaptive.t >= 0.4
+    err = {k: np.abs(r.q - r.q_des)[late].max() for k, r in adaptive_runs.items()}
+    assert err[True] < 0.1 * err[False]
+
+
+def test_estimates_are_saved_and_plotted(adaptive_runs, tmp_path):
+    from vsc.viewer.plots import fig2_figure
+
+    res = adaptive_runs[True]
+    back = Results.load(res.save(tmp_path / "results.npz"))
+    assert np.array_equal(back.estimates, res.estimates)
+    assert back.meta["estimates"]["names"] == res.meta["estimates"]["names"]
+    assert Results.load(adaptive_runs[False].save(tmp_path / "plain.npz")).estimates is None
+    fig = fig2_figure(back)
+    assert len(fig.axes) == 6
+    mass_panel = fig.axes[4]
+    dashed = [line for line in mass_panel.get_lines() if line.get_linestyle() == "--"]
+    assert dashed and np.allclose(dashed[0].get_ydata(), 0.5)
+    assert len(fig2_figure(adaptive_runs[False]).axes) == 4
