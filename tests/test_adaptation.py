@@ -150,7 +150,6 @@ def test_filtered_momentum_equation_holds_at_the_true_payload():
 
 
 def test_estimate_converges_on_the_panda():
-    _, ctrl, _, _ = load_scenario("panda_digital").build()
     nominal, res = _logged_run("panda_digital", 1.2, 1.0, FLANGE)
     est = _feed(PayloadEstimator(nominal, 1e-3), res.q, res.dq, res.theta, res.s)
     assert abs(est[-1, 0] - 1.0) < 0.05
