@@ -252,3 +252,19 @@ def test_estimates_are_saved_and_plotted(adaptive_runs, tmp_path):
     dashed = [line for line in mass_panel.get_lines() if line.get_linestyle() == "--"]
     assert dashed and np.allclose(dashed[0].get_ydata(), 0.5)
     assert len(fig2_figure(adaptive_runs[False]).axes) == 4
+
+
+def test_motor_pd_learns_the_payload_in_sampled_mode():
+    base = load_scenario("fig2_baseline").with_simulation(duration=0.8).with_plant(
+        payload=0.5, payload_position=TIP)
+    errors = {}
+    for adapt in (False, True):
+        sc = dataclasses.replace(base, controller_options={
+            **base.controller_options, "adapt": ["payload"] if adapt else []})
+        plant, controller, x0, opts = sc.build()
+        res = simulate(plant, controller, x0=x0, **opts)
+        errors[adapt] = np.abs(res.q - res.q_des)[res.t >= 0.6].max()
+    assert abs(res.estimates[-1, 0] - 0.5) < 0.025
+    assert errors[True] < 0.5 * errors[False]
+    with pytest.raises(ParameterError, match="sampled"):
+        simulate(plant, controller, 0.01, x0, mode="continuous")

@@ -80,7 +80,9 @@ Top level:
 - Any other key is passed to the controller as a keyword argument; ``motor_pd`` takes
   ``kp`` [N m/rad], ``kd`` [N m s/rad] (numbers or per-joint lists),
   ``motor_bandwidth`` [rad/s] (300), ``motor_damping_ratio`` (1),
-  ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1);
+  ``stiffness_bandwidth`` [rad/s] (50), ``stiffness_damping_ratio`` (1), and ``adapt``
+  (as ``sampled_data``'s below, sampled mode only: the feedforward's model carries the
+  estimate);
   ``sampled_data`` takes ``decay_rate`` [1/s] (30), ``weights`` (five LQR weights,
   default [1, 0, 0, 0, 10]), ``schedule_step`` [s] (0.01), ``stiffness_gains`` and
   ``control_period``, and ``adapt`` (a list of names: ``["payload"]`` estimates a payload's

@@ -9,9 +9,11 @@ and in its momentum (Lagrange) form it needs no acceleration
     d/dt (Y_p π + b_a q̇) − (Y_T − Y_g) π = −φ − D_l q̇.
 
 A payload adds ψ (10 parameters) to the last body's π. Filtering both sides with
-H(s) = λ/(s + λ) (the filter of a derivative is λ (X − H[X]), no differentiation):
+H² = (λ/(s + λ))² (the filter of a derivative is λ (H[X] − H²[X]), no differentiation;
+the second order keeps a velocity's sample-to-sample noise, a backward difference of
+encoder counts, out of the momentum term, which H alone would pass as λ (X − H[X])):
 
-    G ψ = y,   G = λ (A − H[A]) − H[B],   y = H[c] − λ (a − H[a]) + H[b],
+    G ψ = y,   G = λ (H[A] − H²[A]) − H²[B],   y = H²[c] − λ (H[a] − H²[a]) + H²[b],
 
 with A, B the last body's columns of Y_p and Y_T − Y_g, a, b the nominal model's
 momentum and ∂T/∂q − g, and c = −φ − D_l q̇ (each filter state starts at zero, the
@@ -29,7 +31,7 @@ m and h, whose columns alone a purely linear law would use), with
   spring torque's quantization bound σ_j Δ (σ_j the joint stiffness at the sample: q and
   θ each rounded by Δ/2 move δ = q − θ by at most Δ, φ by about σ Δ; the filter H has a
   positive impulse response of unit integral, so the filtered error obeys the same
-  bound),
+  bound; so does H²),
 - exponential forgetting (time constant ``forgetting_time``) only while the covariance's
   trace is below its initial value (bounded covariance: no wind-up without excitation),
 - a projection after every update onto 0 ≤ m ≤ ``mass_max`` and |c| ≤ ``radius_max``
@@ -328,18 +330,21 @@ class PayloadEstimator:
         e_f, g0, g1 = self._filter
         if self._filtered is None:  # momenta's filters start at their value, the rest at 0
             A, B, a, b, c = raw
-            self._filtered = (A.copy(), np.zeros_like(B), a.copy(), np.zeros_like(b),
-                              np.zeros_like(c))
+            first = (A.copy(), np.zeros_like(B), a.copy(), np.zeros_like(b), np.zeros_like(c))
+            self._filtered = (first, tuple(f.copy() for f in first))
         else:
-            self._filtered = tuple(e_f * f + g0 * x0 + g1 * x1 for f, x0, x1 in
-                                   zip(self._filtered, self._previous, raw))
-        self._previous = raw
+            previous = self._previous
+            first = tuple(e_f * f + g0 * x0 + g1 * x1 for f, x0, x1 in
+                          zip(self._filtered[0], previous[0], raw))
+            second = tuple(e_f * f + g0 * x0 + g1 * x1 for f, x0, x1 in
+                           zip(self._filtered[1], previous[1], first))
+            self._filtered = (first, second)
+        self._previous = (raw, self._filtered[0])
         self.samples += 1
-        A, _, a, _, _ = raw
-        Af, Bf, af, bf, cf = self._filtered
+        (A1, _, a1, _, _), (A2, B2, a2, b2, c2) = self._filtered
         lam = self.bandwidth
-        G = lam * (A - Af) - Bf
-        y = cf - lam * (a - af) + bf
+        G = lam * (A1 - A2) - B2
+        y = c2 - lam * (a1 - a2) + b2
         error = y - G @ payload_parameters(self.p)
         self.last_error = error  # the prediction error of this sample [N m]
         self.last_regressor = G  # G (n, 10): the filtered equation is G ψ = y

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from vsc._validation import as_vector, check_plant
+from vsc.control.adaptation import adaptation_for, check_adapt
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.feedforward import compute_feedforward
 from vsc.exceptions import ParameterError
@@ -81,17 +84,35 @@ class MotorPDController(Controller):
         motor_damping_ratio: ζ_m for the default gains.
         stiffness_bandwidth: ω_s [rad/s] of the stiffness-side PD.
         stiffness_damping_ratio: ζ_s of the stiffness-side PD.
+        adapt: What to estimate online (default none; ``["payload"]``: a point payload
+            on the last link, :class:`vsc.control.adaptation.PayloadEstimator`, whose
+            estimate the feedforward's model carries). Sampled mode only (the estimator
+            runs at the control samples); a run with it takes the Python loop.
+        adapt_every: Samples between two updates of the model (default 10).
+        adapt_filter_bandwidth: λ [1/s] of the estimator's filter (default 5).
+        adapt_forgetting_time: Its forgetting time constant [s] (default inf: none).
+        adapt_mass_max: Upper bound of the estimated mass [kg] (default: the link mass).
 
     Raises:
-        ParameterError: If a gain is negative or a bandwidth not positive.
+        ParameterError: If a gain is negative, a bandwidth not positive or ``adapt``
+            names an unknown parameter.
     """
 
     name = "motor_pd"
 
     def __init__(self, plant, q_ref, k_ref=None, kp=None, kd=None,
                  motor_bandwidth: float = 300.0, motor_damping_ratio: float = 1.0,
-                 stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0):
+                 stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0,
+                 adapt: Sequence[str] = (), adapt_every: int = 10,
+                 adapt_filter_bandwidth: float = 5.0, adapt_forgetting_time: float = math.inf,
+                 adapt_mass_max: float | None = None):
         check_plant(plant)
+        self.adapt = check_adapt(adapt)
+        self._adapt_settings = (adapt_every, adapt_filter_bandwidth, adapt_forgetting_time,
+                                adapt_mass_max)
+        #: The run's online estimator (made by :meth:`prepare_run`; None without ``adapt``).
+        self.adaptation = None
+        self.nominal_plant = plant
         self._constant = not getattr(plant.stiffness, "has_stiffness_input", True)
         if self._constant:
             self.stiffness_order = 0
@@ -119,10 +140,40 @@ class MotorPDController(Controller):
                           "stiffness_bandwidth": stiffness_bandwidth,
                           "stiffness_damping_ratio": stiffness_damping_ratio}
 
+    def prepare_run(self, mode: str, control_period: float, t0: float = 0.0,
+                    sensing: Any = None) -> None:
+        """With ``adapt``: a fresh estimator at the run's control period (sampled only).
+
+        Raises:
+            ParameterError: Named ``mode``, for ``adapt`` in continuous mode.
+        """
+        self.plant = self.nominal_plant
+        self.adaptation = None
+        if not self.adapt:
+            return
+        if mode != "sampled":
+            raise ParameterError("mode", mode, "'sampled' for motor_pd with adapt = "
+                                 f"{list(self.adapt)} (the estimator runs at the control "
+                                 "samples)")
+        self.adaptation = adaptation_for(self.nominal_plant, self.adapt, control_period,
+                                         *self._adapt_settings)
+        self.adaptation.set_sensing(sensing)
+
+    @property
+    def backend_note(self) -> str | None:
+        """Why ``backend="auto"`` runs the Python loop (recorded in meta), or None."""
+        if self.adaptation is None:
+            return None
+        return ("the online estimation ([controller] adapt) runs in Python: backend 'auto' "
+                "ran the Python loop")
+
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """The PD + feedforward input at time t [s] and state x."""
         n = self.n
         x = self.checked_state(t, x)
+        if self.adaptation is not None and self.adaptation.update(
+                x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n]):
+            self.plant = self.adaptation.plant()
         qd, kd = self.reference_derivatives(t)
         ff = compute_feedforward(self.plant, qd, kd, time=t)
         gamma = np.zeros(n)
@@ -144,5 +195,6 @@ class MotorPDController(Controller):
     def describe(self) -> dict:
         """JSON-able description, with the gains."""
         out = super().describe()
-        out.update(self._settings, kp=self.kp.tolist(), kd=self.kd.tolist())
+        out.update(self._settings, kp=self.kp.tolist(), kd=self.kd.tolist(),
+                   adapt=list(self.adapt))
         return out
