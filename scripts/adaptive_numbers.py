@@ -17,7 +17,10 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
   velocities, 0.5 kg payload: the estimate's change over the hold (bound ≤ 1 %);
 - ``hold_nominal``: the same hold with no payload and no model error: the largest
   estimated mass (relative to the last link's);
-- ``noise``: the hold with a stiffness sensor noise of 0.5 N m/rad: the estimates' range.
+- ``noise``: the hold with a stiffness sensor noise of 0.5 N m/rad: the estimates' range;
+- ``cost``: the Python cost of one control step on the Panda (panda_digital's states, 1 kg
+  at the flange), with and without the estimator: the estimator's update, the model
+  rebuild and the whole law (its on-demand grid designs included).
 """
 
 from __future__ import annotations
@@ -86,17 +89,23 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
     err = np.max(np.abs(res.q - res.q_des), axis=1)
     tail = res.t >= spec["tail"]
     out = {"t": res.t, "err": err, "tail_err": float(err[tail].max()), "wall": wall,
-           "backend": res.meta["backend"], "samples": res.t.size, "estimates": res.estimates}
+           "backend": res.meta["backend"], "samples": res.t.size, "estimates": res.estimates,
+           "results": res}
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("row", choices=sorted(ROWS))
+    parser.add_argument("row", choices=sorted(ROWS) + ["cost"])
     parser.add_argument("--duration", type=float, default=None)
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the non-adaptive run")
+    parser.add_argument("--plot", default=None,
+                        help="write the adaptive run's Fig. 2 panels with the estimates here")
     args = parser.parse_args()
+    if args.row == "cost":
+        cost(args.duration or 1.0)
+        return
     spec = ROWS[args.row]
     if not spec.get("hold") and not args.no_baseline:
         base = run(args.row, args.duration, adapt=False)
@@ -105,6 +114,11 @@ def main() -> None:
               f"{base['backend']}, {base['wall']:.1f} s)")
     res = run(args.row, args.duration)
     est = res["estimates"]
+    if args.plot:
+        from vsc.viewer.plots import plot_fig2
+
+        plot_fig2(res["results"], args.plot, title=f"{args.row}: adaptive (adapt = "
+                  "[\"payload\"])", overwrite=True)
     print(f"{args.row} adaptive: max |q - q_d| over t >= {spec['tail']} s = "
           f"{res['tail_err']:.2e} rad (peak {res['err'].max():.2e}; {res['backend']}, "
           f"{res['wall']:.1f} s, {1e3 * res['wall'] / res['samples']:.2f} ms per sample)")
@@ -124,9 +138,53 @@ def main() -> None:
               f"c in [{est[hold, 1:].min(axis=0)}, {est[hold, 1:].max(axis=0)}] m")
     else:
         rel = abs(est[-1, 0] - truth) / truth
+        ok = rel <= spec["mass_tol"] and res["tail_err"] <= spec["q_tol"]
         print(f"  mass error {rel:.2e} (bound {spec['mass_tol']}), tail error "
               f"{res['tail_err']:.2e} rad (bound {spec['q_tol']:g}): "
-              f"{'PASS' if rel <= spec['mass_tol'] and res['tail_err'] <= spec['q_tol'] else 'FAIL'}")
+              f"{'PASS' if ok else 'FAIL'}")
+
+
+def cost(duration: float = 1.0) -> None:
+    """Time the law's steps along a logged Panda run (the ``cost`` row)."""
+    spec = ROWS["panda_payload"]
+    _, ctrl, _, opts = load_scenario(spec["scenario"]).build()
+    nominal = ctrl.plant
+    T = opts.get("control_period", 1e-3)
+    plant = perturbed_plant(nominal, payload=spec["payload"], payload_position=spec["position"])
+    x0 = initial_state(nominal, ctrl.q_ref, ctrl.k_ref, 0.0)
+    res = simulate(plant, CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, T),
+                   duration, x0, mode="sampled", control_period=T, dt=2.5e-4,
+                   sample_period=T)
+    states = np.column_stack([res.q, res.dq, res.theta, res.dtheta, res.s, res.ds])
+    for adapt in (False, True):
+        law = CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, T,
+                                           adapt=["payload"] if adapt else ())
+        law.prepare_run("sampled", T, 0.0, t_final=float(res.t[-1]))
+        law(0.0, states[0])  # the first designs (the nominal law designs its whole span)
+        start = time.perf_counter()
+        for t, x in zip(res.t[1:], states[1:]):
+            law(float(t), x)
+        step = (time.perf_counter() - start) / (res.t.size - 1)
+        print(f"panda law step, {'adaptive' if adapt else 'nominal '}: {1e6 * step:.0f} us "
+              "per sample (Python)")
+    est = law.adaptation
+    est.reset()
+    start = time.perf_counter()
+    n = nominal.n
+    for x in states:
+        est.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n])
+    update = (time.perf_counter() - start) / states.shape[0]
+    start = time.perf_counter()
+    for _ in range(20):
+        est.plant()
+    rebuild = (time.perf_counter() - start) / 20
+    start = time.perf_counter()
+    for j in range(5):
+        law.design(0.5 + 0.01 * j)
+    design = (time.perf_counter() - start) / 5
+    print(f"  estimator update {1e6 * update:.0f} us per sample; model rebuild "
+          f"{1e6 * rebuild:.0f} us (every {est.update_every} samples); a grid design "
+          f"{1e3 * design:.1f} ms (every {law.schedule_step * 1e3:g} ms of the run)")
 
 
 def nominal_last_mass(scenario: str) -> float:

@@ -35,6 +35,7 @@ def _random_payloads(rng, count):
 
 
 def test_payload_parameters_are_pinocchios_point_mass():
+    """ψ(m, m c) is Pinocchio's point-mass inertia (about the frame's origin), random loads."""
     rng = np.random.default_rng(0)
     for m, c in zip(*_random_payloads(rng, 20)):
         expected = pin.Inertia(float(m), c, np.zeros((3, 3))).toDynamicParameters()
@@ -43,6 +44,7 @@ def test_payload_parameters_are_pinocchios_point_mass():
 
 
 def test_payload_jacobian_matches_finite_differences():
+    """∂ψ/∂p equals central differences of ψ at random payloads."""
     rng = np.random.default_rng(1)
     for m, c in zip(*_random_payloads(rng, 10)):
         p = np.concatenate([[m], m * c])
@@ -54,6 +56,7 @@ def test_payload_jacobian_matches_finite_differences():
 
 
 def test_projection_gives_consistent_nearest_payloads():
+    """Projected payloads are consistent (0 ≤ m ≤ m_max, |c| ≤ r), fixed, and nearest."""
     rng = np.random.default_rng(2)
     mass_max, radius = 2.0, 0.5
     for _ in range(200):
@@ -73,6 +76,7 @@ def test_projection_gives_consistent_nearest_payloads():
 
 
 def test_controller_model_with_payload_is_the_perturbed_plants(panda):
+    """The controller's model with an estimate has the M(q), g(q) of perturbed_plant's."""
     rng = np.random.default_rng(3)
     model = plant_with_payload(panda, 1.3, np.array([0.01, -0.02, 0.107]))
     truth = perturbed_plant(panda, payload=1.3, payload_position=[0.01, -0.02, 0.107])
@@ -86,6 +90,7 @@ def test_controller_model_with_payload_is_the_perturbed_plants(panda):
 
 
 def test_adapt_names_are_checked():
+    """Unknown, repeated or non-string names are refused with the valid names listed."""
     assert check_adapt(["payload"]) == ("payload",)
     assert check_adapt(None) == ()
     for bad in (["paylod"], "payload", ["payload", "payload"], [3]):
@@ -101,6 +106,7 @@ def _scenario_with(adapt, **options):
 
 
 def test_scenario_adapt_key():
+    """[controller] adapt builds an estimator; bad values are ScenarioErrors naming the key."""
     sc = _scenario_with(["payload"], adapt_every=5)
     _, controller, _, _ = sc.build()
     assert controller.adaptation is not None and controller.adaptation.update_every == 5
@@ -150,6 +156,7 @@ def test_filtered_momentum_equation_holds_at_the_true_payload():
 
 
 def test_estimate_converges_on_the_panda():
+    """On a Panda run with 1 kg at the flange the estimate reaches the mass within 5 %."""
     nominal, res = _logged_run("panda_digital", 1.2, 1.0, FLANGE)
     est = _feed(PayloadEstimator(nominal, 1e-3), res.q, res.dq, res.theta, res.s)
     assert abs(est[-1, 0] - 1.0) < 0.05
@@ -182,6 +189,7 @@ def _encoders(res, counts=2 ** 16):
 
 
 def test_no_drift_while_holding_with_encoders(hold_run):
+    """Held pose, 2^16-count encoders, difference velocities: the estimate moves ≤ 1 %."""
     nominal, res = hold_run
     q, dq, theta = _encoders(res)
     est = PayloadEstimator(nominal, 1e-3)
@@ -197,6 +205,7 @@ def test_no_drift_while_holding_with_encoders(hold_run):
 
 
 def test_estimates_stay_bounded_with_noise(hold_run):
+    """With stiffness sensor noise the estimates stay in the projection's set and near."""
     nominal, res = hold_run
     q, dq, theta = _encoders(res)
     rng = np.random.default_rng(4)
@@ -224,6 +233,7 @@ def adaptive_runs():
 
 
 def test_adaptive_controller_learns_the_payload_and_tracks_better(adaptive_runs):
+    """In closed loop the estimate converges and the late error is 10x below the nominal's."""
     nominal, adaptive = adaptive_runs[False], adaptive_runs[True]
     assert nominal.estimates is None and "estimates" not in nominal.meta
     est = adaptive.estimates
@@ -239,6 +249,7 @@ def test_adaptive_controller_learns_the_payload_and_tracks_better(adaptive_runs)
 
 
 def test_estimates_are_saved_and_plotted(adaptive_runs, tmp_path):
+    """results.npz round-trips the estimates; the plot gains the two estimate panels."""
     from vsc.viewer.plots import fig2_figure
 
     res = adaptive_runs[True]
@@ -255,6 +266,7 @@ def test_estimates_are_saved_and_plotted(adaptive_runs, tmp_path):
 
 
 def test_motor_pd_learns_the_payload_in_sampled_mode():
+    """motor_pd with adapt learns the payload (sampled mode) and refuses continuous mode."""
     base = load_scenario("fig2_baseline").with_simulation(duration=0.8).with_plant(
         payload=0.5, payload_position=TIP)
     errors = {}

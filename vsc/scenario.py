@@ -89,8 +89,8 @@ Top level:
   mass and centre of mass on the last link online and the controller's model follows
   it, :mod:`vsc.control.adaptation`; with ``adapt_every`` [samples] (10),
   ``adapt_filter_bandwidth`` [1/s] (5), ``adapt_forgetting_time`` [s] (none) and
-  ``adapt_mass_max`` [kg]; docs/adaptive.md); ``sampled_data_per_joint`` takes ``link_poles`` (two poles [1/s],
-  default [-60, -90]),
+  ``adapt_mass_max`` [kg]; docs/adaptive.md); ``sampled_data_per_joint`` takes
+  ``link_poles`` (two poles [1/s], default [-60, -90]),
   ``motor_poles`` ([-500, -700]), ``integrator_pole`` (-30), ``stiffness_gains``
   ([P_k0, P_k1] = [316.2, 25.1], the paper's) and ``control_period`` [s] (default: the
   ``[simulation]`` one; another value is refused when the run starts).

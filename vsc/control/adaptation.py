@@ -126,7 +126,9 @@ def payload_jacobian(p: np.ndarray) -> np.ndarray:
 
 
 def project_payload(p: np.ndarray, mass_max: float, radius_max: float) -> np.ndarray:
-    """p = (m, h) projected onto 0 ≤ m ≤ mass_max, |h| ≤ radius_max · m (a new array).
+    """The payload p = (m, h) projected onto 0 ≤ m ≤ mass_max, |h| ≤ radius_max · m.
+
+    Returns a new array.
 
     The Euclidean projection onto the cone |h| ≤ r m (a second-order cone), then m
     clipped to ``mass_max`` with h scaled to stay inside the cone.
