@@ -15,8 +15,9 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
 - ``hold``: the two-link arm moves for 2 s (rest-to-rest polynomials), then holds a
   constant reference (60 s by default) with 2^16-count encoders and difference
   velocities, 0.5 kg payload: the estimate's change over the hold (bound ≤ 1 %);
-- ``hold_nominal``: the same hold with no payload and no model error: the largest
-  estimated mass (relative to the last link's);
+- ``hold_nominal``: a constant reference from the start (the hold's pose, 60 s), the
+  same encoders, no payload and no model error: the estimated mass's range (relative to
+  the last link's mass);
 - ``noise``: the hold with a stiffness sensor noise of 0.5 N m/rad: the estimates' range;
 - ``cost``: the Python cost of one control step on the Panda (panda_digital's states, 1 kg
   at the flange), with and without the estimator: the estimator's update, the model
@@ -26,6 +27,7 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import numpy as np
@@ -44,8 +46,8 @@ ROWS = {
     "hold": dict(scenario="fig2_digital", duration=62.0, payload=0.5,
                  position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
                  sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
-    "hold_nominal": dict(scenario="fig2_digital", duration=62.0, payload=0.0,
-                         position=None, tail=2.0, hold=True,
+    "hold_nominal": dict(scenario="fig2_digital", duration=60.0, payload=0.0,
+                         position=None, tail=0.0, hold=True, constant=True,
                          sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
     "noise": dict(scenario="fig2_digital", duration=22.0, payload=0.5,
                   position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
@@ -74,6 +76,8 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
 
         q_ref = Stack([reference_from_dict(d) for d in HOLD_Q])
         k_ref = reference_from_dict(HOLD_K)
+        if spec.get("constant"):
+            q_ref = reference_from_dict({"type": "constant", "value": [0.3, 0.3]})
     T = opts.get("control_period", 1e-3)
     law = CoupledSampledDataController(nominal, q_ref, k_ref, T,
                                        adapt=["payload"] if adapt else ())
@@ -88,7 +92,7 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
     wall = time.perf_counter() - start
     err = np.max(np.abs(res.q - res.q_des), axis=1)
     tail = res.t >= spec["tail"]
-    out = {"t": res.t, "err": err, "tail_err": float(err[tail].max()), "wall": wall,
+    out = {"t": res.t, "err": err, "tail_err": float(err[tail].max()) if tail.any() else math.nan, "wall": wall,
            "backend": res.meta["backend"], "samples": res.t.size, "estimates": res.estimates,
            "results": res}
     return out

@@ -196,7 +196,9 @@ class PayloadEstimator:
             1e-4 of the nominal gravity torque at q = 0, at least 1e-9).
         update_every: Samples between two updates of :meth:`plant`.
         torque_scale: r [N m]: the measurement weight of the least squares, R = r² 1
-            (default 1e-3 N m).
+            (default 1e-3 N m; with encoders at least (σ_j Δ)² per joint).
+        confidence: The controller takes the estimate once the mass's standard error
+            √P_mm is below this fraction of ``mass_max`` (default 0.01).
 
     Raises:
         ParameterError: For a non-positive period, bandwidth, time, bound or count.
@@ -212,7 +214,7 @@ class PayloadEstimator:
                  forgetting_time: float = DEFAULT_FORGETTING_TIME,
                  mass_max: float | None = None, radius_max: float | None = None,
                  dead_zone: float | None = None, update_every: int = DEFAULT_UPDATE_EVERY,
-                 torque_scale: float = 1e-3):
+                 torque_scale: float = 1e-3, confidence: float = 0.01):
         self.nominal = plant
         self.n = n = plant.n
         model = plant.model
@@ -235,6 +237,7 @@ class PayloadEstimator:
             raise ParameterError("adapt_every", update_every, "an integer >= 1 (samples)")
         self.update_every = int(update_every)
         self.torque_scale = _positive("adapt_torque_scale", torque_scale, "[N m]")
+        self.confidence = _positive("adapt_confidence", confidence, "(a fraction)")
         self._data = model.createData()
         self._model = model
         self._pi = np.concatenate([np.asarray(model.inertias[j].toDynamicParameters(),
@@ -351,14 +354,16 @@ class PayloadEstimator:
         self.last_error = error  # the prediction error of this sample [N m]
         self.last_regressor = G  # G (n, 10): the filtered equation is G ψ = y
         bound = self.dead_zone
+        weight = np.full(self.n, self.torque_scale ** 2)
         if self.quantum > 0.0:
             sigma = np.abs(np.asarray(self.nominal.stiffness.joint_stiffness(q, theta, s),
-                                      dtype=float))
+                                      dtype=float)) * np.ones(self.n)
             bound = bound + sigma * self.quantum
+            weight = np.maximum(weight, (sigma * self.quantum) ** 2)
         if self.samples > 1 and bool(np.any(np.abs(error) > bound)):
             phi_reg = G @ payload_jacobian(self.p)
             P = self.cov
-            S = self.torque_scale ** 2 * np.eye(self.n) + phi_reg @ P @ phi_reg.T
+            S = np.diag(weight) + phi_reg @ P @ phi_reg.T
             K = np.linalg.solve(S, phi_reg @ P).T
             self.p = project_payload(self.p + K @ error, self.mass_max, self.radius_max)
             P = P - K @ phi_reg @ P
@@ -366,10 +371,20 @@ class PayloadEstimator:
             if np.trace(P) < self._trace0:
                 P = P / self._forget
             self.cov = P
-        if self.samples % self.update_every == 0:
+        if self.samples % self.update_every == 0 and self.confident:
             self.updates += 1
             return True
         return False
+
+    @property
+    def confident(self) -> bool:
+        """Whether the mass's standard error √P_mm is below ``confidence`` · m_max.
+
+        Until then the controller keeps the nominal model: early samples, before the
+        motion has excited the payload's directions, leave estimates that fit the few
+        equations seen so far (at a pose held, gravity's) but not the others.
+        """
+        return bool(self.cov[0, 0] <= (self.confidence * self.mass_max) ** 2)
 
     def describe(self) -> dict:
         """JSON-able settings."""
@@ -378,7 +393,8 @@ class PayloadEstimator:
                 "forgetting_time": self.forgetting_time, "mass_max": self.mass_max,
                 "radius_max": self.radius_max, "dead_zone": self.dead_zone,
                 "quantum": self.quantum,
-                "update_every": self.update_every, "torque_scale": self.torque_scale}
+                "update_every": self.update_every, "torque_scale": self.torque_scale,
+                "confidence": self.confidence}
 
 
 def adaptation_for(plant: Any, adapt: Any, control_period: float, every: int = 10,
