@@ -4,7 +4,7 @@ A variable-stiffness arm measures the torque that drives its links: the spring t
 φ(q, θ, s) of the device model at the encoders. The link equation
 ``M(q) q̈ + C(q, q̇) q̇ + g(q) + D_l q̇ = −φ`` is linear in the inertial parameters π,
 and in its momentum (Lagrange) form it needs no acceleration
-(:mod:`vsc.identification.regressor`):
+(:mod:`vsc.dynamics.regressor`):
 
     d/dt (Y_p π + b_a q̇) − (Y_T − Y_g) π = −φ − D_l q̇.
 
@@ -304,7 +304,7 @@ class PayloadEstimator:
     # ------------------------------------------------------------------ law
     def _signals(self, q: np.ndarray, dq: np.ndarray, phi: np.ndarray) -> tuple:
         """(A, B, a, b, c) at one sample: the regressor's raw signals (module doc)."""
-        from vsc.identification.regressor import momentum_regressors
+        from vsc.dynamics.regressor import momentum_regressors
 
         n = self.n
         y_p, y_t, y_g = momentum_regressors(self._model, self._data, q, dq)

@@ -7,7 +7,7 @@ link), with standard errors and the regressor's condition number;
 :meth:`Identification.write_plant_table` writes the factors as a scenario's ``[plant]``
 table and :meth:`Identification.write_vsa_file` a ``.vsa.toml`` file.
 
-Modules, one concept each: :mod:`~vsc.identification.regressor` (Pinocchio's regressors
+Modules, one concept each: :mod:`vsc.dynamics.regressor` (Pinocchio's regressors
 in momentum form), :mod:`~vsc.identification.quadrature` (Hermite rules on the sample
 intervals), :mod:`~vsc.identification.spring` (the spring torque's time derivatives),
 :mod:`~vsc.identification.signals` (what is read from a run: states or encoders),
@@ -22,7 +22,7 @@ from vsc.identification.estimate import (
     identify,
     nominal_plant_of,
 )
-from vsc.identification.regressor import (
+from vsc.dynamics.regressor import (
     inertial_parameters,
     link_factor_columns,
     momentum_regressors,

@@ -6,7 +6,7 @@ The run's two equations, integrated over windows [a, b] of the samples (no accel
     motor j:  c B_j Δθ̇_j + c D_m,j Δθ_j = ∫ τ_j dt + ∫ φ_j dt
 
 with P_ji, F_ji link i's columns of the momentum form at its nominal inertial parameters
-(:func:`vsc.identification.regressor.link_factor_columns`: the momentum M q̇ and
+(:func:`vsc.dynamics.regressor.link_factor_columns`: the momentum M q̇ and
 ∂T/∂q − g), φ the spring torque of the device model at the measured q, θ, s, b_a
 Pinocchio's armature (known) and c the stiffness model's inertia factor. λ_i scales link
 i's mass and whole inertia together (a ``[plant] link_mass`` factor). Every unknown
@@ -27,7 +27,7 @@ import numpy as np
 
 from vsc.exceptions import ExcitationWarning, IdentificationError, ParameterError
 from vsc.identification.quadrature import cumulative, hermite_increments
-from vsc.identification.regressor import link_factor_columns, point_mass_parameters
+from vsc.dynamics.regressor import link_factor_columns, point_mass_parameters
 from vsc.identification.signals import SMOOTHING_HALF_WIDTH, Signals, run_signals
 from vsc.identification.spring import spring_torque_derivatives
 
