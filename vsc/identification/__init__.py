@@ -14,6 +14,13 @@ intervals), :mod:`~vsc.identification.spring` (the spring torque's time derivati
 :mod:`~vsc.identification.estimate` (the least squares and its report).
 """
 
+from vsc.dynamics.regressor import (
+    inertial_parameters,
+    link_factor_columns,
+    momentum_regressors,
+    point_mass_parameters,
+    torque_regressor,
+)
 from vsc.identification.estimate import (
     DEFAULT_GROUPS,
     PARAMETER_GROUPS,
@@ -21,13 +28,6 @@ from vsc.identification.estimate import (
     ParameterEstimate,
     identify,
     nominal_plant_of,
-)
-from vsc.dynamics.regressor import (
-    inertial_parameters,
-    link_factor_columns,
-    momentum_regressors,
-    point_mass_parameters,
-    torque_regressor,
 )
 from vsc.identification.signals import SIGNAL_SOURCES, Signals, run_signals
 

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from vsc.dynamics.regressor import link_factor_columns, point_mass_parameters
 from vsc.exceptions import ExcitationWarning, IdentificationError, ParameterError
 from vsc.identification.quadrature import cumulative, hermite_increments
-from vsc.dynamics.regressor import link_factor_columns, point_mass_parameters
 from vsc.identification.signals import SMOOTHING_HALF_WIDTH, Signals, run_signals
 from vsc.identification.spring import spring_torque_derivatives
 
