@@ -280,3 +280,12 @@ def test_motor_pd_learns_the_payload_in_sampled_mode():
     assert errors[True] < 0.5 * errors[False]
     with pytest.raises(ParameterError, match="sampled"):
         simulate(plant, controller, 0.01, x0, mode="continuous")
+
+
+def test_adaptation_is_refused_with_the_observer_or_a_delay():
+    """Adaptation with velocity "none" or a delay is refused before the run (it diverged)."""
+    sc = _scenario_with(["payload"]).with_simulation(duration=0.01)
+    plant, controller, x0, opts = sc.build()
+    for sensing in ({"velocity": "none"}, {"delay": 1}):
+        with pytest.raises(ParameterError, match="observer and the delay predictor"):
+            simulate(plant, controller, x0=x0, sensing=sensing, **opts)

@@ -244,6 +244,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
         Raises:
             ControlModeError: Unless ``mode == "sampled"`` at the design period.
+            ParameterError: Named ``adapt``, for ``adapt`` with an observer
+                (``velocity = "none"``) or a delay.
         """
         if mode != "sampled" or not math.isclose(float(control_period), self.control_period,
                                                  rel_tol=1e-9, abs_tol=0.0):
@@ -257,6 +259,13 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self._t_final = None if t_final is None else float(t_final)
         observe = sensing is not None and sensing.velocity == "none"
         delay = 0 if sensing is None else int(sensing.delay)
+        if self.adaptation is not None and (observe or delay):
+            raise ParameterError(
+                "adapt", list(self.adaptation.describe()["parameters"]),
+                "used with velocities measured ([sensing] velocity 'true' or 'difference') "
+                "and no delay: the observer and the delay predictor keep the nominal model, "
+                "and the estimate they feed diverges (fig2_digital, 0.5 kg payload, 2^16 "
+                "encoders, velocity 'none', delay 1: at 0.12 s); or drop adapt")
         self.estimator = None
         if observe or delay:
             if u_max is None:
