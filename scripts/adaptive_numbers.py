@@ -86,7 +86,7 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
              if spec["payload"] > 0 else perturbed_plant(nominal))
     x0 = initial_state(nominal, q_ref, k_ref, 0.0)
     start = time.perf_counter()
-    res = simulate(plant, law, duration or spec["duration"], x0, mode="sampled",
+    res = simulate(plant, law, duration=duration or spec["duration"], x0=x0, mode="sampled",
                    control_period=T, dt=2.5e-4, sample_period=T, backend="auto",
                    sensing=spec.get("sensing"))
     wall = time.perf_counter() - start
@@ -158,7 +158,7 @@ def cost(duration: float = 1.0) -> None:
     plant = perturbed_plant(nominal, payload=spec["payload"], payload_position=spec["position"])
     x0 = initial_state(nominal, ctrl.q_ref, ctrl.k_ref, 0.0)
     res = simulate(plant, CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, T),
-                   duration, x0, mode="sampled", control_period=T, dt=2.5e-4,
+                   duration=duration, x0=x0, mode="sampled", control_period=T, dt=2.5e-4,
                    sample_period=T)
     states = np.column_stack([res.q, res.dq, res.theta, res.dtheta, res.s, res.ds])
     for adapt in (False, True):

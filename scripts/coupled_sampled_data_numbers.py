@@ -1,8 +1,8 @@
 """The issue-16 table rows of the coupled sampled-data controller (``sampled_data``).
 
-Each row is one run with ``backend="auto"``: compiled (both laws have a compiled form),
-except a row with ``velocity = "none"`` or a delay, where the coupled law's observer and
-delay predictor take the Python loop (the output names the backend that ran). The
+Each row is one run with ``backend="auto"``: compiled (both laws have a compiled form,
+the coupled law's observer and delay predictor included; the output names the backend
+that ran and the wall time, the gain schedule's design before the loop included). The
 controller is built on the nominal model of a bundled scenario (its plant and references;
 the law is the one ``--controller`` names, whatever the scenario's own), the simulated
 plant may carry a model error or payload, and the start may be displaced.
@@ -47,7 +47,7 @@ def _run(scenario: str, controller: str, *, duration: float, offset: float = 0.0
     plant = perturbed_plant(nominal, **plant_changes) if plant_changes else nominal
     x0 = initial_state(plant if not plant_changes else nominal, q_ref, k_ref, 0.0)
     x0[:plant.n] += offset
-    res = simulate(plant, law, duration, x0, mode="sampled", control_period=T,
+    res = simulate(plant, law, duration=duration, x0=x0, mode="sampled", control_period=T,
                    dt=min(2.5e-4, T / 4), sample_period=T, backend="auto", sensing=sensing)
     return res.t, np.max(np.abs(res.q - res.q_des), axis=1), np.max(
         np.abs(res.k - res.k_des), axis=1), str(res.meta.get("backend"))

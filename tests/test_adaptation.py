@@ -126,8 +126,8 @@ def _logged_run(scenario, duration, mass, position, q_ref=None, k_ref=None):
     law = CoupledSampledDataController(nominal, q_ref, k_ref, 1e-3)
     plant = perturbed_plant(nominal, payload=mass, payload_position=position)
     x0 = initial_state(nominal, q_ref, k_ref, 0.0)
-    res = simulate(plant, law, duration, x0, mode="sampled", control_period=1e-3, dt=2.5e-4,
-                   sample_period=1e-3)
+    res = simulate(plant, law, duration=duration, x0=x0, mode="sampled", control_period=1e-3,
+                   dt=2.5e-4, sample_period=1e-3)
     return nominal, res
 
 
@@ -279,7 +279,7 @@ def test_motor_pd_learns_the_payload_in_sampled_mode():
     assert abs(res.estimates[-1, 0] - 0.5) < 0.025
     assert errors[True] < 0.5 * errors[False]
     with pytest.raises(ParameterError, match="sampled"):
-        simulate(plant, controller, 0.01, x0, mode="continuous")
+        simulate(plant, controller, duration=0.01, x0=x0, mode="continuous")
 
 
 def test_adaptation_is_refused_with_the_observer_or_a_delay():

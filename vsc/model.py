@@ -21,7 +21,7 @@ from numba import njit
 
 from vsc._validation import as_float_array, as_vector
 from vsc.arm import load_vsa_file
-from vsc.dynamics import RigidBodyDynamics
+from vsc.dynamics import dynamics_for
 from vsc.dynamics.compiled import compiled_model, nb_forward_dynamics
 from vsc.exceptions import (
     DeflectionRangeError,
@@ -32,9 +32,10 @@ from vsc.exceptions import (
     StiffnessRangeError,
 )
 from vsc.stiffness.base import StiffnessModel
+from vsc.stiffness.kernels import joint_beta_gamma, joint_fg, stiffness_table
 
-__all__ = ["PERTURBATION_KEYS", "State", "VsaParameters", "VariableStiffnessArm",
-           "check_compatible_models", "describe_model", "perturbed_plant"]
+__all__ = ["PERTURBATION_KEYS", "ModelArrays", "State", "VsaParameters", "VariableStiffnessArm",
+           "check_compatible_models", "describe_model", "model_arrays", "perturbed_plant"]
 
 def _vector(name: str, value: Any, size: int) -> np.ndarray:
     """Fast path of ``as_vector`` for the integrator's hot loop (same errors)."""
@@ -86,6 +87,127 @@ def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
         ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
     for i in range(n):
         dx[n + i] = ddq[i]
+
+
+class ModelArrays(NamedTuple):
+    """The arrays of one arm model that the ``nb_*`` functions read (a numba namedtuple).
+
+    The compiled loop holds two: the simulated plant's (its vector field) and the
+    controller's own model (its law); they differ when the plant is perturbed (see
+    :func:`vsc.model.perturbed_plant`).
+
+    Attributes:
+        cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel` (or the same eight
+            arrays as a plain tuple).
+        stiffness: The stiffness model's parameter NamedTuple
+            (:meth:`vsc.stiffness.StiffnessModel.compiled_params`; its class picks the
+            kernels of :mod:`vsc.stiffness.kernels` at compile time).
+        cB: c·B ``(n,)`` [kg m²].
+        cDm: c·D_m ``(n,)`` [N m s/rad].
+        Dl: D_l ``(n,)`` [N m s/rad].
+    """
+
+    cm: Any
+    stiffness: Any
+    cB: np.ndarray
+    cDm: np.ndarray
+    Dl: np.ndarray
+
+
+def model_arrays(plant: Any) -> ModelArrays:
+    """The :class:`ModelArrays` of a ``VariableStiffnessArm`` (fresh C-contiguous copies).
+
+    Args:
+        plant: A plant whose stiffness model and arm have compiled forms
+            (:func:`vsc.simulation.compiled.unsupported_reason`).
+
+    Returns:
+        Its compiled model, stiffness parameters, c·B, c·D_m and D_l.
+    """
+    n = int(plant.n)
+    c = float(plant.stiffness.inertia_factor)
+    cB = _fresh_row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
+    cDm = _fresh_row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
+    Dl = _fresh_row(plant.params.link_damping, n)
+    cm = compiled_model(plant.arm.model)
+    cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
+    # one numba type for every built-in model: one compiled loop serves them all
+    return ModelArrays(cm, stiffness_table(plant.stiffness.compiled_params(n)), cB, cDm, Dl)
+
+
+def _fresh_row(value: Any, n: int) -> np.ndarray:
+    """A fresh writable C-contiguous float64 ``(n,)`` array (one numba specialization)."""
+    return np.array(np.broadcast_to(np.asarray(value, dtype=float), (n,)), order="C",
+                    copy=True)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
+    """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx`` (q̈ reused if given).
+
+    ``model`` is a :class:`vsc.simulation._nb_control.ModelArrays` (the compiled loop's
+    plant, or a controller's own model: :mod:`vsc.control._observer_kernels` integrates
+    it): its stiffness kernels give φ, β, γ per joint, :func:`nb_plant_field` the field.
+    """
+    cm, sp, cB, cDm, Dl = model
+    n = cB.shape[0]
+    pbg = np.empty((3, n))
+    for i in range(n):
+        th = x[2 * n + i]
+        s = x[4 * n + i]
+        delta = x[i] - th
+        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+        pbg[0, i] = f0 * g0
+        b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
+        pbg[1, i] = b
+        pbg[2, i] = gm
+    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_rk4_held(model, x, u, h, steps, out):  # pragma: no cover - compiled
+    """``steps`` classical RK4 steps of size h [s] of :func:`nb_plant` under the held u.
+
+    The stages are the compiled sampled loop's (k1 at x, k2, k3 at the half step, k4 at
+    the full one; the field is autonomous under a held input). ``out`` ``(6n,)`` may be
+    ``x`` itself.
+
+    Returns:
+        Whether every stage and step stayed finite (else ``out`` holds the last finite
+        state).
+    """
+    n6 = x.shape[0]
+    y = x.copy()
+    k1 = np.empty(n6)
+    k2 = np.empty(n6)
+    k3 = np.empty(n6)
+    k4 = np.empty(n6)
+    yt = np.empty(n6)
+    empty = np.empty(0)
+    half = 0.5 * h
+    sixth = h / 6.0
+    finite = True
+    for _ in range(steps):
+        nb_plant(model, y, u, False, empty, k1)
+        for e in range(n6):
+            yt[e] = y[e] + half * k1[e]
+        nb_plant(model, yt, u, False, empty, k2)
+        for e in range(n6):
+            yt[e] = y[e] + half * k2[e]
+        nb_plant(model, yt, u, False, empty, k3)
+        for e in range(n6):
+            yt[e] = y[e] + h * k3[e]
+        nb_plant(model, yt, u, False, empty, k4)
+        for e in range(n6):
+            yt[e] = y[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
+        for e in range(n6):
+            if not np.isfinite(yt[e]):
+                finite = False
+        if not finite:
+            break
+        y[:] = yt
+    out[:] = y
+    return finite
 
 
 def _row(value: Any, n: int) -> np.ndarray:
@@ -289,8 +411,10 @@ class VariableStiffnessArm:
         arm: The arm.
         stiffness: The stiffness model.
         params: The parameters.
-        dynamics: A ``vsc.dynamics.RigidBodyDynamics`` of the arm's model (None if that
-            module is not available).
+        dynamics: The compiled dynamics of the arm's model
+            (:class:`vsc.dynamics.compiled.CompiledDynamics`: M(q), N(q, q̇) and the exact
+            τ, τ̇, τ̈; built on first use). The numpy reference, the tests' oracle, is
+            ``vsc.dynamics.RigidBodyDynamics(plant.model)``.
         n: The number of joints.
         joint_names: The joint names in q order.
 
@@ -331,7 +455,8 @@ class VariableStiffnessArm:
         names = getattr(arm, "joint_names", None)
         self.joint_names = (tuple(names) if names is not None
                             else tuple(model.names[1:1 + n]))
-        self.c = float(stiffness.inertia_factor)
+        # c per joint: 2 on antagonistic joints, 1 elsewhere (a mixed arm has both)
+        self.c = stiffness.inertia_factors(n)
         self._cB = self.c * params.motor_inertia
         self._cDm = self.c * params.motor_damping
         self._Dl = np.asarray(params.link_damping)
@@ -347,7 +472,11 @@ class VariableStiffnessArm:
         self.slices = State(*(slice(i * n, (i + 1) * n) for i in range(6)))
         self._consts: tuple = ()  # c·B, c·D_m, D_l for nb_plant_field (on first use)
         self._no_ddq = np.empty(0)
-        self.dynamics = RigidBodyDynamics(model)
+
+    @property
+    def dynamics(self) -> Any:
+        """The compiled dynamics of the arm's model (cached per model; see the class doc)."""
+        return dynamics_for(self.model)
 
     # ------------------------------------------------------------------ layout
     def split(self, x: np.ndarray) -> State:
@@ -749,6 +878,8 @@ def describe_model(plant: Any) -> dict[str, Any]:
 def _stiffness_signature(stiffness: Any) -> tuple[str, ...]:
     """What must agree between two stiffness models for one law to drive the other."""
     out = (type(stiffness).__name__, str(getattr(stiffness, "kind", "")))
+    for joints, model in getattr(stiffness, "groups", ()):  # a mixed arm: joint by joint
+        out += (f"{joints.tolist()}:" + "/".join(s for s in _stiffness_signature(model) if s),)
     transmission = getattr(stiffness, "transmission", None)
     if transmission is not None:
         out += (type(transmission).__name__,)

@@ -131,6 +131,12 @@ class StiffnessModel(ABC):
     def _joint_arrays(self, *arrays: Any) -> list[np.ndarray]:
         """The arguments broadcast together and against the per-joint parameters."""
         n = self.n
+        first = arrays[0]
+        if (isinstance(first, np.ndarray) and first.ndim == 1 and (n is None or first.shape
+                                                                    == (n,))
+                and all(isinstance(a, np.ndarray) and a.shape == first.shape
+                        and a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)):
+            return list(arrays)  # already joint vectors of one shape (the kernels only read)
         extra = (np.empty(n),) if n is not None else ()
         return broadcast_copies(*arrays, *extra)[1][:len(arrays)]
 
@@ -174,6 +180,44 @@ class StiffnessModel(ABC):
     #: (u_k enters s̈ directly, law (23)) or "dynamic" (k = τ_k is algebraic and needs the
     #: dynamic extension of Sec. IV-B, law (30); :class:`~vsc.stiffness.DirectStiffness`).
     linearization: ClassVar[str] = "static"
+
+    # per-joint views of the capabilities (one model: the same on every joint; a mixed arm,
+    # vsc.stiffness.PerJointStiffness, answers joint by joint)
+    def stiffness_inputs(self, n: int) -> np.ndarray:
+        """Which joints' stiffness input u_k acts, ``(n,)`` bool (:attr:`has_stiffness_input`).
+
+        Args:
+            n: Number of joints.
+        """
+        return np.full(n, bool(self.has_stiffness_input))
+
+    def inertia_factors(self, n: int) -> np.ndarray:
+        """The factor c of each joint's motor equation c B θ̈ + c D_m θ̇ − φ = τ, ``(n,)``.
+
+        Args:
+            n: Number of joints.
+        """
+        return column(self.inertia_factor, n)
+
+    def joint_linearizations(self, n: int) -> tuple[str, ...]:
+        """Each joint's :attr:`linearization` ("static" or "dynamic"), length n.
+
+        Args:
+            n: Number of joints.
+        """
+        return (str(self.linearization),) * n
+
+    def fixed_slot(self, n: int) -> np.ndarray:
+        """The s slot of the joints whose stiffness is fixed, NaN where u_k acts, ``(n,)``.
+
+        A joint without stiffness input (constant stiffness) keeps its slot at this value
+        (k for :class:`~vsc.stiffness.ConstantStiffness`); the inverse dynamics read it
+        instead of a stiffness reference.
+
+        Args:
+            n: Number of joints.
+        """
+        return np.full(n, np.nan)
 
     def stiffness_command(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The physical stiffness command τ_k at state x under input u, for logging.
