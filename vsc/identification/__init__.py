@@ -7,13 +7,20 @@ link), with standard errors and the regressor's condition number;
 :meth:`Identification.write_plant_table` writes the factors as a scenario's ``[plant]``
 table and :meth:`Identification.write_vsa_file` a ``.vsa.toml`` file.
 
-Modules, one concept each: :mod:`~vsc.identification.regressor` (Pinocchio's regressors
+Modules, one concept each: :mod:`vsc.dynamics.regressor` (Pinocchio's regressors
 in momentum form), :mod:`~vsc.identification.quadrature` (Hermite rules on the sample
 intervals), :mod:`~vsc.identification.spring` (the spring torque's time derivatives),
 :mod:`~vsc.identification.signals` (what is read from a run: states or encoders),
 :mod:`~vsc.identification.estimate` (the least squares and its report).
 """
 
+from vsc.dynamics.regressor import (
+    inertial_parameters,
+    link_factor_columns,
+    momentum_regressors,
+    point_mass_parameters,
+    torque_regressor,
+)
 from vsc.identification.estimate import (
     DEFAULT_GROUPS,
     PARAMETER_GROUPS,
@@ -21,13 +28,6 @@ from vsc.identification.estimate import (
     ParameterEstimate,
     identify,
     nominal_plant_of,
-)
-from vsc.identification.regressor import (
-    inertial_parameters,
-    link_factor_columns,
-    momentum_regressors,
-    point_mass_parameters,
-    torque_regressor,
 )
 from vsc.identification.signals import SIGNAL_SOURCES, Signals, run_signals
 

@@ -278,6 +278,8 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
         return (f"controller of type {type(controller).__name__} (its law has no compiled "
                 f"form: only {', '.join(compiled_laws())}, or a subclass that keeps their "
                 "__call__)")
+    if getattr(controller, "adaptation", None) is not None:
+        return "the controller's online estimation ([controller] adapt: it runs in Python)"
     model = getattr(controller, "plant", None)
     if type(model) is not VariableStiffnessArm:
         return (f"the controller's model of type {type(model).__name__} (only "

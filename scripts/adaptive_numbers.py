@@ -1,0 +1,203 @@
+"""Issue 17's rows of the online payload estimation (``[controller] adapt = ["payload"]``).
+
+Each row runs the coupled digital controller (``sampled_data``) on the nominal model of a
+bundled scenario while the simulated plant carries a payload, once without and once with
+the online estimator; it prints the estimated mass against the truth, the largest
+position error over the row's tail and the wall time (the adaptive runs take the Python
+loop, the nominal ones the compiled one).
+
+Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
+
+- ``fig2_payload``: fig2_digital (12 s), 0.5 kg at (0.3, 0, 0) of the last joint's frame;
+  bound: mass within 2 %, max |q − q_d| ≤ 1e-5 rad over t ≥ 6 s;
+- ``panda_payload``: panda_digital (5 s), 1 kg at (0, 0, 0.107); bound: mass within 5 %,
+  ≤ 1e-4 rad over t ≥ 3 s;
+- ``hold``: the two-link arm moves for 2 s (rest-to-rest polynomials), then holds a
+  constant reference (60 s by default) with 2^16-count encoders and difference
+  velocities, 0.5 kg payload: the estimate's change over the hold (bound ≤ 1 %);
+- ``hold_nominal``: a constant reference from the start (the hold's pose, 60 s), the
+  same encoders, no payload and no model error: the estimated mass's range (relative to
+  the last link's mass);
+- ``noise``: the hold with a stiffness sensor noise of 0.5 N m/rad: the estimates' range;
+- ``cost``: the Python cost of one control step on the Panda (panda_digital's states, 1 kg
+  at the flange), with and without the estimator: the estimator's update, the model
+  rebuild and the whole law (its on-demand grid designs included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from vsc.control import CoupledSampledDataController, initial_state
+from vsc.model import perturbed_plant
+from vsc.references.factory import reference_from_dict
+from vsc.scenario import load_scenario
+from vsc.simulation import simulate
+
+ROWS = {
+    "fig2_payload": dict(scenario="fig2_digital", duration=12.0, payload=0.5,
+                         position=[0.3, 0.0, 0.0], tail=6.0, mass_tol=0.02, q_tol=1e-5),
+    "panda_payload": dict(scenario="panda_digital", duration=5.0, payload=1.0,
+                          position=[0.0, 0.0, 0.107], tail=3.0, mass_tol=0.05, q_tol=1e-4),
+    "hold": dict(scenario="fig2_digital", duration=62.0, payload=0.5,
+                 position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
+                 sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
+    "hold_nominal": dict(scenario="fig2_digital", duration=60.0, payload=0.0,
+                         position=None, tail=0.0, hold=True, constant=True,
+                         sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
+    "noise": dict(scenario="fig2_digital", duration=22.0, payload=0.5,
+                  position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
+                  sensing={"encoder_counts": 2 ** 16, "velocity": "difference",
+                           "stiffness_noise": 0.5, "seed": 1}),
+}
+
+#: The hold rows' reference: two rest-to-rest moves in [0, 2] s, then constant.
+HOLD_Q = [{"type": "sum", "terms": [
+    {"type": "polynomial", "start": 0.0, "end": 0.6, "t0": 0.0, "t1": 1.0},
+    {"type": "polynomial", "start": 0.0, "end": -0.3, "t0": 1.0, "t1": 2.0}]},
+    {"type": "sum", "terms": [
+        {"type": "polynomial", "start": 0.0, "end": -0.5, "t0": 0.0, "t1": 1.0},
+        {"type": "polynomial", "start": 0.0, "end": 0.8, "t0": 1.0, "t1": 2.0}]}]
+HOLD_K = {"type": "constant", "value": [60.0, 60.0]}
+
+
+def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
+    """One run of a row: the errors, the estimates and the wall time."""
+    spec = ROWS[row]
+    _, ctrl, _, opts = load_scenario(spec["scenario"]).build()
+    nominal = ctrl.plant
+    q_ref, k_ref = ctrl.q_ref, ctrl.k_ref
+    if spec.get("hold"):
+        from vsc.references.composite import Stack
+
+        q_ref = Stack([reference_from_dict(d) for d in HOLD_Q])
+        k_ref = reference_from_dict(HOLD_K)
+        if spec.get("constant"):
+            q_ref = reference_from_dict({"type": "constant", "value": [0.3, 0.3]})
+    T = opts.get("control_period", 1e-3)
+    law = CoupledSampledDataController(nominal, q_ref, k_ref, T,
+                                       adapt=["payload"] if adapt else ())
+    plant = (perturbed_plant(nominal, payload=spec["payload"],
+                             payload_position=spec["position"])
+             if spec["payload"] > 0 else perturbed_plant(nominal))
+    x0 = initial_state(nominal, q_ref, k_ref, 0.0)
+    start = time.perf_counter()
+    res = simulate(plant, law, duration=duration or spec["duration"], x0=x0, mode="sampled",
+                   control_period=T, dt=2.5e-4, sample_period=T, backend="auto",
+                   sensing=spec.get("sensing"))
+    wall = time.perf_counter() - start
+    err = np.max(np.abs(res.q - res.q_des), axis=1)
+    tail = res.t >= spec["tail"]
+    tail_err = float(err[tail].max()) if tail.any() else math.nan
+    out = {"t": res.t, "err": err, "tail_err": tail_err, "wall": wall,
+           "backend": res.meta["backend"], "samples": res.t.size, "estimates": res.estimates,
+           "results": res}
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("row", choices=sorted(ROWS) + ["cost"])
+    parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="skip the non-adaptive run")
+    parser.add_argument("--plot", default=None,
+                        help="write the adaptive run's Fig. 2 panels with the estimates here")
+    args = parser.parse_args()
+    if args.row == "cost":
+        cost(args.duration or 1.0)
+        return
+    spec = ROWS[args.row]
+    if not spec.get("hold") and not args.no_baseline:
+        base = run(args.row, args.duration, adapt=False)
+        print(f"{args.row} nominal model: max |q - q_d| over t >= {spec['tail']} s = "
+              f"{base['tail_err']:.2e} rad (peak {base['err'].max():.2e}; "
+              f"{base['backend']}, {base['wall']:.1f} s)")
+    res = run(args.row, args.duration)
+    est = res["estimates"]
+    if args.plot:
+        from vsc.viewer.plots import plot_fig2
+
+        plot_fig2(res["results"], args.plot, title=f"{args.row}: adaptive (adapt = "
+                  "[\"payload\"])", overwrite=True)
+    print(f"{args.row} adaptive: max |q - q_d| over t >= {spec['tail']} s = "
+          f"{res['tail_err']:.2e} rad (peak {res['err'].max():.2e}; {res['backend']}, "
+          f"{res['wall']:.1f} s, {1e3 * res['wall'] / res['samples']:.2f} ms per sample)")
+    t = res["t"]
+    for when in (0.5, 1.0, 2.0, 3.0, 6.0, t[-1]):
+        i = min(int(np.searchsorted(t, when - 1e-9)), t.size - 1)
+        print(f"  t = {t[i]:6.2f} s: m = {est[i, 0]:.6f} kg, c = {np.round(est[i, 1:], 6)} m,"
+              f" |q - q_d| = {res['err'][i]:.2e} rad")
+    truth = spec["payload"]
+    if spec.get("hold"):
+        hold = t >= spec["tail"]
+        m = est[hold, 0]
+        ref = m[0] if truth > 0 else nominal_last_mass(spec["scenario"])
+        print(f"  hold ({t[-1] - spec['tail']:.0f} s): m in [{m.min():.6f}, {m.max():.6f}] "
+              f"kg, change {(m.max() - m.min()) / ref:.2e} of "
+              f"{'the estimate' if truth > 0 else 'the last link mass'}; "
+              f"c in [{est[hold, 1:].min(axis=0)}, {est[hold, 1:].max(axis=0)}] m")
+    else:
+        rel = abs(est[-1, 0] - truth) / truth
+        ok = rel <= spec["mass_tol"] and res["tail_err"] <= spec["q_tol"]
+        print(f"  mass error {rel:.2e} (bound {spec['mass_tol']}), tail error "
+              f"{res['tail_err']:.2e} rad (bound {spec['q_tol']:g}): "
+              f"{'PASS' if ok else 'FAIL'}")
+
+
+def cost(duration: float = 1.0) -> None:
+    """Time the law's steps along a logged Panda run (the ``cost`` row)."""
+    spec = ROWS["panda_payload"]
+    _, ctrl, _, opts = load_scenario(spec["scenario"]).build()
+    nominal = ctrl.plant
+    T = opts.get("control_period", 1e-3)
+    plant = perturbed_plant(nominal, payload=spec["payload"], payload_position=spec["position"])
+    x0 = initial_state(nominal, ctrl.q_ref, ctrl.k_ref, 0.0)
+    res = simulate(plant, CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, T),
+                   duration=duration, x0=x0, mode="sampled", control_period=T, dt=2.5e-4,
+                   sample_period=T)
+    states = np.column_stack([res.q, res.dq, res.theta, res.dtheta, res.s, res.ds])
+    for adapt in (False, True):
+        law = CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, T,
+                                           adapt=["payload"] if adapt else ())
+        law.prepare_run("sampled", T, 0.0, t_final=float(res.t[-1]))
+        law(0.0, states[0])  # the first designs (the nominal law designs its whole span)
+        start = time.perf_counter()
+        for t, x in zip(res.t[1:], states[1:]):
+            law(float(t), x)
+        step = (time.perf_counter() - start) / (res.t.size - 1)
+        print(f"panda law step, {'adaptive' if adapt else 'nominal '}: {1e6 * step:.0f} us "
+              "per sample (Python)")
+    est = law.adaptation
+    est.reset()
+    start = time.perf_counter()
+    n = nominal.n
+    for x in states:
+        est.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n])
+    update = (time.perf_counter() - start) / states.shape[0]
+    start = time.perf_counter()
+    for _ in range(20):
+        est.plant()
+    rebuild = (time.perf_counter() - start) / 20
+    start = time.perf_counter()
+    for j in range(5):
+        law.design(0.5 + 0.01 * j)
+    design = (time.perf_counter() - start) / 5
+    print(f"  estimator update {1e6 * update:.0f} us per sample; model rebuild "
+          f"{1e6 * rebuild:.0f} us (every {est.update_every} samples); a grid design "
+          f"{1e3 * design:.1f} ms (every {law.schedule_step * 1e3:g} ms of the run)")
+
+
+def nominal_last_mass(scenario: str) -> float:
+    """The nominal last link's mass [kg]."""
+    _, ctrl, _, _ = load_scenario(scenario).build()
+    model = ctrl.plant.model
+    return float(model.inertias[model.njoints - 1].mass)
+
+
+if __name__ == "__main__":
+    main()
