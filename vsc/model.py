@@ -164,6 +164,65 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
     nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
 
 
+#: :func:`nb_rk4_step`'s results: the step is taken; a stage state was not finite (the
+#: field was not evaluated there); the new state is not finite.
+RK4_OK, RK4_NONFINITE_STAGE, RK4_NONFINITE_STATE = 0, 1, 2
+
+
+@njit(cache=True, error_model="numpy")
+def nb_rk4_step(model, x, u, h, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
+    """One classical RK4 step of size h [s] of :func:`nb_plant` under the held input u.
+
+    The one RK4 of a held interval: the compiled sampled loop integrates the plant with
+    it, :func:`nb_rk4_held` (the observer's model, the delay predictor) the controller's
+    model. k1 at x, k2 and k3 at the half step, k4 at the full one (the field is
+    autonomous under a held input).
+
+    Args:
+        model: The :class:`ModelArrays` to integrate.
+        x: The state ``(6n,)`` (not changed).
+        u: The held input ``(2n,)``.
+        h: The step [s].
+        k1: Scratch ``(6n,)``: the stage derivative at x.
+        k2: Scratch ``(6n,)``: the first half-step stage's.
+        k3: Scratch ``(6n,)``: the second half-step stage's.
+        k4: Scratch ``(6n,)``: the full-step stage's.
+        xt: Scratch ``(6n,)``; holds the new state when the result is :data:`RK4_OK`
+            or :data:`RK4_NONFINITE_STATE`.
+
+    Returns:
+        :data:`RK4_OK`, :data:`RK4_NONFINITE_STAGE` or :data:`RK4_NONFINITE_STATE`.
+    """
+    n6 = x.shape[0]
+    empty = np.empty(0)
+    half = 0.5 * h
+    nb_plant(model, x, u, False, empty, k1)
+    for m in range(3):
+        if m == 0:
+            for e in range(n6):
+                xt[e] = x[e] + half * k1[e]
+            kk = k2
+        elif m == 1:
+            for e in range(n6):
+                xt[e] = x[e] + half * k2[e]
+            kk = k3
+        else:
+            for e in range(n6):
+                xt[e] = x[e] + h * k3[e]
+            kk = k4
+        for e in range(n6):
+            if not np.isfinite(xt[e]):
+                return RK4_NONFINITE_STAGE
+        nb_plant(model, xt, u, False, empty, kk)
+    sixth = h / 6.0
+    for e in range(n6):
+        xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
+    for e in range(n6):
+        if not np.isfinite(xt[e]):
+            return RK4_NONFINITE_STATE
+    return RK4_OK
+
+
 @njit(cache=True, error_model="numpy")
 def nb_rk4_held(model, x, u, h, steps, out):  # pragma: no cover - compiled
     """``steps`` classical RK4 steps of size h [s] of :func:`nb_plant` under the held u.
@@ -183,27 +242,10 @@ def nb_rk4_held(model, x, u, h, steps, out):  # pragma: no cover - compiled
     k3 = np.empty(n6)
     k4 = np.empty(n6)
     yt = np.empty(n6)
-    empty = np.empty(0)
-    half = 0.5 * h
-    sixth = h / 6.0
     finite = True
     for _ in range(steps):
-        nb_plant(model, y, u, False, empty, k1)
-        for e in range(n6):
-            yt[e] = y[e] + half * k1[e]
-        nb_plant(model, yt, u, False, empty, k2)
-        for e in range(n6):
-            yt[e] = y[e] + half * k2[e]
-        nb_plant(model, yt, u, False, empty, k3)
-        for e in range(n6):
-            yt[e] = y[e] + h * k3[e]
-        nb_plant(model, yt, u, False, empty, k4)
-        for e in range(n6):
-            yt[e] = y[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
-        for e in range(n6):
-            if not np.isfinite(yt[e]):
-                finite = False
-        if not finite:
+        if nb_rk4_step(model, y, u, h, k1, k2, k3, k4, yt) != RK4_OK:
+            finite = False
             break
         y[:] = yt
     out[:] = y

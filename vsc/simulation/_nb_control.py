@@ -18,7 +18,6 @@ These reproduce, on plain arrays and without Python calls, what the Python class
   the two sampled-data laws), so numba compiles only the law a run uses;
 - :func:`nb_closed_loop`: ẋ = F(x, κ(t, x)) of :meth:`vsc.model.VariableStiffnessArm.derivative`
   (link eq. (1) with friction, motor eq. (2), stiffness side eq. (17)) under one controller;
-- :func:`nb_held_derivative`: ẋ = F(x, u) with u held (zero-order hold);
 - :func:`nb_saturate`: the actuators' limits on u (torque and stiffness input).
 
 The arguments travel in named bundles (numba namedtuples): :class:`ModelArrays` (one arm
@@ -585,12 +584,6 @@ def nb_closed_loop(law, models, x, refs, cstate, u_max, saturated, u, dx, fail):
     nb_saturate(u, u_max, saturated)
     nb_plant(models.plant, x, u, has_ddq and models.same, ddq, dx)
     return OK
-
-
-@njit(cache=True, error_model="numpy")
-def nb_held_derivative(plant, x, u, dx):
-    """ẋ = F(x, u) of the plant's :class:`ModelArrays` with a held input (sampled mode)."""
-    nb_plant(plant, x, u, False, np.empty(0), dx)
 
 
 def pack_model(model: ModelArrays) -> tuple[np.ndarray, np.ndarray]:

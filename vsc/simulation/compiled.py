@@ -92,7 +92,13 @@ from vsc.exceptions import (
     StiffnessRangeError,
     UnsupportedBackendError,
 )
-from vsc.model import ModelArrays, model_arrays
+from vsc.model import (
+    RK4_NONFINITE_STAGE,
+    RK4_NONFINITE_STATE,
+    ModelArrays,
+    model_arrays,
+    nb_rk4_step,
+)
 from vsc.simulation import _nb_control as C
 from vsc.simulation._failures import annotate_time, nonfinite_input_reason, stiffness_range_error
 from vsc.simulation._reference_grid import grid_evaluator
@@ -671,31 +677,13 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
             break
         count = counts[i]
         h = (points[i + 1] - t) / count
-        half = 0.5 * h
-        sixth = h / 6.0
         for j in range(count):
             ti = t + j * h
-            C.nb_held_derivative(plant, x, u_held, k1)
-            for m in range(3):
-                if m == 0:
-                    for e in range(n6):
-                        xt[e] = x[e] + half * k1[e]
-                    kk = k2
-                elif m == 1:
-                    for e in range(n6):
-                        xt[e] = x[e] + half * k2[e]
-                    kk = k3
-                else:
-                    for e in range(n6):
-                        xt[e] = x[e] + h * k3[e]
-                    kk = k4
-                if not C._all_finite(xt):
-                    x_out[:] = x
-                    return C.NONFINITE_STAGE, ti, h, row - row0
-                C.nb_held_derivative(plant, xt, u_held, kk)
-            for e in range(n6):
-                xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
-            if not C._all_finite(xt):
+            step = nb_rk4_step(plant, x, u_held, h, k1, k2, k3, k4, xt)
+            if step == RK4_NONFINITE_STAGE:
+                x_out[:] = x
+                return C.NONFINITE_STAGE, ti, h, row - row0
+            if step == RK4_NONFINITE_STATE:
                 x_out[:] = x
                 return C.DIVERGED, ti, h, row - row0
             if bound > 0.0:
