@@ -46,6 +46,7 @@ are computed in every step (a 6×6 exponential and a 5×5 pole placement per joi
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -53,6 +54,27 @@ from numba import njit
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.dynamics.compiled import nb_mass_matrix
 from vsc.stiffness.kernels import has_stiffness_input, joint_beta_gamma
+
+
+class SampledDataLaw(NamedTuple):
+    """The constants of the compiled sampled-data law.
+
+    Attributes:
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad] (the feedforward's range check).
+        design: The period T [s] and the δ-coefficients of the link and stiffness loops
+            (:mod:`vsc.control._sampled_data_kernels`, ``DESIGN_SIZE``).
+    """
+
+    k_low: np.ndarray
+    k_high: np.ndarray
+    design: np.ndarray
+
+    @property
+    def lookahead(self) -> float:
+        """The period T [s]: the law reads the references at t + T and t + 2T."""
+        return float(self.design[0])
+
 
 #: Padé degree of :func:`nb_expm` and the 1-norm it scales down to before squaring.
 PADE_DEGREE = 6

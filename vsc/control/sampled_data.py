@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
+from vsc.control._sampled_data_kernels import SampledDataLaw
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.exceptions import ControlModeError, IncompatibleControllerError, ParameterError
 
@@ -86,26 +87,6 @@ class IntegratorState:
     @internal_state.setter
     def internal_state(self, value: np.ndarray) -> None:
         self.integral[:] = np.asarray(value, dtype=float).reshape(self.n)
-
-
-class SampledDataLaw(NamedTuple):
-    """The constants of the compiled sampled-data law.
-
-    Attributes:
-        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
-        k_high: Upper end ``(n,)`` [N m/rad] (the feedforward's range check).
-        design: The period T [s] and the δ-coefficients of the link and stiffness loops
-            (:mod:`vsc.control._sampled_data_kernels`, ``DESIGN_SIZE``).
-    """
-
-    k_low: np.ndarray
-    k_high: np.ndarray
-    design: np.ndarray
-
-    @property
-    def lookahead(self) -> float:
-        """The period T [s]: the law reads the references at t + T and t + 2T."""
-        return float(self.design[0])
 
 
 class SampledDataController(IntegratorState, Controller):

@@ -42,7 +42,7 @@ from vsc.control._coupled_kernels import (
     nb_coupled_law,
     nb_estimated_law,
 )
-from vsc.control._sampled_data_kernels import nb_sampled_data_law
+from vsc.control._sampled_data_kernels import SampledDataLaw, nb_sampled_data_law
 from vsc.control.baseline import MotorPDLaw, nb_motor_pd
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
 from vsc.control.feedforward import (
@@ -55,7 +55,6 @@ from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
 from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
 from vsc.control.linearization import nb_fl_solve, nb_fl_terms
 from vsc.control.outer_loop import nb_outer_loop
-from vsc.control.sampled_data import SampledDataLaw
 from vsc.model import ModelArrays, nb_plant  # noqa: F401 - re-exported here
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
@@ -454,7 +453,7 @@ def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numb
             :class:`~vsc.control.feedback_linearization.FeedbackLinearizationLaw`,
             :class:`~vsc.control.feedforward.FeedforwardLaw`,
             :class:`~vsc.control.baseline.MotorPDLaw`,
-            :class:`~vsc.control.sampled_data.SampledDataLaw` or
+            :class:`~vsc.control._sampled_data_kernels.SampledDataLaw` or
             :class:`~vsc.control._coupled_kernels.CoupledSampledDataLaw`.
         model: The controller's own :class:`ModelArrays` (the law's model).
         x: State ``(6n,)``.
