@@ -246,7 +246,7 @@ def test_two_link_mixed_tracks_and_logs_each_joints_own_stiffness():
     assert kinds == ("antagonistic/exponential", "constant")
     assert plant.stiffness.inertia_factor.tolist() == [2.0, 1.0]
     results = simulate(plant, controller, x0=x0, **options)
-    assert results.meta["backend"] == "python"
+    assert results.meta["backend"] == "compiled"
     assert np.max(np.abs(results.q - results.q_des)) <= 1e-8
     assert np.max(np.abs(results.k[:, 0] - results.k_des[:, 0])) <= 1e-6
     assert np.all(results.k[:, 1] == 60.0) and np.all(np.isnan(results.k_des[:, 1]))
@@ -266,16 +266,82 @@ def test_feedforward_and_motor_pd_on_the_mixed_arm(law):
     assert np.all(exact.k[:, 1] == 60.0) and np.all(exact.u_k[:, 1] == 0.0)
 
 
-def test_compiled_backend_refuses_a_mixed_arm_and_auto_falls_back():
-    """backend="compiled" says why (one family per loop); "auto" runs on Python."""
-    plant = mixed_plant("two_link_planar", ["exponential", "constant"])
-    q_ref, k_ref = references(plant)
-    controller = StaticFeedbackLinearization(plant, q_ref, k_ref)
+def _assert_backends_agree(fast, slow, rtol=1e-12):
+    """Every logged array of the compiled run equals the Python run's to rtol (NaN alike)."""
+    np.testing.assert_array_equal(fast.t, slow.t)
+    for name in ("q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
+                 "q_des", "k_des"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert a.shape == b.shape, name
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        if np.isnan(b).all():
+            continue
+        scale = max(np.nanmax(np.abs(b)), 1e-300)
+        assert np.nanmax(np.abs(a - b)) <= rtol * scale, (name, np.nanmax(np.abs(a - b)))
+
+
+def _perturbed_start(plant, q_ref, k_ref, rng) -> np.ndarray:
+    """x_d(0) with q, q̇ and θ moved (σ of the constant joints stays k: s is untouched)."""
+    n = plant.n
     x0 = initial_state(plant, q_ref, k_ref)
-    with pytest.raises(UnsupportedBackendError, match="mixed arm"):
-        simulate(plant, controller, duration=0.01, x0=x0, backend="compiled")
-    meta = simulate(plant, controller, duration=0.01, x0=x0).meta
-    assert meta["backend"] == "python" and "mixed arm" in meta["backend_note"]
+    x0[:n] += rng.normal(0.0, 0.005, n)
+    x0[n:2 * n] += rng.normal(0.0, 0.01, n)
+    x0[2 * n:3 * n] += rng.normal(0.0, 0.0005, n)
+    return x0
+
+
+def test_compiled_backend_runs_the_two_link_mixed_arm_as_python_does():
+    """two_link_mixed, static FL from a perturbed start: compiled = Python to 1e-12."""
+    scenario = load_scenario("two_link_mixed").with_simulation(duration=0.2)
+    plant, controller, x0, options = scenario.build()
+    from vsc.simulation.compiled import unsupported_reason
+
+    assert unsupported_reason(plant, controller) is None
+    x0 = _perturbed_start(plant, controller.q_ref, controller.k_ref, np.random.default_rng(3))
+    options = {**options, "backend": "python"}
+    slow = simulate(plant, controller, x0=x0, **options)
+    fast = simulate(plant, controller, x0=x0, **{**options, "backend": "compiled"})
+    assert fast.meta["backend"] == "compiled"
+    assert np.max(np.abs(slow.q - slow.q_des)) > 1e-4  # the start is off the reference
+    _assert_backends_agree(fast, slow)
+    auto = simulate(plant, controller, x0=x0, **{**options, "backend": "auto"})
+    assert auto.meta["backend"] == "compiled"
+    np.testing.assert_array_equal(auto.q, fast.q)
+
+
+PANDA_MIXED = ["direct"] * 4 + ["exponential"] * 3
+
+
+@pytest.mark.parametrize("law", [DynamicFeedbackLinearization, MotorPDController,
+                                 FeedforwardController])
+def test_compiled_backend_runs_a_mixed_panda_as_python_does(law):
+    """Panda, joints 1–4 direct, 5–7 antagonistic exponential, perturbed start: 1e-12."""
+    plant = mixed_plant("panda", PANDA_MIXED)
+    q_ref, k_ref = references(plant)
+    controller = law(plant, q_ref, k_ref)
+    from vsc.simulation.compiled import unsupported_reason
+
+    assert unsupported_reason(plant, controller) is None
+    x0 = _perturbed_start(plant, q_ref, k_ref, np.random.default_rng(7))
+    options = {"duration": 0.1, "dt": 1e-3}
+    slow = simulate(plant, controller, x0=x0, backend="python", **options)
+    fast = simulate(plant, controller, x0=x0, backend="compiled", **options)
+    assert fast.meta["backend"] == "compiled"
+    _assert_backends_agree(fast, slow)
+    assert simulate(plant, controller, x0=x0, **options).meta["backend"] == "compiled"
+
+
+def test_compiled_backend_runs_a_mixed_arm_with_a_constant_joint_under_motor_pd():
+    """A constant joint beside antagonistic ones (u_k ignored there) under motor PD: 1e-12."""
+    plant = mixed_plant("panda", ["exponential"] * 3 + ["constant"] + ["exponential"] * 3)
+    q_ref, k_ref = references(plant)
+    controller = MotorPDController(plant, q_ref, k_ref)
+    x0 = _perturbed_start(plant, q_ref, k_ref, np.random.default_rng(11))
+    options = {"duration": 0.05, "dt": 1e-3}
+    slow = simulate(plant, controller, x0=x0, backend="python", **options)
+    fast = simulate(plant, controller, x0=x0, backend="compiled", **options)
+    _assert_backends_agree(fast, slow)
+    assert np.all(fast.u_k[:, 3] == 0.0)
 
 
 # ------------------------------------------------------------------ refusals
@@ -341,7 +407,7 @@ def test_perturbed_mixed_plant_scales_each_group():
     law = StaticFeedbackLinearization(plant, q_ref, k_ref)
     x0 = initial_state(plant, q_ref, k_ref)
     nominal = perturbed_plant(plant, motor_inertia=[0.9, 0.8])
-    assert simulate(nominal, law, duration=0.01, x0=x0).meta["backend"] == "python"
+    assert simulate(nominal, law, duration=0.01, x0=x0).meta["backend"] == "compiled"
     swapped = mixed_plant("two_link_planar", ["constant", "exponential"])
     with pytest.raises(ParameterError, match="stiffness model"):
         simulate(swapped, law, duration=0.01, x0=initial_state(swapped, *references(swapped)))

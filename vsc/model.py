@@ -101,7 +101,9 @@ class ModelArrays(NamedTuple):
             arrays as a plain tuple).
         stiffness: The stiffness model's parameter NamedTuple
             (:meth:`vsc.stiffness.StiffnessModel.compiled_params`; its class picks the
-            kernels of :mod:`vsc.stiffness.kernels` at compile time).
+            kernels of :mod:`vsc.stiffness.kernels` at compile time): a
+            :class:`~vsc.stiffness.kernels.StiffnessTable` for a built-in model, a
+            :class:`~vsc.stiffness.kernels.MixedStiffnessTable` for a mixed arm.
         cB: c·B ``(n,)`` [kg m²].
         cDm: c·D_m ``(n,)`` [N m s/rad].
         Dl: D_l ``(n,)`` [N m s/rad].
@@ -125,7 +127,7 @@ def model_arrays(plant: Any) -> ModelArrays:
         Its compiled model, stiffness parameters, c·B, c·D_m and D_l.
     """
     n = int(plant.n)
-    c = float(plant.stiffness.inertia_factor)
+    c = np.asarray(plant.stiffness.inertia_factors(n), dtype=float)  # per joint (mixed arm)
     cB = _fresh_row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
     cDm = _fresh_row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
     Dl = _fresh_row(plant.params.link_damping, n)

@@ -59,10 +59,12 @@ from vsc.control.sampled_data import SampledDataLaw
 from vsc.model import ModelArrays, nb_plant  # noqa: F401 - re-exported here
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
+    any_flag,
     has_stiffness_input,
     is_linear_spring,
     joint_beta_gamma,
     joint_fg,
+    joint_flag,
     joint_solve_slots,
 )
 from vsc.stiffness.registry import SLOTS_OK
@@ -161,7 +163,8 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     Args:
         model: The controller's :class:`ModelArrays`.
         qd: q_d and derivatives 0..4 ``(5, n)``.
-        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused for constant stiffness).
+        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused for constant stiffness and on a
+            mixed arm's constant joints).
         k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
         k_high: Upper end of the range ``(n,)`` [N m/rad] (``check_stiffness``).
         ff: Output ``(6, n)``: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
@@ -184,13 +187,15 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     s = np.empty(n)
     for i in range(n):
         bad[i] = 0
-    stiffness_input = has_stiffness_input(sp)
-    if not stiffness_input:
+    stiffness_input = has_stiffness_input(sp)  # a bool, or per joint on a mixed arm
+    if not any_flag(stiffness_input):
         for i in range(n):
             _, delta, s[i], _ = joint_solve_slots(sp, i, phi[i], kd[0, i])
             theta[i] = q[i] - delta
     else:
         for i in range(n):
+            if not joint_flag(stiffness_input, i):
+                continue  # a constant joint of a mixed arm: its σ is its own k
             sig = kd[0, i]
             if (not np.isfinite(sig)) or sig <= 0.0 or sig < k_low[i] or sig > k_high[i]:
                 info[0] = i
@@ -222,7 +227,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
             err_x[5 * n + i] = 0.0
         return FEEDFORWARD_SINGULAR
     beta_gamma = np.zeros((2, n))
-    if stiffness_input:
+    if any_flag(stiffness_input):
         for i in range(n):
             b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], rates[1, i])
             beta_gamma[0, i] = b
@@ -501,9 +506,9 @@ def _motor_pd_control(law, model, x, refs, cstate, u, fail):
     empty = np.empty(0)
     if status != OK:
         return status, False, empty
-    stiffness_input = has_stiffness_input(sp)
+    stiffness_input = has_stiffness_input(sp)  # a bool, or per joint on a mixed arm
     gamma = np.zeros(n)
-    if stiffness_input:
+    if any_flag(stiffness_input):
         for i in range(n):
             th = x[2 * n + i]
             _, gamma[i] = joint_beta_gamma(sp, i, x[i] - th, x[4 * n + i], x[5 * n + i])

@@ -104,7 +104,7 @@ from vsc.simulation._failures import annotate_time, nonfinite_input_reason, stif
 from vsc.simulation._reference_grid import grid_evaluator
 from vsc.simulation.integrators import on_grid, sample_grid
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
-from vsc.stiffness.kernels import joint_fg
+from vsc.stiffness.kernels import joint_fg, table_kinds
 from vsc.stiffness.registry import kind_names, kind_of
 
 __all__ = [
@@ -174,6 +174,8 @@ class CompiledSetup(NamedTuple):
         k_order: Derivatives of σ_d the law uses (the tables have 3 rows regardless).
         evaluators: Vectorized evaluators ``(q_d to q_order, σ_d to k_order, q_d value,
             σ_d value)`` of :mod:`vsc.simulation._reference_grid` (None without reference).
+        k_fixed: ``(n,)`` bool, the constant-stiffness joints of a mixed arm (their logged
+            σ_d is NaN, as :meth:`vsc.control.Controller.desired` shows it), or None.
     """
 
     n: int
@@ -184,6 +186,7 @@ class CompiledSetup(NamedTuple):
     q_order: int
     k_order: int
     evaluators: tuple
+    k_fixed: Any = None
 
     @property
     def plant_model(self) -> ModelArrays:
@@ -260,6 +263,8 @@ class CompiledSetup(NamedTuple):
                 out.append(np.full((times.size, self.n), np.nan))
             else:
                 out.append(evaluator(times)[:, 0])
+        if self.k_fixed is not None:  # a mixed arm's constant joints: σ = k, no σ_d
+            out[1] = np.where(self.k_fixed, np.nan, out[1])
         return out[0], out[1]
 
 
@@ -292,10 +297,15 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
-        if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness
-            return (f"{who}a mixed arm (PerJointStiffness: "
-                    f"{', '.join(stiffness.joint_kinds())}): the compiled loop takes one "
-                    "stiffness family for the whole arm, so mixed arms run on the Python path")
+        if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness: each group's own form
+            families = table_kinds()
+            for joints, group_model in stiffness.groups:
+                if kind_of(group_model) not in families:
+                    return (f"{who}the model of joints {joints.tolist()} of a mixed arm "
+                            f"({type(group_model).__name__}, kind "
+                            f"{getattr(group_model, 'kind', '?')!r}) has no built-in "
+                            "compiled form (user callables, a user subclass or family)")
+            continue
         if kind_of(stiffness) is None:
             what = type(stiffness).__name__
             if hasattr(stiffness, "transmission"):
@@ -375,9 +385,10 @@ def build_setup(plant: Any, controller: Any) -> CompiledSetup:
                   grid_evaluator(k_ref, k_order) if k_ref is not None else None,
                   grid_evaluator(q_ref, 0),
                   grid_evaluator(k_shown, 0) if k_shown is not None else None)
+    fixed = ~np.asarray(model.stiffness.stiffness_inputs(n), dtype=bool)
     return CompiledSetup(n, C.Models(plant_model, controller_model, bool(same)),
                          controller.compiled_law(), q_ref, k_ref, q_order, k_order,
-                         evaluators)
+                         evaluators, fixed if fixed.any() else None)
 
 
 def _array(value: Any, n: int) -> np.ndarray:

@@ -32,7 +32,9 @@ from vsc.stiffness import registry
 
 __all__ = [
     "StiffnessTable",
+    "MixedStiffnessTable",
     "stiffness_table",
+    "mixed_stiffness_table",
     "table_kinds",
     "joint_fg",
     "joint_beta_gamma",
@@ -40,6 +42,7 @@ __all__ = [
     "has_stiffness_input",
     "is_linear_spring",
     "joint_flag",
+    "any_flag",
     "column",
     "broadcast_copies",
     "evaluate_fg",
@@ -96,13 +99,20 @@ def joint_solve_slots(p: Any, i: int, phi: float,
     raise _python_only("joint_solve_slots")
 
 
-def has_stiffness_input(p: Any) -> bool:
-    """Whether the model's stiffness input u_k acts (False for constant stiffness; njit only)."""
+def has_stiffness_input(p: Any) -> Any:
+    """Whether the model's stiffness input u_k acts (False for constant stiffness; njit only).
+
+    A compile-time bool for one model; for a :class:`MixedStiffnessTable` the per-joint
+    0/1 ``(n,)`` array (read it with :func:`joint_flag` and :func:`any_flag`).
+    """
     raise _python_only("has_stiffness_input")
 
 
 def is_linear_spring(p: Any) -> bool:
-    """Whether f(s) = c s and g(δ) = δ, so the slot is s = σ/c (njit only)."""
+    """Whether f(s) = c s and g(δ) = δ, so the slot is s = σ/c (njit only).
+
+    False for a :class:`MixedStiffnessTable` (the callers then take the exact path).
+    """
     raise _python_only("is_linear_spring")
 
 
@@ -126,6 +136,36 @@ def joint_flag(flag: Any, i: int) -> bool:
     return bool(flag[i])
 
 
+def any_flag(flag: Any) -> bool:
+    """Whether a capability flag (a bool, or one 0/1 per joint) holds on some joint.
+
+    Args:
+        flag: A bool, or an ``(n,)`` integer/bool array (:func:`joint_flag`).
+
+    Returns:
+        The bool itself, or whether some entry is nonzero.
+    """
+    if np.ndim(flag) == 0:
+        return bool(flag)
+    return bool(np.any(np.asarray(flag) != 0))
+
+
+@overload(any_flag, jit_options=_JIT)
+def _any_flag(flag):
+    if isinstance(flag, types.Boolean):
+        def impl(flag):
+            return flag
+        return impl
+    if isinstance(flag, types.Array):
+        def impl(flag):
+            for v in flag:
+                if v != 0:
+                    return True
+            return False
+        return impl
+    return None
+
+
 @overload(joint_flag, jit_options=_JIT)
 def _joint_flag(flag, i):
     if isinstance(flag, types.Boolean):
@@ -142,7 +182,7 @@ def _joint_flag(flag, i):
 @overload(joint_fg, jit_options=_JIT)
 def _joint_fg(p, i, s, delta):
     if _is_table(p):
-        return _table_impl("fg")
+        return _table_impl("fg", _is_mixed(p))
     kind = _kind(p)
     if kind is None:
         return None
@@ -156,7 +196,7 @@ def _joint_fg(p, i, s, delta):
 @overload(joint_beta_gamma, jit_options=_JIT)
 def _joint_beta_gamma(p, i, delta, s, ds):
     if _is_table(p):
-        return _table_impl("beta_gamma")
+        return _table_impl("beta_gamma", _is_mixed(p))
     kind = _kind(p)
     if kind is None:
         return None
@@ -170,7 +210,7 @@ def _joint_beta_gamma(p, i, delta, s, ds):
 @overload(joint_solve_slots, jit_options=_JIT)
 def _joint_solve_slots(p, i, phi, sigma):
     if _is_table(p):
-        return _table_impl("solve_slots")
+        return _table_impl("solve_slots", _is_mixed(p))
     kind = _kind(p)
     if kind is None:
         return None
@@ -183,6 +223,10 @@ def _joint_solve_slots(p, i, phi, sigma):
 
 @overload(has_stiffness_input, jit_options=_JIT)
 def _has_stiffness_input(p):
+    if _is_mixed(p):
+        def inputs(p):
+            return p.inputs
+        return inputs
     if _is_table(p):
         return _table_flag("has_stiffness_input")
     kind = _kind(p)
@@ -197,6 +241,10 @@ def _has_stiffness_input(p):
 
 @overload(is_linear_spring, jit_options=_JIT)
 def _is_linear_spring(p):
+    if _is_mixed(p):
+        def linear(p):
+            return False
+        return linear
     if _is_table(p):
         return _table_flag("linear_spring")
     kind = _kind(p)
@@ -353,6 +401,56 @@ class StiffnessTable(NamedTuple):
     rows: np.ndarray
 
 
+class MixedStiffnessTable(NamedTuple):
+    """A mixed arm's built-in models in one numba type: a :class:`StiffnessTable` per joint.
+
+    The compiled loop's form of a :class:`~vsc.stiffness.PerJointStiffness` whose every
+    group is a family of :func:`table_kinds`: the generic kernels branch on joint i's own
+    code ``kinds[i]``, and :func:`has_stiffness_input` answers per joint. A separate type
+    (not a per-joint ``kind`` in :class:`StiffnessTable`) keeps the single-model loop's
+    code, its compile-time capability constants and its speed as they are; mixed arms
+    compile the loop once more, for this type.
+
+    Attributes:
+        kinds: ``(n,)`` int64, joint i's family index in :func:`table_kinds`.
+        rows: ``(P, n)`` float64, C-contiguous: column i holds joint i's parameters (row
+            j: field j of its family's parameter NamedTuple; unused rows zero).
+        inputs: ``(n,)`` int64, 1 where the joint's stiffness input u_k acts.
+    """
+
+    kinds: np.ndarray
+    rows: np.ndarray
+    inputs: np.ndarray
+
+
+def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
+    """The :class:`MixedStiffnessTable` of a mixed arm's groups, or None.
+
+    Args:
+        groups: ``(joints, model)`` pairs covering joints 0..n−1 once
+            (:attr:`vsc.stiffness.PerJointStiffness.groups`).
+        n: The number of joints.
+
+    Returns:
+        The table (each joint's column from its own model's compiled parameters), or None
+        if some group's model has no built-in compiled family (its loop runs in Python).
+    """
+    families = table_kinds()
+    width = max(len(k.params._fields) for k in families)
+    kinds = np.zeros(n, dtype=np.int64)
+    rows = np.zeros((width, n))
+    inputs = np.zeros(n, dtype=np.int64)
+    for joints, model in groups:
+        joints = np.asarray(joints, dtype=np.int64)
+        table = stiffness_table(model.compiled_params(joints.size))
+        if not isinstance(table, StiffnessTable):
+            return None
+        kinds[joints] = table.kind
+        rows[:, joints] = table.rows
+        inputs[joints] = np.asarray(model.stiffness_inputs(joints.size), dtype=bool)
+    return MixedStiffnessTable(kinds, rows, inputs)
+
+
 def table_kinds() -> tuple[registry.StiffnessKind, ...]:
     """The families a :class:`StiffnessTable` can hold: those whose model class is vsc's own.
 
@@ -378,7 +476,7 @@ def stiffness_table(params: Any) -> StiffnessTable | Any:
     """
     families = table_kinds()
     kind = registry.kind_for_params(type(params))
-    if kind not in families:
+    if params is None or kind not in families:
         return params
     width = max(len(k.params._fields) for k in families)
     n = len(params[0])
@@ -398,10 +496,17 @@ _TABLE_METHODS = {
 }
 
 
-def _table_impl(method: str) -> Any:
-    """The generated ``impl(p, ...)`` of a generic kernel for a :class:`StiffnessTable`."""
+def _table_impl(method: str, mixed: bool = False) -> Any:
+    """The generated ``impl(p, ...)`` of a generic kernel for a table.
+
+    For a :class:`StiffnessTable` it branches on ``p.kind``; for a
+    :class:`MixedStiffnessTable` on joint i's ``p.kinds[i]`` (the family kernel reads the
+    same column i of ``p.rows`` either way).
+    """
     args, fallback = _TABLE_METHODS[method]
-    lines = [f"def _table_{method}(p, {args}):", "    k = p.kind", "    r = p.rows"]
+    name = f"_mixed_table_{method}" if mixed else f"_table_{method}"
+    lines = [f"def {name}(p, {args}):", "    k = p.kinds[i]" if mixed else "    k = p.kind",
+             "    r = p.rows"]
     for code, kind in enumerate(table_kinds()):
         kernel, params = f"_TABLE_{method.upper()}_{code}", f"_TABLE_PARAMS_{code}"
         _GENERATED[kernel] = getattr(kind, method)
@@ -409,7 +514,7 @@ def _table_impl(method: str) -> Any:
         fields = ", ".join(f"r[{j}]" for j in range(len(kind.params._fields)))
         lines += [f"    if k == {code}:", f"        return {kernel}({params}({fields}), {args})"]
     lines.append(f"    return {fallback}")
-    return _define("\n".join(lines), f"_table_{method}")
+    return _define("\n".join(lines), name)
 
 
 #: This module's namespace: the generated functions live in it (numba rebuilds a cached
@@ -434,4 +539,9 @@ def _table_flag(attribute: str) -> Any:
 
 
 def _is_table(p: Any) -> bool:
-    return isinstance(p, types.BaseNamedTuple) and p.instance_class is StiffnessTable
+    return isinstance(p, types.BaseNamedTuple) and p.instance_class in (StiffnessTable,
+                                                                         MixedStiffnessTable)
+
+
+def _is_mixed(p: Any) -> bool:
+    return isinstance(p, types.BaseNamedTuple) and p.instance_class is MixedStiffnessTable

@@ -169,6 +169,23 @@ class PerJointStiffness(StiffnessModel):
                 return g, int(hit[0])
         raise ParameterError("joint", joint, f"a joint index in 0..{self._n - 1}")
 
+    # ------------------------------------------------------------------ compiled form
+    def compiled_params(self, n: int) -> Any:
+        """The compiled loop's form of the arm: a :class:`~vsc.stiffness.kernels.
+        MixedStiffnessTable` (each joint's column from its own model's compiled
+        parameters), or None if some group's model has no built-in compiled family.
+
+        Args:
+            n: The number of joints (must be :attr:`n`).
+
+        Returns:
+            The table, or None (then simulations run on the Python path).
+        """
+        from vsc.stiffness.kernels import mixed_stiffness_table
+
+        self._check_n(n)
+        return mixed_stiffness_table(self.groups, n)
+
     # ------------------------------------------------------------------ capabilities
     def stiffness_inputs(self, n: int) -> np.ndarray:
         """Per joint, whether its model's u_k acts (False on constant-stiffness joints)."""
