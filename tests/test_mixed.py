@@ -41,6 +41,7 @@ from vsc.stiffness import (
     ConstantStiffness,
     DirectStiffness,
     PerJointStiffness,
+    SecondOrderStiffness,
 )
 
 SEEDS = range(3)
@@ -307,6 +308,22 @@ def test_compiled_backend_runs_the_two_link_mixed_arm_as_python_does():
     auto = simulate(plant, controller, x0=x0, **{**options, "backend": "auto"})
     assert auto.meta["backend"] == "compiled"
     np.testing.assert_array_equal(auto.q, fast.q)
+
+
+def test_a_mixed_arm_with_a_user_model_runs_on_python_and_says_why():
+    """A group without a built-in compiled form: "compiled" refuses naming its joints."""
+    params = _params("two_link_planar")
+    user = SecondOrderStiffness(lambda q, th, k, dk: -10.0 * dk,
+                                lambda q, th, k, dk: 1.0 + 0.0 * k, 10.0, 200.0)
+    model = PerJointStiffness([(0, user), (1, _device("exponential", params, 1))])
+    plant = VariableStiffnessArm(get_arm("two_link_planar"), model, params)
+    q_ref, k_ref = references(plant)
+    controller = MotorPDController(plant, q_ref, k_ref)
+    x0 = initial_state(plant, q_ref, k_ref)
+    with pytest.raises(UnsupportedBackendError, match=r"joints \[0\] of a mixed arm"):
+        simulate(plant, controller, duration=0.01, x0=x0, backend="compiled")
+    meta = simulate(plant, controller, duration=0.01, x0=x0).meta
+    assert meta["backend"] == "python" and "joints [0]" in meta["backend_note"]
 
 
 PANDA_MIXED = ["direct"] * 4 + ["exponential"] * 3

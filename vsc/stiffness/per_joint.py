@@ -171,9 +171,11 @@ class PerJointStiffness(StiffnessModel):
 
     # ------------------------------------------------------------------ compiled form
     def compiled_params(self, n: int) -> Any:
-        """The compiled loop's form of the arm: a :class:`~vsc.stiffness.kernels.
-        MixedStiffnessTable` (each joint's column from its own model's compiled
-        parameters), or None if some group's model has no built-in compiled family.
+        """The compiled loop's form of the arm, or None.
+
+        A :class:`~vsc.stiffness.kernels.MixedStiffnessTable`: each joint's column from its
+        own model's compiled parameters and its family's code; None if some group's model
+        has no built-in compiled family.
 
         Args:
             n: The number of joints (must be :attr:`n`).
