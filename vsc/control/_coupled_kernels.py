@@ -25,7 +25,6 @@ carries (:class:`~vsc.control._observer_kernels.EstimatorLaw`).
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -33,9 +32,11 @@ from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.control._observer_kernels import (
+    GRID_TOLERANCE,
     EstimatorLaw,
     estimator_state_size,
     nb_estimate,
+    nb_grid_point,
     nb_predict,
     nb_record,
 )
@@ -44,9 +45,6 @@ from vsc.control._sampled_data_kernels import nb_stiffness_loop
 __all__ = ["CoupledSampledDataLaw", "GainSchedule", "GRID_TOLERANCE", "nb_coupled_law",
            "nb_estimated_law", "nb_scheduled_gains"]
 
-#: A time within this fraction of a grid step of a grid point reads that point's design
-#: alone (no interpolation with the next one).
-GRID_TOLERANCE = 1e-9
 
 
 class GainSchedule(NamedTuple):
@@ -79,10 +77,8 @@ class GainSchedule(NamedTuple):
 
         ``a`` is 0 within :data:`GRID_TOLERANCE` of t_i (then only design i is read).
         """
-        r = (float(t) - origin) / step
-        i = math.floor(r + GRID_TOLERANCE)
-        a = max(0.0, r - i)
-        return i, (0.0 if a < GRID_TOLERANCE else a)
+        i, a, _ = nb_grid_point.py_func(origin, step, 0, 0, float(t))  # the kernels' rule
+        return i, a
 
 
 class CoupledSampledDataLaw(NamedTuple):
@@ -146,14 +142,11 @@ def nb_scheduled_gains(schedule, t, K, offset):  # pragma: no cover - compiled
     Returns:
         Whether the schedule holds the designs t needs (else K, offset are unchanged).
     """
-    r = (t - schedule.origin) / schedule.step
-    i = math.floor(r + GRID_TOLERANCE)
-    a = max(0.0, r - i)
-    j = i - schedule.first
-    count = schedule.gains.shape[0]
-    interpolate = a >= GRID_TOLERANCE
-    if j < 0 or j >= count or (interpolate and j + 1 >= count):
+    j, a, ok = nb_grid_point(schedule.origin, schedule.step, schedule.first,
+                             schedule.gains.shape[0], t)
+    if not ok:
         return False
+    interpolate = a > 0.0
     lo_K = schedule.gains[j]
     lo_off = schedule.offsets[j]
     if not interpolate:

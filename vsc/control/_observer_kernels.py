@@ -33,10 +33,12 @@ from numba import njit
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.model import nb_rk4_held
 
-__all__ = ["EstimatorLaw", "ObserverSchedule", "estimator_state_size", "nb_estimate",
-           "nb_observer_gain", "nb_predict", "nb_record"]
+__all__ = ["EstimatorLaw", "GRID_TOLERANCE", "ObserverSchedule", "estimator_state_size",
+           "nb_estimate", "nb_grid_point", "nb_observer_gain", "nb_predict", "nb_record"]
 
-#: As :data:`vsc.control._coupled_kernels.GRID_TOLERANCE` (the same grid rule).
+#: A time within this fraction of a grid step of a grid point reads that point alone (no
+#: interpolation with the next one): the grid rule of both schedules (the observer's here,
+#: the law's :class:`vsc.control._coupled_kernels.GainSchedule`), :func:`nb_grid_point`.
 GRID_TOLERANCE = 1e-9
 
 
@@ -93,6 +95,32 @@ def estimator_state_size(n: int, delay: int) -> int:
 
 
 @njit(cache=True, error_model="numpy")
+def nb_grid_point(origin, step, first, count, t):  # pragma: no cover - compiled
+    """Where t [s] falls on a schedule's grid t_i = origin + i · step (i from ``first``).
+
+    Args:
+        origin: t_0 [s].
+        step: The spacing [s].
+        first: Index of the first grid point held.
+        count: Grid points held.
+        t: The time [s].
+
+    Returns:
+        ``(j, a, ok)``: t = t_(first + j) + a · step, a = 0 within :data:`GRID_TOLERANCE`
+        of the grid point (then only point j is read, else j and j + 1), and whether the
+        points t needs are held.
+    """
+    r = (t - origin) / step
+    i = math.floor(r + GRID_TOLERANCE)
+    a = max(0.0, r - i)
+    if a < GRID_TOLERANCE:
+        a = 0.0
+    j = i - first
+    ok = not (j < 0 or j >= count or (a > 0.0 and j + 1 >= count))
+    return j, a, ok
+
+
+@njit(cache=True, error_model="numpy")
 def nb_observer_gain(schedule, t, L):  # pragma: no cover - compiled
     """L(t) ``(6n, 3n)``, linear between the schedule's grid gains (written into ``L``).
 
@@ -102,14 +130,11 @@ def nb_observer_gain(schedule, t, L):  # pragma: no cover - compiled
     Returns:
         Whether the schedule holds the gains t needs (else ``L`` is unchanged).
     """
-    r = (t - schedule.origin) / schedule.step
-    i = math.floor(r + GRID_TOLERANCE)
-    a = max(0.0, r - i)
-    j = i - schedule.first
-    count = schedule.gains.shape[0]
-    interpolate = a >= GRID_TOLERANCE
-    if j < 0 or j >= count or (interpolate and j + 1 >= count):
+    j, a, ok = nb_grid_point(schedule.origin, schedule.step, schedule.first,
+                             schedule.gains.shape[0], t)
+    if not ok:
         return False
+    interpolate = a > 0.0
     lo = schedule.gains[j]
     if not interpolate:
         L[:, :] = lo
