@@ -32,23 +32,22 @@ from vsc.model import VariableStiffnessArm, VsaParameters, perturbed_plant
 from vsc.references import Stack, TimeScaled, reference_from_dict
 from vsc.scenario.checker import (
     _Checker,
-    _is_path,
     _joint_index,
     _message,
     _range_reason,
 )
-from vsc.scenario.schema import _REFERENCE_KEYS, _ROBOT_KEYS, _TOP_KEYS, _stiffness_models
+from vsc.scenario.schema import _TOP_KEYS, _stiffness_models
 from vsc.scenario.tables import (
     _check_actuation,
     _check_controller,
     _check_initial,
     _check_plant,
-    _check_reference,
+    _check_references,
+    _check_robot,
     _check_sensing,
     _check_simulation,
     _check_stiffness,
     _reference_error,
-    _stiffness_has_input,
 )
 from vsc.simulation.simulate import DEFAULT_SAMPLE_PERIOD
 
@@ -144,53 +143,14 @@ class Scenario:
                               "and _ . + - (it names the output folder)")
         description = check.string(data.get("description", ""), "description")
 
-        robot_t = check.table(data, "robot", "")
-        check.keys(robot_t, _ROBOT_KEYS, "robot")
-        if "source" not in robot_t:
-            raise check.error("robot", "missing key 'source': a bundled robot name, an "
-                              "example-robot-data name (see `vsc robots`) or a URDF path")
-        source = check.string(robot_t["source"], "robot.source")
-        if _is_path(source):
-            source = str((base / source).resolve())
-        lock = None
-        if "lock" in robot_t:
-            lock_v = robot_t["lock"]
-            if not isinstance(lock_v, list) or not all(isinstance(j, str) for j in lock_v):
-                raise check.error("robot.lock", f"must be a list of joint names, got {lock_v!r}")
-            lock = tuple(lock_v)
-        allow_external = check.boolean(robot_t.get("allow_external_meshes", False),
-                                       "robot.allow_external_meshes")
-        vsa = robot_t.get("vsa")
-        if vsa is not None:
-            if isinstance(vsa, Mapping):
-                vsa = dict(vsa)
-            elif isinstance(vsa, str):
-                if _is_path(vsa):
-                    vsa = str((base / vsa).resolve())
-            else:
-                raise check.error("robot.vsa", "must be a bundled name, a path to a .vsa.toml "
-                                  f"file or a table, got {type(vsa).__name__} {vsa!r}")
+        source, lock, vsa, allow_external = _check_robot(
+            check, check.table(data, "robot", ""), base)
 
         stiffness = _check_stiffness(check, check.table(data, "stiffness", ""))
         controller, gains, options = _check_controller(check,
                                                        check.table(data, "controller", ""))
-        refs = check.table(data, "references", "")
-        check.keys(refs, _REFERENCE_KEYS, "references")
-        if "q" not in refs:
-            raise check.error("references", "missing key 'q': the desired link positions "
-                              "(a list of per-joint reference tables, or one table)")
-        built: dict[str, list[Any]] = {}
-        q_ref = _check_reference(check, refs["q"], "references.q", built)
-        constant = not _stiffness_has_input(stiffness)
-        if constant and "k" in refs:
-            raise check.error("references.k", "a constant-stiffness model has no stiffness "
-                              "reference: remove references.k (or choose another model)")
-        if not constant and "k" not in refs:
-            raise check.error("references", "missing key 'k': the desired joint stiffness "
-                              "[N m/rad] (required by stiffness model "
-                              f"{stiffness.get('model') or 'of the joints'!r})")
-        k_ref = (_check_reference(check, refs["k"], "references.k", built)
-                 if "k" in refs else None)
+        q_ref, k_ref, built = _check_references(check, check.table(data, "references", ""),
+                                                stiffness)
 
         simulation = _check_simulation(check, check.table(data, "simulation", ""))
         initial = _check_initial(check, check.table(data, "initial", ""))

@@ -7,6 +7,7 @@ import difflib
 import inspect
 import re
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from vsc.control import CONTROLLERS
@@ -18,12 +19,14 @@ from vsc.exceptions import (
 )
 from vsc.model import PERTURBATION_KEYS
 from vsc.references import REFERENCE_TYPES, reference_from_dict
-from vsc.scenario.checker import _Checker, _message
+from vsc.scenario.checker import _Checker, _is_path, _message
 from vsc.scenario.schema import (
     _ACTUATION_KEYS,
     _CARE_KEYS,
     _INITIAL_KEYS,
     _POLE_KEYS,
+    _REFERENCE_KEYS,
+    _ROBOT_KEYS,
     _SIMULATION_KEYS,
     _SUPPLIED,
     _UNSUPPORTED_MODELS,
@@ -261,6 +264,62 @@ def _check_reference(check: _Checker, value: Any, key: str,
             raise _reference_error(check, exc, where) from exc
     built[key] = parts
     return items if isinstance(value, list) else items[0]
+
+
+def _check_robot(check: _Checker, robot_t: dict[str, Any], base: Path
+                 ) -> tuple[str, tuple[str, ...] | None, str | dict[str, Any] | None, bool]:
+    """``[robot]``: the source, the locked joints, the VSA parameters, external meshes.
+
+    Relative paths (of the URDF, of the VSA file) are resolved against ``base``.
+    """
+    check.keys(robot_t, _ROBOT_KEYS, "robot")
+    if "source" not in robot_t:
+        raise check.error("robot", "missing key 'source': a bundled robot name, an "
+                          "example-robot-data name (see `vsc robots`) or a URDF path")
+    source = check.string(robot_t["source"], "robot.source")
+    if _is_path(source):
+        source = str((base / source).resolve())
+    lock = None
+    if "lock" in robot_t:
+        lock_v = robot_t["lock"]
+        if not isinstance(lock_v, list) or not all(isinstance(j, str) for j in lock_v):
+            raise check.error("robot.lock", f"must be a list of joint names, got {lock_v!r}")
+        lock = tuple(lock_v)
+    allow_external = check.boolean(robot_t.get("allow_external_meshes", False),
+                                   "robot.allow_external_meshes")
+    vsa = robot_t.get("vsa")
+    if vsa is not None:
+        if isinstance(vsa, Mapping):
+            vsa = dict(vsa)
+        elif isinstance(vsa, str):
+            if _is_path(vsa):
+                vsa = str((base / vsa).resolve())
+        else:
+            raise check.error("robot.vsa", "must be a bundled name, a path to a .vsa.toml "
+                              f"file or a table, got {type(vsa).__name__} {vsa!r}")
+    return source, lock, vsa, allow_external
+
+
+def _check_references(check: _Checker, refs: dict[str, Any], stiffness: dict[str, Any]
+                      ) -> tuple[Any, Any, dict[str, list[Any]]]:
+    """``[references]``: the q (and k) tables, and the references already built from them."""
+    check.keys(refs, _REFERENCE_KEYS, "references")
+    if "q" not in refs:
+        raise check.error("references", "missing key 'q': the desired link positions "
+                          "(a list of per-joint reference tables, or one table)")
+    built: dict[str, list[Any]] = {}
+    q_ref = _check_reference(check, refs["q"], "references.q", built)
+    constant = not _stiffness_has_input(stiffness)
+    if constant and "k" in refs:
+        raise check.error("references.k", "a constant-stiffness model has no stiffness "
+                          "reference: remove references.k (or choose another model)")
+    if not constant and "k" not in refs:
+        raise check.error("references", "missing key 'k': the desired joint stiffness "
+                          "[N m/rad] (required by stiffness model "
+                          f"{stiffness.get('model') or 'of the joints'!r})")
+    k_ref = (_check_reference(check, refs["k"], "references.k", built)
+             if "k" in refs else None)
+    return q_ref, k_ref, built
 
 
 def _check_simulation(check: _Checker, table: dict[str, Any]) -> dict[str, Any]:
