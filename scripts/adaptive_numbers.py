@@ -12,6 +12,9 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
   bound: mass within 2 %, max |q − q_d| ≤ 1e-5 rad over t ≥ 6 s;
 - ``panda_payload``: panda_digital (5 s), 1 kg at (0, 0, 0.107); bound: mass within 5 %,
   ≤ 1e-4 rad over t ≥ 3 s;
+- ``encoders``: the ``fig2_payload`` row with 2^16-count encoders, velocity "none" (the
+  controller's observer estimates q̇, θ̇, ṡ) and one sample of delay; bound: mass within
+  5 %, ≤ 3e-4 rad over t ≥ 6 s;
 - ``hold``: the two-link arm moves for 2 s (rest-to-rest polynomials), then holds a
   constant reference (60 s by default) with 2^16-count encoders and difference
   velocities, 0.5 kg payload: the estimate's change over the hold (bound ≤ 1 %);
@@ -43,6 +46,9 @@ ROWS = {
                          position=[0.3, 0.0, 0.0], tail=6.0, mass_tol=0.02, q_tol=1e-5),
     "panda_payload": dict(scenario="panda_digital", duration=5.0, payload=1.0,
                           position=[0.0, 0.0, 0.107], tail=3.0, mass_tol=0.05, q_tol=1e-4),
+    "encoders": dict(scenario="fig2_digital", duration=12.0, payload=0.5,
+                     position=[0.3, 0.0, 0.0], tail=6.0, mass_tol=0.05, q_tol=3e-4,
+                     sensing={"encoder_counts": 2 ** 16, "velocity": "none", "delay": 1}),
     "hold": dict(scenario="fig2_digital", duration=62.0, payload=0.5,
                  position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
                  sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),

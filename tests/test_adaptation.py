@@ -18,7 +18,7 @@ from vsc.control.adaptation import (
     project_payload,
 )
 from vsc.exceptions import ParameterError, ScenarioError
-from vsc.model import perturbed_plant
+from vsc.model import nb_plant, perturbed_plant
 from vsc.references.composite import Stack
 from vsc.references.factory import reference_from_dict
 from vsc.scenario import Scenario, load_scenario
@@ -282,10 +282,35 @@ def test_motor_pd_learns_the_payload_in_sampled_mode():
         simulate(plant, controller, duration=0.01, x0=x0, mode="continuous")
 
 
-def test_adaptation_is_refused_with_the_observer_or_a_delay():
-    """Adaptation with velocity "none" or a delay is refused before the run (it diverged)."""
-    sc = _scenario_with(["payload"]).with_simulation(duration=0.01)
+def test_adaptation_runs_with_the_observer_and_a_delay():
+    """Encoders only, velocity "none", delay 1: the estimate moves to the tip's 0.5 kg.
+
+    The observer and the delay predictor run on the estimated model (the controller's),
+    the estimator reads the observer's rates from ``adapt_start`` on.
+    """
+    sc = _scenario_with(["payload"]).with_simulation(duration=0.4).with_plant(
+        payload=0.5, payload_position=TIP)
     plant, controller, x0, opts = sc.build()
-    for sensing in ({"velocity": "none"}, {"delay": 1}):
-        with pytest.raises(ParameterError, match="observer and the delay predictor"):
-            simulate(plant, controller, x0=x0, sensing=sensing, **opts)
+    res = simulate(plant, controller, x0=x0, sensing={"encoder_counts": 2 ** 16,
+                                                      "velocity": "none", "delay": 1}, **opts)
+    assert res.meta["backend"] == "python"
+    start = 5.0 / controller.observer_decay_rate  # the default adapt_start
+    assert np.all(res.estimates[res.t < start - 1e-9, 0] == 0.0)
+    assert abs(res.estimates[-1, 0] - 0.5) < 0.25  # from 0 kg, toward the truth
+    assert controller.plant is not controller.nominal_plant  # the model took an estimate
+    assert controller.estimator.plant is controller.plant  # and the observer follows it
+    x = np.concatenate([res.q[-1], res.dq[-1], res.theta[-1], res.dtheta[-1], res.s[-1],
+                        res.ds[-1]])
+    u = np.array([0.3, -0.2, 0.0, 0.0])
+    dx = np.empty(x.size)
+    nb_plant(controller.estimator.model, x, u, False, np.empty(2), dx)  # its compiled model
+    assert np.allclose(dx, controller.plant.derivative(0.0, x, u), rtol=1e-9, atol=1e-9)
+    assert not np.allclose(dx, controller.nominal_plant.derivative(0.0, x, u), rtol=1e-6)
+    assert np.all(np.isfinite(res.q)) and np.abs(res.q - res.q_des).max() < 0.05
+
+
+def test_adapt_start_is_checked():
+    """adapt_start must be a finite number >= 0 [s] (or None)."""
+    for bad in (-1.0, float("nan"), "soon", True):
+        with pytest.raises(ScenarioError, match="adapt_start"):
+            _scenario_with(["payload"], adapt_start=bad).build()

@@ -139,6 +139,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
         adapt_forgetting_time: Its forgetting time constant [s] (default inf: none).
         adapt_mass_max: Upper bound of the estimated mass [kg] (default: the arm's link
             mass).
+        adapt_start: Time [s] after the run's start before the estimator is fed
+            (default None: 5/``observer_decay_rate`` with the observer, when its error
+            from the first sample has decayed by e^{−5}; 0 with measured rates). With the
+            observer or a delay the estimator reads the observer's x̂_j (its q̇, θ̇, ṡ),
+            and the observer and the predictor run on the estimated model.
 
     Raises:
         IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
@@ -159,7 +164,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
                  observer_trust: float = DEFAULT_OBSERVER_TRUST,
                  observer_substeps: int | None = None, adapt: Sequence[str] = (),
                  adapt_every: int = 10, adapt_filter_bandwidth: float = 5.0,
-                 adapt_forgetting_time: float = math.inf, adapt_mass_max: float | None = None):
+                 adapt_forgetting_time: float = math.inf, adapt_mass_max: float | None = None,
+                 adapt_start: float | None = None):
         check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         self.control_period = _positive("control_period", control_period, "[s]")
@@ -208,6 +214,15 @@ class CoupledSampledDataController(IntegratorState, Controller):
                                          adapt_filter_bandwidth, adapt_forgetting_time,
                                          adapt_mass_max)
         self.nominal_plant = plant
+        try:
+            start = math.nan if adapt_start is None else float(adapt_start)
+        except (TypeError, ValueError):
+            start = math.nan
+        if adapt_start is not None and (isinstance(adapt_start, bool) or not (
+                math.isfinite(start) and start >= 0.0)):
+            raise ParameterError("adapt_start", adapt_start, "a finite number >= 0 [s], or "
+                                 "None (5/observer_decay_rate with the observer, else 0)")
+        self.adapt_start = None if adapt_start is None else float(adapt_start)
 
     @property
     def tolerated_decay(self) -> float:
@@ -250,8 +265,6 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
         Raises:
             ControlModeError: Unless ``mode == "sampled"`` at the design period.
-            ParameterError: Named ``adapt``, for ``adapt`` with an observer
-                (``velocity = "none"``) or a delay.
         """
         if mode != "sampled" or not math.isclose(float(control_period), self.control_period,
                                                  rel_tol=1e-9, abs_tol=0.0):
@@ -266,13 +279,6 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self._t_final = None if t_final is None else float(t_final)
         observe = sensing is not None and sensing.velocity == "none"
         delay = 0 if sensing is None else int(sensing.delay)
-        if self.adaptation is not None and (observe or delay):
-            raise ParameterError(
-                "adapt", list(self.adaptation.describe()["parameters"]),
-                "used with velocities measured ([sensing] velocity 'true' or 'difference') "
-                "and no delay: the observer and the delay predictor keep the nominal model, "
-                "and the estimate they feed diverges (fig2_digital, 0.5 kg payload, 2^16 "
-                "encoders, velocity 'none', delay 1: at 0.12 s); or drop adapt")
         self._span_end = (None if t_final is None
                           else float(t_final) + delay * self.control_period)
         self.estimator = None
@@ -526,7 +532,12 @@ class CoupledSampledDataController(IntegratorState, Controller):
         return self._run_observers
 
     def _observer_schedule_at(self, t: float) -> ObserverSchedule:
-        """Observer gains covering t [s]: the run's if t is in its span, else designed."""
+        """Observer gains covering t [s]: the run's if t is in its span, else designed.
+
+        With ``adapt`` designed on demand, on the model of the moment (as the law's).
+        """
+        if self.adaptation is not None:
+            return self.observer_schedule(t, t)
         i, a = GainSchedule.grid_position(self._t0, self.schedule_step, t)
         last = i + (1 if a > 0.0 else 0)
         if self._covers(self._run_observers, i, last):
@@ -589,6 +600,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
             self.checked_state(t, np.concatenate([y, np.zeros(self.n)]))
         else:
             x = self.checked_state(t, x)
+        if self.adaptation is not None:
+            self._adapt_estimated(float(t), x)
         t_law = float(t) + (estimator.delay * self.control_period if estimator.started
                             else 0.0)
         return self._evaluate(t_law, np.ascontiguousarray(x, dtype=float), t_sample=float(t))
@@ -601,14 +614,41 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if self.adaptation.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n]):
             self._use_model(self.adaptation.plant())
 
+    def _adapt_estimated(self, t: float, measured: np.ndarray) -> None:
+        """The estimator's sample on the observer's x̂_j (its q̇, θ̇, ṡ), once it has settled.
+
+        x̂_j is the estimate the law's kernel computes next from the same prior and gain
+        (:meth:`StateEstimator.estimate`: it reads the estimator's state, changes
+        nothing). The estimator is fed from ``adapt_start`` [s] after the run's start
+        (default 5/α_o with the observer, 0 with measured rates): before, the observer's
+        error from its first sample (the reference's rates) still dominates its rates.
+        """
+        estimator = self.estimator
+        if t - self._t0 < self._adapt_start():
+            return
+        nominal = self._feedforward(t)[0]
+        self._adapt(estimator.estimate(t, measured, nominal))
+
+    def _adapt_start(self) -> float:
+        """The delay [s] after the run's start before the estimator is fed (``adapt_start``)."""
+        if self.adapt_start is not None:
+            return self.adapt_start
+        if self.estimator is not None and self.estimator.observe:
+            return 5.0 / self.observer_decay_rate
+        return 0.0
+
     def _use_model(self, plant: Any) -> None:
         """Take ``plant`` as the controller's model: the feedforward's cache is dropped.
 
         Grid designs already made are kept (the law interpolates between two of them);
-        those reached later are designed on the new model.
+        those reached later are designed on the new model. The state estimator's model
+        (the observer's time update and the delay predictor) is the new one from the
+        next sample, and so are its gains at the grid points reached later.
         """
         self.plant = plant
         self._feedforwards.clear()
+        if self.estimator is not None:
+            self.estimator.use_model(plant)
 
     def _evaluate(self, t: float, x: np.ndarray, t_sample: float | None = None) -> np.ndarray:
         """The law's kernel at (t [s], x ``(6n,)`` checked): u ``(2n,)``.

@@ -207,6 +207,11 @@ class StateEstimator:
         self._no_gains = ObserverSchedule(0.0, 1.0, 0, np.zeros((0, n6, 3 * self.n)))
         self._no_first = np.zeros(n6)  # record() integrates its own interval
 
+    def use_model(self, plant: Any) -> None:
+        """Run the time update and the prediction on ``plant`` from now on (``adapt``)."""
+        self.plant = plant
+        self.model = model_arrays(plant)
+
     def constants(self, schedule: ObserverSchedule | None = None) -> EstimatorLaw:
         """The kernels' :class:`EstimatorLaw` with the given observer schedule (None: none)."""
         return EstimatorLaw(True, self.observe, self.delay, self.substeps, self.period,
