@@ -157,6 +157,7 @@ def test_readme_python_quick_start_prints_the_errors_it_quotes(tmp_path, monkeyp
     ("control_rate", r"Bundled: `control_rate`[^)]*?(\d+) runs"),
     ("robustness", r"\(`vsc sweep robustness --plot`, bundled\)[^`]*?(\d+) runs"),
     ("robustness_continuous", r"companion `robustness_continuous`[^)]*?\((\d+) runs"),
+    ("adaptive", r"\(`vsc sweep adaptive --workers 1 --plot`, bundled; (\d+) runs"),
 ])
 def test_readme_study_run_counts_are_the_studies(study, pattern):
     """The run counts README quotes for the bundled studies are what the study files expand to."""

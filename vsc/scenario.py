@@ -98,7 +98,9 @@ Top level:
   mass and centre of mass on the last link online and the controller's model follows
   it, :mod:`vsc.control.adaptation`; with ``adapt_every`` [samples] (10),
   ``adapt_filter_bandwidth`` [1/s] (5), ``adapt_forgetting_time`` [s] (none) and
-  ``adapt_mass_max`` [kg]; docs/adaptive.md); ``sampled_data_per_joint`` takes
+  ``adapt_mass_max`` [kg], and ``adapt_start`` [s] (with the observer 5/α_o: when the
+  estimator starts reading the observer's estimate); docs/adaptive.md);
+  ``sampled_data_per_joint`` takes
   ``link_poles`` (two poles [1/s], default [-60, -90]),
   ``motor_poles`` ([-500, -700]), ``integrator_pole`` (-30), ``stiffness_gains``
   ([P_k0, P_k1] = [316.2, 25.1], the paper's) and ``control_period`` [s] (default: the
