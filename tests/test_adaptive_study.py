@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 
+from vsc.control.adaptation import ADAPT_PARAMETERS
 from vsc.sweep import load_study
 from vsc.sweep.runner import _tasks
 from vsc.sweep.worker import execute_run
@@ -18,7 +19,9 @@ def test_adaptive_study_declaration():
     arms = axes["controller"]
     assert [arms.label(i) for i in range(arms.size)] == ["nominal", "adaptive"]
     nominal, adaptive = (dict(v) for v in arms.values)
-    assert adaptive.pop("adapt") == ["payload"] and "adapt" not in nominal
+    adapt = adaptive.pop("adapt")
+    assert "payload" in adapt and set(adapt) <= set(ADAPT_PARAMETERS)
+    assert "adapt" not in nominal
     assert nominal == adaptive and nominal["type"] == "sampled_data"
     masses, payloads = axes["plant.link_mass"].values, axes["plant.payload"].values
     assert min(masses) == 0.8 and max(masses) == 1.2 and 1.0 in masses
