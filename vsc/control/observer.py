@@ -47,11 +47,11 @@ unstable, with the link rates weighted σ/m the first exceeds 2e-4 rad.
 
 Assumed: the controller's model is the plant's (errors in it show as estimation error,
 which the controller's integrators then absorb; with ``[controller] adapt`` the model is
-the controller's current estimate, :meth:`StateEstimator.use_model`); the measurement noise is bounded
-(quantisation, Δ/2). Proved on the linearized model at each instant: |z| < e^{−α_o T} for
-the observer, and (separation) the closed loop's eigenvalues are the controller's and
-the observer's. Measured on the true nonlinear plant: the eigenvalues of the one-sample
-map with the observer and the delay line in the state
+the controller's current estimate, :meth:`StateEstimator.use_model`); the measurement
+noise is bounded (quantisation, Δ/2). Proved on the linearized model at each instant:
+|z| < e^{−α_o T} for the observer, and (separation) the closed loop's eigenvalues are the
+controller's and the observer's. Measured on the true nonlinear plant: the eigenvalues
+of the one-sample map with the observer and the delay line in the state
 (:func:`vsc.control.analysis.closed_loop_poles` with ``delay``), and the runs of tests/.
 """
 
