@@ -46,11 +46,12 @@ link masses 10 % off, 3.8e-4 rad (1.5 s); with all rates weighted 1 the second c
 unstable, with the link rates weighted σ/m the first exceeds 2e-4 rad.
 
 Assumed: the controller's model is the plant's (errors in it show as estimation error,
-which the controller's integrators then absorb); the measurement noise is bounded
-(quantisation, Δ/2). Proved on the linearized model at each instant: |z| < e^{−α_o T} for
-the observer, and (separation) the closed loop's eigenvalues are the controller's and
-the observer's. Measured on the true nonlinear plant: the eigenvalues of the one-sample
-map with the observer and the delay line in the state
+which the controller's integrators then absorb; with ``[controller] adapt`` the model is
+the controller's current estimate, :meth:`StateEstimator.use_model`); the measurement
+noise is bounded (quantisation, Δ/2). Proved on the linearized model at each instant:
+|z| < e^{−α_o T} for the observer, and (separation) the closed loop's eigenvalues are the
+controller's and the observer's. Measured on the true nonlinear plant: the eigenvalues
+of the one-sample map with the observer and the delay line in the state
 (:func:`vsc.control.analysis.closed_loop_poles` with ``delay``), and the runs of tests/.
 """
 
@@ -206,6 +207,11 @@ class StateEstimator:
         n6 = 6 * self.n
         self._no_gains = ObserverSchedule(0.0, 1.0, 0, np.zeros((0, n6, 3 * self.n)))
         self._no_first = np.zeros(n6)  # record() integrates its own interval
+
+    def use_model(self, plant: Any) -> None:
+        """Run the time update and the prediction on ``plant`` from now on (``adapt``)."""
+        self.plant = plant
+        self.model = model_arrays(plant)
 
     def constants(self, schedule: ObserverSchedule | None = None) -> EstimatorLaw:
         """The kernels' :class:`EstimatorLaw` with the given observer schedule (None: none)."""
