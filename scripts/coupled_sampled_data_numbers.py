@@ -75,8 +75,8 @@ ROWS = {
 def eigenvalue_bound(controller: str) -> None:
     """The eigenvalue row: two-link 10 poses x k min/mid/max, Panda and UR5 neutral + 20."""
     from vsc.arm import load_arm
-    from vsc.control.analysis import closed_loop_poles
     from vsc.model import VariableStiffnessArm, VsaParameters
+    from vsc.simulation.analysis import closed_loop_poles
     from vsc.stiffness import DirectStiffness
 
     rng = np.random.default_rng(16)

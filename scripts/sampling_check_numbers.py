@@ -4,7 +4,7 @@ Rows (``python scripts/sampling_check_numbers.py ROW``):
 
 - ``setpoint``: the per-joint design on the two-link arm at q = (0.3, 0.5), T = 5 ms,
   σ swept on both joints: spectral radius and slowest rate of the one-sample map
-  (:func:`vsc.control.analysis.scenario_poles`) beside ωT/π;
+  (:func:`vsc.scenario.poles.scenario_poles`) beside ωT/π;
 - ``fig2``: the fig2 references (12 s) at T = 4.4 ... 5 ms, and the fig2 q_d with σ_d
   scaled to 132..395 N m/rad at T = 2 ... 3 ms, per-joint design, with the check and
   without it (``--unchecked``: the pre-flight replaced by nothing);
@@ -60,7 +60,7 @@ def run(scenario: Scenario, label: str) -> None:
 
 
 def setpoint() -> None:
-    from vsc.control.analysis import scenario_poles
+    from vsc.scenario.poles import scenario_poles
 
     T = 5e-3
     sc = fig2_scenario("sampled_data_per_joint", T, 1.0)
@@ -88,9 +88,9 @@ def panda() -> None:
     from shared import direct_plant
 
     from vsc.control import CoupledSampledDataController
-    from vsc.control.analysis import closed_loop_poles
     from vsc.control.sampling import compute_elastic_modes
     from vsc.references.analytic import Constant
+    from vsc.simulation.analysis import closed_loop_poles
 
     plant = direct_plant("panda")
     q = [0.6, -0.3, 0.4, -1.8, 0.3, 1.9, 0.3]

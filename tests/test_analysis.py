@@ -1,4 +1,4 @@
-"""The closed-loop eigenvalue analysis (vsc.control.analysis) and ``vsc poles``.
+"""The closed-loop eigenvalue analysis (vsc.simulation.analysis) and ``vsc poles``.
 
 The one-sample map's Jacobian (central differences through the run's RK4) is checked
 against an independent reference: the exact ZOH discretisation (``scipy.linalg.expm``) of
@@ -11,9 +11,9 @@ import scipy.linalg
 
 from vsc.__main__ import main
 from vsc.control import SampledDataController, compute_feedforward, initial_state
-from vsc.control.analysis import closed_loop_poles, internal_state, set_internal_state
 from vsc.exceptions import ParameterError
 from vsc.references.analytic import Constant
+from vsc.simulation.analysis import closed_loop_poles, internal_state, set_internal_state
 
 T = 1e-3
 

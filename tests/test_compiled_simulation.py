@@ -40,9 +40,9 @@ from vsc.references import (
     Sum,
     Trapezoid,
 )
+from vsc.references._grid import evaluate_on_grid
 from vsc.simulation import _nb_control as C
 from vsc.simulation import simulate
-from vsc.simulation._reference_grid import evaluate_on_grid
 from vsc.simulation.compiled import (
     compiled_closed_loop,
     compiled_control_step,

@@ -3,7 +3,7 @@
 The design's pieces are checked against independent references (``scipy.linalg.expm``,
 ``scipy.linalg.solve_discrete_are``, central differences of the plant's vector field);
 the stability claim on the TRUE plant: the eigenvalues of the linearized one-sample map
-(:func:`vsc.control.analysis.closed_loop_poles`) at seeded random set-points on the
+(:func:`vsc.simulation.analysis.closed_loop_poles`) at seeded random set-points on the
 two-link arm (k at min, mid, max), the Panda and the UR5, outside the stiffness loop
 within |z| ≤ e^{−20 T}, the stiffness loop's equal to the designed ones to 1 %; then
 short closed-loop runs of the issue-16 table rows.
@@ -21,7 +21,6 @@ from vsc.control import (
     initial_state,
 )
 from vsc.control import _sampled_data_kernels as K
-from vsc.control.analysis import closed_loop_poles
 from vsc.control.coupled_design import design_gains, linearize_chain, zoh_model
 from vsc.exceptions import ControlModeError, IncompatibleControllerError, ParameterError
 from vsc.model import VariableStiffnessArm, perturbed_plant
@@ -29,6 +28,7 @@ from vsc.references import Sinusoid
 from vsc.references.analytic import Constant
 from vsc.scenario import Scenario, load_scenario
 from vsc.simulation import simulate
+from vsc.simulation.analysis import closed_loop_poles
 from vsc.simulation.compiled import compiled_control_step, compiled_laws, unsupported_reason
 from vsc.stiffness import AntagonisticStiffness, ConstantStiffness, PreloadMechanism
 

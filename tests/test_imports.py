@@ -5,18 +5,21 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "vsc"
 
-#: Function-level imports that still close a circle, as (importer, module imported). They
-#: belong to the restructure of the controllers' compiled kernels (issue 9): the control
-#: classes call into vsc.simulation.compiled, which checks the control classes, and the
-#: sampled-data kernel imports a kernel module of the vsc.simulation package (whose
-#: __init__ imports simulate). Remove an entry when its import is gone; add none.
-KNOWN_CIRCLES: frozenset[tuple[str, str]] = frozenset({
-    ("vsc.control.sampled_data", "vsc.simulation.compiled"),
-    ("vsc.control.sampled_data", "vsc.simulation._nb_control"),
-    ("vsc.control._sampled_data_kernels", "vsc.simulation._nb_stiffness"),
-})
+#: Function-level imports that still close a circle, as (importer, module imported).
+#: Empty: remove an entry when its import is gone; add none.
+KNOWN_CIRCLES: frozenset[tuple[str, str]] = frozenset()
+
+#: Packages that sit below others and must import none of them (not even inside a
+#: function): control/ runs under simulation/, which runs under scenario/ (a scenario builds
+#: a plant and a controller and simulates them).
+LAYERS: dict[str, tuple[str, ...]] = {
+    "vsc.control": ("vsc.simulation", "vsc.scenario", "vsc.sweep", "vsc.viewer"),
+    "vsc.simulation": ("vsc.scenario", "vsc.sweep", "vsc.viewer"),
+}
 
 
 def _modules() -> dict[str, tuple[Path, bool]]:
@@ -133,6 +136,17 @@ def test_no_circle_at_module_level():
 def test_no_circle_through_function_level_imports():
     """Counting the imports inside functions too, only the listed KNOWN_CIRCLES remain."""
     assert circles(import_graph(function_level=True)) == []
+
+
+@pytest.mark.parametrize("lower", sorted(LAYERS))
+def test_no_import_runs_back_up(lower):
+    """No module of a lower package imports a higher one (module- or function-level)."""
+    graph = import_graph(function_level=True)
+    up = sorted((module, target) for module, targets in graph.items()
+                if module == lower or module.startswith(lower + ".")
+                for target in targets
+                if any(target == h or target.startswith(h + ".") for h in LAYERS[lower]))
+    assert up == []
 
 
 def test_every_package_ships_in_the_wheel():

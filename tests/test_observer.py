@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 
 from vsc.control import CONTROLLERS, CoupledSampledDataController, initial_state
-from vsc.control.analysis import closed_loop_poles
 from vsc.control.observer import StateEstimator, design_observer, measured_positions
 from vsc.exceptions import ParameterError
 from vsc.model import perturbed_plant
 from vsc.references.analytic import Constant
 from vsc.scenario import load_scenario
 from vsc.simulation import simulate
+from vsc.simulation.analysis import closed_loop_poles
 from vsc.simulation.sensing import SensingSettings, measure, sensing_arrays
 
 T = 1e-3

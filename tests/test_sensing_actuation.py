@@ -304,7 +304,7 @@ def test_sensing_in_continuous_mode_is_refused():
 def test_time_scaled_derivatives_match_finite_differences():
     """TimeScaled: value q(t/λ), derivative k = λ^-k q^(k)(t/λ) (central differences)."""
     from vsc.references import TimeScaled, reference_from_dict
-    from vsc.simulation._reference_grid import evaluate_on_grid
+    from vsc.references._grid import evaluate_on_grid
 
     controller = _built("fig2", duration=0.01)[1]
     ref, factor, h = controller.q_ref, 1.7, 1e-5
@@ -330,9 +330,9 @@ TIME_SCALED_TORQUE = 2.7  # [N m]: above gravity's 2.49 N m, below fig2's peak 3
 def test_time_scale_is_the_smallest_that_fits():
     """λ keeps max |τ_d| <= torque_max on the slowed grid; λ (1 − ε) does not."""
     from vsc.control import compute_feedforward
-    from vsc.control.time_scaling import feedforward_peaks, find_time_scale
     from vsc.references import TimeScaled
     from vsc.simulation.integrators import sample_grid
+    from vsc.simulation.time_scaling import feedforward_peaks, find_time_scale
 
     controller = _built("fig2", duration=0.01)[1]
     model, q_ref, k_ref = controller.plant, controller.q_ref, controller.k_ref
@@ -358,8 +358,8 @@ def test_time_scale_is_the_smallest_that_fits():
 
 def test_time_scaling_fails_when_gravity_alone_exceeds_the_limit():
     """A torque limit below the static gravity torque: TimeScalingError at the cap."""
-    from vsc.control.time_scaling import find_time_scale
     from vsc.exceptions import TimeScalingError
+    from vsc.simulation.time_scaling import find_time_scale
 
     controller = _built("fig2", duration=0.01)[1]
     with pytest.raises(TimeScalingError, match="static load") as info:

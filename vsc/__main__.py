@@ -376,7 +376,7 @@ def _fmt_complex(p: complex) -> str:
 
 def cmd_poles(args: argparse.Namespace) -> int:
     """``vsc poles``: closed-loop eigenvalues of a sampled scenario, beside the designed ones."""
-    from vsc.control.analysis import scenario_poles  # local: the compiled kernels (start-up)
+    from vsc.scenario.poles import scenario_poles  # local: the compiled kernels (start-up)
 
     report = scenario_poles(args.scenario, at=args.at, pose=args.pose,
                             stiffness=args.stiffness)

@@ -52,8 +52,10 @@ import numpy as np
 from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+from vsc.control._status import OK
+from vsc.control.feedforward import nb_feedforward
 from vsc.dynamics.compiled import nb_mass_matrix
-from vsc.stiffness.kernels import has_stiffness_input, joint_beta_gamma
+from vsc.stiffness.kernels import has_stiffness_input, is_linear_spring, joint_beta_gamma
 
 
 class SampledDataLaw(NamedTuple):
@@ -609,3 +611,86 @@ def nb_stiffness_loop(sp, T, sc, x, qd0, qd1, ff0, ff1, ff2, u):  # pragma: no c
         v_ff = (rho1 - Phi_s[1, 1] * rho0) / Gam_s[1]
         v = v_ff - (Ks[0] * (s - ff0[2, i]) + Ks[1] * (ds - rho0))
         u[n + i] = (v - beta) / gamma
+
+
+@njit(cache=True, error_model="numpy")
+def nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff, err_x, info,
+                            bad):
+    """The Sec. III feedforward at t_j, t_j + T and t_j + 2T (both sampled-data laws).
+
+    Args:
+        model: The controller's :class:`ModelArrays`.
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad].
+        qd: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        kd: σ_d and derivatives 0..2 at t_j ``(3, n)``.
+        qd_next: The same at t_j + T and t_j + 2T ``(2, 5, n)``.
+        kd_next: The same ``(2, 3, n)``.
+        ff: ``(3, 6, n)``, written: :func:`nb_feedforward` at the three times (at t_j + 2T
+            only the rows s_d, ṡ_d the laws read are certain to be filled).
+        err_x: As in :func:`nb_feedforward`.
+        info: As in :func:`nb_feedforward`.
+        bad: As in :func:`nb_feedforward`.
+
+    Returns:
+        The status: ``OK`` or a failure code of :func:`nb_feedforward`.
+    """
+    n = model.cB.shape[0]
+    status = nb_feedforward(model, qd, kd, k_low, k_high, ff[0], err_x, info, bad)
+    if status != OK:
+        return status
+    status = nb_feedforward(model, qd_next[0], kd_next[0], k_low, k_high, ff[1], err_x, info,
+                            bad)
+    if status != OK:
+        return status
+    if has_stiffness_input(model.stiffness) and is_linear_spring(model.stiffness):
+        # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the laws
+        # read at t_j + 2T
+        for i in range(n):
+            ff[2, 2, i] = kd_next[1, 0, i]
+            ff[2, 3, i] = kd_next[1, 1, i]
+        return OK
+    return nb_feedforward(model, qd_next[1], kd_next[1], k_low, k_high, ff[2], err_x, info,
+                          bad)
+
+
+@njit(cache=True, error_model="numpy")
+def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd_next,
+                            integral, u, err_x, info, bad):
+    """The held input of :class:`vsc.control.SampledDataController` at a sample t_j.
+
+    Evaluates the Sec. III feedforward at t_j, t_j + T and t_j + 2T
+    (:func:`nb_sampled_feedforwards`) and calls
+    :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law` (which advances the
+    integrator states ``integral`` in place).
+
+    Args:
+        model: The controller's :class:`ModelArrays`.
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end ``(n,)`` [N m/rad].
+        design: The controller's design array (period and δ-coefficients, see
+            :mod:`vsc.control._sampled_data_kernels`).
+        x: Measured state ``(6n,)``.
+        qd: q_d and derivatives 0..4 at t_j ``(5, n)``.
+        kd: σ_d and derivatives 0..2 at t_j ``(3, n)``.
+        qd_next: The same at t_j + T and t_j + 2T ``(2, 5, n)``.
+        kd_next: The same ``(2, 3, n)``.
+        integral: The integrator states ``(n,)`` (advanced in place).
+        u: Output ``(2n,)``.
+        err_x: As in :func:`nb_feedforward`.
+        info: As in :func:`nb_feedforward`.
+        bad: As in :func:`nb_feedforward`.
+
+    Returns:
+        The status: ``OK`` or a failure code of :func:`nb_feedforward` (then ``u`` and
+        ``integral`` are unchanged).
+    """
+    n = model.cB.shape[0]
+    ff = np.empty((3, 6, n))
+    status = nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff,
+                                     err_x, info, bad)
+    if status != OK:
+        return status
+    nb_sampled_data_law(model, design, x, qd, kd, qd_next[0], kd_next[0], ff[0], ff[1], ff[2],
+                        integral, u)
+    return OK

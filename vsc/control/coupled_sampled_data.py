@@ -91,7 +91,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
     :meth:`compiled_law`; 4–9 ms per grid point on the Panda: 1.5–3.6 s for a 4 s run at
     the default 10 ms grid, several times the compiled loop's own 0.4–0.75 s) and travel
     in the law bundle (:class:`~vsc.control._coupled_kernels.GainSchedule`). A call at a
-    time outside that span (e.g. by :func:`vsc.control.analysis.closed_loop_poles`)
+    time outside that span (e.g. by :func:`vsc.simulation.analysis.closed_loop_poles`)
     designs the grid points it needs. The observer and the delay predictor are compiled
     too (:mod:`vsc.control._observer_kernels`, inside
     :func:`~vsc.control._coupled_kernels.nb_estimated_law`, which ``__call__`` and the
@@ -104,7 +104,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
     Proved (on the design model at each grid instant): |z| < e^{−αT} for the loop,
     |z| < e^{−α_o T} for the observer; measured (on the true plant): the eigenvalues of
     the one-sample map at set-points, with the observer and the delay line in the state
-    (:func:`vsc.control.analysis.closed_loop_poles`), and the runs of tests/.
+    (:func:`vsc.simulation.analysis.closed_loop_poles`), and the runs of tests/.
 
     Args:
         plant: The controller's model of the arm.
@@ -322,7 +322,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
         """The internal state of a loop resting at the sample (t [s], x ``(6n,)``).
 
         Zero integrators and, with an estimator, the prior x and every sent input the
-        law's output there (:func:`vsc.control.analysis.closed_loop_poles` linearizes
+        law's output there (:func:`vsc.simulation.analysis.closed_loop_poles` linearizes
         about it).
         """
         if self.estimator is None:

@@ -23,10 +23,25 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from vsc.control._status import (
+    FEEDFORWARD_GAMMA,
+    FEEDFORWARD_SINGULAR,
+    OK,
+    STIFFNESS_RANGE,
+    UNREACHABLE,
+)
 from vsc.control.base import Controller, stiffness_command, stiffness_range_arrays
 from vsc.dynamics.compiled import compiled_model, nb_time_derivatives
 from vsc.exceptions import SingularDecouplingError
-from vsc.stiffness.kernels import joint_flag
+from vsc.stiffness.kernels import (
+    any_flag,
+    has_stiffness_input,
+    joint_beta_gamma,
+    joint_fg,
+    joint_flag,
+    joint_solve_slots,
+)
+from vsc.stiffness.registry import SLOTS_OK
 
 #: Why step 3 fails (the message of SingularDecouplingError, both backends).
 SINGULAR_RATES_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque and stiffness "
@@ -334,3 +349,109 @@ class FeedforwardController(Controller):
     def compiled_law(self) -> FeedforwardLaw:
         """The stiffness range of this law for the compiled loop."""
         return FeedforwardLaw(*stiffness_range_arrays(self.plant))
+
+
+#: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
+FEEDFORWARD_TOLERANCE = 1e-14
+
+
+@njit(cache=True, error_model="numpy")
+def _joint_fg_into(sp, i, s, delta, out):
+    """Joint i's f, f′, f″, g, g′, g″, g‴ (the compiled stiffness kernel) into out[0:7, i]."""
+    f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
+    out[0, i] = f0
+    out[1, i] = f1
+    out[2, i] = f2
+    out[3, i] = g0
+    out[4, i] = g1
+    out[5, i] = g2
+    out[6, i] = g3
+
+
+@njit(cache=True, error_model="numpy")
+def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
+    """The Sec. III nominal motion and inputs for q_d (C⁴) and σ_d (C²), eqs. (10)–(16).
+
+    Args:
+        model: The controller's :class:`ModelArrays`.
+        qd: q_d and derivatives 0..4 ``(5, n)``.
+        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused for constant stiffness and on a
+            mixed arm's constant joints).
+        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
+        k_high: Upper end of the range ``(n,)`` [N m/rad] (``check_stiffness``).
+        ff: Output ``(6, n)``: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
+        err_x: ``(6n,)``, written with the nominal state on a singular system.
+        info: ``(4,)`` float, written on a range error.
+        bad: ``(n,)`` int, written.
+
+    Returns:
+        The status: ``OK``, ``STIFFNESS_RANGE``, ``UNREACHABLE``, ``FEEDFORWARD_SINGULAR`` or
+        ``FEEDFORWARD_GAMMA``.
+    """
+    cm, sp, cB, cDm, Dl = model
+    n = cB.shape[0]
+    q = qd[0]
+    dq = qd[1]
+    elastic = np.empty((3, n))
+    nb_feedforward_torque(cm, qd, Dl, elastic)
+    phi = elastic[0]
+    theta = np.empty(n)
+    s = np.empty(n)
+    for i in range(n):
+        bad[i] = 0
+    stiffness_input = has_stiffness_input(sp)  # a bool, or per joint on a mixed arm
+    if not any_flag(stiffness_input):
+        for i in range(n):
+            _, delta, s[i], _ = joint_solve_slots(sp, i, phi[i], kd[0, i])
+            theta[i] = q[i] - delta
+    else:
+        for i in range(n):
+            if not joint_flag(stiffness_input, i):
+                continue  # a constant joint of a mixed arm: its σ is its own k
+            sig = kd[0, i]
+            if (not np.isfinite(sig)) or sig <= 0.0 or sig < k_low[i] or sig > k_high[i]:
+                info[0] = i
+                info[1] = sig
+                info[2] = k_low[i]
+                info[3] = k_high[i]
+                return STIFFNESS_RANGE
+        for i in range(n):
+            st, delta, si, low = joint_solve_slots(sp, i, phi[i], kd[0, i])
+            if st != SLOTS_OK:
+                info[0] = i
+                info[1] = kd[0, i]
+                info[2] = low
+                info[3] = phi[i]
+                return UNREACHABLE
+            theta[i] = q[i] - delta
+            s[i] = si
+    fg = np.empty((7, n))
+    for i in range(n):
+        _joint_fg_into(sp, i, s[i], q[i] - theta[i], fg)
+    rates = np.empty((4, n))
+    if nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates, bad):
+        for i in range(n):
+            err_x[i] = q[i]
+            err_x[n + i] = dq[i]
+            err_x[2 * n + i] = theta[i]
+            err_x[3 * n + i] = 0.0
+            err_x[4 * n + i] = s[i]
+            err_x[5 * n + i] = 0.0
+        return FEEDFORWARD_SINGULAR
+    beta_gamma = np.zeros((2, n))
+    if any_flag(stiffness_input):
+        for i in range(n):
+            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], rates[1, i])
+            beta_gamma[0, i] = b
+            beta_gamma[1, i] = gm
+    if nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffness_input,
+                             ff, bad):
+        for i in range(n):
+            err_x[i] = q[i]
+            err_x[n + i] = dq[i]
+            err_x[2 * n + i] = ff[0, i]
+            err_x[3 * n + i] = ff[1, i]
+            err_x[4 * n + i] = s[i]
+            err_x[5 * n + i] = rates[1, i]
+        return FEEDFORWARD_GAMMA
+    return OK

@@ -51,7 +51,7 @@ which the controller's integrators then absorb); the measurement noise is bounde
 the observer, and (separation) the closed loop's eigenvalues are the controller's and
 the observer's. Measured on the true nonlinear plant: the eigenvalues of the one-sample
 map with the observer and the delay line in the state
-(:func:`vsc.control.analysis.closed_loop_poles` with ``delay``), and the runs of tests/.
+(:func:`vsc.simulation.analysis.closed_loop_poles` with ``delay``), and the runs of tests/.
 """
 
 from __future__ import annotations

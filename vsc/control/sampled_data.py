@@ -75,7 +75,7 @@ class IntegratorState:
     """The internal state of a sampled-data controller: its integrators ``integral`` (n,).
 
     Both sampled-data designs keep the integrators of the position error in
-    ``self.integral`` [rad s]; :mod:`vsc.control.analysis` reads and restores them through
+    ``self.integral`` [rad s]; :mod:`vsc.simulation.analysis` reads and restores them through
     :attr:`internal_state`.
     """
 
@@ -120,7 +120,7 @@ class SampledDataController(IntegratorState, Controller):
     and the gravity/Coriolis Jacobians, so on a coupled arm the closed loop's poles are
     not the designed ones (two-link at q = 0, σ = (50, 60): −7.26 ± 38.1j s⁻¹; Panda at
     q = (0.6, −0.3, 0.4, −1.8, 0.3, 1.9, 0.3), σ = 1500/500: +3.60 ± 18.1j s⁻¹, unstable;
-    :func:`vsc.control.analysis.closed_loop_poles`). Its small errors rely on starting on
+    :func:`vsc.simulation.analysis.closed_loop_poles`). Its small errors rely on starting on
     x_d(0). :class:`~vsc.control.coupled_sampled_data.CoupledSampledDataController`
     (``"sampled_data"``) is the design that is stable on the coupled arm.
 
@@ -185,7 +185,7 @@ class SampledDataController(IntegratorState, Controller):
             delta_coefficients(self.stiffness_poles, period))))
         self.integral = np.zeros(self.n)
         self._scratch = (np.zeros(6 * self.n), np.zeros(4), np.zeros(2 * self.n, np.int64))
-        from vsc.simulation.compiled import build_setup
+        from vsc.control._setup import build_setup
 
         # the compiled arrays of this controller's own model (the kernel's constants)
         self._setup = build_setup(plant, self)
@@ -249,19 +249,20 @@ class SampledDataController(IntegratorState, Controller):
             StiffnessRangeError: If σ_d leaves the model's range (feedforward).
             SingularDecouplingError: If the feedforward is singular at the reference.
         """
-        from vsc.simulation import _nb_control as C
-        from vsc.simulation.compiled import _failure
+        from vsc.control._sampled_data_kernels import nb_sampled_data_control
+        from vsc.control._status import OK
+        from vsc.control._status_errors import kernel_error
 
         x = self.checked_state(t, x)
         u = np.empty(2 * self.n)
         err_x, info, bad = self._scratch
         law = self._setup.law
-        status = C.nb_sampled_data_control(self._setup.models.controller, law.k_low,
-                                           law.k_high, law.design, x, *self.references(t),
-                                           self.integral, u, err_x, info, bad)
-        if status != C.OK:
-            raise _failure(self._setup, self.plant, status, float(t), 0.0, x, err_x, info,
-                           bad, None, True)
+        status = nb_sampled_data_control(self._setup.models.controller, law.k_low,
+                                         law.k_high, law.design, x, *self.references(t),
+                                         self.integral, u, err_x, info, bad)
+        if status != OK:
+            raise kernel_error(self._setup, self.plant, status, float(t), 0.0, x, err_x,
+                               info, bad, None, True)
         return u
 
     def compiled_law(self) -> SampledDataLaw:

@@ -320,11 +320,11 @@ class Scenario:
 
         Raises:
             ScenarioError: If no limit is finite (nothing to scale for).
-            TimeScalingError: If no λ <= :data:`vsc.control.time_scaling.MAX_TIME_SCALE`
+            TimeScalingError: If no λ <= :data:`vsc.simulation.time_scaling.MAX_TIME_SCALE`
                 keeps the feedforward within the limits.
         """
         # local: time_scaling imports the compiled loop (numba kernels), ~0.5 s at import
-        from vsc.control.time_scaling import find_time_scale
+        from vsc.simulation.time_scaling import find_time_scale
 
         sampled = options.get("mode", "continuous") == "sampled"
         period = options.get("sample_period", options.get("control_period", 1e-3)

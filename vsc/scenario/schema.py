@@ -334,7 +334,7 @@ both modes). The applied input is saturated; the results log where (``tau_satura
 - ``time_scaling`` (boolean, default false): slow the references uniformly,
   q_d(t/λ) and σ_d(t/λ) (:class:`vsc.references.TimeScaled`), by the smallest λ >= 1
   that keeps the Sec. III feedforward within the limits on the run's sample grid
-  (:func:`vsc.control.time_scaling.find_time_scale`); the duration becomes λ times
+  (:func:`vsc.simulation.time_scaling.find_time_scale`); the duration becomes λ times
   ``[simulation] duration``. ``meta["time_scaling"]`` records λ;
   :class:`~vsc.exceptions.TimeScalingError` if λ = 100 does not suffice.
 

@@ -10,29 +10,14 @@ from typing import Any
 
 import numpy as np
 
+from vsc.control._status_errors import annotate_time as annotate_time  # re-exported
+from vsc.control._status_errors import nonfinite_input_reason as nonfinite_input_reason
 from vsc.exceptions import StiffnessRangeError
 
 #: A logged joint stiffness may leave the plant's range by this fraction of the range's
 #: width before the run stops with StiffnessRangeError (round-off of a reference that
 #: touches a bound).
 RANGE_SLACK: float = 1e-9
-
-
-def annotate_time(exc: BaseException, t: float) -> None:
-    """Give ``exc`` the simulation time: its ``time`` attribute if None, and a note."""
-    if getattr(exc, "_vsc_time_noted", False):
-        return
-    if hasattr(exc, "time") and exc.time is None:
-        try:
-            exc.time = float(t)
-        except AttributeError:
-            pass
-    if hasattr(exc, "add_note"):
-        exc.add_note(f"(raised during vsc.simulate at t = {t:.9g} s)")
-    try:
-        exc._vsc_time_noted = True
-    except AttributeError:
-        pass
 
 
 def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],
@@ -64,7 +49,3 @@ def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],
     return exc
 
 
-def nonfinite_input_reason(entries: Any) -> str:
-    """Why a run stops when the law's output is not finite at a finite state (both backends)."""
-    return (f"the controller output u is non-finite (entries {list(map(int, entries))}) at "
-            "this finite state: the closed loop has diverged, or the law is singular here")

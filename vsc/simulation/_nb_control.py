@@ -1,15 +1,14 @@
-"""The control laws and the plant derivative of vsc as numba functions.
+"""The compiled loop's dispatch of the control laws, and the plant derivative under one.
 
-These reproduce, on plain arrays and without Python calls, what the Python classes compute:
+The laws' kernels live in their own files of :mod:`vsc.control`; this module calls them:
 
 - :func:`nb_fl_law`: the exact linearization terms of
   :class:`vsc.control.linearization.Linearizer` (eqs. (18)–(21), (26)–(29)), the outer loop
   (35) of :func:`vsc.control.outer_loop.outer_loop` and the per-joint 2×2 solve of
   ``Linearizer.solve`` (law (23) static, (30) dynamic);
-- :func:`nb_feedforward`: the Sec. III inverse dynamics of
-  :func:`vsc.control.feedforward.compute_feedforward` (eqs. (10)–(16));
-- :func:`nb_sampled_data_control`: the feedforwards (at t_j, t_j + T and t_j + 2T) and the
-  law of :class:`vsc.control.SampledDataController` (:mod:`vsc.control._sampled_data_kernels`);
+- the Sec. III feedforward :func:`vsc.control.feedforward.nb_feedforward` and the
+  sampled-data law :func:`vsc.control._sampled_data_kernels.nb_sampled_data_control`
+  (imported here, with the status codes of :mod:`vsc.control._status`);
 - :func:`nb_coupled_sampled_data_control`: the same feedforwards and the gain-scheduled law
   of :class:`vsc.control.CoupledSampledDataController` (:mod:`vsc.control._coupled_kernels`);
 - :func:`nb_control`: one controller output, dispatched at compile time on the type of the
@@ -22,10 +21,11 @@ These reproduce, on plain arrays and without Python calls, what the Python class
 
 The arguments travel in named bundles (numba namedtuples): :class:`ModelArrays` (one arm
 model), :class:`Models` (plant and controller), :class:`ReferenceRows` and
-:class:`Failure`. Failures are reported as a status code (``OK`` = 0, see the constants
-below) with the offending joints in ``Failure.bad`` (0/1 per joint), numbers in
-``Failure.info`` and a state in ``Failure.err_x``;
-:mod:`vsc.simulation.compiled` turns them into the exceptions the Python classes raise.
+:class:`Failure`. Failures are reported as a status code (``OK`` = 0, the codes of
+:mod:`vsc.control._status`) with the offending joints in ``Failure.bad`` (0/1 per joint),
+numbers in ``Failure.info`` and a state in ``Failure.err_x``;
+:func:`vsc.control._status_errors.kernel_error` turns them into the exceptions the Python
+classes raise.
 """
 
 from __future__ import annotations
@@ -42,14 +42,28 @@ from vsc.control._coupled_kernels import (
     nb_coupled_law,
     nb_estimated_law,
 )
-from vsc.control._sampled_data_kernels import SampledDataLaw, nb_sampled_data_law
+from vsc.control._sampled_data_kernels import (
+    SampledDataLaw,
+    nb_sampled_data_control,
+    nb_sampled_feedforwards,
+)
+from vsc.control._setup import Models as Models  # re-exported: C.Models
+from vsc.control._status import BOUND as BOUND  # re-exported: C.OK, C.DIVERGED, ...
+from vsc.control._status import DIVERGED as DIVERGED
+from vsc.control._status import FEEDFORWARD_GAMMA as FEEDFORWARD_GAMMA
+from vsc.control._status import FEEDFORWARD_SINGULAR as FEEDFORWARD_SINGULAR
+from vsc.control._status import NONFINITE_INPUT as NONFINITE_INPUT
+from vsc.control._status import NONFINITE_STAGE as NONFINITE_STAGE
+from vsc.control._status import OK as OK
+from vsc.control._status import SCHEDULE_RANGE as SCHEDULE_RANGE
+from vsc.control._status import STIFFNESS_RANGE as STIFFNESS_RANGE
+from vsc.control._status import UNREACHABLE as UNREACHABLE
 from vsc.control.baseline import MotorPDLaw, nb_motor_pd
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
 from vsc.control.feedforward import (
     FeedforwardLaw,
-    nb_feedforward_inputs,
-    nb_feedforward_rates,
-    nb_feedforward_torque,
+    _joint_fg_into,
+    nb_feedforward,
 )
 from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
 from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
@@ -60,30 +74,8 @@ from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     any_flag,
     has_stiffness_input,
-    is_linear_spring,
     joint_beta_gamma,
-    joint_fg,
-    joint_flag,
-    joint_solve_slots,
 )
-from vsc.stiffness.registry import SLOTS_OK
-
-#: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
-FEEDFORWARD_TOLERANCE = 1e-14
-
-# Status codes.
-OK = 0
-# SINGULAR_DECOUPLING = 1: nb_fl_solve, 2×2 blocks (bad joints)
-# SINGULAR_STIFFNESS = 2: nb_fl_solve without stiffness output: σ = 0 (bad joints)
-STIFFNESS_RANGE = 3  # check_stiffness in compute_feedforward: info = [joint, σ, low, high]
-UNREACHABLE = 4  # solve_slots: info = [joint, σ, low, φ]
-FEEDFORWARD_SINGULAR = 5  # ∂(φ, σ)/∂(δ, s) singular (bad joints, err_x nominal state)
-FEEDFORWARD_GAMMA = 6  # γ = 0 in the feedforward (bad joints, err_x nominal state)
-DIVERGED = 7  # non-finite state after an RK4 step
-BOUND = 8  # max |x| beyond the bound after an RK4 step (info[0] = max |x|)
-NONFINITE_STAGE = 9  # an RK4 stage state is non-finite
-NONFINITE_INPUT = 10  # the controller output is non-finite at a finite state (bad entries)
-SCHEDULE_RANGE = 11  # a gain-scheduled law read outside its schedule: info = [t, start, end]
 
 
 @njit(cache=True, error_model="numpy")
@@ -92,19 +84,6 @@ def _all_finite(x: np.ndarray) -> bool:
         if not np.isfinite(v):
             return False
     return True
-
-
-@njit(cache=True, error_model="numpy")
-def _joint_fg_into(sp, i, s, delta, out):
-    """Joint i's f, f′, f″, g, g′, g″, g‴ (the compiled stiffness kernel) into out[0:7, i]."""
-    f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
-    out[0, i] = f0
-    out[1, i] = f1
-    out[2, i] = f2
-    out[3, i] = g0
-    out[4, i] = g1
-    out[5, i] = g2
-    out[6, i] = g3
 
 
 @njit(cache=True, error_model="numpy")
@@ -153,178 +132,6 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
                          cB, v_q, v_k, stiffness_output, u, bad)
     return status, ddq
-
-
-@njit(cache=True, error_model="numpy")
-def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
-    """The Sec. III nominal motion and inputs for q_d (C⁴) and σ_d (C²), eqs. (10)–(16).
-
-    Args:
-        model: The controller's :class:`ModelArrays`.
-        qd: q_d and derivatives 0..4 ``(5, n)``.
-        kd: σ_d and derivatives 0..2 ``(3, n)`` (unused for constant stiffness and on a
-            mixed arm's constant joints).
-        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
-        k_high: Upper end of the range ``(n,)`` [N m/rad] (``check_stiffness``).
-        ff: Output ``(6, n)``: θ_d, θ̇_d, s_d, ṡ_d, τ_d, u_k,d.
-        err_x: ``(6n,)``, written with the nominal state on a singular system.
-        info: ``(4,)`` float, written on a range error.
-        bad: ``(n,)`` int, written.
-
-    Returns:
-        The status: ``OK``, ``STIFFNESS_RANGE``, ``UNREACHABLE``, ``FEEDFORWARD_SINGULAR`` or
-        ``FEEDFORWARD_GAMMA``.
-    """
-    cm, sp, cB, cDm, Dl = model
-    n = cB.shape[0]
-    q = qd[0]
-    dq = qd[1]
-    elastic = np.empty((3, n))
-    nb_feedforward_torque(cm, qd, Dl, elastic)
-    phi = elastic[0]
-    theta = np.empty(n)
-    s = np.empty(n)
-    for i in range(n):
-        bad[i] = 0
-    stiffness_input = has_stiffness_input(sp)  # a bool, or per joint on a mixed arm
-    if not any_flag(stiffness_input):
-        for i in range(n):
-            _, delta, s[i], _ = joint_solve_slots(sp, i, phi[i], kd[0, i])
-            theta[i] = q[i] - delta
-    else:
-        for i in range(n):
-            if not joint_flag(stiffness_input, i):
-                continue  # a constant joint of a mixed arm: its σ is its own k
-            sig = kd[0, i]
-            if (not np.isfinite(sig)) or sig <= 0.0 or sig < k_low[i] or sig > k_high[i]:
-                info[0] = i
-                info[1] = sig
-                info[2] = k_low[i]
-                info[3] = k_high[i]
-                return STIFFNESS_RANGE
-        for i in range(n):
-            st, delta, si, low = joint_solve_slots(sp, i, phi[i], kd[0, i])
-            if st != SLOTS_OK:
-                info[0] = i
-                info[1] = kd[0, i]
-                info[2] = low
-                info[3] = phi[i]
-                return UNREACHABLE
-            theta[i] = q[i] - delta
-            s[i] = si
-    fg = np.empty((7, n))
-    for i in range(n):
-        _joint_fg_into(sp, i, s[i], q[i] - theta[i], fg)
-    rates = np.empty((4, n))
-    if nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates, bad):
-        for i in range(n):
-            err_x[i] = q[i]
-            err_x[n + i] = dq[i]
-            err_x[2 * n + i] = theta[i]
-            err_x[3 * n + i] = 0.0
-            err_x[4 * n + i] = s[i]
-            err_x[5 * n + i] = 0.0
-        return FEEDFORWARD_SINGULAR
-    beta_gamma = np.zeros((2, n))
-    if any_flag(stiffness_input):
-        for i in range(n):
-            b, gm = joint_beta_gamma(sp, i, q[i] - theta[i], s[i], rates[1, i])
-            beta_gamma[0, i] = b
-            beta_gamma[1, i] = gm
-    if nb_feedforward_inputs(qd, theta, s, rates, phi, beta_gamma, cB, cDm, stiffness_input,
-                             ff, bad):
-        for i in range(n):
-            err_x[i] = q[i]
-            err_x[n + i] = dq[i]
-            err_x[2 * n + i] = ff[0, i]
-            err_x[3 * n + i] = ff[1, i]
-            err_x[4 * n + i] = s[i]
-            err_x[5 * n + i] = rates[1, i]
-        return FEEDFORWARD_GAMMA
-    return OK
-
-
-@njit(cache=True, error_model="numpy")
-def nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff, err_x, info,
-                            bad):
-    """The Sec. III feedforward at t_j, t_j + T and t_j + 2T (both sampled-data laws).
-
-    Args:
-        model: The controller's :class:`ModelArrays`.
-        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
-        k_high: Upper end ``(n,)`` [N m/rad].
-        qd: q_d and derivatives 0..4 at t_j ``(5, n)``.
-        kd: σ_d and derivatives 0..2 at t_j ``(3, n)``.
-        qd_next: The same at t_j + T and t_j + 2T ``(2, 5, n)``.
-        kd_next: The same ``(2, 3, n)``.
-        ff: ``(3, 6, n)``, written: :func:`nb_feedforward` at the three times (at t_j + 2T
-            only the rows s_d, ṡ_d the laws read are certain to be filled).
-        err_x: As in :func:`nb_feedforward`.
-        info: As in :func:`nb_feedforward`.
-        bad: As in :func:`nb_feedforward`.
-
-    Returns:
-        The status: ``OK`` or a failure code of :func:`nb_feedforward`.
-    """
-    n = model.cB.shape[0]
-    status = nb_feedforward(model, qd, kd, k_low, k_high, ff[0], err_x, info, bad)
-    if status != OK:
-        return status
-    status = nb_feedforward(model, qd_next[0], kd_next[0], k_low, k_high, ff[1], err_x, info,
-                            bad)
-    if status != OK:
-        return status
-    if has_stiffness_input(model.stiffness) and is_linear_spring(model.stiffness):
-        # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the laws
-        # read at t_j + 2T
-        for i in range(n):
-            ff[2, 2, i] = kd_next[1, 0, i]
-            ff[2, 3, i] = kd_next[1, 1, i]
-        return OK
-    return nb_feedforward(model, qd_next[1], kd_next[1], k_low, k_high, ff[2], err_x, info,
-                          bad)
-
-
-@njit(cache=True, error_model="numpy")
-def nb_sampled_data_control(model, k_low, k_high, design, x, qd, kd, qd_next, kd_next,
-                            integral, u, err_x, info, bad):
-    """The held input of :class:`vsc.control.SampledDataController` at a sample t_j.
-
-    Evaluates the Sec. III feedforward at t_j, t_j + T and t_j + 2T
-    (:func:`nb_sampled_feedforwards`) and calls
-    :func:`vsc.control._sampled_data_kernels.nb_sampled_data_law` (which advances the
-    integrator states ``integral`` in place).
-
-    Args:
-        model: The controller's :class:`ModelArrays`.
-        k_low: Lower end of the stiffness model's range ``(n,)`` [N m/rad].
-        k_high: Upper end ``(n,)`` [N m/rad].
-        design: The controller's design array (period and δ-coefficients, see
-            :mod:`vsc.control._sampled_data_kernels`).
-        x: Measured state ``(6n,)``.
-        qd: q_d and derivatives 0..4 at t_j ``(5, n)``.
-        kd: σ_d and derivatives 0..2 at t_j ``(3, n)``.
-        qd_next: The same at t_j + T and t_j + 2T ``(2, 5, n)``.
-        kd_next: The same ``(2, 3, n)``.
-        integral: The integrator states ``(n,)`` (advanced in place).
-        u: Output ``(2n,)``.
-        err_x: As in :func:`nb_feedforward`.
-        info: As in :func:`nb_feedforward`.
-        bad: As in :func:`nb_feedforward`.
-
-    Returns:
-        The status: ``OK`` or a failure code of :func:`nb_feedforward` (then ``u`` and
-        ``integral`` are unchanged).
-    """
-    n = model.cB.shape[0]
-    ff = np.empty((3, 6, n))
-    status = nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff,
-                                     err_x, info, bad)
-    if status != OK:
-        return status
-    nb_sampled_data_law(model, design, x, qd, kd, qd_next[0], kd_next[0], ff[0], ff[1], ff[2],
-                        integral, u)
-    return OK
 
 
 @njit(cache=True, error_model="numpy")
@@ -430,21 +237,6 @@ class Failure(NamedTuple):
     err_x: np.ndarray
     info: np.ndarray
     bad: np.ndarray
-
-
-class Models(NamedTuple):
-    """The two models of a closed loop (a numba namedtuple).
-
-    Attributes:
-        plant: The simulated plant's :class:`ModelArrays` (the vector field F).
-        controller: The controller's own :class:`ModelArrays` (the law κ).
-        same: Whether both hold equal arrays (then the q̈ the law computed on the way is
-            the plant's and is reused).
-    """
-
-    plant: ModelArrays
-    controller: ModelArrays
-    same: bool
 
 
 def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numba only

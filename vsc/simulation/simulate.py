@@ -53,13 +53,13 @@ from vsc.exceptions import (
     UnsupportedBackendError,
 )
 from vsc.model import check_compatible_models, describe_model
+from vsc.references._grid import grid_evaluator
 from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
     RANGE_SLACK,
     annotate_time,
     nonfinite_input_reason,
     stiffness_range_error,
 )
-from vsc.simulation._reference_grid import grid_evaluator
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,

@@ -84,8 +84,9 @@ def feedforward_peaks(model: Any, q_ref: Any, k_ref: Any, times: np.ndarray,
         StiffnessRangeError: If σ_d leaves the model's range.
         SingularDecouplingError: If the feedforward is singular somewhere.
     """
-    from vsc.simulation._reference_grid import grid_evaluator
-    from vsc.simulation.compiled import _array, _failure, build_setup, model_arrays
+    from vsc.control._setup import _array, build_setup
+    from vsc.references._grid import grid_evaluator
+    from vsc.simulation.compiled import _failure, model_arrays
 
     n = int(model.n)
     arrays = model_arrays(model)
