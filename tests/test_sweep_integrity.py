@@ -69,8 +69,11 @@ controller = [{ type = "dynamic_fl", gains = "paper" }, { type = "motor_pd" }]
 "plant.motor_inertia" = { low = 0.9, high = 1.1, samples = 4, method = "lhs" }
 """
 
-#: 300 runs: 150 joint samples x 2 repeats.
-MANY = """\
+#: Runs of MANY: 50 joint samples x 2 repeats (scripts/sweep_faults.py runs the 300-run
+#: study of the issue, 5 tries; the properties here hold at any count that leaves parts to
+#: write after the resume starts).
+MANY_RUNS = 100
+MANY = f"""\
 name = "many"
 scenario = "fig2_sampled"
 repeats = 2
@@ -79,7 +82,7 @@ repeats = 2
 "simulation.duration" = 0.002
 
 [axes]
-"plant.motor_inertia" = { low = 0.9, high = 1.1, samples = 150, method = "lhs" }
+"plant.motor_inertia" = {{ low = 0.9, high = 1.1, samples = {MANY_RUNS // 2}, method = "lhs" }}
 """
 
 LABELS = """\
@@ -148,7 +151,7 @@ def clean_small(cluster, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def clean_many(cluster, tmp_path_factory):
-    """A clean sweep of MANY (300 runs): its folder, study and content hash."""
+    """A clean sweep of MANY (:data:`MANY_RUNS` runs): its folder, study and content hash."""
     return _clean(cluster[1], tmp_path_factory.mktemp("clean_many"), MANY)
 
 
@@ -218,18 +221,18 @@ def error_lines(stderr: str) -> list[str]:
 
 
 def test_two_concurrent_resumes_give_each_row_once(tmp_path, cluster, clean_many):
-    """Two `vsc sweep --resume` into one folder at once (300 runs, two tries).
+    """Two `vsc sweep --resume` into one folder at once (:data:`MANY_RUNS` runs, two tries).
 
     The second is refused with one line naming the first (exit 2); the first ends with
-    300 rows, no duplicate, and the content hash of a clean sweep. The output to resume
-    is a clean one without its last 60 rows.
+    every row, no duplicate, and the content hash of a clean sweep. The output to resume
+    is a clean one without its last 20 rows (two batches of 10 at least).
     """
     local, _ = cluster
     src, _, reference = clean_many
     path = write(tmp_path, MANY)
     for attempt in range(2):
-        out = partial_output(src, tmp_path / f"out{attempt}", drop=60)
-        assert len(raw_ids(out)) <= 240
+        out = partial_output(src, tmp_path / f"out{attempt}", drop=20)
+        assert len(raw_ids(out)) <= MANY_RUNS - 20
         args = ["sweep", str(path), "--out", str(out), "--scheduler",
                 local.scheduler_address, "--resume", "--batch", "10", "--no-progress"]
         start = tmp_path / f"start{attempt}"
@@ -254,7 +257,7 @@ def test_two_concurrent_resumes_give_each_row_once(tmp_path, cluster, clean_many
         _, stderr = first.communicate(timeout=300)
         assert first.returncode == 0, stderr
         ids = raw_ids(out)
-        assert len(ids) == 300 and len(set(ids)) == 300
+        assert len(ids) == MANY_RUNS and len(set(ids)) == MANY_RUNS
         assert content_hash(out) == reference
         assert not (out / LOCK_FILE).exists()  # released at the end
 
@@ -398,11 +401,11 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
 
     After a restart of the cluster, --resume ends with every run ok and the content
     hash of a clean sweep. The sweep killed is the resume of a clean output without its
-    last 100 rows.
+    last 40 rows (8 parts of 5: it is killed after 2).
     """
     src, _, reference = clean_many
     path = write(tmp_path, MANY)
-    out = partial_output(src, tmp_path / "out", drop=100)
+    out = partial_output(src, tmp_path / "out", drop=40)
     before = len(list((out / RUNS_DIR).glob("part-*.parquet")))
     start = tmp_path / "start-sweep"
     sweep = vsc_at_start(start, "sweep", str(path), "--out", str(out), "--batch", "5",
@@ -420,7 +423,7 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
     assert len(error_lines(stderr)) == 1 and "Traceback" not in stderr, stderr
     assert f"cluster {address}: the scheduler is gone" in stderr and "--resume" in stderr
     kept = read_runs(out).to_pylist()
-    assert 200 < len(kept) < 300 and all(r["status"] == "ok" for r in kept)
+    assert MANY_RUNS - 40 < len(kept) < MANY_RUNS and all(r["status"] == "ok" for r in kept)
     start = tmp_path / "start-resume"
     resume = vsc_at_start(start, "sweep", str(path), "--out", str(out), "--resume",
                           "--no-progress", "--worker-timeout", "300")
@@ -429,8 +432,8 @@ def test_kill_9_of_the_scheduler_stops_the_sweep_and_resume_completes(tmp_path, 
         _, stderr = resume.communicate(timeout=300)
     assert resume.returncode == 0, stderr
     rows = read_runs(out).to_pylist()
-    assert len(rows) == 300 and all(r["status"] == "ok" for r in rows)
-    assert len(raw_ids(out)) == 300
+    assert len(rows) == MANY_RUNS and all(r["status"] == "ok" for r in rows)
+    assert len(raw_ids(out)) == MANY_RUNS
     assert content_hash(out) == reference
 
 
