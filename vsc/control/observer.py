@@ -52,7 +52,7 @@ noise is bounded (quantisation, Δ/2). Proved on the linearized model at each in
 |z| < e^{−α_o T} for the observer, and (separation) the closed loop's eigenvalues are the
 controller's and the observer's. Measured on the true nonlinear plant: the eigenvalues
 of the one-sample map with the observer and the delay line in the state
-(:func:`vsc.control.analysis.closed_loop_poles` with ``delay``), and the runs of tests/.
+(:func:`vsc.simulation.analysis.closed_loop_poles` with ``delay``), and the runs of tests/.
 """
 
 from __future__ import annotations
