@@ -19,6 +19,15 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
   same encoders, no payload and no model error: the estimated mass's range (relative to
   the last link's mass);
 - ``noise``: the hold with a stiffness sensor noise of 0.5 N m/rad: the estimates' range;
+- ``fig2_links_0.9``, ``fig2_links_1.1``: fig2_digital (12 s) on links whose masses and
+  inertias are ×0.9 / ×1.1 (``[plant] link_mass``), ``adapt = ["link_inertia"]``; bound
+  max |q − q_d| ≤ 1e-5 rad over t ≥ 6 s;
+- ``fig2_motor``: fig2_digital (12 s), motor inertia ×1.1, ``adapt = ["motor_inertia"]``:
+  B within 1 %, the tail error against the nominal model's;
+- ``panda_links``: panda_digital (3 s), link factors ×1.1 ×0.9 ×1.05 ×0.95 ×1.1 ×0.9 ×1.2,
+  ``adapt = ["link_inertia"]``;
+- ``hold_all``: the ``hold_nominal`` run with ``adapt = ["link_inertia",
+  "motor_inertia"]``: each estimate's change over the 60 s (bound ≤ 1 %);
 - ``cost``: the Python cost of one control step on the Panda (panda_digital's states, 1 kg
   at the flange), with and without the estimator: the estimator's update, the model
   rebuild and the whole law (its on-demand grid designs included).
@@ -49,6 +58,22 @@ ROWS = {
     "hold_nominal": dict(scenario="fig2_digital", duration=60.0, payload=0.0,
                          position=None, tail=0.0, hold=True, constant=True,
                          sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
+    # issue 17's link_inertia / motor_inertia rows (adapt names the estimated groups)
+    "fig2_links_0.9": dict(scenario="fig2_digital", duration=12.0, payload=0.0, position=None,
+                           plant={"link_mass": 0.9}, adapt=["link_inertia"], tail=6.0,
+                           q_tol=1e-5),
+    "fig2_links_1.1": dict(scenario="fig2_digital", duration=12.0, payload=0.0, position=None,
+                           plant={"link_mass": 1.1}, adapt=["link_inertia"], tail=6.0,
+                           q_tol=1e-5),
+    "fig2_motor": dict(scenario="fig2_digital", duration=12.0, payload=0.0, position=None,
+                       plant={"motor_inertia": 1.1}, adapt=["motor_inertia"], tail=6.0),
+    "panda_links": dict(scenario="panda_digital", duration=3.0, payload=0.0, position=None,
+                        plant={"link_mass": [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2]},
+                        adapt=["link_inertia"], tail=2.0),
+    "hold_all": dict(scenario="fig2_digital", duration=60.0, payload=0.0, position=None,
+                     tail=0.0, hold=True, constant=True, adapt=["link_inertia",
+                                                              "motor_inertia"],
+                     sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
     "noise": dict(scenario="fig2_digital", duration=22.0, payload=0.5,
                   position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
                   sensing={"encoder_counts": 2 ** 16, "velocity": "difference",
@@ -80,10 +105,10 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
             q_ref = reference_from_dict({"type": "constant", "value": [0.3, 0.3]})
     T = opts.get("control_period", 1e-3)
     law = CoupledSampledDataController(nominal, q_ref, k_ref, T,
-                                       adapt=["payload"] if adapt else ())
+                                       adapt=spec.get("adapt", ["payload"]) if adapt else ())
     plant = (perturbed_plant(nominal, payload=spec["payload"],
-                             payload_position=spec["position"])
-             if spec["payload"] > 0 else perturbed_plant(nominal))
+                             payload_position=spec["position"], **spec.get("plant", {}))
+             if spec["payload"] > 0 else perturbed_plant(nominal, **spec.get("plant", {})))
     x0 = initial_state(nominal, q_ref, k_ref, 0.0)
     start = time.perf_counter()
     res = simulate(plant, law, duration=duration or spec["duration"], x0=x0, mode="sampled",
@@ -123,16 +148,20 @@ def main() -> None:
         from vsc.viewer.plots import plot_fig2
 
         plot_fig2(res["results"], args.plot, title=f"{args.row}: adaptive (adapt = "
-                  "[\"payload\"])", overwrite=True)
+                  f"{spec.get('adapt', ['payload'])})", overwrite=True)
     print(f"{args.row} adaptive: max |q - q_d| over t >= {spec['tail']} s = "
           f"{res['tail_err']:.2e} rad (peak {res['err'].max():.2e}; {res['backend']}, "
           f"{res['wall']:.1f} s, {1e3 * res['wall'] / res['samples']:.2f} ms per sample)")
     t = res["t"]
-    for when in (0.5, 1.0, 2.0, 3.0, 6.0, t[-1]):
+    for when in (() if "adapt" in spec else (0.5, 1.0, 2.0, 3.0, 6.0, t[-1])):
         i = min(int(np.searchsorted(t, when - 1e-9)), t.size - 1)
         print(f"  t = {t[i]:6.2f} s: m = {est[i, 0]:.6f} kg, c = {np.round(est[i, 1:], 6)} m,"
               f" |q - q_d| = {res['err'][i]:.2e} rad")
     truth = spec["payload"]
+    if "adapt" in spec:
+        groups_report(spec, res, base if not spec.get("hold") and not args.no_baseline
+                      else None)
+        return
     if spec.get("hold"):
         hold = t >= spec["tail"]
         m = est[hold, 0]
@@ -147,6 +176,28 @@ def main() -> None:
         print(f"  mass error {rel:.2e} (bound {spec['mass_tol']}), tail error "
               f"{res['tail_err']:.2e} rad (bound {spec['q_tol']:g}): "
               f"{'PASS' if ok else 'FAIL'}")
+
+
+def groups_report(spec: dict, res: dict, base: dict | None) -> None:
+    """The link_inertia / motor_inertia rows: each estimate against the plant's value."""
+    results = res["results"]
+    info = results.meta["estimates"]
+    est, t = res["estimates"], res["t"]
+    true = info.get("true") or info["nominal"]
+    for i, name in enumerate(info["names"]):
+        ref = true[i] if true[i] is not None else info["nominal"][i]
+        rel = abs(est[-1, i] - ref) / abs(ref) if ref else abs(est[-1, i])
+        line = (f"  {name}: {est[-1, i]:.7g} {info['units'][i]} (plant {ref:.7g}, "
+                f"rel. error {rel:.1e})")
+        if spec.get("hold"):
+            held = est[t >= spec["tail"], i]
+            line += f"; change over the hold {np.ptp(held) / abs(held[0]):.1e} of it"
+        print(line)
+    if base is not None:
+        print(f"  tail error {res['tail_err']:.2e} rad (nominal model {base['tail_err']:.2e})"
+              + (f", bound {spec['q_tol']:g}: "
+                 f"{'PASS' if res['tail_err'] <= spec['q_tol'] else 'FAIL'}"
+                 if "q_tol" in spec else ""))
 
 
 def cost(duration: float = 1.0) -> None:

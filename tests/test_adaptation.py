@@ -289,3 +289,172 @@ def test_adaptation_is_refused_with_the_observer_or_a_delay():
     for sensing in ({"velocity": "none"}, {"delay": 1}):
         with pytest.raises(ParameterError, match="observer and the delay predictor"):
             simulate(plant, controller, x0=x0, sensing=sensing, **opts)
+
+
+# ----------------------------------------------------------------------------- link, motor
+def _random_states(rng, n, count):
+    return [(rng.uniform(-1.5, 1.5, n), rng.normal(0.0, 1.0, n), rng.normal(0.0, 2.0, n))
+            for _ in range(count)]
+
+
+def test_estimated_parameters_regressor_is_the_estimated_models_rnea(panda):
+    """Y(q, q̇, q̈) π(θ̂) = rnea of the estimated model to 1e-12, random Panda estimates."""
+    from vsc.control.adaptation import ModelEstimator, estimated_plant
+    from vsc.dynamics.regressor import torque_regressor
+
+    rng = np.random.default_rng(5)
+    est = ModelEstimator(panda, 1e-3, ("payload", "link_inertia"))
+    data = panda.model.createData()
+    for q, v, a in _random_states(rng, panda.n, 6):
+        values = est.project(np.concatenate([[rng.uniform(0.1, 2.0)],
+                                             rng.normal(0.0, 0.1, 3),
+                                             rng.uniform(0.5, 1.5, panda.n)]))
+        model = estimated_plant(panda, link_factors=values[4:], payload=values[:4]).model
+        tau = pin.rnea(model, model.createData(), q, v, a)
+        got = torque_regressor(panda.model, data, q, v, a) @ est.inertial_parameters(values)
+        assert np.allclose(got, tau, rtol=0.0, atol=1e-12 * max(1.0, np.abs(tau).max()))
+
+
+def test_estimated_model_is_perturbed_plants(two_link):
+    """The model built from link factors and motor constants is perturbed_plant's."""
+    from vsc.control.adaptation import estimated_plant
+
+    factors = np.array([1.1, 0.9])
+    B = two_link.params.motor_inertia * 1.1
+    D = two_link.params.motor_damping * 0.8
+    model = estimated_plant(two_link, link_factors=factors, motor=np.concatenate([B, D]))
+    truth = perturbed_plant(two_link, link_mass=factors, motor_inertia=1.1, motor_damping=0.8)
+    rng = np.random.default_rng(6)
+    for q, v, a in _random_states(rng, 2, 4):
+        x = np.concatenate([q, v, q + 0.01, v, [0.5, 0.5], [0.0, 0.0]])
+        u = np.concatenate([a, [0.0, 0.0]])
+        assert np.allclose(model.derivative(0.0, x, u), truth.derivative(0.0, x, u),
+                           rtol=1e-12, atol=1e-12)
+
+
+def test_is_physically_consistent_rejects_unphysical_inertias():
+    """The check accepts real bodies and rejects m ≤ 0, I_c not ≻ 0, a broken triangle."""
+    from vsc.control.adaptation import is_physically_consistent
+
+    assert is_physically_consistent(pin.Inertia.FromBox(2.0, 0.1, 0.2, 0.3))
+    unphysical = [[-1.0, 0, 0, 0, 1, 0, 1, 0, 0, 1], [1.0, 0, 0, 0, -1, 0, -1, 0, 0, -1]]
+    for params in unphysical:  # (Pinocchio's constructor refuses the second one)
+        assert not is_physically_consistent(
+            pin.Inertia.FromDynamicParameters(np.array(params, dtype=float)))
+    assert not is_physically_consistent(
+        pin.Inertia(1.0, np.zeros(3), np.diag([1.0, 1.0, 3.0])))  # 3 > 1 + 1
+
+
+@pytest.mark.parametrize("arm", ["two_link", "panda"])
+def test_projection_keeps_random_estimates_physically_consistent(arm, request):
+    """Random estimate vectors (far outside the set) project to a physical arm, idempotently."""
+    from vsc.control.adaptation import ModelEstimator, estimated_plant, is_physically_consistent
+
+    plant = request.getfixturevalue(arm)
+    n = plant.n
+    est = ModelEstimator(plant, 1e-3, ("payload", "link_inertia", "motor_inertia"))
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        values = est.project(rng.normal(0.0, 3.0, est.values.size) * np.concatenate(
+            [[1.0, 1.0, 1.0, 1.0], np.ones(n), est.motor_inertia_nominal,
+             est.motor_damping_nominal + 1e-3]))
+        assert np.allclose(est.project(values), values, rtol=1e-12, atol=1e-15)
+        model = estimated_plant(plant, link_factors=values[4:4 + n], payload=values[:4],
+                                motor=values[4 + n:]).model
+        for j in range(1, model.njoints):
+            assert is_physically_consistent(model.inertias[j])
+        motor = values[4 + n:]
+        assert np.all(motor[:n] > 0.0) and np.all(motor[n:] >= 0.0)
+
+
+def _run_state(scenario, duration, **plant):
+    """A compiled run of the nominal digital controller on a perturbed plant."""
+    _, ctrl, _, opts = load_scenario(scenario).build()
+    nominal = ctrl.plant
+    law = CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, 1e-3)
+    x0 = initial_state(nominal, ctrl.q_ref, ctrl.k_ref, 0.0)
+    res = simulate(perturbed_plant(nominal, **plant), law, duration=duration, x0=x0,
+                   mode="sampled", control_period=1e-3, dt=2.5e-4, sample_period=1e-3)
+    return nominal, res
+
+
+def _feed_all(est, res, q=None, dq=None, theta=None, dtheta=None):
+    q = res.q if q is None else q
+    dq = res.dq if dq is None else dq
+    theta = res.theta if theta is None else theta
+    dtheta = res.dtheta if dtheta is None else dtheta
+    out = np.empty((res.t.size, est.values.size))
+    for i in range(res.t.size):
+        est.update(q[i], dq[i], theta[i], res.s[i], dtheta=dtheta[i], ds=res.ds[i],
+                   tau=None if i == 0 else res.tau[i - 1])
+        out[i] = est.logged
+    return out
+
+
+def test_link_and_motor_estimates_converge_on_a_logged_run():
+    """Fed a ×1.1/×0.9-link, ×1.1-B, ×0.9-D_m run, the factors and B, D_m converge."""
+    from vsc.control.adaptation import ModelEstimator
+
+    nominal, res = _run_state("fig2_digital", 1.0, link_mass=[1.1, 0.9], motor_inertia=1.1,
+                              motor_damping=0.9)
+    est = ModelEstimator(nominal, 1e-3, ("link_inertia", "motor_inertia"))
+    logged = _feed_all(est, res)
+    assert np.allclose(logged[-1, :2], [1.1, 0.9], rtol=1e-3)
+    B, D = logged[-1, 2:4], logged[-1, 4:]
+    assert np.allclose(B, 1.1 * nominal.params.motor_inertia, rtol=0.03)
+    assert np.allclose(D, 0.9 * nominal.params.motor_damping, rtol=0.01)
+    assert est.confident_group("link_inertia")
+
+
+def test_link_and_motor_estimates_do_not_drift_while_holding_with_encoders():
+    """Constant reference, no model error, 2^16 encoders: the estimates change ≤ 1 %."""
+    from vsc.control.adaptation import ModelEstimator
+
+    _, ctrl, _, _ = load_scenario("fig2_digital").build()
+    nominal = ctrl.plant
+    q_ref = reference_from_dict({"type": "constant", "value": [0.3, 0.3]})
+    k_ref = reference_from_dict({"type": "constant", "value": [60.0, 60.0]})
+    law = CoupledSampledDataController(nominal, q_ref, k_ref, 1e-3)
+    res = simulate(perturbed_plant(nominal), law, duration=2.0,
+                   x0=initial_state(nominal, q_ref, k_ref, 0.0), mode="sampled",
+                   control_period=1e-3, dt=2.5e-4, sample_period=1e-3,
+                   sensing={"encoder_counts": 2 ** 16, "velocity": "difference"})
+    q, dq, theta = _encoders(res)
+    dtheta = np.vstack([res.dtheta[:1], np.diff(theta, axis=0) / 1e-3])
+    est = ModelEstimator(nominal, 1e-3, ("link_inertia", "motor_inertia"))
+    est.set_sensing(dataclasses.make_dataclass("S", [("encoder_counts", int)])(2 ** 16))
+    logged = _feed_all(est, res, q, dq, theta, dtheta)
+    change = np.ptp(logged, axis=0) / np.abs(logged[0])
+    assert np.all(change <= 0.01), change
+
+
+def _adaptive_run(scenario, duration, adapt, **plant):
+    base = load_scenario(scenario).with_simulation(duration=duration).with_plant(**plant)
+    sc = dataclasses.replace(base, controller_options={**base.controller_options,
+                                                       "adapt": adapt})
+    plant_, controller, x0, opts = sc.build()
+    return simulate(plant_, controller, x0=x0, **opts), base
+
+
+def test_adaptive_controller_learns_the_link_masses_and_tracks_better():
+    """Closed loop, links ×1.1: the factors converge, the late error drops ≥ 10x; logged."""
+    res, base = _adaptive_run("fig2_digital", 0.8, ["link_inertia"], link_mass=1.1)
+    plant, controller, x0, opts = base.build()
+    nominal = simulate(plant, controller, x0=x0, **opts)
+    assert np.allclose(res.estimates[-1], [1.1, 1.1], rtol=2e-3)
+    info = res.meta["estimates"]
+    assert len(info["names"]) == 2 and all(n.startswith("link_mass[") for n in info["names"])
+    assert info["units"] == ["x nominal"] * 2 and info["true"] == [1.1, 1.1]
+    late = res.t >= 0.6
+    err = [np.abs(r.q - r.q_des)[late].max() for r in (res, nominal)]
+    assert err[0] < 0.1 * err[1]
+
+
+def test_motor_pd_learns_the_motor_inertia():
+    """motor_pd with adapt = ["motor_inertia"] on a ×1.1-B plant: B within 3 %."""
+    res, _ = _adaptive_run("fig2_baseline", 0.5, ["motor_inertia"], motor_inertia=1.1)
+    info = res.meta["estimates"]
+    n = 2
+    B_true = np.asarray(info["true"][:n])
+    assert np.allclose(res.estimates[-1, :n], B_true, rtol=0.03)
+    assert info["units"][:n] == ["kg m^2"] * n

@@ -86,10 +86,12 @@ class MotorPDController(Controller):
         motor_damping_ratio: ζ_m for the default gains.
         stiffness_bandwidth: ω_s [rad/s] of the stiffness-side PD.
         stiffness_damping_ratio: ζ_s of the stiffness-side PD.
-        adapt: What to estimate online (default none; ``["payload"]``: a point payload
-            on the last link, :class:`vsc.control.adaptation.PayloadEstimator`, whose
-            estimate the feedforward's model carries). Sampled mode only (the estimator
-            runs at the control samples); a run with it takes the Python loop.
+        adapt: What to estimate online (default none; any of ``"payload"``,
+            ``"link_inertia"``, ``"motor_inertia"``,
+            :class:`vsc.control.adaptation.ModelEstimator`): the feedforward's model
+            carries the estimate, and the default gains follow an estimated B. Sampled
+            mode only (the estimator runs at the control samples); a run with it takes
+            the Python loop.
         adapt_every: Samples between two updates of the model (default 10).
         adapt_filter_bandwidth: λ [1/s] of the estimator's filter (default 5).
         adapt_forgetting_time: Its forgetting time constant [s] (default inf: none).
@@ -115,6 +117,8 @@ class MotorPDController(Controller):
         #: The run's online estimator (made by :meth:`prepare_run`; None without ``adapt``).
         self.adaptation = None
         self.nominal_plant = plant
+        self._held_tau: np.ndarray | None = None
+        self._default_gains = (kp is None, kd is None)  # redesigned on an estimated B
         self._constant = not getattr(plant.stiffness, "has_stiffness_input", True)
         inputs = plant.stiffness.stiffness_inputs(plant.n)
         # one flag for the arm, or one per joint on a mixed arm (0 on its constant joints)
@@ -156,6 +160,9 @@ class MotorPDController(Controller):
         """
         self.plant = self.nominal_plant
         self.adaptation = None
+        self._held_tau = None
+        law = self.compiled_law()
+        self._gains = (law.kp, law.kv, law.ks)
         if not self.adapt:
             return
         if mode != "sampled":
@@ -179,8 +186,9 @@ class MotorPDController(Controller):
         n = self.n
         x = self.checked_state(t, x)
         if self.adaptation is not None and self.adaptation.update(
-                x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n]):
-            self.plant = self.adaptation.plant()
+                x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n], dtheta=x[3 * n:4 * n],
+                tau=self._held_tau, ds=x[5 * n:]):
+            self._use_model(self.adaptation.plant())
         qd, kd = self.reference_derivatives(t)
         ff = compute_feedforward(self.plant, qd, kd, time=t)
         gamma = np.zeros(n)
@@ -191,7 +199,21 @@ class MotorPDController(Controller):
         nb_motor_pd(np.array([ff.theta, ff.dtheta, ff.s, ff.ds, ff.tau, ff.u_k]), x,
                     self._gains[0], self._gains[1], self._gains[2], gamma,
                     self._inputs, u)
+        if self.adaptation is not None:
+            self._held_tau = u[:n].copy()
         return u
+
+    def _use_model(self, plant: Any) -> None:
+        """Take ``plant`` as the model: the feedforward's, and the default gains' B."""
+        self.plant = plant
+        if self._default_gains != (False, False):
+            law = self.compiled_law()
+            cB = plant.stiffness.inertia_factors(self.n) * np.asarray(
+                plant.params.motor_inertia, float)
+            wm, zm = self._settings["motor_bandwidth"], self._settings["motor_damping_ratio"]
+            kp = cB * wm ** 2 if self._default_gains[0] else self.kp
+            kd = 2 * zm * cB * wm if self._default_gains[1] else self.kd
+            self._gains = (law_array(kp, (self.n,)), law_array(kd, (self.n,)), law.ks)
 
     def compiled_law(self) -> MotorPDLaw:
         """The gains of this law for the compiled loop."""

@@ -129,10 +129,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
             the model must be integrated as accurately as the plant, or its error acts
             as a model error on the loop).
         adapt: What to estimate online (:data:`vsc.control.adaptation.ADAPT_PARAMETERS`;
-            default none): ``["payload"]`` estimates a point payload's mass and centre of
-            mass on the last link (:class:`vsc.control.adaptation.PayloadEstimator`) and
+            default none): any of ``"payload"`` (a point payload's mass and centre of
+            mass on the last link), ``"link_inertia"`` (each link's mass factor) and
+            ``"motor_inertia"`` (B and D_m), :class:`vsc.control.adaptation.ModelEstimator`;
             the model of the feedforward and of the grid designs reached after an update
-            carries it. A run with it takes the Python loop.
+            carries the estimate. A run with it takes the Python loop.
         adapt_every: Samples between two updates of the controller's model (default 10).
         adapt_filter_bandwidth: λ [1/s] of the estimator's filtered momentum form
             (default 5).
@@ -208,6 +209,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
                                          adapt_filter_bandwidth, adapt_forgetting_time,
                                          adapt_mass_max)
         self.nominal_plant = plant
+        self._held_tau: np.ndarray | None = None
 
     @property
     def tolerated_decay(self) -> float:
@@ -298,6 +300,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.integral[:] = 0.0
         if self.estimator is not None:
             self.estimator.reset()
+        self._held_tau = None  # the last input's torque (the estimator's motor side)
         if self.adaptation is not None:  # the run starts from the nominal model
             self.adaptation.reset()
             self._use_model(self.nominal_plant)
@@ -581,7 +584,10 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if estimator is None:
             x = self.checked_state(t, x)
             self._adapt(x)
-            return self._evaluate(t, x)
+            u = self._evaluate(t, x)
+            if self.adaptation is not None:  # the torque the motors get over [t, t + T)
+                self._held_tau = np.clip(u[:self.n], -self.torque_max, self.torque_max)
+            return u
         x = np.array(x, dtype=float)
         if estimator.observe:
             y = x[:5 * self.n].copy()
@@ -598,7 +604,9 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if self.adaptation is None:
             return
         n = self.n
-        if self.adaptation.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n]):
+        if self.adaptation.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n],
+                                  dtheta=x[3 * n:4 * n], tau=self._held_tau,
+                                  ds=x[5 * n:]):
             self._use_model(self.adaptation.plant())
 
     def _use_model(self, plant: Any) -> None:

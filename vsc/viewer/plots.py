@@ -68,7 +68,8 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
     (d) σ − σ_des [N m/rad], all against time [s]. Desired values are dashed; NaN (no
     reference) is left blank. A run whose controller estimated parameters online
     (``results.estimates``, ``[controller] adapt``) has a third row: (e) the estimated
-    masses [kg] and (f) the other estimates (the centre of mass [m]), each with the
+    masses [kg] and factors (link factors, motor inertia and damping over their nominal
+    values) and (f) the other estimates (the centre of mass [m]), each with the
     plant's true value dashed when the run had a ``[plant]`` table
     (``meta["estimates"]["true"]``).
 
@@ -125,23 +126,35 @@ def fig2_figure(results: Any, *, joints: Sequence[int] | None = None,
 
 def _estimate_panels(axes: Any, t: np.ndarray, estimates: np.ndarray,
                      info: dict[str, Any]) -> None:
-    """(e) the estimates in [kg], (f) the others, each with its true value dashed."""
+    """(e) masses [kg] and factors (× nominal), (f) the others; true values dashed.
+
+    An estimate with a nonzero nominal value that is not a mass (a link factor, a motor
+    inertia or damping) is drawn divided by its nominal value (``info["nominal"]``).
+    """
     count = estimates.shape[1]
     names = list(info.get("names") or [f"estimate {i}" for i in range(count)])
     units = list(info.get("units") or [""] * count)
+    nominal = list(info.get("nominal") or [None] * count)
     true = info.get("true")
     ax_m, ax_o = axes
-    others = []
+    others, ratios, masses = [], False, False
     for i in range(count):
-        ax = ax_m if units[i] == "kg" else ax_o
+        scale = nominal[i] if units[i] != "kg" and nominal[i] else None
+        ax = ax_m if units[i] == "kg" or scale else ax_o
         if ax is ax_o:
             others.append(units[i])
+        ratios |= scale is not None
+        masses |= units[i] == "kg"
+        scale = scale or 1.0
         color = f"C{i % 10}"
-        ax.plot(t, estimates[:, i], color=color, label=names[i])
+        label = names[i] if scale == 1.0 or units[i] == "x nominal" else f"{names[i]} / nominal"
+        ax.plot(t, estimates[:, i] / scale, color=color, label=label)
         if true is not None and i < len(true) and true[i] is not None:
-            ax.axhline(float(true[i]), color=color, linestyle="--", linewidth=1.0)
-    ax_m.set_title("(e) Estimated mass (dashed: the plant's)")
-    ax_m.set_ylabel("[kg]")
+            ax.axhline(float(true[i]) / scale, color=color, linestyle="--", linewidth=1.0)
+    what = " and ".join(w for w, on in (("mass", masses), ("factors", ratios)) if on)
+    ax_m.set_title(f"(e) Estimated {what or 'mass'} (dashed: the plant's)")
+    ax_m.set_ylabel(", ".join(u for u, on in (("[kg]", masses), ("[× nominal]", ratios))
+                              if on) or "[kg]")
     ax_o.set_title("(f) Other estimates (dashed: the plant's)")
     ax_o.set_ylabel(f"[{', '.join(sorted(set(others)))}]" if others else "")
     for ax in axes:
