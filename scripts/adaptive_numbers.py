@@ -26,6 +26,9 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
   B within 1 %, the tail error against the nominal model's;
 - ``panda_links``: panda_digital (3 s), link factors ×1.1 ×0.9 ×1.05 ×0.95 ×1.1 ×0.9 ×1.2,
   ``adapt = ["link_inertia"]``;
+- ``fig2_payload_links``: fig2_digital (12 s), 0.5 kg at (0.3, 0, 0) on ×1.1 links,
+  ``adapt = ["payload", "link_inertia"]``; ``fig2_nopayload_links``: the same without
+  the payload (the estimator looks for one that is not there);
 - ``hold_all``: the ``hold_nominal`` run with ``adapt = ["link_inertia",
   "motor_inertia"]``: each estimate's change over the 60 s (bound ≤ 1 %);
 - ``cost``: the Python cost of one control step on the Panda (panda_digital's states, 1 kg
@@ -70,6 +73,12 @@ ROWS = {
     "panda_links": dict(scenario="panda_digital", duration=3.0, payload=0.0, position=None,
                         plant={"link_mass": [1.1, 0.9, 1.05, 0.95, 1.1, 0.9, 1.2]},
                         adapt=["link_inertia"], tail=2.0),
+    "fig2_payload_links": dict(scenario="fig2_digital", duration=12.0, payload=0.5,
+                               position=[0.3, 0.0, 0.0], plant={"link_mass": 1.1},
+                               adapt=["payload", "link_inertia"], tail=6.0, q_tol=1e-5),
+    "fig2_nopayload_links": dict(scenario="fig2_digital", duration=12.0, payload=0.0,
+                                 position=None, plant={"link_mass": 1.1},
+                                 adapt=["payload", "link_inertia"], tail=6.0, q_tol=1e-5),
     "hold_all": dict(scenario="fig2_digital", duration=60.0, payload=0.0, position=None,
                      tail=0.0, hold=True, constant=True, adapt=["link_inertia",
                                                               "motor_inertia"],
