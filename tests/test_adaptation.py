@@ -448,6 +448,11 @@ def test_adaptive_controller_learns_the_link_masses_and_tracks_better():
     late = res.t >= 0.6
     err = [np.abs(r.q - r.q_des)[late].max() for r in (res, nominal)]
     assert err[0] < 0.1 * err[1]
+    from vsc.viewer.plots import fig2_figure
+
+    panel = fig2_figure(res).axes[4]  # (e): the factors, the plant's dashed at 1.1
+    dashed = [line for line in panel.get_lines() if line.get_linestyle() == "--"]
+    assert len(dashed) == 2 and all(np.allclose(d.get_ydata(), 1.1) for d in dashed)
 
 
 def test_motor_pd_learns_the_motor_inertia():
