@@ -129,10 +129,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
             the model must be integrated as accurately as the plant, or its error acts
             as a model error on the loop).
         adapt: What to estimate online (:data:`vsc.control.adaptation.ADAPT_PARAMETERS`;
-            default none): ``["payload"]`` estimates a point payload's mass and centre of
-            mass on the last link (:class:`vsc.control.adaptation.PayloadEstimator`) and
+            default none): any of ``"payload"`` (a point payload's mass and centre of
+            mass on the last link), ``"link_inertia"`` (each link's mass factor) and
+            ``"motor_inertia"`` (B and D_m), :class:`vsc.control.adaptation.ModelEstimator`;
             the model of the feedforward and of the grid designs reached after an update
-            carries it. A run with it takes the Python loop.
+            carries the estimate. A run with it takes the Python loop.
         adapt_every: Samples between two updates of the controller's model (default 10).
         adapt_filter_bandwidth: λ [1/s] of the estimator's filtered momentum form
             (default 5).
@@ -223,6 +224,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
             raise ParameterError("adapt_start", adapt_start, "a finite number >= 0 [s], or "
                                  "None (5/observer_decay_rate with the observer, else 0)")
         self.adapt_start = None if adapt_start is None else float(adapt_start)
+        self._held_tau: np.ndarray | None = None
 
     @property
     def tolerated_decay(self) -> float:
@@ -304,6 +306,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
         self.integral[:] = 0.0
         if self.estimator is not None:
             self.estimator.reset()
+        self._held_tau = None  # the last input's torque (the estimator's motor side)
         if self.adaptation is not None:  # the run starts from the nominal model
             self.adaptation.reset()
             self._use_model(self.nominal_plant)
@@ -592,7 +595,10 @@ class CoupledSampledDataController(IntegratorState, Controller):
         if estimator is None:
             x = self.checked_state(t, x)
             self._adapt(x)
-            return self._evaluate(t, x)
+            u = self._evaluate(t, x)
+            if self.adaptation is not None:  # the torque the motors get over [t, t + T)
+                self._held_tau = np.clip(u[:self.n], -self.torque_max, self.torque_max)
+            return u
         x = np.array(x, dtype=float)
         if estimator.observe:
             y = x[:5 * self.n].copy()
@@ -604,14 +610,24 @@ class CoupledSampledDataController(IntegratorState, Controller):
             self._adapt_estimated(float(t), x)
         t_law = float(t) + (estimator.delay * self.control_period if estimator.started
                             else 0.0)
-        return self._evaluate(t_law, np.ascontiguousarray(x, dtype=float), t_sample=float(t))
+        # the torque the motors get over [t, t + T) (the estimator's motor side): with a
+        # delay the oldest input already sent (clipped when it was sent), else this one
+        acting = (estimator.sent[0, :self.n].copy()
+                  if estimator.delay and estimator.started else None)
+        u = self._evaluate(t_law, np.ascontiguousarray(x, dtype=float), t_sample=float(t))
+        if self.adaptation is not None:
+            self._held_tau = (acting if estimator.delay else
+                              np.clip(u[:self.n], -self.torque_max, self.torque_max))
+        return u
 
     def _adapt(self, x: np.ndarray) -> None:
         """The estimator's sample at the state x (measured or estimated); the model update."""
         if self.adaptation is None:
             return
         n = self.n
-        if self.adaptation.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n]):
+        if self.adaptation.update(x[:n], x[n:2 * n], x[2 * n:3 * n], x[4 * n:5 * n],
+                                  dtheta=x[3 * n:4 * n], tau=self._held_tau,
+                                  ds=x[5 * n:]):
             self._use_model(self.adaptation.plant())
 
     def _adapt_estimated(self, t: float, measured: np.ndarray) -> None:
