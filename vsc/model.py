@@ -130,8 +130,8 @@ def model_arrays(plant: Any) -> ModelArrays:
     c = np.asarray(plant.stiffness.inertia_factors(n), dtype=float)  # per joint (mixed arm)
     cB = _fresh_row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
     cDm = _fresh_row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
-    Dl = _fresh_row(plant.params.link_damping, n)
-    cm = compiled_model(plant.arm.model)
+    Dl = _fresh_row(getattr(plant, "link_friction", plant.params.link_damping), n)
+    cm = compiled_model(getattr(plant, "model", None) or plant.arm.model)
     cm = type(cm)(*(np.array(a, order="C", copy=True) for a in cm))
     # one numba type for every built-in model: one compiled loop serves them all
     return ModelArrays(cm, stiffness_table(plant.stiffness.compiled_params(n)), cB, cDm, Dl)
@@ -491,6 +491,16 @@ class VariableStiffnessArm:
         self.arm = arm
         #: The factors this plant was made with by :func:`perturbed_plant` (None: nominal).
         self.perturbation: dict[str, Any] | None = None
+        #: Which joints are rigid (:class:`vsc.stiffness.RigidJoint`), ``(n,)`` bool.
+        self.rigid = np.array(stiffness.rigid_joints(n), dtype=bool)
+        self.rigid.flags.writeable = False
+        if self.rigid.any():
+            # a rigid joint's rotor is armature on its row: the plant's own model copy
+            model = model.copy()
+            armature = np.array(model.armature, dtype=float)
+            armature[self.rigid] += (stiffness.inertia_factors(n)
+                                     * np.asarray(params.motor_inertia))[self.rigid]
+            model.armature = armature
         self.model = model
         self.data = model.createData()
         self.stiffness = stiffness
@@ -503,7 +513,12 @@ class VariableStiffnessArm:
         self.c = stiffness.inertia_factors(n)
         self._cB = self.c * params.motor_inertia
         self._cDm = self.c * params.motor_damping
-        self._Dl = np.asarray(params.link_damping)
+        #: The links' viscous friction D_l [N m s/rad], plus c·D_m on rigid joints (their
+        #: motor turns with the link): the D of M q̈ + N + D q̇ = −φ (τ on rigid rows).
+        self.link_friction = np.array(np.asarray(params.link_damping, dtype=float)
+                                      + np.where(self.rigid, self._cDm, 0.0))
+        self.link_friction.flags.writeable = False
+        self._Dl = self.link_friction
         low, high = stiffness.stiffness_range
         self._low = np.maximum(np.broadcast_to(low, (n,)), params.stiffness_min)
         self._high = np.minimum(np.broadcast_to(high, (n,)), params.stiffness_max)
@@ -552,6 +567,8 @@ class VariableStiffnessArm:
         u = _row(_vector("u", u, 2 * n), 2 * n)
         q, th, s, ds = x[:n], x[2 * n:3 * n], x[4 * n:5 * n], x[5 * n:]
         phi = self.stiffness.elastic_torque(q, th, s)
+        if self.rigid.any():  # τ acts on a rigid joint's link row (−φ there), θ̈ = 0
+            phi = np.where(self.rigid, -u[:n], phi)
         beta, gamma = self.stiffness.dynamics(q, th, s, ds)
         if not self._consts:
             self._consts = (_row(self._cB, n), _row(self._cDm, n), _row(self._Dl, n))
@@ -605,7 +622,10 @@ class VariableStiffnessArm:
             raise ParameterError("stiffness model", self.stiffness.kind,
                                  "a model whose s can be held (γ ≠ 0 or β = 0)")
         u_k = np.where(held, -beta / np.where(held, gamma, 1.0), 0.0)
-        return np.concatenate([self._cDm * st.dtheta - phi, u_k])
+        tau = self._cDm * st.dtheta - phi
+        if self.rigid.any():  # a rigid joint holds its link: gravity plus friction
+            tau = np.where(self.rigid, self.gravity(st.q) + self._Dl * st.dq, tau)
+        return np.concatenate([tau, u_k])
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Generalized gravity torque g(q) in [N m] (Pinocchio)."""
@@ -695,7 +715,19 @@ class VariableStiffnessArm:
             name = "x" if time is None else f"x at t = {time:.6g} s"
             raise NonFiniteError(name, bad)
         st = self.split(arr)
-        deflection = st.q - st.theta
+        rigid = self.rigid
+        if rigid.any():
+            frozen = rigid & ((st.theta != 0.0) | (st.dtheta != 0.0) | (st.s != 0.0)
+                              | (st.ds != 0.0))
+            if frozen.any():
+                i = int(np.flatnonzero(frozen)[0])
+                raise ParameterError(
+                    "x" if time is None else f"x at t = {time:.6g} s",
+                    f"joint {self.joint_names[i]!r}: θ, θ̇, s, ṡ = "
+                    f"{[float(st.theta[i]), float(st.dtheta[i]), float(st.s[i]), float(st.ds[i])]}",
+                    "0 in the θ, θ̇, s, ṡ slots of a rigid joint (it has no motor position "
+                    "apart from q and no stiffness state)")
+        deflection = np.where(rigid, 0.0, st.q - st.theta)
         beyond = np.flatnonzero(np.abs(deflection) > MAX_DEFLECTION)
         if beyond.size:
             i = int(beyond[0])
@@ -703,7 +735,7 @@ class VariableStiffnessArm:
                                        time=time)
         sigma = self.stiffness.joint_stiffness(st.q, st.theta, st.s)
         low, high = self.stiffness_bounds()
-        out = ~(sigma > 0.0) | (sigma < low) | (sigma > high)
+        out = (~(sigma > 0.0) | (sigma < low) | (sigma > high)) & ~rigid
         if np.any(out):
             i = int(np.flatnonzero(out)[0])
             raise StiffnessRangeError(self.joint_names[i], sigma[i], low[i], high[i],
@@ -840,7 +872,7 @@ def perturbed_plant(plant: VariableStiffnessArm, link_mass: Any = 1.0,
     if payload_position is not None:
         position = _offsets("payload_position", payload_position, 1)[0]
 
-    model = plant.model.copy()
+    model = plant.arm.model.copy()  # the arm's own (a rigid joint's armature is the plant's)
     for i in range(n):
         body = model.inertias[i + 1]
         lever = np.array(body.lever, dtype=float) + shift[i]

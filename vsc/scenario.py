@@ -64,8 +64,10 @@ Top level:
   other keys of ``[stiffness]``, if any, are the model of the joints not listed (its
   ``model`` is then required); without them every joint must be listed.
   ``references.k`` still has one entry per joint: those of constant-stiffness joints are
-  not used (their stiffness is their ``k``; their ``k_des`` is logged as NaN). Rigid
-  joints (no motor, no spring) are not supported yet.
+  not used (their stiffness is their ``k``; their ``k_des`` is logged as NaN). A rigid
+  joint, ``model = "rigid"`` (no keys; :class:`~vsc.stiffness.RigidJoint`: no spring, τ
+  on the link, its VSA ``motor_inertia`` as armature and ``motor_damping`` as link
+  friction), has no stiffness either (its ``k_des``, θ, k are logged as NaN).
 
 ``[controller]``:
 
@@ -259,10 +261,13 @@ __all__ = [
 
 def _stiffness_models() -> dict[str, type]:
     """Scenario name → model class of every registered stiffness model (and its aliases)."""
+    from vsc.stiffness.rigid import RigidJoint  # a joint without spring (no compiled family)
+
     out: dict[str, type] = {}
     for kind in kinds():
         for name in (kind.model.kind, *kind.model.scenario_aliases):
             out.setdefault(name, kind.model)
+    out.setdefault(RigidJoint.kind, RigidJoint)
     return out
 
 
@@ -1111,11 +1116,7 @@ def _range_reason(exc: StiffnessRangeError, plant: Any, what: str | None = None)
 
 
 #: Joint kinds a scenario may name that vsc does not model yet (the message says so).
-_UNSUPPORTED_MODELS = {
-    "rigid": "rigid joints (no motor, no spring: the state would hold no θ, s for them) are "
-             "not supported yet; model the joint as 'constant' with a stiff spring, or lock "
-             "it ([robot] lock)",
-}
+_UNSUPPORTED_MODELS: dict[str, str] = {}
 
 
 def _stiffness_has_input(stiffness: dict[str, Any]) -> bool:

@@ -76,6 +76,10 @@ class MotorPDController(Controller):
     Defaults place the motor loop at ω_m [rad/s] with damping ζ_m on the motor
     inertia: K_P = B ω_m², K_D = 2 ζ_m B ω_m.
 
+    A rigid joint (:class:`vsc.stiffness.RigidJoint`) has no motor position apart from q:
+    there τ = τ_d + K_P (q_d − q) + K_D (q̇_d − q̇) with the Sec. III torque τ_d (its row of
+    rnea(q_d, q̇_d, q̈_d) plus friction) and u_k = 0.
+
     Args:
         plant: The arm.
         q_ref: Desired link positions q_d(t) [rad], C⁴ (for the feedforward).
@@ -140,6 +144,9 @@ class MotorPDController(Controller):
                 raise ParameterError(name, gain.tolist(), "gains >= 0")
         self.ks_p = stiffness_bandwidth**2
         self.ks_d = 2 * stiffness_damping_ratio * stiffness_bandwidth
+        #: Which joints are rigid ``(n,)``: there the PD acts on q, q̇ (θ is not a state).
+        self.rigid = np.asarray(getattr(plant, "rigid", np.zeros(plant.n, dtype=bool)),
+                                dtype=bool)
         law = self.compiled_law()
         self._gains = (law.kp, law.kv, law.ks)
         self._settings = {"motor_bandwidth": motor_bandwidth,
@@ -191,6 +198,12 @@ class MotorPDController(Controller):
         nb_motor_pd(np.array([ff.theta, ff.dtheta, ff.s, ff.ds, ff.tau, ff.u_k]), x,
                     self._gains[0], self._gains[1], self._gains[2], gamma,
                     self._inputs, u)
+        rigid = self.rigid
+        if rigid.any():  # no motor position apart from q: the PD acts on q
+            pd = (ff.tau + self._gains[0] * (qd[0] - x[:n])
+                  + self._gains[1] * (qd[1] - x[n:2 * n]))
+            u[:n][rigid] = pd[rigid]
+            u[n:][rigid] = 0.0
         return u
 
     def compiled_law(self) -> MotorPDLaw:

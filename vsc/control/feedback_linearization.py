@@ -76,6 +76,9 @@ class FeedbackLinearizationController(Controller):
         self.gains = (gains if gains is not None else paper_gains(plant.n)).for_joints(plant.n)
         self.linearizer = Linearizer(plant)
         self._stiffness_output = self._has_stiffness_output()
+        #: Which joints are rigid ``(n,)`` (their outputs: q̈_i = v_i, order-2 gains).
+        self.rigid = self.linearizer.rigid
+        self._rigid_gains = self.gains.rigid_position() if self.rigid.any() else None
 
     @staticmethod
     def _suggest(model) -> str:
@@ -94,16 +97,47 @@ class FeedbackLinearizationController(Controller):
         return self.linearizer.terms(x)
 
     def linearizing_input(self, x: np.ndarray, v_q: np.ndarray, v_k: np.ndarray,
-                          t: float | None = None) -> np.ndarray:
-        """The input [τ; u_k] that makes q⁽⁴⁾ = v_q and σ̈ = v_k at state x."""
-        terms = self.linearizer.terms(x)
+                          t: float | None = None, dv_q: np.ndarray | None = None,
+                          ddv_q: np.ndarray | None = None) -> np.ndarray:
+        """The input [τ; u_k] that makes q⁽⁴⁾ = v_q and σ̈ = v_k at state x.
+
+        On a rigid joint v_q is its q̈ and ``dv_q``, ``ddv_q`` (default 0) the rates of that
+        command along the closed loop (the elastic joints' q⁽⁴⁾ = v_q holds with them).
+        """
+        motion = None
+        if self._rigid_gains is not None:
+            n = self.n
+            motion = np.stack([np.asarray(v_q, dtype=float),
+                               np.zeros(n) if dv_q is None else np.asarray(dv_q, float),
+                               np.zeros(n) if ddv_q is None else np.asarray(ddv_q, float)])
+        terms = self.linearizer.terms(x, motion)
         return self.linearizer.solve(terms, v_q, v_k, x, t, self._stiffness_output)
+
+    def rigid_motion(self, qd: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The rigid joints' outer loop v_r = q̈_d + K_d ė + K_p e and its rates, ``(3, n)``.
+
+        Along the closed loop q̈_r = v_r, so v̇_r = q_d⁽³⁾ + K_d (q̈_d − v_r) + K_p ė and
+        v̈_r = q_d⁽⁴⁾ + K_d (q_d⁽³⁾ − v̇_r) + K_p (q̈_d − v_r): explicit in the state and the
+        references (to the 4th derivative). Columns of the other joints: 0.
+
+        Args:
+            qd: q_d and derivatives 0..4 ``(5, n)``.
+            x: The state ``(6n,)``.
+        """
+        n = self.n
+        kp, kd = self._rigid_gains[:, 0], self._rigid_gains[:, 1]
+        e, de = qd[0] - x[:n], qd[1] - x[n:2 * n]
+        v = qd[2] + kd * de + kp * e
+        dv = qd[3] + kd * (qd[2] - v) + kp * de
+        ddv = qd[4] + kd * (qd[3] - dv) + kp * (qd[2] - v)
+        return np.where(self.rigid, np.stack([v, dv, ddv]), 0.0)
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Law (23)/(30) with the outer loop (35), at time t [s] and state x."""
         x = self.checked_state(t, x)
         qd, kd = self.reference_derivatives(t)
-        terms = self.linearizer.terms(x)
+        motion = None if self._rigid_gains is None else self.rigid_motion(qd, x)
+        terms = self.linearizer.terms(x, motion)
         z_q = np.stack([terms.q, terms.dq, terms.ddq, terms.d3q])
         z_k = np.stack([terms.sigma, terms.dsigma])
         per_joint = np.ndim(self._stiffness_output) > 0
@@ -125,4 +159,7 @@ class FeedbackLinearizationController(Controller):
         """JSON-able description, with the gains."""
         out = super().describe()
         out["gains"] = self.gains.describe()
+        if self._rigid_gains is not None:  # [K_p, K_d] of the rigid joints' order-2 loop
+            out["gains"]["rigid"] = [row.tolist() if rigid else None
+                                     for row, rigid in zip(self._rigid_gains, self.rigid)]
         return out

@@ -14,6 +14,10 @@ nominal inputs follow without integration. With the transmission written as
 4. The motor equation (2), c B θ̈ + c D_m θ̇ − φ = τ, gives τ_d (eqs. (15)–(16)),
    and the stiffness side s̈ = β + γ u_k gives u_k,d. For the direct model
    k = τ_k, τ_k,d = k_d and u_k,d = k̈_d (the dynamic extension's input).
+
+A rigid joint (:class:`vsc.stiffness.RigidJoint`) has no steps 2–4: its τ_d is its row of
+step 1, τ_d = rnea(q_d, q̇_d, q̈_d) + (D_l + D_m) q̇_d (its rotor in the armature), and its
+frozen θ, s slots are 0.
 """
 
 from __future__ import annotations
@@ -206,11 +210,14 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
     c = model.inertia_factors(n)  # per joint (a mixed arm)
     cB = _row(c * np.asarray(plant.params.motor_inertia, dtype=float), n)
     cDm = _row(c * np.asarray(plant.params.motor_damping, dtype=float), n)
-    Dl = _row(plant.params.link_damping, n)
+    # the links' friction (+ D_m on rigid joints) and the plant's model (their armature)
+    Dl = _row(getattr(plant, "link_friction", plant.params.link_damping), n)
+    rigid = np.asarray(getattr(plant, "rigid", np.zeros(n, dtype=bool)), dtype=bool)
     qd = np.array(qd, dtype=float, order="C")
     q, dq = qd[0], qd[1]
     elastic = np.empty((3, n))
-    nb_feedforward_torque(compiled_model(plant.arm.model), qd, Dl, elastic)
+    nb_feedforward_torque(compiled_model(getattr(plant, "model", None) or plant.arm.model),
+                          qd, Dl, elastic)
     phi = elastic[0]
     inputs = model.stiffness_inputs(n)
     if inputs.all() or not inputs.any():  # one flag for the arm
@@ -228,12 +235,15 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
             s = model.fixed_slot(n)
             sigma_d[:, fixed] = 0.0
             sigma_d[0, fixed] = model.joint_stiffness(q, q, np.where(fixed, s, 1.0))[fixed]
-        model.check_stiffness(sigma_d[0], time=time)
+            sigma_d[0, rigid] = np.nan  # no stiffness: not checked, not solved for
+        model.check_stiffness(np.where(rigid, 1.0, sigma_d[0]), time=time)
     theta, s = model.solve_slots(q, phi, sigma_d[0])
     delta = q - theta
     fg = np.empty((7, n))
     for row, value in enumerate((*model.f(s), *model.g(delta))):
         fg[row] = value
+    if rigid.any():  # a unit spring's values on the rigid columns (overwritten below)
+        fg[:, rigid] = np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])[:, None]
     rates = np.empty((4, n))
     bad = np.zeros(n, dtype=np.int64)
     if nb_feedforward_rates(fg, elastic, sigma_d, stiffness_input, rates, bad):
@@ -251,6 +261,11 @@ def compute_feedforward(plant, qd: np.ndarray, kd: np.ndarray | None,
         raise SingularDecouplingError(x, np.flatnonzero(bad), GAMMA_ZERO_REASON, time)
     dtheta, tau, u_k = ff[1].copy(), ff[4].copy(), ff[5].copy()
     ddtheta = qd[2] - dddelta
+    if rigid.any():  # τ_d = the link torque row of rnea(q_d, q̇_d, q̈_d) + D q̇_d
+        tau[rigid] = -phi[rigid]
+        u_k[rigid] = 0.0
+        for slot in (theta, dtheta, ddtheta, s, ds, dds):
+            slot[rigid] = 0.0  # the frozen slots
     x_d = np.concatenate([q, dq, theta, dtheta, s, ds])
     u_d = np.concatenate([tau, u_k])
     tau_k = stiffness_command(plant, x_d, u_d)

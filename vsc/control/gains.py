@@ -61,11 +61,15 @@ class OuterLoopGains:
             in [s⁻⁴], [s⁻³], [s⁻²], [s⁻¹].
         stiffness: Shape ``(n, 2)``; row j is [P_k0, P_k1] of joint j, in [s⁻²], [s⁻¹].
         method: How the gains were obtained (free text, for the results file).
+        rigid: Shape ``(n, 2)``: row j is [K_p, K_d] of joint j if it is rigid (its output
+            has relative degree 2: ë + K_d ė + K_p e = 0), in [s⁻²], [s⁻¹]; None: each
+            joint's two dominant position poles (:meth:`rigid_position`).
     """
 
     position: np.ndarray
     stiffness: np.ndarray
     method: str = "given"
+    rigid: np.ndarray | None = None
 
     def __post_init__(self):
         pos = np.atleast_2d(np.asarray(self.position, dtype=float))
@@ -89,6 +93,40 @@ class OuterLoopGains:
         stf.setflags(write=False)
         object.__setattr__(self, "position", pos)
         object.__setattr__(self, "stiffness", stf)
+        if self.rigid is not None:
+            rig = np.atleast_2d(np.asarray(self.rigid, dtype=float))
+            if rig.shape != (pos.shape[0], 2) or not np.all(np.isfinite(rig)):
+                raise ParameterError("rigid gains", rig.tolist(),
+                                     f"finite numbers of shape ({pos.shape[0]}, 2)")
+            for j, row in enumerate(rig):
+                poles = _chain_poles(row)
+                if not np.all(poles.real < 0.0):
+                    raise GainError(f"rigid (joint {j})", poles)
+            rig.setflags(write=False)
+            object.__setattr__(self, "rigid", rig)
+
+    def rigid_position(self) -> np.ndarray:
+        """[K_p, K_d] per joint for a rigid joint's order-2 error chain, ``(n, 2)``.
+
+        :attr:`rigid` if given; else each joint's two dominant position poles (smallest
+        magnitude; among equal magnitudes the best damped, a conjugate pair kept
+        together): a rigid joint's error has the slow part of the poles its elastic
+        neighbours' errors have (the paper's Butterworth gains give the pair at ±22.5°).
+        """
+        if self.rigid is not None:
+            return np.array(self.rigid)
+        out = np.empty((self.n, 2))
+        for j, row in enumerate(self.position):
+            poles = _chain_poles(row)
+            order = sorted(poles, key=lambda p: (round(abs(p), 9), abs(p.imag)))
+            first = order[0]
+            tol = 1e-9 * max(1.0, abs(first))
+            if abs(first.imag) > tol:
+                pair = [first, np.conj(first)]
+            else:
+                pair = [first, next(p for p in order[1:] if abs(p.imag) <= tol)]
+            out[j] = gains_from_poles(pair)
+        return out
 
     @property
     def n(self) -> int:
@@ -109,7 +147,8 @@ class OuterLoopGains:
         if self.n != 1:
             raise ParameterError("gains", f"for {self.n} joints", f"gains for 1 or {n} joints")
         return OuterLoopGains(
-            np.repeat(self.position, n, axis=0), np.repeat(self.stiffness, n, axis=0), self.method
+            np.repeat(self.position, n, axis=0), np.repeat(self.stiffness, n, axis=0), self.method,
+            None if self.rigid is None else np.repeat(self.rigid, n, axis=0)
         )
 
     def describe(self) -> dict:

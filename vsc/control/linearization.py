@@ -40,7 +40,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from vsc.dynamics.compiled import compiled_model, nb_fl_rigid_terms
+from vsc.dynamics.compiled import (
+    compiled_model,
+    nb_fl_rigid_terms,
+    nb_mass_and_bias,
+    nb_time_derivatives,
+)
 from vsc.exceptions import SingularDecouplingError
 from vsc.stiffness.kernels import joint_flag
 
@@ -142,6 +147,144 @@ def nb_fl_terms(cm, x, sv, cB, cDm, Dl, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma: no cover
+    """:func:`nb_fl_terms` on an arm with rigid joints (mixed relative degrees).
+
+    Partition the joints into e (a spring: elastic or variable) and r (rigid). The link
+    equation M q̈ + N + D q̇ = [−φ_e; τ_r] with the rigid outputs' law q̈_r = v_r gives
+    q̈_e = M_ee⁻¹(−φ_e − D_e q̇_e − N_e − M_er v_r) and τ_r = rows r of
+    rnea(q, q̇, [q̈_e; v_r]) + D_r q̇_r. The outer loop's v_r is an explicit function of
+    the state and the references, so its rates v̇_r, v̈_r are known (``vr``), and along
+    the closed loop q⁽³⁾_r = v̇_r, q⁽⁴⁾_r = v̈_r. The e rows of the rnea Taylor series,
+    differentiated once with q⁽³⁾ = [q⁽³⁾_e; v̇_r], give q⁽³⁾_e; twice, with
+    q⁽⁴⁾ = [0_e; v̈_r], the drift of φ̈_e whose τ- and u_k-parts are the usual 2×2 block
+    per joint: the e rows of ``out`` are :func:`nb_fl_terms`' rows with the rigid
+    joints' motion inside (r0 holds M_er v̈_r). The r rows of ``out`` are ddq = v_r,
+    d3q = v̇_r, σ = σ̇ = NaN, r0 = α_σ = C = E = F = 0, A = 1.
+
+    Args:
+        cm: The arm's compiled model (a rigid joint's rotor in its armature).
+        x: State ``(6n,)`` (a rigid joint's θ, θ̇, s, ṡ slots are 0).
+        sv: Stiffness values ``(9, n)`` (rows :data:`STIFFNESS_VALUES`; r columns unused).
+        cB: c·B ``(n,)`` [kg m²] (r entries unused).
+        cDm: c·D_m ``(n,)`` [N m s/rad] (r entries unused).
+        Dl: The links' friction D ``(n,)`` [N m s/rad] (D_l, plus c·D_m on rigid joints).
+        rigid: One 0/1 per joint ``(n,)``.
+        vr: v_r, v̇_r, v̈_r ``(3, n)`` (r columns read) [rad/s², rad/s³, rad/s⁴].
+        out: ``(10, n)``, written: rows :data:`TERM_ROWS`.
+        tau_r: ``(n,)``, written: τ_r on the rigid joints, 0 elsewhere [N m].
+
+    Returns:
+        M ``(n, n)`` [kg m²] at q.
+    """
+    n = cB.shape[0]
+    q = x[0:n]
+    dq = x[n:2 * n]
+    ne = 0
+    for i in range(n):
+        if rigid[i] == 0:
+            ne += 1
+    ie = np.empty(ne, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if rigid[i] == 0:
+            ie[k] = i
+            k += 1
+    buf = np.empty((12, n))
+    phi = buf[0]
+    dphi = buf[1]
+    phi_d = buf[2]
+    phi_s = buf[3]
+    sig_d = buf[4]
+    sig_s = buf[5]
+    quad_phi = buf[6]
+    quad_sig = buf[7]
+    ddq = buf[8]
+    d3q = buf[9]
+    d4q = buf[10]
+    rhs = buf[11]
+    beta = sv[7]
+    gamma = sv[8]
+    for i in range(n):
+        if rigid[i] != 0:
+            phi[i] = 0.0
+            dphi[i] = 0.0
+            continue
+        dth = x[3 * n + i]
+        ds = x[5 * n + i]
+        f0, f1, f2 = sv[0, i], sv[1, i], sv[2, i]
+        g0, g1, g2, g3 = sv[3, i], sv[4, i], sv[5, i], sv[6, i]
+        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
+        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
+        dd = dq[i] - dth
+        phi[i] = f0 * g0
+        phi_d[i] = f0 * g1
+        phi_s[i] = f1 * g0
+        sig_d[i] = f0 * g2
+        sig_s[i] = f1 * g1
+        out[2, i] = f0 * g1
+        dphi[i] = phi_d[i] * dd + phi_s[i] * ds
+        out[3, i] = sig_d[i] * dd + sig_s[i] * ds
+        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
+        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
+    M, N = nb_mass_and_bias(cm, q, dq)
+    Mee = np.empty((ne, ne))
+    for a in range(ne):
+        for b in range(ne):
+            Mee[a, b] = M[ie[a], ie[b]]
+    # q̈: the rigid rows' law, the spring rows' link equation
+    for i in range(n):
+        ddq[i] = vr[0, i] if rigid[i] != 0 else 0.0
+        d3q[i] = vr[1, i] if rigid[i] != 0 else 0.0
+        d4q[i] = vr[2, i] if rigid[i] != 0 else 0.0
+    be = np.empty(ne)
+    for a in range(ne):
+        i = ie[a]
+        acc = -phi[i] - Dl[i] * dq[i] - N[i]
+        for j in range(n):
+            if rigid[j] != 0:
+                acc -= M[i, j] * ddq[j]
+        be[a] = acc
+    sol = np.linalg.solve(Mee, be) if ne > 0 else be
+    for a in range(ne):
+        ddq[ie[a]] = sol[a]
+    # q⁽³⁾_e from the e rows of τ̇ at q⁽³⁾ = [0_e; v̇_r]
+    tau, dtau, ddtau = nb_time_derivatives(cm, q, dq, ddq, d3q, d4q)
+    for i in range(n):
+        tau_r[i] = tau[i] + Dl[i] * dq[i] if rigid[i] != 0 else 0.0
+    for a in range(ne):
+        i = ie[a]
+        be[a] = -(dtau[i] + Dl[i] * ddq[i] + dphi[i])
+    sol = np.linalg.solve(Mee, be) if ne > 0 else be
+    for a in range(ne):
+        d3q[ie[a]] = sol[a]
+    # the e rows' drift of τ̈ at q⁽⁴⁾ = [0_e; v̈_r] (holds M_er v̈_r)
+    tau, dtau, ddtau = nb_time_derivatives(cm, q, dq, ddq, d3q, d4q)
+    for j in range(n):
+        out[0, j] = ddq[j]
+        out[1, j] = d3q[j]
+        if rigid[j] != 0:
+            out[2, j] = np.nan
+            out[3, j] = np.nan
+            out[4, j] = 0.0
+            out[5, j] = 0.0
+            out[6, j] = 1.0
+            out[7, j] = 0.0
+            out[8, j] = 0.0
+            out[9, j] = 0.0
+            continue
+        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
+        out[4, j] = (ddtau[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0)
+                     + phi_s[j] * beta[j] + quad_phi[j])
+        out[5, j] = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
+        out[6, j] = phi_d[j] / cB[j]
+        out[7, j] = phi_s[j] * gamma[j]
+        out[8, j] = sig_d[j] / cB[j]
+        out[9, j] = sig_s[j] * gamma[j]
+    return M
+
+
+@njit(cache=True, error_model="numpy")
 def nb_fl_solve(M, r0, alpha_sigma, A, C, E, F, gamma, cB, v_q, v_k, stiffness_output, u,
                 bad):  # pragma: no cover - compiled
     """The input [τ; u_k] that gives q⁽⁴⁾ = v_q and σ̈ = v_k, eq. (23)/(30), per joint.
@@ -212,6 +355,8 @@ class LinearizationTerms(NamedTuple):
         det: Per-joint determinant A F − C E of the 2×2 blocks.
         gamma: γ of the stiffness side s̈ = β + γ u_k, ``(n,)`` (its sign is det's on the
             valid set).
+        tau_rigid: On an arm with rigid joints, their link torque τ_r [N m] that gives
+            q̈_r = v_r (0 on the other joints); None otherwise (:func:`nb_fl_terms_rigid`).
     """
 
     q: np.ndarray
@@ -229,6 +374,7 @@ class LinearizationTerms(NamedTuple):
     F: np.ndarray
     det: np.ndarray
     gamma: np.ndarray | None = None
+    tau_rigid: np.ndarray | None = None
 
     def decoupling_matrix(self) -> np.ndarray:
         """The decoupling matrix Q(x_e), eq. (21)/(28), shape ``(2n, 2n)``."""
@@ -253,25 +399,33 @@ class Linearizer:
     def __init__(self, plant):
         self.plant = plant
         self.n = plant.n
-        self.model = plant.arm.model
+        self.model = getattr(plant, "model", None) or plant.arm.model  # rigid: armature
         self.stiffness = plant.stiffness
         c = plant.stiffness.inertia_factors(self.n)  # per joint (a mixed arm)
         self._cB = _row(c * np.asarray(plant.params.motor_inertia, dtype=float), self.n)
         self._cDm = _row(c * np.asarray(plant.params.motor_damping, dtype=float), self.n)
-        self._Dl = _row(plant.params.link_damping, self.n)
+        self._Dl = _row(getattr(plant, "link_friction", plant.params.link_damping), self.n)
         self._zeros = np.zeros(self.n)
+        rigid = np.asarray(getattr(plant, "rigid", np.zeros(self.n, dtype=bool)), dtype=bool)
+        #: Which joints are rigid ``(n,)`` bool (their output has relative degree 2).
+        self.rigid = rigid
+        self._rigid = rigid.astype(np.int64) if rigid.any() else None
 
-    def terms(self, x: np.ndarray) -> LinearizationTerms:
+    def terms(self, x: np.ndarray, rigid_motion: np.ndarray | None = None) -> LinearizationTerms:
         """Linearization terms at state ``x`` = [q, q̇, θ, θ̇, s, ṡ].
 
         The stiffness model gives f, g, β, γ (compiled for the built-in models, Python for
-        user callables); the terms are :func:`nb_fl_terms`, the compiled laws' own kernel.
+        user callables); the terms are :func:`nb_fl_terms`, the compiled laws' own kernel
+        (:func:`nb_fl_terms_rigid` on an arm with rigid joints).
 
         Args:
             x: The state, shape ``(6n,)``.
+            rigid_motion: On an arm with rigid joints, their commanded v_r = q̈_r and its
+                rates v̇_r, v̈_r, shape ``(3, n)`` (other columns unused; default zeros).
 
         Returns:
-            The terms; σ and the derivatives of q are those of the state (Ψ(x_e)).
+            The terms; σ and the derivatives of q are those of the state (Ψ(x_e)); on an
+            arm with rigid joints those of the closed loop with q̈_r = v_r.
         """
         n = self.n
         x = np.ascontiguousarray(x, dtype=float)
@@ -283,10 +437,19 @@ class Linearizer:
             sv[row] = value
         out = np.empty((len(TERM_ROWS), n))
         # compiled_model follows changes of the model's gravity and armature
-        M = nb_fl_terms(compiled_model(self.model), x, sv, self._cB, self._cDm, self._Dl, out)
+        if self._rigid is None:
+            M = nb_fl_terms(compiled_model(self.model), x, sv, self._cB, self._cDm, self._Dl,
+                            out)
+            tau_rigid = None
+        else:
+            motion = (np.zeros((3, n)) if rigid_motion is None
+                      else np.array(rigid_motion, dtype=float, order="C"))
+            tau_rigid = np.empty(n)
+            M = nb_fl_terms_rigid(compiled_model(self.model), x, sv, self._cB, self._cDm,
+                                  self._Dl, self._rigid, motion, out, tau_rigid)
         ddq, d3q, sigma, dsigma, r0, alpha_sigma, A, C, E, F = out
         return LinearizationTerms(q, dq, ddq, d3q, sigma, dsigma, M, r0, alpha_sigma,
-                                  A, C, E, F, A * F - C * E, sv[8].copy())
+                                  A, C, E, F, A * F - C * E, sv[8].copy(), tau_rigid)
 
     def solve(self, terms: LinearizationTerms, v_q: np.ndarray, v_k: np.ndarray,
               x: np.ndarray, time: float | None = None,
@@ -321,9 +484,21 @@ class Linearizer:
             flag = bool(stiffness_output)
         else:  # per joint (a mixed arm)
             flag = np.ascontiguousarray(stiffness_output, dtype=np.int64)
+        rigid = self.rigid
+        if self._rigid is not None:  # the e rows only (r0 holds the rigid joints' motion)
+            v_q = np.where(rigid, 0.0, v_q)
+            if np.ndim(flag) == 0:
+                flag = np.full(n, int(flag), dtype=np.int64)
+            flag = np.where(rigid, 0, flag).astype(np.int64)
         status = nb_fl_solve(M, *(_row(a, n) for a in (terms.r0, terms.alpha_sigma, terms.A,
                                                         terms.C, terms.E, terms.F, gamma)),
                              self._cB, _row(v_q, n), _row(v_k, n), flag, u, bad)
+        if self._rigid is not None:
+            if terms.tau_rigid is None:
+                raise ValueError("terms of an arm with rigid joints come from "
+                                 "Linearizer.terms(x, rigid_motion)")
+            u[:n][rigid] = terms.tau_rigid[rigid]
+            u[n:][rigid] = 0.0
         if status == SINGULAR_STIFFNESS:
             raise SingularDecouplingError(x, np.flatnonzero(bad), SINGULAR_STIFFNESS_REASON,
                                           time)

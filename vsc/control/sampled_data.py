@@ -55,6 +55,13 @@ def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> 
         IncompatibleControllerError: If the plant's stiffness model has no stiffness input.
         ParameterError: If ``q_ref`` or ``k_ref`` is None.
     """
+    rigid = np.flatnonzero(getattr(plant, "rigid", np.zeros(0, dtype=bool)))
+    if rigid.size:  # their chain has relative degree 2: no sampled-data design for it
+        names = [plant.joint_names[i] for i in rigid]
+        raise IncompatibleControllerError(
+            name, f"{type(plant.stiffness).__name__} with rigid joints {names}",
+            "'static_fl', 'dynamic_fl', 'motor_pd' or 'feedforward' (continuous mode): the "
+            "sampled-data designs do not handle rigid joints")
     if hasattr(plant.stiffness, "joint_kinds"):  # PerJointStiffness
         raise IncompatibleControllerError(
             name, f"{type(plant.stiffness).__name__} (a mixed arm: "

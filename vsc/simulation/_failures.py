@@ -53,6 +53,9 @@ def stiffness_range_error(plant: Any, bounds: tuple[np.ndarray, np.ndarray],
     low, high = bounds
     slack = RANGE_SLACK * (high - low)
     out = ~(sigma > 0.0) | (sigma < low - slack) | (sigma > high + slack)
+    rigid = getattr(plant, "rigid", None)
+    if rigid is not None and np.any(rigid):  # a rigid joint's σ is NaN: it has none
+        out &= ~np.asarray(rigid, dtype=bool)
     if not out.any():
         return None
     row, joint = (int(v) for v in np.argwhere(out)[0])

@@ -297,6 +297,11 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
+        rigid = np.flatnonzero(getattr(arm, "rigid", np.zeros(0, dtype=bool)))
+        if rigid.size:
+            names = [arm.joint_names[i] for i in rigid]
+            return (f"{who}the rigid joints {names} (their laws run on the Python loop: the "
+                    "compiled loop has no rigid-joint kernels yet)")
         if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness: each group's own form
             families = table_kinds()
             for joints, group_model in stiffness.groups:
@@ -317,7 +322,7 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
     try:
         from vsc.dynamics.compiled import compiled_model
         for arm in (plant, model):
-            compiled_model(arm.arm.model)
+            compiled_model(arm.model)
     except Exception as exc:  # noqa: BLE001 - any failure means: not compilable
         return f"the arm's model has no compiled form ({type(exc).__name__}: {exc})"
     return None

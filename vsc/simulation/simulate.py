@@ -618,8 +618,9 @@ def _simulate_python(plant: Any, controller: Any, run: _Run, u0: np.ndarray) -> 
     meta = _meta(plant, controller, wall=wall, **_meta_run(run))
     meta["backend"] = "python"
     note = getattr(controller, "backend_note", None)
-    if run.backend == "auto" and not note and hasattr(getattr(plant, "stiffness", None),
-                                                      "joint_kinds"):
+    if run.backend == "auto" and not note and (
+            hasattr(getattr(plant, "stiffness", None), "joint_kinds")
+            or np.any(getattr(plant, "rigid", False))):
         from vsc.simulation import compiled  # a mixed arm: the compiled loop's reason
 
         note = compiled.unsupported_reason(plant, controller, run.integrator)
@@ -909,6 +910,10 @@ class _Recorder:
                 raise exc
         # σ = f(s) g'(δ), δ = q − θ  ⇒  σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇.
         a["dk"][i] = df * ds * dg + f * ddg * (dq - dtheta)
+        rigid = getattr(self.plant, "rigid", None)
+        if rigid is not None and rigid.any():  # no motor position, no stiffness: NaN
+            for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
+                a[name][i, rigid] = np.nan
         a["tau"][i] = u[:self.n]
         a["u_k"][i] = u[self.n:]
         try:

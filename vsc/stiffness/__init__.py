@@ -66,6 +66,7 @@ from vsc.stiffness.lever_arm import LeverArmStiffness
 from vsc.stiffness.per_joint import PerJointStiffness
 from vsc.stiffness.preload import PreloadMechanism
 from vsc.stiffness.qbmove import QbmoveTransmission
+from vsc.stiffness.rigid import RigidJoint
 from vsc.stiffness.second_order import SecondOrderStiffness
 
 __all__ = [
@@ -84,4 +85,5 @@ __all__ = [
     "TRANSMISSIONS",
     "LeverArmStiffness",
     "PerJointStiffness",
+    "RigidJoint",
 ]

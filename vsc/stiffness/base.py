@@ -191,6 +191,14 @@ class StiffnessModel(ABC):
         """
         return np.full(n, bool(self.has_stiffness_input))
 
+    def rigid_joints(self, n: int) -> np.ndarray:
+        """Which joints are rigid (no spring: :class:`~vsc.stiffness.rigid.RigidJoint`), ``(n,)``.
+
+        Args:
+            n: Number of joints.
+        """
+        return np.zeros(n, dtype=bool)
+
     def joint_stiffness_kinds(self, n: int) -> tuple[str, ...]:
         """Per joint, what its stiffness is: "variable" (u_k acts on it) or "elastic".
 

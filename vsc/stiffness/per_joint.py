@@ -19,8 +19,10 @@ it there: β = γ = 0), so the logged stiffness of that joint is its true k, nev
 stand-in; its u_k is ignored and its logged τ_k is 0 (it has no stiffness command), as in
 the single-model form. One layout for every arm keeps the slices, the results' arrays,
 the viewer and the sensing models unchanged, and makes a mixed arm whose joints all share
-one model bit-for-bit the single-model arm. Rigid joints (no motor, no spring: their θ
-and s would not exist) are not supported yet: they need the reduced layout of issue 19.
+one model bit-for-bit the single-model arm. A rigid joint
+(:class:`~vsc.stiffness.rigid.RigidJoint`: no spring, τ on the link) keeps the layout too:
+its θ, θ̇, s, ṡ slots are frozen at 0 (derivative exactly 0) and logged as NaN; the plant
+and the laws read :meth:`PerJointStiffness.rigid_joints` (see :mod:`vsc.stiffness.rigid`).
 """
 
 from __future__ import annotations
@@ -196,6 +198,23 @@ class PerJointStiffness(StiffnessModel):
         for joints, model in self.groups:
             out[joints] = model.stiffness_inputs(joints.size)
         return out
+
+    def rigid_joints(self, n: int) -> np.ndarray:
+        """Per joint, whether its model is :class:`~vsc.stiffness.rigid.RigidJoint`."""
+        self._check_n(n)
+        out = np.zeros(n, dtype=bool)
+        for joints, model in self.groups:
+            out[joints] = model.rigid_joints(joints.size)
+        return out
+
+    def joint_stiffness_kinds(self, n: int) -> tuple[str, ...]:
+        """Per joint, "variable", "elastic" or "rigid" (its model's answer)."""
+        self._check_n(n)
+        out = [""] * n
+        for joints, model in self.groups:
+            for j, kind in zip(joints.tolist(), model.joint_stiffness_kinds(joints.size)):
+                out[j] = kind
+        return tuple(out)
 
     def inertia_factors(self, n: int) -> np.ndarray:
         """Per joint, the c of its model (2 on antagonistic joints, else 1)."""
