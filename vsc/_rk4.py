@@ -109,13 +109,15 @@ def estimate_fastest_mode(plant: Any, x0: np.ndarray) -> float:
     factor = np.broadcast_to(np.asarray(getattr(plant.stiffness, "inertia_factor", 1.0),
                                         dtype=float), (n,))  # per joint on a mixed arm
     motor = factor * np.broadcast_to(np.asarray(params.motor_inertia, dtype=float), (n,))
-    candidates = [np.abs(np.asarray(
-        plant.stiffness.joint_stiffness(state.q, state.theta, state.s), dtype=float))]
+    # a rigid joint has no spring (σ is NaN): no elastic mode, no motor apart from the link
+    rigid = np.broadcast_to(np.asarray(getattr(plant, "rigid", False), dtype=bool), (n,))
+    candidates = [np.where(rigid, 0.0, np.abs(np.asarray(
+        plant.stiffness.joint_stiffness(state.q, state.theta, state.s), dtype=float)))]
     for bound in (getattr(params, "stiffness_max", None),
                   _range_high(plant.stiffness)):
         if bound is not None:
             bound = np.broadcast_to(np.asarray(bound, dtype=float), (n,))
-            candidates.append(np.where(np.isfinite(bound), bound, 0.0))
+            candidates.append(np.where(np.isfinite(bound) & ~rigid, bound, 0.0))
     k_max = np.max(np.vstack(candidates), axis=0)
     inv_link = 0.0
     mass_matrix = getattr(getattr(plant, "dynamics", None), "mass_matrix", None)
@@ -124,9 +126,10 @@ def estimate_fastest_mode(plant: Any, x0: np.ndarray) -> float:
         if smallest > 0.0:
             inv_link = 1.0 / smallest
     rates = [np.sqrt(k_max * (1.0 / motor + inv_link))]
-    rates.append(np.abs(np.asarray(getattr(params, "motor_damping", 0.0), dtype=float))
-                 * factor / motor)
-    rates.append(np.abs(np.asarray(getattr(params, "link_damping", 0.0), dtype=float))
+    rates.append(np.where(rigid, 0.0, np.abs(np.asarray(getattr(params, "motor_damping", 0.0),
+                                                        dtype=float)) * factor / motor))
+    rates.append(np.abs(np.asarray(getattr(plant, "link_friction",
+                                           getattr(params, "link_damping", 0.0)), dtype=float))
                  * inv_link * np.ones(n))
     omega = float(max(np.max(r) for r in rates))
     return omega if math.isfinite(omega) and omega > 0.0 else math.nan
