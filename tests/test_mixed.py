@@ -490,8 +490,8 @@ def test_build_errors_name_the_joint(tmp_path, stiffness, key, message):
 
 @pytest.mark.parametrize("stiffness,key,message", [
     ("[stiffness.joints.joint2]\nk = 50.0\n", "stiffness.joints.joint2", "missing key 'model'"),
-    ("[stiffness.joints.joint2]\nmodel = 'rigid'\n", "stiffness.joints.joint2.model",
-     "rigid joints .* not supported yet"),
+    ("[stiffness.joints.joint2]\nmodel = 'rigid'\nk = 5.0\n", "stiffness.joints.joint2.k",
+     r"unknown key 'k': valid keys in \[stiffness.joints.joint2\] are \['model'\]"),
     ("[stiffness.joints.joint2]\nmodel = 'constant'\nkk = 50.0\n",
      "stiffness.joints.joint2.kk", r"unknown key 'kk': did you mean 'k'"),
     ("[stiffness.joints.joint2]\nmodel = 'constant'\nk = -5.0\n",
