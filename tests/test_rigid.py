@@ -222,7 +222,7 @@ def test_panda_mixed_tracks_and_logs_nan_for_the_rigid_joints():
         assert np.all(np.isfinite(arr[:, ~rigid])), name
     assert np.all(run.u_k[:, rigid] == 0.0) and np.all(np.isfinite(run.tau))
     assert run.meta["plant"]["joint_stiffness_kinds"] == ["variable"] * 4 + ["rigid"] * 3
-    assert run.meta["backend"] == "python" and "rigid" in run.meta["backend_note"]
+    assert run.meta["backend"] == "compiled"
 
 
 def test_decoupling_other_stiffness_reference_leaves_q_unchanged():
@@ -334,13 +334,58 @@ def test_rigid_slots_must_be_zero_and_the_error_names_the_joint():
                  x0=x0, dt=1e-3)
 
 
-def test_compiled_backend_refuses_rigid_joints_by_name():
-    plant = mixed_plant("two_link_planar", ["rigid", "direct"])
+def _assert_backends_agree(fast, slow, rtol=1e-12):
+    """Every logged array of the compiled run equals the Python run's to rtol (NaN alike)."""
+    np.testing.assert_array_equal(fast.t, slow.t)
+    for name in ("q", "dq", "theta", "dtheta", "k", "dk", "s", "ds", "tau", "tau_k", "u_k",
+                 "q_des", "k_des"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=name)
+        if np.isnan(b).all():
+            continue
+        scale = max(np.nanmax(np.abs(b)), 1e-300)
+        assert np.nanmax(np.abs(a - b)) <= rtol * scale, (name, np.nanmax(np.abs(a - b)))
+
+
+BACKEND_CASES = [
+    ("panda", PANDA_MIXED, DynamicFeedbackLinearization),
+    ("two_link_planar", ["exponential", "rigid"], StaticFeedbackLinearization),
+    ("two_link_planar", ["rigid", "constant"], MotorPDController),
+    ("two_link_planar", ["rigid", "direct"], FeedforwardController),
+    ("two_link_planar", ["rigid", "rigid"], StaticFeedbackLinearization),
+]
+
+
+@pytest.mark.parametrize("name,kinds,law", BACKEND_CASES,
+                         ids=[f"{n}-{'+'.join(k)}-{law.__name__}" for n, k, law in BACKEND_CASES])
+def test_compiled_backend_runs_rigid_joints_as_python_does(name, kinds, law):
+    """From a perturbed start (q, q̇ of every joint, θ of the springs): ≤ 1e-12 relative."""
+    plant = mixed_plant(name, kinds)
     q_ref, k_ref = references(plant)
-    controller = DynamicFeedbackLinearization(plant, q_ref, k_ref)
-    with pytest.raises(UnsupportedBackendError, match="rigid"):
-        _short_run(plant, controller, initial_state(plant, q_ref, k_ref), duration=0.01,
-                   backend="compiled")
+    k_ref = k_ref if plant.stiffness.has_stiffness_input else None
+    controller = law(plant, q_ref, k_ref)
+    rng = np.random.default_rng(2)
+    n = plant.n
+    x0 = initial_state(plant, q_ref, k_ref)
+    x0[:n] += rng.normal(0.0, 0.005, n)
+    x0[n:2 * n] += rng.normal(0.0, 0.01, n)
+    x0[2 * n:3 * n] += np.where(plant.rigid, 0.0, rng.normal(0.0, 0.0005, n))
+    runs = [_short_run(plant, controller, x0, duration=0.04, backend=b)
+            for b in ("compiled", "python")]
+    assert runs[0].meta["backend"] == "compiled"
+    _assert_backends_agree(*runs)
+
+
+def test_an_all_rigid_arm_of_one_model_runs_compiled():
+    plant = VariableStiffnessArm(get_arm("two_link_planar"), RigidJoint(),
+                                 _params("two_link_planar"))
+    q_ref, _ = references(plant)
+    controller = StaticFeedbackLinearization(plant, q_ref, None)
+    x0 = initial_state(plant, q_ref, None)
+    x0[:2] += 0.01
+    runs = [_short_run(plant, controller, x0, duration=0.04, backend=b)
+            for b in ("compiled", "python")]
+    _assert_backends_agree(*runs)
 
 
 def test_rigid_armature_and_friction_and_perturbed_copy():

@@ -32,7 +32,7 @@ from vsc.exceptions import (
     StiffnessRangeError,
 )
 from vsc.stiffness.base import StiffnessModel
-from vsc.stiffness.kernels import joint_beta_gamma, joint_fg, stiffness_table
+from vsc.stiffness.kernels import joint_beta_gamma, joint_fg, joint_rigid, stiffness_table
 
 __all__ = ["PERTURBATION_KEYS", "ModelArrays", "State", "VsaParameters", "VariableStiffnessArm",
            "check_compatible_models", "describe_model", "model_arrays", "perturbed_plant"]
@@ -155,6 +155,11 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
     n = cB.shape[0]
     pbg = np.empty((3, n))
     for i in range(n):
+        if joint_rigid(sp, i):  # τ on the link row (−φ there); θ̈ = s̈ = 0 (frozen slots)
+            pbg[0, i] = -u[i]
+            pbg[1, i] = 0.0
+            pbg[2, i] = 0.0
+            continue
         th = x[2 * n + i]
         s = x[4 * n + i]
         delta = x[i] - th

@@ -35,11 +35,13 @@ class FeedbackLinearizationLaw(NamedTuple):
         Pk: Stiffness gains ``(n, 2)`` of eq. (35) [s⁻², s⁻¹].
         stiffness_output: False for constant stiffness (only q is linearized, u_k = 0);
             on a mixed arm one 0/1 per joint ``(n,)`` (0 on its constant joints).
+        Pr: The rigid joints' gains [K_p, K_d] ``(n, 2)`` [s⁻², s⁻¹] (0 elsewhere).
     """
 
     Pq: np.ndarray
     Pk: np.ndarray
     stiffness_output: bool | np.ndarray
+    Pr: np.ndarray
 
 
 class FeedbackLinearizationController(Controller):
@@ -150,10 +152,13 @@ class FeedbackLinearizationController(Controller):
         """The gains of this law for the compiled loop."""
         n = self.n
         flag = self._stiffness_output
+        rigid = (np.zeros((n, 2)) if self._rigid_gains is None
+                 else np.where(self.rigid[:, None], self._rigid_gains, 0.0))
         return FeedbackLinearizationLaw(law_array(self.gains.position, (n, 4)),
                                         law_array(self.gains.stiffness, (n, 2)),
                                         np.ascontiguousarray(flag, dtype=np.int64)
-                                        if np.ndim(flag) else bool(flag))
+                                        if np.ndim(flag) else bool(flag),
+                                        law_array(rigid, (n, 2)))
 
     def describe(self) -> dict:
         """JSON-able description, with the gains."""

@@ -53,17 +53,19 @@ from vsc.control.feedforward import (
 )
 from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
 from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
-from vsc.control.linearization import nb_fl_solve, nb_fl_terms
+from vsc.control.linearization import nb_fl_solve, nb_fl_terms, nb_fl_terms_rigid
 from vsc.control.outer_loop import nb_outer_loop
 from vsc.model import ModelArrays, nb_plant  # noqa: F401 - re-exported here
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     any_flag,
+    any_rigid,
     has_stiffness_input,
     is_linear_spring,
     joint_beta_gamma,
     joint_fg,
     joint_flag,
+    joint_rigid,
     joint_solve_slots,
 )
 from vsc.stiffness.registry import SLOTS_OK
@@ -108,7 +110,7 @@ def _joint_fg_into(sp, i, s, delta, out):
 
 
 @njit(cache=True, error_model="numpy")
-def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
+def nb_fl_law(model, x, qd, kd, Pq, Pk, Pr, stiffness_output, u, bad):
     """Feedback-linearizing input u = [τ; u_k] at state x, eqs. (23)/(30) with (35).
 
     Args:
@@ -118,6 +120,7 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         kd: σ_d and derivatives 0..2 ``(3, n)``.
         Pq: Position gains ``(n, 4)`` of eq. (35).
         Pk: Stiffness gains ``(n, 2)`` of eq. (35).
+        Pr: Rigid joints' gains [K_p, K_d] ``(n, 2)`` (read on rigid joints only).
         stiffness_output: False for constant stiffness (only q is linearized, u_k = 0).
         u: Output ``(2n,)``, written.
         bad: ``(n,)`` int, written: 1 for joints with a singular block.
@@ -141,7 +144,24 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         sv[7, i] = b
         sv[8, i] = gm
     terms = np.empty((10, n))
-    M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
+    rigid = any_rigid(sp)
+    tau_r = np.empty(n)
+    if rigid:  # mixed relative degrees (nb_fl_terms_rigid): v_r = q̈_d + K_d ė + K_p e
+        flags = np.zeros(n, dtype=np.int64)
+        vr = np.zeros((3, n))
+        for i in range(n):
+            if joint_rigid(sp, i):
+                flags[i] = 1
+                kp, kv = Pr[i, 0], Pr[i, 1]
+                e, de = qd[0, i] - q[i], qd[1, i] - dq[i]
+                v = qd[2, i] + kv * de + kp * e
+                dv = qd[3, i] + kv * (qd[2, i] - v) + kp * de
+                vr[0, i] = v
+                vr[1, i] = dv
+                vr[2, i] = qd[4, i] + kv * (qd[3, i] - dv) + kp * (qd[2, i] - v)
+        M = nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, flags, vr, terms, tau_r)
+    else:
+        M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
     ddq = terms[0]
     d3q = terms[1]
     sigma = terms[2]
@@ -150,8 +170,17 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     v_q = v[0]
     v_k = v[1]
     nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q, v_k)
+    if rigid:
+        for i in range(n):
+            if joint_rigid(sp, i):
+                v_q[i] = 0.0  # the spring rows' solve only (r0 holds the rigid motion)
     status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
                          cB, v_q, v_k, stiffness_output, u, bad)
+    if rigid:
+        for i in range(n):
+            if joint_rigid(sp, i):
+                u[i] = tau_r[i]
+                u[n + i] = 0.0
     return status, ddq
 
 
@@ -241,6 +270,15 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
             err_x[4 * n + i] = s[i]
             err_x[5 * n + i] = rates[1, i]
         return FEEDFORWARD_GAMMA
+    if any_rigid(sp):  # τ_d = the link torque row of step 1; the frozen slots 0
+        for i in range(n):
+            if joint_rigid(sp, i):
+                ff[0, i] = 0.0
+                ff[1, i] = 0.0
+                ff[2, i] = 0.0
+                ff[3, i] = 0.0
+                ff[4, i] = -phi[i]
+                ff[5, i] = 0.0
     return OK
 
 
@@ -477,7 +515,7 @@ def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numb
 
 def _feedback_linearization_control(law, model, x, refs, cstate, u, fail):
     """Law (23)/(30) with the outer loop (35) (:func:`nb_fl_law`)."""
-    status, ddq = nb_fl_law(model, x, refs.qd, refs.kd, law.Pq, law.Pk,
+    status, ddq = nb_fl_law(model, x, refs.qd, refs.kd, law.Pq, law.Pk, law.Pr,
                             law.stiffness_output, u, fail.bad)
     return status, True, ddq
 
@@ -512,6 +550,12 @@ def _motor_pd_control(law, model, x, refs, cstate, u, fail):
             th = x[2 * n + i]
             _, gamma[i] = joint_beta_gamma(sp, i, x[i] - th, x[4 * n + i], x[5 * n + i])
     nb_motor_pd(ff, x, law.kp, law.kv, law.ks, gamma, stiffness_input, u)
+    if any_rigid(sp):  # the PD acts on q, q̇ of a rigid joint
+        for i in range(n):
+            if joint_rigid(sp, i):
+                u[i] = (ff[4, i] + law.kp[i] * (refs.qd[0, i] - x[i])
+                        + law.kv[i] * (refs.qd[1, i] - x[n + i]))
+                u[n + i] = 0.0
     return OK, False, empty
 
 

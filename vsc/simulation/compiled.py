@@ -297,14 +297,13 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
-        rigid = np.flatnonzero(getattr(arm, "rigid", np.zeros(0, dtype=bool)))
-        if rigid.size:
-            names = [arm.joint_names[i] for i in rigid]
-            return (f"{who}the rigid joints {names} (their laws run on the Python loop: the "
-                    "compiled loop has no rigid-joint kernels yet)")
+        if type(stiffness).__name__ == "RigidJoint":  # an all-rigid arm: a mixed table
+            continue
         if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness: each group's own form
             families = table_kinds()
             for joints, group_model in stiffness.groups:
+                if type(group_model).__name__ == "RigidJoint":  # the table's rigid column
+                    continue
                 if kind_of(group_model) not in families:
                     return (f"{who}the model of joints {joints.tolist()} of a mixed arm "
                             f"({type(group_model).__name__}, kind "
@@ -1054,6 +1053,10 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
     out["dk"] = np.ascontiguousarray(sk[:, 1])
+    rigid = np.asarray(getattr(plant, "rigid", np.zeros(n, dtype=bool)), dtype=bool)
+    if rigid.any():  # no motor position apart from q, no stiffness: NaN (as the Python loop)
+        for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
+            out[name][:, rigid] = np.nan
     out["tau"] = np.ascontiguousarray(us[:, :n])
     out["u_k"] = np.ascontiguousarray(us[:, n:])
     out["tau_k"] = np.ascontiguousarray(plant.stiffness.stiffness_command(xs, us))

@@ -43,6 +43,8 @@ __all__ = [
     "is_linear_spring",
     "joint_flag",
     "any_flag",
+    "joint_rigid",
+    "any_rigid",
     "column",
     "broadcast_copies",
     "evaluate_fg",
@@ -134,6 +136,46 @@ def joint_flag(flag: Any, i: int) -> bool:
     if np.ndim(flag) == 0:
         return bool(flag)
     return bool(flag[i])
+
+
+def joint_rigid(p: Any, i: int) -> bool:
+    """Whether joint i is rigid: a :class:`MixedStiffnessTable`'s ``rigid[i]`` (njit only).
+
+    A compile-time False for every other parameter type (the loops' rigid branches vanish).
+    """
+    raise _python_only("joint_rigid")
+
+
+def any_rigid(p: Any) -> bool:
+    """Whether some joint is rigid (njit only; compile-time False but for a mixed table)."""
+    raise _python_only("any_rigid")
+
+
+@overload(joint_rigid, jit_options=_JIT)
+def _joint_rigid(p, i):
+    if _is_mixed(p):
+        def impl(p, i):
+            return p.rigid[i] != 0
+        return impl
+
+    def never(p, i):
+        return False
+    return never
+
+
+@overload(any_rigid, jit_options=_JIT)
+def _any_rigid(p):
+    if _is_mixed(p):
+        def impl(p):
+            for v in p.rigid:
+                if v != 0:
+                    return True
+            return False
+        return impl
+
+    def never(p):
+        return False
+    return never
 
 
 def any_flag(flag: Any) -> bool:
@@ -416,11 +458,15 @@ class MixedStiffnessTable(NamedTuple):
         rows: ``(P, n)`` float64, C-contiguous: column i holds joint i's parameters (row
             j: field j of its family's parameter NamedTuple; unused rows zero).
         inputs: ``(n,)`` int64, 1 where the joint's stiffness input u_k acts.
+        rigid: ``(n,)`` int64, 1 on a rigid joint (:class:`~vsc.stiffness.RigidJoint`; its
+            column holds a unit constant spring, whose values the loops never use:
+            :func:`joint_rigid`).
     """
 
     kinds: np.ndarray
     rows: np.ndarray
     inputs: np.ndarray
+    rigid: np.ndarray
 
 
 def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
@@ -440,15 +486,23 @@ def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
     kinds = np.zeros(n, dtype=np.int64)
     rows = np.zeros((width, n))
     inputs = np.zeros(n, dtype=np.int64)
+    rigid = np.zeros(n, dtype=np.int64)
     for joints, model in groups:
         joints = np.asarray(joints, dtype=np.int64)
-        table = stiffness_table(model.compiled_params(joints.size))
+        if np.all(model.rigid_joints(joints.size)):  # a placeholder unit spring (unused)
+            from vsc.stiffness.constant import ConstantStiffness
+
+            params = ConstantStiffness(1.0).compiled_params(joints.size)
+            rigid[joints] = 1
+        else:
+            params = model.compiled_params(joints.size)
+        table = stiffness_table(params)
         if not isinstance(table, StiffnessTable):
             return None
         kinds[joints] = table.kind
         rows[:, joints] = table.rows
         inputs[joints] = np.asarray(model.stiffness_inputs(joints.size), dtype=bool)
-    return MixedStiffnessTable(kinds, rows, inputs)
+    return MixedStiffnessTable(kinds, rows, inputs, rigid)
 
 
 def table_kinds() -> tuple[registry.StiffnessKind, ...]:

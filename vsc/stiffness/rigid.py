@@ -43,6 +43,13 @@ class RigidJoint(StiffnessModel):
     #: No stiffness range of its own (its σ does not exist): the VSA file's is not read.
     uses_vsa_range: ClassVar[bool] = False
 
+    def compiled_params(self, n: int) -> Any:
+        """The compiled loop's form: a :class:`~vsc.stiffness.kernels.MixedStiffnessTable`
+        whose every joint is rigid (the loops branch on its ``rigid`` column)."""
+        from vsc.stiffness.kernels import mixed_stiffness_table
+
+        return mixed_stiffness_table([(np.arange(n), self)], n)
+
     def rigid_joints(self, n: int) -> np.ndarray:
         """Every joint is rigid, ``(n,)`` True."""
         return np.ones(n, dtype=bool)
