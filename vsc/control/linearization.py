@@ -40,12 +40,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from vsc.dynamics.compiled import (
-    compiled_model,
-    nb_fl_rigid_terms,
-    nb_mass_and_bias,
-    nb_time_derivatives,
-)
+from vsc.dynamics.compiled import compiled_model, nb_fl_rigid_terms, nb_fl_rigid_terms_mixed
 from vsc.exceptions import SingularDecouplingError
 from vsc.stiffness.kernels import joint_flag
 
@@ -180,17 +175,7 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    ne = 0
-    for i in range(n):
-        if rigid[i] == 0:
-            ne += 1
-    ie = np.empty(ne, dtype=np.int64)
-    k = 0
-    for i in range(n):
-        if rigid[i] == 0:
-            ie[k] = i
-            k += 1
-    buf = np.empty((12, n))
+    buf = np.empty((9, n))
     phi = buf[0]
     dphi = buf[1]
     phi_d = buf[2]
@@ -199,10 +184,7 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
     sig_s = buf[5]
     quad_phi = buf[6]
     quad_sig = buf[7]
-    ddq = buf[8]
-    d3q = buf[9]
-    d4q = buf[10]
-    rhs = buf[11]
+    rhs = buf[8]
     beta = sv[7]
     gamma = sv[8]
     for i in range(n):
@@ -227,39 +209,11 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
         out[3, i] = sig_d[i] * dd + sig_s[i] * ds
         quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
         quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
-    M, N = nb_mass_and_bias(cm, q, dq)
-    Mee = np.empty((ne, ne))
-    for a in range(ne):
-        for b in range(ne):
-            Mee[a, b] = M[ie[a], ie[b]]
-    # q̈: the rigid rows' law, the spring rows' link equation
     for i in range(n):
-        ddq[i] = vr[0, i] if rigid[i] != 0 else 0.0
-        d3q[i] = vr[1, i] if rigid[i] != 0 else 0.0
-        d4q[i] = vr[2, i] if rigid[i] != 0 else 0.0
-    be = np.empty(ne)
-    for a in range(ne):
-        i = ie[a]
-        acc = -phi[i] - Dl[i] * dq[i] - N[i]
-        for j in range(n):
-            if rigid[j] != 0:
-                acc -= M[i, j] * ddq[j]
-        be[a] = acc
-    sol = np.linalg.solve(Mee, be) if ne > 0 else be
-    for a in range(ne):
-        ddq[ie[a]] = sol[a]
-    # q⁽³⁾_e from the e rows of τ̇ at q⁽³⁾ = [0_e; v̇_r]
-    tau, dtau, ddtau = nb_time_derivatives(cm, q, dq, ddq, d3q, d4q)
+        rhs[i] = -phi[i] - Dl[i] * dq[i]
+    M, ddq, d3q, ddtau, tau_out = nb_fl_rigid_terms_mixed(cm, q, dq, rhs, Dl, dphi, rigid, vr)
     for i in range(n):
-        tau_r[i] = tau[i] + Dl[i] * dq[i] if rigid[i] != 0 else 0.0
-    for a in range(ne):
-        i = ie[a]
-        be[a] = -(dtau[i] + Dl[i] * ddq[i] + dphi[i])
-    sol = np.linalg.solve(Mee, be) if ne > 0 else be
-    for a in range(ne):
-        d3q[ie[a]] = sol[a]
-    # the e rows' drift of τ̈ at q⁽⁴⁾ = [0_e; v̈_r] (holds M_er v̈_r)
-    tau, dtau, ddtau = nb_time_derivatives(cm, q, dq, ddq, d3q, d4q)
+        tau_r[i] = tau_out[i]
     for j in range(n):
         out[0, j] = ddq[j]
         out[1, j] = d3q[j]

@@ -415,3 +415,100 @@ def nb_fl_rigid_terms(cm, q, dq, tau, link_damping, dphi):  # pragma: no cover -
     _rnea_series_resume(kc, d3q, out, work)
     ddtau0 = 2.0 * out[2]  # armature adds armature * d4q = 0 here
     return M, ddq, d3q, ddtau0
+
+
+@njit(cache=True)
+def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, rigid,
+                            vr):  # pragma: no cover - compiled
+    """:func:`nb_fl_rigid_terms` on an arm with rigid joints (mixed relative degrees).
+
+    Joints e (with a spring) and r (rigid, ``rigid[i] != 0``). The rigid rows follow their
+    law q̈_r = v_r, q⁽³⁾_r = v̇_r, q⁽⁴⁾_r = v̈_r (``vr``); the spring rows their link
+    equation ``M q̈ + N + D q̇ = tau`` and its derivatives:
+
+    - ``ddq_e = M_ee⁻¹ (tau_e − N_e − M_er v_r)``,
+    - ``d3q_e = −M_ee⁻¹ (τ̇(q, q̇, q̈, 0)_e + M_er v̇_r + D_e q̈_e + dphi_e)``,
+    - ``ddtau0_e = τ̈(q, q̇, q̈, q⁽³⁾, 0)_e + M_er v̈_r`` (the drift without M_ee q⁽⁴⁾_e),
+    - ``tau_r = (M q̈ + N)_r + D_r q̇_r``, the torque that gives q̈_r = v_r.
+
+    One series pass, as :func:`nb_fl_rigid_terms` (τ̇ and τ̈ are linear in q⁽³⁾, q⁽⁴⁾).
+
+    Args:
+        cm: The model's :class:`vsc.dynamics.compiled.CompiledModel`.
+        q: Link positions ``(n,)`` [rad].
+        dq: Link velocities ``(n,)`` [rad/s].
+        tau: Torque on the spring joints' links besides gravity and inertia ``(n,)`` [N m]
+            (−φ − D q̇; the rigid entries are not read).
+        link_damping: D ``(n,)`` [N m s/rad].
+        dphi: Time derivative of the elastic torque ``(n,)`` [N m/s] (e entries read).
+        rigid: ``(n,)`` int, nonzero on the rigid joints.
+        vr: v_r, v̇_r, v̈_r ``(3, n)`` (r columns read).
+
+    Returns:
+        ``(M, ddq, d3q, ddtau0, tau_r)``; ``ddtau0`` is 0 on the r entries, ``tau_r`` on
+        the e entries.
+    """
+    n = q.shape[0]
+    kc = plain(cm)
+    M, N = _mass_and_bias(kc, q, dq)
+    ne = 0
+    for i in range(n):
+        if rigid[i] == 0:
+            ne += 1
+    ie = np.empty(ne, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if rigid[i] == 0:
+            ie[k] = i
+            k += 1
+    Mee = np.empty((ne, ne))
+    for a in range(ne):
+        for b in range(ne):
+            Mee[a, b] = M[ie[a], ie[b]]
+    L = _cholesky(Mee) if ne > 0 else Mee
+    ddq = np.empty(n)
+    d3q = np.empty(n)
+    for i in range(n):
+        ddq[i] = vr[0, i]
+        d3q[i] = vr[1, i]
+    rhs = np.empty(ne)
+    for a in range(ne):
+        i = ie[a]
+        acc = tau[i] - N[i]
+        for j in range(n):
+            if rigid[j] != 0:
+                acc -= M[i, j] * vr[0, j]
+        rhs[a] = acc
+    sol = _cholesky_solve(L, rhs)
+    for a in range(ne):
+        ddq[ie[a]] = sol[a]
+    tau_r = np.zeros(n)
+    for i in range(n):
+        if rigid[i] != 0:
+            acc = N[i] + link_damping[i] * dq[i]
+            for j in range(n):
+                acc += M[i, j] * ddq[j]
+            tau_r[i] = acc
+    out = np.empty((3, n))
+    work = series_workspace(n)
+    _rnea_series_first(kc, q, dq, ddq, out, work)
+    for a in range(ne):
+        i = ie[a]
+        acc = out[1, i] + link_damping[i] * ddq[i] + dphi[i]
+        for j in range(n):
+            if rigid[j] != 0:
+                acc += M[i, j] * vr[1, j]
+        rhs[a] = -acc
+    sol = _cholesky_solve(L, rhs)
+    for a in range(ne):
+        d3q[ie[a]] = sol[a]
+    _rnea_series_resume(kc, d3q, out, work)
+    ddtau0 = np.zeros(n)
+    for a in range(ne):
+        i = ie[a]
+        acc = 2.0 * out[2, i]
+        for j in range(n):
+            if rigid[j] != 0:
+                acc += M[i, j] * vr[2, j]
+        ddtau0[i] = acc
+    return M, ddq, d3q, ddtau0, tau_r

@@ -47,6 +47,7 @@ from vsc.dynamics._checked import (
 from vsc.dynamics._composite import (
     nb_bias,
     nb_fl_rigid_terms,
+    nb_fl_rigid_terms_mixed,
     nb_forward_dynamics,
     nb_gravity,
     nb_mass_and_bias,
@@ -67,6 +68,7 @@ __all__ = [
     "kernel",
     "nb_bias",
     "nb_fl_rigid_terms",
+    "nb_fl_rigid_terms_mixed",
     "nb_forward_dynamics",
     "nb_gravity",
     "nb_mass_and_bias",
