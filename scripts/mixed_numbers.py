@@ -15,8 +15,9 @@ Rows (each with its bound; the script exits 1 if one is missed):
 - ``computed torque``: an all-rigid Panda under static FL at 20 random states: max relative
   error of the law against ``pin.rnea(q, q̇, q̈_d + K_d ė + K_p e) + D q̇`` and of the
   plant's q̈ against ``pin.aba``;
-- ``step``: the compiled dynamic-FL control step (median over 20,000 warm calls, 5 repeats)
-  of panda_mixed against the all-variable panda scenario's, and the two 5 s runs' wall time.
+- ``step``: the compiled dynamic-FL control step (``CompiledControlStep.evaluate``, the
+  fastest of 7 interleaved repeats of 20,000 warm calls) of panda_mixed against the
+  all-variable panda scenario's, and the two 5 s runs' wall time.
 """
 
 from __future__ import annotations
@@ -96,20 +97,22 @@ def runs() -> None:
     wall_panda = time.perf_counter() - start
     print(f"5 s runs (compiled, wall incl. the Python logging): panda {wall_panda:.3f} s, "
           f"panda_mixed {wall_mixed:.3f} s")
-    step_times = []
+    steps = []
     for plant_, controller_, x0_ in ((p_plant, p_controller, p_x0), (plant, controller, x0)):
         step = compiled_control_step(plant_, controller_)
         qd, kd = controller_.reference_derivatives(1.3)
         step.evaluate(x0_, qd, kd)
-        reps = []
-        for _ in range(5):
+        steps.append((step, x0_, qd, kd))
+    best = [np.inf, np.inf]  # the two interleaved, the fastest of 7 repeats each (a shared
+    for _ in range(7):       # machine's load only ever adds time)
+        for j, (step, x0_, qd, kd) in enumerate(steps):
             t0 = time.perf_counter_ns()
             for _ in range(20000):
                 step.evaluate(x0_, qd, kd)
-            reps.append((time.perf_counter_ns() - t0) / 20000 / 1000)
-        step_times.append(float(np.median(reps)))
-    print(f"compiled dynamic-FL step: panda {step_times[0]:.2f} µs, panda_mixed "
-          f"{step_times[1]:.2f} µs")
+            best[j] = min(best[j], (time.perf_counter_ns() - t0) / 20000 / 1000)
+    step_times = best
+    print(f"compiled dynamic-FL step (evaluate, fastest of 7 x 20,000): panda "
+          f"{step_times[0]:.2f} µs, panda_mixed {step_times[1]:.2f} µs")
     row("compiled step, panda_mixed vs panda", "time ratio (mixed / all-variable)",
         step_times[1] / step_times[0], 1.0)
 

@@ -135,6 +135,10 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, Pr, stiffness_output, u, bad):
     dq = x[n:2 * n]
     sv = np.empty((9, n))  # the stiffness values of nb_fl_terms
     for i in range(n):
+        if joint_rigid(sp, i):  # no spring: nb_fl_terms_rigid does not read the column
+            for r in range(9):
+                sv[r, i] = 0.0
+            continue
         th = x[2 * n + i]
         s = x[4 * n + i]
         ds = x[5 * n + i]
