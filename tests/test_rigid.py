@@ -467,3 +467,22 @@ def test_scenario_errors_name_the_joint(tmp_path):
     with pytest.raises(ScenarioError, match=r"stiffness\.joints\.0\.k\]: unknown key 'k'"):
         _scenario(tmp_path, "[stiffness]\nmodel = \"direct\"\n[stiffness.joints.0]\n"
                   "model = \"rigid\"\nk = 3.0\n").build_plant()
+
+
+def test_the_3d_view_draws_panda_mixed_with_rigid_cubes():
+    """A short panda_mixed run: cubes at joints 5–7, spheres coloured by σ at joints 1–4."""
+    from vsc.viewer.animation import build_recorded_scene
+
+    plant, controller, x0, options = load_scenario("panda_mixed").with_simulation(
+        duration=0.02).build()
+    run = simulate(plant, controller, x0=x0, **options)
+    scene, vis = build_recorded_scene(run, fps=100.0)
+    paths = {it.path: it.kind for it in scene.items}
+    names = scene.joint_names
+    assert all(paths.get(f"rigid/{names[i]}") == "rigid" for i in (4, 5, 6))
+    assert not any(f"stiffness/{names[i]}" in paths for i in (4, 5, 6))
+    assert all(f"stiffness/{names[i]}" in paths for i in range(4))
+    radii = scene.marker_radii(run.k[-1])
+    assert np.all(radii[4:] == 0.0) and np.all(radii[:4] > 0.0)
+    assert "panda_joint5, panda_joint6, panda_joint7" in vis.window.overlay_html
+

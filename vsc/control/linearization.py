@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from vsc.dynamics.compiled import compiled_model, nb_fl_rigid_terms, nb_fl_rigid_terms_mixed
-from vsc.exceptions import SingularDecouplingError
+from vsc.exceptions import ParameterError, SingularDecouplingError
 from vsc.stiffness.kernels import joint_flag
 
 #: Relative size below which a joint's 2×2 decoupling block counts as singular.
@@ -449,8 +449,9 @@ class Linearizer:
                              self._cB, _row(v_q, n), _row(v_k, n), flag, u, bad)
         if self._rigid is not None:
             if terms.tau_rigid is None:
-                raise ValueError("terms of an arm with rigid joints come from "
-                                 "Linearizer.terms(x, rigid_motion)")
+                raise ParameterError("terms", "terms without the rigid joints' torque",
+                                     "the terms of Linearizer.terms(x, rigid_motion) of this "
+                                     "arm (it has rigid joints)")
             u[:n][rigid] = terms.tau_rigid[rigid]
             u[n:][rigid] = 0.0
         if status == SINGULAR_STIFFNESS:
