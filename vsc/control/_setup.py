@@ -205,9 +205,13 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
+        if type(stiffness).__name__ == "RigidJoint":  # an all-rigid arm: a mixed table
+            continue
         if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness: each group's own form
             families = table_kinds()
             for joints, group_model in stiffness.groups:
+                if type(group_model).__name__ == "RigidJoint":  # the table's rigid column
+                    continue
                 if kind_of(group_model) not in families:
                     return (f"{who}the model of joints {joints.tolist()} of a mixed arm "
                             f"({type(group_model).__name__}, kind "
@@ -225,7 +229,7 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
     try:
         from vsc.dynamics.compiled import compiled_model
         for arm in (plant, model):
-            compiled_model(arm.arm.model)
+            compiled_model(arm.model)
     except Exception as exc:  # noqa: BLE001 - any failure means: not compilable
         return f"the arm's model has no compiled form ({type(exc).__name__}: {exc})"
     return None

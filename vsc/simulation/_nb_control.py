@@ -67,14 +67,16 @@ from vsc.control.feedforward import (
 )
 from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
 from vsc.control.linearization import SINGULAR_STIFFNESS as SINGULAR_STIFFNESS
-from vsc.control.linearization import nb_fl_solve, nb_fl_terms
+from vsc.control.linearization import nb_fl_solve, nb_fl_terms, nb_fl_terms_rigid
 from vsc.control.outer_loop import nb_outer_loop
 from vsc.model import ModelArrays, nb_plant  # noqa: F401 - re-exported here
 from vsc.simulation.actuation import clip_input
 from vsc.stiffness.kernels import (
     any_flag,
+    any_rigid,
     has_stiffness_input,
     joint_beta_gamma,
+    joint_rigid,
 )
 
 
@@ -87,7 +89,7 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @njit(cache=True, error_model="numpy")
-def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
+def nb_fl_law(model, x, qd, kd, Pq, Pk, Pr, stiffness_output, u, bad):
     """Feedback-linearizing input u = [τ; u_k] at state x, eqs. (23)/(30) with (35).
 
     Args:
@@ -97,6 +99,7 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         kd: σ_d and derivatives 0..2 ``(3, n)``.
         Pq: Position gains ``(n, 4)`` of eq. (35).
         Pk: Stiffness gains ``(n, 2)`` of eq. (35).
+        Pr: Rigid joints' gains [K_p, K_d] ``(n, 2)`` (read on rigid joints only).
         stiffness_output: False for constant stiffness (only q is linearized, u_k = 0).
         u: Output ``(2n,)``, written.
         bad: ``(n,)`` int, written: 1 for joints with a singular block.
@@ -111,6 +114,10 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     dq = x[n:2 * n]
     sv = np.empty((9, n))  # the stiffness values of nb_fl_terms
     for i in range(n):
+        if joint_rigid(sp, i):  # no spring: nb_fl_terms_rigid does not read the column
+            for r in range(9):
+                sv[r, i] = 0.0
+            continue
         th = x[2 * n + i]
         s = x[4 * n + i]
         ds = x[5 * n + i]
@@ -120,7 +127,24 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
         sv[7, i] = b
         sv[8, i] = gm
     terms = np.empty((10, n))
-    M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
+    rigid = any_rigid(sp)
+    tau_r = np.empty(n)
+    if rigid:  # mixed relative degrees (nb_fl_terms_rigid): v_r = q̈_d + K_d ė + K_p e
+        flags = np.zeros(n, dtype=np.int64)
+        vr = np.zeros((3, n))
+        for i in range(n):
+            if joint_rigid(sp, i):
+                flags[i] = 1
+                kp, kv = Pr[i, 0], Pr[i, 1]
+                e, de = qd[0, i] - q[i], qd[1, i] - dq[i]
+                v = qd[2, i] + kv * de + kp * e
+                dv = qd[3, i] + kv * (qd[2, i] - v) + kp * de
+                vr[0, i] = v
+                vr[1, i] = dv
+                vr[2, i] = qd[4, i] + kv * (qd[3, i] - dv) + kp * (qd[2, i] - v)
+        M = nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, flags, vr, terms, tau_r)
+    else:
+        M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
     ddq = terms[0]
     d3q = terms[1]
     sigma = terms[2]
@@ -129,8 +153,17 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, stiffness_output, u, bad):
     v_q = v[0]
     v_k = v[1]
     nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q, v_k)
+    if rigid:
+        for i in range(n):
+            if joint_rigid(sp, i):
+                v_q[i] = 0.0  # the spring rows' solve only (r0 holds the rigid motion)
     status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
                          cB, v_q, v_k, stiffness_output, u, bad)
+    if rigid:
+        for i in range(n):
+            if joint_rigid(sp, i):
+                u[i] = tau_r[i]
+                u[n + i] = 0.0
     return status, ddq
 
 
@@ -269,7 +302,7 @@ def nb_control(law, model, x, refs, cstate, u, fail):  # pragma: no cover - numb
 
 def _feedback_linearization_control(law, model, x, refs, cstate, u, fail):
     """Law (23)/(30) with the outer loop (35) (:func:`nb_fl_law`)."""
-    status, ddq = nb_fl_law(model, x, refs.qd, refs.kd, law.Pq, law.Pk,
+    status, ddq = nb_fl_law(model, x, refs.qd, refs.kd, law.Pq, law.Pk, law.Pr,
                             law.stiffness_output, u, fail.bad)
     return status, True, ddq
 
@@ -304,6 +337,12 @@ def _motor_pd_control(law, model, x, refs, cstate, u, fail):
             th = x[2 * n + i]
             _, gamma[i] = joint_beta_gamma(sp, i, x[i] - th, x[4 * n + i], x[5 * n + i])
     nb_motor_pd(ff, x, law.kp, law.kv, law.ks, gamma, stiffness_input, u)
+    if any_rigid(sp):  # the PD acts on q, q̇ of a rigid joint
+        for i in range(n):
+            if joint_rigid(sp, i):
+                u[i] = (ff[4, i] + law.kp[i] * (refs.qd[0, i] - x[i])
+                        + law.kv[i] * (refs.qd[1, i] - x[n + i]))
+                u[n + i] = 0.0
     return OK, False, empty
 
 

@@ -740,6 +740,10 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
     out["dk"] = np.ascontiguousarray(sk[:, 1])
+    rigid = np.asarray(getattr(plant, "rigid", np.zeros(n, dtype=bool)), dtype=bool)
+    if rigid.any():  # no motor position apart from q, no stiffness: NaN (as the Python loop)
+        for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
+            out[name][:, rigid] = np.nan
     out["tau"] = np.ascontiguousarray(us[:, :n])
     out["u_k"] = np.ascontiguousarray(us[:, n:])
     out["tau_k"] = np.ascontiguousarray(plant.stiffness.stiffness_command(xs, us))
