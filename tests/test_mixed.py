@@ -380,12 +380,12 @@ def test_dynamic_fl_refuses_an_arm_without_direct_joints():
         DynamicFeedbackLinearization(plant, q_ref, k_ref)
 
 
-def test_sampled_data_design_refuses_a_mixed_arm():
-    """The sampled-data designs do not take mixed arms yet, and say so."""
+def test_sampled_data_design_takes_a_mixed_arm():
+    """The sampled-data designs take mixed arms (tests/test_mixed_digital.py checks them)."""
     plant = mixed_plant("two_link_planar", ["direct", "exponential"])
     q_ref, k_ref = references(plant)
-    with pytest.raises(IncompatibleControllerError, match="mixed arm"):
-        SampledDataController(plant, q_ref, k_ref, control_period=1e-3)
+    controller = SampledDataController(plant, q_ref, k_ref, control_period=1e-3)
+    assert controller.designed_poles()[1].size == 4  # a stiffness loop on both joints
 
 
 def test_composite_construction_errors():

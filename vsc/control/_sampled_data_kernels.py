@@ -53,7 +53,7 @@ from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.dynamics.compiled import nb_mass_matrix
-from vsc.stiffness.kernels import has_stiffness_input, joint_beta_gamma
+from vsc.stiffness.kernels import has_stiffness_input, joint_beta_gamma, joint_fg, joint_flag
 
 
 class SampledDataLaw(NamedTuple):
@@ -498,6 +498,13 @@ def _rate_reference(Psi, ds_step, dds_step):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
+def _nominal_stiffness(sp, i, qd, ff):  # pragma: no cover - compiled
+    """Joint i's σ = f(s_d) g′(δ_d) at the nominal motion (δ_d = q_d − θ_d) [N m/rad]."""
+    f0, _, _, _, g1, _, _ = joint_fg(sp, i, ff[2, i], qd[0, i] - ff[0, i])
+    return f0 * g1
+
+
+@njit(cache=True, error_model="numpy")
 def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, integral,
                         u):  # pragma: no cover - compiled
     """The held input u = [τ; u_k] at a sample, and the integrator update (in place).
@@ -536,8 +543,13 @@ def nb_sampled_data_law(model, design, x, qd0, kd0, qd1, kd1, ff0, ff1, ff2, int
     for i in range(n):
         Minv[i, i] = 1.0
     _lu_solve_columns(M, Minv)
+    inputs = has_stiffness_input(sp)  # a bool, or per joint on a mixed arm
     for i in range(n):
-        kbar = 0.5 * (kd0[0, i] + kd1[0, i])
+        if joint_flag(inputs, i):
+            kbar = 0.5 * (kd0[0, i] + kd1[0, i])
+        else:  # no stiffness reference (a constant joint): σ = f(s_d) g′(δ_d), its own k
+            kbar = 0.5 * (_nominal_stiffness(sp, i, qd0, ff0)
+                          + _nominal_stiffness(sp, i, qd1, ff1))
         tau_bar = 0.5 * (ff0[4, i] + ff1[4, i])
         tau_rate = (ff1[4, i] - ff0[4, i]) / T
         K, off, mu = nb_joint_design(kbar, 1.0 / Minv[i, i], cB[i], cDm[i], Dl[i], T, lc,
@@ -579,8 +591,9 @@ def nb_stiffness_loop(sp, T, sc, x, qd0, qd1, ff0, ff1, ff2, u):  # pragma: no c
     Gam_s = np.empty(2)
     Psi = np.empty((2, 2))
     Ks = np.empty(2)
+    inputs = has_stiffness_input(sp)  # a bool, or per joint on a mixed arm
     for i in range(n):
-        if not has_stiffness_input(sp):
+        if not joint_flag(inputs, i):  # no stiffness input (a constant joint): no loop
             u[n + i] = 0.0
             continue
         s = x[4 * n + i]

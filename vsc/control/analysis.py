@@ -13,20 +13,27 @@ The map is the one the simulation runs (:mod:`vsc.simulation.simulate`, sampled 
 full state measured, no delay, no saturation). Its eigenvalues at a set-point decide the
 local stability there; along a moving reference they are the frozen-time eigenvalues
 of the time-varying map (an indicator, not a proof).
+
+A joint without a stiffness input (constant, series-elastic: a mixed arm's elastic
+joints) keeps its slot at s = k with ṡ = 0 (β = γ = 0): its two rows of the map are
+s⁺ = s + T ṡ, ṡ⁺ = ṡ whatever the rest of the state, so the map is block-triangular and
+they only add z = 1 twice, which is no mode of the arm (k is a parameter there, not a
+state). The eigenvalues are those of the map without these rows and columns
+(:attr:`PoleReport.fixed_states`; the Jacobian keeps them).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from vsc.exceptions import ParameterError
 
-__all__ = ["PoleReport", "closed_loop_poles", "one_sample_map", "internal_state",
-           "set_internal_state"]
+__all__ = ["PoleReport", "closed_loop_poles", "fixed_states", "one_sample_map",
+           "internal_state", "set_internal_state"]
 
 #: Relative step of the central differences (per state component, at least this absolute).
 DIFFERENCE_STEP = 1e-6
@@ -102,6 +109,8 @@ class PoleReport:
             first); ``others`` are the rest.
         others: The eigenvalues outside the stiffness loop.
         jacobian: The linearized map ``(m, m)`` over (x, w).
+        fixed_states: The indices in (x, w) of the s and ṡ of the joints without a
+            stiffness input, left out of ``eigenvalues`` (see the module doc).
     """
 
     time: float
@@ -112,6 +121,7 @@ class PoleReport:
     stiffness: np.ndarray
     others: np.ndarray
     jacobian: np.ndarray
+    fixed_states: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.control_period) and self.control_period > 0.0):
@@ -152,6 +162,20 @@ def _match(values: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndar
         matched[k] = values[best]
         free.remove(best)
     return matched, values[free]
+
+
+def fixed_states(plant: Any) -> np.ndarray:
+    """Indices of s and ṡ in x ``(6n,)`` of the joints without a stiffness input.
+
+    Their slot is a parameter (s = k, ṡ = 0 of a constant joint), not a mode of the
+    arm (the module doc); empty when every joint's u_k acts.
+    """
+    n = int(plant.n)
+    inputs = getattr(plant.stiffness, "stiffness_inputs", None)
+    if not callable(inputs):
+        return np.zeros(0, dtype=np.int64)
+    joints = np.flatnonzero(~np.asarray(inputs(n), dtype=bool))
+    return np.concatenate([4 * n + joints, 5 * n + joints]).astype(np.int64)
 
 
 def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
@@ -241,7 +265,9 @@ def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
             J[:, i] = (cols[0] - cols[1]) / (2.0 * h)
     finally:
         set_internal_state(controller, saved)
-    eig = np.linalg.eigvals(J)
+    fixed = fixed_states(plant)
+    keep = np.setdiff1d(np.arange(nx + nw), fixed)
+    eig = np.linalg.eigvals(J[np.ix_(keep, keep)])
     eig = eig[np.argsort(-np.abs(eig), kind="stable")]
     designed = designed_stiffness = None
     poles = getattr(controller, "designed_poles", None)
@@ -251,7 +277,7 @@ def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
     designed_stiffness = (np.zeros(0, complex) if designed_stiffness is None
                           else np.asarray(designed_stiffness, dtype=complex))
     stiff, others = _match(eig, designed_stiffness)
-    return PoleReport(t, period, eig, designed, designed_stiffness, stiff, others, J)
+    return PoleReport(t, period, eig, designed, designed_stiffness, stiff, others, J, fixed)
 
 
 def scenario_poles(scenario: Any, *, at: float | None = None, pose: Any = None,

@@ -69,7 +69,7 @@ def linearize_chain(plant: Any, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                        dtype=float) * np.ones(n)
     phi = np.asarray(plant.stiffness.elastic_torque(st.q, st.theta, st.s), dtype=float)
     Dl = np.broadcast_to(np.asarray(plant.params.link_damping, dtype=float), (n,))
-    c = float(plant.stiffness.inertia_factor)
+    c = plant.stiffness.inertia_factors(n)  # per joint (a mixed arm)
     cB = c * np.broadcast_to(np.asarray(plant.params.motor_inertia, dtype=float), (n,))
     cDm = c * np.broadcast_to(np.asarray(plant.params.motor_damping, dtype=float), (n,))
     tau_ext = -phi - Dl * st.dq

@@ -31,6 +31,7 @@ from vsc.control.sampled_data import (
     IntegratorState,
     check_sampled_data_inputs,
     delta_coefficients,
+    stiffness_loop_count,
 )
 from vsc.exceptions import ControlModeError, ParameterError
 
@@ -469,10 +470,11 @@ class CoupledSampledDataController(IntegratorState, Controller):
 
         The link/motor ones are the design model's closed-loop eigenvalues at t (each
         |z| < e^{−αT}, ``(5n,)``), the stiffness ones e^{λT} of λ² + P_k1 λ + P_k0 per
-        joint; with the observer on, its ``(6n,)`` (each |z| < e^{−α_o T}) follow.
+        joint with a stiffness input (``(2m,)``: a mixed arm's constant joints have
+        none); with the observer on, its ``(6n,)`` (each |z| < e^{−α_o T}) follow.
         """
         stiff = np.tile(np.exp(np.asarray(self.stiffness_poles, dtype=complex)
-                               * self.control_period), self.n)
+                               * self.control_period), stiffness_loop_count(self.plant))
         parts = [self.design(t).poles, stiff]
         if self.estimator is not None and self.estimator.observe:
             parts.append(self.observer_design(t).poles)

@@ -51,16 +51,24 @@ def _negative_reals(name: str, value: Any, count: int) -> tuple[float, ...]:
 def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> None:
     """Refuse what no sampled-data design of vsc can control (both designs call this).
 
+    A mixed arm (:class:`~vsc.stiffness.PerJointStiffness`) is designed joint by joint
+    on its own devices: each joint's chain with its own c B, c D_m and σ, the stiffness
+    loop only on the joints whose u_k acts (a constant, series-elastic joint has none:
+    its design is the position chain alone, its s stays k). A joint without a motor and
+    a spring (``rigid``) has no link–spring–motor chain to design on.
+
     Raises:
-        IncompatibleControllerError: If the plant's stiffness model has no stiffness input.
+        IncompatibleControllerError: If no joint has a stiffness input (a constant
+            stiffness arm), or some joint is rigid.
         ParameterError: If ``q_ref`` or ``k_ref`` is None.
     """
-    if hasattr(plant.stiffness, "joint_kinds"):  # PerJointStiffness
+    rigid = _rigid_joints(plant)
+    if rigid:
         raise IncompatibleControllerError(
-            name, f"{type(plant.stiffness).__name__} (a mixed arm: "
-            f"{', '.join(plant.stiffness.joint_kinds())})",
-            "'static_fl' or 'dynamic_fl' (continuous mode): the sampled-data designs do "
-            "not handle mixed arms yet")
+            name, f"rigid joints {rigid} (a mixed arm)",
+            "a continuous law ('static_fl', 'dynamic_fl' or 'motor_pd'): the sampled-data "
+            "designs are built on each joint's link-spring-motor chain (eqs. (1)-(2)), which "
+            "a rigid joint does not have")
     if not getattr(plant.stiffness, "has_stiffness_input", True):
         raise IncompatibleControllerError(
             name, type(plant.stiffness).__name__,
@@ -69,6 +77,28 @@ def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> 
     for label, ref in (("q_ref", q_ref), ("k_ref", k_ref)):
         if ref is None:
             raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
+
+
+def stiffness_loop_count(plant: Any) -> int:
+    """How many joints have a stiffness loop: those whose u_k acts (not constant ones)."""
+    return int(np.count_nonzero(plant.stiffness.stiffness_inputs(int(plant.n))))
+
+
+def _rigid_joints(plant: Any) -> list:
+    """The arm's rigid joints (URDF names where known), from the model's per-joint kinds."""
+    n = int(plant.n)
+    stiffness = plant.stiffness
+    rigid = np.zeros(n, dtype=bool)
+    kinds = getattr(stiffness, "joint_stiffness_kinds", None)
+    if callable(kinds):
+        rigid |= np.array([kind == "rigid" for kind in kinds(n)], dtype=bool)
+    for joints, model in getattr(stiffness, "groups", ()):  # PerJointStiffness
+        own = getattr(model, "joint_stiffness_kinds", None)
+        marks = own(joints.size) if callable(own) else ()
+        rigid[joints] |= (np.array([kind == "rigid" for kind in marks], dtype=bool)
+                          if len(marks) else False) | (getattr(model, "kind", "") == "rigid")
+    names = getattr(getattr(plant, "arm", None), "joint_names", None)
+    return [names[i] if names is not None else i for i in np.flatnonzero(rigid).tolist()]
 
 
 class IntegratorState:
@@ -216,18 +246,20 @@ class SampledDataController(IntegratorState, Controller):
         self.integral[:] = 0.0
 
     def designed_poles(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """The designed discrete poles e^{λT}: all ``(7n,)`` and the stiffness loop's ``(2n,)``.
+        """The designed discrete poles e^{λT}: all ``(5n + 2m,)``, the stiffness loop's ``(2m,)``.
 
         Per joint, the link loop's five (``link_poles``, ``motor_poles``,
-        ``integrator_pole``) and the stiffness loop's two; the same at every t [s]. They
-        are the closed loop's only on the decoupled per-joint model (see the class doc).
+        ``integrator_pole``), and per joint with a stiffness input (m of them: all but a
+        mixed arm's constant joints) the stiffness loop's two; the same at every t [s].
+        They are the closed loop's only on the decoupled per-joint model (see the class
+        doc).
         """
         T = self.control_period
         link = np.exp(np.array([*self.link_poles, *self.motor_poles, self.integrator_pole],
                                dtype=complex) * T)
-        stiff = np.exp(np.asarray(self.stiffness_poles, dtype=complex) * T)
-        return (np.concatenate([np.tile(link, self.n), np.tile(stiff, self.n)]),
-                np.tile(stiff, self.n))
+        stiff = np.tile(np.exp(np.asarray(self.stiffness_poles, dtype=complex) * T),
+                        stiffness_loop_count(self.plant))
+        return np.concatenate([np.tile(link, self.n), stiff]), stiff
 
     def references(self, t: float) -> tuple[np.ndarray, ...]:
         """The kernel's reference rows at the sample t [s] (exact, as in the compiled loop).

@@ -274,7 +274,7 @@ def nb_sampled_feedforwards(model, k_low, k_high, qd, kd, qd_next, kd_next, ff, 
                             bad)
     if status != OK:
         return status
-    if has_stiffness_input(model.stiffness) and is_linear_spring(model.stiffness):
+    if any_flag(has_stiffness_input(model.stiffness)) and is_linear_spring(model.stiffness):
         # linear springs: s_d = σ_d and ṡ_d = σ̇_d (solve_slots), the only rows the laws
         # read at t_j + 2T
         for i in range(n):
