@@ -93,9 +93,11 @@ def _errors(res) -> str:
     q = np.max(np.abs(res.q - res.q_des), axis=0)
     k = np.abs(res.k - res.k_des)
     k = [float(np.max(col)) if np.all(np.isfinite(col)) else float("nan") for col in k.T]
-    return (f"max |q - q_d| per joint {np.array2string(q, precision=2)} rad, "
-            f"max |sigma - sigma_d| per joint {np.array2string(np.array(k), precision=3)} "
-            f"N m/rad (nan: a constant joint)")
+    def show(values):
+        return "[" + " ".join(f"{v:.2e}" for v in values) + "]"
+
+    return (f"max |q - q_d| per joint {show(q)} rad, max |sigma - sigma_d| per joint "
+            f"{show(k)} N m/rad (nan: a constant joint)")
 
 
 def row_two_link() -> None:

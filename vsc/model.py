@@ -369,23 +369,37 @@ class VsaParameters:
                                  "inside [stiffness_min, stiffness_max] for every joint")
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], n: int | None = None) -> VsaParameters:
+    def from_dict(cls, data: dict[str, Any], n: int | None = None,
+                  joint_names: Any = None) -> VsaParameters:
         """Parameters from a dict with the keys of a ``.vsa.toml`` file.
 
         Args:
             data: Keys ``motor_inertia``, ``motor_damping``, ``link_damping``,
                 ``stiffness_min``, ``stiffness_max`` (required), ``stiffness_nominal``,
-                ``source`` (optional); scalars are broadcast to n. Other keys are ignored.
+                ``source`` (optional); scalars are broadcast to n; ``joints``: per-joint
+                tables by URDF joint name (:func:`vsc.arm.apply_joint_tables`). Other keys
+                are ignored.
             n: The number of joints (checked, and used to broadcast scalars).
+            joint_names: The arm's joints in q order (needed if ``data`` has ``joints``).
 
         Returns:
             The validated parameters.
 
         Raises:
-            ParameterError: If a key is missing, a value is invalid, or the length is not n.
+            ParameterError: If a key is missing, a value is invalid, the length is not n,
+                or ``data`` has ``joints`` tables but no joint names are given.
+            VsaFileError: If a ``joints`` table names no joint of the arm or is invalid.
         """
         if not isinstance(data, dict):
             raise ParameterError("VSA parameters", data, f"a table with the keys {list(_KEYS)}")
+        if "joints" in data:
+            if joint_names is None:
+                raise ParameterError("VSA parameters joints", sorted(data["joints"]),
+                                     "given with the arm's joint names (from_dict(..., "
+                                     "joint_names=arm.joint_names) or from_file(arm))")
+            from vsc.arm import apply_joint_tables
+
+            data = apply_joint_tables(data, joint_names, "the VSA table")
         missing = [k for k in _KEYS if k not in data]
         if missing:
             raise ParameterError("VSA parameters", sorted(data),
@@ -404,7 +418,8 @@ class VsaParameters:
         return cls(**values, source=str(data.get("source", "")))
 
     @classmethod
-    def from_file(cls, path_or_name: str | Path | Any, n: int | None = None) -> VsaParameters:
+    def from_file(cls, path_or_name: str | Path | Any, n: int | None = None,
+                  joint_names: Any = None) -> VsaParameters:
         """Parameters from a ``.vsa.toml`` file, a bundled robot's name or an ``Arm``.
 
         The file is read by :func:`vsc.arm.load_vsa_file` (which validates its keys) and
@@ -414,6 +429,8 @@ class VsaParameters:
             path_or_name: A path to a TOML file, a bundled name like ``"two_link_planar"``
                 (``robots/<name>.vsa.toml``), or a :class:`vsc.arm.Arm`.
             n: The number of joints (defaults to ``arm.n`` for an Arm).
+            joint_names: The arm's joints in q order, for the file's ``[joints.<name>]``
+                tables (an Arm gives its own).
 
         Returns:
             The validated parameters.
@@ -425,7 +442,7 @@ class VsaParameters:
         """
         if n is None and hasattr(path_or_name, "model"):
             n = int(path_or_name.model.nv)
-        return cls.from_dict(load_vsa_file(path_or_name), n)
+        return cls.from_dict(load_vsa_file(path_or_name, joint_names), n)
 
     def to_dict(self) -> dict[str, Any]:
         """The parameters as a JSON-able dict (the keys of a ``.vsa.toml`` file)."""

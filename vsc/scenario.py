@@ -752,11 +752,11 @@ class Scenario:
         key = "robot.vsa"
         try:
             if isinstance(self.vsa, dict):
-                params = VsaParameters.from_dict(self.vsa, n)
+                params = VsaParameters.from_dict(self.vsa, n, arm.joint_names)
             elif self.vsa is None:
                 params = VsaParameters.from_dict(load_vsa_file(arm), n)
             else:
-                params = VsaParameters.from_dict(load_vsa_file(self.vsa), n)
+                params = VsaParameters.from_dict(load_vsa_file(self.vsa, arm.joint_names), n)
         except (VscError, OSError) as exc:
             hint = ("" if self.vsa is not None else
                     f"; robot {arm.name!r} has no VSA file of its own: give [robot] vsa = "

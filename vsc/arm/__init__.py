@@ -27,7 +27,13 @@ from vsc.arm.catalogue import _bundled_dir as _bundled_dir  # used by tests
 from vsc.arm.inspect import ArmReport, JointInfo, RobotInfo, inspect_arm, list_robots
 from vsc.arm.loading import Arm, load_arm
 from vsc.arm.meshes import MeshResolver
-from vsc.arm.vsa_file import VSA_KEYS, VSA_OPTIONAL_KEYS, load_vsa_file
+from vsc.arm.vsa_file import (
+    VSA_JOINT_KEYS,
+    VSA_KEYS,
+    VSA_OPTIONAL_KEYS,
+    apply_joint_tables,
+    load_vsa_file,
+)
 
 __all__ = [
     "Arm",
@@ -36,8 +42,10 @@ __all__ = [
     "JointInfo",
     "MeshResolver",
     "RobotInfo",
+    "VSA_JOINT_KEYS",
     "VSA_KEYS",
     "VSA_OPTIONAL_KEYS",
+    "apply_joint_tables",
     "erd_arms",
     "example_robot_data_dirs",
     "inspect_arm",
