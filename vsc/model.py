@@ -20,7 +20,7 @@ import pinocchio as pin
 from numba import njit
 
 from vsc._validation import as_float_array, as_vector
-from vsc.arm import load_vsa_file
+from vsc.arm import apply_joint_tables, load_vsa_file
 from vsc.dynamics import dynamics_for
 from vsc.dynamics.compiled import compiled_model, nb_forward_dynamics
 from vsc.exceptions import (
@@ -397,8 +397,6 @@ class VsaParameters:
                 raise ParameterError("VSA parameters joints", sorted(data["joints"]),
                                      "given with the arm's joint names (from_dict(..., "
                                      "joint_names=arm.joint_names) or from_file(arm))")
-            from vsc.arm import apply_joint_tables
-
             data = apply_joint_tables(data, joint_names, "the VSA table")
         missing = [k for k in _KEYS if k not in data]
         if missing:
