@@ -23,7 +23,7 @@ from vsc.control import (
 from vsc.control import _sampled_data_kernels as K
 from vsc.control.analysis import closed_loop_poles
 from vsc.control.coupled_design import design_gains, linearize_chain, zoh_model
-from vsc.exceptions import ControlModeError, IncompatibleControllerError, ParameterError
+from vsc.exceptions import ControlModeError, ParameterError
 from vsc.model import VariableStiffnessArm, perturbed_plant
 from vsc.references import Sinusoid
 from vsc.references.analytic import Constant
@@ -217,8 +217,9 @@ def test_registry_and_refusals(two_link):
     with pytest.raises(ParameterError, match="weights"):
         CoupledSampledDataController(two_link, q, k, weights=[1.0, 0.0])
     sea = VariableStiffnessArm(two_link.arm, ConstantStiffness(100.0), two_link.params)
-    with pytest.raises(IncompatibleControllerError, match="no stiffness input"):
-        CoupledSampledDataController(sea, q, None)
+    CoupledSampledDataController(sea, q, None)  # the position chain alone (no stiffness loop)
+    with pytest.raises(ParameterError, match="k_ref"):
+        CoupledSampledDataController(two_link, q, None)
     data = dict(load_scenario("fig2_digital").data)
     data["controller"] = {"type": "sampled_data", "decay_rate": 40.0}
     built = Scenario.from_dict(data).build()[1]

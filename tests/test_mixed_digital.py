@@ -208,10 +208,23 @@ def test_both_designs_refuse_rigid_joints_naming_them():
             law(plant, q_ref, k_ref, T)
 
 
-def test_an_arm_without_any_stiffness_input_is_still_refused():
-    """Every joint constant (single or per-joint form): no stiffness loop to run."""
-    plant = mixed_plant("two_link_planar", ["constant", "constant"])
-    q_ref, k_ref = references(plant)
-    for law in (SampledDataController, CoupledSampledDataController):
-        with pytest.raises(IncompatibleControllerError, match="no stiffness input"):
-            law(plant, q_ref, k_ref, T)
+@pytest.mark.parametrize("form", ["single", "per joint"])
+def test_an_arm_of_series_elastic_joints_is_the_position_chain_alone(form):
+    """Every joint constant (single or per-joint form): no k_ref, no stiffness loop.
+
+    The coupled design's bound on the true plant at a set-point (10 eigenvalues: the four
+    fixed slots out), then both designs from a perturbed start, compiled = Python.
+    """
+    base = mixed_plant("two_link_planar", ["constant", "constant"])
+    model = (ConstantStiffness([80.0, 60.0]) if form == "single" else
+             PerJointStiffness([(0, ConstantStiffness(80.0)), (1, ConstantStiffness(60.0))]))
+    plant = VariableStiffnessArm(base.arm, model, base.params)
+    c = CoupledSampledDataController(plant, Constant([0.3, -0.2]), None, T)
+    report = closed_loop_poles(plant, c, control_period=T)
+    assert report.eigenvalues.size == 10 and report.designed_stiffness.size == 0
+    assert np.all(np.abs(report.eigenvalues) <= BOUND), report.slowest_rate
+    q_ref = references(plant)[0]
+    x0 = perturbed(plant, initial_state(plant, q_ref, None), np.random.default_rng(17))
+    for law in (CoupledSampledDataController, SampledDataController):
+        res = assert_backends_agree(plant, law(plant, q_ref, None, T), x0, 0.05)
+        assert np.all(res.u_k == 0.0)

@@ -17,7 +17,7 @@ import scipy.signal
 from vsc.control import SampledDataController
 from vsc.control import _sampled_data_kernels as K
 from vsc.control.sampled_data import PAPER_STIFFNESS_GAINS, SampledDataLaw, delta_coefficients
-from vsc.exceptions import ControlModeError, IncompatibleControllerError, ScenarioError
+from vsc.exceptions import ControlModeError, ScenarioError
 from vsc.model import VariableStiffnessArm, perturbed_plant
 from vsc.references import Sinusoid
 from vsc.scenario import Scenario, load_scenario
@@ -257,12 +257,12 @@ def test_every_model_with_a_stiffness_input_tracks(model_name):
 
 
 # ------------------------------------------------------------------------------ interface
-def test_constant_stiffness_is_refused():
-    """A constant-stiffness joint has no stiffness input: IncompatibleControllerError."""
+def test_constant_stiffness_needs_no_stiffness_reference():
+    """Series-elastic joints: the position chain alone, no k_ref, no stiffness poles."""
     plant = fig2()[0]
     sea = VariableStiffnessArm(plant.arm, ConstantStiffness(100.0), plant.params)
-    with pytest.raises(IncompatibleControllerError, match="no stiffness input"):
-        SampledDataController(sea, fig2()[1].q_ref, None)
+    controller = SampledDataController(sea, fig2()[1].q_ref, None)
+    assert controller.designed_poles()[1].size == 0
 
 
 def test_continuous_mode_and_other_periods_are_refused():

@@ -142,7 +142,7 @@ class CoupledSampledDataController(IntegratorState, Controller):
             mass).
 
     Raises:
-        IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
+        IncompatibleControllerError: For rigid joints (a mixed arm).
         ParameterError: For a missing reference, or a non-positive period, decay rate,
             schedule step, weight, stiffness gain, torque limit or observer setting.
     """

@@ -57,10 +57,13 @@ def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> 
     its design is the position chain alone, its s stays k). A joint without a motor and
     a spring (``rigid``) has no link–spring–motor chain to design on.
 
+    An arm without any stiffness input (every joint series-elastic) is the position chain
+    alone, and needs no ``k_ref``.
+
     Raises:
-        IncompatibleControllerError: If no joint has a stiffness input (a constant
-            stiffness arm), or some joint is rigid.
-        ParameterError: If ``q_ref`` or ``k_ref`` is None.
+        IncompatibleControllerError: If some joint is rigid.
+        ParameterError: If ``q_ref`` is None, or ``k_ref`` is None while some joint has
+            a stiffness input.
     """
     rigid = _rigid_joints(plant)
     if rigid:
@@ -69,13 +72,9 @@ def check_sampled_data_inputs(name: str, plant: Any, q_ref: Any, k_ref: Any) -> 
             "a continuous law ('static_fl', 'dynamic_fl' or 'motor_pd'): the sampled-data "
             "designs are built on each joint's link-spring-motor chain (eqs. (1)-(2)), which "
             "a rigid joint does not have")
-    if not getattr(plant.stiffness, "has_stiffness_input", True):
-        raise IncompatibleControllerError(
-            name, type(plant.stiffness).__name__,
-            "a controller without a stiffness loop ('motor_pd' or 'static_fl'): a "
-            "constant-stiffness joint has no stiffness input")
+    variable = getattr(plant.stiffness, "has_stiffness_input", True)
     for label, ref in (("q_ref", q_ref), ("k_ref", k_ref)):
-        if ref is None:
+        if ref is None and (label == "q_ref" or variable):
             raise ParameterError(label, None, "a reference (the law tracks q_d and σ_d)")
 
 
@@ -166,7 +165,8 @@ class SampledDataController(IntegratorState, Controller):
         plant: The arm the controller is designed on (its model; the simulated plant may
             differ).
         q_ref: Desired link positions q_d(t) [rad], C⁴.
-        k_ref: Desired joint stiffness σ_d(t) [N m/rad], C².
+        k_ref: Desired joint stiffness σ_d(t) [N m/rad], C² (None on an arm without a
+            stiffness input: constant stiffness on every joint).
         control_period: The hold interval T [s] the law is designed for.
         link_poles: Two continuous-time poles [1/s] of the link loop (negative reals).
         motor_poles: Two poles [1/s] of the motor loop.
@@ -175,7 +175,7 @@ class SampledDataController(IntegratorState, Controller):
             λ² + P_k1 λ + P_k0 (default: the paper's 316.2, 25.1).
 
     Raises:
-        IncompatibleControllerError: For a constant-stiffness model (no stiffness input).
+        IncompatibleControllerError: For rigid joints (a mixed arm).
         ParameterError: For a missing reference, a non-positive period or poles that are
             not negative reals.
         UnsupportedBackendError: If the arm or the stiffness model has no compiled form
