@@ -28,7 +28,7 @@ from vsc.scenario import bundled_scenarios, load_scenario
 from vsc.simulation import simulate
 from vsc.simulation.analysis import closed_loop_poles, fixed_states
 from vsc.simulation.compiled import unsupported_reason
-from vsc.stiffness import PerJointStiffness, RigidJoint
+from vsc.stiffness import ConstantStiffness, PerJointStiffness, RigidJoint
 
 T = 1e-3
 BOUND = np.exp(-20.0 * T)
