@@ -490,9 +490,8 @@ def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
     for joints, model in groups:
         joints = np.asarray(joints, dtype=np.int64)
         if np.all(model.rigid_joints(joints.size)):  # a placeholder unit spring (unused)
-            from vsc.stiffness.constant import ConstantStiffness
-
-            params = ConstantStiffness(1.0).compiled_params(joints.size)
+            constant = next(k.model for k in families if k.model.kind == "constant")
+            params = constant(1.0).compiled_params(joints.size)
             rigid[joints] = 1
         else:
             params = model.compiled_params(joints.size)
