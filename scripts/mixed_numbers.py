@@ -15,9 +15,10 @@ Rows (each with its bound; the script exits 1 if one is missed):
 - ``computed torque``: an all-rigid Panda under static FL at 20 random states: max relative
   error of the law against ``pin.rnea(q, q̇, q̈_d + K_d ė + K_p e) + D q̇`` and of the
   plant's q̈ against ``pin.aba``;
-- ``step``: the compiled dynamic-FL control step (``CompiledControlStep.evaluate``, the
-  fastest of 7 interleaved repeats of 20,000 warm calls) of panda_mixed against the
-  all-variable panda scenario's, and the two 5 s runs' wall time.
+- ``step``: the compiled dynamic-FL control step (``CompiledControlStep.evaluate``) of
+  panda_mixed against the all-variable panda scenario's: the median over 61 interleaved
+  rounds of 2,000 warm calls each of the per-round time ratio, in thread CPU time, with
+  its 10th-90th percentiles (:func:`step_ratio`); and the two 5 s runs' wall time.
 """
 
 from __future__ import annotations
@@ -103,18 +104,42 @@ def runs() -> None:
         qd, kd = controller_.reference_derivatives(1.3)
         step.evaluate(x0_, qd, kd)
         steps.append((step, x0_, qd, kd))
-    best = [np.inf, np.inf]  # the two interleaved, the fastest of 7 repeats each (a shared
-    for _ in range(7):       # machine's load only ever adds time)
-        for j, (step, x0_, qd, kd) in enumerate(steps):
-            t0 = time.perf_counter_ns()
-            for _ in range(20000):
+    ratio, spread, times = step_ratio(steps)
+    print(f"compiled dynamic-FL step (evaluate, thread CPU time, median of {ROUNDS} interleaved "
+          f"rounds x {CALLS} calls): panda {times[0]:.2f} µs, panda_mixed {times[1]:.2f} µs; "
+          f"ratio per round p10-p90 {spread[0]:.3f}-{spread[1]:.3f}")
+    row("compiled step, panda_mixed vs panda", "time ratio (mixed / all-variable), median",
+        ratio, 1.0)
+
+
+#: Rounds and calls per round of :func:`step_ratio`.
+ROUNDS, CALLS = 61, 2000
+
+
+def step_ratio(steps: list) -> tuple[float, tuple[float, float], tuple[float, float]]:
+    """The median time ratio of two compiled steps, with its spread (as scripts/bench.py).
+
+    Each round times ``CALLS`` warm calls of each step back to back (alternating which goes
+    first), so both see the same load; the time is the thread's CPU time
+    (``time.thread_time_ns``: a shared machine's other processes do not count, only what
+    they do to the caches). The ratio of each round is one sample; the row reports their
+    median and the 10th-90th percentiles.
+
+    Returns:
+        ``(median ratio, (p10, p90), (median µs of step 0, of step 1))``.
+    """
+    samples: list[list[float]] = [[], []]
+    for r in range(ROUNDS):
+        for j in ((0, 1) if r % 2 == 0 else (1, 0)):  # alternate which goes first
+            step, x0_, qd, kd = steps[j]
+            t0 = time.thread_time_ns()
+            for _ in range(CALLS):
                 step.evaluate(x0_, qd, kd)
-            best[j] = min(best[j], (time.perf_counter_ns() - t0) / 20000 / 1000)
-    step_times = best
-    print(f"compiled dynamic-FL step (evaluate, fastest of 7 x 20,000): panda "
-          f"{step_times[0]:.2f} µs, panda_mixed {step_times[1]:.2f} µs")
-    row("compiled step, panda_mixed vs panda", "time ratio (mixed / all-variable)",
-        step_times[1] / step_times[0], 1.0)
+            samples[j].append((time.thread_time_ns() - t0) / CALLS / 1000)
+    ratios = np.array(samples[1]) / np.array(samples[0])
+    p10, p50, p90 = np.quantile(ratios, [0.1, 0.5, 0.9])
+    return float(p50), (float(p10), float(p90)), (float(np.median(samples[0])),
+                                                  float(np.median(samples[1])))
 
 
 def computed_torque() -> None:

@@ -466,8 +466,12 @@ def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, rigid,
         for b in range(ne):
             Mee[a, b] = M[ie[a], ie[b]]
     L = _cholesky(Mee) if ne > 0 else Mee
-    ddq = np.empty(n)
-    d3q = np.empty(n)
+    # the four results in one allocation (tau_r 0 on e, ddtau0 0 on r)
+    res = np.zeros((4, n))
+    ddq = res[0]
+    d3q = res[1]
+    ddtau0 = res[2]
+    tau_r = res[3]
     for i in range(n):
         ddq[i] = vr[0, i]
         d3q[i] = vr[1, i]
@@ -482,7 +486,6 @@ def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, rigid,
     sol = _cholesky_solve(L, rhs)
     for a in range(ne):
         ddq[ie[a]] = sol[a]
-    tau_r = np.zeros(n)
     for i in range(n):
         if rigid[i] != 0:
             acc = N[i] + link_damping[i] * dq[i]
@@ -503,7 +506,6 @@ def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, rigid,
     for a in range(ne):
         d3q[ie[a]] = sol[a]
     _rnea_series_resume(kc, d3q, out, work)
-    ddtau0 = np.zeros(n)
     for a in range(ne):
         i = ie[a]
         acc = 2.0 * out[2, i]

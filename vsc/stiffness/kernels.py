@@ -155,7 +155,7 @@ def any_rigid(p: Any) -> bool:
 def _joint_rigid(p, i):
     if _is_mixed(p):
         def impl(p, i):
-            return p.rigid[i] != 0
+            return p.codes[2, i] != 0
         return impl
 
     def never(p, i):
@@ -167,7 +167,7 @@ def _joint_rigid(p, i):
 def _any_rigid(p):
     if _is_mixed(p):
         def impl(p):
-            for v in p.rigid:
+            for v in p.codes[2]:
                 if v != 0:
                     return True
             return False
@@ -267,7 +267,7 @@ def _joint_solve_slots(p, i, phi, sigma):
 def _has_stiffness_input(p):
     if _is_mixed(p):
         def inputs(p):
-            return p.inputs
+            return p.codes[1]
         return inputs
     if _is_table(p):
         return _table_flag("has_stiffness_input")
@@ -448,25 +448,26 @@ class MixedStiffnessTable(NamedTuple):
 
     The compiled loop's form of a :class:`~vsc.stiffness.PerJointStiffness` whose every
     group is a family of :func:`table_kinds`: the generic kernels branch on joint i's own
-    code ``kinds[i]``, and :func:`has_stiffness_input` answers per joint. A separate type
+    code ``codes[0, i]``, and :func:`has_stiffness_input` answers per joint. A separate type
     (not a per-joint ``kind`` in :class:`StiffnessTable`) keeps the single-model loop's
     code, its compile-time capability constants and its speed as they are; mixed arms
     compile the loop once more, for this type.
 
+    The three per-joint integer rows travel in one array (numba unboxes every array of a
+    NamedTuple on each call from Python: one array, not three, on the single-step path).
+
     Attributes:
-        kinds: ``(n,)`` int64, joint i's family index in :func:`table_kinds`.
+        codes: ``(3, n)`` int64, C-contiguous: row 0 joint i's family index in
+            :func:`table_kinds`; row 1 1 where the joint's stiffness input u_k acts; row 2
+            1 on a rigid joint (:class:`~vsc.stiffness.RigidJoint`; its column of ``rows``
+            holds a unit constant spring, whose values the loops never use:
+            :func:`joint_rigid`).
         rows: ``(P, n)`` float64, C-contiguous: column i holds joint i's parameters (row
             j: field j of its family's parameter NamedTuple; unused rows zero).
-        inputs: ``(n,)`` int64, 1 where the joint's stiffness input u_k acts.
-        rigid: ``(n,)`` int64, 1 on a rigid joint (:class:`~vsc.stiffness.RigidJoint`; its
-            column holds a unit constant spring, whose values the loops never use:
-            :func:`joint_rigid`).
     """
 
-    kinds: np.ndarray
+    codes: np.ndarray
     rows: np.ndarray
-    inputs: np.ndarray
-    rigid: np.ndarray
 
 
 def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
@@ -483,10 +484,9 @@ def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
     """
     families = table_kinds()
     width = max(len(k.params._fields) for k in families)
-    kinds = np.zeros(n, dtype=np.int64)
+    codes = np.zeros((3, n), dtype=np.int64)
+    kinds, inputs, rigid = codes
     rows = np.zeros((width, n))
-    inputs = np.zeros(n, dtype=np.int64)
-    rigid = np.zeros(n, dtype=np.int64)
     for joints, model in groups:
         joints = np.asarray(joints, dtype=np.int64)
         if np.all(model.rigid_joints(joints.size)):  # a placeholder unit spring (unused)
@@ -502,7 +502,7 @@ def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
         kinds[joints] = table.kind
         rows[:, joints] = table.rows
         inputs[joints] = np.asarray(model.stiffness_inputs(joints.size), dtype=bool)
-    return MixedStiffnessTable(kinds, rows, inputs, rigid)
+    return MixedStiffnessTable(codes, rows)
 
 
 def table_kinds() -> tuple[registry.StiffnessKind, ...]:
@@ -554,12 +554,12 @@ def _table_impl(method: str, mixed: bool = False) -> Any:
     """The generated ``impl(p, ...)`` of a generic kernel for a table.
 
     For a :class:`StiffnessTable` it branches on ``p.kind``; for a
-    :class:`MixedStiffnessTable` on joint i's ``p.kinds[i]`` (the family kernel reads the
+    :class:`MixedStiffnessTable` on joint i's ``p.codes[0, i]`` (the family kernel reads the
     same column i of ``p.rows`` either way).
     """
     args, fallback = _TABLE_METHODS[method]
     name = f"_mixed_table_{method}" if mixed else f"_table_{method}"
-    lines = [f"def {name}(p, {args}):", "    k = p.kinds[i]" if mixed else "    k = p.kind",
+    lines = [f"def {name}(p, {args}):", "    k = p.codes[0, i]" if mixed else "    k = p.kind",
              "    r = p.rows"]
     for code, kind in enumerate(table_kinds()):
         kernel, params = f"_TABLE_{method.upper()}_{code}", f"_TABLE_PARAMS_{code}"

@@ -47,7 +47,7 @@ class RigidJoint(StiffnessModel):
         """The compiled loop's form: an all-rigid ``MixedStiffnessTable``.
 
         A :class:`~vsc.stiffness.kernels.MixedStiffnessTable` whose every joint is rigid
-        (the loops branch on its ``rigid`` column).
+        (the loops branch on its rigid row, ``codes[2]``).
         """
         from vsc.stiffness.kernels import mixed_stiffness_table
 
