@@ -11,7 +11,7 @@ from vsc.sweep.worker import execute_run
 
 
 def test_adaptive_study_declaration():
-    """18 valid runs; the two arms differ only in ``adapt``, over link mass x tip payload."""
+    """18 valid runs; the arms differ only in ``adapt`` and its settings, link mass x payload."""
     study = load_study("adaptive")
     assert study.validate() == study.run_count == 18
     axes = {a.key: a for a in study.axes}
@@ -20,8 +20,11 @@ def test_adaptive_study_declaration():
     assert [arms.label(i) for i in range(arms.size)] == ["nominal", "adaptive"]
     nominal, adaptive = (dict(v) for v in arms.values)
     adapt = adaptive.pop("adapt")
-    assert "payload" in adapt and set(adapt) <= set(ADAPT_PARAMETERS)
-    assert "adapt" not in nominal
+    assert {"payload", "link_inertia"} <= set(adapt) <= set(ADAPT_PARAMETERS)
+    settings = [key for key in adaptive if key.startswith("adapt_")]
+    for key in settings:
+        adaptive.pop(key)
+    assert not any(key.startswith("adapt") for key in nominal)
     assert nominal == adaptive and nominal["type"] == "sampled_data"
     masses, payloads = axes["plant.link_mass"].values, axes["plant.payload"].values
     assert min(masses) == 0.8 and max(masses) == 1.2 and 1.0 in masses
@@ -30,7 +33,7 @@ def test_adaptive_study_declaration():
 
 
 def test_adaptive_study_slice_runs():
-    """Both arms at (link mass 1, 0.5 kg) for 0.8 s: rows ok, the adaptive one settles lower."""
+    """Both arms at (link mass 1, 0.5 kg) for 1.2 s: rows ok, the adaptive one settles lower."""
     study = load_study("adaptive")
     runs = [r for r in study.runs() if r.values["plant.link_mass"] == 1.0
             and r.values["plant.payload"] == 0.5]
@@ -38,8 +41,8 @@ def test_adaptive_study_slice_runs():
     rows = {}
     for task in _tasks(study, iter(runs)):
         task = copy.deepcopy(task)
-        task["scenario"]["simulation"]["duration"] = 0.8
-        task["settling_time"] = 0.6
+        task["scenario"]["simulation"]["duration"] = 1.2
+        task["settling_time"] = 1.0  # the estimates enter the model at about 0.8 s
         row = execute_run(task)
         assert row["status"] == "ok", row["error"]
         rows[row["controller_label"]] = row
