@@ -95,6 +95,8 @@ from vsc.model import (
     RK4_NONFINITE_STATE,
     ModelArrays,
     model_arrays,
+    nb_rk4_combine,
+    nb_rk4_stage,
     nb_rk4_step,
 )
 from vsc.simulation import _nb_control as C
@@ -244,6 +246,51 @@ class SensingState(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
+def _over_bound(x, bound, info):  # pragma: no cover - compiled
+    """Whether ``max |x|`` exceeds ``bound`` (> 0; else no bound), which goes to info[0]."""
+    if bound > 0.0:
+        m_abs = _max_abs(x)
+        if m_abs > bound:
+            info[0] = m_abs
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def _continuous_step(law, models, u_max, refs, base, ti, h, x, cstate, ahead, saturated, u,
+                     ks, xt, sat, row, fail, x_out):  # pragma: no cover - compiled
+    """One RK4 step from x at ti with the controller in each stage (k1 given in ``ks[0]``).
+
+    The stage states and the combination are :func:`vsc.model.nb_rk4_stage` and
+    :func:`vsc.model.nb_rk4_combine` (the sampled loop's :func:`~vsc.model.nb_rk4_step`
+    shares them); the stage references are rows ``base + 1`` (half step) and ``base + 2``
+    (full step) of the :class:`StageReferences` ``refs``; a stage's saturation flags are
+    or-ed into ``sat[row]``. Returns ``(status, time)``: on OK ``xt`` holds the new
+    state, else ``x_out`` the state to report.
+    """
+    k1, k2, k3, k4 = ks
+    qd_next, kd_next = ahead
+    stages = (k2, k3, k4)
+    for m in range(3):
+        if not nb_rk4_stage(x, h, m, k1, k2, k3, xt):
+            x_out[:] = x
+            return C.NONFINITE_STAGE, ti
+        r = base + (2 if m == 2 else 1)
+        tm = ti + (h if m == 2 else 0.5 * h)
+        rows = C.ReferenceRows(refs.qd_stage[r], refs.kd_stage[r], qd_next, kd_next, tm)
+        st = C.nb_closed_loop(law, models, xt, rows, cstate, u_max, saturated, u, stages[m],
+                              fail)
+        if st != C.OK:
+            x_out[:] = xt
+            return st, tm
+        _or_flags(sat, row, saturated)
+    if not nb_rk4_combine(x, h, k1, k2, k3, k4, xt):
+        x_out[:] = x
+        return C.DIVERGED, ti
+    return C.OK, ti
+
+
+@njit(cache=True, error_model="numpy")
 def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, row0, log,
                     x_out, fail):  # pragma: no cover
     """RK4 with the controller in every stage over the sample intervals of ``grid``.
@@ -256,95 +303,58 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
     stage of the interval after it; ``fail`` the
     :class:`~vsc.simulation._nb_control.Failure` arrays.
     Logs samples ``grid[0..S-1]`` (and ``grid[S]`` if ``log_end``) at rows ``row0 + i``.
+    Each RK4 step is :func:`_continuous_step`.
     Returns ``(status, time, h)``; ``x_out`` holds the final state, or on failure the
     state to report (last good state for divergence, the stage state for a controller
     error).
     """
-    plant = models.plant
     xs, us, sk, sat = log
-    qd_sample, kd_sample, qd_stage, kd_stage = refs
-    info = fail.info
     n6 = x0.shape[0]
     n = n6 // 6
     x = x0.copy()
     u = np.empty(n6 // 3)
-    k1 = np.empty(n6)
-    k2 = np.empty(n6)
-    k3 = np.empty(n6)
-    k4 = np.empty(n6)
+    ks = (np.empty(n6), np.empty(n6), np.empty(n6), np.empty(n6))
+    k1 = ks[0]
     xt = np.empty(n6)
     saturated = np.zeros(n6 // 3, dtype=np.bool_)
     # continuous mode: no sampled-data law here (simulate refuses it), so no look-ahead
-    qd_next = np.zeros((2, 5, n))
-    kd_next = np.zeros((2, 3, n))
+    ahead = (np.zeros((2, 5, n)), np.zeros((2, 3, n)))
     cstate = np.zeros(n)
     S = grid.shape[0] - 1
     for i in range(S + 1):
         if i == S and not log_end:
             break
-        rows = C.ReferenceRows(qd_sample[i], kd_sample[i], qd_next, kd_next, grid[i])
+        rows = C.ReferenceRows(refs.qd_sample[i], refs.kd_sample[i], ahead[0], ahead[1],
+                               grid[i])
         st = C.nb_closed_loop(law, models, x, rows, cstate, u_max, saturated, u, k1, fail)
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
-        _log(plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
+        _log(models.plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
         if i == S:
             break
         t = grid[i]
         h = (grid[i + 1] - t) / steps
-        half = 0.5 * h
-        sixth = h / 6.0
         for j in range(steps):
             ti = t + j * h
             base = (i * steps + j) * 3
-            if j > 0:
-                rows = C.ReferenceRows(qd_stage[base], kd_stage[base], qd_next, kd_next, ti)
+            if j > 0:  # k1 of the first step is the sample's evaluation above
+                rows = C.ReferenceRows(refs.qd_stage[base], refs.kd_stage[base], ahead[0],
+                                       ahead[1], ti)
                 st = C.nb_closed_loop(law, models, x, rows, cstate, u_max, saturated, u, k1,
                                       fail)
                 if st != C.OK:
                     x_out[:] = x
                     return st, ti, h
                 _or_flags(sat, row0 + i, saturated)
-            for m in range(3):
-                if m == 0:
-                    for e in range(n6):
-                        xt[e] = x[e] + half * k1[e]
-                    kk = k2
-                    r = base + 1
-                    tm = ti + half
-                elif m == 1:
-                    for e in range(n6):
-                        xt[e] = x[e] + half * k2[e]
-                    kk = k3
-                    r = base + 1
-                    tm = ti + half
-                else:
-                    for e in range(n6):
-                        xt[e] = x[e] + h * k3[e]
-                    kk = k4
-                    r = base + 2
-                    tm = ti + h
-                if not C._all_finite(xt):
-                    x_out[:] = x
-                    return C.NONFINITE_STAGE, ti, h
-                rows = C.ReferenceRows(qd_stage[r], kd_stage[r], qd_next, kd_next, tm)
-                st = C.nb_closed_loop(law, models, xt, rows, cstate, u_max, saturated, u, kk,
-                                      fail)
-                if st != C.OK:
-                    x_out[:] = xt
-                    return st, tm, h
-                _or_flags(sat, row0 + i, saturated)
-            for e in range(n6):
-                xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
-            if not C._all_finite(xt):
+            st, t_st = _continuous_step(law, models, u_max, refs, base, ti, h, x, cstate,
+                                        ahead, saturated, u, ks, xt, sat, row0 + i, fail,
+                                        x_out)
+            if st != C.OK:
+                return st, t_st, h
+            if _over_bound(xt, bound, fail.info):
                 x_out[:] = x
-                return C.DIVERGED, ti, h
-            if bound > 0.0:
-                m_abs = _max_abs(xt)
-                if m_abs > bound:
-                    info[0] = m_abs
-                    x_out[:] = x
-                    return C.BOUND, ti, h
+                return C.BOUND, ti, h
             x[:] = xt
     x_out[:] = x
     return C.OK, grid[S], 0.0
@@ -425,12 +435,9 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
             if step == RK4_NONFINITE_STATE:
                 x_out[:] = x
                 return C.DIVERGED, ti, h, row - row0
-            if bound > 0.0:
-                m_abs = _max_abs(xt)
-                if m_abs > bound:
-                    info[0] = m_abs
-                    x_out[:] = x
-                    return C.BOUND, ti, h, row - row0
+            if _over_bound(xt, bound, info):
+                x_out[:] = x
+                return C.BOUND, ti, h, row - row0
             x[:] = xt
     x_out[:] = x
     return C.OK, points[P - 1], 0.0, row - row0
@@ -633,109 +640,182 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     setup = build_setup(plant, controller) if setup is None else setup
     n = setup.n
     count = samples.size
-    xs = np.empty((count, 6 * n))
-    us = np.empty((count, 2 * n))
-    sk = np.empty((count, 2, n))
-    sat = np.zeros((count, 2 * n), dtype=np.bool_)
+    log = LogArrays(np.empty((count, 6 * n)), np.empty((count, 2 * n)),
+                    np.empty((count, 2, n)), np.zeros((count, 2 * n), dtype=np.bool_))
     u_max = (np.full(2 * n, np.inf) if u_max is None
              else np.ascontiguousarray(u_max, dtype=float).copy())
-    fail = _scratch(n)
-    err_x, info, bad = fail
-    log = LogArrays(xs, us, sk, sat)
-    x_out = np.empty(6 * n)
+    run = _Run(setup, plant, controller.plant, u_max, -1.0 if bound is None else float(bound),
+               bound, log, _scratch(n), np.empty(6 * n), plant.stiffness_bounds(), bar)
     x = np.ascontiguousarray(x0, dtype=float).copy()
-    b = -1.0 if bound is None else float(bound)
-    law, models = setup.law, setup.models
-    bounds = plant.stiffness_bounds()
     if mode == "continuous":
-        S = count - 1
-        per_chunk = max(1, min(int(round(CHUNK_DURATION / max(samples[1] - samples[0],
-                                                                1e-300))),
-                               CHUNK_STEPS // steps))  # bounds the stage tables' memory
-        per_block = max(per_chunk, CHUNK_STEPS // steps)
-        b0 = 0
-        while b0 < S:
-            b1 = min(S, b0 + per_block)
-            # reference tables of this block: every stage time and every sample time
-            block = samples[b0:b1 + 1]
-            starts = block[:-1]
-            h = (block[1:] - starts) / steps
-            j = np.arange(steps, dtype=float)
-            ti = starts[:, None] + j[None, :] * h[:, None]
-            stage_times = np.stack([ti, ti + 0.5 * h[:, None], ti + h[:, None]], axis=2)
-            qd_stage, kd_stage = setup.references(stage_times.reshape(-1))
-            qd_sample, kd_sample = setup.references(block)
-            i0 = b0
-            while i0 < b1:
-                i1 = min(b1, i0 + per_chunk)
-                a, z = i0 - b0, i1 - b0
-                refs = StageReferences(qd_sample[a:z + 1], kd_sample[a:z + 1],
-                                       qd_stage[3 * steps * a:3 * steps * z],
-                                       kd_stage[3 * steps * a:3 * steps * z])
-                status, t_fail, h_fail = _run_continuous(
-                    law, models, u_max, x, np.ascontiguousarray(samples[i0:i1 + 1]), steps,
-                    refs, i1 == S, b, i0, log, x_out, fail)
-                end = i1 + 1 if i1 == S else i1
-                if status != C.OK:  # the rows logged before the failure
-                    end = i0 + int(np.searchsorted(samples[i0:end], t_fail, side="left"))
-                _check_range(plant, bounds, samples, sk, xs, i0, end)
-                if status != C.OK:
-                    raise _failure(setup, controller.plant, status, t_fail, h_fail,
-                                   x_out.copy(), err_x, info, bad, bound, False)
-                x = x_out.copy()
-                i0 = i1
-                if bar is not None:
-                    bar.update(float(samples[i1]))
-            b0 = b1
+        _continuous_chunks(run, x, samples, steps)
     else:
-        control_times = sample_grid(t0, t_final, control_period)
-        nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
-        tol = 1e-9 * min(control_period, nominal)
-        points = np.sort(np.concatenate([control_times, samples]))
-        points = points[np.concatenate([[True], np.diff(points) > tol])]
-        is_sample = on_grid(points, samples, tol)
-        is_control = on_grid(points, control_times, tol)
-        spans = np.diff(points)
-        counts = np.maximum(1, np.ceil(spans / step - 1e-9)).astype(np.int64)
-        # the held input, its flags and the controller's internal state (sampled-data
-        # integrators)
-        hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_),
-                         np.zeros(setup.state_size))
-        P = points.size
-        sense, _, estimate, delay_u, delay_sat, counter = sensing_arrays(sensing, n, 0)
-        rng = None
-        if sensing is not None and sensing.stiffness_noise > 0.0:
-            rng = np.random.default_rng(sensing.seed)
-        per_chunk = max(1, int(round(CHUNK_DURATION / control_period)))
-        p0 = 0
-        row = 0
-        while p0 < P - 1:
-            p1 = min(P - 1, p0 + per_chunk)
-            sl = slice(p0, p1 + 1)
-            pts = np.ascontiguousarray(points[sl])
-            qd_c, kd_c = setup.references(pts)
-            qd_n, kd_n = setup.references_ahead(pts)
-            last = p1 == P - 1
-            cnt = np.ascontiguousarray(np.append(counts[p0:p1], 1))
-            noise = np.zeros((pts.size, n))
-            if rng is not None:  # n normals per control instant, in order (as the Python loop)
-                rows = np.flatnonzero(is_control[p0:p1 + 1] if last else is_control[p0:p1])
-                noise[rows] = rng.standard_normal((rows.size, n))
-            grid = HoldGrid(pts, np.ascontiguousarray(is_sample[sl]),
-                            np.ascontiguousarray(is_control[sl]), cnt)
-            state = SensingState(sense, noise, estimate, delay_u, delay_sat, counter)
-            status, t_fail, h_fail, logged = _run_sampled(
-                law, models, u_max, state, x, hold, grid,
-                C.ReferenceRows(qd_c, kd_c, qd_n, kd_n, pts), last, b, row, log, x_out, fail)
-            _check_range(plant, bounds, samples, sk, xs, row, row + logged)
-            if status != C.OK:
-                raise _failure(setup, controller.plant, status, t_fail, h_fail, x_out.copy(),
-                               err_x, info, bad, bound, True)
-            row += logged
-            x = x_out.copy()
-            p0 = p1
-            if bar is not None:
-                bar.update(float(pts[-1]))
+        grid = _hold_points(t0, t_final, control_period, samples, step, sample_period)
+        _sampled_chunks(run, x, samples, grid, control_period, sensing)
+    return _outputs(plant, setup, samples, log)
+
+
+class _Run(NamedTuple):
+    """What the chunk loops of :func:`run_compiled` share (Python side).
+
+    Attributes:
+        setup: The :class:`CompiledSetup`.
+        plant: The simulated plant (its stiffness range is checked on the logged rows).
+        law_plant: The controller's model (failures name it).
+        u_max: The actuator limits ``(2n,)``.
+        b: The bound on ``max |x|`` for the loops (-1: none).
+        bound: The bound as given (None: none), for the messages.
+        log: The :class:`LogArrays` of the whole run.
+        fail: The :class:`~vsc.simulation._nb_control.Failure` arrays.
+        x_out: The loops' final (or failure) state ``(6n,)``.
+        bounds: The plant's stiffness bounds.
+        bar: The progress bar or None.
+    """
+
+    setup: CompiledSetup
+    plant: Any
+    law_plant: Any
+    u_max: np.ndarray
+    b: float
+    bound: float | None
+    log: LogArrays
+    fail: Any
+    x_out: np.ndarray
+    bounds: tuple
+    bar: Any
+
+
+def _after_chunk(run: _Run, samples: np.ndarray, start: int, end: int, status: int,
+                 t_fail: float, h_fail: float, sampled: bool, t_bar: float) -> np.ndarray:
+    """Check the rows [start, end) logged by a chunk, raise its failure, move the bar.
+
+    Returns:
+        A copy of the chunk's final state.
+
+    Raises:
+        StiffnessRangeError: If a logged row's σ leaves the plant's range.
+        VscError: The exception of a failed chunk's status (:func:`_failure`).
+    """
+    _check_range(run.plant, run.bounds, samples, run.log.sk, run.log.xs, start, end)
+    if status != C.OK:
+        err_x, info, bad = run.fail
+        raise _failure(run.setup, run.law_plant, status, t_fail, h_fail, run.x_out.copy(),
+                       err_x, info, bad, run.bound, sampled)
+    if run.bar is not None:
+        run.bar.update(t_bar)
+    return run.x_out.copy()
+
+
+def _stage_references(setup: CompiledSetup, block: np.ndarray,
+                      steps: int) -> tuple[np.ndarray, ...]:
+    """q_d, σ_d at the samples ``block`` and at every RK4 stage time between them.
+
+    Returns:
+        ``(qd_sample, kd_sample, qd_stage, kd_stage)`` (see :class:`StageReferences`).
+    """
+    starts = block[:-1]
+    h = (block[1:] - starts) / steps
+    j = np.arange(steps, dtype=float)
+    ti = starts[:, None] + j[None, :] * h[:, None]
+    stage_times = np.stack([ti, ti + 0.5 * h[:, None], ti + h[:, None]], axis=2)
+    qd_stage, kd_stage = setup.references(stage_times.reshape(-1))
+    qd_sample, kd_sample = setup.references(block)
+    return qd_sample, kd_sample, qd_stage, kd_stage
+
+
+def _continuous_chunks(run: _Run, x: np.ndarray, samples: np.ndarray, steps: int) -> None:
+    """The continuous loop over the samples, in chunks (reference tables per block)."""
+    S = samples.size - 1
+    per_chunk = max(1, min(int(round(CHUNK_DURATION / max(samples[1] - samples[0],
+                                                            1e-300))),
+                           CHUNK_STEPS // steps))  # bounds the stage tables' memory
+    per_block = max(per_chunk, CHUNK_STEPS // steps)
+    b0 = 0
+    while b0 < S:
+        b1 = min(S, b0 + per_block)
+        qd_sample, kd_sample, qd_stage, kd_stage = _stage_references(
+            run.setup, samples[b0:b1 + 1], steps)
+        i0 = b0
+        while i0 < b1:
+            i1 = min(b1, i0 + per_chunk)
+            a, z = i0 - b0, i1 - b0
+            refs = StageReferences(qd_sample[a:z + 1], kd_sample[a:z + 1],
+                                   qd_stage[3 * steps * a:3 * steps * z],
+                                   kd_stage[3 * steps * a:3 * steps * z])
+            status, t_fail, h_fail = _run_continuous(
+                run.setup.law, run.setup.models, run.u_max, x,
+                np.ascontiguousarray(samples[i0:i1 + 1]), steps, refs, i1 == S, run.b, i0,
+                run.log, run.x_out, run.fail)
+            end = i1 + 1 if i1 == S else i1
+            if status != C.OK:  # the rows logged before the failure
+                end = i0 + int(np.searchsorted(samples[i0:end], t_fail, side="left"))
+            x = _after_chunk(run, samples, i0, end, status, t_fail, h_fail, False,
+                             float(samples[i1]))
+            i0 = i1
+        b0 = b1
+
+
+def _hold_points(t0: float, t_final: float, control_period: float, samples: np.ndarray,
+                 step: float, sample_period: float | None) -> HoldGrid:
+    """The merged control and sample instants of the sampled loop (whole run)."""
+    control_times = sample_grid(t0, t_final, control_period)
+    nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
+    tol = 1e-9 * min(control_period, nominal)
+    points = np.sort(np.concatenate([control_times, samples]))
+    points = points[np.concatenate([[True], np.diff(points) > tol])]
+    counts = np.maximum(1, np.ceil(np.diff(points) / step - 1e-9)).astype(np.int64)
+    return HoldGrid(points, on_grid(points, samples, tol), on_grid(points, control_times, tol),
+                    counts)
+
+
+def _sampled_chunks(run: _Run, x: np.ndarray, samples: np.ndarray, grid: HoldGrid,
+                    control_period: float, sensing: Any) -> None:
+    """The sampled loop over the points of ``grid``, in chunks of about CHUNK_DURATION."""
+    setup = run.setup
+    n = setup.n
+    points, is_sample, is_control, counts = grid
+    # the held input, its flags and the controller's internal state (sampled-data
+    # integrators)
+    hold = HoldState(np.zeros(2 * n), np.zeros(2 * n, dtype=np.bool_),
+                     np.zeros(setup.state_size))
+    P = points.size
+    sense, _, estimate, delay_u, delay_sat, counter = sensing_arrays(sensing, n, 0)
+    rng = None
+    if sensing is not None and sensing.stiffness_noise > 0.0:
+        rng = np.random.default_rng(sensing.seed)
+    per_chunk = max(1, int(round(CHUNK_DURATION / control_period)))
+    p0 = 0
+    row = 0
+    while p0 < P - 1:
+        p1 = min(P - 1, p0 + per_chunk)
+        sl = slice(p0, p1 + 1)
+        pts = np.ascontiguousarray(points[sl])
+        qd_c, kd_c = setup.references(pts)
+        qd_n, kd_n = setup.references_ahead(pts)
+        last = p1 == P - 1
+        cnt = np.ascontiguousarray(np.append(counts[p0:p1], 1))
+        noise = np.zeros((pts.size, n))
+        if rng is not None:  # n normals per control instant, in order (as the Python loop)
+            rows = np.flatnonzero(is_control[p0:p1 + 1] if last else is_control[p0:p1])
+            noise[rows] = rng.standard_normal((rows.size, n))
+        chunk = HoldGrid(pts, np.ascontiguousarray(is_sample[sl]),
+                         np.ascontiguousarray(is_control[sl]), cnt)
+        state = SensingState(sense, noise, estimate, delay_u, delay_sat, counter)
+        status, t_fail, h_fail, logged = _run_sampled(
+            setup.law, setup.models, run.u_max, state, x, hold, chunk,
+            C.ReferenceRows(qd_c, kd_c, qd_n, kd_n, pts), last, run.b, row, run.log,
+            run.x_out, run.fail)
+        x = _after_chunk(run, samples, row, row + logged, status, t_fail, h_fail, True,
+                         float(pts[-1]))
+        row += logged
+        p0 = p1
+
+
+def _outputs(plant: Any, setup: CompiledSetup, samples: np.ndarray,
+             log: LogArrays) -> dict[str, np.ndarray]:
+    """The logged arrays of :class:`Results` (see :func:`run_compiled`)."""
+    xs, us, sk, sat = log
+    n = setup.n
     out = {name: np.ascontiguousarray(xs[:, i * n:(i + 1) * n]) for i, name in
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
