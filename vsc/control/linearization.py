@@ -68,6 +68,57 @@ SINGULAR_REASON = (
 SINGULAR_STIFFNESS_REASON = "joint stiffness σ = 0"
 
 
+#: Rows of the per-joint spring products :func:`_spring_terms` writes: φ, φ̇, φ_δ, φ_s,
+#: σ_δ, σ_s, and the quadratic parts of φ̈ and σ̈.
+SPRING_ROWS = 8
+
+
+@njit(cache=True, error_model="numpy")
+def _spring_terms(x, sv, n, i, terms, out):  # pragma: no cover - compiled
+    """Joint i's spring products at x: ``terms[:8, i]`` and σ, σ̇ into ``out[2:4, i]``.
+
+    With δ = q − θ and the stiffness values f, f′, f″, g, g′, g″, g‴ of ``sv``:
+    φ = f g, φ_δ = f g′, φ_s = f′ g, σ_δ = f g″, σ_s = f′ g′, φ̇ = φ_δ δ̇ + φ_s ṡ,
+    σ̇ = σ_δ δ̇ + σ_s ṡ, and the quadratic parts of φ̈, σ̈ in (δ̇, ṡ). Written once for
+    :func:`nb_fl_terms` and :func:`nb_fl_terms_rigid`.
+    """
+    dd = x[n + i] - x[3 * n + i]
+    ds = x[5 * n + i]
+    f0, f1, f2 = sv[0, i], sv[1, i], sv[2, i]
+    g0, g1, g2, g3 = sv[3, i], sv[4, i], sv[5, i], sv[6, i]
+    pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
+    sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
+    terms[0, i] = f0 * g0
+    terms[2, i] = f0 * g1
+    terms[3, i] = f1 * g0
+    terms[4, i] = f0 * g2
+    terms[5, i] = f1 * g1
+    terms[1, i] = terms[2, i] * dd + terms[3, i] * ds
+    out[2, i] = f0 * g1
+    out[3, i] = terms[4, i] * dd + terms[5, i] * ds
+    terms[6, i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
+    terms[7, i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
+
+
+@njit(cache=True, error_model="numpy")
+def _term_row(x, n, j, ddq, d3q, ddtau, terms, sv, cB, cDm, Dl, out):  # pragma: no cover
+    """Joint j's rows 4–9 of ``out`` (:data:`TERM_ROWS`): the drifts and the 2×2 block.
+
+    θ̈ = (τ − cD_m θ̇ + φ)/(cB) enters through its τ-free part; ``ddtau`` is the rigid
+    body's τ̈ without the unknown θ̈ (eqs. (18)–(21), (26)–(29)).
+    """
+    beta = sv[7]
+    gamma = sv[8]
+    thdd0 = (terms[0, j] - cDm[j] * x[3 * n + j]) / cB[j]
+    out[4, j] = (ddtau[j] + Dl[j] * d3q[j] + terms[2, j] * (ddq[j] - thdd0)
+                 + terms[3, j] * beta[j] + terms[6, j])
+    out[5, j] = terms[4, j] * (ddq[j] - thdd0) + terms[5, j] * beta[j] + terms[7, j]
+    out[6, j] = terms[2, j] / cB[j]
+    out[7, j] = terms[3, j] * gamma[j]
+    out[8, j] = terms[4, j] / cB[j]
+    out[9, j] = terms[5, j] * gamma[j]
+
+
 @njit(cache=True, error_model="numpy")
 def nb_fl_terms(cm, x, sv, cB, cDm, Dl, out):  # pragma: no cover - compiled
     """The linearization terms at state x from the per-joint stiffness values.
@@ -91,53 +142,16 @@ def nb_fl_terms(cm, x, sv, cB, cDm, Dl, out):  # pragma: no cover - compiled
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    buf = np.empty((13, n))  # one allocation; rows are the per-joint vectors below
-    tau_ext = buf[0]
-    dphi = buf[1]
-    phi = buf[2]
-    phi_d = buf[3]
-    phi_s = buf[4]
-    sig_d = buf[5]
-    sig_s = buf[6]
-    quad_phi = buf[9]
-    quad_sig = buf[10]
-    beta = sv[7]
-    gamma = sv[8]
+    terms = np.empty((SPRING_ROWS + 1, n))  # the spring rows, then the link equation's rhs
+    rhs = terms[SPRING_ROWS]
     for i in range(n):
-        dth = x[3 * n + i]
-        ds = x[5 * n + i]
-        f0, f1, f2 = sv[0, i], sv[1, i], sv[2, i]
-        g0, g1, g2, g3 = sv[3, i], sv[4, i], sv[5, i], sv[6, i]
-        p = f0 * g0
-        pd, ps = f0 * g1, f1 * g0
-        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
-        sd, ss = f0 * g2, f1 * g1
-        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
-        dd = dq[i] - dth
-        phi[i] = p
-        phi_d[i] = pd
-        phi_s[i] = ps
-        sig_d[i] = sd
-        sig_s[i] = ss
-        out[2, i] = f0 * g1
-        dphi[i] = pd * dd + ps * ds
-        out[3, i] = sd * dd + ss * ds
-        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
-        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
-        tau_ext[i] = -p - Dl[i] * dq[i]
-    M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, tau_ext, Dl, dphi)
+        _spring_terms(x, sv, n, i, terms, out)
+        rhs[i] = -terms[0, i] - Dl[i] * dq[i]
+    M, ddq, d3q, ddtau0 = nb_fl_rigid_terms(cm, q, dq, rhs, Dl, terms[1])
     for j in range(n):
         out[0, j] = ddq[j]
         out[1, j] = d3q[j]
-        # θ̈ = (τ − cD_m θ̇ + φ)/(cB): its τ-free part
-        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
-        out[4, j] = (ddtau0[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0)
-                     + phi_s[j] * beta[j] + quad_phi[j])
-        out[5, j] = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
-        out[6, j] = phi_d[j] / cB[j]
-        out[7, j] = phi_s[j] * gamma[j]
-        out[8, j] = sig_d[j] / cB[j]
-        out[9, j] = sig_s[j] * gamma[j]
+        _term_row(x, n, j, ddq, d3q, ddtau0, terms, sv, cB, cDm, Dl, out)
     return M
 
 
@@ -175,43 +189,17 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    buf = np.empty((9, n))
-    phi = buf[0]
-    dphi = buf[1]
-    phi_d = buf[2]
-    phi_s = buf[3]
-    sig_d = buf[4]
-    sig_s = buf[5]
-    quad_phi = buf[6]
-    quad_sig = buf[7]
-    rhs = buf[8]
-    beta = sv[7]
-    gamma = sv[8]
+    terms = np.empty((SPRING_ROWS + 1, n))  # the spring rows, then the link equation's rhs
+    rhs = terms[SPRING_ROWS]
     for i in range(n):
         if rigid[i] != 0:
-            phi[i] = 0.0
-            dphi[i] = 0.0
+            terms[0, i] = 0.0
+            terms[1, i] = 0.0
             continue
-        dth = x[3 * n + i]
-        ds = x[5 * n + i]
-        f0, f1, f2 = sv[0, i], sv[1, i], sv[2, i]
-        g0, g1, g2, g3 = sv[3, i], sv[4, i], sv[5, i], sv[6, i]
-        pdd, pds, pss = f0 * g2, f1 * g1, f2 * g0
-        sdd, sds, sss = f0 * g3, f1 * g2, f2 * g1
-        dd = dq[i] - dth
-        phi[i] = f0 * g0
-        phi_d[i] = f0 * g1
-        phi_s[i] = f1 * g0
-        sig_d[i] = f0 * g2
-        sig_s[i] = f1 * g1
-        out[2, i] = f0 * g1
-        dphi[i] = phi_d[i] * dd + phi_s[i] * ds
-        out[3, i] = sig_d[i] * dd + sig_s[i] * ds
-        quad_phi[i] = pdd * dd * dd + 2.0 * pds * dd * ds + pss * ds * ds
-        quad_sig[i] = sdd * dd * dd + 2.0 * sds * dd * ds + sss * ds * ds
+        _spring_terms(x, sv, n, i, terms, out)
     for i in range(n):
-        rhs[i] = -phi[i] - Dl[i] * dq[i]
-    M, ddq, d3q, ddtau, tau_out = nb_fl_rigid_terms_mixed(cm, q, dq, rhs, Dl, dphi, rigid, vr)
+        rhs[i] = -terms[0, i] - Dl[i] * dq[i]
+    M, ddq, d3q, ddtau, tau_out = nb_fl_rigid_terms_mixed(cm, q, dq, rhs, Dl, terms[1], rigid, vr)
     for i in range(n):
         tau_r[i] = tau_out[i]
     for j in range(n):
@@ -227,14 +215,7 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
             out[8, j] = 0.0
             out[9, j] = 0.0
             continue
-        thdd0 = (phi[j] - cDm[j] * x[3 * n + j]) / cB[j]
-        out[4, j] = (ddtau[j] + Dl[j] * d3q[j] + phi_d[j] * (ddq[j] - thdd0)
-                     + phi_s[j] * beta[j] + quad_phi[j])
-        out[5, j] = sig_d[j] * (ddq[j] - thdd0) + sig_s[j] * beta[j] + quad_sig[j]
-        out[6, j] = phi_d[j] / cB[j]
-        out[7, j] = phi_s[j] * gamma[j]
-        out[8, j] = sig_d[j] / cB[j]
-        out[9, j] = sig_s[j] * gamma[j]
+        _term_row(x, n, j, ddq, d3q, ddtau, terms, sv, cB, cDm, Dl, out)
     return M
 
 
