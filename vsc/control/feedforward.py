@@ -54,6 +54,9 @@ SINGULAR_RATES_REASON = ("∂(φ, σ)/∂(δ, s) is singular: the desired torque
                          "cannot be tracked smoothly here")
 #: Why step 4 fails (both backends).
 GAMMA_ZERO_REASON = "γ = 0: the stiffness input has no effect"
+#: Relative tolerance of step 3: ∂(φ, σ)/∂(δ, s) counts as singular when its determinant is
+#: at most this fraction of the sum of the magnitudes of its two products.
+FEEDFORWARD_TOLERANCE = 1e-14
 
 
 @njit(cache=True, error_model="numpy")
@@ -90,7 +93,8 @@ def nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates,
         bad: ``(≥ n,)`` int: set to 1 for the joints whose system is singular.
 
     Returns:
-        Whether some joint's system is singular (relative tolerance 1e-14).
+        Whether some joint's system is singular (relative tolerance
+        :data:`FEEDFORWARD_TOLERANCE`).
     """
     n = fg.shape[1]
     singular = False
@@ -107,7 +111,7 @@ def nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates,
         a, b = f0 * g1, f1 * g0
         cc, d = f0 * g2, f1 * g1
         det = a * d - b * cc
-        if not np.abs(det) > 1e-14 * (np.abs(a * d) + np.abs(b * cc) + 1e-300):
+        if not np.abs(det) > FEEDFORWARD_TOLERANCE * (np.abs(a * d) + np.abs(b * cc) + 1e-300):
             bad[i] = 1
             singular = True
             continue
@@ -366,10 +370,6 @@ class FeedforwardController(Controller):
     def compiled_law(self) -> FeedforwardLaw:
         """The stiffness range of this law for the compiled loop."""
         return FeedforwardLaw(*stiffness_range_arrays(self.plant))
-
-
-#: The feedforward's tolerance on ∂(φ, σ)/∂(δ, s) (as in feedforward.py).
-FEEDFORWARD_TOLERANCE = 1e-14
 
 
 @njit(cache=True, error_model="numpy")
