@@ -32,7 +32,14 @@ from vsc.exceptions import (
     StiffnessRangeError,
 )
 from vsc.stiffness.base import StiffnessModel
-from vsc.stiffness.kernels import joint_beta_gamma, joint_fg, joint_rigid, stiffness_table
+from vsc.stiffness.kernels import (
+    joint_beta_gamma,
+    joint_fg,
+    joint_flag,
+    joint_rigid,
+    rigid_flags,
+    stiffness_table,
+)
 
 __all__ = ["PERTURBATION_KEYS", "ModelArrays", "State", "VsaParameters", "VariableStiffnessArm",
            "check_compatible_models", "describe_model", "model_arrays", "perturbed_plant"]
@@ -50,13 +57,18 @@ def _vector(name: str, value: Any, size: int) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
+def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, rigid, has_ddq, ddq,
                    dx):  # pragma: no cover - compiled
     """ẋ = [q̇, q̈, θ̇, θ̈, ṡ, s̈] of eqs. (1), (2), (17) into ``dx``, from the joints' φ, β, γ.
 
     The plant's vector field, written once: :meth:`VariableStiffnessArm.derivative` calls
     it with the stiffness model's values (compiled for the built-in models, Python for
     user callables) and the compiled loops with the compiled kernels' values.
+
+    A rigid joint (:class:`vsc.stiffness.RigidJoint`) has no spring: τ acts on its link
+    row, which is written here, once, as φ = −τ on that row (so M q̈ = −N − D_l q̇ + τ
+    there); its frozen θ, θ̇, s, ṡ slots get zero derivatives, whatever ``phi``, ``beta``
+    and ``gamma`` hold for it.
 
     Args:
         cm: The arm's :class:`vsc.dynamics.compiled.CompiledModel`.
@@ -68,6 +80,8 @@ def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
         cB: c·B ``(n,)`` [kg m²].
         cDm: c·D_m ``(n,)`` [N m s/rad].
         Dl: D_l ``(n,)`` [N m s/rad].
+        rigid: Which joints are rigid: False (none), or one 0/1 or bool per joint ``(n,)``
+            (:func:`~vsc.stiffness.kernels.joint_flag`).
         has_ddq: Whether ``ddq`` already holds q̈ at x (the law computed it on the way).
         ddq: q̈ ``(n,)`` [rad/s²] if ``has_ddq`` (else unused): the link equation (1),
             M q̈ = −N − D_l q̇ − φ, is solved otherwise.
@@ -77,13 +91,19 @@ def nb_plant_field(cm, x, u, phi, beta, gamma, cB, cDm, Dl, has_ddq, ddq,
     for i in range(n):
         dx[i] = x[n + i]
         dx[2 * n + i] = x[3 * n + i]
+        if joint_flag(rigid, i):  # its θ, θ̇, s, ṡ slots stay at 0
+            dx[3 * n + i] = 0.0
+            dx[4 * n + i] = x[5 * n + i]
+            dx[5 * n + i] = 0.0
+            continue
         dx[3 * n + i] = (u[i] + phi[i] - cDm[i] * x[3 * n + i]) / cB[i]
         dx[4 * n + i] = x[5 * n + i]
         dx[5 * n + i] = beta[i] + gamma[i] * u[n + i]
     if not has_ddq:
         tau_ext = np.empty(n)
         for i in range(n):
-            tau_ext[i] = -phi[i] - Dl[i] * x[n + i]
+            link_torque = u[i] if joint_flag(rigid, i) else -phi[i]
+            tau_ext[i] = link_torque - Dl[i] * x[n + i]
         ddq = nb_forward_dynamics(cm, x[0:n], x[n:2 * n], tau_ext)
     for i in range(n):
         dx[n + i] = ddq[i]
@@ -155,8 +175,8 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
     n = cB.shape[0]
     pbg = np.empty((3, n))
     for i in range(n):
-        if joint_rigid(sp, i):  # τ on the link row (−φ there); θ̈ = s̈ = 0 (frozen slots)
-            pbg[0, i] = -u[i]
+        if joint_rigid(sp, i):  # no spring: nb_plant_field puts τ on the link row
+            pbg[0, i] = 0.0
             pbg[1, i] = 0.0
             pbg[2, i] = 0.0
             continue
@@ -168,7 +188,8 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
         b, gm = joint_beta_gamma(sp, i, delta, s, x[5 * n + i])
         pbg[1, i] = b
         pbg[2, i] = gm
-    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
+    nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, rigid_flags(sp), has_ddq,
+                   ddq, dx)
 
 
 #: :func:`nb_rk4_step`'s results: the step is taken; a stage state was not finite (the
@@ -551,6 +572,8 @@ class VariableStiffnessArm:
         #: Which joints are rigid (:class:`vsc.stiffness.RigidJoint`), ``(n,)`` bool.
         self.rigid = np.array(stiffness.rigid_joints(n), dtype=bool)
         self.rigid.flags.writeable = False
+        #: :func:`nb_plant_field`'s ``rigid`` flag: the mask, or False on an arm without one
+        self._rigid_flag = self.rigid.copy() if self.rigid.any() else False
         if self.rigid.any():
             # a rigid joint's rotor is armature on its row: the plant's own model copy
             model = model.copy()
@@ -624,15 +647,14 @@ class VariableStiffnessArm:
         u = _row(_vector("u", u, 2 * n), 2 * n)
         q, th, s, ds = x[:n], x[2 * n:3 * n], x[4 * n:5 * n], x[5 * n:]
         phi = self.stiffness.elastic_torque(q, th, s)
-        if self.rigid.any():  # τ acts on a rigid joint's link row (−φ there), θ̈ = 0
-            phi = np.where(self.rigid, -u[:n], phi)
         beta, gamma = self.stiffness.dynamics(q, th, s, ds)
         if not self._consts:
             self._consts = (_row(self._cB, n), _row(self._cDm, n), _row(self._Dl, n))
         dx = np.empty(6 * n)
         # compiled_model follows changes of the model's gravity and armature
         nb_plant_field(compiled_model(self.model), x, u, _row(phi, n), _row(beta, n),
-                       _row(gamma, n), *self._consts, False, self._no_ddq, dx)
+                       _row(gamma, n), *self._consts, self._rigid_flag, False, self._no_ddq,
+                       dx)
         return dx
 
     def derivative(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ __all__ = [
     "mixed_stiffness_table",
     "table_kinds",
     "joint_fg",
+    "rigid_flags",
     "joint_beta_gamma",
     "joint_solve_slots",
     "has_stiffness_input",
@@ -146,6 +147,15 @@ def joint_rigid(p: Any, i: int) -> bool:
     raise _python_only("joint_rigid")
 
 
+def rigid_flags(p: Any) -> Any:
+    """Which joints are rigid, as a capability flag for :func:`joint_flag` (njit only).
+
+    A :class:`MixedStiffnessTable`'s per-joint 0/1 row ``codes[2]`` ``(n,)``; a
+    compile-time False for every other parameter type.
+    """
+    raise _python_only("rigid_flags")
+
+
 def any_rigid(p: Any) -> bool:
     """Whether some joint is rigid (njit only; compile-time False but for a mixed table)."""
     raise _python_only("any_rigid")
@@ -159,6 +169,18 @@ def _joint_rigid(p, i):
         return impl
 
     def never(p, i):
+        return False
+    return never
+
+
+@overload(rigid_flags, jit_options=_JIT)
+def _rigid_flags(p):
+    if _is_mixed(p):
+        def impl(p):
+            return p.codes[2]
+        return impl
+
+    def never(p):
         return False
     return never
 
