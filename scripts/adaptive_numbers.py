@@ -34,6 +34,14 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
   the payload (the estimator looks for one that is not there);
 - ``hold_all``: the ``hold_nominal`` run with ``adapt = ["link_inertia",
   "motor_inertia"]``: each estimate's change over the 60 s (bound ≤ 1 %);
+- ``study_poles``: the ``adaptive`` study's grid (link mass ×0.8/1/1.2 × payload
+  0/0.25/0.5 kg at (0.3, 0, 0)): the eigenvalues of the closed loop (the true, perturbed
+  plant and the coupled digital controller, :func:`vsc.simulation.analysis.closed_loop_poles`)
+  at 5 instants of the fig2 references and 5 random ones in [0, 4] s, for the study's
+  weights and the default ones, each designed on the nominal model and on the converged
+  estimate (the model with the plant's link factors and payload); prints the largest
+  real part s = ln z / T [1/s] per cell and the smallest damping ratio of the
+  motor–spring modes (|Im s| > 500 1/s);
 - ``cost``: the Python cost of one control step on the Panda (panda_digital's states, 1 kg
   at the flange), with and without the estimator: the estimator's update, the model
   rebuild and the whole law (its on-demand grid designs included).
@@ -141,7 +149,7 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("row", choices=sorted(ROWS) + ["cost"])
+    parser.add_argument("row", choices=sorted(ROWS) + ["cost", "study_poles"])
     parser.add_argument("--duration", type=float, default=None)
     parser.add_argument("--no-baseline", action="store_true",
                         help="skip the non-adaptive run")
@@ -150,6 +158,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.row == "cost":
         cost(args.duration or 1.0)
+        return
+    if args.row == "study_poles":
+        study_poles()
         return
     spec = ROWS[args.row]
     if not spec.get("hold") and not args.no_baseline:
@@ -256,6 +267,57 @@ def cost(duration: float = 1.0) -> None:
     print(f"  estimator update {1e6 * update:.0f} us per sample; model rebuild "
           f"{1e6 * rebuild:.0f} us (every {est.update_every} samples); a grid design "
           f"{1e3 * design:.1f} ms (every {law.schedule_step * 1e3:g} ms of the run)")
+
+
+def study_weights() -> tuple[float, ...]:
+    """The LQR weights of the bundled ``adaptive`` study's arms (both use the same)."""
+    from vsc.sweep import load_study
+
+    arms = {a.key: a for a in load_study("adaptive").axes}["controller"]
+    weights = {tuple(dict(v).get("weights", ())) for v in arms.values}
+    assert len(weights) == 1, weights
+    return tuple(float(w) for w in weights.pop())
+
+
+def study_poles(seed: int = 0) -> None:
+    """The ``study_poles`` row: closed-loop eigenvalues over the study's grid."""
+    from vsc.control.adaptation import estimated_plant
+    from vsc.control.coupled_sampled_data import DEFAULT_WEIGHTS
+    from vsc.simulation.analysis import closed_loop_poles
+
+    _, ctrl, _, opts = load_scenario("fig2_digital").build()
+    nominal = ctrl.plant
+    T = opts.get("control_period", 1e-3)
+    rng = np.random.default_rng(seed)
+    times = [0.0, 0.3, 1.0, 2.0, 3.5] + sorted(float(t) for t in rng.uniform(0.0, 4.0, 5))
+    tip = np.array([0.3, 0.0, 0.0])
+    for weights in (study_weights(), DEFAULT_WEIGHTS):
+        for model_name in ("nominal", "converged"):
+            worst_all = -math.inf
+            print(f"weights {list(weights)}, designed on the {model_name} model "
+                  f"(times {np.round(times, 2).tolist()} s):")
+            for factor in (0.8, 1.0, 1.2):
+                for mass in (0.0, 0.25, 0.5):
+                    kw = {"payload": mass, "payload_position": tip} if mass > 0 else {}
+                    plant = perturbed_plant(nominal, link_mass=factor, **kw)
+                    model = nominal if model_name == "nominal" else estimated_plant(
+                        nominal, link_factors=np.full(nominal.n, factor),
+                        payload=np.concatenate([[mass], mass * tip]))
+                    law = CoupledSampledDataController(model, ctrl.q_ref, ctrl.k_ref, T,
+                                                       weights=weights)
+                    worst, zeta = -math.inf, math.inf
+                    for t in times:
+                        rep = closed_loop_poles(plant, law, t=t, control_period=T)
+                        s = np.log(rep.others.astype(complex)) / T
+                        worst = max(worst, float(s.real.max()))
+                        fast = s[np.abs(s.imag) > 500.0]
+                        if fast.size:
+                            zeta = min(zeta, float(np.min(-fast.real / np.abs(fast))))
+                    worst_all = max(worst_all, worst)
+                    print(f"  links x{factor}, payload {mass} kg: max Re s = {worst:+7.1f} 1/s,"
+                          f" motor-spring damping ratio >= {zeta:.3f}")
+            print(f"  worst over the grid: {worst_all:+.1f} 1/s "
+                  f"({'stable' if worst_all < 0 else 'UNSTABLE'})")
 
 
 def nominal_last_mass(scenario: str) -> float:

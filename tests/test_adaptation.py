@@ -488,3 +488,111 @@ def test_motor_pd_learns_the_motor_inertia():
     B_true = np.asarray(info["true"][:n])
     assert np.allclose(res.estimates[-1, :n], B_true, rtol=0.03)
     assert info["units"][:n] == ["kg m^2"] * n
+
+
+# ----------------------------------------------------------------------------- gate, range
+def test_scenario_confidence_and_factor_range_keys():
+    """adapt_confidence / _factor_range / _dead_zone reach the estimator; bad ones: named."""
+    sc = _scenario_with(["payload", "link_inertia"], adapt_confidence=0.002,
+                        adapt_factor_range=[0.5, 2.0], adapt_dead_zone=1e-6)
+    _, controller, _, _ = sc.build()
+    est = controller.adaptation
+    assert est.confidence == 0.002 and est.factor_range == (0.5, 2.0)
+    assert est.describe()["factor_range"] == [0.5, 2.0] and est.dead_zone == 1e-6
+    _, default, _, _ = _scenario_with(["payload"]).build()
+    assert default.adaptation.dead_zone > 1e-6 and default.adaptation.confidence == 0.01
+    bad = {"adapt_confidence": (0.0, -0.1, 1.5, float("nan"), [0.1, 0.2]),
+           "adapt_factor_range": ([0.5], [1.2, 2.0], [0.5, 0.9], [2.0, 0.5], [0.0, 2.0],
+                                  [0.5, float("inf")], 3.0),
+           "adapt_dead_zone": (-1e-6, float("nan"), float("inf"))}
+    for key, values in bad.items():
+        for value in values:
+            with pytest.raises(ScenarioError, match=key):
+                _scenario_with(["payload"], **{key: value}).build()
+    with pytest.raises(ScenarioError, match="adapt_factor_range"):
+        _scenario_with(["payload"], adapt_factor_range="wide")
+    from vsc.control import MotorPDController
+
+    _, ctrl, _, _ = load_scenario("fig2_baseline").build()
+    pd = MotorPDController(ctrl.plant, ctrl.q_ref, ctrl.k_ref, adapt=["link_inertia"],
+                           adapt_confidence=0.02, adapt_factor_range=[0.8, 1.25])
+    pd.prepare_run("sampled", 1e-3)
+    assert pd.adaptation.confidence == 0.02 and pd.adaptation.factor_range == (0.8, 1.25)
+
+
+def test_factor_range_bounds_the_projection(two_link):
+    """Random estimates project into the given range (factors and B / B_nom), idempotently."""
+    from vsc.control.adaptation import ModelEstimator
+
+    n = two_link.n
+    est = ModelEstimator(two_link, 1e-3, ("link_inertia", "motor_inertia"),
+                         factor_range=(0.5, 2.0))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        values = est.project(np.concatenate([rng.uniform(-5.0, 5.0, n),
+                                             rng.uniform(-5.0, 5.0, n)
+                                             * est.motor_inertia_nominal,
+                                             rng.uniform(-1.0, 1.0, n)]))
+        assert np.all((values[:n] >= 0.5) & (values[:n] <= 2.0))
+        ratio = values[n:2 * n] / est.motor_inertia_nominal
+        assert np.all((ratio >= 0.5 - 1e-12) & (ratio <= 2.0 + 1e-12))
+        assert np.array_equal(est.project(values), values)
+
+
+def test_confidence_gates_the_controllers_model(two_link):
+    """The same covariance passes the default gate and not a stricter adapt_confidence."""
+    from vsc.control.adaptation import ModelEstimator
+
+    n = two_link.n
+    loose = ModelEstimator(two_link, 1e-3, ("payload", "link_inertia"), mass_max=2.0)
+    strict = ModelEstimator(two_link, 1e-3, ("payload", "link_inertia"), mass_max=2.0,
+                            confidence=0.002)
+    sd = np.concatenate([[0.005 * 2.0], np.full(3, 0.01), np.full(n, 0.03)])
+    for est in (loose, strict):  # standard errors: 0.5 % of m_max, 3 % of a factor
+        est.cov = np.diag(sd ** 2)
+        est.values = est.project(np.concatenate([[0.4, 0.12, 0.0, 0.0], np.full(n, 1.1)]))
+    assert loose.confident_group("payload") and loose.confident_group("link_inertia")
+    assert set(loose.used()) == {"payload", "link_inertia"}
+    assert not strict.confident_group("payload") and not strict.confident_group("link_inertia")
+    assert strict.used() == {}
+
+
+def test_projection_in_the_covariance_metric(two_link):
+    """The held estimates at the bound, the free ones at the P⁻¹-nearest point (lstsq)."""
+    from vsc.control.adaptation import ModelEstimator
+
+    n = two_link.n
+    est = ModelEstimator(two_link, 1e-3, ("payload", "link_inertia"), mass_max=2.0)
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        A = rng.normal(size=(4 + n, 4 + n))
+        P = A @ A.T + 0.1 * np.eye(4 + n)
+        raw = np.concatenate([[-0.3], rng.normal(0.0, 0.01, 3),  # a negative mass
+                              rng.uniform(0.9, 1.1, n)])
+        out = est.project_in_metric(raw, P)
+        assert np.array_equal(est.project(out), out)  # in the consistent set
+        held = np.zeros(4 + n, dtype=bool)
+        held[:4] = True
+        held[4:] = (out[4:] == est.factor_range[0]) | (out[4:] == est.factor_range[1])
+        assert np.array_equal(out[:4], np.zeros(4))  # the payload at the apex
+        # independent reference: min |L^T (x - raw)|, P^-1 = L L^T, x_held fixed
+        L = np.linalg.cholesky(np.linalg.inv(P))
+        fixed = out.copy()
+        rhs = -L.T[:, held] @ (fixed[held] - raw[held])
+        x_free, *_ = np.linalg.lstsq(L.T[:, ~held], rhs, rcond=None)
+        assert np.allclose(out[~held], raw[~held] + x_free, rtol=0.0, atol=1e-10)
+    assert np.array_equal(est.project_in_metric(np.array([0.2, 0.01, 0, 0, 1.0, 0.9]),
+                                                np.eye(4 + n)),
+                          np.array([0.2, 0.01, 0, 0, 1.0, 0.9]))  # inside: unchanged
+
+
+def test_unloaded_light_arm_estimates_do_not_swing_to_their_bounds():
+    """Links ×0.8, no payload, payload + link factors estimated: λ near 0.8 within 0.1 s."""
+    from vsc.control.adaptation import ModelEstimator
+
+    nominal, res = _run_state("fig2_digital", 0.1, link_mass=0.8)
+    est = ModelEstimator(nominal, 1e-3, ("payload", "link_inertia"), mass_max=5.0)
+    logged = _feed_all(est, res)
+    assert np.all(np.abs(logged[-1, 4:] - 0.8) < 0.04)  # not at 0.1 or 10
+    assert logged[-1, 0] < 0.02  # [kg]: no payload found
+    assert np.all(logged[:, 4:] > 0.5) and np.all(logged[:, 4:] < 1.5)

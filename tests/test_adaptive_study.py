@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import copy
+import math
+
+import numpy as np
 
 from vsc.control.adaptation import ADAPT_PARAMETERS
 from vsc.sweep import load_study
@@ -47,3 +50,46 @@ def test_adaptive_study_slice_runs():
         assert row["status"] == "ok", row["error"]
         rows[row["controller_label"]] = row
     assert rows["adaptive"]["q_settled"] < 0.5 * rows["nominal"]["q_settled"]
+
+
+def _study_weights():
+    arms = {a.key: a for a in load_study("adaptive").axes}["controller"]
+    weights = {tuple(dict(v)["weights"]) for v in arms.values}
+    assert len(weights) == 1  # the nominal and adaptive arms share the design
+    return weights.pop()
+
+
+def test_study_design_is_stable_on_the_lighter_arm():
+    """Links x0.8, no payload: the study's weights are stable where the default ones are not.
+
+    The default weights' motor-spring mode is unstable on the true plant; the study's
+    weights damp it (eigenvalues at random instants), and a run started perturbed settles.
+    """
+    from vsc.control import CoupledSampledDataController, initial_state
+    from vsc.control.coupled_sampled_data import DEFAULT_WEIGHTS
+    from vsc.model import perturbed_plant
+    from vsc.scenario import load_scenario
+    from vsc.simulation import simulate
+    from vsc.simulation.analysis import closed_loop_poles
+
+    _, ctrl, _, _ = load_scenario("fig2_digital").build()
+    nominal, T = ctrl.plant, 1e-3
+    plant = perturbed_plant(nominal, link_mass=0.8)
+    times = [0.3, *np.random.default_rng(5).uniform(0.0, 4.0, 2)]
+
+    def worst(weights):
+        law = CoupledSampledDataController(nominal, ctrl.q_ref, ctrl.k_ref, T, weights=weights)
+        return max(float(np.max(np.abs(closed_loop_poles(plant, law, t=t, control_period=T,
+                                                         substeps=4).others)))
+                   for t in times), law
+
+    default, _ = worst(DEFAULT_WEIGHTS)
+    damped, law = worst(_study_weights())
+    assert default > 1.0  # the finding: unstable on the lighter arm
+    assert damped < math.exp(-5.0 * T)  # every mode decays faster than 5 1/s
+    x0 = initial_state(plant, ctrl.q_ref, ctrl.k_ref, 0.0)
+    x0[:2] += [0.02, -0.02]  # [rad]: started perturbed
+    res = simulate(plant, law, duration=0.4, x0=x0, mode="sampled", control_period=T, dt=2.5e-4,
+                   sample_period=T)
+    err = np.max(np.abs(res.q - res.q_des), axis=1)
+    assert err[res.t >= 0.3].max() < 0.02 * err[0]

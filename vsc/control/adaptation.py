@@ -103,6 +103,14 @@ LINK_FACTOR_PRIOR = 0.3
 #: after 0.5 s with a standard error of 1.1 %).
 LINK_FACTOR_CONFIDENCE = 5.0
 
+#: Default gate of the controller's model (``adapt_confidence``): a group's estimate
+#: enters it once its standard errors are below this fraction of the group's scale.
+DEFAULT_CONFIDENCE = 0.01
+
+#: Default bounds (λ_min, λ_max) of the link factors and of B / B_nom
+#: (``adapt_factor_range``).
+DEFAULT_FACTOR_RANGE = (0.1, 10.0)
+
 #: Mass floor [kg] of the rotational part's 1/m (|h| ≤ r m keeps it bounded anyway).
 _MASS_FLOOR = 1e-9
 
@@ -398,8 +406,8 @@ class ModelEstimator:
                  forgetting_time: float = DEFAULT_FORGETTING_TIME,
                  mass_max: float | None = None, radius_max: float | None = None,
                  dead_zone: float | None = None, update_every: int = DEFAULT_UPDATE_EVERY,
-                 torque_scale: float = 1e-3, confidence: float = 0.01,
-                 factor_range: Sequence[float] = (0.1, 10.0),
+                 torque_scale: float = 1e-3, confidence: float = DEFAULT_CONFIDENCE,
+                 factor_range: Sequence[float] = DEFAULT_FACTOR_RANGE,
                  motor_dead_zone: float | None = None, motor_torque_scale: float = 1e-5):
         groups = check_adapt(list(parameters))
         if not groups:
@@ -431,10 +439,17 @@ class ModelEstimator:
         self.motor_torque_scale = _positive("adapt_motor_torque_scale", motor_torque_scale,
                                             "[N m]")
         self.confidence = _positive("adapt_confidence", confidence, "(a fraction)")
-        fr = np.asarray(factor_range, dtype=float).ravel()
-        if fr.shape != (2,) or not np.all(np.isfinite(fr)) or not 0.0 < fr[0] < 1.0 < fr[1]:
+        if self.confidence > 1.0:
+            raise ParameterError("adapt_confidence", confidence, "a fraction in (0, 1] (a "
+                                 "standard error relative to the group's scale)")
+        try:
+            fr = np.asarray(factor_range, dtype=float).ravel()
+        except (TypeError, ValueError):
+            fr = np.full(1, math.nan)
+        if (isinstance(factor_range, (str, bool)) or fr.shape != (2,)
+                or not np.all(np.isfinite(fr)) or not 0.0 < fr[0] < 1.0 < fr[1]):
             raise ParameterError("adapt_factor_range", factor_range,
-                                 "(λ_min, λ_max) with 0 < λ_min < 1 < λ_max")
+                                 "(λ_min, λ_max) with 0 < λ_min < 1 < λ_max (× nominal)")
         self.factor_range = (float(fr[0]), float(fr[1]))
         self._data = model.createData()
         self._model = model
@@ -725,12 +740,56 @@ class ModelEstimator:
         P = self.cov
         S = np.diag(weight) + phi_reg @ P @ phi_reg.T
         K = np.linalg.solve(S, phi_reg @ P).T
-        self.values = self.project(self.values + K @ error)
         P = P - K @ phi_reg @ P
         P = 0.5 * (P + P.T)
+        self.values = self.project_in_metric(self.values + K @ error, P)
         if np.trace(P) < self._trace0:
             P = P / self._forget
         self.cov = P
+
+    def project_in_metric(self, values: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        """The update projected onto the consistent set, the free estimates corrected.
+
+        :meth:`project` moves the estimates that leave the set (the payload as a block,
+        a factor or a motor constant to its bound); the others are then moved to the
+        point nearest ``values`` in the metric of ``cov``⁻¹ with those held at the
+        projection's values, x_f = v_f + P_fF P_FF⁻¹ (x_F − v_F) (the conditional mean).
+        Without it the correction a bound discards is lost for the estimates coupled to
+        it: at a payload's apex (m = 0, the truth of an unloaded arm) every update's
+        negative mass is clipped, its covariance shrinks, and the link factors it
+        should have moved swing to their bounds instead (fig2_digital, links ×0.8: λ =
+        10, 10 after 50 samples). Estimates held by the correction and then leaving the
+        set are held in turn (at most one pass per estimate); the result is always in
+        the set (:meth:`project` last).
+
+        Args:
+            values: The unprojected estimate vector (after the RLS step).
+            cov: Its covariance P (the metric P⁻¹ of the projection).
+
+        Returns:
+            The projected estimate vector (a new array).
+        """
+        raw = np.asarray(values, dtype=float)
+        held = np.zeros(raw.size, dtype=bool)
+        target = raw.copy()
+        current = raw
+        payload = self._slices.get("payload")
+        for _ in range(raw.size):
+            projected = self.project(current)
+            moved = (projected != current) & ~held
+            if not moved.any():
+                return projected
+            if payload is not None and moved[payload].any():
+                moved[payload] = True  # the cone's projection moves the block as one
+            held |= moved
+            target[moved] = projected[moved]
+            free = ~held
+            current = target.copy()
+            if not free.any():
+                break
+            gap = np.linalg.solve(cov[np.ix_(held, held)], target[held] - raw[held])
+            current[free] = raw[free] + cov[np.ix_(free, held)] @ gap
+        return self.project(current)
 
     def project(self, values: np.ndarray) -> np.ndarray:
         """The estimate vector projected onto its physically consistent set (a new array).
@@ -812,19 +871,27 @@ class PayloadEstimator(ModelEstimator):
 def adaptation_for(plant: Any, adapt: Any, control_period: float, every: int = 10,
                    filter_bandwidth: float = DEFAULT_FILTER_BANDWIDTH,
                    forgetting_time: float = DEFAULT_FORGETTING_TIME,
-                   mass_max: float | None = None) -> ModelEstimator | None:
+                   mass_max: float | None = None, confidence: float = DEFAULT_CONFIDENCE,
+                   factor_range: Sequence[float] = DEFAULT_FACTOR_RANGE,
+                   dead_zone: float | None = None) -> ModelEstimator | None:
     """The estimator a controller's ``adapt`` option asks for, or None for none.
+
+    The settings are the controller's ``adapt_*`` options (:class:`ModelEstimator`'s
+    ``update_every``, ``filter_bandwidth`` [1/s], ``forgetting_time`` [s], ``mass_max``
+    [kg], ``confidence`` (a fraction), ``factor_range`` (× nominal) and ``dead_zone``
+    [N m]).
 
     Raises:
         ParameterError: For an unknown name in ``adapt`` (the message lists the valid
-            ones) or an invalid setting.
+            ones) or an invalid setting (named by its ``adapt_*`` option).
     """
     names = check_adapt(adapt)
     if not names:
         return None
     return ModelEstimator(plant, control_period, names, filter_bandwidth=filter_bandwidth,
                           forgetting_time=forgetting_time, mass_max=mass_max,
-                          update_every=every)
+                          update_every=every, confidence=confidence,
+                          factor_range=factor_range, dead_zone=dead_zone)
 
 
 def estimates_meta(controller: Any, plant: Any) -> dict[str, Any] | None:

@@ -10,7 +10,12 @@ import numpy as np
 from numba import njit
 
 from vsc._validation import as_vector, check_plant
-from vsc.control.adaptation import adaptation_for, check_adapt
+from vsc.control.adaptation import (
+    DEFAULT_CONFIDENCE,
+    DEFAULT_FACTOR_RANGE,
+    adaptation_for,
+    check_adapt,
+)
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.feedforward import compute_feedforward
 from vsc.exceptions import ParameterError
@@ -100,6 +105,13 @@ class MotorPDController(Controller):
         adapt_filter_bandwidth: λ [1/s] of the estimator's filter (default 5).
         adapt_forgetting_time: Its forgetting time constant [s] (default inf: none).
         adapt_mass_max: Upper bound of the estimated mass [kg] (default: the link mass).
+        adapt_confidence: The gate of the model (a fraction in (0, 1], default 0.01):
+            a group's estimate enters it once its standard errors are below this
+            fraction of its scale (as ``sampled_data``'s).
+        adapt_factor_range: ``[λ_min, λ_max]`` (× nominal; default [0.1, 10]): the
+            bounds of the link factors and of B / B_nom.
+        adapt_dead_zone: The link side's dead zone [N m] (default None: 1e-5 of the
+            largest nominal gravity torque at q = 0).
 
     Raises:
         ParameterError: If a gain is negative, a bandwidth not positive or ``adapt``
@@ -113,11 +125,15 @@ class MotorPDController(Controller):
                  stiffness_bandwidth: float = 50.0, stiffness_damping_ratio: float = 1.0,
                  adapt: Sequence[str] = (), adapt_every: int = 10,
                  adapt_filter_bandwidth: float = 5.0, adapt_forgetting_time: float = math.inf,
-                 adapt_mass_max: float | None = None):
+                 adapt_mass_max: float | None = None,
+                 adapt_confidence: float = DEFAULT_CONFIDENCE,
+                 adapt_factor_range: Sequence[float] = DEFAULT_FACTOR_RANGE,
+                 adapt_dead_zone: float | None = None):
         check_plant(plant)
         self.adapt = check_adapt(adapt)
         self._adapt_settings = (adapt_every, adapt_filter_bandwidth, adapt_forgetting_time,
-                                adapt_mass_max)
+                                adapt_mass_max, adapt_confidence, adapt_factor_range,
+                                adapt_dead_zone)
         #: The run's online estimator (made by :meth:`prepare_run`; None without ``adapt``).
         self.adaptation = None
         self.nominal_plant = plant

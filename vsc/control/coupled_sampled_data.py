@@ -21,7 +21,7 @@ import numpy as np
 
 from vsc.control._coupled_kernels import CoupledSampledDataLaw, GainSchedule
 from vsc.control._observer_kernels import EstimatorLaw, ObserverSchedule
-from vsc.control.adaptation import adaptation_for
+from vsc.control.adaptation import DEFAULT_CONFIDENCE, DEFAULT_FACTOR_RANGE, adaptation_for
 from vsc.control.base import Controller, law_array, stiffness_range_arrays
 from vsc.control.coupled_design import ChainDesign, design_at
 from vsc.control.feedforward import compute_feedforward
@@ -141,6 +141,19 @@ class CoupledSampledDataController(IntegratorState, Controller):
         adapt_forgetting_time: Its forgetting time constant [s] (default inf: none).
         adapt_mass_max: Upper bound of the estimated mass [kg] (default: the arm's link
             mass).
+        adapt_confidence: The gate of the controller's model (a fraction in (0, 1],
+            default 0.01): a group's estimate enters the model once its standard errors
+            are below this fraction of its scale (the payload's mass: of
+            ``adapt_mass_max``; a link factor: five times it, of 1; B: of the nominal B).
+            Smaller keeps the early, poorly conditioned estimates out longer.
+        adapt_factor_range: ``[λ_min, λ_max]`` (× nominal, 0 < λ_min < 1 < λ_max;
+            default [0.1, 10]): the projection's bounds of the link factors and of
+            B / B_nom.
+        adapt_dead_zone: The link side's dead zone [N m] (>= 0; default None: 1e-5 of
+            the largest nominal gravity torque at q = 0): no update while every joint's
+            prediction error is below it (plus the encoders' bound). Smaller lets a
+            noise-free run keep learning (and its covariance shrinking) once the
+            estimate is good; with noisy sensors it must cover the noise.
         adapt_start: Time [s] after the run's start before the estimator is fed
             (default None: 5/``observer_decay_rate`` with the observer, when its error
             from the first sample has decayed by e^{−5}; 0 with measured rates). With the
@@ -167,7 +180,10 @@ class CoupledSampledDataController(IntegratorState, Controller):
                  observer_substeps: int | None = None, adapt: Sequence[str] = (),
                  adapt_every: int = 10, adapt_filter_bandwidth: float = 5.0,
                  adapt_forgetting_time: float = math.inf, adapt_mass_max: float | None = None,
-                 adapt_start: float | None = None):
+                 adapt_start: float | None = None,
+                 adapt_confidence: float = DEFAULT_CONFIDENCE,
+                 adapt_factor_range: Sequence[float] = DEFAULT_FACTOR_RANGE,
+                 adapt_dead_zone: float | None = None):
         check_sampled_data_inputs(type(self).__name__, plant, q_ref, k_ref)
         super().__init__(plant, q_ref, k_ref)
         self.control_period = _positive("control_period", control_period, "[s]")
@@ -214,7 +230,8 @@ class CoupledSampledDataController(IntegratorState, Controller):
         #: The online estimator (``adapt``; None: the model stays the nominal one).
         self.adaptation = adaptation_for(plant, adapt, control_period, adapt_every,
                                          adapt_filter_bandwidth, adapt_forgetting_time,
-                                         adapt_mass_max)
+                                         adapt_mass_max, adapt_confidence,
+                                         adapt_factor_range, adapt_dead_zone)
         self.nominal_plant = plant
         try:
             start = math.nan if adapt_start is None else float(adapt_start)
