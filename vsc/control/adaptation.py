@@ -49,7 +49,10 @@ payload's rotational part) and the motor rows, with
   trace is below its initial value (bounded covariance: no wind-up without excitation),
 - a projection after every update onto a physically consistent set: 0 ≤ m ≤ ``mass_max``
   and |c| ≤ ``radius_max`` (the cone |h| ≤ r m: a point mass), λ_i and B_j / B_nom in
-  ``factor_range`` (a positive multiple of a consistent inertia is consistent), D_m ≥ 0.
+  ``factor_range`` (a positive multiple of a consistent inertia is consistent), D_m ≥ 0;
+  the estimates the projection does not move then take the correction it discarded
+  (the nearest point in the metric P⁻¹ with the moved ones held:
+  :meth:`ModelEstimator.project_in_metric`).
 
 docs/adaptive.md states what is proved and what is only measured.
 """
