@@ -34,6 +34,10 @@ Usage: ``python scripts/adaptive_numbers.py ROW [--duration S]`` with ROW one of
   the payload (the estimator looks for one that is not there);
 - ``hold_all``: the ``hold_nominal`` run with ``adapt = ["link_inertia",
   "motor_inertia"]``: each estimate's change over the 60 s (bound ≤ 1 %);
+- ``study_light``, ``study_light_0.25``: the ``adaptive`` study's ×0.8 cells (links
+  ×0.8 unloaded / with 0.25 kg at the tip, 4 s), both arms with the study's controller
+  settings (its weights; the adaptive one its ``adapt_*``): the tail error over t ≥ 2 s
+  (the study's q_settled) and the estimates;
 - ``study_poles``: the ``adaptive`` study's grid (link mass ×0.8/1/1.2 × payload
   0/0.25/0.5 kg at (0.3, 0, 0)): the eigenvalues of the closed loop (the true, perturbed
   plant and the coupled digital controller, :func:`vsc.simulation.analysis.closed_loop_poles`)
@@ -97,6 +101,14 @@ ROWS = {
                      tail=0.0, hold=True, constant=True, adapt=["link_inertia",
                                                               "motor_inertia"],
                      sensing={"encoder_counts": 2 ** 16, "velocity": "difference"}),
+    # the adaptive study's critical cells (vsc/studies/adaptive.toml: both arms with the
+    # motor angle weighted, the adaptive one with the study's adapt_* settings)
+    "study_light": dict(scenario="fig2_digital", duration=4.0, payload=0.0, position=None,
+                        plant={"link_mass": 0.8}, adapt=["payload", "link_inertia"],
+                        tail=2.0, study=True),
+    "study_light_0.25": dict(scenario="fig2_digital", duration=4.0, payload=0.25,
+                             position=[0.3, 0.0, 0.0], plant={"link_mass": 0.8},
+                             adapt=["payload", "link_inertia"], tail=2.0, study=True),
     "noise": dict(scenario="fig2_digital", duration=22.0, payload=0.5,
                   position=[0.3, 0.0, 0.0], tail=2.0, hold=True,
                   sensing={"encoder_counts": 2 ** 16, "velocity": "difference",
@@ -127,8 +139,15 @@ def run(row: str, duration: float | None = None, adapt: bool = True) -> dict:
         if spec.get("constant"):
             q_ref = reference_from_dict({"type": "constant", "value": [0.3, 0.3]})
     T = opts.get("control_period", 1e-3)
+    options: dict = {}
+    if spec.get("study"):  # the study's arms: its weights, and its adapt_* settings
+        nominal_arm, adaptive_arm = study_arms()
+        options = dict(adaptive_arm if adapt else nominal_arm)
+        for key in ("type", "adapt", "decay_rate", "stiffness_gains"):
+            options.pop(key, None)
     law = CoupledSampledDataController(nominal, q_ref, k_ref, T,
-                                       adapt=spec.get("adapt", ["payload"]) if adapt else ())
+                                       adapt=spec.get("adapt", ["payload"]) if adapt else (),
+                                       **options)
     plant = (perturbed_plant(nominal, payload=spec["payload"],
                              payload_position=spec["position"], **spec.get("plant", {}))
              if spec["payload"] > 0 else perturbed_plant(nominal, **spec.get("plant", {})))
@@ -269,12 +288,19 @@ def cost(duration: float = 1.0) -> None:
           f"{1e3 * design:.1f} ms (every {law.schedule_step * 1e3:g} ms of the run)")
 
 
-def study_weights() -> tuple[float, ...]:
-    """The LQR weights of the bundled ``adaptive`` study's arms (both use the same)."""
+def study_arms() -> tuple[dict, dict]:
+    """The ``[controller]`` tables of the bundled ``adaptive`` study's two arms."""
     from vsc.sweep import load_study
 
     arms = {a.key: a for a in load_study("adaptive").axes}["controller"]
-    weights = {tuple(dict(v).get("weights", ())) for v in arms.values}
+    labels = [arms.label(i) for i in range(arms.size)]
+    values = [dict(v) for v in arms.values]
+    return values[labels.index("nominal")], values[labels.index("adaptive")]
+
+
+def study_weights() -> tuple[float, ...]:
+    """The LQR weights of the bundled ``adaptive`` study's arms (both use the same)."""
+    weights = {tuple(arm.get("weights", ())) for arm in study_arms()}
     assert len(weights) == 1, weights
     return tuple(float(w) for w in weights.pop())
 
