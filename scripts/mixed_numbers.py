@@ -1,24 +1,26 @@
 """The numbers of issue 19 for rigid joints (panda_mixed), one row per case.
 
-Usage: ``PYTHONPATH=. python scripts/mixed_numbers.py`` (about a minute warm; the first run
-after an edit of vsc/ compiles the kernels).
+Usage: ``PYTHONPATH=. python scripts/mixed_numbers.py [ROW ...]`` with ROW among
+``linearization computed_torque runs step`` (default: all; about a minute warm; the first
+run after an edit of vsc/ compiles the kernels).
 
 Rows (each with its bound; the script exits 1 if one is missed):
 
 - ``linearization``: panda_mixed's dynamic FL at 20 random states and times: the largest
   |q̈_r − v_r| (rigid joints) and |q⁽⁴⁾_e − v_e| (the others), relative to max(1, |v|),
   from the plant's own equations (the oracle of tests/test_rigid.py);
-- ``tracking``: the bundled 5 s panda_mixed run (compiled) from x_d(0): max |q − q_d| and
+- ``runs``: tracking: the bundled 5 s panda_mixed run (compiled) from x_d(0): max |q − q_d| and
   max |σ − σ_d| on the variable joints;
-- ``decoupling``: the same run with other stiffness steps (σ_d of joints 1–4 moved by
+  decoupling: the same run with other stiffness steps (σ_d of joints 1–4 moved by
   −300 N m/rad at every level): max |Δq| between the two runs;
-- ``computed torque``: an all-rigid Panda under static FL at 20 random states: max relative
+- ``computed_torque``: an all-rigid Panda under static FL at 20 random states: max relative
   error of the law against ``pin.rnea(q, q̇, q̈_d + K_d ė + K_p e) + D q̇`` and of the
   plant's q̈ against ``pin.aba``;
 - ``step``: the compiled dynamic-FL control step (``CompiledControlStep.evaluate``) of
   panda_mixed against the all-variable panda scenario's: the median over 61 interleaved
   rounds of 2,000 warm calls each of the per-round time ratio, in thread CPU time, with
-  its 10th-90th percentiles (:func:`step_ratio`); and the two 5 s runs' wall time.
+  its 10th-90th percentiles (:func:`step_ratio`). (``runs`` prints the two 5 s runs' wall
+  time.)
 """
 
 from __future__ import annotations
@@ -98,12 +100,16 @@ def runs() -> None:
     wall_panda = time.perf_counter() - start
     print(f"5 s runs (compiled, wall incl. the Python logging): panda {wall_panda:.3f} s, "
           f"panda_mixed {wall_mixed:.3f} s")
+
+
+def step() -> None:
     steps = []
-    for plant_, controller_, x0_ in ((p_plant, p_controller, p_x0), (plant, controller, x0)):
-        step = compiled_control_step(plant_, controller_)
+    for name in ("panda", "panda_mixed"):
+        plant_, controller_, x0_, _ = load_scenario(name).build()
+        step_ = compiled_control_step(plant_, controller_)
         qd, kd = controller_.reference_derivatives(1.3)
-        step.evaluate(x0_, qd, kd)
-        steps.append((step, x0_, qd, kd))
+        step_.evaluate(x0_, qd, kd)
+        steps.append((step_, x0_, qd, kd))
     ratio, spread, times = step_ratio(steps)
     print(f"compiled dynamic-FL step (evaluate, thread CPU time, median of {ROUNDS} interleaved "
           f"rounds x {CALLS} calls): panda {times[0]:.2f} µs, panda_mixed {times[1]:.2f} µs; "
@@ -171,13 +177,23 @@ def computed_torque() -> None:
     row("all-rigid Panda", "plant q̈ vs pin.aba, relative", err_aba, 1e-12)
 
 
-def main() -> int:
+#: The rows by name (``python scripts/mixed_numbers.py [ROW ...]``; default: all).
+SECTIONS = {"linearization": linearization, "computed_torque": computed_torque,
+            "runs": runs, "step": step}
+
+
+def main(argv: list[str] | None = None) -> int:
+    names = list(SECTIONS) if not argv else argv
+    unknown = [name for name in names if name not in SECTIONS]
+    if unknown:
+        print(f"mixed_numbers: unknown row(s) {unknown}: choose from {list(SECTIONS)}",
+              file=sys.stderr)
+        return 2
     print("| case | quantity | value | bound | |\n|---|---|---|---|---|")
-    linearization()
-    computed_torque()
-    runs()
+    for name in names:
+        SECTIONS[name]()
     return 0 if all(v <= b for _, _, v, b in ROWS) else 1
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

@@ -34,7 +34,8 @@ class FeedbackLinearizationLaw(NamedTuple):
         Pq: Position gains ``(n, 4)`` of eq. (35) [s⁻⁴, s⁻³, s⁻², s⁻¹].
         Pk: Stiffness gains ``(n, 2)`` of eq. (35) [s⁻², s⁻¹].
         stiffness_output: False for constant stiffness (only q is linearized, u_k = 0);
-            on a mixed arm one 0/1 per joint ``(n,)`` (0 on its constant joints).
+            on a mixed arm one 0/1 per joint ``(n,)`` (0 on its constant joints), or one
+            bool when the arm's spring joints all agree (the law reads it on them only).
         Pr: The rigid joints' gains [K_p, K_d] ``(n, 2)`` [s⁻², s⁻¹] (0 elsewhere).
     """
 
@@ -152,6 +153,12 @@ class FeedbackLinearizationController(Controller):
         """The gains of this law for the compiled loop."""
         n = self.n
         flag = self._stiffness_output
+        if np.ndim(flag) and self._rigid_gains is not None:
+            # the compiled law reads the flag on the spring joints only: one value there
+            # is a bool (one array fewer to unbox per call)
+            spring = np.asarray(flag)[~self.rigid]
+            if spring.size and np.all(spring == spring[0]):
+                flag = bool(spring[0])
         rigid = (np.zeros((n, 2)) if self._rigid_gains is None
                  else np.where(self.rigid[:, None], self._rigid_gains, 0.0))
         return FeedbackLinearizationLaw(law_array(self.gains.position, (n, 4)),

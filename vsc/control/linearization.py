@@ -156,7 +156,7 @@ def nb_fl_terms(cm, x, sv, cB, cDm, Dl, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, error_model="numpy")
-def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma: no cover
+def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, order, ne, vr, out, tau_r):  # pragma: no cover
     """:func:`nb_fl_terms` on an arm with rigid joints (mixed relative degrees).
 
     Partition the joints into e (a spring: elastic or variable) and r (rigid). The link
@@ -169,7 +169,8 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
     q⁽⁴⁾ = [0_e; v̈_r], the drift of φ̈_e whose τ- and u_k-parts are the usual 2×2 block
     per joint: the e rows of ``out`` are :func:`nb_fl_terms`' rows with the rigid
     joints' motion inside (r0 holds M_er v̈_r). The r rows of ``out`` are ddq = v_r,
-    d3q = v̇_r, σ = σ̇ = NaN, r0 = α_σ = C = E = F = 0, A = 1.
+    d3q = v̇_r, σ = σ̇ = NaN, r0 = α_σ = C = E = F = 0, A = 1. Only the e joints' spring
+    products are computed (:func:`~vsc.dynamics.compiled.nb_fl_rigid_terms_mixed`).
 
     Args:
         cm: The arm's compiled model (a rigid joint's rotor in its armature).
@@ -178,7 +179,9 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
         cB: c·B ``(n,)`` [kg m²] (r entries unused).
         cDm: c·D_m ``(n,)`` [N m s/rad] (r entries unused).
         Dl: The links' friction D ``(n,)`` [N m s/rad] (D_l, plus c·D_m on rigid joints).
-        rigid: One 0/1 per joint ``(n,)``.
+        order: ``(n,)`` int: the spring joints' indices, then the rigid joints'
+            (:func:`joint_order`; constant for an arm).
+        ne: The number of spring joints.
         vr: v_r, v̇_r, v̈_r ``(3, n)`` (r columns read) [rad/s², rad/s³, rad/s⁴].
         out: ``(10, n)``, written: rows :data:`TERM_ROWS`.
         tau_r: ``(n,)``, written: τ_r on the rigid joints, 0 elsewhere [N m].
@@ -189,39 +192,54 @@ def nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, rigid, vr, out, tau_r):  # pragma:
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    terms = np.empty((SPRING_ROWS + 1, n))  # the spring rows, then the link equation's rhs
+    # the spring rows, the link equation's rhs, then the rigid body's four result rows
+    terms = np.empty((SPRING_ROWS + 5, n))
     rhs = terms[SPRING_ROWS]
-    for i in range(n):
-        if rigid[i] != 0:
-            terms[0, i] = 0.0
-            terms[1, i] = 0.0
-            continue
+    for a in range(ne):
+        i = order[a]
         _spring_terms(x, sv, n, i, terms, out)
-    for i in range(n):
         rhs[i] = -terms[0, i] - Dl[i] * dq[i]
-    M, ddq, d3q, ddtau, tau_out = nb_fl_rigid_terms_mixed(cm, q, dq, rhs, Dl, terms[1], rigid, vr)
-    for i in range(n):
-        tau_r[i] = tau_out[i]
+    res = terms[SPRING_ROWS + 1:]
+    M = nb_fl_rigid_terms_mixed(cm, q, dq, rhs, Dl, terms[1], order, ne, vr, res)
+    ddq = res[0]
+    d3q = res[1]
     for j in range(n):
+        tau_r[j] = res[3, j]
         out[0, j] = ddq[j]
         out[1, j] = d3q[j]
-        if rigid[j] != 0:
-            out[2, j] = np.nan
-            out[3, j] = np.nan
-            out[4, j] = 0.0
-            out[5, j] = 0.0
-            out[6, j] = 1.0
-            out[7, j] = 0.0
-            out[8, j] = 0.0
-            out[9, j] = 0.0
-            continue
-        _term_row(x, n, j, ddq, d3q, ddtau, terms, sv, cB, cDm, Dl, out)
+    for a in range(ne):
+        _term_row(x, n, order[a], ddq, d3q, res[2], terms, sv, cB, cDm, Dl, out)
+    for c in range(ne, n):
+        j = order[c]
+        out[2, j] = np.nan
+        out[3, j] = np.nan
+        out[4, j] = 0.0
+        out[5, j] = 0.0
+        out[6, j] = 1.0
+        out[7, j] = 0.0
+        out[8, j] = 0.0
+        out[9, j] = 0.0
     return M
+
+
+def joint_order(rigid: np.ndarray) -> tuple[np.ndarray, int]:
+    """The spring joints' indices, then the rigid joints' (ascending each), and their count.
+
+    Args:
+        rigid: ``(n,)``: nonzero on the rigid joints.
+
+    Returns:
+        ``(order, ne)``: ``(n,)`` int64 (the ``order`` of :func:`nb_fl_terms_rigid`) and the
+        number of spring joints.
+    """
+    rigid = np.asarray(rigid) != 0
+    order = np.concatenate([np.flatnonzero(~rigid), np.flatnonzero(rigid)]).astype(np.int64)
+    return np.ascontiguousarray(order), int(np.count_nonzero(~rigid))
 
 
 @njit(cache=True, error_model="numpy")
 def nb_fl_solve(M, r0, alpha_sigma, A, C, E, F, gamma, cB, v_q, v_k, stiffness_output, u,
-                bad):  # pragma: no cover - compiled
+                bad, joints=None):  # pragma: no cover - compiled
     """The input [τ; u_k] that gives q⁽⁴⁾ = v_q and σ̈ = v_k, eq. (23)/(30), per joint.
 
     Solves A τ − C u_k = M v_q + r₀, −E τ + F u_k = v_k − α_σ joint by joint (torque
@@ -244,15 +262,27 @@ def nb_fl_solve(M, r0, alpha_sigma, A, C, E, F, gamma, cB, v_q, v_k, stiffness_o
             per joint ``(n,)`` for a mixed arm (:func:`~vsc.stiffness.kernels.joint_flag`).
         u: Output ``(2n,)``.
         bad: ``(≥ n,)`` int, written: 1 for the joints with a singular block.
+        joints: The rows to solve ``(m,)`` int, ascending; v_q is read on them only (taken
+            as 0 elsewhere) and the other rows of u and bad are not written. None: all
+            (a mixed arm's law passes its spring joints: r0 holds the rigid motion).
 
     Returns:
         0, :data:`SINGULAR_DECOUPLING` or :data:`SINGULAR_STIFFNESS`.
     """
     n = cB.shape[0]
+    m = n
+    if joints is not None:
+        m = joints.shape[0]
     status = 0
-    for j in range(n):
+    for c in range(m):
+        j = c
+        if joints is not None:
+            j = joints[c]
         acc = 0.0
-        for i in range(n):
+        for d in range(m):
+            i = d
+            if joints is not None:
+                i = joints[d]
             acc += M[j, i] * v_q[i]
         rhs_q = acc + r0[j]
         bad[j] = 0
@@ -345,6 +375,7 @@ class Linearizer:
         #: Which joints are rigid ``(n,)`` bool (their output has relative degree 2).
         self.rigid = rigid
         self._rigid = rigid.astype(np.int64) if rigid.any() else None
+        self._order, self._ne = joint_order(rigid)
 
     def terms(self, x: np.ndarray, rigid_motion: np.ndarray | None = None) -> LinearizationTerms:
         """Linearization terms at state ``x`` = [q, q̇, θ, θ̇, s, ṡ].
@@ -381,7 +412,7 @@ class Linearizer:
                       else np.array(rigid_motion, dtype=float, order="C"))
             tau_rigid = np.empty(n)
             M = nb_fl_terms_rigid(compiled_model(self.model), x, sv, self._cB, self._cDm,
-                                  self._Dl, self._rigid, motion, out, tau_rigid)
+                                  self._Dl, self._order, self._ne, motion, out, tau_rigid)
         ddq, d3q, sigma, dsigma, r0, alpha_sigma, A, C, E, F = out
         return LinearizationTerms(q, dq, ddq, d3q, sigma, dsigma, M, r0, alpha_sigma,
                                   A, C, E, F, A * F - C * E, sv[8].copy(), tau_rigid)

@@ -11,7 +11,7 @@ from vsc.stiffness.kernels import joint_flag
 
 @njit(cache=True, error_model="numpy")
 def nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q,
-                  v_k):  # pragma: no cover - compiled
+                  v_k, joints=None):  # pragma: no cover - compiled
     """Eq. (35) per joint: v_q = q_d⁽⁴⁾ + P_q (z_d − z), v_k = σ̈_d + P_k (σ_d − σ, σ̇_d − σ̇).
 
     Args:
@@ -28,8 +28,17 @@ def nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_outp
         stiffness_output: False: v_k = 0 (a bool, or one 0/1 per joint ``(n,)``).
         v_q: Output ``(n,)`` [rad/s⁴].
         v_k: Output ``(n,)`` [N m/(rad s²)].
+        joints: The joints to compute ``(m,)`` int (the others' entries are not written);
+            None: all (a mixed arm's law passes its spring joints: the rigid ones have
+            their own order-2 loop).
     """
-    for j in range(q.shape[0]):
+    m = q.shape[0]
+    if joints is not None:
+        m = joints.shape[0]
+    for c in range(m):
+        j = c
+        if joints is not None:
+            j = joints[c]
         v_q[j] = qd[4, j] + (Pq[j, 0] * (qd[0, j] - q[j]) + Pq[j, 1] * (qd[1, j] - dq[j])
                              + Pq[j, 2] * (qd[2, j] - ddq[j]) + Pq[j, 3] * (qd[3, j] - d3q[j]))
         if joint_flag(stiffness_output, j):

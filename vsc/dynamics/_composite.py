@@ -309,17 +309,20 @@ def nb_mass_and_bias(cm, q, dq):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _cholesky(M):  # pragma: no cover - compiled
-    """Lower Cholesky factor ``L`` of ``M = L L^T``; ``L[0, 0] = nan`` if not positive definite."""
+def _cholesky_into(M, L):  # pragma: no cover - compiled
+    """The lower Cholesky factor of ``M = L L^T`` into the lower triangle of ``L``.
+
+    The strict upper triangle of ``L`` is not written. Returns False (with
+    ``L[0, 0] = nan``) if ``M`` is not positive definite.
+    """
     n = M.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
         d = M[j, j]
         for k in range(j):
             d -= L[j, k] * L[j, k]
         if not d > 0.0:
             L[0, 0] = np.nan
-            return L
+            return False
         d = np.sqrt(d)
         L[j, j] = d
         for i in range(j + 1, n):
@@ -327,7 +330,31 @@ def _cholesky(M):  # pragma: no cover - compiled
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def _cholesky(M):  # pragma: no cover - compiled
+    """Lower Cholesky factor ``L`` of ``M = L L^T``; ``L[0, 0] = nan`` if not positive definite."""
+    L = np.zeros(M.shape)
+    _cholesky_into(M, L)
     return L
+
+
+@njit(cache=True)
+def _cholesky_solve_into(L, b, y, x):  # pragma: no cover - compiled
+    """``x = (L L^T)^-1 b`` (``y``: scratch of the forward substitution; ``x`` may be ``b``)."""
+    n = b.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
 
 
 @njit(cache=True)
@@ -335,17 +362,8 @@ def _cholesky_solve(L, b):  # pragma: no cover - compiled
     """``x = (L L^T)^-1 b``."""
     n = b.shape[0]
     y = np.empty(n)
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
     x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+    _cholesky_solve_into(L, b, y, x)
     return x
 
 
@@ -418,20 +436,22 @@ def nb_fl_rigid_terms(cm, q, dq, tau, link_damping, dphi):  # pragma: no cover -
 
 
 @njit(cache=True)
-def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, rigid,
-                            vr):  # pragma: no cover - compiled
+def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, order, ne, vr,
+                            res):  # pragma: no cover - compiled
     """:func:`nb_fl_rigid_terms` on an arm with rigid joints (mixed relative degrees).
 
-    Joints e (with a spring) and r (rigid, ``rigid[i] != 0``). The rigid rows follow their
-    law q̈_r = v_r, q⁽³⁾_r = v̇_r, q⁽⁴⁾_r = v̈_r (``vr``); the spring rows their link
-    equation ``M q̈ + N + D q̇ = tau`` and its derivatives:
+    Joints e (with a spring, ``order[:ne]``) and r (rigid, ``order[ne:]``). The rigid rows
+    follow their law q̈_r = v_r, q⁽³⁾_r = v̇_r, q⁽⁴⁾_r = v̈_r (``vr``); the spring rows their
+    link equation ``M q̈ + N + D q̇ = tau`` and its derivatives:
 
     - ``ddq_e = M_ee⁻¹ (tau_e − N_e − M_er v_r)``,
     - ``d3q_e = −M_ee⁻¹ (τ̇(q, q̇, q̈, 0)_e + M_er v̇_r + D_e q̈_e + dphi_e)``,
     - ``ddtau0_e = τ̈(q, q̇, q̈, q⁽³⁾, 0)_e + M_er v̈_r`` (the drift without M_ee q⁽⁴⁾_e),
     - ``tau_r = (M q̈ + N)_r + D_r q̇_r``, the torque that gives q̈_r = v_r.
 
-    One series pass, as :func:`nb_fl_rigid_terms` (τ̇ and τ̈ are linear in q⁽³⁾, q⁽⁴⁾).
+    One series pass, as :func:`nb_fl_rigid_terms` (τ̇ and τ̈ are linear in q⁽³⁾, q⁽⁴⁾), and
+    one Cholesky factor of the ne × ne block M_ee, solved twice; the index sets are the
+    caller's (constant for an arm), so nothing here searches for them.
 
     Args:
         cm: The model's :class:`vsc.dynamics.compiled.CompiledModel`.
@@ -441,76 +461,74 @@ def nb_fl_rigid_terms_mixed(cm, q, dq, tau, link_damping, dphi, rigid,
             (−φ − D q̇; the rigid entries are not read).
         link_damping: D ``(n,)`` [N m s/rad].
         dphi: Time derivative of the elastic torque ``(n,)`` [N m/s] (e entries read).
-        rigid: ``(n,)`` int, nonzero on the rigid joints.
+        order: ``(n,)`` int: the spring joints' indices, then the rigid joints'.
+        ne: The number of spring joints.
         vr: v_r, v̇_r, v̈_r ``(3, n)`` (r columns read).
+        res: ``(4, n)``, written: rows ddq, d3q, ddtau0 (0 on the r entries) and tau_r
+            (0 on the e entries).
 
     Returns:
-        ``(M, ddq, d3q, ddtau0, tau_r)``; ``ddtau0`` is 0 on the r entries, ``tau_r`` on
-        the e entries.
+        M ``(n, n)`` [kg m²] at q.
     """
     n = q.shape[0]
     kc = plain(cm)
     M, N = _mass_and_bias(kc, q, dq)
-    ne = 0
-    for i in range(n):
-        if rigid[i] == 0:
-            ne += 1
-    ie = np.empty(ne, dtype=np.int64)
-    k = 0
-    for i in range(n):
-        if rigid[i] == 0:
-            ie[k] = i
-            k += 1
-    Mee = np.empty((ne, ne))
+    # M_ee, its factor and the two vectors of the solves in one allocation
+    buf = np.zeros(2 * ne * ne + 2 * ne)
+    Mee = buf[0:ne * ne].reshape((ne, ne))
+    L = buf[ne * ne:2 * ne * ne].reshape((ne, ne))
+    rhs = buf[2 * ne * ne:2 * ne * ne + ne]
+    y = buf[2 * ne * ne + ne:]
     for a in range(ne):
         for b in range(ne):
-            Mee[a, b] = M[ie[a], ie[b]]
-    L = _cholesky(Mee) if ne > 0 else Mee
-    # the four results in one allocation (tau_r 0 on e, ddtau0 0 on r)
-    res = np.zeros((4, n))
+            Mee[a, b] = M[order[a], order[b]]
+    if ne > 0:
+        _cholesky_into(Mee, L)
     ddq = res[0]
     d3q = res[1]
     ddtau0 = res[2]
     tau_r = res[3]
-    for i in range(n):
-        ddq[i] = vr[0, i]
-        d3q[i] = vr[1, i]
-    rhs = np.empty(ne)
+    for c in range(ne, n):
+        j = order[c]
+        ddq[j] = vr[0, j]
+        d3q[j] = vr[1, j]
+        ddtau0[j] = 0.0
     for a in range(ne):
-        i = ie[a]
+        i = order[a]
         acc = tau[i] - N[i]
-        for j in range(n):
-            if rigid[j] != 0:
-                acc -= M[i, j] * vr[0, j]
+        for c in range(ne, n):
+            j = order[c]
+            acc -= M[i, j] * vr[0, j]
         rhs[a] = acc
-    sol = _cholesky_solve(L, rhs)
+        tau_r[i] = 0.0
+    _cholesky_solve_into(L, rhs, y, rhs)
     for a in range(ne):
-        ddq[ie[a]] = sol[a]
-    for i in range(n):
-        if rigid[i] != 0:
-            acc = N[i] + link_damping[i] * dq[i]
-            for j in range(n):
-                acc += M[i, j] * ddq[j]
-            tau_r[i] = acc
+        ddq[order[a]] = rhs[a]
+    for c in range(ne, n):
+        i = order[c]
+        acc = N[i] + link_damping[i] * dq[i]
+        for j in range(n):
+            acc += M[i, j] * ddq[j]
+        tau_r[i] = acc
     out = np.empty((3, n))
     work = series_workspace(n)
     _rnea_series_first(kc, q, dq, ddq, out, work)
     for a in range(ne):
-        i = ie[a]
+        i = order[a]
         acc = out[1, i] + link_damping[i] * ddq[i] + dphi[i]
-        for j in range(n):
-            if rigid[j] != 0:
-                acc += M[i, j] * vr[1, j]
+        for c in range(ne, n):
+            j = order[c]
+            acc += M[i, j] * vr[1, j]
         rhs[a] = -acc
-    sol = _cholesky_solve(L, rhs)
+    _cholesky_solve_into(L, rhs, y, rhs)
     for a in range(ne):
-        d3q[ie[a]] = sol[a]
+        d3q[order[a]] = rhs[a]
     _rnea_series_resume(kc, d3q, out, work)
     for a in range(ne):
-        i = ie[a]
+        i = order[a]
         acc = 2.0 * out[2, i]
-        for j in range(n):
-            if rigid[j] != 0:
-                acc += M[i, j] * vr[2, j]
+        for c in range(ne, n):
+            j = order[c]
+            acc += M[i, j] * vr[2, j]
         ddtau0[i] = acc
-    return M, ddq, d3q, ddtau0, tau_r
+    return M

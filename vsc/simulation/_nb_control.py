@@ -62,7 +62,6 @@ from vsc.control.baseline import MotorPDLaw, nb_motor_pd
 from vsc.control.feedback_linearization import FeedbackLinearizationLaw
 from vsc.control.feedforward import (
     FeedforwardLaw,
-    _joint_fg_into,
     nb_feedforward,
 )
 from vsc.control.linearization import SINGULAR_DECOUPLING as SINGULAR_DECOUPLING
@@ -76,7 +75,9 @@ from vsc.stiffness.kernels import (
     any_rigid,
     has_stiffness_input,
     joint_beta_gamma,
+    joint_partition,
     joint_rigid,
+    stiffness_values_into,
 )
 
 
@@ -112,58 +113,45 @@ def nb_fl_law(model, x, qd, kd, Pq, Pk, Pr, stiffness_output, u, bad):
     n = cB.shape[0]
     q = x[0:n]
     dq = x[n:2 * n]
-    sv = np.empty((9, n))  # the stiffness values of nb_fl_terms
-    for i in range(n):
-        if joint_rigid(sp, i):  # no spring: nb_fl_terms_rigid does not read the column
-            for r in range(9):
-                sv[r, i] = 0.0
-            continue
-        th = x[2 * n + i]
-        s = x[4 * n + i]
-        ds = x[5 * n + i]
-        delta = q[i] - th
-        _joint_fg_into(sp, i, s, delta, sv)
-        b, gm = joint_beta_gamma(sp, i, delta, s, ds)
-        sv[7, i] = b
-        sv[8, i] = gm
+    sv = np.empty((9, n))  # the stiffness values of nb_fl_terms (rigid columns 0)
+    stiffness_values_into(sp, x, sv)
     terms = np.empty((10, n))
     rigid = any_rigid(sp)
-    tau_r = np.empty(n)
-    if rigid:  # mixed relative degrees (nb_fl_terms_rigid): v_r = q̈_d + K_d ė + K_p e
-        flags = np.zeros(n, dtype=np.int64)
-        vr = np.zeros((3, n))
-        for i in range(n):
-            if joint_rigid(sp, i):
-                flags[i] = 1
-                kp, kv = Pr[i, 0], Pr[i, 1]
-                e, de = qd[0, i] - q[i], qd[1, i] - dq[i]
-                v = qd[2, i] + kv * de + kp * e
-                dv = qd[3, i] + kv * (qd[2, i] - v) + kp * de
-                vr[0, i] = v
-                vr[1, i] = dv
-                vr[2, i] = qd[4, i] + kv * (qd[3, i] - dv) + kp * (qd[2, i] - v)
-        M = nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, flags, vr, terms, tau_r)
-    else:
-        M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
-    ddq = terms[0]
-    d3q = terms[1]
-    sigma = terms[2]
-    dsigma = terms[3]
     v = np.empty((2, n))
     v_q = v[0]
     v_k = v[1]
-    nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, sigma, dsigma, stiffness_output, v_q, v_k)
-    if rigid:
-        for i in range(n):
-            if joint_rigid(sp, i):
-                v_q[i] = 0.0  # the spring rows' solve only (r0 holds the rigid motion)
+    if rigid:  # mixed relative degrees (nb_fl_terms_rigid): v_r = q̈_d + K_d ė + K_p e
+        order, ne = joint_partition(sp)  # the table's constant index sets
+        motion = np.empty((4, n))  # v_r, v̇_r, v̈_r, then τ_r
+        for c in range(ne, n):
+            i = order[c]
+            kp, kv = Pr[i, 0], Pr[i, 1]
+            e, de = qd[0, i] - q[i], qd[1, i] - dq[i]
+            vi = qd[2, i] + kv * de + kp * e
+            dv = qd[3, i] + kv * (qd[2, i] - vi) + kp * de
+            motion[0, i] = vi
+            motion[1, i] = dv
+            motion[2, i] = qd[4, i] + kv * (qd[3, i] - dv) + kp * (qd[2, i] - vi)
+        tau_r = motion[3]
+        M = nb_fl_terms_rigid(cm, x, sv, cB, cDm, Dl, order, ne, motion[0:3], terms, tau_r)
+        # the outer loop and the solve on the spring rows only (r0 holds the rigid motion)
+        nb_outer_loop(Pq, Pk, qd, kd, q, dq, terms[0], terms[1], terms[2], terms[3],
+                      stiffness_output, v_q, v_k, order[:ne])
+        status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9],
+                             sv[8], cB, v_q, v_k, stiffness_output, u, bad, order[:ne])
+        for c in range(ne, n):
+            i = order[c]
+            u[i] = tau_r[i]
+            u[n + i] = 0.0
+            bad[i] = 0
+        return status, terms[0]
+    M = nb_fl_terms(cm, x, sv, cB, cDm, Dl, terms)
+    ddq = terms[0]
+    d3q = terms[1]
+    nb_outer_loop(Pq, Pk, qd, kd, q, dq, ddq, d3q, terms[2], terms[3], stiffness_output, v_q,
+                  v_k)
     status = nb_fl_solve(M, terms[4], terms[5], terms[6], terms[7], terms[8], terms[9], sv[8],
                          cB, v_q, v_k, stiffness_output, u, bad)
-    if rigid:
-        for i in range(n):
-            if joint_rigid(sp, i):
-                u[i] = tau_r[i]
-                u[n + i] = 0.0
     return status, ddq
 
 

@@ -45,6 +45,8 @@ __all__ = [
     "any_flag",
     "joint_rigid",
     "any_rigid",
+    "joint_partition",
+    "stiffness_values_into",
     "column",
     "broadcast_copies",
     "evaluate_fg",
@@ -176,6 +178,76 @@ def _any_rigid(p):
     def never(p):
         return False
     return never
+
+
+def stiffness_values_into(p: Any, x: np.ndarray, out: np.ndarray) -> None:
+    """Every joint's f, f′, f″, g, g′, g″, g‴, β, γ at state x into ``out`` (njit only).
+
+    The rows of :data:`vsc.control.linearization.STIFFNESS_VALUES`: joint i's
+    :func:`joint_fg` at its slot s_i and deflection δ_i = q_i − θ_i, then its
+    :func:`joint_beta_gamma`; a rigid joint's column is 0. On a
+    :class:`MixedStiffnessTable` the joints are taken family by family, so each family's
+    parameter views are made once per call, not once per joint (the values are the same).
+
+    Args:
+        p: The stiffness parameters (``ModelArrays.stiffness``).
+        x: State ``(6n,)`` [rad, rad/s, rad, rad/s, slot, slot/s].
+        out: ``(9, n)``, written.
+    """
+    raise _python_only("stiffness_values_into")
+
+
+def joint_partition(p: Any) -> tuple[np.ndarray, int]:
+    """``(order, ne)``: the joints with a spring, then the rigid ones, and ne (njit only).
+
+    ``order`` ``(n,)`` int64 is a :class:`MixedStiffnessTable`'s row ``codes[3]`` and ne
+    the number of joints with a spring (the ``order, ne`` of
+    :func:`vsc.control.linearization.nb_fl_terms_rigid`). Other parameter types have no
+    rigid joint (:func:`any_rigid` is False): an empty order and ne = 0, never read.
+    """
+    raise _python_only("joint_partition")
+
+
+@overload(joint_partition, jit_options=_JIT)
+def _joint_partition(p):
+    if _is_mixed(p):
+        def impl(p):
+            ne = 0
+            for v in p.codes[2]:
+                if v == 0:
+                    ne += 1
+            return p.codes[3], ne
+        return impl
+
+    def never(p):
+        return np.empty(0, dtype=np.int64), 0
+    return never
+
+
+@overload(stiffness_values_into, jit_options=_JIT)
+def _stiffness_values_into(p, x, out):
+    if _is_mixed(p):
+        return _mixed_values_impl()
+
+    def impl(p, x, out):
+        n = out.shape[1]
+        for i in range(n):
+            th = x[2 * n + i]
+            s = x[4 * n + i]
+            ds = x[5 * n + i]
+            delta = x[i] - th
+            f0, f1, f2, g0, g1, g2, g3 = joint_fg(p, i, s, delta)
+            out[0, i] = f0
+            out[1, i] = f1
+            out[2, i] = f2
+            out[3, i] = g0
+            out[4, i] = g1
+            out[5, i] = g2
+            out[6, i] = g3
+            b, gm = joint_beta_gamma(p, i, delta, s, ds)
+            out[7, i] = b
+            out[8, i] = gm
+    return impl
 
 
 def any_flag(flag: Any) -> bool:
@@ -453,15 +525,17 @@ class MixedStiffnessTable(NamedTuple):
     code, its compile-time capability constants and its speed as they are; mixed arms
     compile the loop once more, for this type.
 
-    The three per-joint integer rows travel in one array (numba unboxes every array of a
-    NamedTuple on each call from Python: one array, not three, on the single-step path).
+    The per-joint integer rows travel in one array (numba unboxes every array of a
+    NamedTuple on each call from Python: one array, not four, on the single-step path).
 
     Attributes:
-        codes: ``(3, n)`` int64, C-contiguous: row 0 joint i's family index in
+        codes: ``(4, n)`` int64, C-contiguous: row 0 joint i's family index in
             :func:`table_kinds`; row 1 1 where the joint's stiffness input u_k acts; row 2
             1 on a rigid joint (:class:`~vsc.stiffness.RigidJoint`; its column of ``rows``
             holds a unit constant spring, whose values the loops never use:
-            :func:`joint_rigid`).
+            :func:`joint_rigid`); row 3 the joints with a spring, then the rigid ones,
+            ascending each (:func:`joint_partition`: the index sets are constant for an
+            arm, so the laws never search for them).
         rows: ``(P, n)`` float64, C-contiguous: column i holds joint i's parameters (row
             j: field j of its family's parameter NamedTuple; unused rows zero).
     """
@@ -484,8 +558,8 @@ def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
     """
     families = table_kinds()
     width = max(len(k.params._fields) for k in families)
-    codes = np.zeros((3, n), dtype=np.int64)
-    kinds, inputs, rigid = codes
+    codes = np.zeros((4, n), dtype=np.int64)
+    kinds, inputs, rigid, order = codes
     rows = np.zeros((width, n))
     for joints, model in groups:
         joints = np.asarray(joints, dtype=np.int64)
@@ -501,6 +575,7 @@ def mixed_stiffness_table(groups: Any, n: int) -> MixedStiffnessTable | None:
         kinds[joints] = table.kind
         rows[:, joints] = table.rows
         inputs[joints] = np.asarray(model.stiffness_inputs(joints.size), dtype=bool)
+    order[:] = np.concatenate([np.flatnonzero(rigid == 0), np.flatnonzero(rigid)])
     return MixedStiffnessTable(codes, rows)
 
 
@@ -568,6 +643,42 @@ def _table_impl(method: str, mixed: bool = False) -> Any:
         lines += [f"    if k == {code}:", f"        return {kernel}({params}({fields}), {args})"]
     lines.append(f"    return {fallback}")
     return _define("\n".join(lines), name)
+
+
+def _mixed_values_impl() -> Any:
+    """The generated :func:`stiffness_values_into` of a :class:`MixedStiffnessTable`.
+
+    At the first joint of each family present it makes that family's parameter NamedTuple
+    (views of ``p.rows``) once and runs the family's kernels over all its joints.
+    """
+    lines = ["def _mixed_stiffness_values(p, x, out):", "    codes = p.codes",
+             "    r = p.rows", "    n = out.shape[1]", "    seen = 0",
+             "    for i in range(n):", "        if codes[2, i] != 0:",
+             "            for row in range(9):", "                out[row, i] = 0.0",
+             "            continue", "        k = codes[0, i]",
+             "        if (seen >> k) & 1:", "            continue", "        seen |= 1 << k"]
+    for code, kind in enumerate(table_kinds()):
+        fg, bg, params = (f"_TABLE_FG_{code}", f"_TABLE_BETA_GAMMA_{code}",
+                          f"_TABLE_PARAMS_{code}")
+        _GENERATED[fg] = kind.fg
+        _GENERATED[bg] = kind.beta_gamma
+        _GENERATED[params] = kind.params
+        fields = ", ".join(f"r[{j}]" for j in range(len(kind.params._fields)))
+        lines += [f"        if k == {code}:", f"            P = {params}({fields})",
+                  "            for j in range(i, n):",
+                  f"                if codes[0, j] != {code} or codes[2, j] != 0:",
+                  "                    continue",
+                  "                s = x[4 * n + j]",
+                  "                ds = x[5 * n + j]",
+                  "                delta = x[j] - x[2 * n + j]",
+                  f"                f0, f1, f2, g0, g1, g2, g3 = {fg}(P, j, s, delta)",
+                  "                out[0, j] = f0", "                out[1, j] = f1",
+                  "                out[2, j] = f2", "                out[3, j] = g0",
+                  "                out[4, j] = g1", "                out[5, j] = g2",
+                  "                out[6, j] = g3",
+                  f"                b, gm = {bg}(P, j, delta, s, ds)",
+                  "                out[7, j] = b", "                out[8, j] = gm"]
+    return _define("\n".join(lines), "_mixed_stiffness_values")
 
 
 #: This module's namespace: the generated functions live in it (numba rebuilds a cached
