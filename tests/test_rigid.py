@@ -36,7 +36,9 @@ from vsc.exceptions import (
 from vsc.model import VariableStiffnessArm, VsaParameters, perturbed_plant
 from vsc.references import Sinusoid, Stack
 from vsc.scenario import Scenario, bundled_scenarios, load_scenario
+from vsc.scenario.poles import scenario_poles
 from vsc.simulation import simulate
+from vsc.simulation.compiled import compiled_control_step
 from vsc.stiffness import (
     AntagonisticStiffness,
     ConstantStiffness,
@@ -485,3 +487,99 @@ def test_the_3d_view_draws_panda_mixed_with_rigid_cubes():
     assert np.all(radii[4:] == 0.0) and np.all(radii[:4] > 0.0)
     assert "panda_joint5, panda_joint6, panda_joint7" in vis.window.overlay_html
 
+
+
+def _panda_mixed_with(controller: dict) -> Scenario:
+    data = dict(load_scenario("panda_mixed").data)
+    data["controller"] = {**data["controller"], **controller}
+    return Scenario.from_dict(data)
+
+
+RIGID_POLES = {
+    "one pair for all": (["-6+3j", "-6-3j"], [[-6 + 3j, -6 - 3j]] * 3),
+    "per joint": ([[-8.0, -8.0]] * 4 + [[-10.0, -20.0], ["-5+4j", "-5-4j"], [-3.0, -30.0]],
+                  [[-10, -20], [-5 + 4j, -5 - 4j], [-3, -30]]),
+}
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+@pytest.mark.parametrize("form", sorted(RIGID_POLES))
+def test_rigid_poles_key_sets_the_rigid_joints_error_dynamics(form, backend):
+    """``[controller] rigid_poles``: the closed loop's rigid error has exactly those poles.
+
+    At random perturbed states and times of panda_mixed, the true plant's q̈ under the law
+    gives each rigid joint's ë, e, ė; a least-squares fit ë = −K_p e − K_d ė over the
+    states and the eigenvalues of [[0, 1], [−K_p, −K_d]] recover the given poles.
+    """
+    value, expected = RIGID_POLES[form]
+    plant, controller, _, _ = _panda_mixed_with({"rigid_poles": value}).build()
+    step = compiled_control_step(plant, controller) if backend == "compiled" else None
+    rng = np.random.default_rng(7)
+    n, rigid = plant.n, np.flatnonzero(plant.rigid)
+    rows = []
+    for _ in range(6):
+        x = random_state(plant, rng)
+        t = float(rng.uniform(0.0, 5.0))
+        qd, kd = controller.reference_derivatives(t)
+        u = controller(t, x) if step is None else step.evaluate(x, qd, kd)
+        ddq = plant.derivative(t, x, u)[n:2 * n]
+        rows.append(np.stack([qd[0] - x[:n], qd[1] - x[n:2 * n], qd[2] - ddq]))
+    e, de, dde = np.moveaxis(np.array(rows), 1, 0)
+    for k, j in enumerate(rigid):
+        (kp, kv), *_ = np.linalg.lstsq(np.stack([e[:, j], de[:, j]], axis=1), -dde[:, j],
+                                       rcond=None)
+        poles = np.sort_complex(np.linalg.eigvals([[0.0, 1.0], [-kp, -kv]]))
+        want = np.sort_complex(np.asarray(expected[k], dtype=complex))
+        assert np.max(np.abs(poles - want)) <= 1e-6 * np.max(np.abs(want))
+
+
+@pytest.mark.parametrize("controller,match", [
+    ({"rigid_poles": [-8.0]}, r"list of 2 poles"),
+    ({"rigid_poles": [8.0, -8.0]}, r"\[8\.0, -8\.0\]: every pole .* negative real part"),
+    ({"rigid_poles": ["-3+1j", "-3+2j"]}, r"'-3\+2j'\]: two real poles .*conjugates"),
+    ({"rigid_poles": "fast"}, r"list of 2 poles .* got 'fast'"),
+    ({"type": "motor_pd", "gains": None, "rigid_poles": [-8.0, -8.0]},
+     r"'motor_pd' has no outer-loop gains"),
+])
+def test_rigid_poles_key_refuses_bad_values_naming_key_and_value(controller, match):
+    """A bad ``rigid_poles`` is a ScenarioError at ``controller.rigid_poles`` with the value."""
+    controller = {k: v for k, v in controller.items() if v is not None}
+    data = dict(load_scenario("panda_mixed").data)
+    table = {k: v for k, v in data["controller"].items()
+             if not (controller.get("type") == "motor_pd" and k == "gains")}
+    data["controller"] = {**table, **controller}
+    with pytest.raises(ScenarioError, match=match) as info:
+        Scenario.from_dict(data)
+    assert info.value.key == "controller.rigid_poles"
+
+
+def test_rigid_poles_key_needs_a_rigid_joint_and_n_rows():
+    """On an arm without rigid joints, or with a wrong number of rows, the build refuses."""
+    data = dict(load_scenario("panda").data)
+    data["controller"] = {**data["controller"], "rigid_poles": [-8.0, -8.0]}
+    with pytest.raises(ScenarioError, match=r"no rigid joint") as info:
+        Scenario.from_dict(data).build()
+    assert info.value.key == "controller.rigid_poles"
+    with pytest.raises(ScenarioError, match=r"3 lists of poles .* 7 joints"):
+        _panda_mixed_with({"rigid_poles": [[-8.0, -8.0]] * 3}).build()
+
+
+def test_poles_of_panda_mixed_leave_out_the_frozen_rigid_slots():
+    """``vsc poles`` on an arm with rigid joints: their θ, θ̇, s, ṡ are no modes.
+
+    Those 12 slots of panda_mixed (sampled, 1 ms) are left out of the eigenvalues and
+    their Jacobian columns are the identity's (not a perturbation the plant would
+    refuse): no eigenvalue sits at |z| = 1, where the frozen slots put some before (a
+    spectral radius of exactly 1), and the loop is locally stable.
+    """
+    scenario = load_scenario("panda_mixed").with_simulation(mode="sampled",
+                                                            control_period=1e-3)
+    report = scenario_poles(scenario, at=0.0)
+    n = 7
+    rigid = np.arange(4, 7)
+    slots = np.concatenate([k * n + rigid for k in (2, 3, 4, 5)])
+    assert set(slots.tolist()) <= set(report.fixed_states.tolist())
+    assert np.array_equal(report.jacobian[:, slots], np.eye(report.jacobian.shape[0])[:, slots])
+    assert report.eigenvalues.size == 6 * n - slots.size
+    assert np.count_nonzero(np.abs(np.abs(report.eigenvalues) - 1.0) <= 1e-6) == 0
+    assert report.spectral_radius < 1.0

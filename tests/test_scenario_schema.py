@@ -102,6 +102,16 @@ def test_every_controller_and_its_options_are_described(kind):
     assert [k for k in options if f"``{k}``" not in own] == []
 
 
+def test_the_outer_loop_keys_of_the_controller_table_are_described():
+    """The outer-loop keys of every gain-taking controller stand in the [controller] part.
+
+    ``gains`` and ``rigid_poles`` have their own bullets, ahead of the controller list.
+    """
+    part = SECTIONS["controller"]
+    first = min(part.index(f"- ``{k}``,") for k in CONTROLLERS)
+    assert [k for k in schema._GAIN_KEYS if f"- ``{k}``" not in part[:first]] == []
+
+
 def test_the_package_docstring_ends_with_the_schema():
     """help(vsc.scenario) shows the generated reference (unless docstrings are stripped)."""
     if vsc.scenario.__doc__ is None:

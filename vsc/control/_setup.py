@@ -19,6 +19,7 @@ from vsc.model import ModelArrays, model_arrays
 from vsc.references._grid import grid_evaluator
 from vsc.stiffness.kernels import table_kinds
 from vsc.stiffness.registry import kind_names, kind_of
+from vsc.stiffness.rigid import RigidJoint
 
 
 class Models(NamedTuple):
@@ -205,12 +206,12 @@ def unsupported_reason(plant: Any, controller: Any, integrator: str = "rk4") -> 
                 "vsc.model.VariableStiffnessArm)")
     for who, arm in (("", plant), ("the controller's model: ", model)):
         stiffness = arm.stiffness
-        if type(stiffness).__name__ == "RigidJoint":  # an all-rigid arm: a mixed table
+        if isinstance(stiffness, RigidJoint):  # an all-rigid arm: a mixed table
             continue
         if hasattr(stiffness, "joint_kinds"):  # PerJointStiffness: each group's own form
             families = table_kinds()
             for joints, group_model in stiffness.groups:
-                if type(group_model).__name__ == "RigidJoint":  # the table's rigid column
+                if isinstance(group_model, RigidJoint):  # the table's rigid column
                     continue
                 if kind_of(group_model) not in families:
                     return (f"{who}the model of joints {joints.tolist()} of a mixed arm "

@@ -18,6 +18,7 @@ import numpy as np
 from vsc._validation import as_vector
 from vsc.arm import load_arm, load_vsa_file
 from vsc.control import CONTROLLERS, care_gains, initial_state, paper_gains, pole_placement_gains
+from vsc.control.gains import gains_from_poles
 from vsc.exceptions import (
     DeflectionRangeError,
     GainError,
@@ -84,6 +85,8 @@ class Scenario:
         data: The file's raw table (for the results' metadata).
         allow_external_meshes: ``[robot] allow_external_meshes``: whether the arm may
             read meshes outside its own folders.
+        rigid_poles: ``[controller] rigid_poles``: the rigid joints' two error poles
+            [1/s] (one list of 2, or one per joint), or None (from ``gains``).
     """
 
     name: str
@@ -105,6 +108,7 @@ class Scenario:
     path: Path | None = None
     data: dict[str, Any] = field(default_factory=dict, repr=False)
     allow_external_meshes: bool = False
+    rigid_poles: list | None = None
     #: References already built from the tables (filled by :meth:`from_dict`).
     built_references: dict[str, list[Any]] = field(default_factory=dict, repr=False,
                                                    compare=False)
@@ -147,8 +151,8 @@ class Scenario:
             check, check.table(data, "robot", ""), base)
 
         stiffness = _check_stiffness(check, check.table(data, "stiffness", ""))
-        controller, gains, options = _check_controller(check,
-                                                       check.table(data, "controller", ""))
+        controller, gains, options, rigid_poles = _check_controller(
+            check, check.table(data, "controller", ""))
         q_ref, k_ref, built = _check_references(check, check.table(data, "references", ""),
                                                 stiffness)
 
@@ -164,7 +168,8 @@ class Scenario:
                    simulation=simulation, initial=initial, plant=plant, actuation=actuation,
                    sensing=sensing,
                    path=Path(path).resolve() if path is not None else None, data=data,
-                   allow_external_meshes=allow_external, built_references=built)
+                   allow_external_meshes=allow_external, built_references=built,
+                   rigid_poles=rigid_poles)
 
     def with_simulation(self, **options: Any) -> Scenario:
         """A copy with some ``[simulation]`` values replaced (e.g. ``duration=0.2``).
@@ -471,6 +476,8 @@ class Scenario:
         kwargs = dict(self.controller_options)
         if self.gains is not None:
             kwargs["gains"] = self._build_gains(check, n)
+            if self.rigid_poles is not None:
+                kwargs["gains"] = self._with_rigid_poles(check, kwargs["gains"], plant, n)
         if ("control_period" in inspect.signature(cls.__init__).parameters
                 and "control_period" not in kwargs):
             # a sampled-data law is designed for the run's hold interval
@@ -498,6 +505,22 @@ class Scenario:
             return pole_placement_gains(n, spec["position"], spec["stiffness"])
         except (GainError, ParameterError) as exc:
             raise check.error("controller.gains", _message(exc)) from exc
+
+    def _with_rigid_poles(self, check: _Checker, gains: Any, plant: Any, n: int) -> Any:
+        """``gains`` with the rigid joints' [K_p, K_d] from ``[controller] rigid_poles``."""
+        key = "controller.rigid_poles"
+        if not np.any(getattr(plant, "rigid", False)):
+            raise check.error(key, f"{self.rigid_poles!r}: robot {self.robot!r} has no rigid "
+                              "joint here (the key sets the order-2 loop of joints with "
+                              "model = \"rigid\"); remove it")
+        rows = self.rigid_poles if isinstance(self.rigid_poles[0], list) else [
+            self.rigid_poles] * n
+        if len(rows) != n:
+            raise check.error(key, f"{len(rows)} lists of poles but robot {self.robot!r} has "
+                              f"{n} joints: give one list of 2 poles for every rigid joint, "
+                              "or one list per joint")
+        rigid = np.array([gains_from_poles(row) for row in rows])
+        return dataclasses.replace(gains, rigid=rigid)
 
     def _build_initial(self, check: _Checker, plant: Any, q_ref: Any, k_ref: Any,
                        params: Any, n: int) -> np.ndarray:

@@ -43,6 +43,8 @@ _ACTUATION_KEYS = ("torque_max", "stiffness_input_max", "time_scaling")
 _REFERENCE_KEYS = ("q", "k")
 _CARE_KEYS = ("method", "w_q", "w_k", "w_tau", "convention")
 _POLE_KEYS = ("method", "position", "stiffness")
+#: The ``[controller]`` keys of the feedback-linearizing controllers' outer loop.
+_GAIN_KEYS = ("gains", "rigid_poles")
 # Arguments of the controllers' __init__ that the scenario supplies itself.
 _SUPPLIED = ("self", "plant", "q_ref", "k_ref", "gains")
 
@@ -264,6 +266,13 @@ Top level:
   ``{method = "poles", position = [4 poles], stiffness = [2 poles]}`` (poles in [rad/s]:
   numbers or strings such as ``"-3+1j"``; complex ones in conjugate pairs; a list of n
   such lists gives per-joint poles).
+- ``rigid_poles`` (feedback-linearizing controllers on an arm with rigid joints only;
+  default: each rigid joint's two dominant position poles of ``gains``): the two poles
+  [1/s] of the rigid joints' order-2 error dynamics ë + K_d ė + K_p e = 0 (q̈ = v on a
+  ``model = "rigid"`` joint), e.g. ``rigid_poles = [-8, -8]`` for every rigid joint, or a
+  list of n such lists (one per joint, in q order; the other joints' rows unused). Exactly
+  2 numbers or strings such as ``"-3+1j"`` each, real parts < 0, complex ones a conjugate
+  pair (:attr:`vsc.control.OuterLoopGains.rigid`).
 - Any other key is one of the controller's options below (a keyword argument of its
   class; numbers or per-joint lists, ``adapt`` a list of names), with its default:
 

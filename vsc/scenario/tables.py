@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from vsc.control import CONTROLLERS
-from vsc.control.gains import CONVENTIONS
+from vsc.control.gains import CONVENTIONS, gains_from_poles
 from vsc.exceptions import (
+    GainError,
     ParameterError,
     ScenarioError,
     VscError,
@@ -23,6 +24,7 @@ from vsc.scenario.checker import _Checker, _is_path, _message
 from vsc.scenario.schema import (
     _ACTUATION_KEYS,
     _CARE_KEYS,
+    _GAIN_KEYS,
     _INITIAL_KEYS,
     _POLE_KEYS,
     _REFERENCE_KEYS,
@@ -110,19 +112,24 @@ def _controller_options(kind: str) -> tuple[tuple[str, ...], bool]:
 
 
 def _check_controller(check: _Checker, table: dict[str, Any]
-                      ) -> tuple[str, str | dict[str, Any] | None, dict[str, Any]]:
+                      ) -> tuple[str, str | dict[str, Any] | None, dict[str, Any], list | None]:
+    """``(type, gains, options, rigid_poles)`` of the ``[controller]`` table."""
     kind = check.string(table.get("type", "dynamic_fl"), "controller.type",
                         tuple(CONTROLLERS))
     options, has_gains = _controller_options(kind)
-    allowed = ("type",) + (("gains",) if has_gains else ()) + options
-    if "gains" in table and not has_gains:
-        raise check.error("controller.gains", f"controller {kind!r} has no outer-loop gains: "
-                          f"its options are {list(options)} (gains belong to 'dynamic_fl' "
-                          "and 'static_fl')")
+    allowed = ("type",) + (_GAIN_KEYS if has_gains else ()) + options
+    for key in _GAIN_KEYS:
+        if key in table and not has_gains:
+            raise check.error(f"controller.{key}", f"controller {kind!r} has no outer-loop "
+                              f"gains: its options are {list(options)} ({key} belongs to "
+                              "'dynamic_fl' and 'static_fl')")
     check.keys(table, allowed, "controller")
     gains: str | dict[str, Any] | None = None
+    rigid_poles = None
     if has_gains:
         gains = _check_gains(check, table.get("gains", "paper"))
+        if "rigid_poles" in table:
+            rigid_poles = _check_rigid_poles(check, table["rigid_poles"])
     out = {}
     for key in options:
         if key not in table:
@@ -135,7 +142,27 @@ def _check_controller(check: _Checker, table: dict[str, Any]
         else:
             raise check.error(f"controller.{key}", f"must be a number or a list of numbers, "
                               f"got {type(value).__name__} {value!r}")
-    return kind, gains, out
+    return kind, gains, out, rigid_poles
+
+
+def _check_rigid_poles(check: _Checker, value: Any) -> list:
+    """``[controller] rigid_poles``: 2 stable poles [1/s] (conjugate if complex), or n lists.
+
+    Returns:
+        The poles as complex numbers: one list of 2, or a list of such lists.
+    """
+    key = "controller.rigid_poles"
+    poles = _poles(check, value, 2, key)
+    for row in (poles if isinstance(poles[0], list) else [poles]):
+        try:
+            gains_from_poles(row)
+        except GainError:
+            raise check.error(key, f"{value!r}: every pole [1/s] must have a negative real "
+                              "part (a stable error ë + K_d ė + K_p e = 0)") from None
+        except ParameterError:
+            raise check.error(key, f"{value!r}: two real poles [1/s] or a complex pair "
+                              "a ± bj (conjugates, e.g. [\"-6+3j\", \"-6-3j\"])") from None
+    return poles
 
 
 def _check_adapt(check: _Checker, value: Any) -> list[str]:

@@ -18,8 +18,11 @@ A joint without a stiffness input (constant, series-elastic: a mixed arm's elast
 joints) keeps its slot at s = k with ṡ = 0 (β = γ = 0): its two rows of the map are
 s⁺ = s + T ṡ, ṡ⁺ = ṡ whatever the rest of the state, so the map is block-triangular and
 they only add z = 1 twice, which is no mode of the arm (k is a parameter there, not a
-state). The eigenvalues are those of the map without these rows and columns
-(:attr:`PoleReport.fixed_states`; the Jacobian keeps them).
+state). A rigid joint's θ, θ̇, s, ṡ slots are frozen at 0 (no spring: its rows are the
+identity, and the plant and the laws refuse other values there), so they are not
+perturbed: their columns of the Jacobian are the identity's. The eigenvalues are those of
+the map without all these rows and columns (:attr:`PoleReport.fixed_states`; the
+Jacobian keeps them).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ import numpy as np
 
 from vsc.exceptions import ParameterError
 
-__all__ = ["PoleReport", "closed_loop_poles", "fixed_states", "one_sample_map",
+__all__ = ["PoleReport", "closed_loop_poles", "fixed_states", "rigid_slots", "one_sample_map",
            "internal_state", "set_internal_state"]
 
 #: Relative step of the central differences (per state component, at least this absolute).
@@ -110,7 +113,8 @@ class PoleReport:
         others: The eigenvalues outside the stiffness loop.
         jacobian: The linearized map ``(m, m)`` over (x, w).
         fixed_states: The indices in (x, w) of the s and ṡ of the joints without a
-            stiffness input, left out of ``eigenvalues`` (see the module doc).
+            stiffness input and of a rigid joint's θ, θ̇, left out of ``eigenvalues``
+            (see the module doc).
     """
 
     time: float
@@ -165,17 +169,26 @@ def _match(values: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def fixed_states(plant: Any) -> np.ndarray:
-    """Indices of s and ṡ in x ``(6n,)`` of the joints without a stiffness input.
+    """Indices in x ``(6n,)`` of the slots that are parameters, not modes of the arm.
 
-    Their slot is a parameter (s = k, ṡ = 0 of a constant joint), not a mode of the
-    arm (the module doc); empty when every joint's u_k acts.
+    s and ṡ of the joints without a stiffness input (s = k, ṡ = 0 of a constant joint),
+    and θ, θ̇ of the rigid joints (:func:`rigid_slots`; the module doc); ascending, empty
+    when every joint's u_k acts.
     """
     n = int(plant.n)
     inputs = getattr(plant.stiffness, "stiffness_inputs", None)
-    if not callable(inputs):
-        return np.zeros(0, dtype=np.int64)
-    joints = np.flatnonzero(~np.asarray(inputs(n), dtype=bool))
-    return np.concatenate([4 * n + joints, 5 * n + joints]).astype(np.int64)
+    joints = (np.zeros(0, dtype=np.int64) if not callable(inputs)
+              else np.flatnonzero(~np.asarray(inputs(n), dtype=bool)))
+    slots = np.concatenate([4 * n + joints, 5 * n + joints, rigid_slots(plant)])
+    return np.unique(slots.astype(np.int64))
+
+
+def rigid_slots(plant: Any) -> np.ndarray:
+    """Indices in x ``(6n,)`` of the rigid joints' θ, θ̇, s, ṡ (frozen at 0), ascending."""
+    n = int(plant.n)
+    rigid = np.flatnonzero(np.asarray(getattr(plant, "rigid", np.zeros(n, dtype=bool)),
+                                      dtype=bool))
+    return np.sort(np.concatenate([k * n + rigid for k in (2, 3, 4, 5)])).astype(np.int64)
 
 
 def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
@@ -252,8 +265,13 @@ def closed_loop_poles(plant: Any, controller: Any, *, t: float | None = None,
     nx, nw = x.size, w.size
     base = np.concatenate([x, w])
     J = np.empty((nx + nw, nx + nw))
+    frozen = set(rigid_slots(plant).tolist())
     try:
         for i in range(nx + nw):
+            if i in frozen:  # a rigid joint's slot: x⁺_i = x_i = 0, nothing else reads it
+                J[:, i] = 0.0
+                J[i, i] = 1.0
+                continue
             h = step * max(abs(base[i]), 1.0)
             cols = []
             for sign in (1.0, -1.0):
