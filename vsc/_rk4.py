@@ -1,10 +1,16 @@
-"""The classical Runge–Kutta advance and the step a plant needs: shared by simulation and control.
+"""The classical Runge–Kutta tableau, advance and the step a plant needs: shared by all loops.
 
 It lives outside :mod:`vsc.simulation` so a controller that integrates its own model
 between samples (:mod:`vsc.control.observer`) and the closed-loop analysis run exactly
 the simulation's RK4, at the step a simulation of the model would take, without
 importing the simulation package (which imports the controllers back).
 :mod:`vsc.simulation.integrators` and :mod:`vsc.simulation.simulate` re-export the names.
+
+The tableau is written once, in :func:`nb_rk4_stage` (the stage states) and
+:func:`nb_rk4_combine` (the new state): the compiled loops call them inside numba
+(:func:`vsc.model.nb_rk4_step`, the continuous loop of :mod:`vsc.simulation.compiled`),
+and :func:`rk4_advance`, the Python loop's RK4 for any ``f(t, x)``, calls the same njit
+functions from Python around its calls of ``f``.
 """
 
 from __future__ import annotations
@@ -14,11 +20,13 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numba import njit
 
+from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.exceptions import ParameterError, SimulationDivergedError
 
 __all__ = ["STEP_FACTOR", "Derivative", "default_time_step", "estimate_fastest_mode",
-           "rk4_advance"]
+           "nb_rk4_combine", "nb_rk4_stage", "rk4_advance"]
 
 Derivative = Callable[[float, np.ndarray], np.ndarray]
 
@@ -29,23 +37,82 @@ Derivative = Callable[[float, np.ndarray], np.ndarray]
 STEP_FACTOR: float = 0.25
 
 
+@njit(cache=True, error_model="numpy")
+def nb_rk4_stage(x, h, m, k1, k2, k3, xt):  # pragma: no cover - compiled
+    """The state of the classical RK4 stage after stage m + 1 into ``xt``.
+
+    The one RK4 tableau of every loop (:func:`vsc.model.nb_rk4_step`, the continuous
+    loop of :mod:`vsc.simulation.compiled`, which evaluates its law at every stage, and
+    :func:`rk4_advance` from Python):
+    m = 0: ``x + h/2 k1`` (k2's state), m = 1: ``x + h/2 k2`` (k3's), m = 2: ``x + h k3``
+    (k4's), at the times t + h/2, t + h/2, t + h.
+
+    Args:
+        x: The step's start state ``(6n,)``.
+        h: The step [s].
+        m: The stage (0, 1 or 2).
+        k1: The stage derivative at x ``(6n,)``.
+        k2: The first half-step stage's ``(6n,)`` (read for m >= 1).
+        k3: The second half-step stage's ``(6n,)`` (read for m = 2).
+        xt: ``(6n,)``, written.
+
+    Returns:
+        Whether the stage state is finite.
+    """
+    if m == 0:
+        c = 0.5 * h
+        k = k1
+    elif m == 1:
+        c = 0.5 * h
+        k = k2
+    else:
+        c = h
+        k = k3
+    for e in range(x.shape[0]):
+        xt[e] = x[e] + c * k[e]
+    for e in range(x.shape[0]):
+        if not np.isfinite(xt[e]):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def nb_rk4_combine(x, h, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
+    """The RK4 step's new state ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)`` into ``xt``.
+
+    Returns:
+        Whether it is finite.
+    """
+    sixth = h / 6.0
+    for e in range(x.shape[0]):
+        xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
+    for e in range(x.shape[0]):
+        if not np.isfinite(xt[e]):
+            return False
+    return True
+
+
 def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
                 bound: float | None = None) -> np.ndarray:
     """Advance ``x`` by ``steps`` classical Runge–Kutta steps of size ``h``.
 
-    The times of the steps are ``t + i h`` (computed, not accumulated). After each step the
-    new state must be finite (and, if ``bound`` is given, satisfy ``max |x| <= bound``).
+    The times of the steps are ``t + i h`` (computed, not accumulated). The stage states
+    and the new state are :func:`nb_rk4_stage` and :func:`nb_rk4_combine`, the compiled
+    loops' tableau (called from Python; ``f`` is called on every stage). After each step
+    the new state must be finite (and, if ``bound`` is given, satisfy
+    ``max |x| <= bound``).
 
     Args:
-        f: The derivative ``f(t, x) -> dx/dt``.
+        f: The derivative ``f(t, x) -> dx/dt`` (an array of the state's shape, or one
+            that broadcasts to it).
         t: Start time in [s].
-        x: Start state, shape ``(m,)`` (not modified).
+        x: Start state, float, shape ``(m,)`` (not modified).
         h: Step in [s].
         steps: Number of steps, ``>= 1``.
         bound: Optional bound on ``max |x|`` (state units).
 
     Returns:
-        The state at ``t + steps * h``.
+        The state at ``t + steps * h`` (float64, the shape of ``x``).
 
     Raises:
         SimulationDivergedError: With the last good time and state, if a step produces a
@@ -53,36 +120,54 @@ def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
             intermediate stage.
         Exception: Whatever ``f`` raises on finite stages propagates unchanged.
     """
+    x = np.ascontiguousarray(x, dtype=float)
+    shape = x.shape
+    h = float(h)
     half = 0.5 * h
-    sixth = h / 6.0
     for i in range(steps):
         ti = t + i * h
-        k1 = k2 = k3 = None
+        flat = x.reshape(-1)
+        ks: list[np.ndarray] = []
+        finite = [bool(np.isfinite(flat).all())]  # the state of each evaluation of f
+        stage = x
         try:
-            k1 = f(ti, x)
-            k2 = f(ti + half, x + half * k1)
-            k3 = f(ti + half, x + half * k2)
-            k4 = f(ti + h, x + h * k3)
+            for m, tm in enumerate((ti, ti + half, ti + half, ti + h)):
+                if m > 0:  # k_(m+1)'s state from k_m: the tableau's row m − 1
+                    xt = np.empty(flat.size)
+                    finite.append(bool(nb_rk4_stage(flat, h, m - 1, ks[0], ks[-1],
+                                                    ks[-1], xt)))
+                    stage = xt.reshape(shape)
+                ks.append(_stage_derivative(f(tm, stage), shape))
         except Exception as exc:
             # An error on a non-finite intermediate stage is divergence, not a bug of f.
-            stages = [x] + [x + c * k for c, k in ((half, k1), (half, k2), (h, k3))
-                            if k is not None]
-            if any(not np.isfinite(z).all() for z in stages):
+            if not all(finite):
                 raise SimulationDivergedError(
                     ti, x, f"RK4 step of {h:.3g} s from here reached a non-finite "
                     f"intermediate stage ({type(exc).__name__}: {exc})") from exc
             raise
-        x_new = x + sixth * (k1 + 2.0 * (k2 + k3) + k4)
-        if not math.isfinite(x_new.sum()):
+        new = np.empty(flat.size)
+        if not nb_rk4_combine(flat, h, ks[0], ks[1], ks[2], ks[3], new):
             raise SimulationDivergedError(
                 ti, x, f"RK4 step of {h:.3g} s from here gave a non-finite state "
                 "(unstable closed loop, or the step is too large for the fastest mode)")
-        if bound is not None and np.abs(x_new).max() > bound:
+        if bound is not None and np.abs(new).max() > bound:
             raise SimulationDivergedError(
                 ti, x, f"RK4 step of {h:.3g} s from here gave max |x| = "
-                f"{np.abs(x_new).max():.6g} > bound {bound:.6g}")
-        x = x_new
+                f"{np.abs(new).max():.6g} > bound {bound:.6g}")
+        x = new.reshape(shape)
     return x
+
+
+def _stage_derivative(k: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """A stage derivative as the tableau's operand: flat, float64, C-contiguous, fresh.
+
+    Raises:
+        ValueError: If ``k`` does not broadcast to the state's ``shape``.
+    """
+    k = np.asarray(k, dtype=float)
+    if k.shape != shape:
+        k = np.broadcast_to(k, shape)
+    return np.array(k, dtype=float, order="C").reshape(-1)
 
 
 def estimate_fastest_mode(plant: Any, x0: np.ndarray) -> float:

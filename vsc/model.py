@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from vsc._rk4 import nb_rk4_combine, nb_rk4_stage
 from vsc._validation import as_float_array, as_vector
 from vsc.arm import apply_joint_tables, load_vsa_file
 from vsc.dynamics import dynamics_for
@@ -177,60 +178,6 @@ RK4_OK, RK4_NONFINITE_STAGE, RK4_NONFINITE_STATE = 0, 1, 2
 
 
 @njit(cache=True, error_model="numpy")
-def nb_rk4_stage(x, h, m, k1, k2, k3, xt):  # pragma: no cover - compiled
-    """The state of the classical RK4 stage after stage m + 1 into ``xt``.
-
-    The one RK4 tableau of the compiled loops (:func:`nb_rk4_step` and the continuous
-    loop of :mod:`vsc.simulation.compiled`, which evaluates its law at every stage):
-    m = 0: ``x + h/2 k1`` (k2's state), m = 1: ``x + h/2 k2`` (k3's), m = 2: ``x + h k3``
-    (k4's), at the times t + h/2, t + h/2, t + h.
-
-    Args:
-        x: The step's start state ``(6n,)``.
-        h: The step [s].
-        m: The stage (0, 1 or 2).
-        k1: The stage derivative at x ``(6n,)``.
-        k2: The first half-step stage's ``(6n,)`` (read for m >= 1).
-        k3: The second half-step stage's ``(6n,)`` (read for m = 2).
-        xt: ``(6n,)``, written.
-
-    Returns:
-        Whether the stage state is finite.
-    """
-    if m == 0:
-        c = 0.5 * h
-        k = k1
-    elif m == 1:
-        c = 0.5 * h
-        k = k2
-    else:
-        c = h
-        k = k3
-    for e in range(x.shape[0]):
-        xt[e] = x[e] + c * k[e]
-    for e in range(x.shape[0]):
-        if not np.isfinite(xt[e]):
-            return False
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def nb_rk4_combine(x, h, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
-    """The RK4 step's new state ``x + h/6 (k1 + 2 k2 + 2 k3 + k4)`` into ``xt``.
-
-    Returns:
-        Whether it is finite.
-    """
-    sixth = h / 6.0
-    for e in range(x.shape[0]):
-        xt[e] = x[e] + sixth * (k1[e] + 2.0 * (k2[e] + k3[e]) + k4[e])
-    for e in range(x.shape[0]):
-        if not np.isfinite(xt[e]):
-            return False
-    return True
-
-
-@njit(cache=True, error_model="numpy")
 def nb_rk4_step(model, x, u, h, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
     """One classical RK4 step of size h [s] of :func:`nb_plant` under the held input u.
 
@@ -238,7 +185,8 @@ def nb_rk4_step(model, x, u, h, k1, k2, k3, k4, xt):  # pragma: no cover - compi
     it, :func:`nb_rk4_held` (the observer's model, the delay predictor) the controller's
     model. k1 at x, k2 and k3 at the half step, k4 at the full one (the field is
     autonomous under a held input); the stage states and the combination are
-    :func:`nb_rk4_stage` and :func:`nb_rk4_combine`, which the continuous loop shares.
+    :func:`vsc._rk4.nb_rk4_stage` and :func:`vsc._rk4.nb_rk4_combine` (the tableau of
+    every loop, the Python one too).
 
     Args:
         model: The :class:`ModelArrays` to integrate.

@@ -81,6 +81,7 @@ import numpy as np
 from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+from vsc._rk4 import nb_rk4_combine, nb_rk4_stage
 from vsc.control._setup import (
     CompiledSetup,
     build_setup,
@@ -95,8 +96,6 @@ from vsc.model import (
     RK4_NONFINITE_STATE,
     ModelArrays,
     model_arrays,
-    nb_rk4_combine,
-    nb_rk4_stage,
     nb_rk4_step,
 )
 from vsc.simulation import _nb_control as C
@@ -261,8 +260,8 @@ def _continuous_step(law, models, u_max, refs, base, ti, h, x, cstate, ahead, sa
                      ks, xt, sat, row, fail, x_out):  # pragma: no cover - compiled
     """One RK4 step from x at ti with the controller in each stage (k1 given in ``ks[0]``).
 
-    The stage states and the combination are :func:`vsc.model.nb_rk4_stage` and
-    :func:`vsc.model.nb_rk4_combine` (the sampled loop's :func:`~vsc.model.nb_rk4_step`
+    The stage states and the combination are :func:`vsc._rk4.nb_rk4_stage` and
+    :func:`vsc._rk4.nb_rk4_combine` (the sampled loop's :func:`~vsc.model.nb_rk4_step`
     shares them); the stage references are rows ``base + 1`` (half step) and ``base + 2``
     (full step) of the :class:`StageReferences` ``refs``; a stage's saturation flags are
     or-ed into ``sat[row]``. Returns ``(status, time)``: on OK ``xt`` holds the new
