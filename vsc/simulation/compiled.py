@@ -101,8 +101,8 @@ from vsc.model import (
 from vsc.simulation import _nb_control as C
 from vsc.simulation._failures import stiffness_range_error
 from vsc.simulation.integrators import on_grid, sample_grid
+from vsc.simulation.sample_log import blank_rigid, nb_log_row
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
-from vsc.stiffness.kernels import joint_fg
 
 __all__ = [
     "CompiledControlStep",
@@ -126,22 +126,6 @@ CHUNK_STEPS = 20000
 
 
 # ------------------------------------------------------------------------------- loops
-@njit(cache=True, error_model="numpy")
-def _log(sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - compiled
-    """Log state, input, saturation flags, σ = f g′ and σ̇ = f′ ṡ g′ + f g″ δ̇ at row i."""
-    n = x.shape[0] // 6
-    for j in range(6 * n):
-        xs[i, j] = x[j]
-    for j in range(2 * n):
-        us[i, j] = u[j]
-        sat[i, j] = saturated[j]
-    for j in range(n):
-        s = x[4 * n + j]
-        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, j, s, x[j] - x[2 * n + j])
-        sk[i, 0, j] = f0 * g1
-        sk[i, 1, j] = f1 * x[5 * n + j] * g1 + f0 * g2 * (x[n + j] - x[3 * n + j])
-
-
 @njit(cache=True, error_model="numpy")
 def _or_flags(sat, row, saturated):  # pragma: no cover - compiled
     """sat[row] |= saturated: a stage of the interval after sample ``row`` saturated."""
@@ -329,7 +313,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
-        _log(models.plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
+        nb_log_row(models.plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
         if i == S:
             break
         t = grid[i]
@@ -419,7 +403,7 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
             counter[0] += 1
             u_held[:] = u
         if is_sample[i]:
-            _log(plant.stiffness, x, u_held, sat_held, row, xs, us, sk, sat)
+            nb_log_row(plant.stiffness, x, u_held, sat_held, row, xs, us, sk, sat)
             row += 1
         if i == P - 1:
             break
@@ -819,10 +803,7 @@ def _outputs(plant: Any, setup: CompiledSetup, samples: np.ndarray,
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
     out["dk"] = np.ascontiguousarray(sk[:, 1])
-    rigid = np.asarray(getattr(plant, "rigid", np.zeros(n, dtype=bool)), dtype=bool)
-    if rigid.any():  # no motor position apart from q, no stiffness: NaN (as the Python loop)
-        for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
-            out[name][:, rigid] = np.nan
+    blank_rigid(out, getattr(plant, "rigid", None))  # as the Python loop's rows
     out["tau"] = np.ascontiguousarray(us[:, :n])
     out["u_k"] = np.ascontiguousarray(us[:, n:])
     out["tau_k"] = np.ascontiguousarray(plant.stiffness.stiffness_command(xs, us))

@@ -71,6 +71,7 @@ from vsc.simulation.integrators import (
 )
 from vsc.simulation.progress import ProgressBar
 from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
+from vsc.simulation.sample_log import blank_rigid, spring_rates
 from vsc.simulation.sensing import (
     check_delay,
     delay_input,
@@ -894,26 +895,22 @@ class _Recorder:
         state = self.plant.split(x)
         q, dq, theta, dtheta, s, ds = (state.q, state.dq, state.theta, state.dtheta,
                                        state.s, state.ds)
-        f, df, _ = self.stiffness.f(s)
-        _, dg, ddg, _ = self.stiffness.g(q - theta)
         a["q"][i] = q
         a["dq"][i] = dq
         a["theta"][i] = theta
         a["dtheta"][i] = dtheta
         a["s"][i] = s
         a["ds"][i] = ds
-        a["k"][i] = self.stiffness.joint_stiffness(q, theta, s)
+        f, df, _ = self.stiffness.f(s)
+        _, dg, ddg, _ = self.stiffness.g(q - theta)
+        # σ = f(s) g'(δ) and σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇: the compiled log's law
+        a["k"][i], a["dk"][i] = spring_rates(f, df, dg, ddg, ds, dq - dtheta)
         if self.bounds is not None:
             exc = stiffness_range_error(self.plant, self.bounds, self.t[i:i + 1],
                                         a["k"][i:i + 1], x[None, :])
             if exc is not None:
                 raise exc
-        # σ = f(s) g'(δ), δ = q − θ  ⇒  σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇.
-        a["dk"][i] = df * ds * dg + f * ddg * (dq - dtheta)
-        rigid = getattr(self.plant, "rigid", None)
-        if rigid is not None and rigid.any():  # no motor position, no stiffness: NaN
-            for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
-                a[name][i, rigid] = np.nan
+        blank_rigid(a, getattr(self.plant, "rigid", None), i)  # as the compiled log
         a["tau"][i] = u[:self.n]
         a["u_k"][i] = u[self.n:]
         try:
