@@ -1,11 +1,20 @@
-"""The one RK4 tableau (vsc._rk4): the Python advance against independent references."""
+"""The one RK4 tableau and its failures (vsc._rk4): the Python advance against references."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from vsc._rk4 import nb_rk4_combine, nb_rk4_stage, rk4_advance
+from vsc._rk4 import (
+    RK4_NONFINITE_STAGE,
+    nb_rk4_combine,
+    nb_rk4_stage,
+    rk4_advance,
+    rk4_failure,
+)
+from vsc.exceptions import ParameterError, SimulationDivergedError
 
 
 def _rk4_polynomial(A: np.ndarray, h: float) -> np.ndarray:
@@ -66,3 +75,67 @@ def test_matrix_states_and_broadcast_derivatives_keep_their_shape():
                                rtol=1e-14)
     np.testing.assert_allclose(rk4_advance(lambda t, x: 2.0, 0.0, np.zeros(4), 0.5, 2), 2.0,
                                rtol=1e-15)
+
+
+def _kernel_reason(status, t, x, h, info, bound):
+    """The compiled loop's message for ``status`` (kernel_error, one joint)."""
+    from vsc.control._status_errors import kernel_error
+
+    return kernel_error(SimpleNamespace(n=1), None, status, t, h, x, np.zeros(6), info,
+                        np.zeros(2, dtype=np.int64), bound, False)
+
+
+def test_bound_failure_is_the_compiled_loops_text():
+    """Crossing the bound: the last good time and state, and the compiled loop's very text."""
+    from vsc.control._status import BOUND
+
+    with pytest.raises(SimulationDivergedError) as info:
+        rk4_advance(lambda t, x: x, 0.0, np.ones(6), 0.1, 20, bound=2.0)
+    err = info.value
+    steps = int(round(err.time / 0.1))
+    assert 0.1 * steps == pytest.approx(err.time, abs=1e-15)
+    growth = _rk4_polynomial(np.eye(1), 0.1)[0, 0]
+    np.testing.assert_allclose(err.x, growth ** steps, rtol=1e-14)  # last good: <= 2
+    assert growth ** steps <= 2.0 < growth ** (steps + 1)
+    peak = np.array([growth ** steps * growth, 0.0, 0.0, 0.0])
+    same = _kernel_reason(BOUND, err.time, err.x, 0.1, peak, 2.0)
+    assert err.reason == same.reason
+    assert str(err) == str(same)
+
+
+def test_nonfinite_failures_are_the_compiled_loops_text():
+    """A non-finite new state, or f failing on a non-finite stage: the shared RK4 reasons."""
+    from vsc.control._status import DIVERGED, NONFINITE_STAGE
+
+    def overflow(t, x):
+        return np.full_like(x, np.inf) if t > 0.22 else -x
+
+    with pytest.raises(SimulationDivergedError) as info:
+        rk4_advance(overflow, 0.0, np.ones(6), 0.1, 10)
+    err = info.value
+    assert err.time == pytest.approx(0.2) and np.isfinite(err.x).all()
+    assert err.reason == _kernel_reason(DIVERGED, err.time, err.x, 0.1, np.zeros(4),
+                                        None).reason
+
+    def refuses_nonfinite(t, x):
+        if not np.isfinite(x).all():
+            raise ValueError("no")
+        return np.full_like(x, np.inf) if t > 0.22 else -x
+
+    with pytest.raises(SimulationDivergedError) as info:
+        rk4_advance(refuses_nonfinite, 0.0, np.ones(6), 0.1, 10)
+    stage = _kernel_reason(NONFINITE_STAGE, 0.2, info.value.x, 0.1, np.zeros(4), None)
+    assert info.value.reason == stage.reason.replace("compiled backend", "ValueError: no")
+    assert rk4_failure(RK4_NONFINITE_STAGE, 0.2, info.value.x, 0.1,
+                       detail="ValueError: no").reason == info.value.reason
+
+
+def test_an_error_on_finite_stages_propagates_and_a_bound_must_be_positive():
+    """The derivative's own error at finite stages propagates; a bound <= 0 is refused."""
+    def broken(t, x):
+        raise KeyError("mine")
+
+    with pytest.raises(KeyError, match="mine"):
+        rk4_advance(broken, 0.0, np.ones(3), 0.1, 2)
+    with pytest.raises(ParameterError, match="bound"):
+        rk4_advance(lambda t, x: -x, 0.0, np.ones(3), 0.1, 2, bound=0.0)

@@ -25,8 +25,9 @@ from numba import njit
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.exceptions import ParameterError, SimulationDivergedError
 
-__all__ = ["STEP_FACTOR", "Derivative", "default_time_step", "estimate_fastest_mode",
-           "nb_rk4_combine", "nb_rk4_stage", "rk4_advance"]
+__all__ = ["RK4_BOUND", "RK4_NONFINITE_STAGE", "RK4_NONFINITE_STATE", "RK4_OK", "RK4_REASONS",
+           "STEP_FACTOR", "Derivative", "default_time_step", "estimate_fastest_mode",
+           "nb_over_bound", "nb_rk4_combine", "nb_rk4_stage", "rk4_advance", "rk4_failure"]
 
 Derivative = Callable[[float, np.ndarray], np.ndarray]
 
@@ -92,6 +93,68 @@ def nb_rk4_combine(x, h, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
     return True
 
 
+#: An RK4 step's result: taken; a stage state was not finite (the field was not
+#: evaluated there); the new state is not finite; the new state is beyond the bound.
+RK4_OK, RK4_NONFINITE_STAGE, RK4_NONFINITE_STATE, RK4_BOUND = 0, 1, 2, 3
+
+#: Why an RK4 step stops a run, by its result: the one text of both loops (the Python
+#: loop's :func:`rk4_advance` raises it, the compiled loops' status codes turn into it in
+#: :func:`vsc.control._status_errors.kernel_error`); see :func:`rk4_failure`.
+RK4_REASONS: dict[int, str] = {
+    RK4_NONFINITE_STAGE: ("RK4 step of {h:.3g} s from here reached a non-finite "
+                          "intermediate stage ({detail})"),
+    RK4_NONFINITE_STATE: ("RK4 step of {h:.3g} s from here gave a non-finite state "
+                          "(unstable closed loop, or the step is too large for the fastest "
+                          "mode)"),
+    RK4_BOUND: "RK4 step of {h:.3g} s from here gave max |x| = {peak:.6g} > bound {bound:.6g}",
+}
+
+
+def rk4_failure(result: int, t: float, x: np.ndarray, h: float, *, detail: str = "",
+                peak: float = math.nan, bound: float = math.nan) -> SimulationDivergedError:
+    """The error of an RK4 step that failed with ``result`` (:data:`RK4_REASONS`).
+
+    Args:
+        result: :data:`RK4_NONFINITE_STAGE`, :data:`RK4_NONFINITE_STATE` or
+            :data:`RK4_BOUND`.
+        t: The step's start time in [s] (the last good time).
+        x: The step's start state (the last good state).
+        h: The step in [s].
+        detail: What the stage's evaluation said (``RK4_NONFINITE_STAGE``).
+        peak: ``max |x|`` of the new state (``RK4_BOUND``; state units).
+        bound: The bound it exceeded (``RK4_BOUND``; state units).
+
+    Returns:
+        The :class:`~vsc.exceptions.SimulationDivergedError` with that time and state.
+    """
+    return SimulationDivergedError(t, x, RK4_REASONS[result].format(
+        h=h, detail=detail, peak=peak, bound=bound))
+
+
+@njit(cache=True, error_model="numpy")
+def nb_max_abs(x):  # pragma: no cover - compiled
+    """``max |x|`` of a 1-D array (0 for an empty one; NaN entries are skipped)."""
+    m = 0.0
+    for v in x:
+        if abs(v) > m:
+            m = abs(v)
+    return m
+
+
+@njit(cache=True, error_model="numpy")
+def nb_over_bound(x, bound, info):  # pragma: no cover - compiled
+    """Whether ``max |x|`` exceeds ``bound`` (> 0; else no bound), which goes to info[0].
+
+    The bound check of every loop: the compiled ones and :func:`rk4_advance`.
+    """
+    if bound > 0.0:
+        m_abs = nb_max_abs(x)
+        if m_abs > bound:
+            info[0] = m_abs
+            return True
+    return False
+
+
 def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
                 bound: float | None = None) -> np.ndarray:
     """Advance ``x`` by ``steps`` classical Runge–Kutta steps of size ``h``.
@@ -109,12 +172,13 @@ def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
         x: Start state, float, shape ``(m,)`` (not modified).
         h: Step in [s].
         steps: Number of steps, ``>= 1``.
-        bound: Optional bound on ``max |x|`` (state units).
+        bound: Optional bound on ``max |x|`` (state units, > 0).
 
     Returns:
         The state at ``t + steps * h`` (float64, the shape of ``x``).
 
     Raises:
+        ParameterError: If ``bound`` is given and not > 0.
         SimulationDivergedError: With the last good time and state, if a step produces a
             non-finite state or one beyond ``bound``, or ``f`` raises on a non-finite
             intermediate stage.
@@ -124,6 +188,10 @@ def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
     shape = x.shape
     h = float(h)
     half = 0.5 * h
+    if bound is not None and not bound > 0.0:
+        raise ParameterError("bound", bound, "None or a state bound > 0")
+    limit = -1.0 if bound is None else float(bound)  # nb_over_bound: <= 0 is no bound
+    peak = np.zeros(1)
     for i in range(steps):
         ti = t + i * h
         flat = x.reshape(-1)
@@ -141,19 +209,14 @@ def rk4_advance(f: Derivative, t: float, x: np.ndarray, h: float, steps: int,
         except Exception as exc:
             # An error on a non-finite intermediate stage is divergence, not a bug of f.
             if not all(finite):
-                raise SimulationDivergedError(
-                    ti, x, f"RK4 step of {h:.3g} s from here reached a non-finite "
-                    f"intermediate stage ({type(exc).__name__}: {exc})") from exc
+                raise rk4_failure(RK4_NONFINITE_STAGE, ti, x, h,
+                                  detail=f"{type(exc).__name__}: {exc}") from exc
             raise
         new = np.empty(flat.size)
         if not nb_rk4_combine(flat, h, ks[0], ks[1], ks[2], ks[3], new):
-            raise SimulationDivergedError(
-                ti, x, f"RK4 step of {h:.3g} s from here gave a non-finite state "
-                "(unstable closed loop, or the step is too large for the fastest mode)")
-        if bound is not None and np.abs(new).max() > bound:
-            raise SimulationDivergedError(
-                ti, x, f"RK4 step of {h:.3g} s from here gave max |x| = "
-                f"{np.abs(new).max():.6g} > bound {bound:.6g}")
+            raise rk4_failure(RK4_NONFINITE_STATE, ti, x, h)
+        if nb_over_bound(new, limit, peak):
+            raise rk4_failure(RK4_BOUND, ti, x, h, peak=float(peak[0]), bound=bound)
         x = new.reshape(shape)
     return x
 

@@ -19,7 +19,13 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from vsc._rk4 import nb_rk4_combine, nb_rk4_stage
+from vsc._rk4 import (
+    RK4_NONFINITE_STAGE,
+    RK4_NONFINITE_STATE,
+    RK4_OK,
+    nb_rk4_combine,
+    nb_rk4_stage,
+)
 from vsc._validation import as_float_array, as_vector
 from vsc.arm import apply_joint_tables, load_vsa_file
 from vsc.dynamics import dynamics_for
@@ -172,11 +178,6 @@ def nb_plant(model, x, u, has_ddq, ddq, dx):  # pragma: no cover - compiled
     nb_plant_field(cm, x, u, pbg[0], pbg[1], pbg[2], cB, cDm, Dl, has_ddq, ddq, dx)
 
 
-#: :func:`nb_rk4_step`'s results: the step is taken; a stage state was not finite (the
-#: field was not evaluated there); the new state is not finite.
-RK4_OK, RK4_NONFINITE_STAGE, RK4_NONFINITE_STATE = 0, 1, 2
-
-
 @njit(cache=True, error_model="numpy")
 def nb_rk4_step(model, x, u, h, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
     """One classical RK4 step of size h [s] of :func:`nb_plant` under the held input u.
@@ -197,11 +198,12 @@ def nb_rk4_step(model, x, u, h, k1, k2, k3, k4, xt):  # pragma: no cover - compi
         k2: Scratch ``(6n,)``: the first half-step stage's.
         k3: Scratch ``(6n,)``: the second half-step stage's.
         k4: Scratch ``(6n,)``: the full-step stage's.
-        xt: Scratch ``(6n,)``; holds the new state when the result is :data:`RK4_OK`
-            or :data:`RK4_NONFINITE_STATE`.
+        xt: Scratch ``(6n,)``; holds the new state when the result is :data:`vsc._rk4.RK4_OK`
+            or :data:`vsc._rk4.RK4_NONFINITE_STATE`.
 
     Returns:
-        :data:`RK4_OK`, :data:`RK4_NONFINITE_STAGE` or :data:`RK4_NONFINITE_STATE`.
+        :data:`vsc._rk4.RK4_OK`, :data:`vsc._rk4.RK4_NONFINITE_STAGE` or
+        :data:`vsc._rk4.RK4_NONFINITE_STATE`.
     """
     empty = np.empty(0)
     nb_plant(model, x, u, False, empty, k1)

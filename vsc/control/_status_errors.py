@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from vsc._rk4 import RK4_BOUND, RK4_NONFINITE_STAGE, RK4_NONFINITE_STATE, rk4_failure
 from vsc.control._status import (
     BOUND,
     DIVERGED,
@@ -60,6 +61,36 @@ def nonfinite_input_reason(entries: Any) -> str:
             "this finite state: the closed loop has diverged, or the law is singular here")
 
 
+def nonfinite_state_reason(entries: Any) -> str:
+    """Why the law is not evaluated at a non-finite state (the Python loop's check)."""
+    return (f"the state is non-finite at indices {list(map(int, entries))} (an integration "
+            "stage overflowed): the closed loop has diverged")
+
+
+def nonfinite_law_reason(exc: BaseException) -> str:
+    """Why a run stops when the law's computation overflows at a finite state."""
+    return (f"the controller's computation is non-finite at this finite state ({exc}): the "
+            "closed loop has diverged, or the law is singular here")
+
+
+def nonfinite_input_error(t: float, x: np.ndarray, u: np.ndarray) -> SimulationDivergedError:
+    """The divergence of a non-finite law output u at a finite state x (both loops).
+
+    The Python loop raises it when an output is not finite, the compiled loop for its
+    status ``NONFINITE_INPUT`` (u evaluated again for the report).
+
+    Args:
+        t: The time [s].
+        x: The state ``(6n,)``.
+        u: The law's output ``(2n,)``.
+
+    Returns:
+        The :class:`~vsc.exceptions.SimulationDivergedError` (time, state, the entries).
+    """
+    bad = np.flatnonzero(~np.isfinite(np.asarray(u, dtype=float)))
+    return SimulationDivergedError(t, x, nonfinite_input_reason(bad))
+
+
 def _annotated(exc: BaseException, t: float) -> BaseException:
     annotate_time(exc, t)
     return exc
@@ -90,17 +121,11 @@ def kernel_error(setup: Any, plant: Any, status: int, t: float, h: float,
     n = setup.n
     joints = np.flatnonzero(bad[:n])
     if status == DIVERGED:
-        return SimulationDivergedError(
-            t, x, f"RK4 step of {h:.3g} s from here gave a non-finite state "
-            "(unstable closed loop, or the step is too large for the fastest mode)")
+        return rk4_failure(RK4_NONFINITE_STATE, t, x, h)
     if status == BOUND:
-        return SimulationDivergedError(
-            t, x, f"RK4 step of {h:.3g} s from here gave max |x| = {info[0]:.6g} > bound "
-            f"{bound:.6g}")
+        return rk4_failure(RK4_BOUND, t, x, h, peak=float(info[0]), bound=bound)
     if status == NONFINITE_STAGE:
-        return SimulationDivergedError(
-            t, x, f"RK4 step of {h:.3g} s from here reached a non-finite intermediate stage "
-            "(compiled backend)")
+        return rk4_failure(RK4_NONFINITE_STAGE, t, x, h, detail="compiled backend")
     if status == SINGULAR_DECOUPLING:
         return _annotated(SingularDecouplingError(x, joints, _SINGULAR_REASON, t), t)
     if status == SINGULAR_STIFFNESS:
@@ -121,7 +146,5 @@ def kernel_error(setup: Any, plant: Any, status: int, t: float, h: float,
                               f"{info[2]:.9g}] s (grid step {info[3]:.3g} s; "
                               "prepare_run(..., t_final=...) designs the schedule of a run)")
     if status == NONFINITE_INPUT:  # mid-run: simulate checked the first output itself
-        u = evaluate_input(setup, t, x)
-        return SimulationDivergedError(t, x, nonfinite_input_reason(
-            np.flatnonzero(~np.isfinite(u))))
+        return nonfinite_input_error(t, x, evaluate_input(setup, t, x))
     raise AssertionError(f"unknown status {status} of the compiled loop")  # pragma: no cover

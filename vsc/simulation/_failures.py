@@ -11,7 +11,10 @@ from typing import Any
 import numpy as np
 
 from vsc.control._status_errors import annotate_time as annotate_time  # re-exported
+from vsc.control._status_errors import nonfinite_input_error as nonfinite_input_error
 from vsc.control._status_errors import nonfinite_input_reason as nonfinite_input_reason
+from vsc.control._status_errors import nonfinite_law_reason as nonfinite_law_reason
+from vsc.control._status_errors import nonfinite_state_reason as nonfinite_state_reason
 from vsc.exceptions import StiffnessRangeError
 
 #: A logged joint stiffness may leave the plant's range by this fraction of the range's

@@ -81,7 +81,13 @@ import numpy as np
 from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
-from vsc._rk4 import nb_rk4_combine, nb_rk4_stage
+from vsc._rk4 import (
+    RK4_NONFINITE_STAGE,
+    RK4_NONFINITE_STATE,
+    nb_over_bound,
+    nb_rk4_combine,
+    nb_rk4_stage,
+)
 from vsc.control._setup import (
     CompiledSetup,
     build_setup,
@@ -92,8 +98,6 @@ from vsc.control._setup import (
 from vsc.control._status_errors import kernel_error
 from vsc.exceptions import ParameterError
 from vsc.model import (
-    RK4_NONFINITE_STAGE,
-    RK4_NONFINITE_STATE,
     ModelArrays,
     model_arrays,
     nb_rk4_step,
@@ -132,15 +136,6 @@ def _or_flags(sat, row, saturated):  # pragma: no cover - compiled
     for j in range(saturated.shape[0]):
         if saturated[j]:
             sat[row, j] = True
-
-
-@njit(cache=True, error_model="numpy")
-def _max_abs(x):  # pragma: no cover - compiled
-    m = 0.0
-    for v in x:
-        if abs(v) > m:
-            m = abs(v)
-    return m
 
 
 class StageReferences(NamedTuple):
@@ -226,17 +221,6 @@ class SensingState(NamedTuple):
     delay_u: np.ndarray
     delay_sat: np.ndarray
     counter: np.ndarray
-
-
-@njit(cache=True, error_model="numpy")
-def _over_bound(x, bound, info):  # pragma: no cover - compiled
-    """Whether ``max |x|`` exceeds ``bound`` (> 0; else no bound), which goes to info[0]."""
-    if bound > 0.0:
-        m_abs = _max_abs(x)
-        if m_abs > bound:
-            info[0] = m_abs
-            return True
-    return False
 
 
 @njit(cache=True, error_model="numpy")
@@ -335,7 +319,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
                                         x_out)
             if st != C.OK:
                 return st, t_st, h
-            if _over_bound(xt, bound, fail.info):
+            if nb_over_bound(xt, bound, fail.info):
                 x_out[:] = x
                 return C.BOUND, ti, h
             x[:] = xt
@@ -418,7 +402,7 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
             if step == RK4_NONFINITE_STATE:
                 x_out[:] = x
                 return C.DIVERGED, ti, h, row - row0
-            if _over_bound(xt, bound, info):
+            if nb_over_bound(xt, bound, info):
                 x_out[:] = x
                 return C.BOUND, ti, h, row - row0
             x[:] = xt

@@ -57,7 +57,9 @@ from vsc.references._grid import grid_evaluator
 from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
     RANGE_SLACK,
     annotate_time,
-    nonfinite_input_reason,
+    nonfinite_input_error,
+    nonfinite_law_reason,
+    nonfinite_state_reason,
     stiffness_range_error,
 )
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
@@ -962,19 +964,14 @@ def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int,
     if positions_only:
         bad = bad[(bad // n) % 2 == 0]
     if bad.size:
-        raise SimulationDivergedError(t, x, (
-            f"the state is non-finite at indices {bad.tolist()} (an integration stage "
-            "overflowed): the closed loop has diverged"))
+        raise SimulationDivergedError(t, x, nonfinite_state_reason(bad))
     try:
         u = _guarded(controller, t, x)
     except NonFiniteError as exc:  # an intermediate of the law overflowed at this state
-        raise SimulationDivergedError(t, x, (
-            f"the controller's computation is non-finite at this finite state ({exc}): the "
-            "closed loop has diverged, or the law is singular here")) from exc
+        raise SimulationDivergedError(t, x, nonfinite_law_reason(exc)) from exc
     values = np.asarray(u, dtype=float)
     if values.shape == (2 * n,) and not np.all(np.isfinite(values)) and np.all(np.isfinite(x)):
-        raise SimulationDivergedError(t, x, nonfinite_input_reason(
-            np.flatnonzero(~np.isfinite(values))))
+        raise nonfinite_input_error(t, x, values)
     return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
 
 
