@@ -104,7 +104,7 @@ from vsc.model import (
 )
 from vsc.simulation import _nb_control as C
 from vsc.simulation._failures import stiffness_range_error
-from vsc.simulation.integrators import on_grid, sample_grid
+from vsc.simulation.integrators import HoldGrid, hold_grid
 from vsc.simulation.sample_log import blank_rigid, nb_log_row
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
 
@@ -169,22 +169,6 @@ class LogArrays(NamedTuple):
     us: np.ndarray
     sk: np.ndarray
     sat: np.ndarray
-
-
-class HoldGrid(NamedTuple):
-    """The points of the sampled loop (a numba namedtuple).
-
-    Attributes:
-        points: Control and sample instants ``(P,)`` [s], merged and sorted.
-        is_sample: ``(P,)`` bool: the state is logged there.
-        is_control: ``(P,)`` bool: the controller runs there.
-        counts: RK4 steps of each interval ``(P,)`` int64 (the last one unused).
-    """
-
-    points: np.ndarray
-    is_sample: np.ndarray
-    is_control: np.ndarray
-    counts: np.ndarray
 
 
 class HoldState(NamedTuple):
@@ -332,22 +316,22 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
                  x_out, fail):  # pragma: no cover
     """Zero-order hold over the intervals between the points (the last one only ends one).
 
-    ``grid`` is the :class:`HoldGrid`: at a control point the controller is evaluated and
-    held; at a sample point the state and the held input are logged (rows ``row0,
-    row0 + 1, ...`` of the :class:`LogArrays` ``log``). The controller's output is
-    saturated to ``u_max`` (:func:`~vsc.simulation._nb_control.nb_saturate`) when it is
-    computed, so the held input is the applied one; the :class:`HoldState` ``hold`` (held
-    input, its flags, the controller's internal state: the sampled-data law's integrators)
-    is updated in place and lives across chunks. ``refs`` is a
-    :class:`~vsc.simulation._nb_control.ReferenceRows` of tables, one row per point: q_d
-    ``(P, 5, n)``, σ_d ``(P, 3, n)``, and the same at each point + T and + 2T
-    ``(P, 2, 5, n)``, ``(P, 2, 3, n)`` (read by the sampled-data law only). The final
-    point is processed (control, log) only if ``last``. The controller sees the measured
-    state of :func:`vsc.simulation.sensing.measure` (the :class:`SensingState`
-    ``sensing``: its constants, the normal draws of each point, the estimator state) and
-    its output goes through :func:`~vsc.simulation.sensing.delay_input`; the counter
-    holds the control instants so far (``estimate`` is updated across chunks). Returns
-    ``(status, time, h, rows_logged)``.
+    ``grid`` is the :class:`~vsc.simulation.integrators.HoldGrid` (the Python loop's too):
+    at a control point the controller is evaluated and held; at a sample point the state and
+    the held input are logged (rows ``row0, row0 + 1, ...`` of the :class:`LogArrays`
+    ``log``). The controller's output is saturated to ``u_max``
+    (:func:`~vsc.simulation._nb_control.nb_saturate`) when it is computed, so the held input
+    is the applied one; the :class:`HoldState` ``hold`` (held input, its flags, the
+    controller's internal state: the sampled-data law's integrators) is updated in place and
+    lives across chunks. ``refs`` is a :class:`~vsc.simulation._nb_control.ReferenceRows` of
+    tables, one row per point: q_d ``(P, 5, n)``, σ_d ``(P, 3, n)``, and the same at each
+    point + T and + 2T ``(P, 2, 5, n)``, ``(P, 2, 3, n)`` (read by the sampled-data law
+    only). The final point is processed (control, log) only if ``last``. The controller sees
+    the measured state of :func:`vsc.simulation.sensing.measure` (the :class:`SensingState`
+    ``sensing``: its constants, the normal draws of each point, the estimator state) and its
+    output goes through :func:`~vsc.simulation.sensing.delay_input`; the counter holds the
+    control instants so far (``estimate`` is updated across chunks). Returns ``(status,
+    time, h, rows_logged)``.
     """
     plant = models.plant
     model = models.controller
@@ -617,7 +601,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     if mode == "continuous":
         _continuous_chunks(run, x, samples, steps)
     else:
-        grid = _hold_points(t0, t_final, control_period, samples, step, sample_period)
+        grid = hold_grid(t0, t_final, control_period, samples, step, sample_period)
         _sampled_chunks(run, x, samples, grid, control_period, sensing)
     return _outputs(plant, setup, samples, log)
 
@@ -720,19 +704,6 @@ def _continuous_chunks(run: _Run, x: np.ndarray, samples: np.ndarray, steps: int
                              float(samples[i1]))
             i0 = i1
         b0 = b1
-
-
-def _hold_points(t0: float, t_final: float, control_period: float, samples: np.ndarray,
-                 step: float, sample_period: float | None) -> HoldGrid:
-    """The merged control and sample instants of the sampled loop (whole run)."""
-    control_times = sample_grid(t0, t_final, control_period)
-    nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
-    tol = 1e-9 * min(control_period, nominal)
-    points = np.sort(np.concatenate([control_times, samples]))
-    points = points[np.concatenate([[True], np.diff(points) > tol])]
-    counts = np.maximum(1, np.ceil(np.diff(points) / step - 1e-9)).astype(np.int64)
-    return HoldGrid(points, on_grid(points, samples, tol), on_grid(points, control_times, tol),
-                    counts)
 
 
 def _sampled_chunks(run: _Run, x: np.ndarray, samples: np.ndarray, grid: HoldGrid,

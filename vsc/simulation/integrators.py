@@ -275,3 +275,54 @@ def on_grid(points: np.ndarray, grid: np.ndarray, tol: float) -> np.ndarray:
     right = np.clip(np.searchsorted(grid, points), 1, grid.size - 1)
     left = right - 1
     return np.minimum(np.abs(points - grid[left]), np.abs(points - grid[right])) <= tol
+
+
+class HoldGrid(NamedTuple):
+    """The points of sampled mode, :func:`hold_grid` (both loops; a numba namedtuple).
+
+    Attributes:
+        points: Control and sample instants ``(P,)`` [s], merged and sorted.
+        is_sample: ``(P,)`` bool: the state is logged there.
+        is_control: ``(P,)`` bool: the controller runs there.
+        counts: RK4 steps of each interval between two points ``(P - 1,)`` int64.
+    """
+
+    points: np.ndarray
+    is_sample: np.ndarray
+    is_control: np.ndarray
+    counts: np.ndarray
+
+
+def hold_grid(t0: float, t_final: float, control_period: float, samples: np.ndarray,
+              step: float | None, sample_period: float | None = None) -> HoldGrid:
+    """The merged control and sample instants of sampled mode and the RK4 steps between them.
+
+    The control instants are :func:`sample_grid` ``(t0, t_final, control_period)``; a
+    control and a sample instant closer than 1e-9 of the shorter period are one point.
+    Each interval between two points gets ``max(1, ceil(length / step))`` RK4 steps (to
+    1e-9 of a step), so it is integrated on its own with a whole number of steps. The
+    Python loop and the compiled one both walk this grid.
+
+    Args:
+        t0: Start time in [s].
+        t_final: End time in [s].
+        control_period: Hold interval T in [s].
+        samples: The sample times (:func:`sample_grid`) in [s].
+        step: The longest RK4 step in [s] (None: a scipy method, one "step" per interval).
+        sample_period: The nominal sample interval in [s] (default: the first interval of
+            ``samples``).
+
+    Returns:
+        The :class:`HoldGrid`.
+    """
+    control_times = sample_grid(t0, t_final, control_period)
+    nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
+    tol = 1e-9 * min(control_period, nominal)
+    points = np.sort(np.concatenate([control_times, samples]))
+    points = points[np.concatenate([[True], np.diff(points) > tol])]
+    if step is None:
+        counts = np.ones(points.size - 1, dtype=np.int64)
+    else:
+        counts = np.maximum(1, np.ceil(np.diff(points) / step - 1e-9)).astype(np.int64)
+    return HoldGrid(points, on_grid(points, samples, tol), on_grid(points, control_times, tol),
+                    counts)

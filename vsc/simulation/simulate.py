@@ -65,9 +65,9 @@ from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented h
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
+    hold_grid,
     integrate_rk4,
     integrate_scipy,
-    on_grid,
     rk4_advance,
     sample_grid,
 )
@@ -806,13 +806,8 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
     (after ``prepare_run``, so a controller's internal state starts as in the compiled
     loop).
     """
-    control_times = sample_grid(t0, t_final, period)
-    samples = recorder.t
-    tol = 1e-9 * min(period, sample_period)
-    points = np.sort(np.concatenate([control_times, samples]))
-    points = points[np.concatenate([[True], np.diff(points) > tol])]
-    is_sample = on_grid(points, samples, tol)
-    is_control = on_grid(points, control_times, tol)
+    points, is_sample, is_control, counts = hold_grid(
+        t0, t_final, period, recorder.t, step if integrator == "rk4" else None, sample_period)
     derivative = plant.derivative
     x = x0
     u, flags = saturate(u0, u_max)
@@ -854,7 +849,7 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
             break
         t_next = float(points[i + 1])
         if integrator == "rk4":
-            count = max(1, math.ceil((t_next - t) / step - 1e-9))
+            count = int(counts[i])
             x = rk4_advance(hold, t, x, (t_next - t) / count, count, bound)
         else:
             x = integrate_scipy(hold, t, x, t_next, t_next - t, integrator, rtol, atol,
