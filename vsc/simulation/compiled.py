@@ -81,6 +81,13 @@ import numpy as np
 from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
+from vsc._rk4 import (
+    RK4_NONFINITE_STAGE,
+    RK4_NONFINITE_STATE,
+    nb_over_bound,
+    nb_rk4_combine,
+    nb_rk4_stage,
+)
 from vsc.control._setup import (
     CompiledSetup,
     build_setup,
@@ -91,19 +98,15 @@ from vsc.control._setup import (
 from vsc.control._status_errors import kernel_error
 from vsc.exceptions import ParameterError
 from vsc.model import (
-    RK4_NONFINITE_STAGE,
-    RK4_NONFINITE_STATE,
     ModelArrays,
     model_arrays,
-    nb_rk4_combine,
-    nb_rk4_stage,
     nb_rk4_step,
 )
 from vsc.simulation import _nb_control as C
 from vsc.simulation._failures import stiffness_range_error
-from vsc.simulation.integrators import on_grid, sample_grid
+from vsc.simulation.integrators import HoldGrid, hold_grid
+from vsc.simulation.sample_log import blank_rigid, nb_log_row
 from vsc.simulation.sensing import nb_delay_input, nb_measure, sensing_arrays
-from vsc.stiffness.kernels import joint_fg
 
 __all__ = [
     "CompiledControlStep",
@@ -128,36 +131,11 @@ CHUNK_STEPS = 20000
 
 # ------------------------------------------------------------------------------- loops
 @njit(cache=True, error_model="numpy")
-def _log(sp, x, u, saturated, i, xs, us, sk, sat):  # pragma: no cover - compiled
-    """Log state, input, saturation flags, σ = f g′ and σ̇ = f′ ṡ g′ + f g″ δ̇ at row i."""
-    n = x.shape[0] // 6
-    for j in range(6 * n):
-        xs[i, j] = x[j]
-    for j in range(2 * n):
-        us[i, j] = u[j]
-        sat[i, j] = saturated[j]
-    for j in range(n):
-        s = x[4 * n + j]
-        f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, j, s, x[j] - x[2 * n + j])
-        sk[i, 0, j] = f0 * g1
-        sk[i, 1, j] = f1 * x[5 * n + j] * g1 + f0 * g2 * (x[n + j] - x[3 * n + j])
-
-
-@njit(cache=True, error_model="numpy")
 def _or_flags(sat, row, saturated):  # pragma: no cover - compiled
     """sat[row] |= saturated: a stage of the interval after sample ``row`` saturated."""
     for j in range(saturated.shape[0]):
         if saturated[j]:
             sat[row, j] = True
-
-
-@njit(cache=True, error_model="numpy")
-def _max_abs(x):  # pragma: no cover - compiled
-    m = 0.0
-    for v in x:
-        if abs(v) > m:
-            m = abs(v)
-    return m
 
 
 class StageReferences(NamedTuple):
@@ -191,22 +169,6 @@ class LogArrays(NamedTuple):
     us: np.ndarray
     sk: np.ndarray
     sat: np.ndarray
-
-
-class HoldGrid(NamedTuple):
-    """The points of the sampled loop (a numba namedtuple).
-
-    Attributes:
-        points: Control and sample instants ``(P,)`` [s], merged and sorted.
-        is_sample: ``(P,)`` bool: the state is logged there.
-        is_control: ``(P,)`` bool: the controller runs there.
-        counts: RK4 steps of each interval ``(P,)`` int64 (the last one unused).
-    """
-
-    points: np.ndarray
-    is_sample: np.ndarray
-    is_control: np.ndarray
-    counts: np.ndarray
 
 
 class HoldState(NamedTuple):
@@ -246,23 +208,12 @@ class SensingState(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
-def _over_bound(x, bound, info):  # pragma: no cover - compiled
-    """Whether ``max |x|`` exceeds ``bound`` (> 0; else no bound), which goes to info[0]."""
-    if bound > 0.0:
-        m_abs = _max_abs(x)
-        if m_abs > bound:
-            info[0] = m_abs
-            return True
-    return False
-
-
-@njit(cache=True, error_model="numpy")
 def _continuous_step(law, models, u_max, refs, base, ti, h, x, cstate, ahead, saturated, u,
                      ks, xt, sat, row, fail, x_out):  # pragma: no cover - compiled
     """One RK4 step from x at ti with the controller in each stage (k1 given in ``ks[0]``).
 
-    The stage states and the combination are :func:`vsc.model.nb_rk4_stage` and
-    :func:`vsc.model.nb_rk4_combine` (the sampled loop's :func:`~vsc.model.nb_rk4_step`
+    The stage states and the combination are :func:`vsc._rk4.nb_rk4_stage` and
+    :func:`vsc._rk4.nb_rk4_combine` (the sampled loop's :func:`~vsc.model.nb_rk4_step`
     shares them); the stage references are rows ``base + 1`` (half step) and ``base + 2``
     (full step) of the :class:`StageReferences` ``refs``; a stage's saturation flags are
     or-ed into ``sat[row]``. Returns ``(status, time)``: on OK ``xt`` holds the new
@@ -330,7 +281,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
         if st != C.OK:
             x_out[:] = x
             return st, grid[i], 0.0
-        _log(models.plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
+        nb_log_row(models.plant.stiffness, x, u, saturated, row0 + i, xs, us, sk, sat)
         if i == S:
             break
         t = grid[i]
@@ -352,7 +303,7 @@ def _run_continuous(law, models, u_max, x0, grid, steps, refs, log_end, bound, r
                                         x_out)
             if st != C.OK:
                 return st, t_st, h
-            if _over_bound(xt, bound, fail.info):
+            if nb_over_bound(xt, bound, fail.info):
                 x_out[:] = x
                 return C.BOUND, ti, h
             x[:] = xt
@@ -365,22 +316,22 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
                  x_out, fail):  # pragma: no cover
     """Zero-order hold over the intervals between the points (the last one only ends one).
 
-    ``grid`` is the :class:`HoldGrid`: at a control point the controller is evaluated and
-    held; at a sample point the state and the held input are logged (rows ``row0,
-    row0 + 1, ...`` of the :class:`LogArrays` ``log``). The controller's output is
-    saturated to ``u_max`` (:func:`~vsc.simulation._nb_control.nb_saturate`) when it is
-    computed, so the held input is the applied one; the :class:`HoldState` ``hold`` (held
-    input, its flags, the controller's internal state: the sampled-data law's integrators)
-    is updated in place and lives across chunks. ``refs`` is a
-    :class:`~vsc.simulation._nb_control.ReferenceRows` of tables, one row per point: q_d
-    ``(P, 5, n)``, σ_d ``(P, 3, n)``, and the same at each point + T and + 2T
-    ``(P, 2, 5, n)``, ``(P, 2, 3, n)`` (read by the sampled-data law only). The final
-    point is processed (control, log) only if ``last``. The controller sees the measured
-    state of :func:`vsc.simulation.sensing.measure` (the :class:`SensingState`
-    ``sensing``: its constants, the normal draws of each point, the estimator state) and
-    its output goes through :func:`~vsc.simulation.sensing.delay_input`; the counter
-    holds the control instants so far (``estimate`` is updated across chunks). Returns
-    ``(status, time, h, rows_logged)``.
+    ``grid`` is the :class:`~vsc.simulation.integrators.HoldGrid` (the Python loop's too):
+    at a control point the controller is evaluated and held; at a sample point the state and
+    the held input are logged (rows ``row0, row0 + 1, ...`` of the :class:`LogArrays`
+    ``log``). The controller's output is saturated to ``u_max``
+    (:func:`~vsc.simulation._nb_control.nb_saturate`) when it is computed, so the held input
+    is the applied one; the :class:`HoldState` ``hold`` (held input, its flags, the
+    controller's internal state: the sampled-data law's integrators) is updated in place and
+    lives across chunks. ``refs`` is a :class:`~vsc.simulation._nb_control.ReferenceRows` of
+    tables, one row per point: q_d ``(P, 5, n)``, σ_d ``(P, 3, n)``, and the same at each
+    point + T and + 2T ``(P, 2, 5, n)``, ``(P, 2, 3, n)`` (read by the sampled-data law
+    only). The final point is processed (control, log) only if ``last``. The controller sees
+    the measured state of :func:`vsc.simulation.sensing.measure` (the :class:`SensingState`
+    ``sensing``: its constants, the normal draws of each point, the estimator state) and its
+    output goes through :func:`~vsc.simulation.sensing.delay_input`; the counter holds the
+    control instants so far (``estimate`` is updated across chunks). Returns ``(status,
+    time, h, rows_logged)``.
     """
     plant = models.plant
     model = models.controller
@@ -420,7 +371,7 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
             counter[0] += 1
             u_held[:] = u
         if is_sample[i]:
-            _log(plant.stiffness, x, u_held, sat_held, row, xs, us, sk, sat)
+            nb_log_row(plant.stiffness, x, u_held, sat_held, row, xs, us, sk, sat)
             row += 1
         if i == P - 1:
             break
@@ -435,7 +386,7 @@ def _run_sampled(law, models, u_max, sensing, x0, hold, grid, refs, last, bound,
             if step == RK4_NONFINITE_STATE:
                 x_out[:] = x
                 return C.DIVERGED, ti, h, row - row0
-            if _over_bound(xt, bound, info):
+            if nb_over_bound(xt, bound, info):
                 x_out[:] = x
                 return C.BOUND, ti, h, row - row0
             x[:] = xt
@@ -650,7 +601,7 @@ def run_compiled(plant: Any, controller: Any, x0: np.ndarray, t0: float, t_final
     if mode == "continuous":
         _continuous_chunks(run, x, samples, steps)
     else:
-        grid = _hold_points(t0, t_final, control_period, samples, step, sample_period)
+        grid = hold_grid(t0, t_final, control_period, samples, step, sample_period)
         _sampled_chunks(run, x, samples, grid, control_period, sensing)
     return _outputs(plant, setup, samples, log)
 
@@ -755,19 +706,6 @@ def _continuous_chunks(run: _Run, x: np.ndarray, samples: np.ndarray, steps: int
         b0 = b1
 
 
-def _hold_points(t0: float, t_final: float, control_period: float, samples: np.ndarray,
-                 step: float, sample_period: float | None) -> HoldGrid:
-    """The merged control and sample instants of the sampled loop (whole run)."""
-    control_times = sample_grid(t0, t_final, control_period)
-    nominal = float(samples[1] - samples[0]) if sample_period is None else sample_period
-    tol = 1e-9 * min(control_period, nominal)
-    points = np.sort(np.concatenate([control_times, samples]))
-    points = points[np.concatenate([[True], np.diff(points) > tol])]
-    counts = np.maximum(1, np.ceil(np.diff(points) / step - 1e-9)).astype(np.int64)
-    return HoldGrid(points, on_grid(points, samples, tol), on_grid(points, control_times, tol),
-                    counts)
-
-
 def _sampled_chunks(run: _Run, x: np.ndarray, samples: np.ndarray, grid: HoldGrid,
                     control_period: float, sensing: Any) -> None:
     """The sampled loop over the points of ``grid``, in chunks of about CHUNK_DURATION."""
@@ -820,10 +758,7 @@ def _outputs(plant: Any, setup: CompiledSetup, samples: np.ndarray,
            enumerate(("q", "dq", "theta", "dtheta", "s", "ds"))}
     out["k"] = np.ascontiguousarray(sk[:, 0])
     out["dk"] = np.ascontiguousarray(sk[:, 1])
-    rigid = np.asarray(getattr(plant, "rigid", np.zeros(n, dtype=bool)), dtype=bool)
-    if rigid.any():  # no motor position apart from q, no stiffness: NaN (as the Python loop)
-        for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
-            out[name][:, rigid] = np.nan
+    blank_rigid(out, getattr(plant, "rigid", None))  # as the Python loop's rows
     out["tau"] = np.ascontiguousarray(us[:, :n])
     out["u_k"] = np.ascontiguousarray(us[:, n:])
     out["tau_k"] = np.ascontiguousarray(plant.stiffness.stiffness_command(xs, us))

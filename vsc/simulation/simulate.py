@@ -57,20 +57,23 @@ from vsc.references._grid import grid_evaluator
 from vsc.simulation._failures import (  # noqa: F401 - RANGE_SLACK: documented here
     RANGE_SLACK,
     annotate_time,
-    nonfinite_input_reason,
+    nonfinite_input_error,
+    nonfinite_law_reason,
+    nonfinite_state_reason,
     stiffness_range_error,
 )
 from vsc.simulation.actuation import actuation_limits, saturate, saturation_summary
 from vsc.simulation.integrators import (
     METHODS,
+    hold_grid,
     integrate_rk4,
     integrate_scipy,
-    on_grid,
     rk4_advance,
     sample_grid,
 )
 from vsc.simulation.progress import ProgressBar
 from vsc.simulation.results import FORMAT_VERSION, Results, to_jsonable
+from vsc.simulation.sample_log import blank_rigid, spring_rates
 from vsc.simulation.sensing import (
     check_delay,
     delay_input,
@@ -803,13 +806,8 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
     (after ``prepare_run``, so a controller's internal state starts as in the compiled
     loop).
     """
-    control_times = sample_grid(t0, t_final, period)
-    samples = recorder.t
-    tol = 1e-9 * min(period, sample_period)
-    points = np.sort(np.concatenate([control_times, samples]))
-    points = points[np.concatenate([[True], np.diff(points) > tol])]
-    is_sample = on_grid(points, samples, tol)
-    is_control = on_grid(points, control_times, tol)
+    points, is_sample, is_control, counts = hold_grid(
+        t0, t_final, period, recorder.t, step if integrator == "rk4" else None, sample_period)
     derivative = plant.derivative
     x = x0
     u, flags = saturate(u0, u_max)
@@ -851,7 +849,7 @@ def _run_sampled(plant: Any, controller: Any, recorder: _Recorder, bar: Progress
             break
         t_next = float(points[i + 1])
         if integrator == "rk4":
-            count = max(1, math.ceil((t_next - t) / step - 1e-9))
+            count = int(counts[i])
             x = rk4_advance(hold, t, x, (t_next - t) / count, count, bound)
         else:
             x = integrate_scipy(hold, t, x, t_next, t_next - t, integrator, rtol, atol,
@@ -894,26 +892,22 @@ class _Recorder:
         state = self.plant.split(x)
         q, dq, theta, dtheta, s, ds = (state.q, state.dq, state.theta, state.dtheta,
                                        state.s, state.ds)
-        f, df, _ = self.stiffness.f(s)
-        _, dg, ddg, _ = self.stiffness.g(q - theta)
         a["q"][i] = q
         a["dq"][i] = dq
         a["theta"][i] = theta
         a["dtheta"][i] = dtheta
         a["s"][i] = s
         a["ds"][i] = ds
-        a["k"][i] = self.stiffness.joint_stiffness(q, theta, s)
+        f, df, _ = self.stiffness.f(s)
+        _, dg, ddg, _ = self.stiffness.g(q - theta)
+        # σ = f(s) g'(δ) and σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇: the compiled log's law
+        a["k"][i], a["dk"][i] = spring_rates(f, df, dg, ddg, ds, dq - dtheta)
         if self.bounds is not None:
             exc = stiffness_range_error(self.plant, self.bounds, self.t[i:i + 1],
                                         a["k"][i:i + 1], x[None, :])
             if exc is not None:
                 raise exc
-        # σ = f(s) g'(δ), δ = q − θ  ⇒  σ̇ = f'(s) ṡ g'(δ) + f(s) g''(δ) δ̇.
-        a["dk"][i] = df * ds * dg + f * ddg * (dq - dtheta)
-        rigid = getattr(self.plant, "rigid", None)
-        if rigid is not None and rigid.any():  # no motor position, no stiffness: NaN
-            for name in ("theta", "dtheta", "s", "ds", "k", "dk"):
-                a[name][i, rigid] = np.nan
+        blank_rigid(a, getattr(self.plant, "rigid", None), i)  # as the compiled log
         a["tau"][i] = u[:self.n]
         a["u_k"][i] = u[self.n:]
         try:
@@ -965,19 +959,14 @@ def _input_during_run(controller: Any, t: float, x: np.ndarray, n: int,
     if positions_only:
         bad = bad[(bad // n) % 2 == 0]
     if bad.size:
-        raise SimulationDivergedError(t, x, (
-            f"the state is non-finite at indices {bad.tolist()} (an integration stage "
-            "overflowed): the closed loop has diverged"))
+        raise SimulationDivergedError(t, x, nonfinite_state_reason(bad))
     try:
         u = _guarded(controller, t, x)
     except NonFiniteError as exc:  # an intermediate of the law overflowed at this state
-        raise SimulationDivergedError(t, x, (
-            f"the controller's computation is non-finite at this finite state ({exc}): the "
-            "closed loop has diverged, or the law is singular here")) from exc
+        raise SimulationDivergedError(t, x, nonfinite_law_reason(exc)) from exc
     values = np.asarray(u, dtype=float)
     if values.shape == (2 * n,) and not np.all(np.isfinite(values)) and np.all(np.isfinite(x)):
-        raise SimulationDivergedError(t, x, nonfinite_input_reason(
-            np.flatnonzero(~np.isfinite(values))))
+        raise nonfinite_input_error(t, x, values)
     return as_vector(f"controller output u at t = {t:.9g} s", u, 2 * n)
 
 
