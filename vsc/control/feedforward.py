@@ -42,7 +42,7 @@ from vsc.stiffness.kernels import (
     any_rigid,
     has_stiffness_input,
     joint_beta_gamma,
-    joint_fg,
+    joint_fg_into,
     joint_flag,
     joint_rigid,
     joint_solve_slots,
@@ -373,19 +373,6 @@ class FeedforwardController(Controller):
 
 
 @njit(cache=True, error_model="numpy")
-def _joint_fg_into(sp, i, s, delta, out):
-    """Joint i's f, f′, f″, g, g′, g″, g‴ (the compiled stiffness kernel) into out[0:7, i]."""
-    f0, f1, f2, g0, g1, g2, g3 = joint_fg(sp, i, s, delta)
-    out[0, i] = f0
-    out[1, i] = f1
-    out[2, i] = f2
-    out[3, i] = g0
-    out[4, i] = g1
-    out[5, i] = g2
-    out[6, i] = g3
-
-
-@njit(cache=True, error_model="numpy")
 def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
     """The Sec. III nominal motion and inputs for q_d (C⁴) and σ_d (C²), eqs. (10)–(16).
 
@@ -444,7 +431,7 @@ def nb_feedforward(model, qd, kd, k_low, k_high, ff, err_x, info, bad):
             s[i] = si
     fg = np.empty((7, n))
     for i in range(n):
-        _joint_fg_into(sp, i, s[i], q[i] - theta[i], fg)
+        joint_fg_into(sp, i, s[i], q[i] - theta[i], fg)
     rates = np.empty((4, n))
     if nb_feedforward_rates(fg, elastic, kd, stiffness_input, rates, bad):
         for i in range(n):

@@ -37,6 +37,7 @@ __all__ = [
     "mixed_stiffness_table",
     "table_kinds",
     "joint_fg",
+    "joint_fg_into",
     "rigid_flags",
     "joint_beta_gamma",
     "joint_solve_slots",
@@ -258,14 +259,7 @@ def _stiffness_values_into(p, x, out):
             s = x[4 * n + i]
             ds = x[5 * n + i]
             delta = x[i] - th
-            f0, f1, f2, g0, g1, g2, g3 = joint_fg(p, i, s, delta)
-            out[0, i] = f0
-            out[1, i] = f1
-            out[2, i] = f2
-            out[3, i] = g0
-            out[4, i] = g1
-            out[5, i] = g2
-            out[6, i] = g3
+            joint_fg_into(p, i, s, delta, out)
             b, gm = joint_beta_gamma(p, i, delta, s, ds)
             out[7, i] = b
             out[8, i] = gm
@@ -391,6 +385,24 @@ def _is_linear_spring(p):
     def impl(p):
         return value
     return impl
+
+
+@njit(**_JIT)
+def joint_fg_into(p, i, s, delta, out):  # pragma: no cover - compiled
+    """Joint i's f, f′, f″, g, g′, g″, g‴ (:func:`joint_fg`) into ``out[0:7, i]``.
+
+    The laws' layout of a joint's stiffness values (rows 0–2 f and its derivatives in s,
+    rows 3–6 g and its derivatives in δ), shared by :func:`stiffness_values_into` and the
+    feedforward (:func:`vsc.control.feedforward.nb_feedforward`).
+    """
+    f0, f1, f2, g0, g1, g2, g3 = joint_fg(p, i, s, delta)
+    out[0, i] = f0
+    out[1, i] = f1
+    out[2, i] = f2
+    out[3, i] = g0
+    out[4, i] = g1
+    out[5, i] = g2
+    out[6, i] = g3
 
 
 # ------------------------------------------------------------------ vectorised (Python side)
