@@ -230,7 +230,8 @@ def _scenario_base(name: str) -> tuple[dict[str, Any], str, Path]:
         data["robot"]["vsa"] = vsc.load_vsa_file("two_link_planar")
         data["controller"]["gains"] = {"method": "poles", "position": [-3, -3, -3, -3],
                                        "stiffness": ["-5+1j", "-5-1j"]}
-        data["simulation"].update(mode="sampled", control_period=1e-3, sample_period=1e-3)
+        data["simulation"].update(mode="sampled", control_period=1e-3, sample_period=1e-3,
+                                  dt=1e-3)
         data["initial"] = {"from_reference": False, "q": [0.1, -0.2], "k": [50.0, 60.0],
                            "perturbation": [0.01, 0.0]}
     return data, text, path

@@ -322,6 +322,43 @@ def test_feedforward_of_a_rigid_joint_is_its_rnea_row_and_satisfies_the_plant():
     np.testing.assert_allclose(xdot, rate, rtol=1e-6, atol=1e-6 * np.abs(rate).max())
 
 
+def test_time_scaling_of_a_mixed_panda_uses_the_rigid_joints_rnea_torque():
+    """λ on panda_mixed: the smallest that fits, its rigid peaks those of pin.rnea.
+
+    The limit lies between the static (gravity) peak and the λ = 1 peak, so λ > 1 binds;
+    λ (1 − 1e-3) exceeds it; the compiled peaks of the rigid joints are the maxima over the
+    slowed grid of rnea(q_d, q̇_d, q̈_d)_r + (D_l + D_m) q̇_d,r with the rotors as armature.
+    """
+    from vsc.references import TimeScaled
+    from vsc.simulation.integrators import sample_grid
+    from vsc.simulation.time_scaling import feedforward_peaks, find_time_scale
+
+    plant = mixed_plant("panda", PANDA_MIXED)
+    q_ref, k_ref = references(plant)
+    duration, period = 0.5, 2e-3
+    fast = feedforward_peaks(plant, q_ref, k_ref, sample_grid(0.0, duration, period))[0]
+    slow = feedforward_peaks(plant, q_ref, k_ref, sample_grid(0.0, 50 * duration, period),
+                             50.0)[0]
+    assert fast.max() > 1.01 * slow.max()  # the motion adds torque beyond gravity's
+    limit = 0.5 * (fast.max() + slow.max())
+    scale = find_time_scale(plant, q_ref, k_ref, duration, period, limit)
+    assert scale.factor > 1.0 and scale.peak_tau.max() <= limit
+    slower = scale.factor * (1 - 1e-3)
+    grid = sample_grid(0.0, slower * duration, period)
+    assert feedforward_peaks(plant, q_ref, k_ref, grid, slower)[0].max() > limit
+    params, rigid = plant.params, plant.rigid
+    pm = get_arm("panda").model.copy()
+    pm.armature = np.array(pm.armature) + np.where(rigid, params.motor_inertia, 0.0)
+    data = pm.createData()
+    q_s = TimeScaled(q_ref, scale.factor)
+    grid = sample_grid(0.0, scale.factor * duration, period)
+    torque = np.array([pin.rnea(pm, data, qd[0], qd[1], qd[2])
+                       + (params.link_damping + params.motor_damping) * qd[1]
+                       for qd in (q_s.evaluate(t, 2) for t in grid)])
+    np.testing.assert_allclose(scale.peak_tau[rigid], np.abs(torque[:, rigid]).max(axis=0),
+                               rtol=1e-12)
+
+
 # ------------------------------------------------------------------ plant and backends
 def test_rigid_slots_must_be_zero_and_the_error_names_the_joint():
     plant = mixed_plant("panda", PANDA_MIXED)

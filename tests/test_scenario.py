@@ -496,7 +496,8 @@ def _every_section_table() -> dict:
     data["robot"]["vsa"] = load_vsa_file("two_link_planar")
     data["controller"]["gains"] = {"method": "poles", "position": [-3, -3, -3, -3],
                                    "stiffness": [-5, -5]}
-    data["simulation"].update(mode="sampled", control_period=1e-3, rtol=1e-8, atol=1e-8)
+    data["simulation"].update(mode="sampled", control_period=1e-3, dt=1e-3, rtol=1e-8,
+                              atol=1e-8)
     data["initial"] = {"from_reference": False, "q": [0.1, -0.2], "k": [50.0, 60.0],
                        "perturbation": [0.01, 0.0]}
     return data

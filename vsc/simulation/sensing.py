@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from vsc import _numba_cache  # noqa: F401 - vsc's numba cache locator, before any @njit
 from vsc.exceptions import ParameterError
@@ -274,12 +275,8 @@ def delay_input(buffer, flag_buffer, count, u, saturated):  # pragma: no cover -
         saturated[e] = flag_buffer[source, e]
 
 
-try:  # the compiled loop's copies of the same functions
-    from numba import njit
-
-    #: :func:`measure` under numba (inlined by the compiled sampled loop).
-    nb_measure = njit(cache=True, error_model="numpy")(measure)
-    #: :func:`delay_input` under numba.
-    nb_delay_input = njit(cache=True, error_model="numpy")(delay_input)
-except ImportError:  # pragma: no cover - the Python backend works without numba
-    nb_measure = nb_delay_input = None
+# the compiled loop's forms of the same functions (numba is a dependency of vsc)
+#: :func:`measure` under numba (inlined by the compiled sampled loop).
+nb_measure = njit(cache=True, error_model="numpy")(measure)
+#: :func:`delay_input` under numba.
+nb_delay_input = njit(cache=True, error_model="numpy")(delay_input)
