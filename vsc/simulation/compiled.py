@@ -73,7 +73,6 @@ file the loops inline recompiles them, and a reinstall of the same sources does 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from typing import Any, NamedTuple
 
@@ -924,7 +923,3 @@ def compiled_closed_loop(plant: Any, controller: Any) -> Any:
         return dx
 
     return field
-
-
-def _stderr() -> Any:
-    return sys.stderr
